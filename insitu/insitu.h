@@ -1,0 +1,256 @@
+/*
+ * insitu.h -- public API of the insitu in-situ co-processing library.
+ *
+ * A finite-element solver links the library, describes its mesh and fields as
+ * *views* onto its own arrays (read in place, never written), and calls
+ * ins_execute() once per time step.  The library builds the SEVA face
+ * structures once, follows element failure incrementally, and writes the
+ * graphics extracts and frames the YAML config file asks for.
+ *
+ * Conventions
+ *  - Every function returns an ins_status; INS_OK is 0.  A readable message for
+ *    the last failure on a context is returned by ins_last_error().
+ *  - Nothing in the library aborts, exits or asserts.
+ *  - "Collective" means every rank of the context's communicator must make the
+ *    call, in the same order.  A collective call returns the same status on
+ *    every rank (if one rank fails, all ranks return INS_ERR_REMOTE or the
+ *    failing rank's status).
+ *  - Handles are opaque.  ins_context_destroy() takes the address of the
+ *    handle, accepts NULL and sets the handle to NULL.
+ *  - Arrays passed in are borrowed: the caller keeps ownership and must keep
+ *    them alive (at the same address) until the context is destroyed or the
+ *    view is replaced by a new call with the same name/block.
+ */
+#ifndef INSITU_H
+#define INSITU_H
+
+#include <stddef.h>
+#include <stdint.h>
+#include <mpi.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define INSITU_VERSION_MAJOR 0
+#define INSITU_VERSION_MINOR 1
+#define INSITU_VERSION_PATCH 0
+#define INSITU_VERSION_STRING "0.1.0"
+
+/** Status codes. */
+typedef enum ins_status {
+  INS_OK = 0,
+  INS_ERR_ARG,         /**< invalid argument (NULL pointer, bad enum, negative size) */
+  INS_ERR_NOMEM,       /**< an allocation failed */
+  INS_ERR_CONFIG,      /**< the config file is malformed or names something unknown */
+  INS_ERR_MESH,        /**< the mesh description is invalid (connectivity, NaN coordinates) */
+  INS_ERR_FIELD,       /**< a field is missing, has the wrong shape, or holds bad values */
+  INS_ERR_IO,          /**< a file could not be written (disk full, permissions) */
+  INS_ERR_MPI,         /**< an MPI call failed */
+  INS_ERR_STATE,       /**< call made in the wrong order (e.g. mesh changed after commit) */
+  INS_ERR_UNSUPPORTED, /**< feature not compiled in (e.g. video without libavcodec) */
+  INS_ERR_REMOTE,      /**< another rank failed in a collective phase */
+  INS_ERR_INTERNAL     /**< an internal invariant was violated (a library bug) */
+} ins_status;
+
+/** Element types.  Local node numbering follows Exodus II / Patran:
+ *  hex8 nodes 0-3 counter-clockwise on the bottom face, 4-7 above them;
+ *  quad4 shells 0-3 counter-clockwise (normal by the right-hand rule);
+ *  beam2 nodes 0,1.  Wedges and tets may be written as hex8 with repeated nodes. */
+typedef enum ins_elem_type { INS_HEX8 = 0, INS_QUAD4 = 1, INS_BEAM2 = 2 } ins_elem_type;
+
+/** Element types of data the library reads. */
+typedef enum ins_dtype {
+  INS_FLOAT32 = 0,
+  INS_FLOAT64 = 1,
+  INS_INT32 = 2,
+  INS_INT64 = 3,
+  INS_UINT8 = 4
+} ins_dtype;
+
+/** Where a field lives. */
+typedef enum ins_assoc { INS_NODAL = 0, INS_ELEMENT = 1 } ins_assoc;
+
+/** Field shapes: number of components. Symmetric tensors are stored
+ *  xx, yy, zz, xy, yz, xz. */
+typedef enum ins_field_kind { INS_SCALAR = 1, INS_VECTOR = 3, INS_SYMTENSOR = 6 } ins_field_kind;
+
+/** Opaque library context: one per solver instance and communicator. */
+typedef struct ins_context_s *ins_context;
+
+/** Replaceable allocator (all library memory goes through it). */
+typedef struct ins_allocator {
+  void *(*malloc_fn)(size_t size, void *user);
+  void *(*realloc_fn)(void *ptr, size_t size, void *user);
+  void (*free_fn)(void *ptr, void *user);
+  void *user;
+} ins_allocator;
+
+/** Options for ins_context_create_ext(); zero-initialise then set what you need. */
+typedef struct ins_options {
+  const char *config_path;  /**< YAML config file, or NULL */
+  const char *config_text;  /**< YAML config text (used if config_path is NULL) */
+  const char *output_dir;   /**< overrides output.dir of the config when not NULL */
+  const ins_allocator *allocator; /**< NULL: malloc/realloc/free */
+  int threads;              /**< worker threads for kernels, 0 = config/default */
+  int verbose;              /**< 0 silent, 1 warnings to stderr on rank 0, 2 info */
+  const char *const *fields; /**< NULL-terminated names of the fields the solver will
+                                  register; when given, a config naming any other field
+                                  fails at context creation (else at the first step) */
+} ins_options;
+
+/** Brief: human-readable name of a status code. Not collective. Never NULL. */
+const char *ins_status_string(ins_status status);
+
+/** Brief: library version string. Not collective. */
+const char *ins_version(void);
+
+/**
+ * Brief: create a context from a config file.
+ * Collective over `comm`.  The communicator is duplicated (the library owns the
+ * duplicate and sets MPI_ERRORS_RETURN on it); the caller keeps `comm`.
+ * The config file is read and fully validated here: an error names the file,
+ * line, column and key path.  On failure *ctx is still a valid handle (so that
+ * ins_last_error() can be read) unless the status is INS_ERR_NOMEM/INS_ERR_ARG,
+ * in which case *ctx may be NULL; destroy it in every case.
+ * config_path may be NULL: then nothing is extracted until a config is given.
+ */
+ins_status ins_context_create(MPI_Comm comm, const char *config_path, ins_context *ctx);
+
+/** Brief: like ins_context_create() with more options.  Collective. */
+ins_status ins_context_create_ext(MPI_Comm comm, const ins_options *opts, ins_context *ctx);
+
+/** Brief: finish outputs (close series, recorders), free everything, set *ctx = NULL.
+ *  Collective.  Accepts NULL and *ctx == NULL. */
+ins_status ins_context_destroy(ins_context *ctx);
+
+/** Brief: message for the last failure on this context ("" if none).  Not
+ *  collective.  The string is owned by the context, valid until the next call. */
+const char *ins_last_error(ins_context ctx);
+
+/* ------------------------------------------------------------------------- */
+/* Mesh description.  Not collective; make these calls before the first      */
+/* ins_execute() (the mesh is committed there).  The arrays are borrowed.     */
+
+/**
+ * Brief: node coordinates, interleaved x0 y0 z0 x1 y1 z1 ...
+ * type is INS_FLOAT32 or INS_FLOAT64.  Coordinates are re-read at every step,
+ * so a Lagrangian solver may move its nodes in place.
+ */
+ins_status ins_mesh_set_coords(ins_context ctx, int64_t n_nodes, ins_dtype type, const void *xyz);
+
+/** Brief: node coordinates as three separate arrays (each n_nodes long). */
+ins_status ins_mesh_set_coords_xyz(ins_context ctx, int64_t n_nodes, ins_dtype type, const void *x,
+                                   const void *y, const void *z);
+
+/**
+ * Brief: global node ids (INS_INT32 or INS_INT64), one per local node.
+ * Required under MPI when ranks share nodes: faces on partition boundaries are
+ * recognised by their global node ids.  Optional on one rank.
+ */
+ins_status ins_mesh_set_global_node_ids(ins_context ctx, ins_dtype type, const void *ids);
+
+/**
+ * Brief: add an element block.
+ * `conn` holds n_elems * nodes_per_elem local node indices (8, 4 or 2), of type
+ * INS_INT32 or INS_INT64, numbered from `base` (0 or 1).  `block_id` is the
+ * solver's id (any int, unique per rank, the same id on every rank for the
+ * same block).  *block receives the handle used by the calls below.
+ */
+ins_status ins_mesh_add_block(ins_context ctx, int block_id, ins_elem_type type, int64_t n_elems,
+                              ins_dtype conn_type, const void *conn, int base, int *block);
+
+/** Brief: one material number for the whole block (default: the block id). */
+ins_status ins_block_set_material(ins_context ctx, int block, int material);
+
+/** Brief: a material number per element (INS_INT32 or INS_INT64, n_elems values). */
+ins_status ins_block_set_materials(ins_context ctx, int block, ins_dtype type, const void *mat);
+
+/** Brief: global element ids (INS_INT32 or INS_INT64, n_elems values).  Default:
+ *  a global numbering made from the block order and the rank order. */
+ins_status ins_block_set_global_elem_ids(ins_context ctx, int block, ins_dtype type, const void *ids);
+
+/**
+ * Brief: the block's element activity vector (nonzero = active, 0 = failed).
+ * type is INS_UINT8, INS_INT32, INS_INT64 or INS_FLOAT64.  The solver updates it
+ * in place; every ins_execute() compares it with the state the library last saw
+ * and touches only the faces of elements that changed.  Without it, all
+ * elements are active.
+ */
+ins_status ins_block_set_activity(ins_context ctx, int block, ins_dtype type, const void *activity);
+
+/**
+ * Brief: a side set (reference surface): n faces given as (element index within
+ * `block`, local face 0..5 of the hex face table) pairs, 0-based, borrowed.
+ * The `name` is what a `reference` extract refers to.
+ */
+ins_status ins_mesh_add_side_set(ins_context ctx, const char *name, int block, int64_t n,
+                                 const int64_t *elem_face_pairs);
+
+/* ------------------------------------------------------------------------- */
+/* Fields.  Not collective.  Calling again with the same name (and block for  */
+/* element fields) re-points the view, e.g. after the solver swaps buffers.   */
+
+/**
+ * Brief: a nodal field, interleaved components (n_nodes * kind values).
+ * type INS_FLOAT32 or INS_FLOAT64.
+ */
+ins_status ins_field_nodal(ins_context ctx, const char *name, ins_field_kind kind, ins_dtype type,
+                           const void *data);
+
+/** Brief: a nodal field given as one array per component (kind arrays). */
+ins_status ins_field_nodal_components(ins_context ctx, const char *name, ins_field_kind kind,
+                                      ins_dtype type, const void *const *components);
+
+/** Brief: an element field on one block, interleaved (n_elems * kind values).
+ *  Elements of blocks without this field read as NaN (excluded from ranges). */
+ins_status ins_field_element(ins_context ctx, const char *name, int block, ins_field_kind kind,
+                             ins_dtype type, const void *data);
+
+/**
+ * Brief: a nodal field supplied through a callback, for solvers whose data are
+ * not in a flat array.  fn writes count*kind doubles for nodes first..first+count-1
+ * into out; it returns 0 on success.  Called during ins_execute() only.
+ */
+typedef int (*ins_nodal_fn)(void *user, int64_t first, int64_t count, double *out);
+ins_status ins_field_nodal_callback(ins_context ctx, const char *name, ins_field_kind kind,
+                                    ins_nodal_fn fn, void *user);
+
+/* ------------------------------------------------------------------------- */
+/* Execution. */
+
+/**
+ * Brief: run the co-processing for one solver step.
+ * Collective.  The first call commits the mesh (validates connectivity and
+ * coordinates, builds the SEVA face structures and matches partition faces
+ * across ranks).  Every call reads the activity vectors and fields in place,
+ * updates the surfaces incrementally, and runs the extracts and scenes that are
+ * due at this step.  An extract that fails is reported (status and message),
+ * the others still run, and the solver may go on: the next call works.
+ */
+ins_status ins_execute(ins_context ctx, int64_t step, double time);
+
+/** Timing and volume figures of a context (local to the calling rank). */
+typedef struct ins_stats {
+  int64_t steps;             /**< ins_execute() calls */
+  int64_t output_steps;      /**< steps at which something was written */
+  double seconds_total;      /**< wall time inside ins_execute() */
+  double seconds_setup;      /**< of which: mesh commit (SEVA build, matching) */
+  double seconds_activity;   /**< of which: incremental activity updates */
+  int64_t bytes_written;     /**< bytes of extracts, indices and frames written by this rank */
+  int64_t raw_state_bytes;   /**< bytes of the raw state (coords + registered fields) per step */
+  int n_extracts;            /**< number of configured extracts */
+} ins_stats;
+
+/** Brief: figures for the calling rank.  Not collective. */
+ins_status ins_get_stats(ins_context ctx, ins_stats *stats);
+
+/** Brief: per-extract figures: name (owned by ctx), seconds spent, bytes written,
+ *  cells in the last output.  Not collective. */
+ins_status ins_get_extract_stats(ins_context ctx, int index, const char **name, double *seconds,
+                                 int64_t *bytes, int64_t *cells);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

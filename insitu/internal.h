@@ -1,0 +1,490 @@
+/*
+ * internal.h -- private structures of the library.  Never included by public
+ * headers.  Kernels (seva.c, surface.c, iso.c ...) take these structures and
+ * contain no MPI calls; MPI lives in context.c, seva_mpi.c and vtkio.c.
+ */
+#ifndef INSITU_INTERNAL_H
+#define INSITU_INTERNAL_H
+
+#include "insitu.h"
+#include <stdarg.h>
+#include <stdbool.h>
+#include <stdio.h>
+#include <string.h>
+
+/* ---------------------------------------------------------------- errors */
+
+/* An error record: status plus message.  Kernels that have no context write
+ * into one of these; the context copies it into its last-error buffer. */
+typedef struct ins_err {
+  ins_status status;
+  char msg[1024];
+} ins_err;
+
+/* Record an error at the call site (file:line go into debug builds only). */
+ins_status ins__err_set(ins_err *e, ins_status st, const char *file, int line, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 5, 6)))
+#endif
+    ;
+#define INS_ERR(e, st, ...) ins__err_set((e), (st), __FILE__, __LINE__, __VA_ARGS__)
+/* Check a condition; on failure record and return the status. */
+#define INS_CHECK(e, cond, st, ...)                                                                \
+  do {                                                                                             \
+    if (!(cond)) return INS_ERR((e), (st), __VA_ARGS__);                                          \
+  } while (0)
+/* Propagate a failed call (the callee already recorded the message). */
+#define INS_TRY(call)                                                                              \
+  do {                                                                                             \
+    ins_status ins__s = (call);                                                                    \
+    if (ins__s != INS_OK) return ins__s;                                                           \
+  } while (0)
+
+/* ---------------------------------------------------------------- memory */
+/* All library memory goes through these.  They return NULL on failure (never
+ * abort).  ins_alloc_set() installs the host allocator (NULL = libc).
+ * The failure-injection seam: ins__alloc_fail_at(n) makes the n-th allocation
+ * from now on fail (n >= 1; 0 disables); ins__alloc_count() counts calls. */
+void *ins_malloc(size_t n);
+void *ins_calloc(size_t count, size_t size);
+void *ins_realloc(void *p, size_t n);
+void ins_free(void *p);
+char *ins_strdup(const char *s);
+void ins_alloc_set(const ins_allocator *a);
+void ins__alloc_fail_at(long n);
+long ins__alloc_count(void);
+int64_t ins__alloc_live_bytes(void); /* bytes currently allocated through the seam */
+
+/* Grow *p (elements of size sz) so it holds at least need elements; keeps
+ * capacity (so memory stays flat across steps). */
+ins_status ins_reserve(ins_err *e, void **p, int64_t *cap, int64_t need, size_t sz);
+
+/* ---------------------------------------------------------------- io seam */
+/* Every file the library writes goes through these: they retry EINTR and
+ * short writes, and a test can inject failures (ENOSPC, EIO, short write ...).
+ * ins_file_write_atomic() writes to "<path>.tmp.<pid>", fsyncs, renames: a file
+ * appears whole or not at all. */
+typedef struct ins_io_hooks {
+  /* Returns -1 with errno set to inject a failure, or 0 to proceed; for "write"
+   * it may instead return a positive byte count to force a short write.  Op is
+   * one of "open","write","fsync","rename","close"; nth counts ops of that kind
+   * since the hooks were set. */
+  int (*before)(void *user, const char *op, const char *path, long nth);
+  void *user;
+} ins_io_hooks;
+void ins__io_set_hooks(const ins_io_hooks *h);
+
+typedef struct ins_file ins_file; /* buffered writer */
+ins_status ins_file_open(ins_err *e, const char *final_path, ins_file **f);
+ins_status ins_file_write(ins_err *e, ins_file *f, const void *buf, size_t n);
+ins_status ins_file_printf(ins_err *e, ins_file *f, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 3, 4)))
+#endif
+    ;
+/* fsync + close + rename to the final name; on failure the temp is removed and
+ * any earlier file under the final name is untouched. *f is freed either way. */
+ins_status ins_file_commit(ins_err *e, ins_file **f, int64_t *bytes_written);
+void ins_file_abort(ins_file **f); /* close and unlink the temp file */
+ins_status ins_mkdir_p(ins_err *e, const char *dir);
+
+/* ---------------------------------------------------------------- views */
+typedef struct ins_view {
+  const void *data; /* NULL: absent */
+  ins_dtype type;
+  int64_t stride;   /* bytes between consecutive items */
+} ins_view;
+
+static inline double ins_view_get(const ins_view *v, int64_t i) {
+  const char *p = (const char *)v->data + i * v->stride;
+  switch (v->type) {
+  case INS_FLOAT32: return *(const float *)p;
+  case INS_FLOAT64: return *(const double *)p;
+  case INS_INT32: return *(const int32_t *)p;
+  case INS_INT64: return (double)*(const int64_t *)p;
+  case INS_UINT8: return *(const uint8_t *)p;
+  }
+  return 0.0;
+}
+static inline int64_t ins_view_geti(const ins_view *v, int64_t i) {
+  const char *p = (const char *)v->data + i * v->stride;
+  switch (v->type) {
+  case INS_FLOAT32: return (int64_t) * (const float *)p;
+  case INS_FLOAT64: return (int64_t) * (const double *)p;
+  case INS_INT32: return *(const int32_t *)p;
+  case INS_INT64: return *(const int64_t *)p;
+  case INS_UINT8: return *(const uint8_t *)p;
+  }
+  return 0;
+}
+size_t ins_dtype_size(ins_dtype t);
+
+/* ---------------------------------------------------------------- mesh */
+/* Hex face table (Exodus II side order), 0-based local nodes, outward normal by
+ * the right-hand rule for a positively oriented hex. */
+extern const int ins_hex_face[6][4];
+
+typedef struct ins_block {
+  int id;               /* solver's block id */
+  ins_elem_type type;
+  int npe;              /* nodes per element: 8, 4, 2 */
+  int64_t n;            /* elements */
+  ins_view conn;        /* n*npe entries (stride = dtype size) */
+  int base;             /* 0 or 1 */
+  int material;         /* per-block material (used when mat.data == NULL) */
+  ins_view mat;         /* per-element material or absent */
+  ins_view gid;         /* global element ids or absent */
+  int64_t gid_offset;   /* default global ids: gid_offset + local index + 1 */
+  ins_view act;         /* activity or absent (all active) */
+  int64_t first;        /* index of the block's first element among elements of its type */
+} ins_block;
+
+typedef struct ins_side_set {
+  char name[64];
+  int block;
+  int64_t n;
+  const int64_t *pairs; /* (elem, face) */
+} ins_side_set;
+
+typedef struct ins_mesh {
+  int64_t n_nodes;
+  ins_view x, y, z;
+  ins_view node_gid;      /* absent: identity (local index) */
+  int n_blocks;
+  ins_block *blocks;
+  int64_t n_hex, n_shell, n_beam; /* totals per type over blocks */
+  int n_side_sets;
+  ins_side_set *side_sets;
+  bool committed;
+} ins_mesh;
+
+/* Local node index (0-based) of node j of element e of block b. */
+static inline int64_t ins_block_node(const ins_block *b, int64_t e, int j) {
+  return ins_view_geti(&b->conn, e * b->npe + j) - b->base;
+}
+static inline int ins_block_active(const ins_block *b, int64_t e) {
+  return b->act.data == NULL || ins_view_get(&b->act, e) != 0.0;
+}
+static inline int ins_block_material(const ins_block *b, int64_t e) {
+  return b->mat.data ? (int)ins_view_geti(&b->mat, e) : b->material;
+}
+static inline int64_t ins_block_gid(const ins_block *b, int64_t e) {
+  return b->gid.data ? ins_view_geti(&b->gid, e) : b->gid_offset + e + 1;
+}
+static inline int64_t ins_node_gid(const ins_mesh *m, int64_t i) {
+  return m->node_gid.data ? ins_view_geti(&m->node_gid, i) : i;
+}
+static inline void ins_node_xyz(const ins_mesh *m, int64_t i, double p[3]) {
+  p[0] = ins_view_get(&m->x, i);
+  p[1] = ins_view_get(&m->y, i);
+  p[2] = ins_view_get(&m->z, i);
+}
+/* Block holding the k-th element of a type (binary search over blocks of that
+ * type); *local receives the index within the block.  Returns block index. */
+int ins_mesh_find_elem(const ins_mesh *m, ins_elem_type t, int64_t k, int64_t *local);
+
+/* Validate connectivity range, NaN/Inf coordinates; count inverted/zero-volume
+ * hexes into *n_inverted (a warning, not an error). */
+ins_status ins_mesh_validate(ins_err *e, const ins_mesh *m, int64_t *n_inverted);
+
+/* ---------------------------------------------------------------- fields */
+#define INS_NAME_MAX 64
+typedef struct ins_field {
+  char name[INS_NAME_MAX];
+  ins_assoc assoc;
+  int ncomp;             /* 1, 3, 6 */
+  /* nodal: comp[c] over nodes; element: per block, blk[b*6+c] (absent = NaN) */
+  ins_view comp[6];
+  ins_view *blk;         /* element fields: n_blocks*6 views */
+  ins_nodal_fn fn;       /* callback nodal field */
+  void *fn_user;
+  double *cache;         /* callback/derived values, n*ncomp, valid for cache_step */
+  int64_t cache_cap;
+  int64_t cache_step;
+  bool derived;          /* computed by derive.c */
+} ins_field;
+
+/* A resolved field ready to read: value of component c at item i (node index,
+ * or element k of block b).  NaN where absent. */
+static inline double ins_field_nodal_get(const ins_field *f, int64_t i, int c) {
+  return ins_view_get(&f->comp[c], i);
+}
+static inline double ins_field_elem_get(const ins_field *f, int b, int64_t k, int c) {
+  const ins_view *v = &f->blk[b * 6 + c];
+  return v->data ? ins_view_get(v, k) : __builtin_nan("");
+}
+
+/* ---------------------------------------------------------------- polydata */
+typedef struct ins_array {
+  char name[INS_NAME_MAX];
+  int ncomp;
+  ins_dtype type;   /* INS_FLOAT32, INS_FLOAT64, INS_INT32, INS_INT64 */
+  int64_t n;        /* tuples */
+  void *data;
+  int64_t cap;      /* bytes */
+} ins_array;
+
+/* Output geometry of one extract on one rank.  Cells are ordered as VTK's
+ * PolyData orders them: verts, then lines, then polys; cell arrays follow that
+ * order.  Storage is kept between steps (reset, not freed). */
+typedef struct ins_polydata {
+  int64_t npts;
+  double *pts; int64_t pts_cap;              /* 3*npts */
+  int64_t nverts;
+  int64_t *vert_conn; int64_t vert_cap;      /* one point per vert cell */
+  int64_t nlines;
+  int64_t *line_off; int64_t line_off_cap;   /* nlines+1, line_off[0] = 0 */
+  int64_t *line_conn; int64_t line_conn_cap;
+  int64_t npolys;
+  int64_t *poly_off; int64_t poly_off_cap;   /* npolys+1 */
+  int64_t *poly_conn; int64_t poly_conn_cap;
+  int npa, nca;
+  ins_array pa[32];  /* point arrays */
+  ins_array ca[32];  /* cell arrays */
+} ins_polydata;
+
+void ins_pd_reset(ins_polydata *pd);  /* counts to 0, keep memory */
+void ins_pd_free(ins_polydata *pd);
+ins_status ins_pd_reserve_points(ins_err *e, ins_polydata *pd, int64_t npts);
+ins_status ins_pd_add_point(ins_err *e, ins_polydata *pd, const double p[3], int64_t *id);
+ins_status ins_pd_add_vert(ins_err *e, ins_polydata *pd, int64_t pt);
+ins_status ins_pd_add_line(ins_err *e, ins_polydata *pd, const int64_t *pts, int n);
+ins_status ins_pd_add_poly(ins_err *e, ins_polydata *pd, const int64_t *pts, int n);
+/* Add (or find by name and resize) an array with n tuples; returns its data. */
+ins_status ins_pd_point_array(ins_err *e, ins_polydata *pd, const char *name, int ncomp,
+                              ins_dtype type, int64_t n, void **data);
+ins_status ins_pd_cell_array(ins_err *e, ins_polydata *pd, const char *name, int ncomp,
+                             ins_dtype type, int64_t n, void **data);
+ins_array *ins_pd_find_point_array(ins_polydata *pd, const char *name);
+ins_array *ins_pd_find_cell_array(ins_polydata *pd, const char *name);
+static inline int64_t ins_pd_ncells(const ins_polydata *pd) {
+  return pd->nverts + pd->nlines + pd->npolys;
+}
+/* Sum of polygon areas (fan triangulation of each polygon). */
+double ins_pd_area(const ins_polydata *pd);
+
+/* ---------------------------------------------------------------- config */
+/* The YAML file becomes a tree of nodes that remember where they were.  Each
+ * module reads its keys with the getters below; a getter marks the key used.
+ * After parsing, ins_cfg_check_unused() reports the first key nobody read, so
+ * unknown keys are errors without a central schema. */
+typedef enum ins_cfg_kind { INS_CFG_SCALAR, INS_CFG_SEQ, INS_CFG_MAP } ins_cfg_kind;
+typedef struct ins_cfg_node ins_cfg_node;
+struct ins_cfg_node {
+  ins_cfg_kind kind;
+  char *key;            /* key in parent map, or NULL */
+  char *value;          /* scalar text */
+  int line, col;        /* 1-based position of the value (or key for maps) */
+  int key_line, key_col;
+  int n;                /* children (seq items or map entries) */
+  ins_cfg_node **child;
+  ins_cfg_node *parent;
+  int index;            /* position in a parent sequence, -1 otherwise */
+  bool used;
+};
+typedef struct ins_cfg {
+  char file[512];       /* file name for messages ("<string>" for text) */
+  ins_cfg_node *root;   /* a map (may be empty) */
+} ins_cfg;
+
+ins_status ins_cfg_parse_file(ins_err *e, const char *path, ins_cfg *cfg);
+ins_status ins_cfg_parse_text(ins_err *e, const char *text, const char *name, ins_cfg *cfg);
+void ins_cfg_free(ins_cfg *cfg);
+/* Key path of a node, e.g. "extracts.skin.feature_angle" or "extracts.iso.values[2]". */
+void ins_cfg_path(const ins_cfg_node *n, char *buf, size_t len);
+/* Child of a map by key (marks it used) or NULL. */
+ins_cfg_node *ins_cfg_get(ins_cfg_node *map, const char *key);
+/* Typed getters: absent key -> *out = dflt, INS_OK; present but wrong type or
+ * out of [lo,hi] -> INS_ERR_CONFIG with "file:line:col: key.path: message". */
+ins_status ins_cfg_double(ins_err *e, const ins_cfg *cfg, ins_cfg_node *map, const char *key,
+                          double dflt, double lo, double hi, double *out);
+ins_status ins_cfg_int(ins_err *e, const ins_cfg *cfg, ins_cfg_node *map, const char *key,
+                       long dflt, long lo, long hi, long *out);
+ins_status ins_cfg_bool(ins_err *e, const ins_cfg *cfg, ins_cfg_node *map, const char *key,
+                        bool dflt, bool *out);
+/* String: *out points into the tree (valid while cfg lives); dflt may be NULL. */
+ins_status ins_cfg_string(ins_err *e, const ins_cfg *cfg, ins_cfg_node *map, const char *key,
+                          const char *dflt, const char **out);
+/* One of a set of words (NULL-terminated list); *out = index. */
+ins_status ins_cfg_enum(ins_err *e, const ins_cfg *cfg, ins_cfg_node *map, const char *key,
+                        const char *const *words, int dflt, int *out);
+/* A list of numbers with min..max entries (a single scalar counts as one). */
+ins_status ins_cfg_doubles(ins_err *e, const ins_cfg *cfg, ins_cfg_node *map, const char *key,
+                           int min, int max, double *out, int *n);
+/* A list of strings; *out is an array of pointers into the tree, ins_free it. */
+ins_status ins_cfg_strings(ins_err *e, const ins_cfg *cfg, ins_cfg_node *map, const char *key,
+                           const char ***out, int *n);
+/* Error located at a node: "file:line:col: path: message". */
+ins_status ins_cfg_error(ins_err *e, const ins_cfg *cfg, const ins_cfg_node *n, const char *fmt,
+                         ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 4, 5)))
+#endif
+    ;
+/* First unused key anywhere below n -> error naming it ("unknown key"). */
+ins_status ins_cfg_check_unused(ins_err *e, const ins_cfg *cfg, const ins_cfg_node *n);
+
+/* ---------------------------------------------------------------- SEVA */
+/* Face slots: slot = 6*h + f for hex h (over all hex blocks) and local face f.
+ * nbr[slot]: the partner slot when the face is shared by two local hexes,
+ * INS_NBR_BOUNDARY when unpaired, INS_NBR_DEGENERATE when the face has fewer
+ * than 3 distinct nodes (no face), INS_NBR_REMOTE when paired with a face on
+ * another rank (see remote_* below). */
+#define INS_NBR_BOUNDARY (-1)
+#define INS_NBR_DEGENERATE (-2)
+#define INS_NBR_REMOTE (-3)
+
+typedef struct ins_seva {
+  int64_t n_hex, n_shell;
+  int32_t *nbr;             /* 6*n_hex */
+  /* shells lying on hex faces: sorted by hex slot */
+  int64_t n_cover;
+  int32_t *cover_slot;      /* hex slot */
+  int32_t *cover_shell;     /* shell index (over all shell blocks) */
+  /* partition-boundary faces paired with another rank */
+  int64_t n_remote;
+  int32_t *remote_slot;     /* local slot, ordered by (peer rank, pair id) */
+  int32_t *remote_rank;
+  int n_peers;
+  int *peer_rank, *peer_first, *peer_count; /* ranges into remote_* per peer */
+  int64_t n_dup_faces;      /* faces found more than twice (bad mesh) */
+} ins_seva;
+
+/* A visibility state over the SEVA topology for one activity pattern (the
+ * solver's, or a threshold's combined with it).  vis bit f of vis[h] says hex
+ * face f is drawn; shell_vis[s] says shell s is drawn. */
+typedef struct ins_seva_state {
+  uint8_t *act;             /* n_hex hex activity (0/1) */
+  uint8_t *shell_act;       /* n_shell */
+  uint8_t *remote_act;      /* n_remote: activity of the remote partner element */
+  uint8_t *vis;             /* n_hex: bits 0..5 */
+  int64_t n_visible;        /* drawn hex faces */
+} ins_seva_state;
+
+/* Build the topology from the mesh (hex and shell blocks).  Kernel, no MPI. */
+ins_status ins_seva_build(ins_err *e, const ins_mesh *m, ins_seva *s);
+void ins_seva_free(ins_seva *s);
+/* Full recompute of a state from activity arrays (1 byte per element). */
+ins_status ins_seva_state_init(ins_err *e, const ins_seva *s, ins_seva_state *st);
+void ins_seva_state_full(const ins_seva *s, ins_seva_state *st);
+/* Apply changed activity: for hexes in list `hex` (new values already in
+ * st->act) and shells in `shell`, update only their faces. */
+void ins_seva_state_update(const ins_seva *s, ins_seva_state *st, const int64_t *hex, int64_t nh,
+                           const int64_t *shell, int64_t ns);
+/* Remote partner activity changed for remote entries `idx`. */
+void ins_seva_state_update_remote(const ins_seva *s, ins_seva_state *st, const int64_t *idx,
+                                  int64_t n);
+void ins_seva_state_free(ins_seva_state *st);
+/* Active owners of the face at a slot (0, 1 or 2). */
+int ins_seva_face_count(const ins_seva *s, const ins_seva_state *st, int64_t slot);
+
+/* ---------------------------------------------------------------- extracts */
+typedef struct ins_extract ins_extract;
+
+/* One extract type (surface, isosurface, ...).  Registered in extract.c.
+ * parse: read the type's own keys from the config map `node` (the generic keys
+ *   type/fields/every/displacement_scale/displacement_field are read before).
+ * prepare: called once at mesh commit (after SEVA is built); may be NULL.
+ * run: build this rank's geometry for the current step into ex->pd.  Local work
+ *   only: no MPI calls (the context agrees on the status across ranks after).
+ * destroy: free ex->priv. */
+typedef struct ins_extract_ops {
+  const char *type;
+  ins_status (*parse)(ins_context ctx, ins_extract *ex, ins_cfg_node *node);
+  ins_status (*prepare)(ins_context ctx, ins_extract *ex);
+  ins_status (*run)(ins_context ctx, ins_extract *ex);
+  void (*destroy)(ins_extract *ex);
+} ins_extract_ops;
+
+struct ins_extract {
+  char name[INS_NAME_MAX];
+  const ins_extract_ops *ops;
+  void *priv;
+  ins_cfg_node *node;          /* its config map (for error positions) */
+  long every;                  /* write every N steps (0: output.every) */
+  const char **fields;         /* names from `fields:` (pointers into cfg) */
+  int nfields;
+  ins_cfg_node *fields_node;
+  double displacement_scale;   /* 0: undeformed */
+  const char *displacement_field;
+  ins_polydata pd;             /* this rank's geometry of the last run */
+  /* series (.pvd) state, rank 0 */
+  int64_t n_out, out_cap;
+  int64_t *out_step;
+  double *out_time;
+  /* figures */
+  double seconds;
+  int64_t bytes;
+  int64_t cells;
+  int failures;
+  bool disabled;
+};
+
+/* All extract types known to the library (NULL-terminated). */
+extern const ins_extract_ops *const ins_extract_types[];
+extern const ins_extract_ops ins_extract_surface_ops;
+
+/* ---------------------------------------------------------------- context */
+struct ins_context_s {
+  MPI_Comm comm;
+  int rank, size;
+  ins_err err;                 /* last error */
+  ins_cfg cfg;
+  bool have_cfg;
+  char out_dir[512];
+  long every;                  /* output.every */
+  bool compress;               /* output.compress (zlib) */
+  int max_failures;            /* output.max_failures: switch an extract off after N */
+  int threads;
+  int verbose;
+  ins_mesh mesh;
+  int n_fields, fields_cap;
+  ins_field *fields;
+  const char **declared_fields; /* from ins_options.fields, or NULL */
+  ins_seva seva;
+  ins_seva_state st;
+  bool seva_built;
+  int64_t *changed_hex, *changed_shell; /* scratch lists */
+  int64_t changed_hex_cap, changed_shell_cap;
+  int n_extracts;
+  ins_extract *extracts;
+  ins_stats stats;
+  int64_t step;                /* current step (valid inside ins_execute) */
+  double time;
+  int64_t n_inverted;          /* inverted/zero-volume hexes seen at commit */
+};
+
+/* Record an error on the context (the message is kept for ins_last_error). */
+#define INS_CTX_ERR(ctx, st, ...) INS_ERR(&(ctx)->err, (st), __VA_ARGS__)
+
+/* Find a field by name for the current step: registered fields first, then
+ * derived quantities (derive.c: "<vec>_magnitude", "<vec>_x|y|z", ...).  The
+ * result is valid until the next ins_execute().  INS_ERR_FIELD if unknown. */
+ins_status ins_field_resolve(ins_context ctx, const char *name, ins_field **f);
+/* True if `name` is known or derivable (used to validate the config). */
+bool ins_field_known(ins_context ctx, const char *name);
+/* Derived fields (derive.c): compute `name` for the current step, or return
+ * INS_ERR_FIELD naming it when it is not derivable. */
+ins_status ins_derive(ins_context ctx, const char *name, ins_field **f);
+bool ins_derive_known(ins_context ctx, const char *name);
+/* Node coordinates for extracts, deformed by `scale * displacement` when the
+ * extract asks for it. */
+void ins_extract_node_xyz(ins_context ctx, const ins_extract *ex, const ins_field *disp, int64_t i,
+                          double p[3]);
+
+/* Write ex->pd of every rank as .vtp files, rank 0's .pvtp and the .pvd series.
+ * Collective. */
+ins_status ins_vtk_write_step(ins_context ctx, ins_extract *ex);
+/* Kernel: one stand-alone .vtp (binary appended, optional zlib), atomically. */
+ins_status ins_vtp_write(ins_err *e, const char *path, const ins_polydata *pd, bool compress,
+                         int64_t *bytes);
+
+/* Agree on a status across ranks (MIN over "ok" flags): if any rank failed,
+ * every rank returns an error; the failing rank keeps its own message, the
+ * others get INS_ERR_REMOTE naming the lowest failing rank. Collective. */
+ins_status ins_agree(ins_context ctx, ins_status local, const char *phase);
+
+/* Seconds since an arbitrary origin (monotonic). */
+double ins_now(void);
+
+#endif

@@ -1,0 +1,49 @@
+# Tests.  Add yours to one of the dictionaries below:
+#   unit_tests : name -> sources, run once (1 process, MPI singleton)
+#   mpi_tests  : name -> sources, run at 1, 2 and 4 ranks under mpirun
+#   py_tests   : name -> [script, args...], run with /usr/bin/python3 (VTK readers)
+# Tests link the static library, so internal.h symbols are available.
+mpirun = find_program('mpirun', required : false)
+test_env = environment()
+test_env.set('OMPI_ALLOW_RUN_AS_ROOT', '1')
+test_env.set('OMPI_ALLOW_RUN_AS_ROOT_CONFIRM', '1')
+test_env.set('OMPI_MCA_rmaps_base_oversubscribe', '1')
+test_env.set('OMPI_MCA_btl', 'self,vader')
+test_env.set('INS_SOURCE_ROOT', meson.project_source_root())
+test_env.set('INS_BUILD_ROOT', meson.project_build_root())
+test_env.set('INS_SHARED_DIR', meson.project_source_root() / '..' / 'shared')
+
+test_common = files('testutil.c')
+
+unit_tests = {
+  'alloc' : files('test_alloc.c'),
+}
+
+mpi_tests = {
+}
+
+py_tests = {
+}
+
+foreach name, srcs : unit_tests
+  exe = executable('test_' + name, srcs + test_common,
+    dependencies : [insitu_static_dep, cmocka_dep], c_args : insitu_cargs)
+  test(name, exe, env : test_env, timeout : 300, suite : 'unit')
+endforeach
+
+foreach name, srcs : mpi_tests
+  exe = executable('test_' + name, srcs + test_common,
+    dependencies : [insitu_static_dep, cmocka_dep], c_args : insitu_cargs)
+  foreach np : [1, 2, 4]
+    test(name + '_np' + np.to_string(), mpirun,
+      args : ['-np', np.to_string(), '--oversubscribe', exe],
+      env : test_env, timeout : 300, suite : 'mpi', is_parallel : false)
+  endforeach
+endforeach
+
+foreach name, cmd : py_tests
+  if py_vtk.found()
+    test(name, py_vtk, args : cmd, env : test_env, timeout : 300, suite : 'python',
+      is_parallel : false, depends : [mock_solver_exe])
+  endif
+endforeach
