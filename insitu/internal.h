@@ -345,6 +345,7 @@ typedef struct ins_seva {
   int64_t n_remote;
   int32_t *remote_slot;     /* local slot, ordered by (peer rank, pair id) */
   int32_t *remote_rank;
+  int32_t *remote_sorted;   /* indices into remote_* sorted by remote_slot (binary search) */
   int n_peers;
   int *peer_rank, *peer_first, *peer_count; /* ranges into remote_* per peer */
   int64_t n_dup_faces;      /* faces found more than twice (bad mesh) */
@@ -386,7 +387,9 @@ typedef struct ins_extract ins_extract;
  *   type/fields/every/displacement_scale/displacement_field are read before).
  * prepare: called once at mesh commit (after SEVA is built); may be NULL.
  * run: build this rank's geometry for the current step into ex->pd.  Local work
- *   only: no MPI calls (the context agrees on the status across ranks after).
+ *   only: no MPI calls (the context agrees on the status across ranks after),
+ *   unless `collective` is set: then run may communicate on ctx->comm but must
+ *   reach every collective call even after a local error (carry the error on).
  * destroy: free ex->priv. */
 typedef struct ins_extract_ops {
   const char *type;
@@ -394,6 +397,8 @@ typedef struct ins_extract_ops {
   ins_status (*prepare)(ins_context ctx, ins_extract *ex);
   ins_status (*run)(ins_context ctx, ins_extract *ex);
   void (*destroy)(ins_extract *ex);
+  bool collective;
+  bool writes_vtk;   /* false for extracts that write their own files (probes CSV) */
 } ins_extract_ops;
 
 struct ins_extract {
