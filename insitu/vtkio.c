@@ -1,0 +1,462 @@
+/*
+ * vtkio.c -- VTK XML output of extracts: one stand-alone .vtp per rank per
+ * output step (the paper's processor-local datasets), a .pvtp per step and a
+ * .pvd time series per extract written by rank 0.  See docs/formats.md.
+ *
+ * The .vtp files use binary *appended* data (raw, after the XML) with 64-bit
+ * block headers, optionally compressed in VTK's zlib block format:
+ *   [nblocks][blocksize][last partial block size or 0][csize_0..csize_n-1][data]
+ * Points are Float64 so the geometry is exact; connectivity and offsets Int64.
+ * Every file goes through the io seam, so it appears whole or not at all.
+ */
+#include "internal.h"
+
+#include <mpi.h>
+#include <zlib.h>
+
+#if defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_BIG_ENDIAN__
+#define INS_BYTE_ORDER "BigEndian"
+#else
+#define INS_BYTE_ORDER "LittleEndian"
+#endif
+
+/* Uncompressed size of one zlib block; level 1 favours speed over ratio. */
+#define ZBLOCK ((int64_t)1 << 16)
+#define ZLEVEL 1
+#define MAX_BLOCKS (32 + 32 + 1 + 6)
+
+static const char *vtk_type(ins_dtype t) {
+  switch (t) {
+  case INS_FLOAT32: return "Float32";
+  case INS_FLOAT64: return "Float64";
+  case INS_INT32: return "Int32";
+  case INS_INT64: return "Int64";
+  case INS_UINT8: return "UInt8";
+  }
+  return "Float64";
+}
+
+/* XML attribute text: escape the five special characters. */
+static const char *xml_attr(char *buf, size_t len, const char *s) {
+  size_t j = 0;
+  for (; *s && j + 7 < len; s++) {
+    const char *r = NULL;
+    switch (*s) {
+    case '&': r = "&amp;"; break;
+    case '<': r = "&lt;"; break;
+    case '>': r = "&gt;"; break;
+    case '"': r = "&quot;"; break;
+    case '\'': r = "&apos;"; break;
+    default: break;
+    }
+    if (r) {
+      size_t n = strlen(r);
+      memcpy(buf + j, r, n);
+      j += n;
+    } else {
+      buf[j++] = *s;
+    }
+  }
+  buf[j] = '\0';
+  return buf;
+}
+
+/* One appended data array: raw bytes, or the VTK vertex offsets 1..n (not
+ * stored in the polydata, generated on the fly). */
+typedef struct blk {
+  const void *data;
+  int64_t nbytes;
+  bool iota;
+  int64_t off; /* offset in the appended section */
+} blk;
+
+typedef struct vtp_writer {
+  ins_err *e;
+  ins_file *f;
+  bool compress;
+  blk b[MAX_BLOCKS];
+  int nb;
+  unsigned char *z; /* compressed section (compress only) */
+  int64_t zlen, zcap;
+  int64_t scratch[ZBLOCK / 8];
+} vtp_writer;
+
+static int add_blk(vtp_writer *w, const void *data, int64_t nbytes, bool iota) {
+  blk *b = &w->b[w->nb];
+  b->data = data;
+  b->nbytes = nbytes;
+  b->iota = iota;
+  b->off = 0;
+  return w->nb++;
+}
+
+/* Bytes [at, at+n) of a block; iota blocks are generated into w->scratch
+ * (n <= ZBLOCK, at a multiple of 8). */
+static const void *blk_bytes(vtp_writer *w, const blk *b, int64_t at, int64_t n) {
+  if (!b->iota) return (const char *)b->data + at;
+  int64_t first = at / 8;
+  for (int64_t i = 0; i < n / 8; i++) w->scratch[i] = first + i + 1;
+  return w->scratch;
+}
+
+static void z_put64(vtp_writer *w, int64_t at, uint64_t v) { memcpy(w->z + at, &v, 8); }
+
+static ins_status encode_z(vtp_writer *w, blk *b) {
+  int64_t nblk = (b->nbytes + ZBLOCK - 1) / ZBLOCK;
+  int64_t hdr = w->zlen;
+  b->off = w->zlen;
+  INS_TRY(ins_reserve(w->e, (void **)&w->z, &w->zcap, w->zlen + 8 * (3 + nblk), 1));
+  z_put64(w, hdr, (uint64_t)nblk);
+  z_put64(w, hdr + 8, (uint64_t)ZBLOCK);
+  z_put64(w, hdr + 16, (uint64_t)(b->nbytes % ZBLOCK));
+  w->zlen += 8 * (3 + nblk);
+  for (int64_t k = 0; k < nblk; k++) {
+    int64_t at = k * ZBLOCK;
+    int64_t n = b->nbytes - at < ZBLOCK ? b->nbytes - at : ZBLOCK;
+    uLong bound = compressBound((uLong)n);
+    INS_TRY(ins_reserve(w->e, (void **)&w->z, &w->zcap, w->zlen + (int64_t)bound, 1));
+    uLongf dl = bound;
+    int zr = compress2(w->z + w->zlen, &dl, blk_bytes(w, b, at, n), (uLong)n, ZLEVEL);
+    INS_CHECK(w->e, zr == Z_OK, zr == Z_MEM_ERROR ? INS_ERR_NOMEM : INS_ERR_INTERNAL,
+              "zlib compress2 failed (%d)", zr);
+    z_put64(w, hdr + 8 * (3 + k), (uint64_t)dl);
+    w->zlen += (int64_t)dl;
+  }
+  return INS_OK;
+}
+
+static ins_status put_blocks(vtp_writer *w) {
+  if (w->compress) return ins_file_write(w->e, w->f, w->z, (size_t)w->zlen);
+  for (int i = 0; i < w->nb; i++) {
+    const blk *b = &w->b[i];
+    uint64_t n = (uint64_t)b->nbytes;
+    INS_TRY(ins_file_write(w->e, w->f, &n, 8));
+    for (int64_t at = 0; at < b->nbytes; at += ZBLOCK) {
+      int64_t len = b->nbytes - at < ZBLOCK ? b->nbytes - at : ZBLOCK;
+      INS_TRY(ins_file_write(w->e, w->f, blk_bytes(w, b, at, len), (size_t)len));
+    }
+  }
+  return INS_OK;
+}
+
+static ins_status put_array(vtp_writer *w, const char *ind, const char *type, const char *name,
+                            int ncomp, int bi) {
+  char nb[6 * INS_NAME_MAX + 8];
+  return ins_file_printf(w->e, w->f,
+                         "%s<DataArray type=\"%s\" Name=\"%s\" NumberOfComponents=\"%d\" "
+                         "format=\"appended\" offset=\"%lld\"/>\n",
+                         ind, type, xml_attr(nb, sizeof nb, name), ncomp,
+                         (long long)w->b[bi].off);
+}
+
+static bool has_normals(const ins_array *a, int n) {
+  for (int i = 0; i < n; i++)
+    if (strcmp(a[i].name, "Normals") == 0 && a[i].ncomp == 3) return true;
+  return false;
+}
+
+static ins_status put_xml(vtp_writer *w, const ins_polydata *pd, const int *bpa, const int *bca,
+                          int bpts, const int topo[3][2]) {
+  ins_err *e = w->e;
+  ins_file *f = w->f;
+  INS_TRY(ins_file_printf(e, f,
+                          "<?xml version=\"1.0\"?>\n"
+                          "<VTKFile type=\"PolyData\" version=\"1.0\" byte_order=\"%s\" "
+                          "header_type=\"UInt64\"%s>\n"
+                          "  <PolyData>\n"
+                          "    <Piece NumberOfPoints=\"%lld\" NumberOfVerts=\"%lld\" "
+                          "NumberOfLines=\"%lld\" NumberOfStrips=\"0\" NumberOfPolys=\"%lld\">\n",
+                          INS_BYTE_ORDER,
+                          w->compress ? " compressor=\"vtkZLibDataCompressor\"" : "",
+                          (long long)pd->npts, (long long)pd->nverts, (long long)pd->nlines,
+                          (long long)pd->npolys));
+  INS_TRY(ins_file_printf(e, f, "      <PointData%s>\n",
+                          has_normals(pd->pa, pd->npa) ? " Normals=\"Normals\"" : ""));
+  for (int i = 0; i < pd->npa; i++)
+    INS_TRY(put_array(w, "        ", vtk_type(pd->pa[i].type), pd->pa[i].name, pd->pa[i].ncomp,
+                      bpa[i]));
+  INS_TRY(ins_file_printf(e, f, "      </PointData>\n      <CellData>\n"));
+  for (int i = 0; i < pd->nca; i++)
+    INS_TRY(put_array(w, "        ", vtk_type(pd->ca[i].type), pd->ca[i].name, pd->ca[i].ncomp,
+                      bca[i]));
+  INS_TRY(ins_file_printf(e, f, "      </CellData>\n      <Points>\n"));
+  INS_TRY(put_array(w, "        ", "Float64", "Points", 3, bpts));
+  INS_TRY(ins_file_printf(e, f, "      </Points>\n"));
+  static const char *const tag[3] = {"Verts", "Lines", "Polys"};
+  for (int t = 0; t < 3; t++) {
+    INS_TRY(ins_file_printf(e, f, "      <%s>\n", tag[t]));
+    INS_TRY(put_array(w, "        ", "Int64", "connectivity", 1, topo[t][0]));
+    INS_TRY(put_array(w, "        ", "Int64", "offsets", 1, topo[t][1]));
+    INS_TRY(ins_file_printf(e, f, "      </%s>\n", tag[t]));
+  }
+  return ins_file_printf(e, f,
+                         "    </Piece>\n"
+                         "  </PolyData>\n"
+                         "  <AppendedData encoding=\"raw\">\n   _");
+}
+
+static ins_status vtp_body(vtp_writer *w, const ins_polydata *pd) {
+  ins_err *e = w->e;
+  int64_t nc = ins_pd_ncells(pd);
+  int bpa[32], bca[32], topo[3][2];
+  for (int i = 0; i < pd->npa; i++) {
+    const ins_array *a = &pd->pa[i];
+    INS_CHECK(e, a->n == pd->npts, INS_ERR_INTERNAL,
+              "point array '%s' has %lld tuples for %lld points", a->name, (long long)a->n,
+              (long long)pd->npts);
+    bpa[i] = add_blk(w, a->data, a->n * a->ncomp * (int64_t)ins_dtype_size(a->type), false);
+  }
+  for (int i = 0; i < pd->nca; i++) {
+    const ins_array *a = &pd->ca[i];
+    INS_CHECK(e, a->n == nc, INS_ERR_INTERNAL, "cell array '%s' has %lld tuples for %lld cells",
+              a->name, (long long)a->n, (long long)nc);
+    bca[i] = add_blk(w, a->data, a->n * a->ncomp * (int64_t)ins_dtype_size(a->type), false);
+  }
+  int bpts = add_blk(w, pd->pts, 3 * pd->npts * 8, false);
+  topo[0][0] = add_blk(w, pd->vert_conn, pd->nverts * 8, false);
+  topo[0][1] = add_blk(w, NULL, pd->nverts * 8, true);
+  topo[1][0] = add_blk(w, pd->line_conn, pd->nlines ? pd->line_off[pd->nlines] * 8 : 0, false);
+  topo[1][1] = add_blk(w, pd->nlines ? pd->line_off + 1 : NULL, pd->nlines * 8, false);
+  topo[2][0] = add_blk(w, pd->poly_conn, pd->npolys ? pd->poly_off[pd->npolys] * 8 : 0, false);
+  topo[2][1] = add_blk(w, pd->npolys ? pd->poly_off + 1 : NULL, pd->npolys * 8, false);
+  if (w->compress) {
+    for (int i = 0; i < w->nb; i++) INS_TRY(encode_z(w, &w->b[i]));
+  } else {
+    int64_t off = 0;
+    for (int i = 0; i < w->nb; i++) {
+      w->b[i].off = off;
+      off += 8 + w->b[i].nbytes;
+    }
+  }
+  INS_TRY(put_xml(w, pd, bpa, bca, bpts, topo));
+  INS_TRY(put_blocks(w));
+  return ins_file_printf(e, w->f, "\n  </AppendedData>\n</VTKFile>\n");
+}
+
+ins_status ins_vtp_write(ins_err *e, const char *path, const ins_polydata *pd, bool compress,
+                         int64_t *bytes) {
+  INS_CHECK(e, path && pd, INS_ERR_ARG, "ins_vtp_write: NULL argument");
+  vtp_writer *w = ins_calloc(1, sizeof *w);
+  INS_CHECK(e, w, INS_ERR_NOMEM, "%s: out of memory", path);
+  w->e = e;
+  w->compress = compress;
+  ins_status st = ins_file_open(e, path, &w->f);
+  if (st == INS_OK) st = vtp_body(w, pd);
+  if (st == INS_OK)
+    st = ins_file_commit(e, &w->f, bytes);
+  else
+    ins_file_abort(&w->f);
+  ins_free(w->z);
+  ins_free(w);
+  return st;
+}
+
+/* ------------------------------------------------------------- parallel */
+
+/* An array declaration, gathered from every rank so that the .pvtp declares
+ * the union (rank 0 may hold no geometry and so declare nothing). */
+typedef struct decl {
+  char name[INS_NAME_MAX];
+  int32_t cell, ncomp, type, pad;
+} decl;
+
+typedef struct decls {
+  int np, nc;
+  decl p[32], c[32];
+} decls;
+
+static void decl_merge(decls *d, const decl *x) {
+  decl *list = x->cell ? d->c : d->p;
+  int *n = x->cell ? &d->nc : &d->np;
+  for (int i = 0; i < *n; i++)
+    if (strcmp(list[i].name, x->name) == 0) return;
+  if (*n < 32) list[(*n)++] = *x;
+}
+
+static void decl_add(decls *d, const ins_array *a, int n, int cell) {
+  for (int i = 0; i < n; i++) {
+    decl x;
+    memset(&x, 0, sizeof x);
+    snprintf(x.name, sizeof x.name, "%s", a[i].name);
+    x.cell = cell;
+    x.ncomp = a[i].ncomp;
+    x.type = (int32_t)a[i].type;
+    decl_merge(d, &x);
+  }
+}
+
+/* MPI reduction "union in rank order" (not commutative: lower ranks first). */
+static void decl_union(void *in, void *inout, int *len, MPI_Datatype *dt) {
+  (void)dt;
+  decls *a = in, *b = inout;
+  for (int k = 0; k < *len; k++) {
+    decls u = a[k];
+    for (int i = 0; i < b[k].np; i++) decl_merge(&u, &b[k].p[i]);
+    for (int i = 0; i < b[k].nc; i++) decl_merge(&u, &b[k].c[i]);
+    b[k] = u;
+  }
+}
+
+/* Collective: rank 0 receives in *out the union of all ranks' array
+ * declarations, ordered by first appearance in rank order. */
+static ins_status gather_decls(ins_context ctx, const ins_polydata *pd, decls *out) {
+  decls mine;
+  memset(&mine, 0, sizeof mine);
+  decl_add(&mine, pd->pa, pd->npa, 0);
+  decl_add(&mine, pd->ca, pd->nca, 1);
+  *out = mine;
+  MPI_Datatype t;
+  MPI_Op op;
+  if (MPI_Type_contiguous((int)sizeof mine, MPI_BYTE, &t) != MPI_SUCCESS)
+    return INS_ERR(&ctx->err, INS_ERR_MPI, "MPI_Type_contiguous failed");
+  MPI_Type_commit(&t);
+  MPI_Op_create(decl_union, 0, &op);
+  int rc = MPI_Reduce(&mine, out, 1, t, op, 0, ctx->comm);
+  MPI_Op_free(&op);
+  MPI_Type_free(&t);
+  INS_CHECK(&ctx->err, rc == MPI_SUCCESS, INS_ERR_MPI, "gathering array declarations failed");
+  return INS_OK;
+}
+
+static ins_status put_pdecl(ins_err *e, ins_file *f, const decl *d) {
+  char nb[6 * INS_NAME_MAX + 8];
+  return ins_file_printf(e, f, "      <PDataArray type=\"%s\" Name=\"%s\" NumberOfComponents=\"%d\"/>\n",
+                         vtk_type((ins_dtype)d->type), xml_attr(nb, sizeof nb, d->name), d->ncomp);
+}
+
+static ins_status pvtp_body(ins_context ctx, ins_file *f, const decls *d, const char *name) {
+  ins_err *e = &ctx->err;
+  bool normals = false;
+  for (int i = 0; i < d->np; i++)
+    if (strcmp(d->p[i].name, "Normals") == 0 && d->p[i].ncomp == 3) normals = true;
+  INS_TRY(ins_file_printf(e, f,
+                          "<?xml version=\"1.0\"?>\n"
+                          "<VTKFile type=\"PPolyData\" version=\"1.0\" byte_order=\"%s\" "
+                          "header_type=\"UInt64\">\n"
+                          "  <PPolyData GhostLevel=\"0\">\n"
+                          "    <PPointData%s>\n",
+                          INS_BYTE_ORDER, normals ? " Normals=\"Normals\"" : ""));
+  for (int i = 0; i < d->np; i++) INS_TRY(put_pdecl(e, f, &d->p[i]));
+  INS_TRY(ins_file_printf(e, f, "    </PPointData>\n    <PCellData>\n"));
+  for (int i = 0; i < d->nc; i++) INS_TRY(put_pdecl(e, f, &d->c[i]));
+  INS_TRY(ins_file_printf(e, f,
+                          "    </PCellData>\n"
+                          "    <PPoints>\n"
+                          "      <PDataArray type=\"Float64\" Name=\"Points\" "
+                          "NumberOfComponents=\"3\"/>\n"
+                          "    </PPoints>\n"));
+  char nb[6 * INS_NAME_MAX + 8];
+  xml_attr(nb, sizeof nb, name);
+  for (int r = 0; r < ctx->size; r++)
+    INS_TRY(ins_file_printf(e, f, "    <Piece Source=\"%s_s%08lld_r%04d.vtp\"/>\n", nb,
+                            (long long)ctx->step, r));
+  return ins_file_printf(e, f, "  </PPolyData>\n</VTKFile>\n");
+}
+
+static ins_status pvd_body(ins_err *e, ins_file *f, const ins_extract *ex, int64_t n) {
+  char nb[6 * INS_NAME_MAX + 8];
+  xml_attr(nb, sizeof nb, ex->name);
+  INS_TRY(ins_file_printf(e, f,
+                          "<?xml version=\"1.0\"?>\n"
+                          "<VTKFile type=\"Collection\" version=\"0.1\" byte_order=\"%s\">\n"
+                          "  <Collection>\n",
+                          INS_BYTE_ORDER));
+  for (int64_t i = 0; i < n; i++)
+    INS_TRY(ins_file_printf(e, f,
+                            "    <DataSet timestep=\"%.17g\" group=\"\" part=\"0\" "
+                            "file=\"%s/%s_s%08lld.pvtp\"/>\n",
+                            ex->out_time[i], nb, nb, (long long)ex->out_step[i]));
+  return ins_file_printf(e, f, "  </Collection>\n</VTKFile>\n");
+}
+
+static ins_status write_pvtp(ins_context ctx, const char *path, const decls *d, const char *name,
+                             int64_t *bytes) {
+  ins_file *f = NULL;
+  INS_TRY(ins_file_open(&ctx->err, path, &f));
+  ins_status st = pvtp_body(ctx, f, d, name);
+  if (st != INS_OK) {
+    ins_file_abort(&f);
+    return st;
+  }
+  return ins_file_commit(&ctx->err, &f, bytes);
+}
+
+static ins_status write_pvd(ins_context ctx, const char *path, const ins_extract *ex, int64_t n,
+                            int64_t *bytes) {
+  ins_file *f = NULL;
+  INS_TRY(ins_file_open(&ctx->err, path, &f));
+  ins_status st = pvd_body(&ctx->err, f, ex, n);
+  if (st != INS_OK) {
+    ins_file_abort(&f);
+    return st;
+  }
+  return ins_file_commit(&ctx->err, &f, bytes);
+}
+
+/* Make room for one more series entry (out_step and out_time share out_cap). */
+static ins_status series_reserve(ins_err *e, ins_extract *ex, int64_t need) {
+  int64_t c1 = ex->out_cap, c2 = ex->out_cap;
+  INS_TRY(ins_reserve(e, (void **)&ex->out_step, &c1, need, sizeof *ex->out_step));
+  INS_TRY(ins_reserve(e, (void **)&ex->out_time, &c2, need, sizeof *ex->out_time));
+  ex->out_cap = c1 < c2 ? c1 : c2;
+  return INS_OK;
+}
+
+static void count_bytes(ins_context ctx, ins_extract *ex, int64_t b) {
+  ctx->stats.bytes_written += b;
+  ex->bytes += b;
+}
+
+/* Order of a step: every rank writes its piece; agree; rank 0 writes the .pvtp
+ * and only then the .pvd naming it; agree.  A reader that follows the .pvd
+ * therefore always finds complete files. */
+ins_status ins_vtk_write_step(ins_context ctx, ins_extract *ex) {
+  ins_err *e = &ctx->err;
+  ins_status st = INS_OK;
+  long long step = (long long)ctx->step;
+  char dir[1024], path[1280];
+  if (snprintf(dir, sizeof dir, "%s/%s", ctx->out_dir[0] ? ctx->out_dir : ".", ex->name) >=
+      (int)sizeof dir)
+    st = INS_ERR(e, INS_ERR_ARG, "output directory name too long: %s/%s", ctx->out_dir, ex->name);
+  if (st == INS_OK && ctx->rank == 0) st = ins_mkdir_p(e, dir);
+  INS_TRY(ins_agree(ctx, st, "mkdir"));
+
+  int64_t b = 0;
+  snprintf(path, sizeof path, "%s/%s_s%08lld_r%04d.vtp", dir, ex->name, step, ctx->rank);
+  st = ins_vtp_write(e, path, &ex->pd, ctx->compress, &b);
+  count_bytes(ctx, ex, b);
+  decls d;
+  ins_status sg = gather_decls(ctx, &ex->pd, &d);
+  if (st == INS_OK) st = sg;
+  INS_TRY(ins_agree(ctx, st, "write"));
+
+  int64_t idx = -1;
+  for (int64_t i = 0; i < ex->n_out; i++)
+    if (ex->out_step[i] == ctx->step) idx = i;
+  int64_t n = ex->n_out;
+  if (idx < 0) {
+    st = series_reserve(e, ex, n + 1);
+    idx = n++;
+  }
+  double old_time = idx < ex->n_out ? ex->out_time[idx] : 0.0;
+  if (st == INS_OK) {
+    ex->out_step[idx] = ctx->step;
+    ex->out_time[idx] = ctx->time;
+  }
+  if (st == INS_OK && ctx->rank == 0) {
+    b = 0;
+    snprintf(path, sizeof path, "%s/%s_s%08lld.pvtp", dir, ex->name, step);
+    st = write_pvtp(ctx, path, &d, ex->name, &b);
+    if (st == INS_OK) {
+      snprintf(path, sizeof path, "%s/%s.pvd", ctx->out_dir[0] ? ctx->out_dir : ".", ex->name);
+      st = write_pvd(ctx, path, ex, n, &b);
+    }
+    count_bytes(ctx, ex, b);
+  }
+  st = ins_agree(ctx, st, "index");
+  if (st == INS_OK)
+    ex->n_out = n;
+  else if (idx < ex->n_out)
+    ex->out_time[idx] = old_time;
+  return st;
+}
