@@ -281,6 +281,7 @@ struct ins_cfg_node {
   ins_cfg_node *parent;
   int index;            /* position in a parent sequence, -1 otherwise */
   bool used;
+  char hint[32];        /* closest key a getter asked the parent for and missed ("did you mean") */
 };
 typedef struct ins_cfg {
   char file[512];       /* file name for messages ("<string>" for text) */

@@ -17,6 +17,7 @@ test_common = files('testutil.c')
 
 unit_tests = {
   'alloc' : files('test_alloc.c'),
+  'config' : files('test_config.c'),
 }
 
 mpi_tests = {
