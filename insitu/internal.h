@@ -342,6 +342,7 @@ typedef struct ins_seva {
   int64_t n_cover;
   int32_t *cover_slot;      /* hex slot */
   int32_t *cover_shell;     /* shell index (over all shell blocks) */
+  int32_t *cover_by_shell;  /* indices into cover_* sorted by shell (binary search) */
   /* partition-boundary faces paired with another rank */
   int64_t n_remote;
   int32_t *remote_slot;     /* local slot, ordered by (peer rank, pair id) */
@@ -426,9 +427,22 @@ struct ins_extract {
   bool disabled;
 };
 
+ins_status ins__extract_parse(ins_context ctx, ins_extract *ex, ins_cfg_node *node);
+ins_status ins__extract_check_fields(ins_context ctx, ins_extract *ex);
+void ins__extract_free(ins_extract *ex);
+
 /* All extract types known to the library (NULL-terminated). */
 extern const ins_extract_ops *const ins_extract_types[];
 extern const ins_extract_ops ins_extract_surface_ops;
+/* Build the external surface of an arbitrary SEVA state into pd (reset first):
+ * beams of active beam2 elements as lines, then visible hex faces and active
+ * shells (shell_act_override, n_shell bytes, replaces st->shell_act when not
+ * NULL) as polygons; point array "Normals" (averaged, split at corners sharper
+ * than feature_angle degrees), the fields of ex->fields, cell arrays "material"
+ * and "element_id".  Coordinates deformed as ex asks.  Local, no MPI. */
+ins_status ins_surface_build(ins_context ctx, ins_extract *ex, const ins_seva_state *st,
+                             const uint8_t *shell_act_override, ins_polydata *pd,
+                             double feature_angle);
 
 /* ---------------------------------------------------------------- context */
 struct ins_context_s {
@@ -444,14 +458,18 @@ struct ins_context_s {
   int threads;
   int verbose;
   ins_mesh mesh;
-  int n_fields, fields_cap;
-  ins_field *fields;
+  int n_fields;
+  int64_t fields_cap;
+  ins_field **fields;          /* each field allocated on its own: pointers stay valid */
+  void **act_copy;             /* per block: bytes of the activity vector last seen */
   const char **declared_fields; /* from ins_options.fields, or NULL */
   ins_seva seva;
   ins_seva_state st;
   bool seva_built;
-  int64_t *changed_hex, *changed_shell; /* scratch lists */
-  int64_t changed_hex_cap, changed_shell_cap;
+  int64_t *changed_hex, *changed_shell, *changed_remote; /* scratch lists */
+  int64_t changed_hex_cap, changed_shell_cap, changed_remote_cap;
+  uint8_t *remote_tmp;
+  int64_t remote_tmp_cap;
   int n_extracts;
   ins_extract *extracts;
   ins_stats stats;
@@ -473,10 +491,23 @@ bool ins_field_known(ins_context ctx, const char *name);
  * INS_ERR_FIELD naming it when it is not derivable. */
 ins_status ins_derive(ins_context ctx, const char *name, ins_field **f);
 bool ins_derive_known(ins_context ctx, const char *name);
+/* Registry internals (field.c), for derive.c: find or create a field entry. */
+ins_status ins__field_get_or_add(ins_context ctx, const char *fn, const char *name,
+                                 ins_assoc assoc, int ncomp, bool derived, ins_field **out);
+ins_field *ins__field_find(ins_context ctx, const char *name);
+void ins__fields_free(ins_context ctx);
 /* Node coordinates for extracts, deformed by `scale * displacement` when the
  * extract asks for it. */
 void ins_extract_node_xyz(ins_context ctx, const ins_extract *ex, const ins_field *disp, int64_t i,
                           double p[3]);
+
+/* Exchange, with the peer ranks of partition-boundary faces, the activity of
+ * the local hexes behind each remote face: act[h] (0/1 per local hex) in,
+ * remote_act[k] (per ctx->seva remote entry) out.  Collective (point-to-point
+ * with the peers; every rank must call it, ranks without peers too). */
+ins_status ins_seva_exchange_remote(ins_context ctx, const uint8_t *act, uint8_t *remote_act);
+/* Match unpaired faces across ranks by global node ids (seva_mpi.c).  Collective. */
+ins_status ins_seva_match_remote(ins_context ctx);
 
 /* Write ex->pd of every rank as .vtp files, rank 0's .pvtp and the .pvd series.
  * Collective. */

@@ -1,0 +1,458 @@
+/* The context: creation from the config, mesh commit, and the per-step
+ * schedule.  Every collective phase ends in ins_agree() so that a failure on
+ * one rank becomes the same status on all ranks, and no rank is left waiting
+ * in a collective that another rank skipped. */
+#include "internal.h"
+#include <limits.h>
+#include <stdlib.h>
+
+/* Agreement that works before a context exists (creation). */
+static int agree_raw(MPI_Comm comm, int ok) {
+  int all = 0;
+  if (MPI_Allreduce(&ok, &all, 1, MPI_INT, MPI_MIN, comm) != MPI_SUCCESS) return 0;
+  return all;
+}
+
+ins_status ins_agree(ins_context ctx, ins_status local, const char *phase) {
+  int mine = local == INS_OK ? INT_MAX : ctx->rank, first = INT_MAX;
+  if (MPI_Allreduce(&mine, &first, 1, MPI_INT, MPI_MIN, ctx->comm) != MPI_SUCCESS)
+    return INS_CTX_ERR(ctx, INS_ERR_MPI, "%s: MPI_Allreduce failed while agreeing on the status",
+                       phase);
+  if (first == INT_MAX) return INS_OK;
+  /* Everyone learns the first failing rank's status and message. */
+  struct {
+    int status;
+    char msg[sizeof ctx->err.msg];
+  } buf;
+  if (ctx->rank == first) {
+    buf.status = (int)local;
+    memcpy(buf.msg, ctx->err.msg, sizeof buf.msg);
+  }
+  if (MPI_Bcast(&buf, (int)sizeof buf, MPI_BYTE, first, ctx->comm) != MPI_SUCCESS)
+    return INS_CTX_ERR(ctx, INS_ERR_MPI, "%s: MPI_Bcast of the error message failed", phase);
+  if (ctx->rank == first || local != INS_OK) return local;
+  buf.msg[sizeof buf.msg - 1] = 0;
+  return INS_CTX_ERR(ctx, INS_ERR_REMOTE, "rank %d failed (%s): %s", first, phase, buf.msg);
+}
+
+static void warn(ins_context ctx, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 2, 3)))
+#endif
+    ;
+static void warn(ins_context ctx, const char *fmt, ...) {
+  if (ctx->verbose < 1 || ctx->rank != 0) return;
+  va_list ap;
+  va_start(ap, fmt);
+  fprintf(stderr, "insitu: warning: ");
+  vfprintf(stderr, fmt, ap);
+  fprintf(stderr, "\n");
+  va_end(ap);
+}
+
+/* ------------------------------------------------------------- config */
+
+static ins_status parse_config(ins_context ctx, const ins_options *o) {
+  ins_err *e = &ctx->err;
+  if (o->config_path)
+    INS_TRY(ins_cfg_parse_file(e, o->config_path, &ctx->cfg));
+  else if (o->config_text)
+    INS_TRY(ins_cfg_parse_text(e, o->config_text, "<config>", &ctx->cfg));
+  else
+    INS_TRY(ins_cfg_parse_text(e, "{}", "<no config>", &ctx->cfg));
+  ctx->have_cfg = true;
+  const ins_cfg *cfg = &ctx->cfg;
+  ins_cfg_node *root = cfg->root;
+  ins_cfg_node *out = ins_cfg_get(root, "output");
+  const char *dir = "insitu_out";
+  long every = 1, maxf = 3, threads = 0;
+  bool compress = true;
+  if (out) {
+    if (out->kind != INS_CFG_MAP) return ins_cfg_error(e, cfg, out, "expected a map");
+    INS_TRY(ins_cfg_string(e, cfg, out, "dir", dir, &dir));
+    INS_TRY(ins_cfg_int(e, cfg, out, "every", 1, 1, 1000000000, &every));
+    INS_TRY(ins_cfg_bool(e, cfg, out, "compress", true, &compress));
+    INS_TRY(ins_cfg_int(e, cfg, out, "max_failures", 3, 1, 1000000, &maxf));
+    INS_TRY(ins_cfg_int(e, cfg, out, "threads", 0, 0, 1024, &threads));
+  }
+  if (o->output_dir) dir = o->output_dir;
+  INS_CHECK(e, strlen(dir) > 0 && strlen(dir) < sizeof ctx->out_dir - 80, INS_ERR_CONFIG,
+            "output.dir: the directory name must be 1..%d characters",
+            (int)sizeof ctx->out_dir - 81);
+  snprintf(ctx->out_dir, sizeof ctx->out_dir, "%s", dir);
+  ctx->every = every;
+  ctx->compress = compress;
+  ctx->max_failures = (int)maxf;
+  ctx->threads = o->threads > 0 ? o->threads : (int)threads;
+
+  ins_cfg_node *exs = ins_cfg_get(root, "extracts");
+  if (exs) {
+    if (exs->kind != INS_CFG_MAP)
+      return ins_cfg_error(e, cfg, exs, "expected a map of extract name -> extract");
+    ctx->extracts = ins_calloc((size_t)(exs->n > 0 ? exs->n : 1), sizeof *ctx->extracts);
+    INS_CHECK(e, ctx->extracts, INS_ERR_NOMEM, "out of memory reading the extracts");
+    for (int i = 0; i < exs->n; i++) {
+      ctx->n_extracts = i + 1;
+      INS_TRY(ins__extract_parse(ctx, &ctx->extracts[i], exs->child[i]));
+      if (ctx->extracts[i].every == 0) ctx->extracts[i].every = ctx->every;
+    }
+  }
+  INS_TRY(ins_cfg_check_unused(e, cfg, root));
+  if (ctx->declared_fields)
+    for (int i = 0; i < ctx->n_extracts; i++)
+      INS_TRY(ins__extract_check_fields(ctx, &ctx->extracts[i]));
+  return INS_OK;
+}
+
+ins_status ins_context_create(MPI_Comm comm, const char *config_path, ins_context *ctx) {
+  ins_options o = {0};
+  o.config_path = config_path;
+  o.verbose = 1;
+  return ins_context_create_ext(comm, &o, ctx);
+}
+
+static ins_status copy_declared(ins_context ctx, const char *const *names) {
+  int n = 0;
+  while (names[n]) n++;
+  const char **d = ins_calloc((size_t)n + 1, sizeof *d);
+  INS_CHECK(&ctx->err, d, INS_ERR_NOMEM, "out of memory copying the field list");
+  ctx->declared_fields = d;
+  for (int i = 0; i < n; i++) {
+    d[i] = ins_strdup(names[i]);
+    INS_CHECK(&ctx->err, d[i], INS_ERR_NOMEM, "out of memory copying the field list");
+  }
+  return INS_OK;
+}
+
+ins_status ins_context_create_ext(MPI_Comm comm, const ins_options *opts, ins_context *out) {
+  if (!out) return INS_ERR_ARG;
+  *out = NULL;
+  ins_options o = {0};
+  if (opts) o = *opts;
+  if (o.allocator) ins_alloc_set(o.allocator);
+  MPI_Comm dup;
+  if (MPI_Comm_dup(comm, &dup) != MPI_SUCCESS) return INS_ERR_MPI;
+  MPI_Comm_set_errhandler(dup, MPI_ERRORS_RETURN);
+  ins_context ctx = ins_calloc(1, sizeof *ctx);
+  if (!agree_raw(dup, ctx != NULL)) {
+    ins_free(ctx);
+    MPI_Comm_free(&dup);
+    return INS_ERR_NOMEM;
+  }
+  ctx->comm = dup;
+  MPI_Comm_rank(dup, &ctx->rank);
+  MPI_Comm_size(dup, &ctx->size);
+  ctx->verbose = o.verbose;
+  ctx->max_failures = 3;
+  ctx->every = 1;
+  *out = ctx;
+  ins_status st = INS_OK;
+  if (o.fields) st = copy_declared(ctx, o.fields);
+  if (st == INS_OK) st = parse_config(ctx, &o);
+  return ins_agree(ctx, st, "context creation");
+}
+
+/* ------------------------------------------------------------- commit */
+
+static void free_seva(ins_context ctx) {
+  ins_seva_state_free(&ctx->st);
+  ins_seva_free(&ctx->seva);
+  ctx->seva_built = false;
+}
+
+static ins_status copy_activity(ins_context ctx) {
+  ins_mesh *m = &ctx->mesh;
+  for (int b = 0; b < m->n_blocks; b++) {
+    ins_block *bk = &m->blocks[b];
+    ins_free(ctx->act_copy[b]);
+    ctx->act_copy[b] = NULL;
+    if (!bk->act.data || bk->n == 0) continue;
+    size_t bytes = (size_t)bk->n * ins_dtype_size(bk->act.type);
+    ctx->act_copy[b] = ins_malloc(bytes);
+    INS_CHECK(&ctx->err, ctx->act_copy[b], INS_ERR_NOMEM,
+              "out of memory copying the activity of block %d", bk->id);
+    memcpy(ctx->act_copy[b], bk->act.data, bytes);
+  }
+  return INS_OK;
+}
+
+static void fill_state_activity(ins_context ctx) {
+  ins_mesh *m = &ctx->mesh;
+  for (int b = 0; b < m->n_blocks; b++) {
+    ins_block *bk = &m->blocks[b];
+    uint8_t *dst = bk->type == INS_HEX8 ? ctx->st.act : bk->type == INS_QUAD4 ? ctx->st.shell_act : NULL;
+    if (!dst) continue;
+    for (int64_t k = 0; k < bk->n; k++) dst[bk->first + k] = (uint8_t)ins_block_active(bk, k);
+  }
+}
+
+static ins_status commit_local_mesh(ins_context ctx) {
+  ins_mesh *m = &ctx->mesh;
+  m->n_hex = m->n_shell = m->n_beam = 0;
+  for (int b = 0; b < m->n_blocks; b++) {
+    ins_block *bk = &m->blocks[b];
+    int64_t *cnt = bk->type == INS_HEX8 ? &m->n_hex : bk->type == INS_QUAD4 ? &m->n_shell : &m->n_beam;
+    bk->first = *cnt;
+    *cnt += bk->n;
+  }
+  INS_CHECK(&ctx->err, m->n_hex < INT32_MAX / 6, INS_ERR_MESH,
+            "mesh: %lld hexes on one rank; at most %d are supported per rank (split the mesh over "
+            "more ranks)",
+            (long long)m->n_hex, INT32_MAX / 6);
+  INS_TRY(ins_mesh_validate(&ctx->err, m, &ctx->n_inverted));
+  return INS_OK;
+}
+
+static ins_status default_elem_ids(ins_context ctx) {
+  ins_mesh *m = &ctx->mesh;
+  long long local = 0, before = 0;
+  for (int b = 0; b < m->n_blocks; b++) local += m->blocks[b].n;
+  if (MPI_Exscan(&local, &before, 1, MPI_LONG_LONG, MPI_SUM, ctx->comm) != MPI_SUCCESS)
+    return INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Exscan of element counts failed");
+  if (ctx->rank == 0) before = 0;
+  for (int b = 0; b < m->n_blocks; b++) {
+    m->blocks[b].gid_offset = before;
+    before += m->blocks[b].n;
+  }
+  return INS_OK;
+}
+
+static int64_t raw_bytes(ins_context ctx) {
+  const ins_mesh *m = &ctx->mesh;
+  int64_t b = m->n_nodes * 3 * (int64_t)ins_dtype_size(m->x.type);
+  for (int i = 0; i < ctx->n_fields; i++) {
+    const ins_field *f = ctx->fields[i];
+    if (f->derived) continue;
+    if (f->assoc == INS_NODAL)
+      b += m->n_nodes * f->ncomp * (int64_t)(f->fn ? 8 : ins_dtype_size(f->comp[0].type));
+    else
+      for (int k = 0; k < m->n_blocks; k++)
+        if (f->blk[k * 6].data)
+          b += m->blocks[k].n * f->ncomp * (int64_t)ins_dtype_size(f->blk[k * 6].type);
+  }
+  for (int k = 0; k < m->n_blocks; k++)
+    if (m->blocks[k].act.data) b += m->blocks[k].n * (int64_t)ins_dtype_size(m->blocks[k].act.type);
+  return b;
+}
+
+static ins_status commit(ins_context ctx) {
+  double t0 = ins_now();
+  free_seva(ctx);
+  INS_TRY(ins_agree(ctx, commit_local_mesh(ctx), "mesh validation"));
+  INS_TRY(ins_agree(ctx, default_elem_ids(ctx), "element numbering"));
+  INS_TRY(ins_agree(ctx, ins_seva_build(&ctx->err, &ctx->mesh, &ctx->seva), "SEVA build"));
+  ctx->seva_built = true;
+  INS_TRY(ins_agree(ctx, ins_seva_match_remote(ctx), "partition face matching"));
+  ins_status st = ins_seva_state_init(&ctx->err, &ctx->seva, &ctx->st);
+  if (st == INS_OK) st = copy_activity(ctx);
+  INS_TRY(ins_agree(ctx, st, "activity"));
+  fill_state_activity(ctx);
+  INS_TRY(ins_agree(ctx, ins_seva_exchange_remote(ctx, ctx->st.act, ctx->st.remote_act),
+                    "partition activity exchange"));
+  ins_seva_state_full(&ctx->seva, &ctx->st);
+  st = INS_OK;
+  for (int i = 0; i < ctx->n_extracts && st == INS_OK; i++) {
+    ins_extract *ex = &ctx->extracts[i];
+    st = ins__extract_check_fields(ctx, ex);
+    if (st == INS_OK && ex->ops->prepare) st = ex->ops->prepare(ctx, ex);
+  }
+  INS_TRY(ins_agree(ctx, st, "extract setup"));
+  if (ctx->n_inverted > 0)
+    warn(ctx, "%lld hex elements on rank 0 are inverted or have zero volume (negative Jacobian at "
+              "the centre); their faces are drawn as given",
+         (long long)ctx->n_inverted);
+  if (ctx->seva.n_dup_faces > 0)
+    warn(ctx, "%lld faces on rank 0 are shared by more than two hexes (duplicate elements?)",
+         (long long)ctx->seva.n_dup_faces);
+  ctx->stats.raw_state_bytes = raw_bytes(ctx);
+  ctx->mesh.committed = true;
+  ctx->stats.seconds_setup += ins_now() - t0;
+  return INS_OK;
+}
+
+/* ------------------------------------------------------------- activity */
+
+/* Compare the solver's activity vectors with what the library last saw, in
+ * chunks (memcmp is fast when little changed); collect the changed elements. */
+static ins_status detect_changes(ins_context ctx, int64_t *nh, int64_t *ns) {
+  ins_mesh *m = &ctx->mesh;
+  *nh = *ns = 0;
+  for (int b = 0; b < m->n_blocks; b++) {
+    ins_block *bk = &m->blocks[b];
+    if (!bk->act.data || bk->type == INS_BEAM2 || bk->n == 0) continue;
+    size_t es = ins_dtype_size(bk->act.type);
+    const char *cur = bk->act.data;
+    char *old = ctx->act_copy[b];
+    const int64_t chunk = 512;
+    for (int64_t s = 0; s < bk->n; s += chunk) {
+      int64_t c = bk->n - s < chunk ? bk->n - s : chunk;
+      if (memcmp(cur + s * es, old + s * es, (size_t)c * es) == 0) continue;
+      for (int64_t k = s; k < s + c; k++) {
+        if (memcmp(cur + k * es, old + k * es, es) == 0) continue;
+        uint8_t a = (uint8_t)ins_block_active(bk, k);
+        uint8_t *dst = bk->type == INS_HEX8 ? &ctx->st.act[bk->first + k]
+                                            : &ctx->st.shell_act[bk->first + k];
+        if (*dst == a) continue;
+        *dst = a;
+        if (bk->type == INS_HEX8) {
+          INS_TRY(ins_reserve(&ctx->err, (void **)&ctx->changed_hex, &ctx->changed_hex_cap,
+                              *nh + 1, sizeof(int64_t)));
+          ctx->changed_hex[(*nh)++] = bk->first + k;
+        } else {
+          INS_TRY(ins_reserve(&ctx->err, (void **)&ctx->changed_shell, &ctx->changed_shell_cap,
+                              *ns + 1, sizeof(int64_t)));
+          ctx->changed_shell[(*ns)++] = bk->first + k;
+        }
+      }
+      memcpy(old + s * es, cur + s * es, (size_t)c * es);
+    }
+  }
+  return INS_OK;
+}
+
+static ins_status update_remote(ins_context ctx) {
+  int64_t n = ctx->seva.n_remote;
+  INS_TRY(ins_reserve(&ctx->err, (void **)&ctx->remote_tmp, &ctx->remote_tmp_cap, n > 0 ? n : 1, 1));
+  INS_TRY(ins_seva_exchange_remote(ctx, ctx->st.act, ctx->remote_tmp));
+  int64_t nc = 0;
+  for (int64_t k = 0; k < n; k++)
+    if (ctx->remote_tmp[k] != ctx->st.remote_act[k]) {
+      INS_TRY(ins_reserve(&ctx->err, (void **)&ctx->changed_remote, &ctx->changed_remote_cap,
+                          nc + 1, sizeof(int64_t)));
+      ctx->changed_remote[nc++] = k;
+      ctx->st.remote_act[k] = ctx->remote_tmp[k];
+    }
+  if (nc) ins_seva_state_update_remote(&ctx->seva, &ctx->st, ctx->changed_remote, nc);
+  return INS_OK;
+}
+
+static ins_status activity_phase(ins_context ctx) {
+  double t0 = ins_now();
+  int64_t nh = 0, ns = 0;
+  ins_status st = detect_changes(ctx, &nh, &ns);
+  if (st == INS_OK && (nh || ns))
+    ins_seva_state_update(&ctx->seva, &ctx->st, ctx->changed_hex, nh, ctx->changed_shell, ns);
+  /* One reduction tells every rank both whether all went well and whether any
+   * rank's hexes changed (then partition faces may have opened or closed). */
+  int v[2] = {st == INS_OK ? 0 : 1, nh > 0}, all[2] = {0, 0};
+  if (MPI_Allreduce(v, all, 2, MPI_INT, MPI_MAX, ctx->comm) != MPI_SUCCESS)
+    return INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Allreduce failed in the activity update");
+  if (all[0]) return ins_agree(ctx, st, "activity update");
+  if (all[1] && ctx->size > 1) INS_TRY(ins_agree(ctx, update_remote(ctx), "partition activity"));
+  ctx->stats.seconds_activity += ins_now() - t0;
+  return INS_OK;
+}
+
+/* ------------------------------------------------------------- execute */
+
+static ins_status run_extract(ins_context ctx, ins_extract *ex) {
+  double t0 = ins_now();
+  int64_t b0 = ctx->stats.bytes_written;
+  ins_status st = ex->ops->collective ? ex->ops->run(ctx, ex)
+                                      : ins_agree(ctx, ex->ops->run(ctx, ex), ex->name);
+  if (ex->ops->collective) st = ins_agree(ctx, st, ex->name);
+  if (st == INS_OK && ex->ops->writes_vtk) st = ins_vtk_write_step(ctx, ex);
+  ex->seconds += ins_now() - t0;
+  ex->bytes += ctx->stats.bytes_written - b0;
+  ex->cells = ins_pd_ncells(&ex->pd);
+  if (st != INS_OK) {
+    ex->failures++;
+    if (ex->failures >= ctx->max_failures) {
+      ex->disabled = true;
+      size_t n = strlen(ctx->err.msg);
+      snprintf(ctx->err.msg + n, sizeof ctx->err.msg - n,
+               " [extract '%s' failed %d times and is switched off]", ex->name, ex->failures);
+      warn(ctx, "%s", ctx->err.msg);
+    }
+  }
+  return st;
+}
+
+ins_status ins_execute(ins_context ctx, int64_t step, double time) {
+  if (!ctx) return INS_ERR_ARG;
+  double t0 = ins_now();
+  ctx->err.status = INS_OK;
+  ctx->err.msg[0] = 0;
+  ctx->stats.steps++;
+  ctx->step = step;
+  ctx->time = time;
+  ins_status result = INS_OK;
+  if (!ctx->mesh.committed) {
+    result = commit(ctx);
+    if (result != INS_OK) {
+      ctx->stats.seconds_total += ins_now() - t0;
+      return result;
+    }
+  }
+  result = activity_phase(ctx);
+  if (result != INS_OK) {
+    ctx->stats.seconds_total += ins_now() - t0;
+    return result;
+  }
+  bool wrote = false;
+  ins_err first = {0};
+  for (int i = 0; i < ctx->n_extracts; i++) {
+    ins_extract *ex = &ctx->extracts[i];
+    if (ex->disabled || ex->every <= 0 || step % ex->every != 0) continue;
+    ins_status st = run_extract(ctx, ex);
+    if (st == INS_OK) wrote = true;
+    if (st != INS_OK && result == INS_OK) {
+      result = st;
+      first = ctx->err;
+    }
+  }
+  if (result != INS_OK) ctx->err = first;
+  if (wrote) ctx->stats.output_steps++;
+  ctx->stats.seconds_total += ins_now() - t0;
+  return result;
+}
+
+/* ------------------------------------------------------------- misc */
+
+const char *ins_last_error(ins_context ctx) { return ctx ? ctx->err.msg : "no context"; }
+
+ins_status ins_get_stats(ins_context ctx, ins_stats *s) {
+  if (!ctx || !s) return INS_ERR_ARG;
+  *s = ctx->stats;
+  s->n_extracts = ctx->n_extracts;
+  return INS_OK;
+}
+
+ins_status ins_get_extract_stats(ins_context ctx, int i, const char **name, double *seconds,
+                                 int64_t *bytes, int64_t *cells) {
+  if (!ctx) return INS_ERR_ARG;
+  INS_CHECK(&ctx->err, i >= 0 && i < ctx->n_extracts, INS_ERR_ARG,
+            "ins_get_extract_stats: no extract %d (%d configured)", i, ctx->n_extracts);
+  const ins_extract *ex = &ctx->extracts[i];
+  if (name) *name = ex->name;
+  if (seconds) *seconds = ex->seconds;
+  if (bytes) *bytes = ex->bytes;
+  if (cells) *cells = ex->cells;
+  return INS_OK;
+}
+
+ins_status ins_context_destroy(ins_context *pctx) {
+  if (!pctx || !*pctx) return INS_OK;
+  ins_context ctx = *pctx;
+  for (int i = 0; i < ctx->n_extracts; i++) ins__extract_free(&ctx->extracts[i]);
+  ins_free(ctx->extracts);
+  free_seva(ctx);
+  ins__fields_free(ctx);
+  for (int b = 0; b < ctx->mesh.n_blocks; b++) ins_free(ctx->act_copy[b]);
+  ins_free(ctx->act_copy);
+  ins_free(ctx->mesh.blocks);
+  ins_free(ctx->mesh.side_sets);
+  ins_free(ctx->changed_hex);
+  ins_free(ctx->changed_shell);
+  ins_free(ctx->changed_remote);
+  ins_free(ctx->remote_tmp);
+  if (ctx->declared_fields) {
+    for (int i = 0; ctx->declared_fields[i]; i++) ins_free((void *)ctx->declared_fields[i]);
+    ins_free(ctx->declared_fields);
+  }
+  if (ctx->have_cfg) ins_cfg_free(&ctx->cfg);
+  MPI_Comm_free(&ctx->comm);
+  ins_free(ctx);
+  *pctx = NULL;
+  return INS_OK;
+}

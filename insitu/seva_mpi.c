@@ -1,0 +1,282 @@
+/* Partition-boundary faces.  A hex face left unpaired on one rank may be the
+ * same face (same global node ids) as an unpaired face on another rank: then
+ * it is interior.  The keys of all unpaired faces go to an owner rank chosen
+ * by hashing the key; the owner pairs equal keys and tells both sides who
+ * their partner is.  Done once per mesh.  Each step where activity changed,
+ * the two sides exchange the activity of the hexes behind these faces, so a
+ * face opens when the element on the other rank fails. */
+#include "internal.h"
+#include <stdlib.h>
+
+typedef struct {
+  int64_t key[4]; /* sorted distinct global node ids, -1 padded */
+  int64_t slot;   /* local slot on the source rank */
+  int64_t rank;   /* source rank (filled on the owner) */
+} face_rec;
+
+typedef struct {
+  int64_t slot;  /* local slot */
+  int64_t peer;  /* partner rank */
+  int64_t pair;  /* pair id: the same on both sides */
+} pair_rec;
+
+static uint64_t mix(uint64_t h) {
+  h ^= h >> 33;
+  h *= 0xff51afd7ed558ccdull;
+  h ^= h >> 33;
+  h *= 0xc4ceb9fe1a85ec53ull;
+  h ^= h >> 33;
+  return h;
+}
+
+static int cmp_face(const void *a, const void *b) {
+  const face_rec *x = a, *y = b;
+  for (int i = 0; i < 4; i++)
+    if (x->key[i] != y->key[i]) return x->key[i] < y->key[i] ? -1 : 1;
+  if (x->rank != y->rank) return x->rank < y->rank ? -1 : 1;
+  return x->slot < y->slot ? -1 : x->slot > y->slot;
+}
+
+static int cmp_pair(const void *a, const void *b) {
+  const pair_rec *x = a, *y = b;
+  if (x->peer != y->peer) return x->peer < y->peer ? -1 : 1;
+  return x->pair < y->pair ? -1 : x->pair > y->pair;
+}
+
+static const int32_t *g_slots; /* for sorting remote_sorted (qsort has no context) */
+static int cmp_by_slot(const void *a, const void *b) {
+  int32_t x = g_slots[*(const int32_t *)a], y = g_slots[*(const int32_t *)b];
+  return x < y ? -1 : x > y;
+}
+
+static void face_key(const ins_mesh *m, int64_t slot, int64_t key[4]) {
+  int64_t h = slot / 6, local;
+  int f = (int)(slot % 6);
+  int b = ins_mesh_find_elem(m, INS_HEX8, h, &local);
+  int64_t v[4];
+  for (int j = 0; j < 4; j++) v[j] = ins_node_gid(m, ins_block_node(&m->blocks[b], local, ins_hex_face[f][j]));
+  for (int i = 1; i < 4; i++)
+    for (int j = i; j > 0 && v[j - 1] > v[j]; j--) {
+      int64_t t = v[j];
+      v[j] = v[j - 1];
+      v[j - 1] = t;
+    }
+  int n = 0;
+  for (int i = 0; i < 4; i++)
+    if (n == 0 || v[i] != key[n - 1]) key[n++] = v[i];
+  while (n < 4) key[n++] = -1;
+}
+
+/* An all-to-all of variable-size records.  Allocation failures are agreed on
+ * before each collective so that no rank is left waiting in one. */
+static ins_status alltoallv_bytes(ins_context ctx, ins_status st, const void *send,
+                                  const int *scount, void **recv, int64_t *nrecv, size_t rec) {
+  int p = ctx->size;
+  *recv = NULL;
+  *nrecv = 0;
+  int *rcount = ins_calloc((size_t)p * 5, sizeof(int));
+  if (!rcount && st == INS_OK)
+    st = INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory in partition face matching");
+  INS_TRY(ins_agree(ctx, st, "partition face matching"));
+  int *sdisp = rcount + p, *rdisp = rcount + 2 * p, *sb = rcount + 3 * p, *rb = rcount + 4 * p;
+  if (MPI_Alltoall(scount, 1, MPI_INT, rcount, 1, MPI_INT, ctx->comm) != MPI_SUCCESS) {
+    ins_free(rcount);
+    return INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Alltoall failed in partition face matching");
+  }
+  int64_t ts = 0, tr = 0;
+  for (int r = 0; r < p; r++) {
+    sdisp[r] = (int)(ts * (int64_t)rec);
+    rdisp[r] = (int)(tr * (int64_t)rec);
+    sb[r] = (int)(scount[r] * (int64_t)rec);
+    rb[r] = (int)(rcount[r] * (int64_t)rec);
+    ts += scount[r];
+    tr += rcount[r];
+  }
+  if ((ts + tr) * (int64_t)rec > INT32_MAX)
+    st = INS_CTX_ERR(ctx, INS_ERR_MESH, "too many partition-boundary faces on one rank");
+  if (st == INS_OK) {
+    *recv = ins_malloc((size_t)(tr > 0 ? tr : 1) * rec);
+    if (!*recv) st = INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory in partition face matching");
+  }
+  st = ins_agree(ctx, st, "partition face matching");
+  if (st == INS_OK &&
+      MPI_Alltoallv(send, sb, sdisp, MPI_BYTE, *recv, rb, rdisp, MPI_BYTE, ctx->comm) != MPI_SUCCESS)
+    st = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Alltoallv failed in partition face matching");
+  if (st == INS_OK) *nrecv = tr;
+  ins_free(rcount);
+  return st;
+}
+
+/* Every rank reaches both all-to-all exchanges whatever happened locally: a
+ * local failure is carried in `st` and sends nothing. */
+ins_status ins_seva_match_remote(ins_context ctx) {
+  ins_seva *s = &ctx->seva;
+  const ins_mesh *m = &ctx->mesh;
+  int p = ctx->size;
+  if (p == 1) return INS_OK;
+  ins_status st = INS_OK;
+  int64_t nb = 0;
+  for (int64_t i = 0; i < 6 * s->n_hex; i++) nb += s->nbr[i] == INS_NBR_BOUNDARY;
+  face_rec *send = ins_malloc((size_t)(nb > 0 ? nb : 1) * sizeof *send);
+  int *scount = ins_calloc((size_t)p, sizeof(int));
+  int *fill = ins_calloc((size_t)p, sizeof(int));
+  face_rec *recv = NULL;
+  pair_rec *psend = NULL, *precv = NULL;
+  int64_t nrecv = 0, nprecv = 0;
+  face_rec *tmp = ins_malloc((size_t)(nb > 0 ? nb : 1) * sizeof *tmp);
+  if (!send || !scount || !fill || !tmp)
+    st = INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory in partition face matching");
+  st = ins_agree(ctx, st, "partition face matching");
+  if (st != INS_OK) {
+    ins_free(tmp);
+    goto out;
+  }
+  /* Bucket the unpaired faces by owner rank. */
+  int64_t j = 0;
+  for (int64_t i = 0; i < 6 * s->n_hex && j < nb; i++) {
+    if (s->nbr[i] != INS_NBR_BOUNDARY) continue;
+    face_key(m, i, tmp[j].key);
+    tmp[j].slot = i;
+    tmp[j].rank = ctx->rank;
+    uint64_t h = mix((uint64_t)tmp[j].key[0] * 0x9e3779b97f4a7c15ull ^ mix((uint64_t)tmp[j].key[1]) ^
+                     mix((uint64_t)tmp[j].key[2] + 7) ^ mix((uint64_t)tmp[j].key[3] + 13));
+    int owner = (int)(h % (uint64_t)p);
+    scount[owner]++;
+    tmp[j].rank = owner; /* reuse as the destination while bucketing */
+    j++;
+  }
+  {
+    int off = 0;
+    for (int r = 0; r < p; r++) {
+      fill[r] = off;
+      off += scount[r];
+    }
+    for (int64_t i = 0; i < nb; i++) {
+      int r = (int)tmp[i].rank;
+      send[fill[r]] = tmp[i];
+      send[fill[r]].rank = ctx->rank;
+      fill[r]++;
+    }
+  }
+  ins_free(tmp);
+  st = alltoallv_bytes(ctx, st, send, scount, (void **)&recv, &nrecv, sizeof(face_rec));
+  if (st != INS_OK) goto out;
+  /* Owner: pair equal keys coming from different ranks. */
+  int64_t npairs = 0;
+  memset(scount, 0, (size_t)p * sizeof(int));
+  if (st == INS_OK && nrecv) {
+    qsort(recv, (size_t)nrecv, sizeof *recv, cmp_face);
+    psend = ins_malloc((size_t)nrecv * sizeof *psend);
+    if (!psend) st = INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory in partition face matching");
+  }
+  if (st == INS_OK) {
+    for (int64_t i = 0; i + 1 < nrecv; i++) {
+      face_rec *a = &recv[i], *b = &recv[i + 1];
+      if (memcmp(a->key, b->key, sizeof a->key) != 0 || a->rank == b->rank) continue;
+      int64_t pid = ((int64_t)ctx->rank << 40) | npairs;
+      psend[2 * npairs] = (pair_rec){a->slot, b->rank, pid};
+      psend[2 * npairs + 1] = (pair_rec){b->slot, a->rank, pid};
+      /* destinations: a->rank gets the first, b->rank the second */
+      npairs++;
+      i++; /* a key is paired once; further copies stay boundary */
+    }
+  }
+  /* Re-bucket the pair records by destination rank. */
+  pair_rec *pbuck = NULL;
+  if (st == INS_OK && npairs) {
+    pbuck = ins_malloc((size_t)(2 * npairs) * sizeof *pbuck);
+    if (!pbuck) st = INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory in partition face matching");
+  }
+  if (st == INS_OK && npairs) {
+    for (int64_t k = 0; k < npairs; k++) {
+      scount[psend[2 * k + 1].peer]++; /* record 2k goes to the rank of its partner's peer */
+      scount[psend[2 * k].peer]++;
+    }
+    int off = 0;
+    for (int r = 0; r < p; r++) {
+      fill[r] = off;
+      off += scount[r];
+    }
+    for (int64_t k = 0; k < npairs; k++) {
+      /* record 2k is for the rank that is peer of record 2k+1, and vice versa */
+      pbuck[fill[psend[2 * k + 1].peer]++] = psend[2 * k];
+      pbuck[fill[psend[2 * k].peer]++] = psend[2 * k + 1];
+    }
+  } else {
+    memset(scount, 0, (size_t)p * sizeof(int));
+    npairs = 0;
+  }
+  st = alltoallv_bytes(ctx, st, pbuck, scount, (void **)&precv, &nprecv, sizeof(pair_rec));
+  ins_free(pbuck);
+  if (st == INS_OK) {
+    qsort(precv, (size_t)nprecv, sizeof *precv, cmp_pair);
+    s->n_remote = nprecv;
+    int np = 0;
+    for (int64_t k = 0; k < nprecv; k++)
+      if (k == 0 || precv[k].peer != precv[k - 1].peer) np++;
+    size_t n1 = (size_t)(nprecv > 0 ? nprecv : 1);
+    s->remote_slot = ins_malloc(n1 * sizeof(int32_t));
+    s->remote_rank = ins_malloc(n1 * sizeof(int32_t));
+    s->remote_sorted = ins_malloc(n1 * sizeof(int32_t));
+    size_t np1 = (size_t)(np > 0 ? np : 1);
+    s->peer_rank = ins_malloc(np1 * sizeof(int));
+    s->peer_first = ins_malloc(np1 * sizeof(int));
+    s->peer_count = ins_malloc(np1 * sizeof(int));
+    if (!s->remote_slot || !s->remote_rank || !s->remote_sorted || !s->peer_rank ||
+        !s->peer_first || !s->peer_count) {
+      st = INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory in partition face matching");
+    } else {
+      s->n_peers = 0;
+      for (int64_t k = 0; k < nprecv; k++) {
+        s->remote_slot[k] = (int32_t)precv[k].slot;
+        s->remote_rank[k] = (int32_t)precv[k].peer;
+        s->remote_sorted[k] = (int32_t)k;
+        s->nbr[precv[k].slot] = INS_NBR_REMOTE;
+        if (k == 0 || precv[k].peer != precv[k - 1].peer) {
+          s->peer_rank[s->n_peers] = (int)precv[k].peer;
+          s->peer_first[s->n_peers] = (int)k;
+          s->peer_count[s->n_peers] = 0;
+          s->n_peers++;
+        }
+        s->peer_count[s->n_peers - 1]++;
+      }
+      g_slots = s->remote_slot;
+      qsort(s->remote_sorted, (size_t)nprecv, sizeof(int32_t), cmp_by_slot);
+    }
+  }
+out:
+  ins_free(send);
+  ins_free(scount);
+  ins_free(fill);
+  ins_free(recv);
+  ins_free(psend);
+  ins_free(precv);
+  return st;
+}
+
+ins_status ins_seva_exchange_remote(ins_context ctx, const uint8_t *act, uint8_t *remote_act) {
+  const ins_seva *s = &ctx->seva;
+  if (ctx->size == 1 || s->n_peers == 0) return INS_OK;
+  int64_t n = s->n_remote;
+  uint8_t *sbuf = ins_malloc((size_t)n);
+  MPI_Request *req = ins_malloc((size_t)s->n_peers * 2 * sizeof *req);
+  if (!sbuf || !req) {
+    ins_free(sbuf);
+    ins_free(req);
+    return INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory exchanging partition activity");
+  }
+  for (int64_t k = 0; k < n; k++) sbuf[k] = act[s->remote_slot[k] / 6];
+  int ok = 1;
+  for (int i = 0; i < s->n_peers; i++) {
+    int f = s->peer_first[i], c = s->peer_count[i];
+    ok &= MPI_Irecv(remote_act + f, c, MPI_BYTE, s->peer_rank[i], 7101, ctx->comm, &req[2 * i]) ==
+          MPI_SUCCESS;
+    ok &= MPI_Isend(sbuf + f, c, MPI_BYTE, s->peer_rank[i], 7101, ctx->comm, &req[2 * i + 1]) ==
+          MPI_SUCCESS;
+  }
+  ok &= MPI_Waitall(2 * s->n_peers, req, MPI_STATUSES_IGNORE) == MPI_SUCCESS;
+  ins_free(sbuf);
+  ins_free(req);
+  if (!ok) return INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI point-to-point exchange of partition activity failed");
+  return INS_OK;
+}
