@@ -1,0 +1,31 @@
+#!/usr/bin/env bash
+# Sets up, builds and runs the whole test suite; ends with "N passed, N failed".
+set -u
+cd "$(dirname "$0")/.."
+bash scripts/deps.sh || { echo "dependency installation failed"; echo "0 passed, 1 failed"; exit 1; }
+BUILD=${BUILD:-build-test}
+if [ ! -d "$BUILD" ]; then
+  meson setup "$BUILD" -Db_sanitize=address -Db_lundef=false || { echo "0 passed, 1 failed"; exit 1; }
+fi
+ninja -C "$BUILD" || { echo "build failed"; echo "0 passed, 1 failed"; exit 1; }
+export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:abort_on_error=0}
+export LSAN_OPTIONS=${LSAN_OPTIONS:-suppressions=$PWD/tests/lsan.supp:print_suppressions=0}
+meson test -C "$BUILD" --print-errorlogs --num-processes 2 "$@"
+rc=$?
+/usr/bin/python3 - "$BUILD/meson-logs/testlog.json" <<'PY'
+import json, sys
+p = f = s = 0
+try:
+    for line in open(sys.argv[1]):
+        r = json.loads(line).get("result", "")
+        if r in ("OK", "EXPECTEDFAIL"): p += 1
+        elif r == "SKIP": s += 1
+        else: f += 1
+except OSError:
+    f = 1
+print(f"{p} passed, {f} failed" + (f", {s} skipped" if s else ""))
+sys.exit(1 if f else 0)
+PY
+prc=$?
+[ $rc -ne 0 ] && exit 1
+exit $prc
