@@ -1,0 +1,533 @@
+/*
+ * locate.c -- point location inside hex8 and quad4 elements.
+ *
+ * The inverse isoparametric map follows the paper ("Vector Grids", Eqs. 10-14):
+ * x(xi) is written as c0 + c1 xi + c2 eta + c3 zeta + c4 eta zeta + c5 xi zeta +
+ * c6 xi eta + c7 xi eta zeta per coordinate; the linear part [c1 c2 c3] is
+ * solved by Cramer's rule for the first estimate (exact for parallelepipeds),
+ * then Newton's method on the full map converges quadratically.
+ *
+ * Candidate elements come from a uniform grid over the element bounding boxes
+ * (about one cell per element, each element listed in every cell its box
+ * touches).  The boxes are grown by a margin and the node coordinates at build
+ * time are kept, so a moving (Lagrangian) mesh reuses the index until some node
+ * has moved further than the margin.
+ *
+ * The walk is the paper's "Particle Traces" algorithm: natural coordinates
+ * beyond +-1 name the face the point left through, and the SEVA master surface
+ * list (nbr) gives the element on the other side.
+ */
+#include "locate.h"
+
+#include <float.h>
+#include <math.h>
+
+const signed char ins_hex8_node_xi[8][3] = {{-1, -1, -1}, {1, -1, -1}, {1, 1, -1}, {-1, 1, -1},
+                                            {-1, -1, 1},  {1, -1, 1},  {1, 1, 1},  {-1, 1, 1}};
+
+void ins_hex8_shape(const double xi[3], double N[8]) {
+  double a[2] = {0.5 * (1 - xi[0]), 0.5 * (1 + xi[0])};
+  double b[2] = {0.5 * (1 - xi[1]), 0.5 * (1 + xi[1])};
+  double c[2] = {0.5 * (1 - xi[2]), 0.5 * (1 + xi[2])};
+  N[0] = a[0] * b[0] * c[0];
+  N[1] = a[1] * b[0] * c[0];
+  N[2] = a[1] * b[1] * c[0];
+  N[3] = a[0] * b[1] * c[0];
+  N[4] = a[0] * b[0] * c[1];
+  N[5] = a[1] * b[0] * c[1];
+  N[6] = a[1] * b[1] * c[1];
+  N[7] = a[0] * b[1] * c[1];
+}
+
+static double det3(const double A[3][3]) {
+  return A[0][0] * (A[1][1] * A[2][2] - A[1][2] * A[2][1]) -
+         A[0][1] * (A[1][0] * A[2][2] - A[1][2] * A[2][0]) +
+         A[0][2] * (A[1][0] * A[2][1] - A[1][1] * A[2][0]);
+}
+
+/* Solve A x = b by Cramer's rule; false when A is singular relative to the
+ * size of its columns. */
+static bool cramer3(const double A[3][3], const double b[3], double x[3]) {
+  double d = det3(A);
+  double s = 1.0;
+  for (int j = 0; j < 3; j++) s *= sqrt(A[0][j] * A[0][j] + A[1][j] * A[1][j] + A[2][j] * A[2][j]);
+  if (!(fabs(d) > 1e-13 * s) || !isfinite(d)) return false;
+  for (int j = 0; j < 3; j++) {
+    double M[3][3];
+    for (int r = 0; r < 3; r++)
+      for (int c = 0; c < 3; c++) M[r][c] = c == j ? b[r] : A[r][c];
+    x[j] = det3(M) / d;
+  }
+  return true;
+}
+
+int ins_hex8_inverse(const double X[8][3], const double p[3], double xi[3], double tol, int maxit) {
+  double c[3][8];
+  for (int d = 0; d < 3; d++) {
+    double s[8] = {0};
+    for (int i = 0; i < 8; i++) {
+      const double x = X[i][d];
+      const double a = ins_hex8_node_xi[i][0], b = ins_hex8_node_xi[i][1],
+                   g = ins_hex8_node_xi[i][2];
+      s[0] += x;
+      s[1] += a * x;
+      s[2] += b * x;
+      s[3] += g * x;
+      s[4] += b * g * x;
+      s[5] += a * g * x;
+      s[6] += a * b * x;
+      s[7] += a * b * g * x;
+    }
+    for (int k = 0; k < 8; k++) c[d][k] = 0.125 * s[k];
+  }
+  double A[3][3], r[3];
+  for (int d = 0; d < 3; d++) {
+    A[d][0] = c[d][1];
+    A[d][1] = c[d][2];
+    A[d][2] = c[d][3];
+    r[d] = p[d] - c[d][0];
+  }
+  double lin[3];
+  if (!cramer3(A, r, lin)) {
+    xi[0] = xi[1] = xi[2] = 0.0;
+    return -1;
+  }
+  xi[0] = lin[0];
+  xi[1] = lin[1];
+  xi[2] = lin[2];
+  for (int it = 1; it <= maxit; it++) {
+    const double u = xi[0], v = xi[1], w = xi[2];
+    double f[3], J[3][3], dx[3];
+    for (int d = 0; d < 3; d++) {
+      const double *k = c[d];
+      f[d] = k[0] + k[1] * u + k[2] * v + k[3] * w + k[4] * v * w + k[5] * u * w + k[6] * u * v +
+             k[7] * u * v * w - p[d];
+      J[d][0] = k[1] + k[5] * w + k[6] * v + k[7] * v * w;
+      J[d][1] = k[2] + k[4] * w + k[6] * u + k[7] * u * w;
+      J[d][2] = k[3] + k[4] * v + k[5] * u + k[7] * u * v;
+    }
+    if (!cramer3(J, f, dx)) break;
+    double m = 0.0;
+    for (int d = 0; d < 3; d++) {
+      xi[d] -= dx[d];
+      m = fmax(m, fabs(dx[d]));
+    }
+    if (!(fabs(xi[0]) + fabs(xi[1]) + fabs(xi[2]) < 1e3)) break;
+    if (m < tol) return it;
+  }
+  /* Not converged: the linear estimate is the better guide to the direction
+   * of the point. */
+  xi[0] = lin[0];
+  xi[1] = lin[1];
+  xi[2] = lin[2];
+  return -1;
+}
+
+int ins_hex8_face_of(int axis, int side) {
+  static const int face[3][2] = {{3, 1}, {0, 2}, {4, 5}};
+  return face[axis][side > 0];
+}
+
+int ins_hex8_exit_faces(const double xi[3], double slack, int order[3]) {
+  double viol[3];
+  int n = 0;
+  for (int a = 0; a < 3; a++) {
+    double v = fabs(xi[a]) - 1.0;
+    if (v > slack) {
+      int f = ins_hex8_face_of(a, xi[a] > 0 ? 1 : -1);
+      int k = n++;
+      while (k > 0 && viol[k - 1] < v) {
+        viol[k] = viol[k - 1];
+        order[k] = order[k - 1];
+        k--;
+      }
+      viol[k] = v;
+      order[k] = f;
+    }
+  }
+  return n;
+}
+
+void ins_quad4_shape(const double xi[2], double N[4]) {
+  double a0 = 0.5 * (1 - xi[0]), a1 = 0.5 * (1 + xi[0]);
+  double b0 = 0.5 * (1 - xi[1]), b1 = 0.5 * (1 + xi[1]);
+  N[0] = a0 * b0;
+  N[1] = a1 * b0;
+  N[2] = a1 * b1;
+  N[3] = a0 * b1;
+}
+
+int ins_quad4_inverse(const double X[4][2], const double p[2], double xi[2], double tol, int maxit) {
+  /* x = c0 + c1 xi + c2 eta + c3 xi eta (the paper's Eqs. 6-7, divided by 4). */
+  double c[2][4];
+  for (int d = 0; d < 2; d++) {
+    c[d][0] = 0.25 * (X[0][d] + X[1][d] + X[2][d] + X[3][d]);
+    c[d][1] = 0.25 * (-X[0][d] + X[1][d] + X[2][d] - X[3][d]);
+    c[d][2] = 0.25 * (-X[0][d] - X[1][d] + X[2][d] + X[3][d]);
+    c[d][3] = 0.25 * (X[0][d] - X[1][d] + X[2][d] - X[3][d]);
+  }
+  double lin[2];
+  {
+    double a = c[0][1], b = c[0][2], g = c[1][1], h = c[1][2];
+    double r0 = p[0] - c[0][0], r1 = p[1] - c[1][0];
+    double d = a * h - b * g, s = hypot(a, g) * hypot(b, h);
+    if (!(fabs(d) > 1e-13 * s) || !isfinite(d)) {
+      xi[0] = xi[1] = 0.0;
+      return -1;
+    }
+    lin[0] = (r0 * h - b * r1) / d;
+    lin[1] = (a * r1 - r0 * g) / d;
+  }
+  xi[0] = lin[0];
+  xi[1] = lin[1];
+  for (int it = 1; it <= maxit; it++) {
+    const double u = xi[0], v = xi[1];
+    double f[2], J[2][2];
+    for (int d = 0; d < 2; d++) {
+      f[d] = c[d][0] + c[d][1] * u + c[d][2] * v + c[d][3] * u * v - p[d];
+      J[d][0] = c[d][1] + c[d][3] * v;
+      J[d][1] = c[d][2] + c[d][3] * u;
+    }
+    double d = J[0][0] * J[1][1] - J[0][1] * J[1][0];
+    double s = hypot(J[0][0], J[1][0]) * hypot(J[0][1], J[1][1]);
+    if (!(fabs(d) > 1e-13 * s) || !isfinite(d)) break;
+    double d0 = (f[0] * J[1][1] - J[0][1] * f[1]) / d;
+    double d1 = (J[0][0] * f[1] - f[0] * J[1][0]) / d;
+    xi[0] -= d0;
+    xi[1] -= d1;
+    if (!(fabs(xi[0]) + fabs(xi[1]) < 1e3)) break;
+    if (fmax(fabs(d0), fabs(d1)) < tol) return it;
+  }
+  xi[0] = lin[0];
+  xi[1] = lin[1];
+  return -1;
+}
+
+int ins_quad4_exit_edges(const double xi[2], double slack, int order[2]) {
+  static const int edge[2][2] = {{3, 1}, {0, 2}};
+  double viol[2];
+  int n = 0;
+  for (int a = 0; a < 2; a++) {
+    double v = fabs(xi[a]) - 1.0;
+    if (v > slack) {
+      int k = n++;
+      if (k > 0 && viol[0] < v) {
+        viol[1] = viol[0];
+        order[1] = order[0];
+        k = 0;
+      }
+      viol[k] = v;
+      order[k] = edge[a][xi[a] > 0];
+    }
+  }
+  return n;
+}
+
+/* ---------------------------------------------------------------- mesh access */
+
+int ins_loc_hex_block(const ins_mesh *m, int64_t h, int64_t *local) {
+  if (h < 0 || h >= m->n_hex) {
+    *local = -1;
+    return -1;
+  }
+  return ins_mesh_find_elem(m, INS_HEX8, h, local);
+}
+
+bool ins_loc_hex(const ins_mesh *m, int64_t h, int64_t nodes[8], double X[8][3]) {
+  int64_t k;
+  int b = ins_loc_hex_block(m, h, &k);
+  if (b < 0) return false;
+  const ins_block *bk = &m->blocks[b];
+  for (int j = 0; j < 8; j++) {
+    nodes[j] = ins_block_node(bk, k, j);
+    ins_node_xyz(m, nodes[j], X[j]);
+  }
+  return true;
+}
+
+void ins_loc_sample(const ins_mesh *m, const ins_field *f, int64_t h, const int64_t nodes[8],
+                    const double N[8], double *out) {
+  if (f->assoc == INS_ELEMENT) {
+    int64_t k;
+    int b = ins_loc_hex_block(m, h, &k);
+    for (int c = 0; c < f->ncomp; c++)
+      out[c] = b >= 0 ? ins_field_elem_get(f, b, k, c) : __builtin_nan("");
+    return;
+  }
+  for (int c = 0; c < f->ncomp; c++) {
+    double s = 0.0;
+    for (int j = 0; j < 8; j++) s += N[j] * ins_field_nodal_get(f, nodes[j], c);
+    out[c] = s;
+  }
+}
+
+/* ---------------------------------------------------------------- index */
+
+static float round_down(double v) {
+  float f = (float)v;
+  return (double)f > v ? nextafterf(f, -INFINITY) : f;
+}
+static float round_up(double v) {
+  float f = (float)v;
+  return (double)f < v ? nextafterf(f, INFINITY) : f;
+}
+
+void ins_loc_free(ins_locator *L) {
+  ins_free(L->box);
+  ins_free(L->cell_start);
+  ins_free(L->cell_elem);
+  ins_free(L->x0);
+  memset(L, 0, sizeof *L);
+}
+
+static inline int cell_coord(const ins_locator *L, int d, double x) {
+  double t = (x - L->lo[d]) * L->inv_cell[d];
+  if (!(t > 0)) return 0;
+  if (t >= L->dim[d]) return L->dim[d] - 1;
+  return (int)t;
+}
+
+ins_status ins_loc_build(ins_err *e, const ins_mesh *m, ins_locator *L) {
+  double t0 = ins_now();
+  int64_t builds = L->n_builds;
+  ins_loc_free(L);
+  L->n_builds = builds + 1;
+  const int64_t n = m->n_hex;
+  L->n_elem = n;
+  L->n_nodes = m->n_nodes;
+  L->x0 = ins_malloc((size_t)(m->n_nodes > 0 ? 3 * m->n_nodes : 1) * sizeof *L->x0);
+  L->box = ins_malloc((size_t)(n > 0 ? 6 * n : 1) * sizeof *L->box);
+  if (!L->x0 || !L->box) {
+    ins_loc_free(L);
+    return INS_ERR(e, INS_ERR_NOMEM, "out of memory building the point-location index (%lld hexes)",
+                   (long long)n);
+  }
+  for (int64_t i = 0; i < m->n_nodes; i++) ins_node_xyz(m, i, L->x0 + 3 * i);
+  double lo[3] = {DBL_MAX, DBL_MAX, DBL_MAX}, hi[3] = {-DBL_MAX, -DBL_MAX, -DBL_MAX};
+  double diag = 0.0;
+  for (int b = 0; b < m->n_blocks; b++) {
+    const ins_block *bk = &m->blocks[b];
+    if (bk->type != INS_HEX8) continue;
+    for (int64_t k = 0; k < bk->n; k++) {
+      double bl[3] = {DBL_MAX, DBL_MAX, DBL_MAX}, bh[3] = {-DBL_MAX, -DBL_MAX, -DBL_MAX};
+      for (int j = 0; j < 8; j++) {
+        const double *x = L->x0 + 3 * ins_block_node(bk, k, j);
+        for (int d = 0; d < 3; d++) {
+          bl[d] = fmin(bl[d], x[d]);
+          bh[d] = fmax(bh[d], x[d]);
+        }
+      }
+      float *bx = L->box + 6 * (bk->first + k);
+      for (int d = 0; d < 3; d++) {
+        bx[d] = (float)bl[d];
+        bx[3 + d] = (float)bh[d];
+        lo[d] = fmin(lo[d], bl[d]);
+        hi[d] = fmax(hi[d], bh[d]);
+      }
+      diag += sqrt((bh[0] - bl[0]) * (bh[0] - bl[0]) + (bh[1] - bl[1]) * (bh[1] - bl[1]) +
+                   (bh[2] - bl[2]) * (bh[2] - bl[2]));
+    }
+  }
+  L->h_mean = n > 0 ? diag / (double)n : 0.0;
+  L->margin = 0.1 * L->h_mean;
+  if (n == 0) {
+    L->dim[0] = L->dim[1] = L->dim[2] = 1;
+    L->cell_start = ins_calloc(2, sizeof *L->cell_start);
+    L->cell_elem = ins_malloc(sizeof *L->cell_elem);
+    if (!L->cell_start || !L->cell_elem) {
+      ins_loc_free(L);
+      return INS_ERR(e, INS_ERR_NOMEM, "out of memory building the point-location index");
+    }
+    L->build_seconds = ins_now() - t0;
+    return INS_OK;
+  }
+  /* Grow the boxes (rounded outwards to float) and the grid bounds by the margin. */
+  for (int64_t h = 0; h < n; h++) {
+    float *bx = L->box + 6 * h;
+    for (int d = 0; d < 3; d++) {
+      bx[d] = round_down((double)bx[d] - L->margin);
+      bx[3 + d] = round_up((double)bx[3 + d] + L->margin);
+    }
+  }
+  double ext[3], vol = 1.0;
+  int nd = 0;
+  for (int d = 0; d < 3; d++) {
+    L->lo[d] = lo[d] - 2 * L->margin;
+    L->hi[d] = hi[d] + 2 * L->margin;
+    ext[d] = L->hi[d] - L->lo[d];
+    if (ext[d] > 1e-9 * L->h_mean + DBL_MIN) {
+      vol *= ext[d];
+      nd++;
+    }
+  }
+  /* About one cell per element. */
+  double cell = nd > 0 ? pow(vol / (double)n, 1.0 / nd) : 1.0;
+  int64_t ncell = 1;
+  for (int d = 0; d < 3; d++) {
+    double k = cell > 0 ? ceil(ext[d] / cell) : 1.0;
+    if (!(k >= 1)) k = 1;
+    if (k > 1 << 20) k = 1 << 20;
+    L->dim[d] = (int)k;
+    ncell *= L->dim[d];
+    L->inv_cell[d] = ext[d] > 0 ? L->dim[d] / ext[d] : 0.0;
+  }
+  while (ncell > 4 * n + 64) { /* pathological aspect ratios */
+    ncell = 1;
+    for (int d = 0; d < 3; d++) {
+      L->dim[d] = L->dim[d] > 1 ? (L->dim[d] + 1) / 2 : 1;
+      ncell *= L->dim[d];
+      L->inv_cell[d] = ext[d] > 0 ? L->dim[d] / ext[d] : 0.0;
+    }
+  }
+  L->cell_start = ins_calloc((size_t)ncell + 1, sizeof *L->cell_start);
+  if (!L->cell_start) {
+    ins_loc_free(L);
+    return INS_ERR(e, INS_ERR_NOMEM, "out of memory building the point-location grid");
+  }
+  int64_t total = 0;
+  for (int pass = 0; pass < 2; pass++) {
+    for (int64_t h = 0; h < n; h++) {
+      const float *bx = L->box + 6 * h;
+      int c0[3], c1[3];
+      for (int d = 0; d < 3; d++) {
+        c0[d] = cell_coord(L, d, bx[d]);
+        c1[d] = cell_coord(L, d, bx[3 + d]);
+      }
+      for (int k = c0[2]; k <= c1[2]; k++)
+        for (int j = c0[1]; j <= c1[1]; j++)
+          for (int i = c0[0]; i <= c1[0]; i++) {
+            int64_t c = ((int64_t)k * L->dim[1] + j) * L->dim[0] + i;
+            if (pass == 0)
+              L->cell_start[c + 1]++;
+            else
+              L->cell_elem[L->cell_start[c]++] = (int32_t)h;
+          }
+    }
+    if (pass == 0) {
+      for (int64_t c = 0; c < ncell; c++) L->cell_start[c + 1] += L->cell_start[c];
+      total = L->cell_start[ncell];
+      L->cell_elem = ins_malloc((size_t)(total > 0 ? total : 1) * sizeof *L->cell_elem);
+      if (!L->cell_elem) {
+        ins_loc_free(L);
+        return INS_ERR(e, INS_ERR_NOMEM, "out of memory building the point-location grid");
+      }
+    } else {
+      /* The fill advanced every start to the next cell's start: shift back. */
+      for (int64_t c = ncell; c > 0; c--) L->cell_start[c] = L->cell_start[c - 1];
+      L->cell_start[0] = 0;
+    }
+  }
+  L->build_seconds = ins_now() - t0;
+  return INS_OK;
+}
+
+ins_status ins_loc_refresh(ins_err *e, const ins_mesh *m, ins_locator *L, bool *moved,
+                           bool *rebuilt) {
+  *moved = false;
+  *rebuilt = false;
+  if (L->n_nodes != m->n_nodes || L->n_elem != m->n_hex || !L->cell_start) {
+    INS_TRY(ins_loc_build(e, m, L));
+    *moved = *rebuilt = true;
+    return INS_OK;
+  }
+  double dmax = 0.0;
+  for (int64_t i = 0; i < m->n_nodes; i++) {
+    double p[3];
+    ins_node_xyz(m, i, p);
+    const double *q = L->x0 + 3 * i;
+    if (p[0] != q[0] || p[1] != q[1] || p[2] != q[2]) {
+      double d = fmax(fabs(p[0] - q[0]), fmax(fabs(p[1] - q[1]), fabs(p[2] - q[2])));
+      dmax = fmax(dmax, d);
+      *moved = true;
+    }
+  }
+  if (*moved && !(dmax <= L->margin)) {
+    INS_TRY(ins_loc_build(e, m, L));
+    *rebuilt = true;
+  }
+  return INS_OK;
+}
+
+static inline bool in_box(const float *bx, const double p[3]) {
+  return p[0] >= bx[0] && p[0] <= bx[3] && p[1] >= bx[1] && p[1] <= bx[4] && p[2] >= bx[2] &&
+         p[2] <= bx[5];
+}
+
+static inline bool inside(const double xi[3]) {
+  return fabs(xi[0]) <= 1 + INS_LOC_INSIDE && fabs(xi[1]) <= 1 + INS_LOC_INSIDE &&
+         fabs(xi[2]) <= 1 + INS_LOC_INSIDE;
+}
+
+bool ins_loc_find(const ins_locator *L, const ins_mesh *m, const uint8_t *act, const double p[3],
+                  int64_t *h, double xi[3]) {
+  if (L->n_elem == 0 || !L->cell_start) return false;
+  for (int d = 0; d < 3; d++)
+    if (!(p[d] >= L->lo[d] && p[d] <= L->hi[d])) return false;
+  int64_t c = ((int64_t)cell_coord(L, 2, p[2]) * L->dim[1] + cell_coord(L, 1, p[1])) * L->dim[0] +
+              cell_coord(L, 0, p[0]);
+  for (int64_t k = L->cell_start[c]; k < L->cell_start[c + 1]; k++) {
+    int32_t e = L->cell_elem[k];
+    if (!in_box(L->box + 6 * (int64_t)e, p)) continue;
+    if (act && !act[e]) continue;
+    int64_t nodes[8];
+    double X[8][3], q[3];
+    if (!ins_loc_hex(m, e, nodes, X)) continue;
+    if (ins_hex8_inverse(X, p, q, INS_LOC_TOL, 12) < 0 || !inside(q)) continue;
+    *h = e;
+    memcpy(xi, q, sizeof q);
+    return true;
+  }
+  return false;
+}
+
+#define WALK_MAX 256
+#define WALK_RECENT 8
+
+ins_walk_result ins_loc_walk(const ins_locator *L, const ins_mesh *m, const int32_t *nbr,
+                             const uint8_t *act, const double p[3], int64_t h0, int64_t *h,
+                             double xi[3], int64_t *slot, int *steps) {
+  int64_t cur = h0, recent[WALK_RECENT];
+  int nrecent = 0, n = 0;
+  int64_t remote = -1;
+  *slot = -1;
+  while (cur >= 0 && cur < m->n_hex && n < WALK_MAX) {
+    n++;
+    int64_t nodes[8];
+    double X[8][3], q[3];
+    ins_loc_hex(m, cur, nodes, X);
+    int it = ins_hex8_inverse(X, p, q, INS_LOC_TOL, 12);
+    int order[3];
+    int nf = ins_hex8_exit_faces(q, INS_LOC_INSIDE, order);
+    if (it >= 0 && nf == 0) {
+      if (act && !act[cur]) break; /* in a failed element: ask the index for an active one */
+      if (steps) *steps = n;
+      *h = cur;
+      memcpy(xi, q, sizeof q);
+      return INS_WALK_FOUND;
+    }
+    int64_t next = -1;
+    for (int i = 0; i < nf && next < 0; i++) {
+      int32_t s = nbr[6 * cur + order[i]];
+      if (s >= 0)
+        next = s / 6;
+      else if (s == INS_NBR_REMOTE) {
+        remote = 6 * cur + order[i];
+        break;
+      } else if (s == INS_NBR_BOUNDARY)
+        break;
+    }
+    if (next < 0) break;
+    for (int i = 0; i < nrecent; i++)
+      if (recent[i] == next) next = -1;
+    if (next < 0) break; /* a cycle: the face choice is not converging */
+    recent[nrecent < WALK_RECENT ? nrecent++ : (n % WALK_RECENT)] = cur;
+    cur = next;
+  }
+  if (steps) *steps = n;
+  if (ins_loc_find(L, m, act, p, h, xi)) return INS_WALK_FOUND;
+  if (remote >= 0) {
+    *slot = remote;
+    return INS_WALK_REMOTE;
+  }
+  return INS_WALK_OUTSIDE;
+}

@@ -1,0 +1,117 @@
+/*
+ * locate.h -- point location inside finite elements (internal).
+ *
+ * Kernels shared by the vector grid, particle trace and probe extracts: the
+ * hex8 / quad4 shape functions, the inverse isoparametric map (Newton started
+ * from the linear Cramer's-rule estimate, the paper's Eqs. 10-14), the face a
+ * point outside +-1 left through, a uniform-grid index over element bounding
+ * boxes, and the element-to-element walk through the SEVA adjacency.  No MPI,
+ * no global state.  Hexes are numbered over all hex blocks (as SEVA slots are).
+ */
+#ifndef INSITU_LOCATE_H
+#define INSITU_LOCATE_H
+
+#include "internal.h"
+
+/* Tolerance of the inverse map on the natural coordinates (Newton step). */
+#define INS_LOC_TOL 1e-10
+/* A point is inside an element when every |xi| <= 1 + INS_LOC_INSIDE. */
+#define INS_LOC_INSIDE 1e-9
+
+/* ---------------------------------------------------------------- hex8 */
+/* Trilinear shape functions at natural coordinates xi (Exodus node order:
+ * nodes 0-3 at zeta=-1 counter-clockwise from (-1,-1), 4-7 above them). */
+void ins_hex8_shape(const double xi[3], double N[8]);
+/* Natural coordinates of hex node j (each -1 or +1). */
+extern const signed char ins_hex8_node_xi[8][3];
+
+/* Inverse map: natural coordinates of point p in the hex with nodes X.  Newton
+ * from the linear estimate, stopping when the step is below tol (at most maxit
+ * steps).  Returns the number of Newton steps (>= 0) when converged, -1 when
+ * it did not converge or the Jacobian is singular; xi holds the last iterate
+ * either way. */
+int ins_hex8_inverse(const double X[8][3], const double p[3], double xi[3], double tol, int maxit);
+
+/* Face (0..5 of ins_hex_face) a point at natural coordinates xi lies beyond,
+ * the most violated bound first: order[0..n-1] lists the faces whose bound is
+ * exceeded by more than slack, sorted by decreasing violation.  Returns n
+ * (0 = inside).  Face of each bound: eta=-1: 0, xi=+1: 1, eta=+1: 2, xi=-1: 3,
+ * zeta=-1: 4, zeta=+1: 5. */
+int ins_hex8_exit_faces(const double xi[3], double slack, int order[3]);
+/* Local face of the hex face table for natural-coordinate axis a (0..2) and
+ * side s (-1 or +1). */
+int ins_hex8_face_of(int axis, int side);
+
+/* ---------------------------------------------------------------- quad4 */
+/* Bilinear shape functions (nodes 0-3 counter-clockwise from (-1,-1)). */
+void ins_quad4_shape(const double xi[2], double N[4]);
+/* Inverse map in the plane (x, y): as ins_hex8_inverse. */
+int ins_quad4_inverse(const double X[4][2], const double p[2], double xi[2], double tol, int maxit);
+/* Edge (0: n0-n1 at eta=-1, 1: n1-n2 at xi=+1, 2: n2-n3 at eta=+1, 3: n3-n0 at
+ * xi=-1) a point lies beyond, most violated first; returns the count. */
+int ins_quad4_exit_edges(const double xi[2], double slack, int order[2]);
+
+/* ---------------------------------------------------------------- mesh access */
+/* Nodes and coordinates of hex h (over all hex blocks). Returns false if h is
+ * out of range. */
+bool ins_loc_hex(const ins_mesh *m, int64_t h, int64_t nodes[8], double X[8][3]);
+/* Block and local index of hex h (-1 if out of range). */
+int ins_loc_hex_block(const ins_mesh *m, int64_t h, int64_t *local);
+
+/* Value of field f at natural coordinates (shape values N) in hex h with the
+ * given nodes: nodal fields by the shape functions, element fields as the
+ * element's value.  out receives f->ncomp values. */
+void ins_loc_sample(const ins_mesh *m, const ins_field *f, int64_t h, const int64_t nodes[8],
+                    const double N[8], double *out);
+
+/* ---------------------------------------------------------------- index */
+/* Uniform grid over element bounding boxes.  Boxes are grown by `margin`, and
+ * a snapshot of the node coordinates is kept, so a Lagrangian mesh can move by
+ * up to the margin before the index must be rebuilt (ins_loc_refresh). */
+typedef struct ins_locator {
+  int64_t n_elem;        /* hexes indexed (0: empty index) */
+  int64_t n_nodes;
+  float *box;            /* 6 per hex: lo x y z, hi x y z, grown by margin */
+  double lo[3], hi[3];   /* grid bounds */
+  int dim[3];
+  double inv_cell[3];
+  int64_t *cell_start;   /* dim[0]*dim[1]*dim[2] + 1 */
+  int32_t *cell_elem;
+  double *x0;            /* node coordinates at build time, 3 per node */
+  double margin;         /* box growth (a fraction of the mean element size) */
+  double h_mean;         /* mean element box diagonal */
+  int64_t n_builds;
+  double build_seconds;  /* last build */
+} ins_locator;
+
+/* Build the index over all hexes of the mesh (any activity). */
+ins_status ins_loc_build(ins_err *e, const ins_mesh *m, ins_locator *L);
+void ins_loc_free(ins_locator *L);
+/* Compare the current node coordinates with the snapshot: *moved is set when
+ * any node moved at all; the index is rebuilt (and *rebuilt set) when some node
+ * moved by more than the margin the boxes were grown by. */
+ins_status ins_loc_refresh(ins_err *e, const ins_mesh *m, ins_locator *L, bool *moved,
+                           bool *rebuilt);
+
+/* Global search: the hex containing p.  act (n_hex bytes or NULL) excludes
+ * failed hexes.  Returns true and fills *h, xi when found. */
+bool ins_loc_find(const ins_locator *L, const ins_mesh *m, const uint8_t *act, const double p[3],
+                  int64_t *h, double xi[3]);
+
+typedef enum ins_walk_result {
+  INS_WALK_FOUND = 0,   /* *h, xi hold the containing hex */
+  INS_WALK_OUTSIDE,     /* p is in no (active) local hex and did not leave through a remote face */
+  INS_WALK_REMOTE       /* p left the partition through the remote face *slot */
+} ins_walk_result;
+
+/* Walk from hex h0 towards p through the face adjacency nbr (6 per hex, SEVA
+ * slots), taking the face the natural coordinates say p lies beyond.  When the
+ * walk cannot continue (a boundary face, a failed or singular element, a
+ * cycle, too many steps) it falls back to the global search.  A point beyond a
+ * remote face and in no local hex gives INS_WALK_REMOTE with that slot.
+ * *steps (may be NULL) receives the number of elements visited. */
+ins_walk_result ins_loc_walk(const ins_locator *L, const ins_mesh *m, const int32_t *nbr,
+                             const uint8_t *act, const double p[3], int64_t h0, int64_t *h,
+                             double xi[3], int64_t *slot, int *steps);
+
+#endif
