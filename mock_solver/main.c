@@ -1,0 +1,249 @@
+/*
+ * main.c -- the mock transient FE solver: parses the command line, builds a
+ * problem on every rank, advances it step by step and hands each step to the
+ * insitu library through the adaptor.
+ */
+#include "mock.h"
+
+#include <errno.h>
+#include <getopt.h>
+#include <limits.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+typedef struct cli {
+  const mock_problem *problem;
+  mock_args a;
+  int64_t steps;
+  double dt;
+  const char *config;
+  const char *out;
+  int verbose;
+  int help;
+  int set_elements, set_steps, set_dt;
+} cli;
+
+static void usage(FILE *f) {
+  fprintf(f,
+          "usage: mock_solver [options]\n"
+          "A mock transient finite-element solver driving the insitu library "
+          "(serial or under mpirun).\n\n"
+          "  --problem NAME      problem to run (default impact)\n"
+          "  --elements N        approximate element count (default: per problem)\n"
+          "  --dims NX,NY,NZ     box only: hexes along x, y, z (instead of --elements)\n"
+          "  --steps N           time steps (default: per problem)\n"
+          "  --dt DT             time step (default: per problem)\n"
+          "  --config FILE       insitu YAML config (default: the problem's built-in\n"
+          "                      config, the same text as mock_solver/configs/NAME.yaml)\n"
+          "  --out DIR           output directory (default out)\n"
+          "  --seed S            seed of the box's random numbering (default 1, 0 = none)\n"
+          "  --partition KIND    rcb (recursive coordinate bisection, default) or slab\n"
+          "                      (equal-width slabs along x: ranks may get no elements)\n"
+          "  --verbose N         library verbosity (0 silent, 1 warnings, 2 info)\n"
+          "  --quiet             no progress output (errors and the summary only)\n"
+          "  --help              this text\n\n"
+          "problems:\n");
+  for (int i = 0; mock_problems[i]; i++) {
+    const mock_problem *p = mock_problems[i];
+    fprintf(f, "  %-8s %s\n           defaults: %lld elements, %lld steps, dt %g\n", p->name,
+            p->summary, (long long)p->default_elements, (long long)p->default_steps,
+            p->default_dt);
+  }
+  fprintf(f, "\nexit status: 0 ok, 1 setup failed, 2 bad arguments, "
+             "3 finished but some insitu calls failed\n");
+}
+
+static int parse_i64(const char *s, int64_t lo, int64_t *out) {
+  char *end;
+  errno = 0;
+  long long v = strtoll(s, &end, 10);
+  if (errno || end == s || *end || v < lo) return 1;
+  *out = v;
+  return 0;
+}
+
+static int bad(int rank, const char *fmt, const char *arg) {
+  if (rank == 0) {
+    fprintf(stderr, "mock_solver: ");
+    fprintf(stderr, fmt, arg);
+    fprintf(stderr, "\n\n");
+    usage(stderr);
+  }
+  return 2;
+}
+
+/* Returns 0, or the exit status (2) after printing the message and usage. */
+static int parse(int argc, char **argv, int rank, cli *c) {
+  enum { O_PROBLEM = 1, O_ELEMENTS, O_DIMS, O_STEPS, O_DT, O_CONFIG, O_OUT, O_SEED, O_PART,
+         O_VERBOSE, O_QUIET, O_HELP };
+  static const struct option opts[] = {
+      {"problem", required_argument, 0, O_PROBLEM}, {"elements", required_argument, 0, O_ELEMENTS},
+      {"dims", required_argument, 0, O_DIMS},       {"steps", required_argument, 0, O_STEPS},
+      {"dt", required_argument, 0, O_DT},           {"config", required_argument, 0, O_CONFIG},
+      {"out", required_argument, 0, O_OUT},         {"seed", required_argument, 0, O_SEED},
+      {"partition", required_argument, 0, O_PART},  {"verbose", required_argument, 0, O_VERBOSE},
+      {"quiet", no_argument, 0, O_QUIET},           {"help", no_argument, 0, O_HELP},
+      {0, 0, 0, 0}};
+  memset(c, 0, sizeof *c);
+  c->problem = mock_problem_find("impact");
+  c->a.seed = 1;
+  c->out = "out";
+  c->verbose = 1;
+  opterr = 0;
+  int o;
+  while ((o = getopt_long(argc, argv, "", opts, NULL)) != -1) {
+    int64_t v;
+    switch (o) {
+    case O_PROBLEM:
+      c->problem = mock_problem_find(optarg);
+      if (!c->problem) return bad(rank, "unknown problem '%s'", optarg);
+      break;
+    case O_ELEMENTS:
+      if (parse_i64(optarg, 1, &v)) return bad(rank, "--elements needs a positive integer, not '%s'", optarg);
+      c->a.elements = v;
+      c->set_elements = 1;
+      break;
+    case O_DIMS: {
+      int d[3];
+      char tail;
+      if (sscanf(optarg, "%d,%d,%d%c", &d[0], &d[1], &d[2], &tail) != 3 || d[0] < 1 || d[1] < 1 ||
+          d[2] < 1)
+        return bad(rank, "--dims needs NX,NY,NZ (positive integers), not '%s'", optarg);
+      memcpy(c->a.dims, d, sizeof d);
+      break;
+    }
+    case O_STEPS:
+      if (parse_i64(optarg, 0, &v) || v > INT_MAX)
+        return bad(rank, "--steps needs a non-negative integer, not '%s'", optarg);
+      c->steps = v;
+      c->set_steps = 1;
+      break;
+    case O_DT: {
+      char *end;
+      c->dt = strtod(optarg, &end);
+      if (end == optarg || *end || !(c->dt > 0.0) || c->dt > 1e300)
+        return bad(rank, "--dt needs a positive number, not '%s'", optarg);
+      c->set_dt = 1;
+      break;
+    }
+    case O_CONFIG: c->config = optarg; break;
+    case O_OUT:
+      if (!*optarg) return bad(rank, "--out needs a directory%s", "");
+      c->out = optarg;
+      break;
+    case O_SEED:
+      if (parse_i64(optarg, 0, &v)) return bad(rank, "--seed needs a non-negative integer, not '%s'", optarg);
+      c->a.seed = (uint64_t)v;
+      break;
+    case O_PART:
+      if (strcmp(optarg, "rcb") == 0)
+        c->a.slab = 0;
+      else if (strcmp(optarg, "slab") == 0)
+        c->a.slab = 1;
+      else
+        return bad(rank, "--partition is rcb or slab, not '%s'", optarg);
+      break;
+    case O_VERBOSE:
+      if (parse_i64(optarg, 0, &v) || v > 2) return bad(rank, "--verbose is 0, 1 or 2, not '%s'", optarg);
+      c->verbose = (int)v;
+      break;
+    case O_QUIET: c->a.quiet = 1; break;
+    case O_HELP: c->help = 1; break;
+    default:
+      return bad(rank, "unknown or incomplete option '%s'", argv[optind - 1]);
+    }
+  }
+  if (optind < argc) return bad(rank, "unexpected argument '%s'", argv[optind]);
+  if (c->a.dims[0] && strcmp(c->problem->name, "box") != 0)
+    return bad(rank, "--dims applies to the box problem only (not %s)", c->problem->name);
+  if (c->a.dims[0] && c->set_elements)
+    return bad(rank, "give --dims or --elements, not both%s", "");
+  if (!c->set_elements) c->a.elements = c->problem->default_elements;
+  if (!c->set_steps) c->steps = c->problem->default_steps;
+  if (!c->set_dt) c->dt = c->problem->default_dt;
+  return 0;
+}
+
+int main(int argc, char **argv) {
+  MPI_Init(&argc, &argv);
+  int rank, size;
+  MPI_Comm comm = MPI_COMM_WORLD;
+  MPI_Comm_rank(comm, &rank);
+  MPI_Comm_size(comm, &size);
+  cli c;
+  int rc = parse(argc, argv, rank, &c);
+  if (rc || c.help) {
+    if (c.help && !rc && rank == 0) usage(stdout);
+    MPI_Finalize();
+    return rc;
+  }
+  const mock_problem *pb = c.problem;
+  int quiet = c.a.quiet;
+
+  void *state = NULL;
+  mock_state view;
+  memset(&view, 0, sizeof view);
+  int fail = pb->setup(&c.a, comm, &state, &view) != 0, any = 0;
+  MPI_Allreduce(&fail, &any, 1, MPI_INT, MPI_MAX, comm);
+  if (any) {
+    if (!fail) pb->destroy(state);
+    if (rank == 0) fprintf(stderr, "mock_solver: setting up the %s problem failed\n", pb->name);
+    MPI_Finalize();
+    return 1;
+  }
+  if (!quiet && rank == 0) {
+    char desc[512];
+    pb->describe(state, desc, sizeof desc);
+    printf("mock_solver: %s\n", desc);
+    printf("mock_solver: %d rank%s, %lld steps, dt %g, config %s, output %s\n", size,
+           size > 1 ? "s" : "", (long long)c.steps, c.dt,
+           c.config ? c.config : "(built-in)", c.out);
+    fflush(stdout);
+  }
+
+  mock_adaptor_opts ao = {.config_path = c.config,
+                          .config_text = pb->default_config,
+                          .out_dir = c.out,
+                          .verbose = quiet ? 0 : c.verbose,
+                          .max_steps = c.steps};
+  mock_adaptor *ad = mock_adaptor_create(comm, &view, &ao);
+  if (!ad) {
+    fprintf(stderr, "mock_solver: out of memory creating the adaptor\n");
+    pb->destroy(state);
+    MPI_Finalize();
+    return 1;
+  }
+
+  double t_start = MPI_Wtime(), t_solver = 0.0;
+  int64_t every = c.steps >= 10 ? c.steps / 10 : 1;
+  for (int64_t s = 0; s < c.steps; s++) {
+    double t = (double)s * c.dt, t0 = MPI_Wtime();
+    pb->advance(state, s, t);
+    t_solver += MPI_Wtime() - t0;
+    mock_adaptor_execute(ad, s, t);
+    if (!quiet && ((s + 1) % every == 0 || s + 1 == c.steps)) {
+      int64_t f = pb->failed(state), ft = 0;
+      MPI_Reduce(&f, &ft, 1, MPI_INT64_T, MPI_SUM, 0, comm);
+      if (rank == 0) {
+        printf("step %6lld  t %10.5f  failed elements %lld\n", (long long)s, t, (long long)ft);
+        fflush(stdout);
+      }
+    }
+  }
+  double wall = MPI_Wtime() - t_start, solver_max = 0.0;
+  MPI_Reduce(&t_solver, &solver_max, 1, MPI_DOUBLE, MPI_MAX, 0, comm);
+
+  mock_adaptor_summary(ad, stdout);
+  if (rank == 0) {
+    printf("  solver time %.6f s (max over ranks), wall time %.6f s\n", solver_max, wall);
+    fflush(stdout);
+  }
+  int64_t fails = mock_adaptor_destroy(&ad), fails_all = 0;
+  MPI_Allreduce(&fails, &fails_all, 1, MPI_INT64_T, MPI_SUM, comm);
+  pb->destroy(state);
+  if (rank == 0 && fails_all)
+    fprintf(stderr, "mock_solver: finished, but %lld insitu calls failed\n", (long long)fails_all);
+  MPI_Finalize();
+  return fails_all ? 3 : 0;
+}
