@@ -1,0 +1,171 @@
+/*
+ * exo_ncheck.c -- detect truncated netCDF classic files before reading them.
+ *
+ * Exodus II files are netCDF files.  For the classic formats (CDF-1, CDF-2
+ * "64-bit offset", CDF-5) the netCDF library reads missing bytes past the end
+ * of a truncated file as fill values without any error, so a cut-off results
+ * file would replay as zeros.  This file parses the classic header (the
+ * format is specified in the netCDF User Guide, "File Format Specification")
+ * to find where the last variable ends, exactly as netCDF's own NC_calcsize
+ * does, and compares that with the size of the file.  netCDF-4 (HDF5) files
+ * are left to HDF5, which reports truncation itself.
+ */
+#include "exo_ncheck.h"
+
+#include <errno.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+
+typedef struct rd {
+  const unsigned char *p;
+  size_t n, at;
+  int ver; /* 1, 2 or 5 */
+  int bad;
+} rd;
+
+static uint64_t be(rd *r, int bytes) {
+  if (r->bad || r->n - r->at < (size_t)bytes) {
+    r->bad = 1;
+    return 0;
+  }
+  uint64_t v = 0;
+  for (int i = 0; i < bytes; i++) v = (v << 8) | r->p[r->at + i];
+  r->at += (size_t)bytes;
+  return v;
+}
+static uint64_t count(rd *r) { return be(r, r->ver == 5 ? 8 : 4); }
+static void skip(rd *r, uint64_t bytes) {
+  uint64_t padded = (bytes + 3) & ~(uint64_t)3;
+  if (r->bad || padded < bytes || padded > r->n - r->at) {
+    r->bad = 1;
+    return;
+  }
+  r->at += (size_t)padded;
+}
+static int type_size(uint64_t t) {
+  static const int sz[12] = {0, 1, 1, 2, 4, 4, 8, 1, 2, 4, 8, 8};
+  return t >= 1 && t <= 11 ? sz[t] : 0;
+}
+static void skip_name(rd *r) { skip(r, count(r)); }
+static void skip_atts(rd *r) {
+  uint64_t tag = be(r, 4), n = count(r);
+  if (tag == 0 && n == 0) return;
+  if (tag != 0x0C) {
+    r->bad = 1;
+    return;
+  }
+  for (uint64_t i = 0; i < n && !r->bad; i++) {
+    skip_name(r);
+    int ts = type_size(be(r, 4));
+    uint64_t ne = count(r);
+    if (!ts || ne > r->n) {
+      r->bad = 1;
+      return;
+    }
+    skip(r, ne * (uint64_t)ts);
+  }
+}
+
+int exo_nc_check_size(const char *path, char *msg, size_t len) {
+  struct stat sb;
+  if (stat(path, &sb) != 0) return snprintf(msg, len, "%s: %s", path, strerror(errno)), -1;
+  FILE *f = fopen(path, "rb");
+  if (!f) return snprintf(msg, len, "%s: %s", path, strerror(errno)), -1;
+  size_t want = (size_t)sb.st_size < ((size_t)64 << 20) ? (size_t)sb.st_size : ((size_t)64 << 20);
+  unsigned char *buf = malloc(want ? want : 1);
+  if (!buf) {
+    fclose(f);
+    return snprintf(msg, len, "%s: out of memory reading the header", path), -1;
+  }
+  size_t got = fread(buf, 1, want, f);
+  fclose(f);
+  int rc = 1;
+  rd r = {buf, got, 0, 0, 0};
+  if (got < 4 || memcmp(buf, "CDF", 3) != 0 || (buf[3] != 1 && buf[3] != 2 && buf[3] != 5))
+    goto done; /* not classic netCDF: nothing to check here */
+  r.ver = buf[3];
+  r.at = 4;
+  rc = -1;
+  uint64_t numrecs = count(&r);
+  int streaming = numrecs == (r.ver == 5 ? UINT64_MAX : 0xFFFFFFFFu);
+  /* dimensions */
+  uint64_t tag = be(&r, 4), ndims = count(&r);
+  uint64_t *dimlen = NULL;
+  if (tag != 0 && tag != 0x0A) r.bad = 1;
+  if (!r.bad && ndims > r.n / 8) r.bad = 1;
+  if (!r.bad) dimlen = calloc(ndims ? ndims : 1, sizeof *dimlen);
+  if (!dimlen) r.bad = 1;
+  for (uint64_t i = 0; i < ndims && !r.bad; i++) {
+    skip_name(&r);
+    dimlen[i] = count(&r);
+  }
+  skip_atts(&r);
+  /* variables: remember the last fixed and the last record variable */
+  tag = be(&r, 4);
+  uint64_t nvars = count(&r);
+  if (tag != 0 && tag != 0x0B) r.bad = 1;
+  uint64_t recsize = 0, nrec = 0, first_rec_unpadded = 0;
+  uint64_t last_fix_end = 0, last_fix_pad = 0, last_rec_begin = 0, last_rec_len = 0, last_rec_pad = 0;
+  int have_rec = 0, have_fix = 0;
+  for (uint64_t v = 0; v < nvars && !r.bad; v++) {
+    skip_name(&r);
+    uint64_t nd = count(&r), product = 1;
+    int is_rec = 0;
+    for (uint64_t d = 0; d < nd && !r.bad; d++) {
+      uint64_t id = count(&r);
+      if (id >= ndims) {
+        r.bad = 1;
+        break;
+      }
+      if (dimlen[id] == 0 && d == 0) is_rec = 1;
+      else product *= dimlen[id];
+    }
+    skip_atts(&r);
+    int ts = type_size(be(&r, 4));
+    count(&r); /* vsize: recomputed below (it saturates for huge variables) */
+    uint64_t begin = be(&r, r.ver == 1 ? 4 : 8);
+    if (!ts) r.bad = 1;
+    uint64_t vlen = product * (uint64_t)ts;
+    uint64_t padded = (vlen + 3) & ~(uint64_t)3;
+    if (is_rec) {
+      if (!nrec) first_rec_unpadded = vlen;
+      nrec++;
+      recsize += padded;
+      have_rec = 1;
+      last_rec_begin = begin;
+      last_rec_len = padded;
+      last_rec_pad = padded - vlen;
+    } else {
+      have_fix = 1;
+      if (begin + padded > last_fix_end) {
+        last_fix_end = begin + padded;
+        last_fix_pad = padded - vlen;
+      }
+    }
+  }
+  free(dimlen);
+  if (r.bad) {
+    snprintf(msg, len, "%s: the netCDF header is truncated or malformed", path);
+    goto done;
+  }
+  if (nrec == 1) recsize = first_rec_unpadded;
+  /* The last variable may end without its padding. */
+  uint64_t expect = r.at, pad = 0;
+  if (have_fix && last_fix_end > expect) expect = last_fix_end, pad = last_fix_pad;
+  if (have_rec && !streaming) {
+    uint64_t e = numrecs > 0 ? last_rec_begin + (numrecs - 1) * recsize + last_rec_len : last_rec_begin;
+    if (e > expect) expect = e, pad = numrecs > 0 ? last_rec_pad : 0;
+  }
+  if ((uint64_t)sb.st_size + pad < expect) {
+    snprintf(msg, len, "%s: truncated file: %lld bytes, but its netCDF header describes %llu", path,
+             (long long)sb.st_size, (unsigned long long)expect);
+    goto done;
+  }
+  rc = 0;
+done:
+  free(buf);
+  return rc;
+}
