@@ -241,18 +241,19 @@ static ins_status take_key(builder *b, ins_cfg_node *map, const yaml_event_t *ev
 
 static ins_status take_node(builder *b, const yaml_event_t *ev) {
   int line = (int)ev->start_mark.line + 1, col = (int)ev->start_mark.column + 1;
-  ins_cfg_kind kind = ev->type == YAML_SCALAR_EVENT         ? INS_CFG_SCALAR
-                      : ev->type == YAML_SEQUENCE_START_EVENT ? INS_CFG_SEQ
-                                                             : INS_CFG_MAP;
-  const yaml_char_t *anchor = ev->type == YAML_SCALAR_EVENT         ? ev->data.scalar.anchor
-                              : ev->type == YAML_SEQUENCE_START_EVENT ? ev->data.sequence_start.anchor
-                                                                     : ev->data.mapping_start.anchor;
+  ins_cfg_kind kind = INS_CFG_MAP;
+  const yaml_char_t *anchor = ev->data.mapping_start.anchor;
+  if (ev->type == YAML_SCALAR_EVENT) {
+    kind = INS_CFG_SCALAR;
+    anchor = ev->data.scalar.anchor;
+  } else if (ev->type == YAML_SEQUENCE_START_EVENT) {
+    kind = INS_CFG_SEQ;
+    anchor = ev->data.sequence_start.anchor;
+  }
   if (anchor)
     return event_error(b, ev, "anchors are not supported in a config: &", (const char *)anchor);
 
   ins_cfg_node *parent = b->depth ? b->stack[b->depth - 1] : NULL;
-  if (!parent && b->cfg->root)
-    return event_error(b, ev, "a config file holds one map", NULL);
   if (!parent && kind != INS_CFG_MAP) {
     bool empty = kind == INS_CFG_SCALAR && ev->data.scalar.length == 0 &&
                  ev->data.scalar.style == YAML_PLAIN_SCALAR_STYLE;

@@ -307,8 +307,8 @@ static void test_wrong_type(void **state) {
   config_path(path, sizeof path, "wrong_type.yaml");
   assert_int_equal(ins_cfg_parse_file(&e, path, &cfg), INS_OK);
   assert_int_equal(get_angle(&e, &cfg), INS_ERR_CONFIG);
-  snprintf(msg, sizeof msg, "%s:7:20: extracts.skin.feature_angle: expected a number, got \"thirty\"",
-           path);
+  snprintf(msg, sizeof msg,
+           "%s:7:20: extracts.skin.feature_angle: expected a number, got \"thirty\"", path);
   assert_string_equal(e.msg, msg);
   ins_cfg_free(&cfg);
 
@@ -342,7 +342,8 @@ static void test_wrong_type(void **state) {
                       "sequence");
   /* A section that is not a map. */
   expect_getter_error("output: fast\n", get_every,
-                      "run.yaml:1:9: output: expected a map of keys (such as 'every'), got \"fast\"");
+                      "run.yaml:1:9: output: expected a map of keys (such as 'every'), got "
+                      "\"fast\"");
 }
 
 static void test_integers(void **state) {

@@ -1,0 +1,3 @@
+output:
+  dir: out
+ every: 5

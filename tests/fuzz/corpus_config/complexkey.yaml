@@ -1,0 +1,3 @@
+? complex
+: value
+{a: 1}: 2

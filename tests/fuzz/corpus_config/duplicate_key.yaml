@@ -1,0 +1,5 @@
+extracts:
+  skin:
+    type: surface
+    fields: [pressure]
+    type: iso

@@ -1,0 +1,5 @@
+extracts:
+  skin:
+    type: surface
+    fields: [pressure, velocity
+    feature_angle: 30
