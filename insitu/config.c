@@ -268,7 +268,8 @@ static ins_status take_node(builder *b, const yaml_event_t *ev) {
   }
   if (parent && parent->kind == INS_CFG_MAP && !b->key) return take_key(b, parent, ev);
   if (kind != INS_CFG_SCALAR && b->depth == CFG_MAX_DEPTH)
-    return event_error(b, ev, "the config is nested too deeply", NULL);
+    return INS_ERR(b->e, INS_ERR_CONFIG, "%s:%d:%d: the config is nested more than %d levels deep",
+                   cfg_file(b->cfg), line, col, CFG_MAX_DEPTH);
 
   ins_cfg_node *n = node_new(kind, parent);
   if (!n) return nomem(b);

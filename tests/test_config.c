@@ -203,7 +203,7 @@ static void test_structure_errors(void **state) {
   memset(deep, '[', 100);
   memcpy(deep, "a: ", 3);
   deep[100] = '\0';
-  expect_parse_error(deep, "run.yaml:1:67: the config is nested too deeply");
+  expect_parse_error(deep, "run.yaml:1:67: the config is nested more than 64 levels deep");
 }
 
 static void test_empty(void **state) {
