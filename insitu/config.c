@@ -481,11 +481,12 @@ static ins_status need_scalar(ins_err *e, const ins_cfg *cfg, const ins_cfg_node
 }
 
 /* strtod that must consume the whole text: 0 = a finite number, 1 = not a
- * number, 2 = a number that is not finite (inf, nan, 1e999). */
+ * number, 2 = a number that is not finite (inf, nan, 1e999).  Hexadecimal
+ * (which strtod takes) is refused: a config number is decimal. */
 static int parse_number(const char *s, double *v) {
   char *end;
   *v = 0.0;
-  if (!s[0] || isspace((unsigned char)s[0])) return 1;
+  if (!s[0] || isspace((unsigned char)s[0]) || strpbrk(s, "xX")) return 1;
   *v = strtod(s, &end);
   if (end == s || *end != '\0') return 1;
   return isfinite(*v) ? 0 : 2;

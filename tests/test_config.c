@@ -320,6 +320,9 @@ static void test_wrong_type(void **state) {
                       "\"1e999\"");
   expect_getter_error("extracts:\n  skin:\n    feature_angle: \" 30\"\n", get_angle,
                       "run.yaml:3:20: extracts.skin.feature_angle: expected a number, got \" 30\"");
+  expect_getter_error("extracts:\n  skin:\n    feature_angle: 0x1e\n", get_angle,
+                      "run.yaml:3:20: extracts.skin.feature_angle: expected a number, got "
+                      "\"0x1e\"");
   expect_getter_error("extracts:\n  skin:\n    feature_angle: 30deg\n", get_angle,
                       "run.yaml:3:20: extracts.skin.feature_angle: expected a number, got "
                       "\"30deg\"");
