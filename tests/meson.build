@@ -16,14 +16,17 @@ test_env.set('INS_SHARED_DIR', meson.project_source_root() / '..' / 'shared')
 test_common = files('testutil.c')
 
 unit_tests = {
+  'locate' : files('test_locate.c'),
   'alloc' : files('test_alloc.c'),
   'config' : files('test_config.c'),
 }
 
 mpi_tests = {
+  'acoustic' : files('test_acoustic.c', '../mock_solver/acoustic.c'),
 }
 
 py_tests = {
+  'mock_solver' : [files('test_mock_solver.py'), mock_solver_exe.full_path()],
 }
 
 foreach name, srcs : unit_tests
