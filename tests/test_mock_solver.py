@@ -21,7 +21,6 @@ import tempfile
 import xml.etree.ElementTree as ET
 
 import vtk
-from vtk.util.numpy_support import vtk_to_numpy
 
 EXE = sys.argv[1]
 TMP = tempfile.mkdtemp(prefix="test_mock_solver_")
@@ -72,8 +71,12 @@ def series(out, extract):
     return res
 
 
+def points(pd):
+    return [pd.GetPoint(i) for i in range(pd.GetNumberOfPoints())]
+
+
 def area(pd):
-    pts = vtk_to_numpy(pd.GetPoints().GetData()).astype(float)
+    pts = points(pd)
     total = 0.0
     ids = vtk.vtkIdList()
     polys = pd.GetPolys()
@@ -81,15 +84,17 @@ def area(pd):
     while polys.GetNextCell(ids):
         p = [pts[ids.GetId(i)] for i in range(ids.GetNumberOfIds())]
         for i in range(1, len(p) - 1):
-            a, b = p[i] - p[0], p[i + 1] - p[0]
+            a = [p[i][k] - p[0][k] for k in range(3)]
+            b = [p[i + 1][k] - p[0][k] for k in range(3)]
             c = (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
             total += 0.5 * math.sqrt(c[0] ** 2 + c[1] ** 2 + c[2] ** 2)
     return total
 
 
 def point_array(pd, name):
+    """The tuples of a point array, or None."""
     a = pd.GetPointData().GetArray(name)
-    return None if a is None else vtk_to_numpy(a)
+    return None if a is None else [a.GetTuple(i) for i in range(a.GetNumberOfTuples())]
 
 
 def test_cli():
@@ -136,16 +141,16 @@ def test_box():
             for name, nc in (("pressure", 1), ("velocity", 3), ("temperature", 1)):
                 arr = point_array(pd, name)
                 if check(arr is not None, "%s: point array %s missing" % (what, name)):
-                    check((arr.shape[1] if arr.ndim > 1 else 1) == nc,
-                          "%s: %s has the wrong number of components" % (what, name))
+                    check(len(arr) == pd.GetNumberOfPoints() and all(len(x) == nc for x in arr),
+                          "%s: %s has the wrong shape" % (what, name))
             check(pd.GetCellData().GetArray("density") is not None,
                   "%s: cell array density missing" % what)
-            xyz = vtk_to_numpy(pd.GetPoints().GetData()).astype(float)
+            xyz = points(pd)
             p = point_array(pd, "pressure")
-            if p is not None and xyz.shape[0]:
+            if p is not None and xyz:
                 want = [math.sin(2 * math.pi * (x - 0.5 * t)) * math.cos(math.pi * y) *
                         math.cos(0.5 * math.pi * z) for x, y, z in xyz]
-                err = max(abs(float(a) - b) for a, b in zip(p, want))
+                err = max(abs(a[0] - b) for a, b in zip(p, want))
                 check(err < 1e-5, "%s t=%g: pressure differs from the analytic value by %g"
                       % (what, t, err))
 
@@ -207,13 +212,15 @@ def test_flow():
         return
     u, v = [], []
     for _, pd in s:
-        xyz = vtk_to_numpy(pd.GetPoints().GetData()).astype(float)
-        d = ((xyz - (3.0, 0.0, 0.0)) ** 2).sum(axis=1)
-        i = int(d.argmin())
-        check(d[i] < 0.5, "flow: no surface point near (3, 0, 0)")
-        vel = point_array(pd, "velocity")
-        u.append(float(vel[i][0]))
-        v.append(float(vel[i][1]))
+        d = [(x - 3.0) ** 2 + y * y + z * z for x, y, z in points(pd)]
+        if not check(d and min(d) < 0.5, "flow: no surface point near (3, 0, 0)"):
+            return
+        i = d.index(min(d))
+        vel = pd.GetPointData().GetArray("velocity")
+        if not check(vel is not None, "flow: point array velocity missing"):
+            return
+        u.append(vel.GetComponent(i, 0))
+        v.append(vel.GetComponent(i, 1))
     amp = max(abs(x) for x in v)
     check(amp > 0.05, "flow: no cross-stream oscillation in the wake (amplitude %g)" % amp)
     # dt = T/40: one period is 40 steps, half a period 20.
