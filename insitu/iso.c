@@ -1,0 +1,603 @@
+/*
+ * iso.c -- isosurfaces and cut planes on hex8 elements, and the plane clip of
+ * a polydata.
+ *
+ * Why no marching-cubes table: the 256-case table needs a face decider that
+ * both hexes sharing a face agree on, and the degenerate hexes solvers write
+ * (wedges and tets as hexes with repeated nodes) fall outside the table's
+ * assumptions.  Instead each intersected hex is cut by the construction the
+ * table encodes:
+ *   1. every hex edge whose end values lie on both sides of the level carries
+ *      a vertex; the vertex is keyed by the mesh edge (the pair of local node
+ *      indices), so neighbouring hexes share it and a repeated edge of a
+ *      degenerate hex is one vertex;
+ *   2. on each face the crossings are joined into segments oriented with the
+ *      positive side (value >= level) on a fixed hand of the outward face
+ *      order; a face with alternating signs is resolved by the sign of its
+ *      centre average, summed as (v0 + v2) + (v1 + v3) so that both hexes
+ *      sharing the face get the same bits and the same answer;
+ *   3. the segments of the hex close into loops (each vertex has one incoming
+ *      and one outgoing segment); each loop is fan-triangulated.
+ * A segment on a shared face appears in the two hexes with opposite
+ * directions, so the triangulated surface is closed and consistently oriented
+ * wherever the level set is closed.  Hexes are rejected quickly by the per-node
+ * sign bits (one byte per node, so the 8 lookups per hex hit cache), and one
+ * pass handles up to 7 levels at once.
+ *
+ * Vertex normals are the gradient of the element's trilinear interpolant at
+ * the vertex, summed over the hexes sharing the vertex's edge.
+ */
+#include "volume.h"
+
+#include <math.h>
+#ifdef _OPENMP
+#include <omp.h>
+#define OMP(x) _Pragma(#x)
+#else
+#define OMP(x)
+#endif
+
+/* The 12 hex edges (local nodes), and the edge between consecutive corners of
+ * each face of ins_hex_face. */
+static const int hex_edge[12][2] = {{0, 1}, {1, 2}, {2, 3}, {3, 0}, {4, 5}, {5, 6},
+                                    {6, 7}, {7, 4}, {0, 4}, {1, 5}, {2, 6}, {3, 7}};
+static const double hex_xi[8][3] = {{-1, -1, -1}, {1, -1, -1}, {1, 1, -1}, {-1, 1, -1},
+                                    {-1, -1, 1},  {1, -1, 1},  {1, 1, 1},  {-1, 1, 1}};
+
+static int edge_of(int a, int b) {
+  for (int k = 0; k < 12; k++)
+    if ((hex_edge[k][0] == a && hex_edge[k][1] == b) || (hex_edge[k][0] == b && hex_edge[k][1] == a))
+      return k;
+  return -1;
+}
+
+void ins_iso_reset(ins_iso *iso) {
+  iso->nv = 0;
+  iso->nt = 0;
+  iso->ncen = 0;
+}
+
+void ins_iso_free(ins_iso *iso) {
+  ins_free(iso->v);
+  ins_free(iso->t);
+  ins_free(iso->hash);
+  ins_free(iso->sign);
+  ins_free(iso->cen);
+  for (int c = 0; c < INS_ISO_MAX_THREADS; c++) ins_free(iso->hit[c]);
+  memset(iso, 0, sizeof *iso);
+}
+
+static inline uint64_t hash3(int64_t a, int64_t b, int32_t tag) {
+  uint64_t k = (uint64_t)a * 0x9E3779B97F4A7C15ull ^ (uint64_t)b ^ ((uint64_t)(uint32_t)tag << 40);
+  k ^= k >> 30; /* splitmix64 finaliser */
+  k *= 0xBF58476D1CE4E5B9ull;
+  k ^= k >> 27;
+  k *= 0x94D049BB133111EBull;
+  return k ^ (k >> 31);
+}
+
+/* Clear the hash table and size it for `want` vertices (load <= 1/2). */
+static ins_status hash_init(ins_err *e, ins_iso *iso, int64_t want) {
+  int64_t cap = 1024;
+  while (cap < 2 * want) cap *= 2;
+  if (cap > iso->hcap) {
+    ins_free(iso->hash);
+    iso->hcap = 0;
+    iso->hash = ins_malloc((size_t)cap * sizeof *iso->hash);
+    INS_CHECK(e, iso->hash, INS_ERR_NOMEM, "isosurface: out of memory for a %lld-entry table",
+              (long long)cap);
+    iso->hcap = cap;
+  }
+  memset(iso->hash, 0, (size_t)iso->hcap * sizeof *iso->hash);
+  return INS_OK;
+}
+
+/* Per-pass state: the vertices of this pass start at `first`. */
+typedef struct pass {
+  ins_iso *iso;
+  int64_t first;
+  ins_err *e;
+  int64_t used; /* table entries in use */
+} pass;
+
+/* Insert vertex i (known absent) into the table. */
+static void hash_put(ins_iso *iso, int64_t i) {
+  const ins_iso_vert *v = &iso->v[i];
+  uint64_t mask = (uint64_t)iso->hcap - 1, h = hash3(v->a, v->b, v->tag) & mask;
+  while (iso->hash[h].id) h = (h + 1) & mask;
+  iso->hash[h] = (ins_iso_slot){v->a, v->b, v->tag, i + 1};
+}
+
+/* Vertex on mesh edge (a, b) at level tag: found or appended (*isnew).  The
+ * table holds the keys, so a lookup touches one cache line. */
+static ins_status vertex(pass *ps, int64_t a, int64_t b, int32_t tag, int64_t *id, bool *isnew) {
+  ins_iso *iso = ps->iso;
+  uint64_t mask = (uint64_t)iso->hcap - 1;
+  uint64_t h = hash3(a, b, tag) & mask;
+  for (;;) {
+    const ins_iso_slot *sl = &iso->hash[h];
+    if (!sl->id) break;
+    if (sl->a == a && sl->b == b && sl->tag == tag) {
+      *id = sl->id - 1;
+      *isnew = false;
+      return INS_OK;
+    }
+    h = (h + 1) & mask;
+  }
+  INS_TRY(ins_reserve(ps->e, (void **)&iso->v, &iso->vcap, iso->nv + 1, sizeof *iso->v));
+  ins_iso_vert *v = &iso->v[iso->nv];
+  memset(v, 0, sizeof *v);
+  v->a = a;
+  v->b = b;
+  v->tag = tag;
+  iso->hash[h] = (ins_iso_slot){a, b, tag, iso->nv + 1};
+  *id = iso->nv++;
+  *isnew = true;
+  if (2 * ++ps->used > iso->hcap) {
+    int64_t cap = iso->hcap * 2;
+    ins_iso_slot *nh = ins_calloc((size_t)cap, sizeof *nh);
+    INS_CHECK(ps->e, nh, INS_ERR_NOMEM, "isosurface: out of memory growing the vertex table");
+    ins_free(iso->hash);
+    iso->hash = nh;
+    iso->hcap = cap;
+    for (int64_t i = ps->first; i < iso->nv; i++)
+      if (iso->v[i].a >= 0) hash_put(iso, i);
+  }
+  return INS_OK;
+}
+
+/* Jacobian rows d x / d xi_d at natural point xi; with d (nodal values) also
+ * the natural derivatives of the value.  Returns det J. */
+static double jac(const double x[8][3], const double *d, const double xi[3], double J[3][3],
+                  double gxi[3]) {
+  memset(J, 0, 9 * sizeof(double));
+  if (gxi) gxi[0] = gxi[1] = gxi[2] = 0;
+  for (int k = 0; k < 8; k++) {
+    double sx = hex_xi[k][0], sy = hex_xi[k][1], sz = hex_xi[k][2];
+    double fx = 1 + xi[0] * sx, fy = 1 + xi[1] * sy, fz = 1 + xi[2] * sz;
+    double dn[3] = {0.125 * sx * fy * fz, 0.125 * sy * fx * fz, 0.125 * sz * fx * fy};
+    for (int r = 0; r < 3; r++) {
+      for (int c = 0; c < 3; c++) J[r][c] += dn[r] * x[k][c];
+      if (gxi) gxi[r] += dn[r] * d[k];
+    }
+  }
+  return J[0][0] * (J[1][1] * J[2][2] - J[1][2] * J[2][1]) -
+         J[0][1] * (J[1][0] * J[2][2] - J[1][2] * J[2][0]) +
+         J[0][2] * (J[1][0] * J[2][1] - J[1][1] * J[2][0]);
+}
+
+/* Gradient g solving J g = gxi (Cramer); false when J is (nearly) singular. */
+static bool solve3(const double J[3][3], double det, const double b[3], double g[3]) {
+  double s = 0;
+  for (int r = 0; r < 3; r++)
+    for (int c = 0; c < 3; c++) s = fmax(s, fabs(J[r][c]));
+  if (!(fabs(det) > 1e-12 * s * s * s)) return false;
+  for (int c = 0; c < 3; c++) {
+    double M[3][3];
+    memcpy(M, J, sizeof M);
+    for (int r = 0; r < 3; r++) M[r][c] = b[r];
+    g[c] = (M[0][0] * (M[1][1] * M[2][2] - M[1][2] * M[2][1]) -
+            M[0][1] * (M[1][0] * M[2][2] - M[1][2] * M[2][0]) +
+            M[0][2] * (M[1][0] * M[2][1] - M[1][1] * M[2][0])) /
+           det;
+  }
+  return true;
+}
+
+typedef struct hexcut {
+  int face_edge[6][4]; /* hex edge between corner k and k+1 of face f */
+  int edge_faces[12];  /* bit f: the edge lies on face f */
+} hexcut;
+
+static void hexcut_init(hexcut *hc) {
+  memset(hc->edge_faces, 0, sizeof hc->edge_faces);
+  for (int f = 0; f < 6; f++)
+    for (int k = 0; k < 4; k++) {
+      hc->face_edge[f][k] = edge_of(ins_hex_face[f][k], ins_hex_face[f][(k + 1) & 3]);
+      hc->edge_faces[hc->face_edge[f][k]] |= 1 << f;
+    }
+}
+
+static ins_status add_tri(pass *ps, const int64_t v[3], int block, int64_t elem, int32_t tag) {
+  ins_iso *iso = ps->iso;
+  INS_TRY(ins_reserve(ps->e, (void **)&iso->t, &iso->tcap, iso->nt + 1, sizeof *iso->t));
+  ins_iso_tri *t = &iso->t[iso->nt++];
+  t->v[0] = v[0];
+  t->v[1] = v[1];
+  t->v[2] = v[2];
+  t->block = block;
+  t->elem = elem;
+  t->tag = tag;
+  return INS_OK;
+}
+
+/* Triangulate a closed loop of a hex.  A fan diagonal joining two vertices
+ * that lie on one hex face would be a chord of that face, and the hex across
+ * the face may draw the same chord: the edge would then have four triangles.
+ * So the fan starts at a vertex none of whose diagonals is a face chord; when
+ * there is none, the loop is fanned around its centroid, a vertex of its own
+ * (a = -1, its loop vertices listed in iso->cen from offset b). */
+static ins_status triangulate(pass *ps, const int64_t *loop, const int *lmask, int nl, int block,
+                              int64_t elem, int32_t tag) {
+  ins_iso *iso = ps->iso;
+  for (int s0 = 0; s0 < nl; s0++) {
+    bool ok = true;
+    for (int k = 2; k + 1 < nl && ok; k++) ok = !(lmask[s0] & lmask[(s0 + k) % nl]);
+    if (!ok) continue;
+    for (int k = 1; k + 1 < nl; k++) {
+      int64_t tv[3] = {loop[s0], loop[(s0 + k) % nl], loop[(s0 + k + 1) % nl]};
+      if (tv[0] == tv[1] || tv[1] == tv[2] || tv[0] == tv[2]) continue;
+      INS_TRY(add_tri(ps, tv, block, elem, tag));
+    }
+    return INS_OK;
+  }
+  INS_TRY(ins_reserve(ps->e, (void **)&iso->cen, &iso->cen_cap, iso->ncen + nl + 1,
+                      sizeof *iso->cen));
+  INS_TRY(ins_reserve(ps->e, (void **)&iso->v, &iso->vcap, iso->nv + 1, sizeof *iso->v));
+  int64_t c = iso->nv++;
+  ins_iso_vert *v = &iso->v[c];
+  memset(v, 0, sizeof *v);
+  v->a = -1;
+  v->b = iso->ncen;
+  v->tag = tag;
+  iso->cen[iso->ncen++] = nl;
+  for (int k = 0; k < nl; k++) {
+    iso->cen[iso->ncen++] = loop[k];
+    for (int d = 0; d < 3; d++) v->p[d] += iso->v[loop[k]].p[d] / nl;
+  }
+  for (int k = 0; k < nl; k++) {
+    int64_t tv[3] = {c, loop[k], loop[(k + 1) % nl]};
+    if (tv[1] != tv[2]) INS_TRY(add_tri(ps, tv, block, elem, tag));
+  }
+  return INS_OK;
+}
+
+/* Cut one hex at one level.  nd: local node indices; d: value - level at the
+ * 8 corners; s: sign bits (1 = d >= 0, from the shared classification). */
+static ins_status cut_hex(pass *ps, const hexcut *hc, const int64_t nd[8], const double d[8],
+                          const int s[8], const double x[8][3], int32_t tag, int block,
+                          int64_t elem) {
+  int64_t eid[12];
+  for (int k = 0; k < 12; k++) {
+    eid[k] = -1;
+    int la = hex_edge[k][0], lb = hex_edge[k][1];
+    if (s[la] == s[lb]) continue;
+    if (nd[la] > nd[lb]) {
+      int t = la;
+      la = lb;
+      lb = t;
+    }
+    bool isnew;
+    INS_TRY(vertex(ps, nd[la], nd[lb], tag, &eid[k], &isnew));
+    ins_iso_vert *v = &ps->iso->v[eid[k]];
+    double xi[3], t = d[la] / (d[la] - d[lb]);
+    if (isnew) {
+      v->t = t;
+      for (int c = 0; c < 3; c++) v->p[c] = x[la][c] + t * (x[lb][c] - x[la][c]);
+    }
+    for (int c = 0; c < 3; c++) xi[c] = hex_xi[la][c] + t * (hex_xi[lb][c] - hex_xi[la][c]);
+    double J[3][3], gxi[3], g[3];
+    double det = jac(x, d, xi, J, gxi);
+    if (solve3(J, det, gxi, g))
+      for (int c = 0; c < 3; c++) v->g[c] += g[c];
+  }
+  /* Orientation of the hex: an inverted (mirrored) hex reverses its loops. */
+  double J[3][3];
+  static const double centre[3] = {0, 0, 0};
+  bool flip = jac(x, NULL, centre, J, NULL) < 0;
+
+  int64_t from[24], to[24];
+  int ns = 0;
+  for (int f = 0; f < 6; f++) {
+    const int *c = ins_hex_face[f];
+    int64_t xv[4];
+    int start[4], nx = 0;
+    for (int k = 0; k < 4; k++) {
+      int a = c[k], b = c[(k + 1) & 3];
+      if (s[a] == s[b]) continue;
+      xv[nx] = eid[hc->face_edge[f][k]];
+      start[nx] = s[a];
+      nx++;
+    }
+    if (nx == 2) {
+      from[ns] = start[0] ? xv[0] : xv[1];
+      to[ns] = start[0] ? xv[1] : xv[0];
+      ns++;
+    } else if (nx == 4) {
+      bool pos = (d[c[0]] + d[c[2]]) + (d[c[1]] + d[c[3]]) >= 0;
+      for (int i = 0; i < 4; i++) {
+        if (!start[i]) continue;
+        from[ns] = xv[i];
+        to[ns] = xv[pos ? (i + 1) & 3 : (i + 3) & 3];
+        ns++;
+      }
+    }
+  }
+  /* Faces each vertex lies on (a repeated edge of a degenerate hex: the union). */
+  int64_t mid[12];
+  int mmask[12], nm = 0;
+  for (int k = 0; k < 12; k++) {
+    if (eid[k] < 0) continue;
+    int j = 0;
+    while (j < nm && mid[j] != eid[k]) j++;
+    if (j == nm) {
+      mid[nm] = eid[k];
+      mmask[nm++] = 0;
+    }
+    mmask[j] |= hc->edge_faces[k];
+  }
+  bool used[24] = {false};
+  for (int i = 0; i < ns; i++) {
+    if (used[i] || from[i] == to[i]) continue;
+    int64_t loop[24];
+    int lmask[24];
+    int nl = 0;
+    loop[nl++] = from[i];
+    used[i] = true;
+    int64_t cur = to[i];
+    bool closed = false;
+    while (nl < 24) {
+      if (cur == loop[0]) {
+        closed = true;
+        break;
+      }
+      int j = -1;
+      for (int k = 0; k < ns; k++)
+        if (!used[k] && from[k] == cur && to[k] != cur) {
+          j = k;
+          break;
+        }
+      if (j < 0) break;
+      used[j] = true;
+      loop[nl++] = cur;
+      cur = to[j];
+    }
+    if (!closed || nl < 3) continue;
+    if (flip)
+      for (int k = 0; k < nl / 2; k++) {
+        int64_t t = loop[k];
+        loop[k] = loop[nl - 1 - k];
+        loop[nl - 1 - k] = t;
+      }
+    for (int k = 0; k < nl; k++) {
+      lmask[k] = 0;
+      for (int j = 0; j < nm; j++)
+        if (mid[j] == loop[k]) lmask[k] = mmask[j];
+    }
+    INS_TRY(triangulate(ps, loop, lmask, nl, block, elem, tag));
+  }
+  return INS_OK;
+}
+
+/* Load the 8 local node indices of hex e of block b. */
+static inline void hex_nodes(const ins_block *b, int64_t e, int64_t nd[8]) {
+  const ins_view *v = &b->conn;
+  if (v->type == INS_INT32 && v->stride == 4) {
+    const int32_t *c = (const int32_t *)v->data + 8 * e;
+    for (int j = 0; j < 8; j++) nd[j] = (int64_t)c[j] - b->base;
+  } else if (v->type == INS_INT64 && v->stride == 8) {
+    const int64_t *c = (const int64_t *)v->data + 8 * e;
+    for (int j = 0; j < 8; j++) nd[j] = c[j] - b->base;
+  } else {
+    for (int j = 0; j < 8; j++) nd[j] = ins_block_node(b, e, j);
+  }
+}
+
+static inline uint8_t sign_of(double v, const double *lev, int n) {
+  if (!isfinite(v)) return 0x80;
+  uint8_t s = 0;
+  for (int j = 0; j < n; j++) s |= (uint8_t)((v >= lev[j]) << j);
+  return s;
+}
+
+/* Sign bits of nodes for levels lev[0..n-1] (n <= 7). */
+static void classify(const ins_view *sv, int64_t nn, const double *lev, int n, uint8_t *sign,
+                     int threads) {
+  (void)threads;
+  if (sv->type == INS_FLOAT64) {
+    const char *base = sv->data;
+    int64_t st = sv->stride;
+    OMP(omp parallel for num_threads(threads) schedule(static))
+    for (int64_t i = 0; i < nn; i++) sign[i] = sign_of(*(const double *)(base + i * st), lev, n);
+  } else {
+    OMP(omp parallel for num_threads(threads) schedule(static))
+    for (int64_t i = 0; i < nn; i++) sign[i] = sign_of(ins_view_get(sv, i), lev, n);
+  }
+}
+
+/* Hexes k0..k1-1 of block bi whose corner signs differ, appended to one list. */
+static ins_status scan(ins_err *e, ins_iso *iso, int slot, const ins_block *b, int bi,
+                       int64_t k0, int64_t k1, const uint8_t *hex_act) {
+  const uint8_t *sign = iso->sign;
+  for (int64_t k = k0; k < k1; k++) {
+    if (hex_act && !hex_act[b->first + k]) continue;
+    int64_t nd[8];
+    hex_nodes(b, k, nd);
+    uint8_t an = 0xff, orr = 0;
+    for (int j = 0; j < 8; j++) {
+      uint8_t sj = sign[nd[j]];
+      an &= sj;
+      orr |= sj;
+    }
+    uint8_t cross = (uint8_t)(an ^ orr);
+    if (!cross || (orr & 0x80)) continue;
+    if (iso->nhit[slot] == iso->hit_cap[slot])
+      INS_TRY(ins_reserve(e, (void **)&iso->hit[slot], &iso->hit_cap[slot], iso->nhit[slot] + 1,
+                          sizeof **iso->hit));
+    iso->hit[slot][iso->nhit[slot]++] = (ins_iso_hit){k, bi, cross};
+  }
+  return INS_OK;
+}
+
+ins_status ins_iso_levels(ins_err *e, ins_iso *iso, const ins_mesh *m, const ins_view *scalar,
+                          const double *lev, int nlev, int tag0, const uint8_t *hex_act,
+                          ins_xyz_fn xyz, void *xyz_user, int threads) {
+  INS_CHECK(e, nlev >= 0 && (nlev == 0 || lev), INS_ERR_ARG, "isosurface: bad level list");
+  if (nlev == 0 || m->n_nodes == 0 || m->n_hex == 0) return INS_OK;
+  int nth = 1;
+  (void)threads;
+#ifdef _OPENMP
+  nth = threads > 0 ? threads : omp_get_max_threads();
+#endif
+  if (nth > INS_ISO_MAX_THREADS) nth = INS_ISO_MAX_THREADS;
+  if (nth < 1) nth = 1;
+  INS_TRY(ins_reserve(e, (void **)&iso->sign, &iso->sign_cap, m->n_nodes, 1));
+  hexcut hc;
+  hexcut_init(&hc);
+  for (int l0 = 0; l0 < nlev; l0 += INS_ISO_PASS) {
+    int nl = nlev - l0 < INS_ISO_PASS ? nlev - l0 : INS_ISO_PASS;
+    classify(scalar, m->n_nodes, lev + l0, nl, iso->sign, nth);
+    pass ps = {iso, iso->nv, e, 0};
+    /* A surface crosses O(n^(2/3)) of n hexes; start the table there. */
+    double side = cbrt((double)m->n_hex);
+    INS_TRY(hash_init(e, iso, (int64_t)(side * side)));
+    for (int bi = 0; bi < m->n_blocks; bi++) {
+      const ins_block *b = &m->blocks[bi];
+      if (b->type != INS_HEX8 || b->n == 0) continue;
+      /* Scan in nth contiguous chunks (in parallel), then cut in chunk order:
+       * the output does not depend on the thread count. */
+      ins_status st[INS_ISO_MAX_THREADS];
+      ins_err te[INS_ISO_MAX_THREADS];
+      int nc = b->n < 4096 ? 1 : nth;
+      OMP(omp parallel for num_threads(nc) schedule(static, 1))
+      for (int c = 0; c < nc; c++) {
+        iso->nhit[c] = 0;
+        st[c] = scan(&te[c], iso, c, b, bi, b->n * c / nc, b->n * (c + 1) / nc, hex_act);
+      }
+      for (int c = 0; c < nc; c++)
+        if (st[c] != INS_OK) {
+          *e = te[c];
+          return st[c];
+        }
+      for (int c = 0; c < nc; c++)
+        for (int64_t q = 0; q < iso->nhit[c]; q++) {
+          const ins_iso_hit *hit = &iso->hit[c][q];
+          int64_t nd[8];
+          if (q + 8 < iso->nhit[c]) { /* the corners of a later hex: random nodes, far apart */
+            hex_nodes(b, iso->hit[c][q + 8].elem, nd);
+            for (int j = 0; j < 8; j++) {
+              __builtin_prefetch((const char *)m->x.data + nd[j] * m->x.stride);
+              __builtin_prefetch((const char *)scalar->data + nd[j] * scalar->stride);
+            }
+          }
+          if (q + 16 < iso->nhit[c])
+            __builtin_prefetch((const char *)b->conn.data +
+                               iso->hit[c][q + 16].elem * 8 * b->conn.stride);
+          hex_nodes(b, hit->elem, nd);
+          double x[8][3], val[8];
+          if (xyz)
+            for (int j = 0; j < 8; j++) xyz(xyz_user, nd[j], x[j]);
+          else
+            for (int j = 0; j < 8; j++) ins_node_xyz(m, nd[j], x[j]);
+          if (scalar->type == INS_FLOAT64)
+            for (int j = 0; j < 8; j++)
+              val[j] = *(const double *)((const char *)scalar->data + nd[j] * scalar->stride);
+          else
+            for (int j = 0; j < 8; j++) val[j] = ins_view_get(scalar, nd[j]);
+          for (int j = 0; j < nl; j++) {
+            if (!((hit->cross >> j) & 1)) continue;
+            double d[8];
+            int sg[8];
+            for (int q2 = 0; q2 < 8; q2++) {
+              d[q2] = val[q2] - lev[l0 + j];
+              sg[q2] = (iso->sign[nd[q2]] >> j) & 1;
+            }
+            INS_TRY(cut_hex(&ps, &hc, nd, d, sg, (const double(*)[3])x, tag0 + l0 + j, bi,
+                            hit->elem));
+          }
+        }
+    }
+  }
+  return INS_OK;
+}
+
+/* Effective gradient of vertex i: its own sum, or the sum over a centroid's loop. */
+static void vert_grad(const ins_iso *iso, int64_t i, double g[3]) {
+  const ins_iso_vert *v = &iso->v[i];
+  if (v->a >= 0) {
+    memcpy(g, v->g, 3 * sizeof *g);
+    return;
+  }
+  g[0] = g[1] = g[2] = 0;
+  const int64_t *c = iso->cen + v->b;
+  for (int64_t k = 1; k <= c[0]; k++)
+    for (int d = 0; d < 3; d++) g[d] += iso->v[c[k]].g[d];
+}
+
+void ins_iso_normals(const ins_iso *iso, float *nrm) {
+  bool any_zero = false;
+  for (int64_t i = 0; i < iso->nv; i++) {
+    double g[3];
+    vert_grad(iso, i, g);
+    double l = sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
+    if (l > 0) {
+      for (int c = 0; c < 3; c++) nrm[3 * i + c] = (float)(g[c] / l);
+    } else {
+      nrm[3 * i] = nrm[3 * i + 1] = nrm[3 * i + 2] = 0;
+      any_zero = true;
+    }
+  }
+  if (!any_zero) return;
+  /* Where the gradient vanished (collapsed corners): area-weighted triangle
+   * normals, which point the same way by the winding. */
+  for (int64_t t = 0; t < iso->nt; t++) {
+    const int64_t *v = iso->t[t].v;
+    const double *p0 = iso->v[v[0]].p, *p1 = iso->v[v[1]].p, *p2 = iso->v[v[2]].p;
+    double a[3] = {p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2]};
+    double b[3] = {p2[0] - p0[0], p2[1] - p0[1], p2[2] - p0[2]};
+    double n[3] = {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
+    for (int k = 0; k < 3; k++) {
+      double g[3];
+      vert_grad(iso, v[k], g);
+      if (g[0] == 0 && g[1] == 0 && g[2] == 0)
+        for (int c = 0; c < 3; c++) nrm[3 * v[k] + c] += (float)n[c];
+    }
+  }
+  for (int64_t i = 0; i < iso->nv; i++) {
+    double g[3];
+    vert_grad(iso, i, g);
+    if (g[0] != 0 || g[1] != 0 || g[2] != 0) continue;
+    float *q = nrm + 3 * i;
+    double l = sqrt((double)q[0] * q[0] + (double)q[1] * q[1] + (double)q[2] * q[2]);
+    if (l > 0)
+      for (int c = 0; c < 3; c++) q[c] = (float)(q[c] / l);
+  }
+}
+
+void ins_iso_interp(const ins_iso *iso, const ins_field *f, float *out) {
+  int nc = f->ncomp;
+  for (int64_t i = 0; i < iso->nv; i++) {
+    const ins_iso_vert *v = &iso->v[i];
+    float *o = out + (int64_t)nc * i;
+    if (v->a >= 0) {
+      for (int c = 0; c < nc; c++) {
+        double fa = ins_field_nodal_get(f, v->a, c), fb = ins_field_nodal_get(f, v->b, c);
+        o[c] = (float)(fa + v->t * (fb - fa));
+      }
+    } else {
+      const int64_t *cl = iso->cen + v->b;
+      for (int c = 0; c < nc; c++) {
+        double s = 0;
+        for (int64_t k = 1; k <= cl[0]; k++) s += out[(int64_t)nc * cl[k] + c];
+        o[c] = (float)(s / (double)cl[0]);
+      }
+    }
+  }
+}
+
+ins_status ins_iso_to_polydata(ins_err *e, const ins_iso *iso, ins_polydata *pd) {
+  INS_TRY(ins_pd_reserve_points(e, pd, iso->nv));
+  for (int64_t i = 0; i < iso->nv; i++) memcpy(pd->pts + 3 * i, iso->v[i].p, 3 * sizeof(double));
+  pd->npts = iso->nv;
+  INS_TRY(ins_reserve(e, (void **)&pd->poly_off, &pd->poly_off_cap, iso->nt + 1,
+                      sizeof *pd->poly_off));
+  INS_TRY(ins_reserve(e, (void **)&pd->poly_conn, &pd->poly_conn_cap, 3 * iso->nt,
+                      sizeof *pd->poly_conn));
+  for (int64_t t = 0; t <= iso->nt; t++) pd->poly_off[t] = 3 * t;
+  for (int64_t t = 0; t < iso->nt; t++) memcpy(pd->poly_conn + 3 * t, iso->t[t].v, 3 * sizeof(int64_t));
+  pd->npolys = iso->nt;
+  float *nrm;
+  INS_TRY(ins_pd_point_array(e, pd, "Normals", 3, INS_FLOAT32, iso->nv, (void **)&nrm));
+  ins_iso_normals(iso, nrm);
+  return INS_OK;
+}

@@ -1,0 +1,492 @@
+/* Isosurface and cut-plane kernel (insitu/iso.c). */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <cmocka.h>
+#include <math.h>
+#include <stdlib.h>
+
+#include "testutil.h"
+#include "volume.h"
+
+/* A one-block hex mesh over borrowed arrays. */
+typedef struct tmesh {
+  ins_mesh m;
+  ins_block b;
+} tmesh;
+
+static void tmesh_make(tmesh *t, int64_t nn, const double *xyz, int64_t nh, const int64_t *conn) {
+  memset(t, 0, sizeof *t);
+  t->b.type = INS_HEX8;
+  t->b.npe = 8;
+  t->b.n = nh;
+  t->b.conn = (ins_view){conn, INS_INT64, 8};
+  t->m.n_nodes = nn;
+  t->m.x = (ins_view){xyz, INS_FLOAT64, 24};
+  t->m.y = (ins_view){xyz + 1, INS_FLOAT64, 24};
+  t->m.z = (ins_view){xyz + 2, INS_FLOAT64, 24};
+  t->m.n_blocks = 1;
+  t->m.blocks = &t->b;
+  t->m.n_hex = nh;
+}
+
+/* Topology of a triangle soup: every undirected edge used by exactly two
+ * triangles, once in each direction (closed and consistently oriented);
+ * returns V - E + F over the referenced vertices. */
+static int cmp_edge(const void *a, const void *b) {
+  const int64_t *x = a, *y = b;
+  if (x[0] != y[0]) return x[0] < y[0] ? -1 : 1;
+  if (x[1] != y[1]) return x[1] < y[1] ? -1 : 1;
+  return (x[2] > y[2]) - (x[2] < y[2]);
+}
+static void check_closed(const ins_iso *iso, int64_t *euler) {
+  int64_t ne = 3 * iso->nt;
+  int64_t *ed = malloc((size_t)(ne > 0 ? ne : 1) * 3 * sizeof *ed);
+  char *used = calloc((size_t)iso->nv + 1, 1);
+  for (int64_t t = 0; t < iso->nt; t++)
+    for (int k = 0; k < 3; k++) {
+      int64_t a = iso->t[t].v[k], b = iso->t[t].v[(k + 1) % 3];
+      assert_true(a != b);
+      used[a] = 1;
+      int64_t *r = ed + 3 * (3 * t + k);
+      r[0] = a < b ? a : b;
+      r[1] = a < b ? b : a;
+      r[2] = a < b ? 1 : -1; /* direction */
+    }
+  qsort(ed, (size_t)ne, 3 * sizeof *ed, cmp_edge);
+  int64_t nedges = 0;
+  for (int64_t i = 0; i < ne; i += 2) {
+    assert_true(i + 1 < ne);
+    assert_true(ed[3 * i] == ed[3 * i + 3] && ed[3 * i + 1] == ed[3 * i + 4]);
+    assert_true(ed[3 * i + 2] == -1 && ed[3 * i + 5] == 1);
+    if (i + 2 < ne) assert_false(ed[3 * i] == ed[3 * i + 6] && ed[3 * i + 1] == ed[3 * i + 7]);
+    nedges++;
+  }
+  int64_t nv = 0;
+  for (int64_t i = 0; i < iso->nv; i++) nv += used[i];
+  *euler = nv - nedges + iso->nt;
+  free(ed);
+  free(used);
+}
+
+static double tri_area(const ins_iso *iso, double *signed_vol, const double c[3]) {
+  double a = 0, vol = 0;
+  for (int64_t t = 0; t < iso->nt; t++) {
+    const double *p0 = iso->v[iso->t[t].v[0]].p, *p1 = iso->v[iso->t[t].v[1]].p,
+                 *p2 = iso->v[iso->t[t].v[2]].p;
+    double u[3], w[3], n[3], q[3];
+    for (int d = 0; d < 3; d++) {
+      u[d] = p1[d] - p0[d];
+      w[d] = p2[d] - p0[d];
+      q[d] = p0[d] - c[d];
+    }
+    n[0] = u[1] * w[2] - u[2] * w[1];
+    n[1] = u[2] * w[0] - u[0] * w[2];
+    n[2] = u[0] * w[1] - u[1] * w[0];
+    a += 0.5 * sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+    vol += (q[0] * n[0] + q[1] * n[1] + q[2] * n[2]) / 6.0;
+  }
+  if (signed_vol) *signed_vol = vol;
+  return a;
+}
+
+/* Apply one of the 24 proper rotations of the local hex numbering. */
+static void rotate_hex(int64_t c[8], int r) {
+  static const int rz[8] = {1, 2, 3, 0, 5, 6, 7, 4}; /* about z */
+  static const int rx[8] = {3, 2, 6, 7, 0, 1, 5, 4}; /* about x */
+  static const int ry[8] = {4, 0, 3, 7, 5, 1, 2, 6}; /* about y */
+  int64_t t[8];
+  for (int k = 0; k < r % 4; k++) {
+    for (int j = 0; j < 8; j++) t[j] = c[rz[j]];
+    memcpy(c, t, sizeof t);
+  }
+  int q = (r / 4) % 6; /* which face goes to the bottom */
+  const int *op = q < 4 ? rx : ry;
+  int times = q < 4 ? q : (q == 4 ? 1 : 3);
+  for (int k = 0; k < times; k++) {
+    for (int j = 0; j < 8; j++) t[j] = c[op[j]];
+    memcpy(c, t, sizeof t);
+  }
+}
+
+static double hex_det(const double *xyz, const int64_t c[8]) {
+  /* sign of the centre Jacobian: (x1-x0 + ...) approximated by edge vectors */
+  double a[3], b[3], d[3];
+  for (int k = 0; k < 3; k++) {
+    a[k] = (xyz[3 * c[1] + k] + xyz[3 * c[2] + k] + xyz[3 * c[5] + k] + xyz[3 * c[6] + k]) -
+           (xyz[3 * c[0] + k] + xyz[3 * c[3] + k] + xyz[3 * c[4] + k] + xyz[3 * c[7] + k]);
+    b[k] = (xyz[3 * c[2] + k] + xyz[3 * c[3] + k] + xyz[3 * c[6] + k] + xyz[3 * c[7] + k]) -
+           (xyz[3 * c[0] + k] + xyz[3 * c[1] + k] + xyz[3 * c[4] + k] + xyz[3 * c[5] + k]);
+    d[k] = (xyz[3 * c[4] + k] + xyz[3 * c[5] + k] + xyz[3 * c[6] + k] + xyz[3 * c[7] + k]) -
+           (xyz[3 * c[0] + k] + xyz[3 * c[1] + k] + xyz[3 * c[2] + k] + xyz[3 * c[3] + k]);
+  }
+  return a[0] * (b[1] * d[2] - b[2] * d[1]) - a[1] * (b[0] * d[2] - b[2] * d[0]) +
+         a[2] * (b[0] * d[1] - b[1] * d[0]);
+}
+
+static void test_rotations_proper(void **state) {
+  (void)state;
+  tu_box b;
+  tu_box_make(&b, 1, 1, 1, 1, 1, 1, 0);
+  for (int r = 0; r < 24; r++) {
+    int64_t c[8];
+    memcpy(c, b.conn, sizeof c);
+    rotate_hex(c, r);
+    assert_true(hex_det(b.xyz, c) > 0);
+    for (int i = 0; i < 8; i++) /* still a permutation */
+      for (int j = i + 1; j < 8; j++) assert_true(c[i] != c[j]);
+  }
+  tu_box_free(&b);
+}
+
+typedef struct sphere_case {
+  double area, vol;
+  int64_t nt, euler;
+} sphere_case;
+
+static const double C[3] = {0.5123, 0.4871, 0.5037};
+static const double R = 0.3;
+
+/* Distance-to-C sphere of radius R in the unit box; mode 1 rotates every hex's
+ * local numbering and the whole geometry, mode 2 also mirrors some hexes. */
+static sphere_case sphere(int n, unsigned seed, int mode) {
+  tu_box b;
+  tu_box_make(&b, n, n, n, 1, 1, 1, seed);
+  uint64_t rs = seed + 7;
+  double *val = malloc((size_t)b.n_nodes * sizeof *val);
+  double Q[3][3] = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}}, c[3] = {C[0], C[1], C[2]};
+  if (mode) { /* rotation by 0.7 rad about (1,2,2)/3 */
+    double ax[3] = {1.0 / 3, 2.0 / 3, 2.0 / 3}, th = 0.7, cs = cos(th), sn = sin(th);
+    for (int i = 0; i < 3; i++)
+      for (int j = 0; j < 3; j++)
+        Q[i][j] = cs * (i == j) + (1 - cs) * ax[i] * ax[j] +
+                  sn * ((i == 1 && j == 0) ? ax[2] : (i == 0 && j == 1) ? -ax[2]
+                        : (i == 0 && j == 2) ? ax[1] : (i == 2 && j == 0) ? -ax[1]
+                        : (i == 2 && j == 1) ? ax[0] : (i == 1 && j == 2) ? -ax[0] : 0);
+  }
+  for (int64_t i = 0; i < b.n_nodes; i++) {
+    double p[3];
+    for (int d = 0; d < 3; d++) p[d] = Q[d][0] * b.xyz[3 * i] + Q[d][1] * b.xyz[3 * i + 1] + Q[d][2] * b.xyz[3 * i + 2];
+    memcpy(b.xyz + 3 * i, p, sizeof p);
+  }
+  double cc[3];
+  for (int d = 0; d < 3; d++) cc[d] = Q[d][0] * c[0] + Q[d][1] * c[1] + Q[d][2] * c[2];
+  for (int64_t i = 0; i < b.n_nodes; i++) {
+    double s = 0;
+    for (int d = 0; d < 3; d++) s += (b.xyz[3 * i + d] - cc[d]) * (b.xyz[3 * i + d] - cc[d]);
+    val[i] = sqrt(s);
+  }
+  if (mode)
+    for (int64_t h = 0; h < b.n_hex; h++) {
+      rotate_hex(b.conn + 8 * h, (int)(tu_rand(&rs) % 24));
+      if (mode == 2 && tu_rand(&rs) % 3 == 0) { /* mirror: swap bottom and top */
+        int64_t *q = b.conn + 8 * h, t[4];
+        memcpy(t, q, sizeof t);
+        memcpy(q, q + 4, sizeof t);
+        memcpy(q + 4, t, sizeof t);
+      }
+    }
+  tmesh tm;
+  tmesh_make(&tm, b.n_nodes, b.xyz, b.n_hex, b.conn);
+  ins_iso iso = {0};
+  ins_err e = {0};
+  ins_view sv = {val, INS_FLOAT64, 8};
+  double lev = R;
+  assert_int_equal(ins_iso_levels(&e, &iso, &tm.m, &sv, &lev, 1, 0, NULL, NULL, NULL, 0), INS_OK);
+  sphere_case r;
+  r.nt = iso.nt;
+  check_closed(&iso, &r.euler);
+  r.area = tri_area(&iso, &r.vol, cc);
+  /* normals: unit, pointing outward (towards increasing distance) */
+  float *nrm = malloc((size_t)(3 * iso.nv + 3) * sizeof *nrm);
+  ins_iso_normals(&iso, nrm);
+  for (int64_t i = 0; i < iso.nv; i++) {
+    double q[3], dot = 0, l = 0;
+    for (int d = 0; d < 3; d++) {
+      q[d] = (iso.v[i].p[d] - cc[d]) / R;
+      dot += q[d] * nrm[3 * i + d];
+      l += (double)nrm[3 * i + d] * nrm[3 * i + d];
+    }
+    assert_true(fabs(l - 1) < 1e-5);
+    assert_true(dot > 0.95);
+  }
+  free(nrm);
+  ins_iso_free(&iso);
+  free(val);
+  tu_box_free(&b);
+  return r;
+}
+
+static void test_sphere_closed_converges(void **state) {
+  (void)state;
+  double exact = 4 * M_PI * R * R, err[3];
+  int ns[3] = {10, 20, 40};
+  for (int i = 0; i < 3; i++) {
+    sphere_case s = sphere(ns[i], 0, 0);
+    assert_int_equal(s.euler, 2);
+    assert_true(s.vol > 0);
+    if (!(fabs(s.vol - 4.0 / 3 * M_PI * R * R * R) < 0.1 * s.vol)) fail_msg("n %d vol %g area %g", ns[i], s.vol, s.area);
+    err[i] = fabs(s.area - exact) / exact;
+  }
+  for (int i = 0; i + 1 < 3; i++) {
+    double ratio = err[i] / err[i + 1];
+    if (!(ratio > 3.0 && ratio < 5.5))
+      fail_msg("area error ratio %g (errors %g %g)", ratio, err[i], err[i + 1]);
+  }
+}
+
+static void test_sphere_permuted_rotated(void **state) {
+  (void)state;
+  double exact = 4 * M_PI * R * R;
+  sphere_case ref = sphere(20, 0, 0);
+  for (unsigned seed = 1; seed <= 3; seed++) {
+    for (int mode = 1; mode <= 2; mode++) {
+      sphere_case s = sphere(20, seed, mode);
+      assert_int_equal(s.euler, 2);
+      assert_true(s.vol > 0);
+      assert_int_equal(s.nt, ref.nt);
+      assert_true(fabs(s.area - exact) < 2 * fabs(ref.area - exact) + 1e-3 * exact);
+    }
+  }
+}
+
+/* Every hex of an n^3 box split into 2 wedges or 6 tets written as degenerate
+ * hexes: the sphere is still closed. */
+static void test_sphere_degenerate(void **state) {
+  (void)state;
+  for (int kind = 0; kind < 2; kind++) {
+    int n = 16;
+    tu_box b;
+    tu_box_make(&b, n, n, n, 1, 1, 1, 5);
+    int per = kind == 0 ? 2 : 6;
+    int64_t nh = b.n_hex * per;
+    int64_t *conn = malloc((size_t)(8 * nh) * sizeof *conn);
+    for (int64_t h = 0; h < b.n_hex; h++) {
+      const int64_t *c = b.conn + 8 * h;
+      int64_t *o = conn + 8 * per * h;
+      if (kind == 0) {
+        int64_t w[2][8] = {{c[0], c[1], c[2], c[2], c[4], c[5], c[6], c[6]},
+                           {c[0], c[2], c[3], c[3], c[4], c[6], c[7], c[7]}};
+        memcpy(o, w, sizeof w);
+      } else {
+        static const int perm[6][3] = {{0, 1, 2}, {0, 2, 1}, {1, 0, 2},
+                                       {1, 2, 0}, {2, 0, 1}, {2, 1, 0}};
+        for (int p = 0; p < 6; p++) { /* Kuhn: 0 -> +e_a -> +e_b -> 6 */
+          int bit[3] = {0, 0, 0}, v[4];
+          v[0] = 0;
+          for (int s = 0; s < 3; s++) {
+            bit[perm[p][s]] = 1;
+            int x = bit[0], y = bit[1], z = bit[2];
+            v[s + 1] = z * 4 + (y ? (x ? 2 : 3) : (x ? 1 : 0));
+          }
+          int64_t t[8] = {c[v[0]], c[v[1]], c[v[2]], c[v[2]], c[v[3]], c[v[3]], c[v[3]], c[v[3]]};
+          double q[3][3];
+          for (int s = 0; s < 3; s++)
+            for (int d = 0; d < 3; d++) q[s][d] = b.xyz[3 * c[v[s + 1]] + d] - b.xyz[3 * c[v[0]] + d];
+          double det = q[0][0] * (q[1][1] * q[2][2] - q[1][2] * q[2][1]) -
+                       q[0][1] * (q[1][0] * q[2][2] - q[1][2] * q[2][0]) +
+                       q[0][2] * (q[1][0] * q[2][1] - q[1][1] * q[2][0]);
+          if (det < 0) { /* make the base triangle counter-clockwise seen from the apex */
+            int64_t s = t[1];
+            t[1] = t[2];
+            t[2] = t[3] = s;
+          }
+          memcpy(o + 8 * p, t, sizeof t);
+        }
+      }
+    }
+    double *val = malloc((size_t)b.n_nodes * sizeof *val);
+    for (int64_t i = 0; i < b.n_nodes; i++) {
+      double s = 0;
+      for (int d = 0; d < 3; d++) s += (b.xyz[3 * i + d] - C[d]) * (b.xyz[3 * i + d] - C[d]);
+      val[i] = sqrt(s);
+    }
+    tmesh tm;
+    tmesh_make(&tm, b.n_nodes, b.xyz, nh, conn);
+    ins_iso iso = {0};
+    ins_err e = {0};
+    ins_view sv = {val, INS_FLOAT64, 8};
+    double lev = R;
+    assert_int_equal(ins_iso_levels(&e, &iso, &tm.m, &sv, &lev, 1, 0, NULL, NULL, NULL, 0), INS_OK);
+    int64_t euler;
+    check_closed(&iso, &euler);
+    assert_int_equal(euler, 2);
+    double vol, a = tri_area(&iso, &vol, C), exact = 4 * M_PI * R * R;
+    assert_true(vol > 0);
+    assert_true(fabs(a - exact) < 0.02 * exact);
+    ins_iso_free(&iso);
+    free(val);
+    free(conn);
+    tu_box_free(&b);
+  }
+}
+
+/* Several levels in one pass: nested spheres, each closed, tagged by level. */
+static void test_levels(void **state) {
+  (void)state;
+  tu_box b;
+  tu_box_make(&b, 24, 24, 24, 1, 1, 1, 3);
+  double *val = malloc((size_t)b.n_nodes * sizeof *val);
+  for (int64_t i = 0; i < b.n_nodes; i++) {
+    double s = 0;
+    for (int d = 0; d < 3; d++) s += (b.xyz[3 * i + d] - C[d]) * (b.xyz[3 * i + d] - C[d]);
+    val[i] = sqrt(s);
+  }
+  tmesh tm;
+  tmesh_make(&tm, b.n_nodes, b.xyz, b.n_hex, b.conn);
+  ins_iso iso = {0};
+  ins_err e = {0};
+  ins_view sv = {val, INS_FLOAT64, 8};
+  double lev[9] = {0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.42, 0.44};
+  assert_int_equal(ins_iso_levels(&e, &iso, &tm.m, &sv, lev, 9, 10, NULL, NULL, NULL, 0), INS_OK);
+  int64_t euler;
+  check_closed(&iso, &euler);
+  assert_int_equal(euler, 18);
+  double area[9] = {0};
+  for (int64_t t = 0; t < iso.nt; t++) {
+    const ins_iso_tri *tr = &iso.t[t];
+    assert_true(tr->tag >= 10 && tr->tag < 19);
+    for (int k = 0; k < 3; k++) assert_int_equal(iso.v[tr->v[k]].tag, tr->tag);
+    const double *p0 = iso.v[tr->v[0]].p, *p1 = iso.v[tr->v[1]].p, *p2 = iso.v[tr->v[2]].p;
+    double u[3], w[3];
+    for (int d = 0; d < 3; d++) {
+      u[d] = p1[d] - p0[d];
+      w[d] = p2[d] - p0[d];
+    }
+    double n0 = u[1] * w[2] - u[2] * w[1], n1 = u[2] * w[0] - u[0] * w[2],
+           n2 = u[0] * w[1] - u[1] * w[0];
+    area[tr->tag - 10] += 0.5 * sqrt(n0 * n0 + n1 * n1 + n2 * n2);
+  }
+  for (int j = 0; j < 9; j++) {
+    double ex = 4 * M_PI * lev[j] * lev[j];
+    double hr = (1.0 / 24) / lev[j]; /* trilinear interpolation error ~ (h/r)^2 */
+    if (!(fabs(area[j] - ex) < 0.5 * hr * hr * ex)) fail_msg("level %d area %g exact %g", j, area[j], ex);
+  }
+  /* inactive hexes are skipped: nothing when all are off */
+  uint8_t *act = calloc((size_t)b.n_hex, 1);
+  ins_iso_reset(&iso);
+  assert_int_equal(ins_iso_levels(&e, &iso, &tm.m, &sv, lev, 9, 0, act, NULL, NULL, 0), INS_OK);
+  assert_int_equal(iso.nt, 0);
+  assert_int_equal(iso.nv, 0);
+  free(act);
+  ins_iso_free(&iso);
+  free(val);
+  tu_box_free(&b);
+}
+
+/* Plane cuts through a 4x3x5 box over [0,2]x[0,1]x[0,3]: the signed distance
+ * is trilinear-exact, so the area is the exact cross-section. */
+static void test_cut_exact(void **state) {
+  (void)state;
+  tu_box b;
+  tu_box_make(&b, 4, 3, 5, 2, 1, 3, 11);
+  tmesh tm;
+  tmesh_make(&tm, b.n_nodes, b.xyz, b.n_hex, b.conn);
+  double *val = malloc((size_t)b.n_nodes * sizeof *val);
+  struct {
+    double p[3], n[3], area;
+    int64_t nt; /* expected triangles, or -1 */
+  } cs[] = {
+      {{0, 0, 1.3}, {0, 0, 1}, 2.0, 4 * 3 * 2},   /* between node layers: 2 triangles per hex */
+      {{0, 0, 1.2}, {0, 0, -1}, 2.0, 4 * 3 * 2},  /* through a node layer */
+      {{0.7, 0, 0}, {1, 0, 0}, 3.0, 3 * 5 * 2},
+      {{1, 0.5, 1.5}, {0, 3, 1}, -1, -1}, /* oblique */
+  };
+  for (size_t k = 0; k < sizeof cs / sizeof cs[0]; k++) {
+    double l = sqrt(cs[k].n[0] * cs[k].n[0] + cs[k].n[1] * cs[k].n[1] + cs[k].n[2] * cs[k].n[2]);
+    for (int64_t i = 0; i < b.n_nodes; i++) {
+      double s = 0;
+      for (int d = 0; d < 3; d++) s += (b.xyz[3 * i + d] - cs[k].p[d]) * cs[k].n[d] / l;
+      val[i] = s;
+    }
+    ins_iso iso = {0};
+    ins_err e = {0};
+    ins_view sv = {val, INS_FLOAT64, 8};
+    double lev = 0;
+    assert_int_equal(ins_iso_levels(&e, &iso, &tm.m, &sv, &lev, 1, 0, NULL, NULL, NULL, 0), INS_OK);
+    double a = tri_area(&iso, NULL, cs[k].p);
+    /* plane 3y + z = 3 runs from (y=1, z=0) to (y=0, z=3): length sqrt(10),
+     * times the x extent 2. */
+    double exact = k == 3 ? 2 * sqrt(10.0) : cs[k].area;
+    if (fabs(a - exact) > 1e-12 * exact) fail_msg("cut %zu: area %.15g, exact %.15g", k, a, exact);
+    if (cs[k].nt >= 0) assert_int_equal(iso.nt, cs[k].nt);
+    /* normals = the plane normal; triangles wound the same way */
+    float *nrm = malloc((size_t)(3 * iso.nv + 3) * sizeof *nrm);
+    ins_iso_normals(&iso, nrm);
+    for (int64_t i = 0; i < iso.nv; i++)
+      for (int d = 0; d < 3; d++) assert_true(fabs(nrm[3 * i + d] - cs[k].n[d] / l) < 1e-6);
+    for (int64_t t = 0; t < iso.nt; t++) {
+      const double *p0 = iso.v[iso.t[t].v[0]].p, *p1 = iso.v[iso.t[t].v[1]].p,
+                   *p2 = iso.v[iso.t[t].v[2]].p;
+      double u[3], w[3];
+      for (int d = 0; d < 3; d++) {
+        u[d] = p1[d] - p0[d];
+        w[d] = p2[d] - p0[d];
+      }
+      double dn = (u[1] * w[2] - u[2] * w[1]) * cs[k].n[0] + (u[2] * w[0] - u[0] * w[2]) * cs[k].n[1] +
+                  (u[0] * w[1] - u[1] * w[0]) * cs[k].n[2];
+      assert_true(dn >= 0);
+    }
+    free(nrm);
+    ins_iso_free(&iso);
+  }
+  free(val);
+  tu_box_free(&b);
+}
+
+/* A random field on a permuted box with rotated and mirrored hexes, boundary
+ * nodes held above every level: each level set is closed, so every edge must
+ * be shared by two triangles in opposite directions.  Values are quarters, so
+ * many nodes sit exactly on a level, and alternating faces are common. */
+static void test_random_closed(void **state) {
+  (void)state;
+  for (unsigned seed = 1; seed <= 20; seed++) {
+    int n = 7;
+    tu_box b;
+    tu_box_make(&b, n, n, n, 1, 1, 1, seed);
+    uint64_t rs = seed * 31 + 1;
+    double *val = malloc((size_t)b.n_nodes * sizeof *val);
+    for (int64_t i = 0; i < b.n_nodes; i++) {
+      bool edge = false;
+      for (int d = 0; d < 3; d++) edge |= b.xyz[3 * i + d] == 0 || b.xyz[3 * i + d] == 1;
+      val[i] = edge ? 2.0 : (double)(tu_rand(&rs) % 5) / 4;
+    }
+    for (int64_t h = 0; h < b.n_hex; h++) {
+      rotate_hex(b.conn + 8 * h, (int)(tu_rand(&rs) % 24));
+      if (tu_rand(&rs) % 2) {
+        int64_t *q = b.conn + 8 * h, t[4];
+        memcpy(t, q, sizeof t);
+        memcpy(q, q + 4, sizeof t);
+        memcpy(q + 4, t, sizeof t);
+      }
+    }
+    tmesh tm;
+    tmesh_make(&tm, b.n_nodes, b.xyz, b.n_hex, b.conn);
+    ins_iso iso = {0};
+    ins_err e = {0};
+    ins_view sv = {val, INS_FLOAT64, 8};
+    double lev[3] = {0.3, 0.5, 0.75};
+    assert_int_equal(ins_iso_levels(&e, &iso, &tm.m, &sv, lev, 3, 0, NULL, NULL, NULL, 0), INS_OK);
+    assert_true(iso.nt > 0);
+    int64_t euler;
+    check_closed(&iso, &euler);
+    assert_true(euler % 2 == 0);
+    ins_iso_free(&iso);
+    free(val);
+    tu_box_free(&b);
+  }
+}
+
+int main(void) {
+  const struct CMUnitTest tests[] = {
+      cmocka_unit_test(test_rotations_proper),
+      cmocka_unit_test(test_sphere_closed_converges),
+      cmocka_unit_test(test_sphere_permuted_rotated),
+      cmocka_unit_test(test_sphere_degenerate),
+      cmocka_unit_test(test_levels),
+      cmocka_unit_test(test_random_closed),
+      cmocka_unit_test(test_cut_exact),
+  };
+  return cmocka_run_group_tests(tests, NULL, NULL);
+}
