@@ -196,8 +196,8 @@ int main(int argc, char **argv) {
     char desc[512];
     pb->describe(state, desc, sizeof desc);
     printf("mock_solver: %s\n", desc);
-    printf("mock_solver: %d rank%s, %lld steps, dt %g, config %s, output %s\n", size,
-           size > 1 ? "s" : "", (long long)c.steps, c.dt,
+    printf("mock_solver: insitu %s, %d rank%s, %lld steps, dt %g, config %s, output %s\n",
+           ins_version(), size, size > 1 ? "s" : "", (long long)c.steps, c.dt,
            c.config ? c.config : "(built-in)", c.out);
     fflush(stdout);
   }

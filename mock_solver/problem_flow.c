@@ -55,6 +55,11 @@ typedef struct flow {
   double *vel;
   float *pressure;
   double *vort;
+  /* The field does not depend on z: it is evaluated once per column of nodes. */
+  int64_t n_cols;
+  int64_t *col;      /* per local node: its column */
+  int64_t *col_node; /* per column: one local node in it */
+  double *col_val;   /* per column: u, v, p, vorticity */
 } flow;
 
 static double smoothstep(double u) { return u <= 0.0 ? 0.0 : u >= 1.0 ? 1.0 : u * u * (3.0 - 2.0 * u); }
@@ -148,6 +153,21 @@ static int setup(const mock_args *a, MPI_Comm comm, void **state, mock_state *v)
   p->vel = mg_alloc((size_t)(3 * nn) * sizeof(double));
   p->pressure = mg_alloc((size_t)nn * sizeof(float));
   p->vort = mg_alloc((size_t)nn * sizeof(double));
+  int64_t per_layer = (int64_t)nt * (nr + 1);
+  int64_t *seen = mg_alloc((size_t)per_layer * sizeof(int64_t));
+  for (int64_t i = 0; i < per_layer; i++) seen[i] = -1;
+  p->col = mg_alloc((size_t)nn * sizeof(int64_t));
+  p->col_node = mg_alloc((size_t)nn * sizeof(int64_t));
+  for (int64_t i = 0; i < nn; i++) {
+    int64_t xy = L->gnode[i] % per_layer;
+    if (seen[xy] < 0) {
+      seen[xy] = p->n_cols;
+      p->col_node[p->n_cols++] = i;
+    }
+    p->col[i] = seen[xy];
+  }
+  free(seen);
+  p->col_val = mg_alloc((size_t)(4 * p->n_cols) * sizeof(double));
 
   v->n_nodes = nn;
   v->coord_type = INS_FLOAT64;
@@ -211,7 +231,8 @@ static void advance(void *s, int64_t step, double t) {
     core[nc][3] = rc;
     nc++;
   }
-  for (int64_t i = 0; i < p->L.n_nodes; i++) {
+  for (int64_t c = 0; c < p->n_cols; c++) {
+    int64_t i = p->col_node[c];
     double x = p->xyz[3 * i], y = p->xyz[3 * i + 1];
     double r2 = x * x + y * y, r4 = r2 * r2;
     double u = U * (1.0 - a2 * (x * x - y * y) / r4), vv = -2.0 * U * a2 * x * y / r4;
@@ -222,11 +243,19 @@ static void advance(void *s, int64_t step, double t) {
       double ut = core[k][2] / (2.0 * M_PI * core[k][3]);
       pr -= ut * ut * exp(-(dx * dx + dy * dy) / c2);
     }
-    p->vel[3 * i] = u;
-    p->vel[3 * i + 1] = vv;
+    double *cv = p->col_val + 4 * c;
+    cv[0] = u;
+    cv[1] = vv;
+    cv[2] = pr;
+    cv[3] = om;
+  }
+  for (int64_t i = 0; i < p->L.n_nodes; i++) {
+    const double *cv = p->col_val + 4 * p->col[i];
+    p->vel[3 * i] = cv[0];
+    p->vel[3 * i + 1] = cv[1];
     p->vel[3 * i + 2] = 0.0;
-    p->pressure[i] = (float)pr;
-    p->vort[i] = om;
+    p->pressure[i] = (float)cv[2];
+    p->vort[i] = cv[3];
   }
 }
 
@@ -253,6 +282,9 @@ static void destroy(void *s) {
   free(p->vel);
   free(p->pressure);
   free(p->vort);
+  free(p->col);
+  free(p->col_node);
+  free(p->col_val);
   free(p);
 }
 
