@@ -478,6 +478,129 @@ static void test_random_closed(void **state) {
   }
 }
 
+/* A linear field interpolated onto cut vertices is exact; the polydata has
+ * the triangles, points and unit normals of the kernel. */
+static void test_interp_polydata(void **state) {
+  (void)state;
+  tu_box b;
+  tu_box_make(&b, 5, 4, 3, 1, 1, 1, 9);
+  tmesh tm;
+  tmesh_make(&tm, b.n_nodes, b.xyz, b.n_hex, b.conn);
+  double *val = malloc((size_t)b.n_nodes * sizeof *val), *lin = malloc((size_t)b.n_nodes * 3 * sizeof *lin);
+  for (int64_t i = 0; i < b.n_nodes; i++) {
+    const double *x = b.xyz + 3 * i;
+    val[i] = x[0] + 0.5 * x[1] - 0.25 * x[2];
+    lin[3 * i] = x[0] + 2 * x[1] + 3 * x[2];
+    lin[3 * i + 1] = -x[2];
+    lin[3 * i + 2] = 7;
+  }
+  ins_field f = {0};
+  f.ncomp = 3;
+  for (int c = 0; c < 3; c++) f.comp[c] = (ins_view){lin + c, INS_FLOAT64, 24};
+  ins_iso iso = {0};
+  ins_err e = {0};
+  ins_view sv = {val, INS_FLOAT64, 8};
+  double lev = 0.6;
+  assert_int_equal(ins_iso_levels(&e, &iso, &tm.m, &sv, &lev, 1, 0, NULL, NULL, NULL, 0), INS_OK);
+  float *out = malloc((size_t)(3 * iso.nv) * sizeof *out);
+  ins_iso_interp(&iso, &f, out);
+  for (int64_t i = 0; i < iso.nv; i++) {
+    const double *p = iso.v[i].p;
+    assert_true(fabs(out[3 * i] - (p[0] + 2 * p[1] + 3 * p[2])) < 1e-5);
+    assert_true(fabs(out[3 * i + 1] + p[2]) < 1e-6);
+    assert_true(out[3 * i + 2] == 7.0f);
+    assert_true(fabs(p[0] + 0.5 * p[1] - 0.25 * p[2] - lev) < 1e-12);
+  }
+  ins_polydata pd = {0};
+  assert_int_equal(ins_iso_to_polydata(&e, &iso, &pd), INS_OK);
+  assert_int_equal(pd.npts, iso.nv);
+  assert_int_equal(pd.npolys, iso.nt);
+  ins_array *na = ins_pd_find_point_array(&pd, "Normals");
+  assert_non_null(na);
+  assert_int_equal(na->n, iso.nv);
+  const float *nn = na->data;
+  double l = sqrt(1 + 0.25 + 0.0625);
+  for (int64_t i = 0; i < pd.npts; i++) {
+    assert_true(fabs(nn[3 * i] - 1 / l) < 1e-6);
+    assert_true(fabs(nn[3 * i + 1] - 0.5 / l) < 1e-6);
+    assert_true(fabs(nn[3 * i + 2] + 0.25 / l) < 1e-6);
+  }
+  free(out);
+  ins_pd_free(&pd);
+  ins_iso_free(&iso);
+  free(val);
+  free(lin);
+  tu_box_free(&b);
+}
+
+/*  A 4x4 grid of unit-square quads in z = 0 over [0,1]^2, a polyline along
+ *  y = 0.5 and a vertex on every point, clipped by x >= 0.3:
+ *
+ *    +----+--:-+----+----+     kept: columns from x = 0.3 on (the column
+ *    |    |  : |    |    |     [0.25, 0.5] cut to [0.3, 0.5]), area 0.7,
+ *    +----+--:-+----+----+     15 grid points + 5 cut points, 12 polygons,
+ *    ...     x = 0.3           one line of 4 points, 15 vertices.
+ */
+static void test_clip_plane(void **state) {
+  (void)state;
+  ins_polydata in = {0}, out = {0};
+  ins_err e = {0};
+  for (int j = 0; j <= 4; j++)
+    for (int i = 0; i <= 4; i++) {
+      double p[3] = {i / 4.0, j / 4.0, 0};
+      assert_int_equal(ins_pd_add_point(&e, &in, p, NULL), INS_OK);
+    }
+  for (int64_t i = 0; i < 25; i++) assert_int_equal(ins_pd_add_vert(&e, &in, i), INS_OK);
+  int64_t line[5] = {10, 11, 12, 13, 14};
+  assert_int_equal(ins_pd_add_line(&e, &in, line, 5), INS_OK);
+  for (int j = 0; j < 4; j++)
+    for (int i = 0; i < 4; i++) {
+      int64_t q[4] = {j * 5 + i, j * 5 + i + 1, (j + 1) * 5 + i + 1, (j + 1) * 5 + i};
+      assert_int_equal(ins_pd_add_poly(&e, &in, q, 4), INS_OK);
+    }
+  float *f, *nrm;
+  int32_t *id;
+  assert_int_equal(ins_pd_point_array(&e, &in, "f", 1, INS_FLOAT32, 25, (void **)&f), INS_OK);
+  for (int i = 0; i < 25; i++) f[i] = (float)in.pts[3 * i];
+  assert_int_equal(ins_pd_point_array(&e, &in, "Normals", 3, INS_FLOAT32, 25, (void **)&nrm), INS_OK);
+  for (int i = 0; i < 25; i++) {
+    nrm[3 * i] = (float)(i % 5 - 2);
+    nrm[3 * i + 1] = 0;
+    nrm[3 * i + 2] = 1;
+  }
+  int64_t nc = ins_pd_ncells(&in);
+  assert_int_equal(ins_pd_cell_array(&e, &in, "id", 1, INS_INT32, nc, (void **)&id), INS_OK);
+  for (int64_t c = 0; c < nc; c++) id[c] = (int32_t)c;
+  double p[3] = {0.3, 7, -2}, n[3] = {2, 0, 0};
+  assert_int_equal(ins_pd_clip_plane(&e, &in, p, n, &out), INS_OK);
+  assert_int_equal(out.npts, 20);
+  assert_int_equal(out.nverts, 15);
+  assert_int_equal(out.nlines, 1);
+  assert_int_equal(out.line_off[1], 4);
+  assert_int_equal(out.npolys, 12);
+  assert_true(fabs(ins_pd_area(&out) - 0.7) < 1e-12);
+  ins_array *fa = ins_pd_find_point_array(&out, "f"), *na = ins_pd_find_point_array(&out, "Normals"),
+            *ia = ins_pd_find_cell_array(&out, "id");
+  assert_non_null(fa);
+  assert_non_null(na);
+  assert_non_null(ia);
+  assert_int_equal(fa->n, 20);
+  assert_int_equal(ia->n, 15 + 1 + 12);
+  for (int64_t i = 0; i < out.npts; i++) {
+    assert_true(out.pts[3 * i] >= 0.3 - 1e-15);
+    assert_true(fabs(((float *)fa->data)[i] - out.pts[3 * i]) < 1e-6);
+    const float *q = (const float *)na->data + 3 * i;
+    assert_true(fabs(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] - 1) < 1e-5 ||
+                fabs(out.pts[3 * i] - 0.3) > 1e-12);
+  }
+  const int32_t *oid = ia->data;
+  for (int64_t c = 0; c < 15; c++) assert_true(oid[c] < 25);
+  assert_int_equal(oid[15], 25);
+  for (int64_t c = 16; c < 28; c++) assert_true(oid[c] >= 26 && (oid[c] - 26) % 4 != 0);
+  ins_pd_free(&in);
+  ins_pd_free(&out);
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_rotations_proper),
@@ -487,6 +610,8 @@ int main(void) {
       cmocka_unit_test(test_levels),
       cmocka_unit_test(test_random_closed),
       cmocka_unit_test(test_cut_exact),
+      cmocka_unit_test(test_interp_polydata),
+      cmocka_unit_test(test_clip_plane),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
