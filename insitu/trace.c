@@ -1,0 +1,974 @@
+/*
+ * trace.c -- the `particles` extract (paper, "Particle Traces").
+ *
+ * A rake of seeds (points, a line or a plane) is released at a given time, and
+ * optionally again at a fixed interval (time lines).  Particles move through
+ * the time-dependent velocity by midpoint second-order Runge-Kutta; between two
+ * solver steps the velocity is linear in time between the previous step's
+ * nodal values (the extract keeps a copy) and the current ones, and in space it
+ * is the element's own trilinear interpolant.  Each new point is found by
+ * walking from the element of the last one through the SEVA face adjacency
+ * (locate.c); only when the walk fails does the global index search.
+ *
+ * Streamlines (mode: streamlines) integrate the same way through the current
+ * field held fixed, from the rake, at every output step.
+ *
+ * Under MPI a particle whose next point lies beyond a partition face is sent,
+ * with its path so far and the state of its RK2 step, to the rank that owns the
+ * element on the other side (the two sides of a partition face know each other
+ * by their pair index, seva_mpi.c), which resumes it there.  The velocity at a
+ * point is evaluated in the same element on every partition, so the paths are
+ * the same at any number of ranks.  The run is collective: every rank takes
+ * part in every exchange round even after a local error.
+ */
+#include "locate.h"
+
+#include <limits.h>
+#include <math.h>
+#include <stdlib.h>
+
+/* ---------------------------------------------------------------- kernel */
+
+void ins_flow_velocity(const ins_flowfield *f, int64_t h, const double xi[3], double t,
+                       double u[3]) {
+  int64_t nodes[8];
+  double X[8][3], N[8];
+  ins_loc_hex(f->m, h, nodes, X);
+  ins_hex8_shape(xi, N);
+  double s = 1.0;
+  if (f->u0 && f->t1 > f->t0) s = (t - f->t0) / (f->t1 - f->t0);
+  for (int c = 0; c < 3; c++) {
+    double a = 0.0, b = 0.0;
+    for (int j = 0; j < 8; j++) a += N[j] * ins_field_nodal_get(f->u1, nodes[j], c);
+    if (f->u0 && s != 1.0)
+      for (int j = 0; j < 8; j++) b += N[j] * f->u0[3 * nodes[j] + c];
+    u[c] = f->u0 && s != 1.0 ? (1.0 - s) * b + s * a : a;
+  }
+}
+
+int ins_particle_locate(const ins_flowfield *f, ins_particle *p, int64_t h0, int64_t *slot) {
+  const double *q = p->stage == 0 ? p->x : p->xm;
+  int64_t h;
+  double xi[3];
+  *slot = -1;
+  if (h0 < 0) {
+    if (!ins_loc_find(f->loc, f->m, f->act, q, &h, xi)) return INS_PT_OUT;
+  } else {
+    ins_walk_result r = ins_loc_walk(f->loc, f->m, f->nbr, f->act, q, h0, &h, xi, slot, NULL);
+    if (r == INS_WALK_REMOTE) return INS_PT_REMOTE;
+    if (r != INS_WALK_FOUND) return INS_PT_OUT;
+  }
+  p->h = h;
+  memcpy(p->xi, xi, sizeof xi);
+  return INS_PT_DONE;
+}
+
+int ins_particle_advance(const ins_flowfield *f, ins_particle *p, double t_end, double dt_max,
+                         int64_t *slot, void (*on_step)(void *user, ins_particle *p), void *user) {
+  *slot = -1;
+  for (;;) {
+    if (p->stage == 0) {
+      double rest = t_end - p->t;
+      if (!(rest > 1e-12 * fmax(dt_max, fabs(t_end)))) return INS_PT_DONE;
+      double dt = rest <= dt_max * (1 + 1e-9) ? rest : dt_max;
+      double k1[3];
+      ins_flow_velocity(f, p->h, p->xi, p->t, k1);
+      for (int c = 0; c < 3; c++) {
+        p->k1[c] = k1[c];
+        p->xm[c] = p->x[c] + 0.5 * dt * k1[c];
+      }
+      p->dt = dt;
+      p->stage = 1;
+      int r = ins_particle_locate(f, p, p->h, slot);
+      if (r == INS_PT_REMOTE) return r;
+      if (r == INS_PT_OUT) {
+        p->stage = 0;
+        p->status = INS_PT_LEFT;
+        return r;
+      }
+    }
+    /* stage 1: the midpoint is located in p->h */
+    double k2[3];
+    ins_flow_velocity(f, p->h, p->xi, p->t + 0.5 * p->dt, k2);
+    double xn[3];
+    for (int c = 0; c < 3; c++) xn[c] = p->x[c] + p->dt * k2[c];
+    ins_particle q = *p;
+    memcpy(q.x, xn, sizeof xn);
+    q.stage = 0;
+    int r = ins_particle_locate(f, &q, p->h, slot);
+    if (r == INS_PT_OUT) {
+      p->stage = 0;
+      p->status = INS_PT_LEFT;
+      return r;
+    }
+    /* The step is complete whether or not the new point is on this rank. */
+    memcpy(p->x, xn, sizeof xn);
+    p->t += p->dt;
+    p->stage = 0;
+    p->nsteps++;
+    if (r == INS_PT_REMOTE) {
+      p->h = -1;
+      return r;
+    }
+    p->h = q.h;
+    memcpy(p->xi, q.xi, sizeof q.xi);
+    if (on_step) on_step(user, p);
+  }
+}
+
+/* ---------------------------------------------------------------- extract */
+
+enum { RAKE_POINTS, RAKE_LINE, RAKE_PLANE };
+
+typedef struct trace {
+  int mode;                 /* 0 pathlines, 1 streamlines */
+  const char *velocity;
+  int rake;
+  int n_seeds;
+  double *seeds;            /* 3 per seed */
+  int rake_dim[2];          /* plane: nu, nv; line: n, 1; points: n, 1 */
+  double release, release_every;
+  long max_releases;
+  long substeps;
+  double max_dt;
+  bool paths, time_lines;
+  long max_points;
+  double step;              /* streamlines: integration step (time) */
+  long max_steps;
+  long out_every;           /* output cadence (the extract runs every step) */
+  /* state */
+  ins_locator loc;
+  ins_particle *P;
+  int64_t np, p_cap;
+  int stride;               /* doubles per path point: x y z t speed + fields */
+  int nfv;                  /* field values per point */
+  ins_field **fl;           /* ex->fields resolved for this step */
+  int nfl;
+  double *u0;               /* previous step's velocity, 3 per node */
+  int64_t u0_cap;
+  double t0;
+  bool have_u0;
+  long next_release;        /* index of the next release */
+  int64_t n_released, n_lost_seeds, n_migrations;
+  ins_status err;           /* first local error of this step, carried through collectives */
+  ins_context ctx;
+} trace;
+
+static const char *const mode_words[] = {"pathlines", "streamlines", NULL};
+
+static ins_status vec3_at(ins_context ctx, ins_cfg_node *n, double v[3]) {
+  if (n->kind != INS_CFG_SEQ || n->n != 3)
+    return ins_cfg_error(&ctx->err, &ctx->cfg, n, "expected a point [x, y, z]");
+  for (int i = 0; i < 3; i++) {
+    ins_cfg_node *c = n->child[i];
+    char *end = NULL;
+    if (c->kind != INS_CFG_SCALAR || !c->value || !*c->value)
+      return ins_cfg_error(&ctx->err, &ctx->cfg, c, "expected a number");
+    v[i] = strtod(c->value, &end);
+    if (*end || !isfinite(v[i]))
+      return ins_cfg_error(&ctx->err, &ctx->cfg, c, "expected a finite number, got '%s'",
+                           c->value);
+    c->used = true;
+  }
+  n->used = true;
+  return INS_OK;
+}
+
+static ins_status parse_rake(ins_context ctx, ins_extract *ex, trace *T, ins_cfg_node *node) {
+  ins_err *e = &ctx->err;
+  const ins_cfg *cfg = &ctx->cfg;
+  ins_cfg_node *r = ins_cfg_get(node, "seeds");
+  if (!r) return ins_cfg_error(e, cfg, node, "missing key 'seeds' (points, line or plane)");
+  if (r->kind != INS_CFG_MAP || r->n != 1)
+    return ins_cfg_error(e, cfg, r, "expected a map with one of 'points', 'line' or 'plane'");
+  ins_cfg_node *pts = ins_cfg_get(r, "points"), *line = ins_cfg_get(r, "line"),
+               *plane = ins_cfg_get(r, "plane");
+  int n;
+  if (pts) {
+    if (pts->kind != INS_CFG_SEQ || pts->n < 1)
+      return ins_cfg_error(e, cfg, pts, "expected a list of points [[x, y, z], ...]");
+    T->rake = RAKE_POINTS;
+    T->n_seeds = pts->n;
+    T->rake_dim[0] = pts->n;
+    T->rake_dim[1] = 1;
+    T->seeds = ins_malloc((size_t)pts->n * 3 * sizeof *T->seeds);
+    INS_CHECK(e, T->seeds, INS_ERR_NOMEM, "out of memory for the seeds of '%s'", ex->name);
+    for (int i = 0; i < pts->n; i++) INS_TRY(vec3_at(ctx, pts->child[i], T->seeds + 3 * i));
+  } else if (line) {
+    if (line->kind != INS_CFG_MAP) return ins_cfg_error(e, cfg, line, "expected a map");
+    double a[3], b[3];
+    long cnt;
+    INS_CHECK(e, ins_cfg_get(line, "from") && ins_cfg_get(line, "to"), INS_ERR_CONFIG,
+              "%s:%d:%d: extracts.%s.seeds.line: needs 'from' and 'to'", cfg->file, line->line,
+              line->col, ex->name);
+    INS_TRY(ins_cfg_doubles(e, cfg, line, "from", 3, 3, a, &n));
+    INS_TRY(ins_cfg_doubles(e, cfg, line, "to", 3, 3, b, &n));
+    INS_TRY(ins_cfg_int(e, cfg, line, "count", 10, 1, 1000000, &cnt));
+    T->rake = RAKE_LINE;
+    T->n_seeds = (int)cnt;
+    T->rake_dim[0] = (int)cnt;
+    T->rake_dim[1] = 1;
+    T->seeds = ins_malloc((size_t)cnt * 3 * sizeof *T->seeds);
+    INS_CHECK(e, T->seeds, INS_ERR_NOMEM, "out of memory for the seeds of '%s'", ex->name);
+    for (long i = 0; i < cnt; i++) {
+      double s = cnt > 1 ? (double)i / (double)(cnt - 1) : 0.5;
+      for (int d = 0; d < 3; d++) T->seeds[3 * i + d] = a[d] + s * (b[d] - a[d]);
+    }
+  } else if (plane) {
+    if (plane->kind != INS_CFG_MAP) return ins_cfg_error(e, cfg, plane, "expected a map");
+    double o[3], u[3], v[3], dims[2];
+    INS_CHECK(e, ins_cfg_get(plane, "origin") && ins_cfg_get(plane, "u") && ins_cfg_get(plane, "v"),
+              INS_ERR_CONFIG, "%s:%d:%d: extracts.%s.seeds.plane: needs 'origin', 'u' and 'v'",
+              cfg->file, plane->line, plane->col, ex->name);
+    INS_TRY(ins_cfg_doubles(e, cfg, plane, "origin", 3, 3, o, &n));
+    INS_TRY(ins_cfg_doubles(e, cfg, plane, "u", 3, 3, u, &n));
+    INS_TRY(ins_cfg_doubles(e, cfg, plane, "v", 3, 3, v, &n));
+    dims[0] = dims[1] = 5;
+    if (ins_cfg_get(plane, "dims")) INS_TRY(ins_cfg_doubles(e, cfg, plane, "dims", 2, 2, dims, &n));
+    for (int k = 0; k < 2; k++)
+      if (!(dims[k] >= 1 && dims[k] <= 10000 && dims[k] == floor(dims[k])))
+        return ins_cfg_error(e, cfg, ins_cfg_get(plane, "dims"),
+                             "dims must be whole numbers in 1..10000");
+    T->rake = RAKE_PLANE;
+    T->rake_dim[0] = (int)dims[0];
+    T->rake_dim[1] = (int)dims[1];
+    T->n_seeds = T->rake_dim[0] * T->rake_dim[1];
+    if (T->n_seeds > 1000000)
+      return ins_cfg_error(e, cfg, ins_cfg_get(plane, "dims"), "more than 10^6 seeds");
+    T->seeds = ins_malloc((size_t)T->n_seeds * 3 * sizeof *T->seeds);
+    INS_CHECK(e, T->seeds, INS_ERR_NOMEM, "out of memory for the seeds of '%s'", ex->name);
+    for (int j = 0; j < T->rake_dim[1]; j++)
+      for (int i = 0; i < T->rake_dim[0]; i++) {
+        double a = T->rake_dim[0] > 1 ? (double)i / (T->rake_dim[0] - 1) : 0.5;
+        double b = T->rake_dim[1] > 1 ? (double)j / (T->rake_dim[1] - 1) : 0.5;
+        for (int d = 0; d < 3; d++)
+          T->seeds[3 * (j * T->rake_dim[0] + i) + d] = o[d] + a * u[d] + b * v[d];
+      }
+  } else {
+    return ins_cfg_error(e, cfg, r, "expected one of 'points', 'line' or 'plane'");
+  }
+  return INS_OK;
+}
+
+static ins_status tr_parse(ins_context ctx, ins_extract *ex, ins_cfg_node *node) {
+  ins_err *e = &ctx->err;
+  const ins_cfg *cfg = &ctx->cfg;
+  trace *T = ins_calloc(1, sizeof *T);
+  INS_CHECK(e, T, INS_ERR_NOMEM, "out of memory for particle extract '%s'", ex->name);
+  ex->priv = T;
+  T->ctx = ctx;
+  if (ex->displacement_field)
+    return ins_cfg_error(e, cfg, ins_cfg_get(node, "displacement_field"),
+                         "particles move through the mesh as the solver moves it; "
+                         "displacement_field is not supported here");
+  INS_TRY(ins_cfg_enum(e, cfg, node, "mode", mode_words, 0, &T->mode));
+  INS_TRY(ins_cfg_string(e, cfg, node, "velocity", "velocity", &T->velocity));
+  INS_TRY(parse_rake(ctx, ex, T, node));
+  INS_TRY(ins_cfg_double(e, cfg, node, "release", -INFINITY, -1e300, 1e300, &T->release));
+  INS_TRY(ins_cfg_double(e, cfg, node, "release_every", 0.0, 0.0, 1e300, &T->release_every));
+  INS_TRY(ins_cfg_int(e, cfg, node, "releases", 0, 0, 1000000000, &T->max_releases));
+  INS_TRY(ins_cfg_int(e, cfg, node, "substeps", 4, 1, 100000, &T->substeps));
+  INS_TRY(ins_cfg_double(e, cfg, node, "max_dt", 0.0, 0.0, 1e300, &T->max_dt));
+  INS_TRY(ins_cfg_bool(e, cfg, node, "paths", true, &T->paths));
+  INS_TRY(ins_cfg_bool(e, cfg, node, "time_lines", false, &T->time_lines));
+  INS_TRY(ins_cfg_int(e, cfg, node, "max_points", 0, 0, 1000000000, &T->max_points));
+  INS_TRY(ins_cfg_double(e, cfg, node, "step", 0.0, 0.0, 1e300, &T->step));
+  INS_TRY(ins_cfg_int(e, cfg, node, "max_steps", 1000, 1, 100000000, &T->max_steps));
+  if (T->mode == 1 && !(T->step > 0))
+    return ins_cfg_error(e, cfg, node, "streamlines need 'step' (the integration step, > 0)");
+  if (T->time_lines && T->mode == 1)
+    return ins_cfg_error(e, cfg, ins_cfg_get(node, "time_lines"),
+                         "time lines belong to pathlines, not to streamlines");
+  return INS_OK;
+}
+
+static ins_status tr_prepare(ins_context ctx, ins_extract *ex) {
+  trace *T = ex->priv;
+  if (!ins_field_known(ctx, T->velocity))
+    return ins_cfg_error(&ctx->err, &ctx->cfg, ins_cfg_get(ex->node, "velocity"),
+                         "unknown field '%s' (not registered by the solver and not derivable)",
+                         T->velocity);
+  /* Particles move every step; files are written at the extract's cadence. */
+  if (T->out_every == 0) T->out_every = ex->every > 0 ? ex->every : 1;
+  ex->every = 1;
+  ins_loc_free(&T->loc);
+  T->have_u0 = false;
+  return INS_OK;
+}
+
+/* ---------------------------------------------------------------- paths */
+
+/* Append the particle's current point (position, time, speed, fields). */
+static ins_status record(trace *T, ins_particle *p, const ins_flowfield *f) {
+  ins_context ctx = T->ctx;
+  if (T->max_points > 0 && p->npath >= T->max_points) {
+    memmove(p->path, p->path + T->stride,
+            (size_t)(p->npath - 1) * (size_t)T->stride * sizeof *p->path);
+    p->npath--;
+  }
+  INS_TRY(ins_reserve(&ctx->err, (void **)&p->path, &p->path_cap, (p->npath + 1) * T->stride,
+                      sizeof *p->path));
+  double *q = p->path + p->npath * T->stride;
+  q[0] = p->x[0];
+  q[1] = p->x[1];
+  q[2] = p->x[2];
+  q[3] = p->t;
+  double u[3] = {NAN, NAN, NAN};
+  if (p->h >= 0) ins_flow_velocity(f, p->h, p->xi, p->t, u);
+  q[4] = sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]);
+  int64_t nodes[8];
+  double X[8][3], N[8];
+  bool ok = p->h >= 0 && ins_loc_hex(&ctx->mesh, p->h, nodes, X);
+  if (ok) ins_hex8_shape(p->xi, N);
+  int k = 5;
+  for (int i = 0; i < T->nfl; i++) {
+    if (ok)
+      ins_loc_sample(&ctx->mesh, T->fl[i], p->h, nodes, N, q + k);
+    else
+      for (int c = 0; c < T->fl[i]->ncomp; c++) q[k + c] = NAN;
+    k += T->fl[i]->ncomp;
+  }
+  p->npath++;
+  return INS_OK;
+}
+
+typedef struct step_ctx {
+  trace *T;
+  const ins_flowfield *f;
+} step_ctx;
+
+/* Streamlines record every integration step. */
+static void on_stream_step(void *user, ins_particle *p) {
+  step_ctx *s = user;
+  if (s->T->err == INS_OK) s->T->err = record(s->T, p, s->f);
+}
+
+static void particle_free(ins_particle *p) {
+  ins_free(p->path);
+  p->path = NULL;
+  p->npath = p->path_cap = 0;
+}
+
+static ins_status add_particle(trace *T, const ins_particle *p) {
+  INS_TRY(ins_reserve(&T->ctx->err, (void **)&T->P, &T->p_cap, T->np + 1, sizeof *T->P));
+  T->P[T->np++] = *p;
+  return INS_OK;
+}
+
+/* Release the rake at time tr: every rank looks for every seed in its hexes;
+ * the lowest rank that found a seed owns its particle.  Collective. */
+static ins_status release_rake(trace *T, const ins_flowfield *f, long k, double tr) {
+  ins_context ctx = T->ctx;
+  int n = T->n_seeds;
+  int32_t *own = ins_malloc((size_t)n * sizeof *own);
+  int64_t *hs = ins_malloc((size_t)n * sizeof *hs);
+  double *xis = ins_malloc((size_t)n * 3 * sizeof *xis);
+  ins_status st = INS_OK;
+  if (!own || !hs || !xis) {
+    st = INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory releasing particles");
+    n = 0;
+  }
+  for (int i = 0; i < n; i++) {
+    bool found = T->err == INS_OK && ins_loc_find(&T->loc, &ctx->mesh, f->act, T->seeds + 3 * i,
+                                                  &hs[i], xis + 3 * i);
+    own[i] = found ? ctx->rank : INT_MAX;
+  }
+  /* Every rank takes part even after a local failure (n == 0 there is not
+   * allowed: the reduction must have the same count everywhere). */
+  int32_t dummy = INT_MAX;
+  int cnt = T->n_seeds;
+  int32_t *buf = own ? own : &dummy;
+  if (!own) cnt = 1;
+  int ok = own != NULL, all_ok = 0;
+  if (MPI_Allreduce(&ok, &all_ok, 1, MPI_INT, MPI_MIN, ctx->comm) != MPI_SUCCESS)
+    st = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Allreduce failed releasing particles");
+  if (all_ok && ctx->size > 1 &&
+      MPI_Allreduce(MPI_IN_PLACE, buf, cnt, MPI_INT32_T, MPI_MIN, ctx->comm) != MPI_SUCCESS)
+    st = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Allreduce failed releasing particles");
+  for (int i = 0; all_ok && st == INS_OK && i < n; i++) {
+    if (own[i] == INT_MAX) {
+      T->n_lost_seeds++;
+      continue;
+    }
+    if (own[i] != ctx->rank) continue;
+    ins_particle p;
+    memset(&p, 0, sizeof p);
+    memcpy(p.x, T->seeds + 3 * i, sizeof p.x);
+    memcpy(p.xi, xis + 3 * i, sizeof p.xi);
+    p.t = tr;
+    p.h = hs[i];
+    p.id = (int64_t)k * T->n_seeds + i;
+    p.release = (int32_t)k;
+    p.seed = i;
+    p.status = INS_PT_ALIVE;
+    p.mark = tr == ctx->time; /* released at the step's time: already recorded there */
+    st = record(T, &p, f);
+    if (st == INS_OK) st = add_particle(T, &p);
+    if (st != INS_OK) particle_free(&p);
+    T->n_released++;
+  }
+  ins_free(own);
+  ins_free(hs);
+  ins_free(xis);
+  return st;
+}
+
+/* ---------------------------------------------------------------- migration */
+
+/* Index into seva remote_* of a local slot (binary search on remote_sorted). */
+static int64_t remote_index(const ins_seva *s, int64_t slot) {
+  int64_t lo = 0, hi = s->n_remote;
+  while (lo < hi) {
+    int64_t mid = lo + (hi - lo) / 2;
+    if (s->remote_slot[s->remote_sorted[mid]] < slot)
+      lo = mid + 1;
+    else
+      hi = mid;
+  }
+  if (lo < s->n_remote && s->remote_slot[s->remote_sorted[lo]] == slot)
+    return s->remote_sorted[lo];
+  return -1;
+}
+
+static int peer_of(const ins_seva *s, int64_t r) {
+  for (int q = 0; q < s->n_peers; q++)
+    if (r >= s->peer_first[q] && r < s->peer_first[q] + s->peer_count[q]) return q;
+  return -1;
+}
+
+typedef struct outbox {
+  char *buf;
+  int64_t len, cap;
+} outbox;
+
+/* Advance every alive particle of this rank to t_end; particles that must
+ * continue elsewhere are serialised into the outboxes (one per rank) and
+ * removed.  Returns the number sent. */
+static int64_t advance_local(trace *T, const ins_flowfield *f, double t_end, double dt_max,
+                             outbox *out) {
+  ins_context ctx = T->ctx;
+  const ins_seva *s = &ctx->seva;
+  step_ctx sc = {T, f};
+  int64_t sent = 0;
+  for (int64_t i = 0; i < T->np && T->err == INS_OK;) {
+    ins_particle *p = &T->P[i];
+    if (p->status != INS_PT_ALIVE) {
+      i++;
+      continue;
+    }
+    int64_t slot = p->hint;
+    int r = INS_PT_REMOTE; /* h == -2: arrived here but lies beyond another partition face */
+    if (p->h != -2)
+      r = ins_particle_advance(f, p, t_end, dt_max, &slot, T->mode == 1 ? on_stream_step : NULL,
+                               &sc);
+    if (r == INS_PT_DONE || r == INS_PT_OUT) {
+      if (T->mode == 0 && !p->mark) {
+        T->err = record(T, p, f);
+        p->mark = 1;
+      }
+      if (r == INS_PT_DONE && T->mode == 1) p->status = INS_PT_STOPPED;
+      i++;
+      continue;
+    }
+    /* r == INS_PT_REMOTE: hand the particle to the owner of the other side. */
+    int64_t ri = remote_index(s, slot);
+    int q = ri >= 0 ? peer_of(s, ri) : -1;
+    if (q < 0 || p->hops >= 64) {
+      p->status = INS_PT_LEFT;
+      i++;
+      continue;
+    }
+    int dest = s->peer_rank[q];
+    p->hint = ri - s->peer_first[q];
+    p->hops++;
+    int64_t bytes = (int64_t)sizeof *p + p->npath * T->stride * (int64_t)sizeof(double);
+    outbox *o = &out[dest];
+    T->err = ins_reserve(&ctx->err, (void **)&o->buf, &o->cap, o->len + bytes, 1);
+    if (T->err != INS_OK) break;
+    ins_particle hdr = *p;
+    hdr.path = NULL;
+    hdr.path_cap = 0;
+    memcpy(o->buf + o->len, &hdr, sizeof hdr);
+    if (p->npath)
+      memcpy(o->buf + o->len + sizeof hdr, p->path, (size_t)(bytes - (int64_t)sizeof hdr));
+    o->len += bytes;
+    particle_free(p);
+    T->P[i] = T->P[--T->np];
+    sent++;
+    T->n_migrations++;
+  }
+  return sent;
+}
+
+/* Unpack particles received from rank src and locate them on this side. */
+static void receive(trace *T, const ins_flowfield *f, const char *buf, int64_t len, int src) {
+  ins_context ctx = T->ctx;
+  const ins_seva *s = &ctx->seva;
+  int q = -1;
+  for (int k = 0; k < s->n_peers; k++)
+    if (s->peer_rank[k] == src) q = k;
+  int64_t off = 0;
+  while (off + (int64_t)sizeof(ins_particle) <= len && T->err == INS_OK) {
+    ins_particle p;
+    memcpy(&p, buf + off, sizeof p);
+    off += sizeof p;
+    int64_t nd = p.npath * T->stride;
+    p.path = NULL;
+    p.path_cap = 0;
+    if (nd > 0) {
+      T->err = ins_reserve(&ctx->err, (void **)&p.path, &p.path_cap, nd, sizeof *p.path);
+      if (T->err != INS_OK) break;
+      memcpy(p.path, buf + off, (size_t)nd * sizeof *p.path);
+    }
+    off += nd * (int64_t)sizeof(double);
+    int64_t h0 = -1, slot;
+    if (q >= 0 && p.hint >= 0 && p.hint < s->peer_count[q])
+      h0 = s->remote_slot[s->peer_first[q] + p.hint] / 6;
+    int r = ins_particle_locate(f, &p, h0, &slot);
+    if (r == INS_PT_OUT) p.status = INS_PT_LEFT;
+    if (r == INS_PT_REMOTE) { /* the next round sends it on */
+      p.h = -2;
+      p.hint = slot;
+    }
+    /* A step that ended beyond the partition face completes here. */
+    if (r == INS_PT_DONE && p.stage == 0 && T->mode == 1) T->err = record(T, &p, f);
+    if (T->err == INS_OK) T->err = add_particle(T, &p);
+    if (T->err != INS_OK) particle_free(&p);
+  }
+}
+
+/* Sum (sent, failed) over ranks.  Returns false when the reduction itself failed. */
+static bool sum2(ins_context ctx, int64_t a, int64_t b, int64_t out[2]) {
+  int64_t v[2] = {a, b};
+  return MPI_Allreduce(v, out, 2, MPI_INT64_T, MPI_SUM, ctx->comm) == MPI_SUCCESS;
+}
+
+/* Move every particle to t_end, exchanging migrants until none is in flight
+ * anywhere.  Collective: a rank that fails locally says so in the next
+ * reduction, and then every rank stops exchanging (particles in flight are
+ * dropped; the step reports the error). */
+static ins_status advance_all(trace *T, const ins_flowfield *f, double t_end, double dt_max) {
+  ins_context ctx = T->ctx;
+  const int P = ctx->size;
+  outbox *out = ins_calloc((size_t)P, sizeof *out);
+  int *cnt = ins_calloc((size_t)4 * P, sizeof(int));
+  if ((!out || !cnt) && T->err == INS_OK)
+    T->err = INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory moving particles");
+  ins_status mpi = INS_OK;
+  char *sbuf = NULL, *rbuf = NULL;
+  int64_t scap = 0, rcap = 0;
+  for (;;) {
+    int64_t sent = 0, tot[2];
+    if (T->err == INS_OK) sent = advance_local(T, f, t_end, dt_max, out);
+    if (P == 1) break;
+    int64_t stot = 0;
+    if (T->err == INS_OK) {
+      for (int r = 0; r < P; r++) stot += out[r].len;
+      if (stot > INT_MAX / 2)
+        T->err = INS_CTX_ERR(ctx, INS_ERR_INTERNAL, "particle messages too large (%lld bytes)",
+                             (long long)stot);
+    }
+    if (T->err == INS_OK) T->err = ins_reserve(&ctx->err, (void **)&sbuf, &scap, stot + 1, 1);
+    if (!sum2(ctx, sent, T->err != INS_OK, tot)) {
+      mpi = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Allreduce failed moving particles");
+      break;
+    }
+    if (tot[1] > 0 || tot[0] == 0) break;
+    /* Everyone is fine and something moves: counts, then the particles. */
+    int *sc = cnt, *sd = cnt + P, *rc = cnt + 2 * P, *rd = cnt + 3 * P;
+    stot = 0;
+    for (int r = 0; r < P; r++) {
+      sc[r] = (int)out[r].len;
+      sd[r] = (int)stot;
+      memcpy(sbuf + stot, out[r].buf, (size_t)out[r].len);
+      stot += out[r].len;
+      out[r].len = 0;
+    }
+    if (MPI_Alltoall(sc, 1, MPI_INT, rc, 1, MPI_INT, ctx->comm) != MPI_SUCCESS) {
+      mpi = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Alltoall failed moving particles");
+      break;
+    }
+    int64_t rtot = 0;
+    for (int r = 0; r < P; r++) {
+      rd[r] = (int)rtot;
+      rtot += rc[r];
+    }
+    ins_status rs = rtot > INT_MAX / 2 ? INS_CTX_ERR(ctx, INS_ERR_INTERNAL, "particle messages too large")
+                                       : ins_reserve(&ctx->err, (void **)&rbuf, &rcap, rtot + 1, 1);
+    if (!sum2(ctx, 0, rs != INS_OK, tot)) {
+      mpi = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Allreduce failed moving particles");
+      break;
+    }
+    if (tot[1] > 0) {
+      if (T->err == INS_OK) T->err = rs;
+      break;
+    }
+    if (MPI_Alltoallv(sbuf, sc, sd, MPI_BYTE, rbuf, rc, rd, MPI_BYTE, ctx->comm) != MPI_SUCCESS) {
+      mpi = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Alltoallv failed moving particles");
+      break;
+    }
+    for (int r = 0; r < P && T->err == INS_OK; r++)
+      if (rc[r]) receive(T, f, rbuf + rd[r], rc[r], r);
+  }
+  if (out)
+    for (int r = 0; r < P; r++) ins_free(out[r].buf);
+  ins_free(out);
+  ins_free(cnt);
+  ins_free(sbuf);
+  ins_free(rbuf);
+  return mpi;
+}
+
+/* ---------------------------------------------------------------- output */
+
+static int cmp_particle(const void *a, const void *b) {
+  const ins_particle *x = a, *y = b;
+  return x->id < y->id ? -1 : x->id > y->id;
+}
+
+static int cmp_tl(const void *a, const void *b) {
+  const double *x = a, *y = b;
+  if (x[0] != y[0]) return x[0] < y[0] ? -1 : 1;
+  return x[1] < y[1] ? -1 : x[1] > y[1];
+}
+
+/* Gather the current points of all alive particles on rank 0 (release,
+ * seed, then the path record).  Collective. */
+static ins_status gather_current(trace *T, double **all, int64_t *nall) {
+  ins_context ctx = T->ctx;
+  const int w = 2 + T->stride;
+  *all = NULL;
+  *nall = 0;
+  int64_t n = 0;
+  for (int64_t i = 0; i < T->np; i++)
+    if (T->P[i].status == INS_PT_ALIVE && T->P[i].npath > 0) n++;
+  double *mine = ins_malloc((size_t)(n * w + 1) * sizeof *mine);
+  int cnt = mine && n * w < INT_MAX / 2 ? (int)(n * w) : 0;
+  n = 0;
+  for (int64_t i = 0; mine && i < T->np; i++) {
+    const ins_particle *p = &T->P[i];
+    if (p->status != INS_PT_ALIVE || p->npath == 0) continue;
+    mine[n * w] = p->release;
+    mine[n * w + 1] = p->seed;
+    memcpy(mine + n * w + 2, p->path + (p->npath - 1) * T->stride, (size_t)T->stride * sizeof(double));
+    n++;
+  }
+  int P = ctx->size;
+  int *rc = ctx->rank == 0 ? ins_calloc((size_t)2 * P, sizeof(int)) : NULL;
+  ins_status st = mine ? INS_OK : INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory for time lines");
+  int dummy[2];
+  if (MPI_Gather(&cnt, 1, MPI_INT, rc ? rc : dummy, 1, MPI_INT, 0, ctx->comm) != MPI_SUCCESS)
+    return INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Gather failed for time lines");
+  double *buf = NULL;
+  int64_t tot = 0;
+  if (ctx->rank == 0) {
+    for (int r = 0; rc && r < P; r++) {
+      rc[P + r] = (int)tot;
+      tot += rc[r];
+    }
+    buf = ins_malloc((size_t)(tot + 1) * sizeof *buf);
+  }
+  /* Rank 0 out of memory still receives nothing of size: shrink its counts. */
+  if (ctx->rank == 0 && (!buf || !rc || tot > INT_MAX / 2)) {
+    st = INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory gathering time lines");
+  }
+  int ok = st == INS_OK || ctx->rank != 0, all_ok;
+  if (MPI_Allreduce(&ok, &all_ok, 1, MPI_INT, MPI_MIN, ctx->comm) != MPI_SUCCESS)
+    return INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Allreduce failed for time lines");
+  if (all_ok && MPI_Gatherv(mine ? mine : (double *)dummy, cnt, MPI_DOUBLE, buf, rc,
+                            rc ? rc + P : NULL, MPI_DOUBLE, 0, ctx->comm) != MPI_SUCCESS)
+    st = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Gatherv failed for time lines");
+  ins_free(mine);
+  ins_free(rc);
+  if (st != INS_OK || !all_ok || ctx->rank != 0) {
+    ins_free(buf);
+    return st;
+  }
+  *all = buf;
+  *nall = tot / w;
+  return INS_OK;
+}
+
+static ins_status build_output(trace *T, ins_extract *ex) {
+  ins_context ctx = T->ctx;
+  ins_err *e = &ctx->err;
+  ins_polydata *pd = &ex->pd;
+  ins_pd_reset(pd);
+  qsort(T->P, (size_t)T->np, sizeof *T->P, cmp_particle);
+  double *tl = NULL;
+  int64_t ntl = 0;
+  ins_status st = INS_OK;
+  if (T->time_lines) st = gather_current(T, &tl, &ntl);
+  /* Points: every path point (or only the current point without paths),
+   * then the time-line points. */
+  int64_t npts = 0, nvert = 0, nline = 0;
+  for (int64_t i = 0; i < T->np; i++) {
+    const ins_particle *p = &T->P[i];
+    npts += T->paths ? p->npath : (p->npath > 0);
+    nvert += p->status == INS_PT_ALIVE && p->npath > 0;
+    nline += T->paths && p->npath >= 2;
+  }
+  const int w = 2 + T->stride;
+  int64_t *vert_pt = NULL;
+  if (st == INS_OK) {
+    vert_pt = ins_malloc((size_t)(nvert + 1) * sizeof *vert_pt);
+    if (!vert_pt) st = INS_ERR(e, INS_ERR_NOMEM, "out of memory building particle output");
+  }
+  if (st == INS_OK) st = ins_pd_reserve_points(e, pd, npts + ntl);
+  const double **rec = NULL; /* the record behind each point */
+  int64_t rec_cap = 0;
+  if (st == INS_OK)
+    st = ins_reserve(e, (void **)&rec, &rec_cap, npts + ntl + 1, sizeof *rec);
+  int64_t nv = 0;
+  for (int64_t i = 0; i < T->np && st == INS_OK; i++) {
+    const ins_particle *p = &T->P[i];
+    if (p->npath == 0) continue;
+    int64_t first = pd->npts, k0 = T->paths ? 0 : p->npath - 1;
+    for (int64_t k = k0; k < p->npath && st == INS_OK; k++) {
+      rec[pd->npts] = p->path + k * T->stride;
+      st = ins_pd_add_point(e, pd, p->path + k * T->stride, NULL);
+    }
+    if (st != INS_OK) break;
+    if (p->status == INS_PT_ALIVE) vert_pt[nv++] = pd->npts - 1;
+    if (T->paths && p->npath >= 2) {
+      int64_t *ids = ins_malloc((size_t)p->npath * sizeof *ids);
+      if (!ids) {
+        st = INS_ERR(e, INS_ERR_NOMEM, "out of memory building particle paths");
+        break;
+      }
+      for (int64_t k = 0; k < p->npath; k++) ids[k] = first + k;
+      st = p->npath > INT_MAX ? INS_ERR(e, INS_ERR_INTERNAL, "path too long")
+                              : ins_pd_add_line(e, pd, ids, (int)p->npath);
+      ins_free(ids);
+    }
+  }
+  for (int64_t k = 0; k < nv && st == INS_OK; k++) st = ins_pd_add_vert(e, pd, vert_pt[k]);
+  /* Time lines (rank 0): the particles of one release joined in rake order,
+   * one polyline per row of a plane rake. */
+  int32_t *tl_release = NULL;
+  int64_t ntl_lines = 0, tlr_cap = 0;
+  if (st == INS_OK && ntl > 0) {
+    qsort(tl, (size_t)ntl, (size_t)w * sizeof *tl, cmp_tl);
+    int64_t base = pd->npts;
+    for (int64_t k = 0; k < ntl && st == INS_OK; k++) {
+      rec[pd->npts] = tl + k * w + 2;
+      st = ins_pd_add_point(e, pd, tl + k * w + 2, NULL);
+    }
+    int nu = T->rake == RAKE_PLANE ? T->rake_dim[0] : T->n_seeds;
+    int64_t *ids = ins_malloc((size_t)(ntl + 1) * sizeof *ids);
+    if (!ids && st == INS_OK) st = INS_ERR(e, INS_ERR_NOMEM, "out of memory for time lines");
+    for (int64_t a = 0; st == INS_OK && a < ntl;) {
+      int64_t b = a, row = (int64_t)tl[a * w + 1] / nu;
+      while (b < ntl && tl[b * w] == tl[a * w] && (int64_t)tl[b * w + 1] / nu == row) b++;
+      if (b - a >= 2) {
+        for (int64_t k = a; k < b; k++) ids[k - a] = base + k;
+        st = ins_pd_add_line(e, pd, ids, (int)(b - a));
+        if (st == INS_OK)
+          st = ins_reserve(e, (void **)&tl_release, &tlr_cap, ntl_lines + 1, sizeof *tl_release);
+        if (st == INS_OK) tl_release[ntl_lines++] = (int32_t)tl[a * w];
+      }
+      a = b;
+    }
+    ins_free(ids);
+  }
+  /* Point arrays. */
+  const int64_t np = pd->npts;
+  if (st == INS_OK) {
+    double *t, *sp;
+    st = ins_pd_point_array(e, pd, "time", 1, INS_FLOAT64, np, (void **)&t);
+    if (st == INS_OK) st = ins_pd_point_array(e, pd, "speed", 1, INS_FLOAT64, np, (void **)&sp);
+    for (int64_t k = 0; st == INS_OK && k < np; k++) {
+      t[k] = rec[k][3];
+      sp[k] = rec[k][4];
+    }
+  }
+  int off = 5;
+  for (int i = 0; i < T->nfl && st == INS_OK; i++) {
+    double *a;
+    int nc = T->fl[i]->ncomp;
+    st = ins_pd_point_array(e, pd, ex->fields[i], nc, INS_FLOAT64, np, (void **)&a);
+    for (int64_t k = 0; st == INS_OK && k < np; k++)
+      memcpy(a + nc * k, rec[k] + off, (size_t)nc * sizeof *a);
+    off += nc;
+  }
+  /* Cell arrays: verts, then paths, then time lines. */
+  if (st == INS_OK) {
+    int64_t nc = ins_pd_ncells(pd), c = 0;
+    int64_t *pid;
+    int32_t *rel;
+    st = ins_pd_cell_array(e, pd, "particle_id", 1, INS_INT64, nc, (void **)&pid);
+    if (st == INS_OK) st = ins_pd_cell_array(e, pd, "release", 1, INS_INT32, nc, (void **)&rel);
+    for (int pass = 0; st == INS_OK && pass < 2; pass++)
+      for (int64_t i = 0; i < T->np; i++) {
+        const ins_particle *p = &T->P[i];
+        bool has = pass == 0 ? p->status == INS_PT_ALIVE && p->npath > 0
+                             : T->paths && p->npath >= 2;
+        if (!has) continue;
+        pid[c] = p->id;
+        rel[c] = p->release;
+        c++;
+      }
+    for (int64_t k = 0; st == INS_OK && k < ntl_lines; k++, c++) {
+      pid[c] = -1;
+      rel[c] = tl_release[k];
+    }
+  }
+  ins_free(vert_pt);
+  ins_free(rec);
+  ins_free(tl);
+  ins_free(tl_release);
+  return st;
+}
+
+/* ---------------------------------------------------------------- run */
+
+/* Copy the current velocity as the previous step's (3 per node). */
+static ins_status keep_velocity(trace *T, const ins_field *u) {
+  ins_context ctx = T->ctx;
+  int64_t n = ctx->mesh.n_nodes;
+  INS_TRY(ins_reserve(&ctx->err, (void **)&T->u0, &T->u0_cap, 3 * n + 1, sizeof *T->u0));
+  const ins_view *v = u->comp;
+  if (v[0].type == INS_FLOAT64 && v[0].stride == 24 &&
+      (const char *)v[1].data == (const char *)v[0].data + 8 &&
+      (const char *)v[2].data == (const char *)v[0].data + 16)
+    memcpy(T->u0, v[0].data, (size_t)n * 24);
+  else
+    for (int64_t i = 0; i < n; i++)
+      for (int c = 0; c < 3; c++) T->u0[3 * i + c] = ins_field_nodal_get(u, i, c);
+  return INS_OK;
+}
+
+static ins_status resolve_fields(trace *T, ins_extract *ex, ins_field **u) {
+  ins_context ctx = T->ctx;
+  INS_TRY(ins_field_resolve(ctx, T->velocity, u));
+  INS_CHECK(&ctx->err, (*u)->ncomp == 3 && (*u)->assoc == INS_NODAL, INS_ERR_FIELD,
+            "particles '%s': velocity field '%s' must be a nodal vector", ex->name, T->velocity);
+  if (!T->fl && ex->nfields > 0) {
+    T->fl = ins_calloc((size_t)ex->nfields, sizeof *T->fl);
+    INS_CHECK(&ctx->err, T->fl, INS_ERR_NOMEM, "out of memory");
+  }
+  int stride = 5;
+  for (int i = 0; i < ex->nfields; i++) {
+    INS_TRY(ins_field_resolve(ctx, ex->fields[i], &T->fl[i]));
+    stride += T->fl[i]->ncomp;
+  }
+  T->nfl = ex->nfields;
+  INS_CHECK(&ctx->err, T->stride == 0 || T->stride == stride, INS_ERR_FIELD,
+            "particles '%s': the fields changed shape between steps", ex->name);
+  T->stride = stride;
+  return INS_OK;
+}
+
+/* Local preparation of a step: index refresh, particles re-found when the
+ * mesh moved, particles in failed elements stopped. */
+static ins_status step_local(trace *T, const ins_flowfield *f) {
+  ins_context ctx = T->ctx;
+  bool moved = false, rebuilt = false;
+  if (!T->loc.cell_start)
+    INS_TRY(ins_loc_build(&ctx->err, &ctx->mesh, &T->loc));
+  else
+    INS_TRY(ins_loc_refresh(&ctx->err, &ctx->mesh, &T->loc, &moved, &rebuilt));
+  for (int64_t i = 0; i < T->np; i++) {
+    ins_particle *p = &T->P[i];
+    p->mark = 0;
+    if (p->status != INS_PT_ALIVE || p->h < 0) continue;
+    if (f->act && !f->act[p->h]) {
+      p->status = INS_PT_LEFT;
+      continue;
+    }
+    if (moved) {
+      int64_t slot;
+      if (ins_particle_locate(f, p, p->h, &slot) != INS_PT_DONE) p->status = INS_PT_LEFT;
+    }
+  }
+  return INS_OK;
+}
+
+static void clear_particles(trace *T) {
+  for (int64_t i = 0; i < T->np; i++) particle_free(&T->P[i]);
+  T->np = 0;
+}
+
+static ins_status tr_run(ins_context ctx, ins_extract *ex) {
+  trace *T = ex->priv;
+  T->ctx = ctx;
+  T->err = INS_OK;
+  ins_field *u = NULL;
+  const double t1 = ctx->time;
+  T->err = resolve_fields(T, ex, &u);
+  ins_flowfield f = {&ctx->mesh, &T->loc, ctx->seva.nbr, ctx->st.act, u, NULL, t1, t1};
+  if (T->err == INS_OK) T->err = step_local(T, &f);
+  ins_status mpi = INS_OK;
+  if (T->mode == 0) {
+    if (!isfinite(T->release)) T->release = t1;
+    bool first = !T->have_u0;
+    if (!first && T->err == INS_OK) {
+      f.u0 = T->u0;
+      f.t0 = T->t0;
+    }
+    double dt_max = T->substeps > 0 && t1 > f.t0 ? (t1 - f.t0) / (double)T->substeps : 0.0;
+    if (T->max_dt > 0 && (dt_max == 0.0 || T->max_dt < dt_max)) dt_max = T->max_dt;
+    /* Releases due by t1; on the first step only the last one that is due
+     * (earlier ones would all start at the first step's time). */
+    for (;;) {
+      if (T->max_releases > 0 && T->next_release >= T->max_releases) break;
+      if (T->release_every == 0.0 && T->next_release > 0) break;
+      double tr = T->release + (double)T->next_release * T->release_every;
+      if (tr > t1 + 1e-12 * fmax(1.0, fabs(t1))) break;
+      double tn = T->release + (double)(T->next_release + 1) * T->release_every;
+      bool later_due = T->release_every > 0 && tn <= t1 + 1e-12 * fmax(1.0, fabs(t1)) &&
+                       (T->max_releases == 0 || T->next_release + 1 < T->max_releases);
+      if (first && later_due) {
+        T->next_release++;
+        continue;
+      }
+      double start = first ? t1 : fmax(tr, f.t0);
+      ins_status s = release_rake(T, &f, T->next_release, start);
+      if (s != INS_OK && T->err == INS_OK) T->err = s;
+      T->next_release++;
+      /* Particles released inside the step move on to t1 with the others. */
+    }
+    if (!first && dt_max > 0) mpi = advance_all(T, &f, t1, dt_max);
+    if (T->err == INS_OK && u) T->err = keep_velocity(T, u);
+    T->t0 = t1;
+    T->have_u0 = T->err == INS_OK;
+  } else if (ctx->step % T->out_every == 0) {
+    /* Streamlines of the current field, from the rake, every output step. */
+    clear_particles(T);
+    f.t0 = f.t1 = 0.0;
+    ins_status s = release_rake(T, &f, 0, 0.0);
+    if (s != INS_OK && T->err == INS_OK) T->err = s;
+    mpi = advance_all(T, &f, T->step * (double)T->max_steps, T->step);
+  }
+  if (mpi != INS_OK) return mpi;
+  /* Output at the extract's cadence (the files are written here, since the
+   * extract itself runs every step). */
+  ins_status st = ins_agree(ctx, T->err, ex->name);
+  if (st != INS_OK || ctx->step % T->out_every != 0) return st;
+  st = ins_agree(ctx, build_output(T, ex), ex->name);
+  if (st != INS_OK) return st;
+  return ins_vtk_write_step(ctx, ex);
+}
+
+static void tr_destroy(ins_extract *ex) {
+  trace *T = ex->priv;
+  if (!T) return;
+  clear_particles(T);
+  ins_free(T->P);
+  ins_free(T->seeds);
+  ins_free(T->u0);
+  ins_free(T->fl);
+  ins_loc_free(&T->loc);
+  ins_free(T);
+  ex->priv = NULL;
+}
+
+const ins_extract_ops ins_extract_particles_ops = {
+    .type = "particles",
+    .parse = tr_parse,
+    .prepare = tr_prepare,
+    .run = tr_run,
+    .destroy = tr_destroy,
+    .collective = true,
+    .writes_vtk = false,
+};

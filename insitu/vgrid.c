@@ -1,0 +1,417 @@
+/*
+ * vgrid.c -- the `vector_grid` extract (paper, "Vector Grids").
+ *
+ * A regular grid given by a box (or a plane) and its dimensions, independent of
+ * the mesh resolution.  Each grid point is located once (bounding-box index,
+ * then the inverse isoparametric map) and its element and shape-function values
+ * are kept; every step the chosen vector and fields are evaluated with the
+ * element's own shape functions, never resampled.  The grid is located again
+ * only when the mesh moves.  Points outside the mesh are left out, and so are
+ * points whose element has failed.
+ *
+ * Output: one vertex cell per found grid point carrying the vector, and
+ * optionally an arrow glyph per point (a square shaft and a pyramid head as
+ * polygons) scaled by the vector's magnitude or of fixed length.  Every point
+ * of a glyph carries its grid point's values, so a scene colours glyphs by any
+ * of them; `color_by` adds a scalar point array "color".
+ *
+ * Under MPI every rank locates the grid in its own elements; a point found by
+ * several ranks (on a partition boundary) is kept by the lowest of them, agreed
+ * by one reduction whenever the grid is located.  The extract is collective for
+ * that reason.
+ */
+#include "locate.h"
+
+#include <limits.h>
+#include <math.h>
+
+typedef struct vg_point {
+  int64_t index;     /* linear grid index i + nx*(j + ny*k) */
+  int64_t h;         /* hex */
+  int64_t nodes[8];
+  double N[8];
+  double x[3];
+} vg_point;
+
+typedef struct vgrid {
+  bool plane;
+  double origin[3], axis[3][3]; /* point(i,j,k) = origin + sum_d t_d * axis[d] */
+  int dim[3];
+  const char *vector;
+  const char *color_by;
+  bool glyph, fixed;
+  double scale_factor;           /* 0: automatic */
+  double spacing;                /* smallest grid spacing */
+  ins_locator loc;
+  vg_point *pt;
+  int64_t npt, pt_cap;
+  int32_t *owner;                /* per grid point, for the MPI agreement */
+  int64_t *hint;                 /* per grid point: last element, -1 */
+  bool located;
+  double locate_seconds;
+} vgrid;
+
+static const char *const glyph_words[] = {"arrow", "none", NULL};
+static const char *const scale_words[] = {"magnitude", "fixed", NULL};
+
+static int64_t grid_count(const vgrid *g) { return (int64_t)g->dim[0] * g->dim[1] * g->dim[2]; }
+
+static void grid_point(const vgrid *g, int64_t idx, double p[3]) {
+  int64_t i = idx % g->dim[0], j = (idx / g->dim[0]) % g->dim[1], k = idx / g->dim[0] / g->dim[1];
+  double t[3] = {g->dim[0] > 1 ? (double)i / (g->dim[0] - 1) : 0.5,
+                 g->dim[1] > 1 ? (double)j / (g->dim[1] - 1) : 0.5,
+                 g->dim[2] > 1 ? (double)k / (g->dim[2] - 1) : 0.5};
+  if (g->plane) t[2] = 0.0;
+  for (int d = 0; d < 3; d++)
+    p[d] = g->origin[d] + t[0] * g->axis[0][d] + t[1] * g->axis[1][d] + t[2] * g->axis[2][d];
+}
+
+static ins_status vg_parse(ins_context ctx, ins_extract *ex, ins_cfg_node *node) {
+  ins_err *e = &ctx->err;
+  const ins_cfg *cfg = &ctx->cfg;
+  vgrid *g = ins_calloc(1, sizeof *g);
+  INS_CHECK(e, g, INS_ERR_NOMEM, "out of memory for vector grid '%s'", ex->name);
+  ex->priv = g;
+  if (ex->displacement_field)
+    return ins_cfg_error(e, cfg, ins_cfg_get(node, "displacement_field"),
+                         "a vector grid samples the mesh as the solver moves it; "
+                         "displacement_field is not supported here");
+  INS_TRY(ins_cfg_string(e, cfg, node, "vector", "velocity", &g->vector));
+  INS_TRY(ins_cfg_string(e, cfg, node, "color_by", NULL, &g->color_by));
+  int gl, sc;
+  INS_TRY(ins_cfg_enum(e, cfg, node, "glyph", glyph_words, 0, &gl));
+  INS_TRY(ins_cfg_enum(e, cfg, node, "scale", scale_words, 0, &sc));
+  g->glyph = gl == 0;
+  g->fixed = sc == 1;
+  INS_TRY(ins_cfg_double(e, cfg, node, "scale_factor", 0.0, 0.0, 1e30, &g->scale_factor));
+  ins_cfg_node *box = ins_cfg_get(node, "box"), *plane = ins_cfg_get(node, "plane");
+  if (!box == !plane)
+    return ins_cfg_error(e, cfg, node, "a vector grid needs exactly one of 'box' or 'plane'");
+  double v[3];
+  int n;
+  double dims[3];
+  int nd;
+  if (box) {
+    if (box->kind != INS_CFG_MAP)
+      return ins_cfg_error(e, cfg, box, "expected a map with 'min' and 'max'");
+    double lo[3], hi[3];
+    INS_CHECK(e, ins_cfg_get(box, "min") && ins_cfg_get(box, "max"), INS_ERR_CONFIG,
+              "%s:%d:%d: extracts.%s.box: needs 'min' and 'max'", cfg->file, box->line, box->col,
+              ex->name);
+    INS_TRY(ins_cfg_doubles(e, cfg, box, "min", 3, 3, lo, &n));
+    INS_TRY(ins_cfg_doubles(e, cfg, box, "max", 3, 3, hi, &n));
+    for (int d = 0; d < 3; d++) {
+      if (!(hi[d] >= lo[d]))
+        return ins_cfg_error(e, cfg, ins_cfg_get(box, "max"), "max must not be below min");
+      g->origin[d] = lo[d];
+      for (int a = 0; a < 3; a++) g->axis[a][d] = a == d ? hi[d] - lo[d] : 0.0;
+    }
+  } else {
+    g->plane = true;
+    if (plane->kind != INS_CFG_MAP)
+      return ins_cfg_error(e, cfg, plane, "expected a map with 'origin', 'u' and 'v'");
+    INS_CHECK(e, ins_cfg_get(plane, "origin") && ins_cfg_get(plane, "u") && ins_cfg_get(plane, "v"),
+              INS_ERR_CONFIG, "%s:%d:%d: extracts.%s.plane: needs 'origin', 'u' and 'v'",
+              cfg->file, plane->line, plane->col, ex->name);
+    INS_TRY(ins_cfg_doubles(e, cfg, plane, "origin", 3, 3, g->origin, &n));
+    INS_TRY(ins_cfg_doubles(e, cfg, plane, "u", 3, 3, v, &n));
+    memcpy(g->axis[0], v, sizeof v);
+    INS_TRY(ins_cfg_doubles(e, cfg, plane, "v", 3, 3, v, &n));
+    memcpy(g->axis[1], v, sizeof v);
+  }
+  ins_cfg_node *dn = ins_cfg_get(node, "dims");
+  if (!dn) return ins_cfg_error(e, cfg, node, "missing key 'dims'");
+  INS_TRY(ins_cfg_doubles(e, cfg, node, "dims", g->plane ? 2 : 3, g->plane ? 2 : 3, dims, &nd));
+  g->dim[2] = 1;
+  int64_t total = 1;
+  for (int d = 0; d < nd; d++) {
+    if (!(dims[d] >= 1 && dims[d] <= 100000 && dims[d] == floor(dims[d])))
+      return ins_cfg_error(e, cfg, dn, "dims must be whole numbers in 1..100000");
+    g->dim[d] = (int)dims[d];
+    total *= g->dim[d];
+  }
+  if (total > 100000000)
+    return ins_cfg_error(e, cfg, dn, "%lld grid points is more than the limit of 10^8",
+                         (long long)total);
+  g->spacing = INFINITY;
+  for (int d = 0; d < nd; d++) {
+    double len = sqrt(g->axis[d][0] * g->axis[d][0] + g->axis[d][1] * g->axis[d][1] +
+                      g->axis[d][2] * g->axis[d][2]);
+    if (g->dim[d] > 1 && len > 0) g->spacing = fmin(g->spacing, len / (g->dim[d] - 1));
+  }
+  if (!isfinite(g->spacing)) g->spacing = 0.0;
+  return INS_OK;
+}
+
+static ins_status check_field(ins_context ctx, ins_extract *ex, const char *key, const char *name) {
+  if (!name || ins_field_known(ctx, name)) return INS_OK;
+  return ins_cfg_error(&ctx->err, &ctx->cfg, ins_cfg_get(ex->node, key),
+                       "unknown field '%s' (not registered by the solver and not derivable)",
+                       name);
+}
+
+static ins_status vg_prepare(ins_context ctx, ins_extract *ex) {
+  vgrid *g = ex->priv;
+  INS_TRY(check_field(ctx, ex, "vector", g->vector));
+  INS_TRY(check_field(ctx, ex, "color_by", g->color_by));
+  int64_t n = grid_count(g);
+  g->owner = ins_malloc((size_t)n * sizeof *g->owner);
+  g->hint = ins_malloc((size_t)n * sizeof *g->hint);
+  INS_CHECK(&ctx->err, g->owner && g->hint, INS_ERR_NOMEM,
+            "out of memory for the %lld points of vector grid '%s'", (long long)n, ex->name);
+  for (int64_t i = 0; i < n; i++) g->hint[i] = -1;
+  g->located = false;
+  return INS_OK;
+}
+
+/* Locate every grid point in this rank's hexes (any activity: a failed
+ * element is skipped at output time, so revived elements show again). */
+static ins_status locate_grid(ins_context ctx, vgrid *g) {
+  const ins_mesh *m = &ctx->mesh;
+  int64_t n = grid_count(g);
+  double t0 = ins_now();
+  for (int64_t i = 0; i < n; i++) {
+    double p[3], xi[3];
+    int64_t h = -1, slot;
+    grid_point(g, i, p);
+    bool found;
+    if (g->hint[i] >= 0 && g->hint[i] < m->n_hex && ctx->seva.nbr)
+      found = ins_loc_walk(&g->loc, m, ctx->seva.nbr, NULL, p, g->hint[i], &h, xi, &slot, NULL) ==
+              INS_WALK_FOUND;
+    else
+      found = ins_loc_find(&g->loc, m, NULL, p, &h, xi);
+    g->hint[i] = found ? h : -1;
+  }
+  g->locate_seconds = ins_now() - t0;
+  return INS_OK;
+}
+
+/* Keep the points this rank owns (after the agreement), with their shape
+ * function values. */
+static ins_status keep_owned(ins_context ctx, vgrid *g) {
+  const ins_mesh *m = &ctx->mesh;
+  int64_t n = grid_count(g);
+  g->npt = 0;
+  for (int64_t i = 0; i < n; i++) {
+    if (g->owner[i] != ctx->rank || g->hint[i] < 0) continue;
+    INS_TRY(ins_reserve(&ctx->err, (void **)&g->pt, &g->pt_cap, g->npt + 1, sizeof *g->pt));
+    vg_point *q = &g->pt[g->npt++];
+    double X[8][3], xi[3];
+    q->index = i;
+    q->h = g->hint[i];
+    grid_point(g, i, q->x);
+    ins_loc_hex(m, q->h, q->nodes, X);
+    if (ins_hex8_inverse(X, q->x, xi, INS_LOC_TOL, 12) < 0) {
+      g->npt--;
+      continue;
+    }
+    ins_hex8_shape(xi, q->N);
+  }
+  return INS_OK;
+}
+
+/* Local half of the run: refresh the index, locate if the mesh moved.
+ * *relocated tells whether the ownership must be agreed again. */
+static ins_status vg_local(ins_context ctx, vgrid *g, bool *relocated) {
+  *relocated = false;
+  bool moved = false, rebuilt = false;
+  if (!g->loc.cell_start) {
+    INS_TRY(ins_loc_build(&ctx->err, &ctx->mesh, &g->loc));
+    moved = true;
+  } else {
+    INS_TRY(ins_loc_refresh(&ctx->err, &ctx->mesh, &g->loc, &moved, &rebuilt));
+  }
+  if (moved || !g->located) {
+    INS_TRY(locate_grid(ctx, g));
+    *relocated = true;
+  }
+  return INS_OK;
+}
+
+static void arrow(double L, const double d[3], const double p[3], double out[13][3]) {
+  /* Orthonormal frame (d, a, b). */
+  double a[3], b[3];
+  double t[3] = {fabs(d[0]) < 0.9 ? 1.0 : 0.0, fabs(d[0]) < 0.9 ? 0.0 : 1.0, 0.0};
+  a[0] = d[1] * t[2] - d[2] * t[1];
+  a[1] = d[2] * t[0] - d[0] * t[2];
+  a[2] = d[0] * t[1] - d[1] * t[0];
+  double na = sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]);
+  for (int c = 0; c < 3; c++) a[c] /= na;
+  b[0] = d[1] * a[2] - d[2] * a[1];
+  b[1] = d[2] * a[0] - d[0] * a[2];
+  b[2] = d[0] * a[1] - d[1] * a[0];
+  static const double sq[4][2] = {{1, 1}, {-1, 1}, {-1, -1}, {1, -1}};
+  const double ws = 0.04 * L, wh = 0.12 * L, lh = 0.7 * L;
+  for (int k = 0; k < 4; k++)
+    for (int c = 0; c < 3; c++) {
+      out[k][c] = p[c] + ws * (sq[k][0] * a[c] + sq[k][1] * b[c]);
+      out[4 + k][c] = out[k][c] + lh * d[c];
+      out[8 + k][c] = p[c] + lh * d[c] + wh * (sq[k][0] * a[c] + sq[k][1] * b[c]);
+    }
+  for (int c = 0; c < 3; c++) out[12][c] = p[c] + L * d[c];
+}
+
+static ins_status vg_build(ins_context ctx, ins_extract *ex, vgrid *g) {
+  ins_err *e = &ctx->err;
+  ins_polydata *pd = &ex->pd;
+  const ins_mesh *m = &ctx->mesh;
+  ins_pd_reset(pd);
+  ins_field *vf, *cf = NULL;
+  INS_TRY(ins_field_resolve(ctx, g->vector, &vf));
+  INS_CHECK(e, vf->ncomp == 3, INS_ERR_FIELD,
+            "vector grid '%s': field '%s' has %d components, a vector has 3", ex->name,
+            g->vector, vf->ncomp);
+  if (g->color_by) INS_TRY(ins_field_resolve(ctx, g->color_by, &cf));
+  const uint8_t *act = ctx->st.act;
+  /* Vectors of the active points first (they fix the automatic scale). */
+  int64_t nv = 0;
+  double vmax = 0.0;
+  double *vec = NULL;
+  int64_t vec_cap = 0;
+  int64_t *which = NULL, which_cap = 0;
+  ins_status st = INS_OK;
+  for (int64_t i = 0; i < g->npt && st == INS_OK; i++) {
+    const vg_point *q = &g->pt[i];
+    if (act && q->h < m->n_hex && !act[q->h]) continue;
+    st = ins_reserve(e, (void **)&vec, &vec_cap, 3 * (nv + 1), sizeof *vec);
+    if (st == INS_OK) st = ins_reserve(e, (void **)&which, &which_cap, nv + 1, sizeof *which);
+    if (st != INS_OK) break;
+    ins_loc_sample(m, vf, q->h, q->nodes, q->N, vec + 3 * nv);
+    const double *v = vec + 3 * nv;
+    vmax = fmax(vmax, sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]));
+    which[nv++] = i;
+  }
+  double sf = g->scale_factor;
+  if (sf == 0.0) {
+    double h = g->spacing > 0 ? g->spacing : g->loc.h_mean;
+    sf = g->fixed ? 0.9 * h : (vmax > 0 ? 0.9 * h / vmax : 0.0);
+  }
+  /* Geometry: verts, then glyph polygons. */
+  for (int64_t k = 0; k < nv && st == INS_OK; k++) {
+    int64_t id;
+    st = ins_pd_add_point(e, pd, g->pt[which[k]].x, &id);
+    if (st == INS_OK) st = ins_pd_add_vert(e, pd, id);
+  }
+  int64_t *glyph_of = NULL, glyph_cap = 0, nglyph_pts = 0; /* grid point of each glyph point */
+  if (g->glyph) {
+    for (int64_t k = 0; k < nv && st == INS_OK; k++) {
+      const double *v = vec + 3 * k;
+      double mag = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+      double L = g->fixed ? sf : sf * mag;
+      if (!(mag > 0) || !(L > 0) || !isfinite(L)) continue;
+      double d[3] = {v[0] / mag, v[1] / mag, v[2] / mag}, P[13][3];
+      arrow(L, d, g->pt[which[k]].x, P);
+      int64_t base = pd->npts;
+      for (int j = 0; j < 13 && st == INS_OK; j++) st = ins_pd_add_point(e, pd, P[j], NULL);
+      if (st == INS_OK)
+        st = ins_reserve(e, (void **)&glyph_of, &glyph_cap, nglyph_pts + 13, sizeof *glyph_of);
+      if (st != INS_OK) break;
+      for (int j = 0; j < 13; j++) glyph_of[nglyph_pts++] = k;
+      for (int s = 0; s < 4 && st == INS_OK; s++) { /* shaft sides */
+        int64_t q[4] = {base + s, base + (s + 1) % 4, base + 4 + (s + 1) % 4, base + 4 + s};
+        st = ins_pd_add_poly(e, pd, q, 4);
+      }
+      for (int s = 0; s < 4 && st == INS_OK; s++) { /* head sides */
+        int64_t q[3] = {base + 8 + s, base + 8 + (s + 1) % 4, base + 12};
+        st = ins_pd_add_poly(e, pd, q, 3);
+      }
+      if (st == INS_OK) { /* head base, facing back */
+        int64_t q[4] = {base + 11, base + 10, base + 9, base + 8};
+        st = ins_pd_add_poly(e, pd, q, 4);
+      }
+    }
+  }
+  /* Point arrays over all points: glyph points repeat their grid point. */
+  const int64_t np = pd->npts;
+#define SRC(p) ((p) < nv ? (p) : glyph_of[(p)-nv])
+  if (st == INS_OK) {
+    double *a;
+    st = ins_pd_point_array(e, pd, g->vector, 3, INS_FLOAT64, np, (void **)&a);
+    for (int64_t p = 0; st == INS_OK && p < np; p++) memcpy(a + 3 * p, vec + 3 * SRC(p), 24);
+  }
+  if (st == INS_OK) {
+    double *a;
+    st = ins_pd_point_array(e, pd, "magnitude", 1, INS_FLOAT64, np, (void **)&a);
+    for (int64_t p = 0; st == INS_OK && p < np; p++) {
+      const double *v = vec + 3 * SRC(p);
+      a[p] = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+    }
+  }
+  for (int f = -1; f < ex->nfields && st == INS_OK; f++) {
+    ins_field *fl;
+    const char *name = f < 0 ? g->color_by : ex->fields[f];
+    if (!name) continue;
+    st = ins_field_resolve(ctx, name, &fl);
+    double *a = NULL, tmp[6];
+    if (st == INS_OK)
+      st = ins_pd_point_array(e, pd, f < 0 ? "color" : name, f < 0 ? 1 : fl->ncomp, INS_FLOAT64,
+                              np, (void **)&a);
+    if (st != INS_OK) break;
+    int nc = f < 0 ? 1 : fl->ncomp;
+    for (int64_t k = 0; k < nv; k++) {
+      const vg_point *q = &g->pt[which[k]];
+      ins_loc_sample(m, fl, q->h, q->nodes, q->N, tmp);
+      if (f < 0 && fl->ncomp > 1) {
+        double s = 0;
+        for (int c = 0; c < fl->ncomp && c < 3; c++) s += tmp[c] * tmp[c];
+        tmp[0] = sqrt(s);
+      }
+      memcpy(a + nc * k, tmp, (size_t)nc * sizeof *tmp);
+    }
+    for (int64_t p = nv; p < np; p++) memcpy(a + nc * p, a + nc * SRC(p), (size_t)nc * sizeof *a);
+  }
+#undef SRC
+  if (st == INS_OK) {
+    int64_t *gi;
+    int64_t nc = ins_pd_ncells(pd);
+    st = ins_pd_cell_array(e, pd, "grid_index", 1, INS_INT64, nc, (void **)&gi);
+    for (int64_t c = 0; st == INS_OK && c < nc; c++)
+      gi[c] = g->pt[which[c < nv ? c : glyph_of[13 * ((c - nv) / 9)]]].index;
+  }
+  ins_free(vec);
+  ins_free(which);
+  ins_free(glyph_of);
+  return st;
+}
+
+static ins_status vg_run(ins_context ctx, ins_extract *ex) {
+  vgrid *g = ex->priv;
+  bool relocated = false;
+  ins_status st = vg_local(ctx, g, &relocated);
+  int v[2] = {st != INS_OK, relocated}, all[2] = {0, 0};
+  if (MPI_Allreduce(v, all, 2, MPI_INT, MPI_MAX, ctx->comm) != MPI_SUCCESS && st == INS_OK)
+    st = INS_CTX_ERR(ctx, INS_ERR_MPI, "vector grid '%s': MPI_Allreduce failed", ex->name);
+  if (all[0]) return st; /* some rank failed: the context agrees on the status */
+  if (all[1]) {
+    for (int64_t i = 0; i < grid_count(g); i++) g->owner[i] = g->hint[i] >= 0 ? ctx->rank : INT_MAX;
+    if (ctx->size > 1 &&
+        MPI_Allreduce(MPI_IN_PLACE, g->owner, (int)grid_count(g), MPI_INT32_T, MPI_MIN,
+                      ctx->comm) != MPI_SUCCESS)
+      return INS_CTX_ERR(ctx, INS_ERR_MPI, "vector grid '%s': MPI_Allreduce of owners failed",
+                         ex->name);
+    INS_TRY(keep_owned(ctx, g));
+    g->located = true;
+  }
+  return vg_build(ctx, ex, g);
+}
+
+static void vg_destroy(ins_extract *ex) {
+  vgrid *g = ex->priv;
+  if (!g) return;
+  ins_loc_free(&g->loc);
+  ins_free(g->pt);
+  ins_free(g->owner);
+  ins_free(g->hint);
+  ins_free(g);
+  ex->priv = NULL;
+}
+
+const ins_extract_ops ins_extract_vector_grid_ops = {
+    .type = "vector_grid",
+    .parse = vg_parse,
+    .prepare = vg_prepare,
+    .run = vg_run,
+    .destroy = vg_destroy,
+    .collective = true,
+    .writes_vtk = true,
+};
