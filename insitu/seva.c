@@ -1,0 +1,614 @@
+/*
+ * seva.c -- SEVA face structures (Surface Extraction with Volumetric
+ * Adaptivity, paper section 2 "Surface Extraction").
+ *
+ * First pass (once per mesh): every hex face gets a key made of its sorted
+ * distinct node numbers; faces with equal keys are back-to-back pairs.  The
+ * paper sorts the keys with an indexed heap sort, O(N log N).  Here the face
+ * slots are distributed into one bucket per smallest node (a counting sort,
+ * O(N)), and faces are matched inside each bucket, which holds only the few
+ * faces around one node.  The master surface list is stored as one partner
+ * slot per face slot (nbr), 24 bytes per hex.
+ *
+ * Second pass (every step): a face is drawn when its hex is active and the
+ * other side is empty (no partner, or an inactive one, locally or on another
+ * rank) and no active shell lies on it.  An activity change touches only the
+ * faces of the changed elements and their partners.
+ */
+#include "internal.h"
+
+#include <limits.h>
+#include <stdlib.h>
+
+const int ins_hex_face[6][4] = {{0, 1, 5, 4}, {1, 2, 6, 5}, {2, 3, 7, 6},
+                                {0, 4, 7, 3}, {0, 3, 2, 1}, {4, 5, 6, 7}};
+
+/* Padding of the fourth key entry of a triangular face: sorts after any node. */
+#define KEY_PAD INT32_MAX
+
+/* Buckets up to this size are sorted by insertion; entries of the bucket
+ * being matched are prefetched this far ahead. */
+enum { SMALL_BUCKET = 64, AHEAD = 64 };
+
+/* A face in its bucket: the key without its smallest node (the bucket) and
+ * the slot. */
+typedef struct face_ent {
+  int32_t k[3];
+  int32_t slot;
+} face_ent;
+
+/* Temporary state of a build, freed whatever happens. */
+typedef struct build_tmp {
+  const ins_block **hb; /* hex blocks with elements, by first */
+  int nhb;
+  int32_t *start;       /* n_nodes+1: bucket n is ent[start[n] .. start[n+1]) */
+  int32_t *ent;         /* face slots grouped by smallest node */
+  int64_t *cover;       /* (slot << 32 | shell) pairs */
+  int64_t n_cover, cover_cap;
+  face_ent *big;        /* keys of one long bucket */
+  int64_t big_cap;
+} build_tmp;
+
+/* Branch-free compare-exchange: face nodes are in random order, so a branch
+ * here would be mispredicted half of the time. */
+#define CSWAP(a, b)                                                                                \
+  do {                                                                                             \
+    const int32_t lo_ = (a) < (b) ? (a) : (b), hi_ = (a) < (b) ? (b) : (a);                        \
+    (a) = lo_;                                                                                     \
+    (b) = hi_;                                                                                     \
+  } while (0)
+
+/* Sorted distinct nodes of a 4-node face into key[4] (key[3] = KEY_PAD for a
+ * triangle).  Returns the number of distinct nodes. */
+static inline int face_key(int32_t a, int32_t b, int32_t c, int32_t d, int32_t key[4]) {
+  CSWAP(a, b);
+  CSWAP(c, d);
+  CSWAP(a, c);
+  CSWAP(b, d);
+  CSWAP(b, c);
+  int n = 1;
+  key[0] = a;
+  key[n] = b;
+  n += b != a;
+  key[n] = c;
+  n += c != b;
+  key[n] = d;
+  n += d != c;
+  for (int i = n; i < 4; i++) key[i] = KEY_PAD;
+  return n;
+}
+
+/* Node j of element e of block b, base removed. */
+static inline int32_t conn_at(const ins_block *b, int64_t e, int j) {
+  const int64_t i = e * b->npe + j;
+  if (b->conn.type == INS_INT32 && b->conn.stride == 4)
+    return ((const int32_t *)b->conn.data)[i] - b->base;
+  if (b->conn.type == INS_INT64 && b->conn.stride == 8)
+    return (int32_t)(((const int64_t *)b->conn.data)[i] - b->base);
+  return (int32_t)ins_block_node(b, e, j);
+}
+
+static inline void load_nodes(const ins_block *b, int64_t e, int32_t *nd) {
+  for (int j = 0; j < b->npe; j++) nd[j] = conn_at(b, e, j);
+}
+
+/* Hex block holding hex h (blocks sorted by first, none empty). */
+static inline const ins_block *hex_block(const build_tmp *t, int64_t h, int64_t *local) {
+  int lo = 0, hi = t->nhb - 1;
+  while (lo < hi) {
+    int mid = (lo + hi + 1) / 2;
+    if (t->hb[mid]->first <= h)
+      lo = mid;
+    else
+      hi = mid - 1;
+  }
+  *local = h - t->hb[lo]->first;
+  return t->hb[lo];
+}
+
+static inline void slot_key(const build_tmp *t, int32_t slot, int32_t key[4]) {
+  int64_t el;
+  const ins_block *b = hex_block(t, slot / 6, &el);
+  const int *fc = ins_hex_face[slot % 6];
+  face_key(conn_at(b, el, fc[0]), conn_at(b, el, fc[1]), conn_at(b, el, fc[2]),
+           conn_at(b, el, fc[3]), key);
+}
+
+static inline void slot_prefetch(const build_tmp *t, int32_t slot) {
+  int64_t el;
+  const ins_block *b = hex_block(t, slot / 6, &el);
+  const char *row = (const char *)b->conn.data + el * b->npe * b->conn.stride;
+  __builtin_prefetch(row);
+  __builtin_prefetch(row + b->npe * b->conn.stride - 1); /* rows straddle cache lines */
+}
+
+static inline int ent_eq(const face_ent *x, const face_ent *y) {
+  return ((x->k[0] ^ y->k[0]) | (x->k[1] ^ y->k[1]) | (x->k[2] ^ y->k[2])) == 0;
+}
+
+static int ent_qcmp(const void *a, const void *b) {
+  const face_ent *x = a, *y = b;
+  for (int i = 0; i < 3; i++)
+    if (x->k[i] != y->k[i]) return x->k[i] < y->k[i] ? -1 : 1;
+  return (x->slot > y->slot) - (x->slot < y->slot);
+}
+
+static int cmp_i64(const void *a, const void *b) {
+  int64_t x = *(const int64_t *)a, y = *(const int64_t *)b;
+  return (x > y) - (x < y);
+}
+
+/* Pair the faces of a run of n equal keys: the two smallest slots are
+ * partners (so the result does not depend on the order of the bucket), the
+ * others are duplicates and stay boundary.  Returns the number of those. */
+static int64_t pair_run(int32_t *nbr, const face_ent *run, int64_t n) {
+  int32_t a = INT32_MAX, b = INT32_MAX;
+  for (int64_t i = 0; i < n; i++) {
+    const int32_t sl = run[i].slot;
+    nbr[sl] = INS_NBR_BOUNDARY;
+    if (sl < a) {
+      b = a;
+      a = sl;
+    } else if (sl < b) {
+      b = sl;
+    }
+  }
+  if (n < 2) return 0;
+  nbr[a] = b;
+  nbr[b] = a;
+  return n - 2;
+}
+
+/* Match the faces of one bucket (keys filled in).  Small buckets (the usual
+ * case: the faces around one node) by direct comparison, long ones sorted. */
+static int64_t match_bucket(int32_t *nbr, face_ent *b, int64_t n) {
+  int64_t dup = 0;
+  if (n <= SMALL_BUCKET) {
+    uint64_t done = 0;
+    face_ent run[SMALL_BUCKET];
+    for (int64_t i = 0; i < n; i++) {
+      if (done >> i & 1) continue;
+      int64_t r = 0;
+      run[r++] = b[i];
+      for (int64_t j = i + 1; j < n; j++)
+        if (ent_eq(&b[i], &b[j])) {
+          run[r++] = b[j];
+          done |= (uint64_t)1 << j;
+        }
+      if (r == 1)
+        nbr[b[i].slot] = INS_NBR_BOUNDARY;
+      else
+        dup += pair_run(nbr, run, r);
+    }
+    return dup;
+  }
+  qsort(b, (size_t)n, sizeof *b, ent_qcmp);
+  for (int64_t i = 0; i < n;) {
+    int64_t j = i + 1;
+    while (j < n && ent_eq(&b[i], &b[j])) j++;
+    dup += pair_run(nbr, b + i, j - i);
+    i = j;
+  }
+  return dup;
+}
+
+static ins_status hex_blocks(ins_err *e, const ins_mesh *m, build_tmp *t) {
+  t->hb = ins_malloc((size_t)(m->n_blocks > 0 ? m->n_blocks : 1) * sizeof *t->hb);
+  INS_CHECK(e, t->hb, INS_ERR_NOMEM, "SEVA: no memory for the block table");
+  int64_t next = 0;
+  for (int bi = 0; bi < m->n_blocks; bi++) {
+    const ins_block *b = &m->blocks[bi];
+    if (b->type != INS_HEX8 || b->n == 0) continue;
+    INS_CHECK(e, b->first == next && b->first + b->n <= m->n_hex, INS_ERR_INTERNAL,
+              "SEVA: hex block %d numbered from %lld, expected %lld (of %lld hexes)", b->id,
+              (long long)b->first, (long long)next, (long long)m->n_hex);
+    next += b->n;
+    t->hb[t->nhb++] = b;
+  }
+  INS_CHECK(e, next == m->n_hex, INS_ERR_INTERNAL, "SEVA: hex blocks hold %lld of %lld hexes",
+            (long long)next, (long long)m->n_hex);
+  return INS_OK;
+}
+
+static ins_status bad_node(ins_err *e, const ins_block *b, int64_t el, int64_t n_nodes) {
+  for (int j = 0; j < b->npe; j++) {
+    int64_t v = ins_block_node(b, el, j);
+    if (v < 0 || v >= n_nodes)
+      return INS_ERR(e, INS_ERR_MESH,
+                     "block %d element %lld: node %lld out of range (%lld nodes, base %d)", b->id,
+                     (long long)el, (long long)v + b->base, (long long)n_nodes, b->base);
+  }
+  return INS_ERR(e, INS_ERR_INTERNAL, "SEVA: block %d element %lld reported out of range",
+                 b->id, (long long)el);
+}
+
+/* First pass: the smallest node of every face slot, kept in nbr for now
+ * (INS_NBR_DEGENERATE for a face with fewer than 3 distinct nodes), and the
+ * size of every node's bucket. */
+static ins_status count_faces(ins_err *e, const ins_mesh *m, ins_seva *s, build_tmp *t) {
+  const int64_t nn = m->n_nodes;
+  t->start = ins_calloc((size_t)nn + 1, sizeof *t->start);
+  INS_CHECK(e, t->start, INS_ERR_NOMEM, "SEVA: no memory for %lld node buckets", (long long)nn);
+  int32_t *cnt = t->start + 1, *nbr = s->nbr;
+  for (int bi = 0; bi < t->nhb; bi++) {
+    const ins_block *b = t->hb[bi];
+    const int64_t nel = b->n, first = b->first;
+    int64_t first_bad = INT64_MAX;
+#ifdef _OPENMP
+#pragma omp parallel for schedule(static) reduction(min : first_bad) if (nel > 20000)
+#endif
+    for (int64_t el = 0; el < nel; el++) {
+      int32_t nd[8], key[4];
+      load_nodes(b, el, nd);
+      int ok = 1;
+      for (int j = 0; j < 8; j++) ok &= nd[j] >= 0 && nd[j] < nn;
+      if (!ok) {
+        if (el < first_bad) first_bad = el;
+        continue;
+      }
+      int32_t *nb = nbr + 6 * (first + el);
+      for (int f = 0; f < 6; f++) {
+        const int *fc = ins_hex_face[f];
+        if (face_key(nd[fc[0]], nd[fc[1]], nd[fc[2]], nd[fc[3]], key) < 3) {
+          nb[f] = INS_NBR_DEGENERATE;
+          continue;
+        }
+        nb[f] = key[0];
+#ifdef _OPENMP
+        __atomic_fetch_add(&cnt[key[0]], 1, __ATOMIC_RELAXED);
+#else
+        cnt[key[0]]++;
+#endif
+      }
+    }
+    if (first_bad != INT64_MAX) return bad_node(e, b, first_bad, nn);
+  }
+  return INS_OK;
+}
+
+/* Counting sort of the face slots by smallest node. */
+static ins_status bucket_faces(ins_err *e, const ins_mesh *m, const ins_seva *s, build_tmp *t) {
+  const int64_t nn = m->n_nodes, nslot = 6 * s->n_hex;
+  /* exclusive prefix sums into start[1..nn]: start[n+1] is where bucket n
+   * begins; the scatter advances it to where bucket n ends */
+  int64_t run = 0;
+  for (int64_t n = 1; n <= nn; n++) {
+    int32_t c = t->start[n];
+    t->start[n] = (int32_t)run;
+    run += c;
+  }
+  t->ent = ins_malloc((size_t)(run > 0 ? run : 1) * sizeof *t->ent);
+  INS_CHECK(e, t->ent, INS_ERR_NOMEM, "SEVA: no memory for %lld faces", (long long)run);
+  int32_t *pos = t->start + 1;
+  const int32_t *nbr = s->nbr;
+#ifdef _OPENMP
+#pragma omp parallel for schedule(static) if (nslot > 120000)
+#endif
+  for (int64_t k = 0; k < nslot; k++) {
+    const int32_t n = nbr[k];
+    if (n < 0) continue;
+#ifdef _OPENMP
+    t->ent[__atomic_fetch_add(&pos[n], 1, __ATOMIC_RELAXED)] = (int32_t)k;
+#else
+    t->ent[pos[n]++] = (int32_t)k;
+#endif
+  }
+  return INS_OK;
+}
+
+/* Find the hex faces every shell lies on. */
+static ins_status match_shells(ins_err *e, const ins_mesh *m, build_tmp *t) {
+  for (int bi = 0; bi < m->n_blocks; bi++) {
+    const ins_block *b = &m->blocks[bi];
+    if (b->type != INS_QUAD4) continue;
+    INS_CHECK(e, b->first >= 0 && b->first + b->n <= m->n_shell, INS_ERR_INTERNAL,
+              "SEVA: shell block %d numbered outside 0..%lld", b->id, (long long)m->n_shell);
+    for (int64_t el = 0; el < b->n; el++) {
+      int32_t nd[4], key[4], hk[4];
+      load_nodes(b, el, nd);
+      for (int j = 0; j < 4; j++)
+        if (nd[j] < 0 || nd[j] >= m->n_nodes) return bad_node(e, b, el, m->n_nodes);
+      if (face_key(nd[0], nd[1], nd[2], nd[3], key) < 3) continue;
+      for (int32_t i = t->start[key[0]]; i < t->start[key[0] + 1]; i++) {
+        const int32_t sl = t->ent[i];
+        slot_key(t, sl, hk);
+        if (hk[1] != key[1] || hk[2] != key[2] || hk[3] != key[3]) continue;
+        INS_TRY(ins_reserve(e, (void **)&t->cover, &t->cover_cap, t->n_cover + 1,
+                            sizeof *t->cover));
+        t->cover[t->n_cover++] = ((int64_t)sl << 32) | (b->first + el);
+      }
+    }
+  }
+  return INS_OK;
+}
+
+static void fill_ent(const build_tmp *t, int32_t slot, face_ent *x) {
+  int32_t key[4];
+  slot_key(t, slot, key);
+  x->k[0] = key[1];
+  x->k[1] = key[2];
+  x->k[2] = key[3];
+  x->slot = slot;
+}
+
+/* Match the buckets of nodes lo..hi-1 (the long ones are left to
+ * long_buckets()).  The keys are recomputed from the connectivity, whose rows
+ * are prefetched a few faces ahead: reading them costs less than keeping the
+ * keys in memory. */
+static int64_t match_nodes(int32_t *nbr, const build_tmp *t, int64_t lo, int64_t hi) {
+  face_ent ent[SMALL_BUCKET];
+  int64_t dup = 0;
+  const int32_t e0 = t->start[lo], e1 = t->start[hi];
+  int32_t pf = e0;
+  for (int64_t n = lo; n < hi; n++) {
+    const int32_t b0 = t->start[n], cnt = t->start[n + 1] - b0;
+    for (const int32_t want = b0 + cnt + AHEAD < e1 ? b0 + cnt + AHEAD : e1; pf < want; pf++)
+      slot_prefetch(t, t->ent[pf]);
+    if (cnt == 1) {
+      nbr[t->ent[b0]] = INS_NBR_BOUNDARY;
+      continue;
+    }
+    if (cnt == 0 || cnt > SMALL_BUCKET) continue;
+    for (int32_t i = 0; i < cnt; i++) fill_ent(t, t->ent[b0 + i], &ent[i]);
+    dup += match_bucket(nbr, ent, cnt);
+  }
+  return dup;
+}
+
+static ins_status long_buckets(ins_err *e, ins_seva *s, build_tmp *t, int64_t nn) {
+  for (int64_t n = 0; n < nn; n++) {
+    const int32_t b0 = t->start[n], cnt = t->start[n + 1] - b0;
+    if (cnt <= SMALL_BUCKET) continue;
+    INS_TRY(ins_reserve(e, (void **)&t->big, &t->big_cap, cnt, sizeof *t->big));
+    for (int32_t i = 0; i < cnt; i++) fill_ent(t, t->ent[b0 + i], &t->big[i]);
+    s->n_dup_faces += match_bucket(s->nbr, t->big, cnt);
+  }
+  return INS_OK;
+}
+
+static void match_all(ins_seva *s, const build_tmp *t, int64_t nn) {
+  int64_t dup = 0;
+  const int64_t chunk = 16384, nchunk = (nn + chunk - 1) / chunk;
+#ifdef _OPENMP
+#pragma omp parallel for schedule(dynamic, 1) reduction(+ : dup) if (nchunk > 1)
+#endif
+  for (int64_t c = 0; c < nchunk; c++) {
+    const int64_t lo = c * chunk, hi = lo + chunk < nn ? lo + chunk : nn;
+    dup += match_nodes(s->nbr, t, lo, hi);
+  }
+  s->n_dup_faces = dup;
+}
+
+static ins_status store_covers(ins_err *e, ins_seva *s, build_tmp *t) {
+  const int64_t nc = t->n_cover;
+  if (nc == 0) return INS_OK;
+  qsort(t->cover, (size_t)nc, sizeof *t->cover, cmp_i64);
+  s->cover_slot = ins_malloc((size_t)nc * sizeof(int32_t));
+  s->cover_shell = ins_malloc((size_t)nc * sizeof(int32_t));
+  s->cover_by_shell = ins_malloc((size_t)nc * sizeof(int32_t));
+  INS_CHECK(e, s->cover_slot && s->cover_shell && s->cover_by_shell, INS_ERR_NOMEM,
+            "SEVA: no memory for %lld shell covers", (long long)nc);
+  s->n_cover = nc;
+  for (int64_t i = 0; i < nc; i++) {
+    s->cover_slot[i] = (int32_t)(t->cover[i] >> 32);
+    s->cover_shell[i] = (int32_t)(t->cover[i] & 0xffffffff);
+  }
+  /* reuse the pair buffer to sort the indices by shell */
+  for (int64_t i = 0; i < nc; i++) t->cover[i] = ((int64_t)s->cover_shell[i] << 32) | i;
+  qsort(t->cover, (size_t)nc, sizeof *t->cover, cmp_i64);
+  for (int64_t i = 0; i < nc; i++) s->cover_by_shell[i] = (int32_t)(t->cover[i] & 0xffffffff);
+  return INS_OK;
+}
+
+static ins_status seva_build(ins_err *e, const ins_mesh *m, ins_seva *s, build_tmp *t) {
+  INS_CHECK(e, m->n_hex >= 0 && m->n_hex <= INT32_MAX / 6, INS_ERR_MESH,
+            "SEVA: %lld hex elements exceed the face slot range (at most %d)",
+            (long long)m->n_hex, INT32_MAX / 6);
+  INS_CHECK(e, m->n_nodes >= 0 && m->n_nodes < INT32_MAX, INS_ERR_MESH,
+            "SEVA: %lld nodes exceed the 32-bit node range", (long long)m->n_nodes);
+  INS_CHECK(e, m->n_shell >= 0 && m->n_shell <= INT32_MAX, INS_ERR_MESH,
+            "SEVA: %lld shell elements exceed the 32-bit range", (long long)m->n_shell);
+  s->n_hex = m->n_hex;
+  s->n_shell = m->n_shell;
+  s->nbr = ins_malloc((size_t)(6 * m->n_hex > 0 ? 6 * m->n_hex : 1) * sizeof *s->nbr);
+  INS_CHECK(e, s->nbr, INS_ERR_NOMEM, "SEVA: no memory for %lld face slots",
+            (long long)(6 * m->n_hex));
+  INS_TRY(hex_blocks(e, m, t));
+  INS_TRY(count_faces(e, m, s, t));
+  INS_TRY(bucket_faces(e, m, s, t));
+  INS_TRY(match_shells(e, m, t));
+  match_all(s, t, m->n_nodes);
+  INS_TRY(long_buckets(e, s, t, m->n_nodes));
+  return store_covers(e, s, t);
+}
+
+ins_status ins_seva_build(ins_err *e, const ins_mesh *m, ins_seva *s) {
+  memset(s, 0, sizeof *s);
+  build_tmp t = {0};
+  ins_status st = seva_build(e, m, s, &t);
+  ins_free(t.hb);
+  ins_free(t.start);
+  ins_free(t.ent);
+  ins_free(t.cover);
+  ins_free(t.big);
+  if (st != INS_OK) ins_seva_free(s);
+  return st;
+}
+
+void ins_seva_free(ins_seva *s) {
+  if (!s) return;
+  ins_free(s->nbr);
+  ins_free(s->cover_slot);
+  ins_free(s->cover_shell);
+  ins_free(s->cover_by_shell);
+  ins_free(s->remote_slot);
+  ins_free(s->remote_rank);
+  ins_free(s->remote_sorted);
+  ins_free(s->peer_rank);
+  ins_free(s->peer_first);
+  ins_free(s->peer_count);
+  memset(s, 0, sizeof *s);
+}
+
+/* ---------------------------------------------------------------- state */
+
+/* Index into remote_* of a slot marked INS_NBR_REMOTE, or -1. */
+static int64_t remote_find(const ins_seva *s, int32_t slot) {
+  int64_t lo = 0, hi = s->n_remote;
+  while (lo < hi) {
+    int64_t mid = lo + (hi - lo) / 2;
+    if (s->remote_slot[s->remote_sorted[mid]] < slot)
+      lo = mid + 1;
+    else
+      hi = mid;
+  }
+  if (lo < s->n_remote && s->remote_slot[s->remote_sorted[lo]] == slot)
+    return s->remote_sorted[lo];
+  return -1;
+}
+
+/* First cover entry of a slot (cover_slot is sorted). */
+static int64_t cover_first(const ins_seva *s, int32_t slot) {
+  int64_t lo = 0, hi = s->n_cover;
+  while (lo < hi) {
+    int64_t mid = lo + (hi - lo) / 2;
+    if (s->cover_slot[mid] < slot)
+      lo = mid + 1;
+    else
+      hi = mid;
+  }
+  return lo;
+}
+
+static int covered_by_active_shell(const ins_seva *s, const ins_seva_state *st, int32_t slot) {
+  for (int64_t i = cover_first(s, slot); i < s->n_cover && s->cover_slot[i] == slot; i++)
+    if (st->shell_act[s->cover_shell[i]]) return 1;
+  return 0;
+}
+
+static int slot_visible(const ins_seva *s, const ins_seva_state *st, int32_t slot) {
+  const int32_t nb = s->nbr[slot];
+  if (!st->act[slot / 6] || nb == INS_NBR_DEGENERATE) return 0;
+  if (nb >= 0) {
+    if (st->act[nb / 6]) return 0;
+  } else if (nb == INS_NBR_REMOTE) {
+    int64_t k = remote_find(s, slot);
+    if (k >= 0 && st->remote_act[k]) return 0;
+  }
+  if (s->n_cover && covered_by_active_shell(s, st, slot)) return 0;
+  return 1;
+}
+
+/* Recompute one slot's bit, keeping n_visible. */
+static void slot_refresh(const ins_seva *s, ins_seva_state *st, int32_t slot) {
+  const int32_t h = slot / 6;
+  const uint8_t bit = (uint8_t)(1u << (slot - 6 * h));
+  const int now = slot_visible(s, st, slot), was = (st->vis[h] & bit) != 0;
+  if (now == was) return;
+  if (now) {
+    st->vis[h] |= bit;
+    st->n_visible++;
+  } else {
+    st->vis[h] &= (uint8_t)~bit;
+    st->n_visible--;
+  }
+}
+
+ins_status ins_seva_state_init(ins_err *e, const ins_seva *s, ins_seva_state *st) {
+  memset(st, 0, sizeof *st);
+  st->act = ins_malloc((size_t)(s->n_hex > 0 ? s->n_hex : 1));
+  st->vis = ins_malloc((size_t)(s->n_hex > 0 ? s->n_hex : 1));
+  st->shell_act = ins_malloc((size_t)(s->n_shell > 0 ? s->n_shell : 1));
+  st->remote_act = ins_malloc((size_t)(s->n_remote > 0 ? s->n_remote : 1));
+  if (!st->act || !st->vis || !st->shell_act || !st->remote_act) {
+    ins_seva_state_free(st);
+    return INS_ERR(e, INS_ERR_NOMEM, "SEVA: no memory for the activity state of %lld hexes",
+                   (long long)s->n_hex);
+  }
+  memset(st->act, 1, (size_t)s->n_hex);
+  memset(st->shell_act, 1, (size_t)s->n_shell);
+  memset(st->remote_act, 1, (size_t)s->n_remote);
+  ins_seva_state_full(s, st);
+  return INS_OK;
+}
+
+void ins_seva_state_full(const ins_seva *s, ins_seva_state *st) {
+  int64_t nvis = 0;
+#ifdef _OPENMP
+#pragma omp parallel for schedule(static) reduction(+ : nvis) if (s->n_hex > 100000)
+#endif
+  for (int64_t h = 0; h < s->n_hex; h++) {
+    uint8_t v = 0;
+    if (st->act[h]) {
+      const int32_t *nb = s->nbr + 6 * h;
+      for (int f = 0; f < 6; f++) {
+        int on;
+        if (nb[f] == INS_NBR_BOUNDARY)
+          on = !s->n_cover || !covered_by_active_shell(s, st, (int32_t)(6 * h + f));
+        else if (nb[f] >= 0 && st->act[nb[f] / 6])
+          on = 0;
+        else
+          on = slot_visible(s, st, (int32_t)(6 * h + f));
+        if (on) {
+          v |= (uint8_t)(1u << f);
+          nvis++;
+        }
+      }
+    }
+    st->vis[h] = v;
+  }
+  st->n_visible = nvis;
+}
+
+void ins_seva_state_update(const ins_seva *s, ins_seva_state *st, const int64_t *hex, int64_t nh,
+                           const int64_t *shell, int64_t ns) {
+  for (int64_t i = 0; i < nh; i++) {
+    const int64_t h = hex[i];
+    for (int f = 0; f < 6; f++) {
+      const int32_t slot = (int32_t)(6 * h + f), nb = s->nbr[slot];
+      if (nb == INS_NBR_DEGENERATE) continue;
+      slot_refresh(s, st, slot);
+      if (nb >= 0) slot_refresh(s, st, nb);
+    }
+  }
+  for (int64_t i = 0; i < ns; i++) {
+    const int32_t sh = (int32_t)shell[i];
+    int64_t lo = 0, hi = s->n_cover;
+    while (lo < hi) {
+      int64_t mid = lo + (hi - lo) / 2;
+      if (s->cover_shell[s->cover_by_shell[mid]] < sh)
+        lo = mid + 1;
+      else
+        hi = mid;
+    }
+    for (; lo < s->n_cover && s->cover_shell[s->cover_by_shell[lo]] == sh; lo++)
+      slot_refresh(s, st, s->cover_slot[s->cover_by_shell[lo]]);
+  }
+}
+
+void ins_seva_state_update_remote(const ins_seva *s, ins_seva_state *st, const int64_t *idx,
+                                  int64_t n) {
+  for (int64_t i = 0; i < n; i++) slot_refresh(s, st, s->remote_slot[idx[i]]);
+}
+
+void ins_seva_state_free(ins_seva_state *st) {
+  if (!st) return;
+  ins_free(st->act);
+  ins_free(st->shell_act);
+  ins_free(st->remote_act);
+  ins_free(st->vis);
+  memset(st, 0, sizeof *st);
+}
+
+int ins_seva_face_count(const ins_seva *s, const ins_seva_state *st, int64_t slot) {
+  const int32_t nb = s->nbr[slot];
+  if (nb == INS_NBR_DEGENERATE) return 0;
+  int c = st->act[slot / 6] != 0;
+  if (nb >= 0) {
+    c += st->act[nb / 6] != 0;
+  } else if (nb == INS_NBR_REMOTE) {
+    int64_t k = remote_find(s, (int32_t)slot);
+    if (k >= 0) c += st->remote_act[k] != 0;
+  }
+  return c;
+}

@@ -1,0 +1,423 @@
+/*
+ * surface.c -- the external surface extract (paper section 2, second pass of
+ * SEVA, and "Vertex Normals for Rendering").
+ *
+ * The polygon list is the visible hex faces of a SEVA state plus the active
+ * shells; active beams become lines.  Only the nodes the cells use become
+ * points.  Vertex normals are the average of the unit normals of the
+ * polygons around a node; where a polygon's normal is further than the
+ * feature angle from that average (a sharp corner or edge), the node is split:
+ * its polygons are grouped by angle and every group gets its own point with
+ * the group's averaged normal, so each smooth side of an edge shades smoothly
+ * and the edge stays crisp.
+ */
+#include "internal.h"
+
+#include <math.h>
+
+/* Scratch kept across steps (memory stays flat).  Used nodes are numbered u
+ * in order of first use; umap[node] = u, or -1 (reset after every build, only
+ * where it was set). */
+typedef struct surf_scratch {
+  int64_t *umap;   int64_t umap_cap;
+  int64_t nu;
+  int64_t *unode;  int64_t unode_cap;  /* u -> node */
+  double *uxyz;    int64_t uxyz_cap;   /* 3 per u */
+  double *unrm;    int64_t unrm_cap;   /* 3 per u: summed unit face normals */
+  int64_t *upt;    int64_t upt_cap;    /* u -> point (first point of a split node) */
+  int64_t *ucnt;   int64_t ucnt_cap;   /* u -> end of its group in corner[] (split nodes) */
+  int64_t npoly, nline;
+  int64_t *poff;   int64_t poff_cap;   /* npoly+1 */
+  int64_t *pvu;    int64_t pvu_cap;    /* polygon corners as u */
+  int64_t *cpt;    int64_t cpt_cap;    /* polygon corners as points */
+  int64_t *cpoly;  int64_t cpoly_cap;  /* polygon of each corner */
+  double *fnrm;    int64_t fnrm_cap;   /* 3 per polygon: unit normal */
+  int64_t *lvu;    int64_t lvu_cap;    /* 2 per line, as u */
+  int32_t *cblk;   int64_t cblk_cap;   /* per cell (lines, then polygons): block */
+  int64_t *celm;   int64_t celm_cap;   /* per cell: element within the block */
+  int64_t *corner; int64_t corner_cap; /* corners of split nodes, grouped by node */
+  double *clus;    int64_t clus_cap;   /* 3 per cluster of one split node */
+  int64_t *pnode;  int64_t pnode_cap;  /* point -> node */
+  double *pnrm;    int64_t pnrm_cap;   /* 3 per point */
+} surf_scratch;
+
+typedef struct surf_priv {
+  double feature_angle;
+  surf_scratch sc;
+} surf_priv;
+
+static void scratch_free(surf_scratch *s) {
+  ins_free(s->umap);
+  ins_free(s->unode);
+  ins_free(s->uxyz);
+  ins_free(s->unrm);
+  ins_free(s->upt);
+  ins_free(s->ucnt);
+  ins_free(s->poff);
+  ins_free(s->pvu);
+  ins_free(s->cpt);
+  ins_free(s->cpoly);
+  ins_free(s->fnrm);
+  ins_free(s->lvu);
+  ins_free(s->cblk);
+  ins_free(s->celm);
+  ins_free(s->corner);
+  ins_free(s->clus);
+  ins_free(s->pnode);
+  ins_free(s->pnrm);
+  memset(s, 0, sizeof *s);
+}
+
+#define RESERVE(e, s, arr, need) \
+  ins_reserve((e), (void **)&(s)->arr, &(s)->arr##_cap, (need), sizeof *(s)->arr)
+
+/* Used-node index of a node, registering it on first use. */
+static ins_status use_node(ins_err *e, surf_scratch *s, int64_t node, int64_t *u) {
+  if (s->umap[node] >= 0) {
+    *u = s->umap[node];
+    return INS_OK;
+  }
+  INS_TRY(RESERVE(e, s, unode, s->nu + 1));
+  s->unode[s->nu] = node;
+  s->umap[node] = *u = s->nu++;
+  return INS_OK;
+}
+
+static ins_status add_cell_src(ins_err *e, surf_scratch *s, int b, int64_t el) {
+  const int64_t c = s->nline + s->npoly;
+  INS_TRY(RESERVE(e, s, cblk, c + 1));
+  INS_TRY(RESERVE(e, s, celm, c + 1));
+  s->cblk[c] = b;
+  s->celm[c] = el;
+  return INS_OK;
+}
+
+/* A polygon from n nodes, repeated nodes dropped (first occurrence kept);
+ * fewer than 3 distinct nodes make no polygon. */
+static ins_status add_poly(ins_err *e, surf_scratch *s, const int64_t *node, int n, int b,
+                           int64_t el) {
+  int64_t d[4];
+  int nd = 0;
+  for (int j = 0; j < n; j++) {
+    int seen = 0;
+    for (int k = 0; k < nd; k++) seen |= d[k] == node[j];
+    if (!seen) d[nd++] = node[j];
+  }
+  if (nd < 3) return INS_OK;
+  INS_TRY(RESERVE(e, s, poff, s->npoly + 2));
+  const int64_t at = s->poff[s->npoly];
+  INS_TRY(RESERVE(e, s, pvu, at + nd));
+  for (int j = 0; j < nd; j++) INS_TRY(use_node(e, s, d[j], &s->pvu[at + j]));
+  INS_TRY(add_cell_src(e, s, b, el));
+  s->poff[++s->npoly] = at + nd;
+  return INS_OK;
+}
+
+/* Collect the cells: beams first (VTK orders lines before polygons), then
+ * visible hex faces and active shells. */
+static ins_status collect(ins_err *e, const ins_mesh *m, const ins_seva_state *st,
+                          const uint8_t *shell_act, surf_scratch *s) {
+  s->nu = s->npoly = s->nline = 0;
+  INS_TRY(RESERVE(e, s, poff, 1));
+  s->poff[0] = 0;
+  for (int b = 0; b < m->n_blocks; b++) {
+    const ins_block *bk = &m->blocks[b];
+    if (bk->type != INS_BEAM2) continue;
+    for (int64_t el = 0; el < bk->n; el++) {
+      if (!ins_block_active(bk, el)) continue;
+      INS_TRY(RESERVE(e, s, lvu, 2 * s->nline + 2));
+      for (int j = 0; j < 2; j++)
+        INS_TRY(use_node(e, s, ins_block_node(bk, el, j), &s->lvu[2 * s->nline + j]));
+      INS_TRY(add_cell_src(e, s, b, el));
+      s->nline++;
+    }
+  }
+  for (int b = 0; b < m->n_blocks; b++) {
+    const ins_block *bk = &m->blocks[b];
+    if (bk->type == INS_HEX8) {
+      for (int64_t el = 0; el < bk->n; el++) {
+        const uint8_t v = st->vis[bk->first + el];
+        if (!v) continue;
+        for (int f = 0; f < 6; f++) {
+          if (!(v >> f & 1)) continue;
+          int64_t nd[4];
+          for (int j = 0; j < 4; j++) nd[j] = ins_block_node(bk, el, ins_hex_face[f][j]);
+          INS_TRY(add_poly(e, s, nd, 4, b, el));
+        }
+      }
+    } else if (bk->type == INS_QUAD4) {
+      for (int64_t el = 0; el < bk->n; el++) {
+        if (!shell_act[bk->first + el]) continue;
+        int64_t nd[4];
+        for (int j = 0; j < 4; j++) nd[j] = ins_block_node(bk, el, j);
+        INS_TRY(add_poly(e, s, nd, 4, b, el));
+      }
+    }
+  }
+  return INS_OK;
+}
+
+static double unit(double v[3]) {
+  const double l = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+  if (l > 0) {
+    v[0] /= l;
+    v[1] /= l;
+    v[2] /= l;
+  }
+  return l;
+}
+
+static inline double dot3(const double *a, const double *b) {
+  return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+}
+
+/* Coordinates of the used nodes, unit polygon normals (Newell's method, exact
+ * for planar polygons and a good average for warped quads) and their sums at
+ * the nodes. */
+static ins_status normals(ins_err *e, ins_context ctx, const ins_extract *ex,
+                          const ins_field *disp, surf_scratch *s) {
+  INS_TRY(RESERVE(e, s, uxyz, 3 * s->nu));
+  INS_TRY(RESERVE(e, s, unrm, 3 * s->nu));
+  INS_TRY(RESERVE(e, s, fnrm, 3 * s->npoly));
+  for (int64_t u = 0; u < s->nu; u++) ins_extract_node_xyz(ctx, ex, disp, s->unode[u], s->uxyz + 3 * u);
+  memset(s->unrm, 0, (size_t)(3 * s->nu) * sizeof *s->unrm);
+  for (int64_t p = 0; p < s->npoly; p++) {
+    const int64_t a = s->poff[p], n = s->poff[p + 1] - a;
+    double nr[3] = {0, 0, 0};
+    for (int64_t j = 0; j < n; j++) {
+      const double *c = s->uxyz + 3 * s->pvu[a + j], *d = s->uxyz + 3 * s->pvu[a + (j + 1) % n];
+      nr[0] += (c[1] - d[1]) * (c[2] + d[2]);
+      nr[1] += (c[2] - d[2]) * (c[0] + d[0]);
+      nr[2] += (c[0] - d[0]) * (c[1] + d[1]);
+    }
+    unit(nr);
+    memcpy(s->fnrm + 3 * p, nr, sizeof nr);
+    for (int64_t j = 0; j < n; j++) {
+      double *q = s->unrm + 3 * s->pvu[a + j];
+      q[0] += nr[0];
+      q[1] += nr[1];
+      q[2] += nr[2];
+    }
+  }
+  for (int64_t u = 0; u < s->nu; u++) unit(s->unrm + 3 * u);
+  return INS_OK;
+}
+
+static ins_status new_point(ins_err *e, surf_scratch *s, int64_t *np, int64_t node,
+                            const double nrm[3]) {
+  INS_TRY(RESERVE(e, s, pnode, *np + 1));
+  INS_TRY(RESERVE(e, s, pnrm, 3 * (*np + 1)));
+  s->pnode[*np] = node;
+  memcpy(s->pnrm + 3 * *np, nrm, 3 * sizeof *nrm);
+  (*np)++;
+  return INS_OK;
+}
+
+/* Points: one per smooth node; for a node where some polygon's normal is
+ * further than the feature angle from the node's average, one per group of
+ * polygons with close normals (greedy: a polygon joins the first group whose
+ * running average is within the angle). */
+static ins_status make_points(ins_err *e, surf_scratch *s, double feature_angle, int64_t *np) {
+  const double cmin = cos(feature_angle * M_PI / 180.0) - 1e-9;
+  const int64_t ncorner = s->poff[s->npoly];
+  INS_TRY(RESERVE(e, s, upt, s->nu));
+  INS_TRY(RESERVE(e, s, ucnt, s->nu));
+  INS_TRY(RESERVE(e, s, cpt, ncorner));
+  INS_TRY(RESERVE(e, s, cpoly, ncorner));
+  /* upt[u] = -2 marks a node to split */
+  for (int64_t u = 0; u < s->nu; u++) s->upt[u] = -1;
+  for (int64_t p = 0; p < s->npoly; p++)
+    for (int64_t c = s->poff[p]; c < s->poff[p + 1]; c++) {
+      s->cpoly[c] = p;
+      s->cpt[c] = -1;
+      if (dot3(s->fnrm + 3 * p, s->unrm + 3 * s->pvu[c]) < cmin) s->upt[s->pvu[c]] = -2;
+    }
+  /* the corners of the split nodes, grouped by node: ucnt[u] counts, becomes
+   * the start of u's group, and after the fill the end of it */
+  memset(s->ucnt, 0, (size_t)s->nu * sizeof *s->ucnt);
+  for (int64_t c = 0; c < ncorner; c++)
+    if (s->upt[s->pvu[c]] == -2) s->ucnt[s->pvu[c]]++;
+  int64_t run = 0;
+  for (int64_t u = 0; u < s->nu; u++) {
+    const int64_t c = s->ucnt[u];
+    s->ucnt[u] = run;
+    run += c;
+  }
+  INS_TRY(RESERVE(e, s, corner, run > 0 ? run : 1));
+  for (int64_t c = 0; c < ncorner; c++)
+    if (s->upt[s->pvu[c]] == -2) s->corner[s->ucnt[s->pvu[c]]++] = c;
+  *np = 0;
+  int64_t begin = 0; /* u's group is corner[begin .. ucnt[u]) */
+  for (int64_t u = 0; u < s->nu; u++) {
+    if (s->upt[u] != -2) {
+      s->upt[u] = *np;
+      INS_TRY(new_point(e, s, np, s->unode[u], s->unrm + 3 * u));
+      continue;
+    }
+    const int64_t end = s->ucnt[u], first_pt = *np;
+    INS_TRY(RESERVE(e, s, clus, 3 * (end - begin)));
+    int64_t nc = 0;
+    for (int64_t i = begin; i < end; i++) {
+      const int64_t c = s->corner[i];
+      const double *fn = s->fnrm + 3 * s->cpoly[c];
+      int64_t k = 0;
+      for (; k < nc; k++) {
+        double a[3] = {s->clus[3 * k], s->clus[3 * k + 1], s->clus[3 * k + 2]};
+        unit(a);
+        if (dot3(fn, a) >= cmin) break;
+      }
+      if (k == nc) {
+        memset(s->clus + 3 * k, 0, 3 * sizeof *s->clus);
+        nc++;
+      }
+      for (int d = 0; d < 3; d++) s->clus[3 * k + d] += fn[d];
+      s->cpt[c] = first_pt + k;
+    }
+    for (int64_t k = 0; k < nc; k++) {
+      double a[3] = {s->clus[3 * k], s->clus[3 * k + 1], s->clus[3 * k + 2]};
+      unit(a);
+      INS_TRY(new_point(e, s, np, s->unode[u], a));
+    }
+    s->upt[u] = first_pt; /* lines through a split node use its first point */
+    begin = end;
+  }
+  for (int64_t c = 0; c < ncorner; c++)
+    if (s->cpt[c] < 0) s->cpt[c] = s->upt[s->pvu[c]];
+  return INS_OK;
+}
+
+/* Cell value of a field (NaN where the element's block has none). */
+static ins_status add_fields(ins_err *e, ins_context ctx, const ins_extract *ex,
+                             const surf_scratch *s, ins_polydata *pd, int64_t np) {
+  const int64_t nc = s->nline + s->npoly;
+  for (int i = 0; i < ex->nfields; i++) {
+    ins_field *f;
+    INS_TRY(ins_field_resolve(ctx, ex->fields[i], &f));
+    float *out;
+    if (f->assoc == INS_NODAL) {
+      INS_TRY(ins_pd_point_array(e, pd, f->name, f->ncomp, INS_FLOAT32, np, (void **)&out));
+      for (int64_t p = 0; p < np; p++)
+        for (int c = 0; c < f->ncomp; c++)
+          out[p * f->ncomp + c] = (float)ins_field_nodal_get(f, s->pnode[p], c);
+    } else {
+      INS_TRY(ins_pd_cell_array(e, pd, f->name, f->ncomp, INS_FLOAT32, nc, (void **)&out));
+      for (int64_t k = 0; k < nc; k++)
+        for (int c = 0; c < f->ncomp; c++)
+          out[k * f->ncomp + c] = (float)ins_field_elem_get(f, s->cblk[k], s->celm[k], c);
+    }
+  }
+  int32_t *mat;
+  int64_t *gid;
+  INS_TRY(ins_pd_cell_array(e, pd, "material", 1, INS_INT32, nc, (void **)&mat));
+  INS_TRY(ins_pd_cell_array(e, pd, "element_id", 1, INS_INT64, nc, (void **)&gid));
+  for (int64_t k = 0; k < nc; k++) {
+    const ins_block *b = &ctx->mesh.blocks[s->cblk[k]];
+    mat[k] = ins_block_material(b, s->celm[k]);
+    gid[k] = ins_block_gid(b, s->celm[k]);
+  }
+  return INS_OK;
+}
+
+static ins_status fill_pd(ins_err *e, ins_context ctx, const ins_extract *ex,
+                          const surf_scratch *s, ins_polydata *pd, int64_t np) {
+  INS_TRY(ins_pd_reserve_points(e, pd, np));
+  for (int64_t p = 0; p < np; p++) {
+    const int64_t u = s->umap[s->pnode[p]];
+    memcpy(pd->pts + 3 * p, s->uxyz + 3 * u, 3 * sizeof(double));
+  }
+  pd->npts = np;
+  INS_TRY(ins_reserve(e, (void **)&pd->line_off, &pd->line_off_cap, s->nline + 1,
+                      sizeof *pd->line_off));
+  INS_TRY(ins_reserve(e, (void **)&pd->line_conn, &pd->line_conn_cap, 2 * s->nline + 1,
+                      sizeof *pd->line_conn));
+  pd->line_off[0] = 0;
+  for (int64_t l = 0; l < s->nline; l++) {
+    pd->line_conn[2 * l] = s->upt[s->lvu[2 * l]];
+    pd->line_conn[2 * l + 1] = s->upt[s->lvu[2 * l + 1]];
+    pd->line_off[l + 1] = 2 * l + 2;
+  }
+  pd->nlines = s->nline;
+  const int64_t ncorner = s->poff[s->npoly];
+  INS_TRY(ins_reserve(e, (void **)&pd->poly_off, &pd->poly_off_cap, s->npoly + 1,
+                      sizeof *pd->poly_off));
+  INS_TRY(ins_reserve(e, (void **)&pd->poly_conn, &pd->poly_conn_cap, ncorner + 1,
+                      sizeof *pd->poly_conn));
+  memcpy(pd->poly_off, s->poff, (size_t)(s->npoly + 1) * sizeof *pd->poly_off);
+  memcpy(pd->poly_conn, s->cpt, (size_t)ncorner * sizeof *pd->poly_conn);
+  pd->npolys = s->npoly;
+  float *nrm;
+  INS_TRY(ins_pd_point_array(e, pd, "Normals", 3, INS_FLOAT32, np, (void **)&nrm));
+  for (int64_t i = 0; i < 3 * np; i++) nrm[i] = (float)s->pnrm[i];
+  return add_fields(e, ctx, ex, s, pd, np);
+}
+
+static ins_status build(ins_context ctx, ins_extract *ex, const ins_seva_state *st,
+                        const uint8_t *shell_act, ins_polydata *pd, double feature_angle,
+                        surf_scratch *s) {
+  ins_err *e = &ctx->err;
+  const ins_mesh *m = &ctx->mesh;
+  ins_pd_reset(pd);
+  INS_CHECK(e, feature_angle >= 0 && feature_angle <= 180, INS_ERR_ARG,
+            "surface: feature angle %g outside 0..180 degrees", feature_angle);
+  ins_field *disp = NULL;
+  if (ex->displacement_field && ex->displacement_scale != 0.0)
+    INS_TRY(ins_field_resolve(ctx, ex->displacement_field, &disp));
+  if (s->umap_cap < m->n_nodes) {
+    INS_TRY(RESERVE(e, s, umap, m->n_nodes));
+    for (int64_t i = 0; i < s->umap_cap; i++) s->umap[i] = -1;
+  }
+  ins_status rc = collect(e, m, st, shell_act ? shell_act : st->shell_act, s);
+  int64_t np = 0;
+  if (rc == INS_OK) rc = normals(e, ctx, ex, disp, s);
+  if (rc == INS_OK) rc = make_points(e, s, feature_angle, &np);
+  if (rc == INS_OK) rc = fill_pd(e, ctx, ex, s, pd, np);
+  for (int64_t u = 0; u < s->nu; u++) s->umap[s->unode[u]] = -1;
+  if (rc != INS_OK) ins_pd_reset(pd);
+  return rc;
+}
+
+ins_status ins_surface_build(ins_context ctx, ins_extract *ex, const ins_seva_state *st,
+                             const uint8_t *shell_act_override, ins_polydata *pd,
+                             double feature_angle) {
+  surf_scratch s = {0};
+  ins_status rc = build(ctx, ex, st, shell_act_override, pd, feature_angle, &s);
+  scratch_free(&s);
+  return rc;
+}
+
+static ins_status surface_parse(ins_context ctx, ins_extract *ex, ins_cfg_node *node) {
+  surf_priv *p = ins_calloc(1, sizeof *p);
+  INS_CHECK(&ctx->err, p, INS_ERR_NOMEM, "extract %s: no memory", ex->name);
+  ex->priv = p;
+  return ins_cfg_double(&ctx->err, &ctx->cfg, node, "feature_angle", 30.0, 0.0, 180.0,
+                        &p->feature_angle);
+}
+
+static ins_status surface_run(ins_context ctx, ins_extract *ex) {
+  if (!ex->priv) {
+    surf_priv *p = ins_calloc(1, sizeof *p);
+    INS_CHECK(&ctx->err, p, INS_ERR_NOMEM, "extract %s: no memory", ex->name);
+    p->feature_angle = 30.0;
+    ex->priv = p;
+  }
+  surf_priv *p = ex->priv;
+  return build(ctx, ex, &ctx->st, NULL, &ex->pd, p->feature_angle, &p->sc);
+}
+
+static void surface_destroy(ins_extract *ex) {
+  surf_priv *p = ex->priv;
+  if (!p) return;
+  scratch_free(&p->sc);
+  ins_free(p);
+  ex->priv = NULL;
+}
+
+const ins_extract_ops ins_extract_surface_ops = {
+    .type = "surface",
+    .parse = surface_parse,
+    .prepare = NULL,
+    .run = surface_run,
+    .destroy = surface_destroy,
+    .collective = false,
+    .writes_vtk = true,
+};
