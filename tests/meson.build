@@ -18,6 +18,7 @@ test_common = files('testutil.c')
 unit_tests = {
   'locate' : files('test_locate.c'),
   'alloc' : files('test_alloc.c'),
+  'seva' : files('test_seva.c'),
   'config' : files('test_config.c'),
 }
 
