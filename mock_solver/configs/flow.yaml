@@ -3,7 +3,7 @@
 output:
   dir: out
   every: 10
-  compress: false
+  compress: true
 extracts:
   skin:
     type: surface

@@ -5,7 +5,7 @@
 output:
   dir: out
   every: 5
-  compress: false
+  compress: true
 extracts:
   skin:
     type: surface
