@@ -39,6 +39,7 @@ typedef struct surf_scratch {
   double *clus;    int64_t clus_cap;   /* 3 per cluster of one split node */
   int64_t *pnode;  int64_t pnode_cap;  /* point -> node */
   double *pnrm;    int64_t pnrm_cap;   /* 3 per point */
+  uint8_t *vis;    int64_t vis_cap;    /* face visibility under other shell activity */
 } surf_scratch;
 
 typedef struct surf_priv {
@@ -65,6 +66,7 @@ static void scratch_free(surf_scratch *s) {
   ins_free(s->clus);
   ins_free(s->pnode);
   ins_free(s->pnrm);
+  ins_free(s->vis);
   memset(s, 0, sizeof *s);
 }
 
@@ -113,9 +115,31 @@ static ins_status add_poly(ins_err *e, surf_scratch *s, const int64_t *node, int
   return INS_OK;
 }
 
+/* Visibility of the hex faces when other shells are active than those the
+ * state was computed with: a copy of st->vis with the faces that shells lie
+ * on decided again (drawn when the hex is active, nothing is on the other
+ * side, and no shell that is active now covers it). */
+static ins_status override_vis(ins_err *e, const ins_seva *sv, const ins_seva_state *st,
+                               const uint8_t *shell_act, surf_scratch *s) {
+  INS_TRY(RESERVE(e, s, vis, sv->n_hex));
+  memcpy(s->vis, st->vis, (size_t)sv->n_hex);
+  for (int64_t i = 0; i < sv->n_cover;) {
+    const int32_t slot = sv->cover_slot[i];
+    int covered = 0;
+    for (; i < sv->n_cover && sv->cover_slot[i] == slot; i++) covered |= shell_act[sv->cover_shell[i]];
+    const int64_t h = slot / 6;
+    const uint8_t bit = (uint8_t)(1u << (slot % 6));
+    if (st->act[h] && ins_seva_face_count(sv, st, slot) == 1 && !covered)
+      s->vis[h] |= bit;
+    else
+      s->vis[h] &= (uint8_t)~bit;
+  }
+  return INS_OK;
+}
+
 /* Collect the cells: beams first (VTK orders lines before polygons), then
  * visible hex faces and active shells. */
-static ins_status collect(ins_err *e, const ins_mesh *m, const ins_seva_state *st,
+static ins_status collect(ins_err *e, const ins_mesh *m, const uint8_t *vis,
                           const uint8_t *shell_act, surf_scratch *s) {
   s->nu = s->npoly = s->nline = 0;
   INS_TRY(RESERVE(e, s, poff, 1));
@@ -136,7 +160,7 @@ static ins_status collect(ins_err *e, const ins_mesh *m, const ins_seva_state *s
     const ins_block *bk = &m->blocks[b];
     if (bk->type == INS_HEX8) {
       for (int64_t el = 0; el < bk->n; el++) {
-        const uint8_t v = st->vis[bk->first + el];
+        const uint8_t v = vis[bk->first + el];
         if (!v) continue;
         for (int f = 0; f < 6; f++) {
           if (!(v >> f & 1)) continue;
@@ -366,7 +390,12 @@ static ins_status build(ins_context ctx, ins_extract *ex, const ins_seva_state *
     INS_TRY(RESERVE(e, s, umap, m->n_nodes));
     for (int64_t i = 0; i < s->umap_cap; i++) s->umap[i] = -1;
   }
-  ins_status rc = collect(e, m, st, shell_act ? shell_act : st->shell_act, s);
+  const uint8_t *vis = st->vis;
+  if (shell_act && ctx->seva.n_cover > 0) {
+    INS_TRY(override_vis(e, &ctx->seva, st, shell_act, s));
+    vis = s->vis;
+  }
+  ins_status rc = collect(e, m, vis, shell_act ? shell_act : st->shell_act, s);
   int64_t np = 0;
   if (rc == INS_OK) rc = normals(e, ctx, ex, disp, s);
   if (rc == INS_OK) rc = make_points(e, s, feature_angle, &np);
