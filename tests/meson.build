@@ -19,6 +19,7 @@ unit_tests = {
   'locate' : files('test_locate.c'),
   'alloc' : files('test_alloc.c'),
   'seva' : files('test_seva.c'),
+  'surface' : files('test_surface.c'),
   'config' : files('test_config.c'),
 }
 
