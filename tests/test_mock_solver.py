@@ -107,6 +107,13 @@ def test_cli():
                 ["--dt", "0"], ["stray"]):
         p = run(bad, expect_rc=2)
         check("usage:" in p.stderr, "%s: no usage on stderr" % bad)
+    # A config the library refuses: the solver reports it and runs to the end (exit 3).
+    missing = os.path.join(TMP, "no_such.yaml")
+    p = run(["--problem", "box", "--dims", "2,2,2", "--steps", "2", "--config", missing,
+             "--out", os.path.join(TMP, "cfgfail")], expect_rc=3)
+    check("ins_context_create_ext failed" in p.stderr and "no_such.yaml" in p.stderr,
+          "a missing config is not reported: %s" % p.stderr)
+    check("step      1" in p.stdout, "the solver did not run on without the library")
 
 
 BOX_CFG = """output:
