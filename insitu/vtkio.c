@@ -23,7 +23,6 @@
 /* Uncompressed size of one zlib block; level 1 favours speed over ratio. */
 #define ZBLOCK ((int64_t)1 << 16)
 #define ZLEVEL 1
-#define MAX_BLOCKS (32 + 32 + 1 + 6)
 
 static const char *vtk_type(ins_dtype t) {
   switch (t) {
@@ -61,14 +60,41 @@ static const char *xml_attr(char *buf, size_t len, const char *s) {
   return buf;
 }
 
-/* One appended data array: raw bytes, or the VTK vertex offsets 1..n (not
- * stored in the polydata, generated on the fly). */
+/* An array declaration.  Under MPI every rank learns the union of all ranks'
+ * declarations: the .pvtp declares it, and a piece that lacks an array (a rank
+ * with no geometry may declare nothing) writes it filled, because VTK's
+ * parallel reader rejects pieces missing a declared array. */
+typedef struct decl {
+  char name[INS_NAME_MAX];
+  int32_t cell, ncomp, type, pad;
+} decl;
+
+typedef struct decls {
+  int np, nc;
+  decl p[32], c[32];
+} decls;
+
+/* One appended data array: raw bytes, the VTK vertex offsets 1..n (not stored
+ * in the polydata), or a filler (NaN for floats, 0 for integers). */
+enum { BLK_DATA, BLK_IOTA, BLK_FILL };
 typedef struct blk {
   const void *data;
   int64_t nbytes;
-  bool iota;
-  int64_t off; /* offset in the appended section */
+  int kind;
+  ins_dtype type; /* of a filler */
+  int64_t off;    /* offset in the appended section */
 } blk;
+
+/* One <DataArray> of the point or cell data. */
+typedef struct xarr {
+  const char *name;
+  ins_dtype type;
+  int ncomp;
+  int blk;
+} xarr;
+
+#define MAX_ARRAYS 64
+#define MAX_BLOCKS (2 * MAX_ARRAYS + 7)
 
 typedef struct vtp_writer {
   ins_err *e;
@@ -76,26 +102,38 @@ typedef struct vtp_writer {
   bool compress;
   blk b[MAX_BLOCKS];
   int nb;
+  xarr pa[MAX_ARRAYS], ca[MAX_ARRAYS];
+  int npa, nca;
   unsigned char *z; /* compressed section (compress only) */
   int64_t zlen, zcap;
   int64_t scratch[ZBLOCK / 8];
 } vtp_writer;
 
-static int add_blk(vtp_writer *w, const void *data, int64_t nbytes, bool iota) {
+static int add_blk(vtp_writer *w, const void *data, int64_t nbytes, int kind, ins_dtype type) {
   blk *b = &w->b[w->nb];
   b->data = data;
   b->nbytes = nbytes;
-  b->iota = iota;
+  b->kind = kind;
+  b->type = type;
   b->off = 0;
   return w->nb++;
 }
 
-/* Bytes [at, at+n) of a block; iota blocks are generated into w->scratch
- * (n <= ZBLOCK, at a multiple of 8). */
+/* Bytes [at, at+n) of a block (at a multiple of ZBLOCK, n <= ZBLOCK);
+ * generated blocks are made in w->scratch. */
 static const void *blk_bytes(vtp_writer *w, const blk *b, int64_t at, int64_t n) {
-  if (!b->iota) return (const char *)b->data + at;
-  int64_t first = at / 8;
-  for (int64_t i = 0; i < n / 8; i++) w->scratch[i] = first + i + 1;
+  if (b->kind == BLK_DATA) return (const char *)b->data + at;
+  if (b->kind == BLK_IOTA) {
+    for (int64_t i = 0; i < n / 8; i++) w->scratch[i] = at / 8 + i + 1;
+  } else if (b->type == INS_FLOAT32) {
+    float *x = (float *)(void *)w->scratch;
+    for (int64_t i = 0; i < n / 4; i++) x[i] = __builtin_nanf("");
+  } else if (b->type == INS_FLOAT64) {
+    double *x = (double *)(void *)w->scratch;
+    for (int64_t i = 0; i < n / 8; i++) x[i] = __builtin_nan("");
+  } else {
+    memset(w->scratch, 0, (size_t)n);
+  }
   return w->scratch;
 }
 
@@ -149,14 +187,13 @@ static ins_status put_array(vtp_writer *w, const char *ind, const char *type, co
                          (long long)w->b[bi].off);
 }
 
-static bool has_normals(const ins_array *a, int n) {
+static bool has_normals(const xarr *a, int n) {
   for (int i = 0; i < n; i++)
     if (strcmp(a[i].name, "Normals") == 0 && a[i].ncomp == 3) return true;
   return false;
 }
 
-static ins_status put_xml(vtp_writer *w, const ins_polydata *pd, const int *bpa, const int *bca,
-                          int bpts, const int topo[3][2]) {
+static ins_status put_xml(vtp_writer *w, const ins_polydata *pd, int bpts, const int topo[3][2]) {
   ins_err *e = w->e;
   ins_file *f = w->f;
   INS_TRY(ins_file_printf(e, f,
@@ -171,14 +208,14 @@ static ins_status put_xml(vtp_writer *w, const ins_polydata *pd, const int *bpa,
                           (long long)pd->npts, (long long)pd->nverts, (long long)pd->nlines,
                           (long long)pd->npolys));
   INS_TRY(ins_file_printf(e, f, "      <PointData%s>\n",
-                          has_normals(pd->pa, pd->npa) ? " Normals=\"Normals\"" : ""));
-  for (int i = 0; i < pd->npa; i++)
-    INS_TRY(put_array(w, "        ", vtk_type(pd->pa[i].type), pd->pa[i].name, pd->pa[i].ncomp,
-                      bpa[i]));
+                          has_normals(w->pa, w->npa) ? " Normals=\"Normals\"" : ""));
+  for (int i = 0; i < w->npa; i++)
+    INS_TRY(put_array(w, "        ", vtk_type(w->pa[i].type), w->pa[i].name, w->pa[i].ncomp,
+                      w->pa[i].blk));
   INS_TRY(ins_file_printf(e, f, "      </PointData>\n      <CellData>\n"));
-  for (int i = 0; i < pd->nca; i++)
-    INS_TRY(put_array(w, "        ", vtk_type(pd->ca[i].type), pd->ca[i].name, pd->ca[i].ncomp,
-                      bca[i]));
+  for (int i = 0; i < w->nca; i++)
+    INS_TRY(put_array(w, "        ", vtk_type(w->ca[i].type), w->ca[i].name, w->ca[i].ncomp,
+                      w->ca[i].blk));
   INS_TRY(ins_file_printf(e, f, "      </CellData>\n      <Points>\n"));
   INS_TRY(put_array(w, "        ", "Float64", "Points", 3, bpts));
   INS_TRY(ins_file_printf(e, f, "      </Points>\n"));
@@ -195,30 +232,58 @@ static ins_status put_xml(vtp_writer *w, const ins_polydata *pd, const int *bpa,
                          "  <AppendedData encoding=\"raw\">\n   _");
 }
 
-static ins_status vtp_body(vtp_writer *w, const ins_polydata *pd) {
+static void add_xarr(vtp_writer *w, xarr *list, int *n, const char *name, ins_dtype type,
+                     int ncomp, int64_t tuples, const void *data) {
+  int64_t nbytes = tuples * ncomp * (int64_t)ins_dtype_size(type);
+  list[*n] = (xarr){name, type, ncomp,
+                    add_blk(w, data, nbytes, data ? BLK_DATA : BLK_FILL, type)};
+  (*n)++;
+}
+
+static bool declared(const ins_array *a, int n, const char *name) {
+  for (int i = 0; i < n; i++)
+    if (strcmp(a[i].name, name) == 0) return true;
+  return false;
+}
+
+/* The whole file: the polydata's arrays, then fillers for the declarations of
+ * `more` (may be NULL) that the polydata lacks. */
+static ins_status vtp_body(vtp_writer *w, const ins_polydata *pd, const decls *more) {
   ins_err *e = w->e;
   int64_t nc = ins_pd_ncells(pd);
-  int bpa[32], bca[32], topo[3][2];
+  int topo[3][2];
   for (int i = 0; i < pd->npa; i++) {
     const ins_array *a = &pd->pa[i];
     INS_CHECK(e, a->n == pd->npts, INS_ERR_INTERNAL,
               "point array '%s' has %lld tuples for %lld points", a->name, (long long)a->n,
               (long long)pd->npts);
-    bpa[i] = add_blk(w, a->data, a->n * a->ncomp * (int64_t)ins_dtype_size(a->type), false);
+    add_xarr(w, w->pa, &w->npa, a->name, a->type, a->ncomp, a->n, a->data);
   }
   for (int i = 0; i < pd->nca; i++) {
     const ins_array *a = &pd->ca[i];
     INS_CHECK(e, a->n == nc, INS_ERR_INTERNAL, "cell array '%s' has %lld tuples for %lld cells",
               a->name, (long long)a->n, (long long)nc);
-    bca[i] = add_blk(w, a->data, a->n * a->ncomp * (int64_t)ins_dtype_size(a->type), false);
+    add_xarr(w, w->ca, &w->nca, a->name, a->type, a->ncomp, a->n, a->data);
   }
-  int bpts = add_blk(w, pd->pts, 3 * pd->npts * 8, false);
-  topo[0][0] = add_blk(w, pd->vert_conn, pd->nverts * 8, false);
-  topo[0][1] = add_blk(w, NULL, pd->nverts * 8, true);
-  topo[1][0] = add_blk(w, pd->line_conn, pd->nlines ? pd->line_off[pd->nlines] * 8 : 0, false);
-  topo[1][1] = add_blk(w, pd->nlines ? pd->line_off + 1 : NULL, pd->nlines * 8, false);
-  topo[2][0] = add_blk(w, pd->poly_conn, pd->npolys ? pd->poly_off[pd->npolys] * 8 : 0, false);
-  topo[2][1] = add_blk(w, pd->npolys ? pd->poly_off + 1 : NULL, pd->npolys * 8, false);
+  for (int i = 0; more && i < more->np; i++)
+    if (!declared(pd->pa, pd->npa, more->p[i].name))
+      add_xarr(w, w->pa, &w->npa, more->p[i].name, (ins_dtype)more->p[i].type, more->p[i].ncomp,
+               pd->npts, NULL);
+  for (int i = 0; more && i < more->nc; i++)
+    if (!declared(pd->ca, pd->nca, more->c[i].name))
+      add_xarr(w, w->ca, &w->nca, more->c[i].name, (ins_dtype)more->c[i].type, more->c[i].ncomp,
+               nc, NULL);
+  int bpts = add_blk(w, pd->pts, 3 * pd->npts * 8, BLK_DATA, INS_FLOAT64);
+  topo[0][0] = add_blk(w, pd->vert_conn, pd->nverts * 8, BLK_DATA, INS_INT64);
+  topo[0][1] = add_blk(w, NULL, pd->nverts * 8, BLK_IOTA, INS_INT64);
+  topo[1][0] = add_blk(w, pd->line_conn, pd->nlines ? pd->line_off[pd->nlines] * 8 : 0, BLK_DATA,
+                       INS_INT64);
+  topo[1][1] = add_blk(w, pd->nlines ? pd->line_off + 1 : NULL, pd->nlines * 8, BLK_DATA,
+                       INS_INT64);
+  topo[2][0] = add_blk(w, pd->poly_conn, pd->npolys ? pd->poly_off[pd->npolys] * 8 : 0,
+                       BLK_DATA, INS_INT64);
+  topo[2][1] = add_blk(w, pd->npolys ? pd->poly_off + 1 : NULL, pd->npolys * 8, BLK_DATA,
+                       INS_INT64);
   if (w->compress) {
     for (int i = 0; i < w->nb; i++) INS_TRY(encode_z(w, &w->b[i]));
   } else {
@@ -228,20 +293,20 @@ static ins_status vtp_body(vtp_writer *w, const ins_polydata *pd) {
       off += 8 + w->b[i].nbytes;
     }
   }
-  INS_TRY(put_xml(w, pd, bpa, bca, bpts, topo));
+  INS_TRY(put_xml(w, pd, bpts, topo));
   INS_TRY(put_blocks(w));
   return ins_file_printf(e, w->f, "\n  </AppendedData>\n</VTKFile>\n");
 }
 
-ins_status ins_vtp_write(ins_err *e, const char *path, const ins_polydata *pd, bool compress,
-                         int64_t *bytes) {
+static ins_status vtp_write(ins_err *e, const char *path, const ins_polydata *pd,
+                            const decls *more, bool compress, int64_t *bytes) {
   INS_CHECK(e, path && pd, INS_ERR_ARG, "ins_vtp_write: NULL argument");
   vtp_writer *w = ins_calloc(1, sizeof *w);
   INS_CHECK(e, w, INS_ERR_NOMEM, "%s: out of memory", path);
   w->e = e;
   w->compress = compress;
   ins_status st = ins_file_open(e, path, &w->f);
-  if (st == INS_OK) st = vtp_body(w, pd);
+  if (st == INS_OK) st = vtp_body(w, pd, more);
   if (st == INS_OK)
     st = ins_file_commit(e, &w->f, bytes);
   else
@@ -251,19 +316,12 @@ ins_status ins_vtp_write(ins_err *e, const char *path, const ins_polydata *pd, b
   return st;
 }
 
+ins_status ins_vtp_write(ins_err *e, const char *path, const ins_polydata *pd, bool compress,
+                         int64_t *bytes) {
+  return vtp_write(e, path, pd, NULL, compress, bytes);
+}
+
 /* ------------------------------------------------------------- parallel */
-
-/* An array declaration, gathered from every rank so that the .pvtp declares
- * the union (rank 0 may hold no geometry and so declare nothing). */
-typedef struct decl {
-  char name[INS_NAME_MAX];
-  int32_t cell, ncomp, type, pad;
-} decl;
-
-typedef struct decls {
-  int np, nc;
-  decl p[32], c[32];
-} decls;
 
 static void decl_merge(decls *d, const decl *x) {
   decl *list = x->cell ? d->c : d->p;
@@ -297,7 +355,7 @@ static void decl_union(void *in, void *inout, int *len, MPI_Datatype *dt) {
   }
 }
 
-/* Collective: rank 0 receives in *out the union of all ranks' array
+/* Collective: every rank receives in *out the union of all ranks' array
  * declarations, ordered by first appearance in rank order. */
 static ins_status gather_decls(ins_context ctx, const ins_polydata *pd, decls *out) {
   decls mine;
@@ -311,7 +369,7 @@ static ins_status gather_decls(ins_context ctx, const ins_polydata *pd, decls *o
     return INS_ERR(&ctx->err, INS_ERR_MPI, "MPI_Type_contiguous failed");
   MPI_Type_commit(&t);
   MPI_Op_create(decl_union, 0, &op);
-  int rc = MPI_Reduce(&mine, out, 1, t, op, 0, ctx->comm);
+  int rc = MPI_Allreduce(&mine, out, 1, t, op, ctx->comm);
   MPI_Op_free(&op);
   MPI_Type_free(&t);
   INS_CHECK(&ctx->err, rc == MPI_SUCCESS, INS_ERR_MPI, "gathering array declarations failed");
@@ -402,14 +460,12 @@ static ins_status series_reserve(ins_err *e, ins_extract *ex, int64_t need) {
   return INS_OK;
 }
 
-static void count_bytes(ins_context ctx, ins_extract *ex, int64_t b) {
-  ctx->stats.bytes_written += b;
-  ex->bytes += b;
-}
 
-/* Order of a step: every rank writes its piece; agree; rank 0 writes the .pvtp
+/* Order of a step: rank 0 makes the directory; agree; the ranks share their
+ * array declarations; every rank writes its piece; agree; rank 0 writes the .pvtp
  * and only then the .pvd naming it; agree.  A reader that follows the .pvd
- * therefore always finds complete files. */
+ * therefore always finds complete files.  Bytes go to ctx->stats.bytes_written;
+ * the caller (context.c) credits the difference to ex->bytes. */
 ins_status ins_vtk_write_step(ins_context ctx, ins_extract *ex) {
   ins_err *e = &ctx->err;
   ins_status st = INS_OK;
@@ -421,13 +477,12 @@ ins_status ins_vtk_write_step(ins_context ctx, ins_extract *ex) {
   if (st == INS_OK && ctx->rank == 0) st = ins_mkdir_p(e, dir);
   INS_TRY(ins_agree(ctx, st, "mkdir"));
 
+  decls d;
+  st = gather_decls(ctx, &ex->pd, &d);
   int64_t b = 0;
   snprintf(path, sizeof path, "%s/%s_s%08lld_r%04d.vtp", dir, ex->name, step, ctx->rank);
-  st = ins_vtp_write(e, path, &ex->pd, ctx->compress, &b);
-  count_bytes(ctx, ex, b);
-  decls d;
-  ins_status sg = gather_decls(ctx, &ex->pd, &d);
-  if (st == INS_OK) st = sg;
+  if (st == INS_OK) st = vtp_write(e, path, &ex->pd, &d, ctx->compress, &b);
+  ctx->stats.bytes_written += b;
   INS_TRY(ins_agree(ctx, st, "write"));
 
   int64_t idx = -1;
@@ -451,7 +506,7 @@ ins_status ins_vtk_write_step(ins_context ctx, ins_extract *ex) {
       snprintf(path, sizeof path, "%s/%s.pvd", ctx->out_dir[0] ? ctx->out_dir : ".", ex->name);
       st = write_pvd(ctx, path, ex, n, &b);
     }
-    count_bytes(ctx, ex, b);
+    ctx->stats.bytes_written += b;
   }
   st = ins_agree(ctx, st, "index");
   if (st == INS_OK)

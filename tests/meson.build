@@ -16,7 +16,16 @@ test_env.set('INS_SHARED_DIR', meson.project_source_root() / '..' / 'shared')
 test_common = files('testutil.c')
 
 unit_tests = {
+  'io' : files('test_io.c'),
+  'polydata' : files('test_polydata.c'),
+  'colormap' : files('test_colormap.c'),
+  'render' : files('test_render.c'),
+  'recorder' : files('test_recorder.c'),
+  'iso' : files('test_iso.c'),
+  'threshold' : files('test_threshold.c'),
   'locate' : files('test_locate.c'),
+  'vgrid' : files('test_vgrid.c'),
+  'probe' : files('test_probe.c'),
   'alloc' : files('test_alloc.c'),
   'seva' : files('test_seva.c'),
   'surface' : files('test_surface.c'),
@@ -24,6 +33,12 @@ unit_tests = {
 }
 
 mpi_tests = {
+  'vtkio' : files('test_vtkio.c'),
+  'composite' : files('test_composite.c'),
+  'scene' : files('test_scene.c'),
+  'trace' : files('test_trace.c'),
+  'volume_mpi' : files('test_volume_mpi.c'),
+  'context' : files('test_context.c'),
   'acoustic' : files('test_acoustic.c', '../mock_solver/acoustic.c'),
 }
 

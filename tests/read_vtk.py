@@ -1,0 +1,250 @@
+#!/usr/bin/python3
+"""Read an insitu extract (.vtp, .pvtp or .pvd) with VTK's own XML readers,
+print a JSON summary and check expectations.  Exits 1 on a mismatch, 2 when
+the file cannot be read.
+
+  read_vtk.py FILE.(vtp|pvtp|pvd) [--step I] [--expect-steps N]
+      [--expect-points N] [--expect-cells N] [--expect-verts N]
+      [--expect-lines N] [--expect-polys N]
+      [--expect-point-array NAME[:NCOMP]]... [--expect-cell-array NAME[:NCOMP]]...
+      [--expect-values NAME=v0,v1,...]... [--expect-area A] [--tol T]
+      [--expect-pieces N] [--expect-normals] [--quiet]
+
+For a .pvd the dataset at --step (an index into the series, default the last)
+is read.  --expect-values compares every component of every tuple of a point
+or cell array (or "Points") with the given list, within --tol.  --tol is an
+absolute tolerance (default 1e-6) for --expect-area and --expect-values.
+Must run with /usr/bin/python3 (the interpreter that has vtk).
+"""
+import argparse
+import json
+import math
+import os
+import sys
+import xml.etree.ElementTree as ET
+
+import vtk
+
+
+def fail(code, msg):
+    print("read_vtk.py: " + msg, file=sys.stderr)
+    sys.exit(code)
+
+
+def parse_pvd(path):
+    try:
+        root = ET.parse(path).getroot()
+    except (ET.ParseError, OSError) as exc:
+        fail(2, "%s: cannot parse: %s" % (path, exc))
+    if root.tag != "VTKFile" or root.get("type") != "Collection":
+        fail(2, "%s: not a VTK Collection file" % path)
+    coll = root.find("Collection")
+    if coll is None:
+        fail(2, "%s: no <Collection> element" % path)
+    sets = []
+    for ds in coll.findall("DataSet"):
+        f = ds.get("file")
+        if f is None or ds.get("timestep") is None:
+            fail(2, "%s: DataSet without file or timestep" % path)
+        sets.append((float(ds.get("timestep")), f))
+    return sets
+
+
+def pieces_of(pvtp):
+    try:
+        root = ET.parse(pvtp).getroot()
+    except (ET.ParseError, OSError) as exc:
+        fail(2, "%s: cannot parse: %s" % (pvtp, exc))
+    ppd = root.find("PPolyData")
+    if ppd is None:
+        fail(2, "%s: no <PPolyData> element" % pvtp)
+    return [p.get("Source") for p in ppd.findall("Piece")]
+
+
+def read_polydata(path):
+    out = vtk.vtkStringOutputWindow()
+    vtk.vtkOutputWindow.SetInstance(out)
+    if path.endswith(".pvtp"):
+        reader = vtk.vtkXMLPPolyDataReader()
+    elif path.endswith(".vtp"):
+        reader = vtk.vtkXMLPolyDataReader()
+    else:
+        fail(2, "%s: expected .vtp, .pvtp or .pvd" % path)
+    if not os.path.exists(path):
+        fail(2, "%s: no such file" % path)
+    reader.SetFileName(path)
+    reader.Update()
+    text = out.GetOutput()
+    if reader.GetErrorCode() != 0 or "ERROR" in text:
+        fail(2, "%s: VTK reader failed: %s" % (path, text.strip()))
+    return reader.GetOutput(), text.strip()
+
+
+def arrays(attr):
+    res = {}
+    for i in range(attr.GetNumberOfArrays()):
+        a = attr.GetAbstractArray(i)
+        d = {"components": a.GetNumberOfComponents(), "tuples": a.GetNumberOfTuples(),
+             "type": a.GetDataTypeAsString()}
+        if a.IsNumeric() and a.GetNumberOfTuples() > 0:
+            r = [a.GetRange(c) for c in range(a.GetNumberOfComponents())]
+            d["range"] = [[float(x[0]), float(x[1])] for x in r]
+        res[a.GetName()] = d
+    return res
+
+
+def polygon_area(pd):
+    polys = pd.GetPolys()
+    if polys.GetNumberOfCells() == 0:
+        return 0.0
+    pts = pd.GetPoints()
+    ids = vtk.vtkIdList()
+    it = polys.NewIterator()
+    area = 0.0
+    it.GoToFirstCell()
+    while not it.IsDoneWithTraversal():
+        it.GetCurrentCell(ids)
+        p0 = pts.GetPoint(ids.GetId(0))
+        for i in range(1, ids.GetNumberOfIds() - 1):
+            p1 = pts.GetPoint(ids.GetId(i))
+            p2 = pts.GetPoint(ids.GetId(i + 1))
+            a = [p1[k] - p0[k] for k in range(3)]
+            b = [p2[k] - p0[k] for k in range(3)]
+            cx = a[1] * b[2] - a[2] * b[1]
+            cy = a[2] * b[0] - a[0] * b[2]
+            cz = a[0] * b[1] - a[1] * b[0]
+            area += 0.5 * math.sqrt(cx * cx + cy * cy + cz * cz)
+        it.GoToNextCell()
+    return area
+
+
+def values_of(pd, name):
+    if name == "Points":
+        if pd.GetPoints() is None:
+            return []
+        data = pd.GetPoints().GetData()
+    else:
+        data = pd.GetPointData().GetAbstractArray(name)
+        if data is None:
+            data = pd.GetCellData().GetAbstractArray(name)
+        if data is None:
+            return None
+    n = data.GetNumberOfTuples() * data.GetNumberOfComponents()
+    return [float(data.GetVariantValue(i).ToDouble()) for i in range(n)]
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("file")
+    ap.add_argument("--step", type=int, default=-1)
+    ap.add_argument("--expect-steps", type=int)
+    ap.add_argument("--expect-points", type=int)
+    ap.add_argument("--expect-cells", type=int)
+    ap.add_argument("--expect-verts", type=int)
+    ap.add_argument("--expect-lines", type=int)
+    ap.add_argument("--expect-polys", type=int)
+    ap.add_argument("--expect-pieces", type=int)
+    ap.add_argument("--expect-point-array", action="append", default=[])
+    ap.add_argument("--expect-cell-array", action="append", default=[])
+    ap.add_argument("--expect-values", action="append", default=[])
+    ap.add_argument("--expect-normals", action="store_true",
+                    help="the point data must have its Normals attribute set")
+    ap.add_argument("--expect-area", type=float)
+    ap.add_argument("--tol", type=float, default=1e-6)
+    ap.add_argument("--quiet", action="store_true")
+    args = ap.parse_args()
+
+    summary = {"file": args.file}
+    errors = []
+    path = args.file
+    if path.endswith(".pvd"):
+        sets = parse_pvd(path)
+        summary["steps"] = len(sets)
+        summary["times"] = [t for t, _ in sets]
+        if args.expect_steps is not None and len(sets) != args.expect_steps:
+            errors.append("steps: %d, expected %d" % (len(sets), args.expect_steps))
+        if not sets:
+            print(json.dumps(summary, indent=1))
+            if errors:
+                fail(1, "; ".join(errors))
+            fail(1, "%s: empty series" % path)
+        if not -len(sets) <= args.step < len(sets):
+            fail(1, "--step %d out of range (%d steps)" % (args.step, len(sets)))
+        summary["time"], rel = sets[args.step]
+        path = os.path.join(os.path.dirname(path), rel)
+        summary["dataset"] = path
+    elif args.expect_steps is not None:
+        errors.append("--expect-steps needs a .pvd")
+
+    if path.endswith(".pvtp"):
+        pieces = pieces_of(path)
+        summary["pieces"] = len(pieces)
+        for p in pieces:
+            if p is None or not os.path.exists(os.path.join(os.path.dirname(path), p)):
+                errors.append("piece %s of %s missing" % (p, path))
+        if args.expect_pieces is not None and len(pieces) != args.expect_pieces:
+            errors.append("pieces: %d, expected %d" % (len(pieces), args.expect_pieces))
+
+    pd, messages = read_polydata(path)
+    if messages:
+        summary["vtk_messages"] = messages
+    summary["points"] = pd.GetNumberOfPoints()
+    summary["points_type"] = (pd.GetPoints().GetData().GetDataTypeAsString()
+                              if pd.GetPoints() is not None else None)
+    summary["cells"] = pd.GetNumberOfCells()
+    summary["verts"] = pd.GetNumberOfVerts()
+    summary["lines"] = pd.GetNumberOfLines()
+    summary["polys"] = pd.GetNumberOfPolys()
+    summary["strips"] = pd.GetNumberOfStrips()
+    summary["bounds"] = list(pd.GetBounds()) if pd.GetNumberOfPoints() else None
+    summary["area"] = polygon_area(pd)
+    summary["point_arrays"] = arrays(pd.GetPointData())
+    summary["cell_arrays"] = arrays(pd.GetCellData())
+    normals = pd.GetPointData().GetNormals()
+    summary["normals"] = normals.GetName() if normals is not None else None
+
+    for key in ("points", "cells", "verts", "lines", "polys"):
+        want = getattr(args, "expect_" + key)
+        if want is not None and summary[key] != want:
+            errors.append("%s: %d, expected %d" % (key, summary[key], want))
+    if args.expect_normals and summary["normals"] is None:
+        errors.append("no Normals attribute in the point data")
+    for kind, wants in (("point", args.expect_point_array), ("cell", args.expect_cell_array)):
+        have = summary[kind + "_arrays"]
+        for w in wants:
+            name, _, ncomp = w.partition(":")
+            if name not in have:
+                errors.append("%s array %s missing (have %s)" % (kind, name, sorted(have)))
+            elif ncomp and have[name]["components"] != int(ncomp):
+                errors.append("%s array %s: %d components, expected %s"
+                              % (kind, name, have[name]["components"], ncomp))
+            elif have[name]["tuples"] != summary["points" if kind == "point" else "cells"]:
+                errors.append("%s array %s: %d tuples" % (kind, name, have[name]["tuples"]))
+    for w in args.expect_values:
+        name, _, vals = w.partition("=")
+        want = [float(x) for x in vals.split(",")] if vals else []
+        got = values_of(pd, name)
+        if got is None:
+            errors.append("values: no array %s" % name)
+        elif len(got) != len(want):
+            errors.append("values of %s: %d numbers, expected %d" % (name, len(got), len(want)))
+        else:
+            bad = [i for i, (g, v) in enumerate(zip(got, want)) if not abs(g - v) <= args.tol]
+            if bad:
+                i = bad[0]
+                errors.append("values of %s: [%d] = %.17g, expected %.17g (%d differ)"
+                              % (name, i, got[i], want[i], len(bad)))
+    if args.expect_area is not None and not abs(summary["area"] - args.expect_area) <= args.tol:
+        errors.append("area: %.17g, expected %.17g" % (summary["area"], args.expect_area))
+
+    summary["ok"] = not errors
+    if errors:
+        summary["errors"] = errors
+    if not args.quiet or errors:
+        print(json.dumps(summary, indent=1))
+    if errors:
+        fail(1, "; ".join(errors))
+
+
+if __name__ == "__main__":
+    main()
