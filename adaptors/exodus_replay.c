@@ -238,8 +238,10 @@ static int replay(const args *a, exo_model *m) {
   }
   ins_stats stats;
   memset(&stats, 0, sizeof stats);
-  if (rc == 0 && (st = ins_get_stats(ctx, &stats)) != INS_OK) rc = 1;
-  if (any_failed(rc == 0, "ins_get_stats failed")) rc = 1;
+  if (rc == 0) {
+    st = ins_get_stats(ctx, &stats);
+    if (any_failed(st == INS_OK, ins_last_error(ctx))) rc = 1;
+  }
 
   int n_run = m->n_steps > 0 ? last - first + 1 : 1;
   for (int i = 0; i < n_run && rc == 0; i++) {
@@ -260,7 +262,7 @@ static int replay(const args *a, exo_model *m) {
     }
     report_step(ctx, stats.n_extracts, step, time, a->quiet);
   }
-  if (ctx && ins_get_stats(ctx, &stats) == INS_OK && rank == 0 && !a->quiet)
+  if (rc == 0 && ins_get_stats(ctx, &stats) == INS_OK && rank == 0 && !a->quiet)
     printf("replayed %lld steps in %.3f s (commit %.3f s, activity %.3f s)\n",
            (long long)stats.steps, stats.seconds_total, stats.seconds_setup, stats.seconds_activity);
   st = ins_context_destroy(&ctx);
