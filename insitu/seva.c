@@ -19,6 +19,9 @@
 
 #include <limits.h>
 #include <stdlib.h>
+#ifdef _OPENMP
+#include <omp.h>
+#endif
 
 const int ins_hex_face[6][4] = {{0, 1, 5, 4}, {1, 2, 6, 5}, {2, 3, 7, 6},
                                 {0, 4, 7, 3}, {0, 3, 2, 1}, {4, 5, 6, 7}};
@@ -41,11 +44,11 @@ typedef struct face_ent {
 typedef struct build_tmp {
   const ins_block **hb; /* hex blocks with elements, by first */
   int nhb;
-  int32_t *start;       /* n_nodes+1: bucket n is ent[start[n] .. start[n+1]) */
-  int32_t *ent;         /* face slots grouped by smallest node */
-  int64_t *cover;       /* (slot << 32 | shell) pairs */
+  int32_t *start; /* n_nodes+1: bucket n is ent[start[n] .. start[n+1]) */
+  int32_t *ent;   /* face slots grouped by smallest node */
+  int64_t *cover; /* (slot << 32 | shell) pairs */
   int64_t n_cover, cover_cap;
-  face_ent *big;        /* keys of one long bucket */
+  face_ent *big; /* keys of one long bucket */
   int64_t big_cap;
 } build_tmp;
 
@@ -74,7 +77,8 @@ static inline int face_key(int32_t a, int32_t b, int32_t c, int32_t d, int32_t k
   n += c != b;
   key[n] = d;
   n += d != c;
-  for (int i = n; i < 4; i++) key[i] = KEY_PAD;
+  for (int i = n; i < 4; i++)
+    key[i] = KEY_PAD;
   return n;
 }
 
@@ -89,7 +93,8 @@ static inline int32_t conn_at(const ins_block *b, int64_t e, int j) {
 }
 
 static inline void load_nodes(const ins_block *b, int64_t e, int32_t *nd) {
-  for (int j = 0; j < b->npe; j++) nd[j] = conn_at(b, e, j);
+  for (int j = 0; j < b->npe; j++)
+    nd[j] = conn_at(b, e, j);
 }
 
 /* Hex block holding hex h (blocks sorted by first, none empty). */
@@ -129,7 +134,8 @@ static inline int ent_eq(const face_ent *x, const face_ent *y) {
 static int ent_qcmp(const void *a, const void *b) {
   const face_ent *x = a, *y = b;
   for (int i = 0; i < 3; i++)
-    if (x->k[i] != y->k[i]) return x->k[i] < y->k[i] ? -1 : 1;
+    if (x->k[i] != y->k[i])
+      return x->k[i] < y->k[i] ? -1 : 1;
   return (x->slot > y->slot) - (x->slot < y->slot);
 }
 
@@ -153,7 +159,8 @@ static int64_t pair_run(int32_t *nbr, const face_ent *run, int64_t n) {
       b = sl;
     }
   }
-  if (n < 2) return 0;
+  if (n < 2)
+    return 0;
   nbr[a] = b;
   nbr[b] = a;
   return n - 2;
@@ -167,7 +174,8 @@ static int64_t match_bucket(int32_t *nbr, face_ent *b, int64_t n) {
     uint64_t done = 0;
     face_ent run[SMALL_BUCKET];
     for (int64_t i = 0; i < n; i++) {
-      if (done >> i & 1) continue;
+      if (done >> i & 1)
+        continue;
       int64_t r = 0;
       run[r++] = b[i];
       for (int64_t j = i + 1; j < n; j++)
@@ -185,7 +193,8 @@ static int64_t match_bucket(int32_t *nbr, face_ent *b, int64_t n) {
   qsort(b, (size_t)n, sizeof *b, ent_qcmp);
   for (int64_t i = 0; i < n;) {
     int64_t j = i + 1;
-    while (j < n && ent_eq(&b[i], &b[j])) j++;
+    while (j < n && ent_eq(&b[i], &b[j]))
+      j++;
     dup += pair_run(nbr, b + i, j - i);
     i = j;
   }
@@ -198,7 +207,8 @@ static ins_status hex_blocks(ins_err *e, const ins_mesh *m, build_tmp *t) {
   int64_t next = 0;
   for (int bi = 0; bi < m->n_blocks; bi++) {
     const ins_block *b = &m->blocks[bi];
-    if (b->type != INS_HEX8 || b->n == 0) continue;
+    if (b->type != INS_HEX8 || b->n == 0)
+      continue;
     INS_CHECK(e, b->first == next && b->first + b->n <= m->n_hex, INS_ERR_INTERNAL,
               "SEVA: hex block %d numbered from %lld, expected %lld (of %lld hexes)", b->id,
               (long long)b->first, (long long)next, (long long)m->n_hex);
@@ -218,8 +228,19 @@ static ins_status bad_node(ins_err *e, const ins_block *b, int64_t el, int64_t n
                      "block %d element %lld: node %lld out of range (%lld nodes, base %d)", b->id,
                      (long long)el, (long long)v + b->base, (long long)n_nodes, b->base);
   }
-  return INS_ERR(e, INS_ERR_INTERNAL, "SEVA: block %d element %lld reported out of range",
-                 b->id, (long long)el);
+  return INS_ERR(e, INS_ERR_INTERNAL, "SEVA: block %d element %lld reported out of range", b->id,
+                 (long long)el);
+}
+
+/* Whether a loop over n items is worth threads.  The passes that scatter into
+ * shared buckets use atomics only when threaded. */
+static int use_threads(int64_t n) {
+#ifdef _OPENMP
+  return n > 20000 && omp_get_max_threads() > 1;
+#else
+  (void)n;
+  return 0;
+#endif
 }
 
 /* First pass: the smallest node of every face slot, kept in nbr for now
@@ -234,16 +255,19 @@ static ins_status count_faces(ins_err *e, const ins_mesh *m, ins_seva *s, build_
     const ins_block *b = t->hb[bi];
     const int64_t nel = b->n, first = b->first;
     int64_t first_bad = INT64_MAX;
+    const int par = use_threads(nel);
 #ifdef _OPENMP
-#pragma omp parallel for schedule(static) reduction(min : first_bad) if (nel > 20000)
+#pragma omp parallel for schedule(static) reduction(min : first_bad) if (par)
 #endif
     for (int64_t el = 0; el < nel; el++) {
       int32_t nd[8], key[4];
       load_nodes(b, el, nd);
       int ok = 1;
-      for (int j = 0; j < 8; j++) ok &= nd[j] >= 0 && nd[j] < nn;
+      for (int j = 0; j < 8; j++)
+        ok &= nd[j] >= 0 && nd[j] < nn;
       if (!ok) {
-        if (el < first_bad) first_bad = el;
+        if (el < first_bad)
+          first_bad = el;
         continue;
       }
       int32_t *nb = nbr + 6 * (first + el);
@@ -254,14 +278,14 @@ static ins_status count_faces(ins_err *e, const ins_mesh *m, ins_seva *s, build_
           continue;
         }
         nb[f] = key[0];
-#ifdef _OPENMP
-        __atomic_fetch_add(&cnt[key[0]], 1, __ATOMIC_RELAXED);
-#else
-        cnt[key[0]]++;
-#endif
+        if (par)
+          __atomic_fetch_add(&cnt[key[0]], 1, __ATOMIC_RELAXED);
+        else
+          cnt[key[0]]++;
       }
     }
-    if (first_bad != INT64_MAX) return bad_node(e, b, first_bad, nn);
+    if (first_bad != INT64_MAX)
+      return bad_node(e, b, first_bad, nn);
   }
   return INS_OK;
 }
@@ -281,17 +305,18 @@ static ins_status bucket_faces(ins_err *e, const ins_mesh *m, const ins_seva *s,
   INS_CHECK(e, t->ent, INS_ERR_NOMEM, "SEVA: no memory for %lld faces", (long long)run);
   int32_t *pos = t->start + 1;
   const int32_t *nbr = s->nbr;
+  const int par = use_threads(nslot);
 #ifdef _OPENMP
-#pragma omp parallel for schedule(static) if (nslot > 120000)
+#pragma omp parallel for schedule(static) if (par)
 #endif
   for (int64_t k = 0; k < nslot; k++) {
     const int32_t n = nbr[k];
-    if (n < 0) continue;
-#ifdef _OPENMP
-    t->ent[__atomic_fetch_add(&pos[n], 1, __ATOMIC_RELAXED)] = (int32_t)k;
-#else
-    t->ent[pos[n]++] = (int32_t)k;
-#endif
+    if (n < 0)
+      continue;
+    if (par)
+      t->ent[__atomic_fetch_add(&pos[n], 1, __ATOMIC_RELAXED)] = (int32_t)k;
+    else
+      t->ent[pos[n]++] = (int32_t)k;
   }
   return INS_OK;
 }
@@ -300,21 +325,25 @@ static ins_status bucket_faces(ins_err *e, const ins_mesh *m, const ins_seva *s,
 static ins_status match_shells(ins_err *e, const ins_mesh *m, build_tmp *t) {
   for (int bi = 0; bi < m->n_blocks; bi++) {
     const ins_block *b = &m->blocks[bi];
-    if (b->type != INS_QUAD4) continue;
+    if (b->type != INS_QUAD4)
+      continue;
     INS_CHECK(e, b->first >= 0 && b->first + b->n <= m->n_shell, INS_ERR_INTERNAL,
               "SEVA: shell block %d numbered outside 0..%lld", b->id, (long long)m->n_shell);
     for (int64_t el = 0; el < b->n; el++) {
       int32_t nd[4], key[4], hk[4];
       load_nodes(b, el, nd);
       for (int j = 0; j < 4; j++)
-        if (nd[j] < 0 || nd[j] >= m->n_nodes) return bad_node(e, b, el, m->n_nodes);
-      if (face_key(nd[0], nd[1], nd[2], nd[3], key) < 3) continue;
+        if (nd[j] < 0 || nd[j] >= m->n_nodes)
+          return bad_node(e, b, el, m->n_nodes);
+      if (face_key(nd[0], nd[1], nd[2], nd[3], key) < 3)
+        continue;
       for (int32_t i = t->start[key[0]]; i < t->start[key[0] + 1]; i++) {
         const int32_t sl = t->ent[i];
         slot_key(t, sl, hk);
-        if (hk[1] != key[1] || hk[2] != key[2] || hk[3] != key[3]) continue;
-        INS_TRY(ins_reserve(e, (void **)&t->cover, &t->cover_cap, t->n_cover + 1,
-                            sizeof *t->cover));
+        if (hk[1] != key[1] || hk[2] != key[2] || hk[3] != key[3])
+          continue;
+        INS_TRY(
+            ins_reserve(e, (void **)&t->cover, &t->cover_cap, t->n_cover + 1, sizeof *t->cover));
         t->cover[t->n_cover++] = ((int64_t)sl << 32) | (b->first + el);
       }
     }
@@ -348,8 +377,10 @@ static int64_t match_nodes(int32_t *nbr, const build_tmp *t, int64_t lo, int64_t
       nbr[t->ent[b0]] = INS_NBR_BOUNDARY;
       continue;
     }
-    if (cnt == 0 || cnt > SMALL_BUCKET) continue;
-    for (int32_t i = 0; i < cnt; i++) fill_ent(t, t->ent[b0 + i], &ent[i]);
+    if (cnt == 0 || cnt > SMALL_BUCKET)
+      continue;
+    for (int32_t i = 0; i < cnt; i++)
+      fill_ent(t, t->ent[b0 + i], &ent[i]);
     dup += match_bucket(nbr, ent, cnt);
   }
   return dup;
@@ -358,9 +389,11 @@ static int64_t match_nodes(int32_t *nbr, const build_tmp *t, int64_t lo, int64_t
 static ins_status long_buckets(ins_err *e, ins_seva *s, build_tmp *t, int64_t nn) {
   for (int64_t n = 0; n < nn; n++) {
     const int32_t b0 = t->start[n], cnt = t->start[n + 1] - b0;
-    if (cnt <= SMALL_BUCKET) continue;
+    if (cnt <= SMALL_BUCKET)
+      continue;
     INS_TRY(ins_reserve(e, (void **)&t->big, &t->big_cap, cnt, sizeof *t->big));
-    for (int32_t i = 0; i < cnt; i++) fill_ent(t, t->ent[b0 + i], &t->big[i]);
+    for (int32_t i = 0; i < cnt; i++)
+      fill_ent(t, t->ent[b0 + i], &t->big[i]);
     s->n_dup_faces += match_bucket(s->nbr, t->big, cnt);
   }
   return INS_OK;
@@ -370,7 +403,7 @@ static void match_all(ins_seva *s, const build_tmp *t, int64_t nn) {
   int64_t dup = 0;
   const int64_t chunk = 16384, nchunk = (nn + chunk - 1) / chunk;
 #ifdef _OPENMP
-#pragma omp parallel for schedule(dynamic, 1) reduction(+ : dup) if (nchunk > 1)
+#pragma omp parallel for schedule(dynamic, 1) reduction(+ : dup) if (use_threads(nn))
 #endif
   for (int64_t c = 0; c < nchunk; c++) {
     const int64_t lo = c * chunk, hi = lo + chunk < nn ? lo + chunk : nn;
@@ -381,7 +414,8 @@ static void match_all(ins_seva *s, const build_tmp *t, int64_t nn) {
 
 static ins_status store_covers(ins_err *e, ins_seva *s, build_tmp *t) {
   const int64_t nc = t->n_cover;
-  if (nc == 0) return INS_OK;
+  if (nc == 0)
+    return INS_OK;
   qsort(t->cover, (size_t)nc, sizeof *t->cover, cmp_i64);
   s->cover_slot = ins_malloc((size_t)nc * sizeof(int32_t));
   s->cover_shell = ins_malloc((size_t)nc * sizeof(int32_t));
@@ -394,16 +428,18 @@ static ins_status store_covers(ins_err *e, ins_seva *s, build_tmp *t) {
     s->cover_shell[i] = (int32_t)(t->cover[i] & 0xffffffff);
   }
   /* reuse the pair buffer to sort the indices by shell */
-  for (int64_t i = 0; i < nc; i++) t->cover[i] = ((int64_t)s->cover_shell[i] << 32) | i;
+  for (int64_t i = 0; i < nc; i++)
+    t->cover[i] = ((int64_t)s->cover_shell[i] << 32) | i;
   qsort(t->cover, (size_t)nc, sizeof *t->cover, cmp_i64);
-  for (int64_t i = 0; i < nc; i++) s->cover_by_shell[i] = (int32_t)(t->cover[i] & 0xffffffff);
+  for (int64_t i = 0; i < nc; i++)
+    s->cover_by_shell[i] = (int32_t)(t->cover[i] & 0xffffffff);
   return INS_OK;
 }
 
 static ins_status seva_build(ins_err *e, const ins_mesh *m, ins_seva *s, build_tmp *t) {
   INS_CHECK(e, m->n_hex >= 0 && m->n_hex <= INT32_MAX / 6, INS_ERR_MESH,
-            "SEVA: %lld hex elements exceed the face slot range (at most %d)",
-            (long long)m->n_hex, INT32_MAX / 6);
+            "SEVA: %lld hex elements exceed the face slot range (at most %d)", (long long)m->n_hex,
+            INT32_MAX / 6);
   INS_CHECK(e, m->n_nodes >= 0 && m->n_nodes < INT32_MAX, INS_ERR_MESH,
             "SEVA: %lld nodes exceed the 32-bit node range", (long long)m->n_nodes);
   INS_CHECK(e, m->n_shell >= 0 && m->n_shell <= INT32_MAX, INS_ERR_MESH,
@@ -431,12 +467,14 @@ ins_status ins_seva_build(ins_err *e, const ins_mesh *m, ins_seva *s) {
   ins_free(t.ent);
   ins_free(t.cover);
   ins_free(t.big);
-  if (st != INS_OK) ins_seva_free(s);
+  if (st != INS_OK)
+    ins_seva_free(s);
   return st;
 }
 
 void ins_seva_free(ins_seva *s) {
-  if (!s) return;
+  if (!s)
+    return;
   ins_free(s->nbr);
   ins_free(s->cover_slot);
   ins_free(s->cover_shell);
@@ -482,20 +520,25 @@ static int64_t cover_first(const ins_seva *s, int32_t slot) {
 
 static int covered_by_active_shell(const ins_seva *s, const ins_seva_state *st, int32_t slot) {
   for (int64_t i = cover_first(s, slot); i < s->n_cover && s->cover_slot[i] == slot; i++)
-    if (st->shell_act[s->cover_shell[i]]) return 1;
+    if (st->shell_act[s->cover_shell[i]])
+      return 1;
   return 0;
 }
 
 static int slot_visible(const ins_seva *s, const ins_seva_state *st, int32_t slot) {
   const int32_t nb = s->nbr[slot];
-  if (!st->act[slot / 6] || nb == INS_NBR_DEGENERATE) return 0;
+  if (!st->act[slot / 6] || nb == INS_NBR_DEGENERATE)
+    return 0;
   if (nb >= 0) {
-    if (st->act[nb / 6]) return 0;
+    if (st->act[nb / 6])
+      return 0;
   } else if (nb == INS_NBR_REMOTE) {
     int64_t k = remote_find(s, slot);
-    if (k >= 0 && st->remote_act[k]) return 0;
+    if (k >= 0 && st->remote_act[k])
+      return 0;
   }
-  if (s->n_cover && covered_by_active_shell(s, st, slot)) return 0;
+  if (s->n_cover && covered_by_active_shell(s, st, slot))
+    return 0;
   return 1;
 }
 
@@ -504,7 +547,8 @@ static void slot_refresh(const ins_seva *s, ins_seva_state *st, int32_t slot) {
   const int32_t h = slot / 6;
   const uint8_t bit = (uint8_t)(1u << (slot - 6 * h));
   const int now = slot_visible(s, st, slot), was = (st->vis[h] & bit) != 0;
-  if (now == was) return;
+  if (now == was)
+    return;
   if (now) {
     st->vis[h] |= bit;
     st->n_visible++;
@@ -535,7 +579,7 @@ ins_status ins_seva_state_init(ins_err *e, const ins_seva *s, ins_seva_state *st
 void ins_seva_state_full(const ins_seva *s, ins_seva_state *st) {
   int64_t nvis = 0;
 #ifdef _OPENMP
-#pragma omp parallel for schedule(static) reduction(+ : nvis) if (s->n_hex > 100000)
+#pragma omp parallel for schedule(static) reduction(+ : nvis) if (use_threads(s->n_hex))
 #endif
   for (int64_t h = 0; h < s->n_hex; h++) {
     uint8_t v = 0;
@@ -566,9 +610,11 @@ void ins_seva_state_update(const ins_seva *s, ins_seva_state *st, const int64_t 
     const int64_t h = hex[i];
     for (int f = 0; f < 6; f++) {
       const int32_t slot = (int32_t)(6 * h + f), nb = s->nbr[slot];
-      if (nb == INS_NBR_DEGENERATE) continue;
+      if (nb == INS_NBR_DEGENERATE)
+        continue;
       slot_refresh(s, st, slot);
-      if (nb >= 0) slot_refresh(s, st, nb);
+      if (nb >= 0)
+        slot_refresh(s, st, nb);
     }
   }
   for (int64_t i = 0; i < ns; i++) {
@@ -588,11 +634,13 @@ void ins_seva_state_update(const ins_seva *s, ins_seva_state *st, const int64_t 
 
 void ins_seva_state_update_remote(const ins_seva *s, ins_seva_state *st, const int64_t *idx,
                                   int64_t n) {
-  for (int64_t i = 0; i < n; i++) slot_refresh(s, st, s->remote_slot[idx[i]]);
+  for (int64_t i = 0; i < n; i++)
+    slot_refresh(s, st, s->remote_slot[idx[i]]);
 }
 
 void ins_seva_state_free(ins_seva_state *st) {
-  if (!st) return;
+  if (!st)
+    return;
   ins_free(st->act);
   ins_free(st->shell_act);
   ins_free(st->remote_act);
@@ -602,13 +650,15 @@ void ins_seva_state_free(ins_seva_state *st) {
 
 int ins_seva_face_count(const ins_seva *s, const ins_seva_state *st, int64_t slot) {
   const int32_t nb = s->nbr[slot];
-  if (nb == INS_NBR_DEGENERATE) return 0;
+  if (nb == INS_NBR_DEGENERATE)
+    return 0;
   int c = st->act[slot / 6] != 0;
   if (nb >= 0) {
     c += st->act[nb / 6] != 0;
   } else if (nb == INS_NBR_REMOTE) {
     int64_t k = remote_find(s, (int32_t)slot);
-    if (k >= 0) c += st->remote_act[k] != 0;
+    if (k >= 0)
+      c += st->remote_act[k] != 0;
   }
   return c;
 }

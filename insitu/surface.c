@@ -15,31 +15,50 @@
 
 #include <math.h>
 
-/* Scratch kept across steps (memory stays flat).  Used nodes are numbered u
- * in order of first use; umap[node] = u, or -1 (reset after every build, only
- * where it was set). */
+/* Scratch kept across steps (memory stays flat, and scales with the surface,
+ * not the mesh).  Used nodes are numbered u in order of first use, found
+ * through an open-addressing hash table of u (-1: empty) keyed by node. */
 typedef struct surf_scratch {
-  int64_t *umap;   int64_t umap_cap;
+  int64_t *htab; /* power of two, at least twice nu */
+  int64_t htab_cap;
   int64_t nu;
-  int64_t *unode;  int64_t unode_cap;  /* u -> node */
-  double *uxyz;    int64_t uxyz_cap;   /* 3 per u */
-  double *unrm;    int64_t unrm_cap;   /* 3 per u: summed unit face normals */
-  int64_t *upt;    int64_t upt_cap;    /* u -> point (first point of a split node) */
-  int64_t *ucnt;   int64_t ucnt_cap;   /* u -> end of its group in corner[] (split nodes) */
+  int64_t *unode; /* u -> node */
+  int64_t unode_cap;
+  double *uxyz; /* 3 per u */
+  int64_t uxyz_cap;
+  double *unrm; /* 3 per u: summed unit face normals */
+  int64_t unrm_cap;
+  int64_t *upt; /* u -> point (first point of a split node) */
+  int64_t upt_cap;
+  int64_t *ucnt; /* u -> end of its group in corner[] (split nodes) */
+  int64_t ucnt_cap;
   int64_t npoly, nline;
-  int64_t *poff;   int64_t poff_cap;   /* npoly+1 */
-  int64_t *pvu;    int64_t pvu_cap;    /* polygon corners as u */
-  int64_t *cpt;    int64_t cpt_cap;    /* polygon corners as points */
-  int64_t *cpoly;  int64_t cpoly_cap;  /* polygon of each corner */
-  double *fnrm;    int64_t fnrm_cap;   /* 3 per polygon: unit normal */
-  int64_t *lvu;    int64_t lvu_cap;    /* 2 per line, as u */
-  int32_t *cblk;   int64_t cblk_cap;   /* per cell (lines, then polygons): block */
-  int64_t *celm;   int64_t celm_cap;   /* per cell: element within the block */
-  int64_t *corner; int64_t corner_cap; /* corners of split nodes, grouped by node */
-  double *clus;    int64_t clus_cap;   /* 3 per cluster of one split node */
-  int64_t *pnode;  int64_t pnode_cap;  /* point -> node */
-  double *pnrm;    int64_t pnrm_cap;   /* 3 per point */
-  uint8_t *vis;    int64_t vis_cap;    /* face visibility under other shell activity */
+  int64_t *poff; /* npoly+1 */
+  int64_t poff_cap;
+  int64_t *pvu; /* polygon corners as u */
+  int64_t pvu_cap;
+  int64_t *cpt; /* polygon corners as points */
+  int64_t cpt_cap;
+  int64_t *cpoly; /* polygon of each corner */
+  int64_t cpoly_cap;
+  double *fnrm; /* 3 per polygon: unit normal */
+  int64_t fnrm_cap;
+  int64_t *lvu; /* 2 per line, as u */
+  int64_t lvu_cap;
+  int32_t *cblk; /* per cell (lines, then polygons): block */
+  int64_t cblk_cap;
+  int64_t *celm; /* per cell: element within the block */
+  int64_t celm_cap;
+  int64_t *corner; /* corners of split nodes, grouped by node */
+  int64_t corner_cap;
+  double *clus; /* 3 per cluster of one split node */
+  int64_t clus_cap;
+  int64_t *pu; /* point -> u */
+  int64_t pu_cap;
+  double *pnrm; /* 3 per point */
+  int64_t pnrm_cap;
+  uint8_t *vis; /* face visibility under other shell activity */
+  int64_t vis_cap;
 } surf_scratch;
 
 typedef struct surf_priv {
@@ -48,7 +67,7 @@ typedef struct surf_priv {
 } surf_priv;
 
 static void scratch_free(surf_scratch *s) {
-  ins_free(s->umap);
+  ins_free(s->htab);
   ins_free(s->unode);
   ins_free(s->uxyz);
   ins_free(s->unrm);
@@ -64,24 +83,56 @@ static void scratch_free(surf_scratch *s) {
   ins_free(s->celm);
   ins_free(s->corner);
   ins_free(s->clus);
-  ins_free(s->pnode);
+  ins_free(s->pu);
   ins_free(s->pnrm);
   ins_free(s->vis);
   memset(s, 0, sizeof *s);
 }
 
-#define RESERVE(e, s, arr, need) \
+#define RESERVE(e, s, arr, need)                                                                   \
   ins_reserve((e), (void **)&(s)->arr, &(s)->arr##_cap, (need), sizeof *(s)->arr)
+
+static inline int64_t hash_slot(int64_t node, int64_t cap) {
+  return (int64_t)(((uint64_t)node * 0x9E3779B97F4A7C15ull) >> 32) & (cap - 1);
+}
+
+/* Empty the table, sized for n used nodes. */
+static ins_status hash_reset(ins_err *e, surf_scratch *s, int64_t n) {
+  int64_t cap = s->htab_cap > 0 ? s->htab_cap : 1024;
+  while (cap < 2 * n)
+    cap *= 2;
+  if (cap > s->htab_cap) {
+    int64_t *t = ins_realloc(s->htab, (size_t)cap * sizeof *t);
+    INS_CHECK(e, t, INS_ERR_NOMEM, "surface: no memory for a node table of %lld entries",
+              (long long)cap);
+    s->htab = t;
+    s->htab_cap = cap;
+  }
+  memset(s->htab, 0xff, (size_t)s->htab_cap * sizeof *s->htab);
+  return INS_OK;
+}
 
 /* Used-node index of a node, registering it on first use. */
 static ins_status use_node(ins_err *e, surf_scratch *s, int64_t node, int64_t *u) {
-  if (s->umap[node] >= 0) {
-    *u = s->umap[node];
-    return INS_OK;
-  }
+  const int64_t mask = s->htab_cap - 1;
+  int64_t i = hash_slot(node, s->htab_cap);
+  for (; s->htab[i] >= 0; i = (i + 1) & mask)
+    if (s->unode[s->htab[i]] == node) {
+      *u = s->htab[i];
+      return INS_OK;
+    }
   INS_TRY(RESERVE(e, s, unode, s->nu + 1));
   s->unode[s->nu] = node;
-  s->umap[node] = *u = s->nu++;
+  s->htab[i] = *u = s->nu++;
+  if (2 * s->nu > s->htab_cap) { /* grow: reinsert everything */
+    INS_TRY(hash_reset(e, s, s->nu));
+    for (int64_t v = 0; v < s->nu; v++) {
+      int64_t j = hash_slot(s->unode[v], s->htab_cap);
+      while (s->htab[j] >= 0)
+        j = (j + 1) & (s->htab_cap - 1);
+      s->htab[j] = v;
+    }
+  }
   return INS_OK;
 }
 
@@ -102,14 +153,18 @@ static ins_status add_poly(ins_err *e, surf_scratch *s, const int64_t *node, int
   int nd = 0;
   for (int j = 0; j < n; j++) {
     int seen = 0;
-    for (int k = 0; k < nd; k++) seen |= d[k] == node[j];
-    if (!seen) d[nd++] = node[j];
+    for (int k = 0; k < nd; k++)
+      seen |= d[k] == node[j];
+    if (!seen)
+      d[nd++] = node[j];
   }
-  if (nd < 3) return INS_OK;
+  if (nd < 3)
+    return INS_OK;
   INS_TRY(RESERVE(e, s, poff, s->npoly + 2));
   const int64_t at = s->poff[s->npoly];
   INS_TRY(RESERVE(e, s, pvu, at + nd));
-  for (int j = 0; j < nd; j++) INS_TRY(use_node(e, s, d[j], &s->pvu[at + j]));
+  for (int j = 0; j < nd; j++)
+    INS_TRY(use_node(e, s, d[j], &s->pvu[at + j]));
   INS_TRY(add_cell_src(e, s, b, el));
   s->poff[++s->npoly] = at + nd;
   return INS_OK;
@@ -126,7 +181,8 @@ static ins_status override_vis(ins_err *e, const ins_seva *sv, const ins_seva_st
   for (int64_t i = 0; i < sv->n_cover;) {
     const int32_t slot = sv->cover_slot[i];
     int covered = 0;
-    for (; i < sv->n_cover && sv->cover_slot[i] == slot; i++) covered |= shell_act[sv->cover_shell[i]];
+    for (; i < sv->n_cover && sv->cover_slot[i] == slot; i++)
+      covered |= shell_act[sv->cover_shell[i]];
     const int64_t h = slot / 6;
     const uint8_t bit = (uint8_t)(1u << (slot % 6));
     if (st->act[h] && ins_seva_face_count(sv, st, slot) == 1 && !covered)
@@ -146,9 +202,11 @@ static ins_status collect(ins_err *e, const ins_mesh *m, const uint8_t *vis,
   s->poff[0] = 0;
   for (int b = 0; b < m->n_blocks; b++) {
     const ins_block *bk = &m->blocks[b];
-    if (bk->type != INS_BEAM2) continue;
+    if (bk->type != INS_BEAM2)
+      continue;
     for (int64_t el = 0; el < bk->n; el++) {
-      if (!ins_block_active(bk, el)) continue;
+      if (!ins_block_active(bk, el))
+        continue;
       INS_TRY(RESERVE(e, s, lvu, 2 * s->nline + 2));
       for (int j = 0; j < 2; j++)
         INS_TRY(use_node(e, s, ins_block_node(bk, el, j), &s->lvu[2 * s->nline + j]));
@@ -161,19 +219,24 @@ static ins_status collect(ins_err *e, const ins_mesh *m, const uint8_t *vis,
     if (bk->type == INS_HEX8) {
       for (int64_t el = 0; el < bk->n; el++) {
         const uint8_t v = vis[bk->first + el];
-        if (!v) continue;
+        if (!v)
+          continue;
         for (int f = 0; f < 6; f++) {
-          if (!(v >> f & 1)) continue;
+          if (!(v >> f & 1))
+            continue;
           int64_t nd[4];
-          for (int j = 0; j < 4; j++) nd[j] = ins_block_node(bk, el, ins_hex_face[f][j]);
+          for (int j = 0; j < 4; j++)
+            nd[j] = ins_block_node(bk, el, ins_hex_face[f][j]);
           INS_TRY(add_poly(e, s, nd, 4, b, el));
         }
       }
     } else if (bk->type == INS_QUAD4) {
       for (int64_t el = 0; el < bk->n; el++) {
-        if (!shell_act[bk->first + el]) continue;
+        if (!shell_act[bk->first + el])
+          continue;
         int64_t nd[4];
-        for (int j = 0; j < 4; j++) nd[j] = ins_block_node(bk, el, j);
+        for (int j = 0; j < 4; j++)
+          nd[j] = ins_block_node(bk, el, j);
         INS_TRY(add_poly(e, s, nd, 4, b, el));
       }
     }
@@ -198,12 +261,13 @@ static inline double dot3(const double *a, const double *b) {
 /* Coordinates of the used nodes, unit polygon normals (Newell's method, exact
  * for planar polygons and a good average for warped quads) and their sums at
  * the nodes. */
-static ins_status normals(ins_err *e, ins_context ctx, const ins_extract *ex,
-                          const ins_field *disp, surf_scratch *s) {
+static ins_status normals(ins_err *e, ins_context ctx, const ins_extract *ex, const ins_field *disp,
+                          surf_scratch *s) {
   INS_TRY(RESERVE(e, s, uxyz, 3 * s->nu));
   INS_TRY(RESERVE(e, s, unrm, 3 * s->nu));
   INS_TRY(RESERVE(e, s, fnrm, 3 * s->npoly));
-  for (int64_t u = 0; u < s->nu; u++) ins_extract_node_xyz(ctx, ex, disp, s->unode[u], s->uxyz + 3 * u);
+  for (int64_t u = 0; u < s->nu; u++)
+    ins_extract_node_xyz(ctx, ex, disp, s->unode[u], s->uxyz + 3 * u);
   memset(s->unrm, 0, (size_t)(3 * s->nu) * sizeof *s->unrm);
   for (int64_t p = 0; p < s->npoly; p++) {
     const int64_t a = s->poff[p], n = s->poff[p + 1] - a;
@@ -223,15 +287,16 @@ static ins_status normals(ins_err *e, ins_context ctx, const ins_extract *ex,
       q[2] += nr[2];
     }
   }
-  for (int64_t u = 0; u < s->nu; u++) unit(s->unrm + 3 * u);
+  for (int64_t u = 0; u < s->nu; u++)
+    unit(s->unrm + 3 * u);
   return INS_OK;
 }
 
-static ins_status new_point(ins_err *e, surf_scratch *s, int64_t *np, int64_t node,
+static ins_status new_point(ins_err *e, surf_scratch *s, int64_t *np, int64_t u,
                             const double nrm[3]) {
-  INS_TRY(RESERVE(e, s, pnode, *np + 1));
+  INS_TRY(RESERVE(e, s, pu, *np + 1));
   INS_TRY(RESERVE(e, s, pnrm, 3 * (*np + 1)));
-  s->pnode[*np] = node;
+  s->pu[*np] = u;
   memcpy(s->pnrm + 3 * *np, nrm, 3 * sizeof *nrm);
   (*np)++;
   return INS_OK;
@@ -249,18 +314,21 @@ static ins_status make_points(ins_err *e, surf_scratch *s, double feature_angle,
   INS_TRY(RESERVE(e, s, cpt, ncorner));
   INS_TRY(RESERVE(e, s, cpoly, ncorner));
   /* upt[u] = -2 marks a node to split */
-  for (int64_t u = 0; u < s->nu; u++) s->upt[u] = -1;
+  for (int64_t u = 0; u < s->nu; u++)
+    s->upt[u] = -1;
   for (int64_t p = 0; p < s->npoly; p++)
     for (int64_t c = s->poff[p]; c < s->poff[p + 1]; c++) {
       s->cpoly[c] = p;
       s->cpt[c] = -1;
-      if (dot3(s->fnrm + 3 * p, s->unrm + 3 * s->pvu[c]) < cmin) s->upt[s->pvu[c]] = -2;
+      if (dot3(s->fnrm + 3 * p, s->unrm + 3 * s->pvu[c]) < cmin)
+        s->upt[s->pvu[c]] = -2;
     }
   /* the corners of the split nodes, grouped by node: ucnt[u] counts, becomes
    * the start of u's group, and after the fill the end of it */
   memset(s->ucnt, 0, (size_t)s->nu * sizeof *s->ucnt);
   for (int64_t c = 0; c < ncorner; c++)
-    if (s->upt[s->pvu[c]] == -2) s->ucnt[s->pvu[c]]++;
+    if (s->upt[s->pvu[c]] == -2)
+      s->ucnt[s->pvu[c]]++;
   int64_t run = 0;
   for (int64_t u = 0; u < s->nu; u++) {
     const int64_t c = s->ucnt[u];
@@ -269,13 +337,14 @@ static ins_status make_points(ins_err *e, surf_scratch *s, double feature_angle,
   }
   INS_TRY(RESERVE(e, s, corner, run > 0 ? run : 1));
   for (int64_t c = 0; c < ncorner; c++)
-    if (s->upt[s->pvu[c]] == -2) s->corner[s->ucnt[s->pvu[c]]++] = c;
+    if (s->upt[s->pvu[c]] == -2)
+      s->corner[s->ucnt[s->pvu[c]]++] = c;
   *np = 0;
   int64_t begin = 0; /* u's group is corner[begin .. ucnt[u]) */
   for (int64_t u = 0; u < s->nu; u++) {
     if (s->upt[u] != -2) {
       s->upt[u] = *np;
-      INS_TRY(new_point(e, s, np, s->unode[u], s->unrm + 3 * u));
+      INS_TRY(new_point(e, s, np, u, s->unrm + 3 * u));
       continue;
     }
     const int64_t end = s->ucnt[u], first_pt = *np;
@@ -288,25 +357,28 @@ static ins_status make_points(ins_err *e, surf_scratch *s, double feature_angle,
       for (; k < nc; k++) {
         double a[3] = {s->clus[3 * k], s->clus[3 * k + 1], s->clus[3 * k + 2]};
         unit(a);
-        if (dot3(fn, a) >= cmin) break;
+        if (dot3(fn, a) >= cmin)
+          break;
       }
       if (k == nc) {
         memset(s->clus + 3 * k, 0, 3 * sizeof *s->clus);
         nc++;
       }
-      for (int d = 0; d < 3; d++) s->clus[3 * k + d] += fn[d];
+      for (int d = 0; d < 3; d++)
+        s->clus[3 * k + d] += fn[d];
       s->cpt[c] = first_pt + k;
     }
     for (int64_t k = 0; k < nc; k++) {
       double a[3] = {s->clus[3 * k], s->clus[3 * k + 1], s->clus[3 * k + 2]};
       unit(a);
-      INS_TRY(new_point(e, s, np, s->unode[u], a));
+      INS_TRY(new_point(e, s, np, u, a));
     }
     s->upt[u] = first_pt; /* lines through a split node use its first point */
     begin = end;
   }
   for (int64_t c = 0; c < ncorner; c++)
-    if (s->cpt[c] < 0) s->cpt[c] = s->upt[s->pvu[c]];
+    if (s->cpt[c] < 0)
+      s->cpt[c] = s->upt[s->pvu[c]];
   return INS_OK;
 }
 
@@ -322,7 +394,7 @@ static ins_status add_fields(ins_err *e, ins_context ctx, const ins_extract *ex,
       INS_TRY(ins_pd_point_array(e, pd, f->name, f->ncomp, INS_FLOAT32, np, (void **)&out));
       for (int64_t p = 0; p < np; p++)
         for (int c = 0; c < f->ncomp; c++)
-          out[p * f->ncomp + c] = (float)ins_field_nodal_get(f, s->pnode[p], c);
+          out[p * f->ncomp + c] = (float)ins_field_nodal_get(f, s->unode[s->pu[p]], c);
     } else {
       INS_TRY(ins_pd_cell_array(e, pd, f->name, f->ncomp, INS_FLOAT32, nc, (void **)&out));
       for (int64_t k = 0; k < nc; k++)
@@ -342,12 +414,11 @@ static ins_status add_fields(ins_err *e, ins_context ctx, const ins_extract *ex,
   return INS_OK;
 }
 
-static ins_status fill_pd(ins_err *e, ins_context ctx, const ins_extract *ex,
-                          const surf_scratch *s, ins_polydata *pd, int64_t np) {
+static ins_status fill_pd(ins_err *e, ins_context ctx, const ins_extract *ex, const surf_scratch *s,
+                          ins_polydata *pd, int64_t np) {
   INS_TRY(ins_pd_reserve_points(e, pd, np));
   for (int64_t p = 0; p < np; p++) {
-    const int64_t u = s->umap[s->pnode[p]];
-    memcpy(pd->pts + 3 * p, s->uxyz + 3 * u, 3 * sizeof(double));
+    memcpy(pd->pts + 3 * p, s->uxyz + 3 * s->pu[p], 3 * sizeof(double));
   }
   pd->npts = np;
   INS_TRY(ins_reserve(e, (void **)&pd->line_off, &pd->line_off_cap, s->nline + 1,
@@ -371,7 +442,8 @@ static ins_status fill_pd(ins_err *e, ins_context ctx, const ins_extract *ex,
   pd->npolys = s->npoly;
   float *nrm;
   INS_TRY(ins_pd_point_array(e, pd, "Normals", 3, INS_FLOAT32, np, (void **)&nrm));
-  for (int64_t i = 0; i < 3 * np; i++) nrm[i] = (float)s->pnrm[i];
+  for (int64_t i = 0; i < 3 * np; i++)
+    nrm[i] = (float)s->pnrm[i];
   return add_fields(e, ctx, ex, s, pd, np);
 }
 
@@ -386,10 +458,7 @@ static ins_status build(ins_context ctx, ins_extract *ex, const ins_seva_state *
   ins_field *disp = NULL;
   if (ex->displacement_field && ex->displacement_scale != 0.0)
     INS_TRY(ins_field_resolve(ctx, ex->displacement_field, &disp));
-  if (s->umap_cap < m->n_nodes) {
-    INS_TRY(RESERVE(e, s, umap, m->n_nodes));
-    for (int64_t i = 0; i < s->umap_cap; i++) s->umap[i] = -1;
-  }
+  INS_TRY(hash_reset(e, s, s->nu));
   const uint8_t *vis = st->vis;
   if (shell_act && ctx->seva.n_cover > 0) {
     INS_TRY(override_vis(e, &ctx->seva, st, shell_act, s));
@@ -397,11 +466,14 @@ static ins_status build(ins_context ctx, ins_extract *ex, const ins_seva_state *
   }
   ins_status rc = collect(e, m, vis, shell_act ? shell_act : st->shell_act, s);
   int64_t np = 0;
-  if (rc == INS_OK) rc = normals(e, ctx, ex, disp, s);
-  if (rc == INS_OK) rc = make_points(e, s, feature_angle, &np);
-  if (rc == INS_OK) rc = fill_pd(e, ctx, ex, s, pd, np);
-  for (int64_t u = 0; u < s->nu; u++) s->umap[s->unode[u]] = -1;
-  if (rc != INS_OK) ins_pd_reset(pd);
+  if (rc == INS_OK)
+    rc = normals(e, ctx, ex, disp, s);
+  if (rc == INS_OK)
+    rc = make_points(e, s, feature_angle, &np);
+  if (rc == INS_OK)
+    rc = fill_pd(e, ctx, ex, s, pd, np);
+  if (rc != INS_OK)
+    ins_pd_reset(pd);
   return rc;
 }
 
@@ -435,7 +507,8 @@ static ins_status surface_run(ins_context ctx, ins_extract *ex) {
 
 static void surface_destroy(ins_extract *ex) {
   surf_priv *p = ex->priv;
-  if (!p) return;
+  if (!p)
+    return;
   scratch_free(&p->sc);
   ins_free(p);
   ex->priv = NULL;

@@ -62,12 +62,14 @@ static void built_free(built *b) {
 /* Pairing is symmetric. */
 static void check_symmetric(const ins_seva *s) {
   for (int64_t i = 0; i < 6 * s->n_hex; i++)
-    if (s->nbr[i] >= 0) assert_int_equal(s->nbr[s->nbr[i]], i);
+    if (s->nbr[i] >= 0)
+      assert_int_equal(s->nbr[s->nbr[i]], i);
 }
 
 static int64_t popcount_vis(const ins_seva *s, const ins_seva_state *st) {
   int64_t n = 0;
-  for (int64_t h = 0; h < s->n_hex; h++) n += __builtin_popcount(st->vis[h]);
+  for (int64_t h = 0; h < s->n_hex; h++)
+    n += __builtin_popcount(st->vis[h]);
   return n;
 }
 
@@ -78,15 +80,19 @@ static int face_distinct(const int64_t *conn, int64_t h, int f) {
   for (int j = 0; j < 4; j++) {
     int64_t x = conn[8 * h + ins_hex_face[f][j]];
     int seen = 0;
-    for (int k = 0; k < n; k++) seen |= v[k] == x;
-    if (!seen) v[n++] = x;
+    for (int k = 0; k < n; k++)
+      seen |= v[k] == x;
+    if (!seen)
+      v[n++] = x;
   }
   return n;
 }
 
 static void test_boxes(void **state) {
   (void)state;
-  const int sz[][3] = {{1, 1, 1}, {2, 1, 1}, {2, 3, 4}, {5, 1, 7}, {10, 10, 10}, {17, 3, 9}};
+  /* the last is large enough for the threaded passes */
+  const int sz[][3] = {{1, 1, 1},    {2, 1, 1},  {2, 3, 4},   {5, 1, 7},
+                       {10, 10, 10}, {17, 3, 9}, {31, 29, 30}};
   for (size_t i = 0; i < sizeof sz / sizeof sz[0]; i++)
     for (unsigned seed = 0; seed < 3; seed++) {
       const int nx = sz[i][0], ny = sz[i][1], nz = sz[i][2];
@@ -122,7 +128,8 @@ static void test_two_blocks(void **state) {
   tu_box_make(&bx, 4, 3, 2, 1, 1, 1, 5);
   const int64_t n0 = 10, n1 = bx.n_hex - n0;
   int32_t *c1 = malloc((size_t)(8 * n1) * sizeof *c1);
-  for (int64_t i = 0; i < 8 * n1; i++) c1[i] = (int32_t)bx.conn[8 * n0 + i] + 1;
+  for (int64_t i = 0; i < 8 * n1; i++)
+    c1[i] = (int32_t)bx.conn[8 * n0 + i] + 1;
   tmesh t;
   tmesh_init(&t, bx.n_nodes);
   tmesh_block(&t, INS_HEX8, n0, bx.conn, INS_INT64, 0);
@@ -132,7 +139,8 @@ static void test_two_blocks(void **state) {
   assert_int_equal(b.st.n_visible, 2 * (4 * 3 + 3 * 2 + 2 * 4));
   /* fail hex 0 of block 2 (global n0): its faces' partners appear */
   int64_t h = n0, exposed = 0;
-  for (int f = 0; f < 6; f++) exposed += b.s.nbr[6 * h + f] >= 0 ? 1 : -1;
+  for (int f = 0; f < 6; f++)
+    exposed += b.s.nbr[6 * h + f] >= 0 ? 1 : -1;
   b.st.act[h] = 0;
   ins_seva_state_update(&b.s, &b.st, &h, 1, NULL, 0);
   assert_int_equal(b.st.n_visible, 2 * (4 * 3 + 3 * 2 + 2 * 4) + exposed);
@@ -220,7 +228,8 @@ static void test_degenerate(void **state) {
   build_all(&t.m, &b);
   assert_int_equal(b.st.n_visible, 4);
   for (int f = 0; f < 6; f++)
-    if (b.st.vis[0] & (1 << f)) assert_int_equal(face_distinct(tet, 0, f), 3);
+    if (b.st.vis[0] & (1 << f))
+      assert_int_equal(face_distinct(tet, 0, f), 3);
   built_free(&b);
 
   /* a wedge on the top face 4 5 6 7 of a hex, ridge 8-9:
@@ -264,7 +273,8 @@ static void test_shell_cover(void **state) {
   built b;
   build_all(&t.m, &b);
   assert_int_equal(b.s.n_cover, 4); /* top 0, shared face twice, top 1 */
-  for (int64_t i = 1; i < b.s.n_cover; i++) assert_true(b.s.cover_slot[i - 1] <= b.s.cover_slot[i]);
+  for (int64_t i = 1; i < b.s.n_cover; i++)
+    assert_true(b.s.cover_slot[i - 1] <= b.s.cover_slot[i]);
   assert_int_equal(b.st.n_visible, 10 - 2);
   assert_int_equal(b.st.vis[0] & (1 << 5), 0);
   /* shell 0 fails: hex 0's top is drawn again */
@@ -298,7 +308,8 @@ static void test_duplicates(void **state) {
   (void)state;
   const int64_t one[8] = {0, 1, 2, 3, 4, 5, 6, 7};
   int64_t three[24];
-  for (int i = 0; i < 24; i++) three[i] = one[i % 8];
+  for (int i = 0; i < 24; i++)
+    three[i] = one[i % 8];
   tmesh t;
   tmesh_init(&t, 8);
   tmesh_block(&t, INS_HEX8, 3, three, INS_INT64, 0);
@@ -308,8 +319,45 @@ static void test_duplicates(void **state) {
   assert_int_equal(b.s.n_dup_faces, 6);
   assert_int_equal(b.st.n_visible, 6);
   assert_int_equal(b.st.vis[2], 0x3f);
-  for (int f = 0; f < 6; f++) assert_int_equal(b.s.nbr[f], 6 + f);
+  for (int f = 0; f < 6; f++)
+    assert_int_equal(b.s.nbr[f], 6 + f);
   built_free(&b);
+}
+
+/* Copies of interior hexes appended to a large (threaded) box: each face of a
+ * copy is found three times; the two smallest slots pair, so the copies'
+ * faces are drawn. */
+static void test_duplicates_large(void **state) {
+  (void)state;
+  const int n = 30;
+  tu_box bx;
+  tu_box_make(&bx, n, n, n, 1, 1, 1, 77);
+  enum { NCOPY = 5 };
+  int64_t *conn = malloc((size_t)(8 * (bx.n_hex + NCOPY)) * sizeof *conn);
+  memcpy(conn, bx.conn, (size_t)(8 * bx.n_hex) * sizeof *conn);
+  int copies = 0;
+  for (int64_t e = 0; e < bx.n_hex && copies < NCOPY; e++) {
+    int64_t sidx = bx.egid[e] - 1;
+    int i = (int)(sidx % n), j = (int)(sidx / n % n), k = (int)(sidx / n / n);
+    if (i == 0 || j == 0 || k == 0 || i == n - 1 || j == n - 1 || k == n - 1 || (i + j + k) % 7)
+      continue;
+    memcpy(conn + 8 * (bx.n_hex + copies), bx.conn + 8 * e, 8 * sizeof *conn);
+    copies++;
+  }
+  assert_int_equal(copies, NCOPY);
+  tmesh t;
+  tmesh_init(&t, bx.n_nodes);
+  tmesh_block(&t, INS_HEX8, bx.n_hex + NCOPY, conn, INS_INT64, 0);
+  built b;
+  build_all(&t.m, &b);
+  assert_int_equal(b.s.n_dup_faces, 6 * NCOPY);
+  assert_int_equal(b.st.n_visible, 6 * n * n + 6 * NCOPY);
+  for (int c = 0; c < NCOPY; c++)
+    assert_int_equal(b.st.vis[bx.n_hex + c], 0x3f);
+  check_symmetric(&b.s);
+  built_free(&b);
+  free(conn);
+  tu_box_free(&bx);
 }
 
 static void test_bad_mesh(void **state) {
@@ -332,7 +380,7 @@ static void test_nomem(void **state) {
   (void)state;
   tu_box bx;
   tu_box_make(&bx, 3, 2, 2, 1, 1, 1, 3);
-  const int64_t sh[8] = {bx.conn[0], bx.conn[1], bx.conn[5], bx.conn[4],
+  const int64_t sh[8] = {bx.conn[0], bx.conn[1], bx.conn[5],  bx.conn[4],
                          bx.conn[8], bx.conn[9], bx.conn[13], bx.conn[12]};
   tmesh t;
   tmesh_init(&t, bx.n_nodes);
@@ -348,7 +396,8 @@ static void test_nomem(void **state) {
     ins_status rc = ins_seva_build(&e, &t.m, &s);
     if (rc == INS_OK) {
       rc = ins_seva_state_init(&e, &s, &st);
-      if (rc == INS_OK) ins_seva_state_free(&st);
+      if (rc == INS_OK)
+        ins_seva_state_free(&st);
       ins_seva_free(&s);
     }
     ins__alloc_fail_at(0);
@@ -397,9 +446,11 @@ static void test_random_updates(void **state) {
     int64_t h = (int64_t)(tu_rand(&rng) % (uint64_t)bx.n_hex);
     int f = (int)(tu_rand(&rng) % 6);
     int rot = (int)(tu_rand(&rng) % 4);
-    for (int j = 0; j < 4; j++) sh[4 * i + j] = bx.conn[8 * h + ins_hex_face[f][(j + rot) % 4]];
+    for (int j = 0; j < 4; j++)
+      sh[4 * i + j] = bx.conn[8 * h + ins_hex_face[f][(j + rot) % 4]];
     if (i == NSH - 1)
-      for (int j = 0; j < 4; j++) sh[4 * i + j] = sh[j];
+      for (int j = 0; j < 4; j++)
+        sh[4 * i + j] = sh[j];
   }
   tmesh t;
   tmesh_init(&t, bx.n_nodes);
@@ -412,7 +463,8 @@ static void test_random_updates(void **state) {
   /* pretend some boundary faces are paired with another rank: every slot k
    * with 7k % 3 == 0, listed in descending slot order */
   int64_t nr = 0;
-  for (int64_t k = 0; k < 6 * s.n_hex; k++) nr += s.nbr[k] == INS_NBR_BOUNDARY && (k * 7 % 3) == 0;
+  for (int64_t k = 0; k < 6 * s.n_hex; k++)
+    nr += s.nbr[k] == INS_NBR_BOUNDARY && (k * 7 % 3) == 0;
   s.remote_slot = ins_malloc((size_t)nr * sizeof(int32_t));
   s.remote_rank = ins_malloc((size_t)nr * sizeof(int32_t));
   s.remote_sorted = ins_malloc((size_t)nr * sizeof(int32_t));
@@ -425,7 +477,8 @@ static void test_random_updates(void **state) {
       nr++;
     }
   s.n_remote = nr;
-  for (int64_t i = 0; i < nr; i++) s.remote_sorted[i] = (int32_t)(nr - 1 - i);
+  for (int64_t i = 0; i < nr; i++)
+    s.remote_sorted[i] = (int32_t)(nr - 1 - i);
   assert_true(nr > 20);
 
   ins_seva_state inc, ref;
@@ -435,7 +488,8 @@ static void test_random_updates(void **state) {
   int64_t want = 0;
   for (int64_t k = 0; k < 6 * s.n_hex; k++) {
     int cov = 0;
-    for (int64_t i = 0; i < s.n_cover; i++) cov |= s.cover_slot[i] == k;
+    for (int64_t i = 0; i < s.n_cover; i++)
+      cov |= s.cover_slot[i] == k;
     want += s.nbr[k] == INS_NBR_BOUNDARY && !cov;
   }
   assert_int_equal(inc.n_visible, want);
@@ -460,10 +514,12 @@ static void test_random_updates(void **state) {
       }
     }
     if (it % 500 == 250) { /* mass revival */
-      for (int64_t h = 0; h < s.n_hex; h++) inc.act[h] = ref.act[h] = 1;
+      for (int64_t h = 0; h < s.n_hex; h++)
+        inc.act[h] = ref.act[h] = 1;
       ins_seva_state_full(&s, &inc);
     }
-    if (nh) hl[nh] = hl[0], nh++; /* a repeated entry is harmless */
+    if (nh)
+      hl[nh] = hl[0], nh++; /* a repeated entry is harmless */
     ins_seva_state_update(&s, &inc, hl, nh, sl, ns);
     ins_seva_state_update_remote(&s, &inc, rl, nrl);
     ins_seva_state_full(&s, &ref);
@@ -514,11 +570,17 @@ static void test_remote_basic(void **state) {
 
 int main(void) {
   const struct CMUnitTest tests[] = {
-      cmocka_unit_test(test_boxes),          cmocka_unit_test(test_two_blocks),
-      cmocka_unit_test(test_single_and_pair), cmocka_unit_test(test_degenerate),
-      cmocka_unit_test(test_shell_cover),    cmocka_unit_test(test_duplicates),
-      cmocka_unit_test(test_bad_mesh),       cmocka_unit_test(test_nomem),
-      cmocka_unit_test(test_memory),         cmocka_unit_test(test_random_updates),
+      cmocka_unit_test(test_boxes),
+      cmocka_unit_test(test_two_blocks),
+      cmocka_unit_test(test_single_and_pair),
+      cmocka_unit_test(test_degenerate),
+      cmocka_unit_test(test_shell_cover),
+      cmocka_unit_test(test_duplicates),
+      cmocka_unit_test(test_duplicates_large),
+      cmocka_unit_test(test_bad_mesh),
+      cmocka_unit_test(test_nomem),
+      cmocka_unit_test(test_memory),
+      cmocka_unit_test(test_random_updates),
       cmocka_unit_test(test_remote_basic),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);

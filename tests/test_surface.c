@@ -2,14 +2,16 @@
  * area and outward normals split at its edges and corners, beams as lines,
  * shells replacing the hex faces they lie on, fields carried, failures, an
  * empty surface that still has every array. */
+#include <math.h>
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
 #include <stdint.h>
-#include <cmocka.h>
-#include <math.h>
 #include <stdlib.h>
 #include <unistd.h>
+
+#include <cmocka.h>
+
 #include "internal.h"
 #include "testutil.h"
 
@@ -39,9 +41,9 @@ static void scene_make(scene *s, int nx, int ny, int nz, double a, double b, dou
   o.config_text = cfg;
   assert_int_equal(ins_context_create_ext(MPI_COMM_SELF, &o, &s->ctx), INS_OK);
   assert_int_equal(ins_mesh_set_coords(s->ctx, s->bx.n_nodes, INS_FLOAT64, s->bx.xyz), INS_OK);
-  assert_int_equal(ins_mesh_add_block(s->ctx, 7, INS_HEX8, s->bx.n_hex, INS_INT64, s->bx.conn, 0,
-                                      &s->hex_blk),
-                   INS_OK);
+  assert_int_equal(
+      ins_mesh_add_block(s->ctx, 7, INS_HEX8, s->bx.n_hex, INS_INT64, s->bx.conn, 0, &s->hex_blk),
+      INS_OK);
   assert_int_equal(ins_block_set_activity(s->ctx, s->hex_blk, INS_UINT8, s->act), INS_OK);
 }
 
@@ -75,75 +77,83 @@ static void check_outward(const scene *s, ins_polydata *pd) {
     const double *x = pd->pts + 3 * p;
     double d[3] = {x[0] - s->cx, x[1] - s->cy, x[2] - s->cz};
     assert_true(n[3 * p] * d[0] + n[3 * p + 1] * d[1] + n[3 * p + 2] * d[2] > 0);
-    assert_true(fabs(n[3 * p] * n[3 * p] + n[3 * p + 1] * n[3 * p + 1] + n[3 * p + 2] * n[3 * p + 2] -
-                     1.0) < 1e-6);
+    assert_true(fabs(n[3 * p] * n[3 * p] + n[3 * p + 1] * n[3 * p + 1] +
+                     n[3 * p + 2] * n[3 * p + 2] - 1.0) < 1e-6);
   }
 }
 
+/* A box: 3x4x5, and 12x11x13 (more surface nodes than the node table's
+ * first size, so it grows). */
 static void test_box(void **state) {
   (void)state;
-  const int nx = 3, ny = 4, nz = 5;
-  const double a = 1.5, b = 2.0, c = 2.5;
-  scene s;
-  scene_make(&s, nx, ny, nz, a, b, c, 17, NULL);
-  assert_int_equal(ins_execute(s.ctx, 0, 0.0), INS_OK);
-  ins_extract ex = {0};
-  ins_polydata pd = {0};
-  assert_int_equal(build(&s, &ex, &pd, 30.0), INS_OK);
-  assert_int_equal(pd.npolys, box_faces(nx, ny, nz));
-  assert_int_equal(pd.nlines, 0);
-  assert_int_equal(pd.nverts, 0);
-  assert_true(fabs(ins_pd_area(&pd) - 2 * (a * b + b * c + c * a)) < 1e-12);
-  for (int64_t k = 0; k < pd.npolys; k++) assert_int_equal(pd.poly_off[k + 1] - pd.poly_off[k], 4);
-  check_outward(&s, &pd);
-  /* at 30 degrees: corner nodes give 3 points, other edge nodes 2, face nodes 1 */
-  const int64_t all = (int64_t)(nx + 1) * (ny + 1) * (nz + 1),
-                inner = (int64_t)(nx - 1) * (ny - 1) * (nz - 1),
-                edge = 4 * ((nx - 1) + (ny - 1) + (nz - 1));
-  assert_int_equal(pd.npts, (all - inner) + edge + 2 * 8);
-  /* each polygon's corners carry exactly its own face normal */
-  const float *n = normals(&pd);
-  for (int64_t k = 0; k < pd.npolys; k++) {
-    const int64_t *q = pd.poly_conn + pd.poly_off[k];
-    const double *p0 = pd.pts + 3 * q[0], *p1 = pd.pts + 3 * q[1], *p2 = pd.pts + 3 * q[2];
-    double u[3] = {p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2]};
-    double v[3] = {p2[0] - p0[0], p2[1] - p0[1], p2[2] - p0[2]};
-    double w[3] = {u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]};
-    double l = sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
-    for (int j = 0; j < 4; j++)
-      for (int d = 0; d < 3; d++) assert_true(fabs(n[3 * q[j] + d] - w[d] / l) < 1e-6);
-  }
-  /* no feature angle limit (180): one point per surface node; a corner's normal
-   * is the diagonal */
-  assert_int_equal(build(&s, &ex, &pd, 180.0), INS_OK);
-  assert_int_equal(pd.npts, all - inner);
-  n = normals(&pd);
-  int corners = 0;
-  for (int64_t p = 0; p < pd.npts; p++) {
-    const double *x = pd.pts + 3 * p;
-    if ((x[0] == 0 || x[0] == a) && (x[1] == 0 || x[1] == b) && (x[2] == 0 || x[2] == c)) {
-      corners++;
-      for (int d = 0; d < 3; d++) assert_true(fabs(fabs(n[3 * p + d]) - 1 / sqrt(3.0)) < 1e-6);
+  for (int big = 0; big < 2; big++) {
+    const int nx = big ? 12 : 3, ny = big ? 11 : 4, nz = big ? 13 : 5;
+    const double a = 1.5, b = 2.0, c = 2.5;
+    scene s;
+    scene_make(&s, nx, ny, nz, a, b, c, 17, NULL);
+    assert_int_equal(ins_execute(s.ctx, 0, 0.0), INS_OK);
+    ins_extract ex = {0};
+    ins_polydata pd = {0};
+    assert_int_equal(build(&s, &ex, &pd, 30.0), INS_OK);
+    assert_int_equal(pd.npolys, box_faces(nx, ny, nz));
+    assert_int_equal(pd.nlines, 0);
+    assert_int_equal(pd.nverts, 0);
+    assert_true(fabs(ins_pd_area(&pd) - 2 * (a * b + b * c + c * a)) < 1e-12);
+    for (int64_t k = 0; k < pd.npolys; k++)
+      assert_int_equal(pd.poly_off[k + 1] - pd.poly_off[k], 4);
+    check_outward(&s, &pd);
+    /* at 30 degrees: corner nodes give 3 points, other edge nodes 2, face nodes 1 */
+    const int64_t all = (int64_t)(nx + 1) * (ny + 1) * (nz + 1),
+                  inner = (int64_t)(nx - 1) * (ny - 1) * (nz - 1),
+                  edge = 4 * ((nx - 1) + (ny - 1) + (nz - 1));
+    assert_int_equal(pd.npts, (all - inner) + edge + 2 * 8);
+    /* each polygon's corners carry exactly its own face normal */
+    const float *n = normals(&pd);
+    for (int64_t k = 0; k < pd.npolys; k++) {
+      const int64_t *q = pd.poly_conn + pd.poly_off[k];
+      const double *p0 = pd.pts + 3 * q[0], *p1 = pd.pts + 3 * q[1], *p2 = pd.pts + 3 * q[2];
+      double u[3] = {p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2]};
+      double v[3] = {p2[0] - p0[0], p2[1] - p0[1], p2[2] - p0[2]};
+      double w[3] = {u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2],
+                     u[0] * v[1] - u[1] * v[0]};
+      double l = sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
+      for (int j = 0; j < 4; j++)
+        for (int d = 0; d < 3; d++)
+          assert_true(fabs(n[3 * q[j] + d] - w[d] / l) < 1e-6);
     }
+    /* no feature angle limit (180): one point per surface node; a corner's normal
+     * is the diagonal */
+    assert_int_equal(build(&s, &ex, &pd, 180.0), INS_OK);
+    assert_int_equal(pd.npts, all - inner);
+    n = normals(&pd);
+    int corners = 0;
+    for (int64_t p = 0; p < pd.npts; p++) {
+      const double *x = pd.pts + 3 * p;
+      if ((x[0] == 0 || x[0] == a) && (x[1] == 0 || x[1] == b) && (x[2] == 0 || x[2] == c)) {
+        corners++;
+        for (int d = 0; d < 3; d++)
+          assert_true(fabs(fabs(n[3 * p + d]) - 1 / sqrt(3.0)) < 1e-6);
+      }
+    }
+    assert_int_equal(corners, 8);
+    check_outward(&s, &pd);
+    /* always the cell arrays, one value per cell */
+    ins_array *mat = ins_pd_find_cell_array(&pd, "material"),
+              *id = ins_pd_find_cell_array(&pd, "element_id");
+    assert_non_null(mat);
+    assert_non_null(id);
+    assert_int_equal(mat->type, INS_INT32);
+    assert_int_equal(id->type, INS_INT64);
+    assert_int_equal(mat->n, pd.npolys);
+    assert_int_equal(id->n, pd.npolys);
+    for (int64_t k = 0; k < pd.npolys; k++) {
+      assert_int_equal(((int32_t *)mat->data)[k], 7); /* default material: block id */
+      int64_t g = ((int64_t *)id->data)[k];
+      assert_true(g >= 1 && g <= s.bx.n_hex);
+    }
+    ins_pd_free(&pd);
+    scene_free(&s);
   }
-  assert_int_equal(corners, 8);
-  check_outward(&s, &pd);
-  /* always the cell arrays, one value per cell */
-  ins_array *mat = ins_pd_find_cell_array(&pd, "material"),
-            *id = ins_pd_find_cell_array(&pd, "element_id");
-  assert_non_null(mat);
-  assert_non_null(id);
-  assert_int_equal(mat->type, INS_INT32);
-  assert_int_equal(id->type, INS_INT64);
-  assert_int_equal(mat->n, pd.npolys);
-  assert_int_equal(id->n, pd.npolys);
-  for (int64_t k = 0; k < pd.npolys; k++) {
-    assert_int_equal(((int32_t *)mat->data)[k], 7); /* default material: block id */
-    int64_t g = ((int64_t *)id->data)[k];
-    assert_true(g >= 1 && g <= s.bx.n_hex);
-  }
-  ins_pd_free(&pd);
-  scene_free(&s);
 }
 
 /* A hex in the middle of a face fails: its outer face goes, five open up. */
@@ -155,7 +165,8 @@ static void test_failure(void **state) {
   assert_int_equal(ins_execute(s.ctx, 0, 0.0), INS_OK);
   int64_t h = -1; /* structured element (1, 1, 0): bottom face centre */
   for (int64_t e = 0; e < s.bx.n_hex; e++)
-    if (s.bx.egid[e] == 1 + 1 * nx + 1) h = e;
+    if (s.bx.egid[e] == 1 + 1 * nx + 1)
+      h = e;
   assert_true(h >= 0);
   s.act[h] = 0;
   assert_int_equal(ins_execute(s.ctx, 1, 0.1), INS_OK);
@@ -193,7 +204,8 @@ static void test_beams_shells_fields(void **state) {
   /* locate structured nodes by coordinates */
   int64_t at[3][3][3];
   for (int64_t i = 0; i < b->n_nodes; i++)
-    at[(int)lround(b->xyz[3 * i])][(int)lround(b->xyz[3 * i + 1])][(int)lround(b->xyz[3 * i + 2])] = i;
+    at[(int)lround(b->xyz[3 * i])][(int)lround(b->xyz[3 * i + 1])][(int)lround(b->xyz[3 * i + 2])] =
+        i;
   /* beams along the top edge y = 0, z = 2, and one inside (failed) */
   int64_t beams[6] = {at[0][0][2], at[1][0][2], at[1][0][2], at[2][0][2], at[0][0][0], at[1][1][1]};
   uint8_t bact[3] = {1, 1, 0};
@@ -204,9 +216,11 @@ static void test_beams_shells_fields(void **state) {
   assert_int_equal(ins_block_set_activity(s.ctx, bb, INS_UINT8, bact), INS_OK);
   assert_int_equal(ins_mesh_add_block(s.ctx, 30, INS_QUAD4, 1, INS_INT64, shell, 0, &sb), INS_OK);
   double *temp = malloc((size_t)b->n_nodes * sizeof(double));
-  for (int64_t i = 0; i < b->n_nodes; i++) temp[i] = b->xyz[3 * i];
+  for (int64_t i = 0; i < b->n_nodes; i++)
+    temp[i] = b->xyz[3 * i];
   float *stress = malloc((size_t)b->n_hex * sizeof(float));
-  for (int64_t e = 0; e < b->n_hex; e++) stress[e] = (float)(10 * b->egid[e]);
+  for (int64_t e = 0; e < b->n_hex; e++)
+    stress[e] = (float)(10 * b->egid[e]);
   assert_int_equal(ins_field_nodal(s.ctx, "temp", INS_SCALAR, INS_FLOAT64, temp), INS_OK);
   assert_int_equal(ins_field_element(s.ctx, "stress", s.hex_blk, INS_SCALAR, INS_FLOAT32, stress),
                    INS_OK);
@@ -244,7 +258,8 @@ static void test_beams_shells_fields(void **state) {
     }
   }
   assert_int_equal(shells, 1);
-  for (int64_t p = 0; p < pd.npts; p++) assert_true(tv[p] == (float)pd.pts[3 * p]);
+  for (int64_t p = 0; p < pd.npts; p++)
+    assert_true(tv[p] == (float)pd.pts[3 * p]);
   /* the lines join the right points */
   for (int64_t l = 0; l < 2; l++) {
     const double *p = pd.pts + 3 * pd.line_conn[pd.line_off[l]],
@@ -256,7 +271,8 @@ static void test_beams_shells_fields(void **state) {
   assert_int_equal(ins_surface_build(s.ctx, &ex, &s.ctx->st, &off, &pd, 30.0), INS_OK);
   assert_int_equal(pd.npolys, box_faces(nx, ny, nz));
   mat = ins_pd_find_cell_array(&pd, "material");
-  for (int64_t k = 0; k < ins_pd_ncells(&pd); k++) assert_int_not_equal(((int32_t *)mat->data)[k], 30);
+  for (int64_t k = 0; k < ins_pd_ncells(&pd); k++)
+    assert_int_not_equal(((int32_t *)mat->data)[k], 30);
   ins_pd_free(&pd);
   scene_free(&s);
   free(temp);
@@ -308,8 +324,8 @@ static void test_extract(void **state) {
   assert_int_equal(ex->pd.npts, 26); /* 180 degrees: no splitting */
   scene_free(&s);
   char cfg[512];
-  snprintf(cfg, sizeof cfg, "output: {dir: %s}\nextracts: {skin: {type: surface, feature_angle: 200}}\n",
-           out_dir);
+  snprintf(cfg, sizeof cfg,
+           "output: {dir: %s}\nextracts: {skin: {type: surface, feature_angle: 200}}\n", out_dir);
   ins_options o = {0};
   o.config_text = cfg;
   ins_context ctx;
@@ -324,7 +340,8 @@ static void test_displacement(void **state) {
   scene s;
   scene_make(&s, 2, 1, 1, 1, 1, 1, 4, NULL);
   double *u = malloc((size_t)(3 * s.bx.n_nodes) * sizeof(double));
-  for (int64_t i = 0; i < 3 * s.bx.n_nodes; i++) u[i] = 0.5 * s.bx.xyz[i];
+  for (int64_t i = 0; i < 3 * s.bx.n_nodes; i++)
+    u[i] = 0.5 * s.bx.xyz[i];
   assert_int_equal(ins_field_nodal(s.ctx, "disp", INS_VECTOR, INS_FLOAT64, u), INS_OK);
   assert_int_equal(ins_execute(s.ctx, 0, 0.0), INS_OK);
   ins_extract ex = {0};
@@ -353,9 +370,12 @@ static void test_flat_memory(void **state) {
     assert_int_equal(ins_execute(s.ctx, step, step * 0.1), INS_OK);
     assert_int_equal(ins_extract_surface_ops.run(s.ctx, ex), INS_OK);
     assert_int_equal(ex->pd.npolys, s.ctx->st.n_visible);
-    if (step == 30) memset(s.act, 1, (size_t)s.bx.n_hex);
-    if (step == 31) live = ins__alloc_live_bytes();
-    if (step > 31) assert_true(ins__alloc_live_bytes() <= live);
+    if (step == 30)
+      memset(s.act, 1, (size_t)s.bx.n_hex);
+    if (step == 31)
+      live = ins__alloc_live_bytes();
+    if (step > 31)
+      assert_true(ins__alloc_live_bytes() <= live);
   }
   scene_free(&s);
 }
@@ -376,9 +396,12 @@ static int teardown(void **state) {
 int main(int argc, char **argv) {
   MPI_Init(&argc, &argv);
   const struct CMUnitTest tests[] = {
-      cmocka_unit_test(test_box),        cmocka_unit_test(test_failure),
-      cmocka_unit_test(test_beams_shells_fields), cmocka_unit_test(test_degenerate),
-      cmocka_unit_test(test_extract),    cmocka_unit_test(test_displacement),
+      cmocka_unit_test(test_box),
+      cmocka_unit_test(test_failure),
+      cmocka_unit_test(test_beams_shells_fields),
+      cmocka_unit_test(test_degenerate),
+      cmocka_unit_test(test_extract),
+      cmocka_unit_test(test_displacement),
       cmocka_unit_test(test_flat_memory),
   };
   int rc = cmocka_run_group_tests(tests, setup, teardown);
