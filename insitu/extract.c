@@ -3,6 +3,9 @@
 
 const ins_extract_ops *const ins_extract_types[] = {
     &ins_extract_surface_ops,
+    &ins_extract_isosurface_ops,
+    &ins_extract_cutplane_ops,
+    &ins_extract_threshold_ops,
     NULL,
 };
 

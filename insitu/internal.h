@@ -434,6 +434,15 @@ void ins__extract_free(ins_extract *ex);
 /* All extract types known to the library (NULL-terminated). */
 extern const ins_extract_ops *const ins_extract_types[];
 extern const ins_extract_ops ins_extract_surface_ops;
+/* Volumetric extracts (iso.c, threshold.c, edges.c). */
+extern const ins_extract_ops ins_extract_isosurface_ops, ins_extract_cutplane_ops;
+extern const ins_extract_ops ins_extract_threshold_ops;
+extern const ins_extract_ops ins_extract_edges_ops, ins_extract_reference_ops;
+/* iso.c: a plane from a config map with `point` and `normal` (normal made
+ * unit); and the plane clip of a polydata, keeping (x - p).n >= 0 (in != out). */
+ins_status ins_cfg_plane(ins_context ctx, ins_cfg_node *map, double pt[3], double nrm[3]);
+ins_status ins_pd_clip_plane(ins_err *e, const ins_polydata *in, const double p[3],
+                             const double n[3], ins_polydata *out);
 /* Build the external surface of an arbitrary SEVA state into pd (reset first):
  * beams of active beam2 elements as lines, then visible hex faces and active
  * shells (shell_act_override, n_shell bytes, replaces st->shell_act when not

@@ -847,3 +847,261 @@ ins_status ins_pd_clip_plane(ins_err *e, const ins_polydata *in, const double p[
   ins_free(buf);
   return st;
 }
+
+/* ---------------------------------------------------------------- extracts */
+
+#define ISO_MAX_LEVELS 64
+#define CUT_MAX_PLANES 16
+
+typedef struct iso_priv {
+  const char *field;          /* isosurface: the nodal scalar */
+  ins_cfg_node *field_node;
+  double lev[ISO_MAX_LEVELS];
+  int nlev;
+  int nplanes;                /* cutplane */
+  double pt[CUT_MAX_PLANES][3], nrm[CUT_MAX_PLANES][3];
+  ins_iso iso;
+  double *dist;
+  int64_t dist_cap;
+} iso_priv;
+
+typedef struct xyz_user {
+  ins_context ctx;
+  const ins_extract *ex;
+  const ins_field *disp;
+} xyz_user;
+
+static void xyz_deformed(void *user, int64_t i, double p[3]) {
+  const xyz_user *u = user;
+  ins_extract_node_xyz(u->ctx, u->ex, u->disp, i, p);
+}
+
+static ins_status priv_new(ins_context ctx, ins_extract *ex, iso_priv **p) {
+  *p = ins_calloc(1, sizeof **p);
+  INS_CHECK(&ctx->err, *p, INS_ERR_NOMEM, "extract %s: out of memory", ex->name);
+  ex->priv = *p;
+  return INS_OK;
+}
+
+static void iso_destroy(ins_extract *ex) {
+  iso_priv *p = ex->priv;
+  if (!p) return;
+  ins_iso_free(&p->iso);
+  ins_free(p->dist);
+  ins_free(p);
+  ex->priv = NULL;
+}
+
+/* Resolve the displacement field an extract asks for (NULL: undeformed). */
+static ins_status get_disp(ins_context ctx, const ins_extract *ex, ins_field **disp) {
+  *disp = NULL;
+  if (ex->displacement_field && ex->displacement_scale != 0.0) {
+    INS_TRY(ins_field_resolve(ctx, ex->displacement_field, disp));
+    INS_CHECK(&ctx->err, (*disp)->assoc == INS_NODAL && (*disp)->ncomp == 3, INS_ERR_FIELD,
+              "extract %s: displacement field '%s' must be a nodal vector", ex->name,
+              ex->displacement_field);
+  }
+  return INS_OK;
+}
+
+/* The kernel's output as the extract's polydata: geometry, normals, the
+ * selected fields (nodal ones interpolated on the edges, element ones as cell
+ * data of the hex that made each triangle), material and element id. */
+static ins_status iso_fill(ins_context ctx, ins_extract *ex, const ins_iso *iso) {
+  ins_err *e = &ctx->err;
+  ins_polydata *pd = &ex->pd;
+  ins_pd_reset(pd);
+  INS_TRY(ins_iso_to_polydata(e, iso, pd));
+  for (int i = 0; i < ex->nfields; i++) {
+    ins_field *f;
+    INS_TRY(ins_field_resolve(ctx, ex->fields[i], &f));
+    float *out;
+    if (f->assoc == INS_NODAL) {
+      INS_TRY(ins_pd_point_array(e, pd, f->name, f->ncomp, INS_FLOAT32, iso->nv, (void **)&out));
+      ins_iso_interp(iso, f, out);
+    } else {
+      INS_TRY(ins_pd_cell_array(e, pd, f->name, f->ncomp, INS_FLOAT32, iso->nt, (void **)&out));
+      for (int64_t t = 0; t < iso->nt; t++)
+        for (int c = 0; c < f->ncomp; c++)
+          out[t * f->ncomp + c] = (float)ins_field_elem_get(f, iso->t[t].block, iso->t[t].elem, c);
+    }
+  }
+  int32_t *mat;
+  int64_t *gid;
+  INS_TRY(ins_pd_cell_array(e, pd, "material", 1, INS_INT32, iso->nt, (void **)&mat));
+  INS_TRY(ins_pd_cell_array(e, pd, "element_id", 1, INS_INT64, iso->nt, (void **)&gid));
+  for (int64_t t = 0; t < iso->nt; t++) {
+    const ins_block *b = &ctx->mesh.blocks[iso->t[t].block];
+    mat[t] = ins_block_material(b, iso->t[t].elem);
+    gid[t] = ins_block_gid(b, iso->t[t].elem);
+  }
+  return INS_OK;
+}
+
+/* A name given by a type key (`field:`) must be known like the `fields:`. */
+static ins_status check_field_name(ins_context ctx, const ins_cfg_node *n, const char *name) {
+  if (!ins_field_known(ctx, name))
+    return ins_cfg_error(&ctx->err, &ctx->cfg, n,
+                         "unknown field '%s' (not registered by the solver and not derivable)",
+                         name);
+  return INS_OK;
+}
+
+static ins_status isosurface_parse(ins_context ctx, ins_extract *ex, ins_cfg_node *node) {
+  iso_priv *p;
+  INS_TRY(priv_new(ctx, ex, &p));
+  ins_err *e = &ctx->err;
+  p->field_node = ins_cfg_get(node, "field");
+  if (!p->field_node) return ins_cfg_error(e, &ctx->cfg, node, "missing key 'field'");
+  INS_TRY(ins_cfg_string(e, &ctx->cfg, node, "field", NULL, &p->field));
+  if (!ins_cfg_get(node, "values")) return ins_cfg_error(e, &ctx->cfg, node, "missing key 'values'");
+  INS_TRY(ins_cfg_doubles(e, &ctx->cfg, node, "values", 1, ISO_MAX_LEVELS, p->lev, &p->nlev));
+  for (int i = 0; i < p->nlev; i++)
+    if (!isfinite(p->lev[i]))
+      return ins_cfg_error(e, &ctx->cfg, ins_cfg_get(node, "values"), "values must be finite");
+  if (ctx->declared_fields) INS_TRY(check_field_name(ctx, p->field_node, p->field));
+  return INS_OK;
+}
+
+static ins_status isosurface_prepare(ins_context ctx, ins_extract *ex) {
+  iso_priv *p = ex->priv;
+  return check_field_name(ctx, p->field_node, p->field);
+}
+
+static ins_status isosurface_run(ins_context ctx, ins_extract *ex) {
+  iso_priv *p = ex->priv;
+  ins_err *e = &ctx->err;
+  ins_field *f, *disp;
+  INS_TRY(ins_field_resolve(ctx, p->field, &f));
+  INS_CHECK(e, f->assoc == INS_NODAL, INS_ERR_FIELD,
+            "extract %s: isosurface field '%s' is an element field; it needs nodal values",
+            ex->name, p->field);
+  INS_CHECK(e, f->ncomp == 1, INS_ERR_FIELD,
+            "extract %s: isosurface field '%s' has %d components; name a scalar such as "
+            "'%s_magnitude' or '%s_x'",
+            ex->name, p->field, f->ncomp, p->field, p->field);
+  INS_TRY(get_disp(ctx, ex, &disp));
+  xyz_user u = {ctx, ex, disp};
+  ins_iso_reset(&p->iso);
+  INS_TRY(ins_iso_levels(e, &p->iso, &ctx->mesh, &f->comp[0], p->lev, p->nlev, 0,
+                         ctx->seva_built ? ctx->st.act : NULL, disp ? xyz_deformed : NULL, &u,
+                         ctx->threads));
+  INS_TRY(iso_fill(ctx, ex, &p->iso));
+  float *lv;
+  INS_TRY(ins_pd_point_array(e, &ex->pd, p->field, 1, INS_FLOAT32, p->iso.nv, (void **)&lv));
+  for (int64_t i = 0; i < p->iso.nv; i++) lv[i] = (float)p->lev[p->iso.v[i].tag];
+  return INS_OK;
+}
+
+/* A plane from a map with `point` and `normal`. */
+static ins_status parse_plane(ins_context ctx, ins_cfg_node *map, double pt[3], double nrm[3]) {
+  ins_err *e = &ctx->err;
+  int n;
+  if (!ins_cfg_get(map, "point")) return ins_cfg_error(e, &ctx->cfg, map, "missing key 'point'");
+  INS_TRY(ins_cfg_doubles(e, &ctx->cfg, map, "point", 3, 3, pt, &n));
+  if (!ins_cfg_get(map, "normal"))
+    return ins_cfg_error(e, &ctx->cfg, map, "missing key 'normal'");
+  INS_TRY(ins_cfg_doubles(e, &ctx->cfg, map, "normal", 3, 3, nrm, &n));
+  double l = sqrt(nrm[0] * nrm[0] + nrm[1] * nrm[1] + nrm[2] * nrm[2]);
+  if (!(l > 0) || !isfinite(l) || !isfinite(pt[0] + pt[1] + pt[2]))
+    return ins_cfg_error(e, &ctx->cfg, ins_cfg_get(map, "normal"),
+                         "the plane needs a finite point and a nonzero normal");
+  for (int k = 0; k < 3; k++) nrm[k] /= l;
+  return INS_OK;
+}
+
+ins_status ins_cfg_plane(ins_context ctx, ins_cfg_node *map, double pt[3], double nrm[3]) {
+  return parse_plane(ctx, map, pt, nrm);
+}
+
+static ins_status cutplane_parse(ins_context ctx, ins_extract *ex, ins_cfg_node *node) {
+  iso_priv *p;
+  INS_TRY(priv_new(ctx, ex, &p));
+  ins_err *e = &ctx->err;
+  ins_cfg_node *planes = ins_cfg_get(node, "planes");
+  bool single = ins_cfg_get(node, "point") || ins_cfg_get(node, "normal");
+  if (planes && single)
+    return ins_cfg_error(e, &ctx->cfg, planes, "give either 'planes' or 'point' and 'normal'");
+  if (!planes) {
+    p->nplanes = 1;
+    return parse_plane(ctx, node, p->pt[0], p->nrm[0]);
+  }
+  if (planes->kind != INS_CFG_SEQ || planes->n < 1 || planes->n > CUT_MAX_PLANES)
+    return ins_cfg_error(e, &ctx->cfg, planes, "expected a list of 1 to %d planes, each a map "
+                                                "with 'point' and 'normal'", CUT_MAX_PLANES);
+  for (int i = 0; i < planes->n; i++) {
+    ins_cfg_node *m = planes->child[i];
+    m->used = true;
+    if (m->kind != INS_CFG_MAP)
+      return ins_cfg_error(e, &ctx->cfg, m, "a plane is a map with 'point' and 'normal'");
+    INS_TRY(parse_plane(ctx, m, p->pt[i], p->nrm[i]));
+  }
+  p->nplanes = planes->n;
+  return INS_OK;
+}
+
+static ins_status cutplane_run(ins_context ctx, ins_extract *ex) {
+  iso_priv *p = ex->priv;
+  ins_err *e = &ctx->err;
+  const ins_mesh *m = &ctx->mesh;
+  ins_field *disp;
+  INS_TRY(get_disp(ctx, ex, &disp));
+  xyz_user u = {ctx, ex, disp};
+  INS_TRY(ins_reserve(e, (void **)&p->dist, &p->dist_cap, m->n_nodes > 0 ? m->n_nodes : 1,
+                      sizeof *p->dist));
+  ins_iso_reset(&p->iso);
+  ins_view dv = {p->dist, INS_FLOAT64, sizeof(double)};
+  static const double zero = 0.0;
+  for (int k = 0; k < p->nplanes; k++) {
+    const double *q = p->pt[k], *n = p->nrm[k];
+    double *d = p->dist;
+    if (disp) {
+      for (int64_t i = 0; i < m->n_nodes; i++) {
+        double x[3];
+        ins_extract_node_xyz(ctx, ex, disp, i, x);
+        d[i] = (x[0] - q[0]) * n[0] + (x[1] - q[1]) * n[1] + (x[2] - q[2]) * n[2];
+      }
+    } else if (m->x.type == INS_FLOAT64) {
+      const char *xb = m->x.data, *yb = m->y.data, *zb = m->z.data;
+      int64_t sx = m->x.stride, sy = m->y.stride, sz = m->z.stride, nn = m->n_nodes;
+      OMP(omp parallel for num_threads(ctx->threads > 0 ? ctx->threads : omp_get_max_threads()) schedule(static))
+      for (int64_t i = 0; i < nn; i++)
+        d[i] = (*(const double *)(xb + i * sx) - q[0]) * n[0] +
+               (*(const double *)(yb + i * sy) - q[1]) * n[1] +
+               (*(const double *)(zb + i * sz) - q[2]) * n[2];
+    } else {
+      for (int64_t i = 0; i < m->n_nodes; i++) {
+        double x[3];
+        ins_node_xyz(m, i, x);
+        d[i] = (x[0] - q[0]) * n[0] + (x[1] - q[1]) * n[1] + (x[2] - q[2]) * n[2];
+      }
+    }
+    INS_TRY(ins_iso_levels(e, &p->iso, m, &dv, &zero, 1, k, ctx->seva_built ? ctx->st.act : NULL,
+                           disp ? xyz_deformed : NULL, &u, ctx->threads));
+  }
+  INS_TRY(iso_fill(ctx, ex, &p->iso));
+  int32_t *pl;
+  INS_TRY(ins_pd_cell_array(e, &ex->pd, "plane", 1, INS_INT32, p->iso.nt, (void **)&pl));
+  for (int64_t t = 0; t < p->iso.nt; t++) pl[t] = p->iso.t[t].tag;
+  return INS_OK;
+}
+
+const ins_extract_ops ins_extract_isosurface_ops = {
+    .type = "isosurface",
+    .parse = isosurface_parse,
+    .prepare = isosurface_prepare,
+    .run = isosurface_run,
+    .destroy = iso_destroy,
+    .collective = false,
+    .writes_vtk = true,
+};
+
+const ins_extract_ops ins_extract_cutplane_ops = {
+    .type = "cutplane",
+    .parse = cutplane_parse,
+    .prepare = NULL,
+    .run = cutplane_run,
+    .destroy = iso_destroy,
+    .collective = false,
+    .writes_vtk = true,
+};

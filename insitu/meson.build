@@ -14,6 +14,8 @@ insitu_sources = files(
   'vtkio.c',
   'extract.c',
   'context.c',
+  'iso.c',
+  'threshold.c',
 )
 
 insitu_deps = [mpi_dep, yaml_dep, zlib_dep, m_dep, omp_dep]

@@ -97,13 +97,21 @@ void ins_iso_interp(const ins_iso *iso, const ins_field *f, float *out);
  * point array "Normals".  Fields are added by the caller. */
 ins_status ins_iso_to_polydata(ins_err *e, const ins_iso *iso, ins_polydata *pd);
 
-/* Keep the part of a polydata on the side (x - p).n >= 0 of a plane: polygons
- * are clipped (Sutherland-Hodgman on each polygon, new points shared between
- * neighbouring polygons through their edge), lines cut, vertices kept or
- * dropped.  Point arrays are interpolated on new points (integer arrays take
- * the value of the kept endpoint; "Normals" are renormalised), cell arrays are
- * copied.  out is reset first; in and out must differ. */
-ins_status ins_pd_clip_plane(ins_err *e, const ins_polydata *in, const double p[3],
-                             const double n[3], ins_polydata *out);
+/* ins_pd_clip_plane() (declared in internal.h for surface.c) keeps the part
+ * of a polydata on the side (x - p).n >= 0 of a plane: polygons are clipped
+ * (Sutherland-Hodgman on each polygon, new points shared between neighbouring
+ * polygons through their edge), lines cut, vertices kept or dropped.  Point
+ * arrays are interpolated on new points (integer arrays take the value of the
+ * kept endpoint; "Normals" are renormalised), cell arrays are copied. */
+
+/* ---------------------------------------------------------------- threshold.c */
+/* Selection of a threshold: element k of a hex (quad4) block is selected when
+ * it is active (hex_act / shell_act over all hexes / shells, NULL = all) and
+ * its scalar lies in [lo, hi]: an element field's value, or for a nodal field
+ * all of its nodes' values (any one, when `any`).  NaN is never in range.
+ * Writes one byte per hex into hex_sel and per shell into shell_sel. */
+void ins_threshold_select(const ins_mesh *m, const ins_field *f, double lo, double hi, bool any,
+                          const uint8_t *hex_act, const uint8_t *shell_act, uint8_t *hex_sel,
+                          uint8_t *shell_sel);
 
 #endif
