@@ -3,6 +3,7 @@
  * one rank becomes the same status on all ranks, and no rank is left waiting
  * in a collective that another rank skipped. */
 #include "internal.h"
+#include "render.h" /* scene hooks: ins_scenes_parse/execute/finish/free */
 #include <limits.h>
 #include <stdlib.h>
 
@@ -97,6 +98,7 @@ static ins_status parse_config(ins_context ctx, const ins_options *o) {
       if (ctx->extracts[i].every == 0) ctx->extracts[i].every = ctx->every;
     }
   }
+  INS_TRY(ins_scenes_parse(ctx, root)); /* scene.c: after the extracts it names */
   INS_TRY(ins_cfg_check_unused(e, cfg, root));
   if (ctx->declared_fields)
     for (int i = 0; i < ctx->n_extracts; i++)
@@ -402,6 +404,11 @@ ins_status ins_execute(ins_context ctx, int64_t step, double time) {
     }
   }
   if (result != INS_OK) ctx->err = first;
+  {
+    ins_status sst = ins_scenes_execute(ctx); /* scene.c: frames, collective */
+    if (sst != INS_OK && result == INS_OK) result = sst;
+    else if (sst != INS_OK) ctx->err = first;
+  }
   if (wrote) ctx->stats.output_steps++;
   ctx->stats.seconds_total += ins_now() - t0;
   return result;
@@ -434,6 +441,8 @@ ins_status ins_get_extract_stats(ins_context ctx, int i, const char **name, doub
 ins_status ins_context_destroy(ins_context *pctx) {
   if (!pctx || !*pctx) return INS_OK;
   ins_context ctx = *pctx;
+  ins_status result = ins_scenes_finish(ctx); /* scene.c: close recorders (rank 0) */
+  ins_scenes_free(ctx);
   for (int i = 0; i < ctx->n_extracts; i++) ins__extract_free(&ctx->extracts[i]);
   ins_free(ctx->extracts);
   free_seva(ctx);
@@ -454,5 +463,5 @@ ins_status ins_context_destroy(ins_context *pctx) {
   MPI_Comm_free(&ctx->comm);
   ins_free(ctx);
   *pctx = NULL;
-  return INS_OK;
+  return result;
 }

@@ -485,6 +485,7 @@ struct ins_context_s {
   int64_t step;                /* current step (valid inside ins_execute) */
   double time;
   int64_t n_inverted;          /* inverted/zero-volume hexes seen at commit */
+  struct ins_scenes *scenes;   /* scene.c: scenes, recorders, in-between state (or NULL) */
 };
 
 /* Record an error on the context (the message is kept for ins_last_error). */

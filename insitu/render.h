@@ -284,5 +284,7 @@ void ins_scenes_free(ins_context ctx);
  * last message), frames rendered by scene i; -1 if there is no such scene. */
 int ins_scenes_alias_warnings(ins_context ctx, int scene_index, const char **msg);
 int64_t ins_scenes_frames(ins_context ctx, int scene_index);
+/* The geometry of the scene's j-th extract in the last in-between frame. */
+const ins_polydata *ins_scenes_tween_pd(ins_context ctx, int scene_index, int j);
 
 #endif

@@ -1284,3 +1284,10 @@ int64_t ins_scenes_frames(ins_context ctx, int scene_index) {
   if (!sc || scene_index < 0 || scene_index >= sc->n) return -1;
   return sc->s[scene_index].frames;
 }
+
+const ins_polydata *ins_scenes_tween_pd(ins_context ctx, int scene_index, int j) {
+  ins_scenes *sc = ctx->scenes;
+  if (!sc || scene_index < 0 || scene_index >= sc->n) return NULL;
+  scene *s = &sc->s[scene_index];
+  return s->scratch && j >= 0 && j < s->nex ? &s->scratch[j] : NULL;
+}

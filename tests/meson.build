@@ -16,6 +16,9 @@ test_env.set('INS_SHARED_DIR', meson.project_source_root() / '..' / 'shared')
 test_common = files('testutil.c')
 
 unit_tests = {
+  'colormap' : files('test_colormap.c'),
+  'render' : files('test_render.c'),
+  'recorder' : files('test_recorder.c'),
   'io' : files('test_io.c'),
   'polydata' : files('test_polydata.c'),
   'colormap' : files('test_colormap.c'),
@@ -33,6 +36,8 @@ unit_tests = {
 }
 
 mpi_tests = {
+  'composite' : files('test_composite.c'),
+  'scene' : files('test_scene.c'),
   'vtkio' : files('test_vtkio.c'),
   'composite' : files('test_composite.c'),
   'scene' : files('test_scene.c'),
