@@ -696,11 +696,21 @@ static ins_status unknown_key(ins_err *e, const ins_cfg *cfg, const ins_cfg_node
   return cfg_error_at(e, cfg, n, n->key_line, n->key_col, "unknown key");
 }
 
+/* A module may walk a map's entries itself (extracts: name -> extract) and
+ * only call getters below them: an entry with a used descendant was reached,
+ * so it counts as used. */
+static bool reached(const ins_cfg_node *n) {
+  if (n->used) return true;
+  for (int i = 0; i < n->n; i++)
+    if (reached(n->child[i])) return true;
+  return false;
+}
+
 ins_status ins_cfg_check_unused(ins_err *e, const ins_cfg *cfg, const ins_cfg_node *n) {
   if (!n) return INS_OK;
   for (int i = 0; i < n->n; i++) {
     const ins_cfg_node *c = n->child[i];
-    if (n->kind == INS_CFG_MAP && !c->used) return unknown_key(e, cfg, c);
+    if (n->kind == INS_CFG_MAP && !reached(c)) return unknown_key(e, cfg, c);
     INS_TRY(ins_cfg_check_unused(e, cfg, c));
   }
   return INS_OK;

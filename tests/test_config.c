@@ -536,6 +536,30 @@ static void test_unknown_keys(void **state) {
   ins_cfg_free(&cfg);
 }
 
+/* A module that walks a map's entries itself (extracts: name -> extract) and
+ * reads keys below them: the entries it reached count as used. */
+static void test_walked_entries(void **state) {
+  (void)state;
+  ins_err e = {0};
+  ins_cfg cfg;
+  const char *text = "extracts:\n  a:\n    type: surface\n  b:\n    type: iso\n    level: 3\n"
+                     "  c: {}\n";
+  assert_int_equal(ins_cfg_parse_text(&e, text, "run.yaml", &cfg), INS_OK);
+  ins_cfg_node *ex = ins_cfg_get(cfg.root, "extracts");
+  for (int i = 0; i < 2; i++) {
+    int type;
+    assert_int_equal(ins_cfg_enum(&e, &cfg, ex->child[i], "type", types, -1, &type), INS_OK);
+    assert_int_equal(type, i);
+  }
+  assert_int_equal(ins_cfg_check_unused(&e, &cfg, cfg.root), INS_ERR_CONFIG);
+  assert_string_equal(e.msg, "run.yaml:6:5: extracts.b.level: unknown key");
+  double level;
+  assert_int_equal(ins_cfg_double(&e, &cfg, ex->child[1], "level", 0, 0, 10, &level), INS_OK);
+  assert_int_equal(ins_cfg_check_unused(&e, &cfg, cfg.root), INS_ERR_CONFIG);
+  assert_string_equal(e.msg, "run.yaml:7:3: extracts.c: unknown key");
+  ins_cfg_free(&cfg);
+}
+
 static void test_cfg_error(void **state) {
   (void)state;
   ins_err e = {0};
@@ -588,7 +612,8 @@ int main(void) {
       cmocka_unit_test(test_doubles_range),  cmocka_unit_test(test_bool_words),
       cmocka_unit_test(test_enum),           cmocka_unit_test(test_doubles),
       cmocka_unit_test(test_strings_scalar), cmocka_unit_test(test_unknown_keys),
-      cmocka_unit_test(test_cfg_error),      cmocka_unit_test(test_alloc_failures),
+      cmocka_unit_test(test_walked_entries), cmocka_unit_test(test_cfg_error),
+      cmocka_unit_test(test_alloc_failures),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
