@@ -382,7 +382,8 @@ static ins_status make_points(ins_err *e, surf_scratch *s, double feature_angle,
   return INS_OK;
 }
 
-/* Cell value of a field (NaN where the element's block has none). */
+/* The extract's fields (element values NaN on blocks without the field),
+ * then the material and global element id of every cell. */
 static ins_status add_fields(ins_err *e, ins_context ctx, const ins_extract *ex,
                              const surf_scratch *s, ins_polydata *pd, int64_t np) {
   const int64_t nc = s->nline + s->npoly;
@@ -399,7 +400,8 @@ static ins_status add_fields(ins_err *e, ins_context ctx, const ins_extract *ex,
       INS_TRY(ins_pd_cell_array(e, pd, f->name, f->ncomp, INS_FLOAT32, nc, (void **)&out));
       for (int64_t k = 0; k < nc; k++)
         for (int c = 0; c < f->ncomp; c++)
-          out[k * f->ncomp + c] = (float)ins_field_elem_get(f, s->cblk[k], s->celm[k], c);
+          out[k * f->ncomp + c] =
+              f->blk ? (float)ins_field_elem_get(f, s->cblk[k], s->celm[k], c) : NAN;
     }
   }
   int32_t *mat;

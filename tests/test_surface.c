@@ -380,6 +380,42 @@ static void test_flat_memory(void **state) {
   scene_free(&s);
 }
 
+/* Any allocation of a build may fail: NOMEM, a consistent (empty) result,
+ * nothing leaked, and the next build works. */
+static void test_nomem(void **state) {
+  (void)state;
+  scene s;
+  scene_make(&s, 3, 3, 2, 1, 1, 1, 8, NULL);
+  double *temp = malloc((size_t)s.bx.n_nodes * sizeof(double));
+  for (int64_t i = 0; i < s.bx.n_nodes; i++) temp[i] = 1.0;
+  assert_int_equal(ins_field_nodal(s.ctx, "temp", INS_SCALAR, INS_FLOAT64, temp), INS_OK);
+  assert_int_equal(ins_execute(s.ctx, 0, 0.0), INS_OK);
+  const char *fields[1] = {"temp"};
+  ins_extract ex = {0};
+  ex.fields = fields;
+  ex.nfields = 1;
+  int failures = 0;
+  for (long n = 1; n < 80; n++) {
+    ins_polydata pd = {0};
+    int64_t live = ins__alloc_live_bytes();
+    ins__alloc_fail_at(n);
+    ins_status rc = build(&s, &ex, &pd, 30.0);
+    ins__alloc_fail_at(0);
+    if (rc != INS_OK) {
+      assert_int_equal(rc, INS_ERR_NOMEM);
+      assert_int_equal(pd.npolys, 0);
+      failures++;
+    } else {
+      assert_int_equal(pd.npolys, box_faces(3, 3, 2));
+    }
+    ins_pd_free(&pd);
+    assert_int_equal(ins__alloc_live_bytes(), live);
+  }
+  assert_true(failures >= 10);
+  scene_free(&s);
+  free(temp);
+}
+
 static int setup(void **state) {
   (void)state;
   snprintf(out_dir, sizeof out_dir, "/tmp/test_surface_XXXXXX");
@@ -403,6 +439,7 @@ int main(int argc, char **argv) {
       cmocka_unit_test(test_extract),
       cmocka_unit_test(test_displacement),
       cmocka_unit_test(test_flat_memory),
+      cmocka_unit_test(test_nomem),
   };
   int rc = cmocka_run_group_tests(tests, setup, teardown);
   MPI_Finalize();
