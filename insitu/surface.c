@@ -479,9 +479,14 @@ static ins_status build(ins_context ctx, ins_extract *ex, const ins_seva_state *
   return rc;
 }
 
+/* A surface extract lends its scratch (so repeated builds reuse the memory);
+ * any other caller's build uses a temporary one. */
 ins_status ins_surface_build(ins_context ctx, ins_extract *ex, const ins_seva_state *st,
                              const uint8_t *shell_act_override, ins_polydata *pd,
                              double feature_angle) {
+  if (ex->ops == &ins_extract_surface_ops && ex->priv)
+    return build(ctx, ex, st, shell_act_override, pd, feature_angle,
+                 &((surf_priv *)ex->priv)->sc);
   surf_scratch s = {0};
   ins_status rc = build(ctx, ex, st, shell_act_override, pd, feature_angle, &s);
   scratch_free(&s);

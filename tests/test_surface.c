@@ -322,6 +322,18 @@ static void test_extract(void **state) {
   ins_extract *ex = &s.ctx->extracts[0];
   assert_int_equal(ex->pd.npolys, 24);
   assert_int_equal(ex->pd.npts, 26); /* 180 degrees: no splitting */
+  /* a build through the extract's own scratch equals one with a temporary */
+  ins_extract bare = {0};
+  ins_polydata p1 = {0}, p2 = {0};
+  assert_int_equal(ins_surface_build(s.ctx, ex, &s.ctx->st, NULL, &p1, 30.0), INS_OK);
+  assert_int_equal(ins_surface_build(s.ctx, &bare, &s.ctx->st, NULL, &p2, 30.0), INS_OK);
+  assert_int_equal(p1.npts, 26 + 12 + 16); /* 12 edge midpoints twice, 8 corners thrice */
+  assert_int_equal(p1.npts, p2.npts);
+  assert_int_equal(p1.npolys, p2.npolys);
+  assert_memory_equal(p1.pts, p2.pts, (size_t)(3 * p1.npts) * sizeof(double));
+  assert_memory_equal(p1.poly_conn, p2.poly_conn, (size_t)(4 * p1.npolys) * sizeof(int64_t));
+  ins_pd_free(&p1);
+  ins_pd_free(&p2);
   scene_free(&s);
   char cfg[512];
   snprintf(cfg, sizeof cfg,
