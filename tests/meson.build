@@ -26,6 +26,7 @@ unit_tests = {
   'recorder' : files('test_recorder.c'),
   'iso' : files('test_iso.c'),
   'threshold' : files('test_threshold.c'),
+  'derive' : files('test_derive.c'),
   'locate' : files('test_locate.c'),
   'vgrid' : files('test_vgrid.c'),
   'probe' : files('test_probe.c'),
