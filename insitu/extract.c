@@ -6,6 +6,9 @@ const ins_extract_ops *const ins_extract_types[] = {
     &ins_extract_isosurface_ops,
     &ins_extract_cutplane_ops,
     &ins_extract_threshold_ops,
+    &ins_extract_vector_grid_ops,
+    &ins_extract_particles_ops,
+    &ins_extract_probes_ops,
     NULL,
 };
 
@@ -62,7 +65,9 @@ ins_status ins__extract_parse(ins_context ctx, ins_extract *ex, ins_cfg_node *no
 ins_status ins__extract_check_fields(ins_context ctx, ins_extract *ex) {
   for (int i = 0; i < ex->nfields; i++)
     if (!ins_field_known(ctx, ex->fields[i]))
-      return ins_cfg_error(&ctx->err, &ctx->cfg, ex->fields_node->child[i],
+      return ins_cfg_error(&ctx->err, &ctx->cfg,
+                           ex->fields_node->kind == INS_CFG_SEQ ? ex->fields_node->child[i]
+                                                                : ex->fields_node,
                            "unknown field '%s' (not registered by the solver and not derivable)",
                            ex->fields[i]);
   if (ex->displacement_field && !ins_field_known(ctx, ex->displacement_field))
