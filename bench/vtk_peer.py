@@ -4,7 +4,6 @@ object: the best of `--repeat` runs of each filter, with the cell counts and are
 of the output so the C side can check both tools drew the same surface."""
 import argparse, json, sys, time
 import vtk
-from vtk.util.numpy_support import vtk_to_numpy
 
 ap = argparse.ArgumentParser()
 ap.add_argument("vtu")
