@@ -7,7 +7,8 @@
 - box (permuted numbering): the surface has exactly 2(nx ny + ny nz + nz nx) quads and area 6
   at 1, 2 and 4 ranks (also with slabs that leave ranks empty), its fields are present and the
   pressure at every surface point is the analytic value;
-- impact: the number of surface cells changes as elements fail and is the same at 1/2/4 ranks;
+- impact: the number of surface cells changes as elements fail and is the same at 1/2/4 ranks
+  (and at 3 ranks in slabs);
 - flow: at a wake point on the centre line the velocity is periodic with the shedding period
   (v flips sign every half period), so a probe measures St = 0.21.
 Prints only on failure.  Must run with /usr/bin/python3 (the interpreter that has vtk).
@@ -174,10 +175,10 @@ extracts:
 def test_impact():
     cfg = config("impact", IMPACT_CFG)
     counts = {}
-    for np in (1, 2, 4):
+    for np, part in ((1, "rcb"), (2, "rcb"), (4, "rcb"), (3, "slab")):
         out = os.path.join(TMP, "impact_np%d" % np)
         run(["--problem", "impact", "--elements", "3000", "--steps", "100", "--config", cfg,
-             "--out", out, "--quiet"], np=np)
+             "--out", out, "--quiet", "--partition", part], np=np)
         s = series(out, "skin")
         check(len(s) == 10, "impact np %d: %d outputs, expected 10" % (np, len(s)))
         counts[np] = [(pd.GetNumberOfPolys(), pd.GetNumberOfLines()) for _, pd in s]
@@ -195,7 +196,7 @@ def test_impact():
         check(polys[0] == polys[1], "impact: the surface changed before contact: %s" % polys)
         check(len(set(c[1] for c in c1)) == 1 and c1[0][1] == 6 * 28,
               "impact: expected %d beam lines at every step: %s" % (6 * 28, c1))
-    for np in (2, 4):
+    for np in (2, 4, 3):
         check(counts.get(np) == c1, "impact: cells at np %d %s differ from serial %s"
               % (np, counts.get(np), c1))
 
