@@ -250,6 +250,21 @@ ins_status ins_get_stats(ins_context ctx, ins_stats *stats);
 ins_status ins_get_extract_stats(ins_context ctx, int index, const char **name, double *seconds,
                                  int64_t *bytes, int64_t *cells);
 
+/**
+ * Brief: dominant frequency (cycles per unit of solver time) of one signal of a
+ * `probes` extract, measured from its time history so far (Lomb-Scargle
+ * periodogram, exact for uneven time steps, peak refined to well below the
+ * 1/T resolution; see docs/sampling.md).
+ * `probe_set` is the extract's name in the config; `index` counts the
+ * signals in the order of the CSV columns after step,time: probe by probe, and
+ * within a probe field by field, component by component (x, y, z).  E.g. with
+ * `fields: [velocity]` signal 1 is the y velocity at the first probe.
+ * Not collective: every rank keeps the same history, so every rank gets the
+ * same answer.  INS_ERR_ARG: no such probe set or signal; INS_ERR_STATE: fewer
+ * than 8 samples so far, or a constant signal.
+ */
+ins_status ins_get_probe_frequency(ins_context ctx, const char *probe_set, int index, double *hz);
+
 #ifdef __cplusplus
 }
 #endif

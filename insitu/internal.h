@@ -438,6 +438,9 @@ extern const ins_extract_ops ins_extract_surface_ops;
 extern const ins_extract_ops ins_extract_isosurface_ops, ins_extract_cutplane_ops;
 extern const ins_extract_ops ins_extract_threshold_ops;
 extern const ins_extract_ops ins_extract_edges_ops, ins_extract_reference_ops;
+/* vgrid.c, trace.c, probe.c (point location kernels: locate.h) */
+extern const ins_extract_ops ins_extract_vector_grid_ops, ins_extract_particles_ops;
+extern const ins_extract_ops ins_extract_probes_ops;
 /* iso.c: a plane from a config map with `point` and `normal` (normal made
  * unit); and the plane clip of a polydata, keeping (x - p).n >= 0 (in != out). */
 ins_status ins_cfg_plane(ins_context ctx, ins_cfg_node *map, double pt[3], double nrm[3]);

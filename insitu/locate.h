@@ -166,4 +166,19 @@ int ins_particle_advance(const ins_flowfield *f, ins_particle *p, double t_end, 
  * (p->h, p->xi set), else INS_PT_OUT or INS_PT_REMOTE (*slot). */
 int ins_particle_locate(const ins_flowfield *f, ins_particle *p, int64_t h0, int64_t *slot);
 
+/* ---------------------------------------------------------------- time histories (probe.c) */
+/* Dominant frequency (cycles per time unit) of samples y at strictly
+ * increasing, possibly uneven times t: the peak of the Lomb-Scargle
+ * periodogram after removing mean and linear trend, refined by golden-section
+ * search.  *power (may be NULL): peak power as a fraction of the variance (1
+ * for a pure sine).  INS_ERR_STATE for fewer than 8 samples or a constant
+ * signal. */
+ins_status ins_probe_frequency(ins_err *e, const double *t, const double *y, int64_t n,
+                               double *freq, double *power);
+/* Aliasing check of a `probes` extract's signals so far (the rendering
+ * issue's ins_alias_check with the probe cadence): number of signals with a
+ * strong dominant frequency sampled fewer than min_samples times per period;
+ * warns on rank 0 when verbose.  Also run at the end of the run. */
+int ins_probe_check_aliasing(ins_extract *ex);
+
 #endif

@@ -14,6 +14,12 @@ insitu_sources = files(
   'vtkio.c',
   'extract.c',
   'context.c',
+  'iso.c',
+  'threshold.c',
+  'locate.c',
+  'vgrid.c',
+  'trace.c',
+  'probe.c',
   'colormap.c',
   'text.c',
   'render_osmesa.c',
@@ -23,8 +29,6 @@ insitu_sources = files(
   'rec_exr.c',
   'rec_video.c',
   'scene.c',
-  'iso.c',
-  'threshold.c',
 )
 
 insitu_deps = [mpi_dep, yaml_dep, zlib_dep, m_dep, omp_dep]
