@@ -148,11 +148,13 @@ int main(int argc, char **argv) {
         ins_seva_state_free(&st2);
         ins_seva_free(&s2);
       }
-      emit("seva_build", ne, threads, t_commit, NAN, "-");
+      emit("mesh_commit(validate+seva)", ne, threads, t_commit, NAN, "-");
+      emit("seva_build", ne, threads, t_full, NAN, "-");
       emit("surface_extract", ne, threads, t_ext, NAN, "-");
-      emit("seva_build+surface", ne, threads, t_commit + t_ext, vtk_best,
+      emit("seva_build+surface", ne, threads, t_full + t_ext, vtk_best,
            vtk_surf <= vtk_geom ? "vtkDataSetSurfaceFilter" : "vtkGeometryFilter");
-      emit("full_rebuild", ne, threads, t_full, NAN, "-");
+      emit("commit+surface", ne, threads, t_commit + t_ext, vtk_best,
+           vtk_surf <= vtk_geom ? "vtkDataSetSurfaceFilter" : "vtkGeometryFilter");
       double fr[2] = {0.01, 0.0001};
       uint64_t rs = 99;
       for (int k = 0; k < 2; k++) {
@@ -167,7 +169,7 @@ int main(int argc, char **argv) {
         }
         char op[64];
         snprintf(op, sizeof op, "incremental_%g%%_vs_full_rebuild", fr[k] * 100);
-        emit(op, ne, threads, t_inc, t_full, "full_rebuild");
+        emit(op, ne, threads, t_inc, t_full, "seva_build");
       }
       if (threads == 1) {
         printf("  %lld hexes: %lld external faces (expected %lld), area %.9f (expected 6), "

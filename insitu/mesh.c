@@ -223,33 +223,67 @@ static double hex_center_jac(const ins_mesh *m, const ins_block *b, int64_t e) {
          J[0][2] * (J[1][0] * J[2][1] - J[1][1] * J[2][0]);
 }
 
+/* Fast range scan of a block's connectivity; the slow path below names the
+ * first bad entry only when this finds one. */
+static bool conn_in_range(const ins_block *b, int64_t n_nodes) {
+  int64_t cnt = b->n * b->npe, lo = b->base, hi = n_nodes - 1 + b->base;
+  bool ok = true;
+  if (b->conn.type == INS_INT32 && b->conn.stride == 4) {
+    const int32_t *c = b->conn.data;
+#pragma omp parallel for reduction(&& : ok) if (cnt > 100000)
+    for (int64_t i = 0; i < cnt; i++) ok = ok && c[i] >= lo && c[i] <= hi;
+  } else if (b->conn.type == INS_INT64 && b->conn.stride == 8) {
+    const int64_t *c = b->conn.data;
+#pragma omp parallel for reduction(&& : ok) if (cnt > 100000)
+    for (int64_t i = 0; i < cnt; i++) ok = ok && c[i] >= lo && c[i] <= hi;
+  } else {
+    for (int64_t i = 0; i < cnt && ok; i++) {
+      int64_t v = ins_view_geti(&b->conn, i);
+      ok = v >= lo && v <= hi;
+    }
+  }
+  return ok;
+}
+
 ins_status ins_mesh_validate(ins_err *e, const ins_mesh *m, int64_t *n_inverted) {
   *n_inverted = 0;
   if (m->n_nodes > 0)
     INS_CHECK(e, m->x.data && m->y.data && m->z.data, INS_ERR_MESH,
               "mesh: %lld nodes but no coordinates (ins_mesh_set_coords)", (long long)m->n_nodes);
+  bool finite = true;
+#pragma omp parallel for reduction(&& : finite) if (m->n_nodes > 100000)
   for (int64_t i = 0; i < m->n_nodes; i++) {
     double p[3];
     ins_node_xyz(m, i, p);
+    finite = finite && isfinite(p[0]) && isfinite(p[1]) && isfinite(p[2]);
+  }
+  for (int64_t i = 0; !finite && i < m->n_nodes; i++) {
+    double p[3];
+    ins_node_xyz(m, i, p);
     if (!isfinite(p[0]) || !isfinite(p[1]) || !isfinite(p[2]))
-      return INS_ERR(e, INS_ERR_MESH, "mesh: node %lld (global id %lld) has a non-finite coordinate (%g, %g, %g)",
+      return INS_ERR(e, INS_ERR_MESH,
+                     "mesh: node %lld (global id %lld) has a non-finite coordinate (%g, %g, %g)",
                      (long long)i, (long long)ins_node_gid(m, i), p[0], p[1], p[2]);
   }
   for (int bi = 0; bi < m->n_blocks; bi++) {
     const ins_block *b = &m->blocks[bi];
-    for (int64_t k = 0; k < b->n; k++)
-      for (int j = 0; j < b->npe; j++) {
-        int64_t v = ins_block_node(b, k, j);
-        if (v < 0 || v >= m->n_nodes)
-          return INS_ERR(e, INS_ERR_MESH,
-                         "mesh: block %d element %lld node %d is %lld (numbered from %d), outside "
-                         "%d..%lld",
-                         b->id, (long long)k, j, (long long)(v + b->base), b->base, b->base,
-                         (long long)(m->n_nodes - 1 + b->base));
-      }
-    if (b->type == INS_HEX8)
+    if (!conn_in_range(b, m->n_nodes))
       for (int64_t k = 0; k < b->n; k++)
-        if (!(hex_center_jac(m, b, k) > 0)) (*n_inverted)++;
+        for (int j = 0; j < b->npe; j++) {
+          int64_t v = ins_block_node(b, k, j);
+          if (v < 0 || v >= m->n_nodes)
+            return INS_ERR(e, INS_ERR_MESH,
+                           "mesh: block %d element %lld node %d is %lld (numbered from %d), "
+                           "outside %d..%lld",
+                           b->id, (long long)k, j, (long long)(v + b->base), b->base, b->base,
+                           (long long)(m->n_nodes - 1 + b->base));
+        }
+    if (b->type == INS_HEX8) {
+      int64_t bad = 0;
+#pragma omp parallel for reduction(+ : bad) if (b->n > 20000)
+      for (int64_t k = 0; k < b->n; k++) bad += !(hex_center_jac(m, b, k) > 0);
+      *n_inverted += bad;
+    }
   }
   return INS_OK;
 }
