@@ -6,6 +6,8 @@ const ins_extract_ops *const ins_extract_types[] = {
     &ins_extract_isosurface_ops,
     &ins_extract_cutplane_ops,
     &ins_extract_threshold_ops,
+    &ins_extract_edges_ops,
+    &ins_extract_reference_ops,
     &ins_extract_vector_grid_ops,
     &ins_extract_particles_ops,
     &ins_extract_probes_ops,

@@ -16,6 +16,7 @@ insitu_sources = files(
   'context.c',
   'iso.c',
   'threshold.c',
+  'edges.c',
   'locate.c',
   'vgrid.c',
   'trace.c',

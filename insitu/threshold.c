@@ -10,7 +10,8 @@
  * when many changed, where it is cheaper.  Under MPI the partners of
  * partition faces are exchanged every run (ins_seva_exchange_remote), so a
  * face between a selected element and an unselected one on another rank is
- * drawn, and one between two selected elements is not.
+ * drawn, and one between two selected elements is not.  Shells and beams are
+ * selected by the same rule (beams drawn as lines when selected).
  */
 #include "volume.h"
 
@@ -18,16 +19,16 @@
 
 void ins_threshold_select(const ins_mesh *m, const ins_field *f, double lo, double hi, bool any,
                           const uint8_t *hex_act, const uint8_t *shell_act, uint8_t *hex_sel,
-                          uint8_t *shell_sel) {
+                          uint8_t *shell_sel, uint8_t *beam_sel) {
   for (int b = 0; b < m->n_blocks; b++) {
     const ins_block *bk = &m->blocks[b];
-    if (bk->type == INS_BEAM2) continue;
-    uint8_t *out = bk->type == INS_HEX8 ? hex_sel : shell_sel;
-    const uint8_t *act = bk->type == INS_HEX8 ? hex_act : shell_act;
+    if (bk->type == INS_BEAM2 && !beam_sel) continue;
+    uint8_t *out = bk->type == INS_HEX8 ? hex_sel : bk->type == INS_QUAD4 ? shell_sel : beam_sel;
+    const uint8_t *act = bk->type == INS_HEX8 ? hex_act : bk->type == INS_QUAD4 ? shell_act : NULL;
     for (int64_t k = 0; k < bk->n; k++) {
       int64_t i = bk->first + k;
       bool sel = false;
-      if (!act || act[i]) {
+      if (act ? act[i] : ins_block_active(bk, k)) {
         if (f->assoc == INS_ELEMENT) {
           double v = ins_field_elem_get(f, b, k, 0);
           sel = v >= lo && v <= hi;
@@ -53,7 +54,7 @@ typedef struct thr_priv {
   double feature_angle;
   bool have_state;
   ins_seva_state st;       /* the threshold's own visibility over ctx->seva */
-  uint8_t *hex_new, *shell_new, *remote_new;
+  uint8_t *hex_new, *shell_new, *remote_new, *beam_new;
   int64_t *list;           /* changed hexes, shells, remote entries */
   int64_t list_cap;
 } thr_priv;
@@ -65,6 +66,7 @@ static void thr_destroy(ins_extract *ex) {
   ins_free(p->hex_new);
   ins_free(p->shell_new);
   ins_free(p->remote_new);
+  ins_free(p->beam_new);
   ins_free(p->list);
   ins_free(p);
   ex->priv = NULL;
@@ -113,7 +115,8 @@ static ins_status thr_prepare(ins_context ctx, ins_extract *ex) {
   p->hex_new = ins_malloc((size_t)(s->n_hex > 0 ? s->n_hex : 1));
   p->shell_new = ins_malloc((size_t)(s->n_shell > 0 ? s->n_shell : 1));
   p->remote_new = ins_malloc((size_t)(s->n_remote > 0 ? s->n_remote : 1));
-  INS_CHECK(e, p->hex_new && p->shell_new && p->remote_new, INS_ERR_NOMEM,
+  p->beam_new = ins_malloc((size_t)(ctx->mesh.n_beam > 0 ? ctx->mesh.n_beam : 1));
+  INS_CHECK(e, p->hex_new && p->shell_new && p->remote_new && p->beam_new, INS_ERR_NOMEM,
             "extract %s: out of memory for the selection of %lld hexes", ex->name,
             (long long)s->n_hex);
   return INS_OK;
@@ -138,7 +141,7 @@ static ins_status select_local(ins_context ctx, thr_priv *p) {
             "threshold field '%s' has %d components; name a scalar such as '%s_magnitude'",
             p->field, f->ncomp, p->field);
   ins_threshold_select(&ctx->mesh, f, p->lo, p->hi, p->any, ctx->st.act, ctx->st.shell_act,
-                       p->hex_new, p->shell_new);
+                       p->hex_new, p->shell_new, p->beam_new);
   return INS_OK;
 }
 
@@ -168,7 +171,8 @@ static ins_status thr_run(ins_context ctx, ins_extract *ex) {
   else
     ins_seva_state_update_remote(s, &p->st, p->list, nr);
   p->have_state = true;
-  return ins_surface_build(ctx, ex, &p->st, NULL, &ex->pd, p->feature_angle);
+  INS_TRY(ins_surface_build(ctx, ex, &p->st, NULL, &ex->pd, p->feature_angle));
+  return ins_pd_keep_lines(&ctx->err, &ctx->mesh, p->beam_new, &ex->pd);
 }
 
 const ins_extract_ops ins_extract_threshold_ops = {

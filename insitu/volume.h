@@ -109,9 +109,26 @@ ins_status ins_iso_to_polydata(ins_err *e, const ins_iso *iso, ins_polydata *pd)
  * it is active (hex_act / shell_act over all hexes / shells, NULL = all) and
  * its scalar lies in [lo, hi]: an element field's value, or for a nodal field
  * all of its nodes' values (any one, when `any`).  NaN is never in range.
- * Writes one byte per hex into hex_sel and per shell into shell_sel. */
+ * Writes one byte per hex into hex_sel and per shell into shell_sel, and per
+ * beam into beam_sel when not NULL (beams: the block's own activity). */
 void ins_threshold_select(const ins_mesh *m, const ins_field *f, double lo, double hi, bool any,
                           const uint8_t *hex_act, const uint8_t *shell_act, uint8_t *hex_sel,
-                          uint8_t *shell_sel);
+                          uint8_t *shell_sel, uint8_t *beam_sel);
+
+/* ---------------------------------------------------------------- edges.c */
+/* Keep the lines of a surface built by ins_surface_build (one per active
+ * beam, beam blocks in order) whose beam has beam_keep[first + k] set (over
+ * all beams; NULL drops every line); points left unused are removed and the
+ * cell arrays follow. */
+ins_status ins_pd_keep_lines(ins_err *e, const ins_mesh *m, const uint8_t *beam_keep,
+                             ins_polydata *pd);
+/* Edges of the polygons of `in` as 2-point lines (points that coincide
+ * exactly are one): boundary edges (one polygon) when `boundary`, feature
+ * edges (two polygons whose normals differ by more than `angle` degrees; 180:
+ * none) and edges of three or more polygons.  Point arrays but "Normals" and
+ * the cell arrays of the edge's first polygon are carried; cell array
+ * "edge_kind" is 0 boundary, 1 feature, 2 non-manifold.  out != in. */
+ins_status ins_pd_edges(ins_err *e, const ins_polydata *in, double angle, bool boundary,
+                        ins_polydata *out);
 
 #endif

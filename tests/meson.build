@@ -27,6 +27,7 @@ unit_tests = {
   'iso' : files('test_iso.c'),
   'threshold' : files('test_threshold.c'),
   'derive' : files('test_derive.c'),
+  'edges' : files('test_edges.c'),
   'locate' : files('test_locate.c'),
   'vgrid' : files('test_vgrid.c'),
   'probe' : files('test_probe.c'),

@@ -1,0 +1,455 @@
+/*
+ * edges.c -- the `edges` extract (feature and boundary edges of a surface)
+ * and the `reference` extract (a named set of faces drawn as its own
+ * surface: a side set, or the boundary of the elements of some materials or
+ * element blocks), paper section 4: "reference surfaces, cutplanes,
+ * isosurfaces, edges".
+ *
+ * Feature edges are found on the polygons of a polydata after merging points
+ * that coincide exactly (the surface extract splits nodes at sharp corners for
+ * shading, so the two sides of an edge do not share point ids): an edge used
+ * by one polygon is a boundary edge, by two a feature edge when their normals
+ * differ by more than the angle, by more than two (a shell fin on a solid,
+ * a T-junction) always an edge.
+ *
+ * A reference surface goes through ins_surface_build like every other
+ * surface: a side set becomes a SEVA state whose visible faces are the set's
+ * faces; a material or block selection is an activity vector (as for a
+ * threshold), its partition faces exchanged with the other ranks.
+ */
+#include "volume.h"
+
+#include <math.h>
+#include <stdlib.h>
+
+/* ---------------------------------------------------------------- lines */
+
+ins_status ins_pd_keep_lines(ins_err *e, const ins_mesh *m, const uint8_t *beam_keep,
+                             ins_polydata *pd) {
+  if (pd->nlines == 0) return INS_OK;
+  /* the surface's lines are the active beams, block by block, in order */
+  int64_t l = 0, w = 0, wc = 0;
+  uint8_t *keep = ins_malloc((size_t)pd->nlines);
+  INS_CHECK(e, keep, INS_ERR_NOMEM, "out of memory filtering %lld lines", (long long)pd->nlines);
+  for (int b = 0; b < m->n_blocks && l < pd->nlines; b++) {
+    const ins_block *bk = &m->blocks[b];
+    if (bk->type != INS_BEAM2) continue;
+    for (int64_t k = 0; k < bk->n && l < pd->nlines; k++)
+      if (ins_block_active(bk, k)) keep[l++] = beam_keep ? beam_keep[bk->first + k] : 0;
+  }
+  for (; l < pd->nlines; l++) keep[l] = 0;
+  for (l = 0; l < pd->nlines; l++) {
+    if (!keep[l]) continue;
+    int64_t a = pd->line_off[l], n = pd->line_off[l + 1] - a;
+    memmove(pd->line_conn + wc, pd->line_conn + a, (size_t)n * sizeof *pd->line_conn);
+    pd->line_off[w] = wc;
+    wc += n;
+    w++;
+  }
+  if (pd->line_off) pd->line_off[w] = wc;
+  /* cell arrays: verts, lines, polys */
+  for (int i = 0; i < pd->nca; i++) {
+    ins_array *a = &pd->ca[i];
+    size_t sz = ins_dtype_size(a->type) * (size_t)a->ncomp;
+    char *d = a->data;
+    int64_t o = pd->nverts;
+    for (l = 0; l < pd->nlines; l++)
+      if (keep[l]) memmove(d + (size_t)(o++) * sz, d + (size_t)(pd->nverts + l) * sz, sz);
+    memmove(d + (size_t)o * sz, d + (size_t)(pd->nverts + pd->nlines) * sz,
+            (size_t)pd->npolys * sz);
+    a->n = o + pd->npolys;
+  }
+  int64_t dropped = pd->nlines - w;
+  pd->nlines = w;
+  ins_free(keep);
+  if (dropped == 0) return INS_OK;
+  /* drop the points no cell uses any more */
+  int64_t *map = ins_malloc((size_t)(pd->npts > 0 ? pd->npts : 1) * sizeof *map);
+  INS_CHECK(e, map, INS_ERR_NOMEM, "out of memory compacting %lld points", (long long)pd->npts);
+  for (int64_t p = 0; p < pd->npts; p++) map[p] = -1;
+  for (int64_t v = 0; v < pd->nverts; v++) map[pd->vert_conn[v]] = 0;
+  for (int64_t c = 0; c < (pd->nlines ? pd->line_off[pd->nlines] : 0); c++) map[pd->line_conn[c]] = 0;
+  for (int64_t c = 0; c < (pd->npolys ? pd->poly_off[pd->npolys] : 0); c++) map[pd->poly_conn[c]] = 0;
+  int64_t np = 0;
+  for (int64_t p = 0; p < pd->npts; p++) {
+    if (map[p] < 0) continue;
+    map[p] = np;
+    memmove(pd->pts + 3 * np, pd->pts + 3 * p, 3 * sizeof *pd->pts);
+    for (int i = 0; i < pd->npa; i++) {
+      ins_array *a = &pd->pa[i];
+      size_t sz = ins_dtype_size(a->type) * (size_t)a->ncomp;
+      memmove((char *)a->data + (size_t)np * sz, (char *)a->data + (size_t)p * sz, sz);
+    }
+    np++;
+  }
+  for (int i = 0; i < pd->npa; i++) pd->pa[i].n = np;
+  pd->npts = np;
+  for (int64_t v = 0; v < pd->nverts; v++) pd->vert_conn[v] = map[pd->vert_conn[v]];
+  for (int64_t c = 0; c < (pd->nlines ? pd->line_off[pd->nlines] : 0); c++)
+    pd->line_conn[c] = map[pd->line_conn[c]];
+  for (int64_t c = 0; c < (pd->npolys ? pd->poly_off[pd->npolys] : 0); c++)
+    pd->poly_conn[c] = map[pd->poly_conn[c]];
+  ins_free(map);
+  return INS_OK;
+}
+
+/* ---------------------------------------------------------------- edges kernel */
+
+typedef struct edge_rec {
+  int64_t a, b; /* canonical points, a < b */
+  int64_t poly;
+} edge_rec;
+
+static int cmp_edge(const void *x, const void *y) {
+  const edge_rec *p = x, *q = y;
+  if (p->a != q->a) return p->a < q->a ? -1 : 1;
+  if (p->b != q->b) return p->b < q->b ? -1 : 1;
+  return (p->poly > q->poly) - (p->poly < q->poly);
+}
+
+static uint64_t hash_pt(const double *p) {
+  uint64_t h = 0x9E3779B97F4A7C15ull;
+  for (int k = 0; k < 3; k++) {
+    double v = p[k] == 0 ? 0.0 : p[k]; /* -0 and +0 are one point */
+    uint64_t u;
+    memcpy(&u, &v, sizeof u);
+    h ^= u + 0x9E3779B97F4A7C15ull + (h << 6) + (h >> 2);
+  }
+  h ^= h >> 31;
+  h *= 0xBF58476D1CE4E5B9ull;
+  return h ^ (h >> 29);
+}
+
+/* canon[p]: the first point with p's exact coordinates. */
+static ins_status merge_points(ins_err *e, const ins_polydata *pd, int64_t *canon) {
+  int64_t cap = 16;
+  while (cap < 2 * pd->npts) cap *= 2;
+  int64_t *tab = ins_malloc((size_t)cap * sizeof *tab);
+  INS_CHECK(e, tab, INS_ERR_NOMEM, "out of memory merging %lld points", (long long)pd->npts);
+  for (int64_t i = 0; i < cap; i++) tab[i] = -1;
+  uint64_t mask = (uint64_t)cap - 1;
+  for (int64_t p = 0; p < pd->npts; p++) {
+    const double *x = pd->pts + 3 * p;
+    uint64_t h = hash_pt(x) & mask;
+    for (;;) {
+      int64_t q = tab[h];
+      if (q < 0) {
+        tab[h] = p;
+        canon[p] = p;
+        break;
+      }
+      const double *y = pd->pts + 3 * q;
+      if (x[0] == y[0] && x[1] == y[1] && x[2] == y[2]) {
+        canon[p] = q;
+        break;
+      }
+      h = (h + 1) & mask;
+    }
+  }
+  ins_free(tab);
+  return INS_OK;
+}
+
+static void poly_normal(const ins_polydata *pd, int64_t c, double n[3]) {
+  const int64_t *v = pd->poly_conn + pd->poly_off[c];
+  int m = (int)(pd->poly_off[c + 1] - pd->poly_off[c]);
+  n[0] = n[1] = n[2] = 0;
+  for (int k = 0; k < m; k++) { /* Newell */
+    const double *p = pd->pts + 3 * v[k], *q = pd->pts + 3 * v[(k + 1) % m];
+    n[0] += (p[1] - q[1]) * (p[2] + q[2]);
+    n[1] += (p[2] - q[2]) * (p[0] + q[0]);
+    n[2] += (p[0] - q[0]) * (p[1] + q[1]);
+  }
+  double l = sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+  if (l > 0)
+    for (int k = 0; k < 3; k++) n[k] /= l;
+}
+
+typedef struct edges_work {
+  int64_t *canon, *map;
+  edge_rec *ed;
+  int64_t *src_pt, *src_cell; /* output point -> input point, output cell -> input cell */
+  int64_t nsrc, src_cap, ncell, cell_cap;
+} edges_work;
+
+static ins_status emit_edge(ins_err *e, const ins_polydata *in, edges_work *w, ins_polydata *out,
+                            const edge_rec *r, uint8_t kind, uint8_t **kinds, int64_t *kcap) {
+  int64_t id[2];
+  int64_t ends[2] = {r->a, r->b};
+  for (int k = 0; k < 2; k++) {
+    if (w->map[ends[k]] < 0) {
+      INS_TRY(ins_pd_add_point(e, out, in->pts + 3 * ends[k], &w->map[ends[k]]));
+      INS_TRY(ins_reserve(e, (void **)&w->src_pt, &w->src_cap, w->nsrc + 1, sizeof *w->src_pt));
+      w->src_pt[w->nsrc++] = ends[k];
+    }
+    id[k] = w->map[ends[k]];
+  }
+  INS_TRY(ins_pd_add_line(e, out, id, 2));
+  INS_TRY(ins_reserve(e, (void **)&w->src_cell, &w->cell_cap, w->ncell + 1, sizeof *w->src_cell));
+  INS_TRY(ins_reserve(e, (void **)kinds, kcap, w->ncell + 1, 1));
+  (*kinds)[w->ncell] = kind;
+  w->src_cell[w->ncell++] = in->nverts + in->nlines + r->poly;
+  return INS_OK;
+}
+
+static ins_status edges_run(ins_err *e, const ins_polydata *in, double angle, bool boundary,
+                            edges_work *w, ins_polydata *out, uint8_t **kinds, int64_t *kcap) {
+  int64_t np = in->npts > 0 ? in->npts : 1;
+  int64_t ne = in->npolys ? in->poly_off[in->npolys] : 0;
+  w->canon = ins_malloc((size_t)np * sizeof *w->canon);
+  w->map = ins_malloc((size_t)np * sizeof *w->map);
+  w->ed = ins_malloc((size_t)(ne > 0 ? ne : 1) * sizeof *w->ed);
+  INS_CHECK(e, w->canon && w->map && w->ed, INS_ERR_NOMEM, "edges: out of memory for %lld edges",
+            (long long)ne);
+  INS_TRY(merge_points(e, in, w->canon));
+  for (int64_t p = 0; p < in->npts; p++) w->map[p] = -1;
+  int64_t n = 0;
+  for (int64_t c = 0; c < in->npolys; c++) {
+    const int64_t *v = in->poly_conn + in->poly_off[c];
+    int m = (int)(in->poly_off[c + 1] - in->poly_off[c]);
+    for (int k = 0; k < m; k++) {
+      int64_t a = w->canon[v[k]], b = w->canon[v[(k + 1) % m]];
+      if (a == b) continue;
+      w->ed[n++] = (edge_rec){a < b ? a : b, a < b ? b : a, c};
+    }
+  }
+  qsort(w->ed, (size_t)n, sizeof *w->ed, cmp_edge);
+  double cosang = cos(angle * M_PI / 180.0);
+  for (int64_t i = 0; i < n;) {
+    int64_t j = i + 1;
+    while (j < n && w->ed[j].a == w->ed[i].a && w->ed[j].b == w->ed[i].b) j++;
+    int uses = (int)(j - i);
+    if (uses == 1 && boundary) {
+      INS_TRY(emit_edge(e, in, w, out, &w->ed[i], 0, kinds, kcap));
+    } else if (uses == 2 && angle < 180) {
+      double n1[3], n2[3];
+      poly_normal(in, w->ed[i].poly, n1);
+      poly_normal(in, w->ed[i + 1].poly, n2);
+      if (n1[0] * n2[0] + n1[1] * n2[1] + n1[2] * n2[2] < cosang)
+        INS_TRY(emit_edge(e, in, w, out, &w->ed[i], 1, kinds, kcap));
+    } else if (uses > 2) {
+      INS_TRY(emit_edge(e, in, w, out, &w->ed[i], 2, kinds, kcap));
+    }
+    i = j;
+  }
+  /* point arrays (not the shading normals) and cell arrays of the polygon */
+  for (int k = 0; k < in->npa; k++) {
+    const ins_array *ia = &in->pa[k];
+    if (strcmp(ia->name, "Normals") == 0) continue;
+    void *d;
+    INS_TRY(ins_pd_point_array(e, out, ia->name, ia->ncomp, ia->type, w->nsrc, &d));
+    size_t sz = ins_dtype_size(ia->type) * (size_t)ia->ncomp;
+    for (int64_t p = 0; p < w->nsrc; p++)
+      memcpy((char *)d + (size_t)p * sz, (const char *)ia->data + (size_t)w->src_pt[p] * sz, sz);
+  }
+  for (int k = 0; k < in->nca; k++) {
+    const ins_array *ia = &in->ca[k];
+    void *d;
+    INS_TRY(ins_pd_cell_array(e, out, ia->name, ia->ncomp, ia->type, w->ncell, &d));
+    size_t sz = ins_dtype_size(ia->type) * (size_t)ia->ncomp;
+    for (int64_t c = 0; c < w->ncell; c++)
+      memcpy((char *)d + (size_t)c * sz, (const char *)ia->data + (size_t)w->src_cell[c] * sz, sz);
+  }
+  uint8_t *kd;
+  INS_TRY(ins_pd_cell_array(e, out, "edge_kind", 1, INS_UINT8, w->ncell, (void **)&kd));
+  if (w->ncell) memcpy(kd, *kinds, (size_t)w->ncell);
+  return INS_OK;
+}
+
+ins_status ins_pd_edges(ins_err *e, const ins_polydata *in, double angle, bool boundary,
+                        ins_polydata *out) {
+  INS_CHECK(e, in != out, INS_ERR_ARG, "edges: input and output polydata must differ");
+  INS_CHECK(e, angle >= 0 && angle <= 180, INS_ERR_ARG, "edges: angle %g outside 0..180", angle);
+  ins_pd_reset(out);
+  edges_work w = {0};
+  uint8_t *kinds = NULL;
+  int64_t kcap = 0;
+  ins_status st = edges_run(e, in, angle, boundary, &w, out, &kinds, &kcap);
+  ins_free(w.canon);
+  ins_free(w.map);
+  ins_free(w.ed);
+  ins_free(w.src_pt);
+  ins_free(w.src_cell);
+  ins_free(kinds);
+  if (st != INS_OK) ins_pd_reset(out);
+  return st;
+}
+
+/* ---------------------------------------------------------------- edges extract */
+
+typedef struct edges_priv {
+  double angle;
+  bool boundary;
+  const char *of;           /* source extract, or NULL: the mesh's external surface */
+  ins_cfg_node *of_node;
+  const ins_extract *src;
+  ins_polydata surf;        /* the external surface, when there is no source */
+} edges_priv;
+
+static void edges_destroy(ins_extract *ex) {
+  edges_priv *p = ex->priv;
+  if (!p) return;
+  ins_pd_free(&p->surf);
+  ins_free(p);
+  ex->priv = NULL;
+}
+
+static ins_status edges_parse(ins_context ctx, ins_extract *ex, ins_cfg_node *node) {
+  ins_err *e = &ctx->err;
+  edges_priv *p = ins_calloc(1, sizeof *p);
+  INS_CHECK(e, p, INS_ERR_NOMEM, "extract %s: out of memory", ex->name);
+  ex->priv = p;
+  INS_TRY(ins_cfg_double(e, &ctx->cfg, node, "feature_angle", 30.0, 0.0, 180.0, &p->angle));
+  INS_TRY(ins_cfg_bool(e, &ctx->cfg, node, "boundary", true, &p->boundary));
+  p->of_node = ins_cfg_get(node, "of");
+  INS_TRY(ins_cfg_string(e, &ctx->cfg, node, "of", NULL, &p->of));
+  if (p->of) { /* an extract listed before this one */
+    for (int i = 0; i < ctx->n_extracts - 1; i++)
+      if (strcmp(ctx->extracts[i].name, p->of) == 0) p->src = &ctx->extracts[i];
+    if (!p->src || !p->src->ops->writes_vtk || p->src->ops == &ins_extract_edges_ops)
+      return ins_cfg_error(e, &ctx->cfg, p->of_node,
+                           "'%s' is not a surface-like extract listed before this one", p->of);
+  }
+  return INS_OK;
+}
+
+static ins_status edges_run_extract(ins_context ctx, ins_extract *ex) {
+  edges_priv *p = ex->priv;
+  const ins_polydata *in = p->src ? &p->src->pd : &p->surf;
+  if (!p->src) {
+    INS_TRY(ins_surface_build(ctx, ex, &ctx->st, NULL, &p->surf, 180.0));
+    INS_TRY(ins_pd_keep_lines(&ctx->err, &ctx->mesh, NULL, &p->surf));
+  }
+  return ins_pd_edges(&ctx->err, in, p->angle, p->boundary, &ex->pd);
+}
+
+const ins_extract_ops ins_extract_edges_ops = {
+    .type = "edges",
+    .parse = edges_parse,
+    .prepare = NULL,
+    .run = edges_run_extract,
+    .destroy = edges_destroy,
+    .collective = false,
+    .writes_vtk = true,
+};
+
+/* ---------------------------------------------------------------- reference */
+
+#define REF_MAX_IDS 64
+
+typedef struct ref_priv {
+  const char *side_set;
+  int nmat, nblk;
+  double mat[REF_MAX_IDS], blk[REF_MAX_IDS];
+  double angle;
+  ins_seva_state st;
+  bool have_state;
+  uint8_t *shell_off;       /* zeros: a side set draws no shells */
+  uint8_t *beam_sel;
+} ref_priv;
+
+static void ref_destroy(ins_extract *ex) {
+  ref_priv *p = ex->priv;
+  if (!p) return;
+  ins_seva_state_free(&p->st);
+  ins_free(p->shell_off);
+  ins_free(p->beam_sel);
+  ins_free(p);
+  ex->priv = NULL;
+}
+
+static ins_status ref_parse(ins_context ctx, ins_extract *ex, ins_cfg_node *node) {
+  ins_err *e = &ctx->err;
+  ref_priv *p = ins_calloc(1, sizeof *p);
+  INS_CHECK(e, p, INS_ERR_NOMEM, "extract %s: out of memory", ex->name);
+  ex->priv = p;
+  INS_TRY(ins_cfg_string(e, &ctx->cfg, node, "side_set", NULL, &p->side_set));
+  INS_TRY(ins_cfg_doubles(e, &ctx->cfg, node, "material", 0, REF_MAX_IDS, p->mat, &p->nmat));
+  INS_TRY(ins_cfg_doubles(e, &ctx->cfg, node, "block", 0, REF_MAX_IDS, p->blk, &p->nblk));
+  INS_TRY(ins_cfg_double(e, &ctx->cfg, node, "feature_angle", 30.0, 0.0, 180.0, &p->angle));
+  int kinds = (p->side_set != NULL) + (p->nmat > 0) + (p->nblk > 0);
+  if (kinds != 1)
+    return ins_cfg_error(e, &ctx->cfg, node,
+                         "a reference surface needs exactly one of 'side_set', 'material', "
+                         "'block'");
+  const double *ids = p->nmat ? p->mat : p->blk;
+  for (int i = 0; i < p->nmat + p->nblk; i++)
+    if (ids[i] != floor(ids[i]))
+      return ins_cfg_error(e, &ctx->cfg, ins_cfg_get(node, p->nmat ? "material" : "block"),
+                           "ids must be integers");
+  return INS_OK;
+}
+
+static ins_status ref_prepare(ins_context ctx, ins_extract *ex) {
+  ref_priv *p = ex->priv;
+  const ins_seva *s = &ctx->seva;
+  INS_TRY(ins_seva_state_init(&ctx->err, s, &p->st));
+  p->shell_off = ins_calloc((size_t)(s->n_shell > 0 ? s->n_shell : 1), 1);
+  p->beam_sel = ins_calloc((size_t)(ctx->mesh.n_beam > 0 ? ctx->mesh.n_beam : 1), 1);
+  INS_CHECK(&ctx->err, p->shell_off && p->beam_sel, INS_ERR_NOMEM,
+            "extract %s: out of memory", ex->name);
+  return INS_OK;
+}
+
+static bool in_list(const double *ids, int n, int v) {
+  for (int i = 0; i < n; i++)
+    if ((int)ids[i] == v) return true;
+  return false;
+}
+
+/* Region selection: elements of the listed materials or blocks, if active. */
+static void ref_select(ins_context ctx, ref_priv *p) {
+  const ins_mesh *m = &ctx->mesh;
+  for (int b = 0; b < m->n_blocks; b++) {
+    const ins_block *bk = &m->blocks[b];
+    for (int64_t k = 0; k < bk->n; k++) {
+      int64_t i = bk->first + k;
+      bool sel = p->nblk ? in_list(p->blk, p->nblk, bk->id)
+                         : in_list(p->mat, p->nmat, ins_block_material(bk, k));
+      if (bk->type == INS_HEX8) p->st.act[i] = sel && ctx->st.act[i];
+      else if (bk->type == INS_QUAD4) p->st.shell_act[i] = sel && ctx->st.shell_act[i];
+      else p->beam_sel[i] = sel;
+    }
+  }
+}
+
+static ins_status ref_run(ins_context ctx, ins_extract *ex) {
+  ref_priv *p = ex->priv;
+  const ins_seva *s = &ctx->seva;
+  const ins_mesh *m = &ctx->mesh;
+  if (p->side_set) {
+    const ins_side_set *ss = NULL;
+    for (int i = 0; i < m->n_side_sets; i++)
+      if (strcmp(m->side_sets[i].name, p->side_set) == 0) ss = &m->side_sets[i];
+    memset(p->st.vis, 0, (size_t)s->n_hex);
+    p->st.n_visible = 0;
+    if (ss) {
+      const ins_block *bk = &m->blocks[ss->block];
+      for (int64_t i = 0; i < ss->n; i++) {
+        int64_t h = bk->first + ss->pairs[2 * i];
+        int f = (int)ss->pairs[2 * i + 1];
+        if (!ctx->st.act[h] || (p->st.vis[h] >> f & 1)) continue;
+        p->st.vis[h] |= (uint8_t)(1u << f);
+        p->st.n_visible++;
+      }
+    }
+    INS_TRY(ins_surface_build(ctx, ex, &p->st, p->shell_off, &ex->pd, p->angle));
+    return ins_pd_keep_lines(&ctx->err, m, NULL, &ex->pd);
+  }
+  /* collective: every rank reaches the exchange */
+  ref_select(ctx, p);
+  INS_TRY(ins_seva_exchange_remote(ctx, p->st.act, p->st.remote_act));
+  ins_seva_state_full(s, &p->st);
+  INS_TRY(ins_surface_build(ctx, ex, &p->st, NULL, &ex->pd, p->angle));
+  return ins_pd_keep_lines(&ctx->err, m, p->beam_sel, &ex->pd);
+}
+
+const ins_extract_ops ins_extract_reference_ops = {
+    .type = "reference",
+    .parse = ref_parse,
+    .prepare = ref_prepare,
+    .run = ref_run,
+    .destroy = ref_destroy,
+    .collective = true,
+    .writes_vtk = true,
+};
