@@ -50,6 +50,7 @@ mpi_tests = {
 }
 
 py_tests = {
+  'read_vtk' : [files('read_vtk.py'), '--self-test'],
   'mock_solver' : [files('test_mock_solver.py'), mock_solver_exe.full_path()],
 }
 

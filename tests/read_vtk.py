@@ -9,6 +9,10 @@ the file cannot be read.
       [--expect-point-array NAME[:NCOMP]]... [--expect-cell-array NAME[:NCOMP]]...
       [--expect-values NAME=v0,v1,...]... [--expect-area A] [--tol T]
       [--expect-pieces N] [--expect-normals] [--quiet]
+  read_vtk.py --self-test
+
+--self-test writes a cube with VTK's own writers (.vtp raw and zlib, .pvtp,
+.pvd) and checks that right expectations pass and wrong ones fail.
 
 For a .pvd the dataset at --step (an index into the series, default the last)
 is read.  --expect-values compares every component of every tuple of a point
@@ -62,6 +66,8 @@ def pieces_of(pvtp):
 
 
 def read_polydata(path):
+    # Messages are collected (and reported on failure), not printed by VTK.
+    vtk.vtkLogger.SetStderrVerbosity(vtk.vtkLogger.VERBOSITY_OFF)
     out = vtk.vtkStringOutputWindow()
     vtk.vtkOutputWindow.SetInstance(out)
     if path.endswith(".pvtp"):
@@ -133,7 +139,73 @@ def values_of(pd, name):
     return [float(data.GetVariantValue(i).ToDouble()) for i in range(n)]
 
 
-def main():
+def self_test():
+    import contextlib
+    import io
+    import tempfile
+    with tempfile.TemporaryDirectory(prefix="read_vtk_") as d:
+        cube = vtk.vtkCubeSource()
+        cube.SetXLength(2)
+        cube.SetYLength(3)
+        cube.SetZLength(4)
+        cube.Update()
+        for name, zlib in (("raw.vtp", False), ("zlib.vtp", True)):
+            w = vtk.vtkXMLPolyDataWriter()
+            w.SetFileName(os.path.join(d, name))
+            w.SetInputData(cube.GetOutput())
+            w.SetDataModeToAppended()
+            w.SetHeaderTypeToUInt64()
+            if zlib:
+                w.SetCompressorTypeToZLib()
+            else:
+                w.SetCompressorTypeToNone()
+            if not w.Write():
+                fail(2, "self-test: vtkXMLPolyDataWriter failed")
+        pw = vtk.vtkXMLPPolyDataWriter()
+        pw.SetFileName(os.path.join(d, "cube.pvtp"))
+        pw.SetInputData(cube.GetOutput())
+        pw.SetNumberOfPieces(1)
+        pw.Write()
+        with open(os.path.join(d, "cube.pvd"), "w") as f:
+            f.write('<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1">\n'
+                    '<Collection>\n<DataSet timestep="0" file="raw.vtp"/>\n'
+                    '<DataSet timestep="1" file="cube.pvtp"/>\n</Collection>\n</VTKFile>\n')
+        with open(os.path.join(d, "zlib.vtp"), "rb") as f:
+            data = f.read()
+        with open(os.path.join(d, "cut.vtp"), "wb") as f:
+            f.write(data[:len(data) // 2])
+        ok = "--expect-points 24 --expect-polys 6 --expect-area 52 --expect-normals " \
+             "--expect-point-array Normals:3 --quiet"
+        cases = [
+            ("raw.vtp", ok, 0), ("zlib.vtp", ok, 0), ("cube.pvtp", ok + " --expect-pieces 1", 0),
+            ("cube.pvd", ok + " --expect-steps 2", 0), ("cube.pvd", ok + " --step 0", 0),
+            ("zlib.vtp", "--expect-points 23 --quiet", 1),
+            ("zlib.vtp", "--expect-area 51 --tol 0.5 --quiet", 1),
+            ("zlib.vtp", "--expect-cell-array material --quiet", 1),
+            ("zlib.vtp", "--expect-point-array Normals:1 --quiet", 1),
+            ("zlib.vtp", "--expect-values Normals=0,0,0 --quiet", 1),
+            ("cube.pvd", "--expect-steps 3 --quiet", 1),
+            ("cut.vtp", "--quiet", 2), ("missing.vtp", "--quiet", 2),
+        ]
+        bad = 0
+        for name, args, want in cases:
+            sink = io.StringIO()
+            code = 0
+            with contextlib.redirect_stdout(sink), contextlib.redirect_stderr(sink):
+                try:
+                    main([os.path.join(d, name)] + args.split())
+                except SystemExit as exc:
+                    code = exc.code or 0
+            if code != want:
+                print("self-test: %s %s: exit %s, expected %d\n%s"
+                      % (name, args, code, want, sink.getvalue()))
+                bad += 1
+        sys.exit(1 if bad else 0)
+
+
+def main(argv):
+    if argv == ["--self-test"]:
+        self_test()
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("file")
     ap.add_argument("--step", type=int, default=-1)
@@ -152,7 +224,7 @@ def main():
     ap.add_argument("--expect-area", type=float)
     ap.add_argument("--tol", type=float, default=1e-6)
     ap.add_argument("--quiet", action="store_true")
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
 
     summary = {"file": args.file}
     errors = []
@@ -247,4 +319,4 @@ def main():
 
 
 if __name__ == "__main__":
-    main()
+    main(sys.argv[1:])

@@ -494,6 +494,8 @@ static int teardown(void **state) {
 }
 
 int main(int argc, char **argv) {
+  /* Ranks waiting for rank 0's reader runs should not spin on the cores. */
+  setenv("OMPI_MCA_mpi_yield_when_idle", "1", 0);
   MPI_Init(&argc, &argv);
   MPI_Comm_rank(MPI_COMM_WORLD, &rank);
   MPI_Comm_size(MPI_COMM_WORLD, &size);
