@@ -307,6 +307,9 @@ static void test_degenerate(void **state) {
     /* wedge: 2 * 1/2 + 2 * 1 + sqrt(2); tet: 3 * 1/2 + sqrt(3)/2 */
     double want = k ? 1.5 + sqrt(3.0) / 2 : 3.0 + sqrt(2.0);
     assert_true(fabs(ins_pd_area(&pd) - want) < 1e-12);
+    /* normals point out of the (convex) solid: away from its centroid */
+    scene c = {.cx = k ? 0.25 : 1 / 3.0, .cy = k ? 0.25 : 1 / 3.0, .cz = k ? 0.25 : 0.5};
+    check_outward(&c, &pd);
     ins_pd_free(&pd);
     assert_int_equal(ins_context_destroy(&ctx), INS_OK);
   }
