@@ -64,6 +64,9 @@ typedef struct surf_scratch {
 typedef struct surf_priv {
   double feature_angle;
   surf_scratch sc;
+  bool clip;                     /* `clip: {point, normal}`: keep (x - point).normal >= 0 */
+  double clip_pt[3], clip_n[3];
+  ins_polydata unclipped;
 } surf_priv;
 
 static void scratch_free(surf_scratch *s) {
@@ -497,6 +500,13 @@ static ins_status surface_parse(ins_context ctx, ins_extract *ex, ins_cfg_node *
   surf_priv *p = ins_calloc(1, sizeof *p);
   INS_CHECK(&ctx->err, p, INS_ERR_NOMEM, "extract %s: no memory", ex->name);
   ex->priv = p;
+  ins_cfg_node *clip = ins_cfg_get(node, "clip");
+  if (clip) {
+    if (clip->kind != INS_CFG_MAP)
+      return ins_cfg_error(&ctx->err, &ctx->cfg, clip, "expected a map with 'point' and 'normal'");
+    INS_TRY(ins_cfg_plane(ctx, clip, p->clip_pt, p->clip_n));
+    p->clip = true;
+  }
   return ins_cfg_double(&ctx->err, &ctx->cfg, node, "feature_angle", 30.0, 0.0, 180.0,
                         &p->feature_angle);
 }
@@ -509,6 +519,10 @@ static ins_status surface_run(ins_context ctx, ins_extract *ex) {
     ex->priv = p;
   }
   surf_priv *p = ex->priv;
+  if (p->clip) {
+    INS_TRY(build(ctx, ex, &ctx->st, NULL, &p->unclipped, p->feature_angle, &p->sc));
+    return ins_pd_clip_plane(&ctx->err, &p->unclipped, p->clip_pt, p->clip_n, &ex->pd);
+  }
   return build(ctx, ex, &ctx->st, NULL, &ex->pd, p->feature_angle, &p->sc);
 }
 
@@ -517,6 +531,7 @@ static void surface_destroy(ins_extract *ex) {
   if (!p)
     return;
   scratch_free(&p->sc);
+  ins_pd_free(&p->unclipped);
   ins_free(p);
   ex->priv = NULL;
 }

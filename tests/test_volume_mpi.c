@@ -258,6 +258,29 @@ static void test_threshold_ranks(void **state) {
   slab_free(&s);
 }
 
+/* The surface extract clipped to x >= 0.35: the x = 1 face and 0.65 of the
+ * four side faces remain, open at the plane. */
+static void test_surface_clip(void **state) {
+  (void)state;
+  slab s;
+  slab_make(&s, "  half: {type: surface, fields: [dist], clip: {point: [0.35, 0, 0], normal: [3, 0, 0]}}\n");
+  ins_status st = ins_execute(s.ctx, 0, 0.0);
+  if (st != INS_OK) fail_msg("execute: %s", ins_last_error(s.ctx));
+  int64_t n;
+  double a;
+  totals(s.ctx, "half", &n, &a);
+  assert_int_equal(n, NY * NZ + 2 * (NX - 3) * NY + 2 * (NX - 3) * NZ);
+  if (fabs(a - (1 + 4 * 0.65)) > 1e-12) fail_msg("clipped area %.15g", a);
+  ins_extract *ex = find_extract(s.ctx, "half");
+  ins_array *da = ins_pd_find_point_array(&ex->pd, "dist");
+  assert_non_null(da);
+  for (int64_t i = 0; i < ex->pd.npts; i++) {
+    assert_true(ex->pd.pts[3 * i] >= 0.35 - 1e-15);
+    assert_true(fabs(((float *)da->data)[i] - dist(ex->pd.pts + 3 * i)) < 0.02);
+  }
+  slab_free(&s);
+}
+
 int main(int argc, char **argv) {
   MPI_Init(&argc, &argv);
   MPI_Comm_rank(MPI_COMM_WORLD, &rank);
@@ -270,6 +293,7 @@ int main(int argc, char **argv) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_iso_cut_ranks),
       cmocka_unit_test(test_threshold_ranks),
+      cmocka_unit_test(test_surface_clip),
   };
   int rc = cmocka_run_group_tests(tests, NULL, NULL);
   MPI_Barrier(MPI_COMM_WORLD);
