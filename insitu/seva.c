@@ -7,8 +7,11 @@
  * paper sorts the keys with an indexed heap sort, O(N log N).  Here the face
  * slots are distributed into one bucket per smallest node (a counting sort,
  * O(N)), and faces are matched inside each bucket, which holds only the few
- * faces around one node.  The master surface list is stored as one partner
- * slot per face slot (nbr), 24 bytes per hex.
+ * faces around one node.  Buckets hold slot numbers only (4 bytes per face;
+ * the rest of a key is recomputed from the connectivity when the bucket is
+ * matched), because on large meshes the cost is memory traffic, and fresh
+ * memory is the most expensive kind.  The master surface list is stored as
+ * one partner slot per face slot (nbr), 24 bytes per hex.
  *
  * Second pass (every step): a face is drawn when its hex is active and the
  * other side is empty (no partner, or an inactive one, locally or on another
@@ -29,8 +32,9 @@ const int ins_hex_face[6][4] = {{0, 1, 5, 4}, {1, 2, 6, 5}, {2, 3, 7, 6},
 /* Padding of the fourth key entry of a triangular face: sorts after any node. */
 #define KEY_PAD INT32_MAX
 
-/* Buckets up to this size are sorted by insertion; entries of the bucket
- * being matched are prefetched this far ahead. */
+/* Buckets up to this size are matched by direct comparison (larger ones are
+ * sorted); the connectivity of the faces being matched is prefetched this
+ * many faces ahead. */
 enum { SMALL_BUCKET = 64, AHEAD = 64 };
 
 /* A face in its bucket: the key without its smallest node (the bucket) and

@@ -221,6 +221,11 @@ static ins_status collect(ins_err *e, const ins_mesh *m, const uint8_t *vis,
     const ins_block *bk = &m->blocks[b];
     if (bk->type == INS_HEX8) {
       for (int64_t el = 0; el < bk->n; el++) {
+        uint64_t word; /* skip runs of hidden hexes 8 at a time */
+        if (el + 8 <= bk->n && (memcpy(&word, vis + bk->first + el, 8), word == 0)) {
+          el += 7;
+          continue;
+        }
         const uint8_t v = vis[bk->first + el];
         if (!v)
           continue;
