@@ -9,6 +9,7 @@
 
 #include <cmocka.h>
 #include <math.h>
+#include <unistd.h>
 
 #include "locate.h"
 #include "testutil.h"
@@ -171,6 +172,237 @@ static void test_leaves_mesh(void **state) {
 /* ---------------------------------------------------------------- extract */
 
 static int g_rank, g_size;
+static char out_dir[256];
+
+enum { NX = 8, NY = 6, NZ = 8 };
+#define LX 2.0
+#define LY 1.5
+#define LZ 2.0
+
+static void vel(const double *x, double t, double *u) {
+  u[0] = 0.3 + 0.1 * sin(t + x[1]);
+  u[1] = 0.15 * cos(x[0] + 0.5 * t);
+  u[2] = 0.25 + 0.1 * sin(2 * x[0]);
+}
+
+/* Layers k0..k1-1 of the box (the whole box when parts == 1), coordinates
+ * computed from the global node number exactly as for the whole box. */
+typedef struct part {
+  tu_box b;
+  double *u, *p;
+  ins_context ctx;
+} part;
+
+static void part_make(part *s, MPI_Comm comm, int rank, int parts, const char *extracts) {
+  int nr = parts > 2 ? parts - 1 : parts; /* at 4 ranks the last one is empty */
+  int k0 = rank < nr ? NZ * rank / nr : NZ, k1 = rank < nr ? NZ * (rank + 1) / nr : NZ;
+  memset(s, 0, sizeof *s);
+  if (k1 > k0) {
+    tu_box_make(&s->b, NX, NY, k1 - k0, LX, LY, 1.0, 300 + (unsigned)rank);
+    for (int64_t i = 0; i < s->b.n_nodes; i++) {
+      int64_t g = s->b.gid[i] + (int64_t)k0 * (NX + 1) * (NY + 1);
+      s->b.gid[i] = g;
+      int64_t ii = g % (NX + 1), jj = (g / (NX + 1)) % (NY + 1), kk = g / ((NX + 1) * (NY + 1));
+      s->b.xyz[3 * i] = LX * (double)ii / NX;
+      s->b.xyz[3 * i + 1] = LY * (double)jj / NY;
+      s->b.xyz[3 * i + 2] = LZ * (double)kk / NZ;
+    }
+    for (int64_t e = 0; e < s->b.n_hex; e++) s->b.egid[e] += (int64_t)k0 * NX * NY;
+  }
+  int64_t nn = s->b.n_nodes;
+  s->u = malloc((size_t)(3 * nn + 3) * sizeof *s->u);
+  s->p = malloc((size_t)(nn + 1) * sizeof *s->p);
+  char cfg[4096];
+  snprintf(cfg, sizeof cfg, "output: {dir: %s/%d, every: 10}\nextracts:\n%s", out_dir, parts,
+           extracts);
+  ins_options o = {0};
+  o.config_text = cfg;
+  ins_status st = ins_context_create_ext(comm, &o, &s->ctx);
+  if (st != INS_OK) fail_msg("context: %s", ins_last_error(s->ctx));
+  int blk;
+  assert_int_equal(ins_mesh_set_coords(s->ctx, nn, INS_FLOAT64, s->b.xyz), INS_OK);
+  assert_int_equal(ins_mesh_set_global_node_ids(s->ctx, INS_INT64, s->b.gid), INS_OK);
+  assert_int_equal(ins_mesh_add_block(s->ctx, 1, INS_HEX8, s->b.n_hex, INS_INT64, s->b.conn, 0, &blk),
+                   INS_OK);
+  assert_int_equal(ins_block_set_global_elem_ids(s->ctx, blk, INS_INT64, s->b.egid), INS_OK);
+  assert_int_equal(ins_field_nodal(s->ctx, "velocity", INS_VECTOR, INS_FLOAT64, s->u), INS_OK);
+  assert_int_equal(ins_field_nodal(s->ctx, "pressure", INS_SCALAR, INS_FLOAT64, s->p), INS_OK);
+}
+
+static void part_run(part *s, int steps) {
+  for (int k = 0; k <= steps; k++) {
+    double t = 0.1 * k;
+    for (int64_t i = 0; i < s->b.n_nodes; i++) {
+      vel(s->b.xyz + 3 * i, t, s->u + 3 * i);
+      s->p[i] = s->b.xyz[3 * i] - t * s->b.xyz[3 * i + 2];
+    }
+    ins_status st = ins_execute(s->ctx, k, t);
+    if (st != INS_OK) fail_msg("execute step %d: %s", k, ins_last_error(s->ctx));
+  }
+}
+
+static void part_free(part *s) {
+  assert_int_equal(ins_context_destroy(&s->ctx), INS_OK);
+  free(s->u);
+  free(s->p);
+  if (s->b.n_hex) tu_box_free(&s->b);
+}
+
+/* The traces of an extract as records (id, n, x y z t pressure ...) sorted by
+ * id, gathered on rank 0 of comm; time-line cells counted. */
+typedef struct traces {
+  double *d;
+  int64_t n;      /* doubles */
+  int64_t lines, time_lines, verts;
+} traces;
+
+static void collect(ins_context ctx, MPI_Comm comm, const char *name, traces *out) {
+  ins_extract *ex = NULL;
+  for (int i = 0; i < ctx->n_extracts; i++)
+    if (strcmp(ctx->extracts[i].name, name) == 0) ex = &ctx->extracts[i];
+  assert_non_null(ex);
+  ins_polydata *pd = &ex->pd;
+  ins_array *pid = ins_pd_find_cell_array(pd, "particle_id");
+  ins_array *tm = ins_pd_find_point_array(pd, "time");
+  ins_array *pr = ins_pd_find_point_array(pd, "pressure");
+  int64_t cap = 16, n = 0, lines = 0, tls = 0;
+  double *mine = malloc((size_t)cap * sizeof *mine);
+  for (int64_t c = 0; c < pd->nlines; c++) {
+    int64_t id = pid ? ((const int64_t *)pid->data)[pd->nverts + c] : -2;
+    if (id < 0) {
+      tls++;
+      continue;
+    }
+    lines++;
+    int64_t a = pd->line_off[c], b = pd->line_off[c + 1];
+    while (n + 2 + 5 * (b - a) > cap) cap *= 2, mine = realloc(mine, (size_t)cap * sizeof *mine);
+    mine[n++] = (double)id;
+    mine[n++] = (double)(b - a);
+    for (int64_t k = a; k < b; k++) {
+      int64_t q = pd->line_conn[k];
+      for (int d = 0; d < 3; d++) mine[n++] = pd->pts[3 * q + d];
+      mine[n++] = ((const double *)tm->data)[q];
+      mine[n++] = pr ? ((const double *)pr->data)[q] : 0.0;
+    }
+  }
+  int rank, size;
+  MPI_Comm_rank(comm, &rank);
+  MPI_Comm_size(comm, &size);
+  int cnt = (int)n, *rc = calloc((size_t)size, sizeof(int)), *rd = calloc((size_t)size, sizeof(int));
+  MPI_Gather(&cnt, 1, MPI_INT, rc, 1, MPI_INT, 0, comm);
+  int64_t tot = 0;
+  for (int r = 0; r < size; r++) {
+    rd[r] = (int)tot;
+    tot += rc[r];
+  }
+  double *all = malloc((size_t)(tot + 1) * sizeof *all);
+  MPI_Gatherv(mine, cnt, MPI_DOUBLE, all, rc, rd, MPI_DOUBLE, 0, comm);
+  int64_t v = pd->nverts, sums[3] = {lines, tls, v}, tsum[3];
+  MPI_Reduce(sums, tsum, 3, MPI_INT64_T, MPI_SUM, 0, comm);
+  free(mine);
+  free(rc);
+  free(rd);
+  if (rank != 0) {
+    free(all);
+    return;
+  }
+  /* Sort records by id (insertion through an index). */
+  int64_t nrec = tsum[0], *off = malloc((size_t)(nrec + 1) * sizeof *off), k = 0;
+  for (int64_t p = 0; p < tot; p += 2 + 5 * (int64_t)all[p + 1]) off[k++] = p;
+  for (int64_t i = 1; i < nrec; i++)
+    for (int64_t j = i; j > 0 && all[off[j - 1]] > all[off[j]]; j--) {
+      int64_t t = off[j];
+      off[j] = off[j - 1];
+      off[j - 1] = t;
+    }
+  out->d = malloc((size_t)(tot + 1) * sizeof *out->d);
+  out->n = 0;
+  for (int64_t i = 0; i < nrec; i++) {
+    int64_t len = 2 + 5 * (int64_t)all[off[i] + 1];
+    memcpy(out->d + out->n, all + off[i], (size_t)len * sizeof *all);
+    out->n += len;
+  }
+  out->lines = tsum[0];
+  out->time_lines = tsum[1];
+  out->verts = tsum[2];
+  free(off);
+  free(all);
+}
+
+static const char *trace_cfg = "  rake:\n"
+                               "    type: particles\n"
+                               "    seeds: {line: {from: [0.2, 0.3, 0.2], to: [0.2, 1.2, 0.6], "
+                               "count: 7}}\n"
+                               "    release_every: 1.0\n"
+                               "    substeps: 3\n"
+                               "    time_lines: true\n"
+                               "    fields: [pressure]\n"
+                               "  stream:\n"
+                               "    type: particles\n"
+                               "    mode: streamlines\n"
+                               "    seeds: {points: [[0.1, 0.7, 0.3], [0.5, 0.2, 0.45], "
+                               "[1.0, 1.0, 0.9]]}\n"
+                               "    step: 0.05\n"
+                               "    max_steps: 60\n"
+                               "    every: 20\n";
+
+/* Paths and streamlines at 1, 2 and 4 ranks are bit for bit those of one
+ * process on the whole mesh (the velocity at a point is evaluated in the same
+ * element whichever rank holds it); particles really cross partitions. */
+static void test_ranks_identical(void **state) {
+  (void)state;
+  traces ref = {0}, par = {0}, sref = {0};
+  if (g_rank == 0) {
+    part whole;
+    part_make(&whole, MPI_COMM_SELF, 0, 1, trace_cfg);
+    part_run(&whole, 40);
+    collect(whole.ctx, MPI_COMM_SELF, "rake", &ref);
+    collect(whole.ctx, MPI_COMM_SELF, "stream", &sref);
+    part_free(&whole);
+  }
+  MPI_Barrier(MPI_COMM_WORLD);
+  part s;
+  part_make(&s, MPI_COMM_WORLD, g_rank, g_size, trace_cfg);
+  part_run(&s, 40);
+  collect(s.ctx, MPI_COMM_WORLD, "rake", &par);
+  traces sp = {0};
+  collect(s.ctx, MPI_COMM_WORLD, "stream", &sp);
+  part_free(&s);
+  if (g_rank == 0) {
+    /* 5 releases (t = 0..4) x 7 seeds; the last release has one point only. */
+    assert_int_equal(ref.lines, 28);
+    assert_int_equal(ref.verts, 35);
+    assert_int_equal(ref.time_lines, 5);
+    assert_int_equal(par.lines, ref.lines);
+    assert_int_equal(par.verts, ref.verts);
+    assert_int_equal(par.time_lines, ref.time_lines);
+    assert_int_equal(par.n, ref.n);
+    double dmax = 0;
+    for (int64_t k = 0; k < ref.n; k++) dmax = fmax(dmax, fabs(par.d[k] - ref.d[k]));
+    if (!(dmax <= 0)) fail_msg("traces differ by %g between 1 and %d ranks", dmax, g_size);
+    /* Some path crosses the first partition boundary (z = LZ * k1 / NZ). */
+    int nr = g_size > 2 ? g_size - 1 : g_size;
+    double zb = LZ * (double)(NZ / nr) / NZ;
+    int crossing = 0;
+    for (int64_t p = 0; p < ref.n; p += 2 + 5 * (int64_t)ref.d[p + 1]) {
+      double z0 = ref.d[p + 4], z1 = ref.d[p + 2 + 5 * ((int64_t)ref.d[p + 1] - 1) + 2];
+      crossing += z0 < zb && z1 > zb;
+    }
+    if (g_size > 1) assert_true(crossing >= 3);
+  }
+  if (g_rank == 0) {
+    assert_int_equal(sref.lines, 3);
+    assert_int_equal(sp.lines, 3);
+    assert_int_equal(sp.n, sref.n);
+    double dmax = 0;
+    for (int64_t k = 0; k < sref.n; k++) dmax = fmax(dmax, fabs(sp.d[k] - sref.d[k]));
+    if (!(dmax <= 0)) fail_msg("streamlines differ by %g at %d ranks", dmax, g_size);
+  }
+  free(ref.d);
+  free(par.d);
+  free(sp.d);
+  free(sref.d);
+}
 
 int main(int argc, char **argv) {
   MPI_Init(&argc, &argv);
@@ -182,8 +414,24 @@ int main(int argc, char **argv) {
       cmocka_unit_test(test_leaves_mesh),
   };
   int fails = 0;
+  const struct CMUnitTest extract[] = {
+      cmocka_unit_test(test_ranks_identical),
+  };
+  snprintf(out_dir, sizeof out_dir, "/tmp/ins_test_trace_%d", g_rank == 0 ? (int)getpid() : 0);
+  {
+    int pid = (int)getpid();
+    MPI_Bcast(&pid, 1, MPI_INT, 0, MPI_COMM_WORLD);
+    snprintf(out_dir, sizeof out_dir, "/tmp/ins_test_trace_%d", pid);
+  }
   if (g_rank == 0) fails += cmocka_run_group_tests_name("trace kernel", kernel, NULL, NULL);
-  MPI_Bcast(&fails, 1, MPI_INT, 0, MPI_COMM_WORLD);
+  fails += cmocka_run_group_tests_name("particles extract", extract, NULL, NULL);
+  MPI_Barrier(MPI_COMM_WORLD);
+  if (g_rank == 0) {
+    char cmd[300];
+    snprintf(cmd, sizeof cmd, "rm -rf %s", out_dir);
+    if (system(cmd) != 0) fails++;
+  }
+  MPI_Allreduce(MPI_IN_PLACE, &fails, 1, MPI_INT, MPI_MAX, MPI_COMM_WORLD);
   MPI_Finalize();
   return fails;
 }
