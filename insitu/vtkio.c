@@ -106,6 +106,8 @@ typedef struct vtp_writer {
   int npa, nca;
   unsigned char *z; /* compressed section (compress only) */
   int64_t zlen, zcap;
+  z_stream zs;      /* one deflate state, reset per block (cheaper than compress2) */
+  bool zinit;
   int64_t scratch[ZBLOCK / 8];
 } vtp_writer;
 
@@ -139,7 +141,26 @@ static const void *blk_bytes(vtp_writer *w, const blk *b, int64_t at, int64_t n)
 
 static void z_put64(vtp_writer *w, int64_t at, uint64_t v) { memcpy(w->z + at, &v, 8); }
 
+static voidpf z_alloc(voidpf user, uInt items, uInt size) {
+  (void)user;
+  return ins_calloc(items, size);
+}
+
+static void z_free(voidpf user, voidpf p) {
+  (void)user;
+  ins_free(p);
+}
+
 static ins_status encode_z(vtp_writer *w, blk *b) {
+  if (!w->zinit) {
+    w->zs.zalloc = z_alloc;
+    w->zs.zfree = z_free;
+    w->zs.opaque = NULL;
+    int zr = deflateInit(&w->zs, ZLEVEL);
+    INS_CHECK(w->e, zr == Z_OK, zr == Z_MEM_ERROR ? INS_ERR_NOMEM : INS_ERR_INTERNAL,
+              "zlib deflateInit failed (%d)", zr);
+    w->zinit = true;
+  }
   int64_t nblk = (b->nbytes + ZBLOCK - 1) / ZBLOCK;
   int64_t hdr = w->zlen;
   b->off = w->zlen;
@@ -151,14 +172,17 @@ static ins_status encode_z(vtp_writer *w, blk *b) {
   for (int64_t k = 0; k < nblk; k++) {
     int64_t at = k * ZBLOCK;
     int64_t n = b->nbytes - at < ZBLOCK ? b->nbytes - at : ZBLOCK;
-    uLong bound = compressBound((uLong)n);
+    uLong bound = deflateBound(&w->zs, (uLong)n);
     INS_TRY(ins_reserve(w->e, (void **)&w->z, &w->zcap, w->zlen + (int64_t)bound, 1));
-    uLongf dl = bound;
-    int zr = compress2(w->z + w->zlen, &dl, blk_bytes(w, b, at, n), (uLong)n, ZLEVEL);
-    INS_CHECK(w->e, zr == Z_OK, zr == Z_MEM_ERROR ? INS_ERR_NOMEM : INS_ERR_INTERNAL,
-              "zlib compress2 failed (%d)", zr);
-    z_put64(w, hdr + 8 * (3 + k), (uint64_t)dl);
-    w->zlen += (int64_t)dl;
+    deflateReset(&w->zs);
+    w->zs.next_in = (Bytef *)(uintptr_t)blk_bytes(w, b, at, n);
+    w->zs.avail_in = (uInt)n;
+    w->zs.next_out = w->z + w->zlen;
+    w->zs.avail_out = (uInt)bound;
+    int zr = deflate(&w->zs, Z_FINISH);
+    INS_CHECK(w->e, zr == Z_STREAM_END, INS_ERR_INTERNAL, "zlib deflate failed (%d)", zr);
+    z_put64(w, hdr + 8 * (3 + k), (uint64_t)w->zs.total_out);
+    w->zlen += (int64_t)w->zs.total_out;
   }
   return INS_OK;
 }
@@ -311,6 +335,7 @@ static ins_status vtp_write(ins_err *e, const char *path, const ins_polydata *pd
     st = ins_file_commit(e, &w->f, bytes);
   else
     ins_file_abort(&w->f);
+  if (w->zinit) deflateEnd(&w->zs);
   ins_free(w->z);
   ins_free(w);
   return st;
