@@ -36,10 +36,12 @@ if have_fortran
   pkg.generate(insitu_fortran_lib, name : 'insitu-fortran',
     description : 'Fortran 2008 binding of insitu (module insitu)',
     requires : ['insitu'])
-  # The compiled module goes next to insitu.h.
+  # The compiled module goes next to insitu.h (meson writes it into the
+  # library's private directory, whose name depends on the library kind).
   meson.add_install_script('sh', '-c',
-    'install -D -m 644 "$1" "$MESON_INSTALL_DESTDIR_PREFIX/$2/insitu.mod"', 'sh',
-    meson.current_build_dir() / 'insitu.mod', get_option('includedir'))
+    'm=$(find "$1" -name insitu.mod | head -n 1) && [ -n "$m" ] && ' +
+    'install -D -m 644 "$m" "$MESON_INSTALL_DESTDIR_PREFIX/$2/insitu.mod"', 'sh',
+    meson.current_build_dir(), get_option('includedir'))
 endif
 
 # C++: the public header used from C++ (extern "C"); OMPI_SKIP_MPICXX keeps

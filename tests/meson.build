@@ -76,3 +76,16 @@ foreach name, cmd : py_tests
       is_parallel : false, depends : [mock_solver_exe])
   endif
 endforeach
+
+# Adaptors: the Exodus II replay against VTK's reader (test_exodus.py); the
+# Fortran and C++ examples against the mock solver, and the installed tree
+# (test_bindings.sh).
+if py_vtk.found() and exodus_dep.found()
+  test('exodus', py_vtk, args : [files('test_exodus.py')], env : test_env, timeout : 900,
+    suite : ['python', 'adaptors'], is_parallel : false, depends : [exodus_replay_exe])
+endif
+if have_fortran and is_variable('cxx_example_exe')
+  test('bindings', find_program('sh'), args : [files('test_bindings.sh')], env : test_env,
+    timeout : 600, suite : ['adaptors'], is_parallel : false,
+    depends : [fortran_example_exe, cxx_example_exe, mock_solver_exe])
+endif

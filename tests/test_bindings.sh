@@ -113,8 +113,13 @@ for f in "$R/$INC/insitu.h" "$R/$INC/insitu.mod" "$R/$LIBDIR/pkgconfig/insitu.pc
          "$R/$LIBDIR/libinsitu.so" "$R/$LIBDIR/libinsitu_fortran.so"; do
   [ -f "$f" ] || fail "not installed: ${f#$T/dest}"
 done
-export PKG_CONFIG_PATH="$R/$LIBDIR/pkgconfig"
-PC="pkg-config --define-variable=prefix=$R"
+# The .pc files name the final prefix; point copies at the staged tree.
+mkdir -p "$T/pc"
+for f in "$R/$LIBDIR"/pkgconfig/insitu*.pc; do
+  sed "s|^prefix=.*|prefix=$R|" "$f" >"$T/pc/${f##*/}"
+done
+export PKG_CONFIG_PATH="$T/pc"
+PC="pkg-config"
 cat >"$T/use.c" <<'EOF'
 #include <insitu.h>
 #include <stdio.h>
@@ -157,7 +162,7 @@ program use_insitu
   call MPI_Finalize(ierr)
 end program use_insitu
 EOF
-if quiet sh -c "mpifort -I'$R/$INC' '$T/use.f90' -o '$T/use_f' -L'$R/$LIBDIR' -linsitu_fortran \$($PC --libs insitu)"; then
+if quiet sh -c "mpifort \$($PC --cflags insitu-fortran) '$T/use.f90' -o '$T/use_f' \$($PC --libs insitu-fortran)"; then
   LD_LIBRARY_PATH="$R/$LIBDIR" "$T/use_f" >"$T/log" 2>&1 || fail "installed Fortran program failed"
   [ -s "$T/log" ] && fail "installed Fortran program: $(cat "$T/log")"
 fi

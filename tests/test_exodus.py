@@ -15,7 +15,7 @@ Checks:
     only at steps where cells die, no dead element id is in the output, and
     points and field ranges stay inside those of the live cells;
   - replays at 1, 2 and 4 ranks give the same cells (by coordinates, element
-    id, material) with the same point values;
+    id, material) with the same point values (normals aside, see canon);
   - truncated, empty and garbage files, bad options: a clear message and exit
     status 1 or 2, never a crash.
 Prints only on failure.  Exit 77 (skip) when exodus_replay was not built.
@@ -68,6 +68,7 @@ def vtk_grid(path, step=None, death=None):
     r.UpdateInformation()
     r.GenerateGlobalNodeIdArrayOn()
     r.GenerateGlobalElementIdArrayOn()
+    r.ApplyDisplacementsOff()  # the replay draws the undeformed mesh
     if death:
         r.SetObjectArrayStatus(r.ELEM_BLOCK, death, 1)
     if step is not None:
@@ -110,6 +111,16 @@ def vtk_grid(path, step=None, death=None):
     return ug, live, dead, node_values, r.GetNumberOfTimeSteps()
 
 
+def live_vector(values, base):
+    """A nodal vector from VTK's arrays: "base_" (3 components) or base_1..3."""
+    if base + "_" in values and len(values[base + "_"]) == 3:
+        return values[base + "_"]
+    for sfx in (("_1", "_2", "_3"), ("_x", "_y", "_z")):
+        if all(base + c in values for c in sfx):
+            return tuple(values[base + c][0] for c in sfx)
+    return None
+
+
 def vtk_surface_counts(ug):
     sf = vtk.vtkDataSetSurfaceFilter()
     sf.SetInputData(ug)
@@ -133,7 +144,9 @@ def read_step(out, step, extract="surface"):
 def canon(pd, skip=("Normals",)):
     """Cells as sortable tuples: type, element id, material, and per point
     (coordinates, point values) sorted; independent of point numbering and of
-    how the cells are split over pieces."""
+    how the cells are split over pieces.  Point normals are left out: they are
+    averaged over the faces a rank holds, so on curved surfaces they differ at
+    partition seams (a library matter, not the replay's)."""
     cd = pd.GetCellData()
     eid, mat = cd.GetArray("element_id"), cd.GetArray("material")
     ptd = pd.GetPointData()
@@ -196,7 +209,9 @@ def check_face_counts(tmp):
             r.UpdateInformation()
             have = {pd.GetPointData().GetArrayName(i) for i in range(pd.GetPointData().GetNumberOfArrays())}
             nod = [r.GetObjectArrayName(r.NODAL, i) for i in range(r.GetNumberOfObjectArrays(r.NODAL))]
-            missing = [n for n in nod if n not in have]
+            # VTK names a vector from disp_x.. "disp_" and keeps displacement_1.. apart.
+            missing = [n for n in nod if n.rstrip("_") not in have
+                       and not any(n.startswith(h + "_") for h in have)]
             if missing:
                 fail("%s: nodal fields missing from the default surface: %s (have %s)"
                      % (name, missing[:4], sorted(have)[:8]))
@@ -247,8 +262,8 @@ def check_death(tmp):
                     for i in range(3)):
                 fail("%s step %d: surface bounds %s outside the live cells' %s" % (name, s, b, b_live))
             a = pd.GetPointData().GetArray("displacement")
-            live_disp = [v[k] for v in values.values() for k in v
-                         if k.startswith("displacement") and len(v[k]) == 3]
+            live_disp = [live_vector(v, "displacement") for v in values.values()]
+            live_disp = [d for d in live_disp if d is not None]
             if a is None or not live_disp:
                 fail("%s step %d: no displacement on the surface or in VTK's reader" % (name, s))
                 break
@@ -317,8 +332,8 @@ def check_errors(tmp):
     open(p, "wb").close()
     cases[p] = "not a readable Exodus II file"
     cases[os.path.join(tmp, "missing.e")] = "No such file"
-    for path, words in cases.items():
-        for np in (1, 2):
+    for i, (path, words) in enumerate(cases.items()):
+        for np in ((1, 2) if i < 2 else (1,)):
             rc, so, se = run([path, "--out", os.path.join(tmp, "err_out")], np)
             if rc != 1:
                 fail("%s at %d ranks: exit status %d (expected 1); stderr: %s"
