@@ -64,6 +64,10 @@ void ins_iso_free(ins_iso *iso) {
   ins_free(iso->sign);
   ins_free(iso->cen);
   for (int c = 0; c < INS_ISO_MAX_THREADS; c++) ins_free(iso->hit[c]);
+  if (iso->loc)
+    for (int c = 0; c < INS_ISO_MAX_THREADS; c++) ins_iso_free(&iso->loc[c]);
+  ins_free(iso->loc);
+  ins_free(iso->map);
   memset(iso, 0, sizeof *iso);
 }
 
@@ -429,6 +433,102 @@ static ins_status scan(ins_err *e, ins_iso *iso, int slot, const ins_block *b, i
   return INS_OK;
 }
 
+/* What one pass over a block needs to cut its hits. */
+typedef struct cutjob {
+  const ins_mesh *m;
+  const ins_block *b;
+  int bi;
+  const ins_view *scalar;
+  const double *lev; /* the pass's levels */
+  int nl, tag;       /* tag of the pass's first level */
+  ins_xyz_fn xyz;
+  void *xyz_user;
+  const hexcut *hc;
+  const uint8_t *sign;
+} cutjob;
+
+/* Cut the hexes of one hit list into the vertices/triangles of ps->iso. */
+static ins_status cut_hits(pass *ps, const cutjob *j, const ins_iso_hit *hits, int64_t nhit) {
+  const ins_mesh *m = j->m;
+  const ins_block *b = j->b;
+  const ins_view *scalar = j->scalar;
+  for (int64_t q = 0; q < nhit; q++) {
+    const ins_iso_hit *hit = &hits[q];
+    int64_t nd[8];
+    if (q + 8 < nhit) { /* the corners of a later hex: random nodes, far apart */
+      hex_nodes(b, hits[q + 8].elem, nd);
+      for (int k = 0; k < 8; k++) {
+        __builtin_prefetch((const char *)m->x.data + nd[k] * m->x.stride);
+        __builtin_prefetch((const char *)scalar->data + nd[k] * scalar->stride);
+      }
+    }
+    if (q + 16 < nhit)
+      __builtin_prefetch((const char *)b->conn.data + hits[q + 16].elem * 8 * b->conn.stride);
+    hex_nodes(b, hit->elem, nd);
+    double x[8][3], val[8];
+    if (j->xyz)
+      for (int k = 0; k < 8; k++) j->xyz(j->xyz_user, nd[k], x[k]);
+    else
+      for (int k = 0; k < 8; k++) ins_node_xyz(m, nd[k], x[k]);
+    if (scalar->type == INS_FLOAT64)
+      for (int k = 0; k < 8; k++)
+        val[k] = *(const double *)((const char *)scalar->data + nd[k] * scalar->stride);
+    else
+      for (int k = 0; k < 8; k++) val[k] = ins_view_get(scalar, nd[k]);
+    for (int l = 0; l < j->nl; l++) {
+      if (!((hit->cross >> l) & 1)) continue;
+      double d[8];
+      int sg[8];
+      for (int k = 0; k < 8; k++) {
+        d[k] = val[k] - j->lev[l];
+        sg[k] = (j->sign[nd[k]] >> l) & 1;
+      }
+      INS_TRY(cut_hex(ps, j->hc, nd, d, sg, (const double(*)[3])x, j->tag + l, j->bi, hit->elem));
+    }
+  }
+  return INS_OK;
+}
+
+/* Append a thread's local cut to the global one: vertices are looked up by
+ * their edge key (chunks in order, so the vertex order is the serial one),
+ * gradients summed, triangles and centroid lists renumbered. */
+static ins_status merge_local(pass *ps, ins_iso *loc) {
+  ins_iso *iso = ps->iso;
+  INS_TRY(ins_reserve(ps->e, (void **)&loc->map, &loc->map_cap, loc->nv, sizeof *loc->map));
+  for (int64_t i = 0; i < loc->nv; i++) {
+    const ins_iso_vert *lv = &loc->v[i];
+    int64_t id;
+    if (lv->a >= 0) {
+      bool isnew;
+      INS_TRY(vertex(ps, lv->a, lv->b, lv->tag, &id, &isnew));
+      ins_iso_vert *v = &iso->v[id];
+      if (isnew) {
+        v->t = lv->t;
+        memcpy(v->p, lv->p, sizeof v->p);
+      }
+      for (int c = 0; c < 3; c++) v->g[c] += lv->g[c];
+    } else {
+      const int64_t *cl = loc->cen + lv->b;
+      INS_TRY(ins_reserve(ps->e, (void **)&iso->cen, &iso->cen_cap, iso->ncen + cl[0] + 1,
+                          sizeof *iso->cen));
+      INS_TRY(ins_reserve(ps->e, (void **)&iso->v, &iso->vcap, iso->nv + 1, sizeof *iso->v));
+      id = iso->nv++;
+      iso->v[id] = *lv;
+      iso->v[id].b = iso->ncen;
+      iso->cen[iso->ncen++] = cl[0];
+      for (int64_t k = 1; k <= cl[0]; k++) iso->cen[iso->ncen++] = loc->map[cl[k]];
+    }
+    loc->map[i] = id;
+  }
+  INS_TRY(ins_reserve(ps->e, (void **)&iso->t, &iso->tcap, iso->nt + loc->nt, sizeof *iso->t));
+  for (int64_t t = 0; t < loc->nt; t++) {
+    ins_iso_tri *o = &iso->t[iso->nt++];
+    *o = loc->t[t];
+    for (int k = 0; k < 3; k++) o->v[k] = loc->map[o->v[k]];
+  }
+  return INS_OK;
+}
+
 ins_status ins_iso_levels(ins_err *e, ins_iso *iso, const ins_mesh *m, const ins_view *scalar,
                           const double *lev, int nlev, int tag0, const uint8_t *hex_act,
                           ins_xyz_fn xyz, void *xyz_user, int threads) {
@@ -442,6 +542,10 @@ ins_status ins_iso_levels(ins_err *e, ins_iso *iso, const ins_mesh *m, const ins
   if (nth > INS_ISO_MAX_THREADS) nth = INS_ISO_MAX_THREADS;
   if (nth < 1) nth = 1;
   INS_TRY(ins_reserve(e, (void **)&iso->sign, &iso->sign_cap, m->n_nodes, 1));
+  if (nth > 1 && !iso->loc) {
+    iso->loc = ins_calloc(INS_ISO_MAX_THREADS, sizeof *iso->loc);
+    INS_CHECK(e, iso->loc, INS_ERR_NOMEM, "isosurface: out of memory");
+  }
   hexcut hc;
   hexcut_init(&hc);
   for (int l0 = 0; l0 < nlev; l0 += INS_ISO_PASS) {
@@ -454,58 +558,33 @@ ins_status ins_iso_levels(ins_err *e, ins_iso *iso, const ins_mesh *m, const ins
     for (int bi = 0; bi < m->n_blocks; bi++) {
       const ins_block *b = &m->blocks[bi];
       if (b->type != INS_HEX8 || b->n == 0) continue;
-      /* Scan in nth contiguous chunks (in parallel), then cut in chunk order:
-       * the output does not depend on the thread count. */
+      /* Scan in nc contiguous chunks, cut each chunk into its own local
+       * buffers (in parallel), then merge the chunks in order: the geometry
+       * does not depend on the thread count. */
       ins_status st[INS_ISO_MAX_THREADS];
       ins_err te[INS_ISO_MAX_THREADS];
       int nc = b->n < 4096 ? 1 : nth;
+      cutjob job = {m, b, bi, scalar, lev + l0, nl, tag0 + l0, xyz, xyz_user, &hc, iso->sign};
       OMP(omp parallel for num_threads(nc) schedule(static, 1))
       for (int c = 0; c < nc; c++) {
         iso->nhit[c] = 0;
         st[c] = scan(&te[c], iso, c, b, bi, b->n * c / nc, b->n * (c + 1) / nc, hex_act);
+        if (st[c] != INS_OK || nc == 1) continue;
+        ins_iso *loc = &iso->loc[c];
+        ins_iso_reset(loc);
+        st[c] = hash_init(&te[c], loc, 2 * iso->nhit[c]);
+        pass pl = {loc, 0, &te[c], 0};
+        if (st[c] == INS_OK) st[c] = cut_hits(&pl, &job, iso->hit[c], iso->nhit[c]);
       }
       for (int c = 0; c < nc; c++)
         if (st[c] != INS_OK) {
           *e = te[c];
           return st[c];
         }
-      for (int c = 0; c < nc; c++)
-        for (int64_t q = 0; q < iso->nhit[c]; q++) {
-          const ins_iso_hit *hit = &iso->hit[c][q];
-          int64_t nd[8];
-          if (q + 8 < iso->nhit[c]) { /* the corners of a later hex: random nodes, far apart */
-            hex_nodes(b, iso->hit[c][q + 8].elem, nd);
-            for (int j = 0; j < 8; j++) {
-              __builtin_prefetch((const char *)m->x.data + nd[j] * m->x.stride);
-              __builtin_prefetch((const char *)scalar->data + nd[j] * scalar->stride);
-            }
-          }
-          if (q + 16 < iso->nhit[c])
-            __builtin_prefetch((const char *)b->conn.data +
-                               iso->hit[c][q + 16].elem * 8 * b->conn.stride);
-          hex_nodes(b, hit->elem, nd);
-          double x[8][3], val[8];
-          if (xyz)
-            for (int j = 0; j < 8; j++) xyz(xyz_user, nd[j], x[j]);
-          else
-            for (int j = 0; j < 8; j++) ins_node_xyz(m, nd[j], x[j]);
-          if (scalar->type == INS_FLOAT64)
-            for (int j = 0; j < 8; j++)
-              val[j] = *(const double *)((const char *)scalar->data + nd[j] * scalar->stride);
-          else
-            for (int j = 0; j < 8; j++) val[j] = ins_view_get(scalar, nd[j]);
-          for (int j = 0; j < nl; j++) {
-            if (!((hit->cross >> j) & 1)) continue;
-            double d[8];
-            int sg[8];
-            for (int q2 = 0; q2 < 8; q2++) {
-              d[q2] = val[q2] - lev[l0 + j];
-              sg[q2] = (iso->sign[nd[q2]] >> j) & 1;
-            }
-            INS_TRY(cut_hex(&ps, &hc, nd, d, sg, (const double(*)[3])x, tag0 + l0 + j, bi,
-                            hit->elem));
-          }
-        }
+      if (nc == 1)
+        INS_TRY(cut_hits(&ps, &job, iso->hit[0], iso->nhit[0]));
+      else
+        for (int c = 0; c < nc; c++) INS_TRY(merge_local(&ps, &iso->loc[c]));
     }
   }
   return INS_OK;

@@ -19,7 +19,12 @@
 
 void ins_threshold_select(const ins_mesh *m, const ins_field *f, double lo, double hi, bool any,
                           const uint8_t *hex_act, const uint8_t *shell_act, uint8_t *hex_sel,
-                          uint8_t *shell_sel, uint8_t *beam_sel) {
+                          uint8_t *shell_sel, uint8_t *beam_sel, uint8_t *node_in) {
+  if (f->assoc == INS_NODAL && node_in) /* one pass over the nodes, then bytes per element */
+    for (int64_t i = 0; i < m->n_nodes; i++) {
+      double v = ins_field_nodal_get(f, i, 0);
+      node_in[i] = v >= lo && v <= hi;
+    }
   for (int b = 0; b < m->n_blocks; b++) {
     const ins_block *bk = &m->blocks[b];
     if (bk->type == INS_BEAM2 && !beam_sel) continue;
@@ -35,8 +40,13 @@ void ins_threshold_select(const ins_mesh *m, const ins_field *f, double lo, doub
         } else {
           int nin = 0;
           for (int j = 0; j < bk->npe; j++) {
-            double v = ins_field_nodal_get(f, ins_block_node(bk, k, j), 0);
-            nin += v >= lo && v <= hi;
+            int64_t n = ins_block_node(bk, k, j);
+            if (node_in) {
+              nin += node_in[n];
+            } else {
+              double v = ins_field_nodal_get(f, n, 0);
+              nin += v >= lo && v <= hi;
+            }
           }
           sel = any ? nin > 0 : nin == bk->npe;
         }
@@ -54,7 +64,7 @@ typedef struct thr_priv {
   double feature_angle;
   bool have_state;
   ins_seva_state st;       /* the threshold's own visibility over ctx->seva */
-  uint8_t *hex_new, *shell_new, *remote_new, *beam_new;
+  uint8_t *hex_new, *shell_new, *remote_new, *beam_new, *node_in;
   int64_t *list;           /* changed hexes, shells, remote entries */
   int64_t list_cap;
 } thr_priv;
@@ -67,6 +77,7 @@ static void thr_destroy(ins_extract *ex) {
   ins_free(p->shell_new);
   ins_free(p->remote_new);
   ins_free(p->beam_new);
+  ins_free(p->node_in);
   ins_free(p->list);
   ins_free(p);
   ex->priv = NULL;
@@ -116,7 +127,9 @@ static ins_status thr_prepare(ins_context ctx, ins_extract *ex) {
   p->shell_new = ins_malloc((size_t)(s->n_shell > 0 ? s->n_shell : 1));
   p->remote_new = ins_malloc((size_t)(s->n_remote > 0 ? s->n_remote : 1));
   p->beam_new = ins_malloc((size_t)(ctx->mesh.n_beam > 0 ? ctx->mesh.n_beam : 1));
-  INS_CHECK(e, p->hex_new && p->shell_new && p->remote_new && p->beam_new, INS_ERR_NOMEM,
+  p->node_in = ins_malloc((size_t)(ctx->mesh.n_nodes > 0 ? ctx->mesh.n_nodes : 1));
+  INS_CHECK(e, p->hex_new && p->shell_new && p->remote_new && p->beam_new && p->node_in,
+            INS_ERR_NOMEM,
             "extract %s: out of memory for the selection of %lld hexes", ex->name,
             (long long)s->n_hex);
   return INS_OK;
@@ -141,7 +154,7 @@ static ins_status select_local(ins_context ctx, thr_priv *p) {
             "threshold field '%s' has %d components; name a scalar such as '%s_magnitude'",
             p->field, f->ncomp, p->field);
   ins_threshold_select(&ctx->mesh, f, p->lo, p->hi, p->any, ctx->st.act, ctx->st.shell_act,
-                       p->hex_new, p->shell_new, p->beam_new);
+                       p->hex_new, p->shell_new, p->beam_new, p->node_in);
   return INS_OK;
 }
 

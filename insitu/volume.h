@@ -62,6 +62,9 @@ typedef struct ins_iso {
   int64_t sign_cap;
   int64_t *cen;   /* centroid vertex lists (see ins_iso_vert) */
   int64_t ncen, cen_cap;
+  struct ins_iso *loc; /* per-thread partial cuts (INS_ISO_MAX_THREADS), or NULL */
+  int64_t *map;        /* local -> global vertex, while merging a partial cut */
+  int64_t map_cap;
 } ins_iso;
 
 /* Maximum number of levels handled by one pass over the mesh. */
@@ -110,10 +113,11 @@ ins_status ins_iso_to_polydata(ins_err *e, const ins_iso *iso, ins_polydata *pd)
  * its scalar lies in [lo, hi]: an element field's value, or for a nodal field
  * all of its nodes' values (any one, when `any`).  NaN is never in range.
  * Writes one byte per hex into hex_sel and per shell into shell_sel, and per
- * beam into beam_sel when not NULL (beams: the block's own activity). */
+ * beam into beam_sel when not NULL (beams: the block's own activity).
+ * node_in (n_nodes bytes of scratch, or NULL) speeds up nodal fields. */
 void ins_threshold_select(const ins_mesh *m, const ins_field *f, double lo, double hi, bool any,
                           const uint8_t *hex_act, const uint8_t *shell_act, uint8_t *hex_sel,
-                          uint8_t *shell_sel, uint8_t *beam_sel);
+                          uint8_t *shell_sel, uint8_t *beam_sel, uint8_t *node_in);
 
 /* ---------------------------------------------------------------- edges.c */
 /* Keep the lines of a surface built by ins_surface_build (one per active

@@ -601,6 +601,48 @@ static void test_clip_plane(void **state) {
   ins_pd_free(&out);
 }
 
+/* The cut does not depend on the thread count: same vertices (positions to
+ * the bit), same triangles, normals to rounding. */
+static void test_threads(void **state) {
+  (void)state;
+  tu_box b;
+  tu_box_make(&b, 30, 30, 30, 1, 1, 1, 4);
+  double *val = malloc((size_t)b.n_nodes * sizeof *val);
+  for (int64_t i = 0; i < b.n_nodes; i++) {
+    double s = 0;
+    for (int d = 0; d < 3; d++) s += (b.xyz[3 * i + d] - C[d]) * (b.xyz[3 * i + d] - C[d]);
+    val[i] = sqrt(s) + 0.05 * sin(40 * b.xyz[3 * i]);
+  }
+  tmesh tm;
+  tmesh_make(&tm, b.n_nodes, b.xyz, b.n_hex, b.conn);
+  ins_view sv = {val, INS_FLOAT64, 8};
+  double lev[2] = {0.3, 0.2};
+  ins_iso one = {0}, many = {0};
+  ins_err e = {0};
+  assert_int_equal(ins_iso_levels(&e, &one, &tm.m, &sv, lev, 2, 0, NULL, NULL, NULL, 1), INS_OK);
+  for (int nth = 2; nth <= 5; nth += 3) {
+    ins_iso_reset(&many);
+    assert_int_equal(ins_iso_levels(&e, &many, &tm.m, &sv, lev, 2, 0, NULL, NULL, NULL, nth), INS_OK);
+    assert_int_equal(one.nv, many.nv);
+    assert_int_equal(one.nt, many.nt);
+    assert_int_equal(one.ncen, many.ncen);
+    for (int64_t i = 0; i < one.nv; i++) {
+      assert_true(memcmp(one.v[i].p, many.v[i].p, sizeof one.v[i].p) == 0);
+      assert_int_equal(one.v[i].a, many.v[i].a);
+      for (int d = 0; d < 3; d++)
+        assert_true(fabs(one.v[i].g[d] - many.v[i].g[d]) <= 1e-12 * (1 + fabs(one.v[i].g[d])));
+    }
+    for (int64_t t = 0; t < one.nt; t++)
+      assert_true(memcmp(one.t[t].v, many.t[t].v, sizeof one.t[t].v) == 0);
+  }
+  int64_t euler;
+  check_closed(&many, &euler);
+  ins_iso_free(&one);
+  ins_iso_free(&many);
+  free(val);
+  tu_box_free(&b);
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_rotations_proper),
@@ -609,6 +651,7 @@ int main(void) {
       cmocka_unit_test(test_sphere_degenerate),
       cmocka_unit_test(test_levels),
       cmocka_unit_test(test_random_closed),
+      cmocka_unit_test(test_threads),
       cmocka_unit_test(test_cut_exact),
       cmocka_unit_test(test_interp_polydata),
       cmocka_unit_test(test_clip_plane),

@@ -147,7 +147,7 @@ static void test_incremental_random(void **state) {
     if (step == 0) assert_int_equal(ins_seva_state_init(&s.ctx->err, &s.ctx->seva, &ref), INS_OK);
     ins_field *f;
     assert_int_equal(ins_field_resolve(s.ctx, "col", &f), INS_OK);
-    ins_threshold_select(&s.ctx->mesh, f, 0.5, 1.5, false, s.act, NULL, ref.act, ref.shell_act, NULL);
+    ins_threshold_select(&s.ctx->mesh, f, 0.5, 1.5, false, s.act, NULL, ref.act, ref.shell_act, NULL, NULL);
     ins_seva_state_full(&s.ctx->seva, &ref);
     assert_int_equal(pd_of(&s, "thr")->npolys, ref.n_visible);
   }

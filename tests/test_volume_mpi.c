@@ -231,7 +231,7 @@ static void test_threshold_ranks(void **state) {
   f.assoc = INS_NODAL;
   f.ncomp = 1;
   f.comp[0] = (ins_view){v, INS_FLOAT64, 8};
-  ins_threshold_select(&m, &f, 0, 0.3, false, NULL, NULL, ss.act, ss.shell_act, NULL);
+  ins_threshold_select(&m, &f, 0, 0.3, false, NULL, NULL, ss.act, ss.shell_act, NULL, NULL);
   ins_seva_state_full(&sv, &ss);
   assert_true(ss.n_visible > 0);
   assert_int_equal(nq, ss.n_visible);
