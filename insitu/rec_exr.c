@@ -135,6 +135,10 @@ static ins_status encode(ins_err *e, ins_recorder *r, const ins_frame *f, const 
                                              (exr_compression_t)(r->compression >= 0
                                                                      ? r->compression
                                                                      : EXR_COMPRESSION_ZIP)));
+  /* zlib level 1: several times faster than the default for a few % in size */
+  if (r->compression < 0 || r->compression == EXR_COMPRESSION_ZIP ||
+      r->compression == EXR_COMPRESSION_ZIPS)
+    EXR_OK(exr_set_zip_compression_level(c, part, 1));
   exr_pixel_type_t pt = r->half ? EXR_PIXEL_HALF : EXR_PIXEL_FLOAT;
   EXR_OK(exr_add_channel(c, part, "A", pt, EXR_PERCEPTUALLY_LINEAR, 1, 1));
   EXR_OK(exr_add_channel(c, part, "B", pt, EXR_PERCEPTUALLY_LOGARITHMIC, 1, 1));

@@ -26,7 +26,7 @@ void ins_recorder_init(ins_recorder *r, const ins_recorder_ops *ops) {
   r->ops = ops;
   r->fps = 30;
   snprintf(r->codec, sizeof r->codec, "libx264");
-  snprintf(r->preset, sizeof r->preset, "veryfast");
+  snprintf(r->preset, sizeof r->preset, "superfast");
   r->crf = 20;
   r->bitrate = 8000000;
   r->depth = true;

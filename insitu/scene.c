@@ -394,12 +394,18 @@ static ins_status parse_recorder(ins_context ctx, scene *s, ins_cfg_node *rn, in
   INS_TRY(ins_cfg_int(e, cfg, rn, "every", *every, 1, 1000000000, every));
   INS_TRY(ins_cfg_int(e, cfg, rn, "inbetween", *inbetween, 0, 1000, inbetween));
   if (ops == &ins_rec_video_ops) {
-    const char *codec = r->codec, *preset = r->preset;
+    char dcodec[32], dpreset[32]; /* defaults, copied: r->codec is overwritten below */
+    snprintf(dcodec, sizeof dcodec, "%s", r->codec);
+    snprintf(dpreset, sizeof dpreset, "%s", r->preset);
+    const char *codec = dcodec, *preset = dpreset;
     long crf = r->crf, rate = (long)r->bitrate;
     INS_TRY(ins_cfg_string(e, cfg, rn, "codec", codec, &codec));
     INS_TRY(ins_cfg_string(e, cfg, rn, "preset", preset, &preset));
     INS_TRY(ins_cfg_int(e, cfg, rn, "crf", crf, 0, 51, &crf));
     INS_TRY(ins_cfg_int(e, cfg, rn, "bitrate", rate, 10000, 1000000000, &rate));
+    if (strlen(codec) >= sizeof r->codec || strlen(preset) >= sizeof r->preset)
+      return ins_cfg_error(e, cfg, rn, "codec and preset names are at most %d characters",
+                           (int)sizeof r->codec - 1);
     snprintf(r->codec, sizeof r->codec, "%s", codec);
     snprintf(r->preset, sizeof r->preset, "%s", preset);
     r->crf = (int)crf;
@@ -510,18 +516,22 @@ static ins_status parse_scene(ins_context ctx, scene *s, ins_cfg_node *node) {
   int nrec = !rl ? 0 : rl->kind == INS_CFG_SEQ ? rl->n : 1;
   s->rec = ins_calloc((size_t)(nrec > 0 ? nrec : 1), sizeof *s->rec);
   INS_CHECK(e, s->rec, INS_ERR_NOMEM, "out of memory reading recorders");
-  long every0 = s->every, inb0 = s->inbetween;
+  /* every/inbetween may be given on a recorder (they apply to the whole scene);
+   * two recorders giving different values is an error */
+  bool ev_given = false, ib_given = false;
   for (int i = 0; i < nrec; i++) {
     ins_cfg_node *rn = rl->kind == INS_CFG_SEQ ? rl->child[i] : rl;
-    long ev = every0, ib = inb0;
+    long ev = s->every, ib = s->inbetween;
+    bool has_ev = rn->kind == INS_CFG_MAP && ins_cfg_get(rn, "every");
+    bool has_ib = rn->kind == INS_CFG_MAP && ins_cfg_get(rn, "inbetween");
     INS_TRY(parse_recorder(ctx, s, rn, &s->rec[i], &ev, &ib));
     s->nrec = i + 1;
-    if (i > 0 && (ev != s->every || ib != s->inbetween))
+    if ((has_ev && ev_given && ev != s->every) || (has_ib && ib_given && ib != s->inbetween))
       return ins_cfg_error(e, cfg, rn,
                            "the recorders of one scene share 'every' and 'inbetween' (put them "
                            "on the scene)");
-    s->every = ev;
-    s->inbetween = ib;
+    if (has_ev) s->every = ev, ev_given = true;
+    if (has_ib) s->inbetween = ib, ib_given = true;
   }
   if ((n = ins_cfg_get(node, "aliasing"))) {
     if (n->kind != INS_CFG_MAP) return ins_cfg_error(e, cfg, n, "expected a map");
@@ -1223,6 +1233,11 @@ ins_status ins_scenes_finish(ins_context ctx) {
               "composite, %.4f s overlay+record\n",
               s->name, (long long)s->frames, s->t_prepare / s->frames, s->t_render / s->frames,
               s->t_composite / s->frames, s->t_record / s->frames);
+    for (int r = 0; ctx->verbose >= 2 && ctx->rank == 0 && r < s->nrec; r++)
+      if (s->rec[r].frames > 0)
+        fprintf(stderr, "insitu: scene '%s': recorder %s: %lld frames, %.4f s and %lld bytes per frame\n",
+                s->name, s->rec[r].ops->type, (long long)s->rec[r].frames,
+                s->rec[r].seconds / s->rec[r].frames, (long long)(s->rec[r].bytes / s->rec[r].frames));
   }
   return result;
 }
