@@ -8,9 +8,6 @@
 #include <math.h>
 #include <stdlib.h>
 #include <sys/resource.h>
-#ifdef _OPENMP
-#include <omp.h>
-#endif
 
 static void die(ins_context ctx, ins_status st, const char *what) {
   fprintf(stderr, "bench_seva: %s: %s: %s\n", what, ins_status_string(st), ins_last_error(ctx));
@@ -98,13 +95,12 @@ int main(int argc, char **argv) {
     double vtk_best = fmin(vtk_surf, vtk_geom);
     uint8_t *act = malloc((size_t)ne);
     for (int threads = 1; threads <= maxthreads; threads++) {
-#ifdef _OPENMP
-      omp_set_num_threads(threads);
-#else
+#ifndef _OPENMP
       if (threads > 1) break;
 #endif
       memset(act, 1, (size_t)ne);
       ins_options o = {0};
+      o.threads = threads;
       o.config_text = "output: {dir: /tmp/insitu_bench_out, every: 1000000000}\n"
                       "extracts: {skin: {type: surface, every: 1000000000}}\n";
       ins_context ctx;

@@ -6,6 +6,7 @@
 #include "render.h" /* scene hooks: ins_scenes_parse/execute/finish/free */
 #include <limits.h>
 #include <stdlib.h>
+#include <unistd.h>
 
 /* Agreement that works before a context exists (creation). */
 static int agree_raw(MPI_Comm comm, int ok) {
@@ -85,6 +86,19 @@ static ins_status parse_config(ins_context ctx, const ins_options *o) {
   ctx->compress = compress;
   ctx->max_failures = (int)maxf;
   ctx->threads = o->threads > 0 ? o->threads : (int)threads;
+  if (ctx->threads <= 0) {
+    /* cores of this node shared by the ranks on it */
+    MPI_Comm node;
+    int on_node = 1;
+    if (MPI_Comm_split_type(ctx->comm, MPI_COMM_TYPE_SHARED, 0, MPI_INFO_NULL, &node) ==
+        MPI_SUCCESS) {
+      MPI_Comm_size(node, &on_node);
+      MPI_Comm_free(&node);
+    }
+    long cores = sysconf(_SC_NPROCESSORS_ONLN);
+    ctx->threads = cores > on_node ? (int)(cores / on_node) : 1;
+  }
+  ins_threads_set(ctx->threads);
 
   ins_cfg_node *exs = ins_cfg_get(root, "extracts");
   if (exs) {

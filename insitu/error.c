@@ -43,6 +43,10 @@ size_t ins_dtype_size(ins_dtype t) {
   return 0;
 }
 
+static int g_threads = 1;
+int ins_threads_get(void) { return g_threads; }
+void ins_threads_set(int n) { g_threads = n > 0 ? n : 1; }
+
 double ins_now(void) {
   struct timespec ts;
   clock_gettime(CLOCK_MONOTONIC, &ts);

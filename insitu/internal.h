@@ -534,6 +534,12 @@ ins_status ins_vtp_write(ins_err *e, const char *path, const ins_polydata *pd, b
  * others get INS_ERR_REMOTE naming the lowest failing rank. Collective. */
 ins_status ins_agree(ins_context ctx, ins_status local, const char *phase);
 
+/* Worker threads for the kernels (OpenMP).  Set from output.threads by the
+ * context; the default is the cores of the node divided by the ranks on it,
+ * so an MPI job that already fills the cores does not oversubscribe them. */
+int ins_threads_get(void);
+void ins_threads_set(int n);
+
 /* Seconds since an arbitrary origin (monotonic). */
 double ins_now(void);
 

@@ -230,11 +230,11 @@ static bool conn_in_range(const ins_block *b, int64_t n_nodes) {
   bool ok = true;
   if (b->conn.type == INS_INT32 && b->conn.stride == 4) {
     const int32_t *c = b->conn.data;
-#pragma omp parallel for reduction(&& : ok) if (cnt > 100000)
+#pragma omp parallel for reduction(&& : ok) num_threads(ins_threads_get()) if (cnt > 100000)
     for (int64_t i = 0; i < cnt; i++) ok = ok && c[i] >= lo && c[i] <= hi;
   } else if (b->conn.type == INS_INT64 && b->conn.stride == 8) {
     const int64_t *c = b->conn.data;
-#pragma omp parallel for reduction(&& : ok) if (cnt > 100000)
+#pragma omp parallel for reduction(&& : ok) num_threads(ins_threads_get()) if (cnt > 100000)
     for (int64_t i = 0; i < cnt; i++) ok = ok && c[i] >= lo && c[i] <= hi;
   } else {
     for (int64_t i = 0; i < cnt && ok; i++) {
@@ -251,7 +251,7 @@ ins_status ins_mesh_validate(ins_err *e, const ins_mesh *m, int64_t *n_inverted)
     INS_CHECK(e, m->x.data && m->y.data && m->z.data, INS_ERR_MESH,
               "mesh: %lld nodes but no coordinates (ins_mesh_set_coords)", (long long)m->n_nodes);
   bool finite = true;
-#pragma omp parallel for reduction(&& : finite) if (m->n_nodes > 100000)
+#pragma omp parallel for reduction(&& : finite) num_threads(ins_threads_get()) if (m->n_nodes > 100000)
   for (int64_t i = 0; i < m->n_nodes; i++) {
     double p[3];
     ins_node_xyz(m, i, p);
@@ -280,7 +280,7 @@ ins_status ins_mesh_validate(ins_err *e, const ins_mesh *m, int64_t *n_inverted)
         }
     if (b->type == INS_HEX8) {
       int64_t bad = 0;
-#pragma omp parallel for reduction(+ : bad) if (b->n > 20000)
+#pragma omp parallel for reduction(+ : bad) num_threads(ins_threads_get()) if (b->n > 20000)
       for (int64_t k = 0; k < b->n; k++) bad += !(hex_center_jac(m, b, k) > 0);
       *n_inverted += bad;
     }

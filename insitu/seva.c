@@ -240,7 +240,7 @@ static ins_status bad_node(ins_err *e, const ins_block *b, int64_t el, int64_t n
  * shared buckets use atomics only when threaded. */
 static int use_threads(int64_t n) {
 #ifdef _OPENMP
-  return n > 20000 && omp_get_max_threads() > 1;
+  return n > 20000 && ins_threads_get() > 1;
 #else
   (void)n;
   return 0;
@@ -261,7 +261,7 @@ static ins_status count_faces(ins_err *e, const ins_mesh *m, ins_seva *s, build_
     int64_t first_bad = INT64_MAX;
     const int par = use_threads(nel);
 #ifdef _OPENMP
-#pragma omp parallel for schedule(static) reduction(min : first_bad) if (par)
+#pragma omp parallel for num_threads(ins_threads_get()) schedule(static) reduction(min : first_bad) if (par)
 #endif
     for (int64_t el = 0; el < nel; el++) {
       int32_t nd[8], key[4];
@@ -311,7 +311,7 @@ static ins_status bucket_faces(ins_err *e, const ins_mesh *m, const ins_seva *s,
   const int32_t *nbr = s->nbr;
   const int par = use_threads(nslot);
 #ifdef _OPENMP
-#pragma omp parallel for schedule(static) if (par)
+#pragma omp parallel for num_threads(ins_threads_get()) schedule(static) if (par)
 #endif
   for (int64_t k = 0; k < nslot; k++) {
     const int32_t n = nbr[k];
@@ -407,7 +407,7 @@ static void match_all(ins_seva *s, const build_tmp *t, int64_t nn) {
   int64_t dup = 0;
   const int64_t chunk = 16384, nchunk = (nn + chunk - 1) / chunk;
 #ifdef _OPENMP
-#pragma omp parallel for schedule(dynamic, 1) reduction(+ : dup) if (use_threads(nn))
+#pragma omp parallel for num_threads(ins_threads_get()) schedule(dynamic, 1) reduction(+ : dup) if (use_threads(nn))
 #endif
   for (int64_t c = 0; c < nchunk; c++) {
     const int64_t lo = c * chunk, hi = lo + chunk < nn ? lo + chunk : nn;
@@ -583,7 +583,7 @@ ins_status ins_seva_state_init(ins_err *e, const ins_seva *s, ins_seva_state *st
 void ins_seva_state_full(const ins_seva *s, ins_seva_state *st) {
   int64_t nvis = 0;
 #ifdef _OPENMP
-#pragma omp parallel for schedule(static) reduction(+ : nvis) if (use_threads(s->n_hex))
+#pragma omp parallel for num_threads(ins_threads_get()) schedule(static) reduction(+ : nvis) if (use_threads(s->n_hex))
 #endif
   for (int64_t h = 0; h < s->n_hex; h++) {
     uint8_t v = 0;

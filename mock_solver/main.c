@@ -192,6 +192,7 @@ int main(int argc, char **argv) {
     MPI_Finalize();
     return 1;
   }
+  if (!c.set_dt && pb->stable_dt) c.dt = pb->stable_dt(state);
   if (!quiet && rank == 0) {
     char desc[512];
     pb->describe(state, desc, sizeof desc);

@@ -40,6 +40,9 @@ typedef struct mock_problem {
   void (*describe)(void *state, char *buf, size_t n);
   /* Elements of this rank that have failed so far. */
   int64_t (*failed)(void *state);
+  /* Optional: the time step the problem needs (e.g. an explicit solver's
+   * stable step from the mesh); used when --dt is not given.  May be NULL. */
+  double (*stable_dt)(void *state);
   void (*destroy)(void *state);
 } mock_problem;
 

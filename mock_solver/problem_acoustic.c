@@ -205,6 +205,8 @@ static void describe(void *st, char *buf, size_t n) {
            1.0 / P->S.dt);
 }
 
+static double stable_dt(void *st) { return ((acoustic *)st)->S.dt; }
+
 static int64_t failed(void *st) {
   (void)st;
   return 0;
@@ -218,8 +220,8 @@ static void destroy(void *st) {
   free(P);
 }
 
-/* The integrator's step comes from the mesh (CFL); the solver's dt default
- * below is that of the default 54k-element grid (h = 1/15: dt = 0.8 h/(c sqrt 3)). */
+/* The integrator's step comes from the mesh (CFL 0.8, see stable_dt); the
+ * default_dt below is only what --help shows for the default grid. */
 const mock_problem mock_problem_acoustic = {
     .name = "acoustic",
     .summary = "plane wave on an elastic streamlined body: explicit acoustics on hex8 (paper's PING)",
@@ -231,5 +233,6 @@ const mock_problem mock_problem_acoustic = {
     .advance = advance,
     .describe = describe,
     .failed = failed,
+    .stable_dt = stable_dt,
     .destroy = destroy,
 };

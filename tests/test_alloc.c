@@ -4,6 +4,7 @@
 #include <stddef.h>
 #include <stdint.h>
 #include <cmocka.h>
+#include <stdlib.h>
 #include "internal.h"
 
 static void live_bytes_return_to_zero(void **state) {

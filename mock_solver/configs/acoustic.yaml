@@ -1,10 +1,29 @@
 # Default config of the mock solver's `acoustic` problem (built into the binary;
 # pass --config FILE to use another).  Keys: docs/config.md.
+# The paper's PING picture: total-pressure isosurfaces, a horizontal cut plane,
+# the mesh edges, and the body drawn with its displacements magnified 3000
+# times, coloured by the fluid pressure.
 output:
   dir: out
-  every: 10
+  every: 2            # ~16 states per wave period on the default grid
   compress: true
 extracts:
-  skin:
-    type: surface
-    fields: [pressure, scattered_pressure, displacement]
+  p_iso:
+    type: isosurface
+    field: pressure
+    values: [-0.6, 0.6]
+    fields: [scattered_pressure]
+  horizontal:
+    type: cutplane
+    point: [0, 0, 0]
+    normal: [0, 0, 1]
+    fields: [pressure, incident_pressure, scattered_pressure]
+  mesh_edges:
+    type: edges
+    feature_angle: 30
+  body:
+    type: reference
+    material: 2
+    fields: [pressure, displacement]
+    displacement_field: displacement
+    displacement_scale: 3000
