@@ -166,7 +166,7 @@ static ins_status describe(ins_context ctx, exo_model *m, int *handle) {
 }
 
 /* Rank 0 prints the step and each extract's cells summed over ranks. */
-static int report_step(ins_context ctx, int n_extracts, int64_t step, double time, int quiet) {
+static void report_step(ins_context ctx, int n_extracts, int64_t step, double time, int quiet) {
   int rank;
   MPI_Comm_rank(MPI_COMM_WORLD, &rank);
   if (!quiet && rank == 0) printf("step %lld time %.9g", (long long)step, time);
@@ -184,7 +184,6 @@ static int report_step(ins_context ctx, int n_extracts, int64_t step, double tim
     printf("\n");
     fflush(stdout);
   }
-  return 0;
 }
 
 static int replay(const args *a, exo_model *m) {
@@ -243,7 +242,10 @@ static int replay(const args *a, exo_model *m) {
     if (any_failed(st == INS_OK, ins_last_error(ctx))) rc = 1;
   }
 
-  int n_run = m->n_steps > 0 ? last - first + 1 : 1;
+  /* A step whose extracts fail is reported and the replay goes on, as a solver
+   * would (the library switches an extract off after output.max_failures);
+   * a failed first step (the mesh commit) or a read error ends it. */
+  int n_run = m->n_steps > 0 ? last - first + 1 : 1, bad_steps = 0;
   for (int i = 0; i < n_run && rc == 0; i++) {
     int step = m->n_steps > 0 ? first + i : 0;
     double time = m->n_steps > 0 ? m->times[step - 1] : 0.0;
@@ -256,12 +258,12 @@ static int replay(const args *a, exo_model *m) {
     snprintf(what, sizeof what, "step %d (time %.9g)", step, time);
     st = ins_execute(ctx, step, time);
     if (lib_failed(ctx, st, what)) {
-      rc = 1;
-      /* A failed mesh commit leaves nothing to replay; a failed extract does. */
-      if (i == 0) break;
+      bad_steps++;
+      if (i == 0) rc = 1;
     }
     report_step(ctx, stats.n_extracts, step, time, a->quiet);
   }
+  if (bad_steps > 0) rc = 1;
   if (rc == 0 && ins_get_stats(ctx, &stats) == INS_OK && rank == 0 && !a->quiet)
     printf("replayed %lld steps in %.3f s (commit %.3f s, activity %.3f s)\n",
            (long long)stats.steps, stats.seconds_total, stats.seconds_setup, stats.seconds_activity);

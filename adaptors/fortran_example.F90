@@ -4,27 +4,60 @@
 ! along z.  Arrays are Fortran's own, passed in place: coordinates xyz(3, n),
 ! 1-based connectivity conn(8, n), a vector field vel(3, n).
 !
+! `pressure` is computed on demand through a bind(C) callback
+! (ins_field_nodal_callback), the other fields are arrays.
+!
 ! usage: fortran_example NX NY NZ STEPS CONFIG OUTDIR
 !   time t = step * 0.01 for step = 0 .. STEPS-1, as `mock_solver --problem box`.
+module box_pressure
+  use, intrinsic :: iso_c_binding
+  implicit none
+  private
+  real(c_double), parameter, public :: pi = 3.14159265358979323846_c_double
+  real(c_double), parameter, public :: wave_speed = 0.5_c_double
+  !> Node coordinates the callback reads (the solver's array).
+  real(c_double), pointer, public :: node_xyz(:, :) => null()
+  public :: pressure_cb
+contains
+  !> p = sin(2 pi (x - c t)) cos(pi y) cos(pi z / 2) for nodes first+1..first+count;
+  !> user points at the current time.
+  function pressure_cb(user, first, count, out) bind(C) result(r)
+    type(c_ptr), value :: user
+    integer(c_int64_t), value :: first, count
+    real(c_double) :: out(*)
+    integer(c_int) :: r
+    real(c_double), pointer :: time
+    integer(c_int64_t) :: n
+    real(c_double) :: x(3)
+    call c_f_pointer(user, time)
+    do n = 1, count
+      x = node_xyz(:, first + n)
+      out(n) = sin(2 * pi * (x(1) - wave_speed * time)) * cos(pi * x(2)) * cos(0.5_c_double * pi * x(3))
+    end do
+    r = 0
+  end function pressure_cb
+end module box_pressure
+
 program fortran_example
   use, intrinsic :: iso_c_binding
   use mpi
   use insitu
+  use box_pressure
   implicit none
 
-  real(c_double), parameter :: pi = 3.14159265358979323846_c_double, dt = 0.01_c_double
-  real(c_double), parameter :: wave_speed = 0.5_c_double
+  real(c_double), parameter :: dt = 0.01_c_double
   integer :: nx, ny, nz, nsteps, rank, nranks, ierr, k0, k1, nn, ne
   integer :: i, j, k, e, s, blk, st
   character(len=512) :: config, outdir, arg
-  real(c_double), allocatable, target :: xyz(:, :), pressure(:), vel(:, :), cx(:)
+  real(c_double), allocatable, target :: xyz(:, :), vel(:, :), cx(:)
   real(c_float), allocatable, target :: temperature(:), density(:)
   integer(c_int32_t), allocatable, target :: conn(:, :)
   integer(c_int64_t), allocatable, target :: gnode(:), gelem(:)
   type(ins_context) :: ctx
   type(ins_stats) :: stats
   character(len=:), allocatable :: ename
-  real(c_double) :: t, secs
+  real(c_double), target :: t
+  real(c_double) :: secs
   integer(c_int64_t) :: bytes, cells, total
 
   call MPI_Init(ierr)
@@ -55,7 +88,7 @@ program fortran_example
     nn = 0
   end if
   ne = nx * ny * (k1 - k0)
-  allocate(xyz(3, nn), pressure(nn), vel(3, nn), temperature(nn), gnode(nn))
+  allocate(xyz(3, nn), vel(3, nn), temperature(nn), gnode(nn))
   allocate(conn(8, ne), density(ne), cx(ne), gelem(ne))
   do k = k0, k1
     if (nn == 0) exit
@@ -91,7 +124,9 @@ program fortran_example
   call check(ins_mesh_set_global_node_ids(ctx, gnode), 'ins_mesh_set_global_node_ids')
   call check(ins_mesh_add_block(ctx, 1, INS_HEX8, conn, blk), 'ins_mesh_add_block')
   call check(ins_block_set_global_elem_ids(ctx, blk, gelem), 'ins_block_set_global_elem_ids')
-  call check(ins_field_nodal(ctx, 'pressure', INS_SCALAR, pressure), 'ins_field_nodal')
+  node_xyz => xyz
+  call check(ins_field_nodal_callback(ctx, 'pressure', INS_SCALAR, pressure_cb, c_loc(t)), &
+             'ins_field_nodal_callback')
   call check(ins_field_nodal(ctx, 'velocity', INS_VECTOR, vel), 'ins_field_nodal')
   call check(ins_field_nodal(ctx, 'temperature', INS_SCALAR, temperature), 'ins_field_nodal')
   call check(ins_field_element(ctx, 'density', blk, INS_SCALAR, density), 'ins_field_element')
@@ -124,7 +159,6 @@ contains
     integer :: n
     do n = 1, nn
       ph = 2 * pi * (xyz(1, n) - wave_speed * time)
-      pressure(n) = sin(ph) * cos(pi * xyz(2, n)) * cos(0.5_c_double * pi * xyz(3, n))
       vel(1, n) = 1 + 0.5_c_double * sin(ph)
       vel(2, n) = 0.25_c_double * cos(pi * xyz(2, n)) * sin(2 * pi * time)
       vel(3, n) = 0.1_c_double * sin(pi * xyz(3, n))

@@ -380,13 +380,34 @@ def check_config(tmp):
         fail("per-step lines: %s" % lines[:2] + lines[-1:])
 
 
+def check_list(tmp):
+    """--list shows how variables become fields."""
+    expect = {
+        "lcm__MiniErosion_mechanical_denudation_gold.e": [
+            "block 1 'bottom_block': 64 x HEX8", "displacement vector from displacement_1",
+            "Cauchy_Stress symtensor (mean of 8 integration points)",
+            "eqps scalar (mean of 8 integration points)", "cell_death scalar from cell_death"],
+        "blackbear__EqualValueEmbeddedConstraint_out.e": [
+            "block 2 '': 8 x EDGE2", "disp vector from disp_x disp_y disp_z",
+            "stress symtensor from stress_xx", "on blocks 1 2 3"],
+        "mastodon__seismic_force_test_z_out.e": ["block 0 '': 640 x HEX8", "time steps 27"],
+        "mastodon__STR_2D_3.e": ["75 x SHELL4", "5 x BAR2"],
+    }
+    for name, words in expect.items():
+        rc, so, se = run([os.path.join(DATA, name), "--list"])
+        text = " ".join(so.split())
+        for w in words:
+            if rc != 0 or w not in text:
+                fail("%s --list: %r not in the listing (exit %d)" % (name, w, rc))
+
+
 def main():
     if not os.access(REPLAY, os.X_OK):
         print("exodus_replay not built (%s)" % REPLAY)
         return 77
     tmp = tempfile.mkdtemp(prefix="test_exodus_")
     try:
-        for check in (check_errors, check_face_counts, check_death, check_config, check_ranks):
+        for check in (check_errors, check_list, check_face_counts, check_death, check_config, check_ranks):
             check(tmp)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
