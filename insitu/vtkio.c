@@ -12,6 +12,7 @@
 #include "internal.h"
 
 #include <mpi.h>
+#include <stdlib.h>
 #include <zlib.h>
 
 #if defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_BIG_ENDIAN__
@@ -436,6 +437,15 @@ static ins_status pvtp_body(ins_context ctx, ins_file *f, const decls *d, const 
   return ins_file_printf(e, f, "  </PPolyData>\n</VTKFile>\n");
 }
 
+/* Shortest text that reads back as the same double (0.025, not 0.025000000000000001). */
+static const char *fmt_time(char *buf, size_t len, double t) {
+  for (int prec = 15; prec <= 17; prec++) {
+    snprintf(buf, len, "%.*g", prec, t);
+    if (strtod(buf, NULL) == t) break;
+  }
+  return buf;
+}
+
 static ins_status pvd_body(ins_err *e, ins_file *f, const ins_extract *ex, int64_t n) {
   char nb[6 * INS_NAME_MAX + 8];
   xml_attr(nb, sizeof nb, ex->name);
@@ -444,11 +454,13 @@ static ins_status pvd_body(ins_err *e, ins_file *f, const ins_extract *ex, int64
                           "<VTKFile type=\"Collection\" version=\"0.1\" byte_order=\"%s\">\n"
                           "  <Collection>\n",
                           INS_BYTE_ORDER));
+  char tb[32];
   for (int64_t i = 0; i < n; i++)
     INS_TRY(ins_file_printf(e, f,
-                            "    <DataSet timestep=\"%.17g\" group=\"\" part=\"0\" "
+                            "    <DataSet timestep=\"%s\" group=\"\" part=\"0\" "
                             "file=\"%s/%s_s%08lld.pvtp\"/>\n",
-                            ex->out_time[i], nb, nb, (long long)ex->out_step[i]));
+                            fmt_time(tb, sizeof tb, ex->out_time[i]), nb, nb,
+                            (long long)ex->out_step[i]));
   return ins_file_printf(e, f, "  </Collection>\n</VTKFile>\n");
 }
 

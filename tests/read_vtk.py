@@ -9,7 +9,11 @@ the file cannot be read.
       [--expect-point-array NAME[:NCOMP]]... [--expect-cell-array NAME[:NCOMP]]...
       [--expect-values NAME=v0,v1,...]... [--expect-area A] [--tol T]
       [--expect-pieces N] [--expect-normals] [--quiet]
+  read_vtk.py --batch LISTFILE
   read_vtk.py --self-test
+
+--batch runs one check per line of LISTFILE (a file and its options, shell
+quoting) in one process, and exits with the worst status.
 
 --self-test writes a cube with VTK's own writers (.vtp raw and zlib, .pvtp,
 .pvd) and checks that right expectations pass and wrong ones fail.
@@ -187,13 +191,20 @@ def self_test():
             ("cube.pvd", "--expect-steps 3 --quiet", 1),
             ("cut.vtp", "--quiet", 2), ("missing.vtp", "--quiet", 2),
         ]
+        with open(os.path.join(d, "list"), "w") as f:
+            f.write("%s %s\n%s --expect-points 23 --quiet\n"
+                    % (os.path.join(d, "raw.vtp"), ok, os.path.join(d, "zlib.vtp")))
+        with open(os.path.join(d, "good"), "w") as f:
+            f.write("%s %s\n%s %s\n" % (os.path.join(d, "raw.vtp"), ok,
+                                        os.path.join(d, "cube.pvd"), ok))
+        cases += [("--batch", os.path.join(d, "list"), 1), ("--batch", os.path.join(d, "good"), 0)]
         bad = 0
         for name, args, want in cases:
             sink = io.StringIO()
             code = 0
             with contextlib.redirect_stdout(sink), contextlib.redirect_stderr(sink):
                 try:
-                    main([os.path.join(d, name)] + args.split())
+                    main([name if name == "--batch" else os.path.join(d, name)] + args.split())
                 except SystemExit as exc:
                     code = exc.code or 0
             if code != want:
@@ -203,9 +214,27 @@ def self_test():
         sys.exit(1 if bad else 0)
 
 
+def batch(listfile):
+    import shlex
+    worst = 0
+    with open(listfile) as f:
+        lines = [ln for ln in f if ln.strip()]
+    for ln in lines:
+        try:
+            main(shlex.split(ln))
+        except SystemExit as exc:
+            code = exc.code if isinstance(exc.code, int) else 1
+            if code:
+                print("read_vtk.py: failed: %s" % ln.strip(), file=sys.stderr)
+            worst = max(worst, code)
+    sys.exit(worst)
+
+
 def main(argv):
     if argv == ["--self-test"]:
         self_test()
+    if len(argv) == 2 and argv[0] == "--batch":
+        batch(argv[1])
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("file")
     ap.add_argument("--step", type=int, default=-1)

@@ -52,13 +52,29 @@ static const char *script(void) {
   return path;
 }
 
-/* Run read_vtk.py on `file` with the given expectation arguments; 0 = all met. */
-static int check(const char *file, const char *args) {
+/* Checks are queued (one line per file: the file and read_vtk.py options)
+ * and run together in one Python process by check_run(); 0 = all met. */
+static sbuf queue;
+
+static void check(const char *file, const char *args) {
+  sb_add(&queue, "'%s' --quiet %s\n", file, args);
+}
+
+static int check_run(void) {
+  char list[300];
+  snprintf(list, sizeof list, "%s/checks.txt", dir);
+  FILE *f = fopen(list, "w");
+  if (!f) return -1;
+  fputs(queue.s ? queue.s : "", f);
+  fclose(f);
   sbuf cmd = {0};
-  sb_add(&cmd, "/usr/bin/python3 '%s' '%s' --quiet %s", script(), file, args);
+  sb_add(&cmd, "/usr/bin/python3 '%s' --batch '%s'", script(), list);
   int rc = system(cmd.s);
-  if (rc != 0) fprintf(stderr, "failed: %s\n", cmd.s);
+  if (rc != 0) fprintf(stderr, "failed: %s:\n%s", cmd.s, queue.s ? queue.s : "");
   free(cmd.s);
+  free(queue.s);
+  queue = (sbuf){0};
+  unlink(list);
   return rc;
 }
 
@@ -174,7 +190,7 @@ static void check_box(const char *path, ins_polydata *pd) {
   for (int i = 0; i < pd->npa; i++) add_values(&a, pd->pa[i].name, &pd->pa[i], NULL, 0);
   for (int i = 0; i < pd->nca; i++) add_values(&a, pd->ca[i].name, &pd->ca[i], NULL, 0);
   add_values(&a, "Points", NULL, pd->pts, pd->npts);
-  assert_int_equal(check(path, a.s), 0);
+  check(path, a.s);
   free(a.s);
 }
 
@@ -201,6 +217,7 @@ static void test_box(void **state) {
     free(text);
     check_box(path, &pd);
   }
+  assert_int_equal(check_run(), 0);
   ins_pd_free(&pd);
 }
 
@@ -217,16 +234,16 @@ static void test_empty(void **state) {
   for (int z = 0; z < 2; z++) {
     snprintf(path, sizeof path, "%s/empty%d.vtp", dir, z);
     assert_int_equal(ins_vtp_write(&e, path, &pd, z, NULL), INS_OK);
-    assert_int_equal(check(path, "--expect-points 0 --expect-cells 0 --expect-area 0 "
-                                 "--expect-point-array Normals:3 --expect-cell-array material:1 "
-                                 "--expect-cell-array element_id:1"),
-                     0);
+    check(path, "--expect-points 0 --expect-cells 0 --expect-area 0 "
+                "--expect-point-array Normals:3 --expect-cell-array material:1 "
+                "--expect-cell-array element_id:1");
   }
   /* Nothing at all, not even arrays. */
   ins_pd_free(&pd);
   snprintf(path, sizeof path, "%s/nothing.vtp", dir);
   assert_int_equal(ins_vtp_write(&e, path, &pd, true, NULL), INS_OK);
-  assert_int_equal(check(path, "--expect-points 0 --expect-cells 0"), 0);
+  check(path, "--expect-points 0 --expect-cells 0");
+  assert_int_equal(check_run(), 0);
   ins_pd_free(&pd);
 }
 
@@ -265,8 +282,9 @@ static void test_grid_multiblock(void **state) {
     snprintf(args, sizeof args,
              "--expect-points 10201 --expect-verts 10201 --expect-polys 10000 --expect-area 1 "
              "--tol 1e-9 --expect-cell-array element_id:1");
-    assert_int_equal(check(path, args), 0);
+    check(path, args);
   }
+  assert_int_equal(check_run(), 0);
   /* Raw: the exact sum of the blocks; zlib shrinks this regular data. */
   int64_t raw = (int64_t)(10201 * 24 + 10201 * 16 + 10000 * 40 + 20201 * 8);
   assert_true(size[0] > raw && size[0] < raw + 4096);
@@ -399,10 +417,10 @@ static void test_series(void **state) {
              "--expect-area %d --expect-cell-array material:1 --expect-point-array Normals:3 "
              "--expect-normals",
              size, nonempty, 4 * nonempty, nonempty);
-    assert_int_equal(check(path, args), 0);
+    check(path, args);
     char a0[600];
     snprintf(a0, sizeof a0, "--step 0 %s", args);
-    assert_int_equal(check(path, a0), 0);
+    check(path, a0);
     /* Rank 0's pvtp and pvd bytes are counted too. */
     assert_true(ctx.stats.bytes_written > 3 * mine);
   } else {
@@ -430,18 +448,30 @@ static void test_series(void **state) {
     snprintf(path, sizeof path, "%s/out/skin", dir);
     assert_int_equal(temporaries(path), 0);
     snprintf(path, sizeof path, "%s/out/skin.pvd", dir);
-    assert_int_equal(check(path, "--expect-steps 2"), 0);
+    check(path, "--expect-steps 2");
+    assert_int_equal(check_run(), 0);
   }
 
-  /* And the next step works again. */
+  /* And the next step works again.  Only the last rank has "extra": the
+   * other pieces must carry it too (filled), or VTK's reader refuses them. */
   ctx.step = 20;
   ctx.time = 3.0;
+  if (rank == size - 1) {
+    void *d;
+    ins_err e = {0};
+    assert_int_equal(ins_pd_point_array(&e, &ex.pd, "extra", 2, INS_FLOAT64, ex.pd.npts, &d),
+                     INS_OK);
+    memset(d, 0, (size_t)ex.pd.npts * 16);
+  }
   assert_int_equal(ins_vtk_write_step(&ctx, &ex), INS_OK);
   assert_int_equal(ex.n_out, 3);
   if (rank == 0) {
-    snprintf(args, sizeof args, "--expect-steps 3 --expect-pieces %d --expect-area %d", size,
-             nonempty);
-    assert_int_equal(check(path, args), 0);
+    snprintf(args, sizeof args,
+             "--expect-steps 3 --expect-pieces %d --expect-area %d --expect-point-array extra:2 "
+             "--expect-cell-array material:1",
+             size, nonempty);
+    check(path, args);
+    assert_int_equal(check_run(), 0);
   }
   ins_pd_free(&ex.pd);
   ins_free(ex.out_step);
