@@ -90,8 +90,8 @@ typedef struct ins_overlay {
   const char *title;       /* scene title, or NULL */
   float fg[3];             /* text colour 0..1 */
 } ins_overlay;
-/* Colour bar along the right edge (ticks with labels at lo, hi and three
- * values between) and text in the upper-left corner. */
+/* Colour bar along the right edge (labelled ticks at round values: 1, 2 or 5
+ * times a power of ten, about five of them) and text in the upper-left corner. */
 ins_status ins_overlay_draw(ins_err *e, ins_font *font, ins_image *img, const ins_overlay *ov);
 
 /* ---------------------------------------------------------------- rendering */

@@ -291,12 +291,22 @@ ins_status ins_overlay_draw(ins_err *e, ins_font *font, ins_image *img, const in
   fill_rect(img, bx0 - 1, by0 - 1, bx0, by1 + 1, fg);
   fill_rect(img, bx1, by0 - 1, bx1 + 1, by1 + 1, fg);
   int tick = bw / 3 > 3 ? bw / 3 : 3;
-  for (int k = 0; k <= 4; k++) {
-    double v = cb->lo + k * (cb->hi - cb->lo) / 4.0;
-    int y = by1 - 1 - (int)lrint(k * (bh - 1) / 4.0);
+  /* ticks at "nice" values (1, 2 or 5 times a power of ten) inside the range */
+  double span = cb->hi - cb->lo, step = 1;
+  if (span > 0 && isfinite(span)) {
+    double raw = span / 4, mag = pow(10, floor(log10(raw))), f = raw / mag;
+    step = (f < 1.5 ? 1 : f < 3.5 ? 2 : f < 7.5 ? 5 : 10) * mag;
+  }
+  double first = span > 0 && isfinite(span) ? ceil(cb->lo / step - 1e-9) * step : cb->lo;
+  for (int k = 0; k <= 10; k++) {
+    double v = first + k * step;
+    if (span > 0 && v > cb->hi + 1e-9 * span) break;
+    if (!(span > 0) && k > 0) break;
+    double t = span > 0 ? (v - cb->lo) / span : 0.5;
+    int y = by1 - 1 - (int)lrint(t * (bh - 1));
     fill_rect(img, bx0 - tick, y, bx0, y + 1, fg);
     char lab[32];
-    snprintf(lab, sizeof lab, "%.3g", fabs(v) < 1e-12 * (fabs(cb->lo) + fabs(cb->hi)) ? 0.0 : v);
+    snprintf(lab, sizeof lab, "%.3g", fabs(v) < 1e-9 * step ? 0.0 : v);
     int w = ins_text_width(font, lab);
     INS_TRY(ins_text_draw(e, font, img, bx0 - tick - 3 - w, y + asc / 2 - 1, lab, fg));
   }
