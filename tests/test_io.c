@@ -275,6 +275,36 @@ static void test_open_missing_dir(void **state) {
   assert_non_null(strstr(e.msg, strerror(ENOENT)));
 }
 
+/* Allocation failures: out of memory is a status, nothing is leaked and no
+ * temporary is left behind. */
+static void test_nomem(void **state) {
+  (void)state;
+  unsigned char *d = pattern(6);
+  char path[300];
+  snprintf(path, sizeof path, "%s/nomem.bin", dir);
+  int64_t live = ins__alloc_live_bytes();
+  int failed = 0, n;
+  ins_status st = INS_ERR_NOMEM;
+  for (n = 1; n < 50 && st != INS_OK; n++) {
+    ins_err e = {0};
+    ins__alloc_fail_at(n);
+    st = write_file(&e, path, d, NULL);
+    ins__alloc_fail_at(0);
+    assert_true(st == INS_OK || st == INS_ERR_NOMEM);
+    if (st == INS_ERR_NOMEM) {
+      failed++;
+      assert_non_null(strstr(e.msg, path));
+      assert_int_equal(entries(dir), 0);
+    }
+    assert_int_equal(ins__alloc_live_bytes(), live);
+  }
+  assert_int_equal(st, INS_OK);
+  assert_true(failed > 0);
+  check_content(path, d);
+  unlink(path);
+  free(d);
+}
+
 static void test_mkdir_p(void **state) {
   (void)state;
   char d[300], file[300];
@@ -308,6 +338,7 @@ int main(void) {
       cmocka_unit_test(test_eintr),
       cmocka_unit_test(test_abort_and_long_printf),
       cmocka_unit_test(test_open_missing_dir),
+      cmocka_unit_test(test_nomem),
       cmocka_unit_test(test_mkdir_p),
   };
   return cmocka_run_group_tests(tests, setup, teardown);

@@ -335,6 +335,41 @@ static void test_errors(void **state) {
   ins_pd_free(&pd);
 }
 
+/* Every allocation of a compressed write failing in turn: out of memory is a
+ * status, the earlier file stays, nothing leaks, no temporaries. */
+static void test_nomem(void **state) {
+  (void)state;
+  if (rank != 0) return;
+  ins_polydata pd = {0};
+  box_make(&pd);
+  ins_err e = {0};
+  char path[512];
+  snprintf(path, sizeof path, "%s/nomem.vtp", dir);
+  assert_int_equal(ins_vtp_write(&e, path, &pd, false, NULL), INS_OK);
+  char *before = slurp(path);
+  int64_t live = ins__alloc_live_bytes();
+  int failed = 0;
+  ins_status st = INS_ERR_NOMEM;
+  for (int n = 1; n < 200 && st != INS_OK; n++) {
+    ins__alloc_fail_at(n);
+    st = ins_vtp_write(&e, path, &pd, true, NULL);
+    ins__alloc_fail_at(0);
+    assert_true(st == INS_OK || st == INS_ERR_NOMEM);
+    assert_int_equal(ins__alloc_live_bytes(), live);
+    assert_int_equal(temporaries(dir), 0);
+    if (st != INS_OK) {
+      failed++;
+      char *now = slurp(path);
+      assert_string_equal(now, before);
+      free(now);
+    }
+  }
+  assert_int_equal(st, INS_OK);
+  assert_true(failed >= 5);
+  free(before);
+  ins_pd_free(&pd);
+}
+
 /* ------------------------------------------------------------- parallel */
 
 /* Rank r holds the unit square [r, r+1] x [0, 1] with "Normals" and
@@ -534,6 +569,7 @@ int main(int argc, char **argv) {
       cmocka_unit_test(test_empty),
       cmocka_unit_test(test_grid_multiblock),
       cmocka_unit_test(test_errors),
+      cmocka_unit_test(test_nomem),
       cmocka_unit_test(test_series),
       cmocka_unit_test(test_bad_dir),
   };
