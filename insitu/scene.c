@@ -821,7 +821,9 @@ static ins_status render_frame(ins_context ctx, scene *s, bool tween, int64_t ke
       for (int r = 0; r < s->nrec; r++) {
         ins_recorder *rec = &s->rec[r];
         bool was_open = rec->opened;
+        int64_t b0 = rec->bytes;
         ins_status rst = ins_recorder_frame(e, rec, &f);
+        ctx->stats.bytes_written += rec->bytes - b0;
         if (!was_open && rec->warning[0]) warn(ctx, "%s", rec->warning);
         if (rst != INS_OK && st == INS_OK) {
           st = rst;
