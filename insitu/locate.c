@@ -302,34 +302,58 @@ ins_status ins_loc_build(ins_err *e, const ins_mesh *m, ins_locator *L) {
     return INS_ERR(e, INS_ERR_NOMEM, "out of memory building the point-location index (%lld hexes)",
                    (long long)n);
   }
-  for (int64_t i = 0; i < m->n_nodes; i++) ins_node_xyz(m, i, L->x0 + 3 * i);
+  {
+    double *x0 = L->x0;
+#pragma omp parallel for num_threads(ins_threads_get()) schedule(static) if (m->n_nodes > 100000)
+    for (int64_t i = 0; i < m->n_nodes; i++) ins_node_xyz(m, i, x0 + 3 * i);
+  }
   double lo[3] = {DBL_MAX, DBL_MAX, DBL_MAX}, hi[3] = {-DBL_MAX, -DBL_MAX, -DBL_MAX};
   double diag = 0.0;
   for (int b = 0; b < m->n_blocks; b++) {
     const ins_block *bk = &m->blocks[b];
     if (bk->type != INS_HEX8) continue;
+    const double *x0 = L->x0;
+    float *box = L->box + 6 * bk->first;
+    double l0 = DBL_MAX, l1 = DBL_MAX, l2 = DBL_MAX, h0 = -DBL_MAX, h1 = -DBL_MAX, h2 = -DBL_MAX;
+    double dsum = 0.0;
+#pragma omp parallel for num_threads(ins_threads_get()) schedule(static) if (bk->n > 100000) \
+    reduction(min : l0, l1, l2) reduction(max : h0, h1, h2) reduction(+ : dsum)
     for (int64_t k = 0; k < bk->n; k++) {
       double bl[3] = {DBL_MAX, DBL_MAX, DBL_MAX}, bh[3] = {-DBL_MAX, -DBL_MAX, -DBL_MAX};
+      /* Node numbers are in no spatial order: ask for the coordinates of an
+       * element ahead while this one waits for memory. */
+      if (k + 8 < bk->n)
+        for (int j = 0; j < 8; j++) __builtin_prefetch(x0 + 3 * ins_block_node(bk, k + 8, j));
       for (int j = 0; j < 8; j++) {
-        const double *x = L->x0 + 3 * ins_block_node(bk, k, j);
+        const double *x = x0 + 3 * ins_block_node(bk, k, j);
         for (int d = 0; d < 3; d++) {
           bl[d] = fmin(bl[d], x[d]);
           bh[d] = fmax(bh[d], x[d]);
         }
       }
-      float *bx = L->box + 6 * (bk->first + k);
+      float *bx = box + 6 * k;
       for (int d = 0; d < 3; d++) {
         bx[d] = (float)bl[d];
         bx[3 + d] = (float)bh[d];
-        lo[d] = fmin(lo[d], bl[d]);
-        hi[d] = fmax(hi[d], bh[d]);
       }
-      diag += sqrt((bh[0] - bl[0]) * (bh[0] - bl[0]) + (bh[1] - bl[1]) * (bh[1] - bl[1]) +
-                   (bh[2] - bl[2]) * (bh[2] - bl[2]));
+      l0 = fmin(l0, bl[0]);
+      l1 = fmin(l1, bl[1]);
+      l2 = fmin(l2, bl[2]);
+      h0 = fmax(h0, bh[0]);
+      h1 = fmax(h1, bh[1]);
+      h2 = fmax(h2, bh[2]);
+      dsum += fmax(bh[0] - bl[0], fmax(bh[1] - bl[1], bh[2] - bl[2]));
     }
+    lo[0] = fmin(lo[0], l0);
+    lo[1] = fmin(lo[1], l1);
+    lo[2] = fmin(lo[2], l2);
+    hi[0] = fmax(hi[0], h0);
+    hi[1] = fmax(hi[1], h1);
+    hi[2] = fmax(hi[2], h2);
+    diag += dsum;
   }
   L->h_mean = n > 0 ? diag / (double)n : 0.0;
-  L->margin = 0.1 * L->h_mean;
+  L->margin = 0.05 * L->h_mean;
   if (n == 0) {
     L->dim[0] = L->dim[1] = L->dim[2] = 1;
     L->cell_start = ins_calloc(2, sizeof *L->cell_start);
@@ -360,8 +384,9 @@ ins_status ins_loc_build(ins_err *e, const ins_mesh *m, ins_locator *L) {
       nd++;
     }
   }
-  /* About one cell per element. */
-  double cell = nd > 0 ? pow(vol / (double)n, 1.0 / nd) : 1.0;
+  /* About four elements per cell: a box (an element and its margin) then
+   * touches about five cells, and a query tests about twenty boxes. */
+  double cell = nd > 0 ? pow(4.0 * vol / (double)n, 1.0 / nd) : 1.0;
   int64_t ncell = 1;
   for (int d = 0; d < 3; d++) {
     double k = cell > 0 ? ceil(ext[d] / cell) : 1.0;

@@ -65,7 +65,8 @@ void ins_loc_sample(const ins_mesh *m, const ins_field *f, int64_t h, const int6
                     const double N[8], double *out);
 
 /* ---------------------------------------------------------------- index */
-/* Uniform grid over element bounding boxes.  Boxes are grown by `margin`, and
+/* Uniform grid over element bounding boxes (about four elements per cell).
+ * Boxes are grown by `margin` (5% of the mean element size), and
  * a snapshot of the node coordinates is kept, so a Lagrangian mesh can move by
  * up to the margin before the index must be rebuilt (ins_loc_refresh). */
 typedef struct ins_locator {
@@ -79,7 +80,7 @@ typedef struct ins_locator {
   int32_t *cell_elem;
   double *x0;            /* node coordinates at build time, 3 per node */
   double margin;         /* box growth (a fraction of the mean element size) */
-  double h_mean;         /* mean element box diagonal */
+  double h_mean;         /* mean of the largest box extent of the elements */
   int64_t n_builds;
   double build_seconds;  /* last build */
 } ins_locator;
