@@ -93,6 +93,85 @@ ins_status ins_pd_keep_lines(ins_err *e, const ins_mesh *m, const uint8_t *beam_
   return INS_OK;
 }
 
+/* ---------------------------------------------------------------- seams */
+
+static uint64_t hash_pair(const double *pq) {
+  uint64_t h = 0x9E3779B97F4A7C15ull;
+  for (int k = 0; k < 6; k++) {
+    double v = pq[k] == 0 ? 0.0 : pq[k];
+    uint64_t u;
+    memcpy(&u, &v, sizeof u);
+    h ^= u + 0x9E3779B97F4A7C15ull + (h << 6) + (h >> 2);
+  }
+  h ^= h >> 31;
+  h *= 0xBF58476D1CE4E5B9ull;
+  return h ^ (h >> 29);
+}
+
+/* p, q in lexicographic order into out[6]. */
+static void order_pair(const double *p, const double *q, double *out) {
+  bool swap = p[0] != q[0] ? p[0] > q[0] : p[1] != q[1] ? p[1] > q[1] : p[2] > q[2];
+  memcpy(out, swap ? q : p, 3 * sizeof *out);
+  memcpy(out + 3, swap ? p : q, 3 * sizeof *out);
+}
+
+void ins_seam_free(ins_seam *s) {
+  ins_free(s->xyz);
+  ins_free(s->tab);
+  memset(s, 0, sizeof *s);
+}
+
+bool ins_seam_has(const ins_seam *s, const double *p, const double *q) {
+  if (!s || s->n == 0) return false;
+  double pq[6];
+  order_pair(p, q, pq);
+  uint64_t mask = (uint64_t)s->cap - 1;
+  for (uint64_t h = hash_pair(pq) & mask; s->tab[h] >= 0; h = (h + 1) & mask)
+    if (memcmp(s->xyz + 6 * s->tab[h], pq, sizeof pq) == 0) return true;
+  return false;
+}
+
+ins_status ins_seam_build(ins_context ctx, const ins_extract *ex, const ins_field *disp,
+                          ins_seam *s) {
+  ins_err *e = &ctx->err;
+  const ins_seva *sv = &ctx->seva;
+  const ins_mesh *m = &ctx->mesh;
+  s->n = 0;
+  if (!ctx->seva_built || sv->n_remote == 0) return INS_OK;
+  INS_TRY(ins_reserve(e, (void **)&s->xyz, &s->xyz_cap, 6 * 4 * sv->n_remote, sizeof *s->xyz));
+  for (int64_t k = 0; k < sv->n_remote; k++) {
+    int64_t slot = sv->remote_slot[k], local;
+    int b = ins_mesh_find_elem(m, INS_HEX8, slot / 6, &local);
+    if (b < 0) continue;
+    double x[4][3];
+    int64_t nd[4];
+    for (int j = 0; j < 4; j++) {
+      nd[j] = ins_block_node(&m->blocks[b], local, ins_hex_face[slot % 6][j]);
+      ins_extract_node_xyz(ctx, ex, disp, nd[j], x[j]);
+    }
+    for (int j = 0; j < 4; j++)
+      if (nd[j] != nd[(j + 1) & 3]) order_pair(x[j], x[(j + 1) & 3], s->xyz + 6 * s->n++);
+  }
+  int64_t cap = 16;
+  while (cap < 2 * s->n) cap *= 2;
+  if (cap > s->cap) {
+    ins_free(s->tab);
+    s->cap = 0;
+    s->tab = ins_malloc((size_t)cap * sizeof *s->tab);
+    INS_CHECK(e, s->tab, INS_ERR_NOMEM, "edges: out of memory for %lld seam edges",
+              (long long)s->n);
+    s->cap = cap;
+  }
+  for (int64_t i = 0; i < s->cap; i++) s->tab[i] = -1;
+  uint64_t mask = (uint64_t)s->cap - 1;
+  for (int64_t i = 0; i < s->n; i++) {
+    uint64_t h = hash_pair(s->xyz + 6 * i) & mask;
+    while (s->tab[h] >= 0) h = (h + 1) & mask;
+    s->tab[h] = i;
+  }
+  return INS_OK;
+}
+
 /* ---------------------------------------------------------------- edges kernel */
 
 typedef struct edge_rec {
@@ -193,7 +272,8 @@ static ins_status emit_edge(ins_err *e, const ins_polydata *in, edges_work *w, i
 }
 
 static ins_status edges_run(ins_err *e, const ins_polydata *in, double angle, bool boundary,
-                            edges_work *w, ins_polydata *out, uint8_t **kinds, int64_t *kcap) {
+                            const ins_seam *seam, edges_work *w, ins_polydata *out,
+                            uint8_t **kinds, int64_t *kcap) {
   int64_t np = in->npts > 0 ? in->npts : 1;
   int64_t ne = in->npolys ? in->poly_off[in->npolys] : 0;
   w->canon = ins_malloc((size_t)np * sizeof *w->canon);
@@ -220,7 +300,8 @@ static ins_status edges_run(ins_err *e, const ins_polydata *in, double angle, bo
     while (j < n && w->ed[j].a == w->ed[i].a && w->ed[j].b == w->ed[i].b) j++;
     int uses = (int)(j - i);
     if (uses == 1 && boundary) {
-      INS_TRY(emit_edge(e, in, w, out, &w->ed[i], 0, kinds, kcap));
+      if (!ins_seam_has(seam, in->pts + 3 * w->ed[i].a, in->pts + 3 * w->ed[i].b))
+        INS_TRY(emit_edge(e, in, w, out, &w->ed[i], 0, kinds, kcap));
     } else if (uses == 2 && angle < 180) {
       double n1[3], n2[3];
       poly_normal(in, w->ed[i].poly, n1);
@@ -257,14 +338,14 @@ static ins_status edges_run(ins_err *e, const ins_polydata *in, double angle, bo
 }
 
 ins_status ins_pd_edges(ins_err *e, const ins_polydata *in, double angle, bool boundary,
-                        ins_polydata *out) {
+                        const ins_seam *seam, ins_polydata *out) {
   INS_CHECK(e, in != out, INS_ERR_ARG, "edges: input and output polydata must differ");
   INS_CHECK(e, angle >= 0 && angle <= 180, INS_ERR_ARG, "edges: angle %g outside 0..180", angle);
   ins_pd_reset(out);
   edges_work w = {0};
   uint8_t *kinds = NULL;
   int64_t kcap = 0;
-  ins_status st = edges_run(e, in, angle, boundary, &w, out, &kinds, &kcap);
+  ins_status st = edges_run(e, in, angle, boundary, seam, &w, out, &kinds, &kcap);
   ins_free(w.canon);
   ins_free(w.map);
   ins_free(w.ed);
@@ -284,12 +365,14 @@ typedef struct edges_priv {
   ins_cfg_node *of_node;
   const ins_extract *src;
   ins_polydata surf;        /* the external surface, when there is no source */
+  ins_seam seam;
 } edges_priv;
 
 static void edges_destroy(ins_extract *ex) {
   edges_priv *p = ex->priv;
   if (!p) return;
   ins_pd_free(&p->surf);
+  ins_seam_free(&p->seam);
   ins_free(p);
   ex->priv = NULL;
 }
@@ -313,14 +396,24 @@ static ins_status edges_parse(ins_context ctx, ins_extract *ex, ins_cfg_node *no
   return INS_OK;
 }
 
+/* Boundary edges along partition seams (edges of faces paired with another
+ * rank) continue on the other rank: they are not drawn.  The seam is found by
+ * the coordinates of the nodes, computed as the source surface computed its
+ * points, so this holds for node-based sources (the mesh surface, surface,
+ * threshold, reference extracts). */
 static ins_status edges_run_extract(ins_context ctx, ins_extract *ex) {
   edges_priv *p = ex->priv;
+  const ins_extract *geo = p->src ? p->src : ex;
   const ins_polydata *in = p->src ? &p->src->pd : &p->surf;
   if (!p->src) {
     INS_TRY(ins_surface_build(ctx, ex, &ctx->st, NULL, &p->surf, 180.0));
     INS_TRY(ins_pd_keep_lines(&ctx->err, &ctx->mesh, NULL, &p->surf));
   }
-  return ins_pd_edges(&ctx->err, in, p->angle, p->boundary, &ex->pd);
+  ins_field *disp = NULL;
+  if (geo->displacement_field && geo->displacement_scale != 0.0)
+    INS_TRY(ins_field_resolve(ctx, geo->displacement_field, &disp));
+  INS_TRY(ins_seam_build(ctx, geo, disp, &p->seam));
+  return ins_pd_edges(&ctx->err, in, p->angle, p->boundary, &p->seam, &ex->pd);
 }
 
 const ins_extract_ops ins_extract_edges_ops = {
@@ -383,6 +476,11 @@ static ins_status ref_parse(ins_context ctx, ins_extract *ex, ins_cfg_node *node
 static ins_status ref_prepare(ins_context ctx, ins_extract *ex) {
   ref_priv *p = ex->priv;
   const ins_seva *s = &ctx->seva;
+  /* A commit retried after a failure prepares again: drop the earlier buffers. */
+  ins_seva_state_free(&p->st);
+  ins_free(p->shell_off);
+  ins_free(p->beam_sel);
+  p->shell_off = p->beam_sel = NULL;
   INS_TRY(ins_seva_state_init(&ctx->err, s, &p->st));
   p->shell_off = ins_calloc((size_t)(s->n_shell > 0 ? s->n_shell : 1), 1);
   p->beam_sel = ins_calloc((size_t)(ctx->mesh.n_beam > 0 ? ctx->mesh.n_beam : 1), 1);

@@ -102,6 +102,7 @@ typedef struct pass {
   int64_t first;
   ins_err *e;
   int64_t used; /* table entries in use */
+  const ins_mesh *m;
 } pass;
 
 /* Insert vertex i (known absent) into the table. */
@@ -266,7 +267,9 @@ static ins_status cut_hex(pass *ps, const hexcut *hc, const int64_t nd[8], const
     eid[k] = -1;
     int la = hex_edge[k][0], lb = hex_edge[k][1];
     if (s[la] == s[lb]) continue;
-    if (nd[la] > nd[lb]) {
+    /* An edge's vertex is computed from its end with the lower global id, so
+     * that ranks sharing the edge get the same bits. */
+    if (ins_node_gid(ps->m, nd[la]) > ins_node_gid(ps->m, nd[lb])) {
       int t = la;
       la = lb;
       lb = t;
@@ -551,7 +554,7 @@ ins_status ins_iso_levels(ins_err *e, ins_iso *iso, const ins_mesh *m, const ins
   for (int l0 = 0; l0 < nlev; l0 += INS_ISO_PASS) {
     int nl = nlev - l0 < INS_ISO_PASS ? nlev - l0 : INS_ISO_PASS;
     classify(scalar, m->n_nodes, lev + l0, nl, iso->sign, nth);
-    pass ps = {iso, iso->nv, e, 0};
+    pass ps = {iso, iso->nv, e, 0, m};
     /* A surface crosses O(n^(2/3)) of n hexes; start the table there. */
     double side = cbrt((double)m->n_hex);
     INS_TRY(hash_init(e, iso, (int64_t)(side * side)));
@@ -573,7 +576,7 @@ ins_status ins_iso_levels(ins_err *e, ins_iso *iso, const ins_mesh *m, const ins
         ins_iso *loc = &iso->loc[c];
         ins_iso_reset(loc);
         st[c] = hash_init(&te[c], loc, 2 * iso->nhit[c]);
-        pass pl = {loc, 0, &te[c], 0};
+        pass pl = {loc, 0, &te[c], 0, m};
         if (st[c] == INS_OK) st[c] = cut_hits(&pl, &job, iso->hit[c], iso->nhit[c]);
       }
       for (int c = 0; c < nc; c++)

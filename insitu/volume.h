@@ -12,8 +12,8 @@
 /* Node position for a kernel (e.g. deformed x + s*u); NULL = mesh coordinates. */
 typedef void (*ins_xyz_fn)(void *user, int64_t node, double p[3]);
 
-/* An isosurface vertex: it lies on the mesh edge (a, b), a < b local node
- * indices, at p = x_a + t (x_b - x_a).  g accumulates the field gradient over
+/* An isosurface vertex: it lies on the mesh edge (a, b) (local node indices,
+ * a the end with the lower global id), at p = x_a + t (x_b - x_a).  g accumulates the field gradient over
  * the hexes that share the edge (normalised by ins_iso_normals()).  A vertex
  * with a = -1 is the centroid of a loop inside one hex: the loop's vertex
  * count and indices are iso->cen[b], iso->cen[b+1 ...]. */
@@ -126,13 +126,27 @@ void ins_threshold_select(const ins_mesh *m, const ins_field *f, double lo, doub
  * cell arrays follow. */
 ins_status ins_pd_keep_lines(ins_err *e, const ins_mesh *m, const uint8_t *beam_keep,
                              ins_polydata *pd);
+/* The edges of the hex faces paired with a face on another rank, by the
+ * coordinates of their nodes (ins_extract_node_xyz with ex and disp). */
+typedef struct ins_seam {
+  int64_t n;
+  double *xyz;     /* 6 per edge: the endpoints in lexicographic order */
+  int64_t xyz_cap;
+  int64_t *tab;    /* open addressing: edge index, -1 empty */
+  int64_t cap;
+} ins_seam;
+ins_status ins_seam_build(ins_context ctx, const ins_extract *ex, const ins_field *disp,
+                          ins_seam *s);
+bool ins_seam_has(const ins_seam *s, const double *p, const double *q);
+void ins_seam_free(ins_seam *s);
 /* Edges of the polygons of `in` as 2-point lines (points that coincide
  * exactly are one): boundary edges (one polygon) when `boundary`, feature
  * edges (two polygons whose normals differ by more than `angle` degrees; 180:
  * none) and edges of three or more polygons.  Point arrays but "Normals" and
  * the cell arrays of the edge's first polygon are carried; cell array
- * "edge_kind" is 0 boundary, 1 feature, 2 non-manifold.  out != in. */
+ * "edge_kind" is 0 boundary, 1 feature, 2 non-manifold.  Boundary edges on
+ * the seam (NULL: none) are left out.  out != in. */
 ins_status ins_pd_edges(ins_err *e, const ins_polydata *in, double angle, bool boundary,
-                        ins_polydata *out);
+                        const ins_seam *seam, ins_polydata *out);
 
 #endif

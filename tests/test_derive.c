@@ -259,6 +259,10 @@ int main(int argc, char **argv) {
       cmocka_unit_test(test_errors),           cmocka_unit_test(test_in_extract),
   };
   int rc = cmocka_run_group_tests(tests, NULL, NULL);
+  if (ins__alloc_live_bytes() != 0) { /* everything the library allocated is freed */
+    fprintf(stderr, "%lld bytes still allocated\n", (long long)ins__alloc_live_bytes());
+    rc = 1;
+  }
   char cmd[300];
   snprintf(cmd, sizeof cmd, "rm -rf %s", out_dir);
   if (system(cmd) != 0) rc = 1;

@@ -656,5 +656,10 @@ int main(void) {
       cmocka_unit_test(test_interp_polydata),
       cmocka_unit_test(test_clip_plane),
   };
-  return cmocka_run_group_tests(tests, NULL, NULL);
+  int rc = cmocka_run_group_tests(tests, NULL, NULL);
+  if (ins__alloc_live_bytes() != 0) { /* everything the kernels allocated is freed */
+    fprintf(stderr, "%lld bytes still allocated\n", (long long)ins__alloc_live_bytes());
+    rc = 1;
+  }
+  return rc;
 }

@@ -31,6 +31,7 @@ typedef struct slab {
   tu_box b;
   int k0, k1;
   double *dist, *vel, *marker;
+  int32_t *mat;
   ins_context ctx;
   int blk;
 } slab;
@@ -54,6 +55,7 @@ static void slab_make(slab *s, const char *extracts) {
   s->dist = malloc((size_t)(nn + 1) * sizeof(double));
   s->vel = malloc((size_t)(3 * nn + 3) * sizeof(double));
   s->marker = malloc((size_t)(nh + 1) * sizeof(double));
+  s->mat = malloc((size_t)(nh + 1) * sizeof(int32_t));
   for (int64_t i = 0; i < nn; i++) {
     const double *x = s->b.xyz + 3 * i;
     s->dist[i] = dist(x);
@@ -64,6 +66,7 @@ static void slab_make(slab *s, const char *extracts) {
   for (int64_t e = 0; e < nh; e++) { /* element centre x index + z index */
     int64_t g = s->b.egid[e] - 1;
     s->marker[e] = (double)(g % NX) + 10.0 * (double)(g / (NX * NY));
+    s->mat[e] = g % NX >= 5 ? 2 : 1;
   }
   char cfg[2048];
   snprintf(cfg, sizeof cfg, "output: {dir: %s, every: 1}\nextracts:\n%s", out_dir, extracts);
@@ -76,6 +79,7 @@ static void slab_make(slab *s, const char *extracts) {
   assert_int_equal(ins_mesh_add_block(s->ctx, 1, INS_HEX8, nh, INS_INT64, s->b.conn, 0, &s->blk),
                    INS_OK);
   assert_int_equal(ins_block_set_global_elem_ids(s->ctx, s->blk, INS_INT64, s->b.egid), INS_OK);
+  assert_int_equal(ins_block_set_materials(s->ctx, s->blk, INS_INT32, s->mat), INS_OK);
   assert_int_equal(ins_field_nodal(s->ctx, "dist", INS_SCALAR, INS_FLOAT64, s->dist), INS_OK);
   assert_int_equal(ins_field_nodal(s->ctx, "velocity", INS_VECTOR, INS_FLOAT64, s->vel), INS_OK);
   assert_int_equal(ins_field_element(s->ctx, "marker", s->blk, INS_SCALAR, INS_FLOAT64, s->marker),
@@ -87,6 +91,7 @@ static void slab_free(slab *s) {
   free(s->dist);
   free(s->vel);
   free(s->marker);
+  free(s->mat);
   if (s->b.n_hex) tu_box_free(&s->b);
 }
 
@@ -281,6 +286,36 @@ static void test_surface_clip(void **state) {
   slab_free(&s);
 }
 
+/* A material's reference surface across slabs: the columns i >= 5 are
+ * material 2; no face between two of its elements on two ranks is drawn.
+ * Its feature edges are the 12 edges of that box. */
+static void test_reference_ranks(void **state) {
+  (void)state;
+  slab s;
+  slab_make(&s, "  m2: {type: reference, material: 2, fields: [dist]}\n"
+                "  m2_edges: {type: edges, of: m2}\n"
+                "  outline: {type: edges}\n");
+  ins_status st = ins_execute(s.ctx, 0, 0.0);
+  if (st != INS_OK) fail_msg("execute: %s", ins_last_error(s.ctx));
+  int64_t n;
+  double a;
+  totals(s.ctx, "m2", &n, &a);
+  int m = NX - 5;
+  assert_int_equal(n, 2 * (m * NY + NY * NZ + NZ * m));
+  double w = (double)m / NX;
+  if (fabs(a - 2 * (w + 1 + w)) > 1e-12) fail_msg("reference area %.15g", a);
+  ins_extract *ex = find_extract(s.ctx, "m2_edges");
+  int64_t nl = ex->pd.nlines, gnl;
+  MPI_Allreduce(&nl, &gnl, 1, MPI_INT64_T, MPI_SUM, MPI_COMM_WORLD);
+  /* the slabs' open rims along the partition seams are not boundary edges */
+  assert_int_equal(gnl, 4 * (m + NY + NZ));
+  ex = find_extract(s.ctx, "outline");
+  nl = ex->pd.nlines;
+  MPI_Allreduce(&nl, &gnl, 1, MPI_INT64_T, MPI_SUM, MPI_COMM_WORLD);
+  assert_int_equal(gnl, 4 * (NX + NY + NZ));
+  slab_free(&s);
+}
+
 int main(int argc, char **argv) {
   MPI_Init(&argc, &argv);
   MPI_Comm_rank(MPI_COMM_WORLD, &rank);
@@ -294,8 +329,13 @@ int main(int argc, char **argv) {
       cmocka_unit_test(test_iso_cut_ranks),
       cmocka_unit_test(test_threshold_ranks),
       cmocka_unit_test(test_surface_clip),
+      cmocka_unit_test(test_reference_ranks),
   };
   int rc = cmocka_run_group_tests(tests, NULL, NULL);
+  if (ins__alloc_live_bytes() != 0) { /* everything the library allocated is freed */
+    fprintf(stderr, "%lld bytes still allocated\n", (long long)ins__alloc_live_bytes());
+    rc = 1;
+  }
   MPI_Barrier(MPI_COMM_WORLD);
   if (rank == 0 && out_dir[0]) {
     char cmd[300];
