@@ -1,4 +1,13 @@
 # Benchmarks (not run by the test suite).  See bench/run.
+bench_inc = include_directories('../tests')
 bench_seva_exe = executable('bench_seva', files('bench_seva.c', '../tests/testutil.c'),
-  include_directories : include_directories('../tests'),
+  include_directories : bench_inc,
+  dependencies : [insitu_static_dep])
+bench_volume_exe = executable('bench_volume',
+  files('bench_volume.c', 'bench_util.c', '../tests/testutil.c'),
+  include_directories : bench_inc,
+  dependencies : [insitu_static_dep])
+bench_sampling_exe = executable('bench_sampling',
+  files('bench_sampling.c', 'bench_util.c', '../tests/testutil.c'),
+  include_directories : bench_inc,
   dependencies : [insitu_static_dep])
