@@ -423,11 +423,15 @@ static void test_series(void **state) {
   rank_square(&ex.pd);
   const int64_t steps[3] = {5, 10, 10};
   const double times[3] = {0.5, 1.25, 1.5};
+  int64_t live = 0;
   for (int k = 0; k < 3; k++) {
     ctx.step = steps[k];
     ctx.time = times[k];
     assert_int_equal(ins_vtk_write_step(&ctx, &ex), INS_OK);
+    /* Rewriting a step allocates nothing that stays. */
+    if (k == 1) live = ins__alloc_live_bytes();
   }
+  assert_int_equal(ins__alloc_live_bytes(), live);
   /* Step 10 written twice: one entry, with the later time. */
   assert_int_equal(ex.n_out, 2);
   assert_int_equal(ex.out_step[1], 10);
