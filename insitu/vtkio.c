@@ -404,8 +404,10 @@ static ins_status gather_decls(ins_context ctx, const ins_polydata *pd, decls *o
 
 static ins_status put_pdecl(ins_err *e, ins_file *f, const decl *d) {
   char nb[6 * INS_NAME_MAX + 8];
-  return ins_file_printf(e, f, "      <PDataArray type=\"%s\" Name=\"%s\" NumberOfComponents=\"%d\"/>\n",
-                         vtk_type((ins_dtype)d->type), xml_attr(nb, sizeof nb, d->name), d->ncomp);
+  return ins_file_printf(e, f,
+                         "      <PDataArray type=\"%s\" Name=\"%s\" NumberOfComponents=\"%d\"/>\n",
+                         vtk_type((ins_dtype)d->type), xml_attr(nb, sizeof nb, d->name),
+                         d->ncomp);
 }
 
 static ins_status pvtp_body(ins_context ctx, ins_file *f, const decls *d, const char *name) {
@@ -496,7 +498,6 @@ static ins_status series_reserve(ins_err *e, ins_extract *ex, int64_t need) {
   ex->out_cap = c1 < c2 ? c1 : c2;
   return INS_OK;
 }
-
 
 /* Order of a step: rank 0 makes the directory; agree; the ranks share their
  * array declarations; every rank writes its piece; agree; rank 0 writes the .pvtp
