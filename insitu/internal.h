@@ -68,7 +68,8 @@ typedef struct ins_io_hooks {
   /* Returns -1 with errno set to inject a failure, or 0 to proceed; for "write"
    * it may instead return a positive byte count to force a short write.  Op is
    * one of "open","write","fsync","rename","close"; nth counts ops of that kind
-   * since the hooks were set. */
+   * since the hooks were set (the first is 1; EINTR retries count); path is
+   * the file's final name. */
   int (*before)(void *user, const char *op, const char *path, long nth);
   void *user;
 } ins_io_hooks;
