@@ -52,6 +52,7 @@ mpi_tests = {
 py_tests = {
   'read_vtk' : [files('read_vtk.py'), '--self-test'],
   'mock_solver' : [files('test_mock_solver.py'), mock_solver_exe.full_path()],
+  'volume_extracts' : [files('test_volume_extracts.py'), mock_solver_exe.full_path()],
 }
 
 foreach name, srcs : unit_tests
