@@ -643,6 +643,53 @@ static void test_threads(void **state) {
   tu_box_free(&b);
 }
 
+/* Every allocation of the kernels failing in turn: NOMEM comes back (never a
+ * crash), nothing leaks, and with no failure the result is the full one. */
+static void test_alloc_failures(void **state) {
+  (void)state;
+  tu_box b;
+  tu_box_make(&b, 20, 20, 20, 1, 1, 1, 8);
+  double *val = malloc((size_t)b.n_nodes * sizeof *val);
+  for (int64_t i = 0; i < b.n_nodes; i++) {
+    double s = 0;
+    for (int d = 0; d < 3; d++) s += (b.xyz[3 * i + d] - C[d]) * (b.xyz[3 * i + d] - C[d]);
+    val[i] = sqrt(s);
+  }
+  tmesh tm;
+  tmesh_make(&tm, b.n_nodes, b.xyz, b.n_hex, b.conn);
+  ins_view sv = {val, INS_FLOAT64, 8};
+  double lev[2] = {0.3, 0.2};
+  for (int nth = 1; nth <= 2; nth++) {
+    int64_t before = ins__alloc_live_bytes();
+    bool done = false;
+    for (long n = 1; !done && n < 10000; n++) {
+      ins_iso iso = {0};
+      ins_polydata pd = {0}, clipped = {0};
+      ins_err e = {0};
+      ins__alloc_fail_at(n);
+      ins_status st = ins_iso_levels(&e, &iso, &tm.m, &sv, lev, 2, 0, NULL, NULL, NULL, nth);
+      if (st == INS_OK) st = ins_iso_to_polydata(&e, &iso, &pd);
+      double p[3] = {0.5, 0.5, 0.5}, nn[3] = {1, 1, 0};
+      if (st == INS_OK) st = ins_pd_clip_plane(&e, &pd, p, nn, &clipped);
+      ins__alloc_fail_at(0);
+      if (st == INS_OK) {
+        done = true;
+        assert_true(clipped.npolys > 0 && clipped.npolys < pd.npolys);
+      } else {
+        assert_int_equal(st, INS_ERR_NOMEM);
+        assert_true(e.msg[0] != 0);
+      }
+      ins_iso_free(&iso);
+      ins_pd_free(&pd);
+      ins_pd_free(&clipped);
+      assert_int_equal(ins__alloc_live_bytes(), before);
+    }
+    assert_true(done);
+  }
+  free(val);
+  tu_box_free(&b);
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_rotations_proper),
@@ -655,6 +702,7 @@ int main(void) {
       cmocka_unit_test(test_cut_exact),
       cmocka_unit_test(test_interp_polydata),
       cmocka_unit_test(test_clip_plane),
+      cmocka_unit_test(test_alloc_failures),
   };
   int rc = cmocka_run_group_tests(tests, NULL, NULL);
   if (ins__alloc_live_bytes() != 0) { /* everything the kernels allocated is freed */
