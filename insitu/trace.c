@@ -285,7 +285,9 @@ static ins_status tr_parse(ins_context ctx, ins_extract *ex, ins_cfg_node *node)
 static ins_status tr_prepare(ins_context ctx, ins_extract *ex) {
   trace *T = ex->priv;
   if (!ins_field_known(ctx, T->velocity))
-    return ins_cfg_error(&ctx->err, &ctx->cfg, ins_cfg_get(ex->node, "velocity"),
+    return ins_cfg_error(&ctx->err, &ctx->cfg,
+                         ins_cfg_get(ex->node, "velocity") ? ins_cfg_get(ex->node, "velocity")
+                                                           : ex->node,
                          "unknown field '%s' (not registered by the solver and not derivable)",
                          T->velocity);
   /* Particles move every step; files are written at the extract's cadence. */

@@ -145,7 +145,8 @@ static ins_status vg_parse(ins_context ctx, ins_extract *ex, ins_cfg_node *node)
 
 static ins_status check_field(ins_context ctx, ins_extract *ex, const char *key, const char *name) {
   if (!name || ins_field_known(ctx, name)) return INS_OK;
-  return ins_cfg_error(&ctx->err, &ctx->cfg, ins_cfg_get(ex->node, key),
+  ins_cfg_node *n = ins_cfg_get(ex->node, key);
+  return ins_cfg_error(&ctx->err, &ctx->cfg, n ? n : ex->node,
                        "unknown field '%s' (not registered by the solver and not derivable)",
                        name);
 }
@@ -155,6 +156,8 @@ static ins_status vg_prepare(ins_context ctx, ins_extract *ex) {
   INS_TRY(check_field(ctx, ex, "vector", g->vector));
   INS_TRY(check_field(ctx, ex, "color_by", g->color_by));
   int64_t n = grid_count(g);
+  ins_free(g->owner); /* a commit retried after a failure prepares again */
+  ins_free(g->hint);
   g->owner = ins_malloc((size_t)n * sizeof *g->owner);
   g->hint = ins_malloc((size_t)n * sizeof *g->hint);
   INS_CHECK(&ctx->err, g->owner && g->hint, INS_ERR_NOMEM,

@@ -404,6 +404,30 @@ static void test_ranks_identical(void **state) {
   free(sref.d);
 }
 
+/* Config errors name the key (collective context creation on every rank). */
+static void test_config_errors(void **state) {
+  (void)state;
+  static const char *bad[][2] = {
+      {"  a: {type: particles}\n", "missing key 'seeds'"},
+      {"  a: {type: particles, seeds: {circle: 3}}\n", "one of 'points', 'line' or 'plane'"},
+      {"  a: {type: particles, seeds: {points: [[0, 0]]}}\n", "[x, y, z]"},
+      {"  a: {type: particles, seeds: {line: {from: [0, 0, 0]}}}\n", "needs 'from' and 'to'"},
+      {"  a: {type: particles, mode: streamlines, seeds: {points: [[0, 0, 0]]}}\n", "'step'"},
+      {"  a: {type: particles, seeds: {points: [[0, 0, 0]]}, substeps: 0}\n", "substeps"},
+  };
+  for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
+    char cfg[1024];
+    snprintf(cfg, sizeof cfg, "extracts:\n%s", bad[i][0]);
+    ins_options o = {0};
+    o.config_text = cfg;
+    ins_context ctx = NULL;
+    assert_int_equal(ins_context_create_ext(MPI_COMM_WORLD, &o, &ctx), INS_ERR_CONFIG);
+    if (!strstr(ins_last_error(ctx), bad[i][1]))
+      fail_msg("config %zu: message '%s' lacks '%s'", i, ins_last_error(ctx), bad[i][1]);
+    ins_context_destroy(&ctx);
+  }
+}
+
 int main(int argc, char **argv) {
   MPI_Init(&argc, &argv);
   MPI_Comm_rank(MPI_COMM_WORLD, &g_rank);
@@ -416,6 +440,7 @@ int main(int argc, char **argv) {
   int fails = 0;
   const struct CMUnitTest extract[] = {
       cmocka_unit_test(test_ranks_identical),
+      cmocka_unit_test(test_config_errors),
   };
   snprintf(out_dir, sizeof out_dir, "/tmp/ins_test_trace_%d", g_rank == 0 ? (int)getpid() : 0);
   {
