@@ -27,3 +27,14 @@ extracts:
     fields: [pressure, displacement]
     displacement_field: displacement
     displacement_scale: 3000
+scenes:
+  # The paper's Fig. 11: pressure isosurfaces around the body, whose skin is
+  # drawn with its displacements magnified 3000 times, on a horizontal cut.
+  ping:
+    extracts: [horizontal, p_iso, body, mesh_edges]
+    every: 2
+    title: "acoustic scattering: total pressure, body displacement x 3000"
+    color_by: {field: pressure, range: [-1.5, 1.5], colormap: cool_warm}
+    camera: {fit: true, direction: [0.6, -1.0, 0.8], up: [0, 0, 1], view_angle: 30}
+    image: {width: 800, height: 450}
+    recorder: {type: video, path: acoustic.mp4, fps: 24}
