@@ -65,10 +65,14 @@ struct box {
     for (int k = k0; k < k1; k++)
       for (int j = 0; j < ny; j++)
         for (int i = 0; i < nx; i++) {
-          const int64_t c[8] = {node(i, j, k),         node(i + 1, j, k),
-                                node(i + 1, j + 1, k), node(i, j + 1, k),
-                                node(i, j, k + 1),     node(i + 1, j, k + 1),
-                                node(i + 1, j + 1, k + 1), node(i, j + 1, k + 1)};
+          const int64_t c[8] = {node(i, j, k),
+                                node(i + 1, j, k),
+                                node(i + 1, j + 1, k),
+                                node(i, j + 1, k),
+                                node(i, j, k + 1),
+                                node(i + 1, j, k + 1),
+                                node(i + 1, j + 1, k + 1),
+                                node(i, j + 1, k + 1)};
           double sx = 0.0;
           for (int64_t v : c) {
             conn.push_back(v);
@@ -113,16 +117,20 @@ int run(int argc, char **argv, int rank, int size) {
   context_ptr ctx(raw);
   check(raw, st, "ins_context_create_ext");
 
-  check(raw, ins_mesh_set_coords(raw, static_cast<int64_t>(b.gnode.size()), INS_FLOAT64, b.xyz.data()),
+  check(raw,
+        ins_mesh_set_coords(raw, static_cast<int64_t>(b.gnode.size()), INS_FLOAT64, b.xyz.data()),
         "ins_mesh_set_coords");
-  check(raw, ins_mesh_set_global_node_ids(raw, INS_INT64, b.gnode.data()), "ins_mesh_set_global_node_ids");
+  check(raw, ins_mesh_set_global_node_ids(raw, INS_INT64, b.gnode.data()),
+        "ins_mesh_set_global_node_ids");
   int blk = -1;
-  check(raw, ins_mesh_add_block(raw, 1, INS_HEX8, static_cast<int64_t>(b.gelem.size()), INS_INT64,
-                                b.conn.data(), 0, &blk),
+  check(raw,
+        ins_mesh_add_block(raw, 1, INS_HEX8, static_cast<int64_t>(b.gelem.size()), INS_INT64,
+                           b.conn.data(), 0, &blk),
         "ins_mesh_add_block");
   check(raw, ins_block_set_global_elem_ids(raw, blk, INS_INT64, b.gelem.data()),
         "ins_block_set_global_elem_ids");
-  check(raw, ins_field_nodal(raw, "pressure", INS_SCALAR, INS_FLOAT64, b.pressure.data()), "pressure");
+  check(raw, ins_field_nodal(raw, "pressure", INS_SCALAR, INS_FLOAT64, b.pressure.data()),
+        "pressure");
   check(raw, ins_field_nodal(raw, "velocity", INS_VECTOR, INS_FLOAT64, b.vel.data()), "velocity");
   check(raw, ins_field_nodal(raw, "temperature", INS_SCALAR, INS_FLOAT32, b.temperature.data()),
         "temperature");
@@ -140,7 +148,8 @@ int run(int argc, char **argv, int rank, int size) {
     const char *name = nullptr;
     double secs = 0.0;
     int64_t bytes = 0, cells = 0;
-    check(raw, ins_get_extract_stats(raw, i, &name, &secs, &bytes, &cells), "ins_get_extract_stats");
+    check(raw, ins_get_extract_stats(raw, i, &name, &secs, &bytes, &cells),
+          "ins_get_extract_stats");
     long long local = cells, total = 0;
     MPI_Reduce(&local, &total, 1, MPI_LONG_LONG, MPI_SUM, 0, MPI_COMM_WORLD);
     if (rank == 0) std::printf("extract %s: %lld cells\n", name, total);
@@ -150,7 +159,7 @@ int run(int argc, char **argv, int rank, int size) {
   return 0;
 }
 
-} // namespace
+}  // namespace
 
 int main(int argc, char **argv) {
   MPI_Init(&argc, &argv);

@@ -46,10 +46,10 @@ static int exfail(exo_model *m, int code, const char *what) {
               msg ? msg : "", func && *func ? " in " : "", func ? func : "");
 }
 
-#define EXO_TRY(m, call, what)                                                                     \
-  do {                                                                                             \
-    int exo__s = (call);                                                                           \
-    if (exo__s < 0) return exfail((m), exo__s, (what));                                            \
+#define EXO_TRY(m, call, what)                          \
+  do {                                                  \
+    int exo__s = (call);                                \
+    if (exo__s < 0) return exfail((m), exo__s, (what)); \
   } while (0)
 
 static void *xcalloc(exo_model *m, size_t n, size_t sz, int *ok) {
@@ -81,12 +81,12 @@ static int map_type(const char *t, int npe, ins_elem_type *it, int *inpe, const 
     int min_npe, npe;
     const int *pick;
   } table[] = {
-      {"HEX", INS_HEX8, 8, 8, hex},        {"TET", INS_HEX8, 4, 8, tet},
-      {"WEDGE", INS_HEX8, 6, 8, wedge},    {"PYRA", INS_HEX8, 5, 8, pyr},
-      {"SHELL", INS_QUAD4, 4, 4, quad},    {"QUAD", INS_QUAD4, 4, 4, quad},
-      {"TRI", INS_QUAD4, 3, 4, tri},       {"BAR", INS_BEAM2, 2, 2, hex},
-      {"BEAM", INS_BEAM2, 2, 2, hex},      {"EDGE", INS_BEAM2, 2, 2, hex},
-      {"TRUSS", INS_BEAM2, 2, 2, hex},     {"ROD", INS_BEAM2, 2, 2, hex},
+      {"HEX", INS_HEX8, 8, 8, hex},     {"TET", INS_HEX8, 4, 8, tet},
+      {"WEDGE", INS_HEX8, 6, 8, wedge}, {"PYRA", INS_HEX8, 5, 8, pyr},
+      {"SHELL", INS_QUAD4, 4, 4, quad}, {"QUAD", INS_QUAD4, 4, 4, quad},
+      {"TRI", INS_QUAD4, 3, 4, tri},    {"BAR", INS_BEAM2, 2, 2, hex},
+      {"BEAM", INS_BEAM2, 2, 2, hex},   {"EDGE", INS_BEAM2, 2, 2, hex},
+      {"TRUSS", INS_BEAM2, 2, 2, hex},  {"ROD", INS_BEAM2, 2, 2, hex},
   };
   for (size_t i = 0; i < sizeof table / sizeof table[0]; i++) {
     /* "TRISHELL" is a triangle, "SHELL3" too: decide shells by node count. */
@@ -250,7 +250,7 @@ static int name_taken(const exo_group *g, int ng, const char *name) {
  * (names must not clash: an element field named like a nodal one gets "_elem"). */
 static int make_groups(exo_model *m, item *it, int ni, int num_dim, const exo_group *other,
                        int nother, exo_group **out, int *nout) {
-  static const char *t9[6][2] = {{"_1_1", NULL}, {"_2_2", NULL}, {"_3_3", NULL},
+  static const char *t9[6][2] = {{"_1_1", NULL},   {"_2_2", NULL},   {"_3_3", NULL},
                                  {"_1_2", "_2_1"}, {"_2_3", "_3_2"}, {"_1_3", "_3_1"}};
   static const char *t6[6] = {"_xx", "_yy", "_zz", "_xy", "_yz", "_zx"};
   static const char *vx[3] = {"_x", "_y", "_z"};
@@ -311,8 +311,10 @@ static int make_groups(exo_model *m, item *it, int ni, int num_dim, const exo_gr
           snprintf(buf, sizeof buf, "%s%s", base, pass == 3 ? vx[c] : v1[c]);
           idx[c][0] = find_item(it, ni, buf);
         }
-        if (idx[0][0] < 0 || idx[1][0] < 0) ncomp = 0;
-        else if (idx[2][0] < 0 && !(pass == 3 && num_dim == 2)) ncomp = 0;
+        if (idx[0][0] < 0 || idx[1][0] < 0)
+          ncomp = 0;
+        else if (idx[2][0] < 0 && !(pass == 3 && num_dim == 2))
+          ncomp = 0;
         if (pass == 4) {
           snprintf(buf, sizeof buf, "%s_4", base);
           if (find_item(it, ni, buf) >= 0) ncomp = 0;
@@ -431,8 +433,8 @@ static int partition(exo_model *m) {
     exfail(m, st, "reading the node number map");
     goto done;
   }
-  if (m->n_nodes_file > 0 &&
-      (st = ex_get_coord(m->exoid, fx, m->num_dim > 1 ? fy : NULL, m->num_dim > 2 ? fz : NULL)) < 0) {
+  if (m->n_nodes_file > 0 && (st = ex_get_coord(m->exoid, fx, m->num_dim > 1 ? fy : NULL,
+                                                m->num_dim > 2 ? fz : NULL)) < 0) {
     exfail(m, st, "reading the node coordinates");
     goto done;
   }
@@ -480,8 +482,7 @@ static int partition(exo_model *m) {
   }
   /* Local nodes in file order. */
   m->n_nodes = 0;
-  for (int64_t i = 0; i < m->n_nodes_file; i++)
-    node_local[i] = node_local[i] ? m->n_nodes++ : -1;
+  for (int64_t i = 0; i < m->n_nodes_file; i++) node_local[i] = node_local[i] ? m->n_nodes++ : -1;
   m->x = xcalloc(m, (size_t)m->n_nodes, sizeof *m->x, &ok);
   m->y = xcalloc(m, (size_t)m->n_nodes, sizeof *m->y, &ok);
   m->z = xcalloc(m, (size_t)m->n_nodes, sizeof *m->z, &ok);
@@ -497,7 +498,8 @@ static int partition(exo_model *m) {
   }
   for (int b = 0; b < m->n_blocks; b++) {
     exo_block *bl = &m->blocks[b];
-    for (int64_t k = 0; bl->supported && k < bl->n * bl->npe; k++) bl->conn[k] = node_local[bl->conn[k]];
+    for (int64_t k = 0; bl->supported && k < bl->n * bl->npe; k++)
+      bl->conn[k] = node_local[bl->conn[k]];
   }
   /* The number maps must be one-to-one (global node ids identify shared
    * nodes across ranks); fall back to the file position when they are not. */
@@ -532,7 +534,6 @@ done:
   free(fz);
   return rc;
 }
-
 
 static int alloc_values(exo_model *m) {
   int ok = 1;
@@ -602,7 +603,8 @@ int exo_model_open(exo_model *m, const char *path, int rank, int size, const cha
   if (nt > 0) EXO_TRY(m, ex_get_all_times(m->exoid, m->times), "reading the time values");
 
   if (nt > 0) {
-    EXO_TRY(m, ex_get_variable_param(m->exoid, EX_NODAL, &m->n_nod_vars), "reading nodal variables");
+    EXO_TRY(m, ex_get_variable_param(m->exoid, EX_NODAL, &m->n_nod_vars),
+            "reading nodal variables");
     EXO_TRY(m, ex_get_variable_param(m->exoid, EX_ELEM_BLOCK, &m->n_elem_vars),
             "reading element variables");
   }
@@ -635,7 +637,8 @@ int exo_model_open(exo_model *m, const char *path, int rank, int size, const cha
       return fail(m, "%s: --death %s: no element variable of that name in the file", path,
                   death_name);
     for (int b = 0; b < m->n_blocks; b++)
-      m->blocks[b].has_death = m->blocks[b].supported && m->truth[b * m->n_elem_vars + m->death_var - 1];
+      m->blocks[b].has_death =
+          m->blocks[b].supported && m->truth[b * m->n_elem_vars + m->death_var - 1];
   }
   return alloc_values(m);
 }
@@ -652,7 +655,8 @@ int exo_model_read_step(exo_model *m, int step) {
     for (int c = 0; c < (int)g->kind; c++)
       for (int t = 0; t < g->nterm[c] && ncount > 0; t++) {
         const exo_term *tm = &g->term[c][t];
-        int st = ex_get_partial_var(m->exoid, step, EX_NODAL, tm->var, 1, nlo + 1, ncount, m->scratch);
+        int st =
+            ex_get_partial_var(m->exoid, step, EX_NODAL, tm->var, 1, nlo + 1, ncount, m->scratch);
         if (st < 0) {
           char what[200];
           snprintf(what, sizeof what, "reading nodal variable '%s' at step %d",
@@ -686,8 +690,8 @@ int exo_model_read_step(exo_model *m, int step) {
         }
     }
     if (bl->has_death) {
-      int st = ex_get_partial_var(m->exoid, step, EX_ELEM_BLOCK, m->death_var, bl->id, bl->first + 1,
-                                  bl->n, m->scratch);
+      int st = ex_get_partial_var(m->exoid, step, EX_ELEM_BLOCK, m->death_var, bl->id,
+                                  bl->first + 1, bl->n, m->scratch);
       if (st < 0) return exfail(m, st, "reading the death variable");
       /* 1 = dead; anything at or above one half counts as dead. */
       for (int64_t k = 0; k < bl->n; k++) bl->active[k] = !(m->scratch[k] >= 0.5);
@@ -707,7 +711,8 @@ static void print_groups(const exo_model *m, const exo_group *g, int n, char **n
     fprintf(out, " from");
     for (int c = 0; c < (int)g[i].kind; c++)
       for (int t = 0; t < g[i].nterm[c] && t < 2; t++)
-        fprintf(out, " %s%s", names[g[i].term[c][t].var - 1], t == 1 && g[i].nterm[c] > 2 ? "..." : "");
+        fprintf(out, " %s%s", names[g[i].term[c][t].var - 1],
+                t == 1 && g[i].nterm[c] > 2 ? "..." : "");
     if (g[i].elem) {
       fprintf(out, " on blocks");
       for (int b = 0; b < m->n_blocks; b++)
@@ -725,10 +730,11 @@ void exo_model_print(const exo_model *m, FILE *out) {
     const exo_block *bl = &m->blocks[b];
     fprintf(out, "block %lld '%s': %lld x %s (%d nodes)%s\n", (long long)bl->id, bl->name,
             (long long)bl->n_file, bl->type, bl->npe_file,
-            bl->supported ? "" : bl->n_file ? " -- not drawable, skipped" : "");
+            bl->supported ? ""
+            : bl->n_file  ? " -- not drawable, skipped"
+                          : "");
   }
-  if (m->n_steps > 0)
-    fprintf(out, "times %.9g .. %.9g\n", m->times[0], m->times[m->n_steps - 1]);
+  if (m->n_steps > 0) fprintf(out, "times %.9g .. %.9g\n", m->times[0], m->times[m->n_steps - 1]);
   fprintf(out, "nodal fields (%d from %d variables):\n", m->n_nod_groups, m->n_nod_vars);
   print_groups(m, m->nod_groups, m->n_nod_groups, m->nod_names, out);
   fprintf(out, "element fields (%d from %d variables):\n", m->n_elem_groups, m->n_elem_vars);

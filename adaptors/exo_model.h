@@ -14,7 +14,7 @@
 #include <stdint.h>
 #include <stdio.h>
 
-#define EXO_NAME_MAX 64   /* the library's field-name limit (INS_NAME_MAX) */
+#define EXO_NAME_MAX 64 /* the library's field-name limit (INS_NAME_MAX) */
 
 /* One element block: the part of it this rank owns. */
 typedef struct exo_block {
@@ -23,13 +23,13 @@ typedef struct exo_block {
   char type[40];           /* element type string from the file */
   int supported;           /* 0: type the library cannot draw (skipped) */
   ins_elem_type itype;
-  int npe_file, npe;       /* nodes per element in the file / for the library */
-  int64_t n_file;          /* elements in the file */
-  int64_t file_offset;     /* 0-based index of its first element in the file */
-  int64_t first, n;        /* this rank's elements: first..first+n-1 (block-local) */
-  int64_t *conn;           /* n*npe local node indices, 0-based */
-  int64_t *gid;            /* n global element ids (element number map) */
-  uint8_t *active;         /* n activity flags (1 alive) when a death variable is defined here */
+  int npe_file, npe;   /* nodes per element in the file / for the library */
+  int64_t n_file;      /* elements in the file */
+  int64_t file_offset; /* 0-based index of its first element in the file */
+  int64_t first, n;    /* this rank's elements: first..first+n-1 (block-local) */
+  int64_t *conn;       /* n*npe local node indices, 0-based */
+  int64_t *gid;        /* n global element ids (element number map) */
+  uint8_t *active;     /* n activity flags (1 alive) when a death variable is defined here */
   int has_death;
 } exo_block;
 
@@ -45,9 +45,9 @@ typedef struct exo_group {
   ins_field_kind kind;
   int nterm[6];
   exo_term *term[6];
-  int nip;               /* integration points averaged (1: none) */
-  double *nodal;         /* nodal: n_nodes*kind values, interleaved */
-  double **elem;         /* element: per block n*kind values, NULL where undefined */
+  int nip;       /* integration points averaged (1: none) */
+  double *nodal; /* nodal: n_nodes*kind values, interleaved */
+  double **elem; /* element: per block n*kind values, NULL where undefined */
 } exo_group;
 
 typedef struct exo_model {
@@ -58,20 +58,20 @@ typedef struct exo_model {
   int64_t n_nodes_file, n_elem_file;
   int n_blocks;
   exo_block *blocks;
-  int64_t n_nodes;       /* local nodes */
-  double *x, *y, *z;     /* local coordinates */
-  int64_t *node_gid;     /* local -> global node id (node number map) */
-  int64_t *node_file;    /* local -> 0-based file node index */
+  int64_t n_nodes;    /* local nodes */
+  double *x, *y, *z;  /* local coordinates */
+  int64_t *node_gid;  /* local -> global node id (node number map) */
+  int64_t *node_file; /* local -> 0-based file node index */
   int n_steps;
   double *times;
   int n_nod_vars, n_elem_vars;
   char **nod_names, **elem_names;
-  int *truth;            /* n_blocks * n_elem_vars, 1 if defined */
+  int *truth; /* n_blocks * n_elem_vars, 1 if defined */
   int n_nod_groups, n_elem_groups;
   exo_group *nod_groups, *elem_groups;
-  int n_long_names;      /* variables skipped: name too long for the library */
-  int death_var;         /* 1-based element variable index, 0: none */
-  double *scratch;       /* max(n_nodes_file, largest local block) doubles */
+  int n_long_names; /* variables skipped: name too long for the library */
+  int death_var;    /* 1-based element variable index, 0: none */
+  double *scratch;  /* max(n_nodes_file, largest local block) doubles */
   int64_t scratch_n;
 } exo_model;
 

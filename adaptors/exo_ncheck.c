@@ -108,7 +108,8 @@ int exo_nc_check_size(const char *path, char *msg, size_t len) {
   uint64_t nvars = count(&r);
   if (tag != 0 && tag != 0x0B) r.bad = 1;
   uint64_t recsize = 0, nrec = 0, first_rec_unpadded = 0;
-  uint64_t last_fix_end = 0, last_fix_pad = 0, last_rec_begin = 0, last_rec_len = 0, last_rec_pad = 0;
+  uint64_t last_fix_end = 0, last_fix_pad = 0, last_rec_begin = 0, last_rec_len = 0,
+           last_rec_pad = 0;
   int have_rec = 0, have_fix = 0;
   for (uint64_t v = 0; v < nvars && !r.bad; v++) {
     skip_name(&r);
@@ -120,8 +121,10 @@ int exo_nc_check_size(const char *path, char *msg, size_t len) {
         r.bad = 1;
         break;
       }
-      if (dimlen[id] == 0 && d == 0) is_rec = 1;
-      else product *= dimlen[id];
+      if (dimlen[id] == 0 && d == 0)
+        is_rec = 1;
+      else
+        product *= dimlen[id];
     }
     skip_atts(&r);
     int ts = type_size(be(&r, 4));
@@ -156,12 +159,14 @@ int exo_nc_check_size(const char *path, char *msg, size_t len) {
   uint64_t expect = r.at, pad = 0;
   if (have_fix && last_fix_end > expect) expect = last_fix_end, pad = last_fix_pad;
   if (have_rec && !streaming) {
-    uint64_t e = numrecs > 0 ? last_rec_begin + (numrecs - 1) * recsize + last_rec_len : last_rec_begin;
+    uint64_t e =
+        numrecs > 0 ? last_rec_begin + (numrecs - 1) * recsize + last_rec_len : last_rec_begin;
     if (e > expect) expect = e, pad = numrecs > 0 ? last_rec_pad : 0;
   }
   if ((uint64_t)sb.st_size + pad < expect) {
-    snprintf(msg, len, "%s: truncated file: %lld bytes, but its netCDF header describes %llu", path,
-             (long long)sb.st_size, (unsigned long long)expect);
+    snprintf(msg, len,
+             "%s: truncated or damaged file: %lld bytes, but its netCDF header describes %llu",
+             path, (long long)sb.st_size, (unsigned long long)expect);
     goto done;
   }
   rc = 0;

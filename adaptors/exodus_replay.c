@@ -64,21 +64,30 @@ static int parse_args(int argc, char **argv, args *a, char *msg, size_t len) {
   memset(a, 0, sizeof *a);
   for (int i = 1; i < argc; i++) {
     const char *o = argv[i];
-    const char **val = !strcmp(o, "--config") ? &a->config
-                       : !strcmp(o, "--out")  ? &a->out
+    const char **val = !strcmp(o, "--config")  ? &a->config
+                       : !strcmp(o, "--out")   ? &a->out
                        : !strcmp(o, "--death") ? &a->death
-                                              : NULL;
+                                               : NULL;
     if (val || !strcmp(o, "--steps")) {
       if (i + 1 >= argc) return snprintf(msg, len, "%s needs a value", o), -1;
-      if (val) *val = argv[++i];
+      if (val)
+        *val = argv[++i];
       else if (parse_steps(argv[++i], a) < 0)
-        return snprintf(msg, len, "--steps %s: expected FIRST:LAST with 1 <= FIRST <= LAST", argv[i]), -1;
-    } else if (!strcmp(o, "--list")) a->list = 1;
-    else if (!strcmp(o, "--quiet")) a->quiet = 1;
-    else if (!strcmp(o, "--help") || !strcmp(o, "-h")) a->help = 1;
-    else if (o[0] == '-' && o[1]) return snprintf(msg, len, "unknown option %s", o), -1;
-    else if (a->file) return snprintf(msg, len, "more than one input file (%s, %s)", a->file, o), -1;
-    else a->file = o;
+        return snprintf(msg, len, "--steps %s: expected FIRST:LAST with 1 <= FIRST <= LAST",
+                        argv[i]),
+               -1;
+    } else if (!strcmp(o, "--list"))
+      a->list = 1;
+    else if (!strcmp(o, "--quiet"))
+      a->quiet = 1;
+    else if (!strcmp(o, "--help") || !strcmp(o, "-h"))
+      a->help = 1;
+    else if (o[0] == '-' && o[1])
+      return snprintf(msg, len, "unknown option %s", o), -1;
+    else if (a->file)
+      return snprintf(msg, len, "more than one input file (%s, %s)", a->file, o), -1;
+    else
+      a->file = o;
   }
   if (!a->help && !a->file) return snprintf(msg, len, "no Exodus file given"), -1;
   return 0;
@@ -160,7 +169,8 @@ static ins_status describe(ins_context ctx, exo_model *m, int *handle) {
   for (int i = 0; i < m->n_elem_groups && st == INS_OK; i++) {
     exo_group *g = &m->elem_groups[i];
     for (int b = 0; b < m->n_blocks && st == INS_OK; b++)
-      if (g->elem[b]) st = ins_field_element(ctx, g->name, handle[b], g->kind, INS_FLOAT64, g->elem[b]);
+      if (g->elem[b])
+        st = ins_field_element(ctx, g->name, handle[b], g->kind, INS_FLOAT64, g->elem[b]);
   }
   return st;
 }
@@ -266,7 +276,8 @@ static int replay(const args *a, exo_model *m) {
   if (bad_steps > 0) rc = 1;
   if (rc == 0 && ins_get_stats(ctx, &stats) == INS_OK && rank == 0 && !a->quiet)
     printf("replayed %lld steps in %.3f s (commit %.3f s, activity %.3f s)\n",
-           (long long)stats.steps, stats.seconds_total, stats.seconds_setup, stats.seconds_activity);
+           (long long)stats.steps, stats.seconds_total, stats.seconds_setup,
+           stats.seconds_activity);
   st = ins_context_destroy(&ctx);
   if (st != INS_OK) {
     fprintf(stderr, "exodus_replay: closing the context: %s\n", ins_status_string(st));
@@ -297,7 +308,8 @@ int main(int argc, char **argv) {
   } else {
     exo_model m;
     int opened = exo_model_open(&m, a.file, rank, size, a.death) == 0;
-    if (any_failed(opened, m.err)) rc = 1;
+    if (any_failed(opened, m.err))
+      rc = 1;
     else if (a.list) {
       if (rank == 0) exo_model_print(&m, stdout);
     } else {
@@ -306,7 +318,8 @@ int main(int argc, char **argv) {
                 m.n_long_names, EXO_NAME_MAX);
       for (int b = 0; b < m.n_blocks; b++)
         if (rank == 0 && !m.blocks[b].supported && m.blocks[b].n_file > 0)
-          fprintf(stderr, "exodus_replay: warning: block %lld: element type %s not drawable, skipped\n",
+          fprintf(stderr,
+                  "exodus_replay: warning: block %lld: element type %s not drawable, skipped\n",
                   (long long)m.blocks[b].id, m.blocks[b].type);
       rc = replay(&a, &m);
     }

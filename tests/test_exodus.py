@@ -16,13 +16,14 @@ Checks:
     points and field ranges stay inside those of the live cells;
   - replays at 1, 2 and 4 ranks give the same cells (by coordinates, element
     id, material) with the same point values (normals aside, see canon);
-  - truncated, empty and garbage files, bad options: a clear message and exit
-    status 1 or 2, never a crash.
+  - truncated, empty, garbage and randomly damaged files, bad options: a
+    clear message and exit status 1 or 2, never a crash.
 Prints only on failure.  Exit 77 (skip) when exodus_replay was not built.
 Run with /usr/bin/python3 (the interpreter with vtk).
 """
 import glob
 import os
+import random
 import shutil
 import subprocess
 import sys
@@ -380,6 +381,26 @@ def check_config(tmp):
         fail("per-step lines: %s" % lines[:2] + lines[-1:])
 
 
+def check_corrupt(tmp):
+    """Bytes overwritten at random (fixed seed) in the header and data of two
+    small files: the replay succeeds or says why, never crashes."""
+    rnd = random.Random(20240611)
+    for name in ("mastodon__STR_2D_3.e", "blackbear__EqualValueEmbeddedConstraint_out.e"):
+        with open(os.path.join(DATA, name), "rb") as f:
+            data = f.read()
+        for i in range(6):
+            b = bytearray(data)
+            for _ in range(rnd.randint(1, 8)):
+                b[rnd.randrange(min(len(b), 12000)) if rnd.random() < 0.7 else rnd.randrange(len(b))] = \
+                    rnd.randrange(256)
+            path = os.path.join(tmp, "corrupt_%d_%s" % (i, name))
+            with open(path, "wb") as f:
+                f.write(b)
+            rc, so, se = run([path, "--out", os.path.join(tmp, "corrupt_out"), "--quiet"])
+            if rc not in (0, 1) or (rc == 1 and "exodus_replay:" not in se):
+                fail("%s: exit status %d, stderr %r" % (os.path.basename(path), rc, se[-300:]))
+
+
 def check_list(tmp):
     """--list shows how variables become fields."""
     expect = {
@@ -407,7 +428,7 @@ def main():
         return 77
     tmp = tempfile.mkdtemp(prefix="test_exodus_")
     try:
-        for check in (check_errors, check_list, check_face_counts, check_death, check_config, check_ranks):
+        for check in (check_errors, check_corrupt, check_list, check_face_counts, check_death, check_config, check_ranks):
             check(tmp)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
