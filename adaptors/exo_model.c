@@ -394,7 +394,10 @@ static int read_blocks(exo_model *m, int nblk) {
     off += ne;
     const int *pick;
     bl->supported = ne > 0 && map_type(bl->type, npe, &bl->itype, &bl->npe, &pick);
-    if (ex_get_name(m->exoid, EX_ELEM_BLOCK, ids[b], bl->name) < 0) bl->name[0] = '\0';
+    /* Names may be as long as the file's name length (up to 255). */
+    char name[256 + 8] = "";
+    if (ex_get_name(m->exoid, EX_ELEM_BLOCK, ids[b], name) < 0) name[0] = '\0';
+    snprintf(bl->name, sizeof bl->name, "%s", name);
   }
   free(ids);
   if (off != m->n_elem_file)

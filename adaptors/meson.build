@@ -28,10 +28,12 @@ endif
 if have_fortran
   insitu_fortran_lib = library('insitu_fortran', files('insitu.F90', 'insitu_f.c'),
     dependencies : [insitu_dep, mpi_fortran_dep],
+    override_options : ['fortran_std=f2008'],
     install : true)
   insitu_fortran_dep = declare_dependency(link_with : insitu_fortran_lib,
     dependencies : [insitu_dep, mpi_fortran_dep])
   fortran_example_exe = executable('fortran_example', files('fortran_example.F90'),
+    override_options : ['fortran_std=f2008'],
     dependencies : [insitu_fortran_dep])
   pkg.generate(insitu_fortran_lib, name : 'insitu-fortran',
     description : 'Fortran 2008 binding of insitu (module insitu)',
