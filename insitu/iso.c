@@ -261,7 +261,7 @@ static ins_status triangulate(pass *ps, const int64_t *loop, const int *lmask, i
  * 8 corners; s: sign bits (1 = d >= 0, from the shared classification). */
 static ins_status cut_hex(pass *ps, const hexcut *hc, const int64_t nd[8], const double d[8],
                           const int s[8], const double x[8][3], int32_t tag, int block,
-                          int64_t elem) {
+                          int64_t elem, const double *grad) {
   int64_t eid[12];
   for (int k = 0; k < 12; k++) {
     eid[k] = -1;
@@ -281,6 +281,10 @@ static ins_status cut_hex(pass *ps, const hexcut *hc, const int64_t nd[8], const
     if (isnew) {
       v->t = t;
       for (int c = 0; c < 3; c++) v->p[c] = x[la][c] + t * (x[lb][c] - x[la][c]);
+    }
+    if (grad) { /* a known constant gradient (cut planes): no Jacobian solve */
+      for (int c = 0; c < 3; c++) v->g[c] += grad[c];
+      continue;
     }
     for (int c = 0; c < 3; c++) xi[c] = hex_xi[la][c] + t * (hex_xi[lb][c] - hex_xi[la][c]);
     double J[3][3], gxi[3], g[3];
@@ -448,6 +452,7 @@ typedef struct cutjob {
   void *xyz_user;
   const hexcut *hc;
   const uint8_t *sign;
+  const double *grad; /* ins_iso.grad */
 } cutjob;
 
 /* Cut the hexes of one hit list into the vertices/triangles of ps->iso. */
@@ -486,7 +491,8 @@ static ins_status cut_hits(pass *ps, const cutjob *j, const ins_iso_hit *hits, i
         d[k] = val[k] - j->lev[l];
         sg[k] = (j->sign[nd[k]] >> l) & 1;
       }
-      INS_TRY(cut_hex(ps, j->hc, nd, d, sg, (const double(*)[3])x, j->tag + l, j->bi, hit->elem));
+      INS_TRY(cut_hex(ps, j->hc, nd, d, sg, (const double(*)[3])x, j->tag + l, j->bi, hit->elem,
+                      j->grad));
     }
   }
   return INS_OK;
@@ -567,7 +573,8 @@ ins_status ins_iso_levels(ins_err *e, ins_iso *iso, const ins_mesh *m, const ins
       ins_status st[INS_ISO_MAX_THREADS];
       ins_err te[INS_ISO_MAX_THREADS];
       int nc = b->n < 4096 ? 1 : nth;
-      cutjob job = {m, b, bi, scalar, lev + l0, nl, tag0 + l0, xyz, xyz_user, &hc, iso->sign};
+      cutjob job = {m,        b,   bi,         scalar, lev + l0,  nl,
+                    tag0 + l0, xyz, xyz_user, &hc,   iso->sign, iso->grad};
       OMP(omp parallel for num_threads(nc) schedule(static, 1))
       for (int c = 0; c < nc; c++) {
         iso->nhit[c] = 0;
@@ -1158,6 +1165,7 @@ static ins_status cutplane_run(ins_context ctx, ins_extract *ex) {
         d[i] = (x[0] - q[0]) * n[0] + (x[1] - q[1]) * n[1] + (x[2] - q[2]) * n[2];
       }
     }
+    p->iso.grad = n; /* the gradient of the signed distance is the unit normal */
     INS_TRY(ins_iso_levels(e, &p->iso, m, &dv, &zero, 1, k, ctx->seva_built ? ctx->st.act : NULL,
                            disp ? xyz_deformed : NULL, &u, ctx->threads));
   }

@@ -65,6 +65,8 @@ typedef struct ins_iso {
   struct ins_iso *loc; /* per-thread partial cuts (INS_ISO_MAX_THREADS), or NULL */
   int64_t *map;        /* local -> global vertex, while merging a partial cut */
   int64_t map_cap;
+  const double *grad;  /* set by the caller when the scalar's gradient is this constant
+                          vector (a plane's signed distance): used as is, not computed */
 } ins_iso;
 
 /* Maximum number of levels handled by one pass over the mesh. */
