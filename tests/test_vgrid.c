@@ -245,6 +245,58 @@ static void test_config_errors(void **state) {
   }
 }
 
+/* Every allocation of the first step (commit, then a vector grid, particles
+ * and probes on the same mesh) failing in turn: the step reports an error,
+ * the next step works, and destroying the context frees everything. */
+static void test_alloc_failures(void **state) {
+  (void)state;
+  const char *cfg = "  arrows:\n"
+                    "    type: vector_grid\n"
+                    "    fields: [pressure]\n"
+                    "    box: {min: [0.1, 0.1, 0.1], max: [2.9, 2.4, 1.9]}\n"
+                    "    dims: [3, 3, 3]\n"
+                    "  rake:\n"
+                    "    type: particles\n"
+                    "    seeds: {line: {from: [0.2, 0.2, 0.2], to: [0.2, 2, 1.5], count: 4}}\n"
+                    "    fields: [pressure]\n"
+                    "    time_lines: true\n"
+                    "  stream:\n"
+                    "    type: particles\n"
+                    "    mode: streamlines\n"
+                    "    seeds: {points: [[0.3, 0.3, 0.3]]}\n"
+                    "    step: 0.05\n"
+                    "    max_steps: 20\n"
+                    "  wake:\n"
+                    "    type: probes\n"
+                    "    fields: [velocity, pressure]\n"
+                    "    points: [[1, 1, 1]]\n"
+                    "    nodes: [3]\n";
+  int64_t base = ins__alloc_live_bytes();
+  int failed_runs = 0;
+  for (long n = 1;; n++) {
+    run r;
+    run_make(&r, cfg);
+    ins__alloc_fail_at(n);
+    ins_status st = ins_execute(r.ctx, 0, 0.0);
+    ins__alloc_fail_at(0);
+    if (st == INS_OK) {
+      run_free(&r);
+      break;
+    }
+    assert_true(st == INS_ERR_NOMEM || st == INS_ERR_REMOTE);
+    failed_runs++;
+    for (int k = 1; k <= 2; k++) {
+      st = ins_execute(r.ctx, k, 0.1 * k);
+      if (st != INS_OK) fail_msg("allocation %ld failed; step %d then: %s", n, k,
+                                 ins_last_error(r.ctx));
+    }
+    run_free(&r);
+    assert_int_equal(ins__alloc_live_bytes(), base);
+  }
+  assert_true(failed_runs > 50);
+  assert_int_equal(ins__alloc_live_bytes(), base);
+}
+
 int main(int argc, char **argv) {
   MPI_Init(&argc, &argv);
   snprintf(out_dir, sizeof out_dir, "/tmp/ins_test_vgrid_%d", (int)getpid());
@@ -253,6 +305,7 @@ int main(int argc, char **argv) {
       cmocka_unit_test(test_moving_mesh),
       cmocka_unit_test(test_plane),
       cmocka_unit_test(test_config_errors),
+      cmocka_unit_test(test_alloc_failures),
   };
   int r = cmocka_run_group_tests(tests, NULL, NULL);
   char cmd[300];
