@@ -207,10 +207,9 @@ int main(int argc, char **argv) {
     bu_emit("index_build(ins_loc_build)", ne, 1, t_index, v_loc, "vtkStaticCellLocator.BuildLocator");
     bu_emit("vector_grid_first(index+locate+sample)", ne, 1, t_vg_first, v_probe,
             "vtkProbeFilter(StaticCellLocator)");
-    bu_emit("vector_grid_first-index", ne, 1, t_vg_first - t_index, v_probe - v_loc,
-            "vtkProbeFilter-locator_build");
+    bu_emit("vector_grid_first-index(locate+sample)", ne, 1, t_vg_first - t_index, v_probe,
+            "vtkProbeFilter(StaticCellLocator)");
     bu_emit("vector_grid_step", ne, 1, t_vg, v_probe, "vtkProbeFilter(StaticCellLocator)");
-    bu_emit("vector_grid_step", ne, 1, t_vg, v_probe - v_loc, "vtkProbeFilter-locator_build");
     printf("  check vector grid: %lld of 8000 points found (VTK %.0f), sum of U %.15g "
            "(VTK %.15g, rel %.2e)\n",
            (long long)found, bu_json(js, "vtkProbeFilter", "found"), sum_u,
@@ -233,7 +232,7 @@ int main(int argc, char **argv) {
     if ((st = ins_execute(ctx, 1, 0.0))) die(ctx, st, "commit"); /* commit, index; no output */
     ins_field *us;
     if ((st = ins_field_resolve(ctx, "Us", &us))) die(ctx, st, "Us");
-    ins_flowfield ff = {&ctx->mesh, &L, ctx->seva.nbr, NULL, us, NULL, 0.0, 0.0};
+    ins_flowfield ff = {.m = &ctx->mesh, .loc = &L, .nbr = ctx->seva.nbr, .u1 = us};
     double t_kern = 1e30, klen = 0;
     int64_t kpts = 0;
     for (int r = 0; r < 3; r++) {
@@ -308,6 +307,53 @@ int main(int argc, char **argv) {
         t_last = t;
     }
     double ext_seconds = ctx->extracts[0].seconds;
+    /* Where the per-step time goes: the O(nodes) work of every step (the
+     * index's check that the mesh has not moved, the copy of the velocity
+     * kept as the previous step's), and the RK2 integration of the 100
+     * particles alone (the kernel, through the same two fields). */
+    double t_refresh = 1e30, t_copy = 1e30;
+    double *u0 = malloc((size_t)nn * 24);
+    for (int r = 0; r < 5; r++) {
+      bool moved, rebuilt;
+      t0 = ins_now();
+      if (ins_loc_refresh(&e, &ctx->mesh, &L, &moved, &rebuilt)) {
+        fprintf(stderr, "refresh: %s\n", e.msg);
+        return 1;
+      }
+      t_refresh = fmin(t_refresh, ins_now() - t0);
+      t0 = ins_now();
+      memcpy(u0, r % 2 ? Ua : Ub, (size_t)nn * 24);
+      t_copy = fmin(t_copy, ins_now() - t0);
+    }
+    ins_field *vel;
+    if ((st = ins_field_resolve(ctx, "vel", &vel))) die(ctx, st, "vel");
+    ins_particle P[NSEED];
+    int np = 0;
+    for (int i = 0; i < NSEED; i++) {
+      memset(&P[np], 0, sizeof P[np]);
+      seed(PT_A, PT_B, i, P[np].x);
+      if (ins_loc_find(&L, &ctx->mesh, NULL, P[np].x, &P[np].h, P[np].xi)) np++;
+    }
+    double t_pk = 0;
+    for (int k = 1; k <= PT_STEPS; k++) {
+      /* u0: step k-1's field (a copy, as the extract keeps), u1: step k's */
+      if ((st = ins_field_nodal(ctx, "vel", INS_VECTOR, INS_FLOAT64, k % 2 ? Ub : Ua)))
+        die(ctx, st, "vel");
+      if ((st = ins_field_resolve(ctx, "vel", &vel))) die(ctx, st, "vel");
+      ins_flowfield fp = {.m = &ctx->mesh, .loc = &L, .nbr = ctx->seva.nbr, .u1 = vel,
+                          .u0 = k % 2 ? Ua : Ub, .t0 = (k - 1) * PT_DT, .t1 = k * PT_DT};
+      t0 = ins_now();
+      for (int i = 0; i < np; i++) {
+        int64_t slot;
+        if (P[i].status == INS_PT_ALIVE)
+          ins_particle_advance(&fp, &P[i], k * PT_DT, PT_DT / 2, &slot, NULL, NULL);
+      }
+      t_pk += ins_now() - t0;
+    }
+    double ksum[3] = {0, 0, 0};
+    for (int i = 0; i < np; i++)
+      for (int d = 0; d < 3; d++) ksum[d] += P[i].status == INS_PT_ALIVE ? P[i].x[d] : 0;
+    free(u0);
     double plen, psum[3];
     int64_t ppts;
     lines_measure(&ctx->extracts[0].pd, &plen, &ppts, psum);
@@ -320,6 +366,10 @@ int main(int argc, char **argv) {
     bu_emit("particles_per_step(ins_execute)", ne, 1, per_step, v_per_step,
             "vtkParticleTracer(RK2)/step");
     bu_emit("particles_last_step(+vtp)", ne, 1, t_last, NAN, "-");
+    bu_emit("particles_kernel_per_step(RK2,100)", ne, 1, t_pk / PT_STEPS, v_per_step,
+            "vtkParticleTracer(RK2)/step");
+    bu_emit("per_step:ins_loc_refresh(unmoved)", ne, 1, t_refresh, NAN, "-");
+    bu_emit("per_step:copy_of_velocity(memcpy)", ne, 1, t_copy, NAN, "-");
     double vs[3] = {bu_json(js2, "vtkParticleTracer", "sum_x"), bu_json(js2, "vtkParticleTracer", "sum_y"),
                     bu_json(js2, "vtkParticleTracer", "sum_z")};
     printf("  particles: %d steps, %.3f s in ins_execute (the extract's own run %.3f s); VTK %.3f s "
@@ -331,6 +381,10 @@ int main(int argc, char **argv) {
            psum[2], vs[0], vs[1], vs[2],
            fmax(rel(psum[0], vs[0]), fmax(rel(psum[1], vs[1]), rel(psum[2], vs[2]))),
            (long long)ppts);
+    printf("  check particles kernel: sum of positions (%.12f, %.12f, %.12f), max rel to the "
+           "extract %.2e\n",
+           ksum[0], ksum[1], ksum[2],
+           fmax(rel(ksum[0], psum[0]), fmax(rel(ksum[1], psum[1]), rel(ksum[2], psum[2]))));
     fprintf(stderr, "{\"operation\":\"check_particles\",\"elements\":%lld,\"alive\":%lld,"
                     "\"peer_alive\":%s,\"sum\":[%s,%s,%s],\"peer_sum\":[%s,%s,%s]}\n",
             ne, (long long)alive, bu_j(bu_json(js2, "vtkParticleTracer", "particles")),
