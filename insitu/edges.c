@@ -401,7 +401,7 @@ static ins_status edges_parse(ins_context ctx, ins_extract *ex, ins_cfg_node *no
  * the coordinates of the nodes, computed as the source surface computed its
  * points, so this holds for node-based sources (the mesh surface, surface,
  * threshold, reference extracts). */
-static ins_status edges_run_extract(ins_context ctx, ins_extract *ex) {
+static ins_status edges_run_extract_body(ins_context ctx, ins_extract *ex) {
   edges_priv *p = ex->priv;
   const ins_extract *geo = p->src ? p->src : ex;
   const ins_polydata *in = p->src ? &p->src->pd : &p->surf;
@@ -414,6 +414,13 @@ static ins_status edges_run_extract(ins_context ctx, ins_extract *ex) {
     INS_TRY(ins_field_resolve(ctx, geo->displacement_field, &disp));
   INS_TRY(ins_seam_build(ctx, geo, disp, &p->seam));
   return ins_pd_edges(&ctx->err, in, p->angle, p->boundary, &p->seam, &ex->pd);
+}
+
+/* A failed run leaves no half-filled geometry behind. */
+static ins_status edges_run_extract(ins_context ctx, ins_extract *ex) {
+  ins_status st = edges_run_extract_body(ctx, ex);
+  if (st != INS_OK) ins_pd_reset(&ex->pd);
+  return st;
 }
 
 const ins_extract_ops ins_extract_edges_ops = {
@@ -511,7 +518,7 @@ static void ref_select(ins_context ctx, ref_priv *p) {
   }
 }
 
-static ins_status ref_run(ins_context ctx, ins_extract *ex) {
+static ins_status ref_run_body(ins_context ctx, ins_extract *ex) {
   ref_priv *p = ex->priv;
   const ins_seva *s = &ctx->seva;
   const ins_mesh *m = &ctx->mesh;
@@ -540,6 +547,13 @@ static ins_status ref_run(ins_context ctx, ins_extract *ex) {
   ins_seva_state_full(s, &p->st);
   INS_TRY(ins_surface_build(ctx, ex, &p->st, NULL, &ex->pd, p->angle));
   return ins_pd_keep_lines(&ctx->err, m, p->beam_sel, &ex->pd);
+}
+
+/* A failed run leaves no half-filled geometry behind. */
+static ins_status ref_run(ins_context ctx, ins_extract *ex) {
+  ins_status st = ref_run_body(ctx, ex);
+  if (st != INS_OK) ins_pd_reset(&ex->pd);
+  return st;
 }
 
 const ins_extract_ops ins_extract_reference_ops = {

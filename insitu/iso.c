@@ -1057,7 +1057,7 @@ static ins_status isosurface_prepare(ins_context ctx, ins_extract *ex) {
   return check_field_name(ctx, p->field_node, p->field);
 }
 
-static ins_status isosurface_run(ins_context ctx, ins_extract *ex) {
+static ins_status isosurface_run_body(ins_context ctx, ins_extract *ex) {
   iso_priv *p = ex->priv;
   ins_err *e = &ctx->err;
   ins_field *f, *disp;
@@ -1129,7 +1129,7 @@ static ins_status cutplane_parse(ins_context ctx, ins_extract *ex, ins_cfg_node 
   return INS_OK;
 }
 
-static ins_status cutplane_run(ins_context ctx, ins_extract *ex) {
+static ins_status cutplane_run_body(ins_context ctx, ins_extract *ex) {
   iso_priv *p = ex->priv;
   ins_err *e = &ctx->err;
   const ins_mesh *m = &ctx->mesh;
@@ -1176,6 +1176,13 @@ static ins_status cutplane_run(ins_context ctx, ins_extract *ex) {
   return INS_OK;
 }
 
+/* A failed run leaves no half-filled geometry behind. */
+static ins_status isosurface_run(ins_context ctx, ins_extract *ex) {
+  ins_status st = isosurface_run_body(ctx, ex);
+  if (st != INS_OK) ins_pd_reset(&ex->pd);
+  return st;
+}
+
 const ins_extract_ops ins_extract_isosurface_ops = {
     .type = "isosurface",
     .parse = isosurface_parse,
@@ -1185,6 +1192,13 @@ const ins_extract_ops ins_extract_isosurface_ops = {
     .collective = false,
     .writes_vtk = true,
 };
+
+/* A failed run leaves no half-filled geometry behind. */
+static ins_status cutplane_run(ins_context ctx, ins_extract *ex) {
+  ins_status st = cutplane_run_body(ctx, ex);
+  if (st != INS_OK) ins_pd_reset(&ex->pd);
+  return st;
+}
 
 const ins_extract_ops ins_extract_cutplane_ops = {
     .type = "cutplane",

@@ -121,6 +121,14 @@ static ins_status thr_prepare(ins_context ctx, ins_extract *ex) {
                          "unknown field '%s' (not registered by the solver and not derivable)",
                          p->field);
   const ins_seva *s = &ctx->seva;
+  /* A commit retried after a failure prepares again: drop the earlier buffers. */
+  ins_seva_state_free(&p->st);
+  ins_free(p->hex_new);
+  ins_free(p->shell_new);
+  ins_free(p->remote_new);
+  ins_free(p->beam_new);
+  ins_free(p->node_in);
+  p->hex_new = p->shell_new = p->remote_new = p->beam_new = p->node_in = NULL;
   INS_TRY(ins_seva_state_init(e, s, &p->st));
   p->have_state = false; /* the first run recomputes in full */
   p->hex_new = ins_malloc((size_t)(s->n_hex > 0 ? s->n_hex : 1));
@@ -160,7 +168,7 @@ static ins_status select_local(ins_context ctx, thr_priv *p) {
 
 /* Collective: every rank reaches the exchange, even after a local error
  * (prepare ran on every rank at commit, or no extract runs). */
-static ins_status thr_run(ins_context ctx, ins_extract *ex) {
+static ins_status thr_run_body(ins_context ctx, ins_extract *ex) {
   thr_priv *p = ex->priv;
   const ins_seva *s = &ctx->seva;
   ins_status st = select_local(ctx, p);
@@ -186,6 +194,13 @@ static ins_status thr_run(ins_context ctx, ins_extract *ex) {
   p->have_state = true;
   INS_TRY(ins_surface_build(ctx, ex, &p->st, NULL, &ex->pd, p->feature_angle));
   return ins_pd_keep_lines(&ctx->err, &ctx->mesh, p->beam_new, &ex->pd);
+}
+
+/* A failed run leaves no half-filled geometry behind. */
+static ins_status thr_run(ins_context ctx, ins_extract *ex) {
+  ins_status st = thr_run_body(ctx, ex);
+  if (st != INS_OK) ins_pd_reset(&ex->pd);
+  return st;
 }
 
 const ins_extract_ops ins_extract_threshold_ops = {
