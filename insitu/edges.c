@@ -392,6 +392,10 @@ static ins_status edges_parse(ins_context ctx, ins_extract *ex, ins_cfg_node *no
     if (!p->src || !p->src->ops->writes_vtk || p->src->ops == &ins_extract_edges_ops)
       return ins_cfg_error(e, &ctx->cfg, p->of_node,
                            "'%s' is not a surface-like extract listed before this one", p->of);
+    if (ex->nfields)
+      return ins_cfg_error(e, &ctx->cfg, ex->fields_node,
+                           "with 'of', the edges carry the fields of '%s'; list them there",
+                           p->of);
   }
   return INS_OK;
 }

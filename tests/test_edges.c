@@ -118,7 +118,7 @@ static void test_feature_edges(void **state) {
   scene_make(&s, "  box: {type: edges}\n"
                  "  none: {type: edges, feature_angle: 180}\n"
                  "  skin: {type: surface, feature_angle: 30, fields: [x]}\n"
-                 "  skin_edges: {type: edges, of: skin, fields: [x]}\n"
+                 "  skin_edges: {type: edges, of: skin}\n"
                  "  cut: {type: cutplane, point: [0, 0, 0.7], normal: [0, 0, 1]}\n"
                  "  cut_edges: {type: edges, of: cut}\n");
   /* the 12 box edges, as 4 (NX + NY + NZ) segments, from the mesh surface and
@@ -196,6 +196,7 @@ static void test_config_errors(void **state) {
       "  r: {type: reference, material: 1.5}\n",
       "  e: {type: edges, of: nothing}\n",
       "  e: {type: edges, feature_angle: 200}\n",
+      "  s: {type: surface}\n  e: {type: edges, of: s, fields: [x]}\n",
   };
   for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
     char cfg[512];
