@@ -8,8 +8,7 @@ if [ ! -d "$BUILD" ]; then
   meson setup "$BUILD" -Db_sanitize=address -Db_lundef=false || { echo "0 passed, 1 failed"; exit 1; }
 fi
 ninja -C "$BUILD" || { echo "build failed"; echo "0 passed, 1 failed"; exit 1; }
-export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:abort_on_error=0}
-export LSAN_OPTIONS=${LSAN_OPTIONS:-suppressions=$PWD/tests/lsan.supp:print_suppressions=0}
+# ASAN_OPTIONS/LSAN_OPTIONS are set per test in tests/meson.build.
 meson test -C "$BUILD" --print-errorlogs --num-processes 2 "$@"
 rc=$?
 /usr/bin/python3 - "$BUILD/meson-logs/testlog.json" <<'PY'

@@ -4,21 +4,31 @@
 #   py_tests   : name -> [script, args...], run with /usr/bin/python3 (VTK readers)
 # Tests link the static library, so internal.h symbols are available.
 mpirun = find_program('mpirun', required : false)
-test_env = environment()
-test_env.set('OMPI_ALLOW_RUN_AS_ROOT', '1')
-test_env.set('OMPI_ALLOW_RUN_AS_ROOT_CONFIRM', '1')
-test_env.set('OMPI_MCA_rmaps_base_oversubscribe', '1')
-test_env.set('OMPI_MCA_btl', 'self,vader')
-test_env.set('INS_SOURCE_ROOT', meson.project_source_root())
-test_env.set('INS_BUILD_ROOT', meson.project_build_root())
-test_env.set('INS_SHARED_DIR', meson.project_source_root() / '..' / 'shared')
+# Under AddressSanitizer (scripts/test.sh), LeakSanitizer needs full stack
+# unwinding to recognise Open MPI's own allocations (its plugins have no frame
+# pointers) and suppress them (lsan.supp).  Full unwinding makes llvmpipe's
+# many allocations far too slow, so the tests that render run with leak
+# detection off; the library's own memory is still checked there through the
+# allocator seam (ins__alloc_live_bytes back to its baseline).
+env_vars = {
+  'OMPI_ALLOW_RUN_AS_ROOT' : '1',
+  'OMPI_ALLOW_RUN_AS_ROOT_CONFIRM' : '1',
+  'OMPI_MCA_rmaps_base_oversubscribe' : '1',
+  'OMPI_MCA_btl' : 'self,vader',
+  'INS_SOURCE_ROOT' : meson.project_source_root(),
+  'INS_BUILD_ROOT' : meson.project_build_root(),
+  'INS_SHARED_DIR' : meson.project_source_root() / '..' / 'shared',
+  'LSAN_OPTIONS' : 'suppressions=' + meson.project_source_root() / 'tests' / 'lsan.supp' + ':print_suppressions=0',
+}
+test_env = environment(env_vars)
+test_env.set('ASAN_OPTIONS', 'detect_leaks=1:fast_unwind_on_malloc=0:malloc_context_size=16')
+render_env = environment(env_vars)
+render_env.set('ASAN_OPTIONS', 'detect_leaks=0')
+render_tests = ['render', 'recorder', 'composite', 'scene', 'hardening']
 
 test_common = files('testutil.c')
 
 unit_tests = {
-  'colormap' : files('test_colormap.c'),
-  'render' : files('test_render.c'),
-  'recorder' : files('test_recorder.c'),
   'io' : files('test_io.c'),
   'polydata' : files('test_polydata.c'),
   'colormap' : files('test_colormap.c'),
@@ -38,14 +48,13 @@ unit_tests = {
 }
 
 mpi_tests = {
-  'composite' : files('test_composite.c'),
-  'scene' : files('test_scene.c'),
   'vtkio' : files('test_vtkio.c'),
   'composite' : files('test_composite.c'),
   'scene' : files('test_scene.c'),
   'trace' : files('test_trace.c'),
   'volume_mpi' : files('test_volume_mpi.c'),
   'context' : files('test_context.c'),
+  'hardening' : files('test_hardening.c'),
   'acoustic' : files('test_acoustic.c', '../mock_solver/acoustic.c'),
 }
 
@@ -58,7 +67,8 @@ py_tests = {
 foreach name, srcs : unit_tests
   exe = executable('test_' + name, srcs + test_common,
     dependencies : [insitu_static_dep, cmocka_dep], c_args : insitu_cargs)
-  test(name, exe, env : test_env, timeout : 300, suite : 'unit')
+  test(name, exe, env : render_tests.contains(name) ? render_env : test_env, timeout : 300,
+    suite : 'unit')
 endforeach
 
 foreach name, srcs : mpi_tests
@@ -67,13 +77,14 @@ foreach name, srcs : mpi_tests
   foreach np : [1, 2, 4]
     test(name + '_np' + np.to_string(), mpirun,
       args : ['-np', np.to_string(), '--oversubscribe', exe],
-      env : test_env, timeout : 300, suite : 'mpi', is_parallel : false)
+      env : render_tests.contains(name) ? render_env : test_env, timeout : 300, suite : 'mpi',
+      is_parallel : false)
   endforeach
 endforeach
 
 foreach name, cmd : py_tests
   if py_vtk.found()
-    test(name, py_vtk, args : cmd, env : test_env, timeout : 300, suite : 'python',
+    test(name, py_vtk, args : cmd, env : render_env, timeout : 300, suite : 'python',
       is_parallel : false, depends : [mock_solver_exe])
   endif
 endforeach
@@ -82,11 +93,11 @@ endforeach
 # Fortran and C++ examples against the mock solver, and the installed tree
 # (test_bindings.sh).
 if py_vtk.found() and exodus_dep.found()
-  test('exodus', py_vtk, args : [files('test_exodus.py')], env : test_env, timeout : 900,
+  test('exodus', py_vtk, args : [files('test_exodus.py')], env : render_env, timeout : 900,
     suite : ['python', 'adaptors'], is_parallel : false, depends : [exodus_replay_exe])
 endif
 if have_fortran and is_variable('cxx_example_exe')
-  test('bindings', find_program('sh'), args : [files('test_bindings.sh')], env : test_env,
+  test('bindings', find_program('sh'), args : [files('test_bindings.sh')], env : render_env,
     timeout : 600, suite : ['adaptors'], is_parallel : false,
     depends : [fortran_example_exe, cxx_example_exe, mock_solver_exe])
 endif
