@@ -62,6 +62,7 @@ void ins_iso_free(ins_iso *iso) {
   ins_free(iso->t);
   ins_free(iso->hash);
   ins_free(iso->sign);
+  ins_free(iso->bits);
   ins_free(iso->cen);
   for (int c = 0; c < INS_ISO_MAX_THREADS; c++) ins_free(iso->hit[c]);
   if (iso->loc)
@@ -416,19 +417,47 @@ static void classify(const ins_view *sv, int64_t nn, const double *lev, int n, u
   }
 }
 
+/* One level and no non-finite value: the signs as one bit per node, 16 times
+ * smaller than the bytes, so the scan's random lookups stay in cache.
+ * Returns false (no bits) when a node is not finite. */
+static bool pack_bits(const uint8_t *sign, int64_t nn, uint64_t *bits, int threads) {
+  (void)threads;
+  int64_t nw = (nn + 63) / 64;
+  int bad = 0;
+  OMP(omp parallel for num_threads(threads) schedule(static) reduction(| : bad))
+  for (int64_t w = 0; w < nw; w++) {
+    uint64_t v = 0;
+    int64_t i0 = 64 * w, i1 = i0 + 64 < nn ? i0 + 64 : nn;
+    for (int64_t i = i0; i < i1; i++) {
+      v |= (uint64_t)(sign[i] & 1) << (i - i0);
+      bad |= sign[i] & 0x80;
+    }
+    bits[w] = v;
+  }
+  return !bad;
+}
+
 /* Hexes k0..k1-1 of block bi whose corner signs differ, appended to one list. */
 static ins_status scan(ins_err *e, ins_iso *iso, int slot, const ins_block *b, int bi,
-                       int64_t k0, int64_t k1, const uint8_t *hex_act) {
+                       int64_t k0, int64_t k1, const uint8_t *hex_act, const uint64_t *bits) {
   const uint8_t *sign = iso->sign;
   for (int64_t k = k0; k < k1; k++) {
     if (hex_act && !hex_act[b->first + k]) continue;
     int64_t nd[8];
     hex_nodes(b, k, nd);
     uint8_t an = 0xff, orr = 0;
-    for (int j = 0; j < 8; j++) {
-      uint8_t sj = sign[nd[j]];
-      an &= sj;
-      orr |= sj;
+    if (bits) {
+      for (int j = 0; j < 8; j++) {
+        uint8_t sj = (uint8_t)((bits[nd[j] >> 6] >> (nd[j] & 63)) & 1);
+        an &= sj;
+        orr |= sj;
+      }
+    } else {
+      for (int j = 0; j < 8; j++) {
+        uint8_t sj = sign[nd[j]];
+        an &= sj;
+        orr |= sj;
+      }
     }
     uint8_t cross = (uint8_t)(an ^ orr);
     if (!cross || (orr & 0x80)) continue;
@@ -560,6 +589,12 @@ ins_status ins_iso_levels(ins_err *e, ins_iso *iso, const ins_mesh *m, const ins
   for (int l0 = 0; l0 < nlev; l0 += INS_ISO_PASS) {
     int nl = nlev - l0 < INS_ISO_PASS ? nlev - l0 : INS_ISO_PASS;
     classify(scalar, m->n_nodes, lev + l0, nl, iso->sign, nth);
+    const uint64_t *bits = NULL;
+    if (nl == 1) {
+      INS_TRY(ins_reserve(e, (void **)&iso->bits, &iso->bits_cap, (m->n_nodes + 63) / 64,
+                          sizeof *iso->bits));
+      if (pack_bits(iso->sign, m->n_nodes, iso->bits, nth)) bits = iso->bits;
+    }
     pass ps = {iso, iso->nv, e, 0, m};
     /* A surface crosses O(n^(2/3)) of n hexes; start the table there. */
     double side = cbrt((double)m->n_hex);
@@ -578,7 +613,7 @@ ins_status ins_iso_levels(ins_err *e, ins_iso *iso, const ins_mesh *m, const ins
       OMP(omp parallel for num_threads(nc) schedule(static, 1))
       for (int c = 0; c < nc; c++) {
         iso->nhit[c] = 0;
-        st[c] = scan(&te[c], iso, c, b, bi, b->n * c / nc, b->n * (c + 1) / nc, hex_act);
+        st[c] = scan(&te[c], iso, c, b, bi, b->n * c / nc, b->n * (c + 1) / nc, hex_act, bits);
         if (st[c] != INS_OK || nc == 1) continue;
         ins_iso *loc = &iso->loc[c];
         ins_iso_reset(loc);

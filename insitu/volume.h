@@ -60,6 +60,8 @@ typedef struct ins_iso {
   int64_t nhit[INS_ISO_MAX_THREADS], hit_cap[INS_ISO_MAX_THREADS];
   uint8_t *sign;  /* per node: bit j = value >= level j; bit 7 = not finite */
   int64_t sign_cap;
+  uint64_t *bits; /* one level: bit i = node i's value >= the level */
+  int64_t bits_cap;
   int64_t *cen;   /* centroid vertex lists (see ins_iso_vert) */
   int64_t ncen, cen_cap;
   struct ins_iso *loc; /* per-thread partial cuts (INS_ISO_MAX_THREADS), or NULL */

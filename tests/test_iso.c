@@ -690,6 +690,52 @@ static void test_alloc_failures(void **state) {
   tu_box_free(&b);
 }
 
+/* The scan keeps exactly the hexes whose corners lie on both sides of a level
+ * (bit-packed signs for one level, bytes for several or with a NaN), and
+ * drops the hexes of a NaN node. */
+static void test_scan_hits(void **state) {
+  (void)state;
+  tu_box b;
+  tu_box_make(&b, 20, 20, 20, 1, 1, 1, 6);
+  double *val = malloc((size_t)b.n_nodes * sizeof *val);
+  for (int64_t i = 0; i < b.n_nodes; i++) val[i] = sin(7 * b.xyz[3 * i]) + b.xyz[3 * i + 1];
+  tmesh tm;
+  tmesh_make(&tm, b.n_nodes, b.xyz, b.n_hex, b.conn);
+  ins_view sv = {val, INS_FLOAT64, 8};
+  double lev[2] = {0.4, 0.9};
+  for (int pass = 0; pass < 3; pass++) {
+    if (pass == 2) val[b.conn[8 * 77 + 3]] = NAN;
+    int nl = pass == 0 ? 1 : 2;
+    int64_t want = 0;
+    for (int64_t h = 0; h < b.n_hex; h++) {
+      bool nan = false, cross = false;
+      for (int l = 0; l < nl; l++) {
+        int lo = 0, hi = 0;
+        for (int j = 0; j < 8; j++) {
+          double v = val[b.conn[8 * h + j]];
+          nan |= isnan(v);
+          lo += v < lev[l];
+          hi += v >= lev[l];
+        }
+        cross |= lo && hi;
+      }
+      want += cross && !nan;
+    }
+    for (int nth = 1; nth <= 3; nth += 2) {
+      ins_iso iso = {0};
+      ins_err e = {0};
+      assert_int_equal(ins_iso_levels(&e, &iso, &tm.m, &sv, lev, nl, 0, NULL, NULL, NULL, nth),
+                       INS_OK);
+      int64_t got = 0;
+      for (int c = 0; c < INS_ISO_MAX_THREADS; c++) got += iso.nhit[c];
+      assert_int_equal(got, want);
+      ins_iso_free(&iso);
+    }
+  }
+  free(val);
+  tu_box_free(&b);
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_rotations_proper),
@@ -703,6 +749,7 @@ int main(void) {
       cmocka_unit_test(test_interp_polydata),
       cmocka_unit_test(test_clip_plane),
       cmocka_unit_test(test_alloc_failures),
+      cmocka_unit_test(test_scan_hits),
   };
   int rc = cmocka_run_group_tests(tests, NULL, NULL);
   if (ins__alloc_live_bytes() != 0) { /* everything the kernels allocated is freed */
