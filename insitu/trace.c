@@ -136,6 +136,7 @@ typedef struct trace {
   double step;              /* streamlines: integration step (time) */
   long max_steps;
   long out_every;           /* output cadence (the extract runs every step) */
+  bool static_mesh;         /* skip the per-step check for moved nodes */
   /* state */
   ins_locator loc;
   ins_particle *P;
@@ -274,6 +275,7 @@ static ins_status tr_parse(ins_context ctx, ins_extract *ex, ins_cfg_node *node)
   INS_TRY(ins_cfg_int(e, cfg, node, "max_points", 0, 0, 1000000000, &T->max_points));
   INS_TRY(ins_cfg_double(e, cfg, node, "step", 0.0, 0.0, 1e300, &T->step));
   INS_TRY(ins_cfg_int(e, cfg, node, "max_steps", 1000, 1, 100000000, &T->max_steps));
+  INS_TRY(ins_cfg_bool(e, cfg, node, "static_mesh", false, &T->static_mesh));
   if (T->mode == 1 && !(T->step > 0))
     return ins_cfg_error(e, cfg, node, "streamlines need 'step' (the integration step, > 0)");
   if (T->time_lines && T->mode == 1)
@@ -868,7 +870,7 @@ static ins_status step_local(trace *T, const ins_flowfield *f) {
   bool moved = false, rebuilt = false;
   if (!T->loc.cell_start)
     INS_TRY(ins_loc_build(&ctx->err, &ctx->mesh, &T->loc));
-  else
+  else if (!T->static_mesh)
     INS_TRY(ins_loc_refresh(&ctx->err, &ctx->mesh, &T->loc, &moved, &rebuilt));
   for (int64_t i = 0; i < T->np; i++) {
     ins_particle *p = &T->P[i];

@@ -48,6 +48,7 @@ typedef struct vgrid {
   int32_t *owner;                /* per grid point, for the MPI agreement */
   int64_t *hint;                 /* per grid point: last element, -1 */
   bool located;
+  bool static_mesh;              /* skip the per-step check for moved nodes */
   double locate_seconds;
 } vgrid;
 
@@ -84,6 +85,7 @@ static ins_status vg_parse(ins_context ctx, ins_extract *ex, ins_cfg_node *node)
   g->glyph = gl == 0;
   g->fixed = sc == 1;
   INS_TRY(ins_cfg_double(e, cfg, node, "scale_factor", 0.0, 0.0, 1e30, &g->scale_factor));
+  INS_TRY(ins_cfg_bool(e, cfg, node, "static_mesh", false, &g->static_mesh));
   ins_cfg_node *box = ins_cfg_get(node, "box"), *plane = ins_cfg_get(node, "plane");
   if (!box == !plane)
     return ins_cfg_error(e, cfg, node, "a vector grid needs exactly one of 'box' or 'plane'");
@@ -221,7 +223,7 @@ static ins_status vg_local(ins_context ctx, vgrid *g, bool *relocated) {
   if (!g->loc.cell_start) {
     INS_TRY(ins_loc_build(&ctx->err, &ctx->mesh, &g->loc));
     moved = true;
-  } else {
+  } else if (!g->static_mesh) {
     INS_TRY(ins_loc_refresh(&ctx->err, &ctx->mesh, &g->loc, &moved, &rebuilt));
   }
   if (moved || !g->located) {
