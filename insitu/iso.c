@@ -152,21 +152,12 @@ static ins_status vertex(pass *ps, int64_t a, int64_t b, int32_t tag, int64_t *i
   return INS_OK;
 }
 
-/* Jacobian rows d x / d xi_d at natural point xi; with d (nodal values) also
- * the natural derivatives of the value.  Returns det J. */
-static double jac(const double x[8][3], const double *d, const double xi[3], double J[3][3],
-                  double gxi[3]) {
-  memset(J, 0, 9 * sizeof(double));
-  if (gxi) gxi[0] = gxi[1] = gxi[2] = 0;
-  for (int k = 0; k < 8; k++) {
-    double sx = hex_xi[k][0], sy = hex_xi[k][1], sz = hex_xi[k][2];
-    double fx = 1 + xi[0] * sx, fy = 1 + xi[1] * sy, fz = 1 + xi[2] * sz;
-    double dn[3] = {0.125 * sx * fy * fz, 0.125 * sy * fx * fz, 0.125 * sz * fx * fy};
-    for (int r = 0; r < 3; r++) {
-      for (int c = 0; c < 3; c++) J[r][c] += dn[r] * x[k][c];
-      if (gxi) gxi[r] += dn[r] * d[k];
-    }
-  }
+/* Jacobian determinant of a hex at its centre (dN_k/dxi_d = xi_k[d] / 8 there). */
+static double centre_det(const double x[8][3]) {
+  double J[3][3] = {{0}};
+  for (int k = 0; k < 8; k++)
+    for (int r = 0; r < 3; r++)
+      for (int c = 0; c < 3; c++) J[r][c] += 0.125 * hex_xi[k][r] * x[k][c];
   return J[0][0] * (J[1][1] * J[2][2] - J[1][2] * J[2][1]) -
          J[0][1] * (J[1][0] * J[2][2] - J[1][2] * J[2][0]) +
          J[0][2] * (J[1][0] * J[2][1] - J[1][1] * J[2][0]);
@@ -263,6 +254,18 @@ static ins_status triangulate(pass *ps, const int64_t *loop, const int *lmask, i
 static ins_status cut_hex(pass *ps, const hexcut *hc, const int64_t nd[8], const double d[8],
                           const int s[8], const double x[8][3], int32_t tag, int block,
                           int64_t elem, const double *grad) {
+  /* The interpolant of x, y, z and the value in monomial form, once per hex:
+   * f = a0 + a1 xi + a2 eta + a3 zeta + a4 xi eta + a5 eta zeta + a6 xi zeta
+   *     + a7 xi eta zeta, so each vertex's Jacobian costs a few products. */
+  double a[8][4] = {{0}};
+  if (!grad)
+    for (int k = 0; k < 8; k++) {
+      double sx = hex_xi[k][0], sy = hex_xi[k][1], sz = hex_xi[k][2];
+      double w[8] = {1, sx, sy, sz, sx * sy, sy * sz, sx * sz, sx * sy * sz};
+      double f[4] = {x[k][0], x[k][1], x[k][2], d[k]};
+      for (int q = 0; q < 8; q++)
+        for (int c = 0; c < 4; c++) a[q][c] += 0.125 * w[q] * f[c];
+    }
   int64_t eid[12];
   for (int k = 0; k < 12; k++) {
     eid[k] = -1;
@@ -289,14 +292,21 @@ static ins_status cut_hex(pass *ps, const hexcut *hc, const int64_t nd[8], const
     }
     for (int c = 0; c < 3; c++) xi[c] = hex_xi[la][c] + t * (hex_xi[lb][c] - hex_xi[la][c]);
     double J[3][3], gxi[3], g[3];
-    double det = jac(x, d, xi, J, gxi);
+    for (int c = 0; c < 4; c++) {
+      double *o[3] = {c < 3 ? &J[0][c] : &gxi[0], c < 3 ? &J[1][c] : &gxi[1],
+                      c < 3 ? &J[2][c] : &gxi[2]};
+      *o[0] = a[1][c] + a[4][c] * xi[1] + a[6][c] * xi[2] + a[7][c] * xi[1] * xi[2];
+      *o[1] = a[2][c] + a[4][c] * xi[0] + a[5][c] * xi[2] + a[7][c] * xi[0] * xi[2];
+      *o[2] = a[3][c] + a[5][c] * xi[1] + a[6][c] * xi[0] + a[7][c] * xi[0] * xi[1];
+    }
+    double det = J[0][0] * (J[1][1] * J[2][2] - J[1][2] * J[2][1]) -
+                 J[0][1] * (J[1][0] * J[2][2] - J[1][2] * J[2][0]) +
+                 J[0][2] * (J[1][0] * J[2][1] - J[1][1] * J[2][0]);
     if (solve3(J, det, gxi, g))
       for (int c = 0; c < 3; c++) v->g[c] += g[c];
   }
   /* Orientation of the hex: an inverted (mirrored) hex reverses its loops. */
-  double J[3][3];
-  static const double centre[3] = {0, 0, 0};
-  bool flip = jac(x, NULL, centre, J, NULL) < 0;
+  bool flip = centre_det(x) < 0;
 
   int64_t from[24], to[24];
   int ns = 0;
