@@ -183,6 +183,17 @@ int main(int argc, char **argv) {
       t_index = fmin(t_index, ins_now() - t0);
       if (r < 2) ins_loc_free(&L);
     }
+    /* location of the 8000 grid points alone, in the index L */
+    double t_find = ins_now();
+    int64_t nfound = 0;
+    for (int64_t i = 0; i < 8000; i++) {
+      double p[3] = {-0.1 + 1.2 * (double)(i % 20) / 19, -0.1 + 1.2 * (double)(i / 20 % 20) / 19,
+                     -0.1 + 1.2 * (double)(i / 400) / 19},
+             xi[3];
+      int64_t h;
+      nfound += ins_loc_find(&L, &ctx->mesh, NULL, p, &h, xi);
+    }
+    t_find = ins_now() - t_find;
     ins_extract *vg = &ctx->extracts[0];
     t0 = ins_now();
     if ((st = vg->ops->run(ctx, vg))) die(ctx, st, "vector grid");
@@ -210,9 +221,10 @@ int main(int argc, char **argv) {
     bu_emit("vector_grid_first-index(locate+sample)", ne, 1, t_vg_first - t_index, v_probe,
             "vtkProbeFilter(StaticCellLocator)");
     bu_emit("vector_grid_step", ne, 1, t_vg, v_probe, "vtkProbeFilter(StaticCellLocator)");
-    printf("  check vector grid: %lld of 8000 points found (VTK %.0f), sum of U %.15g "
+    bu_emit("locate_8000_points(ins_loc_find)", ne, 1, t_find, NAN, "-");
+    printf("  check vector grid: %lld of 8000 points found (VTK %.0f; ins_loc_find %lld), sum of U %.15g "
            "(VTK %.15g, rel %.2e)\n",
-           (long long)found, bu_json(js, "vtkProbeFilter", "found"), sum_u,
+           (long long)found, bu_json(js, "vtkProbeFilter", "found"), (long long)nfound, sum_u,
            bu_json(js, "vtkProbeFilter", "sum_u"), rel(sum_u, bu_json(js, "vtkProbeFilter", "sum_u")));
     fprintf(stderr, "{\"operation\":\"check_vector_grid\",\"elements\":%lld,\"found\":%lld,"
                     "\"peer_found\":%s,\"sum_u\":%s,\"peer_sum_u\":%s}\n",
