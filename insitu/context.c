@@ -342,19 +342,48 @@ static ins_status update_remote(ins_context ctx) {
   return INS_OK;
 }
 
+/* After an activity update that failed part-way (out of memory), the copies,
+ * the state and the partners' activity may disagree: rebuild them from the
+ * solver's vectors as the commit does.  Collective. */
+static ins_status resync_activity(ins_context ctx) {
+  ins_mesh *m = &ctx->mesh;
+  for (int b = 0; b < m->n_blocks; b++)
+    if (ctx->act_copy[b])
+      memcpy(ctx->act_copy[b], m->blocks[b].act.data,
+             (size_t)m->blocks[b].n * ins_dtype_size(m->blocks[b].act.type));
+  fill_state_activity(ctx);
+  INS_TRY(ins_agree(ctx, ins_seva_exchange_remote(ctx, ctx->st.act, ctx->st.remote_act),
+                    "partition activity exchange"));
+  ins_seva_state_full(&ctx->seva, &ctx->st);
+  return INS_OK;
+}
+
 static ins_status activity_phase(ins_context ctx) {
   double t0 = ins_now();
   int64_t nh = 0, ns = 0;
   ins_status st = detect_changes(ctx, &nh, &ns);
   if (st == INS_OK && (nh || ns))
     ins_seva_state_update(&ctx->seva, &ctx->st, ctx->changed_hex, nh, ctx->changed_shell, ns);
-  /* One reduction tells every rank both whether all went well and whether any
-   * rank's hexes changed (then partition faces may have opened or closed). */
-  int v[2] = {st == INS_OK ? 0 : 1, nh > 0}, all[2] = {0, 0};
-  if (MPI_Allreduce(v, all, 2, MPI_INT, MPI_MAX, ctx->comm) != MPI_SUCCESS)
+  /* One reduction tells every rank whether all went well, whether any rank's
+   * hexes changed (then partition faces may have opened or closed) and
+   * whether an earlier failure left the state to be rebuilt. */
+  int v[3] = {st == INS_OK ? 0 : 1, nh > 0, ctx->activity_resync}, all[3] = {0, 0, 0};
+  if (MPI_Allreduce(v, all, 3, MPI_INT, MPI_MAX, ctx->comm) != MPI_SUCCESS)
     return INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Allreduce failed in the activity update");
-  if (all[0]) return ins_agree(ctx, st, "activity update");
-  if (all[1] && ctx->size > 1) INS_TRY(ins_agree(ctx, update_remote(ctx), "partition activity"));
+  if (all[0]) {
+    ctx->activity_resync = true;
+    return ins_agree(ctx, st, "activity update");
+  }
+  if (all[2]) {
+    INS_TRY(resync_activity(ctx));
+    ctx->activity_resync = false;
+  } else if (all[1] && ctx->size > 1) {
+    st = ins_agree(ctx, update_remote(ctx), "partition activity");
+    if (st != INS_OK) {
+      ctx->activity_resync = true;
+      return st;
+    }
+  }
   ctx->stats.seconds_activity += ins_now() - t0;
   return INS_OK;
 }
@@ -371,13 +400,17 @@ static ins_status run_extract(ins_context ctx, ins_extract *ex) {
   ex->seconds += ins_now() - t0;
   ex->bytes += ctx->stats.bytes_written - b0;
   ex->cells = ins_pd_ncells(&ex->pd);
+  /* Failures in a row count: a disk that was full for a while does not switch
+   * an extract off for the rest of the run once it works again. */
+  if (st == INS_OK) ex->failures = 0;
   if (st != INS_OK) {
     ex->failures++;
     if (ex->failures >= ctx->max_failures) {
       ex->disabled = true;
       size_t n = strlen(ctx->err.msg);
       snprintf(ctx->err.msg + n, sizeof ctx->err.msg - n,
-               " [extract '%s' failed %d times and is switched off]", ex->name, ex->failures);
+               " [extract '%s' failed %d times in a row and is switched off]", ex->name,
+               ex->failures);
       warn(ctx, "%s", ctx->err.msg);
     }
   }

@@ -489,6 +489,7 @@ struct ins_context_s {
   int64_t step;                /* current step (valid inside ins_execute) */
   double time;
   int64_t n_inverted;          /* inverted/zero-volume hexes seen at commit */
+  bool activity_resync;        /* an activity update failed part-way: rebuild it in full */
   struct ins_scenes *scenes;   /* scene.c: scenes, recorders, in-between state (or NULL) */
 };
 

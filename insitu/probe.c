@@ -317,6 +317,17 @@ static const char *comp_suffix(int ncomp, int c) {
 static ins_status pb_prepare(ins_context ctx, ins_extract *ex) {
   probes *P = ex->priv;
   ins_err *e = &ctx->err;
+  /* A commit retried after a failure prepares again: drop the earlier buffers. */
+  if (P->label)
+    for (int k = 0; k < P->ncol; k++) ins_free(P->label[k]);
+  ins_free(P->label);
+  ins_free(P->row);
+  ins_free(P->owner);
+  ins_free(P->fl);
+  P->label = NULL;
+  P->row = NULL;
+  P->owner = NULL;
+  P->ncol = 0;
   /* Column labels need the field shapes. */
   P->fl = ins_calloc((size_t)ex->nfields, sizeof *P->fl);
   INS_CHECK(e, P->fl, INS_ERR_NOMEM, "out of memory for probes '%s'", ex->name);
@@ -345,11 +356,12 @@ static ins_status pb_prepare(ins_context ctx, ins_extract *ex) {
   return INS_OK;
 }
 
-/* Find the probes in this rank's part of the mesh. */
-static void locate_probes(ins_context ctx, probes *P) {
+/* Find the probes in this rank's part of the mesh.  Out of memory for the
+ * search index is an error (the probes are located again next step), not a
+ * probe outside the mesh. */
+static ins_status locate_probes(ins_context ctx, probes *P) {
   const ins_mesh *m = &ctx->mesh;
   ins_locator L = {0};
-  ins_err scratch = {0};
   bool have_index = false;
   for (int i = 0; i < P->np; i++) {
     probe *q = &P->p[i];
@@ -375,7 +387,13 @@ static void locate_probes(ins_context ctx, probes *P) {
             break;
           }
     } else {
-      if (!have_index) have_index = ins_loc_build(&scratch, m, &L) == INS_OK;
+      if (!have_index) {
+        if (ins_loc_build(&ctx->err, m, &L) != INS_OK) {
+          ins_loc_free(&L);
+          return ctx->err.status;
+        }
+        have_index = true;
+      }
       double xi[3];
       if (have_index && ins_loc_find(&L, m, NULL, q->x, &q->h, xi)) {
         double X[8][3];
@@ -388,6 +406,7 @@ static void locate_probes(ins_context ctx, probes *P) {
     }
   }
   ins_loc_free(&L);
+  return INS_OK;
 }
 
 static void sample(const probes *P, ins_extract *ex, const probe *q, double *out) {
@@ -439,13 +458,12 @@ static ins_status pb_run(ins_context ctx, ins_extract *ex) {
   /* Location once; every rank takes part in the ownership agreement. */
   bool locate = !P->located;
   if (locate) {
-    if (st == INS_OK) locate_probes(ctx, P);
+    if (st == INS_OK) st = locate_probes(ctx, P);
     for (int i = 0; i < P->np; i++)
       P->owner[i] = st == INS_OK && P->p[i].here ? ctx->rank : INT_MAX;
     if (ctx->size > 1 && MPI_Allreduce(MPI_IN_PLACE, P->owner, P->np, MPI_INT32_T, MPI_MIN,
                                        ctx->comm) != MPI_SUCCESS)
       return INS_CTX_ERR(ctx, INS_ERR_MPI, "probes '%s': MPI_Allreduce failed", ex->name);
-    P->located = true;
   }
   int per = P->np > 0 ? P->ncol / P->np : 0;
   memset(P->row, 0, (size_t)P->ncol * sizeof *P->row);
@@ -455,6 +473,7 @@ static ins_status pb_run(ins_context ctx, ins_extract *ex) {
   if (MPI_Allreduce(&bad, &any_bad, 1, MPI_INT, MPI_MAX, ctx->comm) != MPI_SUCCESS)
     return INS_CTX_ERR(ctx, INS_ERR_MPI, "probes '%s': MPI_Allreduce failed", ex->name);
   if (any_bad) return st;
+  if (locate) P->located = true; /* only once every rank found its probes */
   if (ctx->size > 1 && MPI_Allreduce(MPI_IN_PLACE, P->row, P->ncol, MPI_DOUBLE, MPI_SUM,
                                      ctx->comm) != MPI_SUCCESS)
     return INS_CTX_ERR(ctx, INS_ERR_MPI, "probes '%s': MPI_Allreduce of values failed", ex->name);

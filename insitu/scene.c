@@ -748,8 +748,12 @@ static ins_status ensure_frame_buffers(ins_context ctx, scene *s) {
     s->colors = ins_calloc((size_t)(s->nex > 0 ? s->nex : 1), sizeof *s->colors);
     s->colors_cap = ins_calloc((size_t)(s->nex > 0 ? s->nex : 1), sizeof *s->colors_cap);
     s->scratch = ins_calloc((size_t)(s->nex > 0 ? s->nex : 1), sizeof *s->scratch);
-    INS_CHECK(e, s->draw && s->colors && s->colors_cap && s->scratch, INS_ERR_NOMEM,
-              "out of memory for scene '%s'", s->name);
+    if (!s->draw || !s->colors || !s->colors_cap || !s->scratch) {
+      /* all or none: the next frame tries again */
+      ins_free(s->draw), ins_free(s->colors), ins_free(s->colors_cap), ins_free(s->scratch);
+      s->draw = NULL, s->colors = NULL, s->colors_cap = NULL, s->scratch = NULL;
+      return INS_ERR(e, INS_ERR_NOMEM, "out of memory for scene '%s'", s->name);
+    }
   }
   if (!s->font && ctx->rank == 0) {
     int px = s->font_size > 0 ? (int)s->font_size : s->height / 30 < 11 ? 11 : s->height / 30;

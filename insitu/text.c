@@ -193,10 +193,16 @@ ins_status ins_font_open(ins_err *e, const char *path, int px, ins_font **font) 
   INS_CHECK(e, px >= 4 && px <= 512, INS_ERR_ARG, "font size %d px out of range (4..512)", px);
   if (path && strcmp(path, "builtin") == 0) return open_embedded(e, px, font);
 #ifdef INS_HAVE_FREETYPE
-  ins_err ignore;
+  ins_err ignore = {0};
   if (open_freetype(path ? e : &ignore, path ? path : DEFAULT_FONT, px, font) == INS_OK)
     return INS_OK;
   if (path) return e->status;
+  /* A missing default font falls back to the embedded one; out of memory is
+   * reported (the frame would otherwise change with the memory left). */
+  if (ignore.status == INS_ERR_NOMEM) {
+    *e = ignore;
+    return INS_ERR_NOMEM;
+  }
 #else
   if (path)
     return INS_ERR(e, INS_ERR_UNSUPPORTED, "font '%s': the library was built without FreeType",
