@@ -200,6 +200,11 @@ void mock_adaptor_summary(mock_adaptor *ad, FILE *out) {
   }
 }
 
+int mock_adaptor_probe_frequency(mock_adaptor *ad, const char *probe_set, int index, double *hz) {
+  if (!ad || !ad->ctx) return 0;
+  return ins_get_probe_frequency(ad->ctx, probe_set, index, hz) == INS_OK;
+}
+
 int64_t mock_adaptor_destroy(mock_adaptor **pad) {
   if (!pad || !*pad) return 0;
   mock_adaptor *ad = *pad;

@@ -94,6 +94,10 @@ int64_t mock_adaptor_failures(const mock_adaptor *ad);
  * to `out`.  Collective.  Call before mock_adaptor_destroy(). */
 void mock_adaptor_summary(mock_adaptor *ad, FILE *out);
 
+/* Dominant frequency of signal `index` of a probe set (ins_get_probe_frequency);
+ * returns 1 when known.  Not collective. */
+int mock_adaptor_probe_frequency(mock_adaptor *ad, const char *probe_set, int index, double *hz);
+
 /* Destroy the context (finishing the outputs) and the adaptor; *ad = NULL.
  * Collective.  Accepts NULL.  Returns the number of ins_ calls that failed on
  * this rank over the adaptor's life. */

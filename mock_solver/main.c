@@ -238,6 +238,11 @@ int main(int argc, char **argv) {
   mock_adaptor_summary(ad, stdout);
   if (rank == 0) {
     printf("  solver time %.6f s (max over ranks), wall time %.6f s\n", solver_max, wall);
+    double f;
+    /* The flow problem's wake probe (D = U = 1): St = f D / U. */
+    if (strcmp(pb->name, "flow") == 0 && mock_adaptor_probe_frequency(ad, "wake", 1, &f))
+      printf("  measured Strouhal number (probe 'wake', v at (4, 0, 1)): St = %.4f (built with "
+             "0.21)\n", f);
     fflush(stdout);
   }
   int64_t fails = mock_adaptor_destroy(&ad), fails_all = 0;

@@ -1,5 +1,10 @@
 # Default config of the mock solver's `flow` problem (built into the binary;
-# pass --config FILE to use another).  Keys: docs/config.md.
+# pass --config FILE to use another).  Keys: docs/config.md, docs/sampling.md,
+# docs/rendering.md.
+# Flow past a cylinder (D = 1, U = 1) shedding vortices at St = 0.21: a cut
+# plane coloured by pressure and vorticity isosurfaces as a movie, a vector
+# grid, a particle rake upstream of the cylinder, and a probe in the wake
+# whose dominant frequency gives back the Strouhal number.
 output:
   dir: out
   every: 10
@@ -8,3 +13,38 @@ extracts:
   skin:
     type: surface
     fields: [velocity, pressure, vorticity]
+  cut:
+    type: cutplane
+    point: [0, 0, 0.5]
+    normal: [0, 0, 1]
+    fields: [pressure, vorticity, velocity]
+  vort:
+    type: isosurface
+    field: vorticity
+    values: [-0.5, 0.5]
+    fields: [pressure]
+  arrows:
+    type: vector_grid
+    vector: velocity
+    plane: {origin: [-2, -3, 1], u: [12, 0, 0], v: [0, 6, 0]}
+    dims: [20, 20]
+    fields: [pressure]
+  rake:
+    type: particles
+    seeds: {line: {from: [-3, -1, 1], to: [-3, 1, 1], count: 9}}
+    release_every: 2.0
+    time_lines: true
+  wake:
+    type: probes
+    fields: [velocity, pressure]
+    points: [[4.0, 0.0, 1.0]]
+scenes:
+  flow:
+    extracts: [cut, vort]
+    every: 4
+    title: "flow past a cylinder: pressure on z = 0.5, vorticity isosurfaces"
+    color_by: {field: pressure, range: running, colormap: cool_warm}
+    camera: {fit: true, direction: [0.3, -1.0, 1.4], up: [0, 0, 1], view_angle: 30}
+    image: {width: 800, height: 450}
+    recorder: {type: video, path: flow.mp4, fps: 30, inbetween: 2}
+    aliasing: {strouhal: 0.21, velocity: 1.0, length: 1.0}
