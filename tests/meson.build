@@ -89,6 +89,10 @@ foreach name, cmd : py_tests
   endif
 endforeach
 
+# The shared library has no undefined reference to abort/exit/assert/MPI_Abort.
+test('symbols', find_program('sh'), args : [files('test_symbols.sh'), insitu_lib.get_shared_lib()],
+  suite : 'unit')
+
 # Adaptors: the Exodus II replay against VTK's reader (test_exodus.py); the
 # Fortran and C++ examples against the mock solver, and the installed tree
 # (test_bindings.sh).
