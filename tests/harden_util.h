@@ -47,7 +47,8 @@ static inline void hm_make(hm *m, int nx, int ny, int nz, int parts, int part, u
   memset(m, 0, sizeof *m);
   m->nx = nx, m->ny = ny, m->nz = nz;
   m->lx = 2.0, m->ly = 1.5, m->lz = 1.0;
-  int lo = nx * part / parts, hi = nx * (part + 1) / parts;
+  /* part >= parts: an empty part */
+  int lo = part < parts ? nx * part / parts : nx, hi = part < parts ? nx * (part + 1) / parts : nx;
   int64_t nodes_all = (int64_t)(nx + 1) * (ny + 1) * (nz + 1);
   int64_t *g2l = malloc((size_t)nodes_all * sizeof *g2l);
   for (int64_t i = 0; i < nodes_all; i++) g2l[i] = -1;
@@ -167,15 +168,15 @@ static inline void hm_activity(hm *m, int64_t s) {
 
 /* Every extract type, a scene with a PNG recorder.  `extra` is appended to the
  * extracts map (may be ""). */
-static inline void hm_config(char *buf, size_t n, const char *dir, int max_failures,
-                             bool scene) {
+static inline void hm_config_ext(char *buf, size_t n, const char *dir, int max_failures,
+                                 bool scene, const char *iso_values, const char *thr_range) {
   snprintf(buf, n,
            "output: {dir: %s, every: 1, max_failures: %d, threads: 1}\n"
            "extracts:\n"
            "  skin: {type: surface, fields: [p, velocity, strain]}\n"
-           "  iso: {type: isosurface, field: p, values: [0.77, 1.3], fields: [velocity]}\n"
+           "  iso: {type: isosurface, field: p, values: %s, fields: [velocity]}\n"
            "  cut: {type: cutplane, point: [1.0, 0.7, 0.5], normal: [0, 1, 0.2], fields: [p]}\n"
-           "  thr: {type: threshold, field: p, range: [0.5, 1.2], fields: [strain]}\n"
+           "  thr: {type: threshold, field: p, range: %s, fields: [strain]}\n"
            "  edges: {type: edges}\n"
            "  ref: {type: reference, side_set: bottom}\n"
            "  mat: {type: reference, block: [2]}\n"
@@ -196,7 +197,7 @@ static inline void hm_config(char *buf, size_t n, const char *dir, int max_failu
            "    max_steps: 20\n"
            "  probe: {type: probes, fields: [p], points: [[1.0, 0.7, 0.5]], nodes: [3]}\n"
            "%s",
-           dir, max_failures,
+           dir, max_failures, iso_values, thr_range,
            scene ? "scenes:\n"
                    "  view:\n"
                    "    extracts: [skin, iso, cut]\n"
@@ -204,6 +205,11 @@ static inline void hm_config(char *buf, size_t n, const char *dir, int max_failu
                    "    image: {width: 24, height: 16}\n"
                    "    recorder: {type: png, path: 'view_%04d.png'}\n"
                  : "");
+}
+
+static inline void hm_config(char *buf, size_t n, const char *dir, int max_failures,
+                             bool scene) {
+  hm_config_ext(buf, n, dir, max_failures, scene, "[0.77, 1.3]", "[0.5, 1.2]");
 }
 
 /* Global figures of one extract's geometry over comm. */

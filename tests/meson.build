@@ -55,6 +55,7 @@ mpi_tests = {
   'volume_mpi' : files('test_volume_mpi.c'),
   'context' : files('test_context.c'),
   'hardening' : files('test_hardening.c'),
+  'partitions' : files('test_partitions.c'),
   'acoustic' : files('test_acoustic.c', '../mock_solver/acoustic.c'),
 }
 
