@@ -1,7 +1,10 @@
 #!/usr/bin/env bash
 # Sets up, builds and runs the main job: the mock solver with its default
-# config, writing extracts (and frames/movies when the build has the renderer)
-# to ./out.
+# configs -- the impact problem (the default run: MP4 movie, PNG and EXR
+# stills, surface extracts), then the flow past a cylinder (movie, cut plane,
+# isosurfaces, vector grid, particle traces, wake probe with the measured
+# Strouhal number) and the acoustic scattering problem (movie, isosurfaces,
+# cut plane, the body magnified 3000x) -- writing into ./out/<problem>.
 set -eu
 cd "$(dirname "$0")/.."
 bash scripts/deps.sh
@@ -9,5 +12,8 @@ bash scripts/deps.sh
 ninja -C build
 export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
 NP=${NP:-2}
-mpirun --oversubscribe -np "$NP" ./build/mock_solver/mock_solver "$@"
-echo "outputs in ./out (open out/*.pvd in ParaView)"
+run() { mpirun --oversubscribe -np "$NP" ./build/mock_solver/mock_solver --quiet "$@"; }
+run --out out/impact "$@"
+run --problem flow --steps 200 --out out/flow
+run --problem acoustic --steps 120 --out out/acoustic
+echo "outputs in ./out/{impact,flow,acoustic}: open the .pvd files in ParaView; movies *.mp4; frames impact/impact/*.png|exr"
