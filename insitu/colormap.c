@@ -81,7 +81,7 @@ static uint8_t to8(float v) {
 
 void ins_colorby_map(const ins_colorby *cb, double theta, uint8_t rgba[4]) {
   float rgb[3];
-  if (isnan(theta)) {
+  if (!isfinite(theta)) { /* NaN, and +-Inf, which no range can hold */
     memcpy(rgb, cb->nan_rgb, sizeof rgb);
   } else if (cb->has_cutoff && theta < cb->cutoff) {
     memcpy(rgb, cb->neutral, sizeof rgb);

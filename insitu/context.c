@@ -78,9 +78,14 @@ static ins_status parse_config(ins_context ctx, const ins_options *o) {
     INS_TRY(ins_cfg_int(e, cfg, out, "threads", 0, 0, 1024, &threads));
   }
   if (o->output_dir) dir = o->output_dir;
-  INS_CHECK(e, strlen(dir) > 0 && strlen(dir) < sizeof ctx->out_dir - 80, INS_ERR_CONFIG,
-            "output.dir: the directory name must be 1..%d characters",
-            (int)sizeof ctx->out_dir - 81);
+  if (!(strlen(dir) > 0 && strlen(dir) < sizeof ctx->out_dir - 80)) {
+    ins_cfg_node *dn = !o->output_dir && out ? ins_cfg_get(out, "dir") : NULL;
+    if (dn)
+      return ins_cfg_error(e, cfg, dn, "the directory name must be 1..%d characters",
+                           (int)sizeof ctx->out_dir - 81);
+    return INS_ERR(e, INS_ERR_CONFIG, "output.dir: the directory name must be 1..%d characters",
+                   (int)sizeof ctx->out_dir - 81);
+  }
   snprintf(ctx->out_dir, sizeof ctx->out_dir, "%s", dir);
   ctx->every = every;
   ctx->compress = compress;

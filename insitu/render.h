@@ -51,7 +51,7 @@ typedef struct ins_colorby {
   bool has_cutoff;     /* values below cutoff get `neutral` */
   double cutoff;
   float neutral[3];    /* 0..1 */
-  float nan_rgb[3];    /* colour of NaN values */
+  float nan_rgb[3];    /* colour of NaN and +-Inf values */
 } ins_colorby;
 
 /* Eq. 16: phi = (theta - theta_min) / (theta_max - theta_min), clamped to

@@ -647,7 +647,7 @@ static ins_status map_colors(ins_context ctx, scene *s, bool tween, bool *found)
     mm[2] = 1;
     for (int64_t k = 0; k < n; k++) {
       double v = scalar_of(s, a, k);
-      if (isnan(v)) continue;
+      if (!isfinite(v)) continue; /* NaN and +-Inf are drawn in the NaN colour */
       if (v < mm[0]) mm[0] = v;
       if (-v < mm[1]) mm[1] = -v;
     }
