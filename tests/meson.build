@@ -63,6 +63,8 @@ mpi_tests = {
 py_tests = {
   'read_vtk' : [files('read_vtk.py'), '--self-test'],
   'mock_solver' : [files('test_mock_solver.py'), mock_solver_exe.full_path()],
+  'kill' : [files('../scripts/kill_test.py'), mock_solver_exe.full_path(), '--kills', '20',
+    '--quick', '--vtk'],
   'volume_extracts' : [files('test_volume_extracts.py'), mock_solver_exe.full_path()],
 }
 
