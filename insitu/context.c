@@ -333,7 +333,12 @@ static ins_status detect_changes(ins_context ctx, int64_t *nh, int64_t *ns) {
 
 static ins_status update_remote(ins_context ctx) {
   int64_t n = ctx->seva.n_remote;
-  INS_TRY(ins_reserve(&ctx->err, (void **)&ctx->remote_tmp, &ctx->remote_tmp_cap, n > 0 ? n : 1, 1));
+  /* Agreed before the exchange: a rank that cannot take part must not leave
+   * its peers waiting for it. */
+  INS_TRY(ins_agree(ctx,
+                    ins_reserve(&ctx->err, (void **)&ctx->remote_tmp, &ctx->remote_tmp_cap,
+                                n > 0 ? n : 1, 1),
+                    "partition activity"));
   INS_TRY(ins_seva_exchange_remote(ctx, ctx->st.act, ctx->remote_tmp));
   int64_t nc = 0;
   for (int64_t k = 0; k < n; k++)

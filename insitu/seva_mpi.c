@@ -256,14 +256,21 @@ out:
 
 ins_status ins_seva_exchange_remote(ins_context ctx, const uint8_t *act, uint8_t *remote_act) {
   const ins_seva *s = &ctx->seva;
-  if (ctx->size == 1 || s->n_peers == 0) return INS_OK;
+  if (ctx->size == 1) return INS_OK;
   int64_t n = s->n_remote;
-  uint8_t *sbuf = ins_malloc((size_t)n);
-  MPI_Request *req = ins_malloc((size_t)s->n_peers * 2 * sizeof *req);
-  if (!sbuf || !req) {
+  uint8_t *sbuf = s->n_peers ? ins_malloc((size_t)(n > 0 ? n : 1)) : NULL;
+  MPI_Request *req = s->n_peers ? ins_malloc((size_t)s->n_peers * 2 * sizeof *req) : NULL;
+  /* Every rank learns whether all could allocate before any message is
+   * posted: a rank that returned early would leave its peers waiting. */
+  int mine = !s->n_peers || (sbuf && req), all = 0;
+  if (MPI_Allreduce(&mine, &all, 1, MPI_INT, MPI_MIN, ctx->comm) != MPI_SUCCESS) all = -1;
+  if (all != 1 || s->n_peers == 0) {
     ins_free(sbuf);
     ins_free(req);
-    return INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory exchanging partition activity");
+    if (!mine) return INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory exchanging partition activity");
+    if (all < 0) return INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Allreduce failed exchanging partition activity");
+    if (all == 0) return INS_CTX_ERR(ctx, INS_ERR_REMOTE, "another rank could not exchange partition activity");
+    return INS_OK;
   }
   for (int64_t k = 0; k < n; k++) sbuf[k] = act[s->remote_slot[k] / 6];
   int ok = 1;

@@ -149,6 +149,7 @@ def main():
     ap.add_argument("--quick", action="store_true", help="short runs (test suite)")
     ap.add_argument("--keep", action="store_true", help="keep the work directory")
     a = ap.parse_args()
+    a.mock = os.path.abspath(a.mock)
     if self_test():
         return 1
     rng = random.Random(a.seed)
