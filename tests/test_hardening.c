@@ -38,7 +38,7 @@
 
 static int rank, size;
 static char root[256];
-static bool report, full;
+static bool report, full, light; /* light: several ranks, a sample only */
 
 enum { NX = 4, NY = 3, NZ = 2 };
 
@@ -115,8 +115,8 @@ static bool any(bool b) {
  * in the suite the first 12 and an even sample of the rest (more at one rank
  * than at several, where each step is slow on two cores). */
 static long next_n(long n, long total) {
-  if (full || n < 12) return n + 1;
-  long k = size == 1 ? 30 : 8, stride = total / k > 1 ? total / k : 1;
+  if (full || n < (light ? 2 : 12)) return n + 1;
+  long k = light ? 3 : 30, stride = total / k > 1 ? total / k : 1;
   long nx = n + stride;
   return nx > total && n < total ? total : nx;
 }
@@ -134,8 +134,18 @@ static void alloc_fail_creation(void **state) {
   ins_options o = {0};
   o.config_text = cfg;
   const int target = size - 1;
-  long n = 1;
-  for (;; n++) {
+  long total = 0; /* a clean creation's allocations, for the sample */
+  {
+    long c0 = ins__alloc_count();
+    ins_context ctx = NULL;
+    assert_int_equal(ins_context_create_ext(MPI_COMM_WORLD, &o, &ctx), INS_OK);
+    assert_int_equal(hm_describe(ctx, &m), INS_OK);
+    total = ins__alloc_count() - c0;
+    ins_context_destroy(&ctx);
+    MPI_Bcast(&total, 1, MPI_LONG, target, MPI_COMM_WORLD);
+  }
+  long n = 1, tried = 0;
+  for (;; n = light ? next_n(n, total) : n + 1) {
     int64_t base = ins__alloc_live_bytes();
     long c0 = ins__alloc_count();
     if (rank == target) ins__alloc_fail_at(n);
@@ -156,10 +166,13 @@ static void alloc_fail_creation(void **state) {
     assert_null(ctx);
     if (ins__alloc_live_bytes() != base)
       fail_msg("creation n=%ld: %lld bytes leaked", n, (long long)(ins__alloc_live_bytes() - base));
+    tried++;
     if (done) break;
   }
+  if (n <= total) fail_msg("creation completed at n=%ld of %ld allocations", n, total);
   if (report && rank == 0)
-    printf("REPORT alloc_creation ranks=%d allocations=%ld all_failed_in_turn=1\n", size, n - 1);
+    printf("REPORT alloc_creation ranks=%d allocations=%ld failure_points_tried=%ld\n", size, total,
+           tried - 1);
   hm_free(&m);
 }
 
@@ -446,9 +459,10 @@ static void io_fail_each_operation(void **state) {
   for (int op = 0; op < 5; op++)
     for (int mode = 0; mode < M_N; mode++) {
       if (mode == M_SHORT && strcmp(io_ops[op], "write") != 0) continue;
-      if (size > 1 && (mode == M_EDQUOT || mode == M_EIO)) continue;
-      long ns[3] = {1, (maxc[op] + 1) / 2, maxc[op]};
-      int nsample = full ? (int)maxc[op] : 3;
+      if (light && (mode == M_EDQUOT || mode == M_EIO || mode == M_SHORT)) continue;
+      if (light && (op == 2 || op == 3)) continue; /* several ranks: open, write, rename */
+      long ns[3] = {1, maxc[op], (maxc[op] + 1) / 2};
+      int nsample = full ? (int)maxc[op] : light ? 1 : 3;
       for (int q = 0; q < nsample; q++) {
         long nth = full ? q + 1 : ns[q];
         if (!full && q > 0 && nth == ns[q - 1]) continue;
@@ -725,25 +739,26 @@ static int64_t series_bytes(ins_context ctx) {
 
 static void memory_flat(void **state) {
   (void)state;
+  if (light) skip(); /* one rank here; scripts/soak.sh measures 2 ranks */
   hm m;
   hm_make(&m, NX, NY, NZ, size, rank, 11u);
   char dir[512];
   make_dir("flat", dir, sizeof dir);
   ins_context ctx = make_ctx(&m, dir, 3, true);
   int64_t at100 = 0;
-  const int last = full ? 2000 : 300;
+  const int last = full ? 2000 : 300, first = 100;
   for (int s = 0; s <= last; s++) {
     step_ok(ctx, &m, s);
-    if (s == 100) at100 = ins__alloc_live_bytes() - series_bytes(ctx);
+    if (s == first) at100 = ins__alloc_live_bytes() - series_bytes(ctx);
   }
   int64_t growth = ins__alloc_live_bytes() - series_bytes(ctx) - at100;
   const int64_t history = 2 * (int64_t)(last + 1) * 3 * 8;
   if (growth > history)
-    fail_msg("live bytes grew by %lld between steps 100 and %d (beyond the .pvd index)",
-             (long long)growth, last);
+    fail_msg("live bytes grew by %lld between steps %d and %d (beyond the .pvd index)",
+             (long long)growth, first, last);
   if (report && rank == 0)
-    printf("REPORT live_bytes_growth steps=100..%d ranks=%d bytes=%lld (probe history bound %lld)\n",
-           last, size, (long long)growth, (long long)history);
+    printf("REPORT live_bytes_growth steps=%d..%d ranks=%d bytes=%lld (probe history bound %lld)\n",
+           first, last, size, (long long)growth, (long long)history);
   ins_context_destroy(&ctx);
   hm_free(&m);
 }
@@ -754,6 +769,7 @@ int main(int argc, char **argv) {
   MPI_Comm_size(MPI_COMM_WORLD, &size);
   report = getenv("HARDEN_REPORT") != NULL;
   full = getenv("HARDEN_FULL") != NULL;
+  light = size > 1 && !full;
   long pid = (long)getpid();
   MPI_Bcast(&pid, 1, MPI_LONG, 0, MPI_COMM_WORLD);
   /* Outputs on tmpfs when there is one: every file is fsynced, which costs
