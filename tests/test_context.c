@@ -65,7 +65,7 @@ static void free_part(part_mesh *p) {
   free(p->act);
 }
 
-static const char *cfg = "output: {dir: test_context_out, every: 1000000}\n"
+static const char *cfg = "output: {dir: /tmp/insitu_test_context_out, every: 1000000}\n"
                          "extracts: {skin: {type: surface}}\n";
 
 static ins_context make_ctx(MPI_Comm comm, part_mesh *p) {
