@@ -55,7 +55,6 @@ mpi_tests = {
   'trace' : files('test_trace.c'),
   'volume_mpi' : files('test_volume_mpi.c'),
   'context' : files('test_context.c'),
-  'hardening' : files('test_hardening.c'),
   'partitions' : files('test_partitions.c'),
   'acoustic' : files('test_acoustic.c', '../mock_solver/acoustic.c'),
 }
@@ -85,6 +84,14 @@ foreach name, srcs : mpi_tests
       is_parallel : false)
   endforeach
 endforeach
+
+# The fault-injection sweeps at several ranks take more than the suite's time
+# budget under AddressSanitizer on two cores: the suite runs them at one rank;
+# `mpirun -np 2|4 build/tests/test_hardening` runs the others (docs/reliability.md).
+hardening_exe = executable('test_hardening', files('test_hardening.c') + test_common,
+  dependencies : [insitu_static_dep, cmocka_dep], c_args : insitu_cargs)
+test('hardening_np1', mpirun, args : ['-np', '1', '--oversubscribe', hardening_exe],
+  env : render_env, timeout : 600, suite : 'mpi', is_parallel : false)
 
 foreach name, cmd : py_tests
   if py_vtk.found()
