@@ -120,6 +120,11 @@ for f in "$R/$LIBDIR"/pkgconfig/insitu*.pc; do
 done
 export PKG_CONFIG_PATH="$T/pc"
 PC="pkg-config"
+# In an AddressSanitizer build the installed library needs the ASan runtime
+# first in the programs built against it without -fsanitize.
+ASAN_LIB=$(ldd "$R/$LIBDIR/libinsitu.so" 2>/dev/null | awk '/libasan/ {print $3}')
+PRE=""
+[ -n "$ASAN_LIB" ] && PRE="LD_PRELOAD=$ASAN_LIB"
 cat >"$T/use.c" <<'EOF'
 #include <insitu.h>
 #include <stdio.h>
@@ -136,7 +141,7 @@ int main(int argc, char **argv) {
 }
 EOF
 if quiet sh -c "cc -std=c11 \$($PC --cflags insitu) '$T/use.c' -o '$T/use_c' \$($PC --libs insitu)"; then
-  quiet env LD_LIBRARY_PATH="$R/$LIBDIR" "$T/use_c"
+  quiet env $PRE LD_LIBRARY_PATH="$R/$LIBDIR" "$T/use_c"
 fi
 cat >"$T/use.f90" <<'EOF'
 program use_insitu
@@ -163,7 +168,7 @@ program use_insitu
 end program use_insitu
 EOF
 if quiet sh -c "mpifort \$($PC --cflags insitu-fortran) '$T/use.f90' -o '$T/use_f' \$($PC --libs insitu-fortran)"; then
-  LD_LIBRARY_PATH="$R/$LIBDIR" "$T/use_f" >"$T/log" 2>&1 || fail "installed Fortran program failed"
+  env $PRE LD_LIBRARY_PATH="$R/$LIBDIR" "$T/use_f" >"$T/log" 2>&1 || fail "installed Fortran program failed"
   [ -s "$T/log" ] && fail "installed Fortran program: $(cat "$T/log")"
 fi
 [ $fails -eq 0 ]
