@@ -379,6 +379,9 @@ void ins_seva_state_update(const ins_seva *s, ins_seva_state *st, const int64_t 
 void ins_seva_state_update_remote(const ins_seva *s, ins_seva_state *st, const int64_t *idx,
                                   int64_t n);
 void ins_seva_state_free(ins_seva_state *st);
+/* Index into remote_* of a slot marked INS_NBR_REMOTE (binary search on
+ * remote_sorted), or -1. */
+int64_t ins_seva_remote_index(const ins_seva *s, int64_t slot);
 /* Active owners of the face at a slot (0, 1 or 2). */
 int ins_seva_face_count(const ins_seva *s, const ins_seva_state *st, int64_t slot);
 

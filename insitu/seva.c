@@ -494,8 +494,7 @@ void ins_seva_free(ins_seva *s) {
 
 /* ---------------------------------------------------------------- state */
 
-/* Index into remote_* of a slot marked INS_NBR_REMOTE, or -1. */
-static int64_t remote_find(const ins_seva *s, int32_t slot) {
+int64_t ins_seva_remote_index(const ins_seva *s, int64_t slot) {
   int64_t lo = 0, hi = s->n_remote;
   while (lo < hi) {
     int64_t mid = lo + (hi - lo) / 2;
@@ -537,7 +536,7 @@ static int slot_visible(const ins_seva *s, const ins_seva_state *st, int32_t slo
     if (st->act[nb / 6])
       return 0;
   } else if (nb == INS_NBR_REMOTE) {
-    int64_t k = remote_find(s, slot);
+    int64_t k = ins_seva_remote_index(s, slot);
     if (k >= 0 && st->remote_act[k])
       return 0;
   }
@@ -660,7 +659,7 @@ int ins_seva_face_count(const ins_seva *s, const ins_seva_state *st, int64_t slo
   if (nb >= 0) {
     c += st->act[nb / 6] != 0;
   } else if (nb == INS_NBR_REMOTE) {
-    int64_t k = remote_find(s, (int32_t)slot);
+    int64_t k = ins_seva_remote_index(s, (int32_t)slot);
     if (k >= 0)
       c += st->remote_act[k] != 0;
   }

@@ -419,21 +419,6 @@ static ins_status release_rake(trace *T, const ins_flowfield *f, long k, double 
 
 /* ---------------------------------------------------------------- migration */
 
-/* Index into seva remote_* of a local slot (binary search on remote_sorted). */
-static int64_t remote_index(const ins_seva *s, int64_t slot) {
-  int64_t lo = 0, hi = s->n_remote;
-  while (lo < hi) {
-    int64_t mid = lo + (hi - lo) / 2;
-    if (s->remote_slot[s->remote_sorted[mid]] < slot)
-      lo = mid + 1;
-    else
-      hi = mid;
-  }
-  if (lo < s->n_remote && s->remote_slot[s->remote_sorted[lo]] == slot)
-    return s->remote_sorted[lo];
-  return -1;
-}
-
 static int peer_of(const ins_seva *s, int64_t r) {
   for (int q = 0; q < s->n_peers; q++)
     if (r >= s->peer_first[q] && r < s->peer_first[q] + s->peer_count[q]) return q;
@@ -475,7 +460,7 @@ static int64_t advance_local(trace *T, const ins_flowfield *f, double t_end, dou
       continue;
     }
     /* r == INS_PT_REMOTE: hand the particle to the owner of the other side. */
-    int64_t ri = remote_index(s, slot);
+    int64_t ri = ins_seva_remote_index(s, slot);
     int q = ri >= 0 ? peer_of(s, ri) : -1;
     if (q < 0 || p->hops >= 64) {
       p->status = INS_PT_LEFT;
