@@ -46,6 +46,7 @@ static void describe(mock_adaptor *ad, const mock_state *s) {
   else
     CALL(ad, ins_mesh_set_coords_xyz, c, s->n_nodes, s->coord_type, s->x, s->y, s->z);
   if (s->node_gid) CALL(ad, ins_mesh_set_global_node_ids, c, s->node_gid_type, s->node_gid);
+  if (s->coords_static) CALL(ad, ins_mesh_set_coords_static, c, 1);
   int handle[MOCK_MAX_BLOCKS];
   for (int b = 0; b < s->n_blocks; b++) {
     const mock_block_desc *d = &s->blocks[b];

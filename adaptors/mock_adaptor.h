@@ -59,6 +59,7 @@ typedef struct mock_state {
   const void *x, *y, *z;
   ins_dtype node_gid_type;
   const void *node_gid;   /* global node ids */
+  int coords_static;      /* nodes never move: ins_mesh_set_coords_static */
   int n_blocks;
   mock_block_desc blocks[MOCK_MAX_BLOCKS];
   int n_fields;

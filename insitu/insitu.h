@@ -144,6 +144,17 @@ ins_status ins_mesh_set_coords_xyz(ins_context ctx, int64_t n_nodes, ins_dtype t
                                    const void *y, const void *z);
 
 /**
+ * Brief: declare that the node coordinates will not change after the first
+ * ins_execute() (an Eulerian or fixed mesh).  Not collective; call before the
+ * first step.  With this declaration the library may cache geometry that
+ * depends only on coordinates (cut-plane topology, the point-location index,
+ * the mesh's edges) instead of checking the coordinates for motion at every
+ * step.  Default: coordinates may move (a Lagrangian solver).  Moving the
+ * nodes after declaring them static gives stale pictures, never a crash.
+ */
+ins_status ins_mesh_set_coords_static(ins_context ctx, int is_static);
+
+/**
  * Brief: global node ids (INS_INT32 or INS_INT64), one per local node.
  * Required under MPI when ranks share nodes: faces on partition boundaries are
  * recognised by their global node ids.  Optional on one rank.

@@ -157,6 +157,7 @@ typedef struct ins_mesh {
   int n_side_sets;
   ins_side_set *side_sets;
   bool committed;
+  bool coords_static; /* ins_mesh_set_coords_static: coordinates never move */
 } ins_mesh;
 
 /* Local node index (0-based) of node j of element e of block b. */

@@ -55,6 +55,12 @@ ins_status ins_mesh_set_global_node_ids(ins_context ctx, ins_dtype type, const v
   return INS_OK;
 }
 
+ins_status ins_mesh_set_coords_static(ins_context ctx, int is_static) {
+  INS_TRY(check_ctx(ctx));
+  ctx->mesh.coords_static = is_static != 0;
+  return INS_OK;
+}
+
 static ins_status grow_elem_fields(ins_context ctx, int nb) {
   for (int i = 0; i < ctx->n_fields; i++) {
     ins_field *f = ctx->fields[i];

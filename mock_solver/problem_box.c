@@ -115,6 +115,7 @@ static int setup(const mock_args *a, MPI_Comm comm, void **state, mock_state *v)
   v->n_nodes = nn;
   v->coord_type = INS_FLOAT64;
   v->xyz = NULL;
+  v->coords_static = 1;
   v->x = b->x;
   v->y = b->y;
   v->z = b->z;

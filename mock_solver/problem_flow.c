@@ -172,6 +172,7 @@ static int setup(const mock_args *a, MPI_Comm comm, void **state, mock_state *v)
   v->n_nodes = nn;
   v->coord_type = INS_FLOAT64;
   v->xyz = p->xyz;
+  v->coords_static = 1;
   v->node_gid_type = INS_INT64;
   v->node_gid = L->gnode;
   v->n_blocks = 1;
