@@ -397,7 +397,9 @@ static int read_blocks(exo_model *m, int nblk) {
     /* Names may be as long as the file's name length (up to 255). */
     char name[256 + 8] = "";
     if (ex_get_name(m->exoid, EX_ELEM_BLOCK, ids[b], name) < 0) name[0] = '\0';
-    snprintf(bl->name, sizeof bl->name, "%s", name);
+    /* Names longer than the block name field are cut (intended). */
+    name[sizeof bl->name - 1] = '\0';
+    memcpy(bl->name, name, sizeof bl->name);
   }
   free(ids);
   if (off != m->n_elem_file)

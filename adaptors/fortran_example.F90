@@ -122,6 +122,7 @@ program fortran_example
                                             'temperature', 'density']), 'ins_context_create_ext')
   call check(ins_mesh_set_coords(ctx, xyz), 'ins_mesh_set_coords')
   call check(ins_mesh_set_global_node_ids(ctx, gnode), 'ins_mesh_set_global_node_ids')
+  call check(ins_mesh_set_coords_static(ctx, .true.), 'ins_mesh_set_coords_static')
   call check(ins_mesh_add_block(ctx, 1, INS_HEX8, conn, blk), 'ins_mesh_add_block')
   call check(ins_block_set_global_elem_ids(ctx, blk, gelem), 'ins_block_set_global_elem_ids')
   node_xyz => xyz

@@ -138,6 +138,13 @@ module insitu
       integer(c_int), value :: dtype
       integer(c_int) :: st
     end function
+    function c_mesh_set_coords_static(ctx, is_static) &
+        bind(C, name='ins_mesh_set_coords_static') result(st)
+      import :: c_int, c_ptr
+      type(c_ptr), value :: ctx
+      integer(c_int), value :: is_static
+      integer(c_int) :: st
+    end function
     function c_mesh_add_block(ctx, id, etype, n, ctype, conn, base, block) &
         bind(C, name='ins_mesh_add_block') result(st)
       import :: c_int, c_ptr, c_int64_t
@@ -297,7 +304,7 @@ module insitu
   public :: ins_mesh_set_coords, ins_mesh_set_coords_xyz, ins_mesh_set_global_node_ids
   public :: ins_mesh_add_block, ins_block_set_materials, ins_block_set_global_elem_ids
   public :: ins_block_set_activity, ins_mesh_add_side_set, ins_field_nodal, ins_field_element
-  public :: ins_execute
+  public :: ins_execute, ins_mesh_set_coords_static
 
   ! Message of the last failure detected on the Fortran side (a non-contiguous
   ! array, a connectivity array of the wrong shape), returned by ins_last_error.
@@ -639,6 +646,19 @@ contains
     p = vec_i64(ctx, ids, 'ins_mesh_set_global_node_ids')
     if (c_associated(p)) st = c_mesh_set_global_node_ids(ctx%ptr, INS_INT64, p)
   end function gnode_i64
+
+  !> Not collective.  Declare that the node coordinates never move after the
+  !> first step (a fixed mesh): the library may cache coordinate-only geometry.
+  function ins_mesh_set_coords_static(ctx, is_static) result(st)
+    type(ins_context), intent(in) :: ctx
+    logical, intent(in) :: is_static
+    integer(c_int) :: st
+    integer(c_int) :: flag
+    f_error = ''
+    flag = 0
+    if (is_static) flag = 1
+    st = c_mesh_set_coords_static(ctx%ptr, flag)
+  end function ins_mesh_set_coords_static
 
   integer function npe_of(etype)
     integer, intent(in) :: etype
