@@ -366,7 +366,10 @@ typedef struct ins_seva_state {
   int64_t n_visible;        /* drawn hex faces */
 } ins_seva_state;
 
-/* Build the topology from the mesh (hex and shell blocks).  Kernel, no MPI. */
+/* Build the topology from the mesh (hex and shell blocks).  Kernel, no MPI.
+ * ins__seva_force_generic = 1 (tests only) takes the general path even where
+ * the packed-key radix path applies; both give the same topology. */
+extern int ins__seva_force_generic;
 ins_status ins_seva_build(ins_err *e, const ins_mesh *m, ins_seva *s);
 void ins_seva_free(ins_seva *s);
 /* Full recompute of a state from activity arrays (1 byte per element). */

@@ -22,12 +22,28 @@
 
 #include <limits.h>
 #include <stdlib.h>
+#include <sys/mman.h>
 #ifdef _OPENMP
 #include <omp.h>
 #endif
 
 const int ins_hex_face[6][4] = {{0, 1, 5, 4}, {1, 2, 6, 5}, {2, 3, 7, 6},
                                 {0, 4, 7, 3}, {0, 3, 2, 1}, {4, 5, 6, 7}};
+
+/* Large scratch and face arrays are touched in random order: ask for
+ * transparent huge pages (fewer TLB misses and page faults).  Only advice;
+ * harmless where the allocator does not use fresh pages. */
+static void *huge_malloc(size_t n) {
+  void *q = ins_malloc(n);
+#ifdef MADV_HUGEPAGE
+  if (q && n >= (4u << 20)) {
+    uintptr_t a = ((uintptr_t)q + 4095) & ~(uintptr_t)4095, z = ((uintptr_t)q + n) & ~(uintptr_t)4095;
+    if (z > a)
+      madvise((void *)a, z - a, MADV_HUGEPAGE);
+  }
+#endif
+  return q;
+}
 
 /* Padding of the fourth key entry of a triangular face: sorts after any node. */
 #define KEY_PAD INT32_MAX
@@ -440,6 +456,418 @@ static ins_status store_covers(ins_err *e, ins_seva *s, build_tmp *t) {
   return INS_OK;
 }
 
+/* ------------------------------------------------ radix build (fast path)
+ *
+ * The same face matching with the random memory traffic taken out.  Every
+ * face (and shell) becomes a 16-byte record holding its whole key and its
+ * slot: a = k1 << 32 | k2, b = k3 << (s + sb) | (k0 & low) << sb | slot, where
+ * k0 < k1 < k2 < k3 are the sorted distinct nodes (k3 = pad for a triangle).
+ * Pass 1 counts the records per top bucket (k0 >> s, about 2048 buckets) per
+ * thread; pass 2 recomputes them from the connectivity (read in order both
+ * times) and scatters them, each thread into its own ranges, so the writes go
+ * to a few thousand streams instead of a million random places.  Pass 3
+ * takes one top bucket at a time (a few tens of kB, in cache), sorts it by
+ * the low bits of k0 with a counting sort and matches the faces of every
+ * node with 64-bit compares.  Only the partner writes into nbr stay random.
+ * Used when the packed key fits 128 bits (up to ~2^24 nodes per rank). */
+#ifndef SEVA_TOP_BITS
+#define SEVA_TOP_BITS 11
+#endif
+enum { TOP_BITS = SEVA_TOP_BITS };
+int ins__seva_force_generic = 0;
+
+typedef struct frec {
+  uint64_t a, b;
+} frec;
+
+typedef struct fplan {
+  int w, s, sb, nthr;
+  uint64_t pad, low_mask, slot_mask;
+  int64_t ntop, nhs;       /* top buckets; hex slots (6 n_hex; shells follow) */
+  int64_t *off;            /* nthr * ntop: per-thread counts, then write positions */
+  int64_t *top;            /* ntop + 1 */
+  uint8_t *has_shell;      /* ntop */
+  frec *rec;
+  int64_t nrec, maxb;
+  int64_t first_bad_blk, first_bad_el;
+} fplan;
+
+static int bits_for(uint64_t n) { /* smallest w with 2^w > n */
+  int w = 0;
+  while (w < 63 && ((uint64_t)1 << w) <= n)
+    w++;
+  return w;
+}
+
+static inline void load8(const ins_block *b, int64_t el, int32_t nd[8]) {
+  if (b->conn.type == INS_INT32 && b->conn.stride == 4) {
+    const int32_t *c = (const int32_t *)b->conn.data + 8 * el;
+    for (int j = 0; j < 8; j++)
+      nd[j] = c[j] - b->base;
+  } else if (b->conn.type == INS_INT64 && b->conn.stride == 8) {
+    const int64_t *c = (const int64_t *)b->conn.data + 8 * el;
+    for (int j = 0; j < 8; j++) {
+      const int64_t v = c[j] - b->base;
+      nd[j] = v < 0 || v > INT32_MAX ? -1 : (int32_t)v;
+    }
+  } else {
+    for (int j = 0; j < 8; j++) {
+      const int64_t v = ins_block_node(b, el, j);
+      nd[j] = v < 0 || v > INT32_MAX ? -1 : (int32_t)v;
+    }
+  }
+}
+
+/* Record of a face with nodes a..d; returns the number of distinct nodes
+ * (the record is made only for 3 or 4). */
+static inline int make_rec(const fplan *p, int32_t a, int32_t b, int32_t c, int32_t d,
+                           uint64_t slot, frec *r, int64_t *top) {
+  int32_t key[4];
+  const int n = face_key(a, b, c, d, key);
+  const uint64_t k3 = n == 4 ? (uint64_t)key[3] : p->pad;
+  *top = key[0] >> p->s;
+  r->a = (uint64_t)key[1] << 32 | (uint32_t)key[2];
+  r->b = k3 << (p->s + p->sb) | ((uint64_t)key[0] & p->low_mask) << p->sb | slot;
+  return n;
+}
+
+/* Passes 1 (scatter = 0: count) and 2 (scatter = 1) for thread tid. */
+static inline __attribute__((always_inline)) void fast_faces(const ins_mesh *m, int32_t *nbr,
+                                                             fplan *p, int tid, int scatter) {
+  int64_t *cnt = p->off + (int64_t)tid * p->ntop;
+  const int64_t nn = m->n_nodes;
+  for (int bi = 0; bi < m->n_blocks; bi++) {
+    const ins_block *b = &m->blocks[bi];
+    if ((b->type != INS_HEX8 && b->type != INS_QUAD4) || b->n == 0)
+      continue;
+    const int64_t lo = b->n * tid / p->nthr, hi = b->n * (tid + 1) / p->nthr;
+    if (b->type == INS_HEX8) {
+      int32_t *nb = nbr + 6 * b->first;
+      for (int64_t el = lo; el < hi; el++) {
+        int32_t nd[8];
+        load8(b, el, nd);
+        if (!scatter) {
+          int ok = 1;
+          for (int j = 0; j < 8; j++)
+            ok &= nd[j] >= 0 && nd[j] < nn;
+          if (!ok) { /* reported after the pass; pass 2 never runs then */
+#ifdef _OPENMP
+#pragma omp critical(seva_bad)
+#endif
+            if (p->first_bad_blk < 0 || bi < p->first_bad_blk ||
+                (bi == p->first_bad_blk && el < p->first_bad_el)) {
+              p->first_bad_blk = bi;
+              p->first_bad_el = el;
+            }
+            continue;
+          }
+        }
+        for (int f = 0; f < 6; f++) {
+          const int *fc = ins_hex_face[f];
+          frec r;
+          int64_t top;
+          if (make_rec(p, nd[fc[0]], nd[fc[1]], nd[fc[2]], nd[fc[3]],
+                       (uint64_t)(6 * (b->first + el) + f), &r, &top) < 3) {
+            nb[6 * el + f] = INS_NBR_DEGENERATE;
+            continue;
+          }
+          if (scatter)
+            p->rec[cnt[top]++] = r;
+          else
+            cnt[top]++;
+        }
+      }
+    } else {
+      for (int64_t el = lo; el < hi; el++) {
+        int32_t nd[4];
+        int ok = 1;
+        for (int j = 0; j < 4; j++) {
+          const int64_t v = ins_block_node(b, el, j);
+          nd[j] = v < 0 || v >= nn ? -1 : (int32_t)v;
+          ok &= nd[j] >= 0;
+        }
+        if (!ok) {
+          if (!scatter) {
+#ifdef _OPENMP
+#pragma omp critical(seva_bad)
+#endif
+            if (p->first_bad_blk < 0 || bi < p->first_bad_blk ||
+                (bi == p->first_bad_blk && el < p->first_bad_el)) {
+              p->first_bad_blk = bi;
+              p->first_bad_el = el;
+            }
+          }
+          continue;
+        }
+        frec r;
+        int64_t top;
+        if (make_rec(p, nd[0], nd[1], nd[2], nd[3], (uint64_t)(p->nhs + b->first + el), &r,
+                     &top) < 3)
+          continue;
+        if (scatter) {
+          p->rec[cnt[top]++] = r;
+        } else {
+          cnt[top]++;
+          __atomic_store_n(&p->has_shell[top], 1, __ATOMIC_RELAXED);
+        }
+      }
+    }
+  }
+}
+
+static void fast_pass(const ins_mesh *m, int32_t *nbr, fplan *p, int scatter) {
+#ifdef _OPENMP
+#pragma omp parallel num_threads(p->nthr) if (p->nthr > 1)
+  {
+    const int tid = omp_get_thread_num();
+    if (scatter)
+      fast_faces(m, nbr, p, tid, 1);
+    else
+      fast_faces(m, nbr, p, tid, 0);
+  }
+#else
+  if (scatter)
+    fast_faces(m, nbr, p, 0, 1);
+  else
+    fast_faces(m, nbr, p, 0, 0);
+#endif
+}
+
+static int frec_cmp(const void *x, const void *y) {
+  const frec *a = x, *b = y;
+  if (a->a != b->a)
+    return a->a < b->a ? -1 : 1;
+  return (a->b > b->b) - (a->b < b->b);
+}
+
+/* Cover entries found in buckets with shells (serial part). */
+typedef struct cover_sink {
+  ins_err *e;
+  build_tmp *t;
+  ins_status st;
+} cover_sink;
+
+/* A run of n records with the same key: the two smallest hex slots are
+ * partners, further hex slots stay boundary (duplicates, counted); every shell
+ * in the run covers every hex face of it. */
+static int64_t fast_run(int32_t *nbr, const fplan *p, const frec *const *run, int n,
+                        cover_sink *cs) {
+  uint32_t a = UINT32_MAX, b = UINT32_MAX;
+  int nh = 0, nsh = 0;
+  for (int i = 0; i < n; i++) {
+    const uint32_t sl = (uint32_t)(run[i]->b & p->slot_mask);
+    if (sl >= (uint64_t)p->nhs) {
+      nsh++;
+      continue;
+    }
+    nh++;
+    nbr[sl] = INS_NBR_BOUNDARY;
+    if (sl < a) {
+      b = a;
+      a = sl;
+    } else if (sl < b) {
+      b = sl;
+    }
+  }
+  if (nh >= 2) {
+    nbr[a] = (int32_t)b;
+    nbr[b] = (int32_t)a;
+  }
+  if (nsh && nh && cs && cs->st == INS_OK)
+    for (int i = 0; i < n; i++) {
+      const uint64_t si = run[i]->b & p->slot_mask;
+      if (si < (uint64_t)p->nhs)
+        continue;
+      for (int j = 0; j < n; j++) {
+        const uint64_t hj = run[j]->b & p->slot_mask;
+        if (hj >= (uint64_t)p->nhs)
+          continue;
+        if ((cs->st = ins_reserve(cs->e, (void **)&cs->t->cover, &cs->t->cover_cap,
+                                  cs->t->n_cover + 1, sizeof *cs->t->cover)) != INS_OK)
+          return nh > 2 ? nh - 2 : 0;
+        cs->t->cover[cs->t->n_cover++] = (int64_t)hj << 32 | (int64_t)(si - (uint64_t)p->nhs);
+      }
+    }
+  return nh > 2 ? nh - 2 : 0;
+}
+
+static inline int frec_eq(const frec *x, const frec *y, int sb) {
+  return ((x->a ^ y->a) | ((x->b ^ y->b) >> sb)) == 0;
+}
+
+/* The faces around one node. */
+static int64_t fast_group(int32_t *nbr, const fplan *p, frec *g, int64_t n, cover_sink *cs) {
+  const frec *run[SMALL_BUCKET];
+  if (n == 1) {
+    const uint64_t sl = g[0].b & p->slot_mask;
+    if (sl < (uint64_t)p->nhs)
+      nbr[sl] = INS_NBR_BOUNDARY;
+    return 0;
+  }
+  int64_t dup = 0;
+  if (n <= SMALL_BUCKET) {
+    uint64_t done = 0;
+    for (int64_t i = 0; i < n; i++) {
+      if (done >> i & 1)
+        continue;
+      int r = 0;
+      run[r++] = &g[i];
+      for (int64_t j = i + 1; j < n; j++)
+        if (frec_eq(&g[i], &g[j], p->sb)) {
+          run[r++] = &g[j];
+          done |= (uint64_t)1 << j;
+        }
+      dup += fast_run(nbr, p, run, r, cs);
+    }
+    return dup;
+  }
+  qsort(g, (size_t)n, sizeof *g, frec_cmp);
+  for (int64_t i = 0; i < n;) {
+    int64_t j = i + 1;
+    while (j < n && frec_eq(&g[i], &g[j], p->sb))
+      j++;
+    /* runs longer than SMALL_BUCKET (a grossly duplicated face) go in pieces of
+     * the same key; only the first piece pairs */
+    for (int64_t k = i; k < j; k += SMALL_BUCKET) {
+      const int r = (int)(j - k < SMALL_BUCKET ? j - k : SMALL_BUCKET);
+      for (int q = 0; q < r; q++)
+        run[q] = &g[k + q];
+      if (k == i) {
+        dup += fast_run(nbr, p, run, r, cs);
+      } else {
+        for (int q = 0; q < r; q++) {
+          const uint64_t sl = run[q]->b & p->slot_mask;
+          if (sl < (uint64_t)p->nhs) {
+            nbr[sl] = INS_NBR_BOUNDARY;
+            dup++;
+          }
+        }
+      }
+    }
+    i = j;
+  }
+  return dup;
+}
+
+/* One top bucket: counting sort by the low bits of k0 into tmp, then match. */
+static int64_t fast_bucket(int32_t *nbr, const fplan *p, int64_t k, frec *tmp, int32_t *cnt,
+                           cover_sink *cs) {
+  const frec *r = p->rec + p->top[k];
+  const int64_t n = p->top[k + 1] - p->top[k];
+  if (n == 0)
+    return 0;
+  const int64_t nl = (int64_t)1 << p->s;
+  memset(cnt, 0, (size_t)(nl + 1) * sizeof *cnt);
+  for (int64_t i = 0; i < n; i++)
+    cnt[((r[i].b >> p->sb) & p->low_mask) + 1]++;
+  for (int64_t i = 0; i < nl; i++)
+    cnt[i + 1] += cnt[i];
+  for (int64_t i = 0; i < n; i++) {
+    /* the partner writes below go to random places: fetch their lines now,
+     * many at a time, instead of one store miss after the other */
+    const uint64_t sl = r[i].b & p->slot_mask;
+    if (sl < (uint64_t)p->nhs)
+      __builtin_prefetch(nbr + sl, 1, 1);
+    tmp[cnt[(r[i].b >> p->sb) & p->low_mask]++] = r[i];
+  }
+  /* cnt[i] is now the end of group i */
+  int64_t dup = 0, g0 = 0;
+  for (int64_t i = 0; i < nl; i++) {
+    const int64_t g1 = cnt[i];
+    if (g1 > g0)
+      dup += fast_group(nbr, p, tmp + g0, g1 - g0, cs);
+    g0 = g1;
+  }
+  return dup;
+}
+
+/* Returns INS_OK with *done = 0 when the keys do not fit (the caller then
+ * uses the general path). */
+static ins_status fast_build(ins_err *e, const ins_mesh *m, ins_seva *s, build_tmp *t,
+                             int *done) {
+  fplan p = {0};
+  *done = 0;
+  const int64_t nslot_all = 6 * m->n_hex + m->n_shell;
+  p.w = bits_for((uint64_t)m->n_nodes);
+  p.s = p.w > TOP_BITS ? p.w - TOP_BITS : 0;
+  p.sb = bits_for((uint64_t)(nslot_all > 0 ? nslot_all - 1 : 0));
+  if (p.w + p.s + p.sb > 64 || p.w > 31 || p.sb > 32)
+    return INS_OK;
+  p.pad = ((uint64_t)1 << p.w) - 1;
+  p.low_mask = ((uint64_t)1 << p.s) - 1;
+  p.slot_mask = ((uint64_t)1 << p.sb) - 1;
+  p.ntop = (m->n_nodes >> p.s) + 1;
+  p.nhs = 6 * m->n_hex;
+  p.nthr = use_threads(nslot_all) ? ins_threads_get() : 1;
+  p.first_bad_blk = -1;
+  ins_status st = INS_OK;
+  frec *tmp = NULL;
+  int32_t *cnt = NULL;
+  p.off = ins_calloc((size_t)(p.nthr * p.ntop), sizeof *p.off);
+  p.top = ins_malloc((size_t)(p.ntop + 1) * sizeof *p.top);
+  p.has_shell = ins_calloc((size_t)p.ntop, 1);
+  if (!p.off || !p.top || !p.has_shell) {
+    st = INS_ERR(e, INS_ERR_NOMEM, "SEVA: no memory for %lld face buckets", (long long)p.ntop);
+    goto out;
+  }
+  fast_pass(m, s->nbr, &p, 0);
+  if (p.first_bad_blk >= 0) {
+    st = bad_node(e, &m->blocks[p.first_bad_blk], p.first_bad_el, m->n_nodes);
+    goto out;
+  }
+  int64_t run = 0;
+  for (int64_t k = 0; k < p.ntop; k++) {
+    p.top[k] = run;
+    for (int th = 0; th < p.nthr; th++) {
+      const int64_t c = p.off[th * p.ntop + k];
+      p.off[th * p.ntop + k] = run;
+      run += c;
+    }
+    if (run - p.top[k] > p.maxb)
+      p.maxb = run - p.top[k];
+  }
+  p.top[p.ntop] = run;
+  p.nrec = run;
+  p.rec = huge_malloc((size_t)(run > 0 ? run : 1) * sizeof *p.rec);
+  tmp = ins_malloc((size_t)p.nthr * (size_t)(p.maxb > 0 ? p.maxb : 1) * sizeof *tmp);
+  cnt = ins_malloc((size_t)p.nthr * (size_t)((1 << p.s) + 1) * sizeof *cnt);
+  if (!p.rec || !tmp || !cnt) {
+    st = INS_ERR(e, INS_ERR_NOMEM, "SEVA: no memory for %lld face records", (long long)run);
+    goto out;
+  }
+  fast_pass(m, s->nbr, &p, 1);
+  int64_t dup = 0;
+  const int64_t nl1 = ((int64_t)1 << p.s) + 1;
+#ifdef _OPENMP
+#pragma omp parallel for num_threads(p.nthr) schedule(dynamic, 8) reduction(+ : dup) if (p.nthr > 1)
+#endif
+  for (int64_t k = 0; k < p.ntop; k++) {
+    if (p.has_shell[k])
+      continue;
+#ifdef _OPENMP
+    const int tid = omp_get_thread_num();
+#else
+    const int tid = 0;
+#endif
+    dup += fast_bucket(s->nbr, &p, k, tmp + (int64_t)tid * p.maxb, cnt + tid * nl1, NULL);
+  }
+  cover_sink cs = {e, t, INS_OK};
+  for (int64_t k = 0; k < p.ntop && cs.st == INS_OK; k++)
+    if (p.has_shell[k])
+      dup += fast_bucket(s->nbr, &p, k, tmp, cnt, &cs);
+  st = cs.st;
+  s->n_dup_faces = dup;
+  *done = 1;
+out:
+  ins_free(p.off);
+  ins_free(p.top);
+  ins_free(p.has_shell);
+  ins_free(p.rec);
+  ins_free(tmp);
+  ins_free(cnt);
+  return st;
+}
+
 static ins_status seva_build(ins_err *e, const ins_mesh *m, ins_seva *s, build_tmp *t) {
   INS_CHECK(e, m->n_hex >= 0 && m->n_hex <= INT32_MAX / 6, INS_ERR_MESH,
             "SEVA: %lld hex elements exceed the face slot range (at most %d)", (long long)m->n_hex,
@@ -450,10 +878,15 @@ static ins_status seva_build(ins_err *e, const ins_mesh *m, ins_seva *s, build_t
             "SEVA: %lld shell elements exceed the 32-bit range", (long long)m->n_shell);
   s->n_hex = m->n_hex;
   s->n_shell = m->n_shell;
-  s->nbr = ins_malloc((size_t)(6 * m->n_hex > 0 ? 6 * m->n_hex : 1) * sizeof *s->nbr);
+  s->nbr = huge_malloc((size_t)(6 * m->n_hex > 0 ? 6 * m->n_hex : 1) * sizeof *s->nbr);
   INS_CHECK(e, s->nbr, INS_ERR_NOMEM, "SEVA: no memory for %lld face slots",
             (long long)(6 * m->n_hex));
   INS_TRY(hex_blocks(e, m, t));
+  int done = 0;
+  if (!ins__seva_force_generic)
+    INS_TRY(fast_build(e, m, s, t, &done));
+  if (done)
+    return store_covers(e, s, t);
   INS_TRY(count_faces(e, m, s, t));
   INS_TRY(bucket_faces(e, m, s, t));
   INS_TRY(match_shells(e, m, t));

@@ -568,6 +568,90 @@ static void test_remote_basic(void **state) {
   ins_seva_free(&s);
 }
 
+
+/* The packed-key radix path and the general path give the same topology
+ * (partners, covers, duplicate count) on a permuted box with degenerate
+ * hexes, duplicated hexes, shells on faces (some twice, some on interior
+ * faces) and shells on no face, in two blocks (64-bit 0-based and 32-bit
+ * 1-based connectivity), at 1 and 2 threads. */
+static void test_paths_agree(void **state) {
+  (void)state;
+  const int dims[][3] = {{3, 2, 2}, {31, 29, 30}};
+  for (int di = 0; di < 2; di++)
+    for (int threads = 1; threads <= 2; threads++) {
+      const int nx = dims[di][0], ny = dims[di][1], nz = dims[di][2];
+      tu_box bx;
+      tu_box_make(&bx, nx, ny, nz, 1, 1, 1, 4242u + (unsigned)di);
+      uint64_t rs = 77 + (uint64_t)di;
+      const int64_t nh = bx.n_hex, ndup = nh / 50 + 1, n0 = nh / 3, n1 = nh + ndup - n0;
+      int64_t *c0 = malloc((size_t)(8 * n0) * sizeof *c0);
+      int32_t *c1 = malloc((size_t)(8 * n1) * sizeof *c1);
+      int64_t *all = malloc((size_t)(8 * (nh + ndup)) * sizeof *all);
+      memcpy(all, bx.conn, (size_t)(8 * nh) * sizeof *all);
+      for (int64_t d = 0; d < ndup; d++) /* duplicated hexes */
+        memcpy(all + 8 * (nh + d), bx.conn + 8 * (tu_rand(&rs) % (uint64_t)nh), 8 * sizeof *all);
+      for (int64_t h = 0; h < nh; h += 1 + (int64_t)(tu_rand(&rs) % 13)) { /* degenerate */
+        const int a = (int)(tu_rand(&rs) % 8), b = (int)(tu_rand(&rs) % 8);
+        all[8 * h + a] = all[8 * h + b];
+        if (h % 2 == 0) { /* face 4 (0 3 2 1) collapses to two nodes */
+          all[8 * h + 1] = all[8 * h];
+          all[8 * h + 2] = all[8 * h + 3];
+        }
+      }
+      for (int64_t i = 0; i < 8 * n0; i++)
+        c0[i] = all[i];
+      for (int64_t i = 0; i < 8 * n1; i++)
+        c1[i] = (int32_t)(all[8 * n0 + i] + 1);
+      const int64_t nsh = nh / 10 + 3;
+      int64_t *sh = malloc((size_t)(4 * nsh) * sizeof *sh);
+      for (int64_t k = 0; k < nsh; k++) {
+        const int64_t h = (int64_t)(tu_rand(&rs) % (uint64_t)nh);
+        const int f = (int)(tu_rand(&rs) % 6);
+        for (int j = 0; j < 4; j++)
+          sh[4 * k + j] = all[8 * h + ins_hex_face[f][j]];
+        if (k % 17 == 5) /* on no face */
+          sh[4 * k + 3] = (sh[4 * k + 3] + 1) % bx.n_nodes;
+        if (k % 11 == 3 && k > 0) /* the same face as the shell before */
+          memcpy(sh + 4 * k, sh + 4 * (k - 1), 4 * sizeof *sh);
+      }
+      tmesh t;
+      tmesh_init(&t, bx.n_nodes);
+      tmesh_block(&t, INS_HEX8, n0, c0, INS_INT64, 0);
+      tmesh_block(&t, INS_QUAD4, nsh, sh, INS_INT64, 0);
+      tmesh_block(&t, INS_HEX8, n1, c1, INS_INT32, 1);
+      ins_threads_set(threads);
+      ins_err e = {0};
+      ins_seva sf, sg;
+      ins__seva_force_generic = 0;
+      assert_int_equal(ins_seva_build(&e, &t.m, &sf), INS_OK);
+      ins__seva_force_generic = 1;
+      assert_int_equal(ins_seva_build(&e, &t.m, &sg), INS_OK);
+      ins__seva_force_generic = 0;
+      ins_threads_set(1);
+      assert_int_equal(sf.n_dup_faces, sg.n_dup_faces);
+      assert_true(sf.n_dup_faces >= 6 * ndup / 2);
+      assert_memory_equal(sf.nbr, sg.nbr, (size_t)(6 * (nh + ndup)) * sizeof *sf.nbr);
+      assert_int_equal(sf.n_cover, sg.n_cover);
+      assert_true(sf.n_cover > nsh / 2);
+      assert_memory_equal(sf.cover_slot, sg.cover_slot, (size_t)sf.n_cover * sizeof(int32_t));
+      assert_memory_equal(sf.cover_shell, sg.cover_shell, (size_t)sf.n_cover * sizeof(int32_t));
+      assert_memory_equal(sf.cover_by_shell, sg.cover_by_shell,
+                          (size_t)sf.n_cover * sizeof(int32_t));
+      int64_t ndeg = 0;
+      for (int64_t k = 0; k < 6 * (nh + ndup); k++)
+        ndeg += sf.nbr[k] == INS_NBR_DEGENERATE;
+      assert_true(ndeg > 0);
+      check_symmetric(&sf);
+      ins_seva_free(&sf);
+      ins_seva_free(&sg);
+      free(sh);
+      free(all);
+      free(c0);
+      free(c1);
+      tu_box_free(&bx);
+    }
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_boxes),
@@ -582,6 +666,7 @@ int main(void) {
       cmocka_unit_test(test_memory),
       cmocka_unit_test(test_random_updates),
       cmocka_unit_test(test_remote_basic),
+      cmocka_unit_test(test_paths_agree),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
