@@ -55,6 +55,10 @@ static ins_context make_context(const tu_box *b, const char *extracts, const cha
   if ((st = ins_mesh_set_coords(ctx, b->n_nodes, INS_FLOAT64, b->xyz)) ||
       (st = ins_mesh_add_block(ctx, 1, INS_HEX8, b->n_hex, INS_INT64, b->conn, 0, &blk)))
     die(ctx, st, "mesh");
+  /* The box never moves (as the mock solver's box, flow and acoustic problems
+   * declare); BENCH_MOVING=1 leaves it undeclared: the per-step cost of a
+   * mesh that may move (particles walked again, index checked lazily). */
+  if (!getenv("BENCH_MOVING") && (st = ins_mesh_set_coords_static(ctx, 1))) die(ctx, st, "static");
   for (int i = 0; i < nf; i++)
     if ((st = ins_field_nodal(ctx, names[i], INS_VECTOR, INS_FLOAT64, data[i])))
       die(ctx, st, names[i]);

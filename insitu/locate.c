@@ -245,6 +245,15 @@ bool ins_loc_hex(const ins_mesh *m, int64_t h, int64_t nodes[8], double X[8][3])
   return true;
 }
 
+bool ins_loc_hex_nodes(const ins_mesh *m, int64_t h, int64_t nodes[8]) {
+  int64_t k;
+  int b = ins_loc_hex_block(m, h, &k);
+  if (b < 0) return false;
+  const ins_block *bk = &m->blocks[b];
+  for (int j = 0; j < 8; j++) nodes[j] = ins_block_node(bk, k, j);
+  return true;
+}
+
 void ins_loc_sample(const ins_mesh *m, const ins_field *f, int64_t h, const int64_t nodes[8],
                     const double N[8], double *out) {
   if (f->assoc == INS_ELEMENT) {
@@ -289,9 +298,14 @@ static inline int cell_coord(const ins_locator *L, int d, double x) {
 
 ins_status ins_loc_build(ins_err *e, const ins_mesh *m, ins_locator *L) {
   double t0 = ins_now();
-  int64_t builds = L->n_builds;
+  int64_t builds = L->n_builds, refreshes = L->n_refreshes;
+  ins_err *lazy_err = L->err;
+  ins_status lazy_status = L->status;
   ins_loc_free(L);
   L->n_builds = builds + 1;
+  L->n_refreshes = refreshes;
+  L->err = lazy_err;
+  L->status = lazy_status;
   const int64_t n = m->n_hex;
   L->n_elem = n;
   L->n_nodes = m->n_nodes;
@@ -483,8 +497,25 @@ static inline bool inside(const double xi[3]) {
          fabs(xi[2]) <= 1 + INS_LOC_INSIDE;
 }
 
-bool ins_loc_find(const ins_locator *L, const ins_mesh *m, const uint8_t *act, const double p[3],
+void ins_loc_invalidate(ins_locator *L, ins_err *e) {
+  L->stale = true;
+  L->err = e;
+}
+
+bool ins_loc_find(ins_locator *L, const ins_mesh *m, const uint8_t *act, const double p[3],
                   int64_t *h, double xi[3]) {
+  if (L->stale) {
+    L->stale = false;
+    L->n_refreshes++;
+    bool moved, rebuilt;
+    ins_err scratch = {0};
+    ins_err *e = L->err ? L->err : &scratch;
+    ins_status st = ins_loc_refresh(e, m, L, &moved, &rebuilt);
+    if (st != INS_OK) {
+      if (L->status == INS_OK) L->status = st;
+      return false;
+    }
+  }
   if (L->n_elem == 0 || !L->cell_start) return false;
   for (int d = 0; d < 3; d++)
     if (!(p[d] >= L->lo[d] && p[d] <= L->hi[d])) return false;
@@ -505,10 +536,33 @@ bool ins_loc_find(const ins_locator *L, const ins_mesh *m, const uint8_t *act, c
   return false;
 }
 
+int ins_loc_find_all(ins_locator *L, const ins_mesh *m, const double p[3], int64_t *hs,
+                     double *xis, int max) {
+  int64_t h;
+  double xi[3];
+  /* The first search also runs a pending lazy refresh. */
+  if (max < 1 || !ins_loc_find(L, m, NULL, p, &h, xi)) return 0;
+  int n = 0;
+  int64_t c = ((int64_t)cell_coord(L, 2, p[2]) * L->dim[1] + cell_coord(L, 1, p[1])) * L->dim[0] +
+              cell_coord(L, 0, p[0]);
+  for (int64_t k = L->cell_start[c]; k < L->cell_start[c + 1] && n < max; k++) {
+    int32_t e = L->cell_elem[k];
+    if (!in_box(L->box + 6 * (int64_t)e, p)) continue;
+    int64_t nodes[8];
+    double X[8][3], q[3];
+    if (!ins_loc_hex(m, e, nodes, X)) continue;
+    if (ins_hex8_inverse(X, p, q, INS_LOC_TOL, 12) < 0 || !inside(q)) continue;
+    hs[n] = e;
+    memcpy(xis + 3 * n, q, sizeof q);
+    n++;
+  }
+  return n;
+}
+
 #define WALK_MAX 256
 #define WALK_RECENT 8
 
-ins_walk_result ins_loc_walk(const ins_locator *L, const ins_mesh *m, const int32_t *nbr,
+ins_walk_result ins_loc_walk(ins_locator *L, const ins_mesh *m, const int32_t *nbr,
                              const uint8_t *act, const double p[3], int64_t h0, int64_t *h,
                              double xi[3], int64_t *slot, int *steps) {
   int64_t cur = h0, recent[WALK_RECENT];

@@ -55,6 +55,8 @@ int ins_quad4_exit_edges(const double xi[2], double slack, int order[2]);
 /* Nodes and coordinates of hex h (over all hex blocks). Returns false if h is
  * out of range. */
 bool ins_loc_hex(const ins_mesh *m, int64_t h, int64_t nodes[8], double X[8][3]);
+/* Nodes of hex h only. */
+bool ins_loc_hex_nodes(const ins_mesh *m, int64_t h, int64_t nodes[8]);
 /* Block and local index of hex h (-1 if out of range). */
 int ins_loc_hex_block(const ins_mesh *m, int64_t h, int64_t *local);
 
@@ -83,6 +85,15 @@ typedef struct ins_locator {
   double h_mean;         /* mean of the largest box extent of the elements */
   int64_t n_builds;
   double build_seconds;  /* last build */
+  /* Lazy refresh (ins_loc_invalidate): the mesh may have moved since the last
+   * check; the next global search (ins_loc_find, also a walk's fallback)
+   * compares the coordinates with the snapshot first, rebuilding if needed.
+   * A failure there (out of memory) makes that search find nothing and is
+   * kept in status (with the message in *err) for the caller. */
+  bool stale;
+  ins_err *err;
+  ins_status status;
+  int64_t n_refreshes;   /* lazy checks actually run */
 } ins_locator;
 
 /* Build the index over all hexes of the mesh (any activity). */
@@ -94,10 +105,22 @@ void ins_loc_free(ins_locator *L);
 ins_status ins_loc_refresh(ins_err *e, const ins_mesh *m, ins_locator *L, bool *moved,
                            bool *rebuilt);
 
+/* Mark the index as possibly out of date (the nodes may have moved): the
+ * moved-node check runs only when a global search is next needed.  Messages
+ * of a failed lazy rebuild go to e. */
+void ins_loc_invalidate(ins_locator *L, ins_err *e);
+
 /* Global search: the hex containing p.  act (n_hex bytes or NULL) excludes
- * failed hexes.  Returns true and fills *h, xi when found. */
-bool ins_loc_find(const ins_locator *L, const ins_mesh *m, const uint8_t *act, const double p[3],
+ * failed hexes.  Returns true and fills *h, xi when found.  Runs the pending
+ * moved-node check of an invalidated index first. */
+bool ins_loc_find(ins_locator *L, const ins_mesh *m, const uint8_t *act, const double p[3],
                   int64_t *h, double xi[3]);
+
+/* Every hex (any activity) containing p, at most max of them, in the order
+ * the index lists them: hs[k] and natural coordinates xis[3k..3k+2].  Returns
+ * the number found. */
+int ins_loc_find_all(ins_locator *L, const ins_mesh *m, const double p[3], int64_t *hs,
+                     double *xis, int max);
 
 typedef enum ins_walk_result {
   INS_WALK_FOUND = 0,   /* *h, xi hold the containing hex */
@@ -111,7 +134,7 @@ typedef enum ins_walk_result {
  * cycle, too many steps) it falls back to the global search.  A point beyond a
  * remote face and in no local hex gives INS_WALK_REMOTE with that slot.
  * *steps (may be NULL) receives the number of elements visited. */
-ins_walk_result ins_loc_walk(const ins_locator *L, const ins_mesh *m, const int32_t *nbr,
+ins_walk_result ins_loc_walk(ins_locator *L, const ins_mesh *m, const int32_t *nbr,
                              const uint8_t *act, const double p[3], int64_t h0, int64_t *h,
                              double xi[3], int64_t *slot, int *steps);
 
@@ -120,12 +143,17 @@ ins_walk_result ins_loc_walk(const ins_locator *L, const ins_mesh *m, const int3
  * node, interleaved) at t0, linear in time between them; u0 == NULL: steady. */
 typedef struct ins_flowfield {
   const ins_mesh *m;
-  const ins_locator *loc;
+  ins_locator *loc;
   const int32_t *nbr;     /* SEVA face adjacency */
   const uint8_t *act;     /* hex activity or NULL */
   const ins_field *u1;
   const double *u0;
   double t0, t1;
+  /* Sparse previous velocity: when u0_slot is set, node n's values are
+   * u0[3 u0_slot[n] ..]; a node without a slot (-1) is a miss: the current
+   * velocity stands in for it and *misses (if set) counts it. */
+  const int32_t *u0_slot;
+  int64_t *misses;
 } ins_flowfield;
 
 enum { INS_PT_ALIVE = 0, INS_PT_LEFT = 1, INS_PT_STOPPED = 2 };
@@ -166,6 +194,13 @@ int ins_particle_advance(const ins_flowfield *f, ins_particle *p, double t_end, 
  * from hex h0 (or a global search when h0 < 0); returns INS_PT_DONE when found
  * (p->h, p->xi set), else INS_PT_OUT or INS_PT_REMOTE (*slot). */
 int ins_particle_locate(const ins_flowfield *f, ins_particle *p, int64_t h0, int64_t *slot);
+
+/* Counters of a `particles` extract (for tests and benchmarks): steps whose
+ * previous velocity was kept near the particles only (out[0]) or in full
+ * (out[1]), lookups that fell outside the kept nodes (out[2], over the run),
+ * nodes kept at the last step (out[3]), lazy index checks run (out[4]),
+ * index builds (out[5]). */
+void ins_trace_counters(const ins_extract *ex, int64_t out[6]);
 
 /* ---------------------------------------------------------------- time histories (probe.c) */
 /* Dominant frequency (cycles per time unit) of samples y at strictly

@@ -32,18 +32,30 @@
 void ins_flow_velocity(const ins_flowfield *f, int64_t h, const double xi[3], double t,
                        double u[3]) {
   int64_t nodes[8];
-  double X[8][3], N[8];
-  ins_loc_hex(f->m, h, nodes, X);
+  double N[8];
+  ins_loc_hex_nodes(f->m, h, nodes);
   ins_hex8_shape(xi, N);
   double s = 1.0;
   if (f->u0 && f->t1 > f->t0) s = (t - f->t0) / (f->t1 - f->t0);
-  for (int c = 0; c < 3; c++) {
-    double a = 0.0, b = 0.0;
-    for (int j = 0; j < 8; j++) a += N[j] * ins_field_nodal_get(f->u1, nodes[j], c);
-    if (f->u0 && s != 1.0)
-      for (int j = 0; j < 8; j++) b += N[j] * f->u0[3 * nodes[j] + c];
-    u[c] = f->u0 && s != 1.0 ? (1.0 - s) * b + s * a : a;
+  const bool mix = f->u0 && s != 1.0;
+  double a[3] = {0, 0, 0}, b[3] = {0, 0, 0};
+  for (int j = 0; j < 8; j++) {
+    double v[3];
+    for (int c = 0; c < 3; c++) v[c] = ins_field_nodal_get(f->u1, nodes[j], c);
+    for (int c = 0; c < 3; c++) a[c] += N[j] * v[c];
+    if (!mix) continue;
+    const double *w;
+    if (!f->u0_slot) {
+      w = f->u0 + 3 * nodes[j];
+    } else if (f->u0_slot[nodes[j]] >= 0) {
+      w = f->u0 + 3 * (int64_t)f->u0_slot[nodes[j]];
+    } else { /* outside the cached neighbourhood: the current value stands in */
+      w = v;
+      if (f->misses) (*f->misses)++;
+    }
+    for (int c = 0; c < 3; c++) b[c] += N[j] * w[c];
   }
+  for (int c = 0; c < 3; c++) u[c] = mix ? (1.0 - s) * b[c] + s * a[c] : a[c];
 }
 
 int ins_particle_locate(const ins_flowfield *f, ins_particle *p, int64_t h0, int64_t *slot) {
@@ -137,6 +149,7 @@ typedef struct trace {
   long max_steps;
   long out_every;           /* output cadence (the extract runs every step) */
   bool static_mesh;         /* skip the per-step check for moved nodes */
+  int prev_velocity;        /* 0: sparse (near the particles), 1: full copy */
   /* state */
   ins_locator loc;
   ins_particle *P;
@@ -145,8 +158,21 @@ typedef struct trace {
   int nfv;                  /* field values per point */
   ins_field **fl;           /* ex->fields resolved for this step */
   int nfl;
-  double *u0;               /* previous step's velocity, 3 per node */
+  double *u0;               /* previous step's velocity: 3 per node, or 3 per cached node */
   int64_t u0_cap;
+  /* Sparse previous velocity: the nodes of the elements within reach of every
+   * particle (and of the seeds while releases are pending). */
+  bool u0_sparse;           /* u0 holds the values of u0_nodes (u0_slot maps nodes to them) */
+  int32_t *u0_slot;         /* per node: index into u0_nodes, -1 */
+  int64_t *u0_nodes, u0_n, u0_nodes_cap;
+  int32_t *stamp;           /* per hex: last neighbourhood search that reached it */
+  int32_t stamp_cur;
+  int64_t *bfs, bfs_cap;
+  int64_t *seed_h;          /* per seed: its element at the last search, -1 */
+  int64_t u0_misses;        /* lookups of this step outside the cached nodes */
+  int64_t n_u0_misses;      /* over the run */
+  int64_t n_sparse_steps, n_full_steps;
+  bool sparse_off;          /* a miss happened: full copies from then on */
   double t0;
   bool have_u0;
   long next_release;        /* index of the next release */
@@ -156,6 +182,7 @@ typedef struct trace {
 } trace;
 
 static const char *const mode_words[] = {"pathlines", "streamlines", NULL};
+static const char *const prev_words[] = {"sparse", "full", NULL};
 
 static ins_status vec3_at(ins_context ctx, ins_cfg_node *n, double v[3]) {
   if (n->kind != INS_CFG_SEQ || n->n != 3)
@@ -276,6 +303,7 @@ static ins_status tr_parse(ins_context ctx, ins_extract *ex, ins_cfg_node *node)
   INS_TRY(ins_cfg_double(e, cfg, node, "step", 0.0, 0.0, 1e300, &T->step));
   INS_TRY(ins_cfg_int(e, cfg, node, "max_steps", 1000, 1, 100000000, &T->max_steps));
   INS_TRY(ins_cfg_bool(e, cfg, node, "static_mesh", false, &T->static_mesh));
+  INS_TRY(ins_cfg_enum(e, cfg, node, "previous_velocity", prev_words, 0, &T->prev_velocity));
   if (T->mode == 1 && !(T->step > 0))
     return ins_cfg_error(e, cfg, node, "streamlines need 'step' (the integration step, > 0)");
   if (T->time_lines && T->mode == 1)
@@ -297,6 +325,15 @@ static ins_status tr_prepare(ins_context ctx, ins_extract *ex) {
   ex->every = 1;
   ins_loc_free(&T->loc);
   T->have_u0 = false;
+  /* A commit (retried) may have changed the mesh: node and hex maps anew. */
+  ins_free(T->u0_slot);
+  ins_free(T->stamp);
+  ins_free(T->seed_h);
+  T->u0_slot = NULL;
+  T->stamp = NULL;
+  T->seed_h = NULL;
+  T->u0_n = 0;
+  T->u0_sparse = false;
   return INS_OK;
 }
 
@@ -812,9 +849,10 @@ static ins_status build_output(trace *T, ins_extract *ex) {
 /* ---------------------------------------------------------------- run */
 
 /* Copy the current velocity as the previous step's (3 per node). */
-static ins_status keep_velocity(trace *T, const ins_field *u) {
+static ins_status keep_velocity_full(trace *T, const ins_field *u) {
   ins_context ctx = T->ctx;
   int64_t n = ctx->mesh.n_nodes;
+  T->u0_sparse = false;
   INS_TRY(ins_reserve(&ctx->err, (void **)&T->u0, &T->u0_cap, 3 * n + 1, sizeof *T->u0));
   const ins_view *v = u->comp;
   if (v[0].type == INS_FLOAT64 && v[0].stride == 24 &&
@@ -824,7 +862,202 @@ static ins_status keep_velocity(trace *T, const ins_field *u) {
   else
     for (int64_t i = 0; i < n; i++)
       for (int c = 0; c < 3; c++) T->u0[3 * i + c] = ins_field_nodal_get(u, i, c);
+  T->n_full_steps++;
   return INS_OK;
+}
+
+/* Elements searched around one point at most (beyond: a full copy). */
+#define BALL_MAX 20000
+
+/* Squared distance from p to the box lo..hi. */
+static inline double box_dist2(const double lo[3], const double hi[3], const double p[3]) {
+  double d2 = 0.0;
+  for (int d = 0; d < 3; d++) {
+    double g = p[d] < lo[d] ? lo[d] - p[d] : p[d] > hi[d] ? p[d] - hi[d] : 0.0;
+    d2 += g * g;
+  }
+  return d2;
+}
+
+static inline void hex_box(const double X[8][3], double lo[3], double hi[3]) {
+  for (int d = 0; d < 3; d++) {
+    lo[d] = hi[d] = X[0][d];
+    for (int j = 1; j < 8; j++) {
+      lo[d] = X[j][d] < lo[d] ? X[j][d] : lo[d];
+      hi[d] = X[j][d] > hi[d] ? X[j][d] : hi[d];
+    }
+  }
+}
+
+/* Cache the current velocity at the nodes of every element whose bounding
+ * box comes within reach of point p (in hex h0), found from h0 through the
+ * face adjacency.  reach = max(4 dt |u|max, a quarter of the element's size),
+ * |u|max over the nodes of h0: a particle keeps inside the cached elements
+ * during the next step unless its speed more than quadruples in one step
+ * (from rest: unless it moves more than a quarter element).  A lookup outside
+ * is detected (a miss) and switches to full copies.  With a fixed mesh the
+ * index's boxes (grown by its margin) are tested, else the nodes' current
+ * coordinates.  *ok is false when the neighbourhood is too large. */
+static ins_status cache_ball(trace *T, const ins_field *u, const double p[3], int64_t h0,
+                             double dt, bool fixed, bool *ok) {
+  ins_context ctx = T->ctx;
+  const ins_mesh *m = &ctx->mesh;
+  const int32_t *nbr = ctx->seva.nbr;
+  const float *boxes = fixed && T->loc.box && T->loc.n_elem == m->n_hex ? T->loc.box : NULL;
+  *ok = true;
+  int64_t nodes[8];
+  double X[8][3], lo[3], hi[3];
+  if (!ins_loc_hex(m, h0, nodes, X)) return INS_OK;
+  hex_box(X, lo, hi);
+  double size = 0.0, vmax2 = 0.0;
+  for (int d = 0; d < 3; d++) size = hi[d] - lo[d] > size ? hi[d] - lo[d] : size;
+  for (int j = 0; j < 8; j++) {
+    double s2 = 0.0;
+    for (int c = 0; c < 3; c++) {
+      double v = ins_field_nodal_get(u, nodes[j], c);
+      s2 += v * v;
+    }
+    vmax2 = s2 > vmax2 ? s2 : vmax2;
+  }
+  double reach = fmax(0.25 * size, 4.0 * dt * sqrt(vmax2));
+  if (!isfinite(reach)) {
+    *ok = false;
+    return INS_OK;
+  }
+  const double reach2 = reach * reach;
+  if (++T->stamp_cur == INT32_MAX) {
+    memset(T->stamp, 0, (size_t)m->n_hex * sizeof *T->stamp);
+    T->stamp_cur = 1;
+  }
+  const int32_t cur = T->stamp_cur;
+  INS_TRY(ins_reserve(&ctx->err, (void **)&T->bfs, &T->bfs_cap, 64, sizeof *T->bfs));
+  int64_t n = 0, k = 0;
+  T->bfs[n++] = h0;
+  T->stamp[h0] = cur;
+  while (k < n) {
+    int64_t e = T->bfs[k++];
+    if (e != h0) {
+      if (boxes) {
+        const float *b = boxes + 6 * e;
+        for (int d = 0; d < 3; d++) {
+          lo[d] = b[d];
+          hi[d] = b[3 + d];
+        }
+      } else {
+        if (!ins_loc_hex(m, e, nodes, X)) continue;
+        hex_box(X, lo, hi);
+      }
+      if (!(box_dist2(lo, hi, p) <= reach2)) continue;
+    }
+    if (!ins_loc_hex_nodes(m, e, nodes)) continue;
+    INS_TRY(ins_reserve(&ctx->err, (void **)&T->u0_nodes, &T->u0_nodes_cap, T->u0_n + 8,
+                        sizeof *T->u0_nodes));
+    INS_TRY(ins_reserve(&ctx->err, (void **)&T->u0, &T->u0_cap, 3 * (T->u0_n + 8), sizeof *T->u0));
+    for (int j = 0; j < 8; j++) {
+      int64_t nd = nodes[j];
+      if (T->u0_slot[nd] >= 0) continue;
+      T->u0_slot[nd] = (int32_t)T->u0_n;
+      T->u0_nodes[T->u0_n] = nd;
+      for (int c = 0; c < 3; c++) T->u0[3 * T->u0_n + c] = ins_field_nodal_get(u, nd, c);
+      T->u0_n++;
+    }
+    for (int f = 0; f < 6; f++) {
+      int32_t sl = nbr[6 * e + f];
+      if (sl < 0) continue;
+      int64_t nb = sl / 6;
+      if (T->stamp[nb] == cur) continue;
+      if (n >= BALL_MAX) {
+        *ok = false;
+        return INS_OK;
+      }
+      INS_TRY(ins_reserve(&ctx->err, (void **)&T->bfs, &T->bfs_cap, n + 1, sizeof *T->bfs));
+      T->stamp[nb] = cur;
+      T->bfs[n++] = nb;
+    }
+  }
+  return INS_OK;
+}
+
+static bool release_pending(const trace *T) {
+  if (T->max_releases > 0 && T->next_release >= T->max_releases) return false;
+  if (T->release_every == 0.0 && T->next_release > 0) return false;
+  return true;
+}
+
+/* Keep the current velocity near the particles only (one rank: a particle
+ * never continues on another rank).  *done is false when the neighbourhoods
+ * are too large to be worth it (then nothing is kept). */
+static ins_status keep_velocity_sparse(trace *T, const ins_flowfield *f, const ins_field *u,
+                                       double dt, bool *done) {
+  ins_context ctx = T->ctx;
+  const ins_mesh *m = &ctx->mesh;
+  const bool fixed = T->static_mesh || m->coords_static;
+  *done = false;
+  if (!T->u0_slot) {
+    T->u0_slot = ins_malloc((size_t)(m->n_nodes > 0 ? m->n_nodes : 1) * sizeof *T->u0_slot);
+    T->stamp = ins_calloc((size_t)(m->n_hex > 0 ? m->n_hex : 1), sizeof *T->stamp);
+    if (!T->u0_slot || !T->stamp) {
+      ins_free(T->u0_slot);
+      ins_free(T->stamp);
+      T->u0_slot = NULL;
+      T->stamp = NULL;
+      return INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory for the previous velocity");
+    }
+    for (int64_t i = 0; i < m->n_nodes; i++) T->u0_slot[i] = -1;
+    T->u0_n = 0;
+    T->stamp_cur = 0;
+  }
+  for (int64_t k = 0; k < T->u0_n; k++) T->u0_slot[T->u0_nodes[k]] = -1;
+  T->u0_n = 0;
+  T->u0_sparse = false;
+  bool ok = true;
+  for (int64_t i = 0; i < T->np && ok; i++) {
+    const ins_particle *p = &T->P[i];
+    if (p->status != INS_PT_ALIVE || p->h < 0) continue;
+    INS_TRY(cache_ball(T, u, p->x, p->h, dt, fixed, &ok));
+  }
+  if (ok && release_pending(T)) {
+    if (!T->seed_h) {
+      T->seed_h = ins_malloc((size_t)T->n_seeds * sizeof *T->seed_h);
+      INS_CHECK(&ctx->err, T->seed_h, INS_ERR_NOMEM, "out of memory for the seeds");
+      for (int i = 0; i < T->n_seeds; i++) T->seed_h[i] = -1;
+    }
+    for (int i = 0; i < T->n_seeds && ok; i++) {
+      const double *q = T->seeds + 3 * i;
+      int64_t h = -1, slot;
+      double xi[3];
+      bool found = T->seed_h[i] >= 0 && T->seed_h[i] < m->n_hex
+                       ? ins_loc_walk(f->loc, m, f->nbr, f->act, q, T->seed_h[i], &h, xi, &slot,
+                                      NULL) == INS_WALK_FOUND
+                       : ins_loc_find(f->loc, m, f->act, q, &h, xi);
+      T->seed_h[i] = found ? h : -1;
+      if (found) INS_TRY(cache_ball(T, u, q, h, dt, fixed, &ok));
+    }
+  }
+  /* Gathering a node costs several cache misses, streaming it a few
+   * nanoseconds: beyond a sixteenth of the nodes the full copy is cheaper
+   * (on small meshes either takes microseconds). */
+  if (!ok || (T->u0_n > m->n_nodes / 16 && T->u0_n > 4096)) {
+    for (int64_t k = 0; k < T->u0_n; k++) T->u0_slot[T->u0_nodes[k]] = -1;
+    T->u0_n = 0;
+    return INS_OK;
+  }
+  T->u0_sparse = true;
+  T->n_sparse_steps++;
+  *done = true;
+  return INS_OK;
+}
+
+/* Keep the current velocity as the previous step's: near the particles on
+ * one rank (unless configured otherwise or a miss happened), else all of it. */
+static ins_status keep_velocity(trace *T, const ins_flowfield *f, const ins_field *u, double dt) {
+  ins_context ctx = T->ctx;
+  if (T->prev_velocity == 0 && ctx->size == 1 && !T->sparse_off && ctx->seva.nbr) {
+    bool done = false;
+    INS_TRY(keep_velocity_sparse(T, f, u, dt, &done));
+    if (done) return INS_OK;
+  }
+  return keep_velocity_full(T, u);
 }
 
 static ins_status resolve_fields(trace *T, ins_extract *ex, ins_field **u) {
@@ -848,15 +1081,17 @@ static ins_status resolve_fields(trace *T, ins_extract *ex, ins_field **u) {
   return INS_OK;
 }
 
-/* Local preparation of a step: index refresh, particles re-found when the
- * mesh moved, particles in failed elements stopped. */
+/* Local preparation of a step: particles re-found if the mesh may have
+ * moved, particles in failed elements stopped.  The index is not checked
+ * here: a moving mesh marks it out of date, and the moved-node check runs
+ * only when a global search needs the index (a release, a failed walk). */
 static ins_status step_local(trace *T, const ins_flowfield *f) {
   ins_context ctx = T->ctx;
-  bool moved = false, rebuilt = false;
+  const bool fixed = T->static_mesh || ctx->mesh.coords_static;
   if (!T->loc.cell_start)
     INS_TRY(ins_loc_build(&ctx->err, &ctx->mesh, &T->loc));
-  else if (!T->static_mesh)
-    INS_TRY(ins_loc_refresh(&ctx->err, &ctx->mesh, &T->loc, &moved, &rebuilt));
+  else if (!fixed)
+    ins_loc_invalidate(&T->loc, &ctx->err);
   for (int64_t i = 0; i < T->np; i++) {
     ins_particle *p = &T->P[i];
     p->mark = 0;
@@ -865,7 +1100,9 @@ static ins_status step_local(trace *T, const ins_flowfield *f) {
       p->status = INS_PT_LEFT;
       continue;
     }
-    if (moved) {
+    if (!fixed) {
+      /* Walked from its element: found there again at once unless the
+       * nodes moved. */
       int64_t slot;
       if (ins_particle_locate(f, p, p->h, &slot) != INS_PT_DONE) p->status = INS_PT_LEFT;
     }
@@ -885,7 +1122,10 @@ static ins_status tr_run(ins_context ctx, ins_extract *ex) {
   ins_field *u = NULL;
   const double t1 = ctx->time;
   T->err = resolve_fields(T, ex, &u);
-  ins_flowfield f = {&ctx->mesh, &T->loc, ctx->seva.nbr, ctx->st.act, u, NULL, t1, t1};
+  ins_flowfield f = {&ctx->mesh, &T->loc, ctx->seva.nbr, ctx->st.act, u, NULL, t1, t1,
+                     NULL, &T->u0_misses};
+  T->u0_misses = 0;
+  T->loc.status = INS_OK;
   if (T->err == INS_OK) T->err = step_local(T, &f);
   ins_status mpi = INS_OK;
   if (T->mode == 0) {
@@ -893,6 +1133,7 @@ static ins_status tr_run(ins_context ctx, ins_extract *ex) {
     bool first = !T->have_u0;
     if (!first && T->err == INS_OK) {
       f.u0 = T->u0;
+      f.u0_slot = T->u0_sparse ? T->u0_slot : NULL;
       f.t0 = T->t0;
     }
     double dt_max = T->substeps > 0 && t1 > f.t0 ? (t1 - f.t0) / (double)T->substeps : 0.0;
@@ -918,7 +1159,19 @@ static ins_status tr_run(ins_context ctx, ins_extract *ex) {
       /* Particles released inside the step move on to t1 with the others. */
     }
     if (!first && dt_max > 0) mpi = advance_all(T, &f, t1, dt_max);
-    if (T->err == INS_OK && u) T->err = keep_velocity(T, u);
+    if (T->u0_misses > 0) {
+      /* Some particle reached beyond the neighbourhood kept last step: those
+       * lookups used the current velocity.  Keep everything from now on. */
+      T->n_u0_misses += T->u0_misses;
+      if (!T->sparse_off && ctx->verbose >= 1 && ctx->rank == 0)
+        fprintf(stderr,
+                "insitu: warning: particles '%s': %lld velocity lookups at step %lld fell "
+                "outside the previous step's velocity kept near the particles (the current "
+                "velocity stood in); keeping the whole previous velocity from now on\n",
+                ex->name, (long long)T->u0_misses, (long long)ctx->step);
+      T->sparse_off = true;
+    }
+    if (T->err == INS_OK && u) T->err = keep_velocity(T, &f, u, first ? 0.0 : t1 - f.t0);
     T->t0 = t1;
     T->have_u0 = T->err == INS_OK;
   } else if (ctx->step % T->out_every == 0) {
@@ -929,6 +1182,8 @@ static ins_status tr_run(ins_context ctx, ins_extract *ex) {
     if (s != INS_OK && T->err == INS_OK) T->err = s;
     mpi = advance_all(T, &f, T->step * (double)T->max_steps, T->step);
   }
+  /* A lazy index refresh that failed (out of memory) fails the step. */
+  if (T->loc.status != INS_OK && T->err == INS_OK) T->err = T->loc.status;
   if (mpi != INS_OK) return mpi;
   /* Output at the extract's cadence (the files are written here, since the
    * extract itself runs every step). */
@@ -946,10 +1201,27 @@ static void tr_destroy(ins_extract *ex) {
   ins_free(T->P);
   ins_free(T->seeds);
   ins_free(T->u0);
+  ins_free(T->u0_slot);
+  ins_free(T->u0_nodes);
+  ins_free(T->stamp);
+  ins_free(T->bfs);
+  ins_free(T->seed_h);
   ins_free(T->fl);
   ins_loc_free(&T->loc);
   ins_free(T);
   ex->priv = NULL;
+}
+
+void ins_trace_counters(const ins_extract *ex, int64_t out[6]) {
+  const trace *T = ex->priv;
+  for (int i = 0; i < 6; i++) out[i] = 0;
+  if (!T) return;
+  out[0] = T->n_sparse_steps;
+  out[1] = T->n_full_steps;
+  out[2] = T->n_u0_misses;
+  out[3] = T->u0_sparse ? T->u0_n : 0;
+  out[4] = T->loc.n_refreshes;
+  out[5] = T->loc.n_builds;
 }
 
 const ins_extract_ops ins_extract_particles_ops = {

@@ -60,7 +60,7 @@ static void kmesh_free(kmesh *k) {
 }
 
 static ins_flowfield kflow(kmesh *k) {
-  ins_flowfield f = {&k->m, &k->L, k->s.nbr, NULL, &k->f, NULL, 0.0, 0.0};
+  ins_flowfield f = {&k->m, &k->L, k->s.nbr, NULL, &k->f, NULL, 0.0, 0.0, NULL, NULL};
   return f;
 }
 
@@ -404,6 +404,105 @@ static void test_ranks_identical(void **state) {
   free(sref.d);
 }
 
+
+static ins_extract *find_extract(ins_context ctx, const char *name) {
+  for (int i = 0; i < ctx->n_extracts; i++)
+    if (strcmp(ctx->extracts[i].name, name) == 0) return &ctx->extracts[i];
+  return NULL;
+}
+
+/* The previous step's velocity kept only near the particles (the default on
+ * one rank) gives traces bit for bit equal to a full copy, with the mesh
+ * declared static or not; the sparse copy really is sparse. */
+static void test_sparse_previous_velocity(void **state) {
+  (void)state;
+  if (g_rank != 0) return;
+  static const char *full_cfg = "  rake:\n"
+                                "    type: particles\n"
+                                "    seeds: {line: {from: [0.2, 0.3, 0.2], to: [0.2, 1.2, 0.6], "
+                                "count: 7}}\n"
+                                "    release_every: 1.0\n"
+                                "    substeps: 3\n"
+                                "    time_lines: true\n"
+                                "    previous_velocity: full\n"
+                                "    fields: [pressure]\n";
+  traces ref = {0};
+  part a;
+  part_make(&a, MPI_COMM_SELF, 0, 1, full_cfg);
+  part_run(&a, 40);
+  collect(a.ctx, MPI_COMM_SELF, "rake", &ref);
+  int64_t c[6];
+  ins_trace_counters(find_extract(a.ctx, "rake"), c);
+  assert_int_equal(c[0], 0);
+  assert_int_equal(c[1], 41);
+  part_free(&a);
+  assert_int_equal(ref.lines, 28);
+  for (int fixed = 0; fixed < 2; fixed++) {
+    part b;
+    part_make(&b, MPI_COMM_SELF, 0, 1, trace_cfg);
+    if (fixed) assert_int_equal(ins_mesh_set_coords_static(b.ctx, 1), INS_OK);
+    part_run(&b, 40);
+    traces sp = {0};
+    collect(b.ctx, MPI_COMM_SELF, "rake", &sp);
+    ins_trace_counters(find_extract(b.ctx, "rake"), c);
+    /* Every step sparse, nothing missed. */
+    print_message("sparse steps %lld, full %lld, misses %lld, lazy index checks %lld\n",
+                  (long long)c[0], (long long)c[1], (long long)c[2], (long long)c[4]);
+    assert_int_equal(c[0], 41);
+    assert_int_equal(c[1], 0);
+    assert_int_equal(c[2], 0);
+    assert_true(c[3] > 0 && c[3] < b.b.n_nodes);
+    /* a moving-mesh declaration checks the index lazily: at the releases only
+     * (5 of them), not at each of the 40 steps */
+    if (!fixed) assert_true(c[4] >= 1 && c[4] <= 6);
+    if (fixed) assert_int_equal(c[4], 0);
+    part_free(&b);
+    assert_int_equal(sp.n, ref.n);
+    assert_int_equal(sp.lines, ref.lines);
+    double dmax = 0;
+    for (int64_t k = 0; k < ref.n; k++) dmax = fmax(dmax, fabs(sp.d[k] - ref.d[k]));
+    if (!(dmax <= 0)) fail_msg("sparse previous velocity changes the traces by %g", dmax);
+    free(sp.d);
+  }
+  free(ref.d);
+}
+
+/* A particle that outruns the kept neighbourhood is detected, and the
+ * extract keeps the full previous velocity from then on.  At rest for two
+ * steps (the neighbourhood kept is a quarter element around the seed), then
+ * 10 along x: the second RK2 substep's midpoint lands in the next element
+ * (x = 0.35, elements 0.25 wide), whose previous velocity was not kept. */
+static void test_sparse_miss_detected(void **state) {
+  (void)state;
+  if (g_rank != 0) return;
+  static const char *cfg = "  fast:\n"
+                           "    type: particles\n"
+                           "    seeds: {points: [[0.1, 0.7, 0.9]]}\n"
+                           "    substeps: 2\n";
+  part s;
+  part_make(&s, MPI_COMM_SELF, 0, 1, cfg);
+  for (int k = 0; k <= 4; k++) {
+    double t = 0.1 * k;
+    for (int64_t i = 0; i < s.b.n_nodes; i++) {
+      s.u[3 * i] = k < 2 ? 0.0 : 10.0;
+      s.u[3 * i + 1] = s.u[3 * i + 2] = 0.0;
+      s.p[i] = 0.0;
+    }
+    assert_int_equal(ins_execute(s.ctx, k, t), INS_OK);
+    int64_t c[6];
+    ins_trace_counters(find_extract(s.ctx, "fast"), c);
+    if (k < 2) {
+      assert_int_equal(c[0], k + 1); /* kept near the particle */
+      assert_int_equal(c[2], 0);
+    } else {
+      assert_int_equal(c[0], 2);
+      assert_true(c[2] > 0);         /* the step off rest missed */
+      assert_int_equal(c[1], k - 1); /* full copies since */
+    }
+  }
+  part_free(&s);
+}
+
 /* Config errors name the key (collective context creation on every rank). */
 static void test_config_errors(void **state) {
   (void)state;
@@ -440,6 +539,8 @@ int main(int argc, char **argv) {
   int fails = 0;
   const struct CMUnitTest extract[] = {
       cmocka_unit_test(test_ranks_identical),
+      cmocka_unit_test(test_sparse_previous_velocity),
+      cmocka_unit_test(test_sparse_miss_detected),
       cmocka_unit_test(test_config_errors),
   };
   snprintf(out_dir, sizeof out_dir, "/tmp/ins_test_trace_%d", g_rank == 0 ? (int)getpid() : 0);
