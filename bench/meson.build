@@ -11,3 +11,5 @@ bench_sampling_exe = executable('bench_sampling',
   files('bench_sampling.c', 'bench_util.c', '../tests/testutil.c'),
   include_directories : bench_inc,
   dependencies : [insitu_static_dep])
+bench_render_exe = executable('bench_render', files('bench_render.c'),
+  dependencies : [insitu_static_dep])

@@ -41,7 +41,9 @@ static ins_status drain(ins_err *e, ins_recorder *r, video_priv *v) {
     av_packet_rescale_ts(v->pkt, v->cc->time_base, v->st->time_base);
     v->pkt->stream_index = v->st->index;
     int64_t size = v->pkt->size;
+    double t0 = ins_now();
     rc = av_interleaved_write_frame(v->fmt, v->pkt);
+    r->write_seconds += ins_now() - t0;
     if (rc < 0) return av_fail(e, r, "writing", rc);
     r->bytes += size;
   }

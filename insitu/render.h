@@ -232,7 +232,9 @@ struct ins_recorder {
   bool opened, failed, closed;
   int64_t frames;       /* frames accepted */
   int64_t bytes;        /* bytes written (drivers add to it) */
-  double seconds;       /* time spent in frame() */
+  double seconds;       /* time spent in frame() (including open) */
+  double write_seconds; /* part of `seconds` spent writing the file (video: muxing and
+                           writing packets; the rest is conversion and encoding) */
   char used_codec[32];  /* video: codec actually used */
   char warning[1280];   /* driver note for the log (e.g. codec fallback) */
 };
@@ -284,6 +286,19 @@ void ins_scenes_free(ins_context ctx);
  * last message), frames rendered by scene i; -1 if there is no such scene. */
 int ins_scenes_alias_warnings(ins_context ctx, int scene_index, const char **msg);
 int64_t ins_scenes_frames(ins_context ctx, int scene_index);
+/* Per-frame cost of scene i, summed over its frames so far (for benchmarks
+ * and reports).  Returns false if there is no such scene. */
+typedef struct ins_scene_times {
+  int64_t frames;
+  double prepare;     /* colours, bounds and camera (with their MPI agreement) */
+  double render;      /* this rank's OSMesa rendering and readback */
+  double composite;   /* depth compositing over MPI */
+  double record;      /* rank 0: overlays, depth conversion and the recorders */
+  double rec_seconds; /* rank 0: in the recorders (part of record) */
+  double rec_write;   /* rank 0: of which writing files (drivers that tell) */
+  int64_t rec_bytes;
+} ins_scene_times;
+bool ins_scenes_times(ins_context ctx, int scene_index, ins_scene_times *out);
 /* The geometry of the scene's j-th extract in the last in-between frame. */
 const ins_polydata *ins_scenes_tween_pd(ins_context ctx, int scene_index, int j);
 

@@ -1306,6 +1306,24 @@ int64_t ins_scenes_frames(ins_context ctx, int scene_index) {
   return sc->s[scene_index].frames;
 }
 
+bool ins_scenes_times(ins_context ctx, int scene_index, ins_scene_times *out) {
+  ins_scenes *sc = ctx->scenes;
+  memset(out, 0, sizeof *out);
+  if (!sc || scene_index < 0 || scene_index >= sc->n) return false;
+  const scene *s = &sc->s[scene_index];
+  out->frames = s->frames;
+  out->prepare = s->t_prepare;
+  out->render = s->t_render;
+  out->composite = s->t_composite;
+  out->record = s->t_record;
+  for (int r = 0; r < s->nrec; r++) {
+    out->rec_seconds += s->rec[r].seconds;
+    out->rec_write += s->rec[r].write_seconds;
+    out->rec_bytes += s->rec[r].bytes;
+  }
+  return true;
+}
+
 const ins_polydata *ins_scenes_tween_pd(ins_context ctx, int scene_index, int j) {
   ins_scenes *sc = ctx->scenes;
   if (!sc || scene_index < 0 || scene_index >= sc->n) return NULL;
