@@ -180,18 +180,19 @@ int main(int argc, char **argv) {
     if (rank != 0) continue;
     double rec_s = (b[s].rec_seconds - a[s].rec_seconds) / nf;
     double write = (b[s].rec_write - a[s].rec_write) / nf;
+    double bgnd = (b[s].rec_background - a[s].rec_background) / nf;
     double overlay = v[3] - rec_s; /* rank 0 only */
     double frame = vmax[0] + vmax[1] + vmax[2] + v[3];
     printf("{\"picture\": \"%s\", \"ranks\": %d, \"n\": %d, \"hexes\": %lld, \"triangles\": %.0f, "
            "\"width\": %d, \"height\": %d, \"frames\": %.0f, \"recorder\": \"%s\", "
            "\"prepare\": %.6f, \"render\": %.6f, \"composite\": %.6f, \"overlay\": %.6f, "
-           "\"encode\": %.6f, \"write\": %.6f, \"frame\": %.6f, \"bytes_per_frame\": %.0f, "
+           "\"record\": %.6f, \"encoder_thread\": %.6f, \"write\": %.6f, \"frame\": %.6f, \"bytes_per_frame\": %.0f, "
            "\"warmup_step\": %.4f, \"wall_per_step\": %.4f, "
            "\"camera\": {\"eye\": [%.9g, %.9g, %.9g], \"at\": [%g, %g, %g], \"up\": [%g, %g, %g], "
            "\"view_angle\": %g, \"orbit\": %g}, \"background\": [%g, %g, %g], "
            "\"range\": [0, 4], \"extract\": \"%s\"}\n",
            pics[s], size, n, (long long)n * n * n, tri[s], W, H, nf, recorder, vmax[0], vmax[1],
-           vmax[2], overlay, rec_s - write, write, frame,
+           vmax[2], overlay, rec_s, bgnd, write, frame,
            (double)(b[s].rec_bytes - a[s].rec_bytes) / nf, warm, wall / frames, eye[0], eye[1],
            eye[2], at[0], at[1], at[2], up[0], up[1], up[2], va, ORBIT, bg[0], bg[1], bg[2],
            exs[s]);

@@ -3,6 +3,16 @@
  * job), so no frame ever sits on disk.  H.264 through libx264 when the
  * libavcodec build has it (Debian's does), else MPEG-4 part 2 with a warning.
  *
+ * Encoding runs on a worker thread of the driver: frame() copies the finished
+ * RGBA frame into a hand-over buffer (waiting only while the worker has not
+ * yet taken the previous one) and returns; the worker converts it to YUV
+ * 4:2:0 (libswscale), encodes it and writes the packets, overlapping the
+ * solver's next steps.  At most one frame waits and one is being encoded, so
+ * memory stays flat and a slow encoder slows the caller down instead of
+ * queueing frames.  A failure of the worker is reported by the next frame()
+ * or by close().  If the thread cannot be started, frames are encoded in the
+ * caller's thread.
+ *
  * The MP4 is fragmented (a fragment per key frame, one per second by
  * default): if the disk fills or the solver dies, the fragments written so far
  * stay playable.  It is written to "<path>.part" and renamed at close. */
@@ -15,6 +25,7 @@
 #include <libavutil/imgutils.h>
 #include <libavutil/opt.h>
 #include <libswscale/swscale.h>
+#include <pthread.h>
 
 typedef struct video_priv {
   AVFormatContext *fmt;
@@ -25,6 +36,20 @@ typedef struct video_priv {
   struct SwsContext *sws;
   char part[1100];
   bool header_written;
+  /* hand-over to the encoder thread (fields below `mu` are guarded by it) */
+  uint8_t *pending;     /* one RGBA frame */
+  int width, height;
+  pthread_t thread;
+  bool thread_started;
+  pthread_mutex_t mu;
+  pthread_cond_t cv;
+  bool mu_init;
+  bool has_pending, stop;
+  int64_t pending_pts;
+  int err_rc;           /* first failure of the encoder (0: none) */
+  const char *err_what;
+  int64_t bytes;
+  double write_s, work_s;
 } video_priv;
 
 static ins_status av_fail(ins_err *e, const ins_recorder *r, const char *what, int rc) {
@@ -33,20 +58,100 @@ static ins_status av_fail(ins_err *e, const ins_recorder *r, const char *what, i
   return INS_ERR(e, INS_ERR_IO, "video %s: %s failed: %s", r->path, what, buf);
 }
 
-static ins_status drain(ins_err *e, ins_recorder *r, video_priv *v) {
+/* Write out the packets the encoder has ready.  No ins_err here: this runs on
+ * the worker thread too.  Returns a negative AVERROR and names the step. */
+static int drain_rc(video_priv *v, int64_t *bytes, double *write_s, const char **what) {
   for (;;) {
     int rc = avcodec_receive_packet(v->cc, v->pkt);
-    if (rc == AVERROR(EAGAIN) || rc == AVERROR_EOF) return INS_OK;
-    if (rc < 0) return av_fail(e, r, "encoding", rc);
+    if (rc == AVERROR(EAGAIN) || rc == AVERROR_EOF) return 0;
+    if (rc < 0) {
+      *what = "encoding";
+      return rc;
+    }
     av_packet_rescale_ts(v->pkt, v->cc->time_base, v->st->time_base);
     v->pkt->stream_index = v->st->index;
     int64_t size = v->pkt->size;
     double t0 = ins_now();
     rc = av_interleaved_write_frame(v->fmt, v->pkt);
-    r->write_seconds += ins_now() - t0;
-    if (rc < 0) return av_fail(e, r, "writing", rc);
-    r->bytes += size;
+    *write_s += ins_now() - t0;
+    if (rc < 0) {
+      *what = "writing";
+      return rc;
+    }
+    *bytes += size;
   }
+}
+
+/* Convert and encode the frame in v->pending (pts), then release the buffer. */
+static int encode_pending(video_priv *v, int64_t pts, int64_t *bytes, double *write_s,
+                          const char **what) {
+  int rc = av_frame_make_writable(v->frame);
+  if (rc < 0) {
+    *what = "preparing a frame";
+    return rc;
+  }
+  const uint8_t *src[1] = {v->pending};
+  const int stride[1] = {4 * v->width};
+  sws_scale(v->sws, src, stride, 0, v->height, v->frame->data, v->frame->linesize);
+  if (v->thread_started) { /* the caller may fill the buffer again */
+    pthread_mutex_lock(&v->mu);
+    v->has_pending = false;
+    pthread_cond_broadcast(&v->cv);
+    pthread_mutex_unlock(&v->mu);
+  }
+  v->frame->pts = pts;
+  rc = avcodec_send_frame(v->cc, v->frame);
+  if (rc < 0) {
+    *what = "encoding";
+    return rc;
+  }
+  return drain_rc(v, bytes, write_s, what);
+}
+
+static void *encoder_thread(void *arg) {
+  video_priv *v = arg;
+  for (;;) {
+    pthread_mutex_lock(&v->mu);
+    while (!v->has_pending && !v->stop) pthread_cond_wait(&v->cv, &v->mu);
+    if (!v->has_pending) { /* stop, and nothing left */
+      pthread_mutex_unlock(&v->mu);
+      return NULL;
+    }
+    int64_t pts = v->pending_pts;
+    bool failed = v->err_rc != 0;
+    pthread_mutex_unlock(&v->mu);
+    if (failed) { /* after a failure frames are dropped */
+      pthread_mutex_lock(&v->mu);
+      v->has_pending = false;
+      pthread_cond_broadcast(&v->cv);
+      pthread_mutex_unlock(&v->mu);
+      continue;
+    }
+    double t0 = ins_now(), write_s = 0;
+    int64_t bytes = 0;
+    const char *what = NULL;
+    int rc = encode_pending(v, pts, &bytes, &write_s, &what);
+    pthread_mutex_lock(&v->mu);
+    if (v->has_pending && rc < 0) v->has_pending = false; /* failed before the release */
+    v->bytes += bytes;
+    v->write_s += write_s;
+    v->work_s += ins_now() - t0;
+    if (rc < 0 && v->err_rc == 0) {
+      v->err_rc = rc;
+      v->err_what = what;
+    }
+    pthread_cond_broadcast(&v->cv);
+    pthread_mutex_unlock(&v->mu);
+  }
+}
+
+/* Copy the worker's counters into the recorder; returns its failure, if any. */
+static int sync_counters(ins_recorder *r, video_priv *v, const char **what) {
+  r->bytes = v->bytes;
+  r->write_seconds = v->write_s;
+  r->background_seconds = v->thread_started ? v->work_s : 0;
+  *what = v->err_what;
+  return v->err_rc;
 }
 
 static ins_status video_open(ins_err *e, ins_recorder *r) {
@@ -112,30 +217,67 @@ static ins_status video_open(ins_err *e, ins_recorder *r) {
   v->sws = sws_getContext(r->width, r->height, AV_PIX_FMT_RGBA, r->width, r->height,
                           AV_PIX_FMT_YUV420P, SWS_POINT, NULL, NULL, NULL);
   INS_CHECK(e, v->sws, INS_ERR_NOMEM, "video: no RGBA -> YUV420P converter");
+  v->width = r->width;
+  v->height = r->height;
+  v->pending = ins_malloc((size_t)r->width * r->height * 4);
+  INS_CHECK(e, v->pending, INS_ERR_NOMEM, "video: out of memory for a %dx%d frame", r->width,
+            r->height);
+  if (pthread_mutex_init(&v->mu, NULL) == 0) {
+    if (pthread_cond_init(&v->cv, NULL) == 0) {
+      v->mu_init = true;
+      v->thread_started = pthread_create(&v->thread, NULL, encoder_thread, v) == 0;
+    } else {
+      pthread_mutex_destroy(&v->mu);
+    }
+  }
   return INS_OK;
 }
 
 static ins_status video_frame(ins_err *e, ins_recorder *r, const ins_frame *f) {
   video_priv *v = r->priv;
-  int rc = av_frame_make_writable(v->frame);
-  if (rc < 0) return av_fail(e, r, "preparing a frame", rc);
-  const uint8_t *src[1] = {f->rgba};
-  const int stride[1] = {4 * f->width};
-  sws_scale(v->sws, src, stride, 0, f->height, v->frame->data, v->frame->linesize);
-  v->frame->pts = r->frames;
-  rc = avcodec_send_frame(v->cc, v->frame);
-  if (rc < 0) return av_fail(e, r, "encoding", rc);
-  return drain(e, r, v);
+  const char *what = NULL;
+  size_t nbytes = (size_t)f->width * f->height * 4;
+  if (!v->thread_started) { /* encode here */
+    memcpy(v->pending, f->rgba, nbytes);
+    int rc = encode_pending(v, r->frames, &v->bytes, &v->write_s, &what);
+    if (rc < 0) v->err_rc = rc, v->err_what = what;
+    rc = sync_counters(r, v, &what);
+    return rc < 0 ? av_fail(e, r, what, rc) : INS_OK;
+  }
+  pthread_mutex_lock(&v->mu);
+  while (v->has_pending && v->err_rc == 0) pthread_cond_wait(&v->cv, &v->mu);
+  int rc = sync_counters(r, v, &what);
+  pthread_mutex_unlock(&v->mu);
+  if (rc < 0) return av_fail(e, r, what, rc);
+  memcpy(v->pending, f->rgba, nbytes); /* the worker does not touch it now */
+  pthread_mutex_lock(&v->mu);
+  v->pending_pts = r->frames;
+  v->has_pending = true;
+  pthread_cond_broadcast(&v->cv);
+  pthread_mutex_unlock(&v->mu);
+  return INS_OK;
 }
 
 static ins_status video_close(ins_err *e, ins_recorder *r) {
   video_priv *v = r->priv;
   if (!v) return INS_OK;
   ins_status st = INS_OK;
-  if (v->header_written && !r->failed) {
-    int rc = avcodec_send_frame(v->cc, NULL);
-    if (rc >= 0) st = drain(e, r, v);
-    else st = av_fail(e, r, "flushing the encoder", rc);
+  if (v->thread_started) { /* the worker finishes the frame it has, then stops */
+    pthread_mutex_lock(&v->mu);
+    v->stop = true;
+    pthread_cond_broadcast(&v->cv);
+    pthread_mutex_unlock(&v->mu);
+    pthread_join(v->thread, NULL);
+  }
+  const char *what = NULL;
+  int rc = sync_counters(r, v, &what);
+  if (rc < 0 && !r->failed) st = av_fail(e, r, what, rc);
+  if (v->header_written && !r->failed && st == INS_OK) {
+    rc = avcodec_send_frame(v->cc, NULL);
+    if (rc >= 0) rc = drain_rc(v, &v->bytes, &v->write_s, &what);
+    else what = "flushing the encoder";
+    if (rc < 0) st = av_fail(e, r, what, rc);
+    sync_counters(r, v, &what);
   }
   if (v->header_written) {
     int rc = av_write_trailer(v->fmt);
@@ -147,6 +289,11 @@ static ins_status video_close(ins_err *e, ins_recorder *r) {
   if (had_file && r->frames > 0 && rename(v->part, r->path) != 0 && st == INS_OK)
     st = INS_ERR(e, INS_ERR_IO, "video %s: renaming %s failed", r->path, v->part);
   if (had_file && r->frames == 0) remove(v->part);
+  if (v->mu_init) {
+    pthread_cond_destroy(&v->cv);
+    pthread_mutex_destroy(&v->mu);
+  }
+  ins_free(v->pending);
   sws_freeContext(v->sws);
   av_frame_free(&v->frame);
   av_packet_free(&v->pkt);

@@ -233,8 +233,10 @@ struct ins_recorder {
   int64_t frames;       /* frames accepted */
   int64_t bytes;        /* bytes written (drivers add to it) */
   double seconds;       /* time spent in frame() (including open) */
-  double write_seconds; /* part of `seconds` spent writing the file (video: muxing and
-                           writing packets; the rest is conversion and encoding) */
+  double write_seconds; /* time spent writing the file (video: muxing and writing
+                           packets, on the encoder thread) */
+  double background_seconds; /* time a driver's own thread worked for it, off the
+                                caller's path (video: conversion, encoding, writing) */
   char used_codec[32];  /* video: codec actually used */
   char warning[1280];   /* driver note for the log (e.g. codec fallback) */
 };
@@ -295,7 +297,8 @@ typedef struct ins_scene_times {
   double composite;   /* depth compositing over MPI */
   double record;      /* rank 0: overlays, depth conversion and the recorders */
   double rec_seconds; /* rank 0: in the recorders (part of record) */
-  double rec_write;   /* rank 0: of which writing files (drivers that tell) */
+  double rec_write;   /* rank 0: writing files (drivers that tell; may be on their thread) */
+  double rec_background; /* rank 0: recorders' own threads (video encoding), off the path */
   int64_t rec_bytes;
 } ins_scene_times;
 bool ins_scenes_times(ins_context ctx, int scene_index, ins_scene_times *out);

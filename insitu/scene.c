@@ -1319,6 +1319,7 @@ bool ins_scenes_times(ins_context ctx, int scene_index, ins_scene_times *out) {
   for (int r = 0; r < s->nrec; r++) {
     out->rec_seconds += s->rec[r].seconds;
     out->rec_write += s->rec[r].write_seconds;
+    out->rec_background += s->rec[r].background_seconds;
     out->rec_bytes += s->rec[r].bytes;
   }
   return true;

@@ -1,0 +1,144 @@
+#!/usr/bin/env python3
+"""Frame-time benchmark of the picture path against ParaView's pvbatch (issue 4).
+
+For each rank count: bench_render (mpirun) renders N frames of an orbit of
+(a) the external surface and (b) a gyroid isosurface of a 10^6-hex box at
+1920x1080, once with the null recorder and once recording an MP4, and writes
+the two extracts as .pvtp/.vtp; then pvbatch (ParaView 5.11, under xvfb-run,
+at the same rank count) renders the same files with the same camera orbit,
+size, colour map and light (bench/render_peer.py).  Prints a table on stdout
+and one JSON object per row on stderr.
+
+ParaView is installed here, not by scripts/deps.sh (CI does not need it):
+`apt-get install --no-install-recommends paraview xvfb xauth`; Debian's
+python3-paraview conflicts with python3-vtk9 (both own the vtkmodules
+folder), so it is unpacked into a private prefix (build-bench/pvpython) and
+given to pvbatch through PYTHONPATH; /usr/bin/python3's VTK is left alone.
+
+Usage: bench/render_bench.py BUILD_DIR [--ranks 1,2] [--n 100] [--frames 10]
+                             [--images DIR]   (save ours and pvbatch's frame 0 as PNG)
+"""
+import argparse
+import glob
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+MPI_ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
+
+
+def ensure_paraview(build):
+    """pvbatch, xvfb-run, and a private prefix holding ParaView's Python package."""
+    if not shutil.which("pvbatch") or not shutil.which("xvfb-run"):
+        subprocess.run(["apt-get", "install", "-y", "--no-install-recommends", "paraview", "xvfb",
+                        "xauth"], check=True, stdout=subprocess.DEVNULL,
+                       env=dict(os.environ, DEBIAN_FRONTEND="noninteractive"))
+    prefix = os.path.join(build, "pvpython")
+    site = os.path.join(prefix, "usr", "lib", "python3", "dist-packages")
+    if not os.path.isdir(os.path.join(site, "paraview")):
+        os.makedirs(prefix, exist_ok=True)
+        subprocess.run(["apt-get", "download", "python3-paraview"], cwd=prefix, check=True,
+                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        deb = sorted(glob.glob(os.path.join(prefix, "python3-paraview_*.deb")))[-1]
+        subprocess.run(["dpkg-deb", "-x", deb, prefix], check=True)
+    return site
+
+
+def run_ours(build, out, ranks, n, frames, recorder):
+    shutil.rmtree(out, ignore_errors=True)
+    cmd = ["mpirun", "--oversubscribe", "-np", str(ranks),
+           os.path.join(build, "bench", "bench_render"), out, str(n), str(frames), recorder]
+    res = subprocess.run(cmd, env=MPI_ENV, check=True, stdout=subprocess.PIPE, text=True)
+    return {d["picture"]: d for d in map(json.loads, res.stdout.splitlines()) if d}
+
+
+def run_peer(site, results, out, ranks, frames, pngdir=None):
+    env = dict(MPI_ENV, PYTHONPATH=site)
+    cmd = ["xvfb-run", "-a"]
+    if ranks > 1:
+        cmd += ["mpirun", "--oversubscribe", "-np", str(ranks)]
+    cmd += ["pvbatch", os.path.join(ROOT, "bench", "render_peer.py"), results, out, str(frames)]
+    if pngdir:
+        cmd.append(pngdir)
+    for attempt in range(2):  # xvfb-run -a can lose a race for a display number
+        res = subprocess.run(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                             text=True)
+        if res.returncode == 0:
+            break
+    peer = {}
+    for line in res.stdout.splitlines():
+        if line.startswith("{"):
+            d = json.loads(line)
+            peer[d["picture"]] = d
+    if not peer:
+        sys.stderr.write("render_bench: pvbatch failed (rc %d):\n%s\n" %
+                         (res.returncode, res.stderr[-3000:]))
+    return peer
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("build")
+    ap.add_argument("--ranks", default="1,2")
+    ap.add_argument("--n", type=int, default=100)
+    ap.add_argument("--frames", type=int, default=10)
+    ap.add_argument("--images")
+    a = ap.parse_args()
+    build = os.path.abspath(a.build)
+    site = ensure_paraview(build)
+    work = os.path.join("/tmp", "insitu_render_bench")
+    os.makedirs(work, exist_ok=True)
+    hdr = ("%-10s %2s %8s | %7s %7s %7s %7s %7s | %7s %7s %6s %7s %6s | %7s %7s %6s" %
+           ("picture", "P", "tris", "prep", "render", "comp", "overlay", "frame", "rec", "encthr",
+            "frame+v", "video%", "", "pv rend", "pv frm", "ratio"))
+    print("per frame, seconds; ours: prepare, render (OSMesa + readback), composite, overlay, "
+          "frame = their sum (null recorder);")
+    print("video: rec = time in the video recorder on the caller's path, encthr = its encoder "
+          "thread (conversion, x264, writing; overlaps the next steps), frame+v = frame with "
+          "video (a separate run), video% = rec / (frame+v - rec), i.e. what recording adds to "
+          "the frame on the caller's path;")
+    print("pvbatch: render = Render(view) (IceT compositing at P > 1), frame = render + "
+          "readback; ratio = pvbatch frame / our frame (null recorder)")
+    print(hdr)
+    for ranks in [int(r) for r in a.ranks.split(",")]:
+        out = os.path.join(work, "p%d" % ranks)
+        null = run_ours(build, out + "_null", ranks, a.n, a.frames, "null")
+        video = run_ours(build, out, ranks, a.n, a.frames, "video")
+        results = os.path.join(work, "p%d.jsonl" % ranks)
+        with open(results, "w") as f:
+            for d in video.values():
+                f.write(json.dumps(d) + "\n")
+        pngdir = None
+        if a.images and ranks == 1:
+            pngdir = os.path.join(work, "png")
+            os.makedirs(pngdir, exist_ok=True)
+        peer = run_peer(site, results, out, ranks, a.frames, pngdir)
+        for pic in ("surface", "isosurface"):
+            o, v, p = null[pic], video[pic], peer.get(pic, {})
+            share = v["record"] / (v["frame"] - v["record"])
+            pvf = p.get("frame", float("nan"))
+            print("%-10s %2d %8d | %7.4f %7.4f %7.4f %7.4f %7.4f | %7.4f %7.4f %6.4f %6.1f%% %6s | "
+                  "%7.4f %7.4f %5.1fx" %
+                  (pic, ranks, o["triangles"], o["prepare"], o["render"], o["composite"],
+                   o["overlay"], o["frame"], v["record"], v["encoder_thread"], v["frame"],
+                   100 * share, "", p.get("render", float("nan")), pvf, pvf / o["frame"]))
+            sys.stderr.write(json.dumps({"bench": "render", "picture": pic, "ranks": ranks,
+                                         "ours_null": o, "ours_video": v, "pvbatch": p,
+                                         "video_share": share,
+                                         "ratio_pvbatch_over_ours": pvf / o["frame"]}) + "\n")
+        if pngdir:
+            shutil.rmtree(out + "_png", ignore_errors=True)
+            run_ours(build, out + "_png", 1, a.n, 1, "png")
+            os.makedirs(a.images, exist_ok=True)
+            for pic in ("surface", "isosurface"):
+                shutil.copy(os.path.join(out + "_png", "frames_%s" % pic, "frame_0000.png"),
+                            os.path.join(a.images, "render_bench_%s_ours.png" % pic))
+                src = os.path.join(pngdir, "pvbatch_%s.png" % pic)
+                if os.path.exists(src):
+                    shutil.copy(src, os.path.join(a.images, "render_bench_%s_pvbatch.png" % pic))
+
+
+main()
