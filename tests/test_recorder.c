@@ -12,6 +12,9 @@
 #include <cmocka.h>
 
 #include <errno.h>
+#include <signal.h>
+#include <stdlib.h>
+#include <sys/resource.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -337,6 +340,55 @@ static void test_video_unwritable(void **state) {
   assert_int_equal(ins_recorder_close(&e, &r), INS_OK);
 }
 
+/* A full disk while the encoder thread writes (RLIMIT_FSIZE makes writes
+ * beyond 64 kB fail with EFBIG): the failure is reported exactly once, by a
+ * later frame() or by close(), naming the file; frames before it were
+ * encoded, and the fragments written so far are left playable. */
+static void test_video_disk_full(void **state) {
+  (void)state;
+  ins_err e;
+  ins_recorder r;
+  ins_recorder_init(&r, &ins_rec_video_ops);
+  snprintf(r.path, sizeof r.path, "%s/vid/full.mp4", dir);
+  snprintf(r.preset, sizeof r.preset, "ultrafast");
+  r.crf = 0; /* lossless: big packets */
+  r.fps = 5;
+  int w = 320, h = 240;
+  uint8_t *rgba = malloc((size_t)w * h * 4);
+  float *z = malloc((size_t)w * h * sizeof(float));
+  uint64_t seed = 7;
+  struct rlimit old, lim;
+  assert_int_equal(getrlimit(RLIMIT_FSIZE, &old), 0);
+  lim = old;
+  lim.rlim_cur = 64 * 1024;
+  void (*oldsig)(int) = signal(SIGXFSZ, SIG_IGN);
+  assert_int_equal(setrlimit(RLIMIT_FSIZE, &lim), 0);
+  int errors = 0;
+  for (int k = 0; k < 40; k++) {
+    make_frame(w, h, k, rgba, z);
+    for (int i = 0; i < w * h; i++) { /* noise: incompressible */
+      seed = seed * 6364136223846793005ULL + 1442695040888963407ULL;
+      rgba[4 * i] = (uint8_t)(seed >> 56);
+    }
+    ins_frame f = {.width = w, .height = h, .rgba = rgba, .depth = z, .index = k};
+    if (ins_recorder_frame(&e, &r, &f) != INS_OK) {
+      errors++;
+      assert_non_null(strstr(e.msg, "full.mp4"));
+    }
+  }
+  if (ins_recorder_close(&e, &r) != INS_OK) {
+    errors++;
+    assert_non_null(strstr(e.msg, "full.mp4"));
+  }
+  assert_int_equal(setrlimit(RLIMIT_FSIZE, &old), 0);
+  signal(SIGXFSZ, oldsig);
+  assert_int_equal(errors, 1);
+  assert_true(r.failed || r.frames < 40);
+  assert_true(r.frames >= 1);
+  free(rgba);
+  free(z);
+}
+
 /* The codec fallback: asking for an encoder that does not exist fails with a
  * message naming it. */
 static void test_video_bad_codec(void **state) {
@@ -370,6 +422,7 @@ int main(void) {
 #ifdef INS_HAVE_VIDEO
       cmocka_unit_test(test_video),
       cmocka_unit_test(test_video_unwritable),
+      cmocka_unit_test(test_video_disk_full),
       cmocka_unit_test(test_video_bad_codec),
 #endif
   };
