@@ -15,10 +15,16 @@
  * of a glyph carries its grid point's values, so a scene colours glyphs by any
  * of them; `color_by` adds a scalar point array "color".
  *
- * Under MPI every rank locates the grid in its own elements; a point found by
- * several ranks (on a partition boundary) is kept by the lowest of them, agreed
- * by one reduction whenever the grid is located.  The extract is collective for
- * that reason.
+ * A point on a face, edge or corner lies in several elements.  Each is kept as
+ * a candidate, and the point is evaluated in the active candidate with the
+ * smallest global element id, so the choice does not depend on how the mesh
+ * is partitioned (nor on which element the index lists first): a point
+ * between a failed and a live element shows with the live one at any rank
+ * count.  Under MPI every rank locates the grid in its own elements and the
+ * choice is agreed by one reduction (minimum id per point) whenever the grid
+ * is located again or the activity of some candidate changed.  The automatic
+ * glyph scale uses the global largest magnitude.  The extract is collective
+ * for these reductions.
  */
 #include "locate.h"
 
@@ -45,8 +51,15 @@ typedef struct vgrid {
   ins_locator loc;
   vg_point *pt;
   int64_t npt, pt_cap;
-  int32_t *owner;                /* per grid point, for the MPI agreement */
-  int64_t *hint;                 /* per grid point: last element, -1 */
+  /* Candidates: the hexes containing grid point i are cand_h[cand_off[i] ..
+   * cand_off[i+1]-1] with natural coordinates cand_xi (3 each). */
+  int64_t *cand_off;             /* per grid point + 1 */
+  int64_t *cand_h, cand_cap;
+  double *cand_xi;
+  int64_t cand_xi_cap;
+  int64_t *mykey;                /* per grid point: smallest global id of an active candidate
+                                    here, INT64_MAX none */
+  int64_t *key;                  /* the same agreed over the ranks */
   bool located;
   bool static_mesh;              /* skip the per-step check for moved nodes */
   double locate_seconds;
@@ -158,78 +171,113 @@ static ins_status vg_prepare(ins_context ctx, ins_extract *ex) {
   INS_TRY(check_field(ctx, ex, "vector", g->vector));
   INS_TRY(check_field(ctx, ex, "color_by", g->color_by));
   int64_t n = grid_count(g);
-  ins_free(g->owner); /* a commit retried after a failure prepares again */
-  ins_free(g->hint);
-  g->owner = ins_malloc((size_t)n * sizeof *g->owner);
-  g->hint = ins_malloc((size_t)n * sizeof *g->hint);
-  INS_CHECK(&ctx->err, g->owner && g->hint, INS_ERR_NOMEM,
+  ins_free(g->cand_off); /* a commit retried after a failure prepares again */
+  ins_free(g->mykey);
+  ins_free(g->key);
+  g->cand_off = ins_calloc((size_t)n + 1, sizeof *g->cand_off);
+  g->mykey = ins_malloc((size_t)n * sizeof *g->mykey);
+  g->key = ins_malloc((size_t)n * sizeof *g->key);
+  INS_CHECK(&ctx->err, g->cand_off && g->mykey && g->key, INS_ERR_NOMEM,
             "out of memory for the %lld points of vector grid '%s'", (long long)n, ex->name);
-  for (int64_t i = 0; i < n; i++) g->hint[i] = -1;
+  for (int64_t i = 0; i < n; i++) g->mykey[i] = g->key[i] = INT64_MAX;
   g->located = false;
   return INS_OK;
 }
 
+static int64_t hex_gid(const ins_mesh *m, int64_t h) {
+  int64_t k;
+  int b = ins_loc_hex_block(m, h, &k);
+  return b >= 0 ? ins_block_gid(&m->blocks[b], k) : INT64_MAX;
+}
+
 /* Locate every grid point in this rank's hexes (any activity: a failed
- * element is skipped at output time, so revived elements show again). */
+ * element is skipped at output time, so revived elements show again), every
+ * hex containing it. */
 static ins_status locate_grid(ins_context ctx, vgrid *g) {
   const ins_mesh *m = &ctx->mesh;
   int64_t n = grid_count(g);
   double t0 = ins_now();
+  int64_t nc = 0;
   for (int64_t i = 0; i < n; i++) {
-    double p[3], xi[3];
-    int64_t h = -1, slot;
+    double p[3], xi[3 * 8];
+    int64_t hs[8];
     grid_point(g, i, p);
-    bool found;
-    if (g->hint[i] >= 0 && g->hint[i] < m->n_hex && ctx->seva.nbr)
-      found = ins_loc_walk(&g->loc, m, ctx->seva.nbr, NULL, p, g->hint[i], &h, xi, &slot, NULL) ==
-              INS_WALK_FOUND;
-    else
-      found = ins_loc_find(&g->loc, m, NULL, p, &h, xi);
-    g->hint[i] = found ? h : -1;
+    int k = ins_loc_find_all(&g->loc, m, p, hs, xi, 8);
+    g->cand_off[i] = nc;
+    if (k == 0) continue;
+    INS_TRY(ins_reserve(&ctx->err, (void **)&g->cand_h, &g->cand_cap, nc + k, sizeof *g->cand_h));
+    INS_TRY(ins_reserve(&ctx->err, (void **)&g->cand_xi, &g->cand_xi_cap, 3 * (nc + k),
+                        sizeof *g->cand_xi));
+    memcpy(g->cand_h + nc, hs, (size_t)k * sizeof *hs);
+    memcpy(g->cand_xi + 3 * nc, xi, (size_t)(3 * k) * sizeof *xi);
+    nc += k;
   }
+  g->cand_off[n] = nc;
+  if (g->loc.status != INS_OK) return g->loc.status;
   g->locate_seconds = ins_now() - t0;
   return INS_OK;
 }
 
-/* Keep the points this rank owns (after the agreement), with their shape
- * function values. */
+/* This rank's choice per point: the active candidate with the smallest
+ * global id.  Returns whether any choice changed since the last call. */
+static bool choose_local(ins_context ctx, vgrid *g) {
+  const ins_mesh *m = &ctx->mesh;
+  const uint8_t *act = ctx->st.act;
+  bool changed = false;
+  for (int64_t i = 0; i < grid_count(g); i++) {
+    int64_t best = INT64_MAX;
+    for (int64_t c = g->cand_off[i]; c < g->cand_off[i + 1]; c++) {
+      int64_t h = g->cand_h[c];
+      if (act && h < m->n_hex && !act[h]) continue;
+      int64_t id = hex_gid(m, h);
+      if (id < best) best = id;
+    }
+    if (best != g->mykey[i]) changed = true;
+    g->mykey[i] = best;
+  }
+  return changed;
+}
+
+/* Keep the points whose agreed element is here, with their shape function
+ * values. */
 static ins_status keep_owned(ins_context ctx, vgrid *g) {
   const ins_mesh *m = &ctx->mesh;
   int64_t n = grid_count(g);
   g->npt = 0;
   for (int64_t i = 0; i < n; i++) {
-    if (g->owner[i] != ctx->rank || g->hint[i] < 0) continue;
+    if (g->key[i] == INT64_MAX || g->mykey[i] != g->key[i]) continue;
+    int64_t c = g->cand_off[i];
+    for (; c < g->cand_off[i + 1]; c++)
+      if (hex_gid(m, g->cand_h[c]) == g->key[i]) break;
+    if (c == g->cand_off[i + 1]) continue;
     INS_TRY(ins_reserve(&ctx->err, (void **)&g->pt, &g->pt_cap, g->npt + 1, sizeof *g->pt));
     vg_point *q = &g->pt[g->npt++];
-    double X[8][3], xi[3];
+    double X[8][3];
     q->index = i;
-    q->h = g->hint[i];
+    q->h = g->cand_h[c];
     grid_point(g, i, q->x);
     ins_loc_hex(m, q->h, q->nodes, X);
-    if (ins_hex8_inverse(X, q->x, xi, INS_LOC_TOL, 12) < 0) {
-      g->npt--;
-      continue;
-    }
-    ins_hex8_shape(xi, q->N);
+    ins_hex8_shape(g->cand_xi + 3 * c, q->N);
   }
   return INS_OK;
 }
 
-/* Local half of the run: refresh the index, locate if the mesh moved.
- * *relocated tells whether the ownership must be agreed again. */
+/* Local half of the run: refresh the index, locate if the mesh moved, choose
+ * the candidates.  *relocated: the choice must be agreed again. */
 static ins_status vg_local(ins_context ctx, vgrid *g, bool *relocated) {
   *relocated = false;
   bool moved = false, rebuilt = false;
   if (!g->loc.cell_start) {
     INS_TRY(ins_loc_build(&ctx->err, &ctx->mesh, &g->loc));
     moved = true;
-  } else if (!g->static_mesh) {
+  } else if (!g->static_mesh && !ctx->mesh.coords_static) {
     INS_TRY(ins_loc_refresh(&ctx->err, &ctx->mesh, &g->loc, &moved, &rebuilt));
   }
   if (moved || !g->located) {
     INS_TRY(locate_grid(ctx, g));
     *relocated = true;
   }
+  if (choose_local(ctx, g)) *relocated = true;
   return INS_OK;
 }
 
@@ -261,12 +309,14 @@ static ins_status vg_build(ins_context ctx, ins_extract *ex, vgrid *g) {
   ins_polydata *pd = &ex->pd;
   const ins_mesh *m = &ctx->mesh;
   ins_pd_reset(pd);
-  ins_field *vf, *cf = NULL;
-  INS_TRY(ins_field_resolve(ctx, g->vector, &vf));
-  INS_CHECK(e, vf->ncomp == 3, INS_ERR_FIELD,
-            "vector grid '%s': field '%s' has %d components, a vector has 3", ex->name,
-            g->vector, vf->ncomp);
-  if (g->color_by) INS_TRY(ins_field_resolve(ctx, g->color_by, &cf));
+  ins_field *vf = NULL, *cf = NULL;
+  /* No early return before the reduction of the glyph scale below. */
+  ins_status st = ins_field_resolve(ctx, g->vector, &vf);
+  if (st == INS_OK && vf->ncomp != 3)
+    st = INS_ERR(e, INS_ERR_FIELD, "vector grid '%s': field '%s' has %d components, a vector has 3",
+                 ex->name, g->vector, vf->ncomp);
+  if (st == INS_OK && g->color_by) st = ins_field_resolve(ctx, g->color_by, &cf);
+  (void)cf;
   const uint8_t *act = ctx->st.act;
   /* Vectors of the active points first (they fix the automatic scale). */
   int64_t nv = 0;
@@ -274,7 +324,6 @@ static ins_status vg_build(ins_context ctx, ins_extract *ex, vgrid *g) {
   double *vec = NULL;
   int64_t vec_cap = 0;
   int64_t *which = NULL, which_cap = 0;
-  ins_status st = INS_OK;
   for (int64_t i = 0; i < g->npt && st == INS_OK; i++) {
     const vg_point *q = &g->pt[i];
     if (act && q->h < m->n_hex && !act[q->h]) continue;
@@ -287,6 +336,19 @@ static ins_status vg_build(ins_context ctx, ins_extract *ex, vgrid *g) {
     which[nv++] = i;
   }
   double sf = g->scale_factor;
+  if (sf == 0.0 && !g->fixed && ctx->size > 1) {
+    /* The longest arrow over all ranks (a rank that failed above still takes
+     * part, and the failure is agreed afterwards). */
+    double v[2] = {vmax, st != INS_OK ? 1.0 : 0.0}, all[2];
+    if (MPI_Allreduce(v, all, 2, MPI_DOUBLE, MPI_MAX, ctx->comm) != MPI_SUCCESS) {
+      ins_free(vec);
+      ins_free(which);
+      return INS_CTX_ERR(ctx, INS_ERR_MPI, "vector grid '%s': MPI_Allreduce failed", ex->name);
+    }
+    vmax = all[0];
+    if (all[1] != 0.0 && st == INS_OK)
+      st = INS_CTX_ERR(ctx, INS_ERR_STATE, "vector grid '%s': another rank failed", ex->name);
+  }
   if (sf == 0.0) {
     double h = g->spacing > 0 ? g->spacing : g->loc.h_mean;
     sf = g->fixed ? 0.9 * h : (vmax > 0 ? 0.9 * h / vmax : 0.0);
@@ -388,16 +450,22 @@ static ins_status vg_run(ins_context ctx, ins_extract *ex) {
     st = INS_CTX_ERR(ctx, INS_ERR_MPI, "vector grid '%s': MPI_Allreduce failed", ex->name);
   if (all[0]) return st; /* some rank failed: the context agrees on the status */
   if (all[1]) {
-    for (int64_t i = 0; i < grid_count(g); i++) g->owner[i] = g->hint[i] >= 0 ? ctx->rank : INT_MAX;
+    int64_t n = grid_count(g);
+    memcpy(g->key, g->mykey, (size_t)n * sizeof *g->key);
+    if (ctx->size > 1 && n > INT_MAX)
+      return INS_CTX_ERR(ctx, INS_ERR_ARG, "vector grid '%s': too many points", ex->name);
     if (ctx->size > 1 &&
-        MPI_Allreduce(MPI_IN_PLACE, g->owner, (int)grid_count(g), MPI_INT32_T, MPI_MIN,
-                      ctx->comm) != MPI_SUCCESS)
+        MPI_Allreduce(MPI_IN_PLACE, g->key, (int)n, MPI_INT64_T, MPI_MIN, ctx->comm) !=
+            MPI_SUCCESS)
       return INS_CTX_ERR(ctx, INS_ERR_MPI, "vector grid '%s': MPI_Allreduce of owners failed",
                          ex->name);
-    INS_TRY(keep_owned(ctx, g));
-    g->located = true;
+    st = keep_owned(ctx, g);
+    if (st != INS_OK) g->npt = 0; /* located again at the next step */
+    g->located = st == INS_OK;
   }
-  return vg_build(ctx, ex, g);
+  /* The build takes part in its reduction even after a failure here. */
+  ins_status bst = vg_build(ctx, ex, g);
+  return st != INS_OK ? st : bst;
 }
 
 static void vg_destroy(ins_extract *ex) {
@@ -405,8 +473,11 @@ static void vg_destroy(ins_extract *ex) {
   if (!g) return;
   ins_loc_free(&g->loc);
   ins_free(g->pt);
-  ins_free(g->owner);
-  ins_free(g->hint);
+  ins_free(g->cand_off);
+  ins_free(g->cand_h);
+  ins_free(g->cand_xi);
+  ins_free(g->mykey);
+  ins_free(g->key);
   ins_free(g);
   ex->priv = NULL;
 }

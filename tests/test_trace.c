@@ -1,6 +1,8 @@
 /* Tests of insitu/trace.c: the RK2 particle kernel (solid-body rotation,
  * time interpolation, leaving the mesh) and the `particles` extract, whose
- * traces must be the same at 1, 2 and 4 ranks (this file runs as an MPI test). */
+ * traces must be the same at 1, 2 and 4 ranks (this file runs as an MPI test);
+ * also the vector grid (vgrid.c) next to failed elements at partition seams,
+ * which needs the same partitioned meshes. */
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -503,6 +505,154 @@ static void test_sparse_miss_detected(void **state) {
   part_free(&s);
 }
 
+/* ---------------------------------------------------------------- vector grid seams */
+
+/* The vector grid's points on element faces, edges and corners (grid spacing
+ * = element size), with a pattern of failed elements across the partition
+ * seams: at 1, 2 and 4 ranks the same points are shown with the same values,
+ * each evaluated in the live candidate element with the smallest global id
+ * (checked through an element field holding that id), and the automatic
+ * glyph scale is the same (the sum of all glyph point coordinates). */
+typedef struct vgres {
+  double *rec;    /* per shown grid point: index, eid, u0 u1 u2 */
+  int64_t n;
+  double glyph_sum;
+  int64_t polys;
+} vgres;
+
+static int cmp_rec(const void *a, const void *b) {
+  const double *x = a, *y = b;
+  return x[0] < y[0] ? -1 : x[0] > y[0];
+}
+
+static void vgrid_run(MPI_Comm comm, int rank, int parts, vgres *out) {
+  static const char *cfg = "  grid:\n"
+                           "    type: vector_grid\n"
+                           "    box: {min: [0, 0, 0], max: [2, 1.5, 2]}\n"
+                           "    dims: [9, 7, 9]\n"
+                           "    fields: [eid]\n";
+  part s;
+  part_make(&s, comm, rank, parts, cfg);
+  int64_t ne = s.b.n_hex;
+  uint8_t *act = malloc((size_t)ne + 1);
+  double *eid = malloc((size_t)(ne + 1) * sizeof *eid);
+  for (int64_t e = 0; e < ne; e++) {
+    int64_t g = s.b.egid[e]; /* 1-based over the whole box */
+    eid[e] = (double)g;
+    act[e] = (g * 7) % 5 != 0; /* a fifth of the elements failed, on both sides of seams */
+  }
+  assert_int_equal(ins_block_set_activity(s.ctx, 0, INS_UINT8, act), INS_OK);
+  assert_int_equal(ins_field_element(s.ctx, "eid", 0, INS_SCALAR, INS_FLOAT64, eid), INS_OK);
+  for (int64_t i = 0; i < s.b.n_nodes; i++) {
+    const double *x = s.b.xyz + 3 * i;
+    s.u[3 * i] = 1 + x[0] - 2 * x[1];
+    s.u[3 * i + 1] = 0.5 * x[2];
+    s.u[3 * i + 2] = x[0] + x[1] + x[2];
+    s.p[i] = 0;
+  }
+  /* The output cadence is 10: the extract runs at steps 0 and 10. */
+  for (int k = 0; k <= 10; k++) {
+    ins_status st = ins_execute(s.ctx, k, 0.1 * k);
+    if (st != INS_OK) fail_msg("execute: %s", ins_last_error(s.ctx));
+    /* fail more elements after the first output: the choice follows */
+    for (int64_t e = 0; k == 0 && e < ne; e++)
+      if (s.b.egid[e] % 11 == 0) act[e] = 0;
+  }
+  ins_extract *ex = find_extract(s.ctx, "grid");
+  ins_polydata *pd = &ex->pd;
+  const ins_array *gi = ins_pd_find_cell_array(pd, "grid_index");
+  const ins_array *ea = ins_pd_find_point_array(pd, "eid");
+  const ins_array *ua = ins_pd_find_point_array(pd, "velocity");
+  assert_non_null(gi);
+  assert_non_null(ea);
+  assert_non_null(ua);
+  int64_t nv = pd->nverts;
+  double *mine = malloc((size_t)(5 * nv + 1) * sizeof *mine), gsum = 0;
+  for (int64_t c = 0; c < nv; c++) {
+    int64_t q = pd->vert_conn[c];
+    mine[5 * c] = (double)((const int64_t *)gi->data)[c];
+    mine[5 * c + 1] = ((const double *)ea->data)[q];
+    for (int d = 0; d < 3; d++) mine[5 * c + 2 + d] = ((const double *)ua->data)[3 * q + d];
+  }
+  for (int64_t q = nv; q < pd->npts; q++) gsum += pd->pts[3 * q] + pd->pts[3 * q + 1] + pd->pts[3 * q + 2];
+  int me, np;
+  MPI_Comm_rank(comm, &me);
+  MPI_Comm_size(comm, &np);
+  int cnt = (int)(5 * nv), *rc = calloc((size_t)np, sizeof(int)), *rd = calloc((size_t)np, sizeof(int));
+  MPI_Gather(&cnt, 1, MPI_INT, rc, 1, MPI_INT, 0, comm);
+  int64_t tot = 0;
+  for (int r = 0; r < np; r++) {
+    rd[r] = (int)tot;
+    tot += rc[r];
+  }
+  double *all = malloc((size_t)(tot + 1) * sizeof *all);
+  MPI_Gatherv(mine, cnt, MPI_DOUBLE, all, rc, rd, MPI_DOUBLE, 0, comm);
+  double gs = 0;
+  int64_t polys = (int64_t)pd->npolys, tpolys = 0;
+  MPI_Reduce(&gsum, &gs, 1, MPI_DOUBLE, MPI_SUM, 0, comm);
+  MPI_Reduce(&polys, &tpolys, 1, MPI_INT64_T, MPI_SUM, 0, comm);
+  out->rec = all;
+  out->n = tot / 5;
+  out->glyph_sum = gs;
+  out->polys = tpolys;
+  if (me == 0) qsort(all, (size_t)out->n, 5 * sizeof *all, cmp_rec);
+  free(mine);
+  free(rc);
+  free(rd);
+  free(act);
+  free(eid);
+  part_free(&s);
+}
+
+/* The smallest global id of a live element containing grid point idx (dims
+ * 9 x 7 x 9 over the 8 x 6 x 8 elements: every point on element boundaries),
+ * 0 if none; the same activity rule as vgrid_run after its second step. */
+static int64_t expected_eid(int64_t idx) {
+  int i = (int)(idx % 9), j = (int)(idx / 9 % 7), k = (int)(idx / 63);
+  int64_t best = 0;
+  for (int dk = -1; dk <= 0; dk++)
+    for (int dj = -1; dj <= 0; dj++)
+      for (int di = -1; di <= 0; di++) {
+        int a = i + di, b = j + dj, c = k + dk;
+        if (a < 0 || b < 0 || c < 0 || a >= NX || b >= NY || c >= NZ) continue;
+        int64_t g = 1 + a + (int64_t)NX * (b + (int64_t)NY * c);
+        if ((g * 7) % 5 == 0 || g % 11 == 0) continue;
+        if (best == 0 || g < best) best = g;
+      }
+  return best;
+}
+
+static void test_vgrid_seams(void **state) {
+  (void)state;
+  vgres ref = {0}, par = {0};
+  if (g_rank == 0) vgrid_run(MPI_COMM_SELF, 0, 1, &ref);
+  MPI_Barrier(MPI_COMM_WORLD);
+  vgrid_run(MPI_COMM_WORLD, g_rank, g_size, &par);
+  if (g_rank == 0) {
+    /* the reference itself against the hand count */
+    int64_t expect = 0;
+    for (int64_t idx = 0; idx < 9 * 7 * 9; idx++) expect += expected_eid(idx) > 0;
+    assert_int_equal(ref.n, expect);
+    for (int64_t k = 0; k < ref.n; k++) {
+      int64_t idx = (int64_t)ref.rec[5 * k];
+      if ((int64_t)ref.rec[5 * k + 1] != expected_eid(idx))
+        fail_msg("grid point %lld shown from element %g, expected %lld", (long long)idx,
+                 ref.rec[5 * k + 1], (long long)expected_eid(idx));
+    }
+    if (par.n != ref.n)
+      fail_msg("%lld grid points at %d ranks, %lld at one", (long long)par.n, g_size,
+               (long long)ref.n);
+    double dmax = 0;
+    for (int64_t k = 0; k < 5 * ref.n; k++) dmax = fmax(dmax, fabs(par.rec[k] - ref.rec[k]));
+    if (!(dmax <= 1e-12)) fail_msg("grid values differ by %g at %d ranks", dmax, g_size);
+    assert_int_equal(par.polys, ref.polys);
+    if (!(fabs(par.glyph_sum - ref.glyph_sum) <= 1e-9 * fabs(ref.glyph_sum)))
+      fail_msg("glyphs differ: %.17g against %.17g", par.glyph_sum, ref.glyph_sum);
+  }
+  free(ref.rec);
+  free(par.rec);
+}
+
 /* Config errors name the key (collective context creation on every rank). */
 static void test_config_errors(void **state) {
   (void)state;
@@ -541,6 +691,7 @@ int main(int argc, char **argv) {
       cmocka_unit_test(test_ranks_identical),
       cmocka_unit_test(test_sparse_previous_velocity),
       cmocka_unit_test(test_sparse_miss_detected),
+      cmocka_unit_test(test_vgrid_seams),
       cmocka_unit_test(test_config_errors),
   };
   snprintf(out_dir, sizeof out_dir, "/tmp/ins_test_trace_%d", g_rank == 0 ? (int)getpid() : 0);
