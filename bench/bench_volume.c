@@ -149,6 +149,7 @@ int main(int argc, char **argv) {
     const tu_box *b = &md.b;
     long long ne = (long long)b->n_hex;
     int repeat = ne > 2000000 ? 2 : 5;
+    if (getenv("BENCH_REPEAT")) repeat = atoi(getenv("BENCH_REPEAT")) > 0 ? atoi(getenv("BENCH_REPEAT")) : 1;
     md.f = malloc((size_t)b->n_nodes * sizeof *md.f);
     md.f2 = malloc((size_t)b->n_nodes * sizeof *md.f2);
     md.g = malloc((size_t)b->n_hex * sizeof *md.g);

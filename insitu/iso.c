@@ -30,6 +30,8 @@
 #include "volume.h"
 
 #include <math.h>
+#include <pthread.h>
+#include <stdlib.h>
 #ifdef _OPENMP
 #include <omp.h>
 #define OMP(x) _Pragma(#x)
@@ -130,7 +132,8 @@ static ins_status vertex(pass *ps, int64_t a, int64_t b, int32_t tag, int64_t *i
     }
     h = (h + 1) & mask;
   }
-  INS_TRY(ins_reserve(ps->e, (void **)&iso->v, &iso->vcap, iso->nv + 1, sizeof *iso->v));
+  if (iso->nv >= iso->vcap)
+    INS_TRY(ins_reserve(ps->e, (void **)&iso->v, &iso->vcap, iso->nv + 1, sizeof *iso->v));
   ins_iso_vert *v = &iso->v[iso->nv];
   memset(v, 0, sizeof *v);
   v->a = a;
@@ -197,7 +200,8 @@ static void hexcut_init(hexcut *hc) {
 
 static ins_status add_tri(pass *ps, const int64_t v[3], int block, int64_t elem, int32_t tag) {
   ins_iso *iso = ps->iso;
-  INS_TRY(ins_reserve(ps->e, (void **)&iso->t, &iso->tcap, iso->nt + 1, sizeof *iso->t));
+  if (iso->nt >= iso->tcap)
+    INS_TRY(ins_reserve(ps->e, (void **)&iso->t, &iso->tcap, iso->nt + 1, sizeof *iso->t));
   ins_iso_tri *t = &iso->t[iso->nt++];
   t->v[0] = v[0];
   t->v[1] = v[1];
@@ -391,6 +395,277 @@ static ins_status cut_hex(pass *ps, const hexcut *hc, const int64_t nd[8], const
   return INS_OK;
 }
 
+/* ---------------------------------------------------------------- case table */
+/* For a hex whose 8 nodes are distinct, the construction of cut_hex depends
+ * only on the corner signs, the decision of each face with four crossings and
+ * the hex's orientation.  Those 656 x 2 outcomes are built once, by the same
+ * construction run on the hex edge numbers, into a table: a crossing hex then
+ * costs its vertices, gradients and a table lookup.  Hexes with repeated nodes
+ * (wedges, tets, collapsed hexes) keep the general path, whose output the
+ * table reproduces exactly for the others. */
+typedef struct topo {
+  uint16_t emask;     /* crossing hex edges */
+  uint8_t ntri, ncen;
+  uint8_t tri[12][3]; /* codes: 0..11 the vertex of hex edge k, 12 + j centroid j */
+  uint8_t cen_n[4];   /* loop length of centroid j */
+  uint8_t cen[12];    /* the centroids' loops (edge codes), one after the other */
+} topo;
+
+#define TOPO_N 1312
+static topo topo_tab[TOPO_N];
+static int topo_base[256];     /* first entry of a case; -1: not tabulated */
+static uint8_t topo_amb[256];  /* bit f: face f has four crossings in the case */
+static pthread_once_t topo_once = PTHREAD_ONCE_INIT;
+static bool topo_ok;
+
+/* The construction of cut_hex on hex edge numbers: case cs, face decisions
+ * pos (bit f: the centre of face f is on the positive side), orientation. */
+static bool topo_make(const hexcut *hc, int cs, int pos, bool flip, topo *tp) {
+  int s[8];
+  for (int k = 0; k < 8; k++) s[k] = (cs >> k) & 1;
+  memset(tp, 0, sizeof *tp);
+  int eid[12];
+  for (int k = 0; k < 12; k++) {
+    eid[k] = s[hex_edge[k][0]] != s[hex_edge[k][1]] ? k : -1;
+    if (eid[k] >= 0) tp->emask |= (uint16_t)(1u << k);
+  }
+  int from[24], to[24], ns = 0;
+  for (int f = 0; f < 6; f++) {
+    const int *c = ins_hex_face[f];
+    int xv[4], start[4], nx = 0;
+    for (int k = 0; k < 4; k++) {
+      int a = c[k], b = c[(k + 1) & 3];
+      if (s[a] == s[b]) continue;
+      xv[nx] = eid[hc->face_edge[f][k]];
+      start[nx] = s[a];
+      nx++;
+    }
+    if (nx == 2) {
+      from[ns] = start[0] ? xv[0] : xv[1];
+      to[ns] = start[0] ? xv[1] : xv[0];
+      ns++;
+    } else if (nx == 4) {
+      bool p = (pos >> f) & 1;
+      for (int i = 0; i < 4; i++) {
+        if (!start[i]) continue;
+        from[ns] = xv[i];
+        to[ns] = xv[p ? (i + 1) & 3 : (i + 3) & 3];
+        ns++;
+      }
+    }
+  }
+  bool used[24] = {false};
+  for (int i = 0; i < ns; i++) {
+    if (used[i]) continue;
+    int loop[24], lmask[24], nl = 0;
+    loop[nl++] = from[i];
+    used[i] = true;
+    int cur = to[i];
+    bool closed = false;
+    while (nl < 24) {
+      if (cur == loop[0]) {
+        closed = true;
+        break;
+      }
+      int j = -1;
+      for (int k = 0; k < ns; k++)
+        if (!used[k] && from[k] == cur) {
+          j = k;
+          break;
+        }
+      if (j < 0) break;
+      used[j] = true;
+      loop[nl++] = cur;
+      cur = to[j];
+    }
+    if (!closed || nl < 3) return false; /* cannot happen with distinct nodes */
+    if (flip)
+      for (int k = 0; k < nl / 2; k++) {
+        int t = loop[k];
+        loop[k] = loop[nl - 1 - k];
+        loop[nl - 1 - k] = t;
+      }
+    for (int k = 0; k < nl; k++) lmask[k] = hc->edge_faces[loop[k]];
+    bool done = false;
+    for (int s0 = 0; s0 < nl && !done; s0++) {
+      bool ok = true;
+      for (int k = 2; k + 1 < nl && ok; k++) ok = !(lmask[s0] & lmask[(s0 + k) % nl]);
+      if (!ok) continue;
+      for (int k = 1; k + 1 < nl; k++) {
+        if (tp->ntri >= 12) return false;
+        uint8_t *t = tp->tri[tp->ntri++];
+        t[0] = (uint8_t)loop[s0];
+        t[1] = (uint8_t)loop[(s0 + k) % nl];
+        t[2] = (uint8_t)loop[(s0 + k + 1) % nl];
+      }
+      done = true;
+    }
+    if (done) continue;
+    int nc0 = 0;
+    for (int j = 0; j < tp->ncen; j++) nc0 += tp->cen_n[j];
+    if (tp->ncen >= 4 || nc0 + nl > 12) return false;
+    int code = 12 + tp->ncen;
+    tp->cen_n[tp->ncen++] = (uint8_t)nl;
+    for (int k = 0; k < nl; k++) tp->cen[nc0 + k] = (uint8_t)loop[k];
+    for (int k = 0; k < nl; k++) {
+      if (tp->ntri >= 12) return false;
+      uint8_t *t = tp->tri[tp->ntri++];
+      t[0] = (uint8_t)code;
+      t[1] = (uint8_t)loop[k];
+      t[2] = (uint8_t)loop[(k + 1) % nl];
+    }
+  }
+  return true;
+}
+
+static void topo_init(void) {
+  hexcut hc;
+  hexcut_init(&hc);
+  int n = 0;
+  bool ok = true;
+  for (int cs = 0; cs < 256; cs++) {
+    uint8_t am = 0;
+    for (int f = 0; f < 6; f++) {
+      const int *c = ins_hex_face[f];
+      int s0 = (cs >> c[0]) & 1, s1 = (cs >> c[1]) & 1, s2 = (cs >> c[2]) & 1, s3 = (cs >> c[3]) & 1;
+      if (s0 == s2 && s1 == s3 && s0 != s1) am |= (uint8_t)(1u << f);
+    }
+    topo_amb[cs] = am;
+    int na = __builtin_popcount(am);
+    if (n + (2 << na) > TOPO_N) {
+      ok = false;
+      break;
+    }
+    topo_base[cs] = n;
+    /* entry 2 * ai + flip, ai: the decisions of the ambiguous faces in face
+     * order, the first one the most significant bit */
+    for (int ai = 0; ai < (1 << na); ai++) {
+      int pos = 0, q = na - 1;
+      for (int f = 0; f < 6; f++)
+        if ((am >> f) & 1) pos |= ((ai >> q--) & 1) << f;
+      for (int fl = 0; fl < 2; fl++) ok = ok && topo_make(&hc, cs, pos, fl, &topo_tab[n + 2 * ai + fl]);
+    }
+    n += 2 << na;
+  }
+  topo_ok = ok;
+}
+
+/* Monomial coefficients of the trilinear interpolant of x, y, z and the value
+ * over the hex (see cut_hex): a[q][c], q = 1, xi, eta, zeta, xi eta, eta zeta,
+ * xi zeta, xi eta zeta, by butterflies over the corners. */
+static void monomials(const double x[8][3], const double val[8], double a[8][4]) {
+  for (int c = 0; c < 4; c++) {
+    double f[8];
+    for (int k = 0; k < 8; k++) f[k] = 0.125 * (c < 3 ? x[k][c] : val[k]);
+    /* corners: 0 (-,-,-) 1 (+,-,-) 2 (+,+,-) 3 (-,+,-), 4..7 the same at zeta = +1 */
+    double s01 = f[1] + f[0], d01 = f[1] - f[0], s32 = f[2] + f[3], d32 = f[2] - f[3];
+    double s45 = f[5] + f[4], d45 = f[5] - f[4], s76 = f[6] + f[7], d76 = f[6] - f[7];
+    double b0 = s01 + s32, bx = d01 + d32, by = s32 - s01, bxy = d32 - d01; /* zeta = -1 */
+    double t0 = s45 + s76, tx = d45 + d76, ty = s76 - s45, txy = d76 - d45; /* zeta = +1 */
+    a[0][c] = b0 + t0;
+    a[1][c] = bx + tx;
+    a[2][c] = by + ty;
+    a[3][c] = t0 - b0;
+    a[4][c] = bxy + txy;
+    a[5][c] = ty - by;
+    a[6][c] = tx - bx;
+    a[7][c] = txy - bxy;
+  }
+}
+
+/* Cut one hex with distinct nodes by its table entry (the same vertices, in
+ * the same order, and the same triangles as cut_hex). */
+static ins_status cut_hex_table(pass *ps, const topo *tp, const int64_t nd[8], const double d[8],
+                                const double x[8][3], const double a[8][4], int32_t tag,
+                                int block, int64_t elem, const double *grad) {
+  ins_iso *iso = ps->iso;
+  int64_t vid[16];
+  for (unsigned em = tp->emask; em; em &= em - 1) {
+    int k = __builtin_ctz(em);
+    int la = hex_edge[k][0], lb = hex_edge[k][1];
+    if (ins_node_gid(ps->m, nd[la]) > ins_node_gid(ps->m, nd[lb])) {
+      int t = la;
+      la = lb;
+      lb = t;
+    }
+    bool isnew;
+    INS_TRY(vertex(ps, nd[la], nd[lb], tag, &vid[k], &isnew));
+    ins_iso_vert *v = &iso->v[vid[k]];
+    double t = d[la] / (d[la] - d[lb]);
+    if (isnew) {
+      v->t = t;
+      for (int c = 0; c < 3; c++) v->p[c] = x[la][c] + t * (x[lb][c] - x[la][c]);
+    }
+    if (grad) {
+      for (int c = 0; c < 3; c++) v->g[c] += grad[c];
+      continue;
+    }
+    double xi[3];
+    for (int c = 0; c < 3; c++) xi[c] = hex_xi[la][c] + t * (hex_xi[lb][c] - hex_xi[la][c]);
+    /* J[r][c] = d x_c / d xi_r, gxi[r] = d value / d xi_r */
+    double J[3][4];
+    for (int c = 0; c < 4; c++) {
+      J[0][c] = a[1][c] + a[4][c] * xi[1] + a[6][c] * xi[2] + a[7][c] * xi[1] * xi[2];
+      J[1][c] = a[2][c] + a[4][c] * xi[0] + a[5][c] * xi[2] + a[7][c] * xi[0] * xi[2];
+      J[2][c] = a[3][c] + a[5][c] * xi[1] + a[6][c] * xi[0] + a[7][c] * xi[0] * xi[1];
+    }
+    double c00 = J[1][1] * J[2][2] - J[1][2] * J[2][1], c01 = J[1][2] * J[2][0] - J[1][0] * J[2][2],
+           c02 = J[1][0] * J[2][1] - J[1][1] * J[2][0];
+    double det = J[0][0] * c00 + J[0][1] * c01 + J[0][2] * c02;
+    double sc = 0;
+    for (int r = 0; r < 3; r++)
+      for (int c = 0; c < 3; c++) sc = fmax(sc, fabs(J[r][c]));
+    if (!(fabs(det) > 1e-12 * sc * sc * sc)) continue;
+    /* g = J^-1 gxi by the adjugate */
+    double c10 = J[0][2] * J[2][1] - J[0][1] * J[2][2], c11 = J[0][0] * J[2][2] - J[0][2] * J[2][0],
+           c12 = J[0][1] * J[2][0] - J[0][0] * J[2][1];
+    double c20 = J[0][1] * J[1][2] - J[0][2] * J[1][1], c21 = J[0][2] * J[1][0] - J[0][0] * J[1][2],
+           c22 = J[0][0] * J[1][1] - J[0][1] * J[1][0];
+    double inv = 1.0 / det, g0 = J[0][3], g1 = J[1][3], g2 = J[2][3];
+    v->g[0] += (c00 * g0 + c10 * g1 + c20 * g2) * inv;
+    v->g[1] += (c01 * g0 + c11 * g1 + c21 * g2) * inv;
+    v->g[2] += (c02 * g0 + c12 * g1 + c22 * g2) * inv;
+  }
+  int64_t cid[4];
+  if (tp->ncen) {
+    if (iso->ncen + 16 > iso->cen_cap)
+      INS_TRY(ins_reserve(ps->e, (void **)&iso->cen, &iso->cen_cap, iso->ncen + 16,
+                          sizeof *iso->cen));
+    const uint8_t *cl = tp->cen;
+    for (int j = 0; j < tp->ncen; j++) {
+      int nl = tp->cen_n[j];
+      if (iso->nv >= iso->vcap)
+        INS_TRY(ins_reserve(ps->e, (void **)&iso->v, &iso->vcap, iso->nv + 1, sizeof *iso->v));
+      int64_t c = iso->nv++;
+      ins_iso_vert *v = &iso->v[c];
+      memset(v, 0, sizeof *v);
+      v->a = -1;
+      v->b = iso->ncen;
+      v->tag = tag;
+      iso->cen[iso->ncen++] = nl;
+      for (int k = 0; k < nl; k++) {
+        iso->cen[iso->ncen++] = vid[cl[k]];
+        for (int q = 0; q < 3; q++) v->p[q] += iso->v[vid[cl[k]]].p[q] / nl;
+      }
+      cl += nl;
+      cid[j] = c;
+    }
+  }
+  if (iso->nt + 12 > iso->tcap)
+    INS_TRY(ins_reserve(ps->e, (void **)&iso->t, &iso->tcap, iso->nt + 12, sizeof *iso->t));
+  for (int q = 0; q < tp->ntri; q++) {
+    ins_iso_tri *t = &iso->t[iso->nt++];
+    for (int k = 0; k < 3; k++) {
+      int code = tp->tri[q][k];
+      t->v[k] = code < 12 ? vid[code] : cid[code - 12];
+    }
+    t->block = block;
+    t->elem = elem;
+    t->tag = tag;
+  }
+  return INS_OK;
+}
+
 /* Load the 8 local node indices of hex e of block b. */
 static inline void hex_nodes(const ins_block *b, int64_t e, int64_t nd[8]) {
   const ins_view *v = &b->conn;
@@ -427,24 +702,54 @@ static void classify(const ins_view *sv, int64_t nn, const double *lev, int n, u
   }
 }
 
-/* One level and no non-finite value: the signs as one bit per node, 16 times
- * smaller than the bytes, so the scan's random lookups stay in cache.
- * Returns false (no bits) when a node is not finite. */
-static bool pack_bits(const uint8_t *sign, int64_t nn, uint64_t *bits, int threads) {
+/* Signed distance to the plane pl (point pl[0..2], unit normal pl[3..5]): the
+ * scan's signs and the cut's values come from this one expression. */
+static inline double plane_dist(const double *pl, double x, double y, double z) {
+  return (x - pl[0]) * pl[3] + (y - pl[1]) * pl[4] + (z - pl[2]) * pl[5];
+}
+
+/* One level straight into bits (value >= level, or the plane's distance >= 0
+ * from the coordinates when pl is set); false when a value is not finite
+ * (the bits are then not usable: the caller classifies into bytes). */
+static bool classify_bits(const ins_mesh *m, const ins_view *sv, double lev, const double *pl,
+                          int64_t nn, uint64_t *bits, int threads) {
   (void)threads;
   int64_t nw = (nn + 63) / 64;
   int bad = 0;
+  bool fast = pl ? m->x.type == INS_FLOAT64 && m->y.type == INS_FLOAT64 && m->z.type == INS_FLOAT64
+                 : sv->type == INS_FLOAT64;
   OMP(omp parallel for num_threads(threads) schedule(static) reduction(| : bad))
   for (int64_t w = 0; w < nw; w++) {
     uint64_t v = 0;
     int64_t i0 = 64 * w, i1 = i0 + 64 < nn ? i0 + 64 : nn;
     for (int64_t i = i0; i < i1; i++) {
-      v |= (uint64_t)(sign[i] & 1) << (i - i0);
-      bad |= sign[i] & 0x80;
+      double d;
+      if (pl && fast)
+        d = plane_dist(pl, *(const double *)((const char *)m->x.data + i * m->x.stride),
+                       *(const double *)((const char *)m->y.data + i * m->y.stride),
+                       *(const double *)((const char *)m->z.data + i * m->z.stride));
+      else if (pl)
+        d = plane_dist(pl, ins_view_get(&m->x, i), ins_view_get(&m->y, i), ins_view_get(&m->z, i));
+      else if (fast)
+        d = *(const double *)((const char *)sv->data + i * sv->stride) - lev;
+      else
+        d = ins_view_get(sv, i) - lev;
+      v |= (uint64_t)(d >= 0) << (i - i0);
+      bad |= !isfinite(d);
     }
     bits[w] = v;
   }
   return !bad;
+}
+
+/* Sign bytes of the plane's distance (non-finite: 0x80). */
+static void classify_plane(const ins_mesh *m, const double *pl, int64_t nn, uint8_t *sign,
+                           int threads) {
+  (void)threads;
+  OMP(omp parallel for num_threads(threads) schedule(static))
+  for (int64_t i = 0; i < nn; i++)
+    sign[i] = sign_of(plane_dist(pl, ins_view_get(&m->x, i), ins_view_get(&m->y, i),
+                                 ins_view_get(&m->z, i)), (const double[]){0.0}, 1);
 }
 
 /* Hexes k0..k1-1 of block bi whose corner signs differ, appended to one list. */
@@ -491,7 +796,9 @@ typedef struct cutjob {
   void *xyz_user;
   const hexcut *hc;
   const uint8_t *sign;
-  const double *grad; /* ins_iso.grad */
+  const uint64_t *bits; /* one level: the signs as bits (then sign is not read) */
+  const double *grad;   /* ins_iso.grad */
+  const double *plane;  /* ins_iso.plane: values from the coordinates */
 } cutjob;
 
 /* Cut the hexes of one hit list into the vertices/triangles of ps->iso. */
@@ -506,7 +813,7 @@ static ins_status cut_hits(pass *ps, const cutjob *j, const ins_iso_hit *hits, i
       hex_nodes(b, hits[q + 8].elem, nd);
       for (int k = 0; k < 8; k++) {
         __builtin_prefetch((const char *)m->x.data + nd[k] * m->x.stride);
-        __builtin_prefetch((const char *)scalar->data + nd[k] * scalar->stride);
+        if (!j->plane) __builtin_prefetch((const char *)scalar->data + nd[k] * scalar->stride);
       }
     }
     if (q + 16 < nhit)
@@ -517,21 +824,49 @@ static ins_status cut_hits(pass *ps, const cutjob *j, const ins_iso_hit *hits, i
       for (int k = 0; k < 8; k++) j->xyz(j->xyz_user, nd[k], x[k]);
     else
       for (int k = 0; k < 8; k++) ins_node_xyz(m, nd[k], x[k]);
-    if (scalar->type == INS_FLOAT64)
+    if (j->plane)
+      for (int k = 0; k < 8; k++) val[k] = plane_dist(j->plane, x[k][0], x[k][1], x[k][2]);
+    else if (scalar->type == INS_FLOAT64)
       for (int k = 0; k < 8; k++)
         val[k] = *(const double *)((const char *)scalar->data + nd[k] * scalar->stride);
     else
       for (int k = 0; k < 8; k++) val[k] = ins_view_get(scalar, nd[k]);
+    bool distinct = topo_ok;
+    for (int p = 0; p < 8 && distinct; p++)
+      for (int q = p + 1; q < 8; q++) distinct = distinct && nd[p] != nd[q];
+    double a[8][4];
+    bool flip = false;
+    if (distinct) {
+      monomials((const double(*)[3])x, val, a);
+      /* orientation: the Jacobian determinant at the centre (rows a[1..3]) */
+      flip = a[1][0] * (a[2][1] * a[3][2] - a[2][2] * a[3][1]) -
+                 a[1][1] * (a[2][0] * a[3][2] - a[2][2] * a[3][0]) +
+                 a[1][2] * (a[2][0] * a[3][1] - a[2][1] * a[3][0]) <
+             0;
+    }
     for (int l = 0; l < j->nl; l++) {
       if (!((hit->cross >> l) & 1)) continue;
       double d[8];
-      int sg[8];
+      int sg[8], cs = 0;
       for (int k = 0; k < 8; k++) {
         d[k] = val[k] - j->lev[l];
-        sg[k] = (j->sign[nd[k]] >> l) & 1;
+        sg[k] = j->bits ? (int)((j->bits[nd[k] >> 6] >> (nd[k] & 63)) & 1)
+                        : (j->sign[nd[k]] >> l) & 1;
+        cs |= sg[k] << k;
       }
-      INS_TRY(cut_hex(ps, j->hc, nd, d, sg, (const double(*)[3])x, j->tag + l, j->bi, hit->elem,
-                      j->grad));
+      if (!distinct) {
+        INS_TRY(cut_hex(ps, j->hc, nd, d, sg, (const double(*)[3])x, j->tag + l, j->bi,
+                        hit->elem, j->grad));
+        continue;
+      }
+      int ai = 0;
+      for (unsigned am = topo_amb[cs]; am; am &= am - 1) {
+        const int *c = ins_hex_face[__builtin_ctz(am)];
+        ai = 2 * ai + ((d[c[0]] + d[c[2]]) + (d[c[1]] + d[c[3]]) >= 0);
+      }
+      INS_TRY(cut_hex_table(ps, &topo_tab[topo_base[cs] + 2 * ai + flip], nd, d,
+                            (const double(*)[3])x, (const double(*)[4])a, j->tag + l, j->bi,
+                            hit->elem, j->grad));
     }
   }
   return INS_OK;
@@ -589,21 +924,28 @@ ins_status ins_iso_levels(ins_err *e, ins_iso *iso, const ins_mesh *m, const ins
 #endif
   if (nth > INS_ISO_MAX_THREADS) nth = INS_ISO_MAX_THREADS;
   if (nth < 1) nth = 1;
-  INS_TRY(ins_reserve(e, (void **)&iso->sign, &iso->sign_cap, m->n_nodes, 1));
   if (nth > 1 && !iso->loc) {
     iso->loc = ins_calloc(INS_ISO_MAX_THREADS, sizeof *iso->loc);
     INS_CHECK(e, iso->loc, INS_ERR_NOMEM, "isosurface: out of memory");
   }
   hexcut hc;
   hexcut_init(&hc);
+  pthread_once(&topo_once, topo_init);
   for (int l0 = 0; l0 < nlev; l0 += INS_ISO_PASS) {
     int nl = nlev - l0 < INS_ISO_PASS ? nlev - l0 : INS_ISO_PASS;
-    classify(scalar, m->n_nodes, lev + l0, nl, iso->sign, nth);
     const uint64_t *bits = NULL;
+    const double *plane = iso->plane && nlev == 1 && !xyz ? iso->plane : NULL;
     if (nl == 1) {
       INS_TRY(ins_reserve(e, (void **)&iso->bits, &iso->bits_cap, (m->n_nodes + 63) / 64,
                           sizeof *iso->bits));
-      if (pack_bits(iso->sign, m->n_nodes, iso->bits, nth)) bits = iso->bits;
+      if (classify_bits(m, scalar, lev[l0], plane, m->n_nodes, iso->bits, nth)) bits = iso->bits;
+    }
+    if (!bits) {
+      INS_TRY(ins_reserve(e, (void **)&iso->sign, &iso->sign_cap, m->n_nodes, 1));
+      if (plane)
+        classify_plane(m, plane, m->n_nodes, iso->sign, nth);
+      else
+        classify(scalar, m->n_nodes, lev + l0, nl, iso->sign, nth);
     }
     pass ps = {iso, iso->nv, e, 0, m};
     /* A surface crosses O(n^(2/3)) of n hexes; start the table there. */
@@ -618,8 +960,9 @@ ins_status ins_iso_levels(ins_err *e, ins_iso *iso, const ins_mesh *m, const ins
       ins_status st[INS_ISO_MAX_THREADS];
       ins_err te[INS_ISO_MAX_THREADS];
       int nc = b->n < 4096 ? 1 : nth;
-      cutjob job = {m,        b,   bi,         scalar, lev + l0,  nl,
-                    tag0 + l0, xyz, xyz_user, &hc,   iso->sign, iso->grad};
+      cutjob job = {m,   b,        bi,  scalar,    lev + l0, nl,   tag0 + l0,
+                    xyz, xyz_user, &hc, iso->sign, bits,     plane ? plane + 3 : iso->grad,
+                    plane};
       OMP(omp parallel for num_threads(nc) schedule(static, 1))
       for (int c = 0; c < nc; c++) {
         iso->nhit[c] = 0;
@@ -627,7 +970,7 @@ ins_status ins_iso_levels(ins_err *e, ins_iso *iso, const ins_mesh *m, const ins
         if (st[c] != INS_OK || nc == 1) continue;
         ins_iso *loc = &iso->loc[c];
         ins_iso_reset(loc);
-        st[c] = hash_init(&te[c], loc, 2 * iso->nhit[c]);
+        st[c] = hash_init(&te[c], loc, iso->nhit[c]);
         pass pl = {loc, 0, &te[c], 0, m};
         if (st[c] == INS_OK) st[c] = cut_hits(&pl, &job, iso->hit[c], iso->nhit[c]);
       }
@@ -997,6 +1340,11 @@ typedef struct iso_priv {
   ins_iso iso;
   double *dist;
   int64_t dist_cap;
+  /* cutplane: the kept geometry (see cut_cache_valid) */
+  bool cut_cached, cut_act_set;
+  uint8_t *cut_act; /* the hex activity it was cut with */
+  int64_t cut_act_cap;
+  int64_t cut_reused; /* runs that reused it */
 } iso_priv;
 
 typedef struct xyz_user {
@@ -1022,6 +1370,7 @@ static void iso_destroy(ins_extract *ex) {
   if (!p) return;
   ins_iso_free(&p->iso);
   ins_free(p->dist);
+  ins_free(p->cut_act);
   ins_free(p);
   ex->priv = NULL;
 }
@@ -1174,45 +1523,62 @@ static ins_status cutplane_parse(ins_context ctx, ins_extract *ex, ins_cfg_node 
   return INS_OK;
 }
 
+/* The cut's geometry depends on the coordinates, the planes and the hex
+ * activity only: with coordinates declared static (ins_mesh_set_coords_static)
+ * and no displacement, it is kept while the activity the kernel saw is
+ * unchanged, and a step only re-interpolates the fields onto it. */
+static bool cut_cache_valid(ins_context ctx, const iso_priv *p, const ins_field *disp) {
+  if (!p->cut_cached || disp || !ctx->mesh.coords_static) return false;
+  const uint8_t *act = ctx->seva_built ? ctx->st.act : NULL;
+  if ((act != NULL) != p->cut_act_set) return false;
+  return !act || memcmp(act, p->cut_act, (size_t)ctx->mesh.n_hex) == 0;
+}
+
 static ins_status cutplane_run_body(ins_context ctx, ins_extract *ex) {
   iso_priv *p = ex->priv;
   ins_err *e = &ctx->err;
   const ins_mesh *m = &ctx->mesh;
   ins_field *disp;
   INS_TRY(get_disp(ctx, ex, &disp));
-  xyz_user u = {ctx, ex, disp};
-  INS_TRY(ins_reserve(e, (void **)&p->dist, &p->dist_cap, m->n_nodes > 0 ? m->n_nodes : 1,
-                      sizeof *p->dist));
-  ins_iso_reset(&p->iso);
-  ins_view dv = {p->dist, INS_FLOAT64, sizeof(double)};
-  static const double zero = 0.0;
-  for (int k = 0; k < p->nplanes; k++) {
-    const double *q = p->pt[k], *n = p->nrm[k];
-    double *d = p->dist;
-    if (disp) {
-      for (int64_t i = 0; i < m->n_nodes; i++) {
-        double x[3];
-        ins_extract_node_xyz(ctx, ex, disp, i, x);
-        d[i] = (x[0] - q[0]) * n[0] + (x[1] - q[1]) * n[1] + (x[2] - q[2]) * n[2];
+  if (cut_cache_valid(ctx, p, disp)) {
+    p->cut_reused++;
+  } else {
+    p->cut_cached = false;
+    xyz_user u = {ctx, ex, disp};
+    const uint8_t *act = ctx->seva_built ? ctx->st.act : NULL;
+    ins_iso_reset(&p->iso);
+    ins_view dv = {p->dist, INS_FLOAT64, sizeof(double)};
+    static const double zero = 0.0;
+    for (int k = 0; k < p->nplanes; k++) {
+      const double *q = p->pt[k], *n = p->nrm[k];
+      double pl[6] = {q[0], q[1], q[2], n[0], n[1], n[2]};
+      if (disp) { /* distances of the deformed nodes */
+        INS_TRY(ins_reserve(e, (void **)&p->dist, &p->dist_cap, m->n_nodes > 0 ? m->n_nodes : 1,
+                            sizeof *p->dist));
+        dv.data = p->dist;
+        for (int64_t i = 0; i < m->n_nodes; i++) {
+          double x[3];
+          ins_extract_node_xyz(ctx, ex, disp, i, x);
+          p->dist[i] = (x[0] - q[0]) * n[0] + (x[1] - q[1]) * n[1] + (x[2] - q[2]) * n[2];
+        }
       }
-    } else if (m->x.type == INS_FLOAT64) {
-      const char *xb = m->x.data, *yb = m->y.data, *zb = m->z.data;
-      int64_t sx = m->x.stride, sy = m->y.stride, sz = m->z.stride, nn = m->n_nodes;
-      OMP(omp parallel for num_threads(ctx->threads > 0 ? ctx->threads : omp_get_max_threads()) schedule(static))
-      for (int64_t i = 0; i < nn; i++)
-        d[i] = (*(const double *)(xb + i * sx) - q[0]) * n[0] +
-               (*(const double *)(yb + i * sy) - q[1]) * n[1] +
-               (*(const double *)(zb + i * sz) - q[2]) * n[2];
-    } else {
-      for (int64_t i = 0; i < m->n_nodes; i++) {
-        double x[3];
-        ins_node_xyz(m, i, x);
-        d[i] = (x[0] - q[0]) * n[0] + (x[1] - q[1]) * n[1] + (x[2] - q[2]) * n[2];
-      }
+      /* undeformed: the kernel takes the distances from the coordinates */
+      p->iso.plane = disp ? NULL : pl;
+      p->iso.grad = n; /* the gradient of the signed distance is the unit normal */
+      ins_status st = ins_iso_levels(e, &p->iso, m, &dv, &zero, 1, k, act,
+                                     disp ? xyz_deformed : NULL, &u, ctx->threads);
+      p->iso.plane = NULL;
+      INS_TRY(st);
     }
-    p->iso.grad = n; /* the gradient of the signed distance is the unit normal */
-    INS_TRY(ins_iso_levels(e, &p->iso, m, &dv, &zero, 1, k, ctx->seva_built ? ctx->st.act : NULL,
-                           disp ? xyz_deformed : NULL, &u, ctx->threads));
+    if (m->coords_static && !disp) {
+      p->cut_act_set = act != NULL;
+      if (act) {
+        INS_TRY(ins_reserve(e, (void **)&p->cut_act, &p->cut_act_cap, m->n_hex > 0 ? m->n_hex : 1,
+                            1));
+        memcpy(p->cut_act, act, (size_t)m->n_hex);
+      }
+      p->cut_cached = true;
+    }
   }
   INS_TRY(iso_fill(ctx, ex, &p->iso));
   int32_t *pl;
@@ -1241,8 +1607,16 @@ const ins_extract_ops ins_extract_isosurface_ops = {
 /* A failed run leaves no half-filled geometry behind. */
 static ins_status cutplane_run(ins_context ctx, ins_extract *ex) {
   ins_status st = cutplane_run_body(ctx, ex);
-  if (st != INS_OK) ins_pd_reset(&ex->pd);
+  if (st != INS_OK) {
+    ins_pd_reset(&ex->pd);
+    ((iso_priv *)ex->priv)->cut_cached = false;
+  }
   return st;
+}
+
+int64_t ins_cutplane_reused(const ins_extract *ex) {
+  return ex->ops == &ins_extract_cutplane_ops && ex->priv ? ((const iso_priv *)ex->priv)->cut_reused
+                                                          : -1;
 }
 
 const ins_extract_ops ins_extract_cutplane_ops = {

@@ -69,6 +69,10 @@ typedef struct ins_iso {
   int64_t map_cap;
   const double *grad;  /* set by the caller when the scalar's gradient is this constant
                           vector (a plane's signed distance): used as is, not computed */
+  const double *plane; /* set by the caller: one level of the signed distance
+                          (x - plane[0..2]) . plane[3..5] to a plane (unit normal),
+                          computed from the mesh coordinates (the scalar view is not read;
+                          ignored with an xyz function: pass the distances then) */
 } ins_iso;
 
 /* Maximum number of levels handled by one pass over the mesh. */
@@ -110,6 +114,10 @@ ins_status ins_iso_to_polydata(ins_err *e, const ins_iso *iso, ins_polydata *pd)
  * polygons through their edge), lines cut, vertices kept or dropped.  Point
  * arrays are interpolated on new points (integer arrays take the value of the
  * kept endpoint; "Normals" are renormalised), cell arrays are copied. */
+
+/* Runs of a cutplane extract that reused its kept geometry (static
+ * coordinates, unchanged activity; -1: not a cutplane extract). */
+int64_t ins_cutplane_reused(const ins_extract *ex);
 
 /* ---------------------------------------------------------------- threshold.c */
 /* Selection of a threshold: element k of a hex (quad4) block is selected when

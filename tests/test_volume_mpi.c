@@ -316,6 +316,102 @@ static void test_reference_ranks(void **state) {
   slab_free(&s);
 }
 
+
+/* Two polydata are the same to the bit: points, polygons, arrays by name. */
+static void assert_same_pd(const ins_polydata *a, const ins_polydata *b) {
+  assert_int_equal(a->npts, b->npts);
+  assert_int_equal(a->npolys, b->npolys);
+  assert_true(a->npts == 0 || memcmp(a->pts, b->pts, (size_t)(3 * a->npts) * sizeof *a->pts) == 0);
+  assert_true(a->npolys == 0 || memcmp(a->poly_off, b->poly_off,
+                                       (size_t)(a->npolys + 1) * sizeof *a->poly_off) == 0);
+  assert_true(a->npolys == 0 ||
+              memcmp(a->poly_conn, b->poly_conn,
+                     (size_t)a->poly_off[a->npolys] * sizeof *a->poly_conn) == 0);
+  assert_int_equal(a->npa, b->npa);
+  assert_int_equal(a->nca, b->nca);
+  for (int k = 0; k < a->npa + a->nca; k++) {
+    const ins_array *x = k < a->npa ? &a->pa[k] : &a->ca[k - a->npa];
+    const ins_array *y = k < a->npa ? &b->pa[k] : &b->ca[k - a->npa];
+    assert_string_equal(x->name, y->name);
+    assert_int_equal(x->n, y->n);
+    assert_int_equal(x->ncomp, y->ncomp);
+    assert_int_equal(x->type, y->type);
+    size_t sz = (size_t)x->n * (size_t)x->ncomp * ins_dtype_size(x->type);
+    if (sz && memcmp(x->data, y->data, sz) != 0) fail_msg("array %s differs", x->name);
+  }
+}
+
+/* Static coordinates: the cut plane keeps its geometry across steps and only
+ * re-interpolates the fields; it equals a fresh cut (a context without the
+ * declaration) after the fields change, after elements fail (the kept
+ * geometry is dropped and rebuilt) and on the steps after. */
+static void test_cut_cache(void **state) {
+  (void)state;
+  const char *cfg = "  cut:\n"
+                    "    type: cutplane\n"
+                    "    fields: [dist, velocity, marker]\n"
+                    "    planes:\n"
+                    "      - {point: [0.5, 0.5, 0.43], normal: [0.1, 0.2, 1]}\n"
+                    "      - {point: [0.37, 0.5, 0.5], normal: [1, 0.3, 0]}\n";
+  slab sa, sb; /* sa: static coordinates (kept cut), sb: a fresh cut every step */
+  slab_make(&sa, cfg);
+  slab_make(&sb, cfg);
+  assert_int_equal(ins_mesh_set_coords_static(sa.ctx, 1), INS_OK);
+  int64_t nh = sa.b.n_hex, nn = sa.b.n_nodes;
+  uint8_t *act[2];
+  slab *sl[2] = {&sa, &sb};
+  for (int k = 0; k < 2; k++) {
+    act[k] = malloc((size_t)nh + 1);
+    memset(act[k], 1, (size_t)nh + 1);
+    assert_int_equal(ins_block_set_activity(sl[k]->ctx, sl[k]->blk, INS_UINT8, act[k]), INS_OK);
+  }
+  ins_extract *ca = find_extract(sa.ctx, "cut"), *cb = find_extract(sb.ctx, "cut");
+  int64_t ntri[5], expect = 0;
+  double area[5];
+  for (int step = 1; step <= 5; step++) {
+    bool changed = false; /* this rank's activity changes at this step */
+    if (step == 2 || step == 4) /* new field values */
+      for (int k = 0; k < 2; k++) {
+        for (int64_t i = 0; i < nn; i++) {
+          sl[k]->dist[i] += 0.01 * step * sin(7.0 * (double)i);
+          sl[k]->vel[3 * i + 2] = 0.1 * step;
+        }
+        for (int64_t e = 0; e < nh; e++) sl[k]->marker[e] += step;
+      }
+    if (step == 3) /* elements fail: every third of the layers k = 4, 5 */
+      for (int k = 0; k < 2; k++)
+        for (int64_t e = 0; e < nh; e++) {
+          int64_t g = sa.b.egid[e] - 1, layer = g / (NX * NY);
+          if ((layer == 4 || layer == 5) && g % 3 == 0) {
+            act[k][e] = 0;
+            changed = true;
+          }
+        }
+    for (int k = 0; k < 2; k++) {
+      ins_status st = ins_execute(sl[k]->ctx, step, 0.1 * step);
+      if (st != INS_OK) fail_msg("execute: %s", ins_last_error(sl[k]->ctx));
+    }
+    assert_same_pd(&ca->pd, &cb->pd);
+    totals(sa.ctx, "cut", &ntri[step - 1], &area[step - 1]);
+    /* the kept geometry is reused after the first step unless this rank's
+     * activity changed, never without the declaration */
+    if (step > 1 && !changed) expect++;
+    assert_int_equal(ins_cutplane_reused(ca), expect);
+    assert_int_equal(ins_cutplane_reused(cb), 0);
+  }
+  int64_t nchanged = expect < 4, gchanged;
+  MPI_Allreduce(&nchanged, &gchanged, 1, MPI_INT64_T, MPI_SUM, MPI_COMM_WORLD);
+  assert_true(gchanged >= 1); /* some rank rebuilt its cut at step 3 */
+  assert_true(ntri[0] > 0);
+  assert_int_equal(ntri[1], ntri[0]);
+  assert_true(ntri[2] < ntri[1]); /* failed elements are not cut */
+  assert_true(area[2] < area[1] - 1e-3);
+  assert_int_equal(ntri[4], ntri[2]);
+  for (int k = 0; k < 2; k++) free(act[k]);
+  slab_free(&sa);
+  slab_free(&sb);
+}
+
 int main(int argc, char **argv) {
   MPI_Init(&argc, &argv);
   MPI_Comm_rank(MPI_COMM_WORLD, &rank);
@@ -330,6 +426,7 @@ int main(int argc, char **argv) {
       cmocka_unit_test(test_threshold_ranks),
       cmocka_unit_test(test_surface_clip),
       cmocka_unit_test(test_reference_ranks),
+      cmocka_unit_test(test_cut_cache),
   };
   int rc = cmocka_run_group_tests(tests, NULL, NULL);
   if (ins__alloc_live_bytes() != 0) { /* everything the library allocated is freed */
