@@ -10,7 +10,8 @@ size, colour map and light (bench/render_peer.py).  Prints a table on stdout
 and one JSON object per row on stderr.
 
 ParaView is installed here, not by scripts/deps.sh (CI does not need it):
-`apt-get install --no-install-recommends paraview xvfb xauth`; Debian's
+`apt-get install --no-install-recommends paraview xvfb xauth`; pvbatch renders
+through GLX, so the script starts its own Xvfb for it; Debian's
 python3-paraview conflicts with python3-vtk9 (both own the vtkmodules
 folder), so it is unpacked into a private prefix (build-bench/pvpython) and
 given to pvbatch through PYTHONPATH; /usr/bin/python3's VTK is left alone.
@@ -25,6 +26,7 @@ import os
 import shutil
 import subprocess
 import sys
+import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 MPI_ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
@@ -32,7 +34,7 @@ MPI_ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CO
 
 def ensure_paraview(build):
     """pvbatch, xvfb-run, and a private prefix holding ParaView's Python package."""
-    if not shutil.which("pvbatch") or not shutil.which("xvfb-run"):
+    if not shutil.which("pvbatch") or not shutil.which("Xvfb"):
         subprocess.run(["apt-get", "install", "-y", "--no-install-recommends", "paraview", "xvfb",
                         "xauth"], check=True, stdout=subprocess.DEVNULL,
                        env=dict(os.environ, DEBIAN_FRONTEND="noninteractive"))
@@ -55,19 +57,41 @@ def run_ours(build, out, ranks, n, frames, recorder):
     return {d["picture"]: d for d in map(json.loads, res.stdout.splitlines()) if d}
 
 
+def start_xvfb():
+    """An X server of our own for pvbatch (Debian's ParaView renders through GLX
+    only).  xvfb-run -a started from this script lost its display now and then
+    ("bad X server connection"), so the script starts Xvfb itself."""
+    for num in range(200 + os.getpid() % 300, 800):
+        if os.path.exists("/tmp/.X%d-lock" % num) or os.path.exists("/tmp/.X11-unix/X%d" % num):
+            continue
+        proc = subprocess.Popen(["Xvfb", ":%d" % num, "-screen", "0", "1920x1200x24",
+                                 "-nolisten", "tcp"], stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL)
+        for _ in range(100):
+            if os.path.exists("/tmp/.X11-unix/X%d" % num):
+                return proc, ":%d" % num
+            if proc.poll() is not None:
+                break
+            time.sleep(0.1)
+        if proc.poll() is None:
+            proc.terminate()
+            proc.wait()
+    raise RuntimeError("could not start Xvfb")
+
+
 def run_peer(site, results, out, ranks, frames, pngdir=None):
-    env = dict(MPI_ENV, PYTHONPATH=site)
-    cmd = ["xvfb-run", "-a"]
-    if ranks > 1:
-        cmd += ["mpirun", "--oversubscribe", "-np", str(ranks)]
-    cmd += ["pvbatch", os.path.join(ROOT, "bench", "render_peer.py"), results, out, str(frames)]
+    xvfb, display = start_xvfb()
+    env = dict(MPI_ENV, PYTHONPATH=site, DISPLAY=display)
+    cmd = ["mpirun", "--oversubscribe", "-np", str(ranks), "-x", "DISPLAY", "-x", "PYTHONPATH",
+           "pvbatch", os.path.join(ROOT, "bench", "render_peer.py"), results, out, str(frames)]
     if pngdir:
         cmd.append(pngdir)
-    for attempt in range(2):  # xvfb-run -a can lose a race for a display number
+    try:
         res = subprocess.run(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                              text=True)
-        if res.returncode == 0:
-            break
+    finally:
+        xvfb.terminate()
+        xvfb.wait()
     peer = {}
     for line in res.stdout.splitlines():
         if line.startswith("{"):

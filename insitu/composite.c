@@ -49,6 +49,8 @@ void ins_image_clear(ins_image *img, const float bg[4]) {
 void ins_image_free(ins_image *img) {
   ins_free(img->rgba);
   ins_free(img->depth);
+  ins_free(img->xrgba);
+  ins_free(img->xdepth);
   memset(img, 0, sizeof *img);
 }
 
@@ -87,17 +89,18 @@ static void final_range(int r, int p2, int64_t n, int64_t *lo, int64_t *hi) {
     if (rc_ != MPI_SUCCESS) return INS_ERR((e), INS_ERR_MPI, "compositing: %s failed (%d)", what, rc_); \
   } while (0)
 
-/* Exchange: send n pixels starting at `so`, receive n2 pixels into scratch. */
+/* Exchange: send n pixels starting at `so`, receive n2 pixels into scratch;
+ * colour and depth travel at the same time. */
 static ins_status swap(ins_err *e, MPI_Comm comm, int peer, const ins_image *img, int64_t so,
                        int64_t sn, uint8_t *rc, float *rz, int64_t rn) {
-  MPI_OK(e,
-         MPI_Sendrecv(img->rgba + 4 * so, (int)(4 * sn), MPI_BYTE, peer, 71, rc, (int)(4 * rn),
-                      MPI_BYTE, peer, 71, comm, MPI_STATUS_IGNORE),
+  MPI_Request rq[4];
+  MPI_OK(e, MPI_Irecv(rc, (int)(4 * rn), MPI_BYTE, peer, 71, comm, &rq[0]), "colour exchange");
+  MPI_OK(e, MPI_Irecv(rz, (int)rn, MPI_FLOAT, peer, 72, comm, &rq[1]), "depth exchange");
+  MPI_OK(e, MPI_Isend(img->rgba + 4 * so, (int)(4 * sn), MPI_BYTE, peer, 71, comm, &rq[2]),
          "colour exchange");
-  MPI_OK(e,
-         MPI_Sendrecv(img->depth + so, (int)sn, MPI_FLOAT, peer, 72, rz, (int)rn, MPI_FLOAT, peer,
-                      72, comm, MPI_STATUS_IGNORE),
+  MPI_OK(e, MPI_Isend(img->depth + so, (int)sn, MPI_FLOAT, peer, 72, comm, &rq[3]),
          "depth exchange");
+  MPI_OK(e, MPI_Waitall(4, rq, MPI_STATUSES_IGNORE), "exchange");
   return INS_OK;
 }
 
@@ -133,23 +136,30 @@ static ins_status composite(ins_err *e, MPI_Comm comm, ins_image *img, uint8_t *
   }
   /* gather the pieces to rank 0 */
   if (rank == 0) {
+    MPI_Request rq[2 * 64];
+    int nr = 0;
     for (int r = 1; r < p2; r++) {
       int64_t lo, hi;
       final_range(r, p2, n, &lo, &hi);
       MPI_OK(e,
-             MPI_Recv(img->rgba + 4 * lo, (int)(4 * (hi - lo)), MPI_BYTE, r, 75, comm,
-                      MPI_STATUS_IGNORE),
+             MPI_Irecv(img->rgba + 4 * lo, (int)(4 * (hi - lo)), MPI_BYTE, r, 75, comm, &rq[nr++]),
              "gather receive");
-      MPI_OK(e,
-             MPI_Recv(img->depth + lo, (int)(hi - lo), MPI_FLOAT, r, 76, comm, MPI_STATUS_IGNORE),
+      MPI_OK(e, MPI_Irecv(img->depth + lo, (int)(hi - lo), MPI_FLOAT, r, 76, comm, &rq[nr++]),
              "gather receive");
+      if (nr == 2 * 64 || r == p2 - 1) {
+        MPI_OK(e, MPI_Waitall(nr, rq, MPI_STATUSES_IGNORE), "gather receive");
+        nr = 0;
+      }
     }
   } else if (rank < p2) {
     int64_t lo, hi;
     final_range(rank, p2, n, &lo, &hi);
-    MPI_OK(e, MPI_Send(img->rgba + 4 * lo, (int)(4 * (hi - lo)), MPI_BYTE, 0, 75, comm),
+    MPI_Request rq[2];
+    MPI_OK(e, MPI_Isend(img->rgba + 4 * lo, (int)(4 * (hi - lo)), MPI_BYTE, 0, 75, comm, &rq[0]),
            "gather send");
-    MPI_OK(e, MPI_Send(img->depth + lo, (int)(hi - lo), MPI_FLOAT, 0, 76, comm), "gather send");
+    MPI_OK(e, MPI_Isend(img->depth + lo, (int)(hi - lo), MPI_FLOAT, 0, 76, comm, &rq[1]),
+           "gather send");
+    MPI_OK(e, MPI_Waitall(2, rq, MPI_STATUSES_IGNORE), "gather send");
   }
   return INS_OK;
 }
@@ -160,22 +170,29 @@ ins_status ins_composite(ins_err *e, MPI_Comm comm, ins_image *img) {
   MPI_OK(e, MPI_Comm_size(comm, &size), "MPI_Comm_size");
   if (size == 1) return INS_OK;
   int64_t n = (int64_t)img->w * img->h;
-  /* every rank must agree on the size, or the exchanges would mismatch */
-  int dims[2] = {img->w, img->h}, lo[2], hi[2];
-  MPI_OK(e, MPI_Allreduce(dims, lo, 2, MPI_INT, MPI_MIN, comm), "size check");
-  MPI_OK(e, MPI_Allreduce(dims, hi, 2, MPI_INT, MPI_MAX, comm), "size check");
-  INS_CHECK(e, lo[0] == hi[0] && lo[1] == hi[1], INS_ERR_INTERNAL,
-            "compositing: ranks disagree on the image size (%dx%d .. %dx%d)", lo[0], lo[1], hi[0],
-            hi[1]);
-  uint8_t *sc = ins_malloc((size_t)n * 4);
-  float *sz = ins_malloc((size_t)n * sizeof(float));
-  int ok = sc && sz, all_ok = 0;
-  MPI_OK(e, MPI_Allreduce(&ok, &all_ok, 1, MPI_INT, MPI_MIN, comm), "allocation check");
+  /* scratch for the received halves, kept in the image between frames */
+  int ok = 1;
+  if (n > img->xcap) {
+    ins_free(img->xrgba);
+    ins_free(img->xdepth);
+    img->xrgba = ins_malloc((size_t)n * 4);
+    img->xdepth = ins_malloc((size_t)n * sizeof(float));
+    img->xcap = img->xrgba && img->xdepth ? n : 0;
+    ok = img->xcap > 0;
+  }
+  /* one collective: every rank must agree on the size (or the exchanges would
+   * mismatch) and have its scratch */
+  int v[5] = {img->w, img->h, -img->w, -img->h, ok}, m[5];
+  MPI_OK(e, MPI_Allreduce(v, m, 5, MPI_INT, MPI_MIN, comm), "size check");
+  INS_CHECK(e, m[0] == -m[2] && m[1] == -m[3], INS_ERR_INTERNAL,
+            "compositing: ranks disagree on the image size (%dx%d .. %dx%d)", m[0], m[1], -m[2],
+            -m[3]);
+  int all_ok = m[4];
+  uint8_t *sc = img->xrgba;
+  float *sz = img->xdepth;
   ins_status st = INS_OK;
   if (!ok) st = INS_ERR(e, INS_ERR_NOMEM, "compositing: out of memory for %lld pixels", (long long)n);
   else if (!all_ok) st = INS_ERR(e, INS_ERR_REMOTE, "compositing: another rank ran out of memory");
   else st = composite(e, comm, img, sc, sz, rank, size);
-  ins_free(sc);
-  ins_free(sz);
   return st;
 }

@@ -23,6 +23,10 @@ typedef struct ins_image {
   uint8_t *rgba;   /* w*h*4, row 0 at the top */
   float *depth;    /* w*h */
   int64_t cap;     /* pixels allocated */
+  /* compositing scratch, kept between frames (no allocation per frame) */
+  uint8_t *xrgba;
+  float *xdepth;
+  int64_t xcap;
 } ins_image;
 
 /* (Re)size an image, keeping its memory when it is large enough. */
@@ -186,7 +190,9 @@ ins_status ins_composite(ins_err *e, MPI_Comm comm, ins_image *img);
 typedef struct ins_frame {
   int width, height;
   const uint8_t *rgba;  /* width*height*4, row 0 at the top, alpha 255 */
-  const float *depth;   /* eye-space distance per pixel, INFINITY on background */
+  const float *depth;   /* eye-space distance per pixel, INFINITY on background; NULL
+                           when no recorder of the scene uses it (scenes recording only
+                           video, png, null or exr with depth: false skip the conversion) */
   int64_t index;        /* frame number within this recording, from 0 */
   int64_t step;         /* solver step of the key state (the next key for in-betweens) */
   double time;          /* simulation time of the frame (interpolated for in-betweens) */

@@ -816,12 +816,23 @@ static ins_status render_frame(ins_context ctx, scene *s, bool tween, int64_t ke
     memcpy(ov.fg, s->fg, sizeof ov.fg);
     st = ins_overlay_draw(e, s->font, &s->img, &ov);
     int64_t np = (int64_t)s->width * s->height;
-    if (st == INS_OK) st = ins_reserve(e, (void **)&s->zbuf, &s->zbuf_cap, np, sizeof(float));
+    /* eye-space depth only when a recorder uses it (the built-in video, png
+     * and null drivers and exr with depth: false do not) */
+    bool need_depth = false;
+    for (int r = 0; r < s->nrec; r++) {
+      const ins_recorder_ops *o = s->rec[r].ops;
+      if (o != &ins_rec_video_ops && o != &ins_rec_png_ops && o != &ins_rec_null_ops &&
+          !(o == &ins_rec_exr_ops && !s->rec[r].depth))
+        need_depth = true;
+    }
+    if (st == INS_OK && need_depth)
+      st = ins_reserve(e, (void **)&s->zbuf, &s->zbuf_cap, np, sizeof(float));
     if (st == INS_OK) {
-      for (int64_t i = 0; i < np; i++) s->zbuf[i] = ins_depth_to_distance(&rs.cam, s->img.depth[i]);
+      for (int64_t i = 0; need_depth && i < np; i++)
+        s->zbuf[i] = ins_depth_to_distance(&rs.cam, s->img.depth[i]);
       ins_frame f = {.width = s->width, .height = s->height, .rgba = s->img.rgba,
-                     .depth = s->zbuf, .index = s->frame_index, .step = key_step, .time = time,
-                     .key = !tween};
+                     .depth = need_depth ? s->zbuf : NULL, .index = s->frame_index,
+                     .step = key_step, .time = time, .key = !tween};
       for (int r = 0; r < s->nrec; r++) {
         ins_recorder *rec = &s->rec[r];
         bool was_open = rec->opened;
