@@ -17,6 +17,7 @@
 #include "locate.h"
 #include <math.h>
 #include <stdlib.h>
+#include <time.h>
 #ifdef _OPENMP
 #include <omp.h>
 #endif
@@ -99,6 +100,14 @@ static void on_step(void *user, ins_particle *p) {
   a->length += sqrt(d2);
   a->points++;
   memcpy(a->prev, p->x, sizeof a->prev);
+}
+
+/* Process CPU time: on a loaded machine the wall clock includes waiting for a
+ * core; the CPU time of the (one-threaded) work does not. */
+static double cpu_now(void) {
+  struct timespec ts;
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
 static double rel(double a, double b) { return fabs(a - b) / fmax(fabs(b), 1e-300); }
@@ -248,11 +257,18 @@ int main(int argc, char **argv) {
     if ((st = ins_execute(ctx, 1, 0.0))) die(ctx, st, "commit"); /* commit, index; no output */
     ins_field *us;
     if ((st = ins_field_resolve(ctx, "Us", &us))) die(ctx, st, "Us");
-    ins_flowfield ff = {.m = &ctx->mesh, .loc = &L, .nbr = ctx->seva.nbr, .u1 = us};
-    double t_kern = 1e30, klen = 0;
+    ins_hexcache hc;
+    if (ins_hexcache_init(&e, &hc, 1024)) {
+      fprintf(stderr, "cache: %s\n", e.msg);
+      return 1;
+    }
+    ins_flowfield ff = {.m = &ctx->mesh, .loc = &L, .nbr = ctx->seva.nbr, .u1 = us, .cache = &hc};
+    double t_kern = 1e30, klen = 0, c_kern = 1e30, c0;
     int64_t kpts = 0;
     for (int r = 0; r < 3; r++) {
+      ins_hexcache_reset(&hc);
       t0 = ins_now();
+      c0 = cpu_now();
       klen = 0;
       kpts = 0;
       for (int i = 0; i < NSEED; i++) {
@@ -267,13 +283,28 @@ int main(int argc, char **argv) {
         kpts += acc.points;
       }
       t_kern = fmin(t_kern, ins_now() - t0);
+      c_kern = fmin(c_kern, cpu_now() - c0);
     }
     /* ... and the extract (release, trace, record, polydata, .vtp), every 2nd step */
-    double t_sl = 1e30;
+    double t_sl = 1e30, c_sl = 1e30, t_wz = 1e30, t_wr = 1e30;
     for (int r = 0; r < 3; r++) {
       t0 = ins_now();
+      c0 = cpu_now();
       if ((st = ins_execute(ctx, 2 + 2 * r, 0.0))) die(ctx, st, "streamlines");
       t_sl = fmin(t_sl, ins_now() - t0);
+      c_sl = fmin(c_sl, cpu_now() - c0);
+    }
+    /* The .vtp write alone (the extract above includes one, compressed). */
+    for (int r = 0; r < 3; r++) {
+      int64_t bytes;
+      t0 = ins_now();
+      if (ins_vtp_write(&e, "/tmp/insitu_bench_out/sl_z.vtp", &ctx->extracts[0].pd, true, &bytes))
+        fprintf(stderr, "write: %s\n", e.msg);
+      t_wz = fmin(t_wz, ins_now() - t0);
+      t0 = ins_now();
+      if (ins_vtp_write(&e, "/tmp/insitu_bench_out/sl_raw.vtp", &ctx->extracts[0].pd, false, &bytes))
+        fprintf(stderr, "write: %s\n", e.msg);
+      t_wr = fmin(t_wr, ins_now() - t0);
     }
     double slen, sv[3];
     int64_t spts;
@@ -283,6 +314,10 @@ int main(int argc, char **argv) {
     double v_st = bu_json(js, "vtkStreamTracer", "seconds");
     bu_emit("streamlines_kernel(100)", ne, 1, t_kern, v_st, "vtkStreamTracer(RK2)");
     bu_emit("streamlines_extract(100,+vtp)", ne, 1, t_sl, v_st, "vtkStreamTracer(RK2)");
+    bu_emit("streamlines_extract-write(100)", ne, 1, t_sl - t_wz, v_st, "vtkStreamTracer(RK2)");
+    bu_emit("streamlines_vtp_write(zlib1)", ne, 1, t_wz, NAN, "-");
+    bu_emit("streamlines_vtp_write(raw)", ne, 1, t_wr, NAN, "-");
+    printf("  cpu time: streamlines kernel %.4f s, extract %.4f s\n", c_kern, c_sl);
     printf("  check streamlines: %lld lines (VTK %.0f), %lld points (kernel %lld, VTK %.0f), "
            "length %.12f (kernel %.12f, VTK %.12f, rel %.2e); VTK's faster interpolator: %s\n",
            (long long)slines, bu_json(js, "vtkStreamTracer", "lines"), (long long)spts,
@@ -310,18 +345,27 @@ int main(int argc, char **argv) {
      * output at the last step only */
     t0 = ins_now();
     if ((st = ins_execute(ctx, 1, 0.0))) die(ctx, st, "particles: commit");
-    double t_pt_setup = ins_now() - t0, t_pt = 0, t_last = 0;
+    double t_pt_setup = ins_now() - t0, t_pt = 0, t_last = 0, c_pt = 0;
     for (int k = 1; k <= PT_STEPS; k++) {
       if ((st = ins_field_nodal(ctx, "vel", INS_VECTOR, INS_FLOAT64, k % 2 ? Ub : Ua)))
         die(ctx, st, "vel");
       t0 = ins_now();
+      c0 = cpu_now();
       if ((st = ins_execute(ctx, k + 1, k * PT_DT))) die(ctx, st, "particles");
       double t = ins_now() - t0;
-      if (k < PT_STEPS)
+      if (k < PT_STEPS) {
         t_pt += t;
-      else
+        c_pt += cpu_now() - c0;
+      } else {
         t_last = t;
+      }
     }
+    int64_t tc[6];
+    ins_trace_counters(&ctx->extracts[0], tc);
+    printf("  cpu time: particles per step %.6f s; previous velocity kept sparse at %lld steps, "
+           "full at %lld, %lld misses, %lld nodes kept at the last step; %lld lazy index checks\n",
+           c_pt / (PT_STEPS - 1), (long long)tc[0], (long long)tc[1], (long long)tc[2],
+           (long long)tc[3], (long long)tc[4]);
     double ext_seconds = ctx->extracts[0].seconds;
     /* Where the per-step time goes: the O(nodes) work of every step (the
      * index's check that the mesh has not moved, the copy of the velocity
@@ -357,8 +401,10 @@ int main(int argc, char **argv) {
         die(ctx, st, "vel");
       if ((st = ins_field_resolve(ctx, "vel", &vel))) die(ctx, st, "vel");
       ins_flowfield fp = {.m = &ctx->mesh, .loc = &L, .nbr = ctx->seva.nbr, .u1 = vel,
-                          .u0 = k % 2 ? Ua : Ub, .t0 = (k - 1) * PT_DT, .t1 = k * PT_DT};
+                          .u0 = k % 2 ? Ua : Ub, .t0 = (k - 1) * PT_DT, .t1 = k * PT_DT,
+                          .cache = &hc};
       t0 = ins_now();
+      ins_hexcache_reset(&hc);
       for (int i = 0; i < np; i++) {
         int64_t slot;
         if (P[i].status == INS_PT_ALIVE)
@@ -407,6 +453,7 @@ int main(int argc, char **argv) {
             bu_j(psum[0]), bu_j(psum[1]), bu_j(psum[2]), bu_j(vs[0]), bu_j(vs[1]), bu_j(vs[2]));
     printf("  VTK: %s\n  VTK: %s\n", js, js2);
     ins_loc_free(&L);
+    ins_hexcache_free(&hc);
     free(U);
     free(Us);
     free(Ua);

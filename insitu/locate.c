@@ -61,8 +61,7 @@ static bool cramer3(const double A[3][3], const double b[3], double x[3]) {
   return true;
 }
 
-int ins_hex8_inverse(const double X[8][3], const double p[3], double xi[3], double tol, int maxit) {
-  double c[3][8];
+void ins_hex8_coef(const double X[8][3], double c[3][8]) {
   for (int d = 0; d < 3; d++) {
     double s[8] = {0};
     for (int i = 0; i < 8; i++) {
@@ -80,6 +79,16 @@ int ins_hex8_inverse(const double X[8][3], const double p[3], double xi[3], doub
     }
     for (int k = 0; k < 8; k++) c[d][k] = 0.125 * s[k];
   }
+}
+
+int ins_hex8_inverse(const double X[8][3], const double p[3], double xi[3], double tol, int maxit) {
+  double c[3][8];
+  ins_hex8_coef(X, c);
+  return ins_hex8_inverse_coef(c, p, xi, tol, maxit);
+}
+
+int ins_hex8_inverse_coef(const double c[3][8], const double p[3], double xi[3], double tol,
+                          int maxit) {
   double A[3][3], r[3];
   for (int d = 0; d < 3; d++) {
     A[d][0] = c[d][1];
@@ -559,22 +568,73 @@ int ins_loc_find_all(ins_locator *L, const ins_mesh *m, const double p[3], int64
   return n;
 }
 
+ins_status ins_hexcache_init(ins_err *e, ins_hexcache *c, int n) {
+  int k = 1;
+  while (k < n) k <<= 1;
+  c->e = ins_malloc((size_t)k * sizeof *c->e);
+  if (!c->e) {
+    c->n = 0;
+    return INS_ERR(e, INS_ERR_NOMEM, "out of memory for the particle kernel's element cache");
+  }
+  c->n = k;
+  ins_hexcache_reset(c);
+  return INS_OK;
+}
+
+void ins_hexcache_reset(ins_hexcache *c) {
+  for (int i = 0; i < c->n; i++) c->e[i].h = -1;
+}
+
+void ins_hexcache_free(ins_hexcache *c) {
+  ins_free(c->e);
+  memset(c, 0, sizeof *c);
+}
+
+ins_hexcache_entry *ins_hexcache_get(ins_hexcache *c, const ins_mesh *m, int64_t h) {
+  ins_hexcache_entry *en = &c->e[(uint64_t)h & (uint64_t)(c->n - 1)];
+  if (en->h == h) {
+    c->hits++;
+    return en;
+  }
+  double X[8][3];
+  if (!ins_loc_hex(m, h, en->nodes, X)) return NULL;
+  c->misses++;
+  ins_hex8_coef(X, en->c);
+  en->h = h;
+  en->vel = 0;
+  return en;
+}
+
 #define WALK_MAX 256
 #define WALK_RECENT 8
 
 ins_walk_result ins_loc_walk(ins_locator *L, const ins_mesh *m, const int32_t *nbr,
                              const uint8_t *act, const double p[3], int64_t h0, int64_t *h,
                              double xi[3], int64_t *slot, int *steps) {
+  return ins_loc_walk_cached(L, NULL, m, nbr, act, p, h0, h, xi, slot, steps);
+}
+
+ins_walk_result ins_loc_walk_cached(ins_locator *L, ins_hexcache *hc, const ins_mesh *m,
+                                    const int32_t *nbr, const uint8_t *act, const double p[3],
+                                    int64_t h0, int64_t *h, double xi[3], int64_t *slot,
+                                    int *steps) {
   int64_t cur = h0, recent[WALK_RECENT];
   int nrecent = 0, n = 0;
   int64_t remote = -1;
   *slot = -1;
   while (cur >= 0 && cur < m->n_hex && n < WALK_MAX) {
     n++;
-    int64_t nodes[8];
-    double X[8][3], q[3];
-    ins_loc_hex(m, cur, nodes, X);
-    int it = ins_hex8_inverse(X, p, q, INS_LOC_TOL, 12);
+    double q[3];
+    int it;
+    ins_hexcache_entry *en = hc && hc->n ? ins_hexcache_get(hc, m, cur) : NULL;
+    if (en) {
+      it = ins_hex8_inverse_coef((const double(*)[8])en->c, p, q, INS_LOC_TOL, 12);
+    } else {
+      int64_t nodes[8];
+      double X[8][3];
+      ins_loc_hex(m, cur, nodes, X);
+      it = ins_hex8_inverse(X, p, q, INS_LOC_TOL, 12);
+    }
     int order[3];
     int nf = ins_hex8_exit_faces(q, INS_LOC_INSIDE, order);
     if (it >= 0 && nf == 0) {

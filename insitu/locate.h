@@ -31,6 +31,12 @@ extern const signed char ins_hex8_node_xi[8][3];
  * it did not converge or the Jacobian is singular; xi holds the last iterate
  * either way. */
 int ins_hex8_inverse(const double X[8][3], const double p[3], double xi[3], double tol, int maxit);
+/* The same in two halves: the coefficients of the map x(xi) (c[d][0..7] for
+ * 1, xi, eta, zeta, eta zeta, xi zeta, xi eta, xi eta zeta), and the inverse
+ * from them (bit for bit ins_hex8_inverse). */
+void ins_hex8_coef(const double X[8][3], double c[3][8]);
+int ins_hex8_inverse_coef(const double c[3][8], const double p[3], double xi[3], double tol,
+                          int maxit);
 
 /* Face (0..5 of ins_hex_face) a point at natural coordinates xi lies beyond,
  * the most violated bound first: order[0..n-1] lists the faces whose bound is
@@ -122,6 +128,29 @@ bool ins_loc_find(ins_locator *L, const ins_mesh *m, const uint8_t *act, const d
 int ins_loc_find_all(ins_locator *L, const ins_mesh *m, const double p[3], int64_t *hs,
                      double *xis, int max);
 
+/* A small direct-mapped cache of per-hex data for the particle kernels:
+ * nodes, inverse-map coefficients and, once a velocity was evaluated there,
+ * the nodal velocities (current and previous step).  Valid while neither the
+ * mesh nor the fields change: reset it (ins_hexcache_reset) at every step.
+ * One per thread. */
+typedef struct ins_hexcache_entry {
+  int64_t h;             /* -1: empty */
+  int64_t nodes[8];
+  double c[3][8];
+  int vel;               /* 0: none, 1: u1, 2: u1 and u0 */
+  double u1[8][3], u0[8][3];
+} ins_hexcache_entry;
+typedef struct ins_hexcache {
+  ins_hexcache_entry *e;
+  int n;                 /* entries, a power of two */
+  int64_t hits, misses;
+} ins_hexcache;
+ins_status ins_hexcache_init(ins_err *e, ins_hexcache *c, int n);
+void ins_hexcache_reset(ins_hexcache *c);
+void ins_hexcache_free(ins_hexcache *c);
+/* The entry of hex h (filled on a miss); NULL if h is not a hex. */
+ins_hexcache_entry *ins_hexcache_get(ins_hexcache *c, const ins_mesh *m, int64_t h);
+
 typedef enum ins_walk_result {
   INS_WALK_FOUND = 0,   /* *h, xi hold the containing hex */
   INS_WALK_OUTSIDE,     /* p is in no (active) local hex and did not leave through a remote face */
@@ -137,6 +166,11 @@ typedef enum ins_walk_result {
 ins_walk_result ins_loc_walk(ins_locator *L, const ins_mesh *m, const int32_t *nbr,
                              const uint8_t *act, const double p[3], int64_t h0, int64_t *h,
                              double xi[3], int64_t *slot, int *steps);
+/* The same through a hex cache (may be NULL); the same answers. */
+ins_walk_result ins_loc_walk_cached(ins_locator *L, ins_hexcache *hc, const ins_mesh *m,
+                                    const int32_t *nbr, const uint8_t *act, const double p[3],
+                                    int64_t h0, int64_t *h, double xi[3], int64_t *slot,
+                                    int *steps);
 
 /* ---------------------------------------------------------------- particles (trace.c) */
 /* The velocity a particle moves in: nodal u1 at time t1 and a copy u0 (3 per
@@ -154,6 +188,7 @@ typedef struct ins_flowfield {
    * velocity stands in for it and *misses (if set) counts it. */
   const int32_t *u0_slot;
   int64_t *misses;
+  ins_hexcache *cache;    /* may be NULL */
 } ins_flowfield;
 
 enum { INS_PT_ALIVE = 0, INS_PT_LEFT = 1, INS_PT_STOPPED = 2 };
@@ -175,6 +210,8 @@ typedef struct ins_particle {
   int64_t nsteps;        /* RK2 steps taken */
   int64_t npath, path_cap;
   double *path;          /* recorded points, owned by the extract */
+  double u[3];           /* velocity at x, t when have_u (the next step's k1) */
+  int32_t have_u, pad_;
 } ins_particle;
 
 /* Velocity at natural coordinates xi of hex h at time t. */

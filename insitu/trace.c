@@ -29,31 +29,60 @@
 
 /* ---------------------------------------------------------------- kernel */
 
+/* Previous velocity of node n (sparse or full), or NULL on a miss. */
+static inline const double *prev_velocity(const ins_flowfield *f, int64_t n) {
+  if (!f->u0_slot) return f->u0 + 3 * n;
+  int32_t k = f->u0_slot[n];
+  return k >= 0 ? f->u0 + 3 * (int64_t)k : NULL;
+}
+
 void ins_flow_velocity(const ins_flowfield *f, int64_t h, const double xi[3], double t,
                        double u[3]) {
-  int64_t nodes[8];
   double N[8];
-  ins_loc_hex_nodes(f->m, h, nodes);
   ins_hex8_shape(xi, N);
   double s = 1.0;
   if (f->u0 && f->t1 > f->t0) s = (t - f->t0) / (f->t1 - f->t0);
   const bool mix = f->u0 && s != 1.0;
   double a[3] = {0, 0, 0}, b[3] = {0, 0, 0};
-  for (int j = 0; j < 8; j++) {
-    double v[3];
-    for (int c = 0; c < 3; c++) v[c] = ins_field_nodal_get(f->u1, nodes[j], c);
-    for (int c = 0; c < 3; c++) a[c] += N[j] * v[c];
-    if (!mix) continue;
-    const double *w;
-    if (!f->u0_slot) {
-      w = f->u0 + 3 * nodes[j];
-    } else if (f->u0_slot[nodes[j]] >= 0) {
-      w = f->u0 + 3 * (int64_t)f->u0_slot[nodes[j]];
-    } else { /* outside the cached neighbourhood: the current value stands in */
-      w = v;
-      if (f->misses) (*f->misses)++;
+  ins_hexcache_entry *en = f->cache && f->cache->n ? ins_hexcache_get(f->cache, f->m, h) : NULL;
+  if (en) {
+    /* The element's nodal velocities, read once per step. */
+    if (en->vel < 1) {
+      for (int j = 0; j < 8; j++)
+        for (int c = 0; c < 3; c++) en->u1[j][c] = ins_field_nodal_get(f->u1, en->nodes[j], c);
+      en->vel = 1;
     }
-    for (int c = 0; c < 3; c++) b[c] += N[j] * w[c];
+    if (mix && en->vel < 2) {
+      for (int j = 0; j < 8; j++) {
+        const double *w = prev_velocity(f, en->nodes[j]);
+        if (!w) { /* outside the cached neighbourhood: the current value stands in */
+          w = en->u1[j];
+          if (f->misses) (*f->misses)++;
+        }
+        for (int c = 0; c < 3; c++) en->u0[j][c] = w[c];
+      }
+      en->vel = 2;
+    }
+    for (int j = 0; j < 8; j++) {
+      for (int c = 0; c < 3; c++) a[c] += N[j] * en->u1[j][c];
+      if (mix)
+        for (int c = 0; c < 3; c++) b[c] += N[j] * en->u0[j][c];
+    }
+  } else {
+    int64_t nodes[8];
+    ins_loc_hex_nodes(f->m, h, nodes);
+    for (int j = 0; j < 8; j++) {
+      double v[3];
+      for (int c = 0; c < 3; c++) v[c] = ins_field_nodal_get(f->u1, nodes[j], c);
+      for (int c = 0; c < 3; c++) a[c] += N[j] * v[c];
+      if (!mix) continue;
+      const double *w = prev_velocity(f, nodes[j]);
+      if (!w) { /* outside the cached neighbourhood: the current value stands in */
+        w = v;
+        if (f->misses) (*f->misses)++;
+      }
+      for (int c = 0; c < 3; c++) b[c] += N[j] * w[c];
+    }
   }
   for (int c = 0; c < 3; c++) u[c] = mix ? (1.0 - s) * b[c] + s * a[c] : a[c];
 }
@@ -66,7 +95,8 @@ int ins_particle_locate(const ins_flowfield *f, ins_particle *p, int64_t h0, int
   if (h0 < 0) {
     if (!ins_loc_find(f->loc, f->m, f->act, q, &h, xi)) return INS_PT_OUT;
   } else {
-    ins_walk_result r = ins_loc_walk(f->loc, f->m, f->nbr, f->act, q, h0, &h, xi, slot, NULL);
+    ins_walk_result r =
+        ins_loc_walk_cached(f->loc, f->cache, f->m, f->nbr, f->act, q, h0, &h, xi, slot, NULL);
     if (r == INS_WALK_REMOTE) return INS_PT_REMOTE;
     if (r != INS_WALK_FOUND) return INS_PT_OUT;
   }
@@ -84,7 +114,11 @@ int ins_particle_advance(const ins_flowfield *f, ins_particle *p, double t_end, 
       if (!(rest > 1e-12 * fmax(dt_max, fabs(t_end)))) return INS_PT_DONE;
       double dt = rest <= dt_max * (1 + 1e-9) ? rest : dt_max;
       double k1[3];
-      ins_flow_velocity(f, p->h, p->xi, p->t, k1);
+      if (p->have_u) /* recorded at this very point and time */
+        memcpy(k1, p->u, sizeof k1);
+      else
+        ins_flow_velocity(f, p->h, p->xi, p->t, k1);
+      p->have_u = 0;
       for (int c = 0; c < 3; c++) {
         p->k1[c] = k1[c];
         p->xm[c] = p->x[c] + 0.5 * dt * k1[c];
@@ -173,6 +207,7 @@ typedef struct trace {
   int64_t n_u0_misses;      /* over the run */
   int64_t n_sparse_steps, n_full_steps;
   bool sparse_off;          /* a miss happened: full copies from then on */
+  ins_hexcache hc;          /* per-hex data of the particle kernel, reset every step */
   double t0;
   bool have_u0;
   long next_release;        /* index of the next release */
@@ -355,11 +390,16 @@ static ins_status record(trace *T, ins_particle *p, const ins_flowfield *f) {
   q[2] = p->x[2];
   q[3] = p->t;
   double u[3] = {NAN, NAN, NAN};
-  if (p->h >= 0) ins_flow_velocity(f, p->h, p->xi, p->t, u);
+  if (p->h >= 0) {
+    ins_flow_velocity(f, p->h, p->xi, p->t, u);
+    /* the next RK2 step starts with this very evaluation */
+    memcpy(p->u, u, sizeof u);
+    p->have_u = 1;
+  }
   q[4] = sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]);
   int64_t nodes[8];
-  double X[8][3], N[8];
-  bool ok = p->h >= 0 && ins_loc_hex(&ctx->mesh, p->h, nodes, X);
+  double N[8];
+  bool ok = T->nfl > 0 && p->h >= 0 && ins_loc_hex_nodes(&ctx->mesh, p->h, nodes);
   if (ok) ins_hex8_shape(p->xi, N);
   int k = 5;
   for (int i = 0; i < T->nfl; i++) {
@@ -547,6 +587,7 @@ static void receive(trace *T, const ins_flowfield *f, const char *buf, int64_t l
       memcpy(p.path, buf + off, (size_t)nd * sizeof *p.path);
     }
     off += nd * (int64_t)sizeof(double);
+    p.have_u = 0; /* evaluated in the other rank's element */
     int64_t h0 = -1, slot;
     if (q >= 0 && p.hint >= 0 && p.hint < s->peer_count[q])
       h0 = s->remote_slot[s->peer_first[q] + p.hint] / 6;
@@ -1095,6 +1136,7 @@ static ins_status step_local(trace *T, const ins_flowfield *f) {
   for (int64_t i = 0; i < T->np; i++) {
     ins_particle *p = &T->P[i];
     p->mark = 0;
+    p->have_u = 0; /* the fields (and maybe the mesh) changed */
     if (p->status != INS_PT_ALIVE || p->h < 0) continue;
     if (f->act && !f->act[p->h]) {
       p->status = INS_PT_LEFT;
@@ -1122,8 +1164,10 @@ static ins_status tr_run(ins_context ctx, ins_extract *ex) {
   ins_field *u = NULL;
   const double t1 = ctx->time;
   T->err = resolve_fields(T, ex, &u);
+  if (!T->hc.e && T->err == INS_OK) T->err = ins_hexcache_init(&ctx->err, &T->hc, 1024);
+  if (T->hc.e) ins_hexcache_reset(&T->hc);
   ins_flowfield f = {&ctx->mesh, &T->loc, ctx->seva.nbr, ctx->st.act, u, NULL, t1, t1,
-                     NULL, &T->u0_misses};
+                     NULL, &T->u0_misses, T->hc.e ? &T->hc : NULL};
   T->u0_misses = 0;
   T->loc.status = INS_OK;
   if (T->err == INS_OK) T->err = step_local(T, &f);
@@ -1206,6 +1250,7 @@ static void tr_destroy(ins_extract *ex) {
   ins_free(T->stamp);
   ins_free(T->bfs);
   ins_free(T->seed_h);
+  ins_hexcache_free(&T->hc);
   ins_free(T->fl);
   ins_loc_free(&T->loc);
   ins_free(T);

@@ -62,7 +62,7 @@ static void kmesh_free(kmesh *k) {
 }
 
 static ins_flowfield kflow(kmesh *k) {
-  ins_flowfield f = {&k->m, &k->L, k->s.nbr, NULL, &k->f, NULL, 0.0, 0.0, NULL, NULL};
+  ins_flowfield f = {&k->m, &k->L, k->s.nbr, NULL, &k->f, NULL, 0.0, 0.0, NULL, NULL, NULL};
   return f;
 }
 
