@@ -31,6 +31,8 @@ static const double PT_DT = 0.002;
 static const int PT_STEPS = 1000;
 static const double W = 0.3;
 
+static int g_threads = 1; /* library threads of the next context */
+
 static void die(ins_context ctx, ins_status st, const char *what) {
   fprintf(stderr, "bench_sampling: %s: %s: %s\n", what, ins_status_string(st), ins_last_error(ctx));
   exit(1);
@@ -48,7 +50,7 @@ static ins_context make_context(const tu_box *b, const char *extracts, const cha
            extracts);
   ins_options o = {0};
   o.config_text = cfg;
-  o.threads = 1;
+  o.threads = g_threads;
   ins_context ctx;
   ins_status st = ins_context_create_ext(MPI_COMM_WORLD, &o, &ctx);
   if (st) die(ctx, st, "create");
@@ -286,7 +288,7 @@ int main(int argc, char **argv) {
       c_kern = fmin(c_kern, cpu_now() - c0);
     }
     /* ... and the extract (release, trace, record, polydata, .vtp), every 2nd step */
-    double t_sl = 1e30, c_sl = 1e30, t_wz = 1e30, t_wr = 1e30;
+    double t_sl = 1e30, c_sl = 1e30, t_wz = 1e30, t_wr = 1e30, t_sl2 = 1e30;
     for (int r = 0; r < 3; r++) {
       t0 = ins_now();
       c0 = cpu_now();
@@ -311,10 +313,31 @@ int main(int argc, char **argv) {
     lines_measure(&ctx->extracts[0].pd, &slen, &spts, sv);
     int64_t slines = ctx->extracts[0].pd.nlines;
     ins_context_destroy(&ctx);
+    /* The same extract with the streamlines spread over 2 library threads (VTK
+     * runs on 2 TBB threads); the same lines bit for bit. */
+    g_threads = 2;
+    ctx = make_context(&b, ex, snames, sdata, 1);
+    if ((st = ins_execute(ctx, 1, 0.0))) die(ctx, st, "commit");
+    for (int r = 0; r < 3; r++) {
+      t0 = ins_now();
+      if ((st = ins_execute(ctx, 2 + 2 * r, 0.0))) die(ctx, st, "streamlines");
+      t_sl2 = fmin(t_sl2, ins_now() - t0);
+    }
+    double slen2, sv2[3];
+    int64_t spts2;
+    lines_measure(&ctx->extracts[0].pd, &slen2, &spts2, sv2);
+    ins_context_destroy(&ctx);
+    g_threads = 1;
+#ifdef _OPENMP
+    omp_set_num_threads(1);
+#endif
     double v_st = bu_json(js, "vtkStreamTracer", "seconds");
     bu_emit("streamlines_kernel(100)", ne, 1, t_kern, v_st, "vtkStreamTracer(RK2)");
     bu_emit("streamlines_extract(100,+vtp)", ne, 1, t_sl, v_st, "vtkStreamTracer(RK2)");
     bu_emit("streamlines_extract-write(100)", ne, 1, t_sl - t_wz, v_st, "vtkStreamTracer(RK2)");
+    bu_emit("streamlines_extract(100,+vtp)", ne, 2, t_sl2, v_st, "vtkStreamTracer(RK2)");
+    printf("  check streamlines at 2 threads: %lld points, length %.12f (1 thread: %lld, %.12f)\n",
+           (long long)spts2, slen2, (long long)spts, slen);
     bu_emit("streamlines_vtp_write(zlib1)", ne, 1, t_wz, NAN, "-");
     bu_emit("streamlines_vtp_write(raw)", ne, 1, t_wr, NAN, "-");
     printf("  cpu time: streamlines kernel %.4f s, extract %.4f s\n", c_kern, c_sl);

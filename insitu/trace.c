@@ -26,6 +26,9 @@
 #include <limits.h>
 #include <math.h>
 #include <stdlib.h>
+#ifdef _OPENMP
+#include <omp.h>
+#endif
 
 /* ---------------------------------------------------------------- kernel */
 
@@ -208,6 +211,8 @@ typedef struct trace {
   int64_t n_sparse_steps, n_full_steps;
   bool sparse_off;          /* a miss happened: full copies from then on */
   ins_hexcache hc;          /* per-hex data of the particle kernel, reset every step */
+  ins_hexcache *hcs;        /* one per thread (streamlines on several threads) */
+  int nhcs;
   double t0;
   bool have_u0;
   long next_release;        /* index of the next release */
@@ -375,14 +380,14 @@ static ins_status tr_prepare(ins_context ctx, ins_extract *ex) {
 /* ---------------------------------------------------------------- paths */
 
 /* Append the particle's current point (position, time, speed, fields). */
-static ins_status record(trace *T, ins_particle *p, const ins_flowfield *f) {
+static ins_status record_e(trace *T, ins_particle *p, const ins_flowfield *f, ins_err *e) {
   ins_context ctx = T->ctx;
   if (T->max_points > 0 && p->npath >= T->max_points) {
     memmove(p->path, p->path + T->stride,
             (size_t)(p->npath - 1) * (size_t)T->stride * sizeof *p->path);
     p->npath--;
   }
-  INS_TRY(ins_reserve(&ctx->err, (void **)&p->path, &p->path_cap, (p->npath + 1) * T->stride,
+  INS_TRY(ins_reserve(e, (void **)&p->path, &p->path_cap, (p->npath + 1) * T->stride,
                       sizeof *p->path));
   double *q = p->path + p->npath * T->stride;
   q[0] = p->x[0];
@@ -413,15 +418,21 @@ static ins_status record(trace *T, ins_particle *p, const ins_flowfield *f) {
   return INS_OK;
 }
 
+static ins_status record(trace *T, ins_particle *p, const ins_flowfield *f) {
+  return record_e(T, p, f, &T->ctx->err);
+}
+
 typedef struct step_ctx {
   trace *T;
   const ins_flowfield *f;
+  ins_err *e;       /* where a failure's message goes */
+  ins_status *st;   /* the first failure */
 } step_ctx;
 
 /* Streamlines record every integration step. */
 static void on_stream_step(void *user, ins_particle *p) {
   step_ctx *s = user;
-  if (s->T->err == INS_OK) s->T->err = record(s->T, p, s->f);
+  if (*s->st == INS_OK) *s->st = record_e(s->T, p, s->f, s->e);
 }
 
 static void particle_free(ins_particle *p) {
@@ -510,11 +521,70 @@ typedef struct outbox {
 /* Advance every alive particle of this rank to t_end; particles that must
  * continue elsewhere are serialised into the outboxes (one per rank) and
  * removed.  Returns the number sent. */
+/* Streamlines on one rank are independent: spread them over the library's
+ * threads, each with its own element cache and error record (the results are
+ * those of one thread, bit for bit).  Returns false when this does not apply
+ * (then the serial loop runs). */
+static bool advance_threads(trace *T, const ins_flowfield *f, double t_end, double dt_max) {
+#ifdef _OPENMP
+  ins_context ctx = T->ctx;
+  int nth = ins_threads_get();
+  if (T->mode != 1 || ctx->size != 1 || nth < 2 || T->np < 2 || T->loc.stale) return false;
+  if (nth > T->np) nth = (int)T->np;
+  if (T->nhcs < nth) {
+    ins_hexcache *h = ins_realloc(T->hcs, (size_t)nth * sizeof *h);
+    if (!h) return false;
+    T->hcs = h;
+    for (; T->nhcs < nth; T->nhcs++)
+      if (ins_hexcache_init(&ctx->err, &T->hcs[T->nhcs], 1024) != INS_OK) return false;
+  }
+  ins_err *errs = ins_calloc((size_t)nth, sizeof *errs);
+  ins_status *sts = ins_calloc((size_t)nth, sizeof *sts);
+  if (!errs || !sts) {
+    ins_free(errs);
+    ins_free(sts);
+    return false;
+  }
+#pragma omp parallel num_threads(nth)
+  {
+    int tid = omp_get_thread_num();
+    ins_flowfield ft = *f;
+    ft.cache = &T->hcs[tid];
+    ins_hexcache_reset(ft.cache);
+    step_ctx sc = {T, &ft, &errs[tid], &sts[tid]};
+#pragma omp for schedule(dynamic, 1)
+    for (int64_t i = 0; i < T->np; i++) {
+      ins_particle *p = &T->P[i];
+      if (p->status != INS_PT_ALIVE || sts[tid] != INS_OK) continue;
+      int64_t slot;
+      int r = ins_particle_advance(&ft, p, t_end, dt_max, &slot, on_stream_step, &sc);
+      if (r == INS_PT_DONE) p->status = INS_PT_STOPPED;
+      if (r == INS_PT_REMOTE) p->status = INS_PT_LEFT; /* no remote faces on one rank */
+    }
+  }
+  for (int k = 0; k < nth; k++)
+    if (sts[k] != INS_OK && T->err == INS_OK) {
+      ctx->err = errs[k];
+      T->err = sts[k];
+    }
+  ins_free(errs);
+  ins_free(sts);
+  return true;
+#else
+  (void)T;
+  (void)f;
+  (void)t_end;
+  (void)dt_max;
+  return false;
+#endif
+}
+
 static int64_t advance_local(trace *T, const ins_flowfield *f, double t_end, double dt_max,
                              outbox *out) {
   ins_context ctx = T->ctx;
   const ins_seva *s = &ctx->seva;
-  step_ctx sc = {T, f};
+  step_ctx sc = {T, f, &ctx->err, &T->err};
+  if (advance_threads(T, f, t_end, dt_max)) return 0;
   int64_t sent = 0;
   for (int64_t i = 0; i < T->np && T->err == INS_OK;) {
     ins_particle *p = &T->P[i];
@@ -1251,6 +1321,8 @@ static void tr_destroy(ins_extract *ex) {
   ins_free(T->bfs);
   ins_free(T->seed_h);
   ins_hexcache_free(&T->hc);
+  for (int i = 0; i < T->nhcs; i++) ins_hexcache_free(&T->hcs[i]);
+  ins_free(T->hcs);
   ins_free(T->fl);
   ins_loc_free(&T->loc);
   ins_free(T);
