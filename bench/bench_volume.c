@@ -64,11 +64,12 @@ typedef struct mesh_data {
   double *f, *f2, *g;
 } mesh_data;
 
-static ins_context make_context(const mesh_data *md, int threads, const char *extracts) {
+static ins_context make_context_ext(const mesh_data *md, int threads, const char *extracts,
+                                    bool coords_static, long every) {
   char cfg[2048];
-  snprintf(cfg, sizeof cfg, "output: {dir: /tmp/insitu_bench_out, every: 1000000000}\n"
+  snprintf(cfg, sizeof cfg, "output: {dir: /tmp/insitu_bench_out, every: %ld}\n"
                             "extracts:\n%s",
-           extracts);
+           every, extracts);
   ins_options o = {0};
   o.config_text = cfg;
   o.threads = threads;
@@ -77,14 +78,33 @@ static ins_context make_context(const mesh_data *md, int threads, const char *ex
   if (st) die(ctx, st, "create");
   int blk;
   if ((st = ins_mesh_set_coords(ctx, md->b.n_nodes, INS_FLOAT64, md->b.xyz)) ||
+      (st = ins_mesh_set_coords_static(ctx, coords_static)) ||
       (st = ins_mesh_add_block(ctx, 1, INS_HEX8, md->b.n_hex, INS_INT64, md->b.conn, 0, &blk)) ||
       (st = ins_field_nodal(ctx, "f", INS_SCALAR, INS_FLOAT64, md->f)) ||
       (st = ins_field_nodal(ctx, "f2", INS_SCALAR, INS_FLOAT64, md->f2)) ||
       (st = ins_field_element(ctx, "g", blk, INS_SCALAR, INS_FLOAT64, md->g)))
     die(ctx, st, "mesh");
-  /* step 1: commit (validation, SEVA); nothing is due at this step */
+  /* step 1: commit (validation, SEVA); nothing is due at this step unless every = 1 */
   if ((st = ins_execute(ctx, 1, 0.0))) die(ctx, st, "commit");
   return ctx;
+}
+
+static ins_context make_context(const mesh_data *md, int threads, const char *extracts) {
+  return make_context_ext(md, threads, extracts, false, 1000000000);
+}
+
+/* Best per-step time of ins_execute() for a context whose extracts are due at
+ * every step (run, normals, fields and the .vtp/.pvtp/.pvd files). */
+static double execute_best(ins_context ctx, int repeat) {
+  double best = 1e30;
+  for (int r = 0; r < repeat; r++) {
+    double t0 = ins_now();
+    ins_status st = ins_execute(ctx, 2 + r, 0.1 * (2 + r));
+    double t = ins_now() - t0;
+    if (st) die(ctx, st, "execute");
+    best = fmin(best, t);
+  }
+  return best;
 }
 
 static double run_best(ins_context ctx, ins_extract *ex, int repeat) {
@@ -240,6 +260,35 @@ int main(int argc, char **argv) {
         t_thr = fmin(t_thr, ins_now() - t0);
         ins_context_destroy(&c2);
       }
+      /* The cut with static coordinates: the first run cuts, the later ones
+       * keep the geometry and re-interpolate f2 (what a step costs then). */
+      char one[512];
+      snprintf(one, sizeof one,
+               "  cut: {type: cutplane, point: [%.17g, %.17g, %.17g], normal: [%.17g, %.17g, "
+               "%.17g], fields: [f2], every: 1000000000}\n",
+               C[0], C[1], C[2], N[0], N[1], N[2]);
+      ins_context cs = make_context_ext(&md, threads, one, true, 1000000000);
+      t0 = ins_now();
+      if ((st = cs->extracts[0].ops->run(cs, &cs->extracts[0]))) die(cs, st, "cut");
+      double t_cut_first = ins_now() - t0;
+      double t_cut_kept = run_best(cs, &cs->extracts[0], repeat);
+      ins_context_destroy(&cs);
+      /* ins_execute per step with the extract due at every step (files written) */
+      snprintf(one, sizeof one,
+               "  iso: {type: isosurface, field: f, values: [%.17g], fields: [f2], every: 1}\n", R);
+      cs = make_context_ext(&md, threads, one, true, 1);
+      double t_exec_iso = execute_best(cs, repeat);
+      ins_context_destroy(&cs);
+      snprintf(one, sizeof one,
+               "  cut: {type: cutplane, point: [%.17g, %.17g, %.17g], normal: [%.17g, %.17g, "
+               "%.17g], fields: [f2], every: 1}\n",
+               C[0], C[1], C[2], N[0], N[1], N[2]);
+      cs = make_context_ext(&md, threads, one, false, 1);
+      double t_exec_cut = execute_best(cs, repeat);
+      ins_context_destroy(&cs);
+      cs = make_context_ext(&md, threads, one, true, 1);
+      double t_exec_cut_kept = execute_best(cs, repeat);
+      ins_context_destroy(&cs);
       bu_emit("isosurface", ne, threads, t_iso, v_c3, "vtkContour3DLinearGrid(merge,normals,f2)");
       bu_emit("isosurface", ne, threads, t_iso, v_c3b, "vtkContour3DLinearGrid(defaults)");
       bu_emit("isosurface", ne, threads, t_iso, v_cf, "vtkContourFilter");
@@ -247,6 +296,14 @@ int main(int argc, char **argv) {
               "vtkContour3DLinearGrid(defaults)");
       bu_emit("cutplane", ne, threads, t_cut, v_cut, "vtkCutter");
       bu_emit("cutplane", ne, threads, t_cut, v_pc, "vtkPlaneCutter");
+      bu_emit("cutplane(static coords, first)", ne, threads, t_cut_first, v_cut, "vtkCutter");
+      bu_emit("cutplane(static coords, kept, per step)", ne, threads, t_cut_kept, v_cut,
+              "vtkCutter");
+      bu_emit("ins_execute(isosurface+files)", ne, threads, t_exec_iso, v_c3,
+              "vtkContour3DLinearGrid(merge,normals,f2)");
+      bu_emit("ins_execute(cutplane+files)", ne, threads, t_exec_cut, v_cut, "vtkCutter");
+      bu_emit("ins_execute(cutplane kept+files)", ne, threads, t_exec_cut_kept, v_cut,
+              "vtkCutter");
       bu_emit("threshold_surface(full)", ne, threads, t_thr, v_thr,
               "vtkThreshold+vtkDataSetSurfaceFilter");
       bu_emit("threshold_surface(rerun,unchanged)", ne, threads, t_thr_again, v_thr,

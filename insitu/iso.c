@@ -71,6 +71,7 @@ void ins_iso_free(ins_iso *iso) {
     for (int c = 0; c < INS_ISO_MAX_THREADS; c++) ins_iso_free(&iso->loc[c]);
   ins_free(iso->loc);
   ins_free(iso->map);
+  ins_free(iso->gacc);
   memset(iso, 0, sizeof *iso);
 }
 
@@ -108,43 +109,63 @@ typedef struct pass {
   const ins_mesh *m;
 } pass;
 
+static inline uint64_t key_hash(uint64_t key, int32_t tag) {
+  uint64_t k = key * 0x9E3779B97F4A7C15ull + (uint64_t)(uint32_t)tag * 0xD6E8FEB86659FD93ull;
+  k ^= k >> 32;
+  k *= 0xBF58476D1CE4E5B9ull;
+  return k ^ (k >> 29);
+}
+
 /* Insert vertex i (known absent) into the table. */
 static void hash_put(ins_iso *iso, int64_t i) {
   const ins_iso_vert *v = &iso->v[i];
-  uint64_t mask = (uint64_t)iso->hcap - 1, h = hash3(v->a, v->b, v->tag) & mask;
+  uint64_t key = (uint64_t)v->a << 32 | (uint64_t)v->b;
+  uint64_t mask = (uint64_t)iso->hcap - 1, h = key_hash(key, v->tag) & mask;
   while (iso->hash[h].id) h = (h + 1) & mask;
-  iso->hash[h] = (ins_iso_slot){v->a, v->b, v->tag, i + 1};
+  iso->hash[h] = (ins_iso_key){key, (int32_t)(i + 1), v->tag};
 }
 
-/* Vertex on mesh edge (a, b) at level tag: found or appended (*isnew).  The
- * table holds the keys, so a lookup touches one cache line. */
+/* Append a zeroed vertex (and its zeroed gradient sum). */
+static ins_status vnew(ins_err *e, ins_iso *iso, int64_t *id) {
+  INS_CHECK(e, iso->nv < INT32_MAX - 1, INS_ERR_ARG,
+            "isosurface: more than 2^31 vertices on one rank");
+  if (iso->nv >= iso->vcap)
+    INS_TRY(ins_reserve(e, (void **)&iso->v, &iso->vcap, iso->nv + 1, sizeof *iso->v));
+  if (iso->nv >= iso->gacc_cap)
+    INS_TRY(ins_reserve(e, (void **)&iso->gacc, &iso->gacc_cap, iso->nv + 1, 3 * sizeof(double)));
+  *id = iso->nv++;
+  memset(&iso->v[*id], 0, sizeof *iso->v);
+  memset(&iso->gacc[3 * *id], 0, 3 * sizeof(double));
+  return INS_OK;
+}
+
+/* Vertex on mesh edge (a, b) at level tag: found or appended (*isnew).  A
+ * slot is 16 bytes, so the table of a pass stays in cache. */
 static ins_status vertex(pass *ps, int64_t a, int64_t b, int32_t tag, int64_t *id, bool *isnew) {
   ins_iso *iso = ps->iso;
+  uint64_t key = (uint64_t)a << 32 | (uint64_t)b;
   uint64_t mask = (uint64_t)iso->hcap - 1;
-  uint64_t h = hash3(a, b, tag) & mask;
+  uint64_t h = key_hash(key, tag) & mask;
   for (;;) {
-    const ins_iso_slot *sl = &iso->hash[h];
+    const ins_iso_key *sl = &iso->hash[h];
     if (!sl->id) break;
-    if (sl->a == a && sl->b == b && sl->tag == tag) {
+    if (sl->key == key && sl->tag == tag) {
       *id = sl->id - 1;
       *isnew = false;
       return INS_OK;
     }
     h = (h + 1) & mask;
   }
-  if (iso->nv >= iso->vcap)
-    INS_TRY(ins_reserve(ps->e, (void **)&iso->v, &iso->vcap, iso->nv + 1, sizeof *iso->v));
-  ins_iso_vert *v = &iso->v[iso->nv];
-  memset(v, 0, sizeof *v);
+  INS_TRY(vnew(ps->e, iso, id));
+  ins_iso_vert *v = &iso->v[*id];
   v->a = a;
   v->b = b;
   v->tag = tag;
-  iso->hash[h] = (ins_iso_slot){a, b, tag, iso->nv + 1};
-  *id = iso->nv++;
+  iso->hash[h] = (ins_iso_key){key, (int32_t)(*id + 1), tag};
   *isnew = true;
   if (2 * ++ps->used > iso->hcap) {
     int64_t cap = iso->hcap * 2;
-    ins_iso_slot *nh = ins_calloc((size_t)cap, sizeof *nh);
+    ins_iso_key *nh = ins_calloc((size_t)cap, sizeof *nh);
     INS_CHECK(ps->e, nh, INS_ERR_NOMEM, "isosurface: out of memory growing the vertex table");
     ins_free(iso->hash);
     iso->hash = nh;
@@ -234,10 +255,9 @@ static ins_status triangulate(pass *ps, const int64_t *loop, const int *lmask, i
   }
   INS_TRY(ins_reserve(ps->e, (void **)&iso->cen, &iso->cen_cap, iso->ncen + nl + 1,
                       sizeof *iso->cen));
-  INS_TRY(ins_reserve(ps->e, (void **)&iso->v, &iso->vcap, iso->nv + 1, sizeof *iso->v));
-  int64_t c = iso->nv++;
+  int64_t c;
+  INS_TRY(vnew(ps->e, iso, &c));
   ins_iso_vert *v = &iso->v[c];
-  memset(v, 0, sizeof *v);
   v->a = -1;
   v->b = iso->ncen;
   v->tag = tag;
@@ -285,13 +305,14 @@ static ins_status cut_hex(pass *ps, const hexcut *hc, const int64_t nd[8], const
     bool isnew;
     INS_TRY(vertex(ps, nd[la], nd[lb], tag, &eid[k], &isnew));
     ins_iso_vert *v = &ps->iso->v[eid[k]];
+    double *vg = &ps->iso->gacc[3 * eid[k]];
     double xi[3], t = d[la] / (d[la] - d[lb]);
     if (isnew) {
       v->t = t;
       for (int c = 0; c < 3; c++) v->p[c] = x[la][c] + t * (x[lb][c] - x[la][c]);
     }
     if (grad) { /* a known constant gradient (cut planes): no Jacobian solve */
-      for (int c = 0; c < 3; c++) v->g[c] += grad[c];
+      for (int c = 0; c < 3; c++) vg[c] += grad[c];
       continue;
     }
     for (int c = 0; c < 3; c++) xi[c] = hex_xi[la][c] + t * (hex_xi[lb][c] - hex_xi[la][c]);
@@ -307,7 +328,7 @@ static ins_status cut_hex(pass *ps, const hexcut *hc, const int64_t nd[8], const
                  J[0][1] * (J[1][0] * J[2][2] - J[1][2] * J[2][0]) +
                  J[0][2] * (J[1][0] * J[2][1] - J[1][1] * J[2][0]);
     if (solve3(J, det, gxi, g))
-      for (int c = 0; c < 3; c++) v->g[c] += g[c];
+      for (int c = 0; c < 3; c++) vg[c] += g[c];
   }
   /* Orientation of the hex: an inverted (mirrored) hex reverses its loops. */
   bool flip = centre_det(x) < 0;
@@ -590,14 +611,15 @@ static ins_status cut_hex_table(pass *ps, const topo *tp, const int64_t nd[8], c
     }
     bool isnew;
     INS_TRY(vertex(ps, nd[la], nd[lb], tag, &vid[k], &isnew));
-    ins_iso_vert *v = &iso->v[vid[k]];
+    double *vg = &iso->gacc[3 * vid[k]];
     double t = d[la] / (d[la] - d[lb]);
     if (isnew) {
+      ins_iso_vert *v = &iso->v[vid[k]];
       v->t = t;
       for (int c = 0; c < 3; c++) v->p[c] = x[la][c] + t * (x[lb][c] - x[la][c]);
     }
     if (grad) {
-      for (int c = 0; c < 3; c++) v->g[c] += grad[c];
+      for (int c = 0; c < 3; c++) vg[c] += grad[c];
       continue;
     }
     double xi[3];
@@ -622,9 +644,9 @@ static ins_status cut_hex_table(pass *ps, const topo *tp, const int64_t nd[8], c
     double c20 = J[0][1] * J[1][2] - J[0][2] * J[1][1], c21 = J[0][2] * J[1][0] - J[0][0] * J[1][2],
            c22 = J[0][0] * J[1][1] - J[0][1] * J[1][0];
     double inv = 1.0 / det, g0 = J[0][3], g1 = J[1][3], g2 = J[2][3];
-    v->g[0] += (c00 * g0 + c10 * g1 + c20 * g2) * inv;
-    v->g[1] += (c01 * g0 + c11 * g1 + c21 * g2) * inv;
-    v->g[2] += (c02 * g0 + c12 * g1 + c22 * g2) * inv;
+    vg[0] += (c00 * g0 + c10 * g1 + c20 * g2) * inv;
+    vg[1] += (c01 * g0 + c11 * g1 + c21 * g2) * inv;
+    vg[2] += (c02 * g0 + c12 * g1 + c22 * g2) * inv;
   }
   int64_t cid[4];
   if (tp->ncen) {
@@ -634,11 +656,9 @@ static ins_status cut_hex_table(pass *ps, const topo *tp, const int64_t nd[8], c
     const uint8_t *cl = tp->cen;
     for (int j = 0; j < tp->ncen; j++) {
       int nl = tp->cen_n[j];
-      if (iso->nv >= iso->vcap)
-        INS_TRY(ins_reserve(ps->e, (void **)&iso->v, &iso->vcap, iso->nv + 1, sizeof *iso->v));
-      int64_t c = iso->nv++;
+      int64_t c;
+      INS_TRY(vnew(ps->e, iso, &c));
       ins_iso_vert *v = &iso->v[c];
-      memset(v, 0, sizeof *v);
       v->a = -1;
       v->b = iso->ncen;
       v->tag = tag;
@@ -779,7 +799,11 @@ static ins_status scan(ins_err *e, ins_iso *iso, int slot, const ins_block *b, i
     if (iso->nhit[slot] == iso->hit_cap[slot])
       INS_TRY(ins_reserve(e, (void **)&iso->hit[slot], &iso->hit_cap[slot], iso->nhit[slot] + 1,
                           sizeof **iso->hit));
-    iso->hit[slot][iso->nhit[slot]++] = (ins_iso_hit){k, bi, cross};
+    ins_iso_hit *h = &iso->hit[slot][iso->nhit[slot]++];
+    h->elem = k;
+    h->block = bi;
+    h->cross = cross;
+    for (int j = 0; j < 8; j++) h->nd[j] = (uint32_t)nd[j];
   }
   return INS_OK;
 }
@@ -804,21 +828,19 @@ typedef struct cutjob {
 /* Cut the hexes of one hit list into the vertices/triangles of ps->iso. */
 static ins_status cut_hits(pass *ps, const cutjob *j, const ins_iso_hit *hits, int64_t nhit) {
   const ins_mesh *m = j->m;
-  const ins_block *b = j->b;
   const ins_view *scalar = j->scalar;
   for (int64_t q = 0; q < nhit; q++) {
     const ins_iso_hit *hit = &hits[q];
     int64_t nd[8];
     if (q + 8 < nhit) { /* the corners of a later hex: random nodes, far apart */
-      hex_nodes(b, hits[q + 8].elem, nd);
+      const uint32_t *pn = hits[q + 8].nd;
       for (int k = 0; k < 8; k++) {
-        __builtin_prefetch((const char *)m->x.data + nd[k] * m->x.stride);
-        if (!j->plane) __builtin_prefetch((const char *)scalar->data + nd[k] * scalar->stride);
+        __builtin_prefetch((const char *)m->x.data + (int64_t)pn[k] * m->x.stride);
+        if (!j->plane)
+          __builtin_prefetch((const char *)scalar->data + (int64_t)pn[k] * scalar->stride);
       }
     }
-    if (q + 16 < nhit)
-      __builtin_prefetch((const char *)b->conn.data + hits[q + 16].elem * 8 * b->conn.stride);
-    hex_nodes(b, hit->elem, nd);
+    for (int k = 0; k < 8; k++) nd[k] = hit->nd[k];
     double x[8][3], val[8];
     if (j->xyz)
       for (int k = 0; k < 8; k++) j->xyz(j->xyz_user, nd[k], x[k]);
@@ -889,13 +911,12 @@ static ins_status merge_local(pass *ps, ins_iso *loc) {
         v->t = lv->t;
         memcpy(v->p, lv->p, sizeof v->p);
       }
-      for (int c = 0; c < 3; c++) v->g[c] += lv->g[c];
+      for (int c = 0; c < 3; c++) iso->gacc[3 * id + c] += loc->gacc[3 * i + c];
     } else {
       const int64_t *cl = loc->cen + lv->b;
       INS_TRY(ins_reserve(ps->e, (void **)&iso->cen, &iso->cen_cap, iso->ncen + cl[0] + 1,
                           sizeof *iso->cen));
-      INS_TRY(ins_reserve(ps->e, (void **)&iso->v, &iso->vcap, iso->nv + 1, sizeof *iso->v));
-      id = iso->nv++;
+      INS_TRY(vnew(ps->e, iso, &id));
       iso->v[id] = *lv;
       iso->v[id].b = iso->ncen;
       iso->cen[iso->ncen++] = cl[0];
@@ -917,6 +938,8 @@ ins_status ins_iso_levels(ins_err *e, ins_iso *iso, const ins_mesh *m, const ins
                           ins_xyz_fn xyz, void *xyz_user, int threads) {
   INS_CHECK(e, nlev >= 0 && (nlev == 0 || lev), INS_ERR_ARG, "isosurface: bad level list");
   if (nlev == 0 || m->n_nodes == 0 || m->n_hex == 0) return INS_OK;
+  INS_CHECK(e, (uint64_t)m->n_nodes <= UINT32_MAX, INS_ERR_ARG,
+            "isosurface: more than 2^32 nodes on one rank (%lld)", (long long)m->n_nodes);
   int nth = 1;
   (void)threads;
 #ifdef _OPENMP
@@ -984,6 +1007,7 @@ ins_status ins_iso_levels(ins_err *e, ins_iso *iso, const ins_mesh *m, const ins
       else
         for (int c = 0; c < nc; c++) INS_TRY(merge_local(&ps, &iso->loc[c]));
     }
+    for (int64_t i = ps.first; i < iso->nv; i++) memcpy(iso->v[i].g, &iso->gacc[3 * i], 3 * sizeof(double));
   }
   return INS_OK;
 }

@@ -38,11 +38,21 @@ typedef struct ins_iso_slot {
   int64_t id; /* vertex index + 1, 0 = empty */
 } ins_iso_slot;
 
+/* A slot of the kernel's vertex table: key = a << 32 | b (local node
+ * indices, so a rank holds fewer than 2^32 nodes), the level tag, and the
+ * vertex index + 1 (0 = empty). */
+typedef struct ins_iso_key {
+  uint64_t key;
+  int32_t id;
+  int32_t tag;
+} ins_iso_key;
+
 /* An intersected hex found by the scan: block, element, levels crossed. */
 typedef struct ins_iso_hit {
   int64_t elem;
   int32_t block;
   int32_t cross; /* bit j: level j of the pass */
+  uint32_t nd[8]; /* its local nodes (the cut does not read the connectivity again) */
 } ins_iso_hit;
 
 #define INS_ISO_MAX_THREADS 64
@@ -54,7 +64,7 @@ typedef struct ins_iso {
   ins_iso_vert *v;
   int64_t nt, tcap;
   ins_iso_tri *t;
-  ins_iso_slot *hash; /* open addressing on (a, b, tag) */
+  ins_iso_key *hash; /* open addressing on (a, b, tag) */
   int64_t hcap;   /* power of two */
   ins_iso_hit *hit[INS_ISO_MAX_THREADS]; /* per-thread scan results */
   int64_t nhit[INS_ISO_MAX_THREADS], hit_cap[INS_ISO_MAX_THREADS];
@@ -65,6 +75,9 @@ typedef struct ins_iso {
   int64_t *cen;   /* centroid vertex lists (see ins_iso_vert) */
   int64_t ncen, cen_cap;
   struct ins_iso *loc; /* per-thread partial cuts (INS_ISO_MAX_THREADS), or NULL */
+  double *gacc;        /* 3 per vertex: the gradient sums while cutting (copied to v[].g at
+                          the end of a pass: a small hot array instead of the records) */
+  int64_t gacc_cap;
   int64_t *map;        /* local -> global vertex, while merging a partial cut */
   int64_t map_cap;
   const double *grad;  /* set by the caller when the scalar's gradient is this constant
