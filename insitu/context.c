@@ -4,6 +4,7 @@
  * in a collective that another rank skipped. */
 #include "internal.h"
 #include "render.h" /* scene hooks: ins_scenes_parse/execute/finish/free */
+#include "writer.h"
 #include <limits.h>
 #include <stdlib.h>
 #include <unistd.h>
@@ -68,12 +69,13 @@ static ins_status parse_config(ins_context ctx, const ins_options *o) {
   ins_cfg_node *out = ins_cfg_get(root, "output");
   const char *dir = "insitu_out";
   long every = 1, maxf = 3, threads = 0;
-  bool compress = true;
+  bool compress = true, async = false;
   if (out) {
     if (out->kind != INS_CFG_MAP) return ins_cfg_error(e, cfg, out, "expected a map");
     INS_TRY(ins_cfg_string(e, cfg, out, "dir", dir, &dir));
     INS_TRY(ins_cfg_int(e, cfg, out, "every", 1, 1, 1000000000, &every));
     INS_TRY(ins_cfg_bool(e, cfg, out, "compress", true, &compress));
+    INS_TRY(ins_cfg_bool(e, cfg, out, "async", false, &async));
     INS_TRY(ins_cfg_int(e, cfg, out, "max_failures", 3, 1, 1000000, &maxf));
     INS_TRY(ins_cfg_int(e, cfg, out, "threads", 0, 0, 1024, &threads));
   }
@@ -89,6 +91,7 @@ static ins_status parse_config(ins_context ctx, const ins_options *o) {
   snprintf(ctx->out_dir, sizeof ctx->out_dir, "%s", dir);
   ctx->every = every;
   ctx->compress = compress;
+  ctx->async = async;
   ctx->max_failures = (int)maxf;
   ctx->threads = o->threads > 0 ? o->threads : (int)threads;
   if (ctx->threads <= 0) {
@@ -170,6 +173,8 @@ ins_status ins_context_create_ext(MPI_Comm comm, const ins_options *opts, ins_co
   ins_status st = INS_OK;
   if (o.fields) st = copy_declared(ctx, o.fields);
   if (st == INS_OK) st = parse_config(ctx, &o);
+  /* the writer thread: 16 jobs or 512 MiB of queued geometry at most */
+  if (st == INS_OK && ctx->async) st = ins_writer_create(&ctx->err, 16, (int64_t)512 << 20, &ctx->writer);
   return ins_agree(ctx, st, "context creation");
 }
 
@@ -271,6 +276,7 @@ static ins_status commit(ins_context ctx) {
   INS_TRY(ins_agree(ctx, ins_seva_exchange_remote(ctx, ctx->st.act, ctx->st.remote_act),
                     "partition activity exchange"));
   ins_seva_state_full(&ctx->seva, &ctx->st);
+  ctx->act_version++;
   st = INS_OK;
   for (int i = 0; i < ctx->n_extracts && st == INS_OK; i++) {
     ins_extract *ex = &ctx->extracts[i];
@@ -348,7 +354,10 @@ static ins_status update_remote(ins_context ctx) {
       ctx->changed_remote[nc++] = k;
       ctx->st.remote_act[k] = ctx->remote_tmp[k];
     }
-  if (nc) ins_seva_state_update_remote(&ctx->seva, &ctx->st, ctx->changed_remote, nc);
+  if (nc) {
+    ins_seva_state_update_remote(&ctx->seva, &ctx->st, ctx->changed_remote, nc);
+    ctx->act_version++;
+  }
   return INS_OK;
 }
 
@@ -365,6 +374,7 @@ static ins_status resync_activity(ins_context ctx) {
   INS_TRY(ins_agree(ctx, ins_seva_exchange_remote(ctx, ctx->st.act, ctx->st.remote_act),
                     "partition activity exchange"));
   ins_seva_state_full(&ctx->seva, &ctx->st);
+  ctx->act_version++;
   return INS_OK;
 }
 
@@ -372,6 +382,7 @@ static ins_status activity_phase(ins_context ctx) {
   double t0 = ins_now();
   int64_t nh = 0, ns = 0;
   ins_status st = detect_changes(ctx, &nh, &ns);
+  if (nh || ns) ctx->act_version++; /* also after a partial failure: caches must not trust it */
   if (st == INS_OK && (nh || ns))
     ins_seva_state_update(&ctx->seva, &ctx->st, ctx->changed_hex, nh, ctx->changed_shell, ns);
   /* One reduction tells every rank whether all went well, whether any rank's
@@ -403,16 +414,21 @@ static ins_status activity_phase(ins_context ctx) {
 static ins_status run_extract(ins_context ctx, ins_extract *ex) {
   double t0 = ins_now();
   int64_t b0 = ctx->stats.bytes_written;
+  ex->unchanged = false;
   ins_status st = ex->ops->collective ? ex->ops->run(ctx, ex)
                                       : ins_agree(ctx, ex->ops->run(ctx, ex), ex->name);
   if (ex->ops->collective) st = ins_agree(ctx, st, ex->name);
+  double t1 = ins_now();
   if (st == INS_OK && ex->ops->writes_vtk) st = ins_vtk_write_step(ctx, ex);
-  ex->seconds += ins_now() - t0;
+  double t2 = ins_now();
+  ex->t_compute += t1 - t0;
+  ex->t_write += t2 - t1;
+  ex->seconds += t2 - t0;
   ex->bytes += ctx->stats.bytes_written - b0;
   ex->cells = ins_pd_ncells(&ex->pd);
   /* Failures in a row count: a disk that was full for a while does not switch
    * an extract off for the rest of the run once it works again. */
-  if (st == INS_OK) ex->failures = 0;
+  if (st == INS_OK && !(ctx->writer && ex->ops->writes_vtk)) ex->failures = 0; /* async: at the poll */
   if (st != INS_OK) {
     ex->failures++;
     if (ex->failures >= ctx->max_failures) {
@@ -450,6 +466,10 @@ ins_status ins_execute(ins_context ctx, int64_t step, double time) {
   }
   bool wrote = false;
   ins_err first = {0};
+  if (ctx->writer) { /* writes of earlier steps that finished (or failed) meanwhile */
+    result = ins_vtk_async_poll(ctx, false);
+    if (result != INS_OK) first = ctx->err;
+  }
   for (int i = 0; i < ctx->n_extracts; i++) {
     ins_extract *ex = &ctx->extracts[i];
     if (ex->disabled || ex->every <= 0 || step % ex->every != 0) continue;
@@ -475,10 +495,22 @@ ins_status ins_execute(ins_context ctx, int64_t step, double time) {
 
 const char *ins_last_error(ins_context ctx) { return ctx ? ctx->err.msg : "no context"; }
 
+/* Bytes the writer thread wrote for extract ex so far (waits for it first, so
+ * the figures are complete; local, no MPI). */
+static int64_t async_bytes(ins_context ctx, const ins_extract *ex) {
+  if (!ctx->writer) return 0;
+  ins_writer_drain(ctx->writer);
+  ins_writer_lock(ctx->writer);
+  int64_t b = ex->bytes_async;
+  ins_writer_unlock(ctx->writer);
+  return b;
+}
+
 ins_status ins_get_stats(ins_context ctx, ins_stats *s) {
   if (!ctx || !s) return INS_ERR_ARG;
   *s = ctx->stats;
   s->n_extracts = ctx->n_extracts;
+  for (int i = 0; i < ctx->n_extracts; i++) s->bytes_written += async_bytes(ctx, &ctx->extracts[i]);
   return INS_OK;
 }
 
@@ -490,7 +522,7 @@ ins_status ins_get_extract_stats(ins_context ctx, int i, const char **name, doub
   const ins_extract *ex = &ctx->extracts[i];
   if (name) *name = ex->name;
   if (seconds) *seconds = ex->seconds;
-  if (bytes) *bytes = ex->bytes;
+  if (bytes) *bytes = ex->bytes + async_bytes(ctx, ex);
   if (cells) *cells = ex->cells;
   return INS_OK;
 }
@@ -498,9 +530,33 @@ ins_status ins_get_extract_stats(ins_context ctx, int i, const char **name, doub
 ins_status ins_context_destroy(ins_context *pctx) {
   if (!pctx || !*pctx) return INS_OK;
   ins_context ctx = *pctx;
-  ins_status result = ins_scenes_finish(ctx); /* scene.c: close recorders (rank 0) */
+  ins_status result = INS_OK;
+  if (ctx->writer) { /* the last steps: wait for them, list them, report their errors */
+    result = ins_vtk_async_poll(ctx, true);
+  }
+  ins_writer_destroy(&ctx->writer);
+  if (ctx->verbose >= 2 && ctx->rank == 0)
+    for (int i = 0; i < ctx->n_extracts; i++) {
+      const ins_extract *ex = &ctx->extracts[i];
+      int64_t n = ex->n_written + ex->n_reused;
+      if (n == 0) continue;
+      fprintf(stderr,
+              "insitu: extract '%s': %lld outputs (%lld reusing earlier files), per output %.4f s "
+              "compute, %.4f s write%s; per file written %.4f s encode+compress, %.4f s file "
+              "output%s\n",
+              ex->name, (long long)n, (long long)ex->n_reused, ex->t_compute / (double)n,
+              ex->t_write / (double)n, ctx->async ? " (hand-off to the writer thread)" : "",
+              ex->n_written ? ex->t_encode / (double)ex->n_written : 0.0,
+              ex->n_written ? ex->t_io / (double)ex->n_written : 0.0,
+              ctx->async ? " (on the writer thread)" : "");
+    }
+  ins_status sst = ins_scenes_finish(ctx); /* scene.c: close recorders (rank 0) */
+  if (result == INS_OK) result = sst;
   ins_scenes_free(ctx);
-  for (int i = 0; i < ctx->n_extracts; i++) ins__extract_free(&ctx->extracts[i]);
+  for (int i = 0; i < ctx->n_extracts; i++) {
+    ins_vtk_async_free(&ctx->extracts[i]);
+    ins__extract_free(&ctx->extracts[i]);
+  }
   ins_free(ctx->extracts);
   free_seva(ctx);
   ins__fields_free(ctx);

@@ -366,12 +366,19 @@ typedef struct edges_priv {
   const ins_extract *src;
   ins_polydata surf;        /* the external surface, when there is no source */
   ins_seam seam;
+  /* Cache of the mesh's edges (no source, no fields, no displacement, fixed
+   * coordinates): valid while the SEVA state and the coordinate views stay. */
+  bool cached;
+  uint64_t act_version;
+  const void *vis, *x, *y, *z;
+  ins_polydata out;
 } edges_priv;
 
 static void edges_destroy(ins_extract *ex) {
   edges_priv *p = ex->priv;
   if (!p) return;
   ins_pd_free(&p->surf);
+  ins_pd_free(&p->out);
   ins_seam_free(&p->seam);
   ins_free(p);
   ex->priv = NULL;
@@ -408,6 +415,19 @@ static ins_status edges_parse(ins_context ctx, ins_extract *ex, ins_cfg_node *no
 static ins_status edges_run_extract_body(ins_context ctx, ins_extract *ex) {
   edges_priv *p = ex->priv;
   const ins_extract *geo = p->src ? p->src : ex;
+  /* The mesh's edges change only with the activity (the SEVA state) or the
+   * coordinates: reuse the last result while neither can have changed. */
+  const ins_mesh *m = &ctx->mesh;
+  bool cacheable = !p->src && ex->nfields == 0 && m->coords_static &&
+                   !(ex->displacement_field && ex->displacement_scale != 0.0);
+  if (cacheable && p->cached && p->act_version == ctx->act_version && p->vis == ctx->st.vis &&
+      p->x == m->x.data && p->y == m->y.data && p->z == m->z.data) {
+    ins_status st = &ex->pd == &p->out ? INS_OK : ins_pd_copy(&ctx->err, &ex->pd, &p->out);
+    if (st == INS_OK) ex->unchanged = true;
+    return st;
+  }
+  p->cached = false;
+  ex->pd_version++;
   const ins_polydata *in = p->src ? &p->src->pd : &p->surf;
   if (!p->src) {
     INS_TRY(ins_surface_build(ctx, ex, &ctx->st, NULL, &p->surf, 180.0));
@@ -417,7 +437,17 @@ static ins_status edges_run_extract_body(ins_context ctx, ins_extract *ex) {
   if (geo->displacement_field && geo->displacement_scale != 0.0)
     INS_TRY(ins_field_resolve(ctx, geo->displacement_field, &disp));
   INS_TRY(ins_seam_build(ctx, geo, disp, &p->seam));
-  return ins_pd_edges(&ctx->err, in, p->angle, p->boundary, &p->seam, &ex->pd);
+  INS_TRY(ins_pd_edges(&ctx->err, in, p->angle, p->boundary, &p->seam, &ex->pd));
+  if (cacheable) {
+    ins_err scratch = {0}; /* a failed cache copy only costs the next step a rebuild */
+    if (ins_pd_copy(&scratch, &p->out, &ex->pd) == INS_OK) {
+      p->cached = true;
+      p->act_version = ctx->act_version;
+      p->vis = ctx->st.vis;
+      p->x = m->x.data, p->y = m->y.data, p->z = m->z.data;
+    }
+  }
+  return INS_OK;
 }
 
 /* A failed run leaves no half-filled geometry behind. */

@@ -84,6 +84,7 @@ void ins__extract_free(ins_extract *ex) {
   ins_free(ex->fields);
   ins_free(ex->out_step);
   ins_free(ex->out_time);
+  ins_free(ex->out_file);
   ins_pd_free(&ex->pd);
   memset(ex, 0, sizeof *ex);
 }

@@ -264,6 +264,8 @@ static inline int64_t ins_pd_ncells(const ins_polydata *pd) {
 }
 /* Sum of polygon areas (fan triangulation of each polygon). */
 double ins_pd_area(const ins_polydata *pd);
+/* Copy src into dst, reusing dst's buffers (reset on failure). */
+ins_status ins_pd_copy(ins_err *e, ins_polydata *dst, const ins_polydata *src);
 
 /* ---------------------------------------------------------------- config */
 /* The YAML file becomes a tree of nodes that remember where they were.  Each
@@ -427,12 +429,26 @@ struct ins_extract {
   int64_t n_out, out_cap;
   int64_t *out_step;
   double *out_time;
+  int64_t *out_file;           /* entry i names the files of step out_file[i] */
+  /* reuse of unchanged output: run sets `unchanged` when ex->pd is identical to
+   * what the files of step file_step hold (have_files); the step is then
+   * listed in the .pvd with those files and nothing is written. */
+  bool unchanged;
+  bool have_files;
+  int64_t file_step;
+  uint64_t pd_version, file_version; /* content version of ex->pd (bumped by extracts
+                                        that set `unchanged`), and of the files */
+  struct ins_series_async *async; /* vtkio.c: steps queued on the asynchronous writer */
   /* figures */
   double seconds;
   int64_t bytes;
+  int64_t bytes_async;         /* written by the writer thread (under its lock) */
   int64_t cells;
   int failures;
   bool disabled;
+  double t_compute, t_write;   /* main thread: run, and write (or hand-off) */
+  double t_encode, t_io;       /* encoding+compression, file output (writer lock when async) */
+  int64_t n_written, n_reused; /* output steps written, and listed with earlier files */
 };
 
 ins_status ins__extract_parse(ins_context ctx, ins_extract *ex, ins_cfg_node *node);
@@ -474,6 +490,9 @@ struct ins_context_s {
   char out_dir[512];
   long every;                  /* output.every */
   bool compress;               /* output.compress (zlib) */
+  bool async;                  /* output.async: a background thread writes the files */
+  struct ins_writer *writer;   /* writer.h (NULL when synchronous) */
+  uint64_t act_version;        /* bumped whenever this rank's SEVA state changes */
   int max_failures;            /* output.max_failures: switch an extract off after N */
   int threads;
   int verbose;
@@ -532,8 +551,18 @@ ins_status ins_seva_exchange_remote(ins_context ctx, const uint8_t *act, uint8_t
 ins_status ins_seva_match_remote(ins_context ctx);
 
 /* Write ex->pd of every rank as .vtp files, rank 0's .pvtp and the .pvd series.
- * Collective. */
+ * Collective.  With output.async the pieces and the .pvtp are queued on the
+ * writer thread (a copy of ex->pd), and the step enters the .pvd once every
+ * rank has written it (ins_vtk_async_poll). */
 ins_status ins_vtk_write_step(ins_context ctx, ins_extract *ex);
+/* Asynchronous mode: collect the finished writes of every extract, agree with
+ * the other ranks which steps are complete everywhere, list those in the .pvd
+ * and report a failed write (once, by the call that learns of it).  `final`:
+ * wait for the writer to finish first and write the .pvd files synchronously
+ * (ins_context_destroy).  Collective. */
+ins_status ins_vtk_async_poll(ins_context ctx, bool final);
+/* Free an extract's asynchronous state (the writer must be idle). */
+void ins_vtk_async_free(ins_extract *ex);
 /* Kernel: one stand-alone .vtp (binary appended, optional zlib), atomically. */
 ins_status ins_vtp_write(ins_err *e, const char *path, const ins_polydata *pd, bool compress,
                          int64_t *bytes);

@@ -12,6 +12,7 @@ insitu_sources = files(
   'seva_mpi.c',
   'surface.c',
   'vtkio.c',
+  'writer.c',
   'extract.c',
   'context.c',
   'iso.c',
@@ -32,7 +33,7 @@ insitu_sources = files(
   'scene.c',
 )
 
-insitu_deps = [mpi_dep, yaml_dep, zlib_dep, m_dep, omp_dep]
+insitu_deps = [mpi_dep, yaml_dep, zlib_dep, m_dep, omp_dep, dependency('threads')]
 insitu_cargs = []
 foreach d : [['osmesa', osmesa_dep], ['exr', exr_dep], ['png', png_dep], ['freetype', freetype_dep]]
   if d[1].found()

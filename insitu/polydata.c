@@ -163,3 +163,59 @@ double ins_pd_area(const ins_polydata *pd) {
   }
   return area;
 }
+
+/* Copy src into dst (dst's buffers are reused when large enough, so a copy
+ * made every step does not allocate once the sizes settle).  On failure dst
+ * is reset (empty). */
+ins_status ins_pd_copy(ins_err *e, ins_polydata *dst, const ins_polydata *src) {
+  INS_CHECK(e, dst != src, INS_ERR_ARG, "ins_pd_copy: source and destination are the same");
+  ins_pd_reset(dst);
+  int64_t nl = src->nlines ? src->line_off[src->nlines] : 0;
+  int64_t np = src->npolys ? src->poly_off[src->npolys] : 0;
+  ins_status st = ins_pd_reserve_points(e, dst, src->npts);
+  if (st == INS_OK && src->nverts)
+    st = ins_reserve(e, (void **)&dst->vert_conn, &dst->vert_cap, src->nverts,
+                     sizeof *dst->vert_conn);
+  if (st == INS_OK && src->nlines)
+    st = ins_reserve(e, (void **)&dst->line_off, &dst->line_off_cap, src->nlines + 1,
+                     sizeof *dst->line_off);
+  if (st == INS_OK && nl)
+    st = ins_reserve(e, (void **)&dst->line_conn, &dst->line_conn_cap, nl, sizeof *dst->line_conn);
+  if (st == INS_OK && src->npolys)
+    st = ins_reserve(e, (void **)&dst->poly_off, &dst->poly_off_cap, src->npolys + 1,
+                     sizeof *dst->poly_off);
+  if (st == INS_OK && np)
+    st = ins_reserve(e, (void **)&dst->poly_conn, &dst->poly_conn_cap, np, sizeof *dst->poly_conn);
+  if (st != INS_OK) return st;
+  if (src->npts) memcpy(dst->pts, src->pts, (size_t)(3 * src->npts) * sizeof *dst->pts);
+  if (src->nverts)
+    memcpy(dst->vert_conn, src->vert_conn, (size_t)src->nverts * sizeof *dst->vert_conn);
+  if (src->nlines) {
+    memcpy(dst->line_off, src->line_off, (size_t)(src->nlines + 1) * sizeof *dst->line_off);
+    if (nl) memcpy(dst->line_conn, src->line_conn, (size_t)nl * sizeof *dst->line_conn);
+  }
+  if (src->npolys) {
+    memcpy(dst->poly_off, src->poly_off, (size_t)(src->npolys + 1) * sizeof *dst->poly_off);
+    if (np) memcpy(dst->poly_conn, src->poly_conn, (size_t)np * sizeof *dst->poly_conn);
+  }
+  for (int k = 0; k < 2 && st == INS_OK; k++) {
+    const ins_array *a = k ? src->ca : src->pa;
+    int n = k ? src->nca : src->npa;
+    for (int i = 0; i < n && st == INS_OK; i++) {
+      void *d = NULL;
+      st = k ? ins_pd_cell_array(e, dst, a[i].name, a[i].ncomp, a[i].type, a[i].n, &d)
+             : ins_pd_point_array(e, dst, a[i].name, a[i].ncomp, a[i].type, a[i].n, &d);
+      size_t bytes = (size_t)a[i].n * (size_t)a[i].ncomp * ins_dtype_size(a[i].type);
+      if (st == INS_OK && bytes) memcpy(d, a[i].data, bytes);
+    }
+  }
+  if (st != INS_OK) {
+    ins_pd_reset(dst);
+    return st;
+  }
+  dst->npts = src->npts;
+  dst->nverts = src->nverts;
+  dst->nlines = src->nlines;
+  dst->npolys = src->npolys;
+  return INS_OK;
+}

@@ -57,6 +57,7 @@ mpi_tests = {
   'context' : files('test_context.c'),
   'partitions' : files('test_partitions.c'),
   'acoustic' : files('test_acoustic.c', '../mock_solver/acoustic.c'),
+  'async' : files('test_async.c'),
 }
 
 py_tests = {

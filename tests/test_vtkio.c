@@ -515,6 +515,7 @@ static void test_series(void **state) {
   ins_pd_free(&ex.pd);
   ins_free(ex.out_step);
   ins_free(ex.out_time);
+  ins_free(ex.out_file);
   MPI_Comm_free(&ctx.comm);
 }
 

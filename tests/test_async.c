@@ -1,0 +1,319 @@
+/* The asynchronous writer (output.async) and the reuse of unchanged files, at
+ * 1, 2 and 4 ranks, through the public API on a slab-partitioned hex box:
+ *  - async and sync runs of the same steps write byte-identical trees (every
+ *    .vtp, .pvtp and .pvd; the .pvd of async is complete after destroy);
+ *  - the `edges` extract of the fixed mesh (coordinates declared static, no
+ *    fields) writes its files once: the .pvd lists every step with the files
+ *    of step 0, and a change of activity writes new files;
+ *  - an I/O failure of one step on one rank in async mode is reported by the
+ *    next ins_execute (INS_ERR_IO naming the file there, INS_ERR_REMOTE
+ *    elsewhere), the step is left out of the series, nothing half-written
+ *    remains, and the other steps are listed. */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <stdlib.h>
+
+#include <cmocka.h>
+
+#include <dirent.h>
+#include <errno.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include "internal.h"
+
+static int rank, size;
+static char root[256];
+
+enum { NX = 8, NY = 3, NZ = 2, STEPS = 6 };
+
+typedef struct slab {
+  int64_t nn, ne;
+  double *xyz;
+  int64_t *conn, *gid, *egid;
+  double *p;
+  int32_t *act;
+} slab;
+
+/* Rank r owns the hexes with x index in [r*NX/size, (r+1)*NX/size). */
+static void slab_make(slab *s) {
+  int x0 = rank * NX / size, x1 = (rank + 1) * NX / size;
+  int nx = x1 - x0;
+  s->nn = (int64_t)(nx + 1) * (NY + 1) * (NZ + 1);
+  s->ne = (int64_t)nx * NY * NZ;
+  s->xyz = calloc((size_t)(3 * s->nn), sizeof *s->xyz);
+  s->gid = calloc((size_t)s->nn, sizeof *s->gid);
+  s->p = calloc((size_t)s->nn, sizeof *s->p);
+  s->conn = calloc((size_t)(8 * s->ne + 1), sizeof *s->conn);
+  s->egid = calloc((size_t)s->ne + 1, sizeof *s->egid);
+  s->act = calloc((size_t)s->ne + 1, sizeof *s->act);
+  int64_t n = 0;
+  for (int k = 0; k <= NZ; k++)
+    for (int j = 0; j <= NY; j++)
+      for (int i = x0; i <= x1; i++, n++) {
+        s->xyz[3 * n] = i, s->xyz[3 * n + 1] = j, s->xyz[3 * n + 2] = k;
+        s->gid[n] = ((int64_t)k * (NY + 1) + j) * (NX + 1) + i;
+      }
+#define LN(i, j, k) ((((int64_t)(k) * (NY + 1) + (j)) * (nx + 1)) + ((i) - x0))
+  int64_t e = 0;
+  for (int k = 0; k < NZ; k++)
+    for (int j = 0; j < NY; j++)
+      for (int i = x0; i < x1; i++, e++) {
+        int64_t *c = s->conn + 8 * e;
+        c[0] = LN(i, j, k), c[1] = LN(i + 1, j, k), c[2] = LN(i + 1, j + 1, k);
+        c[3] = LN(i, j + 1, k), c[4] = LN(i, j, k + 1), c[5] = LN(i + 1, j, k + 1);
+        c[6] = LN(i + 1, j + 1, k + 1), c[7] = LN(i, j + 1, k + 1);
+        s->egid[e] = ((int64_t)k * NY + j) * NX + i + 1;
+        s->act[e] = 1;
+      }
+#undef LN
+}
+
+static void slab_free(slab *s) {
+  free(s->xyz), free(s->gid), free(s->p), free(s->conn), free(s->egid), free(s->act);
+}
+
+/* A travelling field: the isosurface p = 0 is the plane x = 1.5 + step. */
+static void slab_field(slab *s, int64_t step) {
+  for (int64_t n = 0; n < s->nn; n++) s->p[n] = s->xyz[3 * n] - 1.5 - (double)step;
+}
+
+static ins_context make(slab *s, const char *dir, bool async) {
+  char cfg[2048];
+  snprintf(cfg, sizeof cfg,
+           "output: {dir: '%s', compress: true, async: %s}\n"
+           "extracts:\n"
+           "  skin: {type: surface, fields: [p]}\n"
+           "  iso: {type: isosurface, field: p, values: [0.25], fields: [p]}\n"
+           "  mesh_edges: {type: edges, feature_angle: 30}\n",
+           dir, async ? "true" : "false");
+  ins_options o = {0};
+  o.config_text = cfg;
+  ins_context ctx = NULL;
+  ins_status st = ins_context_create_ext(MPI_COMM_WORLD, &o, &ctx);
+  if (st != INS_OK) fail_msg("context: %s", ins_last_error(ctx));
+  assert_int_equal(ins_mesh_set_coords(ctx, s->nn, INS_FLOAT64, s->xyz), INS_OK);
+  assert_int_equal(ins_mesh_set_coords_static(ctx, 1), INS_OK);
+  assert_int_equal(ins_mesh_set_global_node_ids(ctx, INS_INT64, s->gid), INS_OK);
+  int b = -1;
+  assert_int_equal(ins_mesh_add_block(ctx, 1, INS_HEX8, s->ne, INS_INT64, s->conn, 0, &b),
+                   INS_OK);
+  assert_int_equal(ins_block_set_global_elem_ids(ctx, b, INS_INT64, s->egid), INS_OK);
+  assert_int_equal(ins_block_set_activity(ctx, b, INS_INT32, s->act), INS_OK);
+  assert_int_equal(ins_field_nodal(ctx, "p", INS_SCALAR, INS_FLOAT64, s->p), INS_OK);
+  return ctx;
+}
+
+static void run(slab *s, const char *dir, bool async, int kill_at) {
+  ins_context ctx = make(s, dir, async);
+  for (int64_t st = 0; st < STEPS; st++) {
+    slab_field(s, st);
+    /* at step 4 the last hex of rank 0 goes: the mesh's edges change */
+    s->act[s->ne - 1] = !(kill_at >= 0 && st >= kill_at && rank == 0);
+    ins_status r = ins_execute(ctx, st, 0.5 * (double)st);
+    if (r != INS_OK) fail_msg("step %lld: %s", (long long)st, ins_last_error(ctx));
+  }
+  assert_int_equal(ins_context_destroy(&ctx), INS_OK);
+}
+
+static char *slurp(const char *path, long *len) {
+  FILE *f = fopen(path, "rb");
+  if (!f) return NULL;
+  fseek(f, 0, SEEK_END);
+  *len = ftell(f);
+  fseek(f, 0, SEEK_SET);
+  char *b = malloc((size_t)*len + 1);
+  if (fread(b, 1, (size_t)*len, f) != (size_t)*len) *len = -1;
+  b[*len > 0 ? *len : 0] = 0;
+  fclose(f);
+  return b;
+}
+
+/* Every regular file under a (relative names) is in b with the same bytes,
+ * and b has no others; returns the number of files compared. */
+static int compare_trees(const char *a, const char *b, const char *sub) {
+  char pa[1024], pb[1024];
+  snprintf(pa, sizeof pa, "%s%s", a, sub);
+  snprintf(pb, sizeof pb, "%s%s", b, sub);
+  int na = 0, nb = 0, n = 0;
+  DIR *d = opendir(pa);
+  assert_non_null(d);
+  struct dirent *de;
+  while ((de = readdir(d))) {
+    if (de->d_name[0] == '.') continue;
+    char fa[1400], fb[1400], s2[1200];
+    snprintf(fa, sizeof fa, "%s/%s", pa, de->d_name);
+    snprintf(fb, sizeof fb, "%s/%s", pb, de->d_name);
+    struct stat sa;
+    assert_int_equal(stat(fa, &sa), 0);
+    na++;
+    if (S_ISDIR(sa.st_mode)) {
+      snprintf(s2, sizeof s2, "%s/%s", sub, de->d_name);
+      n += compare_trees(a, b, s2);
+      continue;
+    }
+    long la = 0, lb = 0;
+    char *ca = slurp(fa, &la), *cb = slurp(fb, &lb);
+    if (!cb) fail_msg("%s is missing", fb);
+    if (la != lb || memcmp(ca, cb, (size_t)la) != 0) fail_msg("%s and %s differ", fa, fb);
+    free(ca), free(cb);
+    n++;
+  }
+  closedir(d);
+  d = opendir(pb);
+  assert_non_null(d);
+  while ((de = readdir(d)))
+    if (de->d_name[0] != '.') nb++;
+  closedir(d);
+  if (na != nb) fail_msg("%s has %d entries, %s has %d", pa, na, pb, nb);
+  return n;
+}
+
+static void shared_dir(const char *sub, char *dir, size_t n) {
+  snprintf(dir, n, "%s/%s", root, sub);
+}
+
+static void test_async_identical(void **state) {
+  (void)state;
+  slab s;
+  slab_make(&s);
+  char da[512], db[512];
+  shared_dir("sync", da, sizeof da);
+  shared_dir("async", db, sizeof db);
+  run(&s, da, false, 4);
+  run(&s, db, true, 4);
+  MPI_Barrier(MPI_COMM_WORLD);
+  if (rank == 0) {
+    int n = compare_trees(da, db, "");
+    /* per extract: a .pvd; skin and iso: STEPS pvtp + STEPS*size vtp; edges: steps 0 and 4 */
+    assert_int_equal(n, 2 * (1 + STEPS * (1 + size)) + 1 + 2 * (1 + size));
+    char path[700];
+    long len;
+    snprintf(path, sizeof path, "%s/mesh_edges.pvd", db);
+    char *pvd = slurp(path, &len);
+    assert_non_null(pvd);
+    /* steps 0-3 name the files of step 0, steps 4-5 those of step 4 */
+    int n0 = 0, n4 = 0;
+    for (char *q = pvd; (q = strstr(q, "mesh_edges_s00000000.pvtp")); q++) n0++;
+    for (char *q = pvd; (q = strstr(q, "mesh_edges_s00000004.pvtp")); q++) n4++;
+    assert_int_equal(n0, 4);
+    assert_int_equal(n4, 2);
+    assert_non_null(strstr(pvd, "timestep=\"2.5\" group=\"\" part=\"0\" "
+                                "file=\"mesh_edges/mesh_edges_s00000004.pvtp\""));
+    free(pvd);
+    snprintf(path, sizeof path, "%s/mesh_edges/mesh_edges_s00000001.pvtp", db);
+    assert_int_equal(access(path, F_OK), -1);
+  }
+  slab_free(&s);
+}
+
+static int fail_step3(void *user, const char *op, const char *path, long nth) {
+  (void)user;
+  (void)nth;
+  if (strcmp(op, "open") == 0 && strstr(path, "skin_s00000003")) {
+    errno = ENOSPC;
+    return -1;
+  }
+  return 0;
+}
+
+static int temporaries(const char *dir) {
+  int n = 0;
+  DIR *d = opendir(dir);
+  if (!d) return 0;
+  struct dirent *de;
+  while ((de = readdir(d)))
+    if (strstr(de->d_name, ".tmp.")) n++;
+  closedir(d);
+  return n;
+}
+
+static void test_async_failure(void **state) {
+  (void)state;
+  slab s;
+  slab_make(&s);
+  char dir[512];
+  shared_dir("fail", dir, sizeof dir);
+  ins_context ctx = make(&s, dir, true);
+  int bad = size - 1;
+  for (int64_t st = 0; st < STEPS; st++) {
+    slab_field(&s, st);
+    if (st == 3 && rank == bad) ins__io_set_hooks(&(ins_io_hooks){fail_step3, NULL});
+    ins_status r = ins_execute(ctx, st, 0.5 * (double)st);
+    if (st == 3) {
+      /* the failure happens on the writer thread: not known yet */
+      assert_int_equal(r, INS_OK);
+      ins_stats stats;
+      assert_int_equal(ins_get_stats(ctx, &stats), INS_OK); /* waits for the writer */
+      ins__io_set_hooks(NULL);
+    } else if (st == 4) {
+      assert_int_equal(r, rank == bad ? INS_ERR_IO : INS_ERR_REMOTE);
+      assert_non_null(strstr(ins_last_error(ctx), "skin_s00000003_r"));
+      assert_non_null(strstr(ins_last_error(ctx), "open failed"));
+    } else if (r != INS_OK) {
+      fail_msg("step %lld: %s", (long long)st, ins_last_error(ctx));
+    }
+  }
+  assert_int_equal(ins_context_destroy(&ctx), INS_OK);
+  MPI_Barrier(MPI_COMM_WORLD);
+  if (rank == 0) {
+    char path[700];
+    long len;
+    snprintf(path, sizeof path, "%s/skin.pvd", dir);
+    char *pvd = slurp(path, &len);
+    assert_non_null(pvd);
+    int n = 0;
+    for (char *q = pvd; (q = strstr(q, "<DataSet")); q++) n++;
+    assert_int_equal(n, STEPS - 1);
+    assert_null(strstr(pvd, "skin_s00000003.pvtp"));
+    assert_non_null(strstr(pvd, "skin_s00000004.pvtp"));
+    free(pvd);
+    snprintf(path, sizeof path, "%s/skin/skin_s00000003_r%04d.vtp", dir, bad);
+    assert_int_equal(access(path, F_OK), -1);
+    snprintf(path, sizeof path, "%s/skin", dir);
+    assert_int_equal(temporaries(path), 0);
+    /* the other extracts of step 3 are complete and listed */
+    snprintf(path, sizeof path, "%s/iso.pvd", dir);
+    pvd = slurp(path, &len);
+    assert_non_null(pvd);
+    assert_non_null(strstr(pvd, "iso_s00000003.pvtp"));
+    free(pvd);
+  }
+  slab_free(&s);
+}
+
+static int setup(void **state) {
+  (void)state;
+  if (rank == 0) {
+    snprintf(root, sizeof root, "/tmp/ins_test_async_XXXXXX");
+    if (!mkdtemp(root)) return -1;
+  }
+  MPI_Bcast(root, sizeof root, MPI_CHAR, 0, MPI_COMM_WORLD);
+  return 0;
+}
+
+static int teardown(void **state) {
+  (void)state;
+  MPI_Barrier(MPI_COMM_WORLD);
+  if (rank == 0) {
+    char cmd[300];
+    snprintf(cmd, sizeof cmd, "rm -rf '%s'", root);
+    if (system(cmd) != 0) return -1;
+  }
+  return 0;
+}
+
+int main(int argc, char **argv) {
+  MPI_Init(&argc, &argv);
+  MPI_Comm_rank(MPI_COMM_WORLD, &rank);
+  MPI_Comm_size(MPI_COMM_WORLD, &size);
+  const struct CMUnitTest tests[] = {
+      cmocka_unit_test(test_async_identical),
+      cmocka_unit_test(test_async_failure),
+  };
+  int rc = cmocka_run_group_tests(tests, setup, teardown);
+  MPI_Finalize();
+  return rc;
+}
