@@ -277,6 +277,7 @@ static ins_status commit(ins_context ctx) {
                     "partition activity exchange"));
   ins_seva_state_full(&ctx->seva, &ctx->st);
   ctx->act_version++;
+  ctx->act_gversion++;
   st = INS_OK;
   for (int i = 0; i < ctx->n_extracts && st == INS_OK; i++) {
     ins_extract *ex = &ctx->extracts[i];
@@ -388,9 +389,10 @@ static ins_status activity_phase(ins_context ctx) {
   /* One reduction tells every rank whether all went well, whether any rank's
    * hexes changed (then partition faces may have opened or closed) and
    * whether an earlier failure left the state to be rebuilt. */
-  int v[3] = {st == INS_OK ? 0 : 1, nh > 0, ctx->activity_resync}, all[3] = {0, 0, 0};
-  if (MPI_Allreduce(v, all, 3, MPI_INT, MPI_MAX, ctx->comm) != MPI_SUCCESS)
+  int v[4] = {st == INS_OK ? 0 : 1, nh > 0, ctx->activity_resync, ns > 0}, all[4] = {0, 0, 0, 0};
+  if (MPI_Allreduce(v, all, 4, MPI_INT, MPI_MAX, ctx->comm) != MPI_SUCCESS)
     return INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Allreduce failed in the activity update");
+  if (all[0] || all[1] || all[2] || all[3]) ctx->act_gversion++;
   if (all[0]) {
     ctx->activity_resync = true;
     return ins_agree(ctx, st, "activity update");
@@ -511,6 +513,7 @@ ins_status ins_get_stats(ins_context ctx, ins_stats *s) {
   *s = ctx->stats;
   s->n_extracts = ctx->n_extracts;
   for (int i = 0; i < ctx->n_extracts; i++) s->bytes_written += async_bytes(ctx, &ctx->extracts[i]);
+  s->bytes_written += ins_scenes_async_bytes(ctx);
   return INS_OK;
 }
 

@@ -480,6 +480,11 @@ typedef struct ref_priv {
   bool have_state;
   uint8_t *shell_off;       /* zeros: a side set draws no shells */
   uint8_t *beam_sel;
+  /* the region's SEVA state depends only on the activity: kept while no
+   * rank's activity changed (material and block numbers are fixed) */
+  bool sel_valid;
+  uint64_t sel_gversion;
+  const void *sel_act;
 } ref_priv;
 
 static void ref_destroy(ins_extract *ex) {
@@ -522,6 +527,7 @@ static ins_status ref_prepare(ins_context ctx, ins_extract *ex) {
   ins_free(p->shell_off);
   ins_free(p->beam_sel);
   p->shell_off = p->beam_sel = NULL;
+  p->sel_valid = false;
   INS_TRY(ins_seva_state_init(&ctx->err, s, &p->st));
   p->shell_off = ins_calloc((size_t)(s->n_shell > 0 ? s->n_shell : 1), 1);
   p->beam_sel = ins_calloc((size_t)(ctx->mesh.n_beam > 0 ? ctx->mesh.n_beam : 1), 1);
@@ -575,10 +581,20 @@ static ins_status ref_run_body(ins_context ctx, ins_extract *ex) {
     INS_TRY(ins_surface_build(ctx, ex, &p->st, p->shell_off, &ex->pd, p->angle));
     return ins_pd_keep_lines(&ctx->err, m, NULL, &ex->pd);
   }
-  /* collective: every rank reaches the exchange */
-  ref_select(ctx, p);
-  INS_TRY(ins_seva_exchange_remote(ctx, p->st.act, p->st.remote_act));
-  ins_seva_state_full(s, &p->st);
+  /* collective: every rank reaches the exchange, or every rank skips it */
+  int keep = p->sel_valid && p->sel_gversion == ctx->act_gversion && p->sel_act == ctx->st.act,
+      all = 0;
+  if (MPI_Allreduce(&keep, &all, 1, MPI_INT, MPI_MIN, ctx->comm) != MPI_SUCCESS)
+    return INS_CTX_ERR(ctx, INS_ERR_MPI, "extract %s: MPI_Allreduce failed", ex->name);
+  if (!all) {
+    p->sel_valid = false;
+    ref_select(ctx, p);
+    INS_TRY(ins_seva_exchange_remote(ctx, p->st.act, p->st.remote_act));
+    ins_seva_state_full(s, &p->st);
+    p->sel_valid = true;
+    p->sel_gversion = ctx->act_gversion;
+    p->sel_act = ctx->st.act;
+  }
   INS_TRY(ins_surface_build(ctx, ex, &p->st, NULL, &ex->pd, p->angle));
   return ins_pd_keep_lines(&ctx->err, m, p->beam_sel, &ex->pd);
 }

@@ -23,6 +23,7 @@
  * period; fewer than the configured minimum is warned about when the step size
  * is first seen and whenever it changes, naming the cadence that would do. */
 #include "render.h"
+#include "writer.h"
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -144,7 +145,32 @@ typedef struct scene {
   /* figures */
   int64_t frames;
   double t_prepare, t_render, t_composite, t_record;
+  /* output.async: finished frames go to the writer thread (rank 0), which
+   * draws the overlays and runs the recorders; fields below under its lock */
+  struct fjob *fpool;
+  double t_async;      /* overlay+record seconds on the writer thread */
+  bool async_failed;
+  ins_err async_err;
 } scene;
+
+/* A finished frame handed to the writer thread. */
+typedef struct fjob {
+  ins_job base;
+  ins_context ctx;
+  scene *s;
+  struct fjob *next_free;
+  ins_image img;       /* copy of the composited frame */
+  float *zbuf;
+  int64_t zbuf_cap;
+  ins_camera cam;
+  ins_colorby cb;
+  bool has_cb;
+  char ann[160];
+  int64_t index, step;
+  double time;
+  bool key;
+  int64_t bytes_out;
+} fjob;
 
 struct ins_scenes {
   int n;
@@ -152,6 +178,8 @@ struct ins_scenes {
   ins_renderer *r;
   bool have_last;
   double last_time;
+  struct ins_writer *writer; /* the context's, when output.async (rank 0 uses it) */
+  int64_t async_bytes;       /* frame bytes written by the writer (its lock) */
 };
 
 static void warn(ins_context ctx, const char *fmt, ...)
@@ -762,6 +790,129 @@ static ins_status ensure_frame_buffers(ins_context ctx, scene *s) {
   return INS_OK;
 }
 
+/* Rank 0: overlays on the composited image, eye-space depth, the recorders.
+ * Runs on the main thread, or on the writer thread for output.async (then
+ * only the writer uses the font and the recorders). */
+static ins_status finish_frame(ins_context ctx, scene *s, ins_image *img, float **zbuf,
+                               int64_t *zbuf_cap, const ins_camera *cam, const ins_colorby *cb,
+                               const char *ann, int64_t index, int64_t key_step, double time,
+                               bool key, ins_err *e, int64_t *bytes) {
+  ins_overlay ov = {.cb = cb,
+                    .bar_title = s->field,
+                    .annotation = s->annotate ? ann : NULL,
+                    .title = s->title};
+  memcpy(ov.fg, s->fg, sizeof ov.fg);
+  ins_status st = ins_overlay_draw(e, s->font, img, &ov);
+  int64_t np = (int64_t)img->w * img->h;
+  /* eye-space depth only when a recorder uses it (the built-in video, png
+   * and null drivers and exr with depth: false do not) */
+  bool need_depth = false;
+  for (int r = 0; r < s->nrec; r++) {
+    const ins_recorder_ops *o = s->rec[r].ops;
+    if (o != &ins_rec_video_ops && o != &ins_rec_png_ops && o != &ins_rec_null_ops &&
+        !(o == &ins_rec_exr_ops && !s->rec[r].depth))
+      need_depth = true;
+  }
+  if (st == INS_OK && need_depth) st = ins_reserve(e, (void **)zbuf, zbuf_cap, np, sizeof(float));
+  if (st != INS_OK) return st;
+  for (int64_t i = 0; need_depth && i < np; i++)
+    (*zbuf)[i] = ins_depth_to_distance(cam, img->depth[i]);
+  ins_frame f = {.width = img->w, .height = img->h, .rgba = img->rgba,
+                 .depth = need_depth ? *zbuf : NULL, .index = index, .step = key_step,
+                 .time = time, .key = key};
+  for (int r = 0; r < s->nrec; r++) {
+    ins_recorder *rec = &s->rec[r];
+    bool was_open = rec->opened;
+    int64_t b0 = rec->bytes;
+    ins_status rst = ins_recorder_frame(e, rec, &f);
+    *bytes += rec->bytes - b0;
+    if (!was_open && rec->warning[0]) warn(ctx, "%s", rec->warning);
+    if (rst != INS_OK && st == INS_OK) {
+      st = rst;
+      warn(ctx, "scene '%s': %s", s->name, e->msg);
+    }
+  }
+  return st;
+}
+
+static ins_status fjob_run(ins_job *j) {
+  fjob *f = (fjob *)j;
+  double t0 = ins_now();
+  f->bytes_out = 0;
+  ins_status st = finish_frame(f->ctx, f->s, &f->img, &f->zbuf, &f->zbuf_cap, &f->cam,
+                               f->has_cb ? &f->cb : NULL, f->ann, f->index, f->step, f->time,
+                               f->key, &j->err, &f->bytes_out);
+  f->s->t_async += ins_now() - t0; /* writer only; read after it drained */
+  return st;
+}
+
+/* Writer thread, queue lock held. */
+static void fjob_done(ins_job *j) {
+  fjob *f = (fjob *)j;
+  scene *s = f->s;
+  f->ctx->scenes->async_bytes += f->bytes_out;
+  if (j->status != INS_OK && !s->async_failed) {
+    s->async_failed = true;
+    s->async_err = j->err;
+  }
+  f->next_free = s->fpool;
+  s->fpool = f;
+}
+
+/* Rank 0, output.async: copy the composited frame and queue it.  Returns the
+ * failure of an earlier frame found since the last call (reported once). */
+static ins_status queue_frame(ins_context ctx, scene *s, const ins_camera *cam, bool has_cb,
+                              const char *ann, int64_t key_step, double time, bool key) {
+  ins_scenes *sc = ctx->scenes;
+  ins_err *e = &ctx->err;
+  ins_writer_lock(sc->writer);
+  fjob *f = s->fpool;
+  if (f) s->fpool = f->next_free;
+  ins_status prev = INS_OK;
+  if (s->async_failed) {
+    s->async_failed = false;
+    ctx->err = s->async_err;
+    prev = s->async_err.status;
+  }
+  ins_writer_unlock(sc->writer);
+  if (prev != INS_OK) {
+    size_t n = strlen(e->msg);
+    snprintf(e->msg + n, sizeof e->msg - n, " (an earlier frame, written asynchronously)");
+  }
+  if (!f) {
+    f = ins_calloc(1, sizeof *f);
+    if (!f) return prev != INS_OK ? prev : INS_ERR(e, INS_ERR_NOMEM, "out of memory (frame)");
+    f->ctx = ctx;
+    f->s = s;
+  }
+  ins_err tmp = {0};
+  ins_status st = ins_image_resize(&tmp, &f->img, s->img.w, s->img.h);
+  if (st != INS_OK) {
+    ins_writer_lock(sc->writer);
+    f->next_free = s->fpool;
+    s->fpool = f;
+    ins_writer_unlock(sc->writer);
+    if (prev == INS_OK) ctx->err = tmp;
+    return prev != INS_OK ? prev : st;
+  }
+  int64_t np = (int64_t)s->img.w * s->img.h;
+  memcpy(f->img.rgba, s->img.rgba, (size_t)np * 4);
+  memcpy(f->img.depth, s->img.depth, (size_t)np * sizeof *f->img.depth);
+  f->cam = *cam;
+  f->cb = s->cb;
+  f->has_cb = has_cb;
+  snprintf(f->ann, sizeof f->ann, "%s", ann);
+  f->index = s->frame_index;
+  f->step = key_step;
+  f->time = time;
+  f->key = key;
+  f->base.run = fjob_run;
+  f->base.done = fjob_done;
+  f->base.bytes = (int64_t)sizeof *f + 12 * np;
+  ins_writer_submit(sc->writer, &f->base);
+  return prev;
+}
+
 /* One frame: colours, camera, local render, composite, overlays and recorders
  * on rank 0.  Collective; every rank reaches every collective call even after
  * a local failure. */
@@ -809,43 +960,12 @@ static ins_status render_frame(ins_context ctx, scene *s, bool tween, int64_t ke
       snprintf(ann, sizeof ann, "t = %.4g   step %.2f", time, frac_step);
     else
       snprintf(ann, sizeof ann, "t = %.4g   step %lld", time, (long long)key_step);
-    ins_overlay ov = {.cb = s->color && s->colorbar && found ? &s->cb : NULL,
-                      .bar_title = s->field,
-                      .annotation = s->annotate ? ann : NULL,
-                      .title = s->title};
-    memcpy(ov.fg, s->fg, sizeof ov.fg);
-    st = ins_overlay_draw(e, s->font, &s->img, &ov);
-    int64_t np = (int64_t)s->width * s->height;
-    /* eye-space depth only when a recorder uses it (the built-in video, png
-     * and null drivers and exr with depth: false do not) */
-    bool need_depth = false;
-    for (int r = 0; r < s->nrec; r++) {
-      const ins_recorder_ops *o = s->rec[r].ops;
-      if (o != &ins_rec_video_ops && o != &ins_rec_png_ops && o != &ins_rec_null_ops &&
-          !(o == &ins_rec_exr_ops && !s->rec[r].depth))
-        need_depth = true;
-    }
-    if (st == INS_OK && need_depth)
-      st = ins_reserve(e, (void **)&s->zbuf, &s->zbuf_cap, np, sizeof(float));
-    if (st == INS_OK) {
-      for (int64_t i = 0; need_depth && i < np; i++)
-        s->zbuf[i] = ins_depth_to_distance(&rs.cam, s->img.depth[i]);
-      ins_frame f = {.width = s->width, .height = s->height, .rgba = s->img.rgba,
-                     .depth = need_depth ? s->zbuf : NULL, .index = s->frame_index,
-                     .step = key_step, .time = time, .key = !tween};
-      for (int r = 0; r < s->nrec; r++) {
-        ins_recorder *rec = &s->rec[r];
-        bool was_open = rec->opened;
-        int64_t b0 = rec->bytes;
-        ins_status rst = ins_recorder_frame(e, rec, &f);
-        ctx->stats.bytes_written += rec->bytes - b0;
-        if (!was_open && rec->warning[0]) warn(ctx, "%s", rec->warning);
-        if (rst != INS_OK && st == INS_OK) {
-          st = rst;
-          warn(ctx, "scene '%s': %s", s->name, e->msg);
-        }
-      }
-    }
+    bool has_cb = s->color && s->colorbar && found;
+    if (sc->writer)
+      st = queue_frame(ctx, s, &rs.cam, has_cb, ann, key_step, time, !tween);
+    else
+      st = finish_frame(ctx, s, &s->img, &s->zbuf, &s->zbuf_cap, &rs.cam, has_cb ? &s->cb : NULL,
+                        ann, s->frame_index, key_step, time, !tween, e, &ctx->stats.bytes_written);
   }
   s->frame_index++;
   s->frames++;
@@ -1211,6 +1331,7 @@ static void check_cadence(ins_context ctx) {
 ins_status ins_scenes_execute(ins_context ctx) {
   ins_scenes *sc = ctx->scenes;
   if (!sc) return INS_OK;
+  sc->writer = ctx->rank == 0 ? ctx->writer : NULL;
   check_cadence(ctx);
   ins_status result = INS_OK;
   ins_err first = {0};
@@ -1238,8 +1359,14 @@ ins_status ins_scenes_finish(ins_context ctx) {
   ins_scenes *sc = ctx->scenes;
   if (!sc) return INS_OK;
   ins_status result = INS_OK;
+  ins_writer_drain(ctx->writer);
   for (int i = 0; i < sc->n; i++) {
     scene *s = &sc->s[i];
+    if (s->async_failed) { /* the last frames' failure, not reported yet */
+      s->async_failed = false;
+      ctx->err = s->async_err;
+      if (result == INS_OK) result = s->async_err.status;
+    }
     for (int r = 0; r < s->nrec; r++) {
       ins_status st = ins_recorder_close(&ctx->err, &s->rec[r]);
       if (st != INS_OK && result == INS_OK) result = st;
@@ -1247,9 +1374,14 @@ ins_status ins_scenes_finish(ins_context ctx) {
     if (ctx->verbose >= 2 && ctx->rank == 0 && s->frames > 0)
       fprintf(stderr,
               "insitu: scene '%s': %lld frames, per frame %.4f s prepare, %.4f s render, %.4f s "
-              "composite, %.4f s overlay+record\n",
+              "composite, %.4f s overlay+record%s\n",
               s->name, (long long)s->frames, s->t_prepare / s->frames, s->t_render / s->frames,
-              s->t_composite / s->frames, s->t_record / s->frames);
+              s->t_composite / s->frames,
+              (ctx->async ? s->t_async : s->t_record) / s->frames,
+              ctx->async ? " on the writer thread (hand-off on the main thread: see below)" : "");
+    if (ctx->verbose >= 2 && ctx->rank == 0 && s->frames > 0 && ctx->async)
+      fprintf(stderr, "insitu: scene '%s': per frame %.4f s handing the frame to the writer\n",
+              s->name, s->t_record / s->frames);
     for (int r = 0; ctx->verbose >= 2 && ctx->rank == 0 && r < s->nrec; r++)
       if (s->rec[r].frames > 0)
         fprintf(stderr, "insitu: scene '%s': recorder %s: %lld frames, %.4f s and %lld bytes per frame\n",
@@ -1288,6 +1420,13 @@ void ins_scenes_free(ins_context ctx) {
     ins_free(s->mat_flat);
     key_free(&s->prev);
     ins_free(s->node_mat_held);
+    while (s->fpool) {
+      fjob *f = s->fpool;
+      s->fpool = f->next_free;
+      ins_image_free(&f->img);
+      ins_free(f->zbuf);
+      ins_free(f);
+    }
     for (int j = 0; s->scratch && j < s->nex; j++) ins_pd_free(&s->scratch[j]);
     ins_free(s->scratch);
     for (int j = 0; s->colors && j < s->nex; j++) ins_free(s->colors[j]);
@@ -1341,4 +1480,14 @@ const ins_polydata *ins_scenes_tween_pd(ins_context ctx, int scene_index, int j)
   if (!sc || scene_index < 0 || scene_index >= sc->n) return NULL;
   scene *s = &sc->s[scene_index];
   return s->scratch && j >= 0 && j < s->nex ? &s->scratch[j] : NULL;
+}
+
+int64_t ins_scenes_async_bytes(ins_context ctx) {
+  ins_scenes *sc = ctx->scenes;
+  if (!sc || !ctx->writer) return 0;
+  ins_writer_drain(ctx->writer);
+  ins_writer_lock(ctx->writer);
+  int64_t b = sc->async_bytes;
+  ins_writer_unlock(ctx->writer);
+  return b;
 }

@@ -497,13 +497,38 @@ static ins_status write_pvd(ins_err *e, const char *path, const char *name, cons
   return ins_file_commit(e, &f, bytes);
 }
 
-/* Make room for one more series entry (out_step, out_time and out_file share out_cap). */
+/* Make room for one more series entry (out_step, out_time and, once a step
+ * names earlier files, out_file share out_cap; without out_file every entry
+ * names its own step's files). */
 static ins_status series_reserve(ins_err *e, ins_extract *ex, int64_t need) {
   int64_t c1 = ex->out_cap, c2 = ex->out_cap, c3 = ex->out_cap;
   INS_TRY(ins_reserve(e, (void **)&ex->out_step, &c1, need, sizeof *ex->out_step));
   INS_TRY(ins_reserve(e, (void **)&ex->out_time, &c2, need, sizeof *ex->out_time));
-  INS_TRY(ins_reserve(e, (void **)&ex->out_file, &c3, need, sizeof *ex->out_file));
+  if (ex->out_file)
+    INS_TRY(ins_reserve(e, (void **)&ex->out_file, &c3, need, sizeof *ex->out_file));
+  else
+    c3 = c1;
   ex->out_cap = c1 < c2 ? (c1 < c3 ? c1 : c3) : (c2 < c3 ? c2 : c3);
+  return INS_OK;
+}
+
+/* The file step of every entry (out_file, or out_step when none differs). */
+static const int64_t *series_files(const ins_extract *ex) {
+  return ex->out_file ? ex->out_file : ex->out_step;
+}
+
+/* Fill entry idx (reserved).  Fails only when the first entry naming earlier
+ * files needs out_file and there is no memory; the entry is then unchanged. */
+static ins_status series_set(ins_err *e, ins_extract *ex, int64_t idx, int64_t step, double time,
+                             int64_t file) {
+  if (file != step && !ex->out_file) {
+    int64_t cap = 0;
+    INS_TRY(ins_reserve(e, (void **)&ex->out_file, &cap, ex->out_cap, sizeof *ex->out_file));
+    memcpy(ex->out_file, ex->out_step, (size_t)ex->out_cap * sizeof *ex->out_file);
+  }
+  ex->out_step[idx] = step;
+  ex->out_time[idx] = time;
+  if (ex->out_file) ex->out_file[idx] = file;
   return INS_OK;
 }
 
@@ -581,10 +606,8 @@ ins_status ins_vtk_write_step(ins_context ctx, ins_extract *ex) {
   double old_time = 0.0;
   int64_t old_file = 0;
   if (st == INS_OK) {
-    if (idx < ex->n_out) old_time = ex->out_time[idx], old_file = ex->out_file[idx];
-    ex->out_step[idx] = ctx->step;
-    ex->out_time[idx] = ctx->time;
-    ex->out_file[idx] = reuse ? ex->file_step : ctx->step;
+    if (idx < ex->n_out) old_time = ex->out_time[idx], old_file = series_files(ex)[idx];
+    st = series_set(e, ex, idx, ctx->step, ctx->time, reuse ? ex->file_step : ctx->step);
   }
   if (st == INS_OK && ctx->rank == 0) {
     b = 0;
@@ -594,7 +617,7 @@ ins_status ins_vtk_write_step(ins_context ctx, ins_extract *ex) {
     }
     if (st == INS_OK) {
       pvd_path(ctx, ex, path, sizeof path);
-      st = write_pvd(e, path, ex->name, ex->out_time, ex->out_file, n, &b);
+      st = write_pvd(e, path, ex->name, ex->out_time, series_files(ex), n, &b);
     }
     ctx->stats.bytes_written += b;
   }
@@ -611,9 +634,9 @@ ins_status ins_vtk_write_step(ins_context ctx, ins_extract *ex) {
       ex->t_encode += tenc;
       ex->t_io += ins_now() - t0 - tenc;
     }
-  } else if (idx < ex->n_out) {
+  } else if (idx >= 0 && idx < ex->n_out) {
     ex->out_time[idx] = old_time;
-    ex->out_file[idx] = old_file;
+    if (ex->out_file) ex->out_file[idx] = old_file;
   }
   return st;
 }
@@ -778,7 +801,7 @@ static ins_status queue_pvd(ins_context ctx, ins_extract *ex) {
     return st;
   }
   memcpy(v->time, ex->out_time, (size_t)ex->n_out * sizeof *v->time);
-  memcpy(v->file, ex->out_file, (size_t)ex->n_out * sizeof *v->file);
+  memcpy(v->file, series_files(ex), (size_t)ex->n_out * sizeof *v->file);
   v->n = ex->n_out;
   v->seq = -1;
   snprintf(v->name, sizeof v->name, "%s", ex->name);
@@ -904,10 +927,8 @@ ins_status ins_vtk_async_poll(ins_context ctx, bool final) {
       ex->failures = 0;
       int64_t idx, n;
       if (st == INS_OK) st = series_slot(e, ex, p->step, &idx, &n);
+      if (st == INS_OK) st = series_set(e, ex, idx, p->step, p->time, p->file);
       if (st != INS_OK) continue;
-      ex->out_step[idx] = p->step;
-      ex->out_time[idx] = p->time;
-      ex->out_file[idx] = p->file;
       ex->n_out = n;
       listed = true;
     }
@@ -920,7 +941,7 @@ ins_status ins_vtk_async_poll(ins_context ctx, bool final) {
         char path[1280];
         int64_t b = 0;
         pvd_path(ctx, ex, path, sizeof path);
-        st = write_pvd(e, path, ex->name, ex->out_time, ex->out_file, ex->n_out, &b);
+        st = write_pvd(e, path, ex->name, ex->out_time, series_files(ex), ex->n_out, &b);
         ctx->stats.bytes_written += b;
         ex->bytes += b;
       } else {

@@ -23,6 +23,7 @@
 #include <unistd.h>
 
 #include "internal.h"
+#include "render.h"
 
 static int rank, size;
 static char root[256];
@@ -82,13 +83,22 @@ static void slab_field(slab *s, int64_t step) {
 
 static ins_context make(slab *s, const char *dir, bool async) {
   char cfg[2048];
-  snprintf(cfg, sizeof cfg,
-           "output: {dir: '%s', compress: true, async: %s}\n"
-           "extracts:\n"
-           "  skin: {type: surface, fields: [p]}\n"
-           "  iso: {type: isosurface, field: p, values: [0.25], fields: [p]}\n"
-           "  mesh_edges: {type: edges, feature_angle: 30}\n",
-           dir, async ? "true" : "false");
+  int n = snprintf(cfg, sizeof cfg,
+                   "output: {dir: '%s', compress: true, async: %s}\n"
+                   "extracts:\n"
+                   "  skin: {type: surface, fields: [p]}\n"
+                   "  iso: {type: isosurface, field: p, values: [0.25], fields: [p]}\n"
+                   "  mesh_edges: {type: edges, feature_angle: 30}\n",
+                   dir, async ? "true" : "false");
+  /* frames too: overlays and the PNG recorder run on the writer thread */
+  if (ins_render_available())
+    snprintf(cfg + n, sizeof cfg - (size_t)n,
+             "scenes:\n"
+             "  view:\n"
+             "    extracts: [skin, mesh_edges]\n"
+             "    color_by: {field: p, range: [-6, 6]}\n"
+             "    image: {width: 160, height: 90}\n"
+             "    recorder: {type: png, path: 'frames/view_%%04d.png'}\n");
   ins_options o = {0};
   o.config_text = cfg;
   ins_context ctx = NULL;
@@ -107,6 +117,7 @@ static ins_context make(slab *s, const char *dir, bool async) {
 }
 
 static void run(slab *s, const char *dir, bool async, int kill_at) {
+  int64_t base = ins__alloc_live_bytes();
   ins_context ctx = make(s, dir, async);
   for (int64_t st = 0; st < STEPS; st++) {
     slab_field(s, st);
@@ -116,6 +127,7 @@ static void run(slab *s, const char *dir, bool async, int kill_at) {
     if (r != INS_OK) fail_msg("step %lld: %s", (long long)st, ins_last_error(ctx));
   }
   assert_int_equal(ins_context_destroy(&ctx), INS_OK);
+  assert_int_equal(ins__alloc_live_bytes(), base); /* the writer's copies are gone too */
 }
 
 static char *slurp(const char *path, long *len) {
@@ -187,8 +199,10 @@ static void test_async_identical(void **state) {
   MPI_Barrier(MPI_COMM_WORLD);
   if (rank == 0) {
     int n = compare_trees(da, db, "");
-    /* per extract: a .pvd; skin and iso: STEPS pvtp + STEPS*size vtp; edges: steps 0 and 4 */
-    assert_int_equal(n, 2 * (1 + STEPS * (1 + size)) + 1 + 2 * (1 + size));
+    /* per extract: a .pvd; skin and iso: STEPS pvtp + STEPS*size vtp; edges: steps 0 and 4;
+     * and a frame per step */
+    assert_int_equal(n, 2 * (1 + STEPS * (1 + size)) + 1 + 2 * (1 + size) +
+                            (ins_render_available() ? STEPS : 0));
     char path[700];
     long len;
     snprintf(path, sizeof path, "%s/mesh_edges.pvd", db);

@@ -7,6 +7,7 @@ output:
   dir: out
   every: 2            # ~16 states per wave period on the default grid
   compress: true
+  async: true         # a background thread compresses and writes the files (docs/config.md)
 extracts:
   p_iso:
     type: isosurface
