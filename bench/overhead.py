@@ -1,15 +1,25 @@
 #!/usr/bin/python3
-"""Overhead of the library inside a real explicit solver step (issue: acoustic
-fluid-structure problem), and the data reduction table.
+"""Overhead of the library inside a real explicit solver step (issue 8), and the
+data reduction table.
 
 Runs the mock solver's `acoustic` problem (a real leapfrog integrator on hex8)
 at several sizes and rank counts with its default config (isosurfaces, cut
-plane, edges, the magnified body, and the movie scene when the build renders),
-once with extracts every step and once at the paper's sampling of 20 states per
-wave period, and reports the library's time per step as a percentage of the
-solver's, per extract, and the bytes written against the raw state.
+plane, edges, the magnified body, and the 800x450 movie scene when the build
+renders), once with extracts and frames every step and once at the paper's
+sampling of 20 states per wave period, and once with no extract and no scene
+(the solver alone, the library called but with nothing to do).  Reported:
+
+  * lib/step: time inside ins_execute per step (slowest rank, steps after the
+    first = the mesh commit) and as a percentage of the solver's step;
+  * wall increase: (wall time per step with the library - without) / solver
+    step without: what the solver really loses, including the work of the
+    asynchronous writer thread competing for the cores;
+  * per output, for each extract: compute and write (or hand-off) on the main
+    thread, and encode+compress / file output (on the writer thread when
+    output.async); for the scene: render, composite, overlay+record.
 
 Usage: bench/overhead.py BUILD_DIR [--sizes 100000,1000000] [--ranks 1,2] [--steps N]
+       [--sync]   (output.async: false, everything on the solver's thread)
 Prints a table and one JSON object per line and measurement to --json FILE."""
 import argparse, json, os, re, subprocess, sys, tempfile
 
@@ -17,72 +27,116 @@ ap = argparse.ArgumentParser()
 ap.add_argument("build")
 ap.add_argument("--sizes", default="100000,1000000")
 ap.add_argument("--ranks", default="1,2")
-ap.add_argument("--steps", type=int, default=60)
+ap.add_argument("--steps", type=int, default=40)
+ap.add_argument("--sync", action="store_true", help="output.async: false")
 ap.add_argument("--json", default="bench/overhead.jsonl")
 a = ap.parse_args()
 exe = os.path.join(a.build, "mock_solver", "mock_solver")
 src = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "mock_solver", "configs", "acoustic.yaml")
 base_cfg = open(src).read()
+if a.sync:
+    base_cfg = re.sub(r"(?m)^  async: true", "  async: false", base_cfg)
 env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
+BARE = "output: {dir: out}\n"  # the solver alone: no extract, no scene
+
+
+def config(every):
+    if every is None:
+        return BARE
+    cfg = re.sub(r"(?m)^  every: \d+.*$", "  every: %d" % every, base_cfg)       # output.every
+    return re.sub(r"(?m)^    every: \d+.*$", "    every: %d" % every, cfg)      # the scene's
+
 
 def run(n, np_, every, tmp):
-    cfg = re.sub(r"(?m)^  every: \d+.*$", "  every: %d" % every, base_cfg)
-    path = os.path.join(tmp, "cfg_%d.yaml" % every)
-    open(path, "w").write(cfg)
-    out = os.path.join(tmp, "out_%d_%d_%d" % (n, np_, every))
+    path = os.path.join(tmp, "cfg_%s.yaml" % every)
+    open(path, "w").write(config(every))
+    out = os.path.join(tmp, "out_%d_%d_%s" % (n, np_, every))
     cmd = ["mpirun", "--oversubscribe", "-np", str(np_), exe, "--problem", "acoustic",
-           "--elements", str(n), "--steps", str(a.steps), "--config", path, "--out", out, "--quiet"]
-    r = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=3000)
-    txt = r.stdout
+           "--elements", str(n), "--steps", str(a.steps), "--config", path, "--out", out,
+           "--verbose", "2"]
+    r = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=6000)
+    txt, err = r.stdout, r.stderr
     if r.returncode not in (0, 3):
-        sys.exit("mock_solver failed:\n" + txt + r.stderr)
+        sys.exit("mock_solver failed:\n" + txt + err)
     g = lambda pat: float(re.search(pat, txt).group(1))
     res = {"later_lib": g(r"later steps mean ([0-9.eE+-]+) s"),
            "solver_total": g(r"solver time ([0-9.eE+-]+) s"),
+           "wall_total": g(r"wall time ([0-9.eE+-]+) s"),
            "bytes": g(r"bytes written: (\d+)"),
            "raw_step": g(r"raw state: (\d+) bytes per step"),
-           "outputs": g(r"at (\d+) output steps")}
-    res["extracts"] = {m.group(1): float(m.group(2)) for m in
-                       re.finditer(r"(?m)^  (\S+)\s+([0-9.]+)\s+\d+\s+\d+\s*$", txt)}
-    # nodes of the grid: 2k x k x k cells
-    k = round((n / 2) ** (1 / 3))
-    res["nodes"] = (2 * k + 1) * (k + 1) ** 2
-    res["steps_per_period"] = g(r"([0-9.]+) steps per period") if "steps per period" in txt else None
+           "nodes": int(g(r"(\d+) nodes")),
+           "outputs": g(r"at (\d+) output steps") if "output steps" in txt else 0}
+    res["extracts"] = {}
+    for m in re.finditer(r"extract '(\S+)': (\d+) outputs \((\d+) reusing earlier files\), per "
+                         r"output ([0-9.]+) s compute, ([0-9.]+) s write.*?; per file written "
+                         r"([0-9.]+) s encode\+compress, ([0-9.]+) s file output", err):
+        res["extracts"][m.group(1)] = {"outputs": int(m.group(2)), "reused": int(m.group(3)),
+                                       "compute": float(m.group(4)), "write": float(m.group(5)),
+                                       "encode": float(m.group(6)), "file": float(m.group(7))}
+    m = re.search(r"scene '(\S+)': (\d+) frames, per frame ([0-9.]+) s prepare, ([0-9.]+) s render, "
+                  r"([0-9.]+) s composite, ([0-9.]+) s overlay\+record", err)
+    res["scene"] = None
+    if m:
+        res["scene"] = {"frames": int(m.group(2)), "prepare": float(m.group(3)),
+                        "render": float(m.group(4)), "composite": float(m.group(5)),
+                        "record": float(m.group(6))}
+        h = re.search(r"per frame ([0-9.]+) s handing the frame to the writer", err)
+        res["scene"]["handoff"] = float(h.group(1)) if h else None
     subprocess.run(["rm", "-rf", out])
     return res
 
-# The stable step depends on the grid: steps per period = 1/dt.
-def steps_per_period(n):
-    k = round((n / 2) ** (1 / 3))
-    h = 2.0 / k
-    return 1.0 / (0.8 * h / (3 ** 0.5))
+
+
 
 jf = open(a.json, "w")
-print("%9s %9s %5s %6s %12s %12s %8s  %s" % ("elements", "nodes", "ranks", "every", "solver s/st",
-                                            "library s/st", "percent", "per extract (s per output)"))
+load = open("/proc/loadavg").read().split()[:3]
+print("load average at start: %s  (async: %s)" % (" ".join(load), not a.sync))
+print("%9s %9s %5s %6s %11s %11s %8s %11s %9s" % ("elements", "nodes", "ranks", "every", "solver s/st",
+                                                 "lib s/st", "lib/solv", "wall s/st", "wall +%"))
 rows = []
 with tempfile.TemporaryDirectory() as tmp:
     for n in map(int, a.sizes.split(",")):
-        spp = steps_per_period(n)
         for np_ in map(int, a.ranks.split(",")):
+            bare = run(n, np_, None, tmp)
+            solver0 = bare["solver_total"] / a.steps
+            wall0 = bare["wall_total"] / a.steps
+            print("%9d %9d %5d %6s %11.5f %11.5f %8s %11.5f %9s" % (
+                n, bare["nodes"], np_, "none", solver0, bare["later_lib"], "-", wall0, "-"))
+            # the stable step: 1/dt steps per period (c = 1, f = 1); 20 states per period
+            k = round((n / 2) ** (1 / 3))
+            spp = 1.0 / (0.8 * (2.0 / k) / (3 ** 0.5))
             for label, every in (("every step", 1), ("20/period", max(1, round(spp / 20)))):
                 r = run(n, np_, every, tmp)
                 solver = r["solver_total"] / a.steps
-                # library time per step averaged over all steps after the first
+                wall = r["wall_total"] / a.steps
                 lib = r["later_lib"]
                 pct = 100.0 * lib / solver
-                per_ex = {k: v / max(r["outputs"], 1) for k, v in r["extracts"].items()}
-                print("%9d %9d %5d %6d %12.5f %12.5f %7.1f%%  %s" % (
-                    n, r["nodes"], np_, every, solver, lib, pct,
-                    " ".join("%s=%.4f" % kv for kv in per_ex.items())))
+                wpct = 100.0 * (wall - wall0) / solver0
+                print("%9d %9d %5d %6d %11.5f %11.5f %7.1f%% %11.5f %8.1f%%" % (
+                    n, r["nodes"], np_, every, solver, lib, pct, wall, wpct))
+                for name, x in r["extracts"].items():
+                    print("%40s %-11s compute %.4f  write %.4f  | encode %.4f  file %.4f  (%d outputs, "
+                          "%d reusing files)" % ("", name, x["compute"], x["write"], x["encode"], x["file"],
+                                                 x["outputs"], x["reused"]))
+                if r["scene"]:
+                    sc = r["scene"]
+                    print("%40s %-11s prepare %.4f  render %.4f  composite %.4f  overlay+record %.4f%s" % (
+                        "", "scene", sc["prepare"], sc["render"], sc["composite"], sc["record"],
+                        "  (hand-off %.4f)" % sc["handoff"] if sc["handoff"] is not None else ""))
                 rec = {"operation": "acoustic_overhead_" + label.replace(" ", "_").replace("/", "_per_"),
                        "elements": n, "nodes": r["nodes"], "ranks": np_, "every": every,
+                       "async": not a.sync, "load_average": load,
                        "solver_seconds_per_step": solver, "library_seconds_per_step": lib,
-                       "percent": pct, "per_extract_seconds_per_output": per_ex,
+                       "percent": pct, "wall_seconds_per_step": wall,
+                       "solver_alone_seconds_per_step": solver0,
+                       "wall_alone_seconds_per_step": wall0, "wall_increase_percent": wpct,
+                       "extracts": r["extracts"], "scene": r["scene"],
                        "bytes_written": r["bytes"], "outputs": r["outputs"],
                        "raw_state_bytes_per_step": r["raw_step"]}
                 jf.write(json.dumps(rec) + "\n")
+                jf.flush()
                 rows.append(rec)
+print("load average at end: %s" % " ".join(open("/proc/loadavg").read().split()[:3]))
 print()
 print("Data reduction (per output state): raw pressure fields = 3 nodal float64 fields;")
 print("%9s %9s %16s %16s %16s %10s %10s" % ("elements", "nodes", "raw p bytes", "raw state bytes",

@@ -688,7 +688,13 @@ struct ins_series_async {
   int live_jobs;
   bool pvd_failed;      /* writer lock */
   ins_err pvd_err;
+  bool pvd_stale;       /* rank 0: confirmed entries not in the .pvd on disk yet */
+  double pvd_time;      /* when the last .pvd was queued */
 };
+
+/* While running, the .pvd of an extract is rewritten at most this often (each
+ * rewrite is a file and an fsync); destroy writes the complete one. */
+#define PVD_INTERVAL 1.0
 
 static ins_status vjob_run(ins_job *j) {
   vjob *v = (vjob *)j;
@@ -936,7 +942,11 @@ ins_status ins_vtk_async_poll(ins_context ctx, bool final) {
     k += 2 * sa->np;
     sa->np -= done;
     ins_writer_unlock(ctx->writer);
-    if (listed && ctx->rank == 0 && st == INS_OK) {
+    if (listed) sa->pvd_stale = true;
+    if (sa->pvd_stale && ctx->rank == 0 && st == INS_OK &&
+        (final || ins_now() - sa->pvd_time >= PVD_INTERVAL)) {
+      sa->pvd_stale = false;
+      sa->pvd_time = ins_now();
       if (final) {
         char path[1280];
         int64_t b = 0;
