@@ -1460,12 +1460,13 @@ bool ins_scenes_times(ins_context ctx, int scene_index, ins_scene_times *out) {
   ins_scenes *sc = ctx->scenes;
   memset(out, 0, sizeof *out);
   if (!sc || scene_index < 0 || scene_index >= sc->n) return false;
+  ins_writer_drain(ctx->writer); /* output.async: the recorders' figures are complete */
   const scene *s = &sc->s[scene_index];
   out->frames = s->frames;
   out->prepare = s->t_prepare;
   out->render = s->t_render;
   out->composite = s->t_composite;
-  out->record = s->t_record;
+  out->record = s->t_record + s->t_async; /* hand-off + writer thread when async */
   for (int r = 0; r < s->nrec; r++) {
     out->rec_seconds += s->rec[r].seconds;
     out->rec_write += s->rec[r].write_seconds;
