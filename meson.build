@@ -6,6 +6,14 @@ project('insitu', 'c',
 
 cc = meson.get_compiler('c')
 add_project_arguments('-D_POSIX_C_SOURCE=200809L', '-D_DEFAULT_SOURCE', language : 'c')
+# libFuzzer builds (scripts/fuzz.sh): every object gets the fuzzer's coverage
+# instrumentation; the targets in tests/fuzz link the fuzzer's main.
+if get_option('fuzzing')
+  if cc.get_id() != 'clang'
+    error('-Dfuzzing=true needs clang (CC=clang meson setup ...)')
+  endif
+  add_project_arguments('-fsanitize=fuzzer-no-link', language : 'c')
+endif
 
 mpi_dep = dependency('mpi', language : 'c')
 yaml_dep = dependency('yaml-0.1')
@@ -31,5 +39,9 @@ subdir('adaptors')
 subdir('mock_solver')
 if get_option('tests').allowed()
   subdir('tests')
+endif
+# Fuzz targets and their plain regression drivers (tests/fuzz/meson.build).
+if get_option('tests').allowed() or get_option('fuzzing')
+  subdir('tests/fuzz')
 endif
 subdir('bench')

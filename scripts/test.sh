@@ -11,9 +11,18 @@ ninja -C "$BUILD" || { echo "build failed"; echo "0 passed, 1 failed"; exit 1; }
 # ASAN_OPTIONS/LSAN_OPTIONS are set per test in tests/meson.build.
 meson test -C "$BUILD" --print-errorlogs --num-processes 2 "$@"
 rc=$?
-/usr/bin/python3 - "$BUILD/meson-logs/testlog.json" <<'PY'
+# Fuzzing, short and bounded: each libFuzzer target (tests/fuzz) for 20 s when
+# clang is installed (a separate clang build, build-fuzz); counts as one test.
+# FUZZ_SECONDS=0 leaves it out.
+fuzz=skip
+if [ "${FUZZ_SECONDS:-20}" -gt 0 ] && [ $# -eq 0 ]; then
+  bash scripts/fuzz.sh --time "${FUZZ_SECONDS:-20}"
+  case $? in 0) fuzz=ok ;; 77) fuzz=skip ;; *) fuzz=fail ;; esac
+fi
+/usr/bin/python3 - "$BUILD/meson-logs/testlog.json" "$fuzz" <<'PY'
 import json, sys
 p = f = s = 0
+p, f, s = {"ok": (1, 0, 0), "fail": (0, 1, 0), "skip": (0, 0, 1)}[sys.argv[2]]
 try:
     for line in open(sys.argv[1]):
         r = json.loads(line).get("result", "")

@@ -3,7 +3,9 @@
  * for unknown keys and free.  Then parse again with one allocation failing
  * and check that the failure is INS_ERR_NOMEM and leaks nothing.
  *
- * Not part of the meson build.  From the repository root:
+ * Built and run by scripts/fuzz.sh (a clang build with -Dfuzzing=true; the
+ * seed corpus and tests/fuzz/regress_config are replayed in the normal suite
+ * by the fuzz_config_replay test).  By hand, from the repository root:
  *   clang -g -O1 -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all -std=c11 \
  *     -D_POSIX_C_SOURCE=200809L -D_DEFAULT_SOURCE -Iinsitu $(pkg-config --cflags ompi-c) \
  *     tests/fuzz/fuzz_config.c insitu/config.c insitu/alloc.c insitu/error.c -lyaml -lm \
