@@ -233,7 +233,8 @@ const ins_recorder_ops ins_rec_exr_ops = {.type = "exr",
                                           .default_path = "%s/frame_%%06d.exr",
                                           .open = exr_open,
                                           .frame = exr_frame,
-                                          .close = exr_close};
+                                          .close = exr_close,
+                                          .resumable = true};
 #else
 static ins_status exr_open(ins_err *e, ins_recorder *r) {
   (void)r;

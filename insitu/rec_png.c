@@ -133,7 +133,8 @@ const ins_recorder_ops ins_rec_png_ops = {.type = "png",
                                           .default_path = "%s/frame_%%06d.png",
                                           .open = png_open,
                                           .frame = png_frame,
-                                          .close = png_close};
+                                          .close = png_close,
+                                          .resumable = true};
 #else
 static ins_status png_open(ins_err *e, ins_recorder *r) {
   (void)r;

@@ -5,7 +5,13 @@
  * Failure policy: the in-situ library must never take the solver down, and a
  * full disk should not produce one message per frame.  The first failing
  * open/frame is returned to the caller (which reports it); the recorder then
- * switches itself off and drops later frames.  Image-sequence drivers write
+ * switches itself off and drops later frames.  Image sequences (drivers with
+ * `resumable`) are only suspended by a frame that fails with INS_ERR_IO or
+ * INS_ERR_NOMEM (a full disk): the next frames are tried, dropped without a
+ * message while they fail, and recording resumes at the first frame written,
+ * so a disk that fills up for a while costs the frames of that while and no
+ * more (the frame numbers keep counting: the files of the lost frames are
+ * missing).  Image-sequence drivers write
  * every frame atomically through the io seam, so frames written before the
  * failure stay intact; the video driver writes a fragmented MP4, whose
  * fragments before the failure stay playable. */
@@ -38,6 +44,7 @@ ins_status ins_recorder_frame(ins_err *e, ins_recorder *r, const ins_frame *f) {
   if (r->failed || r->closed) return INS_OK;
   double t0 = ins_now();
   ins_status st = INS_OK;
+  bool transient = false; /* a frame (not the open, not its size) failed */
   if (!r->opened) {
     r->width = f->width;
     r->height = f->height;
@@ -45,13 +52,30 @@ ins_status ins_recorder_frame(ins_err *e, ins_recorder *r, const ins_frame *f) {
     r->opened = true; /* close() runs even after a failed open */
   }
   if (st == INS_OK) {
-    if (f->width != r->width || f->height != r->height)
+    if (f->width != r->width || f->height != r->height) {
       st = INS_ERR(e, INS_ERR_ARG, "recorder %s: frame %dx%d differs from the first frame %dx%d",
                    r->path, f->width, f->height, r->width, r->height);
-    else
+    } else {
+      ins_err saved;
+      if (r->suspended) saved = *e; /* a frame dropped while suspended leaves no message */
       st = r->ops->frame(e, r, f);
+      transient = st == INS_ERR_IO || st == INS_ERR_NOMEM;
+      if (r->suspended && transient && r->ops->resumable) *e = saved;
+    }
   }
   r->seconds += ins_now() - t0;
+  if (st != INS_OK && r->ops->resumable && transient) {
+    r->dropped++;
+    if (r->suspended) return INS_OK; /* still no room: reported when it started */
+    r->suspended = true;
+    r->suspensions++;
+    size_t n = strlen(e->msg);
+    if (n + 96 < sizeof e->msg)
+      snprintf(e->msg + n, sizeof e->msg - n,
+               " (recorder suspended after %lld frames: frames resume when they can be written)",
+               (long long)r->frames);
+    return st;
+  }
   if (st != INS_OK) {
     r->failed = true;
     size_t n = strlen(e->msg);
@@ -60,6 +84,7 @@ ins_status ins_recorder_frame(ins_err *e, ins_recorder *r, const ins_frame *f) {
                (long long)r->frames);
     return st;
   }
+  r->suspended = false; /* written: a suspended recorder resumes */
   r->frames++;
   return INS_OK;
 }

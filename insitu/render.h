@@ -218,6 +218,12 @@ typedef struct ins_recorder_ops {
   ins_status (*open)(ins_err *e, ins_recorder *r);
   ins_status (*frame)(ins_err *e, ins_recorder *r, const ins_frame *f);
   ins_status (*close)(ins_err *e, ins_recorder *r);
+  /* Image sequences (one file per frame): after a frame fails with INS_ERR_IO
+   * or INS_ERR_NOMEM (disk full, quota, memory pressure) the recorder is
+   * suspended instead of switched off: later frames are tried, dropped
+   * silently while they fail, and recording resumes with the first frame that
+   * is written.  Drivers whose output is one stream (video) leave it false. */
+  bool resumable;
 } ins_recorder_ops;
 
 struct ins_recorder {
@@ -236,7 +242,10 @@ struct ins_recorder {
   void *priv;
   /* state kept by recorder.c */
   bool opened, failed, closed;
+  bool suspended;       /* resumable driver: the last frame failed, waiting for room */
   int64_t frames;       /* frames accepted */
+  int64_t dropped;      /* frames lost while suspended (the failing one included) */
+  int64_t suspensions;  /* times suspended (each reported once) */
   int64_t bytes;        /* bytes written (drivers add to it) */
   double seconds;       /* time spent in frame() (including open) */
   double write_seconds; /* time spent writing the file (video: muxing and writing
@@ -256,7 +265,9 @@ const ins_recorder_ops *ins_recorder_find(const char *type);
 void ins_recorder_init(ins_recorder *r, const ins_recorder_ops *ops);
 /* Deliver a frame: opens on the first call; after a failure the recorder is
  * switched off and later frames are dropped silently (the failure is reported
- * once, by the call that failed). */
+ * once, by the call that failed) -- except for a resumable driver's I/O or
+ * memory failure, which suspends it until a frame is written again (reported
+ * once per suspension; see ins_recorder_ops.resumable). */
 ins_status ins_recorder_frame(ins_err *e, ins_recorder *r, const ins_frame *f);
 /* Close if opened (idempotent). */
 ins_status ins_recorder_close(ins_err *e, ins_recorder *r);

@@ -725,6 +725,159 @@ static void failing_extract_switched_off(void **state) {
   hm_free(&m);
 }
 
+/* ------------------------------------------------------------ recorders */
+
+/* Fails every I/O operation on frame files (.png, .exr) with ENOSPC. */
+static int frames_full(void *user, const char *op, const char *path, long nth) {
+  (void)op, (void)nth;
+  long *hits = user;
+  size_t n = strlen(path);
+  if ((n > 4 && strcmp(path + n - 4, ".png") == 0) || (n > 4 && strcmp(path + n - 4, ".exr") == 0)) {
+    ++*hits;
+    errno = ENOSPC;
+    return -1;
+  }
+  return 0;
+}
+
+/* A frame file is whole: PNG signature and IEND chunk at the end; EXR magic. */
+static bool frame_whole(const char *path) {
+  long len = 0;
+  char *d = slurp(path, &len);
+  bool ok = false;
+  if (d && len > 20) {
+    const unsigned char *u = (const unsigned char *)d;
+    size_t n = strlen(path);
+    if (strcmp(path + n - 4, ".png") == 0)
+      ok = memcmp(u, "\x89PNG\r\n\x1a\n", 8) == 0 && memcmp(u + len - 8, "IEND", 4) == 0;
+    else
+      ok = u[0] == 0x76 && u[1] == 0x2f && u[2] == 0x31 && u[3] == 0x01;
+  }
+  free(d);
+  return ok;
+}
+
+/* Image-sequence recorders through a disk-full period (issue 7, item 5):
+ * frames 0-2 are written; while every write of a frame file fails (steps 3-5)
+ * the first failing step returns INS_ERR_IO on every rank, reported once, the
+ * next ones succeed (frames dropped silently); when space returns (step 6)
+ * frames resume under their own numbers; frames 0-2 are byte-identical, 3-5
+ * absent, no temporary left; the extracts wrote every step meanwhile. */
+static void recorder_resumes_after_disk_full(void **state) {
+  (void)state;
+  hm m;
+  hm_make(&m, NX, NY, NZ, size, rank, 29u);
+  char dir[512], cfg[2048];
+  make_dir("frames", dir, sizeof dir);
+  const char *exts[2] = {"png", "exr"};
+#ifdef INS_HAVE_EXR
+  const int nrec = 2;
+#else
+  const int nrec = 1;
+#endif
+  snprintf(cfg, sizeof cfg,
+           "output: {dir: %s, max_failures: 2, threads: 1}\n"
+           "extracts:\n"
+           "  skin: {type: surface, fields: [p]}\n"
+           "scenes:\n"
+           "  view:\n"
+           "    extracts: [skin]\n"
+           "    color_by: {field: p}\n"
+           "    image: {width: 32, height: 24}\n"
+           "    every: 1\n"
+           "    recorders: [{type: png, path: 'f/v_%%04d.png'}%s]\n",
+           dir, nrec > 1 ? ", {type: exr, path: 'f/v_%04d.exr'}" : "");
+  ins_options o = {0};
+  o.config_text = cfg;
+  ins_context ctx;
+  assert_int_equal(ins_context_create_ext(MPI_COMM_WORLD, &o, &ctx), INS_OK);
+  assert_int_equal(hm_describe(ctx, &m), INS_OK);
+  for (int64_t s = 0; s < 3; s++) step_ok(ctx, &m, s);
+  MPI_Barrier(MPI_COMM_WORLD);
+  char path[700];
+  char *before[2][3] = {{0}};
+  long blen[2][3];
+  if (rank == 0)
+    for (int x = 0; x < nrec; x++)
+      for (int k = 0; k < 3; k++) {
+        snprintf(path, sizeof path, "%s/f/v_%04d.%s", dir, k, exts[x]);
+        before[x][k] = slurp(path, &blen[x][k]);
+        if (!before[x][k] || !frame_whole(path)) fail_msg("frame %s not written", path);
+      }
+  long hits = 0;
+  ins_io_hooks h = {frames_full, &hits};
+  int all[64];
+  for (int64_t s = 3; s < 6; s++) {
+    ins__io_set_hooks(&h);
+    hm_activity(&m, s);
+    ins_status st = ins_execute(ctx, s, 0.1 * (double)s);
+    ins__io_set_hooks(NULL);
+    statuses(st, all);
+    for (int r = 0; r < size; r++) {
+      ins_status want = s > 3 ? INS_OK : r == 0 ? INS_ERR_IO : INS_ERR_REMOTE;
+      if (all[r] != (int)want)
+        fail_msg("disk full, step %lld: rank %d returned %s, expected %s", (long long)s, r,
+                 ins_status_string((ins_status)all[r]), ins_status_string(want));
+    }
+    if (s == 3 && rank == 0) {
+      const char *msg = ins_last_error(ctx);
+      if (!strstr(msg, strerror(ENOSPC)) || !strstr(msg, "suspended") || !strstr(msg, "v_0003"))
+        fail_msg("disk full: message '%s'", msg);
+    }
+    assert_true(pvd_lists(dir, "skin", s)); /* the extract is not affected */
+  }
+  if (rank == 0 && hits < 3 * nrec) fail_msg("frame writes failed %ld times, expected >= %d", hits, 3 * nrec);
+  for (int64_t s = 6; s < 9; s++) step_ok(ctx, &m, s); /* space is back */
+  MPI_Barrier(MPI_COMM_WORLD);
+  if (rank == 0) {
+    for (int x = 0; x < nrec; x++) {
+      for (int k = 0; k < 9; k++) {
+        snprintf(path, sizeof path, "%s/f/v_%04d.%s", dir, k, exts[x]);
+        struct stat sb;
+        bool exists = stat(path, &sb) == 0;
+        if (k >= 3 && k < 6) {
+          if (exists) fail_msg("%s written while the disk was full", path);
+          continue;
+        }
+        if (!exists || !frame_whole(path)) fail_msg("%s missing or torn after space returned", path);
+        if (k < 3) {
+          long len;
+          char *now = slurp(path, &len);
+          if (len != blen[x][k] || memcmp(now, before[x][k], (size_t)len) != 0)
+            fail_msg("%s changed", path);
+          free(now);
+          free(before[x][k]);
+        }
+      }
+    }
+    char fdir[600];
+    snprintf(fdir, sizeof fdir, "%s/f", dir);
+    DIR *d = opendir(fdir);
+    assert_non_null(d);
+    struct dirent *de;
+    while ((de = readdir(d)) != NULL)
+      if (strstr(de->d_name, ".tmp.")) fail_msg("temporary %s left", de->d_name);
+    closedir(d);
+  }
+  /* A second full period is reported again (once). */
+  ins__io_set_hooks(&h);
+  ins_status st = ins_execute(ctx, 9, 0.9);
+  ins__io_set_hooks(NULL);
+  statuses(st, all);
+  for (int r = 0; r < size; r++)
+    if (all[r] == INS_OK) fail_msg("second disk-full period not reported on rank %d", r);
+  step_ok(ctx, &m, 10);
+  if (rank == 0) {
+    snprintf(path, sizeof path, "%s/f/v_%04d.png", dir, 10);
+    if (!frame_whole(path)) fail_msg("%s missing after the second period", path);
+  }
+  if (report && rank == 0)
+    printf("REPORT recorder_resume ranks=%d recorders=%d frame_write_failures=%ld "
+           "frames_dropped=3 reported_once=yes resumed=yes\n", size, nrec, hits);
+  ins_context_destroy(&ctx);
+  hm_free(&m);
+}
+
 /* ------------------------------------------------------------ soak */
 
 /* Live bytes flat: what the library holds after step 100 equals what it
@@ -790,6 +943,7 @@ int main(int argc, char **argv) {
       cmocka_unit_test(io_disk_full_then_recovers),
       cmocka_unit_test(one_rank_fails_all_agree),
       cmocka_unit_test(failing_extract_switched_off),
+      cmocka_unit_test(recorder_resumes_after_disk_full),
       cmocka_unit_test(memory_flat),
   };
   int rc = cmocka_run_group_tests(tests, NULL, NULL);
