@@ -16,6 +16,7 @@ typedef struct cli {
   const mock_problem *problem;
   mock_args a;
   int64_t steps;
+  int64_t progress; /* print a step line every this many steps (0: steps/10) */
   double dt;
   const char *config;
   const char *out;
@@ -41,6 +42,7 @@ static void usage(FILE *f) {
           "  --partition KIND    rcb (recursive coordinate bisection, default) or slab\n"
           "                      (equal-width slabs along x: ranks may get no elements)\n"
           "  --verbose N         library verbosity (0 silent, 1 warnings, 2 info)\n"
+          "  --progress N        a step line every N steps (default: a tenth of the steps)\n"
           "  --quiet             no progress output (errors and the summary only)\n"
           "  --help              this text\n\n"
           "problems:\n");
@@ -76,7 +78,7 @@ static int bad(int rank, const char *fmt, const char *arg) {
 /* Returns 0, or the exit status (2) after printing the message and usage. */
 static int parse(int argc, char **argv, int rank, cli *c) {
   enum { O_PROBLEM = 1, O_ELEMENTS, O_DIMS, O_STEPS, O_DT, O_CONFIG, O_OUT, O_SEED, O_PART,
-         O_VERBOSE, O_QUIET, O_HELP };
+         O_VERBOSE, O_QUIET, O_HELP, O_PROGRESS };
   static const struct option opts[] = {
       {"problem", required_argument, 0, O_PROBLEM}, {"elements", required_argument, 0, O_ELEMENTS},
       {"dims", required_argument, 0, O_DIMS},       {"steps", required_argument, 0, O_STEPS},
@@ -84,6 +86,7 @@ static int parse(int argc, char **argv, int rank, cli *c) {
       {"out", required_argument, 0, O_OUT},         {"seed", required_argument, 0, O_SEED},
       {"partition", required_argument, 0, O_PART},  {"verbose", required_argument, 0, O_VERBOSE},
       {"quiet", no_argument, 0, O_QUIET},           {"help", no_argument, 0, O_HELP},
+      {"progress", required_argument, 0, O_PROGRESS},
       {0, 0, 0, 0}};
   memset(c, 0, sizeof *c);
   c->problem = mock_problem_find("impact");
@@ -147,6 +150,10 @@ static int parse(int argc, char **argv, int rank, cli *c) {
     case O_VERBOSE:
       if (parse_i64(optarg, 0, &v) || v > 2) return bad(rank, "--verbose is 0, 1 or 2, not '%s'", optarg);
       c->verbose = (int)v;
+      break;
+    case O_PROGRESS:
+      if (parse_i64(optarg, 1, &v)) return bad(rank, "--progress needs a positive count, not '%s'", optarg);
+      c->progress = v;
       break;
     case O_QUIET: c->a.quiet = 1; break;
     case O_HELP: c->help = 1; break;
@@ -217,7 +224,7 @@ int main(int argc, char **argv) {
   }
 
   double t_start = MPI_Wtime(), t_solver = 0.0;
-  int64_t every = c.steps >= 10 ? c.steps / 10 : 1;
+  int64_t every = c.progress > 0 ? c.progress : c.steps >= 10 ? c.steps / 10 : 1;
   for (int64_t s = 0; s < c.steps; s++) {
     double t = (double)s * c.dt, t0 = MPI_Wtime();
     pb->advance(state, s, t);

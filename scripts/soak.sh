@@ -14,6 +14,11 @@
 # library and errors must be zero; Open MPI's own are suppressed by valgrind's
 # default suppressions plus Open MPI's file when installed).
 # The CI version: scripts/soak.sh --steps 500 --elements 2000.
+# Valgrind 3.19 stops with SIGILL in the static initialiser of libhwy (pulled
+# in by libavcodec -> libjxl: an rdtscp instruction it does not decode), so
+# the valgrind run needs a build without the video recorder:
+#   meson setup build-soak -Dvideo=disabled -Dtests=disabled; ninja -C build-soak
+#   scripts/soak.sh --steps 0 --ranks "" --valgrind 1000
 set -u
 cd "$(dirname "$0")/.."
 steps=10000
@@ -71,7 +76,7 @@ export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMPI_MCA_rmaps_
 rc=0
 for np in $ranks; do
   cmd=(stdbuf -oL "$mock" --problem impact --elements "$elements" --steps "$steps"
-       --config "$work/soak.yaml" --out "$work/out_np$np" --verbose 0)
+       --config "$work/soak.yaml" --out "$work/out_np$np" --verbose 0 --progress 10)
   [ "$np" -gt 1 ] && cmd=(mpirun --oversubscribe -np "$np" "${cmd[@]}")
   /usr/bin/python3 - "$np" "$steps" "${cmd[@]}" <<'PY' || rc=1
 import os, re, subprocess, sys, time
@@ -95,11 +100,29 @@ def ranks():
     return sorted(out)
 
 def sample(pid):
+    """(VmRSS kB, {fd: target}) of one process."""
     with open("/proc/%d/status" % pid) as f:
         rss = int(re.search(r"VmRSS:\s+(\d+)", f.read()).group(1))
-    return rss, len(os.listdir("/proc/%d/fd" % pid))
+    d = "/proc/%d/fd" % pid
+    tg = {}
+    for n in os.listdir(d):
+        try:
+            tg[int(n)] = os.readlink(os.path.join(d, n))
+        except OSError:
+            pass
+    return rss, tg
 
-base, peak, fds, last, mins = {}, {}, {}, {}, {}
+# The samples are taken while the solver runs on, so the library may be in
+# the middle of writing a file at that moment: its temporary (NAME.tmp.PID,
+# open from creation to rename) or the directory it fsyncs after the rename
+# is then open.  Those are counted apart ("writes in progress"); every other
+# descriptor must stay the same, number and target, from step 100 to the end.
+TMP = re.compile(r"\.tmp\.\d+$")
+outdir = cmd[cmd.index("--out") + 1]
+
+def transient(t):
+    return bool(TMP.search(t)) or (t.startswith(outdir) and os.path.isdir(t))
+base, peak, last, steady, inflight, changes, first = {}, {}, {}, {}, {}, {}, {}
 pids = []
 t0 = time.time()
 for line in p.stdout:
@@ -107,35 +130,44 @@ for line in p.stdout:
     if not m:
         continue
     s = int(m.group(1))
+    if s + 1 >= steps:
+        continue  # printed after the last step: the solver is closing its outputs
     if len(pids) < np_:
         pids = ranks()
     for r, pid in enumerate(pids):
         try:
-            rss, nfd = sample(pid)
+            rss, tg = sample(pid)
         except OSError:
             continue
-        last[r] = (s, rss, nfd)
+        keep = {n: t for n, t in tg.items() if not transient(t)}
+        ntmp = len(tg) - len(keep)
+        last[r] = (s, rss, len(keep))
         if s < 100:
             continue
         if r not in base:
-            base[r] = (rss, nfd)
+            base[r], first[r] = (s, rss), (s, keep)
         peak[r] = max(peak.get(r, 0), rss)
-        fds.setdefault(r, []).append(nfd)
-        win = mins.setdefault(r, {})
-        win[s // 100] = min(win.get(s // 100, nfd), nfd)
+        steady.setdefault(r, set()).add(len(keep))
+        inflight[r] = max(inflight.get(r, 0), ntmp)
+        f0 = first[r][1]
+        for n in set(keep) | set(f0):
+            if keep.get(n) != f0.get(n):
+                changes.setdefault(r, []).append((s, n, f0.get(n), keep.get(n)))
 p.wait()
 ok = p.returncode == 0
 print("soak: %d rank(s), %d steps, %.0f s, exit %d" % (np_, steps, time.time() - t0, p.returncode))
 for r in sorted(base):
-    growth = peak[r] - base[r][0]
-    # The samples are taken while the solver runs on, so a file being written
-    # (its temporary) may be open at that moment: the count at rest is the
-    # minimum over each window of 100 steps, and it must never change.
-    rest = sorted(set(mins[r].values()))
-    print("  rank %d: RSS at step 100 %d kB, peak after %d kB, growth %d kB; at step %d %d kB; "
-          "open fds at rest (min per 100 steps) %s, all samples %d..%d" %
-          (r, base[r][0], peak[r], growth, last[r][0], last[r][1], rest, min(fds[r]), max(fds[r])))
-    if growth >= 1024 or len(rest) != 1 or max(fds[r]) > rest[0] + 2:
+    growth = peak[r] - base[r][1]
+    print("  rank %d: RSS at step %d %d kB, peak after %d kB, growth %d kB; at step %d %d kB" %
+          (r, base[r][0], base[r][1], peak[r], growth, last[r][0], last[r][1]))
+    print("    open fds (writes in progress excluded) %s over %d samples; at most %d write(s) in "
+          "progress at a sample" % (sorted(steady[r]), len(range(base[r][0], last[r][0] + 1, 10)),
+                                    inflight[r]))
+    print("    descriptors at step %d: %s" % (first[r][0],
+          ", ".join("%d=%s" % kv for kv in sorted(first[r][1].items()))))
+    for (st, n, a, b) in changes.get(r, [])[:20]:
+        print("    changed at step %d: fd %d %s -> %s" % (st, n, a, b))
+    if growth >= 1024 or len(steady[r]) != 1 or changes.get(r):
         ok = False
 if len(base) != np_:
     print("  only %d of %d ranks sampled after step 100" % (len(base), np_))
