@@ -831,7 +831,7 @@ static ins_status build_output(trace *T, ins_extract *ex) {
   ins_err *e = &ctx->err;
   ins_polydata *pd = &ex->pd;
   ins_pd_reset(pd);
-  qsort(T->P, (size_t)T->np, sizeof *T->P, cmp_particle);
+  if (T->np > 0) qsort(T->P, (size_t)T->np, sizeof *T->P, cmp_particle);
   double *tl = NULL;
   int64_t ntl = 0;
   ins_status st = INS_OK;
@@ -1245,10 +1245,12 @@ static ins_status tr_run(ins_context ctx, ins_extract *ex) {
   if (T->mode == 0) {
     if (!isfinite(T->release)) T->release = t1;
     bool first = !T->have_u0;
+    /* The time base (and so dt_max and whether advance_all runs, a
+     * collective) must not depend on this rank's own failure. */
+    if (!first) f.t0 = T->t0;
     if (!first && T->err == INS_OK) {
       f.u0 = T->u0;
       f.u0_slot = T->u0_sparse ? T->u0_slot : NULL;
-      f.t0 = T->t0;
     }
     double dt_max = T->substeps > 0 && t1 > f.t0 ? (t1 - f.t0) / (double)T->substeps : 0.0;
     if (T->max_dt > 0 && (dt_max == 0.0 || T->max_dt < dt_max)) dt_max = T->max_dt;
@@ -1298,10 +1300,18 @@ static ins_status tr_run(ins_context ctx, ins_extract *ex) {
   }
   /* A lazy index refresh that failed (out of memory) fails the step. */
   if (T->loc.status != INS_OK && T->err == INS_OK) T->err = T->loc.status;
-  if (mpi != INS_OK) return mpi;
+  if (mpi != INS_OK) {
+    T->have_u0 = false;
+    return mpi;
+  }
   /* Output at the extract's cadence (the files are written here, since the
    * extract itself runs every step). */
   ins_status st = ins_agree(ctx, T->err, ex->name);
+  /* Whether the next step advances (have_u0) must be the same on every rank:
+   * advance_all is collective.  A failure on one rank restarts the pathlines'
+   * time base on all of them (before, the failing rank skipped the next
+   * step's advance while the others entered its MPI_Alltoall: a hang). */
+  if (st != INS_OK) T->have_u0 = false;
   if (st != INS_OK || ctx->step % T->out_every != 0) return st;
   st = ins_agree(ctx, build_output(T, ex), ex->name);
   if (st != INS_OK) return st;
