@@ -276,7 +276,7 @@ static ins_status normals(ins_err *e, ins_context ctx, const ins_extract *ex, co
   INS_TRY(RESERVE(e, s, fnrm, 3 * s->npoly));
   for (int64_t u = 0; u < s->nu; u++)
     ins_extract_node_xyz(ctx, ex, disp, s->unode[u], s->uxyz + 3 * u);
-  memset(s->unrm, 0, (size_t)(3 * s->nu) * sizeof *s->unrm);
+  if (s->nu > 0) memset(s->unrm, 0, (size_t)(3 * s->nu) * sizeof *s->unrm);
   for (int64_t p = 0; p < s->npoly; p++) {
     const int64_t a = s->poff[p], n = s->poff[p + 1] - a;
     double nr[3] = {0, 0, 0};
@@ -333,7 +333,7 @@ static ins_status make_points(ins_err *e, surf_scratch *s, double feature_angle,
     }
   /* the corners of the split nodes, grouped by node: ucnt[u] counts, becomes
    * the start of u's group, and after the fill the end of it */
-  memset(s->ucnt, 0, (size_t)s->nu * sizeof *s->ucnt);
+  if (s->nu > 0) memset(s->ucnt, 0, (size_t)s->nu * sizeof *s->ucnt);
   for (int64_t c = 0; c < ncorner; c++)
     if (s->upt[s->pvu[c]] == -2)
       s->ucnt[s->pvu[c]]++;
@@ -448,7 +448,7 @@ static ins_status fill_pd(ins_err *e, ins_context ctx, const ins_extract *ex, co
   INS_TRY(ins_reserve(e, (void **)&pd->poly_conn, &pd->poly_conn_cap, ncorner + 1,
                       sizeof *pd->poly_conn));
   memcpy(pd->poly_off, s->poff, (size_t)(s->npoly + 1) * sizeof *pd->poly_off);
-  memcpy(pd->poly_conn, s->cpt, (size_t)ncorner * sizeof *pd->poly_conn);
+  if (ncorner > 0) memcpy(pd->poly_conn, s->cpt, (size_t)ncorner * sizeof *pd->poly_conn);
   pd->npolys = s->npoly;
   float *nrm;
   INS_TRY(ins_pd_point_array(e, pd, "Normals", 3, INS_FLOAT32, np, (void **)&nrm));
