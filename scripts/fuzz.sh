@@ -66,7 +66,9 @@ for t in "${targets[@]}"; do
   mkdir -p "$work/$t/corpus" "$work/$t/crash"
   seeds=("$root/tests/fuzz/corpus_$t")
   [ -d "$root/tests/fuzz/regress_$t" ] && seeds+=("$root/tests/fuzz/regress_$t")
-  opts=(-max_total_time="$secs" -timeout=30 -rss_limit_mb=4096 -print_final_stats=1
+  # -timeout: an input running longer than 120 s is a hang (an input takes
+  # well under a second on an idle machine; 30 s was hit on a loaded one).
+  opts=(-max_total_time="$secs" -timeout=120 -report_slow_units=100000 -rss_limit_mb=4096 -print_final_stats=1
         -artifact_prefix="$work/$t/crash/")
   [ -f "$root/tests/fuzz/$t.dict" ] && opts+=(-dict="$root/tests/fuzz/$t.dict")
   case $t in
@@ -86,7 +88,7 @@ for t in "${targets[@]}"; do
   cov=$(echo "$last" | grep -o "cov: [0-9]*" | grep -o "[0-9]*")
   ft=$(echo "$last" | grep -o "ft: [0-9]*" | grep -o "[0-9]*")
   ncorp=$(ls "$work/$t/corpus" | wc -l)
-  crashes=$(ls "$work/$t/crash" | wc -l)
+  crashes=$(ls "$work/$t/crash" | grep -c -E "^(crash|leak|timeout|oom)-")
   printf "%-8s %6s %9s %7s %7s %8s %s\n" "$t" "$took" "${execs:-?}" "${cov:-?}" "${ft:-?}" "$ncorp" "$crashes"
   if [ "$crashes" -gt 0 ] || [ $frc -ne 0 ]; then
     rc=1

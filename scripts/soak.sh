@@ -11,8 +11,9 @@
 # Defaults: 10000 steps at 1 and 2 ranks with build-soak/mock_solver/mock_solver
 # (configure it without sanitizers: meson setup build-soak; ninja -C build-soak).
 # --valgrind N: also N steps at 1 rank under valgrind memcheck (leaks of the
-# library and errors must be zero; Open MPI's own are suppressed by valgrind's
-# default suppressions plus Open MPI's file when installed).
+# library and errors must be zero; Open MPI's and OSMesa's own are suppressed
+# by tests/valgrind.supp, valgrind's defaults and Open MPI's file when
+# installed); the report is kept as BUILD/soak_valgrind.log.
 # The CI version: scripts/soak.sh --steps 500 --elements 2000.
 # Valgrind 3.19 stops with SIGILL in the static initialiser of libhwy (pulled
 # in by libavcodec -> libjxl: an rdtscp instruction it does not decode), so
@@ -177,7 +178,7 @@ sys.exit(0 if ok else 1)
 PY
 done
 if [ "$vg" -gt 0 ]; then
-  supp=()
+  supp=(--suppressions=tests/valgrind.supp)
   for f in /usr/share/openmpi/openmpi-valgrind.supp /usr/lib/x86_64-linux-gnu/openmpi/share/openmpi/openmpi-valgrind.supp; do
     [ -f "$f" ] && supp+=(--suppressions="$f")
   done
@@ -192,6 +193,9 @@ if [ "$vg" -gt 0 ]; then
   # Errors whose stack passes through the library are ours.
   ours=$(grep -c -E "ins_|insitu" "$log" || true)
   echo "  stack lines naming the library in the report: $ours"
+  # Keep the report next to the build (the work directory is removed).
+  cp "$log" "$(dirname "$mock")/../soak_valgrind.log" 2>/dev/null &&
+    echo "  report: $(dirname "$mock")/../soak_valgrind.log"
   [ $vrc -ne 0 ] && rc=1
 fi
 exit $rc

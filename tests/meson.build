@@ -86,13 +86,18 @@ foreach name, srcs : mpi_tests
   endforeach
 endforeach
 
-# The fault-injection sweeps at several ranks take more than the suite's time
-# budget under AddressSanitizer on two cores: the suite runs them at one rank;
-# `mpirun -np 2|4 build/tests/test_hardening` runs the others (docs/reliability.md).
+# Fault injection (docs/reliability.md).  At one rank every allocation of
+# context creation is failed in turn and the steps' allocations are sampled;
+# at 2 and 4 ranks (failures on one rank, agreed by all) a fixed sample of
+# each sweep runs (test_hardening.c: `light`), which keeps each run within
+# the per-test budget under AddressSanitizer.  HARDEN_FULL=1 runs every point.
 hardening_exe = executable('test_hardening', files('test_hardening.c') + test_common,
   dependencies : [insitu_static_dep, cmocka_dep], c_args : insitu_cargs)
-test('hardening_np1', mpirun, args : ['-np', '1', '--oversubscribe', hardening_exe],
-  env : render_env, timeout : 600, suite : 'mpi', is_parallel : false)
+foreach np : [1, 2, 4]
+  test('hardening_np' + np.to_string(), mpirun,
+    args : ['-np', np.to_string(), '--oversubscribe', hardening_exe],
+    env : render_env, timeout : np == 1 ? 600 : 400, suite : 'mpi', is_parallel : false)
+endforeach
 
 foreach name, cmd : py_tests
   if py_vtk.found()

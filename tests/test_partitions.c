@@ -22,6 +22,7 @@
 
 static int rank, size;
 static char root[256];
+static bool strict; /* PARTITIONS_STRICT=1: compare edges and grid (glyphs too) at every step */
 
 /* Compared at every step.  "edges" and "grid" are compared only while no
  * element has failed: next to failed elements the feature edges along
@@ -98,7 +99,7 @@ static void compare_list(run *par, run *ref, const char *what, int64_t step,
     assert_non_null(a);
     assert_non_null(b);
     hm_figs fa = hm_figures(&a->pd, MPI_COMM_WORLD), fb = hm_figures(&b->pd, MPI_COMM_SELF);
-    if (strcmp(list[i], "grid") == 0) fa.polys = fb.polys, fa.area = fb.area;
+    if (!strict && strcmp(list[i], "grid") == 0) fa.polys = fb.polys, fa.area = fb.area;
     if (!hm_figs_equal(fa, fb))
       fail_msg("%s step %lld, %d ranks: %s has %g/%g/%g cells, area %g, length %g; one rank: "
                "%g/%g/%g, %g, %g",
@@ -109,7 +110,7 @@ static void compare_list(run *par, run *ref, const char *what, int64_t step,
 
 static void compare(run *par, run *ref, const char *what, int64_t step, bool intact) {
   compare_list(par, ref, what, step, compared);
-  if (intact) compare_list(par, ref, what, step, compared_intact);
+  if (intact || strict) compare_list(par, ref, what, step, compared_intact);
   if (rank != 0) return;
   double va[16], vb[16];
   int na = probe_row(par->dir, va, 16), nb = probe_row(ref->dir, vb, 16);
@@ -283,6 +284,7 @@ int main(int argc, char **argv) {
   MPI_Init(&argc, &argv);
   MPI_Comm_rank(MPI_COMM_WORLD, &rank);
   MPI_Comm_size(MPI_COMM_WORLD, &size);
+  strict = getenv("PARTITIONS_STRICT") != NULL;
   long pid = (long)getpid();
   MPI_Bcast(&pid, 1, MPI_LONG, 0, MPI_COMM_WORLD);
   struct stat sb;
