@@ -122,8 +122,10 @@ static void test_png(void **state) {
   free(z);
 }
 
-/* Disk full at the third frame: that frame reports INS_ERR_IO once, the
- * fourth is dropped quietly, frames 0 and 1 are intact, no partial file. */
+/* Disk full at the third frame: that frame reports INS_ERR_IO once and
+ * suspends the recorder; the fourth is written again (space is back: the
+ * image sequence resumes), frames 0, 1 and 3 are intact, no partial file.
+ * (Until issue 7 the recorder was switched off here and frame 3 lost.) */
 static int full_at_third_open(void *user, const char *op, const char *path, long nth) {
   (void)user;
   (void)path;
@@ -154,19 +156,22 @@ static void test_png_disk_full(void **state) {
       errors++;
       assert_int_equal(st, INS_ERR_IO);
       assert_non_null(strstr(e.msg, "No space left on device"));
-      assert_non_null(strstr(e.msg, "switched off"));
+      assert_non_null(strstr(e.msg, "suspended"));
     }
   }
   ins__io_set_hooks(NULL);
   assert_int_equal(errors, 1);
-  assert_int_equal(r.frames, 2);
+  assert_int_equal(r.frames, 3);
+  assert_int_equal(r.dropped, 1);
+  assert_int_equal(r.suspensions, 1);
+  assert_false(r.suspended);
   assert_int_equal(ins_recorder_close(&e, &r), INS_OK);
   for (int k = 0; k < 4; k++) {
     char path[600];
     snprintf(path, sizeof path, "%s/full/f_%d.png", dir, k);
     struct stat sb;
-    assert_int_equal(stat(path, &sb) == 0, k < 2);
-    if (k < 2) {
+    assert_int_equal(stat(path, &sb) == 0, k != 2);
+    if (k != 2) {
       uint8_t *back = NULL;
       int bw, bh;
       assert_int_equal(ru_png_read(path, &back, &bw, &bh), 0);
