@@ -355,6 +355,14 @@ typedef struct ins_seva {
   int n_peers;
   int *peer_rank, *peer_first, *peer_count; /* ranges into remote_* per peer */
   int64_t n_dup_faces;      /* faces found more than twice (bad mesh) */
+  /* nodes held by other ranks too (same global id), for sums over ranks
+   * (ins_shared_exchange); built with the partition faces */
+  int64_t n_shared;
+  int32_t *shared_node;     /* local node index, sorted (binary search) */
+  int64_t n_shent;          /* (peer, node) entries, grouped by peer, by global id */
+  int32_t *shent_idx;       /* index into shared_node */
+  int n_shpeers;
+  int *shpeer_rank, *shpeer_first, *shpeer_count; /* ranges into shent_* per peer */
 } ins_seva;
 
 /* A visibility state over the SEVA topology for one activity pattern (the
@@ -548,8 +556,23 @@ void ins_extract_node_xyz(ins_context ctx, const ins_extract *ex, const ins_fiel
  * remote_act[k] (per ctx->seva remote entry) out.  Collective (point-to-point
  * with the peers; every rank must call it, ranks without peers too). */
 ins_status ins_seva_exchange_remote(ins_context ctx, const uint8_t *act, uint8_t *remote_act);
-/* Match unpaired faces across ranks by global node ids (seva_mpi.c).  Collective. */
+/* Match unpaired faces across ranks by global node ids (seva_mpi.c), and the
+ * nodes shared with other ranks.  Collective. */
 ins_status ins_seva_match_remote(ins_context ctx);
+/* Index of a local node among the shared ones (seva.n_shared), or -1. */
+int64_t ins_shared_index(const ins_seva *s, int64_t node);
+/* Exchange k doubles per shared node with every other rank holding the node.
+ * send: n_shared*k by shared index (NULL: zeros).  recv: n_shent*k by entry
+ * (NULL: discarded); only the entries whose node has sel[idx] != 0 are
+ * exchanged (NULL: all), and sel must agree on both sides (derive it from a
+ * value already summed over the ranks).  `local` is the caller's status so
+ * far: when any rank passes an error, no message is sent and every rank
+ * returns an error (the failing one its own).  Collective on ctx->comm. */
+ins_status ins_shared_exchange(ins_context ctx, ins_status local, const double *send, int k,
+                               const uint8_t *sel, double *recv);
+/* vals (n_shared*k) += the values of the other ranks holding each node: the
+ * sum over all ranks.  Collective, as ins_shared_exchange. */
+ins_status ins_shared_sum(ins_context ctx, ins_status local, double *vals, int k);
 
 /* Write ex->pd of every rank as .vtp files, rank 0's .pvtp and the .pvd series.
  * Collective.  With output.async the pieces and the .pvtp are queued on the

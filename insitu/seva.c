@@ -922,6 +922,11 @@ void ins_seva_free(ins_seva *s) {
   ins_free(s->peer_rank);
   ins_free(s->peer_first);
   ins_free(s->peer_count);
+  ins_free(s->shared_node);
+  ins_free(s->shent_idx);
+  ins_free(s->shpeer_rank);
+  ins_free(s->shpeer_first);
+  ins_free(s->shpeer_count);
   memset(s, 0, sizeof *s);
 }
 

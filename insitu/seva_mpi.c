@@ -109,7 +109,7 @@ static ins_status alltoallv_bytes(ins_context ctx, ins_status st, const void *se
 
 /* Every rank reaches both all-to-all exchanges whatever happened locally: a
  * local failure is carried in `st` and sends nothing. */
-ins_status ins_seva_match_remote(ins_context ctx) {
+static ins_status match_faces(ins_context ctx) {
   ins_seva *s = &ctx->seva;
   const ins_mesh *m = &ctx->mesh;
   int p = ctx->size;
@@ -251,6 +251,304 @@ out:
   ins_free(recv);
   ins_free(psend);
   ins_free(precv);
+  return st;
+}
+
+/* ------------------------------------------------------------ shared nodes
+ * Nodes with the same global id on several ranks.  Candidates are the nodes
+ * of faces left unpaired on this rank (a node whose elements are split over
+ * ranks lies on such a face on every rank holding it) and of shells and
+ * beams.  Each goes to an owner rank by a hash of its global id; the owner
+ * tells every holder which other ranks hold it.  Each rank keeps, per peer,
+ * the shared nodes in global-id order, so both sides of a pair list the same
+ * nodes in the same order and messages carry values only. */
+typedef struct {
+  int64_t gid, rank, local;
+} node_rec;
+
+typedef struct {
+  int64_t peer, gid, local;
+} nshare_rec;
+
+static int cmp_node_rec(const void *a, const void *b) {
+  const node_rec *x = a, *y = b;
+  if (x->gid != y->gid) return x->gid < y->gid ? -1 : 1;
+  if (x->rank != y->rank) return x->rank < y->rank ? -1 : 1;
+  return (x->local > y->local) - (x->local < y->local);
+}
+
+static int cmp_nshare(const void *a, const void *b) {
+  const nshare_rec *x = a, *y = b;
+  if (x->peer != y->peer) return x->peer < y->peer ? -1 : 1;
+  if (x->gid != y->gid) return x->gid < y->gid ? -1 : 1;
+  return (x->local > y->local) - (x->local < y->local);
+}
+
+static int cmp_i32(const void *a, const void *b) {
+  int32_t x = *(const int32_t *)a, y = *(const int32_t *)b;
+  return (x > y) - (x < y);
+}
+
+int64_t ins_shared_index(const ins_seva *s, int64_t node) {
+  int64_t lo = 0, hi = s->n_shared;
+  while (lo < hi) {
+    int64_t mid = lo + (hi - lo) / 2;
+    if (s->shared_node[mid] < node)
+      lo = mid + 1;
+    else
+      hi = mid;
+  }
+  return lo < s->n_shared && s->shared_node[lo] == node ? lo : -1;
+}
+
+static ins_status nomem_nodes(ins_context ctx) {
+  return INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory matching partition nodes");
+}
+
+static ins_status match_nodes(ins_context ctx, ins_status st) {
+  ins_seva *s = &ctx->seva;
+  const ins_mesh *m = &ctx->mesh;
+  const int p = ctx->size;
+  uint8_t *mark = NULL;
+  node_rec *send = NULL, *recv = NULL;
+  nshare_rec *ps = NULL, *pr = NULL;
+  int64_t nrecv = 0, npr = 0, nc = 0;
+  int *scount = ins_calloc((size_t)p, sizeof(int)), *fill = ins_calloc((size_t)p, sizeof(int));
+  if (st == INS_OK) {
+    mark = ins_calloc((size_t)(m->n_nodes > 0 ? m->n_nodes : 1), 1);
+    if (!mark || !scount || !fill) st = nomem_nodes(ctx);
+  }
+  if (st == INS_OK) {
+    for (int bi = 0; bi < m->n_blocks; bi++) {
+      const ins_block *b = &m->blocks[bi];
+      for (int64_t el = 0; el < b->n; el++) {
+        if (b->type == INS_HEX8) {
+          const int32_t *nb = s->nbr + 6 * (b->first + el);
+          for (int f = 0; f < 6; f++)
+            if (nb[f] == INS_NBR_BOUNDARY || nb[f] == INS_NBR_REMOTE)
+              for (int j = 0; j < 4; j++) mark[ins_block_node(b, el, ins_hex_face[f][j])] = 1;
+        } else {
+          for (int j = 0; j < b->npe; j++) mark[ins_block_node(b, el, j)] = 1;
+        }
+      }
+    }
+    for (int64_t i = 0; i < m->n_nodes; i++) nc += mark[i];
+    send = ins_malloc((size_t)(nc > 0 ? nc : 1) * sizeof *send);
+    if (!send) st = nomem_nodes(ctx);
+  }
+  if (st == INS_OK) {
+    for (int64_t i = 0; i < m->n_nodes; i++)
+      if (mark[i]) scount[mix((uint64_t)ins_node_gid(m, i) + 0x51ed27ull) % (uint64_t)p]++;
+    for (int r = 0, off = 0; r < p; r++) {
+      fill[r] = off;
+      off += scount[r];
+    }
+    for (int64_t i = 0; i < m->n_nodes; i++)
+      if (mark[i]) {
+        const int64_t g = ins_node_gid(m, i);
+        send[fill[mix((uint64_t)g + 0x51ed27ull) % (uint64_t)p]++] = (node_rec){g, ctx->rank, i};
+      }
+  } else if (scount) {
+    memset(scount, 0, (size_t)p * sizeof(int));
+  }
+  ins_free(mark);
+  if (!scount || !fill) { /* meets the others in the first agreement of alltoallv_bytes */
+    if (st == INS_OK) st = nomem_nodes(ctx);
+    ins_free(scount);
+    ins_free(fill);
+    ins_free(send);
+    return ins_agree(ctx, st, "partition node matching");
+  }
+  st = alltoallv_bytes(ctx, st, send, scount, (void **)&recv, &nrecv, sizeof *recv);
+  ins_free(send);
+  send = NULL;
+  /* Owner: every holder of a global id learns the other holders. */
+  int64_t nout = 0;
+  memset(scount, 0, (size_t)p * sizeof(int));
+  if (st == INS_OK && nrecv) {
+    qsort(recv, (size_t)nrecv, sizeof *recv, cmp_node_rec);
+    for (int64_t i = 0; i < nrecv;) {
+      int64_t j = i, g = 0;
+      for (; j < nrecv && recv[j].gid == recv[i].gid; j++) g += j == i || recv[j].rank != recv[j - 1].rank;
+      nout += g * (g - 1);
+      i = j;
+    }
+    ps = ins_malloc((size_t)(nout > 0 ? nout : 1) * sizeof *ps);
+    if (!ps) st = nomem_nodes(ctx);
+  }
+  nshare_rec *pb = NULL;
+  if (st == INS_OK && nout) {
+    pb = ins_malloc((size_t)nout * sizeof *pb);
+    if (!pb) st = nomem_nodes(ctx);
+  }
+  if (st == INS_OK && nout) {
+    int64_t k = 0;
+    for (int64_t i = 0; i < nrecv;) {
+      int64_t j = i;
+      while (j < nrecv && recv[j].gid == recv[i].gid) j++;
+      for (int64_t a = i; a < j; a++) {
+        if (a > i && recv[a].rank == recv[a - 1].rank) continue; /* one node per rank */
+        for (int64_t b = i; b < j; b++) {
+          if ((b > i && recv[b].rank == recv[b - 1].rank) || recv[b].rank == recv[a].rank) continue;
+          ps[k++] = (nshare_rec){recv[b].rank, recv[a].gid, recv[a].local}; /* for rank a */
+          scount[recv[a].rank]++;
+        }
+      }
+      i = j;
+    }
+    /* bucket by destination (rank a), walking the groups in the same order */
+    for (int r = 0, off = 0; r < p; r++) {
+      fill[r] = off;
+      off += scount[r];
+    }
+    k = 0;
+    for (int64_t i = 0; i < nrecv;) {
+      int64_t j = i;
+      while (j < nrecv && recv[j].gid == recv[i].gid) j++;
+      for (int64_t a = i; a < j; a++) {
+        if (a > i && recv[a].rank == recv[a - 1].rank) continue;
+        for (int64_t b = i; b < j; b++) {
+          if ((b > i && recv[b].rank == recv[b - 1].rank) || recv[b].rank == recv[a].rank) continue;
+          pb[fill[recv[a].rank]++] = ps[k++];
+        }
+      }
+      i = j;
+    }
+  }
+  if (st != INS_OK) memset(scount, 0, (size_t)p * sizeof(int));
+  st = alltoallv_bytes(ctx, st, pb, scount, (void **)&pr, &npr, sizeof *pr);
+  ins_free(pb);
+  if (st == INS_OK) {
+    qsort(pr, (size_t)npr, sizeof *pr, cmp_nshare);
+    int np = 0;
+    for (int64_t k = 0; k < npr; k++) np += k == 0 || pr[k].peer != pr[k - 1].peer;
+    const size_t n1 = (size_t)(npr > 0 ? npr : 1), np1 = (size_t)(np > 0 ? np : 1);
+    s->shared_node = ins_malloc(n1 * sizeof(int32_t));
+    s->shent_idx = ins_malloc(n1 * sizeof(int32_t));
+    s->shpeer_rank = ins_malloc(np1 * sizeof(int));
+    s->shpeer_first = ins_malloc(np1 * sizeof(int));
+    s->shpeer_count = ins_malloc(np1 * sizeof(int));
+    if (!s->shared_node || !s->shent_idx || !s->shpeer_rank || !s->shpeer_first ||
+        !s->shpeer_count) {
+      st = nomem_nodes(ctx);
+    } else {
+      for (int64_t k = 0; k < npr; k++) s->shared_node[k] = (int32_t)pr[k].local;
+      qsort(s->shared_node, (size_t)npr, sizeof(int32_t), cmp_i32);
+      int64_t nu = 0;
+      for (int64_t k = 0; k < npr; k++)
+        if (nu == 0 || s->shared_node[k] != s->shared_node[nu - 1]) s->shared_node[nu++] = s->shared_node[k];
+      s->n_shared = nu;
+      s->n_shent = npr;
+      s->n_shpeers = 0;
+      for (int64_t k = 0; k < npr; k++) {
+        s->shent_idx[k] = (int32_t)ins_shared_index(s, pr[k].local);
+        if (k == 0 || pr[k].peer != pr[k - 1].peer) {
+          s->shpeer_rank[s->n_shpeers] = (int)pr[k].peer;
+          s->shpeer_first[s->n_shpeers] = (int)k;
+          s->shpeer_count[s->n_shpeers] = 0;
+          s->n_shpeers++;
+        }
+        s->shpeer_count[s->n_shpeers - 1]++;
+      }
+    }
+  }
+  ins_free(scount);
+  ins_free(fill);
+  ins_free(recv);
+  ins_free(ps);
+  ins_free(pr);
+  return st;
+}
+
+ins_status ins_seva_match_remote(ins_context ctx) {
+  if (ctx->size == 1) return INS_OK;
+  return match_nodes(ctx, match_faces(ctx));
+}
+
+ins_status ins_shared_exchange(ins_context ctx, ins_status local, const double *send, int k,
+                               const uint8_t *sel, double *recv) {
+  const ins_seva *s = &ctx->seva;
+  if (ctx->size == 1) return local;
+  const int np = s->n_shpeers;
+  /* entries exchanged per peer, packed */
+  int64_t n = 0;
+  int *cnt = NULL, *first = NULL;
+  double *sb = NULL, *rb = NULL;
+  MPI_Request *req = NULL;
+  if (local == INS_OK && np) {
+    cnt = ins_malloc((size_t)np * 2 * sizeof(int));
+    req = ins_malloc((size_t)np * 2 * sizeof *req);
+    if (cnt && req) {
+      first = cnt + np;
+      for (int i = 0; i < np; i++) {
+        first[i] = (int)n;
+        cnt[i] = 0;
+        for (int e = s->shpeer_first[i]; e < s->shpeer_first[i] + s->shpeer_count[i]; e++)
+          cnt[i] += !sel || sel[s->shent_idx[e]];
+        n += cnt[i];
+      }
+      sb = ins_malloc((size_t)(n > 0 ? n : 1) * (size_t)k * sizeof *sb);
+      rb = ins_malloc((size_t)(n > 0 ? n : 1) * (size_t)k * sizeof *rb);
+    }
+    if (!cnt || !req || !sb || !rb)
+      local = INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory exchanging values at partition nodes");
+  }
+  /* Every rank learns whether all can go on before any message is posted. */
+  int mine = local == INS_OK, all = 0;
+  if (MPI_Allreduce(&mine, &all, 1, MPI_INT, MPI_MIN, ctx->comm) != MPI_SUCCESS) all = -1;
+  ins_status st = INS_OK;
+  if (all != 1) {
+    if (!mine) st = local;
+    else if (all < 0) st = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Allreduce failed at partition nodes");
+    else st = INS_CTX_ERR(ctx, INS_ERR_REMOTE, "another rank could not exchange partition node values");
+  } else if (np) {
+    for (int i = 0, q = 0; i < np; i++)
+      for (int e = s->shpeer_first[i]; e < s->shpeer_first[i] + s->shpeer_count[i]; e++) {
+        const int32_t idx = s->shent_idx[e];
+        if (sel && !sel[idx]) continue;
+        for (int c = 0; c < k; c++) sb[(int64_t)q * k + c] = send ? send[(int64_t)idx * k + c] : 0.0;
+        q++;
+      }
+    int ok = 1;
+    for (int i = 0; i < np; i++) {
+      ok &= MPI_Irecv(rb + (int64_t)first[i] * k, cnt[i] * k, MPI_DOUBLE, s->shpeer_rank[i], 7102,
+                      ctx->comm, &req[2 * i]) == MPI_SUCCESS;
+      ok &= MPI_Isend(sb + (int64_t)first[i] * k, cnt[i] * k, MPI_DOUBLE, s->shpeer_rank[i], 7102,
+                      ctx->comm, &req[2 * i + 1]) == MPI_SUCCESS;
+    }
+    ok &= MPI_Waitall(2 * np, req, MPI_STATUSES_IGNORE) == MPI_SUCCESS;
+    if (!ok) {
+      st = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI exchange of partition node values failed");
+    } else if (recv) {
+      for (int i = 0, q = 0; i < np; i++)
+        for (int e = s->shpeer_first[i]; e < s->shpeer_first[i] + s->shpeer_count[i]; e++) {
+          if (sel && !sel[s->shent_idx[e]]) continue;
+          memcpy(recv + (int64_t)e * k, rb + (int64_t)q * k, (size_t)k * sizeof *recv);
+          q++;
+        }
+    }
+  }
+  ins_free(cnt);
+  ins_free(req);
+  ins_free(sb);
+  ins_free(rb);
+  return st;
+}
+
+ins_status ins_shared_sum(ins_context ctx, ins_status local, double *vals, int k) {
+  const ins_seva *s = &ctx->seva;
+  if (ctx->size == 1) return local;
+  double *recv = NULL;
+  if (local == INS_OK) {
+    recv = ins_malloc((size_t)(s->n_shent > 0 ? s->n_shent : 1) * (size_t)k * sizeof *recv);
+    if (!recv)
+      local = INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory summing values at partition nodes");
+  }
+  ins_status st = ins_shared_exchange(ctx, local, vals, k, NULL, recv);
+  if (st == INS_OK)
+    for (int64_t e = 0; e < s->n_shent; e++)
+      for (int c = 0; c < k; c++) vals[(int64_t)s->shent_idx[e] * k + c] += recv[e * k + c];
+  ins_free(recv);
   return st;
 }
 

@@ -14,6 +14,7 @@
 #include "internal.h"
 
 #include <math.h>
+#include <stdlib.h>
 
 /* Scratch kept across steps (memory stays flat, and scales with the surface,
  * not the mesh).  Used nodes are numbered u in order of first use, found
@@ -59,7 +60,31 @@ typedef struct surf_scratch {
   int64_t pnrm_cap;
   uint8_t *vis; /* face visibility under other shell activity */
   int64_t vis_cap;
+  /* partition seams (surface extract under MPI) */
+  int64_t *sidx; /* u -> shared node index or -1 */
+  int64_t sidx_cap;
+  double *shv; /* n_shared * SEAM_K values sent */
+  int64_t shv_cap;
+  double *shr; /* n_shent * SEAM_K values received */
+  int64_t shr_cap;
+  uint8_t *shsel; /* n_shared: split somewhere */
+  int64_t shsel_cap;
+  int64_t *est; /* n_shared+1: entries of each shared node (CSR) */
+  int64_t est_cap;
+  int64_t *ent; /* entries grouped by shared node */
+  int64_t ent_cap;
+  double *lst; /* 4 per normal of one split node: x y z corner (-1: another rank's) */
+  int64_t lst_cap;
+  int64_t *cl_of; /* cluster of each list item */
+  int64_t cl_of_cap;
+  int64_t *cl_pt; /* point of each cluster (-1: no corner here) */
+  int64_t cl_pt_cap;
+  int seam_on; /* shr holds the other ranks' normals at split shared nodes */
 } surf_scratch;
+
+/* Polygon normals at one split node sent to the other ranks holding it: at
+ * most SEAM_M (a node with more polygons on one rank sends its first SEAM_M). */
+enum { SEAM_M = 12, SEAM_K = 1 + 3 * SEAM_M };
 
 typedef struct surf_priv {
   double feature_angle;
@@ -89,6 +114,15 @@ static void scratch_free(surf_scratch *s) {
   ins_free(s->pu);
   ins_free(s->pnrm);
   ins_free(s->vis);
+  ins_free(s->sidx);
+  ins_free(s->shv);
+  ins_free(s->shr);
+  ins_free(s->shsel);
+  ins_free(s->est);
+  ins_free(s->ent);
+  ins_free(s->lst);
+  ins_free(s->cl_of);
+  ins_free(s->cl_pt);
   memset(s, 0, sizeof *s);
 }
 
@@ -295,9 +329,7 @@ static ins_status normals(ins_err *e, ins_context ctx, const ins_extract *ex, co
       q[2] += nr[2];
     }
   }
-  for (int64_t u = 0; u < s->nu; u++)
-    unit(s->unrm + 3 * u);
-  return INS_OK;
+  return INS_OK; /* unrm holds sums: made unit after the seam sums */
 }
 
 static ins_status new_point(ins_err *e, surf_scratch *s, int64_t *np, int64_t u,
@@ -310,18 +342,14 @@ static ins_status new_point(ins_err *e, surf_scratch *s, int64_t *np, int64_t u,
   return INS_OK;
 }
 
-/* Points: one per smooth node; for a node where some polygon's normal is
- * further than the feature angle from the node's average, one per group of
- * polygons with close normals (greedy: a polygon joins the first group whose
- * running average is within the angle). */
-static ins_status make_points(ins_err *e, surf_scratch *s, double feature_angle, int64_t *np) {
-  const double cmin = cos(feature_angle * M_PI / 180.0) - 1e-9;
+/* Nodes to split: some polygon's normal is further than the feature angle
+ * from the node's average (upt[u] = -2; others -1). */
+static ins_status mark_split(ins_err *e, surf_scratch *s, double cmin) {
   const int64_t ncorner = s->poff[s->npoly];
   INS_TRY(RESERVE(e, s, upt, s->nu));
   INS_TRY(RESERVE(e, s, ucnt, s->nu));
   INS_TRY(RESERVE(e, s, cpt, ncorner));
   INS_TRY(RESERVE(e, s, cpoly, ncorner));
-  /* upt[u] = -2 marks a node to split */
   for (int64_t u = 0; u < s->nu; u++)
     s->upt[u] = -1;
   for (int64_t p = 0; p < s->npoly; p++)
@@ -331,6 +359,26 @@ static ins_status make_points(ins_err *e, surf_scratch *s, double feature_angle,
       if (dot3(s->fnrm + 3 * p, s->unrm + 3 * s->pvu[c]) < cmin)
         s->upt[s->pvu[c]] = -2;
     }
+  return INS_OK;
+}
+
+static int cmp_nrm4(const void *a, const void *b) {
+  const double *x = a, *y = b;
+  for (int d = 0; d < 3; d++)
+    if (x[d] != y[d])
+      return x[d] < y[d] ? -1 : 1;
+  return (x[3] > y[3]) - (x[3] < y[3]);
+}
+
+/* Points: one per smooth node; a split node gets one per group of polygons
+ * with close normals.  The groups are made from all the polygons at the node
+ * (on every rank holding it, see seams()), taken in the order of their
+ * normals, so that the result depends neither on the element numbering nor
+ * on the partition: a polygon joins the first group whose running average is
+ * within the angle.  A group with no polygon on this rank makes no point. */
+static ins_status make_points(ins_err *e, const ins_seva *sv, surf_scratch *s, double cmin,
+                              int64_t *np) {
+  const int64_t ncorner = s->poff[s->npoly];
   /* the corners of the split nodes, grouped by node: ucnt[u] counts, becomes
    * the start of u's group, and after the fill the end of it */
   if (s->nu > 0) memset(s->ucnt, 0, (size_t)s->nu * sizeof *s->ucnt);
@@ -356,38 +404,161 @@ static ins_status make_points(ins_err *e, surf_scratch *s, double feature_angle,
       continue;
     }
     const int64_t end = s->ucnt[u], first_pt = *np;
-    INS_TRY(RESERVE(e, s, clus, 3 * (end - begin)));
+    /* the list: this rank's polygons, then the other ranks' */
+    int64_t nl = end - begin, ri0 = 0, ri1 = 0;
+    const int64_t si = s->seam_on ? s->sidx[u] : -1;
+    if (si >= 0) {
+      ri0 = s->est[si];
+      ri1 = s->est[si + 1];
+      for (int64_t q = ri0; q < ri1; q++)
+        nl += (int64_t)s->shr[s->ent[q] * SEAM_K];
+    }
+    INS_TRY(RESERVE(e, s, lst, 4 * nl));
+    INS_TRY(RESERVE(e, s, cl_of, nl));
+    INS_TRY(RESERVE(e, s, cl_pt, nl));
+    INS_TRY(RESERVE(e, s, clus, 3 * nl));
+    int64_t k = 0;
+    for (int64_t i = begin; i < end; i++, k++) {
+      memcpy(s->lst + 4 * k, s->fnrm + 3 * s->cpoly[s->corner[i]], 3 * sizeof(double));
+      s->lst[4 * k + 3] = (double)s->corner[i];
+    }
+    for (int64_t q = ri0; q < ri1; q++) {
+      const double *r = s->shr + s->ent[q] * SEAM_K;
+      for (int j = 0; j < (int)r[0]; j++, k++) {
+        memcpy(s->lst + 4 * k, r + 1 + 3 * j, 3 * sizeof(double));
+        s->lst[4 * k + 3] = -1.0;
+      }
+    }
+    qsort(s->lst, (size_t)nl, 4 * sizeof(double), cmp_nrm4);
     int64_t nc = 0;
-    for (int64_t i = begin; i < end; i++) {
-      const int64_t c = s->corner[i];
-      const double *fn = s->fnrm + 3 * s->cpoly[c];
-      int64_t k = 0;
-      for (; k < nc; k++) {
-        double a[3] = {s->clus[3 * k], s->clus[3 * k + 1], s->clus[3 * k + 2]};
+    for (int64_t i = 0; i < nl; i++) {
+      const double *fn = s->lst + 4 * i;
+      int64_t c = 0;
+      for (; c < nc; c++) {
+        double a[3] = {s->clus[3 * c], s->clus[3 * c + 1], s->clus[3 * c + 2]};
         unit(a);
         if (dot3(fn, a) >= cmin)
           break;
       }
-      if (k == nc) {
-        memset(s->clus + 3 * k, 0, 3 * sizeof *s->clus);
+      if (c == nc) {
+        memset(s->clus + 3 * c, 0, 3 * sizeof *s->clus);
+        s->cl_pt[c] = -1;
         nc++;
       }
       for (int d = 0; d < 3; d++)
-        s->clus[3 * k + d] += fn[d];
-      s->cpt[c] = first_pt + k;
+        s->clus[3 * c + d] += fn[d];
+      s->cl_of[i] = c;
+      if (fn[3] >= 0)
+        s->cl_pt[c] = 0; /* has a corner here */
     }
-    for (int64_t k = 0; k < nc; k++) {
-      double a[3] = {s->clus[3 * k], s->clus[3 * k + 1], s->clus[3 * k + 2]};
+    for (int64_t c = 0; c < nc; c++) {
+      if (s->cl_pt[c] < 0)
+        continue;
+      double a[3] = {s->clus[3 * c], s->clus[3 * c + 1], s->clus[3 * c + 2]};
       unit(a);
+      s->cl_pt[c] = *np;
       INS_TRY(new_point(e, s, np, u, a));
     }
+    if (*np == first_pt) /* split elsewhere, only lines here: one point */
+      INS_TRY(new_point(e, s, np, u, s->unrm + 3 * u));
+    for (int64_t i = 0; i < nl; i++)
+      if (s->lst[4 * i + 3] >= 0)
+        s->cpt[(int64_t)s->lst[4 * i + 3]] = s->cl_pt[s->cl_of[i]];
     s->upt[u] = first_pt; /* lines through a split node use its first point */
     begin = end;
   }
+  (void)sv;
   for (int64_t c = 0; c < ncorner; c++)
     if (s->cpt[c] < 0)
       s->cpt[c] = s->upt[s->pvu[c]];
   return INS_OK;
+}
+
+/* Partition seams: a node on the boundary between ranks sees only this
+ * rank's polygons.  Three exchanges with the ranks holding the same nodes
+ * (always all three, whatever happened locally, so nobody waits): the sums
+ * of the unit normals (so the average is the 1-rank one), whether any rank
+ * splits the node, and at the split nodes the polygon normals themselves (so
+ * every rank forms the same groups).  Collective. */
+static ins_status seams(ins_context ctx, ins_status rc, surf_scratch *s, double cmin) {
+  ins_err *e = &ctx->err;
+  const ins_seva *sv = &ctx->seva;
+  const int64_t ns = sv->n_shared;
+  s->seam_on = 0;
+  if (rc == INS_OK)
+    rc = RESERVE(e, s, sidx, s->nu > 0 ? s->nu : 1);
+  if (rc == INS_OK)
+    rc = RESERVE(e, s, shv, (ns > 0 ? ns : 1) * SEAM_K);
+  if (rc == INS_OK)
+    rc = RESERVE(e, s, shr, (sv->n_shent > 0 ? sv->n_shent : 1) * SEAM_K);
+  if (rc == INS_OK)
+    rc = RESERVE(e, s, shsel, ns > 0 ? ns : 1);
+  if (rc == INS_OK) {
+    memset(s->shv, 0, (size_t)(ns * 3) * sizeof *s->shv);
+    for (int64_t u = 0; u < s->nu; u++) {
+      s->sidx[u] = ins_shared_index(sv, s->unode[u]);
+      if (s->sidx[u] >= 0)
+        memcpy(s->shv + 3 * s->sidx[u], s->unrm + 3 * u, 3 * sizeof(double));
+    }
+  }
+  rc = ins_shared_sum(ctx, rc, s->shv, 3);
+  if (rc == INS_OK) {
+    for (int64_t u = 0; u < s->nu; u++) {
+      if (s->sidx[u] >= 0)
+        memcpy(s->unrm + 3 * u, s->shv + 3 * s->sidx[u], 3 * sizeof(double));
+      unit(s->unrm + 3 * u);
+    }
+    rc = mark_split(e, s, cmin);
+  }
+  if (rc == INS_OK) {
+    memset(s->shv, 0, (size_t)ns * sizeof *s->shv);
+    for (int64_t u = 0; u < s->nu; u++)
+      if (s->sidx[u] >= 0 && s->upt[u] == -2)
+        s->shv[s->sidx[u]] = 1.0;
+  }
+  rc = ins_shared_sum(ctx, rc, s->shv, 1);
+  if (rc == INS_OK) {
+    for (int64_t i = 0; i < ns; i++)
+      s->shsel[i] = s->shv[i] > 0.5;
+    for (int64_t u = 0; u < s->nu; u++)
+      if (s->sidx[u] >= 0 && s->shsel[s->sidx[u]])
+        s->upt[u] = -2;
+    /* this rank's polygon normals at the split shared nodes */
+    memset(s->shv, 0, (size_t)(ns * SEAM_K) * sizeof *s->shv);
+    for (int64_t p = 0; p < s->npoly; p++)
+      for (int64_t c = s->poff[p]; c < s->poff[p + 1]; c++) {
+        const int64_t si = s->sidx[s->pvu[c]];
+        if (si < 0 || !s->shsel[si])
+          continue;
+        double *v = s->shv + si * SEAM_K;
+        if (v[0] >= SEAM_M)
+          continue;
+        memcpy(v + 1 + 3 * (int)v[0], s->fnrm + 3 * p, 3 * sizeof(double));
+        v[0] += 1;
+      }
+  }
+  rc = ins_shared_exchange(ctx, rc, s->shv, SEAM_K, s->shsel, s->shr);
+  /* the entries of every split shared node (CSR) */
+  if (rc == INS_OK)
+    rc = RESERVE(e, s, est, ns + 1);
+  if (rc == INS_OK)
+    rc = RESERVE(e, s, ent, sv->n_shent > 0 ? sv->n_shent : 1);
+  if (rc == INS_OK) {
+    memset(s->est, 0, (size_t)(ns + 1) * sizeof *s->est);
+    for (int64_t q = 0; q < sv->n_shent; q++)
+      if (s->shsel[sv->shent_idx[q]])
+        s->est[sv->shent_idx[q] + 1]++;
+    for (int64_t i = 0; i < ns; i++)
+      s->est[i + 1] += s->est[i];
+    for (int64_t q = 0; q < sv->n_shent; q++)
+      if (s->shsel[sv->shent_idx[q]])
+        s->ent[s->est[sv->shent_idx[q]]++] = q;
+    for (int64_t i = ns; i > 0; i--)
+      s->est[i] = s->est[i - 1];
+    s->est[0] = 0;
+    s->seam_on = 1;
+  }
+  return rc;
 }
 
 /* The extract's fields (element values NaN on blocks without the field),
@@ -457,29 +628,46 @@ static ins_status fill_pd(ins_err *e, ins_context ctx, const ins_extract *ex, co
   return add_fields(e, ctx, ex, s, pd, np);
 }
 
+/* seam: also make the normals at partition seams the 1-rank ones (collective:
+ * every rank reaches the exchanges in seams(), whatever fails before). */
 static ins_status build(ins_context ctx, ins_extract *ex, const ins_seva_state *st,
                         const uint8_t *shell_act, ins_polydata *pd, double feature_angle,
-                        surf_scratch *s) {
+                        surf_scratch *s, bool seam) {
   ins_err *e = &ctx->err;
   const ins_mesh *m = &ctx->mesh;
   ins_pd_reset(pd);
-  INS_CHECK(e, feature_angle >= 0 && feature_angle <= 180, INS_ERR_ARG,
-            "surface: feature angle %g outside 0..180 degrees", feature_angle);
+  ins_status rc = INS_OK;
+  if (!(feature_angle >= 0 && feature_angle <= 180))
+    rc = INS_ERR(e, INS_ERR_ARG, "surface: feature angle %g outside 0..180 degrees",
+                 feature_angle);
   ins_field *disp = NULL;
-  if (ex->displacement_field && ex->displacement_scale != 0.0)
-    INS_TRY(ins_field_resolve(ctx, ex->displacement_field, &disp));
-  INS_TRY(hash_reset(e, s, s->nu));
+  if (rc == INS_OK && ex->displacement_field && ex->displacement_scale != 0.0)
+    rc = ins_field_resolve(ctx, ex->displacement_field, &disp);
+  if (rc == INS_OK)
+    rc = hash_reset(e, s, s->nu);
   const uint8_t *vis = st->vis;
-  if (shell_act && ctx->seva.n_cover > 0) {
-    INS_TRY(override_vis(e, &ctx->seva, st, shell_act, s));
+  if (rc == INS_OK && shell_act && ctx->seva.n_cover > 0) {
+    rc = override_vis(e, &ctx->seva, st, shell_act, s);
     vis = s->vis;
   }
-  ins_status rc = collect(e, m, vis, shell_act ? shell_act : st->shell_act, s);
+  if (rc == INS_OK)
+    rc = collect(e, m, vis, shell_act ? shell_act : st->shell_act, s);
   int64_t np = 0;
+  const double cmin = cos(feature_angle * M_PI / 180.0) - 1e-9;
   if (rc == INS_OK)
     rc = normals(e, ctx, ex, disp, s);
+  if (seam) {
+    rc = seams(ctx, rc, s, cmin);
+  } else {
+    s->seam_on = 0;
+    if (rc == INS_OK) {
+      for (int64_t u = 0; u < s->nu; u++)
+        unit(s->unrm + 3 * u);
+      rc = mark_split(e, s, cmin);
+    }
+  }
   if (rc == INS_OK)
-    rc = make_points(e, s, feature_angle, &np);
+    rc = make_points(e, &ctx->seva, s, cmin, &np);
   if (rc == INS_OK)
     rc = fill_pd(e, ctx, ex, s, pd, np);
   if (rc != INS_OK)
@@ -494,9 +682,9 @@ ins_status ins_surface_build(ins_context ctx, ins_extract *ex, const ins_seva_st
                              double feature_angle) {
   if (ex->ops == &ins_extract_surface_ops && ex->priv)
     return build(ctx, ex, st, shell_act_override, pd, feature_angle,
-                 &((surf_priv *)ex->priv)->sc);
+                 &((surf_priv *)ex->priv)->sc, false);
   surf_scratch s = {0};
-  ins_status rc = build(ctx, ex, st, shell_act_override, pd, feature_angle, &s);
+  ins_status rc = build(ctx, ex, st, shell_act_override, pd, feature_angle, &s, false);
   scratch_free(&s);
   return rc;
 }
@@ -516,19 +704,28 @@ static ins_status surface_parse(ins_context ctx, ins_extract *ex, ins_cfg_node *
                         &p->feature_angle);
 }
 
+/* Collective (the seam normals): every rank gets through build()'s exchanges. */
 static ins_status surface_run(ins_context ctx, ins_extract *ex) {
   if (!ex->priv) {
-    surf_priv *p = ins_calloc(1, sizeof *p);
-    INS_CHECK(&ctx->err, p, INS_ERR_NOMEM, "extract %s: no memory", ex->name);
-    p->feature_angle = 30.0;
-    ex->priv = p;
+    surf_priv *q = ins_calloc(1, sizeof *q);
+    if (q) {
+      q->feature_angle = 30.0;
+      ex->priv = q;
+    }
   }
   surf_priv *p = ex->priv;
+  if (!p) {
+    surf_scratch tmp = {0};
+    ins_status rc = seams(ctx, INS_ERR(&ctx->err, INS_ERR_NOMEM, "extract %s: no memory", ex->name),
+                          &tmp, 1.0);
+    scratch_free(&tmp);
+    return rc;
+  }
   if (p->clip) {
-    INS_TRY(build(ctx, ex, &ctx->st, NULL, &p->unclipped, p->feature_angle, &p->sc));
+    INS_TRY(build(ctx, ex, &ctx->st, NULL, &p->unclipped, p->feature_angle, &p->sc, true));
     return ins_pd_clip_plane(&ctx->err, &p->unclipped, p->clip_pt, p->clip_n, &ex->pd);
   }
-  return build(ctx, ex, &ctx->st, NULL, &ex->pd, p->feature_angle, &p->sc);
+  return build(ctx, ex, &ctx->st, NULL, &ex->pd, p->feature_angle, &p->sc, true);
 }
 
 static void surface_destroy(ins_extract *ex) {
@@ -547,6 +744,6 @@ const ins_extract_ops ins_extract_surface_ops = {
     .prepare = NULL,
     .run = surface_run,
     .destroy = surface_destroy,
-    .collective = false,
+    .collective = true,
     .writes_vtk = true,
 };

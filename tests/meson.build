@@ -56,6 +56,7 @@ mpi_tests = {
   'volume_mpi' : files('test_volume_mpi.c'),
   'context' : files('test_context.c'),
   'partitions' : files('test_partitions.c'),
+  'seams' : files('test_seams.c'),
   'acoustic' : files('test_acoustic.c', '../mock_solver/acoustic.c'),
   'async' : files('test_async.c'),
 }

@@ -15,7 +15,7 @@ Checks:
     only at steps where cells die, no dead element id is in the output, and
     points and field ranges stay inside those of the live cells;
   - replays at 1, 2 and 4 ranks give the same cells (by coordinates, element
-    id, material) with the same point values (normals aside, see canon);
+    id, material) with the same point values, vertex normals included;
   - truncated, empty, garbage and randomly damaged files, bad options: a
     clear message and exit status 1 or 2, never a crash.
 Prints only on failure.  Exit 77 (skip) when exodus_replay was not built.
@@ -142,12 +142,12 @@ def read_step(out, step, extract="surface"):
     return r.GetOutput()
 
 
-def canon(pd, skip=("Normals",)):
+def canon(pd, skip=()):
     """Cells as sortable tuples: type, element id, material, and per point
-    (coordinates, point values) sorted; independent of point numbering and of
-    how the cells are split over pieces.  Point normals are left out: they are
-    averaged over the faces a rank holds, so on curved surfaces they differ at
-    partition seams (a library matter, not the replay's)."""
+    (coordinates, point values, the vertex normals included) sorted;
+    independent of point numbering and of how the cells are split over
+    pieces.  Normals at partition seams are summed over the ranks holding the
+    node (seva_mpi.c shared nodes), so they equal the 1-rank ones."""
     cd = pd.GetCellData()
     eid, mat = cd.GetArray("element_id"), cd.GetArray("material")
     ptd = pd.GetPointData()
