@@ -466,6 +466,7 @@ ins_status ins_execute(ins_context ctx, int64_t step, double time) {
     ctx->stats.seconds_total += ins_now() - t0;
     return result;
   }
+  ins_derive_prepare(ctx); /* derive.c: gradients at partition nodes, collective */
   bool wrote = false;
   ins_err first = {0};
   if (ctx->writer) { /* writes of earlier steps that finished (or failed) meanwhile */

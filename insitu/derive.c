@@ -23,10 +23,14 @@
  * active hex the gradient of its trilinear interpolant at the element centre,
  * L = J^-1 dN/dxi u (exact for a linear field, and defined for the degenerate
  * hexes solvers write as wedges and tets), averaged at each node over its
- * hexes weighted by their volume.  Under MPI a node on a partition boundary
- * averages the hexes of its own rank only (no halo exchange): exact for
- * linear fields, within the discretisation error otherwise.  Nodes with no
- * active hex read NaN.
+ * hexes weighted by their volume.  Under MPI the sums at a node on a
+ * partition boundary are added over the ranks holding it (seva_mpi.c shared
+ * nodes), so the result equals the 1-rank one.  That exchange is collective:
+ * it happens in ins_derive_prepare(), which the context calls on every rank
+ * before the extracts of an output step for every gradient quantity named in
+ * the config; a gradient first asked for elsewhere (outside a collective
+ * phase) averages its own rank's hexes only.  Nodes with no active hex read
+ * NaN.
  */
 #include "internal.h"
 #include <math.h>
@@ -113,6 +117,9 @@ static const double hex_xi[8][3] = {{-1, -1, -1}, {1, -1, -1}, {1, 1, -1}, {-1, 
 
 /* Volume-weighted nodal average of the element-centre velocity gradients:
  * L[9*i + 3*a + b] = d u_a / d x_b.  w: per-node weight scratch. */
+/* Set while ins_derive_prepare() runs: the gradient sums are then exchanged. */
+static bool g_collective;
+
 static ins_status nodal_gradient(ins_context ctx, const ins_field *u, double *L, double *w) {
   const ins_mesh *m = &ctx->mesh;
   memset(L, 0, (size_t)m->n_nodes * 9 * sizeof *L);
@@ -173,6 +180,9 @@ static ins_status nodal_gradient(ins_context ctx, const ins_field *u, double *L,
       }
     }
   }
+  if (g_collective && ctx->size > 1) {
+    INS_TRY(ins_shared_node_gradient_sum(ctx, INS_OK, L, w));
+  }
   for (int64_t i = 0; i < m->n_nodes; i++) {
     double *o = L + 9 * i;
     if (w[i] > 0)
@@ -183,6 +193,29 @@ static ins_status nodal_gradient(ins_context ctx, const ins_field *u, double *L,
   return INS_OK;
 }
 
+ins_status ins_shared_node_gradient_sum(ins_context ctx, ins_status local, double *L, double *w) {
+  const ins_seva *s = &ctx->seva;
+  const int64_t ns = s->n_shared;
+  double *v = NULL;
+  if (local == INS_OK && ns > 0) {
+    v = ins_malloc((size_t)ns * 10 * sizeof *v);
+    if (!v) local = INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory summing gradients at partition nodes");
+  }
+  if (local == INS_OK)
+    for (int64_t i = 0; i < ns; i++) {
+      memcpy(v + 10 * i, L + 9 * (int64_t)s->shared_node[i], 9 * sizeof *v);
+      v[10 * i + 9] = w[s->shared_node[i]];
+    }
+  ins_status st = ins_shared_sum(ctx, local, v, 10);
+  if (st == INS_OK)
+    for (int64_t i = 0; i < ns; i++) {
+      memcpy(L + 9 * (int64_t)s->shared_node[i], v + 10 * i, 9 * sizeof *v);
+      w[s->shared_node[i]] = v[10 * i + 9];
+    }
+  ins_free(v);
+  return st;
+}
+
 static ins_status derive_gradient(ins_context ctx, const char *name, dkind k, const ins_field *u,
                                   ins_field *f) {
   const ins_mesh *m = &ctx->mesh;
@@ -191,8 +224,11 @@ static ins_status derive_gradient(ins_context ctx, const char *name, dkind k, co
   if (!L || !w) {
     ins_free(L);
     ins_free(w);
-    return INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory deriving '%s' on %lld nodes", name,
-                       (long long)m->n_nodes);
+    ins_status st = INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory deriving '%s' on %lld nodes",
+                                name, (long long)m->n_nodes);
+    if (g_collective && ctx->size > 1) /* the others wait in the exchange */
+      (void)ins_shared_node_gradient_sum(ctx, st, NULL, NULL);
+    return st;
   }
   ins_status st = nodal_gradient(ctx, u, L, w);
   if (st == INS_OK) {
@@ -300,4 +336,68 @@ ins_status ins_derive(ins_context ctx, const char *name, ins_field **out) {
   f->cache_step = ctx->stats.steps;
   *out = f;
   return INS_OK;
+}
+
+/* Gradient quantities named anywhere in the config (any scalar that parses as
+ * one), in the order of the file: the same on every rank. */
+static void gradient_names(ins_context ctx, const ins_cfg_node *n, const char **names, int *nn,
+                           int max) {
+  if (!n) return;
+  if (n->kind == INS_CFG_SCALAR) {
+    char base[INS_NAME_MAX];
+    const int si = n->value ? split(n->value, base, sizeof base) : -1;
+    if (si < 0 || suffixes[si].needs != NEEDS_NODAL_VECTOR) return;
+    for (int i = 0; i < *nn; i++)
+      if (strcmp(names[i], n->value) == 0) return;
+    if (*nn < max) names[(*nn)++] = n->value;
+    return;
+  }
+  for (int i = 0; i < n->n; i++) gradient_names(ctx, n->child[i], names, nn, max);
+}
+
+/* Collective.  Every rank walks the same names and reaches the exchange in
+ * nodal_gradient() for each, or an agreed failure; a failure here is not the
+ * step's: the extracts ask again and report their own errors. */
+void ins_derive_prepare(ins_context ctx) {
+  if (ctx->size == 1 || !ctx->have_cfg || !ctx->seva_built) return;
+  bool due = false;
+  for (int i = 0; i < ctx->n_extracts; i++) {
+    const ins_extract *ex = &ctx->extracts[i];
+    due |= !ex->disabled && ex->every > 0 && ctx->step % ex->every == 0;
+  }
+  if (!due) return;
+  const char *names[32];
+  int nn = 0;
+  gradient_names(ctx, ctx->cfg.root, names, &nn, 32);
+  ins_err saved = ctx->err;
+  for (int i = 0; i < nn; i++) {
+    char base[INS_NAME_MAX];
+    const int si = split(names[i], base, sizeof base);
+    ins_field *src = NULL, *f = NULL;
+    ins_status st = ins_field_resolve(ctx, base, &src);
+    if (st == INS_OK && !(src->ncomp == 3 && src->assoc == INS_NODAL))
+      st = INS_CTX_ERR(ctx, INS_ERR_FIELD, "'%s' is not a nodal vector", base);
+    if (st == INS_OK)
+      st = ins__field_get_or_add(ctx, "derive", names[i], INS_NODAL, suffixes[si].ncomp, true, &f);
+    if (st == INS_OK && f->cache_step == ctx->stats.steps) continue; /* same on every rank */
+    const ins_mesh *m = &ctx->mesh;
+    if (st == INS_OK)
+      st = ins_reserve(&ctx->err, (void **)&f->cache, &f->cache_cap,
+                       m->n_nodes * suffixes[si].ncomp > 0 ? m->n_nodes * suffixes[si].ncomp : 1,
+                       sizeof(double));
+    if (st != INS_OK) { /* take part in the exchange all the same */
+      (void)ins_shared_sum(ctx, st, NULL, 10);
+      continue;
+    }
+    g_collective = true;
+    st = derive_gradient(ctx, names[i], suffixes[si].k, src, f);
+    g_collective = false;
+    if (st == INS_OK) {
+      const int nc = suffixes[si].ncomp;
+      for (int c = 0; c < nc; c++)
+        f->comp[c] = (ins_view){f->cache + c, INS_FLOAT64, (int64_t)(nc * sizeof(double))};
+      f->cache_step = ctx->stats.steps;
+    }
+  }
+  ctx->err = saved;
 }

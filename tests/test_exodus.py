@@ -15,7 +15,8 @@ Checks:
     only at steps where cells die, no dead element id is in the output, and
     points and field ranges stay inside those of the live cells;
   - replays at 1, 2 and 4 ranks give the same cells (by coordinates, element
-    id, material) with the same point values, vertex normals included;
+    id, material) with the same point values, and the same vertex normals at
+    every corner (to 1e-5, see corner_normals);
   - truncated, empty, garbage and randomly damaged files, bad options: a
     clear message and exit status 1 or 2, never a crash.
 Prints only on failure.  Exit 77 (skip) when exodus_replay was not built.
@@ -142,12 +143,11 @@ def read_step(out, step, extract="surface"):
     return r.GetOutput()
 
 
-def canon(pd, skip=()):
+def canon(pd, skip=("Normals",)):
     """Cells as sortable tuples: type, element id, material, and per point
-    (coordinates, point values, the vertex normals included) sorted;
-    independent of point numbering and of how the cells are split over
-    pieces.  Normals at partition seams are summed over the ranks holding the
-    node (seva_mpi.c shared nodes), so they equal the 1-rank ones."""
+    (coordinates, point values) sorted; independent of point numbering and of
+    how the cells are split over pieces.  Normals are compared apart
+    (corner_normals), to a tolerance."""
     cd = pd.GetCellData()
     eid, mat = cd.GetArray("element_id"), cd.GetArray("material")
     ptd = pd.GetPointData()
@@ -164,6 +164,34 @@ def canon(pd, skip=()):
                     int(mat.GetValue(c)) if mat else -1, tuple(sorted(verts))))
     out.sort()
     return out
+
+
+def corner_normals(pd):
+    """Vertex normal at every polygon corner, keyed by the cell (element id,
+    type, its point coordinates) and the corner's coordinates.  At partition
+    seams the normal sums are added over the ranks holding the node
+    (seva_mpi.c shared nodes): the same normals as on one rank, up to the
+    order of the additions (a float32 ulp)."""
+    eid = pd.GetCellData().GetArray("element_id")
+    nrm = pd.GetPointData().GetArray("Normals")
+    out = {}
+    for c in range(pd.GetNumberOfCells()):
+        cell = pd.GetCell(c)
+        pts = [tuple(round(x, 9) for x in pd.GetPoint(cell.GetPointId(k)))
+               for k in range(cell.GetNumberOfPoints())]
+        key = (int(eid.GetValue(c)) if eid else -1, cell.GetCellType(), tuple(sorted(pts)))
+        for k in range(cell.GetNumberOfPoints()):
+            out[key + (pts[k],)] = nrm.GetTuple(cell.GetPointId(k)) if nrm else ()
+    return out
+
+
+def normals_differ(a, b, tol=1e-5):
+    """Corners whose normals differ by more than tol (or that only one has)."""
+    bad = len(set(a) ^ set(b))
+    for k in set(a) & set(b):
+        if any(abs(x - y) > tol for x, y in zip(a[k], b[k])):
+            bad += 1
+    return bad
 
 
 def counts(pd):
@@ -298,7 +326,10 @@ def check_ranks(tmp):
             sts = steps_in(out)
             # Compare the first, a middle and the last output step.
             pick = sorted({sts[0], sts[len(sts) // 2], sts[-1]}) if sts else []
-            got = {s: canon(read_step(out, s)) for s in pick}
+            got = {}
+            for s in pick:
+                pd = read_step(out, s)
+                got[s] = (canon(pd), corner_normals(pd))
             if ref is None:
                 ref = (sts, got)
                 continue
@@ -306,11 +337,15 @@ def check_ranks(tmp):
                 fail("%s: %d ranks wrote steps %s, 1 rank %s" % (name, np, sts[:4], ref[0][:4]))
                 continue
             for s in pick:
-                a, b = ref[1][s], got[s]
+                (a, na), (b, nb) = ref[1][s], got[s]
                 if a != b:
                     diff = len(set(a) ^ set(b))
                     fail("%s step %d: %d ranks differ from 1 rank (%d vs %d cells, %d differ)"
                          % (name, s, np, len(b), len(a), diff))
+                nd = normals_differ(na, nb)
+                if nd:
+                    fail("%s step %d: %d ranks: normals differ from 1 rank at %d of %d corners"
+                         % (name, s, np, nd, len(na)))
             shutil.rmtree(out, ignore_errors=True)
 
 

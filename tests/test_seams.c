@@ -7,7 +7,11 @@
  * one rank, intact and after element failures; and the hex faces under the
  * shells are drawn once, whichever rank holds shell and hex.  Before the
  * seam exchange a node on a seam averaged only its own rank's faces: on the
- * bend that tilts its normal by up to half the angle between two faces. */
+ * bend that tilts its normal by up to half the angle between two faces
+ * (24 of 368 corners differ at 2 ranks).  The same for the gradient
+ * quantities (derive.c, ins_derive_prepare) of a velocity whose gradient
+ * varies: vorticity and Q-criterion at the surface nodes (40 of 368 corners
+ * differ at 2 ranks without the exchange). */
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -44,19 +48,22 @@ static int cmp6(const void *a, const void *b) {
   return 0;
 }
 
-/* Corners of pd gathered on rank 0 of comm, sorted. */
-static corners gather(const ins_polydata *pd, MPI_Comm comm) {
+/* Corners of pd gathered on rank 0 of comm, sorted: position and the point
+ * array `name` (1 or 3 float components). */
+static corners gather_array(const ins_polydata *pd, MPI_Comm comm, const char *name) {
   ins_polydata *q = (ins_polydata *)pd;
-  ins_array *nrm = ins_pd_find_point_array(q, "Normals");
+  ins_array *nrm = ins_pd_find_point_array(q, name);
   assert_non_null(nrm);
+  assert_true(nrm->type == INS_FLOAT32 && (nrm->ncomp == 3 || nrm->ncomp == 1));
   const float *nv = nrm->data;
+  const int k = nrm->ncomp;
   int64_t nc = pd->poly_off[pd->npolys];
   double *loc = malloc((size_t)(6 * nc + 6) * sizeof *loc);
   for (int64_t c = 0; c < nc; c++) {
     const int64_t p = pd->poly_conn[c];
     for (int d = 0; d < 3; d++) {
       loc[6 * c + d] = pd->pts[3 * p + d];
-      loc[6 * c + 3 + d] = nv[3 * p + d];
+      loc[6 * c + 3 + d] = d < k ? nv[k * p + d] : 0.0;
     }
   }
   int me, np;
@@ -89,12 +96,22 @@ typedef struct run {
 static void run_make(run *r, MPI_Comm comm, int parts, int part, const char *sub) {
   hm_make(&r->m, 8, 3, 2, parts, part, 17u + (unsigned)part);
   bend(&r->m);
+  /* a velocity whose gradient varies (element gradients differ on the two
+   * sides of a seam) */
+  for (int64_t n = 0; n < r->m.nn; n++) {
+    const double *x = r->m.xyz + 3 * n;
+    double *v = r->m.vel + 3 * n;
+    v[0] = x[1] * x[2] + x[0] * x[0];
+    v[1] = sin(2 * x[0]) + x[2] * x[2];
+    v[2] = x[0] * x[1] * x[2];
+  }
   char dir[512], cfg[1024];
   snprintf(dir, sizeof dir, "%s/%s", root, sub);
   snprintf(cfg, sizeof cfg,
            "output: {dir: %s, every: 1, threads: 1}\n"
            "extracts:\n"
-           "  skin: {type: surface, fields: [p], feature_angle: 30}\n",
+           "  skin: {type: surface, fields: [p, velocity_vorticity, velocity_q_criterion],\n"
+           "         feature_angle: 30}\n",
            dir);
   ins_options o = {0};
   o.config_text = cfg;
@@ -102,9 +119,11 @@ static void run_make(run *r, MPI_Comm comm, int parts, int part, const char *sub
   if (hm_describe(r->ctx, &r->m) != INS_OK) fail_msg("describe: %s", ins_last_error(r->ctx));
 }
 
-static void compare(run *par, run *ref, const char *what) {
-  corners a = gather(&hm_extract(par->ctx, "skin")->pd, MPI_COMM_WORLD);
-  corners b = gather(&hm_extract(ref->ctx, "skin")->pd, MPI_COMM_SELF);
+static void compare_array(run *par, run *ref, const char *what0, const char *name) {
+  char what[128];
+  snprintf(what, sizeof what, "%s, %s", what0, name);
+  corners a = gather_array(&hm_extract(par->ctx, "skin")->pd, MPI_COMM_WORLD, name);
+  corners b = gather_array(&hm_extract(ref->ctx, "skin")->pd, MPI_COMM_SELF, name);
   /* every rank fails together (a rank left behind would wait in a collective) */
   int same = rank != 0 || a.n == b.n;
   for (int64_t c = 0; rank == 0 && same && c < a.n; c++) same = cmp6(a.v + 6 * c, b.v + 6 * c) == 0;
@@ -119,7 +138,7 @@ static void compare(run *par, run *ref, const char *what) {
         if (first < 0) first = c;
       }
     if (bad)
-      fail_msg("%s: %lld of %lld corners differ at %d ranks, first at (%g %g %g): normal (%g %g %g), 1 rank (%g %g %g) at (%g %g %g)",
+      fail_msg("%s: %lld of %lld corners differ at %d ranks, first at (%g %g %g): (%g %g %g), 1 rank (%g %g %g) at (%g %g %g)",
                what, (long long)bad, (long long)a.n, size, a.v[6 * first], a.v[6 * first + 1],
                a.v[6 * first + 2], a.v[6 * first + 3], a.v[6 * first + 4], a.v[6 * first + 5],
                b.v[6 * first + 3], b.v[6 * first + 4], b.v[6 * first + 5], b.v[6 * first],
@@ -127,6 +146,12 @@ static void compare(run *par, run *ref, const char *what) {
   }
   free(a.v);
   free(b.v);
+}
+
+static void compare(run *par, run *ref, const char *what) {
+  compare_array(par, ref, what, "Normals");
+  compare_array(par, ref, what, "velocity_vorticity");
+  compare_array(par, ref, what, "velocity_q_criterion");
 }
 
 static void test_seam_normals(void **state) {
