@@ -79,6 +79,8 @@ typedef struct surf_scratch {
   int64_t cl_of_cap;
   int64_t *cl_pt; /* point of each cluster (-1: no corner here) */
   int64_t cl_pt_cap;
+  uint8_t *uline; /* u -> used by a line */
+  int64_t uline_cap;
   int seam_on; /* shr holds the other ranks' normals at split shared nodes */
 } surf_scratch;
 
@@ -123,6 +125,7 @@ static void scratch_free(surf_scratch *s) {
   ins_free(s->lst);
   ins_free(s->cl_of);
   ins_free(s->cl_pt);
+  ins_free(s->uline);
   memset(s, 0, sizeof *s);
 }
 
@@ -395,6 +398,10 @@ static ins_status make_points(ins_err *e, const ins_seva *sv, surf_scratch *s, d
   for (int64_t c = 0; c < ncorner; c++)
     if (s->upt[s->pvu[c]] == -2)
       s->corner[s->ucnt[s->pvu[c]]++] = c;
+  INS_TRY(RESERVE(e, s, uline, s->nu > 0 ? s->nu : 1));
+  memset(s->uline, 0, (size_t)s->nu);
+  for (int64_t l = 0; l < 2 * s->nline; l++)
+    s->uline[s->lvu[l]] = 1;
   *np = 0;
   int64_t begin = 0; /* u's group is corner[begin .. ucnt[u]) */
   for (int64_t u = 0; u < s->nu; u++) {
@@ -404,6 +411,7 @@ static ins_status make_points(ins_err *e, const ins_seva *sv, surf_scratch *s, d
       continue;
     }
     const int64_t end = s->ucnt[u], first_pt = *np;
+    int64_t line_pt = -1;
     /* the list: this rank's polygons, then the other ranks' */
     int64_t nl = end - begin, ri0 = 0, ri1 = 0;
     const int64_t si = s->seam_on ? s->sidx[u] : -1;
@@ -451,6 +459,8 @@ static ins_status make_points(ins_err *e, const ins_seva *sv, surf_scratch *s, d
       if (fn[3] >= 0)
         s->cl_pt[c] = 0; /* has a corner here */
     }
+    if (nc > 0 && s->cl_pt[0] < 0 && s->uline[u])
+      s->cl_pt[0] = 0; /* lines take the first group's point, here too */
     for (int64_t c = 0; c < nc; c++) {
       if (s->cl_pt[c] < 0)
         continue;
@@ -459,12 +469,16 @@ static ins_status make_points(ins_err *e, const ins_seva *sv, surf_scratch *s, d
       s->cl_pt[c] = *np;
       INS_TRY(new_point(e, s, np, u, a));
     }
+    if (nc > 0 && s->cl_pt[0] >= 0)
+      line_pt = s->cl_pt[0];
     if (*np == first_pt) /* split elsewhere, only lines here: one point */
       INS_TRY(new_point(e, s, np, u, s->unrm + 3 * u));
     for (int64_t i = 0; i < nl; i++)
       if (s->lst[4 * i + 3] >= 0)
         s->cpt[(int64_t)s->lst[4 * i + 3]] = s->cl_pt[s->cl_of[i]];
-    s->upt[u] = first_pt; /* lines through a split node use its first point */
+    /* lines through a split node use the point of the first group (in
+     * normal order: the same on every rank) */
+    s->upt[u] = line_pt >= 0 ? line_pt : first_pt;
     begin = end;
   }
   (void)sv;

@@ -15,8 +15,8 @@ Checks:
     only at steps where cells die, no dead element id is in the output, and
     points and field ranges stay inside those of the live cells;
   - replays at 1, 2 and 4 ranks give the same cells (by coordinates, element
-    id, material) with the same point values, and at 2 ranks the same vertex
-    normals at every corner (to 1e-5, see corner_normals; 4 ranks: a known gap);
+    id, material) with the same point values, and the same vertex normals at
+    every corner (to 1e-5, see corner_normals);
   - truncated, empty, garbage and randomly damaged files, bad options: a
     clear message and exit status 1 or 2, never a crash.
 Prints only on failure.  Exit 77 (skip) when exodus_replay was not built.
@@ -342,10 +342,7 @@ def check_ranks(tmp):
                     diff = len(set(a) ^ set(b))
                     fail("%s step %d: %d ranks differ from 1 rank (%d vs %d cells, %d differ)"
                          % (name, s, np, len(b), len(a), diff))
-                # At 4 ranks mastodon__full_structure_with_isolators_new.e still has
-                # 50 of 138,700 corners whose normals differ (cause not found yet);
-                # normals are compared at 2 ranks (test_seams covers 1/2/4 ranks).
-                nd = normals_differ(na, nb) if np == 2 else 0
+                nd = normals_differ(na, nb)
                 if nd:
                     fail("%s step %d: %d ranks: normals differ from 1 rank at %d of %d corners"
                          % (name, s, np, nd, len(na)))
