@@ -315,21 +315,34 @@ static ins_status detect_changes(ins_context ctx, int64_t *nh, int64_t *ns) {
     for (int64_t s = 0; s < bk->n; s += chunk) {
       int64_t c = bk->n - s < chunk ? bk->n - s : chunk;
       if (memcmp(cur + s * es, old + s * es, (size_t)c * es) == 0) continue;
-      for (int64_t k = s; k < s + c; k++) {
-        if (memcmp(cur + k * es, old + k * es, es) == 0) continue;
-        uint8_t a = (uint8_t)ins_block_active(bk, k);
-        uint8_t *dst = bk->type == INS_HEX8 ? &ctx->st.act[bk->first + k]
-                                            : &ctx->st.shell_act[bk->first + k];
-        if (*dst == a) continue;
-        *dst = a;
-        if (bk->type == INS_HEX8) {
-          INS_TRY(ins_reserve(&ctx->err, (void **)&ctx->changed_hex, &ctx->changed_hex_cap,
-                              *nh + 1, sizeof(int64_t)));
-          ctx->changed_hex[(*nh)++] = bk->first + k;
-        } else {
-          INS_TRY(ins_reserve(&ctx->err, (void **)&ctx->changed_shell, &ctx->changed_shell_cap,
-                              *ns + 1, sizeof(int64_t)));
-          ctx->changed_shell[(*ns)++] = bk->first + k;
+      /* A dirty chunk is compared 8 bytes at a time (element sizes 1, 2, 4
+       * and 8 never straddle a word), so that only the elements of words that
+       * differ are looked at one by one. */
+      const size_t nbytes = (size_t)c * es;
+      const char *pc = cur + s * es, *po = old + s * es;
+      for (size_t off = 0; off < nbytes; off += 8) {
+        const size_t len = nbytes - off < 8 ? nbytes - off : 8;
+        uint64_t wa = 0, wb = 0;
+        memcpy(&wa, pc + off, len);
+        memcpy(&wb, po + off, len);
+        if (wa == wb) continue;
+        const int64_t k0 = s + (int64_t)(off / es), k1 = s + (int64_t)((off + len) / es);
+        for (int64_t k = k0; k < k1; k++) {
+          if (memcmp(cur + k * es, old + k * es, es) == 0) continue;
+          uint8_t a = (uint8_t)ins_block_active(bk, k);
+          uint8_t *dst = bk->type == INS_HEX8 ? &ctx->st.act[bk->first + k]
+                                              : &ctx->st.shell_act[bk->first + k];
+          if (*dst == a) continue;
+          *dst = a;
+          if (bk->type == INS_HEX8) {
+            INS_TRY(ins_reserve(&ctx->err, (void **)&ctx->changed_hex, &ctx->changed_hex_cap,
+                                *nh + 1, sizeof(int64_t)));
+            ctx->changed_hex[(*nh)++] = bk->first + k;
+          } else {
+            INS_TRY(ins_reserve(&ctx->err, (void **)&ctx->changed_shell, &ctx->changed_shell_cap,
+                                *ns + 1, sizeof(int64_t)));
+            ctx->changed_shell[(*ns)++] = bk->first + k;
+          }
         }
       }
       memcpy(old + s * es, cur + s * es, (size_t)c * es);
