@@ -305,6 +305,10 @@ void ins_scenes_free(ins_context ctx);
  * last message), frames rendered by scene i; -1 if there is no such scene. */
 int ins_scenes_alias_warnings(ins_context ctx, int scene_index, const char **msg);
 int64_t ins_scenes_frames(ins_context ctx, int scene_index);
+/* Non-finite (NaN, +-Inf) colour values scene i met in its last frame (the
+ * largest count of any rank; also warned about), and in *frames how many of
+ * its frames had any; -1 if there is no such scene. */
+int64_t ins_scenes_nonfinite(ins_context ctx, int scene_index, int64_t *frames);
 /* Per-frame cost of scene i, summed over its frames so far (for benchmarks
  * and reports).  Returns false if there is no such scene. */
 typedef struct ins_scene_times {

@@ -127,6 +127,8 @@ typedef struct scene {
   const char *freq_src;
   double last_dt;
   int alias_warnings;
+  int64_t nonfinite_last;  /* non-finite colour values in the last frame (max over ranks) */
+  int64_t nonfinite_frames; /* frames that had any */
   char alias_msg[1024];
   /* in-betweening */
   key_state prev;
@@ -665,7 +667,8 @@ static ins_status scene_bounds(ins_context ctx, scene *s, bool tween, double lo[
  * whether any rank has the colour field. */
 static ins_status map_colors(ins_context ctx, scene *s, bool tween, bool *found) {
   ins_err *e = &ctx->err;
-  double mm[3] = {INFINITY, INFINITY, 0}, g[3]; /* min, -max, have */
+  double mm[4] = {INFINITY, INFINITY, 0, 0}, g[4]; /* min, -max, have, -non-finite count */
+  int64_t nonfinite = 0;
   for (int i = 0; i < s->nex && s->color; i++) {
     ins_polydata *pd = (ins_polydata *)scene_pd(ctx, s, i, tween);
     const ins_array *a = ins_pd_find_point_array(pd, s->field);
@@ -675,14 +678,31 @@ static ins_status map_colors(ins_context ctx, scene *s, bool tween, bool *found)
     mm[2] = 1;
     for (int64_t k = 0; k < n; k++) {
       double v = scalar_of(s, a, k);
-      if (!isfinite(v)) continue; /* NaN and +-Inf are drawn in the NaN colour */
+      if (!isfinite(v)) { /* NaN and +-Inf are drawn in the NaN colour */
+        nonfinite++;
+        continue;
+      }
       if (v < mm[0]) mm[0] = v;
       if (-v < mm[1]) mm[1] = -v;
     }
   }
   mm[2] = -mm[2];
-  INS_TRY(mpi_check(ctx, MPI_Allreduce(mm, g, 3, MPI_DOUBLE, MPI_MIN, ctx->comm), "colour range"));
+  mm[3] = -(double)nonfinite;
+  INS_TRY(mpi_check(ctx, MPI_Allreduce(mm, g, 4, MPI_DOUBLE, MPI_MIN, ctx->comm), "colour range"));
   *found = g[2] < 0;
+  s->nonfinite_last = (int64_t)-g[3];
+  if (s->nonfinite_last > 0) {
+    /* Reported the first time and then every 100th frame that has them, so a
+     * long run's log names the problem without being flooded. */
+    if (s->nonfinite_frames % 100 == 0)
+      warn(ctx,
+           "scene '%s': colour field '%s' has %lld non-finite values (NaN or +-Inf) on a rank "
+           "at step %lld (frame %lld with such values); they are drawn in the NaN colour and "
+           "left out of the colour range",
+           s->name, s->field, (long long)s->nonfinite_last, (long long)ctx->step,
+           (long long)s->nonfinite_frames + 1);
+    s->nonfinite_frames++;
+  }
   double lo = g[0], hi = -g[1];
   if (s->color && *found && lo <= hi) {
     if (s->range_mode == 1) {
@@ -1441,6 +1461,13 @@ void ins_scenes_free(ins_context ctx) {
   ins_renderer_destroy(&sc->r);
   ins_free(sc);
   ctx->scenes = NULL;
+}
+
+int64_t ins_scenes_nonfinite(ins_context ctx, int scene_index, int64_t *frames) {
+  ins_scenes *sc = ctx->scenes;
+  if (!sc || scene_index < 0 || scene_index >= sc->n) return -1;
+  if (frames) *frames = sc->s[scene_index].nonfinite_frames;
+  return sc->s[scene_index].nonfinite_last;
 }
 
 int ins_scenes_alias_warnings(ins_context ctx, int scene_index, const char **msg) {

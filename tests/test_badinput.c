@@ -219,9 +219,16 @@ static void nonfinite_fields(void **state) {
   assert_int_equal(ins_field_nodal(ctx, "p", INS_SCALAR, INS_FLOAT64, p), INS_OK);
   st = ins_execute(ctx, 0, 0.0);
   if (st != INS_OK) fail_msg("step: %s", ins_last_error(ctx));
+  /* Reported: each bad node is a surface point once, or twice where it lies
+   * on a box edge (split at the sharp corner). */
+  int64_t frames = -1, nf = ins_scenes_nonfinite(ctx, 0, &frames);
+  if (nf < nbad || nf > 2 * nbad) fail_msg("%lld non-finite values reported for %d bad nodes", (long long)nf, nbad);
+  assert_int_equal(frames, 1);
   for (int64_t i = 0; i < b.n_nodes; i++) p[i] = NAN;
   st = ins_execute(ctx, 1, 0.1);
   if (st != INS_OK) fail_msg("step: %s", ins_last_error(ctx));
+  assert_true(ins_scenes_nonfinite(ctx, 0, &frames) > nbad);
+  assert_int_equal(frames, 2);
   char path[600];
   uint8_t *img = NULL;
   int w = 0, h = 0;
