@@ -118,17 +118,22 @@ static void order_pair(const double *p, const double *q, double *out) {
 void ins_seam_free(ins_seam *s) {
   ins_free(s->xyz);
   ins_free(s->tab);
+  ins_free(s->decision);
   memset(s, 0, sizeof *s);
 }
 
-bool ins_seam_has(const ins_seam *s, const double *p, const double *q) {
-  if (!s || s->n == 0) return false;
+int64_t ins_seam_find(const ins_seam *s, const double *p, const double *q) {
+  if (!s || s->n == 0) return -1;
   double pq[6];
   order_pair(p, q, pq);
   uint64_t mask = (uint64_t)s->cap - 1;
   for (uint64_t h = hash_pair(pq) & mask; s->tab[h] >= 0; h = (h + 1) & mask)
-    if (memcmp(s->xyz + 6 * s->tab[h], pq, sizeof pq) == 0) return true;
-  return false;
+    if (memcmp(s->xyz + 6 * s->tab[h], pq, sizeof pq) == 0) return s->tab[h];
+  return -1;
+}
+
+bool ins_seam_has(const ins_seam *s, const double *p, const double *q) {
+  return ins_seam_find(s, p, q) >= 0;
 }
 
 ins_status ins_seam_build(ins_context ctx, const ins_extract *ex, const ins_field *disp,
@@ -137,6 +142,9 @@ ins_status ins_seam_build(ins_context ctx, const ins_extract *ex, const ins_fiel
   const ins_seva *sv = &ctx->seva;
   const ins_mesh *m = &ctx->mesh;
   s->n = 0;
+  ins_free(s->decision);
+  s->decision = NULL;
+  s->decision_cap = 0;
   if (!ctx->seva_built || sv->n_remote == 0) return INS_OK;
   INS_TRY(ins_reserve(e, (void **)&s->xyz, &s->xyz_cap, 6 * 4 * sv->n_remote, sizeof *s->xyz));
   for (int64_t k = 0; k < sv->n_remote; k++) {
@@ -170,6 +178,127 @@ ins_status ins_seam_build(ins_context ctx, const ins_extract *ex, const ins_fiel
     s->tab[h] = i;
   }
   return INS_OK;
+}
+
+/* One surface polygon edge on the seam: endpoints (ordered), the polygon's
+ * unit normal, the rank holding it. */
+typedef struct seam_rec {
+  double pq[6], n[3], rank;
+} seam_rec;
+
+static int cmp_seam_rec(const void *a, const void *b) {
+  const double *x = ((const seam_rec *)a)->pq, *y = ((const seam_rec *)b)->pq;
+  for (int k = 0; k < 6; k++)
+    if (x[k] != y[k]) return x[k] < y[k] ? -1 : 1;
+  return 0;
+}
+
+static void unit_poly_normal(const ins_polydata *pd, int64_t c, double n[3]);
+
+ins_status ins_seam_decide(ins_context ctx, const ins_polydata *in, double angle, bool boundary,
+                           ins_seam *s, ins_status st) {
+  ins_err *e = &ctx->err;
+  seam_rec *mine = NULL, *all = NULL;
+  int *counts = NULL, *displs = NULL;
+  int64_t nm = 0;
+  /* 1. the local records (only when this rank is fine so far) */
+  if (st == INS_OK && s->n > 0 && in->npolys > 0) {
+    int64_t ne = in->poly_off[in->npolys];
+    mine = ins_malloc((size_t)ne * sizeof *mine);
+    s->decision = ins_malloc((size_t)s->n);
+    if (!mine || !s->decision) {
+      st = INS_ERR(e, INS_ERR_NOMEM, "edges: out of memory for %lld seam edges", (long long)ne);
+    } else {
+      memset(s->decision, 0xfe, (size_t)s->n); /* -2: no decision, the local kernel's */
+      for (int64_t c = 0; c < in->npolys; c++) {
+        const int64_t *v = in->poly_conn + in->poly_off[c];
+        int m = (int)(in->poly_off[c + 1] - in->poly_off[c]);
+        double nrm[3];
+        bool have_n = false;
+        for (int k = 0; k < m; k++) {
+          const double *a = in->pts + 3 * v[k], *b = in->pts + 3 * v[(k + 1) % m];
+          if (memcmp(a, b, 3 * sizeof *a) == 0 || ins_seam_find(s, a, b) < 0) continue;
+          if (!have_n) unit_poly_normal(in, c, nrm), have_n = true;
+          seam_rec *r = &mine[nm++];
+          order_pair(a, b, r->pq);
+          memcpy(r->n, nrm, sizeof nrm);
+          r->rank = ctx->rank;
+        }
+      }
+    }
+  }
+  /* 2. agree, then gather every rank's records */
+  int bad = st != INS_OK, anybad = 1;
+  if (MPI_Allreduce(&bad, &anybad, 1, MPI_INT, MPI_MAX, ctx->comm) != MPI_SUCCESS && st == INS_OK)
+    st = INS_ERR(e, INS_ERR_MPI, "edges: MPI_Allreduce failed in the seam exchange");
+  if (anybad) goto done;
+  int len = (int)(nm * (int64_t)(sizeof(seam_rec) / sizeof(double)));
+  counts = ins_malloc((size_t)ctx->size * sizeof *counts);
+  displs = ins_malloc((size_t)ctx->size * sizeof *displs);
+  int okc = counts && displs, allok = 0;
+  if (MPI_Allreduce(&okc, &allok, 1, MPI_INT, MPI_MIN, ctx->comm) != MPI_SUCCESS || !allok) {
+    st = okc ? INS_ERR(e, INS_ERR_REMOTE, "edges: another rank failed in the seam exchange")
+             : INS_ERR(e, INS_ERR_NOMEM, "edges: out of memory for the seam exchange");
+    goto done;
+  }
+  if (MPI_Allgather(&len, 1, MPI_INT, counts, 1, MPI_INT, ctx->comm) != MPI_SUCCESS) {
+    st = INS_ERR(e, INS_ERR_MPI, "edges: MPI_Allgather failed in the seam exchange");
+    goto done;
+  }
+  int64_t tot = 0;
+  for (int r = 0; r < ctx->size; r++) displs[r] = (int)tot, tot += counts[r];
+  all = ins_malloc((size_t)(tot > 0 ? tot : 1) * sizeof(double));
+  okc = all != NULL;
+  if (MPI_Allreduce(&okc, &allok, 1, MPI_INT, MPI_MIN, ctx->comm) != MPI_SUCCESS || !allok) {
+    st = okc ? INS_ERR(e, INS_ERR_REMOTE, "edges: another rank failed in the seam exchange")
+             : INS_ERR(e, INS_ERR_NOMEM, "edges: out of memory for the seam exchange");
+    goto done;
+  }
+  if (MPI_Allgatherv(mine ? (void *)mine : (void *)all, len, MPI_DOUBLE, all, counts, displs,
+                     MPI_DOUBLE, ctx->comm) != MPI_SUCCESS) {
+    st = INS_ERR(e, INS_ERR_MPI, "edges: MPI_Allgatherv failed in the seam exchange");
+    goto done;
+  }
+  /* 3. decide each local edge that is single here */
+  int64_t na = tot / (int64_t)(sizeof(seam_rec) / sizeof(double));
+  seam_rec *rec = (seam_rec *)all;
+  qsort(rec, (size_t)na, sizeof *rec, cmp_seam_rec);
+  double cosang = cos(angle * M_PI / 180.0);
+  for (int64_t i = 0; i < na;) {
+    int64_t j = i + 1;
+    while (j < na && cmp_seam_rec(&rec[i], &rec[j]) == 0) j++;
+    int nmine = 0, lowest = ctx->size;
+    for (int64_t k = i; k < j; k++) {
+      nmine += (int)rec[k].rank == ctx->rank;
+      if ((int)rec[k].rank < lowest) lowest = (int)rec[k].rank;
+    }
+    int uses = (int)(j - i);
+    if (nmine >= 2 && uses > nmine) { /* non-manifold over the ranks: drawn once */
+      int64_t si = ins_seam_find(s, rec[i].pq, rec[i].pq + 3);
+      if (si >= 0) s->decision[si] = (int8_t)(lowest == ctx->rank ? 2 : -1);
+    } else if (nmine == 1) {
+      int64_t si = ins_seam_find(s, rec[i].pq, rec[i].pq + 3);
+      int kind = -1;
+      if (uses == 1) {
+        kind = boundary ? 0 : -1;
+      } else if (lowest == ctx->rank) {
+        if (uses > 2)
+          kind = 2;
+        else if (angle < 180 && rec[i].n[0] * rec[i + 1].n[0] + rec[i].n[1] * rec[i + 1].n[1] +
+                                        rec[i].n[2] * rec[i + 1].n[2] <
+                                    cosang)
+          kind = 1;
+      }
+      if (si >= 0) s->decision[si] = (int8_t)kind;
+    }
+    i = j;
+  }
+done:
+  ins_free(mine);
+  ins_free(all);
+  ins_free(counts);
+  ins_free(displs);
+  return st;
 }
 
 /* ---------------------------------------------------------------- edges kernel */
@@ -251,6 +380,10 @@ typedef struct edges_work {
   int64_t nsrc, src_cap, ncell, cell_cap;
 } edges_work;
 
+static void unit_poly_normal(const ins_polydata *pd, int64_t c, double n[3]) {
+  poly_normal(pd, c, n);
+}
+
 static ins_status emit_edge(ins_err *e, const ins_polydata *in, edges_work *w, ins_polydata *out,
                             const edge_rec *r, uint8_t kind, uint8_t **kinds, int64_t *kcap) {
   int64_t id[2];
@@ -299,9 +432,20 @@ static ins_status edges_run(ins_err *e, const ins_polydata *in, double angle, bo
     int64_t j = i + 1;
     while (j < n && w->ed[j].a == w->ed[i].a && w->ed[j].b == w->ed[i].b) j++;
     int uses = (int)(j - i);
-    if (uses == 1 && boundary) {
-      if (!ins_seam_has(seam, in->pts + 3 * w->ed[i].a, in->pts + 3 * w->ed[i].b))
-        INS_TRY(emit_edge(e, in, w, out, &w->ed[i], 0, kinds, kcap));
+    int64_t si2 = -1;
+    if (uses == 1) {
+      int64_t si = ins_seam_find(seam, in->pts + 3 * w->ed[i].a, in->pts + 3 * w->ed[i].b);
+      if (si < 0) {
+        if (boundary) INS_TRY(emit_edge(e, in, w, out, &w->ed[i], 0, kinds, kcap));
+      } else if (seam && seam->decision && seam->decision[si] >= 0) {
+        INS_TRY(emit_edge(e, in, w, out, &w->ed[i], seam->decision[si], kinds, kcap));
+      }
+    } else if (seam && seam->decision &&
+               (si2 = ins_seam_find(seam, in->pts + 3 * w->ed[i].a, in->pts + 3 * w->ed[i].b)) >=
+                   0 &&
+               seam->decision[si2] != -2) {
+      if (seam->decision[si2] >= 0)
+        INS_TRY(emit_edge(e, in, w, out, &w->ed[i], seam->decision[si2], kinds, kcap));
     } else if (uses == 2 && angle < 180) {
       double n1[3], n2[3];
       poly_normal(in, w->ed[i].poly, n1);
@@ -420,8 +564,18 @@ static ins_status edges_run_extract_body(ins_context ctx, ins_extract *ex) {
   const ins_mesh *m = &ctx->mesh;
   bool cacheable = !p->src && ex->nfields == 0 && m->coords_static &&
                    !(ex->displacement_field && ex->displacement_scale != 0.0);
-  if (cacheable && p->cached && p->act_version == ctx->act_version && p->vis == ctx->st.vis &&
-      p->x == m->x.data && p->y == m->y.data && p->z == m->z.data) {
+  bool hit = cacheable && p->cached && p->act_version == ctx->act_version &&
+             p->vis == ctx->st.vis && p->x == m->x.data && p->y == m->y.data && p->z == m->z.data;
+  /* The mesh's edges exchange seam edges with the other ranks (collective):
+   * every rank reuses its cache, or none does. */
+  const bool exchange = !p->src && ctx->size > 1;
+  if (exchange) {
+    int h = hit, all = 0;
+    if (MPI_Allreduce(&h, &all, 1, MPI_INT, MPI_MIN, ctx->comm) != MPI_SUCCESS)
+      return INS_CTX_ERR(ctx, INS_ERR_MPI, "extract %s: MPI_Allreduce failed", ex->name);
+    hit = all != 0;
+  }
+  if (hit) {
     ins_status st = &ex->pd == &p->out ? INS_OK : ins_pd_copy(&ctx->err, &ex->pd, &p->out);
     if (st == INS_OK) ex->unchanged = true;
     return st;
@@ -429,14 +583,17 @@ static ins_status edges_run_extract_body(ins_context ctx, ins_extract *ex) {
   p->cached = false;
   ex->pd_version++;
   const ins_polydata *in = p->src ? &p->src->pd : &p->surf;
+  ins_status st = INS_OK;
   if (!p->src) {
-    INS_TRY(ins_surface_build(ctx, ex, &ctx->st, NULL, &p->surf, 180.0));
-    INS_TRY(ins_pd_keep_lines(&ctx->err, &ctx->mesh, NULL, &p->surf));
+    st = ins_surface_build(ctx, ex, &ctx->st, NULL, &p->surf, 180.0);
+    if (st == INS_OK) st = ins_pd_keep_lines(&ctx->err, &ctx->mesh, NULL, &p->surf);
   }
   ins_field *disp = NULL;
-  if (geo->displacement_field && geo->displacement_scale != 0.0)
-    INS_TRY(ins_field_resolve(ctx, geo->displacement_field, &disp));
-  INS_TRY(ins_seam_build(ctx, geo, disp, &p->seam));
+  if (st == INS_OK && geo->displacement_field && geo->displacement_scale != 0.0)
+    st = ins_field_resolve(ctx, geo->displacement_field, &disp);
+  if (st == INS_OK) st = ins_seam_build(ctx, geo, disp, &p->seam);
+  if (exchange) st = ins_seam_decide(ctx, in, p->angle, p->boundary, &p->seam, st);
+  INS_TRY(st);
   INS_TRY(ins_pd_edges(&ctx->err, in, p->angle, p->boundary, &p->seam, &ex->pd));
   if (cacheable) {
     ins_err scratch = {0}; /* a failed cache copy only costs the next step a rebuild */
@@ -463,7 +620,7 @@ const ins_extract_ops ins_extract_edges_ops = {
     .prepare = NULL,
     .run = edges_run_extract,
     .destroy = edges_destroy,
-    .collective = false,
+    .collective = true, /* the mesh's edges exchange seam edges (ins_seam_decide) */
     .writes_vtk = true,
 };
 

@@ -159,10 +159,25 @@ typedef struct ins_seam {
   int64_t xyz_cap;
   int64_t *tab;    /* open addressing: edge index, -1 empty */
   int64_t cap;
+  /* Per edge, after ins_seam_decide: -1 not drawn here (the default: the edge
+   * continues on another rank), else the kind to draw it as (0 boundary,
+   * 1 feature, 2 non-manifold). */
+  int8_t *decision;
+  int64_t decision_cap;
 } ins_seam;
 ins_status ins_seam_build(ins_context ctx, const ins_extract *ex, const ins_field *disp,
                           ins_seam *s);
 bool ins_seam_has(const ins_seam *s, const double *p, const double *q);
+/* Index of the seam edge p-q, -1 if it is not on the seam. */
+int64_t ins_seam_find(const ins_seam *s, const double *p, const double *q);
+/* Collective (every rank calls it, also after a local failure `st`, which it
+ * returns): the surface edges of `in` that lie on the seam exchange their
+ * face normals with the other ranks, so that an edge whose faces are on two
+ * ranks is drawn once (by the lowest rank) when it is a feature edge at
+ * `angle`, a boundary edge (`boundary`) when no other rank has a face on it,
+ * or a non-manifold edge. */
+ins_status ins_seam_decide(ins_context ctx, const ins_polydata *in, double angle, bool boundary,
+                           ins_seam *s, ins_status st);
 void ins_seam_free(ins_seam *s);
 /* Edges of the polygons of `in` as 2-point lines (points that coincide
  * exactly are one): boundary edges (one polygon) when `boundary`, feature

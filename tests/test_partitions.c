@@ -22,16 +22,17 @@
 
 static int rank, size;
 static char root[256];
-static bool strict; /* PARTITIONS_STRICT=1: compare edges and grid (glyphs too) at every step */
+static bool strict = true; /* compare edges and grid (glyphs too) at every step;
+                             PARTITIONS_STRICT=0: only while no element has failed */
 
-/* Compared at every step.  "edges" and "grid" are compared only while no
- * element has failed: next to failed elements the feature edges along
- * partition seams (edges.c: 89 against 95 lines at 4 ranks here) and the grid
- * points on faces between a failed and a live element (vgrid.c locates
- * without activity, the owner is the lowest rank: 16 or 17 points against 15)
- * depend on the rank count; and the grid's glyph size does too at 4 ranks
- * (arrow area 2.19 against 1.80), so only its points are compared -- bugs
- * found by this test, left to their owners. */
+/* Compared at every step, also after elements failed (strict).  Next to
+ * failed elements the feature edges along partition seams used to depend on
+ * the rank count (84 or 86 lines against 88 here: edges.c now exchanges the
+ * seam edges' face normals, ins_seam_decide), and so did the grid points on
+ * faces between a failed and a live element and the glyph size (vgrid.c now
+ * shows such a point from the live hex with the smallest global id and
+ * sizes arrows by the global maximum).  PARTITIONS_STRICT=0 compares edges
+ * and grid only while no element has failed. */
 static const char *const compared[] = {"skin", "iso",   "cut",    "thr", "ref",
                                        "mat",  "trace", "stream", NULL};
 static const char *const compared_intact[] = {"edges", "grid", NULL};
@@ -284,7 +285,7 @@ int main(int argc, char **argv) {
   MPI_Init(&argc, &argv);
   MPI_Comm_rank(MPI_COMM_WORLD, &rank);
   MPI_Comm_size(MPI_COMM_WORLD, &size);
-  strict = getenv("PARTITIONS_STRICT") != NULL;
+  strict = !(getenv("PARTITIONS_STRICT") && strcmp(getenv("PARTITIONS_STRICT"), "0") == 0);
   long pid = (long)getpid();
   MPI_Bcast(&pid, 1, MPI_LONG, 0, MPI_COMM_WORLD);
   struct stat sb;
