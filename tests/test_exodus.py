@@ -461,6 +461,9 @@ def main():
     if not os.access(REPLAY, os.X_OK):
         print("exodus_replay not built (%s)" % REPLAY)
         return 77
+    if not os.path.isdir(DATA):
+        print("the real Exodus meshes are not here (%s; set INS_SHARED_DIR): skipped" % DATA)
+        return 77
     tmp = tempfile.mkdtemp(prefix="test_exodus_")
     try:
         for check in (check_errors, check_corrupt, check_list, check_face_counts, check_death, check_config, check_ranks):
