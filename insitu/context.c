@@ -320,29 +320,47 @@ static ins_status detect_changes(ins_context ctx, int64_t *nh, int64_t *ns) {
        * differ are looked at one by one. */
       const size_t nbytes = (size_t)c * es;
       const char *pc = cur + s * es, *po = old + s * es;
+      const int hexes = bk->type == INS_HEX8;
+      uint8_t *dst = (hexes ? ctx->st.act : ctx->st.shell_act) + bk->first;
+      /* room for every element of the chunk, so none is reserved one by one */
+      int64_t *list;
+      int64_t *cnt = hexes ? nh : ns;
+      if (hexes) {
+        INS_TRY(ins_reserve(&ctx->err, (void **)&ctx->changed_hex, &ctx->changed_hex_cap, *nh + c,
+                            sizeof(int64_t)));
+        list = ctx->changed_hex;
+      } else {
+        INS_TRY(ins_reserve(&ctx->err, (void **)&ctx->changed_shell, &ctx->changed_shell_cap,
+                            *ns + c, sizeof(int64_t)));
+        list = ctx->changed_shell;
+      }
+      const int bytes = es == 1 && bk->act.type == INS_UINT8;
       for (size_t off = 0; off < nbytes; off += 8) {
         const size_t len = nbytes - off < 8 ? nbytes - off : 8;
         uint64_t wa = 0, wb = 0;
         memcpy(&wa, pc + off, len);
         memcpy(&wb, po + off, len);
         if (wa == wb) continue;
+        if (bytes) {
+          /* uint8 activity: the differing bytes of the word, lowest first */
+          for (uint64_t d = wa ^ wb; d;) {
+            const int byte = __builtin_ctzll(d) >> 3;
+            d &= ~((uint64_t)0xff << (8 * byte));
+            const int64_t k = s + (int64_t)off + byte;
+            const uint8_t a = (uint8_t)(pc[off + (size_t)byte] != 0);
+            if (dst[k] == a) continue;
+            dst[k] = a;
+            list[(*cnt)++] = bk->first + k;
+          }
+          continue;
+        }
         const int64_t k0 = s + (int64_t)(off / es), k1 = s + (int64_t)((off + len) / es);
         for (int64_t k = k0; k < k1; k++) {
           if (memcmp(cur + k * es, old + k * es, es) == 0) continue;
           uint8_t a = (uint8_t)ins_block_active(bk, k);
-          uint8_t *dst = bk->type == INS_HEX8 ? &ctx->st.act[bk->first + k]
-                                              : &ctx->st.shell_act[bk->first + k];
-          if (*dst == a) continue;
-          *dst = a;
-          if (bk->type == INS_HEX8) {
-            INS_TRY(ins_reserve(&ctx->err, (void **)&ctx->changed_hex, &ctx->changed_hex_cap,
-                                *nh + 1, sizeof(int64_t)));
-            ctx->changed_hex[(*nh)++] = bk->first + k;
-          } else {
-            INS_TRY(ins_reserve(&ctx->err, (void **)&ctx->changed_shell, &ctx->changed_shell_cap,
-                                *ns + 1, sizeof(int64_t)));
-            ctx->changed_shell[(*ns)++] = bk->first + k;
-          }
+          if (dst[k] == a) continue;
+          dst[k] = a;
+          list[(*cnt)++] = bk->first + k;
         }
       }
       memcpy(old + s * es, cur + s * es, (size_t)c * es);

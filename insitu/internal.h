@@ -165,7 +165,9 @@ static inline int64_t ins_block_node(const ins_block *b, int64_t e, int j) {
   return ins_view_geti(&b->conn, e * b->npe + j) - b->base;
 }
 static inline int ins_block_active(const ins_block *b, int64_t e) {
-  return b->act.data == NULL || ins_view_get(&b->act, e) != 0.0;
+  if (b->act.data == NULL) return 1;
+  if (b->act.type == INS_UINT8) return ((const uint8_t *)b->act.data)[e * b->act.stride] != 0;
+  return ins_view_get(&b->act, e) != 0.0;
 }
 static inline int ins_block_material(const ins_block *b, int64_t e) {
   return b->mat.data ? (int)ins_view_geti(&b->mat, e) : b->material;

@@ -1045,19 +1045,94 @@ void ins_seva_state_full(const ins_seva *s, ins_seva_state *st) {
   st->n_visible = nvis;
 }
 
-void ins_seva_state_update(const ins_seva *s, ins_seva_state *st, const int64_t *hex, int64_t nh,
-                           const int64_t *shell, int64_t ns) {
+/* Visibility byte of hex h from the current activity (what slot_refresh
+ * gives for its six faces). */
+static inline uint8_t hex_vis(const ins_seva *s, const ins_seva_state *st, int64_t h,
+                              const int32_t *nb) {
+  if (!st->act[h])
+    return 0;
+  uint8_t v = 0;
+  for (int f = 0; f < 6; f++) {
+    int on;
+    if (nb[f] >= 0)
+      on = !st->act[nb[f] / 6];
+    else if (nb[f] == INS_NBR_BOUNDARY)
+      on = 1;
+    else
+      on = slot_visible(s, st, (int32_t)(6 * h + f));
+    if (on && s->n_cover && nb[f] != INS_NBR_DEGENERATE &&
+        covered_by_active_shell(s, st, (int32_t)(6 * h + f)))
+      on = 0;
+    v |= (uint8_t)(on << f);
+  }
+  return v;
+}
+
+/* Pipeline distances (changed hexes ahead): the connectivity row of a changed
+ * hex is fetched FAR ahead, the activity and visibility bytes of its partners
+ * (found from that row) NEAR ahead. */
+enum { UPD_FAR = 16, UPD_NEAR = 6 };
+
+/* The changed hexes: each one's visibility byte is recomputed whole, and the
+ * bit of every partner face.  A paired face's partner is paired back
+ * (nbr[nbr[slot]] == slot), so the partner's bit is act[partner] && !act[h]
+ * (unless a shell covers it) and the partner's (random, cold) nbr row need
+ * not be read.  Every bit depends only on the final activity, so a face whose
+ * two hexes both changed is simply computed twice with the same answer.
+ * Serial: two threads measured slower (1.9 vs 1.0 ms for 10^4 changes on a
+ * loaded 2-core machine), the work being a few thousand cache misses.
+ * Returns the change of n_visible. */
+static int64_t update_hexes(const ins_seva *s, ins_seva_state *st, const int64_t *hex,
+                            int64_t nh) {
+  const int32_t *nbr = s->nbr;
+  const uint8_t *act = st->act;
+  uint8_t *vis = st->vis;
+  int64_t dv = 0;
   for (int64_t i = 0; i < nh; i++) {
+    if (i + UPD_FAR < nh) {
+      const int64_t hf = hex[i + UPD_FAR];
+      __builtin_prefetch(nbr + 6 * hf);
+      __builtin_prefetch(nbr + 6 * hf + 5);
+      __builtin_prefetch(act + hf);
+      __builtin_prefetch(vis + hf, 1);
+    }
+    if (i + UPD_NEAR < nh) {
+      const int32_t *nn = nbr + 6 * hex[i + UPD_NEAR];
+      for (int f = 0; f < 6; f++)
+        if (nn[f] >= 0) {
+          __builtin_prefetch(act + nn[f] / 6);
+          __builtin_prefetch(vis + nn[f] / 6, 1);
+        }
+    }
     const int64_t h = hex[i];
+    const int32_t *nb = nbr + 6 * h;
+    const uint8_t v = hex_vis(s, st, h, nb);
+    if (vis[h] != v) {
+      dv += __builtin_popcount(v) - __builtin_popcount(vis[h]);
+      vis[h] = v;
+    }
+    const int a = act[h] != 0;
     for (int f = 0; f < 6; f++) {
-      const int32_t slot = (int32_t)(6 * h + f), nb = s->nbr[slot];
-      if (nb == INS_NBR_DEGENERATE)
+      const int32_t p = nb[f];
+      if (p < 0)
         continue;
-      slot_refresh(s, st, slot);
-      if (nb >= 0)
-        slot_refresh(s, st, nb);
+      const int32_t ph = p / 6;
+      const uint8_t bit = (uint8_t)(1u << (p - 6 * ph));
+      int on = act[ph] && !a;
+      if (on && s->n_cover && covered_by_active_shell(s, st, p))
+        on = 0;
+      if (((vis[ph] & bit) != 0) == on)
+        continue;
+      vis[ph] ^= bit;
+      dv += on ? 1 : -1;
     }
   }
+  return dv;
+}
+
+void ins_seva_state_update(const ins_seva *s, ins_seva_state *st, const int64_t *hex, int64_t nh,
+                           const int64_t *shell, int64_t ns) {
+  st->n_visible += update_hexes(s, st, hex, nh);
   for (int64_t i = 0; i < ns; i++) {
     const int32_t sh = (int32_t)shell[i];
     int64_t lo = 0, hi = s->n_cover;
