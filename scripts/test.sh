@@ -31,7 +31,9 @@ try:
         else: f += 1
 except OSError:
     f = 1
-print(f"{p} passed, {f} failed" + (f", {s} skipped" if s else ""))
+if s:
+    print(f"{s} skipped (not counted)")
+print(f"{p} passed, {f} failed")
 sys.exit(1 if f else 0)
 PY
 prc=$?
