@@ -193,7 +193,16 @@ static int cmp_seam_rec(const void *a, const void *b) {
   return 0;
 }
 
-static void unit_poly_normal(const ins_polydata *pd, int64_t c, double n[3]);
+static void poly_normal(const ins_polydata *pd, int64_t c, double n[3]); /* unit Newell normal */
+
+/* Collective: every rank learns whether every rank got its memory. */
+static ins_status seam_agree_alloc(ins_context ctx, int ok) {
+  int all = 0;
+  if (MPI_Allreduce(&ok, &all, 1, MPI_INT, MPI_MIN, ctx->comm) == MPI_SUCCESS && all)
+    return INS_OK;
+  return ok ? INS_ERR(&ctx->err, INS_ERR_REMOTE, "edges: another rank failed in the seam exchange")
+            : INS_ERR(&ctx->err, INS_ERR_NOMEM, "edges: out of memory for the seam exchange");
+}
 
 ins_status ins_seam_decide(ins_context ctx, const ins_polydata *in, double angle, bool boundary,
                            ins_seam *s, ins_status st) {
@@ -218,7 +227,7 @@ ins_status ins_seam_decide(ins_context ctx, const ins_polydata *in, double angle
         for (int k = 0; k < m; k++) {
           const double *a = in->pts + 3 * v[k], *b = in->pts + 3 * v[(k + 1) % m];
           if (memcmp(a, b, 3 * sizeof *a) == 0 || ins_seam_find(s, a, b) < 0) continue;
-          if (!have_n) unit_poly_normal(in, c, nrm), have_n = true;
+          if (!have_n) poly_normal(in, c, nrm), have_n = true;
           seam_rec *r = &mine[nm++];
           order_pair(a, b, r->pq);
           memcpy(r->n, nrm, sizeof nrm);
@@ -235,12 +244,7 @@ ins_status ins_seam_decide(ins_context ctx, const ins_polydata *in, double angle
   int len = (int)(nm * (int64_t)(sizeof(seam_rec) / sizeof(double)));
   counts = ins_malloc((size_t)ctx->size * sizeof *counts);
   displs = ins_malloc((size_t)ctx->size * sizeof *displs);
-  int okc = counts && displs, allok = 0;
-  if (MPI_Allreduce(&okc, &allok, 1, MPI_INT, MPI_MIN, ctx->comm) != MPI_SUCCESS || !allok) {
-    st = okc ? INS_ERR(e, INS_ERR_REMOTE, "edges: another rank failed in the seam exchange")
-             : INS_ERR(e, INS_ERR_NOMEM, "edges: out of memory for the seam exchange");
-    goto done;
-  }
+  if ((st = seam_agree_alloc(ctx, counts && displs)) != INS_OK) goto done;
   if (MPI_Allgather(&len, 1, MPI_INT, counts, 1, MPI_INT, ctx->comm) != MPI_SUCCESS) {
     st = INS_ERR(e, INS_ERR_MPI, "edges: MPI_Allgather failed in the seam exchange");
     goto done;
@@ -248,12 +252,7 @@ ins_status ins_seam_decide(ins_context ctx, const ins_polydata *in, double angle
   int64_t tot = 0;
   for (int r = 0; r < ctx->size; r++) displs[r] = (int)tot, tot += counts[r];
   all = ins_malloc((size_t)(tot > 0 ? tot : 1) * sizeof(double));
-  okc = all != NULL;
-  if (MPI_Allreduce(&okc, &allok, 1, MPI_INT, MPI_MIN, ctx->comm) != MPI_SUCCESS || !allok) {
-    st = okc ? INS_ERR(e, INS_ERR_REMOTE, "edges: another rank failed in the seam exchange")
-             : INS_ERR(e, INS_ERR_NOMEM, "edges: out of memory for the seam exchange");
-    goto done;
-  }
+  if ((st = seam_agree_alloc(ctx, all != NULL)) != INS_OK) goto done;
   if (MPI_Allgatherv(mine ? (void *)mine : (void *)all, len, MPI_DOUBLE, all, counts, displs,
                      MPI_DOUBLE, ctx->comm) != MPI_SUCCESS) {
     st = INS_ERR(e, INS_ERR_MPI, "edges: MPI_Allgatherv failed in the seam exchange");
@@ -379,10 +378,6 @@ typedef struct edges_work {
   int64_t *src_pt, *src_cell; /* output point -> input point, output cell -> input cell */
   int64_t nsrc, src_cap, ncell, cell_cap;
 } edges_work;
-
-static void unit_poly_normal(const ins_polydata *pd, int64_t c, double n[3]) {
-  poly_normal(pd, c, n);
-}
 
 static ins_status emit_edge(ins_err *e, const ins_polydata *in, edges_work *w, ins_polydata *out,
                             const edge_rec *r, uint8_t kind, uint8_t **kinds, int64_t *kcap) {

@@ -520,6 +520,19 @@ static inline void load8(const ins_block *b, int64_t el, int32_t nd[8]) {
 
 /* Record of a face with nodes a..d; returns the number of distinct nodes
  * (the record is made only for 3 or 4). */
+/* Remember the first (block, element) with a node index out of range, the one
+ * the error names; called from the counting pass's threads. */
+static void note_bad(fplan *p, int bi, int64_t el) {
+#ifdef _OPENMP
+#pragma omp critical(seva_bad)
+#endif
+  if (p->first_bad_blk < 0 || bi < p->first_bad_blk ||
+      (bi == p->first_bad_blk && el < p->first_bad_el)) {
+    p->first_bad_blk = bi;
+    p->first_bad_el = el;
+  }
+}
+
 static inline int make_rec(const fplan *p, int32_t a, int32_t b, int32_t c, int32_t d,
                            uint64_t slot, frec *r, int64_t *top) {
   int32_t key[4];
@@ -551,14 +564,7 @@ static inline __attribute__((always_inline)) void fast_faces(const ins_mesh *m, 
           for (int j = 0; j < 8; j++)
             ok &= nd[j] >= 0 && nd[j] < nn;
           if (!ok) { /* reported after the pass; pass 2 never runs then */
-#ifdef _OPENMP
-#pragma omp critical(seva_bad)
-#endif
-            if (p->first_bad_blk < 0 || bi < p->first_bad_blk ||
-                (bi == p->first_bad_blk && el < p->first_bad_el)) {
-              p->first_bad_blk = bi;
-              p->first_bad_el = el;
-            }
+            note_bad(p, bi, el);
             continue;
           }
         }
@@ -588,14 +594,7 @@ static inline __attribute__((always_inline)) void fast_faces(const ins_mesh *m, 
         }
         if (!ok) {
           if (!scatter) {
-#ifdef _OPENMP
-#pragma omp critical(seva_bad)
-#endif
-            if (p->first_bad_blk < 0 || bi < p->first_bad_blk ||
-                (bi == p->first_bad_blk && el < p->first_bad_el)) {
-              p->first_bad_blk = bi;
-              p->first_bad_el = el;
-            }
+            note_bad(p, bi, el);
           }
           continue;
         }
