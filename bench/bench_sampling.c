@@ -15,6 +15,7 @@
 #include "bench_util.h"
 #include "internal.h"
 #include "locate.h"
+#include "writer.h"
 #include <math.h>
 #include <stdlib.h>
 #include <time.h>
@@ -32,6 +33,10 @@ static const int PT_STEPS = 1000;
 static const double W = 0.3;
 
 static int g_threads = 1; /* library threads of the next context */
+/* BENCH_REPEAT: runs of each streamline measurement (best kept; default 3;
+ * large values for profiling).  BENCH_STREAM_ONLY=1: no VTK peer, no
+ * particles (profiling the streamlines). */
+static int g_repeat = 3;
 
 static void die(ins_context ctx, ins_status st, const char *what) {
   fprintf(stderr, "bench_sampling: %s: %s: %s\n", what, ins_status_string(st), ins_last_error(ctx));
@@ -42,12 +47,13 @@ static void seed(const double a[3], const double b[3], int i, double p[3]) {
   for (int d = 0; d < 3; d++) p[d] = a[d] + (b[d] - a[d]) * i / (NSEED - 1);
 }
 
-static ins_context make_context(const tu_box *b, const char *extracts, const char *const *names,
-                                const double *const *data, int nf) {
+static ins_context make_context_ext(const tu_box *b, const char *extracts,
+                                    const char *const *names, const double *const *data, int nf,
+                                    const char *output_more) {
   char cfg[2048];
-  snprintf(cfg, sizeof cfg, "output: {dir: /tmp/insitu_bench_out, every: 1000000000}\n"
+  snprintf(cfg, sizeof cfg, "output: {dir: /tmp/insitu_bench_out, every: 1000000000%s%s}\n"
                             "extracts:\n%s",
-           extracts);
+           output_more ? ", " : "", output_more ? output_more : "", extracts);
   ins_options o = {0};
   o.config_text = cfg;
   o.threads = g_threads;
@@ -66,6 +72,11 @@ static ins_context make_context(const tu_box *b, const char *extracts, const cha
     if ((st = ins_field_nodal(ctx, names[i], INS_VECTOR, INS_FLOAT64, data[i])))
       die(ctx, st, names[i]);
   return ctx;
+}
+
+static ins_context make_context(const tu_box *b, const char *extracts, const char *const *names,
+                                const double *const *data, int nf) {
+  return make_context_ext(b, extracts, names, data, nf, NULL);
 }
 
 /* Length and point count of the polylines of pd; sum of its vertex points. */
@@ -118,6 +129,8 @@ int main(int argc, char **argv) {
   MPI_Init(&argc, &argv);
   const char *sizes = argc > 1 ? argv[1] : "1000000";
   const char *peer_script = argc > 2 ? argv[2] : "bench/vtk_peer.py";
+  if (getenv("BENCH_REPEAT") && atoi(getenv("BENCH_REPEAT")) > 0) g_repeat = atoi(getenv("BENCH_REPEAT"));
+  const int stream_only = getenv("BENCH_STREAM_ONLY") ? atoi(getenv("BENCH_STREAM_ONLY")) : 0;
 #ifdef _OPENMP
   omp_set_num_threads(1);
 #endif
@@ -168,8 +181,11 @@ int main(int argc, char **argv) {
              peer_script, vtu, PT_DT, PT_STEPS, PT_A[0], PT_A[1], PT_A[2], PT_B[0], PT_B[1],
              PT_B[2], NSEED);
     char js2[8192];
-    bu_run_peer(cmd, js, sizeof js);
-    bu_run_peer(cmd2, js2, sizeof js2);
+    js[0] = js2[0] = 0;
+    if (!stream_only) {
+      bu_run_peer(cmd, js, sizeof js);
+      bu_run_peer(cmd2, js2, sizeof js2);
+    }
     if (!getenv("BENCH_KEEP_VTU")) remove(vtu);
     if (!js[0] || !js2[0]) fprintf(stderr, "bench_sampling: the VTK peer gave no answer\n");
 
@@ -267,7 +283,8 @@ int main(int argc, char **argv) {
     ins_flowfield ff = {.m = &ctx->mesh, .loc = &L, .nbr = ctx->seva.nbr, .u1 = us, .cache = &hc};
     double t_kern = 1e30, klen = 0, c_kern = 1e30, c0;
     int64_t kpts = 0;
-    for (int r = 0; r < 3; r++) {
+    hc.hits = hc.misses = 0;
+    for (int r = 0; r < g_repeat; r++) {
       ins_hexcache_reset(&hc);
       t0 = ins_now();
       c0 = cpu_now();
@@ -287,14 +304,32 @@ int main(int argc, char **argv) {
       t_kern = fmin(t_kern, ins_now() - t0);
       c_kern = fmin(c_kern, cpu_now() - c0);
     }
-    /* ... and the extract (release, trace, record, polydata, .vtp), every 2nd step */
-    double t_sl = 1e30, c_sl = 1e30, t_wz = 1e30, t_wr = 1e30, t_sl2 = 1e30;
-    for (int r = 0; r < 3; r++) {
+    printf("  streamlines kernel: element cache %lld hits, %lld misses (%.1f%% hits) over %d runs\n",
+           (long long)hc.hits, (long long)hc.misses,
+           100.0 * (double)hc.hits / fmax(1.0, (double)(hc.hits + hc.misses)), g_repeat);
+    if (stream_only == 2) { /* BENCH_STREAM_ONLY=2: the kernel alone (profiling) */
+      printf("streamlines kernel %.6f s\n", t_kern);
+      MPI_Finalize();
+      return 0;
+    }
+    /* ... and the extract (release, trace, record, polydata, .vtp), every 2nd
+     * step.  "nofile": the same run less the time its own .vtp/.pvtp/.pvd write
+     * reported (ex->t_encode + ex->t_io, measured inside the same call): the
+     * in-memory polydata, what vtkStreamTracer's figure produces. */
+    double t_sl = 1e30, c_sl = 1e30, t_wz = 1e30, t_wr = 1e30, t_sl2 = 1e30, t_nf = 1e30,
+           t_nf2 = 1e30, t_as2 = 1e30;
+    int64_t step_no = 2;
+    for (int r = 0; r < g_repeat; r++) {
+      ins_extract *x = &ctx->extracts[0];
+      double w0 = x->t_encode + x->t_io;
       t0 = ins_now();
       c0 = cpu_now();
-      if ((st = ins_execute(ctx, 2 + 2 * r, 0.0))) die(ctx, st, "streamlines");
-      t_sl = fmin(t_sl, ins_now() - t0);
+      if ((st = ins_execute(ctx, step_no, 0.0))) die(ctx, st, "streamlines");
+      double t = ins_now() - t0;
+      step_no += 2;
+      t_sl = fmin(t_sl, t);
       c_sl = fmin(c_sl, cpu_now() - c0);
+      t_nf = fmin(t_nf, t - (x->t_encode + x->t_io - w0));
     }
     /* The .vtp write alone (the extract above includes one, compressed). */
     for (int r = 0; r < 3; r++) {
@@ -314,30 +349,52 @@ int main(int argc, char **argv) {
     int64_t slines = ctx->extracts[0].pd.nlines;
     ins_context_destroy(&ctx);
     /* The same extract with the streamlines spread over 2 library threads (VTK
-     * runs on 2 TBB threads); the same lines bit for bit. */
+     * runs on 2 TBB threads); the same lines bit for bit.  Then once more with
+     * output.async: the write goes to the library's writer thread and the
+     * caller's ins_execute keeps only the copy of the polydata. */
     g_threads = 2;
-    ctx = make_context(&b, ex, snames, sdata, 1);
-    if ((st = ins_execute(ctx, 1, 0.0))) die(ctx, st, "commit");
-    for (int r = 0; r < 3; r++) {
-      t0 = ins_now();
-      if ((st = ins_execute(ctx, 2 + 2 * r, 0.0))) die(ctx, st, "streamlines");
-      t_sl2 = fmin(t_sl2, ins_now() - t0);
+    double slen2 = 0, sv2[3], slen3 = 0, sv3[3];
+    int64_t spts2 = 0, spts3 = 0;
+    for (int async = 0; async < 2; async++) {
+      ctx = make_context_ext(&b, ex, snames, sdata, 1, async ? "async: true" : NULL);
+      if ((st = ins_execute(ctx, 1, 0.0))) die(ctx, st, "commit");
+      step_no = 2;
+      for (int r = 0; r < g_repeat; r++) {
+        ins_extract *x = &ctx->extracts[0];
+        double w0 = x->t_encode + x->t_io;
+        t0 = ins_now();
+        if ((st = ins_execute(ctx, step_no, 0.0))) die(ctx, st, "streamlines");
+        double t = ins_now() - t0;
+        step_no += 2;
+        if (async) {
+          t_as2 = fmin(t_as2, t);
+          ins_writer_drain(ctx->writer); /* the next run starts with an idle writer */
+          if ((st = ins_vtk_async_poll(ctx, false))) die(ctx, st, "async write");
+        } else {
+          t_sl2 = fmin(t_sl2, t);
+          t_nf2 = fmin(t_nf2, t - (x->t_encode + x->t_io - w0));
+        }
+      }
+      if (async)
+        lines_measure(&ctx->extracts[0].pd, &slen3, &spts3, sv3);
+      else
+        lines_measure(&ctx->extracts[0].pd, &slen2, &spts2, sv2);
+      ins_context_destroy(&ctx);
     }
-    double slen2, sv2[3];
-    int64_t spts2;
-    lines_measure(&ctx->extracts[0].pd, &slen2, &spts2, sv2);
-    ins_context_destroy(&ctx);
     g_threads = 1;
 #ifdef _OPENMP
     omp_set_num_threads(1);
 #endif
     double v_st = bu_json(js, "vtkStreamTracer", "seconds");
     bu_emit("streamlines_kernel(100)", ne, 1, t_kern, v_st, "vtkStreamTracer(RK2)");
+    bu_emit("streamlines_extract_nofile(100)", ne, 1, t_nf, v_st, "vtkStreamTracer(RK2)");
+    bu_emit("streamlines_extract_nofile(100)", ne, 2, t_nf2, v_st, "vtkStreamTracer(RK2)");
     bu_emit("streamlines_extract(100,+vtp)", ne, 1, t_sl, v_st, "vtkStreamTracer(RK2)");
-    bu_emit("streamlines_extract-write(100)", ne, 1, t_sl - t_wz, v_st, "vtkStreamTracer(RK2)");
     bu_emit("streamlines_extract(100,+vtp)", ne, 2, t_sl2, v_st, "vtkStreamTracer(RK2)");
-    printf("  check streamlines at 2 threads: %lld points, length %.12f (1 thread: %lld, %.12f)\n",
-           (long long)spts2, slen2, (long long)spts, slen);
+    bu_emit("streamlines_extract(100,+vtp,async)", ne, 2, t_as2, v_st, "vtkStreamTracer(RK2)");
+    printf("  check streamlines at 2 threads: %lld points, length %.12f; async %lld, %.12f "
+           "(1 thread: %lld, %.12f)\n",
+           (long long)spts2, slen2, (long long)spts3, slen3, (long long)spts, slen);
     bu_emit("streamlines_vtp_write(zlib1)", ne, 1, t_wz, NAN, "-");
     bu_emit("streamlines_vtp_write(raw)", ne, 1, t_wr, NAN, "-");
     printf("  cpu time: streamlines kernel %.4f s, extract %.4f s\n", c_kern, c_sl);

@@ -87,20 +87,42 @@ int ins_hex8_inverse(const double X[8][3], const double p[3], double xi[3], doub
   return ins_hex8_inverse_coef(c, p, xi, tol, maxit);
 }
 
-int ins_hex8_inverse_coef(const double c[3][8], const double p[3], double xi[3], double tol,
-                          int maxit) {
-  double A[3][3], r[3];
-  for (int d = 0; d < 3; d++) {
-    A[d][0] = c[d][1];
-    A[d][1] = c[d][2];
-    A[d][2] = c[d][3];
-    r[d] = p[d] - c[d][0];
+int ins_hex8_prep(const double c[3][8], double ai[3][3]) {
+  const double A[3][3] = {{c[0][1], c[0][2], c[0][3]},
+                          {c[1][1], c[1][2], c[1][3]},
+                          {c[2][1], c[2][2], c[2][3]}};
+  double d = det3(A);
+  double s = 1.0;
+  for (int j = 0; j < 3; j++) s *= sqrt(A[0][j] * A[0][j] + A[1][j] * A[1][j] + A[2][j] * A[2][j]);
+  if (!(fabs(d) > 1e-13 * s) || !isfinite(d)) return INS_HEX8_SINGULAR;
+  /* Inverse of the linear part (adjugate over the determinant). */
+  const double r = 1.0 / d;
+  ai[0][0] = (A[1][1] * A[2][2] - A[1][2] * A[2][1]) * r;
+  ai[0][1] = (A[0][2] * A[2][1] - A[0][1] * A[2][2]) * r;
+  ai[0][2] = (A[0][1] * A[1][2] - A[0][2] * A[1][1]) * r;
+  ai[1][0] = (A[1][2] * A[2][0] - A[1][0] * A[2][2]) * r;
+  ai[1][1] = (A[0][0] * A[2][2] - A[0][2] * A[2][0]) * r;
+  ai[1][2] = (A[0][2] * A[1][0] - A[0][0] * A[1][2]) * r;
+  ai[2][0] = (A[1][0] * A[2][1] - A[1][1] * A[2][0]) * r;
+  ai[2][1] = (A[0][1] * A[2][0] - A[0][0] * A[2][1]) * r;
+  ai[2][2] = (A[0][0] * A[1][1] - A[0][1] * A[1][0]) * r;
+  /* Affine when the bilinear and trilinear terms move no point of the
+   * element by more than 1e-13 in natural coordinates: |xi| <= 1 there, so
+   * they shift x by at most sum_k |c[d][k]| (k = 4..7), and the linear
+   * inverse maps that to at most ||ai||_inf times as much. */
+  double nl = 0.0, an = 0.0;
+  for (int d2 = 0; d2 < 3; d2++) {
+    double t = fabs(c[d2][4]) + fabs(c[d2][5]) + fabs(c[d2][6]) + fabs(c[d2][7]);
+    nl = nl > t ? nl : t;
+    double a = fabs(ai[d2][0]) + fabs(ai[d2][1]) + fabs(ai[d2][2]);
+    an = an > a ? an : a;
   }
-  double lin[3];
-  if (!cramer3(A, r, lin)) {
-    xi[0] = xi[1] = xi[2] = 0.0;
-    return -1;
-  }
+  return nl * an <= 1e-13 ? INS_HEX8_AFFINE : INS_HEX8_GENERAL;
+}
+
+/* Newton on the full map from the linear estimate lin (the starting point). */
+static int newton(const double c[3][8], const double p[3], const double lin[3], double xi[3],
+                  double tol, int maxit) {
   xi[0] = lin[0];
   xi[1] = lin[1];
   xi[2] = lin[2];
@@ -119,7 +141,8 @@ int ins_hex8_inverse_coef(const double c[3][8], const double p[3], double xi[3],
     double m = 0.0;
     for (int d = 0; d < 3; d++) {
       xi[d] -= dx[d];
-      m = fmax(m, fabs(dx[d]));
+      double a = fabs(dx[d]);
+      m = m > a ? m : a;
     }
     if (!(fabs(xi[0]) + fabs(xi[1]) + fabs(xi[2]) < 1e3)) break;
     if (m < tol) return it;
@@ -130,6 +153,31 @@ int ins_hex8_inverse_coef(const double c[3][8], const double p[3], double xi[3],
   xi[1] = lin[1];
   xi[2] = lin[2];
   return -1;
+}
+
+int ins_hex8_inverse_prep(const double c[3][8], int kind, const double ai[3][3], const double p[3],
+                          double xi[3], double tol, int maxit) {
+  if (kind == INS_HEX8_SINGULAR) {
+    xi[0] = xi[1] = xi[2] = 0.0;
+    return -1;
+  }
+  const double r[3] = {p[0] - c[0][0], p[1] - c[1][0], p[2] - c[2][0]};
+  double lin[3];
+  for (int d = 0; d < 3; d++) lin[d] = ai[d][0] * r[0] + ai[d][1] * r[1] + ai[d][2] * r[2];
+  if (kind == INS_HEX8_AFFINE) { /* exact: no Newton step */
+    xi[0] = lin[0];
+    xi[1] = lin[1];
+    xi[2] = lin[2];
+    return 0;
+  }
+  return newton(c, p, lin, xi, tol, maxit);
+}
+
+int ins_hex8_inverse_coef(const double c[3][8], const double p[3], double xi[3], double tol,
+                          int maxit) {
+  double ai[3][3];
+  int kind = ins_hex8_prep(c, ai);
+  return ins_hex8_inverse_prep(c, kind, (const double(*)[3])ai, p, xi, tol, maxit);
 }
 
 int ins_hex8_face_of(int axis, int side) {
@@ -577,6 +625,9 @@ ins_status ins_hexcache_init(ins_err *e, ins_hexcache *c, int n) {
     return INS_ERR(e, INS_ERR_NOMEM, "out of memory for the particle kernel's element cache");
   }
   c->n = k;
+  c->hits = c->misses = 0;
+  c->pf_u = NULL;
+  c->pf_nbr = NULL;
   ins_hexcache_reset(c);
   return INS_OK;
 }
@@ -590,16 +641,36 @@ void ins_hexcache_free(ins_hexcache *c) {
   memset(c, 0, sizeof *c);
 }
 
-ins_hexcache_entry *ins_hexcache_get(ins_hexcache *c, const ins_mesh *m, int64_t h) {
+ins_hexcache_entry *ins_hexcache_fill(ins_hexcache *c, const ins_mesh *m, int64_t h) {
   ins_hexcache_entry *en = &c->e[(uint64_t)h & (uint64_t)(c->n - 1)];
-  if (en->h == h) {
-    c->hits++;
-    return en;
-  }
+  int64_t k;
+  int b = ins_loc_hex_block(m, h, &k);
+  if (b < 0) return NULL;
+  const ins_block *bk = &m->blocks[b];
+  for (int j = 0; j < 8; j++) en->nodes[j] = ins_block_node(bk, k, j);
+  /* The rows of the velocity the kernel will read next are fetched together
+   * with the coordinates (one memory round trip instead of two), and the
+   * connectivity of the neighbours the walk may enter next is on its way. */
+  const ins_field *u = c->pf_u;
+  if (u && u->assoc == INS_NODAL && u->comp[0].data)
+    for (int j = 0; j < 8; j++)
+      for (int q = 0; q < u->ncomp && q < 3; q++)
+        if (q == 0 || u->comp[q].data != u->comp[q - 1].data)
+          __builtin_prefetch((const char *)u->comp[q].data + en->nodes[j] * u->comp[q].stride);
+  if (c->pf_nbr)
+    for (int f = 0; f < 6; f++) {
+      int32_t s = c->pf_nbr[6 * h + f];
+      int64_t kn;
+      int bn = s >= 0 ? ins_loc_hex_block(m, s / 6, &kn) : -1;
+      if (bn >= 0 && m->blocks[bn].conn.data)
+        __builtin_prefetch((const char *)m->blocks[bn].conn.data +
+                           kn * m->blocks[bn].npe * m->blocks[bn].conn.stride);
+    }
   double X[8][3];
-  if (!ins_loc_hex(m, h, en->nodes, X)) return NULL;
+  for (int j = 0; j < 8; j++) ins_node_xyz(m, en->nodes[j], X[j]);
   c->misses++;
   ins_hex8_coef(X, en->c);
+  en->kind = ins_hex8_prep((const double(*)[8])en->c, en->ai);
   en->h = h;
   en->vel = 0;
   return en;
@@ -628,7 +699,8 @@ ins_walk_result ins_loc_walk_cached(ins_locator *L, ins_hexcache *hc, const ins_
     int it;
     ins_hexcache_entry *en = hc && hc->n ? ins_hexcache_get(hc, m, cur) : NULL;
     if (en) {
-      it = ins_hex8_inverse_coef((const double(*)[8])en->c, p, q, INS_LOC_TOL, 12);
+      it = ins_hex8_inverse_prep((const double(*)[8])en->c, en->kind,
+                                 (const double(*)[3])en->ai, p, q, INS_LOC_TOL, 12);
     } else {
       int64_t nodes[8];
       double X[8][3];

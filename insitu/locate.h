@@ -29,7 +29,8 @@ extern const signed char ins_hex8_node_xi[8][3];
  * from the linear estimate, stopping when the step is below tol (at most maxit
  * steps).  Returns the number of Newton steps (>= 0) when converged, -1 when
  * it did not converge or the Jacobian is singular; xi holds the last iterate
- * either way. */
+ * either way (the linear estimate when not converged).  A parallelepiped is
+ * inverted exactly by the linear estimate: 0 steps. */
 int ins_hex8_inverse(const double X[8][3], const double p[3], double xi[3], double tol, int maxit);
 /* The same in two halves: the coefficients of the map x(xi) (c[d][0..7] for
  * 1, xi, eta, zeta, eta zeta, xi zeta, xi eta, xi eta zeta), and the inverse
@@ -37,6 +38,17 @@ int ins_hex8_inverse(const double X[8][3], const double p[3], double xi[3], doub
 void ins_hex8_coef(const double X[8][3], double c[3][8]);
 int ins_hex8_inverse_coef(const double c[3][8], const double p[3], double xi[3], double tol,
                           int maxit);
+/* The part of the inverse that depends on the element only: the inverse ai
+ * of the linear part [c1 c2 c3] and the kind of element.  An affine element
+ * (a parallelepiped: the bilinear and trilinear terms move no point by more
+ * than 1e-13 in natural coordinates) is inverted exactly by ai, without
+ * Newton; a general one starts Newton from ai's estimate. */
+enum { INS_HEX8_SINGULAR = 0, INS_HEX8_AFFINE = 1, INS_HEX8_GENERAL = 2 };
+int ins_hex8_prep(const double c[3][8], double ai[3][3]);
+/* The inverse from c and ins_hex8_prep's answer (what ins_hex8_inverse_coef
+ * does, bit for bit): 0 Newton steps for an affine element. */
+int ins_hex8_inverse_prep(const double c[3][8], int kind, const double ai[3][3], const double p[3],
+                          double xi[3], double tol, int maxit);
 
 /* Face (0..5 of ins_hex_face) a point at natural coordinates xi lies beyond,
  * the most violated bound first: order[0..n-1] lists the faces whose bound is
@@ -137,6 +149,8 @@ typedef struct ins_hexcache_entry {
   int64_t h;             /* -1: empty */
   int64_t nodes[8];
   double c[3][8];
+  double ai[3][3];       /* inverse of the linear part (ins_hex8_prep) */
+  int kind;              /* INS_HEX8_AFFINE, _GENERAL or _SINGULAR */
   int vel;               /* 0: none, 1: u1, 2: u1 and u0 */
   double u1[8][3], u0[8][3];
 } ins_hexcache_entry;
@@ -144,12 +158,24 @@ typedef struct ins_hexcache {
   ins_hexcache_entry *e;
   int n;                 /* entries, a power of two */
   int64_t hits, misses;
+  /* Prefetch hints (may be NULL): the velocity read after a miss, the face
+   * adjacency the walk continues through. */
+  const ins_field *pf_u;
+  const int32_t *pf_nbr;
 } ins_hexcache;
 ins_status ins_hexcache_init(ins_err *e, ins_hexcache *c, int n);
 void ins_hexcache_reset(ins_hexcache *c);
 void ins_hexcache_free(ins_hexcache *c);
 /* The entry of hex h (filled on a miss); NULL if h is not a hex. */
-ins_hexcache_entry *ins_hexcache_get(ins_hexcache *c, const ins_mesh *m, int64_t h);
+ins_hexcache_entry *ins_hexcache_fill(ins_hexcache *c, const ins_mesh *m, int64_t h);
+static inline ins_hexcache_entry *ins_hexcache_get(ins_hexcache *c, const ins_mesh *m, int64_t h) {
+  ins_hexcache_entry *en = &c->e[(uint64_t)h & (uint64_t)(c->n - 1)];
+  if (en->h == h) {
+    c->hits++;
+    return en;
+  }
+  return ins_hexcache_fill(c, m, h);
+}
 
 typedef enum ins_walk_result {
   INS_WALK_FOUND = 0,   /* *h, xi hold the containing hex */

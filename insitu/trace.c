@@ -90,19 +90,22 @@ void ins_flow_velocity(const ins_flowfield *f, int64_t h, const double xi[3], do
   for (int c = 0; c < 3; c++) u[c] = mix ? (1.0 - s) * b[c] + s * a[c] : a[c];
 }
 
+/* Locate point q by walking from h0 (a global search when h0 < 0). */
+static inline int locate_point(const ins_flowfield *f, const double q[3], int64_t h0, int64_t *h,
+                               double xi[3], int64_t *slot) {
+  *slot = -1;
+  if (h0 < 0) return ins_loc_find(f->loc, f->m, f->act, q, h, xi) ? INS_PT_DONE : INS_PT_OUT;
+  ins_walk_result r =
+      ins_loc_walk_cached(f->loc, f->cache, f->m, f->nbr, f->act, q, h0, h, xi, slot, NULL);
+  if (r == INS_WALK_REMOTE) return INS_PT_REMOTE;
+  return r == INS_WALK_FOUND ? INS_PT_DONE : INS_PT_OUT;
+}
+
 int ins_particle_locate(const ins_flowfield *f, ins_particle *p, int64_t h0, int64_t *slot) {
-  const double *q = p->stage == 0 ? p->x : p->xm;
   int64_t h;
   double xi[3];
-  *slot = -1;
-  if (h0 < 0) {
-    if (!ins_loc_find(f->loc, f->m, f->act, q, &h, xi)) return INS_PT_OUT;
-  } else {
-    ins_walk_result r =
-        ins_loc_walk_cached(f->loc, f->cache, f->m, f->nbr, f->act, q, h0, &h, xi, slot, NULL);
-    if (r == INS_WALK_REMOTE) return INS_PT_REMOTE;
-    if (r != INS_WALK_FOUND) return INS_PT_OUT;
-  }
+  int r = locate_point(f, p->stage == 0 ? p->x : p->xm, h0, &h, xi, slot);
+  if (r != INS_PT_DONE) return r;
   p->h = h;
   memcpy(p->xi, xi, sizeof xi);
   return INS_PT_DONE;
@@ -111,11 +114,17 @@ int ins_particle_locate(const ins_flowfield *f, ins_particle *p, int64_t h0, int
 int ins_particle_advance(const ins_flowfield *f, ins_particle *p, double t_end, double dt_max,
                          int64_t *slot, void (*on_step)(void *user, ins_particle *p), void *user) {
   *slot = -1;
+  if (f->cache) {
+    f->cache->pf_u = f->u1;
+    f->cache->pf_nbr = f->nbr;
+  }
+  const double te = fabs(t_end), eps = 1e-12 * (dt_max > te ? dt_max : te),
+               dt_full = dt_max * (1 + 1e-9);
   for (;;) {
     if (p->stage == 0) {
       double rest = t_end - p->t;
-      if (!(rest > 1e-12 * fmax(dt_max, fabs(t_end)))) return INS_PT_DONE;
-      double dt = rest <= dt_max * (1 + 1e-9) ? rest : dt_max;
+      if (!(rest > eps)) return INS_PT_DONE;
+      double dt = rest <= dt_full ? rest : dt_max;
       double k1[3];
       if (p->have_u) /* recorded at this very point and time */
         memcpy(k1, p->u, sizeof k1);
@@ -139,12 +148,10 @@ int ins_particle_advance(const ins_flowfield *f, ins_particle *p, double t_end, 
     /* stage 1: the midpoint is located in p->h */
     double k2[3];
     ins_flow_velocity(f, p->h, p->xi, p->t + 0.5 * p->dt, k2);
-    double xn[3];
+    double xn[3], xin[3];
     for (int c = 0; c < 3; c++) xn[c] = p->x[c] + p->dt * k2[c];
-    ins_particle q = *p;
-    memcpy(q.x, xn, sizeof xn);
-    q.stage = 0;
-    int r = ins_particle_locate(f, &q, p->h, slot);
+    int64_t hn;
+    int r = locate_point(f, xn, p->h, &hn, xin, slot);
     if (r == INS_PT_OUT) {
       p->stage = 0;
       p->status = INS_PT_LEFT;
@@ -159,8 +166,8 @@ int ins_particle_advance(const ins_flowfield *f, ins_particle *p, double t_end, 
       p->h = -1;
       return r;
     }
-    p->h = q.h;
-    memcpy(p->xi, q.xi, sizeof q.xi);
+    p->h = hn;
+    memcpy(p->xi, xin, sizeof xin);
     if (on_step) on_step(user, p);
   }
 }

@@ -60,8 +60,8 @@ static void test_newton_distorted(void **state) {
   assert_true(worst >= 3); /* the elements really are distorted */
 }
 
-/* A parallelepiped is found by the linear estimate alone: one Newton step
- * (which only confirms it). */
+/* A parallelepiped is found by the linear estimate alone, which is exact
+ * there: no Newton step (ins_hex8_prep recognises the affine element). */
 static void test_newton_affine(void **state) {
   (void)state;
   uint64_t st = 7;
@@ -69,8 +69,19 @@ static void test_newton_affine(void **state) {
   distorted_hex(&st, 0.0, X);
   double xi[3] = {0.3, -0.7, 0.9}, p[3], q[3];
   forward(X, xi, p);
-  assert_int_equal(ins_hex8_inverse(X, p, q, 1e-10, 5), 1);
+  assert_int_equal(ins_hex8_inverse(X, p, q, 1e-10, 5), 0);
   for (int d = 0; d < 3; d++) assert_true(fabs(q[d] - xi[d]) < 1e-12);
+  double c[3][8], ai[3][3];
+  ins_hex8_coef(X, c);
+  assert_int_equal(ins_hex8_prep(c, ai), INS_HEX8_AFFINE);
+  /* Moving one node makes it general: Newton from the same estimate. */
+  X[6][0] += 0.05;
+  ins_hex8_coef(X, c);
+  assert_int_equal(ins_hex8_prep(c, ai), INS_HEX8_GENERAL);
+  forward(X, xi, p);
+  int it = ins_hex8_inverse(X, p, q, 1e-10, 5);
+  assert_true(it >= 1 && it <= 5);
+  for (int d = 0; d < 3; d++) assert_true(fabs(q[d] - xi[d]) < 1e-10);
 }
 
 /* Fields trilinear in the natural coordinates are reproduced exactly at any
