@@ -51,6 +51,7 @@ module insitu
     real(c_double) :: seconds_total = 0, seconds_setup = 0, seconds_activity = 0
     integer(c_int64_t) :: bytes_written = 0, raw_state_bytes = 0
     integer(c_int) :: n_extracts = 0
+    real(c_double) :: seconds_background = 0
   end type ins_stats
 
   type, bind(C) :: c_options

@@ -19,7 +19,9 @@ sampling of 20 states per wave period, and once with no extract and no scene
     output.async); for the scene: render, composite, overlay+record.
 
 Usage: bench/overhead.py BUILD_DIR [--sizes 100000,1000000] [--ranks 1,2] [--steps N]
-       [--sync]   (output.async: false, everything on the solver's thread)
+       [--mode overlap|async|sync]   (default overlap: output.overlap: true, the output
+       steps run on a library thread on a copy of the arrays; async: only the file writing
+       is on a thread; sync: everything on the solver's thread.  --sync = --mode sync)
 Prints a table and one JSON object per line and measurement to --json FILE."""
 import argparse, json, os, re, subprocess, sys, tempfile
 
@@ -28,14 +30,20 @@ ap.add_argument("build")
 ap.add_argument("--sizes", default="100000,1000000")
 ap.add_argument("--ranks", default="1,2")
 ap.add_argument("--steps", type=int, default=40)
-ap.add_argument("--sync", action="store_true", help="output.async: false")
+ap.add_argument("--sync", action="store_true", help="--mode sync")
+ap.add_argument("--mode", choices=["overlap", "async", "sync"], default="overlap")
 ap.add_argument("--json", default="bench/overhead.jsonl")
 a = ap.parse_args()
 exe = os.path.join(a.build, "mock_solver", "mock_solver")
 src = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "mock_solver", "configs", "acoustic.yaml")
 base_cfg = open(src).read()
 if a.sync:
-    base_cfg = re.sub(r"(?m)^  async: true", "  async: false", base_cfg)
+    a.mode = "sync"
+base_cfg = re.sub(r"(?m)^  overlap: .*\n", "", base_cfg)  # set below, per mode
+if a.mode == "sync":
+    base_cfg = re.sub(r"(?m)^  async: true.*$", "  async: false", base_cfg)
+elif a.mode == "overlap":
+    base_cfg = re.sub(r"(?m)^  async: true.*$", "  async: true\n  overlap: true", base_cfg)
 env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
 BARE = "output: {dir: out}\n"  # the solver alone: no extract, no scene
 
@@ -82,6 +90,13 @@ def run(n, np_, every, tmp):
                         "record": float(m.group(6))}
         h = re.search(r"per frame ([0-9.]+) s handing the frame to the writer", err)
         res["scene"]["handoff"] = float(h.group(1)) if h else None
+    m = re.search(r"overlap: (\d+) output steps; per step ([0-9.]+) s copying the solver's arrays and "
+                  r"([0-9.]+) s waiting for the previous step on the caller's thread, ([0-9.]+) s on "
+                  r"the output thread", err)
+    res["overlap"] = None
+    if m:
+        res["overlap"] = {"steps": int(m.group(1)), "copy": float(m.group(2)),
+                          "wait": float(m.group(3)), "thread": float(m.group(4))}
     subprocess.run(["rm", "-rf", out])
     return res
 
@@ -90,7 +105,7 @@ def run(n, np_, every, tmp):
 
 jf = open(a.json, "w")
 load = open("/proc/loadavg").read().split()[:3]
-print("load average at start: %s  (async: %s)" % (" ".join(load), not a.sync))
+print("load average at start: %s  (mode: %s)" % (" ".join(load), a.mode))
 print("%9s %9s %5s %6s %11s %11s %8s %11s %9s" % ("elements", "nodes", "ranks", "every", "solver s/st",
                                                  "lib s/st", "lib/solv", "wall s/st", "wall +%"))
 rows = []
@@ -118,6 +133,10 @@ with tempfile.TemporaryDirectory() as tmp:
                     print("%40s %-11s compute %.4f  write %.4f  | encode %.4f  file %.4f  (%d outputs, "
                           "%d reusing files)" % ("", name, x["compute"], x["write"], x["encode"], x["file"],
                                                  x["outputs"], x["reused"]))
+                if r["overlap"]:
+                    o = r["overlap"]
+                    print("%40s %-11s caller: copy %.4f  wait %.4f  | output thread %.4f per output step" % (
+                        "", "overlap", o["copy"], o["wait"], o["thread"]))
                 if r["scene"]:
                     sc = r["scene"]
                     print("%40s %-11s prepare %.4f  render %.4f  composite %.4f  overlay+record %.4f%s" % (
@@ -125,7 +144,8 @@ with tempfile.TemporaryDirectory() as tmp:
                         "  (hand-off %.4f)" % sc["handoff"] if sc["handoff"] is not None else ""))
                 rec = {"operation": "acoustic_overhead_" + label.replace(" ", "_").replace("/", "_per_"),
                        "elements": n, "nodes": r["nodes"], "ranks": np_, "every": every,
-                       "async": not a.sync, "load_average": load,
+                       "mode": a.mode, "async": a.mode != "sync", "overlap": r["overlap"],
+                       "load_average": load,
                        "solver_seconds_per_step": solver, "library_seconds_per_step": lib,
                        "percent": pct, "wall_seconds_per_step": wall,
                        "solver_alone_seconds_per_step": solver0,

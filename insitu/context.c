@@ -5,6 +5,7 @@
 #include "internal.h"
 #include "render.h" /* scene hooks: ins_scenes_parse/execute/finish/free */
 #include "writer.h"
+#include "pipeline.h"
 #include <limits.h>
 #include <stdlib.h>
 #include <unistd.h>
@@ -69,13 +70,14 @@ static ins_status parse_config(ins_context ctx, const ins_options *o) {
   ins_cfg_node *out = ins_cfg_get(root, "output");
   const char *dir = "insitu_out";
   long every = 1, maxf = 3, threads = 0;
-  bool compress = true, async = false;
+  bool compress = true, async = false, overlap = false;
   if (out) {
     if (out->kind != INS_CFG_MAP) return ins_cfg_error(e, cfg, out, "expected a map");
     INS_TRY(ins_cfg_string(e, cfg, out, "dir", dir, &dir));
     INS_TRY(ins_cfg_int(e, cfg, out, "every", 1, 1, 1000000000, &every));
     INS_TRY(ins_cfg_bool(e, cfg, out, "compress", true, &compress));
     INS_TRY(ins_cfg_bool(e, cfg, out, "async", false, &async));
+    INS_TRY(ins_cfg_bool(e, cfg, out, "overlap", false, &overlap));
     INS_TRY(ins_cfg_int(e, cfg, out, "max_failures", 3, 1, 1000000, &maxf));
     INS_TRY(ins_cfg_int(e, cfg, out, "threads", 0, 0, 1024, &threads));
   }
@@ -91,7 +93,8 @@ static ins_status parse_config(ins_context ctx, const ins_options *o) {
   snprintf(ctx->out_dir, sizeof ctx->out_dir, "%s", dir);
   ctx->every = every;
   ctx->compress = compress;
-  ctx->async = async;
+  ctx->overlap = overlap;
+  ctx->async = async || overlap; /* the output thread hands its files to the writer */
   ctx->max_failures = (int)maxf;
   ctx->threads = o->threads > 0 ? o->threads : (int)threads;
   if (ctx->threads <= 0) {
@@ -173,6 +176,7 @@ ins_status ins_context_create_ext(MPI_Comm comm, const ins_options *opts, ins_co
   ins_status st = INS_OK;
   if (o.fields) st = copy_declared(ctx, o.fields);
   if (st == INS_OK) st = parse_config(ctx, &o);
+  if (st == INS_OK && ctx->overlap) st = ins_pipeline_create(ctx);
   /* the writer thread: 16 jobs or 512 MiB of queued geometry at most */
   if (st == INS_OK && ctx->async) st = ins_writer_create(&ctx->err, 16, (int64_t)512 << 20, &ctx->writer);
   return ins_agree(ctx, st, "context creation");
@@ -476,27 +480,12 @@ static ins_status run_extract(ins_context ctx, ins_extract *ex) {
   return st;
 }
 
-ins_status ins_execute(ins_context ctx, int64_t step, double time) {
-  if (!ctx) return INS_ERR_ARG;
+/* The step after the commit: activity, extracts, scenes.  Runs on the
+ * caller's thread, or on the output thread with output.overlap. */
+static ins_status step_body(ins_context ctx) {
   double t0 = ins_now();
-  ctx->err.status = INS_OK;
-  ctx->err.msg[0] = 0;
-  ctx->stats.steps++;
-  ctx->step = step;
-  ctx->time = time;
-  ins_status result = INS_OK;
-  if (!ctx->mesh.committed) {
-    result = commit(ctx);
-    if (result != INS_OK) {
-      ctx->stats.seconds_total += ins_now() - t0;
-      return result;
-    }
-  }
-  result = activity_phase(ctx);
-  if (result != INS_OK) {
-    ctx->stats.seconds_total += ins_now() - t0;
-    return result;
-  }
+  ins_status result = activity_phase(ctx);
+  if (result != INS_OK) return result;
   ins_derive_prepare(ctx); /* derive.c: gradients at partition nodes, collective */
   bool wrote = false;
   ins_err first = {0};
@@ -506,7 +495,7 @@ ins_status ins_execute(ins_context ctx, int64_t step, double time) {
   }
   for (int i = 0; i < ctx->n_extracts; i++) {
     ins_extract *ex = &ctx->extracts[i];
-    if (ex->disabled || ex->every <= 0 || step % ex->every != 0) continue;
+    if (ex->disabled || ex->every <= 0 || ctx->step % ex->every != 0) continue;
     ins_status st = run_extract(ctx, ex);
     if (st == INS_OK) wrote = true;
     if (st != INS_OK && result == INS_OK) {
@@ -521,13 +510,55 @@ ins_status ins_execute(ins_context ctx, int64_t step, double time) {
     else if (sst != INS_OK) ctx->err = first;
   }
   if (wrote) ctx->stats.output_steps++;
+  if (ctx->pipe) ctx->stats.seconds_background += ins_now() - t0;
+  return result;
+}
+
+/* Is anything to be done at this step?  The same answer on every rank (the
+ * cadences are the config's, and extracts are switched off by agreement). */
+static bool step_due(ins_context ctx) {
+  for (int i = 0; i < ctx->n_extracts; i++) {
+    const ins_extract *ex = &ctx->extracts[i];
+    if (!ex->disabled && ex->every > 0 && ctx->step % ex->every == 0) return true;
+  }
+  return ins_scenes_due(ctx);
+}
+
+ins_status ins_execute(ins_context ctx, int64_t step, double time) {
+  if (!ctx) return INS_ERR_ARG;
+  double t0 = ins_now();
+  ins_pipeline_enter(ctx); /* output.overlap: the previous step finishes first */
+  ctx->err.status = INS_OK;
+  ctx->err.msg[0] = 0;
+  ctx->stats.steps++;
+  ctx->step = step;
+  ctx->time = time;
+  ctx->step_dt = ctx->have_last_call ? time - ctx->last_call_time : -1.0;
+  ctx->have_last_call = true;
+  ctx->last_call_time = time;
+  ins_status result = INS_OK;
+  if (!ctx->mesh.committed) {
+    result = commit(ctx);
+    if (result != INS_OK) {
+      ctx->stats.seconds_total += ins_now() - t0;
+      return result;
+    }
+  }
+  if (ctx->pipe)
+    result = ins_pipeline_step(ctx, step_due(ctx), step_body);
+  else
+    result = step_body(ctx);
   ctx->stats.seconds_total += ins_now() - t0;
   return result;
 }
 
 /* ------------------------------------------------------------- misc */
 
-const char *ins_last_error(ins_context ctx) { return ctx ? ctx->err.msg : "no context"; }
+const char *ins_last_error(ins_context ctx) {
+  if (!ctx) return "no context";
+  const char *m = ins_pipeline_shown_error(ctx); /* output.overlap: the last ins_execute's */
+  return m ? m : ctx->err.msg;
+}
 
 /* Bytes the writer thread wrote for extract ex so far (waits for it first, so
  * the figures are complete; local, no MPI). */
@@ -542,6 +573,7 @@ static int64_t async_bytes(ins_context ctx, const ins_extract *ex) {
 
 ins_status ins_get_stats(ins_context ctx, ins_stats *s) {
   if (!ctx || !s) return INS_ERR_ARG;
+  ins_pipeline_enter(ctx);
   *s = ctx->stats;
   s->n_extracts = ctx->n_extracts;
   for (int i = 0; i < ctx->n_extracts; i++) s->bytes_written += async_bytes(ctx, &ctx->extracts[i]);
@@ -552,6 +584,7 @@ ins_status ins_get_stats(ins_context ctx, ins_stats *s) {
 ins_status ins_get_extract_stats(ins_context ctx, int i, const char **name, double *seconds,
                                  int64_t *bytes, int64_t *cells) {
   if (!ctx) return INS_ERR_ARG;
+  ins_pipeline_enter(ctx);
   INS_CHECK(&ctx->err, i >= 0 && i < ctx->n_extracts, INS_ERR_ARG,
             "ins_get_extract_stats: no extract %d (%d configured)", i, ctx->n_extracts);
   const ins_extract *ex = &ctx->extracts[i];
@@ -565,9 +598,11 @@ ins_status ins_get_extract_stats(ins_context ctx, int i, const char **name, doub
 ins_status ins_context_destroy(ins_context *pctx) {
   if (!pctx || !*pctx) return INS_OK;
   ins_context ctx = *pctx;
-  ins_status result = INS_OK;
+  ins_status result = ins_pipeline_finish(ctx); /* output.overlap: the last step and its error */
+  ins_pipeline_destroy(ctx);
   if (ctx->writer) { /* the last steps: wait for them, list them, report their errors */
-    result = ins_vtk_async_poll(ctx, true);
+    ins_status pst = ins_vtk_async_poll(ctx, true);
+    if (result == INS_OK) result = pst;
   }
   ins_writer_destroy(&ctx->writer);
   if (ctx->verbose >= 2 && ctx->rank == 0)
@@ -607,6 +642,8 @@ ins_status ins_context_destroy(ins_context *pctx) {
     for (int i = 0; ctx->declared_fields[i]; i++) ins_free((void *)ctx->declared_fields[i]);
     ins_free(ctx->declared_fields);
   }
+  for (int i = 0; i < ctx->n_need_names; i++) ins_free(ctx->need_names[i]);
+  ins_free(ctx->need_names);
   if (ctx->have_cfg) ins_cfg_free(&ctx->cfg);
   MPI_Comm_free(&ctx->comm);
   ins_free(ctx);

@@ -1,5 +1,6 @@
 /* Field registry: named views onto the solver's nodal and element arrays. */
 #include "internal.h"
+#include "pipeline.h"
 #include <math.h>
 
 static ins_field *find(ins_context ctx, const char *name) {
@@ -11,6 +12,7 @@ static ins_field *find(ins_context ctx, const char *name) {
 static ins_status check_args(ins_context ctx, const char *fn, const char *name, int kind,
                              ins_dtype type) {
   if (!ctx) return INS_ERR_ARG;
+  ins_pipeline_enter(ctx); /* public entry: the step in flight finishes first */
   INS_CHECK(&ctx->err, name && name[0], INS_ERR_ARG, "%s: empty field name", fn);
   INS_CHECK(&ctx->err, strlen(name) < INS_NAME_MAX, INS_ERR_ARG,
             "%s: field name '%.40s...' is longer than %d characters", fn, name, INS_NAME_MAX - 1);

@@ -238,6 +238,19 @@ ins_status ins_field_nodal_callback(ins_context ctx, const char *name, ins_field
  * updates the surfaces incrementally, and runs the extracts and scenes that are
  * due at this step.  An extract that fails is reported (status and message),
  * the others still run, and the solver may go on: the next call works.
+ *
+ * With `output.overlap: true` (and MPI initialised with MPI_THREAD_MULTIPLE;
+ * otherwise the steps stay synchronous, with a warning), a step with anything
+ * due is copied -- the activity vectors, the fields the config names (also as
+ * the base of a derived quantity), the coordinates unless declared static;
+ * callback fields are called here, on the caller's thread -- and run on a
+ * library thread while this call returns: the solver may overwrite its arrays
+ * at once.  Connectivity, materials and ids are still read in place and must
+ * not change.  The call first waits for the previous step, so at most one is
+ * in flight; any other call on the context waits for it too.  A failure of an
+ * overlapped step is returned by the next ins_execute() (or by
+ * ins_context_destroy()), on every rank, its message starting with "step N
+ * (overlapped):".
  */
 ins_status ins_execute(ins_context ctx, int64_t step, double time);
 
@@ -251,6 +264,8 @@ typedef struct ins_stats {
   int64_t bytes_written;     /**< bytes of extracts, indices and frames written by this rank */
   int64_t raw_state_bytes;   /**< bytes of the raw state (coords + registered fields) per step */
   int n_extracts;            /**< number of configured extracts */
+  double seconds_background; /**< output.overlap: output-thread time of the steps handed over
+                                  (not part of seconds_total, which is the caller's thread) */
 } ins_stats;
 
 /** Brief: figures for the calling rank.  Not collective. */

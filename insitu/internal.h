@@ -528,6 +528,13 @@ struct ins_context_s {
   int64_t n_inverted;          /* inverted/zero-volume hexes seen at commit */
   bool activity_resync;        /* an activity update failed part-way: rebuild it in full */
   struct ins_scenes *scenes;   /* scene.c: scenes, recorders, in-between state (or NULL) */
+  bool overlap;                /* output.overlap: output steps run on a library thread */
+  struct ins_pipeline *pipe;   /* pipeline.c (NULL when synchronous) */
+  double step_dt;              /* solver time since the previous ins_execute (-1: first) */
+  double last_call_time;
+  bool have_last_call;
+  char **need_names;           /* fields extracts read without the config naming them */
+  int n_need_names;
 };
 
 /* Record an error on the context (the message is kept for ins_last_error). */

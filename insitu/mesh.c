@@ -1,9 +1,11 @@
 /* Mesh description: views onto the solver's arrays, and their validation. */
 #include "internal.h"
+#include "pipeline.h"
 #include <math.h>
 
 static ins_status check_ctx(ins_context ctx) {
   if (!ctx) return INS_ERR_ARG;
+  ins_pipeline_enter(ctx);
   if (ctx->mesh.committed)
     return INS_CTX_ERR(ctx, INS_ERR_STATE,
                        "the mesh is committed at the first ins_execute(); it cannot change after");
@@ -114,6 +116,7 @@ ins_status ins_mesh_add_block(ins_context ctx, int block_id, ins_elem_type type,
 
 static ins_status get_block(ins_context ctx, int block, const char *fn, ins_block **b) {
   if (!ctx) return INS_ERR_ARG;
+  ins_pipeline_enter(ctx);
   INS_CHECK(&ctx->err, block >= 0 && block < ctx->mesh.n_blocks, INS_ERR_ARG,
             "%s: no block with handle %d (%d blocks)", fn, block, ctx->mesh.n_blocks);
   *b = &ctx->mesh.blocks[block];

@@ -13,6 +13,7 @@ insitu_sources = files(
   'surface.c',
   'vtkio.c',
   'writer.c',
+  'pipeline.c',
   'extract.c',
   'context.c',
   'iso.c',

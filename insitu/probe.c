@@ -22,6 +22,7 @@
  * measured frequency too coarsely.
  */
 #include "locate.h"
+#include "pipeline.h"
 #include "render.h"
 
 #include <errno.h>
@@ -614,6 +615,7 @@ const ins_extract_ops ins_extract_probes_ops = {
 
 ins_status ins_get_probe_frequency(ins_context ctx, const char *probe_set, int index, double *hz) {
   if (!ctx) return INS_ERR_ARG;
+  ins_pipeline_enter(ctx);
   INS_CHECK(&ctx->err, probe_set && hz, INS_ERR_ARG, "ins_get_probe_frequency: NULL argument");
   for (int i = 0; i < ctx->n_extracts; i++) {
     ins_extract *ex = &ctx->extracts[i];

@@ -298,6 +298,8 @@ ins_status ins_scenes_parse(ins_context ctx, ins_cfg_node *root);
 /* Render the scenes due at ctx->step (after the extracts ran) and the
  * in-between frames before them.  Collective. */
 ins_status ins_scenes_execute(ins_context ctx);
+/* Is any scene due at ctx->step?  Local. */
+bool ins_scenes_due(ins_context ctx);
 /* Close the recorders (finishes the videos).  Collective. */
 ins_status ins_scenes_finish(ins_context ctx);
 void ins_scenes_free(ins_context ctx);

@@ -178,8 +178,6 @@ struct ins_scenes {
   int n;
   scene *s;
   ins_renderer *r;
-  bool have_last;
-  double last_time;
   struct ins_writer *writer; /* the context's, when output.async (rank 0 uses it) */
   int64_t async_bytes;       /* frame bytes written by the writer (its lock) */
 };
@@ -1331,9 +1329,9 @@ static void alias_check(ins_context ctx, scene *s, double dt) {
 
 static void check_cadence(ins_context ctx) {
   ins_scenes *sc = ctx->scenes;
-  double dt = sc->have_last ? ctx->time - sc->last_time : 0;
-  sc->have_last = true;
-  sc->last_time = ctx->time;
+  /* the solver's step: time since the previous ins_execute (context.c), also
+   * when output.overlap hands over only the steps with something due */
+  double dt = ctx->step_dt > 0 ? ctx->step_dt : 0;
   for (int i = 0; i < sc->n; i++) {
     scene *s = &sc->s[i];
     if (!s->alias) continue;
@@ -1346,6 +1344,14 @@ static void check_cadence(ins_context ctx) {
     s->last_dt = dt;
     alias_check(ctx, s, dt);
   }
+}
+
+bool ins_scenes_due(ins_context ctx) {
+  ins_scenes *sc = ctx->scenes;
+  if (!sc) return false;
+  for (int i = 0; i < sc->n; i++)
+    if (ctx->step % sc->s[i].every == 0) return true;
+  return false;
 }
 
 ins_status ins_scenes_execute(ins_context ctx) {

@@ -22,6 +22,7 @@
  * part in every exchange round even after a local error.
  */
 #include "locate.h"
+#include "pipeline.h"
 
 #include <limits.h>
 #include <math.h>
@@ -338,6 +339,7 @@ static ins_status tr_parse(ins_context ctx, ins_extract *ex, ins_cfg_node *node)
                          "displacement_field is not supported here");
   INS_TRY(ins_cfg_enum(e, cfg, node, "mode", mode_words, 0, &T->mode));
   INS_TRY(ins_cfg_string(e, cfg, node, "velocity", "velocity", &T->velocity));
+  INS_TRY(ins_pipeline_need(ctx, T->velocity)); /* output.overlap copies it */
   INS_TRY(parse_rake(ctx, ex, T, node));
   INS_TRY(ins_cfg_double(e, cfg, node, "release", -INFINITY, -1e300, 1e300, &T->release));
   INS_TRY(ins_cfg_double(e, cfg, node, "release_every", 0.0, 0.0, 1e300, &T->release_every));

@@ -27,6 +27,7 @@
  * for these reductions.
  */
 #include "locate.h"
+#include "pipeline.h"
 
 #include <limits.h>
 #include <math.h>
@@ -91,6 +92,7 @@ static ins_status vg_parse(ins_context ctx, ins_extract *ex, ins_cfg_node *node)
                          "a vector grid samples the mesh as the solver moves it; "
                          "displacement_field is not supported here");
   INS_TRY(ins_cfg_string(e, cfg, node, "vector", "velocity", &g->vector));
+  INS_TRY(ins_pipeline_need(ctx, g->vector)); /* output.overlap copies it */
   INS_TRY(ins_cfg_string(e, cfg, node, "color_by", NULL, &g->color_by));
   int gl, sc;
   INS_TRY(ins_cfg_enum(e, cfg, node, "glyph", glyph_words, 0, &gl));

@@ -173,7 +173,10 @@ static int parse(int argc, char **argv, int rank, cli *c) {
 }
 
 int main(int argc, char **argv) {
-  MPI_Init(&argc, &argv);
+  /* MPI_THREAD_MULTIPLE lets the library's output.overlap thread call MPI
+   * while the solver does (it falls back to synchronous steps otherwise). */
+  int provided = MPI_THREAD_SINGLE;
+  MPI_Init_thread(&argc, &argv, MPI_THREAD_MULTIPLE, &provided);
   int rank, size;
   MPI_Comm comm = MPI_COMM_WORLD;
   MPI_Comm_rank(comm, &rank);

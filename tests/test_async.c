@@ -8,7 +8,15 @@
  *  - an I/O failure of one step on one rank in async mode is reported by the
  *    next ins_execute (INS_ERR_IO naming the file there, INS_ERR_REMOTE
  *    elsewhere), the step is left out of the series, nothing half-written
- *    remains, and the other steps are listed. */
+ *    remains, and the other steps are listed;
+ *  - output.overlap (the output steps on a library thread, on a copy of the
+ *    solver's arrays): the same trees as synchronous runs although the test
+ *    scribbles over every array the moment ins_execute returns, as a solver
+ *    computing its next step in place would (a missing copy shows as NaN
+ *    fields and vanished elements); a failure inside an overlapped step on one
+ *    rank comes back from the next ins_execute on every rank, naming the step,
+ *    and the step after is fine; a failure in the last step comes back from
+ *    ins_context_destroy. */
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -19,6 +27,7 @@
 
 #include <dirent.h>
 #include <errno.h>
+#include <math.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -35,8 +44,11 @@ typedef struct slab {
   double *xyz;
   int64_t *conn, *gid, *egid;
   double *p;
+  double *vel; /* nodal vector "velocity", interleaved */
   int32_t *act;
 } slab;
+
+enum { SYNC = 0, ASYNC = 1, OVERLAP = 2, SYNC_EXTRAS = 3 /* synchronous, overlap's extracts */ };
 
 /* Rank r owns the hexes with x index in [r*NX/size, (r+1)*NX/size). */
 static void slab_make(slab *s) {
@@ -47,6 +59,7 @@ static void slab_make(slab *s) {
   s->xyz = calloc((size_t)(3 * s->nn), sizeof *s->xyz);
   s->gid = calloc((size_t)s->nn, sizeof *s->gid);
   s->p = calloc((size_t)s->nn, sizeof *s->p);
+  s->vel = calloc((size_t)(3 * s->nn), sizeof *s->vel);
   s->conn = calloc((size_t)(8 * s->ne + 1), sizeof *s->conn);
   s->egid = calloc((size_t)s->ne + 1, sizeof *s->egid);
   s->act = calloc((size_t)s->ne + 1, sizeof *s->act);
@@ -73,23 +86,50 @@ static void slab_make(slab *s) {
 }
 
 static void slab_free(slab *s) {
-  free(s->xyz), free(s->gid), free(s->p), free(s->conn), free(s->egid), free(s->act);
+  free(s->xyz), free(s->gid), free(s->p), free(s->vel), free(s->conn), free(s->egid),
+      free(s->act);
 }
 
 /* A travelling field: the isosurface p = 0 is the plane x = 1.5 + step. */
 static void slab_field(slab *s, int64_t step) {
-  for (int64_t n = 0; n < s->nn; n++) s->p[n] = s->xyz[3 * n] - 1.5 - (double)step;
+  for (int64_t n = 0; n < s->nn; n++) {
+    s->p[n] = s->xyz[3 * n] - 1.5 - (double)step;
+    s->vel[3 * n] = 1.0 + 0.1 * (double)step;
+    s->vel[3 * n + 1] = 0.05 * s->xyz[3 * n + 2];
+    s->vel[3 * n + 2] = 0.0;
+  }
 }
 
-static ins_context make(slab *s, const char *dir, bool async) {
-  char cfg[2048];
+/* What a solver computing its next step in place does to the arrays the
+ * library was given, the moment ins_execute returns. */
+static void slab_scribble(slab *s) {
+  for (int64_t n = 0; n < s->nn; n++) {
+    s->p[n] = NAN;
+    s->vel[3 * n] = s->vel[3 * n + 1] = s->vel[3 * n + 2] = NAN;
+  }
+  for (int64_t e = 0; e < s->ne; e++) s->act[e] = 0;
+}
+
+static ins_context make(slab *s, const char *dir, int mode) {
+  char cfg[4096];
+  /* overlap: more extract kinds, among them two that read "velocity" without
+   * the config naming it (their default) */
   int n = snprintf(cfg, sizeof cfg,
-                   "output: {dir: '%s', compress: true, async: %s}\n"
+                   "output: {dir: '%s', compress: true, async: %s, overlap: %s}\n"
                    "extracts:\n"
                    "  skin: {type: surface, fields: [p]}\n"
                    "  iso: {type: isosurface, field: p, values: [0.25], fields: [p]}\n"
-                   "  mesh_edges: {type: edges, feature_angle: 30}\n",
-                   dir, async ? "true" : "false");
+                   "  mesh_edges: {type: edges, feature_angle: 30}\n%s",
+                   dir, mode == ASYNC ? "true" : "false", mode == OVERLAP ? "true" : "false",
+                   mode != OVERLAP && mode != SYNC_EXTRAS
+                       ? ""
+                       : "  cut: {type: cutplane, point: [0, 1.5, 0], normal: [0, 1, 0], "
+                         "fields: [p, velocity_magnitude]}\n"
+                         "  sel: {type: threshold, field: p, range: [-1, 1]}\n"
+                         "  arrows: {type: vector_grid, box: {min: [0.2, 0.2, 0.2], max: [7.8, "
+                         "2.8, 1.8]}, dims: [5, 3, 2]}\n"
+                         "  trace: {type: particles, seeds: {points: [[0.3, 1.5, 1.0], [0.6, "
+                         "0.5, 0.5]]}, release_every: 100}\n");
   /* frames too: overlays and the PNG recorder run on the writer thread */
   if (ins_render_available())
     snprintf(cfg + n, sizeof cfg - (size_t)n,
@@ -113,21 +153,32 @@ static ins_context make(slab *s, const char *dir, bool async) {
   assert_int_equal(ins_block_set_global_elem_ids(ctx, b, INS_INT64, s->egid), INS_OK);
   assert_int_equal(ins_block_set_activity(ctx, b, INS_INT32, s->act), INS_OK);
   assert_int_equal(ins_field_nodal(ctx, "p", INS_SCALAR, INS_FLOAT64, s->p), INS_OK);
+  assert_int_equal(ins_field_nodal(ctx, "velocity", INS_VECTOR, INS_FLOAT64, s->vel), INS_OK);
   return ctx;
 }
 
-static void run(slab *s, const char *dir, bool async, int kill_at) {
+static void slab_activity(slab *s, int64_t st, int kill_at) {
+  for (int64_t e = 0; e < s->ne; e++) s->act[e] = 1;
+  /* at step 4 the last hex of rank 0 goes: the mesh's edges change */
+  s->act[s->ne - 1] = !(kill_at >= 0 && st >= kill_at && rank == 0);
+}
+
+static void run_mode(slab *s, const char *dir, int mode, int kill_at, bool scribble) {
   int64_t base = ins__alloc_live_bytes();
-  ins_context ctx = make(s, dir, async);
+  ins_context ctx = make(s, dir, mode);
   for (int64_t st = 0; st < STEPS; st++) {
     slab_field(s, st);
-    /* at step 4 the last hex of rank 0 goes: the mesh's edges change */
-    s->act[s->ne - 1] = !(kill_at >= 0 && st >= kill_at && rank == 0);
+    slab_activity(s, st, kill_at);
     ins_status r = ins_execute(ctx, st, 0.5 * (double)st);
     if (r != INS_OK) fail_msg("step %lld: %s", (long long)st, ins_last_error(ctx));
+    if (scribble) slab_scribble(s);
   }
   assert_int_equal(ins_context_destroy(&ctx), INS_OK);
   assert_int_equal(ins__alloc_live_bytes(), base); /* the writer's copies are gone too */
+}
+
+static void run(slab *s, const char *dir, bool async, int kill_at) {
+  run_mode(s, dir, async ? ASYNC : SYNC, kill_at, false);
 }
 
 static char *slurp(const char *path, long *len) {
@@ -250,7 +301,7 @@ static void test_async_failure(void **state) {
   slab_make(&s);
   char dir[512];
   shared_dir("fail", dir, sizeof dir);
-  ins_context ctx = make(&s, dir, true);
+  ins_context ctx = make(&s, dir, ASYNC);
   int bad = size - 1;
   for (int64_t st = 0; st < STEPS; st++) {
     slab_field(&s, st);
@@ -298,6 +349,114 @@ static void test_async_failure(void **state) {
   slab_free(&s);
 }
 
+static void test_overlap_identical(void **state) {
+  (void)state;
+  int level = 0;
+  MPI_Query_thread(&level);
+  if (level < MPI_THREAD_MULTIPLE) skip();
+  slab s;
+  slab_make(&s);
+  char da[512], db[512];
+  shared_dir("ov_sync", da, sizeof da);
+  shared_dir("ov_overlap", db, sizeof db);
+  /* reference: synchronous, the same extracts */
+  run_mode(&s, da, SYNC_EXTRAS, 4, true);
+  run_mode(&s, db, OVERLAP, 4, true);
+  MPI_Barrier(MPI_COMM_WORLD);
+  if (rank == 0) {
+    int n = compare_trees(da, db, "");
+    /* per extract a .pvd; skin, iso, cut, sel, arrows, trace: every step's .pvtp
+     * and a .vtp per rank; edges: steps 0 and 4; a frame per step */
+    int want = 6 * (1 + STEPS * (1 + size)) + 1 + 2 * (1 + size) + (ins_render_available() ? STEPS : 0);
+    if (n != want) fail_msg("%d files compared, %d expected", n, want);
+    /* the scribbled NaN never reached a file: the cut carries finite p */
+    char path[700];
+    long len;
+    snprintf(path, sizeof path, "%s/cut.pvd", db);
+    char *pvd = slurp(path, &len);
+    assert_non_null(pvd);
+    int k = 0;
+    for (char *q = pvd; (q = strstr(q, "<DataSet")); q++) k++;
+    assert_int_equal(k, STEPS);
+    free(pvd);
+  }
+  slab_free(&s);
+}
+
+static const char *g_fail_path; /* fail opens of files whose name has this */
+static int fail_named(void *user, const char *op, const char *path, long nth) {
+  (void)user;
+  (void)nth;
+  if (g_fail_path && strcmp(op, "open") == 0 && strstr(path, g_fail_path)) {
+    errno = ENOSPC;
+    return -1;
+  }
+  return 0;
+}
+
+static void test_overlap_failure(void **state) {
+  (void)state;
+  int level = 0;
+  MPI_Query_thread(&level);
+  if (level < MPI_THREAD_MULTIPLE) skip();
+  slab s;
+  slab_make(&s);
+  char dir[512];
+  shared_dir("ov_fail", dir, sizeof dir);
+  int64_t base = ins__alloc_live_bytes();
+  ins_context ctx = make(&s, dir, OVERLAP);
+  /* a surface file of step 2 cannot be opened: written on the writer thread,
+   * reported by the output thread's poll of the step after */
+  int bad = size - 1;
+  for (int64_t st = 0; st < STEPS; st++) {
+    slab_field(&s, st);
+    slab_activity(&s, st, -1);
+    if (st == 2 && rank == bad) {
+      g_fail_path = "skin_s00000002";
+      ins__io_set_hooks(&(ins_io_hooks){fail_named, NULL});
+    }
+    if (st == STEPS - 1 && rank == bad) {
+      g_fail_path = "iso_s00000005";
+      ins__io_set_hooks(&(ins_io_hooks){fail_named, NULL});
+    }
+    ins_status r = ins_execute(ctx, st, 0.5 * (double)st);
+    slab_scribble(&s);
+    if (st == 2) {
+      ins_stats stats;
+      assert_int_equal(ins_get_stats(ctx, &stats), INS_OK); /* waits for both threads */
+      ins__io_set_hooks(NULL);
+    }
+    /* step 2's write fails on the writer thread; step 3's output thread learns
+     * it (its poll) and step 4's ins_execute returns it, naming step 3 */
+    if (st == 4) {
+      if (r != (rank == bad ? INS_ERR_IO : INS_ERR_REMOTE))
+        fail_msg("step 4 returned %d: %s", (int)r, ins_last_error(ctx));
+      assert_non_null(strstr(ins_last_error(ctx), "step 3 (overlapped)"));
+      assert_non_null(strstr(ins_last_error(ctx), "skin_s00000002"));
+    } else if (r != INS_OK) {
+      fail_msg("step %lld: %s", (long long)st, ins_last_error(ctx));
+    }
+  }
+  /* the last step's failure: reported by destroy, on every rank */
+  ins_status d = ins_context_destroy(&ctx);
+  ins__io_set_hooks(NULL);
+  g_fail_path = NULL;
+  if (d != (rank == bad ? INS_ERR_IO : INS_ERR_REMOTE)) fail_msg("destroy returned %d", (int)d);
+  assert_int_equal(ins__alloc_live_bytes(), base);
+  MPI_Barrier(MPI_COMM_WORLD);
+  if (rank == 0) {
+    char path[700];
+    long len;
+    snprintf(path, sizeof path, "%s/skin.pvd", dir);
+    char *pvd = slurp(path, &len);
+    assert_non_null(pvd);
+    assert_null(strstr(pvd, "skin_s00000002.pvtp"));
+    assert_non_null(strstr(pvd, "skin_s00000003.pvtp"));
+    free(pvd);
+  }
+  slab_free(&s);
+}
+
 static int setup(void **state) {
   (void)state;
   if (rank == 0) {
@@ -320,12 +479,15 @@ static int teardown(void **state) {
 }
 
 int main(int argc, char **argv) {
-  MPI_Init(&argc, &argv);
+  int provided = 0;
+  MPI_Init_thread(&argc, &argv, MPI_THREAD_MULTIPLE, &provided);
   MPI_Comm_rank(MPI_COMM_WORLD, &rank);
   MPI_Comm_size(MPI_COMM_WORLD, &size);
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_async_identical),
       cmocka_unit_test(test_async_failure),
+      cmocka_unit_test(test_overlap_identical),
+      cmocka_unit_test(test_overlap_failure),
   };
   int rc = cmocka_run_group_tests(tests, setup, teardown);
   MPI_Finalize();

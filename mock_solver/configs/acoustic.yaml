@@ -8,6 +8,7 @@ output:
   every: 2            # ~16 states per wave period on the default grid
   compress: true
   async: true         # a background thread compresses and writes the files (docs/config.md)
+  overlap: true       # the output steps run on a library thread beside the solver
 extracts:
   p_iso:
     type: isosurface

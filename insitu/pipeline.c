@@ -1,0 +1,416 @@
+/*
+ * pipeline.c -- overlapped output steps (output.overlap: true).
+ *
+ * ins_execute() of an output step takes a copy of what the step's extracts
+ * and scenes read from the solver's live arrays (the activity vectors, the
+ * fields the config names, the coordinates unless they are declared static;
+ * callback fields are pulled on the caller's thread) and hands the step to
+ * one library thread, which runs exactly what the synchronous ins_execute()
+ * runs -- the activity update, the extracts, the scenes, the writer poll --
+ * on those copies while the solver goes on with its next step.  Connectivity,
+ * materials and ids are read in place: they do not change after the commit.
+ *
+ * At most one step is in flight: the next call (ins_execute or any other call
+ * on the context) first waits for it.  A step's failure is returned by the
+ * next ins_execute() (or ins_context_destroy()), its message naming the step.
+ * The thread calls MPI on the library's own communicator while the solver
+ * calls MPI on its own, so the mode needs MPI_THREAD_MULTIPLE; with a lower
+ * thread level it falls back to synchronous steps (with a warning).
+ *
+ * Every rank hands every due step to its thread, also after a failure to take
+ * the copy, and the thread agrees on the copy's status before anything else,
+ * so one rank's failure is every rank's error in the same step and no
+ * collective is left waiting.
+ */
+#include "internal.h"
+#include "pipeline.h"
+#include "render.h"
+
+#include <pthread.h>
+
+typedef struct snapbuf {
+  void *p;
+  int64_t cap;
+} snapbuf;
+
+/* One registered field taken into the copy: its own views and the copy's. */
+typedef struct snapfield {
+  ins_field *f;
+  ins_view comp[6];
+  ins_view *blk; /* element fields: n_blocks*6 user views */
+  snapbuf buf[6];
+  snapbuf *bbuf; /* element fields: n_blocks*6 */
+} snapfield;
+
+struct ins_pipeline {
+  pthread_t th;
+  pthread_mutex_t mu;
+  pthread_cond_t cv;
+  bool started, quit;
+  bool busy;              /* a step is in flight */
+  /* the step handed over */
+  ins_status copy_status; /* of taking the copy on this rank */
+  ins_status (*body)(ins_context);
+  ins_context ctx;
+  /* the last finished step's result, until it is returned */
+  bool pending;
+  ins_status pend_status;
+  ins_err pend_err;
+  /* what ins_last_error() shows after an overlapped ins_execute() */
+  bool shown_valid;
+  ins_err shown;
+  /* saved user views and their copies */
+  ins_view ux, uy, uz;
+  snapbuf bx, by, bz;
+  bool coords_copied;
+  ins_view *uact;
+  snapbuf *bact;
+  int nblocks;
+  snapfield *sf;
+  int nsf, sf_cap;
+  /* figures */
+  int64_t steps;
+  double t_copy, t_wait, t_thread;
+};
+
+/* ------------------------------------------------------------- the thread */
+
+static void restore_views(ins_context ctx);
+
+static void *pipe_main(void *arg) {
+  ins_pipeline *P = arg;
+  pthread_mutex_lock(&P->mu);
+  for (;;) {
+    while (!P->busy && !P->quit) pthread_cond_wait(&P->cv, &P->mu);
+    if (!P->busy) break;
+    ins_context ctx = P->ctx;
+    pthread_mutex_unlock(&P->mu);
+    double t0 = ins_now();
+    ins_status st = ins_agree(ctx, P->copy_status, "taking the step's copy of the solver's arrays");
+    if (st == INS_OK) st = P->body(ctx);
+    restore_views(ctx);
+    if (st != INS_OK) {
+      char pre[64];
+      int n = snprintf(pre, sizeof pre, "step %lld (overlapped): ", (long long)ctx->step);
+      if (n < 0 || n >= (int)sizeof pre) n = 0;
+      char *msg = ctx->err.msg;
+      size_t ml = strnlen(msg, sizeof ctx->err.msg - 1);
+      if ((size_t)n + ml >= sizeof ctx->err.msg) ml = sizeof ctx->err.msg - 1 - (size_t)n;
+      memmove(msg + n, msg, ml);
+      memcpy(msg, pre, (size_t)n);
+      msg[(size_t)n + ml] = 0;
+    }
+    double dt = ins_now() - t0;
+    pthread_mutex_lock(&P->mu);
+    P->t_thread += dt;
+    if (st != INS_OK && !P->pending) { /* the first unreported failure is kept */
+      P->pending = true;
+      P->pend_status = st;
+      P->pend_err = ctx->err;
+    }
+    P->busy = false;
+    pthread_cond_broadcast(&P->cv);
+  }
+  pthread_mutex_unlock(&P->mu);
+  return NULL;
+}
+
+static void wait_idle(ins_pipeline *P) {
+  pthread_mutex_lock(&P->mu);
+  while (P->busy) pthread_cond_wait(&P->cv, &P->mu);
+  pthread_mutex_unlock(&P->mu);
+}
+
+/* ------------------------------------------------------------- the copy */
+
+static ins_status snap_views(ins_err *e, ins_view *v, snapbuf *b, int k, int64_t n) {
+  if (n <= 0) return INS_OK;
+  for (int c = 0; c < k; c++)
+    if (!v[c].data) return INS_OK; /* absent (all-or-nothing per group) */
+  size_t sz = ins_dtype_size(v[0].type);
+  /* Interleaved components of one array (xyzxyz...): copy the block once. */
+  bool inter = k > 1;
+  for (int c = 0; c < k && inter; c++)
+    inter = v[c].type == v[0].type && v[c].stride == (int64_t)(k * sz) &&
+            (const char *)v[c].data == (const char *)v[0].data + c * sz;
+  if (inter) {
+    INS_TRY(ins_reserve(e, &b[0].p, &b[0].cap, n * k * (int64_t)sz, 1));
+    memcpy(b[0].p, v[0].data, (size_t)n * k * sz);
+    for (int c = 0; c < k; c++) v[c].data = (const char *)b[0].p + c * sz;
+    return INS_OK;
+  }
+  for (int c = 0; c < k; c++) {
+    INS_TRY(ins_reserve(e, &b[c].p, &b[c].cap, n * (int64_t)sz, 1));
+    if (v[c].stride == (int64_t)sz) {
+      memcpy(b[c].p, v[c].data, (size_t)n * sz);
+    } else {
+      const char *s = v[c].data;
+      char *d = b[c].p;
+      for (int64_t i = 0; i < n; i++) memcpy(d + i * sz, s + i * v[c].stride, sz);
+    }
+    v[c].data = b[c].p;
+    v[c].stride = (int64_t)sz;
+  }
+  return INS_OK;
+}
+
+/* Does the config (or an extract's default) name field `name`, alone or as
+ * the base of a derived quantity ("<name>_magnitude", ...)? */
+static bool names_field(const ins_cfg_node *n, const char *name, size_t len) {
+  if (!n) return false;
+  if (n->kind == INS_CFG_SCALAR && n->value) {
+    if (strncmp(n->value, name, len) == 0 && (n->value[len] == 0 || n->value[len] == '_'))
+      return true;
+    return false;
+  }
+  for (int i = 0; i < n->n; i++)
+    if (names_field(n->child[i], name, len)) return true;
+  return false;
+}
+
+static bool field_needed(ins_context ctx, const ins_field *f) {
+  size_t len = strlen(f->name);
+  for (int i = 0; i < ctx->n_need_names; i++) {
+    const char *n = ctx->need_names[i];
+    if (strncmp(n, f->name, len) == 0 && (n[len] == 0 || n[len] == '_')) return true;
+  }
+  return names_field(ctx->cfg.root, f->name, len);
+}
+
+/* Take the copy: activity, coordinates (unless static), the needed fields.
+ * Caller's thread, nothing in flight. */
+static ins_status take_copy(ins_context ctx) {
+  ins_pipeline *P = ctx->pipe;
+  ins_mesh *m = &ctx->mesh;
+  ins_err *e = &ctx->err;
+  /* Saved views first: whatever fails below, restore_views puts them back. */
+  P->ux = m->x, P->uy = m->y, P->uz = m->z;
+  P->coords_copied = false;
+  P->nsf = 0;
+  if (P->nblocks != m->n_blocks) {
+    ins_free(P->uact);
+    for (int b = 0; b < P->nblocks; b++) ins_free(P->bact[b].p);
+    ins_free(P->bact);
+    P->nblocks = 0;
+    P->uact = ins_calloc((size_t)(m->n_blocks > 0 ? m->n_blocks : 1), sizeof *P->uact);
+    P->bact = ins_calloc((size_t)(m->n_blocks > 0 ? m->n_blocks : 1), sizeof *P->bact);
+    INS_CHECK(e, P->uact && P->bact, INS_ERR_NOMEM, "out of memory for the step's copy");
+    P->nblocks = m->n_blocks;
+  }
+  for (int b = 0; b < m->n_blocks; b++) P->uact[b] = m->blocks[b].act;
+  for (int i = 0; i < ctx->n_fields; i++) {
+    ins_field *f = ctx->fields[i];
+    if (f->derived || !field_needed(ctx, f)) continue;
+    if (f->fn) { /* the solver's callback runs here, on its own thread */
+      ins_field *dummy;
+      INS_TRY(ins_field_resolve(ctx, f->name, &dummy));
+      continue;
+    }
+    if (P->nsf == P->sf_cap) {
+      int nc = P->sf_cap ? 2 * P->sf_cap : 8;
+      snapfield *s = ins_realloc(P->sf, (size_t)nc * sizeof *s);
+      INS_CHECK(e, s, INS_ERR_NOMEM, "out of memory for the step's copy");
+      memset(s + P->sf_cap, 0, (size_t)(nc - P->sf_cap) * sizeof *s);
+      P->sf = s;
+      P->sf_cap = nc;
+    }
+    snapfield *s = &P->sf[P->nsf];
+    if (s->f != f) { /* slot reused by another field: its buffers fit anyway */
+      s->f = f;
+    }
+    memcpy(s->comp, f->comp, sizeof s->comp);
+    if (f->assoc == INS_ELEMENT && f->blk) {
+      if (!s->blk) {
+        s->blk = ins_calloc((size_t)m->n_blocks * 6, sizeof *s->blk);
+        s->bbuf = ins_calloc((size_t)m->n_blocks * 6, sizeof *s->bbuf);
+        if (!s->blk || !s->bbuf) {
+          ins_free(s->blk), ins_free(s->bbuf);
+          s->blk = NULL, s->bbuf = NULL;
+          return INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory for the step's copy");
+        }
+      }
+      memcpy(s->blk, f->blk, (size_t)m->n_blocks * 6 * sizeof *s->blk);
+    }
+    P->nsf++; /* saved: restored from here on */
+    if (f->assoc == INS_NODAL) {
+      INS_TRY(snap_views(e, f->comp, s->buf, f->ncomp, m->n_nodes));
+    } else if (f->blk) {
+      for (int b = 0; b < m->n_blocks; b++)
+        INS_TRY(snap_views(e, f->blk + b * 6, s->bbuf + b * 6, f->ncomp, m->blocks[b].n));
+    }
+  }
+  for (int b = 0; b < m->n_blocks; b++)
+    INS_TRY(snap_views(e, &m->blocks[b].act, &P->bact[b], 1, m->blocks[b].n));
+  if (!m->coords_static) {
+    P->coords_copied = true;
+    ins_view v[3] = {m->x, m->y, m->z};
+    snapbuf b3[3] = {P->bx, P->by, P->bz};
+    ins_status st = snap_views(e, v, b3, 3, m->n_nodes);
+    P->bx = b3[0], P->by = b3[1], P->bz = b3[2];
+    INS_TRY(st);
+    m->x = v[0], m->y = v[1], m->z = v[2];
+  }
+  return INS_OK;
+}
+
+/* Put the solver's views back (the thread, at the end of its step; or the
+ * caller when the copy failed and nothing was handed over). */
+static void restore_views(ins_context ctx) {
+  ins_pipeline *P = ctx->pipe;
+  ins_mesh *m = &ctx->mesh;
+  for (int b = 0; b < m->n_blocks && b < P->nblocks; b++) m->blocks[b].act = P->uact[b];
+  m->x = P->ux, m->y = P->uy, m->z = P->uz;
+  for (int i = 0; i < P->nsf; i++) {
+    snapfield *s = &P->sf[i];
+    memcpy(s->f->comp, s->comp, sizeof s->comp);
+    if (s->f->assoc == INS_ELEMENT && s->f->blk && s->blk)
+      memcpy(s->f->blk, s->blk, (size_t)m->n_blocks * 6 * sizeof *s->blk);
+  }
+}
+
+/* ------------------------------------------------------------- interface */
+
+ins_status ins_pipeline_create(ins_context ctx) {
+  int level = MPI_THREAD_SINGLE;
+  MPI_Query_thread(&level);
+  if (level < MPI_THREAD_MULTIPLE) {
+    if (ctx->verbose >= 1 && ctx->rank == 0)
+      fprintf(stderr,
+              "insitu: warning: output.overlap needs MPI initialised with MPI_THREAD_MULTIPLE "
+              "(MPI_Init_thread); this run has thread level %d: output steps run synchronously\n",
+              level);
+    return INS_OK;
+  }
+  ins_pipeline *P = ins_calloc(1, sizeof *P);
+  INS_CHECK(&ctx->err, P, INS_ERR_NOMEM, "out of memory creating the output thread");
+  if (pthread_mutex_init(&P->mu, NULL) != 0) {
+    ins_free(P);
+    return INS_CTX_ERR(ctx, INS_ERR_INTERNAL, "output.overlap: pthread_mutex_init failed");
+  }
+  pthread_cond_init(&P->cv, NULL);
+  P->ctx = ctx;
+  int rc = pthread_create(&P->th, NULL, pipe_main, P);
+  if (rc != 0) {
+    pthread_cond_destroy(&P->cv);
+    pthread_mutex_destroy(&P->mu);
+    ins_free(P);
+    return INS_CTX_ERR(ctx, INS_ERR_INTERNAL,
+                       "output.overlap: cannot start the output thread (%s); set output.overlap: "
+                       "false",
+                       strerror(rc));
+  }
+  P->started = true;
+  ctx->pipe = P;
+  return INS_OK;
+}
+
+ins_status ins_pipeline_need(ins_context ctx, const char *name) {
+  if (!name) return INS_OK;
+  char **nn = ins_realloc(ctx->need_names, (size_t)(ctx->n_need_names + 1) * sizeof *nn);
+  INS_CHECK(&ctx->err, nn, INS_ERR_NOMEM, "out of memory");
+  ctx->need_names = nn;
+  nn[ctx->n_need_names] = ins_strdup(name);
+  INS_CHECK(&ctx->err, nn[ctx->n_need_names], INS_ERR_NOMEM, "out of memory");
+  ctx->n_need_names++;
+  return INS_OK;
+}
+
+void ins_pipeline_enter(ins_context ctx) {
+  if (!ctx || !ctx->pipe) return;
+  double t0 = ins_now();
+  wait_idle(ctx->pipe);
+  ctx->pipe->t_wait += ins_now() - t0;
+  ctx->pipe->shown_valid = false;
+}
+
+const char *ins_pipeline_shown_error(ins_context ctx) {
+  return ctx->pipe && ctx->pipe->shown_valid ? ctx->pipe->shown.msg : NULL;
+}
+
+/* Take (and clear) the unreported failure of an earlier step: INS_OK if none. */
+static ins_status take_pending(ins_pipeline *P, ins_err *out) {
+  pthread_mutex_lock(&P->mu);
+  ins_status st = INS_OK;
+  if (P->pending) {
+    st = P->pend_status;
+    *out = P->pend_err;
+    P->pending = false;
+  }
+  pthread_mutex_unlock(&P->mu);
+  return st;
+}
+
+ins_status ins_pipeline_step(ins_context ctx, bool due, ins_status (*body)(ins_context)) {
+  ins_pipeline *P = ctx->pipe;
+  /* The caller waited (ins_pipeline_enter) and committed the mesh. */
+  ins_err prev = {0};
+  ins_status prev_st = take_pending(P, &prev);
+  if (due) {
+    double t0 = ins_now();
+    ins_status cst = take_copy(ctx);
+    P->t_copy += ins_now() - t0;
+      P->steps++;
+    pthread_mutex_lock(&P->mu);
+    P->copy_status = cst;
+    P->body = body;
+    P->busy = true;
+    pthread_cond_broadcast(&P->cv);
+    pthread_mutex_unlock(&P->mu);
+    /* On a failed copy the thread agrees on it, restores the views and
+     * reports it: every rank handed the step over. */
+  }
+  P->shown = prev;
+  P->shown_valid = true;
+  return prev_st;
+}
+
+ins_status ins_pipeline_finish(ins_context ctx) {
+  ins_pipeline *P = ctx->pipe;
+  if (!P) return INS_OK;
+  ins_pipeline_enter(ctx);
+  ins_err prev = {0};
+  ins_status st = take_pending(P, &prev);
+  if (st != INS_OK) ctx->err = prev;
+  return st;
+}
+
+void ins_pipeline_destroy(ins_context ctx) {
+  ins_pipeline *P = ctx->pipe;
+  if (!P) return;
+  if (P->started) {
+    pthread_mutex_lock(&P->mu);
+    while (P->busy) pthread_cond_wait(&P->cv, &P->mu);
+    P->quit = true;
+    pthread_cond_broadcast(&P->cv);
+    pthread_mutex_unlock(&P->mu);
+    pthread_join(P->th, NULL);
+  }
+  if (ctx->verbose >= 2 && ctx->rank == 0 && P->steps > 0)
+    fprintf(stderr,
+            "insitu: overlap: %lld output steps; per step %.4f s copying the solver's arrays and "
+            "%.4f s waiting for the previous step on the caller's thread, %.4f s on the output "
+            "thread\n",
+            (long long)P->steps, P->t_copy / (double)P->steps, P->t_wait / (double)P->steps,
+            P->t_thread / (double)P->steps);
+  ins_free(P->bx.p), ins_free(P->by.p), ins_free(P->bz.p);
+  for (int b = 0; b < P->nblocks; b++) ins_free(P->bact[b].p);
+  ins_free(P->bact);
+  ins_free(P->uact);
+  for (int i = 0; i < P->sf_cap; i++) {
+    snapfield *s = &P->sf[i];
+    for (int c = 0; c < 6; c++) ins_free(s->buf[c].p);
+    if (s->bbuf)
+      for (int k = 0; k < ctx->mesh.n_blocks * 6; k++) ins_free(s->bbuf[k].p);
+    ins_free(s->bbuf);
+    ins_free(s->blk);
+  }
+  ins_free(P->sf);
+  pthread_cond_destroy(&P->cv);
+  pthread_mutex_destroy(&P->mu);
+  ins_free(P);
+  ctx->pipe = NULL;
+}
+
+double ins_pipeline_caller_seconds(ins_context ctx) {
+  return ctx->pipe ? ctx->pipe->t_copy + ctx->pipe->t_wait : 0.0;
+}
