@@ -308,7 +308,7 @@ int main(int argc, char **argv) {
            (long long)hc.hits, (long long)hc.misses,
            100.0 * (double)hc.hits / fmax(1.0, (double)(hc.hits + hc.misses)), g_repeat);
     if (stream_only == 2) { /* BENCH_STREAM_ONLY=2: the kernel alone (profiling) */
-      printf("streamlines kernel %.6f s\n", t_kern);
+      printf("streamlines kernel %.6f s (cpu %.6f s)\n", t_kern, c_kern);
       MPI_Finalize();
       return 0;
     }
@@ -330,6 +330,11 @@ int main(int argc, char **argv) {
       t_sl = fmin(t_sl, t);
       c_sl = fmin(c_sl, cpu_now() - c0);
       t_nf = fmin(t_nf, t - (x->t_encode + x->t_io - w0));
+    }
+    if (stream_only == 3) { /* BENCH_STREAM_ONLY=3: the 1-thread extract alone (profiling) */
+      printf("streamlines extract %.6f s, without the file %.6f s\n", t_sl, t_nf);
+      MPI_Finalize();
+      return 0;
     }
     /* The .vtp write alone (the extract above includes one, compressed). */
     for (int r = 0; r < 3; r++) {

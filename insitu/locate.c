@@ -651,6 +651,12 @@ ins_hexcache_entry *ins_hexcache_fill(ins_hexcache *c, const ins_mesh *m, int64_
   /* The rows of the velocity the kernel will read next are fetched together
    * with the coordinates (one memory round trip instead of two), and the
    * connectivity of the neighbours the walk may enter next is on its way. */
+  /* All of the element's node rows are requested before the first is read. */
+  const ins_view *xv[3] = {&m->x, &m->y, &m->z};
+  for (int j = 0; j < 8; j++)
+    for (int q = 0; q < 3; q++)
+      if (q == 0 || xv[q]->data != xv[q - 1]->data)
+        __builtin_prefetch((const char *)xv[q]->data + en->nodes[j] * xv[q]->stride);
   const ins_field *u = c->pf_u;
   if (u && u->assoc == INS_NODAL && u->comp[0].data)
     for (int j = 0; j < 8; j++)

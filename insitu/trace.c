@@ -218,6 +218,10 @@ typedef struct trace {
   int64_t n_u0_misses;      /* over the run */
   int64_t n_sparse_steps, n_full_steps;
   bool sparse_off;          /* a miss happened: full copies from then on */
+  /* Streamlines: the path buffers of the last output step, reused by the
+   * next one (no reallocation while the lines grow again). */
+  struct path_buf { double *p; int64_t cap; } *pool;
+  int64_t npool, pool_cap;
   ins_hexcache hc;          /* per-hex data of the particle kernel, reset every step */
   ins_hexcache *hcs;        /* one per thread (streamlines on several threads) */
   int nhcs;
@@ -503,6 +507,11 @@ static ins_status release_rake(trace *T, const ins_flowfield *f, long k, double 
     p.seed = i;
     p.status = INS_PT_ALIVE;
     p.mark = tr == ctx->time; /* released at the step's time: already recorded there */
+    if (T->npool > 0) { /* a buffer of the last streamlines */
+      T->npool--;
+      p.path = T->pool[T->npool].p;
+      p.path_cap = T->pool[T->npool].cap;
+    }
     st = record(T, &p, f);
     if (st == INS_OK) st = add_particle(T, &p);
     if (st != INS_OK) particle_free(&p);
@@ -865,27 +874,37 @@ static ins_status build_output(trace *T, ins_extract *ex) {
   int64_t rec_cap = 0;
   if (st == INS_OK)
     st = ins_reserve(e, (void **)&rec, &rec_cap, npts + ntl + 1, sizeof *rec);
-  int64_t nv = 0;
+  /* The paths' points go straight into the reserved point array, and each
+   * path becomes one polyline of consecutive ids (connectivity reserved once). */
+  int64_t nv = 0, nlpts = 0;
+  if (st == INS_OK && T->paths) {
+    for (int64_t i = 0; i < T->np; i++)
+      if (T->P[i].npath >= 2) nlpts += T->P[i].npath;
+    st = ins_reserve(e, (void **)&pd->line_off, &pd->line_off_cap, pd->nlines + 1 + nline,
+                     sizeof *pd->line_off);
+    if (st == INS_OK && pd->nlines == 0) pd->line_off[0] = 0;
+    if (st == INS_OK)
+      st = ins_reserve(e, (void **)&pd->line_conn, &pd->line_conn_cap,
+                       pd->line_off[pd->nlines] + nlpts, sizeof *pd->line_conn);
+  }
   for (int64_t i = 0; i < T->np && st == INS_OK; i++) {
     const ins_particle *p = &T->P[i];
     if (p->npath == 0) continue;
     int64_t first = pd->npts, k0 = T->paths ? 0 : p->npath - 1;
-    for (int64_t k = k0; k < p->npath && st == INS_OK; k++) {
-      rec[pd->npts] = p->path + k * T->stride;
-      st = ins_pd_add_point(e, pd, p->path + k * T->stride, NULL);
+    double *q = pd->pts + 3 * pd->npts;
+    for (int64_t k = k0; k < p->npath; k++, q += 3) {
+      const double *r = p->path + k * T->stride;
+      rec[pd->npts++] = r;
+      q[0] = r[0];
+      q[1] = r[1];
+      q[2] = r[2];
     }
-    if (st != INS_OK) break;
     if (p->status == INS_PT_ALIVE) vert_pt[nv++] = pd->npts - 1;
     if (T->paths && p->npath >= 2) {
-      int64_t *ids = ins_malloc((size_t)p->npath * sizeof *ids);
-      if (!ids) {
-        st = INS_ERR(e, INS_ERR_NOMEM, "out of memory building particle paths");
-        break;
-      }
-      for (int64_t k = 0; k < p->npath; k++) ids[k] = first + k;
-      st = p->npath > INT_MAX ? INS_ERR(e, INS_ERR_INTERNAL, "path too long")
-                              : ins_pd_add_line(e, pd, ids, (int)p->npath);
-      ins_free(ids);
+      int64_t *c = pd->line_conn + pd->line_off[pd->nlines];
+      for (int64_t k = 0; k < p->npath; k++) c[k] = first + k;
+      pd->line_off[pd->nlines + 1] = pd->line_off[pd->nlines] + p->npath;
+      pd->nlines++;
     }
   }
   for (int64_t k = 0; k < nv && st == INS_OK; k++) st = ins_pd_add_vert(e, pd, vert_pt[k]);
@@ -1231,9 +1250,30 @@ static ins_status step_local(trace *T, const ins_flowfield *f) {
   return INS_OK;
 }
 
-static void clear_particles(trace *T) {
-  for (int64_t i = 0; i < T->np; i++) particle_free(&T->P[i]);
+/* Drop every particle; keep: their path buffers go to the pool for the next
+ * release (when the pool has room). */
+static void clear_particles(trace *T, bool keep) {
+  if (keep && ins_reserve(&T->ctx->err, (void **)&T->pool, &T->pool_cap, T->npool + T->np,
+                          sizeof *T->pool) != INS_OK)
+    keep = false; /* no room: freed as before (not an error) */
+  for (int64_t i = 0; i < T->np; i++) {
+    ins_particle *p = &T->P[i];
+    if (keep && p->path) {
+      T->pool[T->npool++] = (struct path_buf){p->path, p->path_cap};
+      p->path = NULL;
+      p->npath = p->path_cap = 0;
+    } else {
+      particle_free(p);
+    }
+  }
   T->np = 0;
+}
+
+static void pool_free(trace *T) {
+  for (int64_t i = 0; i < T->npool; i++) ins_free(T->pool[i].p);
+  ins_free(T->pool);
+  T->pool = NULL;
+  T->npool = T->pool_cap = 0;
 }
 
 static ins_status tr_run(ins_context ctx, ins_extract *ex) {
@@ -1301,7 +1341,7 @@ static ins_status tr_run(ins_context ctx, ins_extract *ex) {
     T->have_u0 = T->err == INS_OK;
   } else if (ctx->step % T->out_every == 0) {
     /* Streamlines of the current field, from the rake, every output step. */
-    clear_particles(T);
+    clear_particles(T, true);
     f.t0 = f.t1 = 0.0;
     ins_status s = release_rake(T, &f, 0, 0.0);
     if (s != INS_OK && T->err == INS_OK) T->err = s;
@@ -1330,7 +1370,8 @@ static ins_status tr_run(ins_context ctx, ins_extract *ex) {
 static void tr_destroy(ins_extract *ex) {
   trace *T = ex->priv;
   if (!T) return;
-  clear_particles(T);
+  clear_particles(T, false);
+  pool_free(T);
   ins_free(T->P);
   ins_free(T->seeds);
   ins_free(T->u0);
