@@ -9,7 +9,9 @@
  * integral over them is compared with VTK's), element g = f at the element
  * centre (threshold range [0, G]).  Our times are the extracts' own run
  * functions (geometry, normals, carried fields, material and element ids;
- * no file output), called directly after the mesh is committed.
+ * no file output), called directly after the mesh is committed.  The hex
+ * index the isosurface and cut-plane extracts share is built at the commit,
+ * once per mesh; its time and memory are printed on their own line.
  * Usage: bench_volume [sizes] [peer script]. */
 #include "bench_util.h"
 #include "internal.h"
@@ -223,6 +225,18 @@ int main(int argc, char **argv) {
       ins_context ctx = make_context(&md, threads, extracts);
       ins_extract *ex_iso = &ctx->extracts[0], *ex_cut = &ctx->extracts[1],
                   *ex_thr = &ctx->extracts[2];
+      /* The hex index of the isosurface and cut-plane extracts is built once
+       * per mesh, at the commit (outside every timed run below): its cost. */
+      if (ctx->hexidx) {
+        const ins_hexidx *hx = ctx->hexidx;
+        printf("  hex index (built once per mesh at the commit, shared by the isosurface and "
+               "cut-plane extracts): %.3f s, %.1f MB = %.1f B/hex (%lld clusters, %d chunks)\n",
+               hx->seconds, hx->bytes / 1e6, (double)hx->bytes / (double)(hx->n_hex ? hx->n_hex : 1),
+               (long long)hx->nclu, hx->nchunk);
+        fprintf(stderr, "{\"operation\":\"hex_index_build(once per mesh)\",\"elements\":%lld,"
+                        "\"threads\":%d,\"seconds\":%s,\"bytes\":%lld}\n",
+                ne, threads, bu_j(hx->seconds), (long long)hx->bytes);
+      }
       /* threshold first: its first run after the commit is a full selection */
       double t0 = ins_now();
       ins_status st = ex_thr->ops->run(ctx, ex_thr);

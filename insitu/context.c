@@ -628,6 +628,7 @@ ins_status ins_context_destroy(ins_context *pctx) {
     ins__extract_free(&ctx->extracts[i]);
   }
   ins_free(ctx->extracts);
+  ins_ctx_hexidx_free(ctx);
   free_seva(ctx);
   ins__fields_free(ctx);
   for (int b = 0; b < ctx->mesh.n_blocks; b++) ins_free(ctx->act_copy[b]);

@@ -535,7 +535,11 @@ struct ins_context_s {
   bool have_last_call;
   char **need_names;           /* fields extracts read without the config naming them */
   int n_need_names;
+  struct ins_hexidx *hexidx;   /* iso.c: the hex index of the volumetric extracts (or NULL) */
 };
+
+/* Free the context's hex index (iso.c; nothing when none was built). */
+void ins_ctx_hexidx_free(ins_context ctx);
 
 /* Record an error on the context (the message is kept for ins_last_error). */
 #define INS_CTX_ERR(ctx, st, ...) INS_ERR(&(ctx)->err, (st), __VA_ARGS__)

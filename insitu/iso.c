@@ -107,6 +107,8 @@ typedef struct pass {
   ins_err *e;
   int64_t used; /* table entries in use */
   const ins_mesh *m;
+  const uint64_t *seam; /* cutting a chunk of the hex index: its seam nodes (else NULL) */
+  int64_t nseam;        /* vertices made with seam = 1 */
 } pass;
 
 static inline uint64_t key_hash(uint64_t key, int32_t tag) {
@@ -161,6 +163,8 @@ static ins_status vertex(pass *ps, int64_t a, int64_t b, int32_t tag, int64_t *i
   v->a = a;
   v->b = b;
   v->tag = tag;
+  v->seam = !ps->seam || (((ps->seam[a >> 6] >> (a & 63)) & (ps->seam[b >> 6] >> (b & 63))) & 1);
+  ps->nseam += v->seam;
   iso->hash[h] = (ins_iso_key){key, (int32_t)(*id + 1), tag};
   *isnew = true;
   if (2 * ++ps->used > iso->hcap) {
@@ -171,7 +175,7 @@ static ins_status vertex(pass *ps, int64_t a, int64_t b, int32_t tag, int64_t *i
     iso->hash = nh;
     iso->hcap = cap;
     for (int64_t i = ps->first; i < iso->nv; i++)
-      if (iso->v[i].a >= 0) hash_put(iso, i);
+      if (iso->v[i].a >= 0 && (ps->seam || iso->v[i].seam)) hash_put(iso, i);
   }
   return INS_OK;
 }
@@ -700,6 +704,215 @@ static inline void hex_nodes(const ins_block *b, int64_t e, int64_t nd[8]) {
   }
 }
 
+/* ---------------------------------------------------------------- hex index */
+/* See ins_hexidx in volume.h. */
+
+#define HEXIDX_CLU_HEX 64
+#define HEXIDX_CLU_NODE 256
+#define HEXIDX_CHUNKS 32
+
+void ins_hexidx_free(ins_hexidx *ix) {
+  ins_free(ix->clu_slot);
+  ins_free(ix->clu_node);
+  ins_free(ix->clu_block);
+  ins_free(ix->node);
+  ins_free(ix->lnd);
+  ins_free(ix->elem);
+  ins_free(ix->seam);
+  memset(ix, 0, sizeof *ix);
+}
+
+/* 10 bits spread to every third bit. */
+static inline uint32_t spread3(uint32_t v) {
+  v &= 0x3ff;
+  v = (v | v << 16) & 0x030000ff;
+  v = (v | v << 8) & 0x0300f00f;
+  v = (v | v << 4) & 0x030c30c3;
+  v = (v | v << 2) & 0x09249249;
+  return v;
+}
+
+/* Stable sort of keys by their high 32 bits (LSD radix, 4 passes of 8 bits). */
+static void sort_hi32(uint64_t *key, uint64_t *tmp, int64_t n) {
+  for (int pass = 0; pass < 4; pass++) {
+    int sh = 32 + 8 * pass;
+    int64_t cnt[257] = {0};
+    for (int64_t i = 0; i < n; i++) cnt[((key[i] >> sh) & 255) + 1]++;
+    for (int d = 0; d < 256; d++) cnt[d + 1] += cnt[d];
+    for (int64_t i = 0; i < n; i++) tmp[cnt[(key[i] >> sh) & 255]++] = key[i];
+    uint64_t *t = key;
+    key = tmp;
+    tmp = t;
+  }
+  /* four passes: the sorted keys are back in the caller's `key` array */
+}
+
+ins_status ins_hexidx_build(ins_err *e, const ins_mesh *m, ins_hexidx *ix) {
+  double t0 = ins_now();
+  ins_hexidx_free(ix);
+  INS_CHECK(e, (uint64_t)m->n_nodes <= UINT32_MAX, INS_ERR_ARG,
+            "hex index: more than 2^32 nodes on one rank (%lld)", (long long)m->n_nodes);
+  int64_t nh = 0, maxn = 0;
+  for (int bi = 0; bi < m->n_blocks; bi++) {
+    const ins_block *b = &m->blocks[bi];
+    if (b->type != INS_HEX8) continue;
+    INS_CHECK(e, (uint64_t)b->n <= UINT32_MAX, INS_ERR_ARG,
+              "hex index: more than 2^32 hexes in block %d", b->id);
+    nh += b->n;
+    if (b->n > maxn) maxn = b->n;
+  }
+  /* bounding box of the nodes */
+  double lo0 = INFINITY, lo1 = INFINITY, lo2 = INFINITY, hi0 = -INFINITY, hi1 = -INFINITY,
+         hi2 = -INFINITY;
+  OMP(omp parallel for schedule(static) reduction(min : lo0, lo1, lo2) reduction(max : hi0, hi1, hi2))
+  for (int64_t i = 0; i < m->n_nodes; i++) {
+    double p[3];
+    ins_node_xyz(m, i, p);
+    lo0 = fmin(lo0, p[0]);
+    lo1 = fmin(lo1, p[1]);
+    lo2 = fmin(lo2, p[2]);
+    hi0 = fmax(hi0, p[0]);
+    hi1 = fmax(hi1, p[1]);
+    hi2 = fmax(hi2, p[2]);
+  }
+  double lo[3] = {lo0, lo1, lo2}, hi[3] = {hi0, hi1, hi2};
+  double sc[3];
+  for (int d = 0; d < 3; d++) sc[d] = hi[d] > lo[d] ? 1023.999 / (hi[d] - lo[d]) : 0.0;
+  /* upper bounds: a cluster has at least one hex, so at most nh clusters */
+  uint64_t *key = ins_malloc((size_t)(maxn > 0 ? maxn : 1) * sizeof *key);
+  uint64_t *tmp = ins_malloc((size_t)(maxn > 0 ? maxn : 1) * sizeof *tmp);
+  uint32_t *stamp = ins_calloc((size_t)(m->n_nodes > 0 ? m->n_nodes : 1), sizeof *stamp);
+  uint8_t *pos = ins_malloc((size_t)(m->n_nodes > 0 ? m->n_nodes : 1));
+  ix->clu_slot = ins_malloc((size_t)(nh + 2) * sizeof *ix->clu_slot);
+  ix->clu_node = ins_malloc((size_t)(nh + 2) * sizeof *ix->clu_node);
+  ix->clu_block = ins_malloc((size_t)(nh + 1) * sizeof *ix->clu_block);
+  ix->lnd = ins_malloc((size_t)(nh > 0 ? nh : 1) * 8);
+  ix->elem = ins_malloc((size_t)(nh > 0 ? nh : 1) * sizeof *ix->elem);
+  ins_status st = INS_OK;
+  if (!key || !tmp || !stamp || !pos || !ix->clu_slot || !ix->clu_node || !ix->clu_block ||
+      !ix->lnd || !ix->elem)
+    st = INS_ERR(e, INS_ERR_NOMEM, "hex index: out of memory for %lld hexes", (long long)nh);
+  int64_t slot = 0, nclu = 0, nnode = 0;
+  for (int bi = 0; bi < m->n_blocks && st == INS_OK; bi++) {
+    const ins_block *b = &m->blocks[bi];
+    if (b->type != INS_HEX8 || b->n == 0) continue;
+    /* the hex's place: its first node (as good as the centre for an order,
+     * and one random read per hex instead of eight) */
+    OMP(omp parallel for schedule(static))
+    for (int64_t k = 0; k < b->n; k++) {
+      if (k + 16 < b->n) {
+        int64_t ahead = ins_block_node(b, k + 16, 0);
+        __builtin_prefetch((const char *)m->x.data + ahead * m->x.stride);
+      }
+      double c[3];
+      ins_node_xyz(m, ins_block_node(b, k, 0), c);
+      uint32_t q[3];
+      for (int d = 0; d < 3; d++) {
+        double u = (c[d] - lo[d]) * sc[d];
+        q[d] = u > 0 && u < 1024 ? (uint32_t)u : 0; /* NaN or out of the box: corner */
+      }
+      uint64_t code = spread3(q[0]) | spread3(q[1]) << 1 | spread3(q[2]) << 2;
+      key[k] = code << 32 | (uint64_t)k;
+    }
+    sort_hi32(key, tmp, b->n);
+    int64_t cnode = 0, chex = 0; /* the open cluster's nodes and hexes (chex 0: none open) */
+    for (int64_t r = 0; r < b->n && st == INS_OK; r++) {
+      int64_t k = (int64_t)(key[r] & 0xffffffffu), nd[8];
+      if (r + 16 < b->n) /* random rows of the connectivity, and their nodes' marks */
+        __builtin_prefetch((const char *)b->conn.data +
+                           (int64_t)(key[r + 16] & 0xffffffffu) * 8 * b->conn.stride);
+      if (r + 6 < b->n) {
+        int64_t ahead[8];
+        hex_nodes(b, (int64_t)(key[r + 6] & 0xffffffffu), ahead);
+        for (int j = 0; j < 8; j++) {
+          __builtin_prefetch(&stamp[ahead[j]]);
+          __builtin_prefetch(&pos[ahead[j]]);
+        }
+      }
+      hex_nodes(b, k, nd);
+      int fresh = 0;
+      for (int j = 0; j < 8; j++) {
+        if (chex && stamp[nd[j]] == (uint32_t)nclu + 1) continue;
+        bool dup = false;
+        for (int i = 0; i < j && !dup; i++) dup = nd[i] == nd[j];
+        fresh += !dup;
+      }
+      if (!chex || chex == HEXIDX_CLU_HEX || cnode + fresh > HEXIDX_CLU_NODE) {
+        /* open cluster nclu + 1 (stamps hold the cluster number + 1) */
+        if (chex) nclu++;
+        ix->clu_slot[nclu] = slot;
+        ix->clu_node[nclu] = nnode;
+        ix->clu_block[nclu] = bi;
+        cnode = chex = 0;
+      }
+      uint32_t mark = (uint32_t)nclu + 1;
+      if (nnode + 8 > ix->node_cap &&
+          (st = ins_reserve(e, (void **)&ix->node, &ix->node_cap, nnode + 8, sizeof *ix->node)))
+        break;
+      for (int j = 0; j < 8; j++) {
+        if (stamp[nd[j]] != mark) {
+          stamp[nd[j]] = mark;
+          pos[nd[j]] = (uint8_t)cnode++;
+          ix->node[nnode++] = (uint32_t)nd[j];
+        }
+        ix->lnd[8 * slot + j] = pos[nd[j]];
+      }
+      ix->elem[slot++] = (uint32_t)k;
+      chex++;
+    }
+    if (chex) nclu++; /* close the block's last cluster */
+    /* a new block starts a new cluster, and stamps of the next one differ */
+  }
+  ins_free(key);
+  ins_free(tmp);
+  ins_free(pos);
+  if (st != INS_OK) {
+    ins_free(stamp);
+    ins_hexidx_free(ix);
+    return st;
+  }
+  ix->clu_slot[nclu] = slot;
+  ix->clu_node[nclu] = nnode;
+  int nch = (int)(nclu / 64);
+  nch = nch < 1 ? 1 : nch > HEXIDX_CHUNKS ? HEXIDX_CHUNKS : nch;
+  ix->nchunk = nch;
+  for (int c = 0; c <= nch; c++) ix->chunk[c] = nclu * c / nch;
+  /* seam nodes: stamp = first chunk + 1 that references the node */
+  int64_t nw = (m->n_nodes + 63) / 64;
+  ix->seam = ins_calloc((size_t)(nw > 0 ? nw : 1), sizeof *ix->seam);
+  if (!ix->seam) {
+    ins_free(stamp);
+    ins_hexidx_free(ix);
+    return INS_ERR(e, INS_ERR_NOMEM, "hex index: out of memory for %lld nodes",
+                   (long long)m->n_nodes);
+  }
+  memset(stamp, 0, (size_t)(m->n_nodes > 0 ? m->n_nodes : 1) * sizeof *stamp);
+  for (int c = 0; c < nch; c++)
+    for (int64_t i = ix->clu_node[ix->chunk[c]]; i < ix->clu_node[ix->chunk[c + 1]]; i++) {
+      uint32_t v = ix->node[i];
+      if (i + 16 < nnode) __builtin_prefetch(&stamp[ix->node[i + 16]]);
+      if (!stamp[v])
+        stamp[v] = (uint32_t)c + 1;
+      else if (stamp[v] != (uint32_t)c + 1)
+        ix->seam[v >> 6] |= 1ull << (v & 63);
+    }
+  ins_free(stamp);
+  if (nnode > 0 && nnode < ix->node_cap) { /* give back the growth slack */
+    uint32_t *q = ins_realloc(ix->node, (size_t)nnode * sizeof *q);
+    if (q) {
+      ix->node = q;
+      ix->node_cap = nnode;
+    }
+  }
+  ix->n_hex = nh;
+  ix->nclu = nclu;
+  ix->bytes = (int64_t)((nclu + 1) * (2 * sizeof(int64_t) + sizeof(int32_t)) +
+                        ix->node_cap * sizeof(uint32_t) + nh * (8 + sizeof(uint32_t)) +
+                        nw * sizeof(uint64_t));
+  ix->seconds = ins_now() - t0;
+  return INS_OK;
+}
+
 static inline uint8_t sign_of(double v, const double *lev, int n) {
   if (!isfinite(v)) return 0x80;
   uint8_t s = 0;
@@ -808,6 +1021,59 @@ static ins_status scan(ins_err *e, ins_iso *iso, int slot, const ins_block *b, i
   return INS_OK;
 }
 
+/* The hexes of chunk c of the index whose corner signs differ, in slot order,
+ * appended to hit list c.  A cluster whose distinct nodes all have the same
+ * signs is skipped whole. */
+static ins_status scan_idx(ins_err *e, ins_iso *iso, int c, const ins_mesh *m,
+                           const ins_hexidx *ix, const uint8_t *hex_act, const uint64_t *bits) {
+  const uint8_t *sign = iso->sign;
+  for (int64_t q = ix->chunk[c]; q < ix->chunk[c + 1]; q++) {
+    const uint32_t *nl = ix->node + ix->clu_node[q];
+    int nn = (int)(ix->clu_node[q + 1] - ix->clu_node[q]);
+    uint8_t ls[HEXIDX_CLU_NODE];
+    uint8_t an = 0xff, orr = 0;
+    if (bits) {
+      for (int i = 0; i < nn; i++) {
+        uint8_t sj = (uint8_t)((bits[nl[i] >> 6] >> (nl[i] & 63)) & 1);
+        ls[i] = sj;
+        an &= sj;
+        orr |= sj;
+      }
+    } else {
+      for (int i = 0; i < nn; i++) {
+        uint8_t sj = sign[nl[i]];
+        ls[i] = sj;
+        an &= sj;
+        orr |= sj;
+      }
+    }
+    if (!(an ^ orr)) continue; /* one side of every level (or every node not finite) */
+    int bi = ix->clu_block[q];
+    const ins_block *b = &m->blocks[bi];
+    for (int64_t sl = ix->clu_slot[q]; sl < ix->clu_slot[q + 1]; sl++) {
+      const uint8_t *l = ix->lnd + 8 * sl;
+      uint8_t a2 = 0xff, o2 = 0;
+      for (int j = 0; j < 8; j++) {
+        a2 &= ls[l[j]];
+        o2 |= ls[l[j]];
+      }
+      uint8_t cross = (uint8_t)(a2 ^ o2);
+      if (!cross || (o2 & 0x80)) continue;
+      int64_t k = ix->elem[sl]; /* the activity last: a random read per crossed hex */
+      if (hex_act && !hex_act[b->first + k]) continue;
+      if (iso->nhit[c] == iso->hit_cap[c])
+        INS_TRY(ins_reserve(e, (void **)&iso->hit[c], &iso->hit_cap[c], iso->nhit[c] + 1,
+                            sizeof **iso->hit));
+      ins_iso_hit *h = &iso->hit[c][iso->nhit[c]++];
+      h->elem = k;
+      h->block = bi;
+      h->cross = cross;
+      for (int j = 0; j < 8; j++) h->nd[j] = nl[l[j]];
+    }
+  }
+  return INS_OK;
+}
+
 /* What one pass over a block needs to cut its hits. */
 typedef struct cutjob {
   const ins_mesh *m;
@@ -877,7 +1143,7 @@ static ins_status cut_hits(pass *ps, const cutjob *j, const ins_iso_hit *hits, i
         cs |= sg[k] << k;
       }
       if (!distinct) {
-        INS_TRY(cut_hex(ps, j->hc, nd, d, sg, (const double(*)[3])x, j->tag + l, j->bi,
+        INS_TRY(cut_hex(ps, j->hc, nd, d, sg, (const double(*)[3])x, j->tag + l, hit->block,
                         hit->elem, j->grad));
         continue;
       }
@@ -887,7 +1153,7 @@ static ins_status cut_hits(pass *ps, const cutjob *j, const ins_iso_hit *hits, i
         ai = 2 * ai + ((d[c[0]] + d[c[2]]) + (d[c[1]] + d[c[3]]) >= 0);
       }
       INS_TRY(cut_hex_table(ps, &topo_tab[topo_base[cs] + 2 * ai + flip], nd, d,
-                            (const double(*)[3])x, (const double(*)[4])a, j->tag + l, j->bi,
+                            (const double(*)[3])x, (const double(*)[4])a, j->tag + l, hit->block,
                             hit->elem, j->grad));
     }
   }
@@ -900,10 +1166,17 @@ static ins_status cut_hits(pass *ps, const cutjob *j, const ins_iso_hit *hits, i
 static ins_status merge_local(pass *ps, ins_iso *loc) {
   ins_iso *iso = ps->iso;
   INS_TRY(ins_reserve(ps->e, (void **)&loc->map, &loc->map_cap, loc->nv, sizeof *loc->map));
+  INS_TRY(ins_reserve(ps->e, (void **)&iso->v, &iso->vcap, iso->nv + loc->nv, sizeof *iso->v));
+  INS_TRY(ins_reserve(ps->e, (void **)&iso->gacc, &iso->gacc_cap, iso->nv + loc->nv,
+                      3 * sizeof(double)));
   for (int64_t i = 0; i < loc->nv; i++) {
     const ins_iso_vert *lv = &loc->v[i];
     int64_t id;
-    if (lv->a >= 0) {
+    if (lv->a >= 0 && !lv->seam) { /* its edge is cut in this chunk only */
+      id = iso->nv++;
+      iso->v[id] = *lv;
+      memcpy(&iso->gacc[3 * id], &loc->gacc[3 * i], 3 * sizeof(double));
+    } else if (lv->a >= 0) {
       bool isnew;
       INS_TRY(vertex(ps, lv->a, lv->b, lv->tag, &id, &isnew));
       ins_iso_vert *v = &iso->v[id];
@@ -933,6 +1206,7 @@ static ins_status merge_local(pass *ps, ins_iso *loc) {
   return INS_OK;
 }
 
+#include <time.h>
 ins_status ins_iso_levels(ins_err *e, ins_iso *iso, const ins_mesh *m, const ins_view *scalar,
                           const double *lev, int nlev, int tag0, const uint8_t *hex_act,
                           ins_xyz_fn xyz, void *xyz_user, int threads) {
@@ -970,11 +1244,48 @@ ins_status ins_iso_levels(ins_err *e, ins_iso *iso, const ins_mesh *m, const ins
       else
         classify(scalar, m->n_nodes, lev + l0, nl, iso->sign, nth);
     }
-    pass ps = {iso, iso->nv, e, 0, m};
+    pass ps = {iso, iso->nv, e, 0, m, NULL, 0};
+    const ins_hexidx *ix = iso->idx && iso->idx->n_hex == m->n_hex ? iso->idx : NULL;
     /* A surface crosses O(n^(2/3)) of n hexes; start the table there. */
     double side = cbrt((double)m->n_hex);
-    INS_TRY(hash_init(e, iso, (int64_t)(side * side)));
-    for (int bi = 0; bi < m->n_blocks; bi++) {
+    if (!ix) INS_TRY(hash_init(e, iso, (int64_t)(side * side)));
+    if (ix) {
+      /* The index's fixed chunks: scanned and cut in parallel (any thread
+       * takes the next chunk), merged in chunk order. */
+      ins_status st[INS_ISO_MAX_THREADS];
+      ins_err te[INS_ISO_MAX_THREADS];
+      int64_t nseam[INS_ISO_MAX_THREADS];
+      int nch = ix->nchunk;
+      cutjob job = {m,   NULL,     0,   scalar,    lev + l0, nl,   tag0 + l0,
+                    xyz, xyz_user, &hc, iso->sign, bits,     plane ? plane + 3 : iso->grad,
+                    plane};
+      if (!iso->loc) {
+        iso->loc = ins_calloc(INS_ISO_MAX_THREADS, sizeof *iso->loc);
+        INS_CHECK(e, iso->loc, INS_ERR_NOMEM, "isosurface: out of memory");
+      }
+      OMP(omp parallel for num_threads(nth) schedule(dynamic, 1))
+      for (int c = 0; c < nch; c++) {
+        iso->nhit[c] = 0;
+        st[c] = scan_idx(&te[c], iso, c, m, ix, hex_act, bits);
+        if (st[c] != INS_OK) continue;
+        ins_iso *loc = &iso->loc[c];
+        ins_iso_reset(loc);
+        st[c] = hash_init(&te[c], loc, iso->nhit[c]);
+        pass pl = {loc, 0, &te[c], 0, m, ix->seam, 0};
+        if (st[c] == INS_OK) st[c] = cut_hits(&pl, &job, iso->hit[c], iso->nhit[c]);
+        nseam[c] = pl.nseam;
+      }
+      for (int c = 0; c < nch; c++)
+        if (st[c] != INS_OK) {
+          *e = te[c];
+          return st[c];
+        }
+      int64_t ns = 0;
+      for (int c = 0; c < nch; c++) ns += nseam[c];
+      INS_TRY(hash_init(e, iso, ns));
+      for (int c = 0; c < nch; c++) INS_TRY(merge_local(&ps, &iso->loc[c]));
+    }
+    for (int bi = 0; bi < m->n_blocks && !ix; bi++) {
       const ins_block *b = &m->blocks[bi];
       if (b->type != INS_HEX8 || b->n == 0) continue;
       /* Scan in nc contiguous chunks, cut each chunk into its own local
@@ -994,7 +1305,7 @@ ins_status ins_iso_levels(ins_err *e, ins_iso *iso, const ins_mesh *m, const ins
         ins_iso *loc = &iso->loc[c];
         ins_iso_reset(loc);
         st[c] = hash_init(&te[c], loc, iso->nhit[c]);
-        pass pl = {loc, 0, &te[c], 0, m};
+        pass pl = {loc, 0, &te[c], 0, m, NULL, 0};
         if (st[c] == INS_OK) st[c] = cut_hits(&pl, &job, iso->hit[c], iso->nhit[c]);
       }
       for (int c = 0; c < nc; c++)
@@ -1010,6 +1321,29 @@ ins_status ins_iso_levels(ins_err *e, ins_iso *iso, const ins_mesh *m, const ins
     for (int64_t i = ps.first; i < iso->nv; i++) memcpy(iso->v[i].g, &iso->gacc[3 * i], 3 * sizeof(double));
   }
   return INS_OK;
+}
+
+ins_status ins_ctx_hexidx(ins_context ctx, const ins_hexidx **ix) {
+  *ix = NULL;
+  if (!ctx->hexidx) {
+    ins_hexidx *h = ins_calloc(1, sizeof *h);
+    INS_CHECK(&ctx->err, h, INS_ERR_NOMEM, "hex index: out of memory");
+    ins_status st = ins_hexidx_build(&ctx->err, &ctx->mesh, h);
+    if (st != INS_OK) {
+      ins_free(h);
+      return st;
+    }
+    ctx->hexidx = h;
+  }
+  *ix = ctx->hexidx;
+  return INS_OK;
+}
+
+void ins_ctx_hexidx_free(ins_context ctx) {
+  if (!ctx->hexidx) return;
+  ins_hexidx_free(ctx->hexidx);
+  ins_free(ctx->hexidx);
+  ctx->hexidx = NULL;
 }
 
 /* Effective gradient of vertex i: its own sum, or the sum over a centroid's loop. */
@@ -1470,9 +1804,19 @@ static ins_status isosurface_parse(ins_context ctx, ins_extract *ex, ins_cfg_nod
   return INS_OK;
 }
 
+/* At the commit: the mesh's hex index, shared by the context's isosurfaces
+ * and cut planes, is built once here rather than in a step. */
 static ins_status isosurface_prepare(ins_context ctx, ins_extract *ex) {
   iso_priv *p = ex->priv;
-  return check_field_name(ctx, p->field_node, p->field);
+  INS_TRY(check_field_name(ctx, p->field_node, p->field));
+  const ins_hexidx *ix;
+  return ins_ctx_hexidx(ctx, &ix);
+}
+
+static ins_status cutplane_prepare(ins_context ctx, ins_extract *ex) {
+  (void)ex;
+  const ins_hexidx *ix;
+  return ins_ctx_hexidx(ctx, &ix);
 }
 
 static ins_status isosurface_run_body(ins_context ctx, ins_extract *ex) {
@@ -1490,6 +1834,7 @@ static ins_status isosurface_run_body(ins_context ctx, ins_extract *ex) {
   INS_TRY(get_disp(ctx, ex, &disp));
   xyz_user u = {ctx, ex, disp};
   ins_iso_reset(&p->iso);
+  INS_TRY(ins_ctx_hexidx(ctx, &p->iso.idx));
   INS_TRY(ins_iso_levels(e, &p->iso, &ctx->mesh, &f->comp[0], p->lev, p->nlev, 0,
                          ctx->seva_built ? ctx->st.act : NULL, disp ? xyz_deformed : NULL, &u,
                          ctx->threads));
@@ -1571,6 +1916,7 @@ static ins_status cutplane_run_body(ins_context ctx, ins_extract *ex) {
     xyz_user u = {ctx, ex, disp};
     const uint8_t *act = ctx->seva_built ? ctx->st.act : NULL;
     ins_iso_reset(&p->iso);
+    INS_TRY(ins_ctx_hexidx(ctx, &p->iso.idx));
     ins_view dv = {p->dist, INS_FLOAT64, sizeof(double)};
     static const double zero = 0.0;
     for (int k = 0; k < p->nplanes; k++) {
@@ -1646,7 +1992,7 @@ int64_t ins_cutplane_reused(const ins_extract *ex) {
 const ins_extract_ops ins_extract_cutplane_ops = {
     .type = "cutplane",
     .parse = cutplane_parse,
-    .prepare = NULL,
+    .prepare = cutplane_prepare,
     .run = cutplane_run,
     .destroy = iso_destroy,
     .collective = false,

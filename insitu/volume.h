@@ -23,6 +23,8 @@ typedef struct ins_iso_vert {
   double p[3];
   double g[3];
   int32_t tag;   /* which level / plane */
+  int32_t seam;  /* while cutting a chunk of the hex index: the edge may also be cut in
+                    another chunk (both ends on the chunk seam); else 1 */
 } ins_iso_vert;
 
 typedef struct ins_iso_tri {
@@ -57,6 +59,47 @@ typedef struct ins_iso_hit {
 
 #define INS_ISO_MAX_THREADS 64
 
+/* A per-mesh index of the hexes for the scan of the isosurface and cut-plane
+ * kernels, built once (the connectivity cannot change after the commit) and
+ * shared by every extract of a context.  The hexes of each block are put in
+ * Morton order of their centres (at build time; any order is correct, this
+ * one is fast) and grouped into clusters of at most 64 hexes with at most 256
+ * distinct nodes.  A cluster lists its distinct nodes once (32-bit local
+ * indices) and each hex its 8 nodes as one-byte positions in that list, so
+ * the scan tests a cluster's ~125 nodes instead of its 512 node references
+ * and skips it whole when they all lie on one side of every level; only the
+ * hexes of mixed clusters are tested one by one.  The crossed hexes then come
+ * in spatial order, so neighbouring hexes share their nodes' and vertices'
+ * cache lines.  The clusters are split into a fixed number of chunks (a
+ * function of the mesh only), cut in parallel and merged in order: the output
+ * does not depend on the thread count.  Only the vertices of edges whose two
+ * ends are on the seam between chunks are looked up when merging; the others
+ * are appended as they are. */
+typedef struct ins_hexidx {
+  int64_t n_hex;      /* hexes indexed (every hex8 block) */
+  int64_t nclu;
+  int64_t *clu_slot;  /* nclu + 1: cluster q holds slots clu_slot[q] .. clu_slot[q+1]-1 */
+  int64_t *clu_node;  /* nclu + 1: its distinct nodes are node[clu_node[q] .. clu_node[q+1]-1] */
+  int32_t *clu_block; /* the block of cluster q */
+  uint32_t *node;     /* the clusters' node lists (local node indices) */
+  int64_t node_cap;
+  uint8_t *lnd;       /* 8 per slot: the hex's nodes as positions in its cluster's list */
+  uint32_t *elem;     /* per slot: element index within the block */
+  int nchunk;
+  int64_t chunk[INS_ISO_MAX_THREADS + 1]; /* chunk c: clusters chunk[c] .. chunk[c+1]-1 */
+  uint64_t *seam;     /* bit per node: referenced by hexes of two or more chunks (an edge
+                         with an end off the seam lies in one chunk only) */
+  int64_t bytes;      /* memory held */
+  double seconds;     /* time the build took */
+} ins_hexidx;
+
+/* Build the index of m's hexes (coordinates: node positions for the order only). */
+ins_status ins_hexidx_build(ins_err *e, const ins_mesh *m, ins_hexidx *ix);
+void ins_hexidx_free(ins_hexidx *ix);
+/* The context's index (built on the first call after the commit; NULL with a
+ * message in ctx->err when it cannot be built). */
+ins_status ins_ctx_hexidx(ins_context ctx, const ins_hexidx **ix);
+
 /* Accumulated output and scratch of the isosurface kernel; kept across steps
  * (ins_iso_reset keeps memory). */
 typedef struct ins_iso {
@@ -82,6 +125,8 @@ typedef struct ins_iso {
   int64_t map_cap;
   const double *grad;  /* set by the caller when the scalar's gradient is this constant
                           vector (a plane's signed distance): used as is, not computed */
+  const ins_hexidx *idx; /* set by the caller: the mesh's hex index (NULL: scan the
+                            connectivity views) */
   const double *plane; /* set by the caller: one level of the signed distance
                           (x - plane[0..2]) . plane[3..5] to a plane (unit normal),
                           computed from the mesh coordinates (the scalar view is not read;

@@ -736,6 +736,265 @@ static void test_scan_hits(void **state) {
   tu_box_free(&b);
 }
 
+
+/* ---------------------------------------------------------------- hex index */
+
+/* Triangles as rows of 10 doubles (the three vertex positions, the lowest
+ * first with the winding kept, and the tag), sorted: two cuts are the same
+ * surface when their rows are equal. */
+static int cmp_row(const void *a, const void *b) {
+  const double *x = a, *y = b;
+  for (int k = 0; k < 10; k++)
+    if (x[k] != y[k]) return x[k] < y[k] ? -1 : 1;
+  return 0;
+}
+static int cmp_p(const double *a, const double *b) {
+  for (int k = 0; k < 3; k++)
+    if (a[k] != b[k]) return a[k] < b[k] ? -1 : 1;
+  return 0;
+}
+static double *canon(const ins_iso *iso) {
+  double *r = malloc((size_t)(iso->nt > 0 ? iso->nt : 1) * 10 * sizeof *r);
+  for (int64_t t = 0; t < iso->nt; t++) {
+    const double *p[3];
+    for (int k = 0; k < 3; k++) p[k] = iso->v[iso->t[t].v[k]].p;
+    int s = 0;
+    for (int k = 1; k < 3; k++)
+      if (cmp_p(p[k], p[s]) < 0) s = k;
+    for (int k = 0; k < 3; k++) memcpy(r + 10 * t + 3 * k, p[(s + k) % 3], 3 * sizeof(double));
+    r[10 * t + 9] = iso->t[t].tag;
+  }
+  qsort(r, (size_t)iso->nt, 10 * sizeof *r, cmp_row);
+  return r;
+}
+
+/* The same surface with and without the hex index: the same triangles (vertex
+ * positions to the bit), tags, blocks and elements per triangle, gradients
+ * to rounding; and with the index the same output at any thread count. */
+static void same_with_index(const ins_mesh *m, const ins_view *sv, const double *lev, int nl,
+                            const uint8_t *act, const double *plane) {
+  ins_err e = {0};
+  ins_hexidx ix = {0};
+  assert_int_equal(ins_hexidx_build(&e, m, &ix), INS_OK);
+  ins_iso ref = {0};
+  ref.plane = plane;
+  ref.grad = plane ? plane + 3 : NULL;
+  assert_int_equal(ins_iso_levels(&e, &ref, m, sv, lev, nl, 0, act, NULL, NULL, 1), INS_OK);
+  assert_true(ref.nt > 0);
+  double *want = canon(&ref);
+  ins_iso first = {0};
+  for (int nth = 1; nth <= 3; nth += 2) {
+    ins_iso got = {0};
+    got.idx = &ix;
+    got.plane = plane;
+    got.grad = plane ? plane + 3 : NULL;
+    for (int rep = 0; rep < 2; rep++) { /* the second run reuses the buffers */
+      ins_iso_reset(&got);
+      assert_int_equal(ins_iso_levels(&e, &got, m, sv, lev, nl, 0, act, NULL, NULL, nth), INS_OK);
+      assert_int_equal(got.nt, ref.nt);
+      assert_int_equal(got.nv, ref.nv);
+      double *have = canon(&got);
+      assert_true(memcmp(have, want, (size_t)ref.nt * 10 * sizeof *want) == 0);
+      free(have);
+    }
+    /* per vertex (found by its edge): position bits, gradient to rounding */
+    for (int64_t i = 0; i < got.nv; i++) {
+      if (got.v[i].a < 0) continue;
+      int64_t j = 0;
+      while (j < ref.nv && !(ref.v[j].a == got.v[i].a && ref.v[j].b == got.v[i].b &&
+                             ref.v[j].tag == got.v[i].tag))
+        j++;
+      assert_true(j < ref.nv);
+      assert_true(memcmp(got.v[i].p, ref.v[j].p, sizeof got.v[i].p) == 0);
+      for (int d = 0; d < 3; d++)
+        assert_true(fabs(got.v[i].g[d] - ref.v[j].g[d]) <= 1e-12 * (1 + fabs(ref.v[j].g[d])));
+      if (i > 200) break; /* a sample: the search is quadratic */
+    }
+    /* block and element of each triangle: the multiset of (block, elem, tag) */
+    int64_t *bw = malloc((size_t)ref.nt * 3 * sizeof *bw), *bg = malloc((size_t)ref.nt * 3 * sizeof *bg);
+    for (int64_t t = 0; t < ref.nt; t++) {
+      bw[3 * t] = ref.t[t].block, bw[3 * t + 1] = ref.t[t].elem, bw[3 * t + 2] = ref.t[t].tag;
+      bg[3 * t] = got.t[t].block, bg[3 * t + 1] = got.t[t].elem, bg[3 * t + 2] = got.t[t].tag;
+    }
+    qsort(bw, (size_t)ref.nt, 3 * sizeof *bw, cmp_edge);
+    qsort(bg, (size_t)ref.nt, 3 * sizeof *bg, cmp_edge);
+    assert_true(memcmp(bw, bg, (size_t)ref.nt * 3 * sizeof *bw) == 0);
+    free(bw);
+    free(bg);
+    if (nth == 1) {
+      first = got;
+    } else { /* thread count: identical output, gradients included */
+      assert_int_equal(first.nv, got.nv);
+      for (int64_t i = 0; i < got.nv; i++)
+        assert_true(memcmp(&first.v[i], &got.v[i], offsetof(ins_iso_vert, tag)) == 0);
+      for (int64_t t = 0; t < got.nt; t++)
+        assert_true(memcmp(first.t[t].v, got.t[t].v, sizeof got.t[t].v) == 0);
+      ins_iso_free(&got);
+    }
+  }
+  ins_iso_free(&first);
+  free(want);
+  ins_iso_free(&ref);
+  ins_hexidx_free(&ix);
+}
+
+/* The index itself: every hex in exactly one slot, its 8 nodes recovered in
+ * order through its cluster's list, clusters within their bounds, chunks
+ * covering the clusters in order, seam bits exactly the nodes of hexes of
+ * two or more chunks. */
+static void check_index(const ins_mesh *m, const ins_hexidx *ix) {
+  assert_int_equal(ix->n_hex, m->n_hex);
+  assert_int_equal(ix->clu_slot[ix->nclu], m->n_hex);
+  char *seen = calloc((size_t)m->n_hex + 1, 1);
+  int *chunk_of = malloc((size_t)m->n_nodes * sizeof *chunk_of);
+  for (int64_t i = 0; i < m->n_nodes; i++) chunk_of[i] = -1;
+  bool *multi = calloc((size_t)m->n_nodes + 1, 1);
+  assert_int_equal(ix->chunk[0], 0);
+  assert_int_equal(ix->chunk[ix->nchunk], ix->nclu);
+  for (int c = 0; c < ix->nchunk; c++) {
+    assert_true(ix->chunk[c] < ix->chunk[c + 1]);
+    for (int64_t q = ix->chunk[c]; q < ix->chunk[c + 1]; q++) {
+      int64_t nh = ix->clu_slot[q + 1] - ix->clu_slot[q], nn = ix->clu_node[q + 1] - ix->clu_node[q];
+      if (!(nh >= 1 && nh <= 64 && nn >= 1 && nn <= 256)) fail_msg("cluster %lld: %lld hexes %lld nodes", (long long)q, (long long)nh, (long long)nn);
+      const ins_block *b = &m->blocks[ix->clu_block[q]];
+      assert_int_equal(b->type, INS_HEX8);
+      for (int64_t sl = ix->clu_slot[q]; sl < ix->clu_slot[q + 1]; sl++) {
+        int64_t k = ix->elem[sl];
+        assert_true(k >= 0 && k < b->n);
+        assert_false(seen[b->first + k]);
+        seen[b->first + k] = 1;
+        for (int j = 0; j < 8; j++) {
+          assert_true(ix->lnd[8 * sl + j] < nn);
+          int64_t v = ix->node[ix->clu_node[q] + ix->lnd[8 * sl + j]];
+          assert_int_equal(v, ins_block_node(b, k, j));
+          if (chunk_of[v] >= 0 && chunk_of[v] != c) multi[v] = true;
+          chunk_of[v] = c;
+        }
+      }
+    }
+  }
+  for (int64_t h = 0; h < m->n_hex; h++) assert_true(seen[h]);
+  for (int64_t v = 0; v < m->n_nodes; v++)
+    assert_int_equal((int)((ix->seam[v >> 6] >> (v & 63)) & 1), (int)multi[v]);
+  free(seen);
+  free(chunk_of);
+  free(multi);
+}
+
+static void test_index(void **state) {
+  (void)state;
+  /* a sphere on a permuted, rotated, partly mirrored box (the sphere() case) */
+  tu_box b;
+  int n = 34; /* enough hexes for several chunks */
+  tu_box_make(&b, n, n, n, 1, 1, 1, 11);
+  uint64_t rs = 99;
+  for (int64_t h = 0; h < b.n_hex; h++) {
+    rotate_hex(b.conn + 8 * h, (int)(tu_rand(&rs) % 24));
+    if (tu_rand(&rs) % 3 == 0) {
+      int64_t *q = b.conn + 8 * h, t[4];
+      memcpy(t, q, sizeof t);
+      memcpy(q, q + 4, sizeof t);
+      memcpy(q + 4, t, sizeof t);
+    }
+  }
+  double *val = malloc((size_t)b.n_nodes * sizeof *val);
+  for (int64_t i = 0; i < b.n_nodes; i++) {
+    double s = 0;
+    for (int d = 0; d < 3; d++) s += (b.xyz[3 * i + d] - C[d]) * (b.xyz[3 * i + d] - C[d]);
+    val[i] = sqrt(s) + 0.03 * sin(30 * b.xyz[3 * i + 1]);
+  }
+  ins_view sv = {val, INS_FLOAT64, 8};
+  tmesh tm;
+  tmesh_make(&tm, b.n_nodes, b.xyz, b.n_hex, b.conn);
+  ins_err e = {0};
+  ins_hexidx ix = {0};
+  assert_int_equal(ins_hexidx_build(&e, &tm.m, &ix), INS_OK);
+  assert_true(ix.nchunk > 1);
+  check_index(&tm.m, &ix);
+  ins_hexidx_free(&ix);
+  double lev[9] = {0.3, 0.1, 0.15, 0.2, 0.25, 0.35, 0.4, 0.42, 0.44};
+  same_with_index(&tm.m, &sv, lev, 1, NULL, NULL);
+  same_with_index(&tm.m, &sv, lev, 9, NULL, NULL); /* two passes: 7 + 2 levels */
+  /* a cut plane from the coordinates (the cutplane extract's way) */
+  double pl[6] = {0.41, 0.52, 0.47, 0.3 / sqrt(0.98), 0.5 / sqrt(0.98), 0.8 / sqrt(0.98)};
+  double zero = 0;
+  same_with_index(&tm.m, &sv, &zero, 1, NULL, pl);
+  /* half the hexes inactive */
+  uint8_t *act = malloc((size_t)b.n_hex);
+  for (int64_t h = 0; h < b.n_hex; h++) act[h] = tu_rand(&rs) % 2;
+  same_with_index(&tm.m, &sv, lev, 1, act, NULL);
+  same_with_index(&tm.m, &sv, lev, 2, act, NULL);
+  /* a node that is not finite drops its hexes, in either path */
+  val[b.conn[8 * 1234 + 5]] = NAN;
+  same_with_index(&tm.m, &sv, lev, 1, NULL, NULL);
+  same_with_index(&tm.m, &sv, lev, 3, NULL, NULL);
+  val[b.conn[8 * 1234 + 5]] = 0.5;
+  /* degenerate hexes (repeated nodes) in two blocks with a shell block between */
+  for (int64_t h = 0; h < b.n_hex; h += 7) {
+    b.conn[8 * h + 3] = b.conn[8 * h + 2];
+    b.conn[8 * h + 7] = b.conn[8 * h + 6];
+  }
+  ins_block blk[3];
+  memset(blk, 0, sizeof blk);
+  int64_t n1 = b.n_hex / 3;
+  blk[0] = tm.b;
+  blk[0].n = n1;
+  blk[1].type = INS_QUAD4;
+  blk[1].npe = 4;
+  blk[1].n = 2;
+  blk[1].conn = (ins_view){b.conn, INS_INT64, 8};
+  blk[2] = tm.b;
+  blk[2].n = b.n_hex - n1;
+  blk[2].conn.data = b.conn + 8 * n1;
+  blk[2].first = n1;
+  tm.m.blocks = blk;
+  tm.m.n_blocks = 3;
+  assert_int_equal(ins_hexidx_build(&e, &tm.m, &ix), INS_OK);
+  check_index(&tm.m, &ix);
+  ins_hexidx_free(&ix);
+  same_with_index(&tm.m, &sv, lev, 1, act, NULL);
+  same_with_index(&tm.m, &sv, lev, 4, NULL, NULL);
+  /* an index of another mesh is not used (hex counts differ) */
+  ins_hexidx other = {0};
+  blk[2].n -= 5;
+  tm.m.n_hex -= 5;
+  assert_int_equal(ins_hexidx_build(&e, &tm.m, &other), INS_OK);
+  blk[2].n += 5;
+  tm.m.n_hex += 5;
+  ins_iso a = {0}, c = {0};
+  c.idx = &other;
+  assert_int_equal(ins_iso_levels(&e, &a, &tm.m, &sv, lev, 1, 0, NULL, NULL, NULL, 1), INS_OK);
+  assert_int_equal(ins_iso_levels(&e, &c, &tm.m, &sv, lev, 1, 0, NULL, NULL, NULL, 1), INS_OK);
+  assert_int_equal(a.nt, c.nt);
+  ins_iso_free(&a);
+  ins_iso_free(&c);
+  ins_hexidx_free(&other);
+  /* allocation failures in the build and in an indexed cut: NOMEM, no leak */
+  for (long k = 1;; k++) {
+    int64_t before = ins__alloc_live_bytes();
+    ins_hexidx fx = {0};
+    ins_iso fi = {0};
+    ins__alloc_fail_at(k);
+    ins_status st = ins_hexidx_build(&e, &tm.m, &fx);
+    if (st == INS_OK) {
+      fi.idx = &fx;
+      st = ins_iso_levels(&e, &fi, &tm.m, &sv, lev, 2, 0, NULL, NULL, NULL, 2);
+    }
+    ins__alloc_fail_at(0);
+    bool ok = st == INS_OK;
+    if (!ok) assert_int_equal(st, INS_ERR_NOMEM);
+    if (ok) assert_true(fi.nt > 0);
+    ins_iso_free(&fi);
+    ins_hexidx_free(&fx);
+    assert_int_equal(ins__alloc_live_bytes(), before);
+    if (ok) break;
+    assert_true(k < 10000);
+  }
+  free(act);
+  free(val);
+  tu_box_free(&b);
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_rotations_proper),
@@ -750,6 +1009,7 @@ int main(void) {
       cmocka_unit_test(test_clip_plane),
       cmocka_unit_test(test_alloc_failures),
       cmocka_unit_test(test_scan_hits),
+      cmocka_unit_test(test_index),
   };
   int rc = cmocka_run_group_tests(tests, NULL, NULL);
   if (ins__alloc_live_bytes() != 0) { /* everything the kernels allocated is freed */
