@@ -283,6 +283,102 @@ static void alloc_fail_later_steps(void **state) {
   hm_free(&m);
 }
 
+/* The same with output.overlap: the step runs on the library's output thread,
+ * so the failure of step s comes back from a later call.  Fail allocation n
+ * (counted over the caller's copy, the output thread and the writer thread)
+ * of step s on the last rank; wait (ins_get_stats); steps s+1 and s+2 then
+ * return the failure on every rank (step s+1's call: a failure on the output
+ * thread; step s+2's: one on the writer thread, which the output thread learns
+ * at step s+1), the same way on all ranks, and from step s+3 on the geometry
+ * is that of the undisturbed synchronous run. */
+static void alloc_fail_overlapped_steps(void **state) {
+  (void)state;
+  int level = 0;
+  MPI_Query_thread(&level);
+  if (level < MPI_THREAD_MULTIPLE) skip();
+  hm m;
+  hm_make(&m, NX, NY, NZ, size, rank, 9u);
+  char dir[512], rdir[512];
+  make_dir("overlap", dir, sizeof dir);
+  make_dir("overlap_ref", rdir, sizeof rdir);
+  int64_t base = ins__alloc_live_bytes();
+  ins_context ref = make_ctx(&m, rdir, 1000000, false);
+  char cfg[4096], cfg2[4200];
+  hm_config(cfg, sizeof cfg, dir, 1000000, true);
+  const char *o = strstr(cfg, "output: {");
+  assert_non_null(o);
+  snprintf(cfg2, sizeof cfg2, "%.*soutput: {overlap: true, %s", (int)(o - cfg), cfg, o + 9);
+  ins_options opt = {0};
+  opt.config_text = cfg2;
+  ins_context ctx = NULL;
+  if (ins_context_create_ext(MPI_COMM_WORLD, &opt, &ctx) != INS_OK)
+    fail_msg("context: %s", ins_last_error(ctx));
+  if (hm_describe(ctx, &m) != INS_OK) fail_msg("describe: %s", ins_last_error(ctx));
+  ins_stats stats;
+  step_ok(ref, &m, 0);
+  step_ok(ctx, &m, 0);
+  const int target = size - 1;
+  long n = 1, tried = 0, total = 0;
+  int64_t s = 1;
+  for (;; n = next_n(n, total), s += 4) {
+    hm_activity(&m, s);
+    assert_int_equal(ins_get_stats(ctx, &stats), INS_OK); /* nothing in flight */
+    long c0 = ins__alloc_count();
+    if (rank == target) ins__alloc_fail_at(n);
+    ins_status st0 = ins_execute(ctx, s, 0.1 * (double)s);
+    assert_int_equal(ins_get_stats(ctx, &stats), INS_OK); /* waits for both threads */
+    long used = ins__alloc_count() - c0;
+    bool fired = rank == target && used >= n;
+    ins__alloc_fail_at(0);
+    bool fired_any = any(fired);
+    if (st0 != INS_OK) fail_msg("overlap n=%ld: step %lld returned %d before it ran", n, (long long)s, (int)st0);
+    step_ok(ref, &m, s);
+    hm_activity(&m, s + 1);
+    ins_status st1 = ins_execute(ctx, s + 1, 0.1 * (double)(s + 1));
+    if (st1 != INS_OK && !strstr(ins_last_error(ctx), "(overlapped)"))
+      fail_msg("overlap n=%ld: message does not name the step: %s", n, ins_last_error(ctx));
+    hm_activity(&m, s + 2);
+    ins_status st2 = ins_execute(ctx, s + 2, 0.1 * (double)(s + 2));
+    if (st2 != INS_OK && !strstr(ins_last_error(ctx), "(overlapped)"))
+      fail_msg("overlap n=%ld: message does not name the step: %s", n, ins_last_error(ctx));
+    /* one of the two calls reports it, each the same on every rank */
+    check_agreed(st1, false, target, INS_ERR_NOMEM, "overlapped step (next call)", n);
+    check_agreed(st2, false, target, INS_ERR_NOMEM, "overlapped step (call after)", n);
+    if (fired_any && !any(st1 != INS_OK || st2 != INS_OK))
+      fail_msg("overlap n=%ld: the injected failure was not reported", n);
+    if (rank == target && (st1 != INS_OK || st2 != INS_OK) &&
+        (st1 != INS_OK ? st1 : st2) != INS_ERR_NOMEM)
+      fail_msg("overlap n=%ld: status %s on the failing rank", n,
+               ins_status_string(st1 != INS_OK ? st1 : st2));
+    step_ok(ref, &m, s + 1);
+    step_ok(ref, &m, s + 2);
+    step_ok(ctx, &m, s + 3);
+    step_ok(ref, &m, s + 3);
+    assert_int_equal(ins_get_stats(ctx, &stats), INS_OK);
+    same_geometry(ctx, ref, "overlapped step", n);
+    if (n == 1) { /* a clean step's allocations, for the sample */
+      hm_activity(&m, s + 4);
+      total = ins__alloc_count();
+      step_ok(ctx, &m, s + 4);
+      assert_int_equal(ins_get_stats(ctx, &stats), INS_OK);
+      total = ins__alloc_count() - total;
+      step_ok(ref, &m, s + 4);
+      MPI_Bcast(&total, 1, MPI_LONG, target, MPI_COMM_WORLD);
+      s += 1;
+    }
+    tried++;
+    if (!fired_any) break;
+  }
+  assert_int_equal(ins_context_destroy(&ctx), INS_OK);
+  ins_context_destroy(&ref);
+  if (ins__alloc_live_bytes() != base)
+    fail_msg("overlapped steps: %lld bytes leaked", (long long)(ins__alloc_live_bytes() - base));
+  if (report && rank == 0)
+    printf("REPORT alloc_overlapped_steps ranks=%d allocations_per_step=%ld failure_points_tried=%ld\n",
+           size, total, tried - 1);
+  hm_free(&m);
+}
+
 /* ------------------------------------------------------------ I/O */
 
 enum { M_ENOSPC, M_EDQUOT, M_EIO, M_SHORT, M_EINTR, M_N };
@@ -917,7 +1013,8 @@ static void memory_flat(void **state) {
 }
 
 int main(int argc, char **argv) {
-  MPI_Init(&argc, &argv);
+  int provided = 0; /* MPI_THREAD_MULTIPLE for output.overlap */
+  MPI_Init_thread(&argc, &argv, MPI_THREAD_MULTIPLE, &provided);
   MPI_Comm_rank(MPI_COMM_WORLD, &rank);
   MPI_Comm_size(MPI_COMM_WORLD, &size);
   report = getenv("HARDEN_REPORT") != NULL;
@@ -939,6 +1036,7 @@ int main(int argc, char **argv) {
       cmocka_unit_test(alloc_fail_creation),
       cmocka_unit_test(alloc_fail_first_step),
       cmocka_unit_test(alloc_fail_later_steps),
+      cmocka_unit_test(alloc_fail_overlapped_steps),
       cmocka_unit_test(io_fail_each_operation),
       cmocka_unit_test(io_disk_full_then_recovers),
       cmocka_unit_test(one_rank_fails_all_agree),
