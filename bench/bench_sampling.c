@@ -445,7 +445,7 @@ int main(int argc, char **argv) {
         t_last = t;
       }
     }
-    int64_t tc[6];
+    int64_t tc[INS_TRACE_NCOUNTERS];
     ins_trace_counters(&ctx->extracts[0], tc);
     printf("  cpu time: particles per step %.6f s; previous velocity kept sparse at %lld steps, "
            "full at %lld, %lld misses, %lld nodes kept at the last step; %lld lazy index checks\n",

@@ -262,8 +262,10 @@ int ins_particle_locate(const ins_flowfield *f, ins_particle *p, int64_t h0, int
  * previous velocity was kept near the particles only (out[0]) or in full
  * (out[1]), lookups that fell outside the kept nodes (out[2], over the run),
  * nodes kept at the last step (out[3]), lazy index checks run (out[4]),
- * index builds (out[5]). */
-void ins_trace_counters(const ins_extract *ex, int64_t out[6]);
+ * index builds (out[5]), neighbourhood searches continued here for particles
+ * or seeds of other ranks (out[6], over the run; MPI only). */
+#define INS_TRACE_NCOUNTERS 7
+void ins_trace_counters(const ins_extract *ex, int64_t out[INS_TRACE_NCOUNTERS]);
 
 /* ---------------------------------------------------------------- time histories (probe.c) */
 /* Dominant frequency (cycles per time unit) of samples y at strictly

@@ -213,10 +213,12 @@ typedef struct trace {
   int32_t *stamp;           /* per hex: last neighbourhood search that reached it */
   int32_t stamp_cur;
   int64_t *bfs, bfs_cap;
+  int64_t *rem, rem_cap;    /* remote faces reached by one neighbourhood search */
   int64_t *seed_h;          /* per seed: its element at the last search, -1 */
   int64_t u0_misses;        /* lookups of this step outside the cached nodes */
   int64_t n_u0_misses;      /* over the run */
   int64_t n_sparse_steps, n_full_steps;
+  int64_t n_ball_imports;   /* neighbourhood searches continued for other ranks (over the run) */
   bool sparse_off;          /* a miss happened: full copies from then on */
   /* Streamlines: the path buffers of the last output step, reused by the
    * next one (no reallocation while the lines grow again). */
@@ -1028,59 +1030,67 @@ static inline void hex_box(const double X[8][3], double lo[3], double hi[3]) {
   }
 }
 
-/* Cache the current velocity at the nodes of every element whose bounding
- * box comes within reach of point p (in hex h0), found from h0 through the
- * face adjacency.  reach = max(4 dt |u|max, a quarter of the element's size),
- * |u|max over the nodes of h0: a particle keeps inside the cached elements
- * during the next step unless its speed more than quadruples in one step
- * (from rest: unless it moves more than a quarter element).  A lookup outside
- * is detected (a miss) and switches to full copies.  With a fixed mesh the
- * index's boxes (grown by its margin) are tested, else the nodes' current
- * coordinates.  *ok is false when the neighbourhood is too large. */
-static ins_status cache_ball(trace *T, const ins_field *u, const double p[3], int64_t h0,
-                             double dt, bool fixed, bool *ok) {
+/* Under MPI the neighbourhood of a point may continue on other ranks (a
+ * particle, or one arriving next step, may step across a partition face):
+ * the ball search records the remote faces it reaches, and the owner of the
+ * other side continues the same search (same point, same reach) from the
+ * elements behind those faces.  Per destination rank, one record per search:
+ * p[3], reach, hops, n, then n pair indices (all as doubles). */
+#define BALL_HOPS 4
+
+typedef struct ball_out {
+  outbox *out;    /* one per rank */
+  int hops;       /* of the search being run */
+} ball_out;
+
+/* Append a double to an outbox. */
+static ins_status put_d(ins_err *e, outbox *o, double v) {
+  INS_TRY(ins_reserve(e, (void **)&o->buf, &o->cap, o->len + (int64_t)sizeof v, 1));
+  memcpy(o->buf + o->len, &v, sizeof v);
+  o->len += (int64_t)sizeof v;
+  return INS_OK;
+}
+
+/* Keep the current velocity at the nodes of every element whose bounding
+ * box comes within reach of p, found from the seed elements hs[0..ns-1]
+ * through the face adjacency (the seeds themselves are kept untested when
+ * test_seeds is false).  With a fixed mesh the index's boxes (grown by its
+ * margin) are tested, else the nodes' current coordinates.  Remote faces of
+ * the elements kept go to bo (may be NULL).  *ok is false when the
+ * neighbourhood is too large. */
+static ins_status ball_search(trace *T, const ins_field *u, const double p[3], double reach,
+                              const int64_t *hs, int ns, bool test_seeds, bool fixed,
+                              ball_out *bo, bool *ok) {
   ins_context ctx = T->ctx;
   const ins_mesh *m = &ctx->mesh;
-  const int32_t *nbr = ctx->seva.nbr;
+  const ins_seva *sv = &ctx->seva;
+  const int32_t *nbr = sv->nbr;
   const float *boxes = fixed && T->loc.box && T->loc.n_elem == m->n_hex ? T->loc.box : NULL;
-  *ok = true;
   int64_t nodes[8];
   double X[8][3], lo[3], hi[3];
-  if (!ins_loc_hex(m, h0, nodes, X)) return INS_OK;
-  hex_box(X, lo, hi);
-  double size = 0.0, vmax2 = 0.0;
-  for (int d = 0; d < 3; d++) size = hi[d] - lo[d] > size ? hi[d] - lo[d] : size;
-  for (int j = 0; j < 8; j++) {
-    double s2 = 0.0;
-    for (int c = 0; c < 3; c++) {
-      double v = ins_field_nodal_get(u, nodes[j], c);
-      s2 += v * v;
-    }
-    vmax2 = s2 > vmax2 ? s2 : vmax2;
-  }
-  double reach = fmax(0.25 * size, 4.0 * dt * sqrt(vmax2));
-  if (!isfinite(reach)) {
-    *ok = false;
-    return INS_OK;
-  }
   const double reach2 = reach * reach;
   if (++T->stamp_cur == INT32_MAX) {
     memset(T->stamp, 0, (size_t)m->n_hex * sizeof *T->stamp);
     T->stamp_cur = 1;
   }
   const int32_t cur = T->stamp_cur;
-  INS_TRY(ins_reserve(&ctx->err, (void **)&T->bfs, &T->bfs_cap, 64, sizeof *T->bfs));
-  int64_t n = 0, k = 0;
-  T->bfs[n++] = h0;
-  T->stamp[h0] = cur;
+  INS_TRY(ins_reserve(&ctx->err, (void **)&T->bfs, &T->bfs_cap, 64 + ns, sizeof *T->bfs));
+  int64_t n = 0, k = 0, nrem = 0;
+  for (int i = 0; i < ns; i++)
+    if (hs[i] >= 0 && hs[i] < m->n_hex && T->stamp[hs[i]] != cur) {
+      T->stamp[hs[i]] = cur;
+      T->bfs[n++] = hs[i];
+    }
+  const int64_t nseed = n;
   while (k < n) {
+    const int64_t idx = k;
     int64_t e = T->bfs[k++];
-    if (e != h0) {
+    if (test_seeds || idx >= nseed) {
       if (boxes) {
-        const float *b = boxes + 6 * e;
+        const float *bx = boxes + 6 * e;
         for (int d = 0; d < 3; d++) {
-          lo[d] = b[d];
-          hi[d] = b[3 + d];
+          lo[d] = bx[d];
+          hi[d] = bx[3 + d];
         }
       } else {
         if (!ins_loc_hex(m, e, nodes, X)) continue;
@@ -1102,6 +1112,11 @@ static ins_status cache_ball(trace *T, const ins_field *u, const double p[3], in
     }
     for (int f = 0; f < 6; f++) {
       int32_t sl = nbr[6 * e + f];
+      if (sl == INS_NBR_REMOTE && bo) { /* remembered for the other side */
+        INS_TRY(ins_reserve(&ctx->err, (void **)&T->rem, &T->rem_cap, nrem + 1, sizeof *T->rem));
+        T->rem[nrem++] = 6 * e + f;
+        continue;
+      }
       if (sl < 0) continue;
       int64_t nb = sl / 6;
       if (T->stamp[nb] == cur) continue;
@@ -1114,7 +1129,61 @@ static ins_status cache_ball(trace *T, const ins_field *u, const double p[3], in
       T->bfs[n++] = nb;
     }
   }
+  if (!bo || nrem == 0 || bo->hops >= BALL_HOPS) return INS_OK;
+  /* One record per peer rank reached. */
+  for (int q = 0; q < sv->n_peers; q++) {
+    int64_t cnt = 0;
+    for (int64_t i = 0; i < nrem; i++) {
+      int64_t ri = ins_seva_remote_index(sv, T->rem[i]);
+      cnt += ri >= 0 && peer_of(sv, ri) == q;
+    }
+    if (cnt == 0) continue;
+    outbox *o = &bo->out[sv->peer_rank[q]];
+    INS_TRY(put_d(&ctx->err, o, p[0]));
+    INS_TRY(put_d(&ctx->err, o, p[1]));
+    INS_TRY(put_d(&ctx->err, o, p[2]));
+    INS_TRY(put_d(&ctx->err, o, reach));
+    INS_TRY(put_d(&ctx->err, o, (double)(bo->hops + 1)));
+    INS_TRY(put_d(&ctx->err, o, (double)cnt));
+    for (int64_t i = 0; i < nrem; i++) {
+      int64_t ri = ins_seva_remote_index(sv, T->rem[i]);
+      if (ri >= 0 && peer_of(sv, ri) == q)
+        INS_TRY(put_d(&ctx->err, o, (double)(ri - sv->peer_first[q])));
+    }
+  }
   return INS_OK;
+}
+
+/* Cache the current velocity near point p (in hex h0): every element whose
+ * bounding box comes within reach of p, reach = max(4 dt |u|max, a quarter
+ * of the element's size), |u|max over the nodes of h0: a particle keeps
+ * inside the cached elements during the next step unless its speed more than
+ * quadruples in one step (from rest: unless it moves more than a quarter
+ * element).  A lookup outside is detected (a miss) and switches to full
+ * copies.  *ok is false when the neighbourhood is too large. */
+static ins_status cache_ball(trace *T, const ins_field *u, const double p[3], int64_t h0,
+                             double dt, bool fixed, ball_out *bo, bool *ok) {
+  const ins_mesh *m = &T->ctx->mesh;
+  int64_t nodes[8];
+  double X[8][3], lo[3], hi[3];
+  if (!ins_loc_hex(m, h0, nodes, X)) return INS_OK;
+  hex_box(X, lo, hi);
+  double size = 0.0, vmax2 = 0.0;
+  for (int d = 0; d < 3; d++) size = hi[d] - lo[d] > size ? hi[d] - lo[d] : size;
+  for (int j = 0; j < 8; j++) {
+    double s2 = 0.0;
+    for (int c = 0; c < 3; c++) {
+      double v = ins_field_nodal_get(u, nodes[j], c);
+      s2 += v * v;
+    }
+    vmax2 = s2 > vmax2 ? s2 : vmax2;
+  }
+  double reach = fmax(0.25 * size, 4.0 * dt * sqrt(vmax2));
+  if (!isfinite(reach)) {
+    *ok = false;
+    return INS_OK;
+  }
+  return ball_search(T, u, p, reach, &h0, 1, false, fixed, bo, ok);
 }
 
 static bool release_pending(const trace *T) {
@@ -1123,15 +1192,17 @@ static bool release_pending(const trace *T) {
   return true;
 }
 
-/* Keep the current velocity near the particles only (one rank: a particle
- * never continues on another rank).  *done is false when the neighbourhoods
- * are too large to be worth it (then nothing is kept). */
+/* Keep the current velocity near the particles (and the seeds while
+ * releases are pending) only; under MPI (bo set) the remote faces the
+ * neighbourhoods reach are recorded for the other side.  *done is false when
+ * the neighbourhoods are too large to be worth it (then nothing is kept). */
 static ins_status keep_velocity_sparse(trace *T, const ins_flowfield *f, const ins_field *u,
-                                       double dt, bool *done) {
+                                       double dt, ball_out *bo, bool *done) {
   ins_context ctx = T->ctx;
   const ins_mesh *m = &ctx->mesh;
   const bool fixed = T->static_mesh || m->coords_static;
   *done = false;
+  if (!ctx->seva.nbr) return INS_OK; /* no face adjacency (no hexes): full copies */
   if (!T->u0_slot) {
     T->u0_slot = ins_malloc((size_t)(m->n_nodes > 0 ? m->n_nodes : 1) * sizeof *T->u0_slot);
     T->stamp = ins_calloc((size_t)(m->n_hex > 0 ? m->n_hex : 1), sizeof *T->stamp);
@@ -1153,7 +1224,7 @@ static ins_status keep_velocity_sparse(trace *T, const ins_flowfield *f, const i
   for (int64_t i = 0; i < T->np && ok; i++) {
     const ins_particle *p = &T->P[i];
     if (p->status != INS_PT_ALIVE || p->h < 0) continue;
-    INS_TRY(cache_ball(T, u, p->x, p->h, dt, fixed, &ok));
+    INS_TRY(cache_ball(T, u, p->x, p->h, dt, fixed, bo, &ok));
   }
   if (ok && release_pending(T)) {
     if (!T->seed_h) {
@@ -1170,7 +1241,7 @@ static ins_status keep_velocity_sparse(trace *T, const ins_flowfield *f, const i
                                       NULL) == INS_WALK_FOUND
                        : ins_loc_find(f->loc, m, f->act, q, &h, xi);
       T->seed_h[i] = found ? h : -1;
-      if (found) INS_TRY(cache_ball(T, u, q, h, dt, fixed, &ok));
+      if (found) INS_TRY(cache_ball(T, u, q, h, dt, fixed, bo, &ok));
     }
   }
   /* Gathering a node costs several cache misses, streaming it a few
@@ -1187,13 +1258,167 @@ static ins_status keep_velocity_sparse(trace *T, const ins_flowfield *f, const i
   return INS_OK;
 }
 
-/* Keep the current velocity as the previous step's: near the particles on
- * one rank (unless configured otherwise or a miss happened), else all of it. */
+/* Continue the neighbourhood searches other ranks sent (rbuf: rc[r] bytes
+ * from rank r at rd[r]) from the elements behind the faces they reached. */
+static ins_status ball_imports(trace *T, const ins_field *u, const char *rbuf, const int *rc,
+                               const int *rd, bool fixed, ball_out *bo, bool *ok) {
+  ins_context ctx = T->ctx;
+  const ins_seva *sv = &ctx->seva;
+  for (int r = 0; r < ctx->size; r++) {
+    int q = -1;
+    for (int k = 0; k < sv->n_peers; k++)
+      if (sv->peer_rank[k] == r) q = k;
+    const int64_t nd = rc[r] / (int64_t)sizeof(double);
+    int64_t at = 0;
+    while (at + 6 <= nd && *ok) {
+      double hd[6];
+      memcpy(hd, rbuf + rd[r] + at * 8, sizeof hd);
+      int64_t cnt = (int64_t)hd[5];
+      if (cnt < 1 || at + 6 + cnt > nd || q < 0)
+        return INS_CTX_ERR(ctx, INS_ERR_INTERNAL, "bad neighbourhood record from rank %d", r);
+      INS_TRY(ins_reserve(&ctx->err, (void **)&T->rem, &T->rem_cap, cnt, sizeof *T->rem));
+      int ns = 0;
+      for (int64_t i = 0; i < cnt; i++) {
+        double v;
+        memcpy(&v, rbuf + rd[r] + (at + 6 + i) * 8, sizeof v);
+        int64_t hint = (int64_t)v;
+        if (hint >= 0 && hint < sv->peer_count[q])
+          T->rem[ns++] = sv->remote_slot[sv->peer_first[q] + hint] / 6;
+      }
+      at += 6 + cnt;
+      /* the seeds are copied out: the search reuses T->rem for its own faces */
+      int64_t seeds[64], *hs = ns <= 64 ? seeds : ins_malloc((size_t)ns * sizeof *hs);
+      if (!hs) return INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory for the previous velocity");
+      memcpy(hs, T->rem, (size_t)ns * sizeof *hs);
+      bo->hops = (int)hd[4];
+      T->n_ball_imports++;
+      ins_status st = ball_search(T, u, hd, hd[3], hs, ns, true, fixed, bo, ok);
+      if (hs != seeds) ins_free(hs);
+      INS_TRY(st);
+    }
+  }
+  return INS_OK;
+}
+
+/* The sparse previous velocity on several ranks: each rank keeps the nodes
+ * near its own particles and seeds, and, in exchange rounds, those near the
+ * particles and seeds of other ranks whose neighbourhoods cross into it
+ * (a particle that arrives during the next step finds its previous velocity
+ * here as it would on one rank).  The rounds end when nothing is in flight
+ * (at most BALL_HOPS + 1).  Sparse only if every rank could: *done is the
+ * same everywhere.  Collective; a local failure is agreed on (full copies). */
+static ins_status keep_velocity_sparse_mpi(trace *T, const ins_flowfield *f, const ins_field *u,
+                                           double dt, bool *done) {
+  ins_context ctx = T->ctx;
+  const int P = ctx->size;
+  const bool fixed = T->static_mesh || ctx->mesh.coords_static;
+  *done = false;
+  outbox *out = ins_calloc((size_t)P, sizeof *out);
+  int *cnt = ins_calloc((size_t)4 * P, sizeof(int));
+  ins_status st = out && cnt ? INS_OK
+                             : INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory for the previous velocity");
+  ball_out bo = {out, 0};
+  bool local = false;
+  if (st == INS_OK) st = keep_velocity_sparse(T, f, u, dt, &bo, &local);
+  bool ok = st == INS_OK && local;
+  char *sbuf = NULL, *rbuf = NULL;
+  int64_t scap = 0, rcap = 0;
+  ins_status mpi = INS_OK;
+  for (int round = 0; round <= BALL_HOPS + 1; round++) {
+    int64_t stot = 0;
+    for (int r = 0; ok && r < P; r++) stot += out[r].len;
+    if (ok && stot > INT_MAX / 2) ok = false;
+    if (ok && ins_reserve(&ctx->err, (void **)&sbuf, &scap, stot + 1, 1) != INS_OK) ok = false;
+    int64_t v[2] = {stot, !ok}, tot[2];
+    if (MPI_Allreduce(v, tot, 2, MPI_INT64_T, MPI_SUM, ctx->comm) != MPI_SUCCESS) {
+      mpi = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Allreduce failed keeping the previous velocity");
+      break;
+    }
+    if (tot[1] > 0) {
+      ok = false;
+      break;
+    }
+    if (tot[0] == 0) break; /* nothing in flight anywhere: every neighbourhood is complete */
+    if (round == BALL_HOPS + 1) { /* cannot happen (hops are bounded): be safe */
+      ok = false;
+      break;
+    }
+    int *sc = cnt, *sd = cnt + P, *rc = cnt + 2 * P, *rd = cnt + 3 * P;
+    stot = 0;
+    for (int r = 0; r < P; r++) {
+      sc[r] = (int)out[r].len;
+      sd[r] = (int)stot;
+      if (out[r].len) memcpy(sbuf + stot, out[r].buf, (size_t)out[r].len);
+      stot += out[r].len;
+      out[r].len = 0;
+    }
+    if (MPI_Alltoall(sc, 1, MPI_INT, rc, 1, MPI_INT, ctx->comm) != MPI_SUCCESS) {
+      mpi = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Alltoall failed keeping the previous velocity");
+      break;
+    }
+    int64_t rtot = 0;
+    for (int r = 0; r < P; r++) {
+      rd[r] = (int)rtot;
+      rtot += rc[r];
+    }
+    int bad = rtot > INT_MAX / 2 || ins_reserve(&ctx->err, (void **)&rbuf, &rcap, rtot + 1, 1) != INS_OK;
+    int anybad = 0;
+    if (MPI_Allreduce(&bad, &anybad, 1, MPI_INT, MPI_MAX, ctx->comm) != MPI_SUCCESS) {
+      mpi = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Allreduce failed keeping the previous velocity");
+      break;
+    }
+    if (anybad) {
+      ok = false;
+      break;
+    }
+    if (MPI_Alltoallv(sbuf, sc, sd, MPI_BYTE, rbuf, rc, rd, MPI_BYTE, ctx->comm) != MPI_SUCCESS) {
+      mpi = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Alltoallv failed keeping the previous velocity");
+      break;
+    }
+    ins_status s2 = ball_imports(T, u, rbuf, rc, rd, fixed, &bo, &ok);
+    if (s2 != INS_OK) {
+      if (st == INS_OK) st = s2;
+      ok = false;
+    }
+    /* a rank that gives up still takes part in the rounds (its partners
+     * learn it at the next reduction) */
+  }
+  if (mpi == INS_OK) {
+    int mine = ok, all = 0;
+    if (MPI_Allreduce(&mine, &all, 1, MPI_INT, MPI_MIN, ctx->comm) != MPI_SUCCESS)
+      mpi = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Allreduce failed keeping the previous velocity");
+    ok = all != 0;
+  }
+  if (out)
+    for (int r = 0; r < P; r++) ins_free(out[r].buf);
+  ins_free(out);
+  ins_free(cnt);
+  ins_free(sbuf);
+  ins_free(rbuf);
+  if (mpi != INS_OK) return mpi;
+  if (ok) {
+    *done = true;
+    return INS_OK;
+  }
+  /* Not sparse this step (on every rank): forget the nodes gathered. */
+  if (local) T->n_sparse_steps--;
+  for (int64_t k = 0; T->u0_slot && k < T->u0_n; k++) T->u0_slot[T->u0_nodes[k]] = -1;
+  T->u0_n = 0;
+  T->u0_sparse = false;
+  return st;
+}
+
+/* Keep the current velocity as the previous step's: near the particles
+ * (unless configured otherwise or a miss happened), else all of it.
+ * Collective under MPI (every rank calls it, the same decision everywhere). */
 static ins_status keep_velocity(trace *T, const ins_flowfield *f, const ins_field *u, double dt) {
   ins_context ctx = T->ctx;
-  if (T->prev_velocity == 0 && ctx->size == 1 && !T->sparse_off && ctx->seva.nbr) {
+  if (T->prev_velocity == 0 && !T->sparse_off && (ctx->size > 1 || ctx->seva.nbr)) {
     bool done = false;
-    INS_TRY(keep_velocity_sparse(T, f, u, dt, &done));
+    if (ctx->size == 1)
+      INS_TRY(keep_velocity_sparse(T, f, u, dt, NULL, &done));
+    else
+      INS_TRY(keep_velocity_sparse_mpi(T, f, u, dt, &done));
     if (done) return INS_OK;
   }
   return keep_velocity_full(T, u);
@@ -1324,7 +1549,19 @@ static ins_status tr_run(ins_context ctx, ins_extract *ex) {
       /* Particles released inside the step move on to t1 with the others. */
     }
     if (!first && dt_max > 0) mpi = advance_all(T, &f, t1, dt_max);
-    if (T->u0_misses > 0) {
+    /* Under MPI the misses and whether every rank can keep the velocity are
+     * agreed on: the sparse copy is collective, and a miss anywhere switches
+     * every rank to full copies. */
+    int64_t misses = T->u0_misses;
+    bool all_can = true;
+    if (ctx->size > 1 && mpi == INS_OK) {
+      int64_t v[2] = {T->u0_misses, !(T->err == INS_OK && u)}, tot[2] = {0, 1};
+      if (MPI_Allreduce(v, tot, 2, MPI_INT64_T, MPI_SUM, ctx->comm) != MPI_SUCCESS)
+        mpi = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Allreduce failed after moving particles");
+      misses = tot[0];
+      all_can = tot[1] == 0;
+    }
+    if (misses > 0) {
       /* Some particle reached beyond the neighbourhood kept last step: those
        * lookups used the current velocity.  Keep everything from now on. */
       T->n_u0_misses += T->u0_misses;
@@ -1333,10 +1570,13 @@ static ins_status tr_run(ins_context ctx, ins_extract *ex) {
                 "insitu: warning: particles '%s': %lld velocity lookups at step %lld fell "
                 "outside the previous step's velocity kept near the particles (the current "
                 "velocity stood in); keeping the whole previous velocity from now on\n",
-                ex->name, (long long)T->u0_misses, (long long)ctx->step);
+                ex->name, (long long)misses, (long long)ctx->step);
       T->sparse_off = true;
     }
-    if (T->err == INS_OK && u) T->err = keep_velocity(T, &f, u, first ? 0.0 : t1 - f.t0);
+    if (T->err == INS_OK && u)
+      T->err = ctx->size > 1 && (!all_can || mpi != INS_OK)
+                   ? keep_velocity_full(T, u)
+                   : keep_velocity(T, &f, u, first ? 0.0 : t1 - f.t0);
     T->t0 = t1;
     T->have_u0 = T->err == INS_OK;
   } else if (ctx->step % T->out_every == 0) {
@@ -1379,6 +1619,7 @@ static void tr_destroy(ins_extract *ex) {
   ins_free(T->u0_nodes);
   ins_free(T->stamp);
   ins_free(T->bfs);
+  ins_free(T->rem);
   ins_free(T->seed_h);
   ins_hexcache_free(&T->hc);
   for (int i = 0; i < T->nhcs; i++) ins_hexcache_free(&T->hcs[i]);
@@ -1389,9 +1630,9 @@ static void tr_destroy(ins_extract *ex) {
   ex->priv = NULL;
 }
 
-void ins_trace_counters(const ins_extract *ex, int64_t out[6]) {
+void ins_trace_counters(const ins_extract *ex, int64_t out[INS_TRACE_NCOUNTERS]) {
   const trace *T = ex->priv;
-  for (int i = 0; i < 6; i++) out[i] = 0;
+  for (int i = 0; i < INS_TRACE_NCOUNTERS; i++) out[i] = 0;
   if (!T) return;
   out[0] = T->n_sparse_steps;
   out[1] = T->n_full_steps;
@@ -1399,6 +1640,7 @@ void ins_trace_counters(const ins_extract *ex, int64_t out[6]) {
   out[3] = T->u0_sparse ? T->u0_n : 0;
   out[4] = T->loc.n_refreshes;
   out[5] = T->loc.n_builds;
+  out[6] = T->n_ball_imports;
 }
 
 const ins_extract_ops ins_extract_particles_ops = {

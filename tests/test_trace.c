@@ -433,7 +433,7 @@ static void test_sparse_previous_velocity(void **state) {
   part_make(&a, MPI_COMM_SELF, 0, 1, full_cfg);
   part_run(&a, 40);
   collect(a.ctx, MPI_COMM_SELF, "rake", &ref);
-  int64_t c[6];
+  int64_t c[INS_TRACE_NCOUNTERS];
   ins_trace_counters(find_extract(a.ctx, "rake"), c);
   assert_int_equal(c[0], 0);
   assert_int_equal(c[1], 41);
@@ -469,6 +469,81 @@ static void test_sparse_previous_velocity(void **state) {
   free(ref.d);
 }
 
+/* Under MPI the previous velocity is kept near the particles too: each rank
+ * keeps the nodes within reach of its own particles and seeds and, through
+ * the exchange of the neighbourhoods that cross a partition face, of those
+ * of the other ranks, so a particle that crosses finds its previous velocity
+ * on the far side.  At 1, 2 and 4 ranks the traces are bit for bit those of
+ * full copies, every step is sparse on every rank, nothing is missed, and far
+ * fewer nodes are kept than the ranks hold (printed: the memory saved).
+ * Without the exchange the particles that cross would miss (counted) and
+ * the traces would differ. */
+static void test_sparse_ranks(void **state) {
+  (void)state;
+  static const char *full_cfg = "  rake:\n"
+                                "    type: particles\n"
+                                "    seeds: {line: {from: [0.2, 0.3, 0.2], to: [0.2, 1.2, 0.6], "
+                                "count: 7}}\n"
+                                "    release_every: 1.0\n"
+                                "    substeps: 3\n"
+                                "    time_lines: true\n"
+                                "    previous_velocity: full\n"
+                                "    fields: [pressure]\n";
+  static const char *sparse_cfg = "  rake:\n"
+                                  "    type: particles\n"
+                                  "    seeds: {line: {from: [0.2, 0.3, 0.2], to: [0.2, 1.2, 0.6], "
+                                  "count: 7}}\n"
+                                  "    release_every: 1.0\n"
+                                  "    substeps: 3\n"
+                                  "    time_lines: true\n"
+                                  "    previous_velocity: sparse\n"
+                                  "    fields: [pressure]\n";
+  traces ref = {0}, sp = {0};
+  int64_t c[INS_TRACE_NCOUNTERS];
+  part a;
+  part_make(&a, MPI_COMM_WORLD, g_rank, g_size, full_cfg);
+  part_run(&a, 40);
+  collect(a.ctx, MPI_COMM_WORLD, "rake", &ref);
+  ins_trace_counters(find_extract(a.ctx, "rake"), c);
+  assert_int_equal(c[0], 0);
+  assert_int_equal(c[1], 41);
+  part_free(&a);
+  for (int fixed = 0; fixed < 2; fixed++) {
+    part b;
+    part_make(&b, MPI_COMM_WORLD, g_rank, g_size, sparse_cfg);
+    if (fixed) assert_int_equal(ins_mesh_set_coords_static(b.ctx, 1), INS_OK);
+    part_run(&b, 40);
+    collect(b.ctx, MPI_COMM_WORLD, "rake", &sp);
+    ins_trace_counters(find_extract(b.ctx, "rake"), c);
+    int64_t mine[4] = {c[2], c[3], b.b.n_nodes, c[6]}, tot[4];
+    MPI_Allreduce(mine, tot, 4, MPI_INT64_T, MPI_SUM, MPI_COMM_WORLD);
+    if (g_rank == 0)
+      print_message("%d ranks (mesh %s): nodes kept %lld of %lld (%.1f%%), %lld neighbourhoods "
+                    "continued across partitions, %lld misses\n",
+                    g_size, fixed ? "static" : "may move", (long long)tot[1], (long long)tot[2],
+                    100.0 * (double)tot[1] / (double)tot[2], (long long)tot[3], (long long)tot[0]);
+    assert_int_equal(c[0], 41); /* every step sparse on every rank */
+    assert_int_equal(c[1], 0);
+    assert_int_equal(tot[0], 0); /* no lookup fell outside the kept nodes anywhere */
+    assert_true(tot[1] > 0 && tot[1] < tot[2]); /* a small mesh: about half of it is in reach */
+    if (g_size > 1) assert_true(tot[3] > 0); /* the exchange was needed */
+    part_free(&b);
+    if (g_rank == 0) {
+      assert_int_equal(ref.lines, 28);
+      assert_int_equal(sp.n, ref.n);
+      assert_int_equal(sp.lines, ref.lines);
+      assert_int_equal(sp.time_lines, ref.time_lines);
+      double dmax = 0;
+      for (int64_t k = 0; k < ref.n; k++) dmax = fmax(dmax, fabs(sp.d[k] - ref.d[k]));
+      if (!(dmax <= 0))
+        fail_msg("sparse previous velocity changes the traces by %g at %d ranks", dmax, g_size);
+    }
+    free(sp.d);
+    sp.d = NULL;
+  }
+  free(ref.d);
+}
+
 /* A particle that outruns the kept neighbourhood is detected, and the
  * extract keeps the full previous velocity from then on.  At rest for two
  * steps (the neighbourhood kept is a quarter element around the seed), then
@@ -491,7 +566,7 @@ static void test_sparse_miss_detected(void **state) {
       s.p[i] = 0.0;
     }
     assert_int_equal(ins_execute(s.ctx, k, t), INS_OK);
-    int64_t c[6];
+    int64_t c[INS_TRACE_NCOUNTERS];
     ins_trace_counters(find_extract(s.ctx, "fast"), c);
     if (k < 2) {
       assert_int_equal(c[0], k + 1); /* kept near the particle */
@@ -690,6 +765,7 @@ int main(int argc, char **argv) {
   const struct CMUnitTest extract[] = {
       cmocka_unit_test(test_ranks_identical),
       cmocka_unit_test(test_sparse_previous_velocity),
+      cmocka_unit_test(test_sparse_ranks),
       cmocka_unit_test(test_sparse_miss_detected),
       cmocka_unit_test(test_vgrid_seams),
       cmocka_unit_test(test_config_errors),
