@@ -146,8 +146,9 @@ void mock_adaptor_summary(mock_adaptor *ad, FILE *out) {
   if (n > 0) MPI_Reduce(ad->step_seconds, slow, (int)n, MPI_DOUBLE, MPI_MAX, 0, ad->comm);
   int64_t loc[3] = {s.bytes_written, s.raw_state_bytes, s.output_steps}, sum[3] = {0, 0, 0};
   MPI_Reduce(loc, sum, 3, MPI_INT64_T, MPI_SUM, 0, ad->comm);
-  double lsec[3] = {s.seconds_total, s.seconds_setup, s.seconds_activity}, msec[3] = {0, 0, 0};
-  MPI_Reduce(lsec, msec, 3, MPI_DOUBLE, MPI_MAX, 0, ad->comm);
+  double lsec[4] = {s.seconds_total, s.seconds_setup, s.seconds_activity, s.seconds_background},
+         msec[4] = {0, 0, 0, 0};
+  MPI_Reduce(lsec, msec, 4, MPI_DOUBLE, MPI_MAX, 0, ad->comm);
 
   if (ad->rank == 0) {
     double mean = 0.0, max = 0.0, rest = 0.0;
@@ -164,6 +165,11 @@ void mock_adaptor_summary(mock_adaptor *ad, FILE *out) {
             n > 1 ? rest / (double)(n - 1) : 0.0);
     fprintf(out, "  library total %.6f s, setup %.6f s, activity updates %.6f s (max over ranks)\n",
             msec[0], msec[1], msec[2]);
+    if (msec[3] > 0)
+      fprintf(out,
+              "  output thread (output.overlap): %.6f s in all, %.6f s per step beside the solver "
+              "(max over ranks; not in the figures above)\n",
+              msec[3], ad->n_steps > 0 ? msec[3] / (double)ad->n_steps : 0.0);
   }
   free(slow);
 
