@@ -32,6 +32,9 @@
 #include <math.h>
 #include <pthread.h>
 #include <stdlib.h>
+#ifdef __SSE2__
+#include <emmintrin.h>
+#endif
 #ifdef _OPENMP
 #include <omp.h>
 #define OMP(x) _Pragma(#x)
@@ -195,7 +198,7 @@ static double centre_det(const double x[8][3]) {
 static bool solve3(const double J[3][3], double det, const double b[3], double g[3]) {
   double s = 0;
   for (int r = 0; r < 3; r++)
-    for (int c = 0; c < 3; c++) s = fmax(s, fabs(J[r][c]));
+    for (int c = 0; c < 3; c++) s = fabs(J[r][c]) > s ? fabs(J[r][c]) : s; /* fmax, inline */
   if (!(fabs(det) > 1e-12 * s * s * s)) return false;
   for (int c = 0; c < 3; c++) {
     double M[3][3];
@@ -640,7 +643,7 @@ static ins_status cut_hex_table(pass *ps, const topo *tp, const int64_t nd[8], c
     double det = J[0][0] * c00 + J[0][1] * c01 + J[0][2] * c02;
     double sc = 0;
     for (int r = 0; r < 3; r++)
-      for (int c = 0; c < 3; c++) sc = fmax(sc, fabs(J[r][c]));
+      for (int c = 0; c < 3; c++) sc = fabs(J[r][c]) > sc ? fabs(J[r][c]) : sc; /* fmax, inline */
     if (!(fabs(det) > 1e-12 * sc * sc * sc)) continue;
     /* g = J^-1 gxi by the adjugate */
     double c10 = J[0][2] * J[2][1] - J[0][1] * J[2][2], c11 = J[0][0] * J[2][2] - J[0][2] * J[2][0],
@@ -941,6 +944,28 @@ static inline double plane_dist(const double *pl, double x, double y, double z) 
   return (x - pl[0]) * pl[3] + (y - pl[1]) * pl[4] + (z - pl[2]) * pl[5];
 }
 
+/* 64 values into bits (d >= 0); *bad set when one is not finite. */
+static inline uint64_t pack_bits(const double *d, int n, int *bad) {
+  uint64_t v = 0;
+#ifdef __SSE2__
+  if (n == 64) {
+    __m128d z = _mm_setzero_pd(), acc = _mm_setzero_pd();
+    for (int i = 0; i < 64; i += 2) {
+      __m128d x = _mm_loadu_pd(d + i), t = _mm_sub_pd(x, x); /* NaN unless finite */
+      v |= (uint64_t)_mm_movemask_pd(_mm_cmpge_pd(x, z)) << i;
+      acc = _mm_or_pd(acc, _mm_cmpunord_pd(t, t));
+    }
+    *bad |= _mm_movemask_pd(acc) != 0;
+    return v;
+  }
+#endif
+  for (int i = 0; i < n; i++) {
+    v |= (uint64_t)(d[i] >= 0) << i;
+    *bad |= !isfinite(d[i]);
+  }
+  return v;
+}
+
 /* One level straight into bits (value >= level, or the plane's distance >= 0
  * from the coordinates when pl is set); false when a value is not finite
  * (the bits are then not usable: the caller classifies into bytes). */
@@ -951,26 +976,37 @@ static bool classify_bits(const ins_mesh *m, const ins_view *sv, double lev, con
   int bad = 0;
   bool fast = pl ? m->x.type == INS_FLOAT64 && m->y.type == INS_FLOAT64 && m->z.type == INS_FLOAT64
                  : sv->type == INS_FLOAT64;
+  int mode = pl ? (fast ? 0 : 1) : (fast ? 2 : 3);
   OMP(omp parallel for num_threads(threads) schedule(static) reduction(| : bad))
   for (int64_t w = 0; w < nw; w++) {
-    uint64_t v = 0;
-    int64_t i0 = 64 * w, i1 = i0 + 64 < nn ? i0 + 64 : nn;
-    for (int64_t i = i0; i < i1; i++) {
-      double d;
-      if (pl && fast)
-        d = plane_dist(pl, *(const double *)((const char *)m->x.data + i * m->x.stride),
-                       *(const double *)((const char *)m->y.data + i * m->y.stride),
-                       *(const double *)((const char *)m->z.data + i * m->z.stride));
-      else if (pl)
-        d = plane_dist(pl, ins_view_get(&m->x, i), ins_view_get(&m->y, i), ins_view_get(&m->z, i));
-      else if (fast)
-        d = *(const double *)((const char *)sv->data + i * sv->stride) - lev;
-      else
-        d = ins_view_get(sv, i) - lev;
-      v |= (uint64_t)(d >= 0) << (i - i0);
-      bad |= !isfinite(d);
+    double d[64];
+    int64_t i0 = 64 * w;
+    int n = i0 + 64 < nn ? 64 : (int)(nn - i0);
+    switch (mode) {
+    case 0: {
+      const char *xp = (const char *)m->x.data + i0 * m->x.stride,
+                 *yp = (const char *)m->y.data + i0 * m->y.stride,
+                 *zp = (const char *)m->z.data + i0 * m->z.stride;
+      for (int i = 0; i < n; i++)
+        d[i] = plane_dist(pl, *(const double *)(xp + i * m->x.stride),
+                          *(const double *)(yp + i * m->y.stride),
+                          *(const double *)(zp + i * m->z.stride));
+      break;
     }
-    bits[w] = v;
+    case 1:
+      for (int i = 0; i < n; i++)
+        d[i] = plane_dist(pl, ins_view_get(&m->x, i0 + i), ins_view_get(&m->y, i0 + i),
+                          ins_view_get(&m->z, i0 + i));
+      break;
+    case 2: {
+      const char *vp = (const char *)sv->data + i0 * sv->stride;
+      for (int i = 0; i < n; i++) d[i] = *(const double *)(vp + i * sv->stride) - lev;
+      break;
+    }
+    default:
+      for (int i = 0; i < n; i++) d[i] = ins_view_get(sv, i0 + i) - lev;
+    }
+    bits[w] = pack_bits(d, n, &bad);
   }
   return !bad;
 }
@@ -1016,16 +1052,19 @@ static ins_status scan(ins_err *e, ins_iso *iso, int slot, const ins_block *b, i
     h->elem = k;
     h->block = bi;
     h->cross = cross;
-    for (int j = 0; j < 8; j++) h->nd[j] = (uint32_t)nd[j];
+    for (int j = 0; j < 8; j++) {
+      h->nd[j] = (uint32_t)nd[j];
+      h->sg[j] = bits ? (uint8_t)((bits[nd[j] >> 6] >> (nd[j] & 63)) & 1) : sign[nd[j]];
+    }
   }
   return INS_OK;
 }
 
 /* The hexes of chunk c of the index whose corner signs differ, in slot order,
  * appended to hit list c.  A cluster whose distinct nodes all have the same
- * signs is skipped whole. */
-static ins_status scan_idx(ins_err *e, ins_iso *iso, int c, const ins_mesh *m,
-                           const ins_hexidx *ix, const uint8_t *hex_act, const uint64_t *bits) {
+ * signs is skipped whole.  The hex activity is left to the cut. */
+static ins_status scan_idx(ins_err *e, ins_iso *iso, int c, const ins_hexidx *ix,
+                           const uint64_t *bits) {
   const uint8_t *sign = iso->sign;
   for (int64_t q = ix->chunk[c]; q < ix->chunk[c + 1]; q++) {
     const uint32_t *nl = ix->node + ix->clu_node[q];
@@ -1049,7 +1088,6 @@ static ins_status scan_idx(ins_err *e, ins_iso *iso, int c, const ins_mesh *m,
     }
     if (!(an ^ orr)) continue; /* one side of every level (or every node not finite) */
     int bi = ix->clu_block[q];
-    const ins_block *b = &m->blocks[bi];
     for (int64_t sl = ix->clu_slot[q]; sl < ix->clu_slot[q + 1]; sl++) {
       const uint8_t *l = ix->lnd + 8 * sl;
       uint8_t a2 = 0xff, o2 = 0;
@@ -1059,8 +1097,7 @@ static ins_status scan_idx(ins_err *e, ins_iso *iso, int c, const ins_mesh *m,
       }
       uint8_t cross = (uint8_t)(a2 ^ o2);
       if (!cross || (o2 & 0x80)) continue;
-      int64_t k = ix->elem[sl]; /* the activity last: a random read per crossed hex */
-      if (hex_act && !hex_act[b->first + k]) continue;
+      int64_t k = ix->elem[sl]; /* the hex activity is checked by the cut (prefetched) */
       if (iso->nhit[c] == iso->hit_cap[c])
         INS_TRY(ins_reserve(e, (void **)&iso->hit[c], &iso->hit_cap[c], iso->nhit[c] + 1,
                             sizeof **iso->hit));
@@ -1068,7 +1105,10 @@ static ins_status scan_idx(ins_err *e, ins_iso *iso, int c, const ins_mesh *m,
       h->elem = k;
       h->block = bi;
       h->cross = cross;
-      for (int j = 0; j < 8; j++) h->nd[j] = nl[l[j]];
+      for (int j = 0; j < 8; j++) {
+        h->nd[j] = nl[l[j]];
+        h->sg[j] = ls[l[j]];
+      }
     }
   }
   return INS_OK;
@@ -1089,6 +1129,8 @@ typedef struct cutjob {
   const uint64_t *bits; /* one level: the signs as bits (then sign is not read) */
   const double *grad;   /* ins_iso.grad */
   const double *plane;  /* ins_iso.plane: values from the coordinates */
+  const uint8_t *act;   /* hex activity still to check (the index's scan leaves it to the
+                           cut, which prefetches it: a random read per crossed hex) */
 } cutjob;
 
 /* Cut the hexes of one hit list into the vertices/triangles of ps->iso. */
@@ -1098,6 +1140,10 @@ static ins_status cut_hits(pass *ps, const cutjob *j, const ins_iso_hit *hits, i
   for (int64_t q = 0; q < nhit; q++) {
     const ins_iso_hit *hit = &hits[q];
     int64_t nd[8];
+    if (j->act) {
+      if (q + 8 < nhit) __builtin_prefetch(&j->act[m->blocks[hits[q + 8].block].first + hits[q + 8].elem]);
+      if (!j->act[m->blocks[hit->block].first + hit->elem]) continue;
+    }
     if (q + 8 < nhit) { /* the corners of a later hex: random nodes, far apart */
       const uint32_t *pn = hits[q + 8].nd;
       for (int k = 0; k < 8; k++) {
@@ -1122,7 +1168,7 @@ static ins_status cut_hits(pass *ps, const cutjob *j, const ins_iso_hit *hits, i
     bool distinct = topo_ok;
     for (int p = 0; p < 8 && distinct; p++)
       for (int q = p + 1; q < 8; q++) distinct = distinct && nd[p] != nd[q];
-    double a[8][4];
+    double a[8][4] = {{0}}; /* set below for distinct nodes (zeroed: -Wmaybe-uninitialized) */
     bool flip = false;
     if (distinct) {
       monomials((const double(*)[3])x, val, a);
@@ -1138,8 +1184,7 @@ static ins_status cut_hits(pass *ps, const cutjob *j, const ins_iso_hit *hits, i
       int sg[8], cs = 0;
       for (int k = 0; k < 8; k++) {
         d[k] = val[k] - j->lev[l];
-        sg[k] = j->bits ? (int)((j->bits[nd[k] >> 6] >> (nd[k] & 63)) & 1)
-                        : (j->sign[nd[k]] >> l) & 1;
+        sg[k] = (hit->sg[k] >> l) & 1;
         cs |= sg[k] << k;
       }
       if (!distinct) {
@@ -1258,7 +1303,7 @@ ins_status ins_iso_levels(ins_err *e, ins_iso *iso, const ins_mesh *m, const ins
       int nch = ix->nchunk;
       cutjob job = {m,   NULL,     0,   scalar,    lev + l0, nl,   tag0 + l0,
                     xyz, xyz_user, &hc, iso->sign, bits,     plane ? plane + 3 : iso->grad,
-                    plane};
+                    plane, hex_act};
       if (!iso->loc) {
         iso->loc = ins_calloc(INS_ISO_MAX_THREADS, sizeof *iso->loc);
         INS_CHECK(e, iso->loc, INS_ERR_NOMEM, "isosurface: out of memory");
@@ -1266,7 +1311,7 @@ ins_status ins_iso_levels(ins_err *e, ins_iso *iso, const ins_mesh *m, const ins
       OMP(omp parallel for num_threads(nth) schedule(dynamic, 1))
       for (int c = 0; c < nch; c++) {
         iso->nhit[c] = 0;
-        st[c] = scan_idx(&te[c], iso, c, m, ix, hex_act, bits);
+        st[c] = scan_idx(&te[c], iso, c, ix, bits);
         if (st[c] != INS_OK) continue;
         ins_iso *loc = &iso->loc[c];
         ins_iso_reset(loc);
@@ -1296,7 +1341,7 @@ ins_status ins_iso_levels(ins_err *e, ins_iso *iso, const ins_mesh *m, const ins
       int nc = b->n < 4096 ? 1 : nth;
       cutjob job = {m,   b,        bi,  scalar,    lev + l0, nl,   tag0 + l0,
                     xyz, xyz_user, &hc, iso->sign, bits,     plane ? plane + 3 : iso->grad,
-                    plane};
+                    plane, NULL};
       OMP(omp parallel for num_threads(nc) schedule(static, 1))
       for (int c = 0; c < nc; c++) {
         iso->nhit[c] = 0;

@@ -55,6 +55,7 @@ typedef struct ins_iso_hit {
   int32_t block;
   int32_t cross; /* bit j: level j of the pass */
   uint32_t nd[8]; /* its local nodes (the cut does not read the connectivity again) */
+  uint8_t sg[8];  /* their sign bits (bit j: level j of the pass) */
 } ins_iso_hit;
 
 #define INS_ISO_MAX_THREADS 64
