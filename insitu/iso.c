@@ -78,6 +78,12 @@ void ins_iso_free(ins_iso *iso) {
   memset(iso, 0, sizeof *iso);
 }
 
+/* Threads for the per-vertex and per-triangle loops after a cut: those of
+ * the last ins_iso_levels, one for small outputs. */
+static int out_threads(const ins_iso *iso, int64_t n) {
+  return n < 8192 || iso->threads < 1 ? 1 : iso->threads;
+}
+
 static inline uint64_t hash3(int64_t a, int64_t b, int32_t tag) {
   uint64_t k = (uint64_t)a * 0x9E3779B97F4A7C15ull ^ (uint64_t)b ^ ((uint64_t)(uint32_t)tag << 40);
   k ^= k >> 30; /* splitmix64 finaliser */
@@ -280,6 +286,42 @@ static ins_status triangulate(pass *ps, const int64_t *loop, const int *lmask, i
   return INS_OK;
 }
 
+/* Step 2 of the construction, shared by cut_hex and the case table: the
+ * oriented segments joining the crossings of each face, from[i] -> to[i]
+ * between the vertices eid[k] of the crossed hex edges k (s: corner signs).  A
+ * face with four crossings is joined as its centre's side says (bit f of
+ * pos).  Returns the number of segments (at most 24). */
+static int face_segments(const hexcut *hc, const int s[8], const int64_t eid[12], int pos,
+                         int64_t from[24], int64_t to[24]) {
+  int ns = 0;
+  for (int f = 0; f < 6; f++) {
+    const int *c = ins_hex_face[f];
+    int64_t xv[4];
+    int start[4], nx = 0;
+    for (int k = 0; k < 4; k++) {
+      int a = c[k], b = c[(k + 1) & 3];
+      if (s[a] == s[b]) continue;
+      xv[nx] = eid[hc->face_edge[f][k]];
+      start[nx] = s[a];
+      nx++;
+    }
+    if (nx == 2) {
+      from[ns] = start[0] ? xv[0] : xv[1];
+      to[ns] = start[0] ? xv[1] : xv[0];
+      ns++;
+    } else if (nx == 4) {
+      bool p = (pos >> f) & 1;
+      for (int i = 0; i < 4; i++) {
+        if (!start[i]) continue;
+        from[ns] = xv[i];
+        to[ns] = xv[p ? (i + 1) & 3 : (i + 3) & 3];
+        ns++;
+      }
+    }
+  }
+  return ns;
+}
+
 /* Cut one hex at one level.  nd: local node indices; d: value - level at the
  * 8 corners; s: sign bits (1 = d >= 0, from the shared classification). */
 static ins_status cut_hex(pass *ps, const hexcut *hc, const int64_t nd[8], const double d[8],
@@ -340,33 +382,13 @@ static ins_status cut_hex(pass *ps, const hexcut *hc, const int64_t nd[8], const
   /* Orientation of the hex: an inverted (mirrored) hex reverses its loops. */
   bool flip = centre_det(x) < 0;
 
-  int64_t from[24], to[24];
-  int ns = 0;
+  int pos = 0; /* the side of each face's centre (used for faces with four crossings) */
   for (int f = 0; f < 6; f++) {
     const int *c = ins_hex_face[f];
-    int64_t xv[4];
-    int start[4], nx = 0;
-    for (int k = 0; k < 4; k++) {
-      int a = c[k], b = c[(k + 1) & 3];
-      if (s[a] == s[b]) continue;
-      xv[nx] = eid[hc->face_edge[f][k]];
-      start[nx] = s[a];
-      nx++;
-    }
-    if (nx == 2) {
-      from[ns] = start[0] ? xv[0] : xv[1];
-      to[ns] = start[0] ? xv[1] : xv[0];
-      ns++;
-    } else if (nx == 4) {
-      bool pos = (d[c[0]] + d[c[2]]) + (d[c[1]] + d[c[3]]) >= 0;
-      for (int i = 0; i < 4; i++) {
-        if (!start[i]) continue;
-        from[ns] = xv[i];
-        to[ns] = xv[pos ? (i + 1) & 3 : (i + 3) & 3];
-        ns++;
-      }
-    }
+    pos |= ((d[c[0]] + d[c[2]]) + (d[c[1]] + d[c[3]]) >= 0) << f;
   }
+  int64_t from[24], to[24];
+  int ns = face_segments(hc, s, eid, pos, from, to);
   /* Faces each vertex lies on (a repeated edge of a degenerate hex: the union). */
   int64_t mid[12];
   int mmask[12], nm = 0;
@@ -457,38 +479,16 @@ static bool topo_make(const hexcut *hc, int cs, int pos, bool flip, topo *tp) {
     eid[k] = s[hex_edge[k][0]] != s[hex_edge[k][1]] ? k : -1;
     if (eid[k] >= 0) tp->emask |= (uint16_t)(1u << k);
   }
-  int from[24], to[24], ns = 0;
-  for (int f = 0; f < 6; f++) {
-    const int *c = ins_hex_face[f];
-    int xv[4], start[4], nx = 0;
-    for (int k = 0; k < 4; k++) {
-      int a = c[k], b = c[(k + 1) & 3];
-      if (s[a] == s[b]) continue;
-      xv[nx] = eid[hc->face_edge[f][k]];
-      start[nx] = s[a];
-      nx++;
-    }
-    if (nx == 2) {
-      from[ns] = start[0] ? xv[0] : xv[1];
-      to[ns] = start[0] ? xv[1] : xv[0];
-      ns++;
-    } else if (nx == 4) {
-      bool p = (pos >> f) & 1;
-      for (int i = 0; i < 4; i++) {
-        if (!start[i]) continue;
-        from[ns] = xv[i];
-        to[ns] = xv[p ? (i + 1) & 3 : (i + 3) & 3];
-        ns++;
-      }
-    }
-  }
+  int64_t eid64[12], from[24], to[24];
+  for (int k = 0; k < 12; k++) eid64[k] = eid[k];
+  int ns = face_segments(hc, s, eid64, pos, from, to); /* the same step as cut_hex's */
   bool used[24] = {false};
   for (int i = 0; i < ns; i++) {
     if (used[i]) continue;
     int loop[24], lmask[24], nl = 0;
-    loop[nl++] = from[i];
+    loop[nl++] = (int)from[i];
     used[i] = true;
-    int cur = to[i];
+    int cur = (int)to[i];
     bool closed = false;
     while (nl < 24) {
       if (cur == loop[0]) {
@@ -504,7 +504,7 @@ static bool topo_make(const hexcut *hc, int cs, int pos, bool flip, topo *tp) {
       if (j < 0) break;
       used[j] = true;
       loop[nl++] = cur;
-      cur = to[j];
+      cur = (int)to[j];
     }
     if (!closed || nl < 3) return false; /* cannot happen with distinct nodes */
     if (flip)
@@ -1266,6 +1266,7 @@ ins_status ins_iso_levels(ins_err *e, ins_iso *iso, const ins_mesh *m, const ins
 #endif
   if (nth > INS_ISO_MAX_THREADS) nth = INS_ISO_MAX_THREADS;
   if (nth < 1) nth = 1;
+  iso->threads = nth;
   if (nth > 1 && !iso->loc) {
     iso->loc = ins_calloc(INS_ISO_MAX_THREADS, sizeof *iso->loc);
     INS_CHECK(e, iso->loc, INS_ERR_NOMEM, "isosurface: out of memory");
@@ -1363,6 +1364,7 @@ ins_status ins_iso_levels(ins_err *e, ins_iso *iso, const ins_mesh *m, const ins
       else
         for (int c = 0; c < nc; c++) INS_TRY(merge_local(&ps, &iso->loc[c]));
     }
+    OMP(omp parallel for num_threads(out_threads(iso, iso->nv - ps.first)) schedule(static))
     for (int64_t i = ps.first; i < iso->nv; i++) memcpy(iso->v[i].g, &iso->gacc[3 * i], 3 * sizeof(double));
   }
   return INS_OK;
@@ -1406,6 +1408,8 @@ static void vert_grad(const ins_iso *iso, int64_t i, double g[3]) {
 
 void ins_iso_normals(const ins_iso *iso, float *nrm) {
   bool any_zero = false;
+  (void)out_threads;
+  OMP(omp parallel for num_threads(out_threads(iso, iso->nv)) schedule(static) reduction(|| : any_zero))
   for (int64_t i = 0; i < iso->nv; i++) {
     double g[3];
     vert_grad(iso, i, g);
@@ -1446,14 +1450,23 @@ void ins_iso_normals(const ins_iso *iso, float *nrm) {
 
 void ins_iso_interp(const ins_iso *iso, const ins_field *f, float *out) {
   int nc = f->ncomp;
+  /* edge vertices in parallel, then the centroids (their loops' vertices come first) */
+  OMP(omp parallel for num_threads(out_threads(iso, iso->nv)) schedule(static))
   for (int64_t i = 0; i < iso->nv; i++) {
     const ins_iso_vert *v = &iso->v[i];
     float *o = out + (int64_t)nc * i;
-    if (v->a >= 0) {
+    if (v->a >= 0)
       for (int c = 0; c < nc; c++) {
         double fa = ins_field_nodal_get(f, v->a, c), fb = ins_field_nodal_get(f, v->b, c);
         o[c] = (float)(fa + v->t * (fb - fa));
       }
+  }
+  if (iso->ncen == 0) return;
+  for (int64_t i = 0; i < iso->nv; i++) {
+    const ins_iso_vert *v = &iso->v[i];
+    float *o = out + (int64_t)nc * i;
+    if (v->a >= 0) {
+      continue;
     } else {
       const int64_t *cl = iso->cen + v->b;
       for (int c = 0; c < nc; c++) {
@@ -1467,14 +1480,19 @@ void ins_iso_interp(const ins_iso *iso, const ins_field *f, float *out) {
 
 ins_status ins_iso_to_polydata(ins_err *e, const ins_iso *iso, ins_polydata *pd) {
   INS_TRY(ins_pd_reserve_points(e, pd, iso->nv));
+  OMP(omp parallel for num_threads(out_threads(iso, iso->nv)) schedule(static))
   for (int64_t i = 0; i < iso->nv; i++) memcpy(pd->pts + 3 * i, iso->v[i].p, 3 * sizeof(double));
   pd->npts = iso->nv;
   INS_TRY(ins_reserve(e, (void **)&pd->poly_off, &pd->poly_off_cap, iso->nt + 1,
                       sizeof *pd->poly_off));
   INS_TRY(ins_reserve(e, (void **)&pd->poly_conn, &pd->poly_conn_cap, 3 * iso->nt,
                       sizeof *pd->poly_conn));
-  for (int64_t t = 0; t <= iso->nt; t++) pd->poly_off[t] = 3 * t;
-  for (int64_t t = 0; t < iso->nt; t++) memcpy(pd->poly_conn + 3 * t, iso->t[t].v, 3 * sizeof(int64_t));
+  OMP(omp parallel for num_threads(out_threads(iso, iso->nt)) schedule(static))
+  for (int64_t t = 0; t < iso->nt; t++) {
+    pd->poly_off[t] = 3 * t;
+    memcpy(pd->poly_conn + 3 * t, iso->t[t].v, 3 * sizeof(int64_t));
+  }
+  pd->poly_off[iso->nt] = 3 * iso->nt;
   pd->npolys = iso->nt;
   float *nrm;
   INS_TRY(ins_pd_point_array(e, pd, "Normals", 3, INS_FLOAT32, iso->nv, (void **)&nrm));
@@ -1816,6 +1834,7 @@ static ins_status iso_fill(ins_context ctx, ins_extract *ex, const ins_iso *iso)
   int64_t *gid;
   INS_TRY(ins_pd_cell_array(e, pd, "material", 1, INS_INT32, iso->nt, (void **)&mat));
   INS_TRY(ins_pd_cell_array(e, pd, "element_id", 1, INS_INT64, iso->nt, (void **)&gid));
+  OMP(omp parallel for num_threads(out_threads(iso, iso->nt)) schedule(static))
   for (int64_t t = 0; t < iso->nt; t++) {
     const ins_block *b = &ctx->mesh.blocks[iso->t[t].block];
     mat[t] = ins_block_material(b, iso->t[t].elem);

@@ -126,6 +126,8 @@ typedef struct ins_iso {
   int64_t map_cap;
   const double *grad;  /* set by the caller when the scalar's gradient is this constant
                           vector (a plane's signed distance): used as is, not computed */
+  int threads;           /* of the last ins_iso_levels: also used by ins_iso_normals,
+                            ins_iso_interp and ins_iso_to_polydata */
   const ins_hexidx *idx; /* set by the caller: the mesh's hex index (NULL: scan the
                             connectivity views) */
   const double *plane; /* set by the caller: one level of the signed distance
