@@ -714,7 +714,11 @@ ins_walk_result ins_loc_walk_cached(ins_locator *L, ins_hexcache *hc, const ins_
       it = ins_hex8_inverse(X, p, q, INS_LOC_TOL, 12);
     }
     int order[3];
-    int nf = ins_hex8_exit_faces(q, INS_LOC_INSIDE, order);
+    /* inside (the common case) without sorting faces; the same test as
+     * ins_hex8_exit_faces, which decides otherwise */
+    const bool in = fabs(q[0]) - 1.0 <= INS_LOC_INSIDE && fabs(q[1]) - 1.0 <= INS_LOC_INSIDE &&
+                    fabs(q[2]) - 1.0 <= INS_LOC_INSIDE;
+    int nf = in ? 0 : ins_hex8_exit_faces(q, INS_LOC_INSIDE, order);
     if (it >= 0 && nf == 0) {
       if (act && !act[cur]) break; /* in a failed element: ask the index for an active one */
       if (steps) *steps = n;
