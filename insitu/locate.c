@@ -628,6 +628,7 @@ ins_status ins_hexcache_init(ins_err *e, ins_hexcache *c, int n) {
   c->hits = c->misses = 0;
   c->pf_u = NULL;
   c->pf_nbr = NULL;
+  c->pf_act = NULL;
   ins_hexcache_reset(c);
   return INS_OK;
 }
@@ -657,6 +658,7 @@ ins_hexcache_entry *ins_hexcache_fill(ins_hexcache *c, const ins_mesh *m, int64_
     for (int q = 0; q < 3; q++)
       if (q == 0 || xv[q]->data != xv[q - 1]->data)
         __builtin_prefetch((const char *)xv[q]->data + en->nodes[j] * xv[q]->stride);
+  if (c->pf_act) __builtin_prefetch(c->pf_act + h);
   const ins_field *u = c->pf_u;
   if (u && u->assoc == INS_NODAL && u->comp[0].data)
     for (int j = 0; j < 8; j++)

@@ -162,6 +162,7 @@ typedef struct ins_hexcache {
    * adjacency the walk continues through. */
   const ins_field *pf_u;
   const int32_t *pf_nbr;
+  const uint8_t *pf_act;  /* hex activity the walk checks */
 } ins_hexcache;
 ins_status ins_hexcache_init(ins_err *e, ins_hexcache *c, int n);
 void ins_hexcache_reset(ins_hexcache *c);

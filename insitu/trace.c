@@ -118,6 +118,7 @@ int ins_particle_advance(const ins_flowfield *f, ins_particle *p, double t_end, 
   if (f->cache) {
     f->cache->pf_u = f->u1;
     f->cache->pf_nbr = f->nbr;
+    f->cache->pf_act = f->act;
   }
   const double te = fabs(t_end), eps = 1e-12 * (dt_max > te ? dt_max : te),
                dt_full = dt_max * (1 + 1e-9);
