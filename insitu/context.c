@@ -17,6 +17,8 @@ static int agree_raw(MPI_Comm comm, int ok) {
   return all;
 }
 
+long ins__match_allocs[2];
+
 ins_status ins_agree(ins_context ctx, ins_status local, const char *phase) {
   int mine = local == INS_OK ? INT_MAX : ctx->rank, first = INT_MAX;
   if (MPI_Allreduce(&mine, &first, 1, MPI_INT, MPI_MIN, ctx->comm) != MPI_SUCCESS)
@@ -272,12 +274,15 @@ static ins_status commit(ins_context ctx) {
   INS_TRY(ins_agree(ctx, default_elem_ids(ctx), "element numbering"));
   INS_TRY(ins_agree(ctx, ins_seva_build(&ctx->err, &ctx->mesh, &ctx->seva), "SEVA build"));
   ctx->seva_built = true;
-  INS_TRY(ins_agree(ctx, ins_seva_match_remote(ctx), "partition face matching"));
+  ins__match_allocs[0] = ins__alloc_count();
+  ins_status mst = ins_seva_match_remote(ctx);
+  ins__match_allocs[1] = ins__alloc_count();
+  INS_TRY(ins_agree(ctx, mst, "partition face matching"));
   ins_status st = ins_seva_state_init(&ctx->err, &ctx->seva, &ctx->st);
   if (st == INS_OK) st = copy_activity(ctx);
   INS_TRY(ins_agree(ctx, st, "activity"));
   fill_state_activity(ctx);
-  INS_TRY(ins_agree(ctx, ins_seva_exchange_remote(ctx, ctx->st.act, ctx->st.remote_act),
+  INS_TRY(ins_agree(ctx, ins_seva_exchange_remote(ctx, ctx->st.act, ctx->st.shell_act, ctx->st.remote_act),
                     "partition activity exchange"));
   ins_seva_state_full(&ctx->seva, &ctx->st);
   ctx->act_version++;
@@ -374,14 +379,14 @@ static ins_status detect_changes(ins_context ctx, int64_t *nh, int64_t *ns) {
 }
 
 static ins_status update_remote(ins_context ctx) {
-  int64_t n = ctx->seva.n_remote;
+  int64_t n = ins_seva_n_remote_act(&ctx->seva);
   /* Agreed before the exchange: a rank that cannot take part must not leave
    * its peers waiting for it. */
   INS_TRY(ins_agree(ctx,
                     ins_reserve(&ctx->err, (void **)&ctx->remote_tmp, &ctx->remote_tmp_cap,
                                 n > 0 ? n : 1, 1),
                     "partition activity"));
-  INS_TRY(ins_seva_exchange_remote(ctx, ctx->st.act, ctx->remote_tmp));
+  INS_TRY(ins_seva_exchange_remote(ctx, ctx->st.act, ctx->st.shell_act, ctx->remote_tmp));
   int64_t nc = 0;
   for (int64_t k = 0; k < n; k++)
     if (ctx->remote_tmp[k] != ctx->st.remote_act[k]) {
@@ -407,7 +412,7 @@ static ins_status resync_activity(ins_context ctx) {
       memcpy(ctx->act_copy[b], m->blocks[b].act.data,
              (size_t)m->blocks[b].n * ins_dtype_size(m->blocks[b].act.type));
   fill_state_activity(ctx);
-  INS_TRY(ins_agree(ctx, ins_seva_exchange_remote(ctx, ctx->st.act, ctx->st.remote_act),
+  INS_TRY(ins_agree(ctx, ins_seva_exchange_remote(ctx, ctx->st.act, ctx->st.shell_act, ctx->st.remote_act),
                     "partition activity exchange"));
   ins_seva_state_full(&ctx->seva, &ctx->st);
   ctx->act_version++;
@@ -435,7 +440,7 @@ static ins_status activity_phase(ins_context ctx) {
   if (all[2]) {
     INS_TRY(resync_activity(ctx));
     ctx->activity_resync = false;
-  } else if (all[1] && ctx->size > 1) {
+  } else if ((all[1] || all[3]) && ctx->size > 1) { /* hexes, or shells on other ranks' faces */
     st = ins_agree(ctx, update_remote(ctx), "partition activity");
     if (st != INS_OK) {
       ctx->activity_resync = true;

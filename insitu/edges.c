@@ -136,6 +136,84 @@ bool ins_seam_has(const ins_seam *s, const double *p, const double *q) {
   return ins_seam_find(s, p, q) >= 0;
 }
 
+static ins_status seam_index(ins_err *e, ins_seam *s);
+
+/* A mesh edge by the global ids of its ends (a < b), and a pair of them. */
+typedef struct gedge {
+  int64_t a, b;
+} gedge;
+typedef struct gedge2 {
+  gedge x, y; /* x < y */
+} gedge2;
+
+static int gedge_cmp(gedge x, gedge y) {
+  if (x.a != y.a) return x.a < y.a ? -1 : 1;
+  return (x.b > y.b) - (x.b < y.b);
+}
+
+static int cmp_gedge2(const void *p, const void *q) {
+  const gedge2 *u = p, *v = q;
+  int c = gedge_cmp(u->x, v->x);
+  return c ? c : gedge_cmp(u->y, v->y);
+}
+
+static gedge gedge_of(const ins_mesh *m, int64_t na, int64_t nb) {
+  int64_t a = ins_node_gid(m, na), b = ins_node_gid(m, nb);
+  return a < b ? (gedge){a, b} : (gedge){b, a};
+}
+
+static gedge2 gedge2_of(gedge x, gedge y) {
+  return gedge_cmp(x, y) <= 0 ? (gedge2){x, y} : (gedge2){y, x};
+}
+
+/* The seam of an isosurface or cut plane: its polygon edges lying on a face
+ * paired with another rank.  Their ends are interpolated points on mesh
+ * edges, not nodes; an end is named by its mesh edge's two global node ids
+ * (the same on every rank), and a polygon edge is on the seam when both its
+ * ends' mesh edges are edges of one such face.  The coordinates are those of
+ * the polydata: the kernel computes a vertex from the end with the lower
+ * global id, so both ranks hold the same bits and ins_seam_decide matches
+ * them. */
+static ins_status iso_seam(ins_context ctx, const ins_iso *iso, const ins_polydata *pd,
+                           ins_seam *s) {
+  ins_err *e = &ctx->err;
+  const ins_seva *sv = &ctx->seva;
+  const ins_mesh *m = &ctx->mesh;
+  if (iso->nv != pd->npts || iso->nt != pd->npolys || sv->n_remote == 0) return INS_OK;
+  gedge2 *fp = ins_malloc((size_t)(6 * sv->n_remote) * sizeof *fp);
+  INS_CHECK(e, fp, INS_ERR_NOMEM, "edges: out of memory for %lld seam faces",
+            (long long)sv->n_remote);
+  int64_t nfp = 0;
+  for (int64_t k = 0; k < sv->n_remote; k++) {
+    int64_t slot = sv->remote_slot[k], local;
+    int b = ins_mesh_find_elem(m, INS_HEX8, slot / 6, &local);
+    if (b < 0) continue;
+    gedge ed[4];
+    int ne = 0;
+    for (int j = 0; j < 4; j++) {
+      int64_t na = ins_block_node(&m->blocks[b], local, ins_hex_face[slot % 6][j]),
+              nb = ins_block_node(&m->blocks[b], local, ins_hex_face[slot % 6][(j + 1) & 3]);
+      if (na != nb) ed[ne++] = gedge_of(m, na, nb);
+    }
+    for (int i = 0; i < ne; i++)
+      for (int j = i + 1; j < ne; j++) fp[nfp++] = gedge2_of(ed[i], ed[j]);
+  }
+  qsort(fp, (size_t)nfp, sizeof *fp, cmp_gedge2);
+  ins_status st = INS_OK;
+  for (int64_t t = 0; t < iso->nt && st == INS_OK; t++)
+    for (int k = 0; k < 3; k++) {
+      const ins_iso_vert *u = &iso->v[iso->t[t].v[k]], *w = &iso->v[iso->t[t].v[(k + 1) % 3]];
+      gedge2 key = gedge2_of(gedge_of(m, u->a, u->b), gedge_of(m, w->a, w->b));
+      if (!bsearch(&key, fp, (size_t)nfp, sizeof *fp, cmp_gedge2)) continue;
+      st = ins_reserve(e, (void **)&s->xyz, &s->xyz_cap, 6 * (s->n + 1), sizeof *s->xyz);
+      if (st != INS_OK) break;
+      order_pair(pd->pts + 3 * iso->t[t].v[k], pd->pts + 3 * iso->t[t].v[(k + 1) % 3],
+                 s->xyz + 6 * s->n++);
+    }
+  ins_free(fp);
+  return st;
+}
+
 ins_status ins_seam_build(ins_context ctx, const ins_extract *ex, const ins_field *disp,
                           ins_seam *s) {
   ins_err *e = &ctx->err;
@@ -145,21 +223,43 @@ ins_status ins_seam_build(ins_context ctx, const ins_extract *ex, const ins_fiel
   ins_free(s->decision);
   s->decision = NULL;
   s->decision_cap = 0;
-  if (!ctx->seva_built || sv->n_remote == 0) return INS_OK;
-  INS_TRY(ins_reserve(e, (void **)&s->xyz, &s->xyz_cap, 6 * 4 * sv->n_remote, sizeof *s->xyz));
-  for (int64_t k = 0; k < sv->n_remote; k++) {
-    int64_t slot = sv->remote_slot[k], local;
-    int b = ins_mesh_find_elem(m, INS_HEX8, slot / 6, &local);
+  if (!ctx->seva_built || sv->n_remote + sv->n_rcov + sv->n_rsend == 0) return INS_OK;
+  const ins_iso *iso = ins_iso_of(ex);
+  if (iso) {
+    INS_TRY(iso_seam(ctx, iso, &ex->pd, s));
+    return seam_index(e, s);
+  }
+  /* the edges of the faces paired with another rank, of the faces under
+   * shells of other ranks, and of the shells lying on other ranks' faces */
+  int64_t nrc = 0;
+  for (int64_t i = 0; i < sv->n_cover; i++) nrc += sv->cover_shell[i] < 0;
+  const int64_t nf = sv->n_remote + nrc + sv->n_rsend;
+  INS_TRY(ins_reserve(e, (void **)&s->xyz, &s->xyz_cap, 6 * 4 * nf, sizeof *s->xyz));
+  for (int64_t k = 0, c = 0; k < nf; k++) {
+    int64_t slot = -1, local;
+    if (k < sv->n_remote) {
+      slot = sv->remote_slot[k];
+    } else if (k < sv->n_remote + nrc) {
+      while (sv->cover_shell[c] >= 0) c++;
+      slot = sv->cover_slot[c++];
+    }
+    int b = slot >= 0 ? ins_mesh_find_elem(m, INS_HEX8, slot / 6, &local)
+                      : ins_mesh_find_elem(m, INS_QUAD4, sv->rsend_shell[k - sv->n_remote - nrc],
+                                           &local);
     if (b < 0) continue;
     double x[4][3];
     int64_t nd[4];
     for (int j = 0; j < 4; j++) {
-      nd[j] = ins_block_node(&m->blocks[b], local, ins_hex_face[slot % 6][j]);
+      nd[j] = ins_block_node(&m->blocks[b], local, slot >= 0 ? ins_hex_face[slot % 6][j] : j);
       ins_extract_node_xyz(ctx, ex, disp, nd[j], x[j]);
     }
     for (int j = 0; j < 4; j++)
       if (nd[j] != nd[(j + 1) & 3]) order_pair(x[j], x[(j + 1) & 3], s->xyz + 6 * s->n++);
   }
+  return seam_index(e, s);
+}
+
+static ins_status seam_index(ins_err *e, ins_seam *s) {
   int64_t cap = 16;
   while (cap < 2 * s->n) cap *= 2;
   if (cap > s->cap) {
@@ -546,11 +646,12 @@ static ins_status edges_parse(ins_context ctx, ins_extract *ex, ins_cfg_node *no
   return INS_OK;
 }
 
-/* Boundary edges along partition seams (edges of faces paired with another
- * rank) continue on the other rank: they are not drawn.  The seam is found by
- * the coordinates of the nodes, computed as the source surface computed its
- * points, so this holds for node-based sources (the mesh surface, surface,
- * threshold, reference extracts). */
+/* Edges along partition seams are decided over the ranks (ins_seam_decide,
+ * for the mesh surface and for every `of:` source): a boundary edge here that
+ * continues on another rank is not drawn, a feature edge across ranks is
+ * drawn once.  The seam is found by the coordinates of the seam faces' nodes
+ * (computed as the source computed its points) for node-based sources, and by
+ * the mesh edges under an isosurface's or cut plane's points (iso_seam). */
 static ins_status edges_run_extract_body(ins_context ctx, ins_extract *ex) {
   edges_priv *p = ex->priv;
   const ins_extract *geo = p->src ? p->src : ex;
@@ -563,7 +664,7 @@ static ins_status edges_run_extract_body(ins_context ctx, ins_extract *ex) {
              p->vis == ctx->st.vis && p->x == m->x.data && p->y == m->y.data && p->z == m->z.data;
   /* The mesh's edges exchange seam edges with the other ranks (collective):
    * every rank reuses its cache, or none does. */
-  const bool exchange = !p->src && ctx->size > 1;
+  const bool exchange = ctx->size > 1;
   if (exchange) {
     int h = hit, all = 0;
     if (MPI_Allreduce(&h, &all, 1, MPI_INT, MPI_MIN, ctx->comm) != MPI_SUCCESS)
@@ -741,7 +842,7 @@ static ins_status ref_run_body(ins_context ctx, ins_extract *ex) {
   if (!all) {
     p->sel_valid = false;
     ref_select(ctx, p);
-    INS_TRY(ins_seva_exchange_remote(ctx, p->st.act, p->st.remote_act));
+    INS_TRY(ins_seva_exchange_remote(ctx, p->st.act, p->st.shell_act, p->st.remote_act));
     ins_seva_state_full(s, &p->st);
     p->sel_valid = true;
     p->sel_gversion = ctx->act_gversion;

@@ -54,6 +54,9 @@ void ins_alloc_set(const ins_allocator *a);
 void ins__alloc_fail_at(long n);
 long ins__alloc_count(void);
 int64_t ins__alloc_live_bytes(void); /* bytes currently allocated through the seam */
+/* Tests: ins__alloc_count() before and after the partition matching of the
+ * last commit (context.c), to fail each of its allocations in turn. */
+extern long ins__match_allocs[2];
 
 /* Grow *p (elements of size sz) so it holds at least need elements; keeps
  * capacity (so memory stays flat across steps). */
@@ -356,6 +359,19 @@ typedef struct ins_seva {
   int32_t *remote_sorted;   /* indices into remote_* sorted by remote_slot (binary search) */
   int n_peers;
   int *peer_rank, *peer_first, *peer_count; /* ranges into remote_* per peer */
+  /* shells on another rank lying on local hex faces ("remote covers"): entry
+   * r is one (peer rank, shell) pair, ordered by (peer, the peer's shell
+   * index); its activity is remote_act[n_remote + r], and the faces it covers
+   * are in cover_* with cover_shell = -(r + 1).  The other way round, the
+   * local shells whose activity peers need: rsend_shell, ordered by (peer,
+   * shell).  Built with the partition faces (seva_mpi.c). */
+  int64_t n_rcov;
+  int n_rcov_peers;
+  int *rcov_peer_rank, *rcov_peer_first, *rcov_peer_count;
+  int64_t n_rsend;
+  int32_t *rsend_shell;
+  int n_rsend_peers;
+  int *rsend_peer_rank, *rsend_peer_first, *rsend_peer_count;
   int64_t n_dup_faces;      /* faces found more than twice (bad mesh) */
   /* nodes held by other ranks too (same global id), for sums over ranks
    * (ins_shared_exchange); built with the partition faces */
@@ -373,7 +389,8 @@ typedef struct ins_seva {
 typedef struct ins_seva_state {
   uint8_t *act;             /* n_hex hex activity (0/1) */
   uint8_t *shell_act;       /* n_shell */
-  uint8_t *remote_act;      /* n_remote: activity of the remote partner element */
+  uint8_t *remote_act;      /* n_remote + n_rcov: activity of the remote partner element,
+                               then of the remote covering shells */
   uint8_t *vis;             /* n_hex: bits 0..5 */
   int64_t n_visible;        /* drawn hex faces */
 } ins_seva_state;
@@ -391,7 +408,14 @@ void ins_seva_state_full(const ins_seva *s, ins_seva_state *st);
  * st->act) and shells in `shell`, update only their faces. */
 void ins_seva_state_update(const ins_seva *s, ins_seva_state *st, const int64_t *hex, int64_t nh,
                            const int64_t *shell, int64_t ns);
-/* Remote partner activity changed for remote entries `idx`. */
+/* Entries of remote_act (partner hexes, then covering shells on other ranks). */
+static inline int64_t ins_seva_n_remote_act(const ins_seva *s) { return s->n_remote + s->n_rcov; }
+/* Add covers of local hex slots by remote covering shells (cover_shell < 0):
+ * merged into cover_* (kept sorted).  Kernel. */
+ins_status ins_seva_add_covers(ins_err *e, ins_seva *s, const int32_t *slot, const int32_t *code,
+                               int64_t n);
+/* Remote activity changed for entries `idx` of remote_act (partner hexes
+ * below n_remote, covering shells above). */
 void ins_seva_state_update_remote(const ins_seva *s, ins_seva_state *st, const int64_t *idx,
                                   int64_t n);
 void ins_seva_state_free(ins_seva_state *st);
@@ -576,10 +600,12 @@ void ins_extract_node_xyz(ins_context ctx, const ins_extract *ex, const ins_fiel
                           double p[3]);
 
 /* Exchange, with the peer ranks of partition-boundary faces, the activity of
- * the local hexes behind each remote face: act[h] (0/1 per local hex) in,
- * remote_act[k] (per ctx->seva remote entry) out.  Collective (point-to-point
+ * the local hexes behind each remote face and of the local shells lying on
+ * other ranks' hex faces: act[h] (0/1 per local hex) and shell_act[s] in,
+ * remote_act[k] (ins_seva_n_remote_act entries) out.  Collective (point-to-point
  * with the peers; every rank must call it, ranks without peers too). */
-ins_status ins_seva_exchange_remote(ins_context ctx, const uint8_t *act, uint8_t *remote_act);
+ins_status ins_seva_exchange_remote(ins_context ctx, const uint8_t *act, const uint8_t *shell_act,
+                                   uint8_t *remote_act);
 /* Match unpaired faces across ranks by global node ids (seva_mpi.c), and the
  * nodes shared with other ranks.  Collective. */
 ins_status ins_seva_match_remote(ins_context ctx);

@@ -2048,6 +2048,12 @@ static ins_status cutplane_run(ins_context ctx, ins_extract *ex) {
   return st;
 }
 
+const ins_iso *ins_iso_of(const ins_extract *ex) {
+  if ((ex->ops != &ins_extract_isosurface_ops && ex->ops != &ins_extract_cutplane_ops) || !ex->priv)
+    return NULL;
+  return &((const iso_priv *)ex->priv)->iso;
+}
+
 int64_t ins_cutplane_reused(const ins_extract *ex) {
   return ex->ops == &ins_extract_cutplane_ops && ex->priv ? ((const iso_priv *)ex->priv)->cut_reused
                                                           : -1;

@@ -1061,10 +1061,10 @@ static ins_status capture(ins_context ctx, scene *s) {
   const ins_seva *sv = &ctx->seva;
   k->st_hex = sv->n_hex;
   k->st_shell = sv->n_shell;
-  k->st_remote = sv->n_remote;
+  k->st_remote = ins_seva_n_remote_act(sv);
   INS_TRY(copy_bytes(e, &k->st.act, ctx->st.act, sv->n_hex));
   INS_TRY(copy_bytes(e, &k->st.shell_act, ctx->st.shell_act, sv->n_shell));
-  INS_TRY(copy_bytes(e, &k->st.remote_act, ctx->st.remote_act, sv->n_remote));
+  INS_TRY(copy_bytes(e, &k->st.remote_act, ctx->st.remote_act, ins_seva_n_remote_act(sv)));
   INS_TRY(copy_bytes(e, &k->st.vis, ctx->st.vis, sv->n_hex));
   k->st.n_visible = ctx->st.n_visible;
   k->step = ctx->step;
@@ -1219,7 +1219,7 @@ static ins_status tween_install(ins_context ctx, scene *s, tween_buf *tb, double
   }
   invalidate_derived(ctx);
   if (sfrac < 0.5 && k->st_hex == ctx->seva.n_hex && k->st_shell == ctx->seva.n_shell &&
-      k->st_remote == ctx->seva.n_remote) {
+      k->st_remote == ins_seva_n_remote_act(&ctx->seva)) {
     tb->st = ctx->st;
     ctx->st = k->st;
     tb->swapped = true;

@@ -921,6 +921,13 @@ void ins_seva_free(ins_seva *s) {
   ins_free(s->peer_rank);
   ins_free(s->peer_first);
   ins_free(s->peer_count);
+  ins_free(s->rcov_peer_rank);
+  ins_free(s->rcov_peer_first);
+  ins_free(s->rcov_peer_count);
+  ins_free(s->rsend_shell);
+  ins_free(s->rsend_peer_rank);
+  ins_free(s->rsend_peer_first);
+  ins_free(s->rsend_peer_count);
   ins_free(s->shared_node);
   ins_free(s->shent_idx);
   ins_free(s->shpeer_rank);
@@ -958,9 +965,16 @@ static int64_t cover_first(const ins_seva *s, int32_t slot) {
   return lo;
 }
 
+/* Activity of cover entry i's shell: a local one, or one on another rank
+ * (cover_shell = -(r + 1), its activity exchanged into remote_act). */
+static inline int cover_active(const ins_seva *s, const ins_seva_state *st, int64_t i) {
+  const int32_t c = s->cover_shell[i];
+  return c >= 0 ? st->shell_act[c] != 0 : st->remote_act[s->n_remote - 1 - c] != 0;
+}
+
 static int covered_by_active_shell(const ins_seva *s, const ins_seva_state *st, int32_t slot) {
   for (int64_t i = cover_first(s, slot); i < s->n_cover && s->cover_slot[i] == slot; i++)
-    if (st->shell_act[s->cover_shell[i]])
+    if (cover_active(s, st, i))
       return 1;
   return 0;
 }
@@ -1003,7 +1017,8 @@ ins_status ins_seva_state_init(ins_err *e, const ins_seva *s, ins_seva_state *st
   st->act = ins_malloc((size_t)(s->n_hex > 0 ? s->n_hex : 1));
   st->vis = ins_malloc((size_t)(s->n_hex > 0 ? s->n_hex : 1));
   st->shell_act = ins_malloc((size_t)(s->n_shell > 0 ? s->n_shell : 1));
-  st->remote_act = ins_malloc((size_t)(s->n_remote > 0 ? s->n_remote : 1));
+  const int64_t nra = ins_seva_n_remote_act(s);
+  st->remote_act = ins_malloc((size_t)(nra > 0 ? nra : 1));
   if (!st->act || !st->vis || !st->shell_act || !st->remote_act) {
     ins_seva_state_free(st);
     return INS_ERR(e, INS_ERR_NOMEM, "SEVA: no memory for the activity state of %lld hexes",
@@ -1011,7 +1026,7 @@ ins_status ins_seva_state_init(ins_err *e, const ins_seva *s, ins_seva_state *st
   }
   memset(st->act, 1, (size_t)s->n_hex);
   memset(st->shell_act, 1, (size_t)s->n_shell);
-  memset(st->remote_act, 1, (size_t)s->n_remote);
+  memset(st->remote_act, 1, (size_t)nra);
   ins_seva_state_full(s, st);
   return INS_OK;
 }
@@ -1129,28 +1144,90 @@ static int64_t update_hexes(const ins_seva *s, ins_seva_state *st, const int64_t
   return dv;
 }
 
+/* Refresh the faces covered by shell code sh (a local shell index, or
+ * -(r + 1) for remote cover entry r). */
+static void refresh_covered(const ins_seva *s, ins_seva_state *st, int32_t sh) {
+  int64_t lo = 0, hi = s->n_cover;
+  while (lo < hi) {
+    int64_t mid = lo + (hi - lo) / 2;
+    if (s->cover_shell[s->cover_by_shell[mid]] < sh)
+      lo = mid + 1;
+    else
+      hi = mid;
+  }
+  for (; lo < s->n_cover && s->cover_shell[s->cover_by_shell[lo]] == sh; lo++)
+    slot_refresh(s, st, s->cover_slot[s->cover_by_shell[lo]]);
+}
+
 void ins_seva_state_update(const ins_seva *s, ins_seva_state *st, const int64_t *hex, int64_t nh,
                            const int64_t *shell, int64_t ns) {
   st->n_visible += update_hexes(s, st, hex, nh);
-  for (int64_t i = 0; i < ns; i++) {
-    const int32_t sh = (int32_t)shell[i];
-    int64_t lo = 0, hi = s->n_cover;
-    while (lo < hi) {
-      int64_t mid = lo + (hi - lo) / 2;
-      if (s->cover_shell[s->cover_by_shell[mid]] < sh)
-        lo = mid + 1;
-      else
-        hi = mid;
-    }
-    for (; lo < s->n_cover && s->cover_shell[s->cover_by_shell[lo]] == sh; lo++)
-      slot_refresh(s, st, s->cover_slot[s->cover_by_shell[lo]]);
-  }
+  for (int64_t i = 0; i < ns; i++)
+    refresh_covered(s, st, (int32_t)shell[i]);
 }
 
 void ins_seva_state_update_remote(const ins_seva *s, ins_seva_state *st, const int64_t *idx,
                                   int64_t n) {
-  for (int64_t i = 0; i < n; i++)
-    slot_refresh(s, st, s->remote_slot[idx[i]]);
+  for (int64_t i = 0; i < n; i++) {
+    if (idx[i] < s->n_remote)
+      slot_refresh(s, st, s->remote_slot[idx[i]]);
+    else
+      refresh_covered(s, st, (int32_t)(-1 - (idx[i] - s->n_remote)));
+  }
+}
+
+static int cmp_cover_pair(const void *a, const void *b) {
+  const int32_t *x = a, *y = b;
+  if (x[0] != y[0])
+    return x[0] < y[0] ? -1 : 1;
+  return (x[1] > y[1]) - (x[1] < y[1]);
+}
+
+ins_status ins_seva_add_covers(ins_err *e, ins_seva *s, const int32_t *slot, const int32_t *code,
+                               int64_t n) {
+  if (n == 0)
+    return INS_OK;
+  const int64_t nc = s->n_cover + n;
+  int32_t *pairs = ins_malloc((size_t)nc * 2 * sizeof *pairs);
+  int32_t *cs = ins_malloc((size_t)nc * sizeof *cs), *ch = ins_malloc((size_t)nc * sizeof *ch),
+          *cb = ins_malloc((size_t)nc * sizeof *cb);
+  if (!pairs || !cs || !ch || !cb) {
+    ins_free(pairs);
+    ins_free(cs);
+    ins_free(ch);
+    ins_free(cb);
+    return INS_ERR(e, INS_ERR_NOMEM, "SEVA: no memory for %lld shell covers", (long long)nc);
+  }
+  for (int64_t i = 0; i < s->n_cover; i++) {
+    pairs[2 * i] = s->cover_slot[i];
+    pairs[2 * i + 1] = s->cover_shell[i];
+  }
+  for (int64_t i = 0; i < n; i++) {
+    pairs[2 * (s->n_cover + i)] = slot[i];
+    pairs[2 * (s->n_cover + i) + 1] = code[i];
+  }
+  qsort(pairs, (size_t)nc, 2 * sizeof *pairs, cmp_cover_pair);
+  for (int64_t i = 0; i < nc; i++) {
+    cs[i] = pairs[2 * i];
+    ch[i] = pairs[2 * i + 1];
+    /* reuse the pairs to sort the indices by shell code */
+  }
+  for (int64_t i = 0; i < nc; i++) {
+    pairs[2 * i] = ch[i];
+    pairs[2 * i + 1] = (int32_t)i;
+  }
+  qsort(pairs, (size_t)nc, 2 * sizeof *pairs, cmp_cover_pair);
+  for (int64_t i = 0; i < nc; i++)
+    cb[i] = pairs[2 * i + 1];
+  ins_free(pairs);
+  ins_free(s->cover_slot);
+  ins_free(s->cover_shell);
+  ins_free(s->cover_by_shell);
+  s->cover_slot = cs;
+  s->cover_shell = ch;
+  s->cover_by_shell = cb;
+  s->n_cover = nc;
+  return INS_OK;
 }
 
 void ins_seva_state_free(ins_seva_state *st) {

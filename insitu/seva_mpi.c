@@ -4,7 +4,15 @@
  * by hashing the key; the owner pairs equal keys and tells both sides who
  * their partner is.  Done once per mesh.  Each step where activity changed,
  * the two sides exchange the activity of the hexes behind these faces, so a
- * face opens when the element on the other rank fails. */
+ * face opens when the element on the other rank fails.
+ *
+ * Shells go to the same owners by their keys: a shell lying on a hex face of
+ * another rank becomes a "remote cover" of that face (the hex's rank learns
+ * the shell's activity every step, the shell's rank sends it), so the hex
+ * face under an active shell is not drawn whichever ranks hold them.  A
+ * shell whose key no unpaired face matches may lie on a face interior to one
+ * other rank (both hexes there): such "orphan" keys are sent to every rank,
+ * which looks them up among its locally paired faces. */
 #include "internal.h"
 #include <stdlib.h>
 
@@ -67,6 +75,38 @@ static void face_key(const ins_mesh *m, int64_t slot, int64_t key[4]) {
   while (n < 4) key[n++] = -1;
 }
 
+static void sort_key(int64_t v[4], int64_t key[4]) {
+  for (int i = 1; i < 4; i++)
+    for (int j = i; j > 0 && v[j - 1] > v[j]; j--) {
+      int64_t t = v[j];
+      v[j] = v[j - 1];
+      v[j - 1] = t;
+    }
+  int n = 0;
+  for (int i = 0; i < 4; i++)
+    if (n == 0 || v[i] != key[n - 1]) key[n++] = v[i];
+  while (n < 4) key[n++] = -1;
+}
+
+/* Global key of shell sh (index over all shell blocks); the number of
+ * distinct nodes. */
+static int shell_key(const ins_mesh *m, int64_t sh, int64_t key[4]) {
+  int64_t local;
+  int b = ins_mesh_find_elem(m, INS_QUAD4, sh, &local);
+  int64_t v[4];
+  for (int j = 0; j < 4; j++) v[j] = ins_node_gid(m, ins_block_node(&m->blocks[b], local, j));
+  sort_key(v, key);
+  int n = 0;
+  while (n < 4 && key[n] >= 0) n++;
+  return n;
+}
+
+static int owner_of(const int64_t key[4], int p) {
+  uint64_t h = mix((uint64_t)key[0] * 0x9e3779b97f4a7c15ull ^ mix((uint64_t)key[1]) ^
+                   mix((uint64_t)key[2] + 7) ^ mix((uint64_t)key[3] + 13));
+  return (int)(h % (uint64_t)p);
+}
+
 /* An all-to-all of variable-size records.  Allocation failures are agreed on
  * before each collective so that no rank is left waiting in one. */
 static ins_status alltoallv_bytes(ins_context ctx, ins_status st, const void *send,
@@ -77,7 +117,11 @@ static ins_status alltoallv_bytes(ins_context ctx, ins_status st, const void *se
   int *rcount = ins_calloc((size_t)p * 5, sizeof(int));
   if (!rcount && st == INS_OK)
     st = INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory in partition face matching");
-  INS_TRY(ins_agree(ctx, st, "partition face matching"));
+  st = ins_agree(ctx, st, "partition face matching");
+  if (st != INS_OK) {
+    ins_free(rcount);
+    return st;
+  }
   int *sdisp = rcount + p, *rdisp = rcount + 2 * p, *sb = rcount + 3 * p, *rb = rcount + 4 * p;
   if (MPI_Alltoall(scount, 1, MPI_INT, rcount, 1, MPI_INT, ctx->comm) != MPI_SUCCESS) {
     ins_free(rcount);
@@ -107,6 +151,268 @@ static ins_status alltoallv_bytes(ins_context ctx, ins_status st, const void *se
   return st;
 }
 
+/* ------------------------------------------------------------ remote covers */
+typedef struct {
+  int64_t kind; /* 0: cover of local slot a by shell id of rank peer; 1: send shell a to peer */
+  int64_t a, peer, id, dest;
+} cov_rec;
+
+static int cmp_key_only(const void *a, const void *b) {
+  const face_rec *x = a, *y = b;
+  for (int i = 0; i < 4; i++)
+    if (x->key[i] != y->key[i]) return x->key[i] < y->key[i] ? -1 : 1;
+  return 0;
+}
+
+/* First record of sorted r[0..n) whose key is not below key. */
+static int64_t key_lower(const face_rec *r, int64_t n, const int64_t key[4]) {
+  face_rec k;
+  memcpy(k.key, key, sizeof k.key);
+  int64_t lo = 0, hi = n;
+  while (lo < hi) {
+    int64_t mid = lo + (hi - lo) / 2;
+    if (cmp_key_only(&r[mid], &k) < 0)
+      lo = mid + 1;
+    else
+      hi = mid;
+  }
+  return lo;
+}
+
+static int cmp_cov(const void *a, const void *b) {
+  const cov_rec *x = a, *y = b;
+  if (x->kind != y->kind) return x->kind < y->kind ? -1 : 1;
+  if (x->peer != y->peer) return x->peer < y->peer ? -1 : 1;
+  if (x->id != y->id) return x->id < y->id ? -1 : 1;
+  return (x->a > y->a) - (x->a < y->a);
+}
+
+static int cmp_i64v(const void *a, const void *b) {
+  int64_t x = *(const int64_t *)a, y = *(const int64_t *)b;
+  return (x > y) - (x < y);
+}
+
+static ins_status nomem_cov(ins_context ctx) {
+  return INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory matching shells across ranks");
+}
+
+/* Orphan shells (their key matched no unpaired face) from every rank: looked
+ * up among the local faces shared by two local hexes.  Appends cover records
+ * (kind 0 kept here, kind 1 for the shell's rank) to *out. */
+static ins_status orphan_lookup(ins_context ctx, ins_status st, const face_rec *orph, int64_t no,
+                                cov_rec **out, int64_t *nout, int64_t *cap) {
+  const ins_seva *s = &ctx->seva;
+  const ins_mesh *m = &ctx->mesh;
+  int *cnt = ins_calloc((size_t)ctx->size * 2, sizeof(int));
+  int mine = (int)no, tot = 0;
+  if (!cnt && st == INS_OK) st = nomem_cov(ctx);
+  st = ins_agree(ctx, st, "partition shell matching");
+  if (st != INS_OK) {
+    ins_free(cnt);
+    return st;
+  }
+  if (MPI_Allgather(&mine, 1, MPI_INT, cnt, 1, MPI_INT, ctx->comm) != MPI_SUCCESS) {
+    ins_free(cnt);
+    return INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Allgather failed in partition shell matching");
+  }
+  int *disp = cnt + ctx->size;
+  int64_t all = 0;
+  for (int r = 0; r < ctx->size; r++) {
+    if ((all + cnt[r]) * (int64_t)sizeof(face_rec) > INT32_MAX) {
+      ins_free(cnt);
+      return INS_CTX_ERR(ctx, INS_ERR_MESH, "too many unmatched shells for partition matching");
+    }
+    disp[r] = (int)(all * (int64_t)sizeof(face_rec));
+    all += cnt[r];
+    cnt[r] *= (int)sizeof(face_rec);
+  }
+  tot = (int)all;
+  if (tot == 0) {
+    ins_free(cnt);
+    return INS_OK;
+  }
+  face_rec *g = ins_malloc((size_t)tot * sizeof *g);
+  int64_t *gids = ins_malloc((size_t)tot * 4 * sizeof *gids);
+  uint8_t *mark = ins_calloc((size_t)(m->n_nodes > 0 ? m->n_nodes : 1), 1);
+  if (!g || !gids || !mark) st = nomem_cov(ctx);
+  st = ins_agree(ctx, st, "partition shell matching");
+  if (st == INS_OK &&
+      MPI_Allgatherv(orph, (int)(no * (int64_t)sizeof *orph), MPI_BYTE, g, cnt, disp, MPI_BYTE,
+                     ctx->comm) != MPI_SUCCESS)
+    st = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Allgatherv failed in partition shell matching");
+  if (st == INS_OK) {
+    qsort(g, (size_t)tot, sizeof *g, cmp_face);
+    int64_t ng = 0;
+    for (int64_t i = 0; i < tot; i++)
+      for (int k = 0; k < 4; k++)
+        if (g[i].key[k] >= 0) gids[ng++] = g[i].key[k];
+    qsort(gids, (size_t)ng, sizeof *gids, cmp_i64v);
+    for (int64_t i = 0; i < m->n_nodes; i++) {
+      int64_t x = ins_node_gid(m, i), lo = 0, hi = ng;
+      while (lo < hi) {
+        int64_t mid = lo + (hi - lo) / 2;
+        if (gids[mid] < x) lo = mid + 1;
+        else hi = mid;
+      }
+      mark[i] = lo < ng && gids[lo] == x;
+    }
+    for (int bi = 0; bi < m->n_blocks && st == INS_OK; bi++) {
+      const ins_block *b = &m->blocks[bi];
+      if (b->type != INS_HEX8) continue;
+      for (int64_t el = 0; el < b->n && st == INS_OK; el++)
+        for (int f = 0; f < 6 && st == INS_OK; f++) {
+          const int64_t slot = 6 * (b->first + el) + f;
+          if (s->nbr[slot] < 0) continue;
+          int ok = 1;
+          for (int j = 0; j < 4; j++) ok &= mark[ins_block_node(b, el, ins_hex_face[f][j])];
+          if (!ok) continue;
+          face_rec k;
+          face_key(m, slot, k.key);
+          for (int64_t i = key_lower(g, tot, k.key); i < tot && cmp_key_only(&g[i], &k) == 0; i++) {
+            if (g[i].rank == ctx->rank) continue;
+            st = ins_reserve(&ctx->err, (void **)out, cap, *nout + 2, sizeof **out);
+            if (st != INS_OK) break;
+            const int64_t sh = -g[i].slot - 1;
+            (*out)[(*nout)++] = (cov_rec){0, slot, g[i].rank, sh, ctx->rank};
+            (*out)[(*nout)++] = (cov_rec){1, sh, ctx->rank, sh, g[i].rank};
+          }
+        }
+    }
+  }
+  ins_free(cnt);
+  ins_free(g);
+  ins_free(gids);
+  ins_free(mark);
+  return st;
+}
+
+/* Owner side of the shell matching (hrec: the unpaired faces it received,
+ * sorted; srec: the shells, sorted), then the cover tables on every rank.
+ * Collective; st is agreed at every stage. */
+static ins_status match_covers(ins_context ctx, const face_rec *hrec, int64_t nh,
+                               const face_rec *srec, int64_t ns) {
+  ins_seva *s = &ctx->seva;
+  const int p = ctx->size;
+  ins_status st = INS_OK;
+  cov_rec *out = NULL, *recv = NULL, *sendb = NULL;
+  face_rec *orph = NULL;
+  int64_t nout = 0, cap = 0, no = 0, nrecv = 0;
+  int *scount = ins_calloc((size_t)p * 2, sizeof(int));
+  if (!scount) st = nomem_cov(ctx);
+  if (st == INS_OK && ns) {
+    orph = ins_malloc((size_t)ns * sizeof *orph);
+    if (!orph) st = nomem_cov(ctx);
+  }
+  for (int64_t i = 0; i < ns && st == INS_OK; i++) {
+    const face_rec *sr = &srec[i];
+    int64_t k = key_lower(hrec, nh, sr->key), sh = -sr->slot - 1;
+    if (k >= nh || cmp_key_only(&hrec[k], sr) != 0) {
+      orph[no++] = *sr;
+      continue;
+    }
+    for (; k < nh && cmp_key_only(&hrec[k], sr) == 0 && st == INS_OK; k++) {
+      if (hrec[k].rank == sr->rank) continue; /* covered there already */
+      st = ins_reserve(&ctx->err, (void **)&out, &cap, nout + 2, sizeof *out);
+      if (st != INS_OK) break;
+      out[nout++] = (cov_rec){0, hrec[k].slot, sr->rank, sh, hrec[k].rank};
+      out[nout++] = (cov_rec){1, sh, hrec[k].rank, sh, sr->rank};
+    }
+  }
+  st = orphan_lookup(ctx, st, orph, no, &out, &nout, &cap);
+  /* Kind-0 records of the orphan look-up are for this rank itself: they go
+   * through the exchange like the others (dest = own rank). */
+  if (st == INS_OK && nout) {
+    sendb = ins_malloc((size_t)nout * sizeof *sendb);
+    if (!sendb) st = nomem_cov(ctx);
+  }
+  if (st == INS_OK) {
+    int *fill = scount + p;
+    for (int64_t i = 0; i < nout; i++) scount[out[i].dest]++;
+    for (int r = 0, off = 0; r < p; r++) {
+      fill[r] = off;
+      off += scount[r];
+    }
+    for (int64_t i = 0; i < nout; i++) sendb[fill[out[i].dest]++] = out[i];
+  } else if (scount) {
+    memset(scount, 0, (size_t)p * sizeof(int));
+  }
+  if (!scount) { /* meets the others in alltoallv_bytes' first agreement */
+    ins_free(out);
+    ins_free(orph);
+    return ins_agree(ctx, st, "partition shell matching");
+  }
+  st = alltoallv_bytes(ctx, st, sendb, scount, (void **)&recv, &nrecv, sizeof *recv);
+  ins_free(sendb);
+  ins_free(out);
+  ins_free(orph);
+  ins_free(scount);
+  if (st == INS_OK && nrecv) {
+    qsort(recv, (size_t)nrecv, sizeof *recv, cmp_cov);
+    int64_t n0 = 0;
+    while (n0 < nrecv && recv[n0].kind == 0) n0++;
+    /* covers: one entry per (peer, shell id); slots may repeat an entry */
+    int32_t *slot = ins_malloc((size_t)(n0 > 0 ? n0 : 1) * sizeof *slot);
+    int32_t *code = ins_malloc((size_t)(n0 > 0 ? n0 : 1) * sizeof *code);
+    int64_t ne = 0, nent = 0, npe = 0, nse = 0, nsp = 0;
+    for (int64_t i = 0; i < n0; i++) {
+      nent += i == 0 || recv[i].peer != recv[i - 1].peer || recv[i].id != recv[i - 1].id;
+      npe += i == 0 || recv[i].peer != recv[i - 1].peer;
+    }
+    for (int64_t i = n0; i < nrecv; i++) {
+      const int nw = i == n0 || recv[i].peer != recv[i - 1].peer || recv[i].a != recv[i - 1].a;
+      nse += nw;
+      nsp += i == n0 || recv[i].peer != recv[i - 1].peer;
+    }
+    const size_t pe1 = (size_t)(npe > 0 ? npe : 1), sp1 = (size_t)(nsp > 0 ? nsp : 1);
+    s->rcov_peer_rank = ins_malloc(pe1 * sizeof(int));
+    s->rcov_peer_first = ins_malloc(pe1 * sizeof(int));
+    s->rcov_peer_count = ins_malloc(pe1 * sizeof(int));
+    s->rsend_shell = ins_malloc((size_t)(nse > 0 ? nse : 1) * sizeof(int32_t));
+    s->rsend_peer_rank = ins_malloc(sp1 * sizeof(int));
+    s->rsend_peer_first = ins_malloc(sp1 * sizeof(int));
+    s->rsend_peer_count = ins_malloc(sp1 * sizeof(int));
+    if (!slot || !code || !s->rcov_peer_rank || !s->rcov_peer_first || !s->rcov_peer_count ||
+        !s->rsend_shell || !s->rsend_peer_rank || !s->rsend_peer_first || !s->rsend_peer_count) {
+      st = nomem_cov(ctx);
+    } else {
+      int64_t r = -1;
+      for (int64_t i = 0; i < n0; i++) {
+        if (i == 0 || recv[i].peer != recv[i - 1].peer || recv[i].id != recv[i - 1].id) {
+          r++;
+          if (i == 0 || recv[i].peer != recv[i - 1].peer) {
+            s->rcov_peer_rank[s->n_rcov_peers] = (int)recv[i].peer;
+            s->rcov_peer_first[s->n_rcov_peers] = (int)r;
+            s->rcov_peer_count[s->n_rcov_peers] = 0;
+            s->n_rcov_peers++;
+          }
+          s->rcov_peer_count[s->n_rcov_peers - 1]++;
+        } else if (recv[i].a == recv[i - 1].a) {
+          continue; /* the same cover twice */
+        }
+        slot[ne] = (int32_t)recv[i].a;
+        code[ne++] = (int32_t)(-1 - r);
+      }
+      s->n_rcov = r + 1;
+      for (int64_t i = n0; i < nrecv; i++) {
+        if (i > n0 && recv[i].peer == recv[i - 1].peer && recv[i].a == recv[i - 1].a) continue;
+        if (i == n0 || recv[i].peer != recv[i - 1].peer) {
+          s->rsend_peer_rank[s->n_rsend_peers] = (int)recv[i].peer;
+          s->rsend_peer_first[s->n_rsend_peers] = (int)s->n_rsend;
+          s->rsend_peer_count[s->n_rsend_peers] = 0;
+          s->n_rsend_peers++;
+        }
+        s->rsend_peer_count[s->n_rsend_peers - 1]++;
+        s->rsend_shell[s->n_rsend++] = (int32_t)recv[i].a;
+      }
+      st = ins_seva_add_covers(&ctx->err, s, slot, code, ne);
+    }
+    ins_free(slot);
+    ins_free(code);
+  }
+  ins_free(recv);
+  return st;
+}
+
 /* Every rank reaches both all-to-all exchanges whatever happened locally: a
  * local failure is carried in `st` and sends nothing. */
 static ins_status match_faces(ins_context ctx) {
@@ -115,8 +421,17 @@ static ins_status match_faces(ins_context ctx) {
   int p = ctx->size;
   if (p == 1) return INS_OK;
   ins_status st = INS_OK;
-  int64_t nb = 0;
+  int64_t nb = 0, nsh = 0;
   for (int64_t i = 0; i < 6 * s->n_hex; i++) nb += s->nbr[i] == INS_NBR_BOUNDARY;
+  /* Shells lying on a face shared by two local hexes need nobody else (no
+   * third hex has that face); the others go to the owners too. */
+  uint8_t *inner = ins_calloc((size_t)(s->n_shell > 0 ? s->n_shell : 1), 1);
+  if (inner) {
+    for (int64_t i = 0; i < s->n_cover; i++)
+      if (s->cover_shell[i] >= 0 && s->nbr[s->cover_slot[i]] >= 0) inner[s->cover_shell[i]] = 1;
+    for (int64_t i = 0; i < s->n_shell; i++) nsh += !inner[i];
+  }
+  nb += nsh;
   face_rec *send = ins_malloc((size_t)(nb > 0 ? nb : 1) * sizeof *send);
   int *scount = ins_calloc((size_t)p, sizeof(int));
   int *fill = ins_calloc((size_t)p, sizeof(int));
@@ -124,25 +439,36 @@ static ins_status match_faces(ins_context ctx) {
   pair_rec *psend = NULL, *precv = NULL;
   int64_t nrecv = 0, nprecv = 0;
   face_rec *tmp = ins_malloc((size_t)(nb > 0 ? nb : 1) * sizeof *tmp);
-  if (!send || !scount || !fill || !tmp)
+  face_rec *srec = NULL;
+  if (!send || !scount || !fill || !tmp || !inner)
     st = INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory in partition face matching");
   st = ins_agree(ctx, st, "partition face matching");
   if (st != INS_OK) {
     ins_free(tmp);
     goto out;
   }
-  /* Bucket the unpaired faces by owner rank. */
+  /* Bucket the unpaired faces and the shells (slot -(shell + 1)) by owner
+   * rank. */
   int64_t j = 0;
   for (int64_t i = 0; i < 6 * s->n_hex && j < nb; i++) {
     if (s->nbr[i] != INS_NBR_BOUNDARY) continue;
     face_key(m, i, tmp[j].key);
     tmp[j].slot = i;
-    tmp[j].rank = ctx->rank;
-    uint64_t h = mix((uint64_t)tmp[j].key[0] * 0x9e3779b97f4a7c15ull ^ mix((uint64_t)tmp[j].key[1]) ^
-                     mix((uint64_t)tmp[j].key[2] + 7) ^ mix((uint64_t)tmp[j].key[3] + 13));
-    int owner = (int)(h % (uint64_t)p);
+    int owner = owner_of(tmp[j].key, p);
     scount[owner]++;
     tmp[j].rank = owner; /* reuse as the destination while bucketing */
+    j++;
+  }
+  for (int64_t i = 0; i < s->n_shell; i++) {
+    if (inner[i]) continue;
+    if (shell_key(m, i, tmp[j].key) < 3) {
+      nb--; /* no face */
+      continue;
+    }
+    tmp[j].slot = -(i + 1);
+    int owner = owner_of(tmp[j].key, p);
+    scount[owner]++;
+    tmp[j].rank = owner;
     j++;
   }
   {
@@ -164,10 +490,22 @@ static ins_status match_faces(ins_context ctx) {
   /* Owner: pair equal keys coming from different ranks. */
   int64_t npairs = 0;
   memset(scount, 0, (size_t)p * sizeof(int));
+  int64_t nsrec = 0;
   if (st == INS_OK && nrecv) {
     qsort(recv, (size_t)nrecv, sizeof *recv, cmp_face);
     psend = ins_malloc((size_t)nrecv * sizeof *psend);
-    if (!psend) st = INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory in partition face matching");
+    srec = ins_malloc((size_t)nrecv * sizeof *srec);
+    if (!psend || !srec) st = INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory in partition face matching");
+  }
+  if (st == INS_OK) { /* shells apart; the faces stay in order */
+    int64_t nh = 0;
+    for (int64_t i = 0; i < nrecv; i++) {
+      if (recv[i].slot < 0)
+        srec[nsrec++] = recv[i];
+      else
+        recv[nh++] = recv[i];
+    }
+    nrecv = nh;
   }
   if (st == INS_OK) {
     for (int64_t i = 0; i + 1 < nrecv; i++) {
@@ -244,7 +582,11 @@ static ins_status match_faces(ins_context ctx) {
       qsort(s->remote_sorted, (size_t)nprecv, sizeof(int32_t), cmp_by_slot);
     }
   }
+  st = ins_agree(ctx, st, "partition face matching");
+  if (st == INS_OK) st = match_covers(ctx, recv, nrecv, srec, nsrec);
 out:
+  ins_free(inner);
+  ins_free(srec);
   ins_free(send);
   ins_free(scount);
   ins_free(fill);
@@ -331,6 +673,16 @@ static ins_status match_nodes(ins_context ctx, ins_status st) {
           for (int j = 0; j < b->npe; j++) mark[ins_block_node(b, el, j)] = 1;
         }
       }
+    }
+    /* faces under shells of other ranks: their nodes are on those ranks too
+     * (the face itself may be interior here) */
+    for (int64_t i = 0; i < s->n_cover; i++) {
+      if (s->cover_shell[i] >= 0) continue;
+      int64_t local;
+      const int b = ins_mesh_find_elem(m, INS_HEX8, s->cover_slot[i] / 6, &local);
+      if (b < 0) continue;
+      for (int j = 0; j < 4; j++)
+        mark[ins_block_node(&m->blocks[b], local, ins_hex_face[s->cover_slot[i] % 6][j])] = 1;
     }
     for (int64_t i = 0; i < m->n_nodes; i++) nc += mark[i];
     send = ins_malloc((size_t)(nc > 0 ? nc : 1) * sizeof *send);
@@ -552,17 +904,19 @@ ins_status ins_shared_sum(ins_context ctx, ins_status local, double *vals, int k
   return st;
 }
 
-ins_status ins_seva_exchange_remote(ins_context ctx, const uint8_t *act, uint8_t *remote_act) {
+ins_status ins_seva_exchange_remote(ins_context ctx, const uint8_t *act, const uint8_t *shell_act,
+                                   uint8_t *remote_act) {
   const ins_seva *s = &ctx->seva;
   if (ctx->size == 1) return INS_OK;
-  int64_t n = s->n_remote;
-  uint8_t *sbuf = s->n_peers ? ins_malloc((size_t)(n > 0 ? n : 1)) : NULL;
-  MPI_Request *req = s->n_peers ? ins_malloc((size_t)s->n_peers * 2 * sizeof *req) : NULL;
+  const int64_t n = s->n_remote, ns = s->n_rsend;
+  const int nq = 2 * s->n_peers + s->n_rcov_peers + s->n_rsend_peers;
+  uint8_t *sbuf = nq ? ins_malloc((size_t)(n + ns > 0 ? n + ns : 1)) : NULL;
+  MPI_Request *req = nq ? ins_malloc((size_t)nq * sizeof *req) : NULL;
   /* Every rank learns whether all could allocate before any message is
    * posted: a rank that returned early would leave its peers waiting. */
-  int mine = !s->n_peers || (sbuf && req), all = 0;
+  int mine = !nq || (sbuf && req), all = 0;
   if (MPI_Allreduce(&mine, &all, 1, MPI_INT, MPI_MIN, ctx->comm) != MPI_SUCCESS) all = -1;
-  if (all != 1 || s->n_peers == 0) {
+  if (all != 1 || nq == 0) {
     ins_free(sbuf);
     ins_free(req);
     if (!mine) return INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory exchanging partition activity");
@@ -571,15 +925,23 @@ ins_status ins_seva_exchange_remote(ins_context ctx, const uint8_t *act, uint8_t
     return INS_OK;
   }
   for (int64_t k = 0; k < n; k++) sbuf[k] = act[s->remote_slot[k] / 6];
-  int ok = 1;
+  for (int64_t k = 0; k < ns; k++) sbuf[n + k] = shell_act[s->rsend_shell[k]] != 0;
+  int ok = 1, q = 0;
   for (int i = 0; i < s->n_peers; i++) {
     int f = s->peer_first[i], c = s->peer_count[i];
-    ok &= MPI_Irecv(remote_act + f, c, MPI_BYTE, s->peer_rank[i], 7101, ctx->comm, &req[2 * i]) ==
+    ok &= MPI_Irecv(remote_act + f, c, MPI_BYTE, s->peer_rank[i], 7101, ctx->comm, &req[q++]) ==
           MPI_SUCCESS;
-    ok &= MPI_Isend(sbuf + f, c, MPI_BYTE, s->peer_rank[i], 7101, ctx->comm, &req[2 * i + 1]) ==
+    ok &= MPI_Isend(sbuf + f, c, MPI_BYTE, s->peer_rank[i], 7101, ctx->comm, &req[q++]) ==
           MPI_SUCCESS;
   }
-  ok &= MPI_Waitall(2 * s->n_peers, req, MPI_STATUSES_IGNORE) == MPI_SUCCESS;
+  /* shells lying on other ranks' faces: their activity one way */
+  for (int i = 0; i < s->n_rcov_peers; i++)
+    ok &= MPI_Irecv(remote_act + n + s->rcov_peer_first[i], s->rcov_peer_count[i], MPI_BYTE,
+                    s->rcov_peer_rank[i], 7103, ctx->comm, &req[q++]) == MPI_SUCCESS;
+  for (int i = 0; i < s->n_rsend_peers; i++)
+    ok &= MPI_Isend(sbuf + n + s->rsend_peer_first[i], s->rsend_peer_count[i], MPI_BYTE,
+                    s->rsend_peer_rank[i], 7103, ctx->comm, &req[q++]) == MPI_SUCCESS;
+  ok &= MPI_Waitall(q, req, MPI_STATUSES_IGNORE) == MPI_SUCCESS;
   ins_free(sbuf);
   ins_free(req);
   if (!ok) return INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI point-to-point exchange of partition activity failed");

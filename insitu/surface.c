@@ -213,7 +213,9 @@ static ins_status add_poly(ins_err *e, surf_scratch *s, const int64_t *node, int
 /* Visibility of the hex faces when other shells are active than those the
  * state was computed with: a copy of st->vis with the faces that shells lie
  * on decided again (drawn when the hex is active, nothing is on the other
- * side, and no shell that is active now covers it). */
+ * side, and no shell that is active now covers it).  Shells on other ranks
+ * (cover_shell < 0) count as inactive: the one user, a side set, draws no
+ * shells. */
 static ins_status override_vis(ins_err *e, const ins_seva *sv, const ins_seva_state *st,
                                const uint8_t *shell_act, surf_scratch *s) {
   INS_TRY(RESERVE(e, s, vis, sv->n_hex));
@@ -222,7 +224,7 @@ static ins_status override_vis(ins_err *e, const ins_seva *sv, const ins_seva_st
     const int32_t slot = sv->cover_slot[i];
     int covered = 0;
     for (; i < sv->n_cover && sv->cover_slot[i] == slot; i++)
-      covered |= shell_act[sv->cover_shell[i]];
+      covered |= sv->cover_shell[i] >= 0 && shell_act[sv->cover_shell[i]];
     const int64_t h = slot / 6;
     const uint8_t bit = (uint8_t)(1u << (slot % 6));
     if (st->act[h] && ins_seva_face_count(sv, st, slot) == 1 && !covered)

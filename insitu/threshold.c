@@ -133,7 +133,7 @@ static ins_status thr_prepare(ins_context ctx, ins_extract *ex) {
   p->have_state = false; /* the first run recomputes in full */
   p->hex_new = ins_malloc((size_t)(s->n_hex > 0 ? s->n_hex : 1));
   p->shell_new = ins_malloc((size_t)(s->n_shell > 0 ? s->n_shell : 1));
-  p->remote_new = ins_malloc((size_t)(s->n_remote > 0 ? s->n_remote : 1));
+  p->remote_new = ins_malloc((size_t)(ins_seva_n_remote_act(s) > 0 ? ins_seva_n_remote_act(s) : 1));
   p->beam_new = ins_malloc((size_t)(ctx->mesh.n_beam > 0 ? ctx->mesh.n_beam : 1));
   p->node_in = ins_malloc((size_t)(ctx->mesh.n_nodes > 0 ? ctx->mesh.n_nodes : 1));
   INS_CHECK(e, p->hex_new && p->shell_new && p->remote_new && p->beam_new && p->node_in,
@@ -172,8 +172,11 @@ static ins_status thr_run_body(ins_context ctx, ins_extract *ex) {
   thr_priv *p = ex->priv;
   const ins_seva *s = &ctx->seva;
   ins_status st = select_local(ctx, p);
-  if (st != INS_OK) memcpy(p->hex_new, p->st.act, (size_t)s->n_hex);
-  ins_status xs = ins_seva_exchange_remote(ctx, p->hex_new, p->remote_new);
+  if (st != INS_OK) {
+    memcpy(p->hex_new, p->st.act, (size_t)s->n_hex);
+    memcpy(p->shell_new, p->st.shell_act, (size_t)s->n_shell);
+  }
+  ins_status xs = ins_seva_exchange_remote(ctx, p->hex_new, p->shell_new, p->remote_new);
   INS_TRY(st);
   INS_TRY(xs);
   /* Incremental when few changed (a changed element touches its 6 faces and
@@ -185,7 +188,7 @@ static ins_status thr_run_body(ins_context ctx, ins_extract *ex) {
                     max - (nh < max ? nh : max));
   bool full = !p->have_state || nh + ns > max;
   if (!full) ins_seva_state_update(s, &p->st, p->list, nh, p->list + nh, ns);
-  int64_t nr = diff(p->remote_new, p->st.remote_act, s->n_remote, p->list, full ? 0 : max);
+  int64_t nr = diff(p->remote_new, p->st.remote_act, ins_seva_n_remote_act(s), p->list, full ? 0 : max);
   if (!full && nr > max) full = true;
   if (full)
     ins_seva_state_full(s, &p->st);

@@ -179,6 +179,9 @@ ins_status ins_iso_to_polydata(ins_err *e, const ins_iso *iso, ins_polydata *pd)
 /* Runs of a cutplane extract that reused its kept geometry (static
  * coordinates, unchanged activity; -1: not a cutplane extract). */
 int64_t ins_cutplane_reused(const ins_extract *ex);
+/* The kernel output behind an isosurface or cutplane extract (its polydata's
+ * points and triangles in the same order), NULL for other extracts. */
+const ins_iso *ins_iso_of(const ins_extract *ex);
 
 /* ---------------------------------------------------------------- threshold.c */
 /* Selection of a threshold: element k of a hex (quad4) block is selected when
@@ -199,8 +202,11 @@ void ins_threshold_select(const ins_mesh *m, const ins_field *f, double lo, doub
  * cell arrays follow. */
 ins_status ins_pd_keep_lines(ins_err *e, const ins_mesh *m, const uint8_t *beam_keep,
                              ins_polydata *pd);
-/* The edges of the hex faces paired with a face on another rank, by the
- * coordinates of their nodes (ins_extract_node_xyz with ex and disp). */
+/* The edges of the hex faces paired with a face on another rank, of the
+ * faces under shells of other ranks and of the shells lying on other ranks'
+ * faces, by the coordinates of their nodes (ins_extract_node_xyz with ex and
+ * disp); for an isosurface or cutplane extract ex, its polygon edges lying on
+ * faces paired with another rank (iso_seam). */
 typedef struct ins_seam {
   int64_t n;
   double *xyz;     /* 6 per edge: the endpoints in lexicographic order */
