@@ -245,9 +245,11 @@ int main(int argc, char **argv) {
       double t_thr_again = run_best(ctx, ex_thr, repeat);
       double t_iso = run_best(ctx, ex_iso, repeat);
       double t_cut = run_best(ctx, ex_cut, repeat);
-      /* the isosurface kernel alone (no polydata, normals or fields) */
+      /* the isosurface kernel alone (no polydata, normals or fields), with the
+       * context's hex index as the extract uses it */
       ins_iso it;
       memset(&it, 0, sizeof it);
+      it.idx = ctx->hexidx;
       ins_field *ff;
       if ((st = ins_field_resolve(ctx, "f", &ff))) die(ctx, st, "resolve f");
       double t_kern = 1e30;

@@ -81,7 +81,7 @@ void ins_iso_free(ins_iso *iso) {
 /* Threads for the per-vertex and per-triangle loops after a cut: those of
  * the last ins_iso_levels, one for small outputs. */
 static int out_threads(const ins_iso *iso, int64_t n) {
-  return n < 8192 || iso->threads < 1 ? 1 : iso->threads;
+  return n < 65536 || iso->threads < 1 ? 1 : iso->threads;
 }
 
 static inline uint64_t hash3(int64_t a, int64_t b, int32_t tag) {
