@@ -714,6 +714,12 @@ static ins_status match_nodes(ins_context ctx, ins_status st) {
   st = alltoallv_bytes(ctx, st, send, scount, (void **)&recv, &nrecv, sizeof *recv);
   ins_free(send);
   send = NULL;
+  if (st != INS_OK) { /* agreed: every rank stops here (a rank without scount is already out) */
+    ins_free(scount);
+    ins_free(fill);
+    ins_free(recv);
+    return st;
+  }
   /* Owner: every holder of a global id learns the other holders. */
   int64_t nout = 0;
   memset(scount, 0, (size_t)p * sizeof(int));
