@@ -575,12 +575,15 @@ static bool advance_threads(trace *T, const ins_flowfield *f, double t_end, doub
     step_ctx sc = {T, &ft, &errs[tid], &sts[tid]};
 #pragma omp for schedule(dynamic, 1)
     for (int64_t i = 0; i < T->np; i++) {
-      ins_particle *p = &T->P[i];
-      if (p->status != INS_PT_ALIVE || sts[tid] != INS_OK) continue;
+      if (T->P[i].status != INS_PT_ALIVE || sts[tid] != INS_OK) continue;
+      /* a private copy: neighbouring particles share cache lines, and the
+       * threads would write them at every RK2 step */
+      ins_particle lp = T->P[i], *p = &lp;
       int64_t slot;
       int r = ins_particle_advance(&ft, p, t_end, dt_max, &slot, on_stream_step, &sc);
       if (r == INS_PT_DONE) p->status = INS_PT_STOPPED;
       if (r == INS_PT_REMOTE) p->status = INS_PT_LEFT; /* no remote faces on one rank */
+      T->P[i] = lp;
     }
   }
   for (int k = 0; k < nth; k++)
