@@ -413,31 +413,40 @@ static ins_extract *find_extract(ins_context ctx, const char *name) {
   return NULL;
 }
 
+/* The rake of trace_cfg alone, with its previous velocity kept as pv. */
+#define RAKE_CFG(pv)                                                                             \
+  "  rake:\n"                                                                                    \
+  "    type: particles\n"                                                                        \
+  "    seeds: {line: {from: [0.2, 0.3, 0.2], to: [0.2, 1.2, 0.6], count: 7}}\n"                  \
+  "    release_every: 1.0\n"                                                                     \
+  "    substeps: 3\n"                                                                            \
+  "    time_lines: true\n"                                                                       \
+  "    previous_velocity: " pv "\n"                                                              \
+  "    fields: [pressure]\n"
+
+/* The reference traces of RAKE_CFG("full") over 40 steps: every step keeps
+ * the full previous velocity (counters 0 and 1). */
+static void full_reference(MPI_Comm comm, int rank, int size, traces *ref) {
+  part a;
+  part_make(&a, comm, rank, size, RAKE_CFG("full"));
+  part_run(&a, 40);
+  collect(a.ctx, comm, "rake", ref);
+  int64_t c[INS_TRACE_NCOUNTERS];
+  ins_trace_counters(find_extract(a.ctx, "rake"), c);
+  assert_int_equal(c[0], 0);
+  assert_int_equal(c[1], 41);
+  part_free(&a);
+}
+
 /* The previous step's velocity kept only near the particles (the default on
  * one rank) gives traces bit for bit equal to a full copy, with the mesh
  * declared static or not; the sparse copy really is sparse. */
 static void test_sparse_previous_velocity(void **state) {
   (void)state;
   if (g_rank != 0) return;
-  static const char *full_cfg = "  rake:\n"
-                                "    type: particles\n"
-                                "    seeds: {line: {from: [0.2, 0.3, 0.2], to: [0.2, 1.2, 0.6], "
-                                "count: 7}}\n"
-                                "    release_every: 1.0\n"
-                                "    substeps: 3\n"
-                                "    time_lines: true\n"
-                                "    previous_velocity: full\n"
-                                "    fields: [pressure]\n";
   traces ref = {0};
-  part a;
-  part_make(&a, MPI_COMM_SELF, 0, 1, full_cfg);
-  part_run(&a, 40);
-  collect(a.ctx, MPI_COMM_SELF, "rake", &ref);
+  full_reference(MPI_COMM_SELF, 0, 1, &ref);
   int64_t c[INS_TRACE_NCOUNTERS];
-  ins_trace_counters(find_extract(a.ctx, "rake"), c);
-  assert_int_equal(c[0], 0);
-  assert_int_equal(c[1], 41);
-  part_free(&a);
   assert_int_equal(ref.lines, 28);
   for (int fixed = 0; fixed < 2; fixed++) {
     part b;
@@ -480,37 +489,12 @@ static void test_sparse_previous_velocity(void **state) {
  * the traces would differ. */
 static void test_sparse_ranks(void **state) {
   (void)state;
-  static const char *full_cfg = "  rake:\n"
-                                "    type: particles\n"
-                                "    seeds: {line: {from: [0.2, 0.3, 0.2], to: [0.2, 1.2, 0.6], "
-                                "count: 7}}\n"
-                                "    release_every: 1.0\n"
-                                "    substeps: 3\n"
-                                "    time_lines: true\n"
-                                "    previous_velocity: full\n"
-                                "    fields: [pressure]\n";
-  static const char *sparse_cfg = "  rake:\n"
-                                  "    type: particles\n"
-                                  "    seeds: {line: {from: [0.2, 0.3, 0.2], to: [0.2, 1.2, 0.6], "
-                                  "count: 7}}\n"
-                                  "    release_every: 1.0\n"
-                                  "    substeps: 3\n"
-                                  "    time_lines: true\n"
-                                  "    previous_velocity: sparse\n"
-                                  "    fields: [pressure]\n";
   traces ref = {0}, sp = {0};
   int64_t c[INS_TRACE_NCOUNTERS];
-  part a;
-  part_make(&a, MPI_COMM_WORLD, g_rank, g_size, full_cfg);
-  part_run(&a, 40);
-  collect(a.ctx, MPI_COMM_WORLD, "rake", &ref);
-  ins_trace_counters(find_extract(a.ctx, "rake"), c);
-  assert_int_equal(c[0], 0);
-  assert_int_equal(c[1], 41);
-  part_free(&a);
+  full_reference(MPI_COMM_WORLD, g_rank, g_size, &ref);
   for (int fixed = 0; fixed < 2; fixed++) {
     part b;
-    part_make(&b, MPI_COMM_WORLD, g_rank, g_size, sparse_cfg);
+    part_make(&b, MPI_COMM_WORLD, g_rank, g_size, RAKE_CFG("sparse"));
     if (fixed) assert_int_equal(ins_mesh_set_coords_static(b.ctx, 1), INS_OK);
     part_run(&b, 40);
     collect(b.ctx, MPI_COMM_WORLD, "rake", &sp);
