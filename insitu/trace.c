@@ -704,6 +704,30 @@ static bool sum2(ins_context ctx, int64_t a, int64_t b, int64_t out[2]) {
   return MPI_Allreduce(v, out, 2, MPI_INT64_T, MPI_SUM, ctx->comm) == MPI_SUCCESS;
 }
 
+/* Pack the outboxes into sbuf (emptying them) and exchange the counts:
+ * cnt holds 4 arrays of ctx->size ints, the send counts and displacements,
+ * then the receive counts and displacements; *rtot is the bytes to receive.
+ * Collective.  Returns false when MPI_Alltoall failed. */
+static bool exchange_counts(ins_context ctx, outbox *out, char *sbuf, int *cnt, int64_t *rtot) {
+  const int P = ctx->size;
+  int *sc = cnt, *sd = cnt + P, *rc = cnt + 2 * P, *rd = cnt + 3 * P;
+  int64_t stot = 0;
+  for (int r = 0; r < P; r++) {
+    sc[r] = (int)out[r].len;
+    sd[r] = (int)stot;
+    if (out[r].len) memcpy(sbuf + stot, out[r].buf, (size_t)out[r].len);
+    stot += out[r].len;
+    out[r].len = 0;
+  }
+  if (MPI_Alltoall(sc, 1, MPI_INT, rc, 1, MPI_INT, ctx->comm) != MPI_SUCCESS) return false;
+  *rtot = 0;
+  for (int r = 0; r < P; r++) {
+    rd[r] = (int)*rtot;
+    *rtot += rc[r];
+  }
+  return true;
+}
+
 /* Move every particle to t_end, exchanging migrants until none is in flight
  * anywhere.  Collective: a rank that fails locally says so in the next
  * reduction, and then every rank stops exchanging (particles in flight are
@@ -737,22 +761,10 @@ static ins_status advance_all(trace *T, const ins_flowfield *f, double t_end, do
     if (tot[1] > 0 || tot[0] == 0) break;
     /* Everyone is fine and something moves: counts, then the particles. */
     int *sc = cnt, *sd = cnt + P, *rc = cnt + 2 * P, *rd = cnt + 3 * P;
-    stot = 0;
-    for (int r = 0; r < P; r++) {
-      sc[r] = (int)out[r].len;
-      sd[r] = (int)stot;
-      memcpy(sbuf + stot, out[r].buf, (size_t)out[r].len);
-      stot += out[r].len;
-      out[r].len = 0;
-    }
-    if (MPI_Alltoall(sc, 1, MPI_INT, rc, 1, MPI_INT, ctx->comm) != MPI_SUCCESS) {
+    int64_t rtot = 0;
+    if (!exchange_counts(ctx, out, sbuf, cnt, &rtot)) {
       mpi = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Alltoall failed moving particles");
       break;
-    }
-    int64_t rtot = 0;
-    for (int r = 0; r < P; r++) {
-      rd[r] = (int)rtot;
-      rtot += rc[r];
     }
     ins_status rs = rtot > INT_MAX / 2 ? INS_CTX_ERR(ctx, INS_ERR_INTERNAL, "particle messages too large")
                                        : ins_reserve(&ctx->err, (void **)&rbuf, &rcap, rtot + 1, 1);
@@ -1348,22 +1360,10 @@ static ins_status keep_velocity_sparse_mpi(trace *T, const ins_flowfield *f, con
       break;
     }
     int *sc = cnt, *sd = cnt + P, *rc = cnt + 2 * P, *rd = cnt + 3 * P;
-    stot = 0;
-    for (int r = 0; r < P; r++) {
-      sc[r] = (int)out[r].len;
-      sd[r] = (int)stot;
-      if (out[r].len) memcpy(sbuf + stot, out[r].buf, (size_t)out[r].len);
-      stot += out[r].len;
-      out[r].len = 0;
-    }
-    if (MPI_Alltoall(sc, 1, MPI_INT, rc, 1, MPI_INT, ctx->comm) != MPI_SUCCESS) {
+    int64_t rtot = 0;
+    if (!exchange_counts(ctx, out, sbuf, cnt, &rtot)) {
       mpi = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Alltoall failed keeping the previous velocity");
       break;
-    }
-    int64_t rtot = 0;
-    for (int r = 0; r < P; r++) {
-      rd[r] = (int)rtot;
-      rtot += rc[r];
     }
     int bad = rtot > INT_MAX / 2 || ins_reserve(&ctx->err, (void **)&rbuf, &rcap, rtot + 1, 1) != INS_OK;
     int anybad = 0;
