@@ -1021,6 +1021,11 @@ static void classify_plane(const ins_mesh *m, const double *pl, int64_t nn, uint
                                  ins_view_get(&m->z, i)), (const double[]){0.0}, 1);
 }
 
+/* The sign of node n in the packed sign bits. */
+static inline uint8_t bit_sign(const uint64_t *bits, int64_t n) {
+  return (uint8_t)((bits[n >> 6] >> (n & 63)) & 1);
+}
+
 /* Hexes k0..k1-1 of block bi whose corner signs differ, appended to one list. */
 static ins_status scan(ins_err *e, ins_iso *iso, int slot, const ins_block *b, int bi,
                        int64_t k0, int64_t k1, const uint8_t *hex_act, const uint64_t *bits) {
@@ -1029,18 +1034,18 @@ static ins_status scan(ins_err *e, ins_iso *iso, int slot, const ins_block *b, i
     if (hex_act && !hex_act[b->first + k]) continue;
     int64_t nd[8];
     hex_nodes(b, k, nd);
-    uint8_t an = 0xff, orr = 0;
+    uint8_t sg[8], an = 0xff, orr = 0;
     if (bits) {
       for (int j = 0; j < 8; j++) {
-        uint8_t sj = (uint8_t)((bits[nd[j] >> 6] >> (nd[j] & 63)) & 1);
-        an &= sj;
-        orr |= sj;
+        sg[j] = bit_sign(bits, nd[j]);
+        an &= sg[j];
+        orr |= sg[j];
       }
     } else {
       for (int j = 0; j < 8; j++) {
-        uint8_t sj = sign[nd[j]];
-        an &= sj;
-        orr |= sj;
+        sg[j] = sign[nd[j]];
+        an &= sg[j];
+        orr |= sg[j];
       }
     }
     uint8_t cross = (uint8_t)(an ^ orr);
@@ -1054,7 +1059,7 @@ static ins_status scan(ins_err *e, ins_iso *iso, int slot, const ins_block *b, i
     h->cross = cross;
     for (int j = 0; j < 8; j++) {
       h->nd[j] = (uint32_t)nd[j];
-      h->sg[j] = bits ? (uint8_t)((bits[nd[j] >> 6] >> (nd[j] & 63)) & 1) : sign[nd[j]];
+      h->sg[j] = sg[j];
     }
   }
   return INS_OK;
@@ -1073,7 +1078,7 @@ static ins_status scan_idx(ins_err *e, ins_iso *iso, int c, const ins_hexidx *ix
     uint8_t an = 0xff, orr = 0;
     if (bits) {
       for (int i = 0; i < nn; i++) {
-        uint8_t sj = (uint8_t)((bits[nl[i] >> 6] >> (nl[i] & 63)) & 1);
+        uint8_t sj = bit_sign(bits, nl[i]);
         ls[i] = sj;
         an &= sj;
         orr |= sj;
