@@ -120,6 +120,11 @@ typedef struct pass {
   int64_t nseam;        /* vertices made with seam = 1 */
 } pass;
 
+/* Bit n of a packed bit array (node signs, seam nodes). */
+static inline uint8_t bit_at(const uint64_t *bits, int64_t n) {
+  return (uint8_t)((bits[n >> 6] >> (n & 63)) & 1);
+}
+
 static inline uint64_t key_hash(uint64_t key, int32_t tag) {
   uint64_t k = key * 0x9E3779B97F4A7C15ull + (uint64_t)(uint32_t)tag * 0xD6E8FEB86659FD93ull;
   k ^= k >> 32;
@@ -172,7 +177,7 @@ static ins_status vertex(pass *ps, int64_t a, int64_t b, int32_t tag, int64_t *i
   v->a = a;
   v->b = b;
   v->tag = tag;
-  v->seam = !ps->seam || (((ps->seam[a >> 6] >> (a & 63)) & (ps->seam[b >> 6] >> (b & 63))) & 1);
+  v->seam = !ps->seam || (bit_at(ps->seam, a) & bit_at(ps->seam, b));
   ps->nseam += v->seam;
   iso->hash[h] = (ins_iso_key){key, (int32_t)(*id + 1), tag};
   *isnew = true;
@@ -1021,11 +1026,6 @@ static void classify_plane(const ins_mesh *m, const double *pl, int64_t nn, uint
                                  ins_view_get(&m->z, i)), (const double[]){0.0}, 1);
 }
 
-/* The sign of node n in the packed sign bits. */
-static inline uint8_t bit_sign(const uint64_t *bits, int64_t n) {
-  return (uint8_t)((bits[n >> 6] >> (n & 63)) & 1);
-}
-
 /* Hexes k0..k1-1 of block bi whose corner signs differ, appended to one list. */
 static ins_status scan(ins_err *e, ins_iso *iso, int slot, const ins_block *b, int bi,
                        int64_t k0, int64_t k1, const uint8_t *hex_act, const uint64_t *bits) {
@@ -1037,7 +1037,7 @@ static ins_status scan(ins_err *e, ins_iso *iso, int slot, const ins_block *b, i
     uint8_t sg[8], an = 0xff, orr = 0;
     if (bits) {
       for (int j = 0; j < 8; j++) {
-        sg[j] = bit_sign(bits, nd[j]);
+        sg[j] = bit_at(bits, nd[j]);
         an &= sg[j];
         orr |= sg[j];
       }
@@ -1078,7 +1078,7 @@ static ins_status scan_idx(ins_err *e, ins_iso *iso, int c, const ins_hexidx *ix
     uint8_t an = 0xff, orr = 0;
     if (bits) {
       for (int i = 0; i < nn; i++) {
-        uint8_t sj = bit_sign(bits, nl[i]);
+        uint8_t sj = bit_at(bits, nl[i]);
         ls[i] = sj;
         an &= sj;
         orr |= sj;
