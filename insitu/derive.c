@@ -386,7 +386,7 @@ void ins_derive_prepare(ins_context ctx) {
                        m->n_nodes * suffixes[si].ncomp > 0 ? m->n_nodes * suffixes[si].ncomp : 1,
                        sizeof(double));
     if (st != INS_OK) { /* take part in the exchange all the same */
-      (void)ins_shared_sum(ctx, st, NULL, 10);
+      (void)ins_shared_node_gradient_sum(ctx, st, NULL, NULL);
       continue;
     }
     g_collective = true;
