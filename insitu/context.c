@@ -538,8 +538,7 @@ ins_status ins_execute(ins_context ctx, int64_t step, double time) {
   ctx->stats.steps++;
   ctx->step = step;
   ctx->time = time;
-  ctx->step_dt = ctx->have_last_call ? time - ctx->last_call_time : -1.0;
-  ctx->have_last_call = true;
+  ctx->step_dt = ctx->stats.steps > 1 ? time - ctx->last_call_time : -1.0;
   ctx->last_call_time = time;
   ins_status result = INS_OK;
   if (!ctx->mesh.committed) {

@@ -209,6 +209,7 @@ typedef struct ins_field {
   int64_t cache_cap;
   int64_t cache_step;
   bool derived;          /* computed by derive.c */
+  uint8_t overlap_copy;  /* pipeline.c: 0 not decided yet, 1 copied each step, 2 not read */
 } ins_field;
 
 /* A resolved field ready to read: value of component c at item i (node index,
@@ -555,8 +556,7 @@ struct ins_context_s {
   bool overlap;                /* output.overlap: output steps run on a library thread */
   struct ins_pipeline *pipe;   /* pipeline.c (NULL when synchronous) */
   double step_dt;              /* solver time since the previous ins_execute (-1: first) */
-  double last_call_time;
-  bool have_last_call;
+  double last_call_time;       /* time of the previous ins_execute (stats.steps > 1) */
   char **need_names;           /* fields extracts read without the config naming them */
   int n_need_names;
   struct ins_hexidx *hexidx;   /* iso.c: the hex index of the volumetric extracts (or NULL) */

@@ -61,8 +61,7 @@ struct ins_pipeline {
   ins_err shown;
   /* saved user views and their copies */
   ins_view ux, uy, uz;
-  snapbuf bx, by, bz;
-  bool coords_copied;
+  snapbuf bxyz[3];
   ins_view *uact;
   snapbuf *bact;
   int nblocks;
@@ -168,13 +167,17 @@ static bool names_field(const ins_cfg_node *n, const char *name, size_t len) {
   return false;
 }
 
-static bool field_needed(ins_context ctx, const ins_field *f) {
+/* Decided once per field (the config and the declared names do not change). */
+static bool field_needed(ins_context ctx, ins_field *f) {
+  if (f->overlap_copy) return f->overlap_copy == 1;
+  f->overlap_copy = 2;
   size_t len = strlen(f->name);
   for (int i = 0; i < ctx->n_need_names; i++) {
     const char *n = ctx->need_names[i];
-    if (strncmp(n, f->name, len) == 0 && (n[len] == 0 || n[len] == '_')) return true;
+    if (strncmp(n, f->name, len) == 0 && (n[len] == 0 || n[len] == '_')) f->overlap_copy = 1;
   }
-  return names_field(ctx->cfg.root, f->name, len);
+  if (f->overlap_copy == 2 && names_field(ctx->cfg.root, f->name, len)) f->overlap_copy = 1;
+  return f->overlap_copy == 1;
 }
 
 /* Take the copy: activity, coordinates (unless static), the needed fields.
@@ -185,13 +188,8 @@ static ins_status take_copy(ins_context ctx) {
   ins_err *e = &ctx->err;
   /* Saved views first: whatever fails below, restore_views puts them back. */
   P->ux = m->x, P->uy = m->y, P->uz = m->z;
-  P->coords_copied = false;
   P->nsf = 0;
-  if (P->nblocks != m->n_blocks) {
-    ins_free(P->uact);
-    for (int b = 0; b < P->nblocks; b++) ins_free(P->bact[b].p);
-    ins_free(P->bact);
-    P->nblocks = 0;
+  if (!P->uact) { /* the blocks are fixed at the commit */
     P->uact = ins_calloc((size_t)(m->n_blocks > 0 ? m->n_blocks : 1), sizeof *P->uact);
     P->bact = ins_calloc((size_t)(m->n_blocks > 0 ? m->n_blocks : 1), sizeof *P->bact);
     INS_CHECK(e, P->uact && P->bact, INS_ERR_NOMEM, "out of memory for the step's copy");
@@ -215,9 +213,7 @@ static ins_status take_copy(ins_context ctx) {
       P->sf_cap = nc;
     }
     snapfield *s = &P->sf[P->nsf];
-    if (s->f != f) { /* slot reused by another field: its buffers fit anyway */
-      s->f = f;
-    }
+    s->f = f; /* a slot's buffers grow to whichever field takes it */
     memcpy(s->comp, f->comp, sizeof s->comp);
     if (f->assoc == INS_ELEMENT && f->blk) {
       if (!s->blk) {
@@ -242,19 +238,15 @@ static ins_status take_copy(ins_context ctx) {
   for (int b = 0; b < m->n_blocks; b++)
     INS_TRY(snap_views(e, &m->blocks[b].act, &P->bact[b], 1, m->blocks[b].n));
   if (!m->coords_static) {
-    P->coords_copied = true;
     ins_view v[3] = {m->x, m->y, m->z};
-    snapbuf b3[3] = {P->bx, P->by, P->bz};
-    ins_status st = snap_views(e, v, b3, 3, m->n_nodes);
-    P->bx = b3[0], P->by = b3[1], P->bz = b3[2];
-    INS_TRY(st);
+    INS_TRY(snap_views(e, v, P->bxyz, 3, m->n_nodes));
     m->x = v[0], m->y = v[1], m->z = v[2];
   }
   return INS_OK;
 }
 
-/* Put the solver's views back (the thread, at the end of its step; or the
- * caller when the copy failed and nothing was handed over). */
+/* Put the solver's views back (the thread, at the end of every step handed
+ * over, also when the copy failed part-way). */
 static void restore_views(ins_context ctx) {
   ins_pipeline *P = ctx->pipe;
   ins_mesh *m = &ctx->mesh;
@@ -392,7 +384,7 @@ void ins_pipeline_destroy(ins_context ctx) {
             "thread\n",
             (long long)P->steps, P->t_copy / (double)P->steps, P->t_wait / (double)P->steps,
             P->t_thread / (double)P->steps);
-  ins_free(P->bx.p), ins_free(P->by.p), ins_free(P->bz.p);
+  for (int c = 0; c < 3; c++) ins_free(P->bxyz[c].p);
   for (int b = 0; b < P->nblocks; b++) ins_free(P->bact[b].p);
   ins_free(P->bact);
   ins_free(P->uact);
@@ -409,8 +401,4 @@ void ins_pipeline_destroy(ins_context ctx) {
   pthread_mutex_destroy(&P->mu);
   ins_free(P);
   ctx->pipe = NULL;
-}
-
-double ins_pipeline_caller_seconds(ins_context ctx) {
-  return ctx->pipe ? ctx->pipe->t_copy + ctx->pipe->t_wait : 0.0;
 }

@@ -31,7 +31,5 @@ const char *ins_pipeline_shown_error(ins_context ctx);
 ins_status ins_pipeline_finish(ins_context ctx);
 /* Stop the thread and free (after ins_pipeline_finish). */
 void ins_pipeline_destroy(ins_context ctx);
-/* Seconds spent on the caller's thread copying and waiting. */
-double ins_pipeline_caller_seconds(ins_context ctx);
 
 #endif
