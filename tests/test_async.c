@@ -274,10 +274,11 @@ static void test_async_identical(void **state) {
   slab_free(&s);
 }
 
-static int fail_step3(void *user, const char *op, const char *path, long nth) {
+static const char *g_fail_path; /* fail opens of files whose name has this */
+static int fail_named(void *user, const char *op, const char *path, long nth) {
   (void)user;
   (void)nth;
-  if (strcmp(op, "open") == 0 && strstr(path, "skin_s00000003")) {
+  if (g_fail_path && strcmp(op, "open") == 0 && strstr(path, g_fail_path)) {
     errno = ENOSPC;
     return -1;
   }
@@ -305,7 +306,10 @@ static void test_async_failure(void **state) {
   int bad = size - 1;
   for (int64_t st = 0; st < STEPS; st++) {
     slab_field(&s, st);
-    if (st == 3 && rank == bad) ins__io_set_hooks(&(ins_io_hooks){fail_step3, NULL});
+    if (st == 3 && rank == bad) {
+      g_fail_path = "skin_s00000003";
+      ins__io_set_hooks(&(ins_io_hooks){fail_named, NULL});
+    }
     ins_status r = ins_execute(ctx, st, 0.5 * (double)st);
     if (st == 3) {
       /* the failure happens on the writer thread: not known yet */
@@ -349,11 +353,16 @@ static void test_async_failure(void **state) {
   slab_free(&s);
 }
 
-static void test_overlap_identical(void **state) {
-  (void)state;
+/* output.overlap needs MPI_THREAD_MULTIPLE (otherwise it runs synchronously). */
+static void skip_without_thread_multiple(void) {
   int level = 0;
   MPI_Query_thread(&level);
   if (level < MPI_THREAD_MULTIPLE) skip();
+}
+
+static void test_overlap_identical(void **state) {
+  (void)state;
+  skip_without_thread_multiple();
   slab s;
   slab_make(&s);
   char da[512], db[512];
@@ -383,22 +392,10 @@ static void test_overlap_identical(void **state) {
   slab_free(&s);
 }
 
-static const char *g_fail_path; /* fail opens of files whose name has this */
-static int fail_named(void *user, const char *op, const char *path, long nth) {
-  (void)user;
-  (void)nth;
-  if (g_fail_path && strcmp(op, "open") == 0 && strstr(path, g_fail_path)) {
-    errno = ENOSPC;
-    return -1;
-  }
-  return 0;
-}
 
 static void test_overlap_failure(void **state) {
   (void)state;
-  int level = 0;
-  MPI_Query_thread(&level);
-  if (level < MPI_THREAD_MULTIPLE) skip();
+  skip_without_thread_multiple();
   slab s;
   slab_make(&s);
   char dir[512];
