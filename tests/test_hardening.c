@@ -51,17 +51,26 @@ static void make_dir(const char *sub, char *dir, size_t n) {
   MPI_Barrier(MPI_COMM_WORLD);
 }
 
-static ins_context make_ctx(hm *m, const char *dir, int maxf, bool scene) {
-  char cfg[4096];
+/* overlap: output.overlap: true added to the output map */
+static ins_context make_ctx_ext(hm *m, const char *dir, int maxf, bool scene, bool overlap) {
+  char cfg[4096], cfg2[4200];
   hm_config(cfg, sizeof cfg, dir, maxf, scene);
+  const char *out = strstr(cfg, "output: {");
+  assert_non_null(out);
+  snprintf(cfg2, sizeof cfg2, "%.*soutput: {%s%s", (int)(out - cfg), cfg,
+           overlap ? "overlap: true, " : "", out + 9);
   ins_options o = {0};
-  o.config_text = cfg;
+  o.config_text = cfg2;
   ins_context ctx;
   ins_status st = ins_context_create_ext(MPI_COMM_WORLD, &o, &ctx);
   if (st != INS_OK) fail_msg("context: %s", ins_last_error(ctx));
   st = hm_describe(ctx, m);
   if (st != INS_OK) fail_msg("describe: %s", ins_last_error(ctx));
   return ctx;
+}
+
+static ins_context make_ctx(hm *m, const char *dir, int maxf, bool scene) {
+  return make_ctx_ext(m, dir, maxf, scene, false);
 }
 
 static void step_ok(ins_context ctx, hm *m, int64_t s) {
@@ -303,17 +312,7 @@ static void alloc_fail_overlapped_steps(void **state) {
   make_dir("overlap_ref", rdir, sizeof rdir);
   int64_t base = ins__alloc_live_bytes();
   ins_context ref = make_ctx(&m, rdir, 1000000, false);
-  char cfg[4096], cfg2[4200];
-  hm_config(cfg, sizeof cfg, dir, 1000000, true);
-  const char *o = strstr(cfg, "output: {");
-  assert_non_null(o);
-  snprintf(cfg2, sizeof cfg2, "%.*soutput: {overlap: true, %s", (int)(o - cfg), cfg, o + 9);
-  ins_options opt = {0};
-  opt.config_text = cfg2;
-  ins_context ctx = NULL;
-  if (ins_context_create_ext(MPI_COMM_WORLD, &opt, &ctx) != INS_OK)
-    fail_msg("context: %s", ins_last_error(ctx));
-  if (hm_describe(ctx, &m) != INS_OK) fail_msg("describe: %s", ins_last_error(ctx));
+  ins_context ctx = make_ctx_ext(&m, dir, 1000000, true, true);
   ins_stats stats;
   step_ok(ref, &m, 0);
   step_ok(ctx, &m, 0);
