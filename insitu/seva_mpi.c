@@ -57,12 +57,8 @@ static int cmp_by_slot(const void *a, const void *b) {
   return x < y ? -1 : x > y;
 }
 
-static void face_key(const ins_mesh *m, int64_t slot, int64_t key[4]) {
-  int64_t h = slot / 6, local;
-  int f = (int)(slot % 6);
-  int b = ins_mesh_find_elem(m, INS_HEX8, h, &local);
-  int64_t v[4];
-  for (int j = 0; j < 4; j++) v[j] = ins_node_gid(m, ins_block_node(&m->blocks[b], local, ins_hex_face[f][j]));
+/* Sorted distinct global ids v[0..4) into key (padded with -1); sorts v. */
+static void sort_key(int64_t v[4], int64_t key[4]) {
   for (int i = 1; i < 4; i++)
     for (int j = i; j > 0 && v[j - 1] > v[j]; j--) {
       int64_t t = v[j];
@@ -75,17 +71,13 @@ static void face_key(const ins_mesh *m, int64_t slot, int64_t key[4]) {
   while (n < 4) key[n++] = -1;
 }
 
-static void sort_key(int64_t v[4], int64_t key[4]) {
-  for (int i = 1; i < 4; i++)
-    for (int j = i; j > 0 && v[j - 1] > v[j]; j--) {
-      int64_t t = v[j];
-      v[j] = v[j - 1];
-      v[j - 1] = t;
-    }
-  int n = 0;
-  for (int i = 0; i < 4; i++)
-    if (n == 0 || v[i] != key[n - 1]) key[n++] = v[i];
-  while (n < 4) key[n++] = -1;
+static void face_key(const ins_mesh *m, int64_t slot, int64_t key[4]) {
+  int64_t h = slot / 6, local;
+  int f = (int)(slot % 6);
+  int b = ins_mesh_find_elem(m, INS_HEX8, h, &local);
+  int64_t v[4];
+  for (int j = 0; j < 4; j++) v[j] = ins_node_gid(m, ins_block_node(&m->blocks[b], local, ins_hex_face[f][j]));
+  sort_key(v, key);
 }
 
 /* Global key of shell sh (index over all shell blocks); the number of
