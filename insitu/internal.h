@@ -611,6 +611,18 @@ ins_status ins_seva_exchange_remote(ins_context ctx, const uint8_t *act, const u
 ins_status ins_seva_match_remote(ins_context ctx);
 /* Index of a local node among the shared ones (seva.n_shared), or -1. */
 int64_t ins_shared_index(const ins_seva *s, int64_t node);
+/* First index of sorted a[0..n) whose value is not below x (n if none). */
+static inline int64_t ins_lower_i32(const int32_t *a, int64_t n, int64_t x) {
+  int64_t lo = 0, hi = n;
+  while (lo < hi) {
+    int64_t mid = lo + (hi - lo) / 2;
+    if (a[mid] < x)
+      lo = mid + 1;
+    else
+      hi = mid;
+  }
+  return lo;
+}
 /* Exchange k doubles per shared node with every other rank holding the node.
  * send: n_shared*k by shared index (NULL: zeros).  recv: n_shent*k by entry
  * (NULL: discarded); only the entries whose node has sel[idx] != 0 are

@@ -954,15 +954,7 @@ int64_t ins_seva_remote_index(const ins_seva *s, int64_t slot) {
 
 /* First cover entry of a slot (cover_slot is sorted). */
 static int64_t cover_first(const ins_seva *s, int32_t slot) {
-  int64_t lo = 0, hi = s->n_cover;
-  while (lo < hi) {
-    int64_t mid = lo + (hi - lo) / 2;
-    if (s->cover_slot[mid] < slot)
-      lo = mid + 1;
-    else
-      hi = mid;
-  }
-  return lo;
+  return ins_lower_i32(s->cover_slot, s->n_cover, slot);
 }
 
 /* Activity of cover entry i's shell: a local one, or one on another rank

@@ -624,14 +624,7 @@ static int cmp_i32(const void *a, const void *b) {
 }
 
 int64_t ins_shared_index(const ins_seva *s, int64_t node) {
-  int64_t lo = 0, hi = s->n_shared;
-  while (lo < hi) {
-    int64_t mid = lo + (hi - lo) / 2;
-    if (s->shared_node[mid] < node)
-      lo = mid + 1;
-    else
-      hi = mid;
-  }
+  const int64_t lo = ins_lower_i32(s->shared_node, s->n_shared, node);
   return lo < s->n_shared && s->shared_node[lo] == node ? lo : -1;
 }
 
