@@ -518,8 +518,6 @@ static inline void load8(const ins_block *b, int64_t el, int32_t nd[8]) {
   }
 }
 
-/* Record of a face with nodes a..d; returns the number of distinct nodes
- * (the record is made only for 3 or 4). */
 /* Remember the first (block, element) with a node index out of range, the one
  * the error names; called from the counting pass's threads. */
 static void note_bad(fplan *p, int bi, int64_t el) {
@@ -533,6 +531,8 @@ static void note_bad(fplan *p, int bi, int64_t el) {
   }
 }
 
+/* Record of a face with nodes a..d; returns the number of distinct nodes
+ * (the record is made only for 3 or 4). */
 static inline int make_rec(const fplan *p, int32_t a, int32_t b, int32_t c, int32_t d,
                            uint64_t slot, frec *r, int64_t *top) {
   int32_t key[4];
@@ -1202,8 +1202,8 @@ ins_status ins_seva_add_covers(ins_err *e, ins_seva *s, const int32_t *slot, con
   for (int64_t i = 0; i < nc; i++) {
     cs[i] = pairs[2 * i];
     ch[i] = pairs[2 * i + 1];
-    /* reuse the pairs to sort the indices by shell code */
   }
+  /* reuse the pairs to sort the indices by shell code */
   for (int64_t i = 0; i < nc; i++) {
     pairs[2 * i] = ch[i];
     pairs[2 * i + 1] = (int32_t)i;
