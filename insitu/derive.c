@@ -116,11 +116,11 @@ static const double hex_xi[8][3] = {{-1, -1, -1}, {1, -1, -1}, {1, 1, -1}, {-1, 
                                     {-1, -1, 1},  {1, -1, 1},  {1, 1, 1},  {-1, 1, 1}};
 
 /* Volume-weighted nodal average of the element-centre velocity gradients:
- * L[9*i + 3*a + b] = d u_a / d x_b.  w: per-node weight scratch. */
-/* Set while ins_derive_prepare() runs: the gradient sums are then exchanged. */
-static bool g_collective;
-
-static ins_status nodal_gradient(ins_context ctx, const ins_field *u, double *L, double *w) {
+ * L[9*i + 3*a + b] = d u_a / d x_b.  w: per-node weight scratch.  collective
+ * (ins_derive_prepare only): the sums at partition nodes are exchanged, and
+ * every rank must call. */
+static ins_status nodal_gradient(ins_context ctx, const ins_field *u, double *L, double *w,
+                                 bool collective) {
   const ins_mesh *m = &ctx->mesh;
   memset(L, 0, (size_t)m->n_nodes * 9 * sizeof *L);
   memset(w, 0, (size_t)m->n_nodes * sizeof *w);
@@ -180,7 +180,7 @@ static ins_status nodal_gradient(ins_context ctx, const ins_field *u, double *L,
       }
     }
   }
-  if (g_collective && ctx->size > 1) {
+  if (collective && ctx->size > 1) {
     INS_TRY(ins_shared_node_gradient_sum(ctx, INS_OK, L, w));
   }
   for (int64_t i = 0; i < m->n_nodes; i++) {
@@ -217,7 +217,7 @@ ins_status ins_shared_node_gradient_sum(ins_context ctx, ins_status local, doubl
 }
 
 static ins_status derive_gradient(ins_context ctx, const char *name, dkind k, const ins_field *u,
-                                  ins_field *f) {
+                                  ins_field *f, bool collective) {
   const ins_mesh *m = &ctx->mesh;
   int64_t nn = m->n_nodes > 0 ? m->n_nodes : 1;
   double *L = ins_malloc((size_t)nn * 9 * sizeof *L), *w = ins_malloc((size_t)nn * sizeof *w);
@@ -226,11 +226,11 @@ static ins_status derive_gradient(ins_context ctx, const char *name, dkind k, co
     ins_free(w);
     ins_status st = INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory deriving '%s' on %lld nodes",
                                 name, (long long)m->n_nodes);
-    if (g_collective && ctx->size > 1) /* the others wait in the exchange */
+    if (collective && ctx->size > 1) /* the others wait in the exchange */
       (void)ins_shared_node_gradient_sum(ctx, st, NULL, NULL);
     return st;
   }
-  ins_status st = nodal_gradient(ctx, u, L, w);
+  ins_status st = nodal_gradient(ctx, u, L, w, collective);
   if (st == INS_OK) {
     for (int64_t i = 0; i < m->n_nodes; i++) {
       const double *g = L + 9 * i;
@@ -258,6 +258,25 @@ static ins_status derive_gradient(ins_context ctx, const char *name, dkind k, co
   ins_free(L);
   ins_free(w);
   return st;
+}
+
+/* The gradient quantity suffixes[si] of the nodal vector src into f's cache,
+ * for this step.  collective: see nodal_gradient(); a rank that fails before
+ * the exchange still takes part in it. */
+static ins_status gradient_into(ins_context ctx, const char *name, int si, const ins_field *src,
+                                ins_field *f, bool collective) {
+  const int64_t nc = suffixes[si].ncomp, n = ctx->mesh.n_nodes * nc;
+  ins_status st = ins_reserve(&ctx->err, (void **)&f->cache, &f->cache_cap, n > 0 ? n : 1,
+                              sizeof(double));
+  if (st != INS_OK) {
+    if (collective && ctx->size > 1) (void)ins_shared_node_gradient_sum(ctx, st, NULL, NULL);
+    return st;
+  }
+  INS_TRY(derive_gradient(ctx, name, suffixes[si].k, src, f, collective));
+  for (int c = 0; c < nc; c++)
+    f->comp[c] = (ins_view){f->cache + c, INS_FLOAT64, (int64_t)(nc * sizeof(double))};
+  f->cache_step = ctx->stats.steps;
+  return INS_OK;
 }
 
 ins_status ins_derive(ins_context ctx, const char *name, ins_field **out) {
@@ -293,21 +312,21 @@ ins_status ins_derive(ins_context ctx, const char *name, ins_field **out) {
     *out = f;
     return INS_OK;
   }
+  if (suffixes[si].needs == NEEDS_NODAL_VECTOR) { /* nodal, checked above */
+    INS_TRY(gradient_into(ctx, name, si, src, f, false));
+    *out = f;
+    return INS_OK;
+  }
   const ins_mesh *m = &ctx->mesh;
-  if (src->assoc == INS_NODAL) {
+  if (src->assoc == INS_NODAL) { /* pointwise: one component */
     INS_TRY(ins_reserve(&ctx->err, (void **)&f->cache, &f->cache_cap,
-                        m->n_nodes * nc > 0 ? m->n_nodes * nc : 1, sizeof(double)));
-    if (suffixes[si].needs == NEEDS_NODAL_VECTOR) {
-      INS_TRY(derive_gradient(ctx, name, k, src, f));
-    } else {
-      for (int64_t i = 0; i < m->n_nodes; i++) {
-        double v[6];
-        for (int c = 0; c < src->ncomp; c++) v[c] = ins_field_nodal_get(src, i, c);
-        f->cache[i] = pointwise(k, src->ncomp, v);
-      }
+                        m->n_nodes > 0 ? m->n_nodes : 1, sizeof(double)));
+    for (int64_t i = 0; i < m->n_nodes; i++) {
+      double v[6];
+      for (int c = 0; c < src->ncomp; c++) v[c] = ins_field_nodal_get(src, i, c);
+      f->cache[i] = pointwise(k, src->ncomp, v);
     }
-    for (int c = 0; c < nc; c++)
-      f->comp[c] = (ins_view){f->cache + c, INS_FLOAT64, (int64_t)(nc * sizeof(double))};
+    f->comp[0] = (ins_view){f->cache, INS_FLOAT64, (int64_t)sizeof(double)};
   } else {
     int64_t total = 0;
     for (int b = 0; b < m->n_blocks; b++) total += m->blocks[b].n;
@@ -379,25 +398,12 @@ void ins_derive_prepare(ins_context ctx) {
       st = INS_CTX_ERR(ctx, INS_ERR_FIELD, "'%s' is not a nodal vector", base);
     if (st == INS_OK)
       st = ins__field_get_or_add(ctx, "derive", names[i], INS_NODAL, suffixes[si].ncomp, true, &f);
-    if (st == INS_OK && f->cache_step == ctx->stats.steps) continue; /* same on every rank */
-    const ins_mesh *m = &ctx->mesh;
-    if (st == INS_OK)
-      st = ins_reserve(&ctx->err, (void **)&f->cache, &f->cache_cap,
-                       m->n_nodes * suffixes[si].ncomp > 0 ? m->n_nodes * suffixes[si].ncomp : 1,
-                       sizeof(double));
     if (st != INS_OK) { /* take part in the exchange all the same */
       (void)ins_shared_node_gradient_sum(ctx, st, NULL, NULL);
       continue;
     }
-    g_collective = true;
-    st = derive_gradient(ctx, names[i], suffixes[si].k, src, f);
-    g_collective = false;
-    if (st == INS_OK) {
-      const int nc = suffixes[si].ncomp;
-      for (int c = 0; c < nc; c++)
-        f->comp[c] = (ins_view){f->cache + c, INS_FLOAT64, (int64_t)(nc * sizeof(double))};
-      f->cache_step = ctx->stats.steps;
-    }
+    if (f->cache_step == ctx->stats.steps) continue; /* same on every rank */
+    (void)gradient_into(ctx, names[i], si, src, f, true);
   }
   ctx->err = saved;
 }
