@@ -41,12 +41,7 @@ ins_status ins_agree(ins_context ctx, ins_status local, const char *phase) {
   return INS_CTX_ERR(ctx, INS_ERR_REMOTE, "rank %d failed (%s): %s", first, phase, buf.msg);
 }
 
-static void warn(ins_context ctx, const char *fmt, ...)
-#if defined(__GNUC__)
-    __attribute__((format(printf, 2, 3)))
-#endif
-    ;
-static void warn(ins_context ctx, const char *fmt, ...) {
+void ins_warn(ins_context ctx, const char *fmt, ...) {
   if (ctx->verbose < 1 || ctx->rank != 0) return;
   va_list ap;
   va_start(ap, fmt);
@@ -295,11 +290,11 @@ static ins_status commit(ins_context ctx) {
   }
   INS_TRY(ins_agree(ctx, st, "extract setup"));
   if (ctx->n_inverted > 0)
-    warn(ctx, "%lld hex elements on rank 0 are inverted or have zero volume (negative Jacobian at "
+    ins_warn(ctx, "%lld hex elements on rank 0 are inverted or have zero volume (negative Jacobian at "
               "the centre); their faces are drawn as given",
          (long long)ctx->n_inverted);
   if (ctx->seva.n_dup_faces > 0)
-    warn(ctx, "%lld faces on rank 0 are shared by more than two hexes (duplicate elements?)",
+    ins_warn(ctx, "%lld faces on rank 0 are shared by more than two hexes (duplicate elements?)",
          (long long)ctx->seva.n_dup_faces);
   ctx->stats.raw_state_bytes = raw_bytes(ctx);
   ctx->mesh.committed = true;
@@ -479,7 +474,7 @@ static ins_status run_extract(ins_context ctx, ins_extract *ex) {
       snprintf(ctx->err.msg + n, sizeof ctx->err.msg - n,
                " [extract '%s' failed %d times in a row and is switched off]", ex->name,
                ex->failures);
-      warn(ctx, "%s", ctx->err.msg);
+      ins_warn(ctx, "%s", ctx->err.msg);
     }
   }
   return st;

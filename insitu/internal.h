@@ -583,6 +583,14 @@ bool ins_derive_known(ins_context ctx, const char *name);
  * with the element sums at partition nodes added over the ranks, so those
  * equal the 1-rank values; later lookups in the step use the result. */
 void ins_derive_prepare(ins_context ctx);
+
+/* "insitu: warning: ..." on stderr, from rank 0 only and only at verbose >= 1
+ * (context.c). */
+void ins_warn(ins_context ctx, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 2, 3)))
+#endif
+    ;
 /* Nodal gradient sums: L (9 per node, volume-weighted element gradients) and
  * w (the weights) += the other ranks' sums at shared nodes.  For any module
  * that averages element gradients at nodes (e.g. isosurface normals from a

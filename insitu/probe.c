@@ -552,8 +552,7 @@ static int scan_signals(probes *P, ins_extract *ex, ins_file *f, bool *ok) {
              "every %.4g time units, %.3g samples per period; at least %.3g are needed, i.e. "
              "a sampling interval of %.4g or less (Eq. 17)",
              ex->name, P->label[k], hz, dt, samples, P->min_samples, need);
-    if (ctx->verbose >= 1 && ctx->rank == 0)
-      fprintf(stderr, "insitu: warning: %s\n", P->alias_msg);
+    ins_warn(ctx, "%s", P->alias_msg);
   }
   P->alias_warnings = n_alias;
   return n_alias;

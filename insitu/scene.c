@@ -182,21 +182,6 @@ struct ins_scenes {
   int64_t async_bytes;       /* frame bytes written by the writer (its lock) */
 };
 
-static void warn(ins_context ctx, const char *fmt, ...)
-#if defined(__GNUC__)
-    __attribute__((format(printf, 2, 3)))
-#endif
-    ;
-static void warn(ins_context ctx, const char *fmt, ...) {
-  if (ctx->verbose < 1 || ctx->rank != 0) return;
-  va_list ap;
-  va_start(ap, fmt);
-  fprintf(stderr, "insitu: warning: ");
-  vfprintf(stderr, fmt, ap);
-  fprintf(stderr, "\n");
-  va_end(ap);
-}
-
 /* ---------------------------------------------------------------- config */
 
 static const float palette[8][3] = {{0.80f, 0.80f, 0.82f}, {0.85f, 0.45f, 0.25f},
@@ -693,7 +678,7 @@ static ins_status map_colors(ins_context ctx, scene *s, bool tween, bool *found)
     /* Reported the first time and then every 100th frame that has them, so a
      * long run's log names the problem without being flooded. */
     if (s->nonfinite_frames % 100 == 0)
-      warn(ctx,
+      ins_warn(ctx,
            "scene '%s': colour field '%s' has %lld non-finite values (NaN or +-Inf) on a rank "
            "at step %lld (frame %lld with such values); they are drawn in the NaN colour and "
            "left out of the colour range",
@@ -844,10 +829,10 @@ static ins_status finish_frame(ins_context ctx, scene *s, ins_image *img, float 
     int64_t b0 = rec->bytes;
     ins_status rst = ins_recorder_frame(e, rec, &f);
     *bytes += rec->bytes - b0;
-    if (!was_open && rec->warning[0]) warn(ctx, "%s", rec->warning);
+    if (!was_open && rec->warning[0]) ins_warn(ctx, "%s", rec->warning);
     if (rst != INS_OK && st == INS_OK) {
       st = rst;
-      warn(ctx, "scene '%s': %s", s->name, e->msg);
+      ins_warn(ctx, "scene '%s': %s", s->name, e->msg);
     }
   }
   return st;
@@ -1324,7 +1309,7 @@ static void alias_check(ins_context ctx, scene *s, double dt) {
            s->name, dt_key, s->every, dt, samples, s->freq, s->freq_src, s->min_samples, need, cad,
            s->min_samples * s->freq);
   s->alias_warnings++;
-  warn(ctx, "%s", s->alias_msg);
+  ins_warn(ctx, "%s", s->alias_msg);
 }
 
 static void check_cadence(ins_context ctx) {
