@@ -159,11 +159,6 @@ static int ent_qcmp(const void *a, const void *b) {
   return (x->slot > y->slot) - (x->slot < y->slot);
 }
 
-static int cmp_i64(const void *a, const void *b) {
-  int64_t x = *(const int64_t *)a, y = *(const int64_t *)b;
-  return (x > y) - (x < y);
-}
-
 /* Pair the faces of a run of n equal keys: the two smallest slots are
  * partners (so the result does not depend on the order of the bucket), the
  * others are duplicates and stay boundary.  Returns the number of those. */
@@ -432,28 +427,61 @@ static void match_all(ins_seva *s, const build_tmp *t, int64_t nn) {
   s->n_dup_faces = dup;
 }
 
+static int cmp_cover_pair(const void *a, const void *b) {
+  const int32_t *x = a, *y = b;
+  if (x[0] != y[0])
+    return x[0] < y[0] ? -1 : 1;
+  return (x[1] > y[1]) - (x[1] < y[1]);
+}
+
+/* The covers from nc (slot, shell code) pairs (scratch, reordered): sorted by
+ * slot into cover_slot/cover_shell, and cover_by_shell indexing them by shell
+ * code.  Replaces the previous covers; on failure s is left as it was. */
+static ins_status set_covers(ins_err *e, ins_seva *s, int32_t *pairs, int64_t nc) {
+  int32_t *cs = ins_malloc((size_t)nc * sizeof *cs), *ch = ins_malloc((size_t)nc * sizeof *ch),
+          *cb = ins_malloc((size_t)nc * sizeof *cb);
+  if (!cs || !ch || !cb) {
+    ins_free(cs);
+    ins_free(ch);
+    ins_free(cb);
+    return INS_ERR(e, INS_ERR_NOMEM, "SEVA: no memory for %lld shell covers", (long long)nc);
+  }
+  qsort(pairs, (size_t)nc, 2 * sizeof *pairs, cmp_cover_pair);
+  for (int64_t i = 0; i < nc; i++) {
+    cs[i] = pairs[2 * i];
+    ch[i] = pairs[2 * i + 1];
+  }
+  /* reuse the pairs to sort the indices by shell code */
+  for (int64_t i = 0; i < nc; i++) {
+    pairs[2 * i] = ch[i];
+    pairs[2 * i + 1] = (int32_t)i;
+  }
+  qsort(pairs, (size_t)nc, 2 * sizeof *pairs, cmp_cover_pair);
+  for (int64_t i = 0; i < nc; i++)
+    cb[i] = pairs[2 * i + 1];
+  ins_free(s->cover_slot);
+  ins_free(s->cover_shell);
+  ins_free(s->cover_by_shell);
+  s->cover_slot = cs;
+  s->cover_shell = ch;
+  s->cover_by_shell = cb;
+  s->n_cover = nc;
+  return INS_OK;
+}
+
+/* The build's covers, t->cover[i] = slot << 32 | shell, turned into pairs in
+ * place (each 8-byte entry becomes its own two int32). */
 static ins_status store_covers(ins_err *e, ins_seva *s, build_tmp *t) {
   const int64_t nc = t->n_cover;
   if (nc == 0)
     return INS_OK;
-  qsort(t->cover, (size_t)nc, sizeof *t->cover, cmp_i64);
-  s->cover_slot = ins_malloc((size_t)nc * sizeof(int32_t));
-  s->cover_shell = ins_malloc((size_t)nc * sizeof(int32_t));
-  s->cover_by_shell = ins_malloc((size_t)nc * sizeof(int32_t));
-  INS_CHECK(e, s->cover_slot && s->cover_shell && s->cover_by_shell, INS_ERR_NOMEM,
-            "SEVA: no memory for %lld shell covers", (long long)nc);
-  s->n_cover = nc;
+  int32_t *pairs = (int32_t *)t->cover;
   for (int64_t i = 0; i < nc; i++) {
-    s->cover_slot[i] = (int32_t)(t->cover[i] >> 32);
-    s->cover_shell[i] = (int32_t)(t->cover[i] & 0xffffffff);
+    const int64_t v = t->cover[i];
+    pairs[2 * i] = (int32_t)(v >> 32);
+    pairs[2 * i + 1] = (int32_t)(v & 0xffffffff);
   }
-  /* reuse the pair buffer to sort the indices by shell */
-  for (int64_t i = 0; i < nc; i++)
-    t->cover[i] = ((int64_t)s->cover_shell[i] << 32) | i;
-  qsort(t->cover, (size_t)nc, sizeof *t->cover, cmp_i64);
-  for (int64_t i = 0; i < nc; i++)
-    s->cover_by_shell[i] = (int32_t)(t->cover[i] & 0xffffffff);
-  return INS_OK;
+  return set_covers(e, s, pairs, nc);
 }
 
 /* ------------------------------------------------ radix build (fast path)
@@ -1168,28 +1196,14 @@ void ins_seva_state_update_remote(const ins_seva *s, ins_seva_state *st, const i
   }
 }
 
-static int cmp_cover_pair(const void *a, const void *b) {
-  const int32_t *x = a, *y = b;
-  if (x[0] != y[0])
-    return x[0] < y[0] ? -1 : 1;
-  return (x[1] > y[1]) - (x[1] < y[1]);
-}
-
 ins_status ins_seva_add_covers(ins_err *e, ins_seva *s, const int32_t *slot, const int32_t *code,
                                int64_t n) {
   if (n == 0)
     return INS_OK;
   const int64_t nc = s->n_cover + n;
   int32_t *pairs = ins_malloc((size_t)nc * 2 * sizeof *pairs);
-  int32_t *cs = ins_malloc((size_t)nc * sizeof *cs), *ch = ins_malloc((size_t)nc * sizeof *ch),
-          *cb = ins_malloc((size_t)nc * sizeof *cb);
-  if (!pairs || !cs || !ch || !cb) {
-    ins_free(pairs);
-    ins_free(cs);
-    ins_free(ch);
-    ins_free(cb);
+  if (!pairs)
     return INS_ERR(e, INS_ERR_NOMEM, "SEVA: no memory for %lld shell covers", (long long)nc);
-  }
   for (int64_t i = 0; i < s->n_cover; i++) {
     pairs[2 * i] = s->cover_slot[i];
     pairs[2 * i + 1] = s->cover_shell[i];
@@ -1198,28 +1212,9 @@ ins_status ins_seva_add_covers(ins_err *e, ins_seva *s, const int32_t *slot, con
     pairs[2 * (s->n_cover + i)] = slot[i];
     pairs[2 * (s->n_cover + i) + 1] = code[i];
   }
-  qsort(pairs, (size_t)nc, 2 * sizeof *pairs, cmp_cover_pair);
-  for (int64_t i = 0; i < nc; i++) {
-    cs[i] = pairs[2 * i];
-    ch[i] = pairs[2 * i + 1];
-  }
-  /* reuse the pairs to sort the indices by shell code */
-  for (int64_t i = 0; i < nc; i++) {
-    pairs[2 * i] = ch[i];
-    pairs[2 * i + 1] = (int32_t)i;
-  }
-  qsort(pairs, (size_t)nc, 2 * sizeof *pairs, cmp_cover_pair);
-  for (int64_t i = 0; i < nc; i++)
-    cb[i] = pairs[2 * i + 1];
+  ins_status st = set_covers(e, s, pairs, nc);
   ins_free(pairs);
-  ins_free(s->cover_slot);
-  ins_free(s->cover_shell);
-  ins_free(s->cover_by_shell);
-  s->cover_slot = cs;
-  s->cover_shell = ch;
-  s->cover_by_shell = cb;
-  s->n_cover = nc;
-  return INS_OK;
+  return st;
 }
 
 void ins_seva_state_free(ins_seva_state *st) {
