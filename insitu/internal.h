@@ -226,11 +226,23 @@ static inline double ins_field_elem_get(const ins_field *f, int b, int64_t k, in
 typedef struct ins_array {
   char name[INS_NAME_MAX];
   int ncomp;
-  ins_dtype type;   /* INS_FLOAT32, INS_FLOAT64, INS_INT32, INS_INT64 */
+  ins_dtype type;   /* INS_FLOAT32, INS_FLOAT64, INS_INT32, INS_INT64, INS_UINT8 */
   int64_t n;        /* tuples */
   void *data;
   int64_t cap;      /* bytes */
 } ins_array;
+
+/* Value i (a tuple component index, not a tuple) of a as a double. */
+static inline double ins_array_get(const ins_array *a, int64_t i) {
+  switch (a->type) {
+  case INS_FLOAT32: return ((const float *)a->data)[i];
+  case INS_FLOAT64: return ((const double *)a->data)[i];
+  case INS_INT32: return ((const int32_t *)a->data)[i];
+  case INS_INT64: return (double)((const int64_t *)a->data)[i];
+  case INS_UINT8: return ((const uint8_t *)a->data)[i];
+  }
+  return 0;
+}
 
 /* Output geometry of one extract on one rank.  Cells are ordered as VTK's
  * PolyData orders them: verts, then lines, then polys; cell arrays follow that

@@ -1656,17 +1656,6 @@ static ins_status clip_run(clipper *c, int64_t **buf, int64_t *buf_cap) {
   return INS_OK;
 }
 
-static double arr_get(const ins_array *a, int64_t i) {
-  switch (a->type) {
-  case INS_FLOAT32: return ((const float *)a->data)[i];
-  case INS_FLOAT64: return ((const double *)a->data)[i];
-  case INS_INT32: return ((const int32_t *)a->data)[i];
-  case INS_INT64: return (double)((const int64_t *)a->data)[i];
-  case INS_UINT8: return ((const uint8_t *)a->data)[i];
-  }
-  return 0;
-}
-
 static void arr_set(ins_array *a, int64_t i, double v) {
   switch (a->type) {
   case INS_FLOAT32: ((float *)a->data)[i] = (float)v; break;
@@ -1692,16 +1681,16 @@ static ins_status clip_arrays(clipper *c) {
       /* integers: the value of the endpoint on the kept side */
       int64_t from = s->b < 0 || real || c->d[s->a] >= 0 ? s->a : s->b;
       for (int q = 0; q < nc; q++) {
-        double v = arr_get(ia, from * nc + q);
-        if (s->b >= 0 && real) v += s->t * (arr_get(ia, s->b * nc + q) - v);
+        double v = ins_array_get(ia, from * nc + q);
+        if (s->b >= 0 && real) v += s->t * (ins_array_get(ia, s->b * nc + q) - v);
         arr_set(oa, i * nc + q, v);
       }
       if (s->b >= 0 && real && nc == 3 && strcmp(ia->name, "Normals") == 0) {
         double l = 0;
-        for (int q = 0; q < 3; q++) l += arr_get(oa, i * 3 + q) * arr_get(oa, i * 3 + q);
+        for (int q = 0; q < 3; q++) l += ins_array_get(oa, i * 3 + q) * ins_array_get(oa, i * 3 + q);
         l = sqrt(l);
         if (l > 0)
-          for (int q = 0; q < 3; q++) arr_set(oa, i * 3 + q, arr_get(oa, i * 3 + q) / l);
+          for (int q = 0; q < 3; q++) arr_set(oa, i * 3 + q, ins_array_get(oa, i * 3 + q) / l);
       }
     }
   }

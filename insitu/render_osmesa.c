@@ -168,17 +168,6 @@ static void perspective(double fovy, double aspect, double n, double f, double m
   m[14] = 2 * f * n / (n - f);
 }
 
-static double cell_value(const ins_array *a, int64_t i) {
-  switch (a->type) {
-  case INS_INT32: return ((const int32_t *)a->data)[i];
-  case INS_INT64: return (double)((const int64_t *)a->data)[i];
-  case INS_FLOAT32: return ((const float *)a->data)[i];
-  case INS_FLOAT64: return ((const double *)a->data)[i];
-  case INS_UINT8: return ((const uint8_t *)a->data)[i];
-  }
-  return 0;
-}
-
 static const ins_material *find_mat(const ins_render_scene *sc, int id) {
   for (int i = 0; i < sc->nmat; i++)
     if (sc->mat[i].id == id) return &sc->mat[i];
@@ -245,7 +234,7 @@ typedef struct gather_in {
 } gather_in;
 
 static int cell_mat(const gather_in *g, int64_t cell) {
-  return g->mat ? (int)cell_value(g->mat, cell) : 0;
+  return g->mat ? (int)ins_array_get(g->mat, cell) : 0;
 }
 
 static ins_status gather(ins_err *e, ins_renderer *r, const gather_in *g, int64_t *nv_out,
@@ -387,7 +376,7 @@ static ins_status material_ids(ins_err *e, const ins_array *mat, int64_t ncells,
   *nids = 0;
   int last = INT32_MIN;
   for (int64_t c = 0; c < (mat ? ncells : 1); c++) {
-    int id = mat ? (int)cell_value(mat, c) : 0;
+    int id = mat ? (int)ins_array_get(mat, c) : 0;
     if (id == last) continue;
     last = id;
     int k = 0;

@@ -594,24 +594,13 @@ ins_status ins_scenes_parse(ins_context ctx, ins_cfg_node *root) {
 
 /* ---------------------------------------------------------------- helpers */
 
-static double arr_get(const ins_array *a, int64_t i) {
-  switch (a->type) {
-  case INS_FLOAT32: return ((const float *)a->data)[i];
-  case INS_FLOAT64: return ((const double *)a->data)[i];
-  case INS_INT32: return ((const int32_t *)a->data)[i];
-  case INS_INT64: return (double)((const int64_t *)a->data)[i];
-  case INS_UINT8: return ((const uint8_t *)a->data)[i];
-  }
-  return NAN;
-}
-
 /* The scalar the scene colours by, for tuple i of array a. */
 static double scalar_of(const scene *s, const ins_array *a, int64_t i) {
-  if (a->ncomp == 1) return arr_get(a, i);
-  if (s->comp >= 0) return s->comp < a->ncomp ? arr_get(a, i * a->ncomp + s->comp) : NAN;
+  if (a->ncomp == 1) return ins_array_get(a, i);
+  if (s->comp >= 0) return s->comp < a->ncomp ? ins_array_get(a, i * a->ncomp + s->comp) : NAN;
   double q = 0;
   for (int c = 0; c < a->ncomp; c++) {
-    double v = arr_get(a, i * a->ncomp + c);
+    double v = ins_array_get(a, i * a->ncomp + c);
     q += v * v;
   }
   return sqrt(q);
@@ -717,7 +706,7 @@ static ins_status map_colors(ins_context ctx, scene *s, bool tween, bool *found)
     } else { /* material colours */
       const ins_array *mat = ins_pd_find_cell_array(pd, "material");
       for (int64_t k = 0; k < n; k++) {
-        int id = mat && mat->n == n ? (int)arr_get(mat, k) : 0;
+        int id = mat && mat->n == n ? (int)ins_array_get(mat, k) : 0;
         const float *rgb = palette[((id % 8) + 8) % 8];
         for (int m = 0; m < s->nmat; m++)
           if (s->mats[m].m.id == id) rgb = s->mats[m].m.rgb;
