@@ -76,11 +76,13 @@ def run(n, np_, every, tmp):
            "outputs": g(r"at (\d+) output steps") if "output steps" in txt else 0}
     res["extracts"] = {}
     for m in re.finditer(r"extract '(\S+)': (\d+) outputs \((\d+) reusing earlier files\), per "
-                         r"output ([0-9.]+) s compute, ([0-9.]+) s write.*?; per file written "
+                         r"output ([0-9.]+) s compute \(first ([0-9.]+) s, later ones ([0-9.]+) s\), "
+                         r"([0-9.]+) s write.*?; per file written "
                          r"([0-9.]+) s encode\+compress, ([0-9.]+) s file output", err):
         res["extracts"][m.group(1)] = {"outputs": int(m.group(2)), "reused": int(m.group(3)),
-                                       "compute": float(m.group(4)), "write": float(m.group(5)),
-                                       "encode": float(m.group(6)), "file": float(m.group(7))}
+                                       "compute": float(m.group(4)), "compute_first": float(m.group(5)),
+                                       "compute_later": float(m.group(6)), "write": float(m.group(7)),
+                                       "encode": float(m.group(8)), "file": float(m.group(9))}
     m = re.search(r"scene '(\S+)': (\d+) frames, per frame ([0-9.]+) s prepare, ([0-9.]+) s render, "
                   r"([0-9.]+) s composite, ([0-9.]+) s overlay\+record", err)
     res["scene"] = None
@@ -88,6 +90,10 @@ def run(n, np_, every, tmp):
         res["scene"] = {"frames": int(m.group(2)), "prepare": float(m.group(3)),
                         "render": float(m.group(4)), "composite": float(m.group(5)),
                         "record": float(m.group(6))}
+        f = re.search(r"render of the first frame ([0-9.]+) s, of later ones ([0-9.]+) s", err)
+        if f:
+            res["scene"]["render_first"] = float(f.group(1))
+            res["scene"]["render_later"] = float(f.group(2))
         h = re.search(r"per frame ([0-9.]+) s handing the frame to the writer", err)
         res["scene"]["handoff"] = float(h.group(1)) if h else None
     m = re.search(r"overlap: (\d+) output steps; per step ([0-9.]+) s copying the solver's arrays and "
@@ -97,6 +103,14 @@ def run(n, np_, every, tmp):
     if m:
         res["overlap"] = {"steps": int(m.group(1)), "copy": float(m.group(2)),
                           "wait": float(m.group(3)), "thread": float(m.group(4))}
+        f = re.search(r"the first output step ([0-9.]+) s copying \(\d+ page faults\), ([0-9.]+) s on the "
+                      r"output thread; "
+                      r"later ones ([0-9.]+) s copying \((\d+) page faults\), ([0-9.]+) s on the "
+                      r"output thread \((\d+) page faults\)", err)
+        if f:
+            res["overlap"].update({"copy_first": float(f.group(1)), "thread_first": float(f.group(2)),
+                                   "copy_later": float(f.group(3)), "copy_faults": int(f.group(4)),
+                                   "thread_later": float(f.group(5)), "thread_faults": int(f.group(6))})
     subprocess.run(["rm", "-rf", out])
     return res
 
@@ -130,18 +144,26 @@ with tempfile.TemporaryDirectory() as tmp:
                 print("%9d %9d %5d %6d %11.5f %11.5f %7.1f%% %11.5f %8.1f%%" % (
                     n, r["nodes"], np_, every, solver, lib, pct, wall, wpct))
                 for name, x in r["extracts"].items():
-                    print("%40s %-11s compute %.4f  write %.4f  | encode %.4f  file %.4f  (%d outputs, "
-                          "%d reusing files)" % ("", name, x["compute"], x["write"], x["encode"], x["file"],
-                                                 x["outputs"], x["reused"]))
+                    print("%40s %-11s compute %.4f (first %.4f, later %.4f)  write %.4f  | encode %.4f  "
+                          "file %.4f  (%d outputs, %d reusing files)" % (
+                              "", name, x["compute"], x["compute_first"], x["compute_later"], x["write"],
+                              x["encode"], x["file"], x["outputs"], x["reused"]))
                 if r["overlap"]:
                     o = r["overlap"]
                     print("%40s %-11s caller: copy %.4f  wait %.4f  | output thread %.4f per output step" % (
                         "", "overlap", o["copy"], o["wait"], o["thread"]))
+                    if "copy_later" in o:
+                        print("%40s %-11s first output: copy %.4f, thread %.4f; later ones: copy %.4f (%d faults), "
+                              "thread %.4f (%d faults)" % ("", "", o["copy_first"], o["thread_first"],
+                                                           o["copy_later"], o["copy_faults"],
+                                                           o["thread_later"], o["thread_faults"]))
                 if r["scene"]:
                     sc = r["scene"]
-                    print("%40s %-11s prepare %.4f  render %.4f  composite %.4f  overlay+record %.4f%s" % (
-                        "", "scene", sc["prepare"], sc["render"], sc["composite"], sc["record"],
-                        "  (hand-off %.4f)" % sc["handoff"] if sc["handoff"] is not None else ""))
+                    print("%40s %-11s prepare %.4f  render %.4f (first %.4f, later %.4f)  composite %.4f  "
+                          "overlay+record %.4f%s" % (
+                              "", "scene", sc["prepare"], sc["render"], sc.get("render_first", 0),
+                              sc.get("render_later", 0), sc["composite"], sc["record"],
+                              "  (hand-off %.4f)" % sc["handoff"] if sc["handoff"] is not None else ""))
                 rec = {"operation": "acoustic_overhead_" + label.replace(" ", "_").replace("/", "_per_"),
                        "elements": n, "nodes": r["nodes"], "ranks": np_, "every": every,
                        "mode": a.mode, "async": a.mode != "sync", "overlap": r["overlap"],

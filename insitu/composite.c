@@ -100,7 +100,7 @@ static ins_status swap(ins_err *e, MPI_Comm comm, int peer, const ins_image *img
          "colour exchange");
   MPI_OK(e, MPI_Isend(img->depth + so, (int)sn, MPI_FLOAT, peer, 72, comm, &rq[3]),
          "depth exchange");
-  MPI_OK(e, MPI_Waitall(4, rq, MPI_STATUSES_IGNORE), "exchange");
+  MPI_OK(e, ins_mpi_waitall(4, rq, MPI_STATUSES_IGNORE), "exchange");
   return INS_OK;
 }
 
@@ -110,13 +110,13 @@ static ins_status composite(ins_err *e, MPI_Comm comm, ins_image *img, uint8_t *
   int p2 = 1;
   while (p2 * 2 <= size) p2 *= 2;
   if (rank >= p2) {
-    MPI_OK(e, MPI_Send(img->rgba, (int)(4 * n), MPI_BYTE, rank - p2, 73, comm), "fold send");
-    MPI_OK(e, MPI_Send(img->depth, (int)n, MPI_FLOAT, rank - p2, 74, comm), "fold send");
+    MPI_OK(e, ins_mpi_send(img->rgba, (int)(4 * n), MPI_BYTE, rank - p2, 73, comm), "fold send");
+    MPI_OK(e, ins_mpi_send(img->depth, (int)n, MPI_FLOAT, rank - p2, 74, comm), "fold send");
   } else {
     if (rank + p2 < size) {
-      MPI_OK(e, MPI_Recv(sc, (int)(4 * n), MPI_BYTE, rank + p2, 73, comm, MPI_STATUS_IGNORE),
+      MPI_OK(e, ins_mpi_recv(sc, (int)(4 * n), MPI_BYTE, rank + p2, 73, comm, MPI_STATUS_IGNORE),
              "fold receive");
-      MPI_OK(e, MPI_Recv(sz, (int)n, MPI_FLOAT, rank + p2, 74, comm, MPI_STATUS_IGNORE),
+      MPI_OK(e, ins_mpi_recv(sz, (int)n, MPI_FLOAT, rank + p2, 74, comm, MPI_STATUS_IGNORE),
              "fold receive");
       ins_composite_span(img->rgba, img->depth, sc, sz, n, false);
     }
@@ -147,7 +147,7 @@ static ins_status composite(ins_err *e, MPI_Comm comm, ins_image *img, uint8_t *
       MPI_OK(e, MPI_Irecv(img->depth + lo, (int)(hi - lo), MPI_FLOAT, r, 76, comm, &rq[nr++]),
              "gather receive");
       if (nr == 2 * 64 || r == p2 - 1) {
-        MPI_OK(e, MPI_Waitall(nr, rq, MPI_STATUSES_IGNORE), "gather receive");
+        MPI_OK(e, ins_mpi_waitall(nr, rq, MPI_STATUSES_IGNORE), "gather receive");
         nr = 0;
       }
     }
@@ -159,7 +159,7 @@ static ins_status composite(ins_err *e, MPI_Comm comm, ins_image *img, uint8_t *
            "gather send");
     MPI_OK(e, MPI_Isend(img->depth + lo, (int)(hi - lo), MPI_FLOAT, 0, 76, comm, &rq[1]),
            "gather send");
-    MPI_OK(e, MPI_Waitall(2, rq, MPI_STATUSES_IGNORE), "gather send");
+    MPI_OK(e, ins_mpi_waitall(2, rq, MPI_STATUSES_IGNORE), "gather send");
   }
   return INS_OK;
 }
@@ -183,7 +183,7 @@ ins_status ins_composite(ins_err *e, MPI_Comm comm, ins_image *img) {
   /* one collective: every rank must agree on the size (or the exchanges would
    * mismatch) and have its scratch */
   int v[5] = {img->w, img->h, -img->w, -img->h, ok}, m[5];
-  MPI_OK(e, MPI_Allreduce(v, m, 5, MPI_INT, MPI_MIN, comm), "size check");
+  MPI_OK(e, ins_mpi_allreduce(v, m, 5, MPI_INT, MPI_MIN, comm), "size check");
   INS_CHECK(e, m[0] == -m[2] && m[1] == -m[3], INS_ERR_INTERNAL,
             "compositing: ranks disagree on the image size (%dx%d .. %dx%d)", m[0], m[1], -m[2],
             -m[3]);

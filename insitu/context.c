@@ -13,7 +13,7 @@
 /* Agreement that works before a context exists (creation). */
 static int agree_raw(MPI_Comm comm, int ok) {
   int all = 0;
-  if (MPI_Allreduce(&ok, &all, 1, MPI_INT, MPI_MIN, comm) != MPI_SUCCESS) return 0;
+  if (ins_mpi_allreduce(&ok, &all, 1, MPI_INT, MPI_MIN, comm) != MPI_SUCCESS) return 0;
   return all;
 }
 
@@ -21,7 +21,7 @@ long ins__match_allocs[2];
 
 ins_status ins_agree(ins_context ctx, ins_status local, const char *phase) {
   int mine = local == INS_OK ? INT_MAX : ctx->rank, first = INT_MAX;
-  if (MPI_Allreduce(&mine, &first, 1, MPI_INT, MPI_MIN, ctx->comm) != MPI_SUCCESS)
+  if (ins_mpi_allreduce(&mine, &first, 1, MPI_INT, MPI_MIN, ctx->comm) != MPI_SUCCESS)
     return INS_CTX_ERR(ctx, INS_ERR_MPI, "%s: MPI_Allreduce failed while agreeing on the status",
                        phase);
   if (first == INT_MAX) return INS_OK;
@@ -34,7 +34,7 @@ ins_status ins_agree(ins_context ctx, ins_status local, const char *phase) {
     buf.status = (int)local;
     memcpy(buf.msg, ctx->err.msg, sizeof buf.msg);
   }
-  if (MPI_Bcast(&buf, (int)sizeof buf, MPI_BYTE, first, ctx->comm) != MPI_SUCCESS)
+  if (ins_mpi_bcast(&buf, (int)sizeof buf, MPI_BYTE, first, ctx->comm) != MPI_SUCCESS)
     return INS_CTX_ERR(ctx, INS_ERR_MPI, "%s: MPI_Bcast of the error message failed", phase);
   if (ctx->rank == first || local != INS_OK) return local;
   buf.msg[sizeof buf.msg - 1] = 0;
@@ -234,7 +234,7 @@ static ins_status default_elem_ids(ins_context ctx) {
   ins_mesh *m = &ctx->mesh;
   long long local = 0, before = 0;
   for (int b = 0; b < m->n_blocks; b++) local += m->blocks[b].n;
-  if (MPI_Exscan(&local, &before, 1, MPI_LONG_LONG, MPI_SUM, ctx->comm) != MPI_SUCCESS)
+  if (ins_mpi_exscan(&local, &before, 1, MPI_LONG_LONG, MPI_SUM, ctx->comm) != MPI_SUCCESS)
     return INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Exscan of element counts failed");
   if (ctx->rank == 0) before = 0;
   for (int b = 0; b < m->n_blocks; b++) {
@@ -425,7 +425,7 @@ static ins_status activity_phase(ins_context ctx) {
    * hexes changed (then partition faces may have opened or closed) and
    * whether an earlier failure left the state to be rebuilt. */
   int v[4] = {st == INS_OK ? 0 : 1, nh > 0, ctx->activity_resync, ns > 0}, all[4] = {0, 0, 0, 0};
-  if (MPI_Allreduce(v, all, 4, MPI_INT, MPI_MAX, ctx->comm) != MPI_SUCCESS)
+  if (ins_mpi_allreduce(v, all, 4, MPI_INT, MPI_MAX, ctx->comm) != MPI_SUCCESS)
     return INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Allreduce failed in the activity update");
   if (all[0] || all[1] || all[2] || all[3]) ctx->act_gversion++;
   if (all[0]) {
@@ -458,6 +458,7 @@ static ins_status run_extract(ins_context ctx, ins_extract *ex) {
   double t1 = ins_now();
   if (st == INS_OK && ex->ops->writes_vtk) st = ins_vtk_write_step(ctx, ex);
   double t2 = ins_now();
+  if (ex->t_compute == 0) ex->t_compute1 = t1 - t0;
   ex->t_compute += t1 - t0;
   ex->t_write += t2 - t1;
   ex->seconds += t2 - t0;
@@ -611,9 +612,10 @@ ins_status ins_context_destroy(ins_context *pctx) {
       if (n == 0) continue;
       fprintf(stderr,
               "insitu: extract '%s': %lld outputs (%lld reusing earlier files), per output %.4f s "
-              "compute, %.4f s write%s; per file written %.4f s encode+compress, %.4f s file "
-              "output%s\n",
+              "compute (first %.4f s, later ones %.4f s), %.4f s write%s; per file written %.4f s "
+              "encode+compress, %.4f s file output%s\n",
               ex->name, (long long)n, (long long)ex->n_reused, ex->t_compute / (double)n,
+              ex->t_compute1, n > 1 ? (ex->t_compute - ex->t_compute1) / (double)(n - 1) : 0.0,
               ex->t_write / (double)n, ctx->async ? " (hand-off to the writer thread)" : "",
               ex->n_written ? ex->t_encode / (double)ex->n_written : 0.0,
               ex->n_written ? ex->t_io / (double)ex->n_written : 0.0,

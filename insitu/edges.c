@@ -298,7 +298,7 @@ static void poly_normal(const ins_polydata *pd, int64_t c, double n[3]); /* unit
 /* Collective: every rank learns whether every rank got its memory. */
 static ins_status seam_agree_alloc(ins_context ctx, int ok) {
   int all = 0;
-  if (MPI_Allreduce(&ok, &all, 1, MPI_INT, MPI_MIN, ctx->comm) == MPI_SUCCESS && all)
+  if (ins_mpi_allreduce(&ok, &all, 1, MPI_INT, MPI_MIN, ctx->comm) == MPI_SUCCESS && all)
     return INS_OK;
   return ok ? INS_ERR(&ctx->err, INS_ERR_REMOTE, "edges: another rank failed in the seam exchange")
             : INS_ERR(&ctx->err, INS_ERR_NOMEM, "edges: out of memory for the seam exchange");
@@ -338,14 +338,14 @@ ins_status ins_seam_decide(ins_context ctx, const ins_polydata *in, double angle
   }
   /* 2. agree, then gather every rank's records */
   int bad = st != INS_OK, anybad = 1;
-  if (MPI_Allreduce(&bad, &anybad, 1, MPI_INT, MPI_MAX, ctx->comm) != MPI_SUCCESS && st == INS_OK)
+  if (ins_mpi_allreduce(&bad, &anybad, 1, MPI_INT, MPI_MAX, ctx->comm) != MPI_SUCCESS && st == INS_OK)
     st = INS_ERR(e, INS_ERR_MPI, "edges: MPI_Allreduce failed in the seam exchange");
   if (anybad) goto done;
   int len = (int)(nm * (int64_t)(sizeof(seam_rec) / sizeof(double)));
   counts = ins_malloc((size_t)ctx->size * sizeof *counts);
   displs = ins_malloc((size_t)ctx->size * sizeof *displs);
   if ((st = seam_agree_alloc(ctx, counts && displs)) != INS_OK) goto done;
-  if (MPI_Allgather(&len, 1, MPI_INT, counts, 1, MPI_INT, ctx->comm) != MPI_SUCCESS) {
+  if (ins_mpi_allgather(&len, 1, MPI_INT, counts, 1, MPI_INT, ctx->comm) != MPI_SUCCESS) {
     st = INS_ERR(e, INS_ERR_MPI, "edges: MPI_Allgather failed in the seam exchange");
     goto done;
   }
@@ -353,7 +353,7 @@ ins_status ins_seam_decide(ins_context ctx, const ins_polydata *in, double angle
   for (int r = 0; r < ctx->size; r++) displs[r] = (int)tot, tot += counts[r];
   all = ins_malloc((size_t)(tot > 0 ? tot : 1) * sizeof(double));
   if ((st = seam_agree_alloc(ctx, all != NULL)) != INS_OK) goto done;
-  if (MPI_Allgatherv(mine ? (void *)mine : (void *)all, len, MPI_DOUBLE, all, counts, displs,
+  if (ins_mpi_allgatherv(mine ? (void *)mine : (void *)all, len, MPI_DOUBLE, all, counts, displs,
                      MPI_DOUBLE, ctx->comm) != MPI_SUCCESS) {
     st = INS_ERR(e, INS_ERR_MPI, "edges: MPI_Allgatherv failed in the seam exchange");
     goto done;
@@ -667,7 +667,7 @@ static ins_status edges_run_extract_body(ins_context ctx, ins_extract *ex) {
   const bool exchange = ctx->size > 1;
   if (exchange) {
     int h = hit, all = 0;
-    if (MPI_Allreduce(&h, &all, 1, MPI_INT, MPI_MIN, ctx->comm) != MPI_SUCCESS)
+    if (ins_mpi_allreduce(&h, &all, 1, MPI_INT, MPI_MIN, ctx->comm) != MPI_SUCCESS)
       return INS_CTX_ERR(ctx, INS_ERR_MPI, "extract %s: MPI_Allreduce failed", ex->name);
     hit = all != 0;
   }
@@ -837,7 +837,7 @@ static ins_status ref_run_body(ins_context ctx, ins_extract *ex) {
   /* collective: every rank reaches the exchange, or every rank skips it */
   int keep = p->sel_valid && p->sel_gversion == ctx->act_gversion && p->sel_act == ctx->st.act,
       all = 0;
-  if (MPI_Allreduce(&keep, &all, 1, MPI_INT, MPI_MIN, ctx->comm) != MPI_SUCCESS)
+  if (ins_mpi_allreduce(&keep, &all, 1, MPI_INT, MPI_MIN, ctx->comm) != MPI_SUCCESS)
     return INS_CTX_ERR(ctx, INS_ERR_MPI, "extract %s: MPI_Allreduce failed", ex->name);
   if (!all) {
     p->sel_valid = false;

@@ -494,6 +494,7 @@ struct ins_extract {
   int failures;
   bool disabled;
   double t_compute, t_write;   /* main thread: run, and write (or hand-off) */
+  double t_compute1;           /* the first output's compute (builds, fresh buffers) */
   double t_encode, t_io;       /* encoding+compression, file output (writer lock when async) */
   int64_t n_written, n_reused; /* output steps written, and listed with earlier files */
 };
@@ -683,6 +684,34 @@ ins_status ins_agree(ins_context ctx, ins_status local, const char *phase);
  * so an MPI job that already fills the cores does not oversubscribe them. */
 int ins_threads_get(void);
 void ins_threads_set(int n);
+
+/* The library's MPI calls (mpiwait.c): the blocking MPI calls of the same
+ * name and arguments, except on a thread marked with ins_mpi_polite(true)
+ * (the output thread of output.overlap), where they run the non-blocking form
+ * and sleep between tests instead of polling a core away from the solver. */
+void ins_mpi_polite(bool on);
+/* The calling thread's polite waits so far: how many, and their seconds. */
+void ins_mpi_polite_stats(int64_t *calls, double *seconds);
+int ins_mpi_waitall(int n, MPI_Request *rq, MPI_Status *st);
+int ins_mpi_allreduce(const void *sbuf, void *rbuf, int n, MPI_Datatype t, MPI_Op op,
+                      MPI_Comm comm);
+int ins_mpi_allgather(const void *sbuf, int sn, MPI_Datatype st, void *rbuf, int rn,
+                      MPI_Datatype rt, MPI_Comm comm);
+int ins_mpi_allgatherv(const void *sbuf, int sn, MPI_Datatype st, void *rbuf, const int *rn,
+                       const int *displs, MPI_Datatype rt, MPI_Comm comm);
+int ins_mpi_alltoall(const void *sbuf, int sn, MPI_Datatype st, void *rbuf, int rn,
+                     MPI_Datatype rt, MPI_Comm comm);
+int ins_mpi_alltoallv(const void *sbuf, const int *sn, const int *sd, MPI_Datatype st, void *rbuf,
+                      const int *rn, const int *rd, MPI_Datatype rt, MPI_Comm comm);
+int ins_mpi_bcast(void *buf, int n, MPI_Datatype t, int root, MPI_Comm comm);
+int ins_mpi_gather(const void *sbuf, int sn, MPI_Datatype st, void *rbuf, int rn, MPI_Datatype rt,
+                   int root, MPI_Comm comm);
+int ins_mpi_gatherv(const void *sbuf, int sn, MPI_Datatype st, void *rbuf, const int *rn,
+                    const int *displs, MPI_Datatype rt, int root, MPI_Comm comm);
+int ins_mpi_exscan(const void *sbuf, void *rbuf, int n, MPI_Datatype t, MPI_Op op, MPI_Comm comm);
+int ins_mpi_send(const void *buf, int n, MPI_Datatype t, int dest, int tag, MPI_Comm comm);
+int ins_mpi_recv(void *buf, int n, MPI_Datatype t, int src, int tag, MPI_Comm comm,
+                 MPI_Status *st);
 
 /* Seconds since an arbitrary origin (monotonic). */
 double ins_now(void);

@@ -14,6 +14,7 @@ insitu_sources = files(
   'vtkio.c',
   'writer.c',
   'pipeline.c',
+  'mpiwait.c',
   'extract.c',
   'context.c',
   'iso.c',

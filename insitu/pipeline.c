@@ -22,11 +22,23 @@
  * so one rank's failure is every rank's error in the same step and no
  * collective is left waiting.
  */
+#define _GNU_SOURCE /* RUSAGE_THREAD: page-fault counts in the verbose figures */
 #include "internal.h"
 #include "pipeline.h"
 #include "render.h"
 
 #include <pthread.h>
+#include <sys/mman.h>
+#include <sys/resource.h>
+
+/* Minor page faults of the calling thread so far (0 where unsupported). */
+static long thread_faults(void) {
+#ifdef RUSAGE_THREAD
+  struct rusage ru;
+  if (getrusage(RUSAGE_THREAD, &ru) == 0) return ru.ru_minflt;
+#endif
+  return 0;
+}
 
 typedef struct snapbuf {
   void *p;
@@ -70,6 +82,11 @@ struct ins_pipeline {
   /* figures */
   int64_t steps;
   double t_copy, t_wait, t_thread;
+  double t_copy1, t_thread1; /* the first output step's (fresh buffers) */
+  int64_t mpi_calls;         /* the output thread's MPI waits (mpiwait.c), later steps */
+  double t_mpi;
+  long f_copy, f_thread;     /* minor page faults, steps after the first */
+  long f_copy1;              /* and the first copy's */
 };
 
 /* ------------------------------------------------------------- the thread */
@@ -78,6 +95,7 @@ static void restore_views(ins_context ctx);
 
 static void *pipe_main(void *arg) {
   ins_pipeline *P = arg;
+  ins_mpi_polite(true); /* mpiwait.c: waits for late ranks sleep, leaving the core to the solver */
   pthread_mutex_lock(&P->mu);
   for (;;) {
     while (!P->busy && !P->quit) pthread_cond_wait(&P->cv, &P->mu);
@@ -85,6 +103,10 @@ static void *pipe_main(void *arg) {
     ins_context ctx = P->ctx;
     pthread_mutex_unlock(&P->mu);
     double t0 = ins_now();
+    long f0 = thread_faults();
+    int64_t c0;
+    double m0;
+    ins_mpi_polite_stats(&c0, &m0);
     ins_status st = ins_agree(ctx, P->copy_status, "taking the step's copy of the solver's arrays");
     if (st == INS_OK) st = P->body(ctx);
     restore_views(ctx);
@@ -102,6 +124,16 @@ static void *pipe_main(void *arg) {
     double dt = ins_now() - t0;
     pthread_mutex_lock(&P->mu);
     P->t_thread += dt;
+    if (P->steps == 1) {
+      P->t_thread1 = dt;
+    } else {
+      int64_t c1;
+      double m1;
+      ins_mpi_polite_stats(&c1, &m1);
+      P->f_thread += thread_faults() - f0;
+      P->mpi_calls += c1 - c0;
+      P->t_mpi += m1 - m0;
+    }
     if (st != INS_OK && !P->pending) { /* the first unreported failure is kept */
       P->pending = true;
       P->pend_status = st;
@@ -122,6 +154,27 @@ static void wait_idle(ins_pipeline *P) {
 
 /* ------------------------------------------------------------- the copy */
 
+/* Grow a copy buffer.  A fresh buffer of many MB costs one page fault per
+ * 4 kB page at the first copy (0.1 s per 8 MB on the VM measured in
+ * docs/performance.md); transparent huge pages, where the kernel offers them
+ * on request (madvise mode), take 512 times fewer.  Advice only: no effect on
+ * the contents, and ignored where unsupported. */
+static ins_status snap_reserve(ins_err *e, snapbuf *b, int64_t bytes) {
+  int64_t cap0 = b->cap;
+  INS_TRY(ins_reserve(e, &b->p, &b->cap, bytes, 1));
+#ifdef MADV_HUGEPAGE
+  const uintptr_t huge = (uintptr_t)2 << 20;
+  if (b->cap != cap0 && b->cap >= 4 * (int64_t)huge) {
+    uintptr_t lo = ((uintptr_t)b->p + huge - 1) & ~(huge - 1);
+    uintptr_t hi = ((uintptr_t)b->p + (uintptr_t)b->cap) & ~(huge - 1);
+    if (hi > lo) (void)madvise((void *)lo, hi - lo, MADV_HUGEPAGE);
+  }
+#else
+  (void)cap0;
+#endif
+  return INS_OK;
+}
+
 static ins_status snap_views(ins_err *e, ins_view *v, snapbuf *b, int k, int64_t n) {
   if (n <= 0) return INS_OK;
   for (int c = 0; c < k; c++)
@@ -133,13 +186,13 @@ static ins_status snap_views(ins_err *e, ins_view *v, snapbuf *b, int k, int64_t
     inter = v[c].type == v[0].type && v[c].stride == (int64_t)(k * sz) &&
             (const char *)v[c].data == (const char *)v[0].data + c * sz;
   if (inter) {
-    INS_TRY(ins_reserve(e, &b[0].p, &b[0].cap, n * k * (int64_t)sz, 1));
+    INS_TRY(snap_reserve(e, &b[0], n * k * (int64_t)sz));
     memcpy(b[0].p, v[0].data, (size_t)n * k * sz);
     for (int c = 0; c < k; c++) v[c].data = (const char *)b[0].p + c * sz;
     return INS_OK;
   }
   for (int c = 0; c < k; c++) {
-    INS_TRY(ins_reserve(e, &b[c].p, &b[c].cap, n * (int64_t)sz, 1));
+    INS_TRY(snap_reserve(e, &b[c], n * (int64_t)sz));
     if (v[c].stride == (int64_t)sz) {
       memcpy(b[c].p, v[c].data, (size_t)n * sz);
     } else {
@@ -339,9 +392,13 @@ ins_status ins_pipeline_step(ins_context ctx, bool due, ins_status (*body)(ins_c
   ins_status prev_st = take_pending(P, &prev);
   if (due) {
     double t0 = ins_now();
+    long f0 = thread_faults();
     ins_status cst = take_copy(ctx);
-    P->t_copy += ins_now() - t0;
-      P->steps++;
+    double dt = ins_now() - t0;
+    P->t_copy += dt;
+    if (P->steps == 0) P->t_copy1 = dt, P->f_copy1 = thread_faults() - f0;
+    else P->f_copy += thread_faults() - f0;
+    P->steps++;
     pthread_mutex_lock(&P->mu);
     P->copy_status = cst;
     P->body = body;
@@ -384,6 +441,21 @@ void ins_pipeline_destroy(ins_context ctx) {
             "thread\n",
             (long long)P->steps, P->t_copy / (double)P->steps, P->t_wait / (double)P->steps,
             P->t_thread / (double)P->steps);
+  if (ctx->verbose >= 2 && ctx->rank == 0 && P->steps > 1)
+    fprintf(stderr,
+            "insitu: overlap: the first output step %.4f s copying (%ld page faults), %.4f s on "
+            "the output thread; later ones %.4f s copying (%.0f page faults), %.4f s on the output "
+            "thread (%.0f page faults) per step\n",
+            P->t_copy1, P->f_copy1, P->t_thread1, (P->t_copy - P->t_copy1) / (double)(P->steps - 1),
+            (double)P->f_copy / (double)(P->steps - 1),
+            (P->t_thread - P->t_thread1) / (double)(P->steps - 1),
+            (double)P->f_thread / (double)(P->steps - 1));
+  if (ctx->verbose >= 2 && ctx->rank == 0 && P->steps > 1 && ctx->size > 1)
+    fprintf(stderr,
+            "insitu: overlap: later output steps: %.1f MPI operations per step on the output "
+            "thread, %.4f s per step in them (sleeping between tests)\n",
+            (double)P->mpi_calls / (double)(P->steps - 1),
+            P->t_mpi / (double)(P->steps - 1));
   for (int c = 0; c < 3; c++) ins_free(P->bxyz[c].p);
   for (int b = 0; b < P->nblocks; b++) ins_free(P->bact[b].p);
   ins_free(P->bact);

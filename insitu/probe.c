@@ -462,7 +462,7 @@ static ins_status pb_run(ins_context ctx, ins_extract *ex) {
     if (st == INS_OK) st = locate_probes(ctx, P);
     for (int i = 0; i < P->np; i++)
       P->owner[i] = st == INS_OK && P->p[i].here ? ctx->rank : INT_MAX;
-    if (ctx->size > 1 && MPI_Allreduce(MPI_IN_PLACE, P->owner, P->np, MPI_INT32_T, MPI_MIN,
+    if (ctx->size > 1 && ins_mpi_allreduce(MPI_IN_PLACE, P->owner, P->np, MPI_INT32_T, MPI_MIN,
                                        ctx->comm) != MPI_SUCCESS)
       return INS_CTX_ERR(ctx, INS_ERR_MPI, "probes '%s': MPI_Allreduce failed", ex->name);
   }
@@ -471,11 +471,11 @@ static ins_status pb_run(ins_context ctx, ins_extract *ex) {
   for (int i = 0; i < P->np && st == INS_OK; i++)
     if (P->owner[i] == ctx->rank) sample(P, ex, &P->p[i], P->row + i * per);
   int bad = st != INS_OK, any_bad = 0;
-  if (MPI_Allreduce(&bad, &any_bad, 1, MPI_INT, MPI_MAX, ctx->comm) != MPI_SUCCESS)
+  if (ins_mpi_allreduce(&bad, &any_bad, 1, MPI_INT, MPI_MAX, ctx->comm) != MPI_SUCCESS)
     return INS_CTX_ERR(ctx, INS_ERR_MPI, "probes '%s': MPI_Allreduce failed", ex->name);
   if (any_bad) return st;
   if (locate) P->located = true; /* only once every rank found its probes */
-  if (ctx->size > 1 && MPI_Allreduce(MPI_IN_PLACE, P->row, P->ncol, MPI_DOUBLE, MPI_SUM,
+  if (ctx->size > 1 && ins_mpi_allreduce(MPI_IN_PLACE, P->row, P->ncol, MPI_DOUBLE, MPI_SUM,
                                      ctx->comm) != MPI_SUCCESS)
     return INS_CTX_ERR(ctx, INS_ERR_MPI, "probes '%s': MPI_Allreduce of values failed", ex->name);
   for (int i = 0; i < P->np; i++)

@@ -147,6 +147,7 @@ typedef struct scene {
   /* figures */
   int64_t frames;
   double t_prepare, t_render, t_composite, t_record;
+  double t_render1; /* the first frame's render (the GL context, first uploads) */
   /* output.async: finished frames go to the writer thread (rank 0), which
    * draws the overlays and runs the recorders; fields below under its lock */
   struct fjob *fpool;
@@ -627,7 +628,7 @@ static ins_status scene_bounds(ins_context ctx, scene *s, bool tween, double lo[
         if (-v < b[3 + d]) b[3 + d] = -v;
       }
   }
-  INS_TRY(mpi_check(ctx, MPI_Allreduce(b, g, 6, MPI_DOUBLE, MPI_MIN, ctx->comm), "bounds"));
+  INS_TRY(mpi_check(ctx, ins_mpi_allreduce(b, g, 6, MPI_DOUBLE, MPI_MIN, ctx->comm), "bounds"));
   for (int d = 0; d < 3; d++) {
     lo[d] = g[d];
     hi[d] = -g[3 + d];
@@ -660,7 +661,7 @@ static ins_status map_colors(ins_context ctx, scene *s, bool tween, bool *found)
   }
   mm[2] = -mm[2];
   mm[3] = -(double)nonfinite;
-  INS_TRY(mpi_check(ctx, MPI_Allreduce(mm, g, 4, MPI_DOUBLE, MPI_MIN, ctx->comm), "colour range"));
+  INS_TRY(mpi_check(ctx, ins_mpi_allreduce(mm, g, 4, MPI_DOUBLE, MPI_MIN, ctx->comm), "colour range"));
   *found = g[2] < 0;
   s->nonfinite_last = (int64_t)-g[3];
   if (s->nonfinite_last > 0) {
@@ -963,6 +964,7 @@ static ins_status render_frame(ins_context ctx, scene *s, bool tween, int64_t ke
   s->frames++;
   double t4 = ins_now();
   s->t_prepare += t1 - t0;
+  if (s->frames == 1) s->t_render1 = t2 - t1;
   s->t_render += t2 - t1;
   s->t_composite += t3 - t2;
   s->t_record += t4 - t3;
@@ -1374,11 +1376,14 @@ ins_status ins_scenes_finish(ins_context ctx) {
     if (ctx->verbose >= 2 && ctx->rank == 0 && s->frames > 0)
       fprintf(stderr,
               "insitu: scene '%s': %lld frames, per frame %.4f s prepare, %.4f s render, %.4f s "
-              "composite, %.4f s overlay+record%s\n",
+              "composite, %.4f s overlay+record%s; render of the first frame %.4f s, of later "
+              "ones %.4f s\n",
               s->name, (long long)s->frames, s->t_prepare / s->frames, s->t_render / s->frames,
               s->t_composite / s->frames,
               (ctx->async ? s->t_async : s->t_record) / s->frames,
-              ctx->async ? " on the writer thread (hand-off on the main thread: see below)" : "");
+              ctx->async ? " on the writer thread (hand-off on the main thread: see below)" : "",
+              s->t_render1,
+              s->frames > 1 ? (s->t_render - s->t_render1) / (double)(s->frames - 1) : 0.0);
     if (ctx->verbose >= 2 && ctx->rank == 0 && s->frames > 0 && ctx->async)
       fprintf(stderr, "insitu: scene '%s': per frame %.4f s handing the frame to the writer\n",
               s->name, s->t_record / s->frames);

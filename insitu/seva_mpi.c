@@ -115,7 +115,7 @@ static ins_status alltoallv_bytes(ins_context ctx, ins_status st, const void *se
     return st;
   }
   int *sdisp = rcount + p, *rdisp = rcount + 2 * p, *sb = rcount + 3 * p, *rb = rcount + 4 * p;
-  if (MPI_Alltoall(scount, 1, MPI_INT, rcount, 1, MPI_INT, ctx->comm) != MPI_SUCCESS) {
+  if (ins_mpi_alltoall(scount, 1, MPI_INT, rcount, 1, MPI_INT, ctx->comm) != MPI_SUCCESS) {
     ins_free(rcount);
     return INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Alltoall failed in partition face matching");
   }
@@ -136,7 +136,7 @@ static ins_status alltoallv_bytes(ins_context ctx, ins_status st, const void *se
   }
   st = ins_agree(ctx, st, "partition face matching");
   if (st == INS_OK &&
-      MPI_Alltoallv(send, sb, sdisp, MPI_BYTE, *recv, rb, rdisp, MPI_BYTE, ctx->comm) != MPI_SUCCESS)
+      ins_mpi_alltoallv(send, sb, sdisp, MPI_BYTE, *recv, rb, rdisp, MPI_BYTE, ctx->comm) != MPI_SUCCESS)
     st = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Alltoallv failed in partition face matching");
   if (st == INS_OK) *nrecv = tr;
   ins_free(rcount);
@@ -203,7 +203,7 @@ static ins_status orphan_lookup(ins_context ctx, ins_status st, const face_rec *
     ins_free(cnt);
     return st;
   }
-  if (MPI_Allgather(&mine, 1, MPI_INT, cnt, 1, MPI_INT, ctx->comm) != MPI_SUCCESS) {
+  if (ins_mpi_allgather(&mine, 1, MPI_INT, cnt, 1, MPI_INT, ctx->comm) != MPI_SUCCESS) {
     ins_free(cnt);
     return INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Allgather failed in partition shell matching");
   }
@@ -229,7 +229,7 @@ static ins_status orphan_lookup(ins_context ctx, ins_status st, const face_rec *
   if (!g || !gids || !mark) st = nomem_cov(ctx);
   st = ins_agree(ctx, st, "partition shell matching");
   if (st == INS_OK &&
-      MPI_Allgatherv(orph, (int)(no * (int64_t)sizeof *orph), MPI_BYTE, g, cnt, disp, MPI_BYTE,
+      ins_mpi_allgatherv(orph, (int)(no * (int64_t)sizeof *orph), MPI_BYTE, g, cnt, disp, MPI_BYTE,
                      ctx->comm) != MPI_SUCCESS)
     st = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Allgatherv failed in partition shell matching");
   if (st == INS_OK) {
@@ -838,7 +838,7 @@ ins_status ins_shared_exchange(ins_context ctx, ins_status local, const double *
   }
   /* Every rank learns whether all can go on before any message is posted. */
   int mine = local == INS_OK, all = 0;
-  if (MPI_Allreduce(&mine, &all, 1, MPI_INT, MPI_MIN, ctx->comm) != MPI_SUCCESS) all = -1;
+  if (ins_mpi_allreduce(&mine, &all, 1, MPI_INT, MPI_MIN, ctx->comm) != MPI_SUCCESS) all = -1;
   ins_status st = INS_OK;
   if (all != 1) {
     if (!mine) st = local;
@@ -859,7 +859,7 @@ ins_status ins_shared_exchange(ins_context ctx, ins_status local, const double *
       ok &= MPI_Isend(sb + (int64_t)first[i] * k, cnt[i] * k, MPI_DOUBLE, s->shpeer_rank[i], 7102,
                       ctx->comm, &req[2 * i + 1]) == MPI_SUCCESS;
     }
-    ok &= MPI_Waitall(2 * np, req, MPI_STATUSES_IGNORE) == MPI_SUCCESS;
+    ok &= ins_mpi_waitall(2 * np, req, MPI_STATUSES_IGNORE) == MPI_SUCCESS;
     if (!ok) {
       st = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI exchange of partition node values failed");
     } else if (recv) {
@@ -906,7 +906,7 @@ ins_status ins_seva_exchange_remote(ins_context ctx, const uint8_t *act, const u
   /* Every rank learns whether all could allocate before any message is
    * posted: a rank that returned early would leave its peers waiting. */
   int mine = !nq || (sbuf && req), all = 0;
-  if (MPI_Allreduce(&mine, &all, 1, MPI_INT, MPI_MIN, ctx->comm) != MPI_SUCCESS) all = -1;
+  if (ins_mpi_allreduce(&mine, &all, 1, MPI_INT, MPI_MIN, ctx->comm) != MPI_SUCCESS) all = -1;
   if (all != 1 || nq == 0) {
     ins_free(sbuf);
     ins_free(req);
@@ -932,7 +932,7 @@ ins_status ins_seva_exchange_remote(ins_context ctx, const uint8_t *act, const u
   for (int i = 0; i < s->n_rsend_peers; i++)
     ok &= MPI_Isend(sbuf + n + s->rsend_peer_first[i], s->rsend_peer_count[i], MPI_BYTE,
                     s->rsend_peer_rank[i], 7103, ctx->comm, &req[q++]) == MPI_SUCCESS;
-  ok &= MPI_Waitall(q, req, MPI_STATUSES_IGNORE) == MPI_SUCCESS;
+  ok &= ins_mpi_waitall(q, req, MPI_STATUSES_IGNORE) == MPI_SUCCESS;
   ins_free(sbuf);
   ins_free(req);
   if (!ok) return INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI point-to-point exchange of partition activity failed");

@@ -488,10 +488,10 @@ static ins_status release_rake(trace *T, const ins_flowfield *f, long k, double 
   int32_t *buf = own ? own : &dummy;
   if (!own) cnt = 1;
   int ok = own != NULL, all_ok = 0;
-  if (MPI_Allreduce(&ok, &all_ok, 1, MPI_INT, MPI_MIN, ctx->comm) != MPI_SUCCESS)
+  if (ins_mpi_allreduce(&ok, &all_ok, 1, MPI_INT, MPI_MIN, ctx->comm) != MPI_SUCCESS)
     st = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Allreduce failed releasing particles");
   if (all_ok && ctx->size > 1 &&
-      MPI_Allreduce(MPI_IN_PLACE, buf, cnt, MPI_INT32_T, MPI_MIN, ctx->comm) != MPI_SUCCESS)
+      ins_mpi_allreduce(MPI_IN_PLACE, buf, cnt, MPI_INT32_T, MPI_MIN, ctx->comm) != MPI_SUCCESS)
     st = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Allreduce failed releasing particles");
   for (int i = 0; all_ok && st == INS_OK && i < n; i++) {
     if (own[i] == INT_MAX) {
@@ -701,7 +701,7 @@ static void receive(trace *T, const ins_flowfield *f, const char *buf, int64_t l
 /* Sum (sent, failed) over ranks.  Returns false when the reduction itself failed. */
 static bool sum2(ins_context ctx, int64_t a, int64_t b, int64_t out[2]) {
   int64_t v[2] = {a, b};
-  return MPI_Allreduce(v, out, 2, MPI_INT64_T, MPI_SUM, ctx->comm) == MPI_SUCCESS;
+  return ins_mpi_allreduce(v, out, 2, MPI_INT64_T, MPI_SUM, ctx->comm) == MPI_SUCCESS;
 }
 
 /* Pack the outboxes into sbuf (emptying them) and exchange the counts:
@@ -719,7 +719,7 @@ static bool exchange_counts(ins_context ctx, outbox *out, char *sbuf, int *cnt, 
     stot += out[r].len;
     out[r].len = 0;
   }
-  if (MPI_Alltoall(sc, 1, MPI_INT, rc, 1, MPI_INT, ctx->comm) != MPI_SUCCESS) return false;
+  if (ins_mpi_alltoall(sc, 1, MPI_INT, rc, 1, MPI_INT, ctx->comm) != MPI_SUCCESS) return false;
   *rtot = 0;
   for (int r = 0; r < P; r++) {
     rd[r] = (int)*rtot;
@@ -776,7 +776,7 @@ static ins_status advance_all(trace *T, const ins_flowfield *f, double t_end, do
       if (T->err == INS_OK) T->err = rs;
       break;
     }
-    if (MPI_Alltoallv(sbuf, sc, sd, MPI_BYTE, rbuf, rc, rd, MPI_BYTE, ctx->comm) != MPI_SUCCESS) {
+    if (ins_mpi_alltoallv(sbuf, sc, sd, MPI_BYTE, rbuf, rc, rd, MPI_BYTE, ctx->comm) != MPI_SUCCESS) {
       mpi = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Alltoallv failed moving particles");
       break;
     }
@@ -830,7 +830,7 @@ static ins_status gather_current(trace *T, double **all, int64_t *nall) {
   int *rc = ctx->rank == 0 ? ins_calloc((size_t)2 * P, sizeof(int)) : NULL;
   ins_status st = mine ? INS_OK : INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory for time lines");
   int dummy[2];
-  if (MPI_Gather(&cnt, 1, MPI_INT, rc ? rc : dummy, 1, MPI_INT, 0, ctx->comm) != MPI_SUCCESS)
+  if (ins_mpi_gather(&cnt, 1, MPI_INT, rc ? rc : dummy, 1, MPI_INT, 0, ctx->comm) != MPI_SUCCESS)
     return INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Gather failed for time lines");
   double *buf = NULL;
   int64_t tot = 0;
@@ -846,9 +846,9 @@ static ins_status gather_current(trace *T, double **all, int64_t *nall) {
     st = INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory gathering time lines");
   }
   int ok = st == INS_OK || ctx->rank != 0, all_ok;
-  if (MPI_Allreduce(&ok, &all_ok, 1, MPI_INT, MPI_MIN, ctx->comm) != MPI_SUCCESS)
+  if (ins_mpi_allreduce(&ok, &all_ok, 1, MPI_INT, MPI_MIN, ctx->comm) != MPI_SUCCESS)
     return INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Allreduce failed for time lines");
-  if (all_ok && MPI_Gatherv(mine ? mine : (double *)dummy, cnt, MPI_DOUBLE, buf, rc,
+  if (all_ok && ins_mpi_gatherv(mine ? mine : (double *)dummy, cnt, MPI_DOUBLE, buf, rc,
                             rc ? rc + P : NULL, MPI_DOUBLE, 0, ctx->comm) != MPI_SUCCESS)
     st = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Gatherv failed for time lines");
   ins_free(mine);
@@ -1346,7 +1346,7 @@ static ins_status keep_velocity_sparse_mpi(trace *T, const ins_flowfield *f, con
     if (ok && stot > INT_MAX / 2) ok = false;
     if (ok && ins_reserve(&ctx->err, (void **)&sbuf, &scap, stot + 1, 1) != INS_OK) ok = false;
     int64_t v[2] = {stot, !ok}, tot[2];
-    if (MPI_Allreduce(v, tot, 2, MPI_INT64_T, MPI_SUM, ctx->comm) != MPI_SUCCESS) {
+    if (ins_mpi_allreduce(v, tot, 2, MPI_INT64_T, MPI_SUM, ctx->comm) != MPI_SUCCESS) {
       mpi = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Allreduce failed keeping the previous velocity");
       break;
     }
@@ -1367,7 +1367,7 @@ static ins_status keep_velocity_sparse_mpi(trace *T, const ins_flowfield *f, con
     }
     int bad = rtot > INT_MAX / 2 || ins_reserve(&ctx->err, (void **)&rbuf, &rcap, rtot + 1, 1) != INS_OK;
     int anybad = 0;
-    if (MPI_Allreduce(&bad, &anybad, 1, MPI_INT, MPI_MAX, ctx->comm) != MPI_SUCCESS) {
+    if (ins_mpi_allreduce(&bad, &anybad, 1, MPI_INT, MPI_MAX, ctx->comm) != MPI_SUCCESS) {
       mpi = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Allreduce failed keeping the previous velocity");
       break;
     }
@@ -1375,7 +1375,7 @@ static ins_status keep_velocity_sparse_mpi(trace *T, const ins_flowfield *f, con
       ok = false;
       break;
     }
-    if (MPI_Alltoallv(sbuf, sc, sd, MPI_BYTE, rbuf, rc, rd, MPI_BYTE, ctx->comm) != MPI_SUCCESS) {
+    if (ins_mpi_alltoallv(sbuf, sc, sd, MPI_BYTE, rbuf, rc, rd, MPI_BYTE, ctx->comm) != MPI_SUCCESS) {
       mpi = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Alltoallv failed keeping the previous velocity");
       break;
     }
@@ -1389,7 +1389,7 @@ static ins_status keep_velocity_sparse_mpi(trace *T, const ins_flowfield *f, con
   }
   if (mpi == INS_OK) {
     int mine = ok, all = 0;
-    if (MPI_Allreduce(&mine, &all, 1, MPI_INT, MPI_MIN, ctx->comm) != MPI_SUCCESS)
+    if (ins_mpi_allreduce(&mine, &all, 1, MPI_INT, MPI_MIN, ctx->comm) != MPI_SUCCESS)
       mpi = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Allreduce failed keeping the previous velocity");
     ok = all != 0;
   }
@@ -1560,7 +1560,7 @@ static ins_status tr_run(ins_context ctx, ins_extract *ex) {
     bool all_can = true;
     if (ctx->size > 1 && mpi == INS_OK) {
       int64_t v[2] = {T->u0_misses, !(T->err == INS_OK && u)}, tot[2] = {0, 1};
-      if (MPI_Allreduce(v, tot, 2, MPI_INT64_T, MPI_SUM, ctx->comm) != MPI_SUCCESS)
+      if (ins_mpi_allreduce(v, tot, 2, MPI_INT64_T, MPI_SUM, ctx->comm) != MPI_SUCCESS)
         mpi = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Allreduce failed after moving particles");
       misses = tot[0];
       all_can = tot[1] == 0;

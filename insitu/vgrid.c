@@ -342,7 +342,7 @@ static ins_status vg_build(ins_context ctx, ins_extract *ex, vgrid *g) {
     /* The longest arrow over all ranks (a rank that failed above still takes
      * part, and the failure is agreed afterwards). */
     double v[2] = {vmax, st != INS_OK ? 1.0 : 0.0}, all[2];
-    if (MPI_Allreduce(v, all, 2, MPI_DOUBLE, MPI_MAX, ctx->comm) != MPI_SUCCESS) {
+    if (ins_mpi_allreduce(v, all, 2, MPI_DOUBLE, MPI_MAX, ctx->comm) != MPI_SUCCESS) {
       ins_free(vec);
       ins_free(which);
       return INS_CTX_ERR(ctx, INS_ERR_MPI, "vector grid '%s': MPI_Allreduce failed", ex->name);
@@ -448,7 +448,7 @@ static ins_status vg_run(ins_context ctx, ins_extract *ex) {
   bool relocated = false;
   ins_status st = vg_local(ctx, g, &relocated);
   int v[2] = {st != INS_OK, relocated}, all[2] = {0, 0};
-  if (MPI_Allreduce(v, all, 2, MPI_INT, MPI_MAX, ctx->comm) != MPI_SUCCESS && st == INS_OK)
+  if (ins_mpi_allreduce(v, all, 2, MPI_INT, MPI_MAX, ctx->comm) != MPI_SUCCESS && st == INS_OK)
     st = INS_CTX_ERR(ctx, INS_ERR_MPI, "vector grid '%s': MPI_Allreduce failed", ex->name);
   if (all[0]) return st; /* some rank failed: the context agrees on the status */
   if (all[1]) {
@@ -457,7 +457,7 @@ static ins_status vg_run(ins_context ctx, ins_extract *ex) {
     if (ctx->size > 1 && n > INT_MAX)
       return INS_CTX_ERR(ctx, INS_ERR_ARG, "vector grid '%s': too many points", ex->name);
     if (ctx->size > 1 &&
-        MPI_Allreduce(MPI_IN_PLACE, g->key, (int)n, MPI_INT64_T, MPI_MIN, ctx->comm) !=
+        ins_mpi_allreduce(MPI_IN_PLACE, g->key, (int)n, MPI_INT64_T, MPI_MIN, ctx->comm) !=
             MPI_SUCCESS)
       return INS_CTX_ERR(ctx, INS_ERR_MPI, "vector grid '%s': MPI_Allreduce of owners failed",
                          ex->name);

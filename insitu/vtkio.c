@@ -399,7 +399,7 @@ static ins_status gather_decls(ins_context ctx, const ins_polydata *pd, decls *o
     return INS_ERR(&ctx->err, INS_ERR_MPI, "MPI_Type_contiguous failed");
   MPI_Type_commit(&t);
   MPI_Op_create(decl_union, 0, &op);
-  int rc = MPI_Allreduce(&mine, out, 1, t, op, ctx->comm);
+  int rc = ins_mpi_allreduce(&mine, out, 1, t, op, ctx->comm);
   MPI_Op_free(&op);
   MPI_Type_free(&t);
   INS_CHECK(&ctx->err, rc == MPI_SUCCESS, INS_ERR_MPI, "gathering array declarations failed");
@@ -561,7 +561,7 @@ static void pvd_path(ins_context ctx, const ins_extract *ex, char *path, size_t 
  * (the .pvtp names one file per rank, all of the same step). */
 static ins_status agree_reuse(ins_context ctx, ins_extract *ex, bool *reuse) {
   int mine = ex->unchanged && ex->have_files && ex->file_version == ex->pd_version, all = 0;
-  if (MPI_Allreduce(&mine, &all, 1, MPI_INT, MPI_MIN, ctx->comm) != MPI_SUCCESS)
+  if (ins_mpi_allreduce(&mine, &all, 1, MPI_INT, MPI_MIN, ctx->comm) != MPI_SUCCESS)
     return INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Allreduce failed agreeing on file reuse");
   *reuse = all != 0;
   return INS_OK;
@@ -902,7 +902,7 @@ ins_status ins_vtk_async_poll(ins_context ctx, bool final) {
     }
   }
   ins_writer_unlock(ctx->writer);
-  if (MPI_Allreduce(fl, all, nflags, MPI_INT, MPI_MAX, ctx->comm) != MPI_SUCCESS) {
+  if (ins_mpi_allreduce(fl, all, nflags, MPI_INT, MPI_MAX, ctx->comm) != MPI_SUCCESS) {
     if (fl != stack) ins_free(fl);
     return INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Allreduce failed collecting the writes");
   }
