@@ -33,10 +33,12 @@ static const int PT_STEPS = 1000;
 static const double W = 0.3;
 
 static int g_threads = 1; /* library threads of the next context */
-/* BENCH_REPEAT: runs of each streamline measurement (best kept; default 3;
- * large values for profiling).  BENCH_STREAM_ONLY=1: no VTK peer, no
- * particles (profiling the streamlines). */
-static int g_repeat = 3;
+/* BENCH_REPEAT: steady runs of each streamline measurement after the first
+ * one (best kept; default 5; large values for profiling).
+ * BENCH_STREAM_ONLY=1: no VTK peer, no particles (profiling the
+ * streamlines); 2: the kernel alone; 3: the 1-thread extract alone; 4: the
+ * extract without its file at 1 and 2 threads, interleaved. */
+static int g_repeat = 5;
 
 static void die(ins_context ctx, ins_status st, const char *what) {
   fprintf(stderr, "bench_sampling: %s: %s: %s\n", what, ins_status_string(st), ins_last_error(ctx));
@@ -281,11 +283,21 @@ int main(int argc, char **argv) {
       return 1;
     }
     ins_flowfield ff = {.m = &ctx->mesh, .loc = &L, .nbr = ctx->seva.nbr, .u1 = us, .cache = &hc};
-    double t_kern = 1e30, klen = 0, c_kern = 1e30, c0;
+    /* Run 0 is a first step (every element's geometry computed); the later
+     * runs are steady steps of a static mesh: the geometry of the elements
+     * visited before comes from the table kept across steps, as in the
+     * extract (the nodal velocities are read again at every run). */
+    ins_hexgeom kgeo = {0};
+    double t_kern = 1e30, klen = 0, c_kern = 1e30, c0, t_kern1 = 0;
     int64_t kpts = 0;
     hc.hits = hc.misses = 0;
-    for (int r = 0; r < g_repeat; r++) {
+    hc.keep_geo = true;
+    for (int r = 0; r < g_repeat + 1; r++) {
       ins_hexcache_reset(&hc);
+      ins_hexgeom_add(&kgeo, hc.pend, hc.npend);
+      ins_hexgeom_link(&kgeo, (const int64_t(*)[2])hc.trans, hc.ntrans);
+      hc.npend = hc.ntrans = 0;
+      hc.geo = &kgeo;
       t0 = ins_now();
       c0 = cpu_now();
       klen = 0;
@@ -301,14 +313,19 @@ int main(int argc, char **argv) {
         klen += acc.length;
         kpts += acc.points;
       }
+      if (r == 0) {
+        t_kern1 = ins_now() - t0;
+        continue;
+      }
       t_kern = fmin(t_kern, ins_now() - t0);
       c_kern = fmin(c_kern, cpu_now() - c0);
     }
+    ins_hexgeom_free(&kgeo);
     printf("  streamlines kernel: element cache %lld hits, %lld misses (%.1f%% hits) over %d runs\n",
            (long long)hc.hits, (long long)hc.misses,
-           100.0 * (double)hc.hits / fmax(1.0, (double)(hc.hits + hc.misses)), g_repeat);
+           100.0 * (double)hc.hits / fmax(1.0, (double)(hc.hits + hc.misses)), g_repeat + 1);
     if (stream_only == 2) { /* BENCH_STREAM_ONLY=2: the kernel alone (profiling) */
-      printf("streamlines kernel %.6f s (cpu %.6f s)\n", t_kern, c_kern);
+      printf("streamlines kernel %.6f s (cpu %.6f s), first run %.6f s\n", t_kern, c_kern, t_kern1);
       MPI_Finalize();
       return 0;
     }
@@ -316,10 +333,13 @@ int main(int argc, char **argv) {
      * step.  "nofile": the same run less the time its own .vtp/.pvtp/.pvd write
      * reported (ex->t_encode + ex->t_io, measured inside the same call): the
      * in-memory polydata, what vtkStreamTracer's figure produces. */
+    /* The first output step (step 2: nothing kept yet) on its own, then the
+     * best of g_repeat steady steps (the geometry of the elements visited
+     * before kept across steps: the mesh is declared static). */
     double t_sl = 1e30, c_sl = 1e30, t_wz = 1e30, t_wr = 1e30, t_sl2 = 1e30, t_nf = 1e30,
-           t_nf2 = 1e30, t_as2 = 1e30;
+           t_nf2 = 1e30, t_as2 = 1e30, t_nf1 = 0, t_nf21 = 0;
     int64_t step_no = 2;
-    for (int r = 0; r < g_repeat; r++) {
+    for (int r = 0; r < g_repeat + 1; r++) {
       ins_extract *x = &ctx->extracts[0];
       double w0 = x->t_encode + x->t_io;
       t0 = ins_now();
@@ -327,12 +347,39 @@ int main(int argc, char **argv) {
       if ((st = ins_execute(ctx, step_no, 0.0))) die(ctx, st, "streamlines");
       double t = ins_now() - t0;
       step_no += 2;
+      if (r == 0) {
+        t_nf1 = t - (x->t_encode + x->t_io - w0);
+        continue;
+      }
       t_sl = fmin(t_sl, t);
       c_sl = fmin(c_sl, cpu_now() - c0);
       t_nf = fmin(t_nf, t - (x->t_encode + x->t_io - w0));
     }
+    if (stream_only == 4) { /* BENCH_STREAM_ONLY=4: the extract without its file at 1 and 2
+                               * threads, interleaved run by run (the same load for both) */
+      double best[2] = {1e30, 1e30}, sum[2] = {0, 0};
+      for (int r = 0; r < g_repeat; r++)
+        for (int k = 0; k < 2; k++) {
+          ins_threads_set(k + 1);
+          ins_extract *x = &ctx->extracts[0];
+          double w0 = x->t_encode + x->t_io;
+          t0 = ins_now();
+          if ((st = ins_execute(ctx, step_no, 0.0))) die(ctx, st, "streamlines");
+          double t = ins_now() - t0 - (x->t_encode + x->t_io - w0);
+          step_no += 2;
+          best[k] = fmin(best[k], t);
+          sum[k] += t;
+        }
+      printf("streamlines extract without the file: 1 thread best %.6f mean %.6f s; 2 threads best "
+             "%.6f mean %.6f s (%d runs each, interleaved)\n",
+             best[0], sum[0] / g_repeat, best[1], sum[1] / g_repeat, g_repeat);
+      ins_context_destroy(&ctx);
+      MPI_Finalize();
+      return 0;
+    }
     if (stream_only == 3) { /* BENCH_STREAM_ONLY=3: the 1-thread extract alone (profiling) */
-      printf("streamlines extract %.6f s, without the file %.6f s\n", t_sl, t_nf);
+      printf("streamlines extract %.6f s, without the file %.6f s (kernel %.6f s)\n", t_sl, t_nf, t_kern);
+      ins_context_destroy(&ctx);
       MPI_Finalize();
       return 0;
     }
@@ -364,13 +411,21 @@ int main(int argc, char **argv) {
       ctx = make_context_ext(&b, ex, snames, sdata, 1, async ? "async: true" : NULL);
       if ((st = ins_execute(ctx, 1, 0.0))) die(ctx, st, "commit");
       step_no = 2;
-      for (int r = 0; r < g_repeat; r++) {
+      for (int r = 0; r < g_repeat + 1; r++) {
         ins_extract *x = &ctx->extracts[0];
         double w0 = x->t_encode + x->t_io;
         t0 = ins_now();
         if ((st = ins_execute(ctx, step_no, 0.0))) die(ctx, st, "streamlines");
         double t = ins_now() - t0;
         step_no += 2;
+        if (r == 0 && !async) t_nf21 = t - (x->t_encode + x->t_io - w0);
+        if (r == 0) { /* the first step: not among the steady ones */
+          if (async) {
+            ins_writer_drain(ctx->writer);
+            if ((st = ins_vtk_async_poll(ctx, false))) die(ctx, st, "async write");
+          }
+          continue;
+        }
         if (async) {
           t_as2 = fmin(t_as2, t);
           ins_writer_drain(ctx->writer); /* the next run starts with an idle writer */
@@ -391,7 +446,10 @@ int main(int argc, char **argv) {
     omp_set_num_threads(1);
 #endif
     double v_st = bu_json(js, "vtkStreamTracer", "seconds");
+    bu_emit("streamlines_kernel_first(100)", ne, 1, t_kern1, v_st, "vtkStreamTracer(RK2)");
     bu_emit("streamlines_kernel(100)", ne, 1, t_kern, v_st, "vtkStreamTracer(RK2)");
+    bu_emit("streamlines_extract_nofile_first(100)", ne, 1, t_nf1, v_st, "vtkStreamTracer(RK2)");
+    bu_emit("streamlines_extract_nofile_first(100)", ne, 2, t_nf21, v_st, "vtkStreamTracer(RK2)");
     bu_emit("streamlines_extract_nofile(100)", ne, 1, t_nf, v_st, "vtkStreamTracer(RK2)");
     bu_emit("streamlines_extract_nofile(100)", ne, 2, t_nf2, v_st, "vtkStreamTracer(RK2)");
     bu_emit("streamlines_extract(100,+vtp)", ne, 1, t_sl, v_st, "vtkStreamTracer(RK2)");

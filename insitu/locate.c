@@ -629,16 +629,27 @@ ins_status ins_hexcache_init(ins_err *e, ins_hexcache *c, int n) {
   c->pf_u = NULL;
   c->pf_nbr = NULL;
   c->pf_act = NULL;
+  c->geo = NULL;
+  c->keep_geo = false;
+  c->pend = NULL;
+  c->npend = c->pend_cap = 0;
+  c->geo_hits = 0;
+  c->trans = NULL;
+  c->ntrans = c->trans_cap = 0;
   ins_hexcache_reset(c);
   return INS_OK;
 }
 
 void ins_hexcache_reset(ins_hexcache *c) {
   for (int i = 0; i < c->n; i++) c->e[i].h = -1;
+  c->last_h = -1;
+  c->last_g = NULL;
 }
 
 void ins_hexcache_free(ins_hexcache *c) {
   ins_free(c->e);
+  ins_free(c->pend);
+  ins_free(c->trans);
   memset(c, 0, sizeof *c);
 }
 
@@ -647,6 +658,49 @@ ins_hexcache_entry *ins_hexcache_fill(ins_hexcache *c, const ins_mesh *m, int64_
   int64_t k;
   int b = ins_loc_hex_block(m, h, &k);
   if (b < 0) return NULL;
+  const ins_field *u = c->pf_u;
+  const bool u_pf = u && u->assoc == INS_NODAL && u->comp[0].data;
+  const ins_hexgeom_entry *g = ins_hexgeom_find(c->geo, h);
+  if (c->keep_geo && c->last_h >= 0 && c->last_h != h && (!c->last_g || c->last_g->next < 0)) {
+    if (c->ntrans == c->trans_cap && c->ntrans < INS_HEXGEOM_MAX_SLOTS) {
+      int64_t cap = c->trans_cap ? 2 * c->trans_cap : 256;
+      int64_t(*tn)[2] = ins_realloc(c->trans, (size_t)cap * sizeof *tn);
+      if (tn) {
+        c->trans = tn;
+        c->trans_cap = cap;
+      }
+    }
+    if (c->ntrans < c->trans_cap) {
+      c->trans[c->ntrans][0] = c->last_h;
+      c->trans[c->ntrans++][1] = h;
+    }
+  }
+  c->last_h = h;
+  c->last_g = g;
+  if (g) { /* known geometry: only the velocity rows are new this step */
+    if (u_pf)
+      for (int j = 0; j < 8; j++)
+        for (int q = 0; q < u->ncomp && q < 3; q++)
+          if (q == 0 || u->comp[q].data != u->comp[q - 1].data) {
+            __builtin_prefetch((const char *)u->comp[q].data + g->nodes[j] * u->comp[q].stride);
+            /* the hex the walk entered after this one last time: its rows
+             * arrive while the particle crosses this one */
+            if (g->next >= 0)
+              __builtin_prefetch((const char *)u->comp[q].data +
+                                 g->next_nodes[j] * u->comp[q].stride);
+          }
+    if (c->pf_act) __builtin_prefetch(c->pf_act + h);
+    if (c->pf_nbr) __builtin_prefetch(c->pf_nbr + 6 * h); /* the face the walk leaves by */
+    memcpy(en->nodes, g->nodes, sizeof en->nodes);
+    memcpy(en->c, g->c, sizeof en->c);
+    memcpy(en->ai, g->ai, sizeof en->ai);
+    en->kind = g->kind;
+    en->h = h;
+    en->vel = 0;
+    c->misses++;
+    c->geo_hits++;
+    return en;
+  }
   const ins_block *bk = &m->blocks[b];
   for (int j = 0; j < 8; j++) en->nodes[j] = ins_block_node(bk, k, j);
   /* The rows of the velocity the kernel will read next are fetched together
@@ -659,8 +713,7 @@ ins_hexcache_entry *ins_hexcache_fill(ins_hexcache *c, const ins_mesh *m, int64_
       if (q == 0 || xv[q]->data != xv[q - 1]->data)
         __builtin_prefetch((const char *)xv[q]->data + en->nodes[j] * xv[q]->stride);
   if (c->pf_act) __builtin_prefetch(c->pf_act + h);
-  const ins_field *u = c->pf_u;
-  if (u && u->assoc == INS_NODAL && u->comp[0].data)
+  if (u_pf)
     for (int j = 0; j < 8; j++)
       for (int q = 0; q < u->ncomp && q < 3; q++)
         if (q == 0 || u->comp[q].data != u->comp[q - 1].data)
@@ -681,7 +734,87 @@ ins_hexcache_entry *ins_hexcache_fill(ins_hexcache *c, const ins_mesh *m, int64_
   en->kind = ins_hex8_prep((const double(*)[8])en->c, en->ai);
   en->h = h;
   en->vel = 0;
+  /* listed for the table kept across steps (no room: simply not kept) */
+  if (c->keep_geo && c->npend < INS_HEXGEOM_MAX_SLOTS / 2) {
+    if (c->npend == c->pend_cap) {
+      int64_t cap = c->pend_cap ? 2 * c->pend_cap : 256;
+      ins_hexgeom_entry *pn = ins_realloc(c->pend, (size_t)cap * sizeof *pn);
+      if (pn) {
+        c->pend = pn;
+        c->pend_cap = cap;
+      }
+    }
+    if (c->npend < c->pend_cap) {
+      ins_hexgeom_entry *pe = &c->pend[c->npend++];
+      pe->h = h;
+      memcpy(pe->nodes, en->nodes, sizeof pe->nodes);
+      memcpy(pe->c, en->c, sizeof pe->c);
+      memcpy(pe->ai, en->ai, sizeof pe->ai);
+      pe->kind = en->kind;
+      pe->pad_ = 0;
+      pe->next = -1;
+    }
+  }
   return en;
+}
+
+static void hexgeom_put(ins_hexgeom *g, const ins_hexgeom_entry *a) {
+  uint64_t mask = (uint64_t)g->n - 1, i = ((uint64_t)a->h * 0x9E3779B97F4A7C15ull) >> 20 & mask;
+  for (;; i = (i + 1) & mask) {
+    if (g->e[i].h == a->h) return;
+    if (g->e[i].h < 0) {
+      g->e[i] = *a;
+      g->used++;
+      return;
+    }
+  }
+}
+
+void ins_hexgeom_add(ins_hexgeom *g, const ins_hexgeom_entry *add, int64_t n) {
+  for (int64_t k = 0; k < n; k++) {
+    if (2 * (g->used + 1) > g->n) { /* grow (rehash) while allowed */
+      int64_t ns = g->n ? 2 * g->n : 1024;
+      if (ns > INS_HEXGEOM_MAX_SLOTS) return; /* full: the rest is not kept */
+      ins_hexgeom_entry *ne = ins_malloc((size_t)ns * sizeof *ne);
+      if (!ne) return;
+      for (int64_t i = 0; i < ns; i++) ne[i].h = -1;
+      ins_hexgeom old = *g;
+      g->e = ne;
+      g->n = ns;
+      g->used = 0;
+      for (int64_t i = 0; i < old.n; i++)
+        if (old.e[i].h >= 0) hexgeom_put(g, &old.e[i]);
+      ins_free(old.e);
+    }
+    hexgeom_put(g, &add[k]);
+  }
+}
+
+static ins_hexgeom_entry *hexgeom_at(ins_hexgeom *g, int64_t h) {
+  return (ins_hexgeom_entry *)ins_hexgeom_find(g, h);
+}
+
+void ins_hexgeom_link(ins_hexgeom *g, const int64_t (*t)[2], int64_t n) {
+  for (int64_t k = 0; k < n; k++) {
+    ins_hexgeom_entry *a = hexgeom_at(g, t[k][0]);
+    const ins_hexgeom_entry *b = a && a->next < 0 ? hexgeom_at(g, t[k][1]) : NULL;
+    if (!b) continue;
+    a->next = b->h;
+    memcpy(a->next_nodes, b->nodes, sizeof a->next_nodes);
+  }
+}
+
+void ins_hexgeom_clear(ins_hexgeom *g) {
+  if (g->used == 0) return;
+  for (int64_t i = 0; i < g->n; i++) g->e[i].h = -1;
+  g->used = 0;
+  g->clears++;
+}
+
+void ins_hexgeom_free(ins_hexgeom *g) {
+  ins_free(g->e);
+  g->e = NULL;
+  g->n = g->used = 0;
 }
 
 #define WALK_MAX 256

@@ -140,6 +140,50 @@ bool ins_loc_find(ins_locator *L, const ins_mesh *m, const uint8_t *act, const d
 int ins_loc_find_all(ins_locator *L, const ins_mesh *m, const double p[3], int64_t *hs,
                      double *xis, int max);
 
+/* The geometry of visited hexes kept across steps on a static mesh: nodes,
+ * inverse-map coefficients and kind (ins_hex8_prep), which do not change
+ * while the coordinates and connectivity do not.  An open-addressing hash
+ * table keyed by hex, filled after each step from the hex caches' pending
+ * lists (so it is read-only while threads walk), bounded in size.  Its owner
+ * clears it whenever the mesh may have moved, was committed again or its
+ * activity changed. */
+typedef struct ins_hexgeom_entry {
+  int64_t h;             /* -1: empty slot */
+  int64_t nodes[8];
+  double c[3][8];
+  double ai[3][3];
+  int32_t kind, pad_;
+  /* The hex a walk entered next after this one (an earlier step; -1 none)
+   * and its nodes: its velocity rows are requested on arrival here. */
+  int64_t next;
+  int64_t next_nodes[8];
+} ins_hexgeom_entry;
+typedef struct ins_hexgeom {
+  ins_hexgeom_entry *e;
+  int64_t n;             /* slots, a power of two (0: empty table) */
+  int64_t used;
+  int64_t clears;        /* times emptied (for tests) */
+} ins_hexgeom;
+/* Most slots a table grows to (entries kept at most half of them). */
+#define INS_HEXGEOM_MAX_SLOTS (1 << 15)
+static inline const ins_hexgeom_entry *ins_hexgeom_find(const ins_hexgeom *g, int64_t h) {
+  if (!g || g->used == 0) return NULL;
+  uint64_t mask = (uint64_t)g->n - 1, i = ((uint64_t)h * 0x9E3779B97F4A7C15ull) >> 20 & mask;
+  for (;; i = (i + 1) & mask) {
+    const ins_hexgeom_entry *en = &g->e[i];
+    if (en->h == h) return en;
+    if (en->h < 0) return NULL;
+  }
+}
+/* Add the entries (unknown ones only) while there is room; never fails (a
+ * table that cannot grow keeps what it has). */
+void ins_hexgeom_add(ins_hexgeom *g, const ins_hexgeom_entry *add, int64_t n);
+/* Record the walks' transitions t[k] = {from, to} as the `next` of entries
+ * that have none yet (both hexes known). */
+void ins_hexgeom_link(ins_hexgeom *g, const int64_t (*t)[2], int64_t n);
+void ins_hexgeom_clear(ins_hexgeom *g);
+void ins_hexgeom_free(ins_hexgeom *g);
+
 /* A small direct-mapped cache of per-hex data for the particle kernels:
  * nodes, inverse-map coefficients and, once a velocity was evaluated there,
  * the nodal velocities (current and previous step).  Valid while neither the
@@ -163,6 +207,21 @@ typedef struct ins_hexcache {
   const ins_field *pf_u;
   const int32_t *pf_nbr;
   const uint8_t *pf_act;  /* hex activity the walk checks */
+  /* Geometry kept across steps (may be NULL): a miss takes the hex's
+   * geometry from it when there, and otherwise lists what it computed in
+   * pend (when keep_geo is set) for the owner to add after the step. */
+  const ins_hexgeom *geo;
+  bool keep_geo;
+  ins_hexgeom_entry *pend;
+  int64_t npend, pend_cap;
+  int64_t geo_hits;       /* misses served from geo */
+  /* The last hex filled (-1 none) and its kept geometry (NULL: none), and
+   * the transitions from a hex without a known next to the one filled
+   * after it, for ins_hexgeom_link. */
+  int64_t last_h;
+  const ins_hexgeom_entry *last_g;
+  int64_t (*trans)[2];
+  int64_t ntrans, trans_cap;
 } ins_hexcache;
 ins_status ins_hexcache_init(ins_err *e, ins_hexcache *c, int n);
 void ins_hexcache_reset(ins_hexcache *c);
@@ -264,8 +323,11 @@ int ins_particle_locate(const ins_flowfield *f, ins_particle *p, int64_t h0, int
  * (out[1]), lookups that fell outside the kept nodes (out[2], over the run),
  * nodes kept at the last step (out[3]), lazy index checks run (out[4]),
  * index builds (out[5]), neighbourhood searches continued here for particles
- * or seeds of other ranks (out[6], over the run; MPI only). */
-#define INS_TRACE_NCOUNTERS 7
+ * or seeds of other ranks (out[6], over the run; MPI only), element-cache
+ * misses served from the geometry kept across steps (out[7], over the run)
+ * and times that geometry was dropped (out[8]: the mesh may have moved, was
+ * committed again or its activity changed). */
+#define INS_TRACE_NCOUNTERS 9
 void ins_trace_counters(const ins_extract *ex, int64_t out[INS_TRACE_NCOUNTERS]);
 
 /* ---------------------------------------------------------------- time histories (probe.c) */

@@ -226,8 +226,14 @@ typedef struct trace {
   struct path_buf { double *p; int64_t cap; } *pool;
   int64_t npool, pool_cap;
   ins_hexcache hc;          /* per-hex data of the particle kernel, reset every step */
-  ins_hexcache *hcs;        /* one per thread (streamlines on several threads) */
+  /* One per thread (streamlines on several threads), each in its own cache
+   * lines: the threads count hits and misses in them at every lookup. */
+  struct hc_slot { ins_hexcache c; char pad[128]; } *hcs;
   int nhcs;
+  /* Geometry of the visited hexes, kept across steps while the mesh is
+   * static and its activity unchanged (act_version). */
+  ins_hexgeom geo;
+  uint64_t geo_act;
   double t0;
   bool have_u0;
   long next_release;        /* index of the next release */
@@ -380,6 +386,7 @@ static ins_status tr_prepare(ins_context ctx, ins_extract *ex) {
   if (T->out_every == 0) T->out_every = ex->every > 0 ? ex->every : 1;
   ex->every = 1;
   ins_loc_free(&T->loc);
+  ins_hexgeom_clear(&T->geo); /* a new commit: hex numbers and nodes anew */
   T->have_u0 = false;
   /* A commit (retried) may have changed the mesh: node and hex maps anew. */
   ins_free(T->u0_slot);
@@ -553,11 +560,11 @@ static bool advance_threads(trace *T, const ins_flowfield *f, double t_end, doub
   if (T->mode != 1 || ctx->size != 1 || nth < 2 || T->np < 2 || T->loc.stale) return false;
   if (nth > T->np) nth = (int)T->np;
   if (T->nhcs < nth) {
-    ins_hexcache *h = ins_realloc(T->hcs, (size_t)nth * sizeof *h);
+    struct hc_slot *h = ins_realloc(T->hcs, (size_t)nth * sizeof *h);
     if (!h) return false;
     T->hcs = h;
     for (; T->nhcs < nth; T->nhcs++)
-      if (ins_hexcache_init(&ctx->err, &T->hcs[T->nhcs], 1024) != INS_OK) return false;
+      if (ins_hexcache_init(&ctx->err, &T->hcs[T->nhcs].c, 1024) != INS_OK) return false;
   }
   ins_err *errs = ins_calloc((size_t)nth, sizeof *errs);
   ins_status *sts = ins_calloc((size_t)nth, sizeof *sts);
@@ -570,10 +577,12 @@ static bool advance_threads(trace *T, const ins_flowfield *f, double t_end, doub
   {
     int tid = omp_get_thread_num();
     ins_flowfield ft = *f;
-    ft.cache = &T->hcs[tid];
+    ft.cache = &T->hcs[tid].c;
     ins_hexcache_reset(ft.cache);
+    ft.cache->geo = T->hc.geo;
+    ft.cache->keep_geo = T->hc.keep_geo;
     step_ctx sc = {T, &ft, &errs[tid], &sts[tid]};
-#pragma omp for schedule(dynamic, 1)
+#pragma omp for schedule(guided)
     for (int64_t i = 0; i < T->np; i++) {
       if (T->P[i].status != INS_PT_ALIVE || sts[tid] != INS_OK) continue;
       /* a private copy: neighbouring particles share cache lines, and the
@@ -1505,6 +1514,22 @@ static void pool_free(trace *T) {
   T->npool = T->pool_cap = 0;
 }
 
+/* The hexes whose geometry the caches computed this step join the kept
+ * geometry (read-only while the threads walked). */
+static void keep_geometry(trace *T) {
+  for (int i = -1; i < T->nhcs; i++) {
+    ins_hexcache *c = i < 0 ? &T->hc : &T->hcs[i].c;
+    if (c->keep_geo && c->npend > 0) ins_hexgeom_add(&T->geo, c->pend, c->npend);
+    c->npend = 0;
+  }
+  for (int i = -1; i < T->nhcs; i++) { /* once every hex of the step is in */
+    ins_hexcache *c = i < 0 ? &T->hc : &T->hcs[i].c;
+    if (c->keep_geo && c->ntrans > 0)
+      ins_hexgeom_link(&T->geo, (const int64_t(*)[2])c->trans, c->ntrans);
+    c->ntrans = 0;
+  }
+}
+
 static ins_status tr_run(ins_context ctx, ins_extract *ex) {
   trace *T = ex->priv;
   T->ctx = ctx;
@@ -1514,6 +1539,17 @@ static ins_status tr_run(ins_context ctx, ins_extract *ex) {
   T->err = resolve_fields(T, ex, &u);
   if (!T->hc.e && T->err == INS_OK) T->err = ins_hexcache_init(&ctx->err, &T->hc, 1024);
   if (T->hc.e) ins_hexcache_reset(&T->hc);
+  /* The geometry of last step's hexes holds while the mesh is static and
+   * its activity the same (the walk reads the activity itself; this is the
+   * cautious side). */
+  const bool fixed = T->static_mesh || ctx->mesh.coords_static;
+  if (!fixed || T->geo_act != ctx->act_version) {
+    ins_hexgeom_clear(&T->geo);
+    T->geo_act = ctx->act_version;
+  }
+  T->hc.geo = fixed ? &T->geo : NULL;
+  /* a full table keeps what it has (nothing more is listed for it) */
+  T->hc.keep_geo = fixed && !(T->geo.n >= INS_HEXGEOM_MAX_SLOTS && 2 * (T->geo.used + 1) > T->geo.n);
   ins_flowfield f = {&ctx->mesh, &T->loc, ctx->seva.nbr, ctx->st.act, u, NULL, t1, t1,
                      NULL, &T->u0_misses, T->hc.e ? &T->hc : NULL};
   T->u0_misses = 0;
@@ -1591,6 +1627,7 @@ static ins_status tr_run(ins_context ctx, ins_extract *ex) {
     if (s != INS_OK && T->err == INS_OK) T->err = s;
     mpi = advance_all(T, &f, T->step * (double)T->max_steps, T->step);
   }
+  keep_geometry(T);
   /* A lazy index refresh that failed (out of memory) fails the step. */
   if (T->loc.status != INS_OK && T->err == INS_OK) T->err = T->loc.status;
   if (mpi != INS_OK) {
@@ -1626,7 +1663,8 @@ static void tr_destroy(ins_extract *ex) {
   ins_free(T->rem);
   ins_free(T->seed_h);
   ins_hexcache_free(&T->hc);
-  for (int i = 0; i < T->nhcs; i++) ins_hexcache_free(&T->hcs[i]);
+  ins_hexgeom_free(&T->geo);
+  for (int i = 0; i < T->nhcs; i++) ins_hexcache_free(&T->hcs[i].c);
   ins_free(T->hcs);
   ins_free(T->fl);
   ins_loc_free(&T->loc);
@@ -1645,6 +1683,9 @@ void ins_trace_counters(const ins_extract *ex, int64_t out[INS_TRACE_NCOUNTERS])
   out[4] = T->loc.n_refreshes;
   out[5] = T->loc.n_builds;
   out[6] = T->n_ball_imports;
+  out[7] = T->hc.geo_hits;
+  for (int i = 0; i < T->nhcs; i++) out[7] += T->hcs[i].c.geo_hits;
+  out[8] = T->geo.clears;
 }
 
 const ins_extract_ops ins_extract_particles_ops = {

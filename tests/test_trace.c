@@ -564,6 +564,143 @@ static void test_sparse_miss_detected(void **state) {
   part_free(&s);
 }
 
+/* ---------------------------------------------------------------- geometry kept across steps */
+
+/* Streamlines (every step) and pathlines of a declared-static mesh keep the
+ * geometry of the hexes they visited from step to step (the inverse-map
+ * coefficients of ins_hex8_prep); the traces are bit for bit those of the
+ * same mesh not declared static, which keeps nothing (a mesh that may move
+ * never keeps it; the declaration cannot change after the first step).  When
+ * elements fail or come back (activity changes) the kept geometry is
+ * dropped, and the lines stop at the failed elements as they do without it. */
+static void geo_cfg(char *buf, size_t n, const char *tag) {
+  snprintf(buf, n,
+           "  s%s:\n"
+           "    type: particles\n"
+           "    mode: streamlines\n"
+           "    seeds: {line: {from: [0.1, 0.2, 0.3], to: [0.3, 1.3, 1.5], count: 9}}\n"
+           "    step: 0.05\n"
+           "    max_steps: 60\n"
+           "    every: 1\n"
+           "  r%s:\n"
+           "    type: particles\n"
+           "    seeds: {line: {from: [0.2, 0.3, 0.2], to: [0.2, 1.2, 0.6], count: 7}}\n"
+           "    substeps: 3\n"
+           "    every: 1\n"
+           "    fields: [pressure]\n",
+           tag, tag);
+}
+
+/* A finer box than part_make's (6,000 hexes: more than the element cache
+ * holds, so hexes come back to it from the kept table in other slots). */
+static void geo_make(part *s, const char *extracts, double *xyz_src) {
+  memset(s, 0, sizeof *s);
+  tu_box_make(&s->b, 20, 15, 20, LX, LY, LZ, 77u);
+  if (xyz_src) memcpy(s->b.xyz, xyz_src, (size_t)s->b.n_nodes * 3 * sizeof(double));
+  int64_t nn = s->b.n_nodes;
+  s->u = malloc((size_t)(3 * nn + 3) * sizeof *s->u);
+  s->p = malloc((size_t)(nn + 1) * sizeof *s->p);
+  char cfg[4096];
+  snprintf(cfg, sizeof cfg, "output: {dir: %s/geo, every: 10}\nextracts:\n%s", out_dir, extracts);
+  ins_options o = {0};
+  o.config_text = cfg;
+  if (ins_context_create_ext(MPI_COMM_SELF, &o, &s->ctx) != INS_OK)
+    fail_msg("context: %s", ins_last_error(s->ctx));
+  int blk;
+  assert_int_equal(ins_mesh_set_coords(s->ctx, nn, INS_FLOAT64, s->b.xyz), INS_OK);
+  assert_int_equal(ins_mesh_add_block(s->ctx, 1, INS_HEX8, s->b.n_hex, INS_INT64, s->b.conn, 0, &blk),
+                   INS_OK);
+  assert_int_equal(ins_field_nodal(s->ctx, "velocity", INS_VECTOR, INS_FLOAT64, s->u), INS_OK);
+  assert_int_equal(ins_field_nodal(s->ctx, "pressure", INS_SCALAR, INS_FLOAT64, s->p), INS_OK);
+}
+
+static void test_geometry_kept(void **state) {
+  (void)state;
+  if (g_rank != 0) return;
+  char ca[1024], cb[1024];
+  geo_cfg(ca, sizeof ca, "a");
+  geo_cfg(cb, sizeof cb, "b");
+  part a, b;
+  geo_make(&a, ca, NULL);
+  geo_make(&b, cb, a.b.xyz);
+  assert_int_equal(memcmp(a.b.conn, b.b.conn, (size_t)a.b.n_hex * 8 * sizeof *a.b.conn), 0);
+  assert_int_equal(ins_mesh_set_coords_static(a.ctx, 1), INS_OK);
+  /* distorted elements (each its own inverse map), the same in both */
+  for (int64_t i = 0; i < a.b.n_nodes; i++) {
+    double *x = a.b.xyz + 3 * i;
+    if (x[0] > 0 && x[0] < LX && x[1] > 0 && x[1] < LY && x[2] > 0 && x[2] < LZ) {
+      double x0 = x[0], x1 = x[1], x2 = x[2];
+      x[0] += 0.012 * sin(3 * x1 + x2);
+      x[1] += 0.01 * cos(2 * x0 + x2);
+      x[2] += 0.01 * sin(x0 + 2 * x1);
+    }
+    memcpy(b.b.xyz + 3 * i, x, sizeof(double[3]));
+  }
+  int64_t nh = a.b.n_hex;
+  uint8_t *act_a = malloc((size_t)nh), *act_b = malloc((size_t)nh);
+  memset(act_a, 1, (size_t)nh);
+  memset(act_b, 1, (size_t)nh);
+  assert_int_equal(ins_block_set_activity(a.ctx, 0, INS_UINT8, act_a), INS_OK);
+  assert_int_equal(ins_block_set_activity(b.ctx, 0, INS_UINT8, act_b), INS_OK);
+  int64_t served = 0, pts_before = 0;
+  for (int k = 0; k <= 7; k++) {
+    double t = 0.1 * k;
+    if (k == 3) /* a slab of failed elements across the lines' way (x in [1, 1.25]) */
+      for (int64_t e = 0; e < nh; e++) {
+        double cx = 0;
+        for (int j = 0; j < 8; j++) cx += a.b.xyz[3 * a.b.conn[8 * e + j]] / 8;
+        if (cx > 1.0 && cx < 1.25) act_a[e] = act_b[e] = 0;
+      }
+    if (k == 5) /* and back to life */
+      for (int64_t e = 0; e < nh; e++) act_a[e] = act_b[e] = 1;
+    part *ps[2] = {&a, &b};
+    for (int q = 0; q < 2; q++)
+      for (int64_t i = 0; i < ps[q]->b.n_nodes; i++) {
+        vel(ps[q]->b.xyz + 3 * i, t, ps[q]->u + 3 * i);
+        ps[q]->p[i] = ps[q]->b.xyz[3 * i] - t * ps[q]->b.xyz[3 * i + 2];
+      }
+    assert_int_equal(ins_execute(a.ctx, k, t), INS_OK);
+    assert_int_equal(ins_execute(b.ctx, k, t), INS_OK);
+    const char *names[2][2] = {{"sa", "sb"}, {"ra", "rb"}};
+    for (int x = 0; x < 2; x++) {
+      traces ta = {0}, tb = {0};
+      collect(a.ctx, MPI_COMM_SELF, names[x][0], &ta);
+      collect(b.ctx, MPI_COMM_SELF, names[x][1], &tb);
+      assert_int_equal(ta.n, tb.n);
+      if (!(ta.lines > 0 || (x == 1 && k == 0))) /* paths have one point at the release */
+        fail_msg("step %d, %s: no lines", k, names[x][0]);
+      for (int64_t i = 0; i < ta.n; i++)
+        if (ta.d[i] != tb.d[i])
+          fail_msg("step %d, %s: traces differ from the mesh without kept geometry (%.17g, %.17g)",
+                   k, names[x][0], ta.d[i], tb.d[i]);
+      if (x == 0 && k == 2) pts_before = ta.n;
+      if (x == 0 && k == 3) assert_true(ta.n < pts_before); /* the lines stop at the failed slab */
+      free(ta.d);
+      free(tb.d);
+    }
+    int64_t c[INS_TRACE_NCOUNTERS], cr[INS_TRACE_NCOUNTERS], d[INS_TRACE_NCOUNTERS];
+    ins_trace_counters(find_extract(a.ctx, "sa"), c);
+    ins_trace_counters(find_extract(a.ctx, "ra"), cr);
+    ins_trace_counters(find_extract(b.ctx, "sb"), d);
+    assert_int_equal(d[7], 0); /* never static: nothing kept */
+    ins_trace_counters(find_extract(b.ctx, "rb"), d);
+    assert_int_equal(d[7], 0);
+    /* the first step and those after an activity change compute every hex;
+     * the others take the geometry of the hexes visited before from the table */
+    const bool dropped = k == 0 || k == 3 || k == 5;
+    if (dropped) assert_int_equal(c[7], served);
+    if (!dropped && !(c[7] > served && cr[7] > 0))
+      fail_msg("step %d: kept geometry served %lld (before %lld), pathlines %lld", k,
+               (long long)c[7], (long long)served, (long long)cr[7]);
+    assert_int_equal(c[8], k < 3 ? 0 : k < 5 ? 1 : 2);
+    served = c[7];
+  }
+  part_free(&a);
+  part_free(&b);
+  free(act_a);
+  free(act_b);
+}
+
 /* ---------------------------------------------------------------- vector grid seams */
 
 /* The vector grid's points on element faces, edges and corners (grid spacing
@@ -751,6 +888,7 @@ int main(int argc, char **argv) {
       cmocka_unit_test(test_sparse_previous_velocity),
       cmocka_unit_test(test_sparse_ranks),
       cmocka_unit_test(test_sparse_miss_detected),
+      cmocka_unit_test(test_geometry_kept),
       cmocka_unit_test(test_vgrid_seams),
       cmocka_unit_test(test_config_errors),
   };
