@@ -525,10 +525,27 @@ static bool step_due(ins_context ctx) {
   return ins_scenes_due(ctx);
 }
 
+/* Could anything be due at `step`?  From the cadences alone (they do not
+ * change after the setup; an extract switched off still counts), so it can
+ * be asked while an overlapped step runs. */
+static bool step_maybe_due(ins_context ctx, int64_t step) {
+  for (int i = 0; i < ctx->n_extracts; i++) {
+    const ins_extract *ex = &ctx->extracts[i];
+    if (ex->every > 0 && step % ex->every == 0) return true;
+  }
+  return ins_scenes_due_at(ctx, step);
+}
+
 ins_status ins_execute(ins_context ctx, int64_t step, double time) {
   if (!ctx) return INS_ERR_ARG;
   double t0 = ins_now();
-  ins_pipeline_enter(ctx); /* output.overlap: the previous step finishes first */
+  /* output.overlap: a step with nothing due does not wait for the step in
+   * flight (pipeline.h); any other waits for it first */
+  if (ctx->pipe && !step_maybe_due(ctx, step) && ins_pipeline_defer(ctx, step, time)) {
+    ctx->stats.seconds_total += ins_now() - t0;
+    return INS_OK;
+  }
+  ins_pipeline_enter(ctx);
   ctx->err.status = INS_OK;
   ctx->err.msg[0] = 0;
   ctx->stats.steps++;

@@ -247,10 +247,11 @@ ins_status ins_field_nodal_callback(ins_context ctx, const char *name, ins_field
  * library thread while this call returns: the solver may overwrite its arrays
  * at once.  Connectivity, materials and ids are still read in place and must
  * not change.  The call first waits for the previous step, so at most one is
- * in flight; any other call on the context waits for it too.  A failure of an
- * overlapped step is returned by the next ins_execute() (or by
- * ins_context_destroy()), on every rank, its message starting with "step N
- * (overlapped):".
+ * in flight -- unless nothing is due at this step by the cadences: then it
+ * returns at once and the step in flight goes on.  Any other call on the
+ * context waits for it too.  A failure of an overlapped step is returned by
+ * the next ins_execute() that waits (or by ins_context_destroy()), on every
+ * rank, its message starting with "step N (overlapped):".
  */
 ins_status ins_execute(ins_context ctx, int64_t step, double time);
 

@@ -11,8 +11,11 @@
  * materials and ids are read in place: they do not change after the commit.
  *
  * At most one step is in flight: the next call (ins_execute or any other call
- * on the context) first waits for it.  A step's failure is returned by the
- * next ins_execute() (or ins_context_destroy()), its message naming the step.
+ * on the context) first waits for it -- except an ins_execute() with nothing
+ * due by the cadences, which returns at once, so a step of `every: 4` may run
+ * over the solver's next three steps.  A step's failure is returned by the
+ * next ins_execute() that waits (or ins_context_destroy()), its message naming
+ * the step.
  * The thread calls MPI on the library's own communicator while the solver
  * calls MPI on its own, so the mode needs MPI_THREAD_MULTIPLE; with a lower
  * thread level it falls back to synchronous steps (with a warning).
@@ -29,6 +32,7 @@
 
 #include <pthread.h>
 #include <sys/mman.h>
+#include <sys/prctl.h>
 #include <sys/resource.h>
 
 /* Minor page faults of the calling thread so far (0 where unsupported). */
@@ -79,6 +83,10 @@ struct ins_pipeline {
   int nblocks;
   snapfield *sf;
   int nsf, sf_cap;
+  /* calls with nothing due, not waited for (ins_pipeline_defer): how many,
+   * and the last one's step and time, applied to ctx once the thread is idle */
+  int64_t def_n, def_step;
+  double def_time;
   /* figures */
   int64_t steps;
   double t_copy, t_wait, t_thread;
@@ -96,6 +104,10 @@ static void restore_views(ins_context ctx);
 static void *pipe_main(void *arg) {
   ins_pipeline *P = arg;
   ins_mpi_polite(true); /* mpiwait.c: waits for late ranks sleep, leaving the core to the solver */
+#ifdef PR_SET_TIMERSLACK
+  /* those sleeps are 10-100 us: the default 50 us timer slack would double them */
+  (void)prctl(PR_SET_TIMERSLACK, 1000UL, 0UL, 0UL, 0UL);
+#endif
   pthread_mutex_lock(&P->mu);
   for (;;) {
     while (!P->busy && !P->quit) pthread_cond_wait(&P->cv, &P->mu);
@@ -362,10 +374,29 @@ ins_status ins_pipeline_need(ins_context ctx, const char *name) {
 
 void ins_pipeline_enter(ins_context ctx) {
   if (!ctx || !ctx->pipe) return;
+  ins_pipeline *P = ctx->pipe;
   double t0 = ins_now();
-  wait_idle(ctx->pipe);
-  ctx->pipe->t_wait += ins_now() - t0;
-  ctx->pipe->shown_valid = false;
+  wait_idle(P);
+  P->t_wait += ins_now() - t0;
+  P->shown_valid = false;
+  if (P->def_n > 0) { /* the calls that did not wait: as if they had run here */
+    ctx->stats.steps += P->def_n;
+    ctx->step = P->def_step;
+    ctx->time = P->def_time;
+    ctx->last_call_time = P->def_time;
+    P->def_n = 0;
+  }
+}
+
+bool ins_pipeline_defer(ins_context ctx, int64_t step, double time) {
+  ins_pipeline *P = ctx->pipe;
+  if (!P || !ctx->mesh.committed) return false;
+  P->def_n++;
+  P->def_step = step;
+  P->def_time = time;
+  memset(&P->shown, 0, sizeof P->shown); /* ins_last_error: nothing failed in this call */
+  P->shown_valid = true;
+  return true;
 }
 
 const char *ins_pipeline_shown_error(ins_context ctx) {

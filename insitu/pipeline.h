@@ -24,6 +24,15 @@ void ins_pipeline_enter(ins_context ctx);
  * shows), and when `due`, copy the solver's arrays and hand this step's body
  * to the thread.  Every rank must make the same `due` decision. */
 ins_status ins_pipeline_step(ins_context ctx, bool due, ins_status (*body)(ins_context));
+/* ins_execute of a step with nothing due (no extract's or scene's cadence
+ * names it, whatever their state): note the step and time and return true
+ * without waiting for the step in flight, which may so run over several
+ * solver steps.  The ctx fields such a call sets (step, time, the previous
+ * call's time, the step count) are set when the thread is next waited for,
+ * and failures of the step in flight are returned by the next call that
+ * waits -- the same call on every rank.  False (nothing noted) before the
+ * commit or when not overlapping. */
+bool ins_pipeline_defer(ins_context ctx, int64_t step, double time);
 /* The message ins_last_error shows after an overlapped ins_execute (NULL:
  * ctx->err). */
 const char *ins_pipeline_shown_error(ins_context ctx);

@@ -300,6 +300,9 @@ ins_status ins_scenes_parse(ins_context ctx, ins_cfg_node *root);
 ins_status ins_scenes_execute(ins_context ctx);
 /* Is any scene due at ctx->step?  Local. */
 bool ins_scenes_due(ins_context ctx);
+/* The same for a given step, from the cadences only (no state: callable
+ * while an overlapped step runs). */
+bool ins_scenes_due_at(ins_context ctx, int64_t step);
 /* Close the recorders (finishes the videos).  Collective. */
 ins_status ins_scenes_finish(ins_context ctx);
 void ins_scenes_free(ins_context ctx);

@@ -1322,13 +1322,15 @@ static void check_cadence(ins_context ctx) {
   }
 }
 
-bool ins_scenes_due(ins_context ctx) {
+bool ins_scenes_due_at(ins_context ctx, int64_t step) {
   ins_scenes *sc = ctx->scenes;
   if (!sc) return false;
   for (int i = 0; i < sc->n; i++)
-    if (ctx->step % sc->s[i].every == 0) return true;
+    if (step % sc->s[i].every == 0) return true;
   return false;
 }
+
+bool ins_scenes_due(ins_context ctx) { return ins_scenes_due_at(ctx, ctx->step); }
 
 ins_status ins_scenes_execute(ins_context ctx) {
   ins_scenes *sc = ctx->scenes;

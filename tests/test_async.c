@@ -110,25 +110,30 @@ static void slab_scribble(slab *s) {
   for (int64_t e = 0; e < s->ne; e++) s->act[e] = 0;
 }
 
+static int g_every = 1; /* output.every of make()'s config */
+
 static ins_context make(slab *s, const char *dir, int mode) {
   char cfg[4096];
   /* overlap: more extract kinds, among them two that read "velocity" without
    * the config naming it (their default) */
   int n = snprintf(cfg, sizeof cfg,
-                   "output: {dir: '%s', compress: true, async: %s, overlap: %s}\n"
+                   "output: {dir: '%s', compress: true, async: %s, overlap: %s, every: %d}\n"
                    "extracts:\n"
                    "  skin: {type: surface, fields: [p]}\n"
                    "  iso: {type: isosurface, field: p, values: [0.25], fields: [p]}\n"
-                   "  mesh_edges: {type: edges, feature_angle: 30}\n%s",
+                   "  mesh_edges: {type: edges, feature_angle: 30}\n%s%s",
                    dir, mode == ASYNC ? "true" : "false", mode == OVERLAP ? "true" : "false",
-                   mode != OVERLAP && mode != SYNC_EXTRAS
+                   g_every, mode != OVERLAP && mode != SYNC_EXTRAS
                        ? ""
                        : "  cut: {type: cutplane, point: [0, 1.5, 0], normal: [0, 1, 0], "
                          "fields: [p, velocity_magnitude]}\n"
                          "  sel: {type: threshold, field: p, range: [-1, 1]}\n"
                          "  arrows: {type: vector_grid, box: {min: [0.2, 0.2, 0.2], max: [7.8, "
-                         "2.8, 1.8]}, dims: [5, 3, 2]}\n"
-                         "  trace: {type: particles, seeds: {points: [[0.3, 1.5, 1.0], [0.6, "
+                         "2.8, 1.8]}, dims: [5, 3, 2]}\n",
+                   /* particles move at every step: every step is an output step */
+                   (mode != OVERLAP && mode != SYNC_EXTRAS) || g_every > 1
+                       ? ""
+                       : "  trace: {type: particles, seeds: {points: [[0.3, 1.5, 1.0], [0.6, "
                          "0.5, 0.5]]}, release_every: 100}\n");
   /* frames too: overlays and the PNG recorder run on the writer thread */
   if (ins_render_available())
@@ -173,6 +178,10 @@ static void run_mode(slab *s, const char *dir, int mode, int kill_at, bool scrib
     if (r != INS_OK) fail_msg("step %lld: %s", (long long)st, ins_last_error(ctx));
     if (scribble) slab_scribble(s);
   }
+  /* every call counted, also those that did not wait for an overlapped step */
+  ins_stats stats;
+  assert_int_equal(ins_get_stats(ctx, &stats), INS_OK);
+  assert_int_equal(stats.steps, STEPS);
   assert_int_equal(ins_context_destroy(&ctx), INS_OK);
   assert_int_equal(ins__alloc_live_bytes(), base); /* the writer's copies are gone too */
 }
@@ -354,6 +363,35 @@ static void test_async_failure(void **state) {
 }
 
 /* output.overlap needs MPI_THREAD_MULTIPLE (otherwise it runs synchronously). */
+static void skip_without_thread_multiple(void);
+
+/* output.every: 2 -- the steps in between do not wait for the overlapped
+ * step (pipeline.h), which so runs beside the solver's next step; the element
+ * that goes at step 3 (a step with nothing due) is in step 4's output. */
+static void test_overlap_cadence(void **state) {
+  (void)state;
+  skip_without_thread_multiple();
+  slab s;
+  slab_make(&s);
+  char da[512], db[512];
+  shared_dir("ov_every_sync", da, sizeof da);
+  shared_dir("ov_every_overlap", db, sizeof db);
+  g_every = 2;
+  run_mode(&s, da, SYNC_EXTRAS, 3, true);
+  run_mode(&s, db, OVERLAP, 3, true);
+  g_every = 1;
+  MPI_Barrier(MPI_COMM_WORLD);
+  if (rank == 0) {
+    int n = compare_trees(da, db, "");
+    /* skin, iso, cut, sel, arrows (no particles: they would make every step
+     * an output step): a .pvd, and at steps 0, 2, 4 a .pvtp and a .vtp per
+     * rank; edges: steps 0 and 4; a frame per output step */
+    int want = 5 * (1 + 3 * (1 + size)) + 1 + 2 * (1 + size) + (ins_render_available() ? 3 : 0);
+    if (n != want) fail_msg("%d files compared, %d expected", n, want);
+  }
+  slab_free(&s);
+}
+
 static void skip_without_thread_multiple(void) {
   int level = 0;
   MPI_Query_thread(&level);
@@ -485,6 +523,7 @@ int main(int argc, char **argv) {
       cmocka_unit_test(test_async_failure),
       cmocka_unit_test(test_overlap_identical),
       cmocka_unit_test(test_overlap_failure),
+      cmocka_unit_test(test_overlap_cadence),
   };
   int rc = cmocka_run_group_tests(tests, setup, teardown);
   MPI_Finalize();
