@@ -678,6 +678,10 @@ ins_hexcache_entry *ins_hexcache_fill(ins_hexcache *c, const ins_mesh *m, int64_
   c->last_h = h;
   c->last_g = g;
   if (g) { /* known geometry: only the velocity rows are new this step */
+    if (g->next >= 0) { /* and the kept geometry of the hex entered next last time */
+      const char *ne = (const char *)&c->geo->e[ins_hexgeom_slot(c->geo, g->next)];
+      for (size_t o = 0; o < sizeof *g; o += 64) __builtin_prefetch(ne + o);
+    }
     if (u_pf)
       for (int j = 0; j < 8; j++)
         for (int q = 0; q < u->ncomp && q < 3; q++)
@@ -759,7 +763,7 @@ ins_hexcache_entry *ins_hexcache_fill(ins_hexcache *c, const ins_mesh *m, int64_
 }
 
 static void hexgeom_put(ins_hexgeom *g, const ins_hexgeom_entry *a) {
-  uint64_t mask = (uint64_t)g->n - 1, i = ((uint64_t)a->h * 0x9E3779B97F4A7C15ull) >> 20 & mask;
+  uint64_t mask = (uint64_t)g->n - 1, i = ins_hexgeom_slot(g, a->h);
   for (;; i = (i + 1) & mask) {
     if (g->e[i].h == a->h) return;
     if (g->e[i].h < 0) {

@@ -166,9 +166,12 @@ typedef struct ins_hexgeom {
 } ins_hexgeom;
 /* Most slots a table grows to (entries kept at most half of them). */
 #define INS_HEXGEOM_MAX_SLOTS (1 << 15)
+static inline uint64_t ins_hexgeom_slot(const ins_hexgeom *g, int64_t h) {
+  return ((uint64_t)h * 0x9E3779B97F4A7C15ull) >> 20 & ((uint64_t)g->n - 1);
+}
 static inline const ins_hexgeom_entry *ins_hexgeom_find(const ins_hexgeom *g, int64_t h) {
   if (!g || g->used == 0) return NULL;
-  uint64_t mask = (uint64_t)g->n - 1, i = ((uint64_t)h * 0x9E3779B97F4A7C15ull) >> 20 & mask;
+  uint64_t mask = (uint64_t)g->n - 1, i = ins_hexgeom_slot(g, h);
   for (;; i = (i + 1) & mask) {
     const ins_hexgeom_entry *en = &g->e[i];
     if (en->h == h) return en;

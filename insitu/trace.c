@@ -26,6 +26,9 @@
 
 #include <limits.h>
 #include <math.h>
+#include <pthread.h>
+#include <sched.h>
+#include <stdatomic.h>
 #include <stdlib.h>
 #ifdef _OPENMP
 #include <omp.h>
@@ -234,6 +237,7 @@ typedef struct trace {
    * static and its activity unchanged (act_version). */
   ins_hexgeom geo;
   uint64_t geo_act;
+  struct helper *hp;        /* the second thread of two-thread streamlines (NULL: none yet) */
   double t0;
   bool have_u0;
   long next_release;        /* index of the next release */
@@ -546,6 +550,172 @@ typedef struct outbox {
   int64_t len, cap;
 } outbox;
 
+/* Two-thread streamlines: a helper thread, started once and asleep between
+ * steps, and the caller's thread share the lines of a step.  The caller
+ * takes lines from the front, the helper from the back (each keeps runs of
+ * neighbouring lines, which share elements in its cache); the caller does
+ * not wait for the helper to wake up -- only for the lines it took.  (With an
+ * OpenMP team the step waited for the second thread to arrive, milliseconds
+ * on a virtual machine whose idle core must be woken, even when the caller
+ * could have done every line meanwhile.)  A claim is one compare-and-swap on
+ * ticket = job (16 bits) | first unclaimed line (24) | end of them (24), so
+ * a helper waking after its job is over finds nothing to take. */
+typedef struct sl_job {
+  trace *T;
+  ins_flowfield f;
+  double t_end, dt_max;
+} sl_job;
+
+struct helper {
+  pthread_t th;
+  pthread_mutex_t mu;
+  pthread_cond_t cv;
+  uint32_t gen;               /* the last job published (under mu) */
+  bool quit;                  /* under mu */
+  sl_job job;                 /* under mu */
+  _Atomic uint64_t ticket;
+  _Atomic int64_t done;       /* lines of the current job finished, by either thread */
+  ins_err err;                /* the helper's first failure in the current job */
+  ins_status st;
+};
+
+static inline uint64_t tk_pack(uint64_t g, uint64_t lo, uint64_t hi) {
+  return (g & 0xffff) << 48 | lo << 24 | hi;
+}
+
+/* Line of job gen taken from the front or the back; -1 when none is left. */
+static int64_t tk_claim(struct helper *H, uint32_t gen, bool front) {
+  uint64_t v = atomic_load(&H->ticket);
+  for (;;) {
+    uint64_t g = v >> 48, lo = (v >> 24) & 0xffffff, hi = v & 0xffffff;
+    if (g != (gen & 0xffff) || lo >= hi) return -1;
+    uint64_t nv = front ? tk_pack(g, lo + 1, hi) : tk_pack(g, lo, hi - 1);
+    if (atomic_compare_exchange_weak(&H->ticket, &v, nv)) return front ? (int64_t)lo : (int64_t)hi - 1;
+  }
+}
+
+/* One streamline of the step (a private copy while it moves: neighbouring
+ * particles share cache lines, and the threads would write them at every
+ * RK2 step). */
+static void run_line(trace *T, const ins_flowfield *ft, step_ctx *sc, int64_t i, double t_end,
+                     double dt_max) {
+  if (T->P[i].status != INS_PT_ALIVE || *sc->st != INS_OK) return;
+  ins_particle lp = T->P[i], *p = &lp;
+  int64_t slot;
+  int r = ins_particle_advance(ft, p, t_end, dt_max, &slot, on_stream_step, sc);
+  if (r == INS_PT_DONE) p->status = INS_PT_STOPPED;
+  if (r == INS_PT_REMOTE) p->status = INS_PT_LEFT; /* no remote faces on one rank */
+  T->P[i] = lp;
+}
+
+/* A thread's element cache for this step's lines. */
+static void line_cache(trace *T, ins_flowfield *ft, int k) {
+  ft->cache = &T->hcs[k].c;
+  ins_hexcache_reset(ft->cache);
+  ft->cache->geo = T->hc.geo;
+  ft->cache->keep_geo = T->hc.keep_geo;
+}
+
+static void *helper_main(void *arg) {
+  struct helper *H = arg;
+  uint32_t seen = 0;
+  pthread_mutex_lock(&H->mu);
+  for (;;) {
+    while (!H->quit && H->gen == seen) pthread_cond_wait(&H->cv, &H->mu);
+    if (H->quit) break;
+    seen = H->gen;
+    sl_job job = H->job;
+    pthread_mutex_unlock(&H->mu);
+    /* Nothing of the job is touched before a line is taken: a job that is
+     * over may already be followed by other uses of its data. */
+    int64_t i = tk_claim(H, seen, false);
+    if (i >= 0) {
+      trace *T = job.T;
+      ins_flowfield ft = job.f;
+      line_cache(T, &ft, 1);
+      step_ctx sc = {T, &ft, &H->err, &H->st};
+      do {
+        run_line(T, &ft, &sc, i, job.t_end, job.dt_max);
+        atomic_fetch_add(&H->done, 1);
+      } while ((i = tk_claim(H, seen, false)) >= 0);
+    }
+    pthread_mutex_lock(&H->mu);
+  }
+  pthread_mutex_unlock(&H->mu);
+  return NULL;
+}
+
+static void helper_stop(trace *T) {
+  struct helper *H = T->hp;
+  if (!H) return;
+  pthread_mutex_lock(&H->mu);
+  H->quit = true;
+  pthread_cond_signal(&H->cv);
+  pthread_mutex_unlock(&H->mu);
+  pthread_join(H->th, NULL);
+  pthread_cond_destroy(&H->cv);
+  pthread_mutex_destroy(&H->mu);
+  ins_free(H);
+  T->hp = NULL;
+}
+
+/* The two-thread run; false when the helper cannot be had (then the caller
+ * falls back). */
+static bool advance_two(trace *T, const ins_flowfield *f, double t_end, double dt_max) {
+  if (T->np >= (1 << 24)) return false;
+  if (!T->hp) {
+    struct helper *H = ins_calloc(1, sizeof *H);
+    if (!H) return false;
+    if (pthread_mutex_init(&H->mu, NULL) != 0) {
+      ins_free(H);
+      return false;
+    }
+    if (pthread_cond_init(&H->cv, NULL) != 0) {
+      pthread_mutex_destroy(&H->mu);
+      ins_free(H);
+      return false;
+    }
+    atomic_init(&H->ticket, 0);
+    atomic_init(&H->done, 0);
+    if (pthread_create(&H->th, NULL, helper_main, H) != 0) {
+      pthread_cond_destroy(&H->cv);
+      pthread_mutex_destroy(&H->mu);
+      ins_free(H);
+      return false;
+    }
+    T->hp = H;
+  }
+  struct helper *H = T->hp;
+  pthread_mutex_lock(&H->mu);
+  H->job = (sl_job){T, *f, t_end, dt_max};
+  H->st = INS_OK;
+  H->gen++;
+  const uint32_t gen = H->gen;
+  atomic_store(&H->done, 0);
+  atomic_store(&H->ticket, tk_pack(gen, 0, (uint64_t)T->np));
+  pthread_cond_signal(&H->cv);
+  pthread_mutex_unlock(&H->mu);
+  ins_flowfield ft = *f;
+  line_cache(T, &ft, 0);
+  ins_err err = {0};
+  ins_status st = INS_OK;
+  step_ctx sc = {T, &ft, &err, &st};
+  for (int64_t i; (i = tk_claim(H, gen, true)) >= 0;) {
+    run_line(T, &ft, &sc, i, t_end, dt_max);
+    atomic_fetch_add(&H->done, 1);
+  }
+  while (atomic_load(&H->done) < T->np) sched_yield(); /* the helper's last line */
+  if (st != INS_OK && T->err == INS_OK) {
+    T->ctx->err = err;
+    T->err = st;
+  }
+  if (H->st != INS_OK && T->err == INS_OK) {
+    T->ctx->err = H->err;
+    T->err = H->st;
+  }
+  return true;
+}
+
 /* Advance every alive particle of this rank to t_end; particles that must
  * continue elsewhere are serialised into the outboxes (one per rank) and
  * removed.  Returns the number sent. */
@@ -554,7 +724,6 @@ typedef struct outbox {
  * those of one thread, bit for bit).  Returns false when this does not apply
  * (then the serial loop runs). */
 static bool advance_threads(trace *T, const ins_flowfield *f, double t_end, double dt_max) {
-#ifdef _OPENMP
   ins_context ctx = T->ctx;
   int nth = ins_threads_get();
   if (T->mode != 1 || ctx->size != 1 || nth < 2 || T->np < 2 || T->loc.stale) return false;
@@ -566,6 +735,8 @@ static bool advance_threads(trace *T, const ins_flowfield *f, double t_end, doub
     for (; T->nhcs < nth; T->nhcs++)
       if (ins_hexcache_init(&ctx->err, &T->hcs[T->nhcs].c, 1024) != INS_OK) return false;
   }
+  if (nth == 2 && advance_two(T, f, t_end, dt_max)) return true;
+#ifdef _OPENMP
   ins_err *errs = ins_calloc((size_t)nth, sizeof *errs);
   ins_status *sts = ins_calloc((size_t)nth, sizeof *sts);
   if (!errs || !sts) {
@@ -604,10 +775,6 @@ static bool advance_threads(trace *T, const ins_flowfield *f, double t_end, doub
   ins_free(sts);
   return true;
 #else
-  (void)T;
-  (void)f;
-  (void)t_end;
-  (void)dt_max;
   return false;
 #endif
 }
@@ -1651,6 +1818,7 @@ static ins_status tr_run(ins_context ctx, ins_extract *ex) {
 static void tr_destroy(ins_extract *ex) {
   trace *T = ex->priv;
   if (!T) return;
+  helper_stop(T);
   clear_particles(T, false);
   pool_free(T);
   ins_free(T->P);
