@@ -104,7 +104,7 @@ def run(n, np_, every, tmp):
         res["overlap"] = {"steps": int(m.group(1)), "copy": float(m.group(2)),
                           "wait": float(m.group(3)), "thread": float(m.group(4))}
         f = re.search(r"the first output step ([0-9.]+) s copying \(\d+ page faults\), ([0-9.]+) s on the "
-                      r"output thread; "
+                      r"caller's thread; "
                       r"later ones ([0-9.]+) s copying \((\d+) page faults\), ([0-9.]+) s on the "
                       r"output thread \((\d+) page faults\)", err)
         if f:
@@ -153,7 +153,7 @@ with tempfile.TemporaryDirectory() as tmp:
                     print("%40s %-11s caller: copy %.4f  wait %.4f  | output thread %.4f per output step" % (
                         "", "overlap", o["copy"], o["wait"], o["thread"]))
                     if "copy_later" in o:
-                        print("%40s %-11s first output: copy %.4f, thread %.4f; later ones: copy %.4f (%d faults), "
+                        print("%40s %-11s first output (on the caller's thread): copy %.4f, run %.4f; later ones: copy %.4f (%d faults), "
                               "thread %.4f (%d faults)" % ("", "", o["copy_first"], o["thread_first"],
                                                            o["copy_later"], o["copy_faults"],
                                                            o["thread_later"], o["thread_faults"]))

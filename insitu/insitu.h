@@ -248,7 +248,9 @@ ins_status ins_field_nodal_callback(ins_context ctx, const char *name, ins_field
  * at once.  Connectivity, materials and ids are still read in place and must
  * not change.  The call first waits for the previous step, so at most one is
  * in flight -- unless nothing is due at this step by the cadences: then it
- * returns at once and the step in flight goes on.  Any other call on the
+ * returns at once and the step in flight goes on.  The first output step
+ * (it builds what the later ones keep) runs in this call, on its copy, and
+ * returns its own status.  Any other call on the
  * context waits for it too.  A failure of an overlapped step is returned by
  * the next ins_execute() that waits (or by ins_context_destroy()), on every
  * rank, its message starting with "step N (overlapped):".

@@ -90,8 +90,8 @@ struct ins_pipeline {
   /* figures */
   int64_t steps;
   double t_copy, t_wait, t_thread;
-  double t_copy1, t_thread1; /* the first output step's (fresh buffers) */
-  int64_t mpi_calls;         /* the output thread's MPI waits (mpiwait.c), later steps */
+  double t_copy1, t_thread1; /* the first output step's (fresh buffers; run by the caller) */
+  int64_t mpi_calls;         /* the output thread's MPI waits (mpiwait.c) */
   double t_mpi;
   long f_copy, f_thread;     /* minor page faults, steps after the first */
   long f_copy1;              /* and the first copy's */
@@ -136,9 +136,7 @@ static void *pipe_main(void *arg) {
     double dt = ins_now() - t0;
     pthread_mutex_lock(&P->mu);
     P->t_thread += dt;
-    if (P->steps == 1) {
-      P->t_thread1 = dt;
-    } else {
+    { /* the thread runs the output steps after the first (ins_pipeline_step) */
       int64_t c1;
       double m1;
       ins_mpi_polite_stats(&c1, &m1);
@@ -430,6 +428,20 @@ ins_status ins_pipeline_step(ins_context ctx, bool due, ins_status (*body)(ins_c
     if (P->steps == 0) P->t_copy1 = dt, P->f_copy1 = thread_faults() - f0;
     else P->f_copy += thread_faults() - f0;
     P->steps++;
+    if (P->steps == 1) {
+      /* The first output step builds what the later ones keep (the edges, the
+       * reference's state, the GL context, the first files): it runs here, on
+       * the caller's thread, on the copy it just took (so the copy buffers
+       * are faulted in now, not at a later step), and returns its own status;
+       * the solver would wait for it at the next step anyway. */
+      double t1 = ins_now();
+      ins_status st = ins_agree(ctx, cst, "taking the step's copy of the solver's arrays");
+      if (st == INS_OK) st = body(ctx);
+      restore_views(ctx);
+      P->t_thread1 = ins_now() - t1;
+      P->shown_valid = false; /* ins_last_error: ctx->err */
+      return prev_st != INS_OK ? prev_st : st;
+    }
     pthread_mutex_lock(&P->mu);
     P->copy_status = cst;
     P->body = body;
@@ -469,17 +481,16 @@ void ins_pipeline_destroy(ins_context ctx) {
     fprintf(stderr,
             "insitu: overlap: %lld output steps; per step %.4f s copying the solver's arrays and "
             "%.4f s waiting for the previous step on the caller's thread, %.4f s on the output "
-            "thread\n",
+            "thread (the first step on the caller's)\n",
             (long long)P->steps, P->t_copy / (double)P->steps, P->t_wait / (double)P->steps,
-            P->t_thread / (double)P->steps);
+            (P->t_thread + P->t_thread1) / (double)P->steps);
   if (ctx->verbose >= 2 && ctx->rank == 0 && P->steps > 1)
     fprintf(stderr,
             "insitu: overlap: the first output step %.4f s copying (%ld page faults), %.4f s on "
-            "the output thread; later ones %.4f s copying (%.0f page faults), %.4f s on the output "
-            "thread (%.0f page faults) per step\n",
+            "the caller's thread; later ones %.4f s copying (%.0f page faults), %.4f s on the "
+            "output thread (%.0f page faults) per step\n",
             P->t_copy1, P->f_copy1, P->t_thread1, (P->t_copy - P->t_copy1) / (double)(P->steps - 1),
-            (double)P->f_copy / (double)(P->steps - 1),
-            (P->t_thread - P->t_thread1) / (double)(P->steps - 1),
+            (double)P->f_copy / (double)(P->steps - 1), P->t_thread / (double)(P->steps - 1),
             (double)P->f_thread / (double)(P->steps - 1));
   if (ctx->verbose >= 2 && ctx->rank == 0 && P->steps > 1 && ctx->size > 1)
     fprintf(stderr,
