@@ -414,8 +414,9 @@ static ins_status record_e(trace *T, ins_particle *p, const ins_flowfield *f, in
             (size_t)(p->npath - 1) * (size_t)T->stride * sizeof *p->path);
     p->npath--;
   }
-  INS_TRY(ins_reserve(e, (void **)&p->path, &p->path_cap, (p->npath + 1) * T->stride,
-                      sizeof *p->path));
+  if ((p->npath + 1) * T->stride > p->path_cap) /* (the common case: room left) */
+    INS_TRY(ins_reserve(e, (void **)&p->path, &p->path_cap, (p->npath + 1) * T->stride,
+                        sizeof *p->path));
   double *q = p->path + p->npath * T->stride;
   q[0] = p->x[0];
   q[1] = p->x[1];
@@ -459,7 +460,9 @@ typedef struct step_ctx {
 /* Streamlines record every integration step. */
 static void on_stream_step(void *user, ins_particle *p) {
   step_ctx *s = user;
-  if (*s->st == INS_OK) *s->st = record_e(s->T, p, s->f, s->e);
+  if (*s->st != INS_OK) return;
+  ins_status st = record_e(s->T, p, s->f, s->e);
+  if (st != INS_OK) *s->st = st; /* written only on failure: it may share a line with others' */
 }
 
 static void particle_free(ins_particle *p) {
