@@ -165,7 +165,7 @@ static void wait_idle(ins_pipeline *P) {
 /* ------------------------------------------------------------- the copy */
 
 /* Grow a copy buffer.  A fresh buffer of many MB costs one page fault per
- * 4 kB page at the first copy (0.1 s per 8 MB on the VM measured in
+ * 4 kB page at the first copy (0.05-0.1 s per 8 MB on the VM measured in
  * docs/performance.md); transparent huge pages, where the kernel offers them
  * on request (madvise mode), take 512 times fewer.  Advice only: no effect on
  * the contents, and ignored where unsupported. */
