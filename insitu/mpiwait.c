@@ -10,10 +10,10 @@
  * output thread took its core from its own solver (measured: most of the
  * output thread's CPU time at 10^6 nodes, 2 ranks, was spent polling in the
  * shared-memory transport).  On a thread marked with ins_mpi_polite() the
- * calls below start the non-blocking form of the operation and test it,
- * sleeping between the tests (8 tests without a sleep, then sleeps of 10 us doubling up to 0.1 ms), so a late peer costs
- * the waiting thread latency instead of the solver's cycles.  On other
- * threads they are the blocking calls.
+ * calls below start the non-blocking form of the operation and test it: 8
+ * tests without a sleep, then sleeps of 10 us doubling up to 0.1 ms between
+ * the tests, so a late peer costs the waiting thread latency instead of the
+ * solver's cycles.  On other threads they are the blocking calls.
  *
  * Results are those of the blocking calls: the library reduces only with
  * exact operations (MIN/MAX, integer sums, sums where one rank contributes
