@@ -30,6 +30,7 @@ av_deps = [dependency('libavcodec', required : get_option('video')),
            dependency('libavutil', required : get_option('video')),
            dependency('libswscale', required : get_option('video'))]
 freetype_dep = dependency('freetype2', required : get_option('freetype'))
+deflate_dep = dependency('libdeflate', required : get_option('deflate'))
 cmocka_dep = dependency('cmocka', required : get_option('tests'))
 
 py_vtk = find_program('/usr/bin/python3', required : false)

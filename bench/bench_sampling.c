@@ -384,17 +384,26 @@ int main(int argc, char **argv) {
       return 0;
     }
     /* The .vtp write alone (the extract above includes one, compressed). */
+    int64_t bytes_z = 0, bytes_raw = 0;
     for (int r = 0; r < 3; r++) {
-      int64_t bytes;
+      bytes_z = bytes_raw = 0; /* ins_vtp_write adds to them */
       t0 = ins_now();
-      if (ins_vtp_write(&e, "/tmp/insitu_bench_out/sl_z.vtp", &ctx->extracts[0].pd, true, &bytes))
+      if (ins_vtp_write(&e, "/tmp/insitu_bench_out/sl_z.vtp", &ctx->extracts[0].pd, true, &bytes_z))
         fprintf(stderr, "write: %s\n", e.msg);
       t_wz = fmin(t_wz, ins_now() - t0);
       t0 = ins_now();
-      if (ins_vtp_write(&e, "/tmp/insitu_bench_out/sl_raw.vtp", &ctx->extracts[0].pd, false, &bytes))
+      if (ins_vtp_write(&e, "/tmp/insitu_bench_out/sl_raw.vtp", &ctx->extracts[0].pd, false,
+                        &bytes_raw))
         fprintf(stderr, "write: %s\n", e.msg);
       t_wr = fmin(t_wr, ins_now() - t0);
     }
+    printf("  streamlines .vtp: %lld bytes compressed (%s), %lld raw\n", (long long)bytes_z,
+#ifdef INS_HAVE_LIBDEFLATE
+           "libdeflate level 2",
+#else
+           "zlib level 1",
+#endif
+           (long long)bytes_raw);
     double slen, sv[3];
     int64_t spts;
     lines_measure(&ctx->extracts[0].pd, &slen, &spts, sv);
@@ -458,7 +467,7 @@ int main(int argc, char **argv) {
     printf("  check streamlines at 2 threads: %lld points, length %.12f; async %lld, %.12f "
            "(1 thread: %lld, %.12f)\n",
            (long long)spts2, slen2, (long long)spts3, slen3, (long long)spts, slen);
-    bu_emit("streamlines_vtp_write(zlib1)", ne, 1, t_wz, NAN, "-");
+    bu_emit("streamlines_vtp_write(compressed)", ne, 1, t_wz, NAN, "-");
     bu_emit("streamlines_vtp_write(raw)", ne, 1, t_wr, NAN, "-");
     printf("  cpu time: streamlines kernel %.4f s, extract %.4f s\n", c_kern, c_sl);
     printf("  check streamlines: %lld lines (VTK %.0f), %lld points (kernel %lld, VTK %.0f), "

@@ -10,6 +10,7 @@ bench_volume_exe = executable('bench_volume',
 bench_sampling_exe = executable('bench_sampling',
   files('bench_sampling.c', 'bench_util.c', '../tests/testutil.c'),
   include_directories : bench_inc,
+  c_args : deflate_dep.found() ? ['-DINS_HAVE_LIBDEFLATE=1'] : [],
   dependencies : [insitu_static_dep])
 bench_render_exe = executable('bench_render', files('bench_render.c'),
   dependencies : [insitu_static_dep])

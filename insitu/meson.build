@@ -37,7 +37,7 @@ insitu_sources = files(
 
 insitu_deps = [mpi_dep, yaml_dep, zlib_dep, m_dep, omp_dep, dependency('threads')]
 insitu_cargs = []
-foreach d : [['osmesa', osmesa_dep], ['exr', exr_dep], ['png', png_dep], ['freetype', freetype_dep]]
+foreach d : [['osmesa', osmesa_dep], ['exr', exr_dep], ['png', png_dep], ['freetype', freetype_dep], ['libdeflate', deflate_dep]]
   if d[1].found()
     insitu_deps += d[1]
     insitu_cargs += '-DINS_HAVE_' + d[0].to_upper() + '=1'

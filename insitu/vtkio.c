@@ -14,6 +14,9 @@
 #include <mpi.h>
 #include <stdlib.h>
 #include <zlib.h>
+#ifdef INS_HAVE_LIBDEFLATE
+#include <libdeflate.h>
+#endif
 
 #if defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_BIG_ENDIAN__
 #define INS_BYTE_ORDER "BigEndian"
@@ -21,9 +24,13 @@
 #define INS_BYTE_ORDER "LittleEndian"
 #endif
 
-/* Uncompressed size of one zlib block; level 1 favours speed over ratio. */
+/* Uncompressed size of one zlib block; level 1 favours speed over ratio.
+ * With libdeflate (the same zlib streams, read by any zlib) its level 2: on
+ * the 1.4 MB of a 100-streamline piece 1.7x faster than zlib's level 1 and
+ * 3% smaller (its level 1 is 2.6x faster but 11% larger). */
 #define ZBLOCK ((int64_t)1 << 16)
 #define ZLEVEL 1
+#define DEFLATE_LEVEL 2
 
 static const char *vtk_type(ins_dtype t) {
   switch (t) {
@@ -109,6 +116,9 @@ typedef struct vtp_writer {
   int64_t zlen, zcap;
   z_stream zs;      /* one deflate state, reset per block (cheaper than compress2) */
   bool zinit;
+#ifdef INS_HAVE_LIBDEFLATE
+  struct libdeflate_compressor *dc; /* used instead of zs when there is one */
+#endif
   double t_encode;  /* seconds spent compressing */
   int64_t scratch[ZBLOCK / 8];
 } vtp_writer;
@@ -153,8 +163,46 @@ static void z_free(voidpf user, voidpf p) {
   ins_free(p);
 }
 
+/* One block into w->z at w->zlen: its compressed size. */
+static ins_status z_block(vtp_writer *w, const void *in, int64_t n, int64_t *out) {
+#ifdef INS_HAVE_LIBDEFLATE
+  if (w->dc) {
+    size_t bound = libdeflate_zlib_compress_bound(w->dc, (size_t)n);
+    INS_TRY(ins_reserve(w->e, (void **)&w->z, &w->zcap, w->zlen + (int64_t)bound, 1));
+    size_t got = libdeflate_zlib_compress(w->dc, in, (size_t)n, w->z + w->zlen, bound);
+    INS_CHECK(w->e, got > 0, INS_ERR_INTERNAL, "libdeflate: a %lld-byte block did not fit its bound",
+              (long long)n);
+    *out = (int64_t)got;
+    return INS_OK;
+  }
+#endif
+  uLong bound = deflateBound(&w->zs, (uLong)n);
+  INS_TRY(ins_reserve(w->e, (void **)&w->z, &w->zcap, w->zlen + (int64_t)bound, 1));
+  deflateReset(&w->zs);
+  w->zs.next_in = (Bytef *)(uintptr_t)in;
+  w->zs.avail_in = (uInt)n;
+  w->zs.next_out = w->z + w->zlen;
+  w->zs.avail_out = (uInt)bound;
+  int zr = deflate(&w->zs, Z_FINISH);
+  INS_CHECK(w->e, zr == Z_STREAM_END, INS_ERR_INTERNAL, "zlib deflate failed (%d)", zr);
+  *out = (int64_t)w->zs.total_out;
+  return INS_OK;
+}
+
+/* libdeflate when it is built in and its compressor can be had (no memory
+ * for it: zlib, which reports its own failure). */
+static bool use_libdeflate(vtp_writer *w) {
+#ifdef INS_HAVE_LIBDEFLATE
+  if (!w->dc && !w->zinit) w->dc = libdeflate_alloc_compressor(DEFLATE_LEVEL);
+  return w->dc != NULL;
+#else
+  (void)w;
+  return false;
+#endif
+}
+
 static ins_status encode_z(vtp_writer *w, blk *b) {
-  if (!w->zinit) {
+  if (!use_libdeflate(w) && !w->zinit) {
     w->zs.zalloc = z_alloc;
     w->zs.zfree = z_free;
     w->zs.opaque = NULL;
@@ -173,18 +221,10 @@ static ins_status encode_z(vtp_writer *w, blk *b) {
   w->zlen += 8 * (3 + nblk);
   for (int64_t k = 0; k < nblk; k++) {
     int64_t at = k * ZBLOCK;
-    int64_t n = b->nbytes - at < ZBLOCK ? b->nbytes - at : ZBLOCK;
-    uLong bound = deflateBound(&w->zs, (uLong)n);
-    INS_TRY(ins_reserve(w->e, (void **)&w->z, &w->zcap, w->zlen + (int64_t)bound, 1));
-    deflateReset(&w->zs);
-    w->zs.next_in = (Bytef *)(uintptr_t)blk_bytes(w, b, at, n);
-    w->zs.avail_in = (uInt)n;
-    w->zs.next_out = w->z + w->zlen;
-    w->zs.avail_out = (uInt)bound;
-    int zr = deflate(&w->zs, Z_FINISH);
-    INS_CHECK(w->e, zr == Z_STREAM_END, INS_ERR_INTERNAL, "zlib deflate failed (%d)", zr);
-    z_put64(w, hdr + 8 * (3 + k), (uint64_t)w->zs.total_out);
-    w->zlen += (int64_t)w->zs.total_out;
+    int64_t n = b->nbytes - at < ZBLOCK ? b->nbytes - at : ZBLOCK, got = 0;
+    INS_TRY(z_block(w, blk_bytes(w, b, at, n), n, &got));
+    z_put64(w, hdr + 8 * (3 + k), (uint64_t)got);
+    w->zlen += got;
   }
   return INS_OK;
 }
@@ -340,6 +380,9 @@ static ins_status vtp_write(ins_err *e, const char *path, const ins_polydata *pd
   else
     ins_file_abort(&w->f);
   if (w->zinit) deflateEnd(&w->zs);
+#ifdef INS_HAVE_LIBDEFLATE
+  if (w->dc) libdeflate_free_compressor(w->dc);
+#endif
   if (t_encode) *t_encode += w->t_encode;
   ins_free(w->z);
   ins_free(w);
