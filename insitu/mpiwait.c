@@ -55,81 +55,76 @@ int ins_mpi_waitall(int n, MPI_Request *rq, MPI_Status *st) {
   }
 }
 
+/* The wait for a non-blocking operation just started (rc: its start's). */
+static int wait_started(int rc, MPI_Request *r) {
+  return rc == MPI_SUCCESS ? ins_mpi_waitall(1, r, MPI_STATUSES_IGNORE) : rc;
+}
+
 int ins_mpi_allreduce(const void *sbuf, void *rbuf, int n, MPI_Datatype t, MPI_Op op,
                       MPI_Comm comm) {
   if (!t_polite) return MPI_Allreduce(sbuf, rbuf, n, t, op, comm);
   MPI_Request r;
-  int rc = MPI_Iallreduce(sbuf, rbuf, n, t, op, comm, &r);
-  return rc == MPI_SUCCESS ? ins_mpi_waitall(1, &r, MPI_STATUSES_IGNORE) : rc;
+  return wait_started(MPI_Iallreduce(sbuf, rbuf, n, t, op, comm, &r), &r);
 }
 
 int ins_mpi_allgather(const void *sbuf, int sn, MPI_Datatype st, void *rbuf, int rn,
                       MPI_Datatype rt, MPI_Comm comm) {
   if (!t_polite) return MPI_Allgather(sbuf, sn, st, rbuf, rn, rt, comm);
   MPI_Request r;
-  int rc = MPI_Iallgather(sbuf, sn, st, rbuf, rn, rt, comm, &r);
-  return rc == MPI_SUCCESS ? ins_mpi_waitall(1, &r, MPI_STATUSES_IGNORE) : rc;
+  return wait_started(MPI_Iallgather(sbuf, sn, st, rbuf, rn, rt, comm, &r), &r);
 }
 
 int ins_mpi_allgatherv(const void *sbuf, int sn, MPI_Datatype st, void *rbuf, const int *rn,
                        const int *displs, MPI_Datatype rt, MPI_Comm comm) {
   if (!t_polite) return MPI_Allgatherv(sbuf, sn, st, rbuf, rn, displs, rt, comm);
   MPI_Request r;
-  int rc = MPI_Iallgatherv(sbuf, sn, st, rbuf, rn, displs, rt, comm, &r);
-  return rc == MPI_SUCCESS ? ins_mpi_waitall(1, &r, MPI_STATUSES_IGNORE) : rc;
+  return wait_started(MPI_Iallgatherv(sbuf, sn, st, rbuf, rn, displs, rt, comm, &r), &r);
 }
 
 int ins_mpi_alltoall(const void *sbuf, int sn, MPI_Datatype st, void *rbuf, int rn,
                      MPI_Datatype rt, MPI_Comm comm) {
   if (!t_polite) return MPI_Alltoall(sbuf, sn, st, rbuf, rn, rt, comm);
   MPI_Request r;
-  int rc = MPI_Ialltoall(sbuf, sn, st, rbuf, rn, rt, comm, &r);
-  return rc == MPI_SUCCESS ? ins_mpi_waitall(1, &r, MPI_STATUSES_IGNORE) : rc;
+  return wait_started(MPI_Ialltoall(sbuf, sn, st, rbuf, rn, rt, comm, &r), &r);
 }
 
 int ins_mpi_alltoallv(const void *sbuf, const int *sn, const int *sd, MPI_Datatype st, void *rbuf,
                       const int *rn, const int *rd, MPI_Datatype rt, MPI_Comm comm) {
   if (!t_polite) return MPI_Alltoallv(sbuf, sn, sd, st, rbuf, rn, rd, rt, comm);
   MPI_Request r;
-  int rc = MPI_Ialltoallv(sbuf, sn, sd, st, rbuf, rn, rd, rt, comm, &r);
-  return rc == MPI_SUCCESS ? ins_mpi_waitall(1, &r, MPI_STATUSES_IGNORE) : rc;
+  return wait_started(MPI_Ialltoallv(sbuf, sn, sd, st, rbuf, rn, rd, rt, comm, &r), &r);
 }
 
 int ins_mpi_bcast(void *buf, int n, MPI_Datatype t, int root, MPI_Comm comm) {
   if (!t_polite) return MPI_Bcast(buf, n, t, root, comm);
   MPI_Request r;
-  int rc = MPI_Ibcast(buf, n, t, root, comm, &r);
-  return rc == MPI_SUCCESS ? ins_mpi_waitall(1, &r, MPI_STATUSES_IGNORE) : rc;
+  return wait_started(MPI_Ibcast(buf, n, t, root, comm, &r), &r);
 }
 
 int ins_mpi_gather(const void *sbuf, int sn, MPI_Datatype st, void *rbuf, int rn, MPI_Datatype rt,
                    int root, MPI_Comm comm) {
   if (!t_polite) return MPI_Gather(sbuf, sn, st, rbuf, rn, rt, root, comm);
   MPI_Request r;
-  int rc = MPI_Igather(sbuf, sn, st, rbuf, rn, rt, root, comm, &r);
-  return rc == MPI_SUCCESS ? ins_mpi_waitall(1, &r, MPI_STATUSES_IGNORE) : rc;
+  return wait_started(MPI_Igather(sbuf, sn, st, rbuf, rn, rt, root, comm, &r), &r);
 }
 
 int ins_mpi_gatherv(const void *sbuf, int sn, MPI_Datatype st, void *rbuf, const int *rn,
                     const int *displs, MPI_Datatype rt, int root, MPI_Comm comm) {
   if (!t_polite) return MPI_Gatherv(sbuf, sn, st, rbuf, rn, displs, rt, root, comm);
   MPI_Request r;
-  int rc = MPI_Igatherv(sbuf, sn, st, rbuf, rn, displs, rt, root, comm, &r);
-  return rc == MPI_SUCCESS ? ins_mpi_waitall(1, &r, MPI_STATUSES_IGNORE) : rc;
+  return wait_started(MPI_Igatherv(sbuf, sn, st, rbuf, rn, displs, rt, root, comm, &r), &r);
 }
 
 int ins_mpi_exscan(const void *sbuf, void *rbuf, int n, MPI_Datatype t, MPI_Op op, MPI_Comm comm) {
   if (!t_polite) return MPI_Exscan(sbuf, rbuf, n, t, op, comm);
   MPI_Request r;
-  int rc = MPI_Iexscan(sbuf, rbuf, n, t, op, comm, &r);
-  return rc == MPI_SUCCESS ? ins_mpi_waitall(1, &r, MPI_STATUSES_IGNORE) : rc;
+  return wait_started(MPI_Iexscan(sbuf, rbuf, n, t, op, comm, &r), &r);
 }
 
 int ins_mpi_send(const void *buf, int n, MPI_Datatype t, int dest, int tag, MPI_Comm comm) {
   if (!t_polite) return MPI_Send(buf, n, t, dest, tag, comm);
   MPI_Request r;
-  int rc = MPI_Isend(buf, n, t, dest, tag, comm, &r);
-  return rc == MPI_SUCCESS ? ins_mpi_waitall(1, &r, MPI_STATUSES_IGNORE) : rc;
+  return wait_started(MPI_Isend(buf, n, t, dest, tag, comm, &r), &r);
 }
 
 int ins_mpi_recv(void *buf, int n, MPI_Datatype t, int src, int tag, MPI_Comm comm,
