@@ -644,6 +644,20 @@ static inline int64_t ins_lower_i32(const int32_t *a, int64_t n, int64_t x) {
   }
   return lo;
 }
+/* The same through an order: first k of order[0..n) with a[order[k]] not
+ * below x, where a[order[.]] is sorted. */
+static inline int64_t ins_lower_i32_by(const int32_t *a, const int32_t *order, int64_t n,
+                                       int64_t x) {
+  int64_t lo = 0, hi = n;
+  while (lo < hi) {
+    int64_t mid = lo + (hi - lo) / 2;
+    if (a[order[mid]] < x)
+      lo = mid + 1;
+    else
+      hi = mid;
+  }
+  return lo;
+}
 /* Exchange k doubles per shared node with every other rank holding the node.
  * send: n_shared*k by shared index (NULL: zeros).  recv: n_shent*k by entry
  * (NULL: discarded); only the entries whose node has sel[idx] != 0 are

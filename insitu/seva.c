@@ -967,14 +967,7 @@ void ins_seva_free(ins_seva *s) {
 /* ---------------------------------------------------------------- state */
 
 int64_t ins_seva_remote_index(const ins_seva *s, int64_t slot) {
-  int64_t lo = 0, hi = s->n_remote;
-  while (lo < hi) {
-    int64_t mid = lo + (hi - lo) / 2;
-    if (s->remote_slot[s->remote_sorted[mid]] < slot)
-      lo = mid + 1;
-    else
-      hi = mid;
-  }
+  const int64_t lo = ins_lower_i32_by(s->remote_slot, s->remote_sorted, s->n_remote, slot);
   if (lo < s->n_remote && s->remote_slot[s->remote_sorted[lo]] == slot)
     return s->remote_sorted[lo];
   return -1;
@@ -1167,14 +1160,7 @@ static int64_t update_hexes(const ins_seva *s, ins_seva_state *st, const int64_t
 /* Refresh the faces covered by shell code sh (a local shell index, or
  * -(r + 1) for remote cover entry r). */
 static void refresh_covered(const ins_seva *s, ins_seva_state *st, int32_t sh) {
-  int64_t lo = 0, hi = s->n_cover;
-  while (lo < hi) {
-    int64_t mid = lo + (hi - lo) / 2;
-    if (s->cover_shell[s->cover_by_shell[mid]] < sh)
-      lo = mid + 1;
-    else
-      hi = mid;
-  }
+  int64_t lo = ins_lower_i32_by(s->cover_shell, s->cover_by_shell, s->n_cover, sh);
   for (; lo < s->n_cover && s->cover_shell[s->cover_by_shell[lo]] == sh; lo++)
     slot_refresh(s, st, s->cover_slot[s->cover_by_shell[lo]]);
 }

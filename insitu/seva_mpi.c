@@ -240,13 +240,8 @@ static ins_status orphan_lookup(ins_context ctx, ins_status st, const face_rec *
         if (g[i].key[k] >= 0) gids[ng++] = g[i].key[k];
     qsort(gids, (size_t)ng, sizeof *gids, cmp_i64v);
     for (int64_t i = 0; i < m->n_nodes; i++) {
-      int64_t x = ins_node_gid(m, i), lo = 0, hi = ng;
-      while (lo < hi) {
-        int64_t mid = lo + (hi - lo) / 2;
-        if (gids[mid] < x) lo = mid + 1;
-        else hi = mid;
-      }
-      mark[i] = lo < ng && gids[lo] == x;
+      const int64_t x = ins_node_gid(m, i);
+      mark[i] = bsearch(&x, gids, (size_t)ng, sizeof *gids, cmp_i64v) != NULL;
     }
     for (int bi = 0; bi < m->n_blocks && st == INS_OK; bi++) {
       const ins_block *b = &m->blocks[bi];
