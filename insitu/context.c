@@ -277,7 +277,9 @@ static ins_status commit(ins_context ctx) {
   if (st == INS_OK) st = copy_activity(ctx);
   INS_TRY(ins_agree(ctx, st, "activity"));
   fill_state_activity(ctx);
-  INS_TRY(ins_agree(ctx, ins_seva_exchange_remote(ctx, ctx->st.act, ctx->st.shell_act, ctx->st.remote_act),
+  INS_TRY(ins_agree(ctx,
+                    ins_seva_exchange_remote(ctx, ctx->st.act, ctx->st.shell_act,
+                                             ctx->st.remote_act),
                     "partition activity exchange"));
   ins_seva_state_full(&ctx->seva, &ctx->st);
   ctx->act_version++;
@@ -290,12 +292,13 @@ static ins_status commit(ins_context ctx) {
   }
   INS_TRY(ins_agree(ctx, st, "extract setup"));
   if (ctx->n_inverted > 0)
-    ins_warn(ctx, "%lld hex elements on rank 0 are inverted or have zero volume (negative Jacobian at "
-              "the centre); their faces are drawn as given",
-         (long long)ctx->n_inverted);
+    ins_warn(ctx,
+             "%lld hex elements on rank 0 are inverted or have zero volume (negative Jacobian "
+             "at the centre); their faces are drawn as given",
+             (long long)ctx->n_inverted);
   if (ctx->seva.n_dup_faces > 0)
     ins_warn(ctx, "%lld faces on rank 0 are shared by more than two hexes (duplicate elements?)",
-         (long long)ctx->seva.n_dup_faces);
+             (long long)ctx->seva.n_dup_faces);
   ctx->stats.raw_state_bytes = raw_bytes(ctx);
   ctx->mesh.committed = true;
   ctx->stats.seconds_setup += ins_now() - t0;
@@ -407,7 +410,9 @@ static ins_status resync_activity(ins_context ctx) {
       memcpy(ctx->act_copy[b], m->blocks[b].act.data,
              (size_t)m->blocks[b].n * ins_dtype_size(m->blocks[b].act.type));
   fill_state_activity(ctx);
-  INS_TRY(ins_agree(ctx, ins_seva_exchange_remote(ctx, ctx->st.act, ctx->st.shell_act, ctx->st.remote_act),
+  INS_TRY(ins_agree(ctx,
+                    ins_seva_exchange_remote(ctx, ctx->st.act, ctx->st.shell_act,
+                                             ctx->st.remote_act),
                     "partition activity exchange"));
   ins_seva_state_full(&ctx->seva, &ctx->st);
   ctx->act_version++;

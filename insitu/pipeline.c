@@ -101,6 +101,17 @@ struct ins_pipeline {
 
 static void restore_views(ins_context ctx);
 
+/* A step on its copy, on whichever thread runs it: the copy's status agreed
+ * first (a rank whose copy failed makes every rank skip the step), then the
+ * body, then the solver's views put back. */
+static ins_status run_step(ins_context ctx, ins_status copy_status,
+                           ins_status (*body)(ins_context)) {
+  ins_status st = ins_agree(ctx, copy_status, "taking the step's copy of the solver's arrays");
+  if (st == INS_OK) st = body(ctx);
+  restore_views(ctx);
+  return st;
+}
+
 static void *pipe_main(void *arg) {
   ins_pipeline *P = arg;
   ins_mpi_polite(true); /* mpiwait.c: waits for late ranks sleep, leaving the core to the solver */
@@ -119,9 +130,7 @@ static void *pipe_main(void *arg) {
     int64_t c0;
     double m0;
     ins_mpi_polite_stats(&c0, &m0);
-    ins_status st = ins_agree(ctx, P->copy_status, "taking the step's copy of the solver's arrays");
-    if (st == INS_OK) st = P->body(ctx);
-    restore_views(ctx);
+    ins_status st = run_step(ctx, P->copy_status, P->body);
     if (st != INS_OK) {
       char pre[64];
       int n = snprintf(pre, sizeof pre, "step %lld (overlapped): ", (long long)ctx->step);
@@ -435,9 +444,7 @@ ins_status ins_pipeline_step(ins_context ctx, bool due, ins_status (*body)(ins_c
        * are faulted in now, not at a later step), and returns its own status;
        * the solver would wait for it at the next step anyway. */
       double t1 = ins_now();
-      ins_status st = ins_agree(ctx, cst, "taking the step's copy of the solver's arrays");
-      if (st == INS_OK) st = body(ctx);
-      restore_views(ctx);
+      ins_status st = run_step(ctx, cst, body);
       P->t_thread1 = ins_now() - t1;
       P->shown_valid = false; /* ins_last_error: ctx->err */
       return prev_st != INS_OK ? prev_st : st;

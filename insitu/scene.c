@@ -669,11 +669,11 @@ static ins_status map_colors(ins_context ctx, scene *s, bool tween, bool *found)
      * long run's log names the problem without being flooded. */
     if (s->nonfinite_frames % 100 == 0)
       ins_warn(ctx,
-           "scene '%s': colour field '%s' has %lld non-finite values (NaN or +-Inf) on a rank "
-           "at step %lld (frame %lld with such values); they are drawn in the NaN colour and "
-           "left out of the colour range",
-           s->name, s->field, (long long)s->nonfinite_last, (long long)ctx->step,
-           (long long)s->nonfinite_frames + 1);
+               "scene '%s': colour field '%s' has %lld non-finite values (NaN or +-Inf) on a rank "
+               "at step %lld (frame %lld with such values); they are drawn in the NaN colour and "
+               "left out of the colour range",
+               s->name, s->field, (long long)s->nonfinite_last, (long long)ctx->step,
+               (long long)s->nonfinite_frames + 1);
     s->nonfinite_frames++;
   }
   double lo = g[0], hi = -g[1];
