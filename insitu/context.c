@@ -269,6 +269,7 @@ static ins_status commit(ins_context ctx) {
   INS_TRY(ins_agree(ctx, default_elem_ids(ctx), "element numbering"));
   INS_TRY(ins_agree(ctx, ins_seva_build(&ctx->err, &ctx->mesh, &ctx->seva), "SEVA build"));
   ctx->seva_built = true;
+  ctx->seva_gen++;
   ins__match_allocs[0] = ins__alloc_count();
   ins_status mst = ins_seva_match_remote(ctx);
   ins__match_allocs[1] = ins__alloc_count();

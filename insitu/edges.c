@@ -119,6 +119,7 @@ void ins_seam_free(ins_seam *s) {
   ins_free(s->xyz);
   ins_free(s->tab);
   ins_free(s->decision);
+  ins_free(s->iso_fp);
   memset(s, 0, sizeof *s);
 }
 
@@ -166,20 +167,13 @@ static gedge2 gedge2_of(gedge x, gedge y) {
   return gedge_cmp(x, y) <= 0 ? (gedge2){x, y} : (gedge2){y, x};
 }
 
-/* The seam of an isosurface or cut plane: its polygon edges lying on a face
- * paired with another rank.  Their ends are interpolated points on mesh
- * edges, not nodes; an end is named by its mesh edge's two global node ids
- * (the same on every rank), and a polygon edge is on the seam when both its
- * ends' mesh edges are edges of one such face.  The coordinates are those of
- * the polydata: the kernel computes a vertex from the end with the lower
- * global id, so both ranks hold the same bits and ins_seam_decide matches
- * them. */
-static ins_status iso_seam(ins_context ctx, const ins_iso *iso, const ins_polydata *pd,
-                           ins_seam *s) {
+/* iso_seam's table: the pairs of mesh edges (by global node ids) of every
+ * face paired with another rank, sorted.  It depends on the mesh and the
+ * partition faces only, so it is built once per SEVA build. */
+static ins_status iso_seam_faces(ins_context ctx, ins_seam *s) {
   ins_err *e = &ctx->err;
   const ins_seva *sv = &ctx->seva;
   const ins_mesh *m = &ctx->mesh;
-  if (iso->nv != pd->npts || iso->nt != pd->npolys || sv->n_remote == 0) return INS_OK;
   gedge2 *fp = ins_malloc((size_t)(6 * sv->n_remote) * sizeof *fp);
   INS_CHECK(e, fp, INS_ERR_NOMEM, "edges: out of memory for %lld seam faces",
             (long long)sv->n_remote);
@@ -199,6 +193,30 @@ static ins_status iso_seam(ins_context ctx, const ins_iso *iso, const ins_polyda
       for (int j = i + 1; j < ne; j++) fp[nfp++] = gedge2_of(ed[i], ed[j]);
   }
   qsort(fp, (size_t)nfp, sizeof *fp, cmp_gedge2);
+  ins_free(s->iso_fp);
+  s->iso_fp = fp;
+  s->iso_nfp = nfp;
+  s->iso_gen = ctx->seva_gen;
+  return INS_OK;
+}
+
+/* The seam of an isosurface or cut plane: its polygon edges lying on a face
+ * paired with another rank.  Their ends are interpolated points on mesh
+ * edges, not nodes; an end is named by its mesh edge's two global node ids
+ * (the same on every rank), and a polygon edge is on the seam when both its
+ * ends' mesh edges are edges of one such face.  The coordinates are those of
+ * the polydata: the kernel computes a vertex from the end with the lower
+ * global id, so both ranks hold the same bits and ins_seam_decide matches
+ * them. */
+static ins_status iso_seam(ins_context ctx, const ins_iso *iso, const ins_polydata *pd,
+                           ins_seam *s) {
+  ins_err *e = &ctx->err;
+  const ins_seva *sv = &ctx->seva;
+  const ins_mesh *m = &ctx->mesh;
+  if (iso->nv != pd->npts || iso->nt != pd->npolys || sv->n_remote == 0) return INS_OK;
+  if (s->iso_gen != ctx->seva_gen) INS_TRY(iso_seam_faces(ctx, s));
+  const gedge2 *fp = s->iso_fp;
+  const int64_t nfp = s->iso_nfp;
   ins_status st = INS_OK;
   for (int64_t t = 0; t < iso->nt && st == INS_OK; t++)
     for (int k = 0; k < 3; k++) {
@@ -210,7 +228,6 @@ static ins_status iso_seam(ins_context ctx, const ins_iso *iso, const ins_polyda
       order_pair(pd->pts + 3 * iso->t[t].v[k], pd->pts + 3 * iso->t[t].v[(k + 1) % 3],
                  s->xyz + 6 * s->n++);
     }
-  ins_free(fp);
   return st;
 }
 

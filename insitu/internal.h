@@ -541,6 +541,7 @@ struct ins_context_s {
   bool async;                  /* output.async: a background thread writes the files */
   struct ins_writer *writer;   /* writer.h (NULL when synchronous) */
   uint64_t act_version;        /* bumped whenever this rank's SEVA state changes */
+  uint64_t seva_gen;           /* bumped at every SEVA build (a commit, or its retry) */
   uint64_t act_gversion;       /* bumped (on every rank) whenever any rank's activity changes */
   int max_failures;            /* output.max_failures: switch an extract off after N */
   int threads;
