@@ -27,6 +27,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <strings.h>
+#include <sys/stat.h>
 
 static int fail(exo_model *m, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
 static int fail(exo_model *m, const char *fmt, ...) {
@@ -59,6 +60,16 @@ static void *xcalloc(exo_model *m, size_t n, size_t sz, int *ok) {
     *ok = 0;
   }
   return p;
+}
+
+/* A count n read from the header, of things the file must hold `per` values
+ * (of at least 4 bytes) for, that the file is too short to hold: a malformed
+ * header, refused before anything is allocated for it. */
+static int too_many(exo_model *m, int64_t n, int64_t per, const char *what) {
+  if (n >= 0 && per >= 1 && n <= m->max_items / per) return 0;
+  fail(m, "the header promises %lld %s, more than a file of %lld bytes can hold: malformed file",
+       (long long)n, what, (long long)(m->max_items * 4));
+  return 1;
 }
 
 static int prefix_ci(const char *s, const char *p) {
@@ -361,6 +372,7 @@ static int group_defined(const exo_model *m, const exo_group *g, int b) {
 
 static int read_blocks(exo_model *m, int nblk) {
   int ok = 1;
+  if (too_many(m, nblk, 1, "element blocks")) return -1;
   int *ids = xcalloc(m, (size_t)nblk, sizeof *ids, &ok);
   m->blocks = xcalloc(m, (size_t)nblk, sizeof *m->blocks, &ok);
   if (!ok) {
@@ -387,6 +399,10 @@ static int read_blocks(exo_model *m, int nblk) {
       free(ids);
       return fail(m, "element block %lld has %d elements of %d nodes: malformed file",
                   (long long)bl->id, ne, npe);
+    }
+    if (too_many(m, (int64_t)ne * (npe ? npe : 1), 1, "connectivity entries")) {
+      free(ids);
+      return -1;
     }
     bl->n_file = ne;
     bl->npe_file = npe;
@@ -573,7 +589,14 @@ int exo_model_open(exo_model *m, const char *path, int rank, int size, const cha
   FILE *probe = fopen(path, "rb");
   if (!probe) return fail(m, "%s: cannot open: %s", path, strerror(errno));
   fclose(probe);
-  if (exo_nc_check_size(path, m->err, sizeof m->err) < 0) return -1;
+  int classic = exo_nc_check_size(path, m->err, sizeof m->err);
+  if (classic < 0) return -1;
+  /* A classic netCDF file stores every value it declares (at least 4 bytes
+   * each): no count in its header can exceed its size / 4.  netCDF-4 (HDF5)
+   * files may compress, so only an overflow bound applies to them. */
+  m->max_items = INT32_MAX;
+  struct stat sb;
+  if (classic == 0 && stat(path, &sb) == 0) m->max_items = (int64_t)sb.st_size / 4;
   m->exoid = ex_open(path, EX_READ, &cpu_ws, &io_ws, &version);
   if (m->exoid < 0) {
     int code = m->exoid;
@@ -594,6 +617,8 @@ int exo_model_open(exo_model *m, const char *path, int rank, int size, const cha
   if (ndim < 1 || ndim > 3 || nn < 0 || ne < 0 || nblk < 0)
     return fail(m, "%s: header has num_dim %d, %d nodes, %d elements, %d blocks: malformed file",
                 path, ndim, nn, ne, nblk);
+  if (too_many(m, nn, ndim, "nodes") || too_many(m, ne, 1, "elements"))
+    return -1;
   m->num_dim = ndim;
   m->n_nodes_file = nn;
   m->n_elem_file = ne;
@@ -601,6 +626,7 @@ int exo_model_open(exo_model *m, const char *path, int rank, int size, const cha
 
   int nt = (int)ex_inquire_int(m->exoid, EX_INQ_TIME);
   if (nt < 0) return fail(m, "%s: cannot read the number of time steps", path);
+  if (too_many(m, nt, 1, "time steps")) return -1;
   m->n_steps = nt;
   int ok = 1;
   m->times = xcalloc(m, (size_t)nt, sizeof *m->times, &ok);
@@ -612,11 +638,14 @@ int exo_model_open(exo_model *m, const char *path, int rank, int size, const cha
             "reading nodal variables");
     EXO_TRY(m, ex_get_variable_param(m->exoid, EX_ELEM_BLOCK, &m->n_elem_vars),
             "reading element variables");
+    if (too_many(m, m->n_nod_vars, 1, "nodal variables") ||
+        too_many(m, m->n_elem_vars, 1, "element variables"))
+      return -1;
   }
   if (read_names(m, EX_NODAL, m->n_nod_vars, len, &m->nod_names) < 0 ||
       read_names(m, EX_ELEM_BLOCK, m->n_elem_vars, len, &m->elem_names) < 0)
     return -1;
-  m->truth = xcalloc(m, (size_t)(m->n_blocks * m->n_elem_vars), sizeof *m->truth, &ok);
+  m->truth = xcalloc(m, (size_t)m->n_blocks * (size_t)m->n_elem_vars, sizeof *m->truth, &ok);
   if (!ok) return -1;
   if (m->n_blocks > 0 && m->n_elem_vars > 0)
     EXO_TRY(m, ex_get_truth_table(m->exoid, EX_ELEM_BLOCK, m->n_blocks, m->n_elem_vars, m->truth),

@@ -73,6 +73,8 @@ typedef struct exo_model {
   int death_var;    /* 1-based element variable index, 0: none */
   double *scratch;  /* max(n_nodes_file, largest local block) doubles */
   int64_t scratch_n;
+  int64_t max_items; /* most values a count in the header may promise (file size / 4
+                        for a classic netCDF file, whose data all take space) */
 } exo_model;
 
 /* Open `path`, read the mesh and this rank's share of it (elements split in

@@ -36,6 +36,12 @@ static uint64_t be(rd *r, int bytes) {
   r->at += (size_t)bytes;
   return v;
 }
+/* Sizes saturate instead of wrapping: a header promising more than 2^64 bytes
+ * describes a file longer than any on disk, and is reported as truncated. */
+static uint64_t sat_mul(uint64_t a, uint64_t b) {
+  return a && b > UINT64_MAX / a ? UINT64_MAX : a * b;
+}
+static uint64_t sat_add(uint64_t a, uint64_t b) { return b > UINT64_MAX - a ? UINT64_MAX : a + b; }
 static uint64_t count(rd *r) { return be(r, r->ver == 5 ? 8 : 4); }
 static void skip(rd *r, uint64_t bytes) {
   uint64_t padded = (bytes + 3) & ~(uint64_t)3;
@@ -124,27 +130,27 @@ int exo_nc_check_size(const char *path, char *msg, size_t len) {
       if (dimlen[id] == 0 && d == 0)
         is_rec = 1;
       else
-        product *= dimlen[id];
+        product = sat_mul(product, dimlen[id]);
     }
     skip_atts(&r);
     int ts = type_size(be(&r, 4));
     count(&r); /* vsize: recomputed below (it saturates for huge variables) */
     uint64_t begin = be(&r, r.ver == 1 ? 4 : 8);
     if (!ts) r.bad = 1;
-    uint64_t vlen = product * (uint64_t)ts;
-    uint64_t padded = (vlen + 3) & ~(uint64_t)3;
+    uint64_t vlen = sat_mul(product, (uint64_t)ts);
+    uint64_t padded = vlen > UINT64_MAX - 3 ? UINT64_MAX : (vlen + 3) & ~(uint64_t)3;
     if (is_rec) {
       if (!nrec) first_rec_unpadded = vlen;
       nrec++;
-      recsize += padded;
+      recsize = sat_add(recsize, padded);
       have_rec = 1;
       last_rec_begin = begin;
       last_rec_len = padded;
       last_rec_pad = padded - vlen;
     } else {
       have_fix = 1;
-      if (begin + padded > last_fix_end) {
-        last_fix_end = begin + padded;
+      if (sat_add(begin, padded) > last_fix_end) {
+        last_fix_end = sat_add(begin, padded);
         last_fix_pad = padded - vlen;
       }
     }
@@ -160,10 +166,11 @@ int exo_nc_check_size(const char *path, char *msg, size_t len) {
   if (have_fix && last_fix_end > expect) expect = last_fix_end, pad = last_fix_pad;
   if (have_rec && !streaming) {
     uint64_t e =
-        numrecs > 0 ? last_rec_begin + (numrecs - 1) * recsize + last_rec_len : last_rec_begin;
+        numrecs > 0 ? sat_add(sat_add(last_rec_begin, sat_mul(numrecs - 1, recsize)), last_rec_len)
+                    : last_rec_begin;
     if (e > expect) expect = e, pad = numrecs > 0 ? last_rec_pad : 0;
   }
-  if ((uint64_t)sb.st_size + pad < expect) {
+  if (sat_add((uint64_t)sb.st_size, pad) < expect) {
     snprintf(msg, len,
              "%s: truncated or damaged file: %lld bytes, but its netCDF header describes %llu",
              path, (long long)sb.st_size, (unsigned long long)expect);

@@ -2,7 +2,7 @@
 # Build the libFuzzer targets of tests/fuzz with clang and run each for a
 # bounded time (issue 7, item 8).
 #
-#   scripts/fuzz.sh [--time SECONDS] [--build DIR] [--keep-crashes] [TARGET...]
+#   scripts/fuzz.sh [--time SECONDS] [--seed N] [--build DIR] [--keep-crashes] [TARGET...]
 #
 # TARGET: config, mesh, exodus (default: all three).  Each target runs on a
 # scratch copy of its seed corpus (tests/fuzz/corpus_NAME, plus
@@ -15,18 +15,24 @@
 #
 # The build: CC=clang meson setup DIR -Dfuzzing=true -Db_sanitize=address,undefined
 # (every object carries -fsanitize=fuzzer-no-link; UBSan findings are fatal).
-# scripts/test.sh runs this with --time 20 after the test suite.
+# --seed N fixes libFuzzer's random seed: the run then tries the same inputs in
+# the same order every time, and a shorter run tries a prefix of a longer one.
+# scripts/test.sh runs this with --time 20 --seed 1 after the test suite, so CI
+# is reproducible (a clean 60 s run here at seed 1 covers CI's 20 s); runs
+# without --seed take a new seed each time and are how new inputs are found.
 set -u
 cd "$(dirname "$0")/.."
 root=$PWD
 secs=60
 build=build-fuzz
 keep=0
+seed=
 targets=()
 while [ $# -gt 0 ]; do
   case "$1" in
     --time) secs=$2; shift 2 ;;
     --build) build=$2; shift 2 ;;
+    --seed) seed=$2; shift 2 ;;
     --keep-crashes) keep=1; shift ;;
     config|mesh|exodus) targets+=("$1"); shift ;;
     *) echo "unknown argument $1"; exit 2 ;;
@@ -71,6 +77,7 @@ for t in "${targets[@]}"; do
   opts=(-max_total_time="$secs" -timeout=120 -report_slow_units=100000 -rss_limit_mb=4096 -print_final_stats=1
         -artifact_prefix="$work/$t/crash/")
   [ -f "$root/tests/fuzz/$t.dict" ] && opts+=(-dict="$root/tests/fuzz/$t.dict")
+  [ -n "$seed" ] && opts+=(-seed="$seed")
   case $t in
     # The mesh target renders through OSMesa and runs MPI: their own
     # allocations are not ours; the target checks the library's memory itself

@@ -13,10 +13,12 @@ meson test -C "$BUILD" --print-errorlogs --num-processes 2 "$@"
 rc=$?
 # Fuzzing, short and bounded: each libFuzzer target (tests/fuzz) for 20 s when
 # clang is installed (a separate clang build, build-fuzz); counts as one test.
+# The seed is fixed (FUZZ_SEED, default 1) so that the result is reproducible;
+# scripts/fuzz.sh without --seed is the exploratory run.
 # FUZZ_SECONDS=0 leaves it out.
 fuzz=skip
 if [ "${FUZZ_SECONDS:-20}" -gt 0 ] && [ $# -eq 0 ]; then
-  bash scripts/fuzz.sh --time "${FUZZ_SECONDS:-20}"
+  bash scripts/fuzz.sh --time "${FUZZ_SECONDS:-20}" --seed "${FUZZ_SEED:-1}"
   case $? in 0) fuzz=ok ;; 77) fuzz=skip ;; *) fuzz=fail ;; esac
 fi
 /usr/bin/python3 - "$BUILD/meson-logs/testlog.json" "$fuzz" <<'PY'
