@@ -251,28 +251,13 @@ static ins_status add_tri(pass *ps, const int64_t v[3], int block, int64_t elem,
   return INS_OK;
 }
 
-/* Triangulate a closed loop of a hex.  A fan diagonal joining two vertices
- * that lie on one hex face would be a chord of that face, and the hex across
- * the face may draw the same chord: the edge would then have four triangles.
- * So the fan starts at a vertex none of whose diagonals is a face chord; when
- * there is none, the loop is fanned around its centroid, a vertex of its own
- * (a = -1, its loop vertices listed in iso->cen from offset b). */
-static ins_status triangulate(pass *ps, const int64_t *loop, const int *lmask, int nl, int block,
-                              int64_t elem, int32_t tag) {
+/* A vertex at the centroid of the loop's nl vertices (a = -1, the loop listed
+ * in iso->cen from offset b: see ins_iso_vert). */
+static ins_status centroid(pass *ps, const int64_t *loop, int nl, int32_t tag, int64_t *out) {
   ins_iso *iso = ps->iso;
-  for (int s0 = 0; s0 < nl; s0++) {
-    bool ok = true;
-    for (int k = 2; k + 1 < nl && ok; k++) ok = !(lmask[s0] & lmask[(s0 + k) % nl]);
-    if (!ok) continue;
-    for (int k = 1; k + 1 < nl; k++) {
-      int64_t tv[3] = {loop[s0], loop[(s0 + k) % nl], loop[(s0 + k + 1) % nl]};
-      if (tv[0] == tv[1] || tv[1] == tv[2] || tv[0] == tv[2]) continue;
-      INS_TRY(add_tri(ps, tv, block, elem, tag));
-    }
-    return INS_OK;
-  }
-  INS_TRY(ins_reserve(ps->e, (void **)&iso->cen, &iso->cen_cap, iso->ncen + nl + 1,
-                      sizeof *iso->cen));
+  if (iso->ncen + nl + 1 > iso->cen_cap)
+    INS_TRY(ins_reserve(ps->e, (void **)&iso->cen, &iso->cen_cap, iso->ncen + nl + 1,
+                        sizeof *iso->cen));
   int64_t c;
   INS_TRY(vnew(ps->e, iso, &c));
   ins_iso_vert *v = &iso->v[c];
@@ -284,6 +269,30 @@ static ins_status triangulate(pass *ps, const int64_t *loop, const int *lmask, i
     iso->cen[iso->ncen++] = loop[k];
     for (int d = 0; d < 3; d++) v->p[d] += iso->v[loop[k]].p[d] / nl;
   }
+  *out = c;
+  return INS_OK;
+}
+
+/* Triangulate a closed loop of a hex.  A fan diagonal joining two vertices
+ * that lie on one hex face would be a chord of that face, and the hex across
+ * the face may draw the same chord: the edge would then have four triangles.
+ * So the fan starts at a vertex none of whose diagonals is a face chord; when
+ * there is none, the loop is fanned around its centroid (centroid()). */
+static ins_status triangulate(pass *ps, const int64_t *loop, const int *lmask, int nl, int block,
+                              int64_t elem, int32_t tag) {
+  for (int s0 = 0; s0 < nl; s0++) {
+    bool ok = true;
+    for (int k = 2; k + 1 < nl && ok; k++) ok = !(lmask[s0] & lmask[(s0 + k) % nl]);
+    if (!ok) continue;
+    for (int k = 1; k + 1 < nl; k++) {
+      int64_t tv[3] = {loop[s0], loop[(s0 + k) % nl], loop[(s0 + k + 1) % nl]};
+      if (tv[0] == tv[1] || tv[1] == tv[2] || tv[0] == tv[2]) continue;
+      INS_TRY(add_tri(ps, tv, block, elem, tag));
+    }
+    return INS_OK;
+  }
+  int64_t c;
+  INS_TRY(centroid(ps, loop, nl, tag, &c));
   for (int k = 0; k < nl; k++) {
     int64_t tv[3] = {c, loop[k], loop[(k + 1) % nl]};
     if (tv[1] != tv[2]) INS_TRY(add_tri(ps, tv, block, elem, tag));
@@ -662,25 +671,13 @@ static ins_status cut_hex_table(pass *ps, const topo *tp, const int64_t nd[8], c
   }
   int64_t cid[4];
   if (tp->ncen) {
-    if (iso->ncen + 16 > iso->cen_cap)
-      INS_TRY(ins_reserve(ps->e, (void **)&iso->cen, &iso->cen_cap, iso->ncen + 16,
-                          sizeof *iso->cen));
     const uint8_t *cl = tp->cen;
     for (int j = 0; j < tp->ncen; j++) {
       int nl = tp->cen_n[j];
-      int64_t c;
-      INS_TRY(vnew(ps->e, iso, &c));
-      ins_iso_vert *v = &iso->v[c];
-      v->a = -1;
-      v->b = iso->ncen;
-      v->tag = tag;
-      iso->cen[iso->ncen++] = nl;
-      for (int k = 0; k < nl; k++) {
-        iso->cen[iso->ncen++] = vid[cl[k]];
-        for (int q = 0; q < 3; q++) v->p[q] += iso->v[vid[cl[k]]].p[q] / nl;
-      }
+      int64_t loop[12];
+      for (int k = 0; k < nl; k++) loop[k] = vid[cl[k]];
+      INS_TRY(centroid(ps, loop, nl, tag, &cid[j]));
       cl += nl;
-      cid[j] = c;
     }
   }
   if (iso->nt + 12 > iso->tcap)
