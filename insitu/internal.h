@@ -261,6 +261,8 @@ typedef struct ins_polydata {
   int npa, nca;
   ins_array pa[32];  /* point arrays */
   ins_array ca[32];  /* cell arrays */
+  bool hide_verts;   /* the renderer leaves the vertex cells out (they stay in the
+                        files): the vector grid's anchor points under its arrows */
 } ins_polydata;
 
 void ins_pd_reset(ins_polydata *pd);  /* counts to 0, keep memory */

@@ -187,6 +187,7 @@ ins_status ins_pd_copy(ins_err *e, ins_polydata *dst, const ins_polydata *src) {
   if (st == INS_OK && np)
     st = ins_reserve(e, (void **)&dst->poly_conn, &dst->poly_conn_cap, np, sizeof *dst->poly_conn);
   if (st != INS_OK) return st;
+  dst->hide_verts = src->hide_verts;
   if (src->npts) memcpy(dst->pts, src->pts, (size_t)(3 * src->npts) * sizeof *dst->pts);
   if (src->nverts)
     memcpy(dst->vert_conn, src->vert_conn, (size_t)src->nverts * sizeof *dst->vert_conn);

@@ -311,6 +311,7 @@ static ins_status vg_build(ins_context ctx, ins_extract *ex, vgrid *g) {
   ins_polydata *pd = &ex->pd;
   const ins_mesh *m = &ctx->mesh;
   ins_pd_reset(pd);
+  pd->hide_verts = g->glyph; /* drawn as arrows, not as points under them */
   ins_field *vf = NULL, *cf = NULL;
   /* No early return before the reduction of the glyph scale below. */
   ins_status st = ins_field_resolve(ctx, g->vector, &vf);

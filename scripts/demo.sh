@@ -2,6 +2,7 @@
 # Sets up, builds and runs the main job: the mock solver with its default
 # configs -- the impact problem (the default run: MP4 movie, PNG and EXR
 # stills, surface extracts), then the flow past a cylinder (movie, cut plane,
+# PNG stills of the vector grid and the particle traces from above,
 # isosurfaces, vector grid, particle traces, wake probe with the measured
 # Strouhal number) and the acoustic scattering problem (movie, isosurfaces,
 # cut plane, the body magnified 3000x) -- writing into ./out/<problem>.
@@ -16,4 +17,4 @@ run() { mpirun --oversubscribe -np "$NP" ./build/mock_solver/mock_solver --quiet
 run --out out/impact "$@"
 run --problem flow --steps 200 --out out/flow
 run --problem acoustic --steps 120 --out out/acoustic
-echo "outputs in ./out/{impact,flow,acoustic}: open the .pvd files in ParaView; movies *.mp4; frames impact/impact/*.png|exr"
+echo "outputs in ./out/{impact,flow,acoustic}: open the .pvd files in ParaView; movies *.mp4; frames impact/impact/*.png|exr, flow/vectors/*.png"

@@ -277,12 +277,42 @@ static void test_points(void **state) {
   ins_pd_free(&pd);
 }
 
+/* Vertex cells are drawn as points (three 3x3 squares), unless the polydata
+ * hides them (the vector grid's anchor points under its arrows). */
+static void test_hidden_verts(void **state) {
+  (void)state;
+  if (!R) skip();
+  ins_err e;
+  ins_polydata pd = {0};
+  for (int k = 0; k < 3; k++) {
+    double p[3] = {-0.5 + 0.5 * k, 0.25 * k, 0};
+    int64_t id;
+    assert_int_equal(ins_pd_add_point(&e, &pd, p, &id), INS_OK);
+    assert_int_equal(ins_pd_add_vert(&e, &pd, id), INS_OK);
+  }
+  uint8_t cell[12] = {255, 0, 0, 255, 255, 0, 0, 255, 255, 0, 0, 255};
+  ins_drawable d = {.pd = &pd, .cell_rgba = cell, .rep = INS_REP_SOLID};
+  ins_render_scene sc;
+  ru_scene(&sc, 100, 80, &d, 1);
+  sc.point_size = 3;
+  for (int hide = 0; hide < 2; hide++) {
+    pd.hide_verts = hide;
+    ins_image img = {0};
+    assert_int_equal(ins_render(&e, R, &sc, &img), INS_OK);
+    int64_t red = 0;
+    for (int64_t i = 0; i < 100 * 80; i++) red += img.rgba[4 * i] == 255 && img.rgba[4 * i + 1] == 0;
+    assert_int_equal(red, hide ? 0 : 3 * 9);
+    ins_image_free(&img);
+  }
+  ins_pd_free(&pd);
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_camera),        cmocka_unit_test(test_square),
       cmocka_unit_test(test_fonts),         cmocka_unit_test(test_golden_solid),
       cmocka_unit_test(test_golden_wire),   cmocka_unit_test(test_golden_edges),
-      cmocka_unit_test(test_points),
+      cmocka_unit_test(test_points),        cmocka_unit_test(test_hidden_verts),
   };
   return cmocka_run_group_tests(tests, setup, teardown);
 }

@@ -179,6 +179,7 @@ static void test_moving_mesh(void **state) {
   step(&r, 1);
   ins_polydata *pd = &r.ctx->extracts[0].pd;
   assert_int_equal(pd->nverts, 120);
+  assert_true(pd->hide_verts); /* arrows drawn, not the points under them */
   const double *vd = ins_pd_find_point_array(pd, "velocity")->data;
   int at_right = 0;
   for (int64_t k = 0; k < pd->nverts; k++) {
@@ -207,6 +208,7 @@ static void test_plane(void **state) {
   assert_int_equal(pd->nverts, 12);
   assert_int_equal(pd->npolys, 0);
   assert_int_equal(pd->npts, 12);
+  assert_false(pd->hide_verts); /* no arrows: the points are what a scene draws */
   const double *vd = ins_pd_find_point_array(pd, "velocity")->data;
   for (int64_t k = 0; k < 12; k++) {
     const double *x = pd->pts + 3 * k;

@@ -3,8 +3,9 @@
 # docs/rendering.md.
 # Flow past a cylinder (D = 1, U = 1) shedding vortices at St = 0.21: a cut
 # plane coloured by pressure and vorticity isosurfaces as a movie, a vector
-# grid, a particle rake upstream of the cylinder, and a probe in the wake
-# whose dominant frequency gives back the Strouhal number.
+# grid, a particle rake upstream of the cylinder (both drawn from above as PNG
+# stills), and a probe in the wake whose dominant frequency gives back the
+# Strouhal number.
 output:
   dir: out
   every: 10
@@ -34,6 +35,7 @@ extracts:
     seeds: {line: {from: [-3, -1, 1], to: [-3, 1, 1], count: 9}}
     release_every: 2.0
     time_lines: true
+    fields: [velocity]
   wake:
     type: probes
     fields: [velocity, pressure]
@@ -48,3 +50,11 @@ scenes:
     image: {width: 800, height: 450}
     recorder: {type: video, path: flow.mp4, fps: 30, inbetween: 2}
     aliasing: {strouhal: 0.21, velocity: 1.0, length: 1.0}
+  vectors:
+    extracts: [arrows, rake]
+    every: 20
+    title: "flow past a cylinder: velocity arrows on z = 1, particle paths and time lines"
+    color_by: {field: velocity, component: magnitude, range: [0, 1.6], colormap: viridis}
+    camera: {fit: true, direction: [0.0, -0.35, 1.0], up: [0, 1, 0], view_angle: 30, zoom: 1.6}
+    image: {width: 1280, height: 720}
+    recorder: {type: png, path: 'vectors/frame_%04d.png'}
