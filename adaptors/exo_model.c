@@ -590,7 +590,7 @@ int exo_model_open(exo_model *m, const char *path, int rank, int size, const cha
   if (!probe) return fail(m, "%s: cannot open: %s", path, strerror(errno));
   fclose(probe);
   int classic = exo_nc_check_size(path, m->err, sizeof m->err);
-  if (classic < 0) return -1;
+  if (classic < 0 || exo_nc_check_layout(path, m->err, sizeof m->err) < 0) return -1;
   /* A classic netCDF file stores every value it declares (at least 4 bytes
    * each): no count in its header can exceed its size / 4.  netCDF-4 (HDF5)
    * files may compress, so only an overflow bound applies to them. */

@@ -9,10 +9,23 @@
  * to find where the last variable ends, exactly as netCDF's own NC_calcsize
  * does, and compares that with the size of the file.  netCDF-4 (HDF5) files
  * are left to HDF5, which reports truncation itself.
+ *
+ * exo_nc_check_layout() guards the Exodus library (Debian's 6.02) against
+ * files whose layout disagrees with their own header, which it trusts: it
+ * reads some global attributes into one int or float, some variables whole
+ * into arrays sized by a header dimension (the block ids into num_el_blk
+ * ints, coordx into num_nodes doubles, time_whole into time_step doubles, the
+ * truth table into num_el_blk x num_elem_var ints ...), others with start and
+ * count arrays of a fixed rank, and the element type attribute into a
+ * 33-byte buffer.  A file with a longer attribute or a variable of another
+ * shape made it write past those buffers (heap and stack overflows found by
+ * hand-made files, tests/fuzz/regress_exodus/layout_*.e).
  */
 #include "exo_ncheck.h"
 
+#include <ctype.h>
 #include <errno.h>
+#include <netcdf.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -179,5 +192,119 @@ int exo_nc_check_size(const char *path, char *msg, size_t len) {
   rc = 0;
 done:
   free(buf);
+  return rc;
+}
+
+/* ------------------------------------------------------------ layout */
+
+static size_t dim_len(int ncid, const char *name) {
+  int id;
+  size_t n = 0;
+  if (nc_inq_dimid(ncid, name, &id) != NC_NOERR || nc_inq_dimlen(ncid, id, &n) != NC_NOERR) return 0;
+  return n;
+}
+
+/* name is prefix, digits[, mid, digits] and nothing more ("connect3",
+ * "vals_elem_var2eb7"): the names the Exodus library makes with %d. */
+static const char *skip_digits(const char *s) {
+  if (!isdigit((unsigned char)*s)) return NULL;
+  while (isdigit((unsigned char)*s)) s++;
+  return s;
+}
+static int numbered(const char *name, const char *prefix, const char *mid) {
+  size_t l = strlen(prefix);
+  if (strncmp(name, prefix, l) != 0 || !(name = skip_digits(name + l))) return 0;
+  if (!mid) return *name == '\0';
+  l = strlen(mid);
+  if (strncmp(name, mid, l) != 0 || !(name = skip_digits(name + l))) return 0;
+  return *name == '\0';
+}
+
+static int layout(int ncid, const char *path, char *msg, size_t len) {
+  /* Global attributes the library reads into a single int or float. */
+  static const char *const one_value[] = {"version",      "api_version",
+                                          "api version",  "floating_point_word_size",
+                                          "floating point word size", "file_size",
+                                          "maximum_name_length", "int64_status"};
+  for (size_t i = 0; i < sizeof one_value / sizeof one_value[0]; i++) {
+    size_t n;
+    if (nc_inq_attlen(ncid, NC_GLOBAL, one_value[i], &n) == NC_NOERR && n != 1)
+      return snprintf(msg, len,
+                      "%s: the global attribute '%s' holds %zu values, the Exodus format has one: "
+                      "malformed file",
+                      path, one_value[i], n),
+             -1;
+  }
+  enum { ANY, NBLK, NN, NE, NT, NEV };
+  const size_t val[] = {0,
+                        dim_len(ncid, "num_el_blk"),
+                        dim_len(ncid, "num_nodes"),
+                        dim_len(ncid, "num_elem"),
+                        dim_len(ncid, "time_step"),
+                        dim_len(ncid, "num_elem_var")};
+  static const char *const dname[] = {"", "num_el_blk", "num_nodes", "num_elem", "time_step",
+                                      "num_elem_var"};
+  /* Variables read whole (dimension lengths fixed) or by start/count (rank fixed). */
+  static const struct {
+    const char *name;
+    int rank, d[2];
+  } want[] = {
+      {"eb_prop1", 1, {NBLK}},        {"eb_status", 1, {NBLK}},      {"eb_names", 2, {ANY}},
+      {"node_num_map", 1, {NN}},      {"elem_num_map", 1, {NE}},     {"coordx", 1, {NN}},
+      {"coordy", 1, {NN}},            {"coordz", 1, {NN}},           {"coord", 2, {ANY}},
+      {"time_whole", 1, {NT}},        {"elem_var_tab", 2, {NBLK, NEV}},
+      {"name_nod_var", 2, {ANY}},     {"name_elem_var", 2, {ANY}},   {"vals_nod_var", 3, {ANY}},
+  };
+  int nvars = 0;
+  if (nc_inq_nvars(ncid, &nvars) != NC_NOERR) return 0; /* ex_open will say */
+  for (int v = 0; v < nvars; v++) {
+    char name[NC_MAX_NAME + 1] = "";
+    int rank = 0;
+    if (nc_inq_varname(ncid, v, name) != NC_NOERR || nc_inq_varndims(ncid, v, &rank) != NC_NOERR)
+      continue;
+    int wrank = -1;
+    const int *wd = NULL;
+    for (size_t i = 0; i < sizeof want / sizeof want[0] && wrank < 0; i++)
+      if (strcmp(name, want[i].name) == 0) wrank = want[i].rank, wd = want[i].d;
+    if (wrank < 0 && (numbered(name, "connect", NULL) || numbered(name, "vals_nod_var", NULL) ||
+                      numbered(name, "vals_elem_var", "eb")))
+      wrank = 2;
+    if (wrank < 0) continue; /* not read by the replay */
+    if (rank != wrank)
+      return snprintf(msg, len,
+                      "%s: variable %s has %d dimensions, the Exodus format gives it %d: "
+                      "malformed file",
+                      path, name, rank, wrank),
+             -1;
+    int dims[3];
+    if (nc_inq_vardimid(ncid, v, dims) != NC_NOERR) continue;
+    for (int k = 0; wd && k < rank && k < 2; k++) {
+      size_t n = 0;
+      if (wd[k] == ANY || nc_inq_dimlen(ncid, dims[k], &n) != NC_NOERR || n == val[wd[k]])
+        continue;
+      return snprintf(msg, len,
+                      "%s: variable %s has %zu values along its dimension %d, but %s is %zu: "
+                      "malformed file",
+                      path, name, n, k + 1, dname[wd[k]], val[wd[k]]),
+             -1;
+    }
+    /* ex_get_block reads the element type into 33 bytes (MAX_STR_LENGTH + 1). */
+    size_t tl;
+    if (numbered(name, "connect", NULL) &&
+        nc_inq_attlen(ncid, v, "elem_type", &tl) == NC_NOERR && tl > 33)
+      return snprintf(msg, len,
+                      "%s: the element type of %s is %zu characters long, the Exodus format "
+                      "allows 32: malformed file",
+                      path, name, tl),
+             -1;
+  }
+  return 0;
+}
+
+int exo_nc_check_layout(const char *path, char *msg, size_t len) {
+  int ncid;
+  if (nc_open(path, NC_NOWRITE, &ncid) != NC_NOERR) return 0; /* not netCDF: ex_open says so */
+  int rc = layout(ncid, path, msg, len);
+  nc_close(ncid);
   return rc;
 }

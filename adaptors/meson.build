@@ -6,9 +6,15 @@ mock_adaptor_dep = declare_dependency(link_with : mock_adaptor_lib,
   include_directories : include_directories('.'), dependencies : [insitu_dep])
 
 # Exodus II replay (exodus_replay.c + exo_*.c): Debian's libexodusii-dev ships
-# libexoIIv2c without a pkg-config file.
+# libexoIIv2c without a pkg-config file.  exo_ncheck.c calls netCDF itself
+# (the layout checks), so netCDF is linked directly too.
 exodus_dep = cc.find_library('exoIIv2c', has_headers : ['exodusII.h'],
   required : get_option('exodus'))
+if exodus_dep.found()
+  exodus_dep = declare_dependency(dependencies : [exodus_dep,
+    dependency('netcdf', required : false).found() ? dependency('netcdf')
+                                                   : cc.find_library('netcdf')])
+endif
 if exodus_dep.found()
   exodus_replay_exe = executable('exodus_replay',
     files('exodus_replay.c', 'exo_model.c', 'exo_ncheck.c'),
