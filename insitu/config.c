@@ -16,7 +16,11 @@
  *
  * Only one document per file; anchors and aliases are rejected (a config that
  * needs them is better written out), and nesting is limited to CFG_MAX_DEPTH
- * so that the recursive walks below stay shallow whatever the input.
+ * so that the recursive walks below stay shallow whatever the input.  The
+ * size of the tree is bounded too: at most CFG_MAX_KEYS keys in one map (the
+ * duplicate-key check is quadratic: 40000 keys took 4.7 s) and CFG_MAX_NODES
+ * nodes in all (a list of 4 million numbers, 8 MB of text, made 457 MB of
+ * nodes).
  */
 #include "internal.h"
 
@@ -30,6 +34,8 @@
 #include <yaml.h>
 
 #define CFG_MAX_DEPTH 64
+#define CFG_MAX_KEYS 4096
+#define CFG_MAX_NODES (1 << 16)
 #define CFG_MAX_FILE (64L << 20)
 
 /* ---------------------------------------------------------------- errors */
@@ -170,6 +176,7 @@ typedef struct builder {
   char *key;          /* pending map key, waiting for its value */
   int key_line, key_col;
   int ndocs;
+  long nodes;         /* nodes made so far (CFG_MAX_NODES) */
 } builder;
 
 static ins_status nomem(builder *b) {
@@ -223,6 +230,9 @@ static ins_status take_key(builder *b, ins_cfg_node *map, const yaml_event_t *ev
     return cfg_error_at(b->e, b->cfg, map, line, col,
                         "a map key must be a plain word, not a %s",
                         ev->type == YAML_MAPPING_START_EVENT ? "map" : "sequence");
+  if (map->n >= CFG_MAX_KEYS)
+    return cfg_error_at(b->e, b->cfg, map, line, col,
+                        "a map has more than %d keys: too large for a config", CFG_MAX_KEYS);
   const char *k = (const char *)ev->data.scalar.value;
   size_t klen = ev->data.scalar.length;
   for (int i = 0; i < map->n; i++) {
@@ -270,6 +280,11 @@ static ins_status take_node(builder *b, const yaml_event_t *ev) {
   if (kind != INS_CFG_SCALAR && b->depth == CFG_MAX_DEPTH)
     return INS_ERR(b->e, INS_ERR_CONFIG, "%s:%d:%d: the config is nested more than %d levels deep",
                    cfg_file(b->cfg), line, col, CFG_MAX_DEPTH);
+  if (++b->nodes > CFG_MAX_NODES)
+    return INS_ERR(b->e, INS_ERR_CONFIG,
+                   "%s:%d:%d: the config has more than %d values, lists and maps: too large for "
+                   "a config",
+                   cfg_file(b->cfg), line, col, CFG_MAX_NODES);
 
   ins_cfg_node *n = node_new(kind, parent);
   if (!n) return nomem(b);

@@ -206,6 +206,42 @@ static void test_structure_errors(void **state) {
   expect_parse_error(deep, "run.yaml:1:67: the config is nested more than 64 levels deep");
 }
 
+/* The tree's size is bounded: 4096 keys in one map (the 4097th is refused
+ * where it stands), 2^16 nodes in all (counted: the root map, the list, its
+ * items). */
+static void test_size_limits(void **state) {
+  (void)state;
+  char *text = malloc(4097 * 16 + 32), *p = text;
+  assert_non_null(text);
+  p += sprintf(p, "extracts:\n");
+  for (int i = 0; i < 4096; i++) p += sprintf(p, "  k%d: 1\n", i);
+  ins_err e = {0};
+  ins_cfg cfg;
+  assert_int_equal(ins_cfg_parse_text(&e, text, "run.yaml", &cfg), INS_OK);
+  assert_int_equal(ins_cfg_get(cfg.root, "extracts")->n, 4096);
+  ins_cfg_free(&cfg);
+  sprintf(p, "  k4096: 1\n");
+  expect_parse_error(text,
+                     "run.yaml:4098:3: extracts: a map has more than 4096 keys: too large for a "
+                     "config");
+  free(text);
+
+  int items = (1 << 16) - 2; /* + the list + the root = 2^16 nodes */
+  text = malloc((size_t)items * 2 + 16);
+  assert_non_null(text);
+  p = text + sprintf(text, "a: [");
+  for (int i = 0; i < items; i++) p += sprintf(p, "1,");
+  sprintf(p - 1, "]\n");
+  assert_int_equal(ins_cfg_parse_text(&e, text, "run.yaml", &cfg), INS_OK);
+  assert_int_equal(ins_cfg_get(cfg.root, "a")->n, items);
+  ins_cfg_free(&cfg);
+  sprintf(p - 1, ",1]\n");
+  expect_parse_error(text,
+                     "run.yaml:1:131073: the config has more than 65536 values, lists and maps: "
+                     "too large for a config");
+  free(text);
+}
+
 static void test_empty(void **state) {
   (void)state;
   const char *texts[] = {"", "# only a comment\n", "---\n", "\n\n"};
@@ -613,7 +649,7 @@ int main(void) {
       cmocka_unit_test(test_enum),           cmocka_unit_test(test_doubles),
       cmocka_unit_test(test_strings_scalar), cmocka_unit_test(test_unknown_keys),
       cmocka_unit_test(test_walked_entries), cmocka_unit_test(test_cfg_error),
-      cmocka_unit_test(test_alloc_failures),
+      cmocka_unit_test(test_alloc_failures), cmocka_unit_test(test_size_limits),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
