@@ -29,6 +29,9 @@
 #include <strings.h>
 #include <sys/stat.h>
 
+/* Most nodal (and most element) variables grouped into fields. */
+#define EXO_MAX_VARS 10000
+
 static int fail(exo_model *m, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
 static int fail(exo_model *m, const char *fmt, ...) {
   va_list ap;
@@ -640,6 +643,16 @@ int exo_model_open(exo_model *m, const char *path, int rank, int size, const cha
             "reading element variables");
     if (too_many(m, m->n_nod_vars, 1, "nodal variables") ||
         too_many(m, m->n_elem_vars, 1, "element variables"))
+      return -1;
+    /* Grouping the variables into fields compares names pairwise (4000
+     * variables: 0.8 s; 40000 would take about a minute). */
+    if (m->n_nod_vars > EXO_MAX_VARS || m->n_elem_vars > EXO_MAX_VARS)
+      return fail(m, "%s: %d nodal and %d element variables: the replay groups at most %d of each",
+                  path, m->n_nod_vars, m->n_elem_vars, EXO_MAX_VARS);
+    /* The truth table is read (or, when the file has none, made by the
+     * library by looking up every block's every variable) in full. */
+    if (too_many(m, (int64_t)m->n_blocks * m->n_elem_vars, 1,
+                 "truth-table entries (element blocks x element variables)"))
       return -1;
   }
   if (read_names(m, EX_NODAL, m->n_nod_vars, len, &m->nod_names) < 0 ||

@@ -23,6 +23,10 @@ its header while changing a variable's shape is unlikely).
   layout_nodvar_3d.e,        connect1 of 3 dimensions (read with 2-entry
   layout_conn3.e             start/count arrays): no crash seen, refused as
                              well (same class)
+  counts_truth_table.e       64 element blocks (63 empty) and 64 element variables
+                             without a truth table in a 4 kB file: the table
+                             (64 x 64) is more than the file could hold,
+                             refused before it is made
 
     /usr/bin/python3 tests/fuzz/make_exodus_layout.py tests/fuzz/regress_exodus
 """
@@ -79,6 +83,29 @@ def one_hex(path, coord_dim="num_nodes", ids_dim="num_el_blk", status_dim="num_e
     f.close()
 
 
+def truth_table(path, nblk=64, nev=64):
+    """One HEX8 block and nblk - 1 empty (NULL) ones, nev element variables,
+    no elem_var_tab."""
+    xyz, conn = M.hex_box(1)
+    f = netcdf_file(path, "w", version=1)
+    M.common(f, "truth", 3, len(xyz), 1, nblk)
+    M.coords(f, xyz)
+    f.createVariable("eb_status", "i", ("num_el_blk",))[:] = [1] + [0] * (nblk - 1)
+    pr = f.createVariable("eb_prop1", "i", ("num_el_blk",))
+    pr.name = "ID"
+    pr[:] = np.arange(1, nblk + 1)
+    f.createDimension("num_el_in_blk1", 1)
+    f.createDimension("num_nod_per_el1", 8)
+    v = f.createVariable("connect1", "i", ("num_el_in_blk1", "num_nod_per_el1"))
+    v.elem_type = "HEX8"
+    v[:] = conn
+    f.createDimension("num_elem_var", nev)
+    f.createVariable("name_elem_var", "c", ("num_elem_var", "len_name"))[:] = M.chars(
+        ["e%d" % i for i in range(nev)])
+    f.variables["time_whole"][0] = 0.0
+    f.close()
+
+
 CASES = {
     "long_type": dict(elem_type="HEX8" + "X" * 400),
     "att_version": dict(att=("version", np.full(300, 5.22, dtype=np.float32))),
@@ -102,3 +129,6 @@ if __name__ == "__main__":
         p = os.path.join(out, "layout_" + name + ".e")
         one_hex(p, **kw)
         print(p, os.path.getsize(p))
+    p = os.path.join(out, "counts_truth_table.e")
+    truth_table(p)
+    print(p, os.path.getsize(p))
