@@ -294,10 +294,10 @@ int main(int argc, char **argv) {
     hc.keep_geo = true;
     for (int r = 0; r < g_repeat + 1; r++) {
       ins_hexcache_reset(&hc);
-      ins_hexgeom_add(&kgeo, hc.pend, hc.npend);
-      ins_hexgeom_link(&kgeo, (const int64_t(*)[2])hc.trans, hc.ntrans);
-      hc.npend = hc.ntrans = 0;
+      ins_hexgeom_take(&kgeo, &hc);
+      ins_hexgeom_link(&kgeo, &hc);
       hc.geo = &kgeo;
+      hc.geo_fixed = !getenv("BENCH_MOVING"); /* else: nodes and links kept, geometry computed */
       t0 = ins_now();
       c0 = cpu_now();
       klen = 0;
@@ -378,7 +378,9 @@ int main(int argc, char **argv) {
       return 0;
     }
     if (stream_only == 3) { /* BENCH_STREAM_ONLY=3: the 1-thread extract alone (profiling) */
-      printf("streamlines extract %.6f s, without the file %.6f s (kernel %.6f s)\n", t_sl, t_nf, t_kern);
+      printf("streamlines extract %.6f s, without the file %.6f s (kernel %.6f s); first step "
+             "without the file %.6f s (kernel %.6f s)\n",
+             t_sl, t_nf, t_kern, t_nf1, t_kern1);
       ins_context_destroy(&ctx);
       MPI_Finalize();
       return 0;

@@ -21,6 +21,7 @@
 
 #include <float.h>
 #include <math.h>
+#include <sched.h>
 
 const signed char ins_hex8_node_xi[8][3] = {{-1, -1, -1}, {1, -1, -1}, {1, 1, -1}, {-1, 1, -1},
                                             {-1, -1, 1},  {1, -1, 1},  {1, 1, 1},  {-1, 1, 1}};
@@ -358,11 +359,15 @@ ins_status ins_loc_build(ins_err *e, const ins_mesh *m, ins_locator *L) {
   int64_t builds = L->n_builds, refreshes = L->n_refreshes;
   ins_err *lazy_err = L->err;
   ins_status lazy_status = L->status;
+  bool stale = atomic_load(&L->stale);
+  int busy = atomic_load(&L->busy);
   ins_loc_free(L);
   L->n_builds = builds + 1;
   L->n_refreshes = refreshes;
   L->err = lazy_err;
   L->status = lazy_status;
+  atomic_store(&L->stale, stale);
+  atomic_store(&L->busy, busy);
   const int64_t n = m->n_hex;
   L->n_elem = n;
   L->n_nodes = m->n_nodes;
@@ -555,14 +560,18 @@ static inline bool inside(const double xi[3]) {
 }
 
 void ins_loc_invalidate(ins_locator *L, ins_err *e) {
-  L->stale = true;
   L->err = e;
+  atomic_store(&L->stale, true);
 }
 
-bool ins_loc_find(ins_locator *L, const ins_mesh *m, const uint8_t *act, const double p[3],
-                  int64_t *h, double xi[3]) {
-  if (L->stale) {
-    L->stale = false;
+/* The pending moved-node check of an invalidated index, once, by the first
+ * thread that needs it (the others wait).  False when it failed (this
+ * search finds nothing; later ones use what the failure left). */
+static bool loc_check(ins_locator *L, const ins_mesh *m) {
+  if (!atomic_load_explicit(&L->stale, memory_order_acquire)) return true;
+  for (int idle = 0; !atomic_compare_exchange_weak(&L->busy, &idle, 1); idle = 0) sched_yield();
+  bool ok = true;
+  if (atomic_load_explicit(&L->stale, memory_order_relaxed)) {
     L->n_refreshes++;
     bool moved, rebuilt;
     ins_err scratch = {0};
@@ -570,9 +579,17 @@ bool ins_loc_find(ins_locator *L, const ins_mesh *m, const uint8_t *act, const d
     ins_status st = ins_loc_refresh(e, m, L, &moved, &rebuilt);
     if (st != INS_OK) {
       if (L->status == INS_OK) L->status = st;
-      return false;
+      ok = false;
     }
+    atomic_store_explicit(&L->stale, false, memory_order_release);
   }
+  atomic_store_explicit(&L->busy, 0, memory_order_release);
+  return ok;
+}
+
+bool ins_loc_find(ins_locator *L, const ins_mesh *m, const uint8_t *act, const double p[3],
+                  int64_t *h, double xi[3]) {
+  if (!loc_check(L, m)) return false;
   if (L->n_elem == 0 || !L->cell_start) return false;
   for (int d = 0; d < 3; d++)
     if (!(p[d] >= L->lo[d] && p[d] <= L->hi[d])) return false;
@@ -619,23 +636,10 @@ int ins_loc_find_all(ins_locator *L, const ins_mesh *m, const double p[3], int64
 ins_status ins_hexcache_init(ins_err *e, ins_hexcache *c, int n) {
   int k = 1;
   while (k < n) k <<= 1;
+  memset(c, 0, sizeof *c);
   c->e = ins_malloc((size_t)k * sizeof *c->e);
-  if (!c->e) {
-    c->n = 0;
-    return INS_ERR(e, INS_ERR_NOMEM, "out of memory for the particle kernel's element cache");
-  }
+  if (!c->e) return INS_ERR(e, INS_ERR_NOMEM, "out of memory for the particle kernel's element cache");
   c->n = k;
-  c->hits = c->misses = 0;
-  c->pf_u = NULL;
-  c->pf_nbr = NULL;
-  c->pf_act = NULL;
-  c->geo = NULL;
-  c->keep_geo = false;
-  c->pend = NULL;
-  c->npend = c->pend_cap = 0;
-  c->geo_hits = 0;
-  c->trans = NULL;
-  c->ntrans = c->trans_cap = 0;
   ins_hexcache_reset(c);
   return INS_OK;
 }
@@ -653,172 +657,207 @@ void ins_hexcache_free(ins_hexcache *c) {
   memset(c, 0, sizeof *c);
 }
 
+/* Request the rows of the 8 nodes in the components comp[0..n-1] (an array
+ * shared by several components once). */
+static inline void prefetch_rows(const ins_view *comp, int n, const int64_t nodes[8]) {
+  for (int q = 0; q < n; q++)
+    if (comp[q].data && (q == 0 || comp[q].data != comp[q - 1].data))
+      for (int j = 0; j < 8; j++)
+        __builtin_prefetch((const char *)comp[q].data + nodes[j] * comp[q].stride);
+}
+
+/* The table's entry for h: the one the walk entered after the last hex
+ * (without a lookup) or a lookup. */
+static inline const ins_hexgeom_entry *kept_entry(const ins_hexcache *c, int64_t h) {
+  const ins_hexgeom *g = c->geo;
+  if (c->last_g && c->last_g->next >= 0 && g->e[c->last_g->next].h == h) return &g->e[c->last_g->next];
+  return ins_hexgeom_find(g, h);
+}
+
+/* Note the transition from the last hex filled to h when the table does
+ * not know where the walk went after it. */
+static void note_transition(ins_hexcache *c, int64_t h) {
+  if (!c->keep_geo || c->last_h < 0 || c->last_h == h || (c->last_g && c->last_g->next >= 0)) return;
+  if (c->ntrans == c->trans_cap && c->ntrans < INS_HEXGEOM_MAX_SLOTS) {
+    int64_t cap = c->trans_cap ? 2 * c->trans_cap : 256;
+    int64_t(*tn)[2] = ins_realloc(c->trans, (size_t)cap * sizeof *tn);
+    if (tn) {
+      c->trans = tn;
+      c->trans_cap = cap;
+    }
+  }
+  if (c->ntrans < c->trans_cap) {
+    c->trans[c->ntrans][0] = c->last_h;
+    c->trans[c->ntrans++][1] = h;
+  }
+}
+
+/* List a hex whose geometry was computed for the table (no room: simply
+ * not kept). */
+static void note_pending(ins_hexcache *c, const ins_hexcache_entry *en) {
+  if (!c->keep_geo || c->npend >= INS_HEXGEOM_MAX_SLOTS / 2) return;
+  if (c->npend == c->pend_cap) {
+    int64_t cap = c->pend_cap ? 2 * c->pend_cap : 256;
+    ins_hexgeom_entry *pn = ins_realloc(c->pend, (size_t)cap * sizeof *pn);
+    if (!pn) return;
+    c->pend = pn;
+    c->pend_cap = cap;
+  }
+  ins_hexgeom_entry *pe = &c->pend[c->npend++];
+  pe->h = en->h;
+  memcpy(pe->nodes, en->nodes, sizeof pe->nodes);
+  memcpy(pe->c, en->c, sizeof pe->c);
+  memcpy(pe->ai, en->ai, sizeof pe->ai);
+  pe->kind = en->kind;
+  pe->next = -1;
+}
+
 ins_hexcache_entry *ins_hexcache_fill(ins_hexcache *c, const ins_mesh *m, int64_t h) {
   ins_hexcache_entry *en = &c->e[(uint64_t)h & (uint64_t)(c->n - 1)];
   int64_t k;
   int b = ins_loc_hex_block(m, h, &k);
   if (b < 0) return NULL;
   const ins_field *u = c->pf_u;
-  const bool u_pf = u && u->assoc == INS_NODAL && u->comp[0].data;
-  const ins_hexgeom_entry *g = ins_hexgeom_find(c->geo, h);
-  if (c->keep_geo && c->last_h >= 0 && c->last_h != h && (!c->last_g || c->last_g->next < 0)) {
-    if (c->ntrans == c->trans_cap && c->ntrans < INS_HEXGEOM_MAX_SLOTS) {
-      int64_t cap = c->trans_cap ? 2 * c->trans_cap : 256;
-      int64_t(*tn)[2] = ins_realloc(c->trans, (size_t)cap * sizeof *tn);
-      if (tn) {
-        c->trans = tn;
-        c->trans_cap = cap;
-      }
-    }
-    if (c->ntrans < c->trans_cap) {
-      c->trans[c->ntrans][0] = c->last_h;
-      c->trans[c->ntrans++][1] = h;
-    }
-  }
+  const int nu = u && u->assoc == INS_NODAL ? (u->ncomp < 3 ? u->ncomp : 3) : 0;
+  const ins_view xv[3] = {m->x, m->y, m->z};
+  const ins_hexgeom_entry *g = kept_entry(c, h);
+  note_transition(c, h);
   c->last_h = h;
   c->last_g = g;
-  if (g) { /* known geometry: only the velocity rows are new this step */
-    if (g->next >= 0) { /* and the kept geometry of the hex entered next last time */
-      const char *ne = (const char *)&c->geo->e[ins_hexgeom_slot(c->geo, g->next)];
+  c->misses++;
+  if (c->pf_act) __builtin_prefetch(c->pf_act + h);
+  if (g) {
+    /* Known hex: its nodes need no connectivity read, and the rows of the
+     * hex the walk entered after it last time arrive while the particle
+     * crosses this one (with that hex's entry). */
+    c->geo_hits++;
+    if (g->next >= 0) {
+      const char *ne = (const char *)&c->geo->e[g->next];
       for (size_t o = 0; o < sizeof *g; o += 64) __builtin_prefetch(ne + o);
     }
-    if (u_pf)
-      for (int j = 0; j < 8; j++)
-        for (int q = 0; q < u->ncomp && q < 3; q++)
-          if (q == 0 || u->comp[q].data != u->comp[q - 1].data) {
-            __builtin_prefetch((const char *)u->comp[q].data + g->nodes[j] * u->comp[q].stride);
-            /* the hex the walk entered after this one last time: its rows
-             * arrive while the particle crosses this one */
-            if (g->next >= 0)
-              __builtin_prefetch((const char *)u->comp[q].data +
-                                 g->next_nodes[j] * u->comp[q].stride);
-          }
-    if (c->pf_act) __builtin_prefetch(c->pf_act + h);
+    if (nu) prefetch_rows(u->comp, nu, g->nodes);
+    if (nu && g->next >= 0) prefetch_rows(u->comp, nu, g->next_nodes);
     if (c->pf_nbr) __builtin_prefetch(c->pf_nbr + 6 * h); /* the face the walk leaves by */
     memcpy(en->nodes, g->nodes, sizeof en->nodes);
-    memcpy(en->c, g->c, sizeof en->c);
-    memcpy(en->ai, g->ai, sizeof en->ai);
-    en->kind = g->kind;
     en->h = h;
     en->vel = 0;
-    c->misses++;
-    c->geo_hits++;
-    return en;
-  }
-  const ins_block *bk = &m->blocks[b];
-  for (int j = 0; j < 8; j++) en->nodes[j] = ins_block_node(bk, k, j);
-  /* The rows of the velocity the kernel will read next are fetched together
-   * with the coordinates (one memory round trip instead of two), and the
-   * connectivity of the neighbours the walk may enter next is on its way. */
-  /* All of the element's node rows are requested before the first is read. */
-  const ins_view *xv[3] = {&m->x, &m->y, &m->z};
-  for (int j = 0; j < 8; j++)
-    for (int q = 0; q < 3; q++)
-      if (q == 0 || xv[q]->data != xv[q - 1]->data)
-        __builtin_prefetch((const char *)xv[q]->data + en->nodes[j] * xv[q]->stride);
-  if (c->pf_act) __builtin_prefetch(c->pf_act + h);
-  if (u_pf)
-    for (int j = 0; j < 8; j++)
-      for (int q = 0; q < u->ncomp && q < 3; q++)
-        if (q == 0 || u->comp[q].data != u->comp[q - 1].data)
-          __builtin_prefetch((const char *)u->comp[q].data + en->nodes[j] * u->comp[q].stride);
-  if (c->pf_nbr)
-    for (int f = 0; f < 6; f++) {
-      int32_t s = c->pf_nbr[6 * h + f];
-      int64_t kn;
-      int bn = s >= 0 ? ins_loc_hex_block(m, s / 6, &kn) : -1;
-      if (bn >= 0 && m->blocks[bn].conn.data)
-        __builtin_prefetch((const char *)m->blocks[bn].conn.data +
-                           kn * m->blocks[bn].npe * m->blocks[bn].conn.stride);
+    if (c->geo_fixed) { /* a static mesh: the geometry too */
+      memcpy(en->c, g->c, sizeof en->c);
+      memcpy(en->ai, g->ai, sizeof en->ai);
+      en->kind = g->kind;
+      return en;
     }
+    /* The mesh may have moved: the geometry from the current coordinates. */
+    prefetch_rows(xv, 3, en->nodes);
+    if (g->next >= 0) prefetch_rows(xv, 3, g->next_nodes);
+  } else {
+    const ins_block *bk = &m->blocks[b];
+    for (int j = 0; j < 8; j++) en->nodes[j] = ins_block_node(bk, k, j);
+    /* All of the element's node rows and the rows of the velocity the
+     * kernel will read next are requested before the first is read (one
+     * memory round trip instead of two), and the connectivity of the
+     * neighbours the walk may enter next is on its way. */
+    prefetch_rows(xv, 3, en->nodes);
+    if (nu) prefetch_rows(u->comp, nu, en->nodes);
+    if (c->pf_nbr)
+      for (int f = 0; f < 6; f++) {
+        int32_t s = c->pf_nbr[6 * h + f];
+        int64_t kn;
+        int bn = s >= 0 ? ins_loc_hex_block(m, s / 6, &kn) : -1;
+        if (bn >= 0 && m->blocks[bn].conn.data)
+          __builtin_prefetch((const char *)m->blocks[bn].conn.data +
+                             kn * m->blocks[bn].npe * m->blocks[bn].conn.stride);
+      }
+  }
   double X[8][3];
   for (int j = 0; j < 8; j++) ins_node_xyz(m, en->nodes[j], X[j]);
-  c->misses++;
   ins_hex8_coef(X, en->c);
   en->kind = ins_hex8_prep((const double(*)[8])en->c, en->ai);
   en->h = h;
   en->vel = 0;
-  /* listed for the table kept across steps (no room: simply not kept) */
-  if (c->keep_geo && c->npend < INS_HEXGEOM_MAX_SLOTS / 2) {
-    if (c->npend == c->pend_cap) {
-      int64_t cap = c->pend_cap ? 2 * c->pend_cap : 256;
-      ins_hexgeom_entry *pn = ins_realloc(c->pend, (size_t)cap * sizeof *pn);
-      if (pn) {
-        c->pend = pn;
-        c->pend_cap = cap;
-      }
-    }
-    if (c->npend < c->pend_cap) {
-      ins_hexgeom_entry *pe = &c->pend[c->npend++];
-      pe->h = h;
-      memcpy(pe->nodes, en->nodes, sizeof pe->nodes);
-      memcpy(pe->c, en->c, sizeof pe->c);
-      memcpy(pe->ai, en->ai, sizeof pe->ai);
-      pe->kind = en->kind;
-      pe->pad_ = 0;
-      pe->next = -1;
-    }
-  }
+  if (!g) note_pending(c, en);
   return en;
 }
 
-static void hexgeom_put(ins_hexgeom *g, const ins_hexgeom_entry *a) {
-  uint64_t mask = (uint64_t)g->n - 1, i = ins_hexgeom_slot(g, a->h);
-  for (;; i = (i + 1) & mask) {
-    if (g->e[i].h == a->h) return;
-    if (g->e[i].h < 0) {
-      g->e[i] = *a;
-      g->used++;
-      return;
-    }
+/* Rebuild the index over e[0..used-1] with n slots. */
+static bool hexgeom_index(ins_hexgeom *g, int64_t n) {
+  int32_t *sl = ins_malloc((size_t)n * sizeof *sl);
+  if (!sl) return false;
+  ins_free(g->slot);
+  g->slot = sl;
+  g->n = n;
+  for (int64_t i = 0; i < n; i++) g->slot[i] = -1;
+  uint64_t mask = (uint64_t)n - 1;
+  for (int64_t k = 0; k < g->used; k++) {
+    uint64_t i = ins_hexgeom_slot(g, g->e[k].h);
+    while (g->slot[i] >= 0) i = (i + 1) & mask;
+    g->slot[i] = (int32_t)k;
+  }
+  return true;
+}
+
+/* Add the unknown entries of a[0..n-1] (a may be g->e + g->used: entries
+ * adopted in place) while there is room. */
+static void hexgeom_put(ins_hexgeom *g, const ins_hexgeom_entry *a, int64_t n) {
+  uint64_t mask = (uint64_t)g->n - 1;
+  for (int64_t k = 0; k < n && 2 * (g->used + 1) <= g->n; k++) {
+    uint64_t i = ins_hexgeom_slot(g, a[k].h);
+    for (; g->slot[i] >= 0; i = (i + 1) & mask)
+      if (g->e[g->slot[i]].h == a[k].h) break;
+    if (g->slot[i] >= 0) continue; /* known */
+    if (&g->e[g->used] != &a[k]) g->e[g->used] = a[k];
+    g->slot[i] = (int32_t)g->used++;
   }
 }
 
-void ins_hexgeom_add(ins_hexgeom *g, const ins_hexgeom_entry *add, int64_t n) {
-  for (int64_t k = 0; k < n; k++) {
-    if (2 * (g->used + 1) > g->n) { /* grow (rehash) while allowed */
-      int64_t ns = g->n ? 2 * g->n : 1024;
-      if (ns > INS_HEXGEOM_MAX_SLOTS) return; /* full: the rest is not kept */
-      ins_hexgeom_entry *ne = ins_malloc((size_t)ns * sizeof *ne);
-      if (!ne) return;
-      for (int64_t i = 0; i < ns; i++) ne[i].h = -1;
-      ins_hexgeom old = *g;
-      g->e = ne;
-      g->n = ns;
-      g->used = 0;
-      for (int64_t i = 0; i < old.n; i++)
-        if (old.e[i].h >= 0) hexgeom_put(g, &old.e[i]);
-      ins_free(old.e);
-    }
-    hexgeom_put(g, &add[k]);
+void ins_hexgeom_take(ins_hexgeom *g, ins_hexcache *c) {
+  int64_t n = c->keep_geo ? c->npend : 0;
+  c->npend = 0;
+  /* index slots for all of them (at most INS_HEXGEOM_MAX_SLOTS) */
+  int64_t want = g->n ? g->n : 1024;
+  while (want < INS_HEXGEOM_MAX_SLOTS && want < 2 * (g->used + n)) want *= 2;
+  if (n == 0 || 2 * (g->used + 1) > want || (want != g->n && !hexgeom_index(g, want))) return;
+  if (g->used == 0) {
+    /* adopt the list as the storage (its pages are in memory already; the
+     * table's former storage becomes the next list) */
+    ins_hexgeom_entry *e = g->e;
+    int64_t cap = g->cap;
+    g->e = c->pend;
+    g->cap = c->pend_cap;
+    c->pend = e;
+    c->pend_cap = cap;
+    hexgeom_put(g, g->e, n);
+    return;
   }
+  int64_t room = want / 2 - g->used;
+  ins_err scratch;
+  if (ins_reserve(&scratch, (void **)&g->e, &g->cap, g->used + (n < room ? n : room),
+                  sizeof *g->e) == INS_OK)
+    hexgeom_put(g, c->pend, n);
 }
 
-static ins_hexgeom_entry *hexgeom_at(ins_hexgeom *g, int64_t h) {
-  return (ins_hexgeom_entry *)ins_hexgeom_find(g, h);
-}
-
-void ins_hexgeom_link(ins_hexgeom *g, const int64_t (*t)[2], int64_t n) {
-  for (int64_t k = 0; k < n; k++) {
-    ins_hexgeom_entry *a = hexgeom_at(g, t[k][0]);
-    const ins_hexgeom_entry *b = a && a->next < 0 ? hexgeom_at(g, t[k][1]) : NULL;
+void ins_hexgeom_link(ins_hexgeom *g, ins_hexcache *c) {
+  for (int64_t k = 0; c->keep_geo && k < c->ntrans; k++) {
+    ins_hexgeom_entry *a = (ins_hexgeom_entry *)ins_hexgeom_find(g, c->trans[k][0]);
+    const ins_hexgeom_entry *b = a && a->next < 0 ? ins_hexgeom_find(g, c->trans[k][1]) : NULL;
     if (!b) continue;
-    a->next = b->h;
+    a->next = (int32_t)(b - g->e);
     memcpy(a->next_nodes, b->nodes, sizeof a->next_nodes);
   }
+  c->ntrans = 0;
 }
 
 void ins_hexgeom_clear(ins_hexgeom *g) {
   if (g->used == 0) return;
-  for (int64_t i = 0; i < g->n; i++) g->e[i].h = -1;
+  for (int64_t i = 0; i < g->n; i++) g->slot[i] = -1;
   g->used = 0;
   g->clears++;
 }
 
 void ins_hexgeom_free(ins_hexgeom *g) {
   ins_free(g->e);
-  g->e = NULL;
-  g->n = g->used = 0;
+  ins_free(g->slot);
+  memset(g, 0, sizeof *g);
 }
 
 #define WALK_MAX 256

@@ -13,6 +13,8 @@
 
 #include "internal.h"
 
+#include <stdatomic.h>
+
 /* Tolerance of the inverse map on the natural coordinates (Newton step). */
 #define INS_LOC_TOL 1e-10
 /* A point is inside an element when every |xi| <= 1 + INS_LOC_INSIDE. */
@@ -107,8 +109,12 @@ typedef struct ins_locator {
    * check; the next global search (ins_loc_find, also a walk's fallback)
    * compares the coordinates with the snapshot first, rebuilding if needed.
    * A failure there (out of memory) makes that search find nothing and is
-   * kept in status (with the message in *err) for the caller. */
-  bool stale;
+   * kept in status (with the message in *err) for the caller.  Walks on
+   * several threads may fall back to the global search: the check runs in
+   * the first thread that needs it while the others wait for it (busy), and
+   * a rebuild keeps this state. */
+  _Atomic bool stale;
+  _Atomic int busy;
   ins_err *err;
   ins_status status;
   int64_t n_refreshes;   /* lazy checks actually run */
@@ -140,31 +146,37 @@ bool ins_loc_find(ins_locator *L, const ins_mesh *m, const uint8_t *act, const d
 int ins_loc_find_all(ins_locator *L, const ins_mesh *m, const double p[3], int64_t *hs,
                      double *xis, int max);
 
-/* The geometry of visited hexes kept across steps on a static mesh: nodes,
- * inverse-map coefficients and kind (ins_hex8_prep), which do not change
- * while the coordinates and connectivity do not.  An open-addressing hash
- * table keyed by hex, filled after each step from the hex caches' pending
- * lists (so it is read-only while threads walk), bounded in size.  Its owner
- * clears it whenever the mesh may have moved, was committed again or its
- * activity changed. */
+/* What the walks learnt about the hexes they visited, kept across steps: each
+ * hex's nodes and the hex a walk entered next after it (connectivity only,
+ * valid until the next commit), and its inverse-map coefficients and kind
+ * (ins_hex8_prep), which hold only while the coordinates do not change.  On
+ * a mesh declared static a miss takes all of it; on a mesh that may move it
+ * takes the nodes and the link (the coordinate and velocity rows of the hex
+ * entered next are requested on arrival) and computes the geometry from the
+ * current coordinates.  The entries are kept densely in the order they were
+ * added, with an open-addressing index over them; the table is filled after
+ * each step from the hex caches' pending lists (so it is read-only while
+ * threads walk), bounded in size.  Its owner clears it whenever the mesh was
+ * committed again or its activity changed. */
 typedef struct ins_hexgeom_entry {
-  int64_t h;             /* -1: empty slot */
+  int64_t h;
   int64_t nodes[8];
   double c[3][8];
   double ai[3][3];
-  int32_t kind, pad_;
-  /* The hex a walk entered next after this one (an earlier step; -1 none)
-   * and its nodes: its velocity rows are requested on arrival here. */
-  int64_t next;
+  int32_t kind;
+  /* The entry (index into e) of the hex a walk entered next after this one
+   * (an earlier step; -1 none), and its nodes. */
+  int32_t next;
   int64_t next_nodes[8];
 } ins_hexgeom_entry;
 typedef struct ins_hexgeom {
-  ins_hexgeom_entry *e;
-  int64_t n;             /* slots, a power of two (0: empty table) */
-  int64_t used;
+  ins_hexgeom_entry *e;  /* used entries, dense */
+  int64_t used, cap;
+  int32_t *slot;         /* n slots: index into e, -1 empty */
+  int64_t n;             /* a power of two (0: empty table) */
   int64_t clears;        /* times emptied (for tests) */
 } ins_hexgeom;
-/* Most slots a table grows to (entries kept at most half of them). */
+/* Most slots the index grows to; entries are kept in at most half of them. */
 #define INS_HEXGEOM_MAX_SLOTS (1 << 15)
 static inline uint64_t ins_hexgeom_slot(const ins_hexgeom *g, int64_t h) {
   return ((uint64_t)h * 0x9E3779B97F4A7C15ull) >> 20 & ((uint64_t)g->n - 1);
@@ -173,17 +185,15 @@ static inline const ins_hexgeom_entry *ins_hexgeom_find(const ins_hexgeom *g, in
   if (!g || g->used == 0) return NULL;
   uint64_t mask = (uint64_t)g->n - 1, i = ins_hexgeom_slot(g, h);
   for (;; i = (i + 1) & mask) {
-    const ins_hexgeom_entry *en = &g->e[i];
-    if (en->h == h) return en;
-    if (en->h < 0) return NULL;
+    int32_t k = g->slot[i];
+    if (k < 0) return NULL;
+    if (g->e[k].h == h) return &g->e[k];
   }
 }
-/* Add the entries (unknown ones only) while there is room; never fails (a
- * table that cannot grow keeps what it has). */
-void ins_hexgeom_add(ins_hexgeom *g, const ins_hexgeom_entry *add, int64_t n);
-/* Record the walks' transitions t[k] = {from, to} as the `next` of entries
- * that have none yet (both hexes known). */
-void ins_hexgeom_link(ins_hexgeom *g, const int64_t (*t)[2], int64_t n);
+/* Whether the table can take more entries. */
+static inline bool ins_hexgeom_room(const ins_hexgeom *g) {
+  return 2 * (g->used + 1) <= INS_HEXGEOM_MAX_SLOTS;
+}
 void ins_hexgeom_clear(ins_hexgeom *g);
 void ins_hexgeom_free(ins_hexgeom *g);
 
@@ -210,17 +220,19 @@ typedef struct ins_hexcache {
   const ins_field *pf_u;
   const int32_t *pf_nbr;
   const uint8_t *pf_act;  /* hex activity the walk checks */
-  /* Geometry kept across steps (may be NULL): a miss takes the hex's
-   * geometry from it when there, and otherwise lists what it computed in
-   * pend (when keep_geo is set) for the owner to add after the step. */
+  /* What was kept across steps (may be NULL): a miss takes the hex's nodes
+   * and link from it when there, and its geometry too when geo_fixed (the
+   * mesh is static); otherwise it lists what it computed in pend (when
+   * keep_geo is set) for the owner to add after the step (ins_hexgeom_take). */
   const ins_hexgeom *geo;
+  bool geo_fixed;
   bool keep_geo;
   ins_hexgeom_entry *pend;
   int64_t npend, pend_cap;
   int64_t geo_hits;       /* misses served from geo */
-  /* The last hex filled (-1 none) and its kept geometry (NULL: none), and
-   * the transitions from a hex without a known next to the one filled
-   * after it, for ins_hexgeom_link. */
+  /* The last hex filled (-1 none) and its kept entry (NULL: none), and the
+   * transitions from a hex without a known next to the one filled after it,
+   * for ins_hexgeom_link. */
   int64_t last_h;
   const ins_hexgeom_entry *last_g;
   int64_t (*trans)[2];
@@ -239,6 +251,14 @@ static inline ins_hexcache_entry *ins_hexcache_get(ins_hexcache *c, const ins_me
   }
   return ins_hexcache_fill(c, m, h);
 }
+/* After a step: the table takes the hexes cache c listed (unknown ones
+ * only, while there is room; the list of an empty table is adopted as its
+ * storage rather than copied) and empties the list.  Never fails (a table
+ * that cannot grow keeps what it has). */
+void ins_hexgeom_take(ins_hexgeom *g, ins_hexcache *c);
+/* Then, once every cache's hexes are in, the walks' transitions c listed
+ * become the `next` of entries that have none yet (both hexes known). */
+void ins_hexgeom_link(ins_hexgeom *g, ins_hexcache *c);
 
 typedef enum ins_walk_result {
   INS_WALK_FOUND = 0,   /* *h, xi hold the containing hex */

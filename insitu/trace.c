@@ -233,10 +233,12 @@ typedef struct trace {
    * lines: the threads count hits and misses in them at every lookup. */
   struct hc_slot { ins_hexcache c; char pad[128]; } *hcs;
   int nhcs;
-  /* Geometry of the visited hexes, kept across steps while the mesh is
-   * static and its activity unchanged (act_version). */
+  /* What the walks learnt about the visited hexes, kept across steps while
+   * the activity is unchanged (act_version); their geometry only while the
+   * mesh is static. */
   ins_hexgeom geo;
   uint64_t geo_act;
+  bool geo_fixed;           /* the geometry in geo is trusted: the mesh was static since */
   struct helper *hp;        /* the second thread of two-thread streamlines (NULL: none yet) */
   double t0;
   bool have_u0;
@@ -477,6 +479,32 @@ static ins_status add_particle(trace *T, const ins_particle *p) {
   return INS_OK;
 }
 
+/* The element of each seed at its last search (-1: none), allocated once. */
+static ins_status seed_hints(trace *T) {
+  if (T->seed_h) return INS_OK;
+  T->seed_h = ins_malloc((size_t)(T->n_seeds > 0 ? T->n_seeds : 1) * sizeof *T->seed_h);
+  INS_CHECK(&T->ctx->err, T->seed_h, INS_ERR_NOMEM, "out of memory for the seeds");
+  for (int i = 0; i < T->n_seeds; i++) T->seed_h[i] = -1;
+  return INS_OK;
+}
+
+/* Seed i in a local active hex: walked from its hex of the last search
+ * (found there at once unless the mesh moved or the hex failed: no global
+ * search, so the moved-node check of a mesh that may move is not needed),
+ * else the global search.  The same hex and natural coordinates as the
+ * global search found the last time while nothing moved. */
+static bool find_seed(trace *T, const ins_flowfield *f, int i, int64_t *h, double xi[3]) {
+  const ins_mesh *m = f->m;
+  const double *q = T->seeds + 3 * i;
+  int64_t slot, h0 = T->seed_h[i];
+  bool found = h0 >= 0 && h0 < m->n_hex
+                   ? ins_loc_walk(f->loc, m, f->nbr, f->act, q, h0, h, xi, &slot, NULL) ==
+                         INS_WALK_FOUND
+                   : ins_loc_find(f->loc, m, f->act, q, h, xi);
+  T->seed_h[i] = found ? *h : -1;
+  return found;
+}
+
 /* Release the rake at time tr: every rank looks for every seed in its hexes;
  * the lowest rank that found a seed owns its particle.  Collective. */
 static ins_status release_rake(trace *T, const ins_flowfield *f, long k, double tr) {
@@ -490,9 +518,9 @@ static ins_status release_rake(trace *T, const ins_flowfield *f, long k, double 
     st = INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory releasing particles");
     n = 0;
   }
+  if (st == INS_OK) st = seed_hints(T);
   for (int i = 0; i < n; i++) {
-    bool found = T->err == INS_OK && ins_loc_find(&T->loc, &ctx->mesh, f->act, T->seeds + 3 * i,
-                                                  &hs[i], xis + 3 * i);
+    bool found = T->err == INS_OK && st == INS_OK && find_seed(T, f, i, &hs[i], xis + 3 * i);
     own[i] = found ? ctx->rank : INT_MAX;
   }
   /* Every rank takes part even after a local failure (n == 0 there is not
@@ -616,6 +644,7 @@ static void line_cache(trace *T, ins_flowfield *ft, int k) {
   ft->cache = &T->hcs[k].c;
   ins_hexcache_reset(ft->cache);
   ft->cache->geo = T->hc.geo;
+  ft->cache->geo_fixed = T->hc.geo_fixed;
   ft->cache->keep_geo = T->hc.keep_geo;
 }
 
@@ -729,7 +758,7 @@ static bool advance_two(trace *T, const ins_flowfield *f, double t_end, double d
 static bool advance_threads(trace *T, const ins_flowfield *f, double t_end, double dt_max) {
   ins_context ctx = T->ctx;
   int nth = ins_threads_get();
-  if (T->mode != 1 || ctx->size != 1 || nth < 2 || T->np < 2 || T->loc.stale) return false;
+  if (T->mode != 1 || ctx->size != 1 || nth < 2 || T->np < 2) return false;
   if (nth > T->np) nth = (int)T->np;
   if (T->nhcs < nth) {
     struct hc_slot *h = ins_realloc(T->hcs, (size_t)nth * sizeof *h);
@@ -751,10 +780,7 @@ static bool advance_threads(trace *T, const ins_flowfield *f, double t_end, doub
   {
     int tid = omp_get_thread_num();
     ins_flowfield ft = *f;
-    ft.cache = &T->hcs[tid].c;
-    ins_hexcache_reset(ft.cache);
-    ft.cache->geo = T->hc.geo;
-    ft.cache->keep_geo = T->hc.keep_geo;
+    line_cache(T, &ft, tid);
     step_ctx sc = {T, &ft, &errs[tid], &sts[tid]};
 #pragma omp for schedule(guided)
     for (int64_t i = 0; i < T->np; i++) {
@@ -1422,21 +1448,12 @@ static ins_status keep_velocity_sparse(trace *T, const ins_flowfield *f, const i
     INS_TRY(cache_ball(T, u, p->x, p->h, dt, fixed, bo, &ok));
   }
   if (ok && release_pending(T)) {
-    if (!T->seed_h) {
-      T->seed_h = ins_malloc((size_t)T->n_seeds * sizeof *T->seed_h);
-      INS_CHECK(&ctx->err, T->seed_h, INS_ERR_NOMEM, "out of memory for the seeds");
-      for (int i = 0; i < T->n_seeds; i++) T->seed_h[i] = -1;
-    }
+    INS_TRY(seed_hints(T));
     for (int i = 0; i < T->n_seeds && ok; i++) {
-      const double *q = T->seeds + 3 * i;
-      int64_t h = -1, slot;
+      int64_t h;
       double xi[3];
-      bool found = T->seed_h[i] >= 0 && T->seed_h[i] < m->n_hex
-                       ? ins_loc_walk(f->loc, m, f->nbr, f->act, q, T->seed_h[i], &h, xi, &slot,
-                                      NULL) == INS_WALK_FOUND
-                       : ins_loc_find(f->loc, m, f->act, q, &h, xi);
-      T->seed_h[i] = found ? h : -1;
-      if (found) INS_TRY(cache_ball(T, u, q, h, dt, fixed, bo, &ok));
+      if (find_seed(T, f, i, &h, xi))
+        INS_TRY(cache_ball(T, u, T->seeds + 3 * i, h, dt, fixed, bo, &ok));
     }
   }
   /* Gathering a node costs several cache misses, streaming it a few
@@ -1684,20 +1701,12 @@ static void pool_free(trace *T) {
   T->npool = T->pool_cap = 0;
 }
 
-/* The hexes whose geometry the caches computed this step join the kept
- * geometry (read-only while the threads walked). */
+/* The hexes the caches computed this step join the table kept across steps
+ * (read-only while the threads walked). */
 static void keep_geometry(trace *T) {
-  for (int i = -1; i < T->nhcs; i++) {
-    ins_hexcache *c = i < 0 ? &T->hc : &T->hcs[i].c;
-    if (c->keep_geo && c->npend > 0) ins_hexgeom_add(&T->geo, c->pend, c->npend);
-    c->npend = 0;
-  }
-  for (int i = -1; i < T->nhcs; i++) { /* once every hex of the step is in */
-    ins_hexcache *c = i < 0 ? &T->hc : &T->hcs[i].c;
-    if (c->keep_geo && c->ntrans > 0)
-      ins_hexgeom_link(&T->geo, (const int64_t(*)[2])c->trans, c->ntrans);
-    c->ntrans = 0;
-  }
+  for (int i = -1; i < T->nhcs; i++) ins_hexgeom_take(&T->geo, i < 0 ? &T->hc : &T->hcs[i].c);
+  for (int i = -1; i < T->nhcs; i++) /* once every hex of the step is in */
+    ins_hexgeom_link(&T->geo, i < 0 ? &T->hc : &T->hcs[i].c);
 }
 
 static ins_status tr_run(ins_context ctx, ins_extract *ex) {
@@ -1709,17 +1718,20 @@ static ins_status tr_run(ins_context ctx, ins_extract *ex) {
   T->err = resolve_fields(T, ex, &u);
   if (!T->hc.e && T->err == INS_OK) T->err = ins_hexcache_init(&ctx->err, &T->hc, 1024);
   if (T->hc.e) ins_hexcache_reset(&T->hc);
-  /* The geometry of last step's hexes holds while the mesh is static and
-   * its activity the same (the walk reads the activity itself; this is the
-   * cautious side). */
+  /* What the walks learnt about last step's hexes holds while the activity
+   * is the same (the walk reads the activity itself; this is the cautious
+   * side): their nodes and links always, their geometry while the mesh is
+   * static (kept since it was declared so). */
   const bool fixed = T->static_mesh || ctx->mesh.coords_static;
-  if (!fixed || T->geo_act != ctx->act_version) {
+  if (fixed != T->geo_fixed || T->geo_act != ctx->act_version) {
     ins_hexgeom_clear(&T->geo);
     T->geo_act = ctx->act_version;
+    T->geo_fixed = fixed;
   }
-  T->hc.geo = fixed ? &T->geo : NULL;
+  T->hc.geo = &T->geo;
+  T->hc.geo_fixed = fixed;
   /* a full table keeps what it has (nothing more is listed for it) */
-  T->hc.keep_geo = fixed && !(T->geo.n >= INS_HEXGEOM_MAX_SLOTS && 2 * (T->geo.used + 1) > T->geo.n);
+  T->hc.keep_geo = ins_hexgeom_room(&T->geo);
   ins_flowfield f = {&ctx->mesh, &T->loc, ctx->seva.nbr, ctx->st.act, u, NULL, t1, t1,
                      NULL, &T->u0_misses, T->hc.e ? &T->hc : NULL};
   T->u0_misses = 0;

@@ -463,10 +463,11 @@ static void test_sparse_previous_velocity(void **state) {
     assert_int_equal(c[1], 0);
     assert_int_equal(c[2], 0);
     assert_true(c[3] > 0 && c[3] < b.b.n_nodes);
-    /* a moving-mesh declaration checks the index lazily: at the releases only
-     * (5 of them), not at each of the 40 steps */
-    if (!fixed) assert_true(c[4] >= 1 && c[4] <= 6);
-    if (fixed) assert_int_equal(c[4], 0);
+    /* a mesh that may move checks the index lazily, when a global search
+     * needs it: never here (the seeds are walked from their element of the
+     * last release and no particle leaves the mesh; test_moving_mesh has
+     * checks), not at each of the 40 steps nor at each release */
+    assert_int_equal(c[4], 0);
     part_free(&b);
     assert_int_equal(sp.n, ref.n);
     assert_int_equal(sp.lines, ref.lines);
@@ -569,9 +570,9 @@ static void test_sparse_miss_detected(void **state) {
 /* Streamlines (every step) and pathlines of a declared-static mesh keep the
  * geometry of the hexes they visited from step to step (the inverse-map
  * coefficients of ins_hex8_prep); the traces are bit for bit those of the
- * same mesh not declared static, which keeps nothing (a mesh that may move
- * never keeps it; the declaration cannot change after the first step).  When
- * elements fail or come back (activity changes) the kept geometry is
+ * same mesh not declared static, which keeps the hexes' nodes and links only
+ * and computes their geometry again (the same misses are served from its
+ * table).  When elements fail or come back (activity changes) the table is
  * dropped, and the lines stop at the failed elements as they do without it. */
 static void geo_cfg(char *buf, size_t n, const char *tag) {
   snprintf(buf, n,
@@ -681,10 +682,12 @@ static void test_geometry_kept(void **state) {
     int64_t c[INS_TRACE_NCOUNTERS], cr[INS_TRACE_NCOUNTERS], d[INS_TRACE_NCOUNTERS];
     ins_trace_counters(find_extract(a.ctx, "sa"), c);
     ins_trace_counters(find_extract(a.ctx, "ra"), cr);
+    /* not static: the same misses served (nodes and links), the same drops */
     ins_trace_counters(find_extract(b.ctx, "sb"), d);
-    assert_int_equal(d[7], 0); /* never static: nothing kept */
+    assert_int_equal(d[7], c[7]);
+    assert_int_equal(d[8], c[8]);
     ins_trace_counters(find_extract(b.ctx, "rb"), d);
-    assert_int_equal(d[7], 0);
+    assert_int_equal(d[7], cr[7]);
     /* the first step and those after an activity change compute every hex;
      * the others take the geometry of the hexes visited before from the table */
     const bool dropped = k == 0 || k == 3 || k == 5;
@@ -699,6 +702,91 @@ static void test_geometry_kept(void **state) {
   part_free(&b);
   free(act_a);
   free(act_b);
+}
+
+/* A mesh that really moves (not declared static): every step its nodes are
+ * translated by more than the index's margin and deformed (each element's
+ * map changes), and the streamlines of the running context, which keeps
+ * the visited hexes' nodes and links and its seeds' elements across steps
+ * and checks the index lazily, are bit for bit those of a new context made
+ * on the moved mesh at that step (nothing kept: seeds by the global search,
+ * every hex computed).  Lines leave the mesh (the global search of a walk
+ * that left needs the index: checked and rebuilt). */
+static void moved_xyz(const double *x0, int64_t n, int k, double *x) {
+  for (int64_t i = 0; i < n; i++) {
+    const double *p = x0 + 3 * i;
+    x[3 * i] = p[0] - 0.09 * k + 0.004 * k * sin(2 * p[1] + p[2]);
+    x[3 * i + 1] = p[1] + 0.02 * k + 0.003 * k * cos(p[0] + p[2]);
+    x[3 * i + 2] = p[2] - 0.015 * k + 0.003 * k * sin(p[0] + 2 * p[1]);
+  }
+}
+
+static void test_moving_mesh(void **state) {
+  (void)state;
+  if (g_rank != 0) return;
+  static const char *cfg = "  s:\n"
+                           "    type: particles\n"
+                           "    mode: streamlines\n"
+                           "    seeds: {line: {from: [0.35, 0.2, 0.3], to: [0.45, 1.3, 1.5], count: 9}}\n"
+                           "    step: 0.05\n"
+                           "    max_steps: 80\n"
+                           "    every: 1\n"
+                           "  e:\n"
+                           "    type: particles\n"
+                           "    mode: streamlines\n"
+                           "    seeds: {points: [[-0.1, 0.7, 0.9], [-0.13, 1.0, 1.2]]}\n"
+                           "    step: 0.05\n"
+                           "    max_steps: 30\n"
+                           "    every: 1\n";
+  part a;
+  geo_make(&a, cfg, NULL);
+  int64_t nn = a.b.n_nodes;
+  double *x0 = malloc((size_t)nn * 3 * sizeof *x0);
+  memcpy(x0, a.b.xyz, (size_t)nn * 3 * sizeof *x0);
+  int64_t served = 0, checks = 0, builds = 0, shorter = 0;
+  for (int k = 0; k <= 6; k++) {
+    double t = 0.1 * k;
+    moved_xyz(x0, nn, k, a.b.xyz);
+    for (int64_t i = 0; i < nn; i++) vel(a.b.xyz + 3 * i, t, a.u + 3 * i);
+    assert_int_equal(ins_execute(a.ctx, k, t), INS_OK);
+    part r; /* the same mesh where it is now, in a new context */
+    geo_make(&r, cfg, a.b.xyz);
+    memcpy(r.u, a.u, (size_t)nn * 3 * sizeof *r.u);
+    assert_int_equal(ins_execute(r.ctx, k, t), INS_OK);
+    for (int x = 0; x < 2; x++) {
+      traces ta = {0}, tr = {0};
+      collect(a.ctx, MPI_COMM_SELF, x ? "e" : "s", &ta);
+      collect(r.ctx, MPI_COMM_SELF, x ? "e" : "s", &tr);
+      /* the seeds at x < 0 enter the mesh at step 2 (found by the global
+       * search in the index checked and rebuilt) */
+      assert_int_equal(tr.lines, x ? (k < 2 ? 0 : 2) : 9);
+      assert_int_equal(ta.lines, tr.lines);
+      assert_int_equal(ta.n, tr.n);
+      for (int64_t i = 0; i < ta.n; i++)
+        if (ta.d[i] != tr.d[i])
+          fail_msg("step %d, %s: streamlines on the moving mesh differ from a new context's "
+                   "(%.17g, %.17g)", k, x ? "e" : "s", ta.d[i], tr.d[i]);
+      /* lines that left the mesh before their last step */
+      for (int64_t p = 0; !x && p < ta.n; p += 2 + 5 * (int64_t)ta.d[p + 1]) shorter += ta.d[p + 1] < 81;
+      free(ta.d);
+      free(tr.d);
+    }
+    int64_t c[INS_TRACE_NCOUNTERS];
+    ins_trace_counters(find_extract(a.ctx, "s"), c);
+    if (k > 0 && !(c[7] > served)) fail_msg("step %d: nothing served from the table", k);
+    served = c[7];
+    checks = c[4];
+    builds = c[5];
+    part_free(&r);
+  }
+  print_message("moving mesh: %lld misses served from the table, %lld lazy index checks, %lld "
+                "index builds, %lld lines ended early\n",
+                (long long)served, (long long)checks, (long long)builds, (long long)shorter);
+  assert_true(shorter > 0);
+  assert_true(checks > 0);
+  assert_true(builds > 1); /* moved further than the index's margin */
+  part_free(&a);
+  free(x0);
 }
 
 /* ---------------------------------------------------------------- vector grid seams */
@@ -889,6 +977,7 @@ int main(int argc, char **argv) {
       cmocka_unit_test(test_sparse_ranks),
       cmocka_unit_test(test_sparse_miss_detected),
       cmocka_unit_test(test_geometry_kept),
+      cmocka_unit_test(test_moving_mesh),
       cmocka_unit_test(test_vgrid_seams),
       cmocka_unit_test(test_config_errors),
   };
