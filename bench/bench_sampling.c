@@ -295,7 +295,6 @@ int main(int argc, char **argv) {
     for (int r = 0; r < g_repeat + 1; r++) {
       ins_hexcache_reset(&hc);
       ins_hexgeom_take(&kgeo, &hc);
-      ins_hexgeom_link(&kgeo, &hc);
       hc.geo = &kgeo;
       hc.geo_fixed = !getenv("BENCH_MOVING"); /* else: nodes and links kept, geometry computed */
       t0 = ins_now();

@@ -646,14 +646,12 @@ ins_status ins_hexcache_init(ins_err *e, ins_hexcache *c, int n) {
 
 void ins_hexcache_reset(ins_hexcache *c) {
   for (int i = 0; i < c->n; i++) c->e[i].h = -1;
-  c->last_h = -1;
-  c->last_g = NULL;
+  c->cursor = -1;
 }
 
 void ins_hexcache_free(ins_hexcache *c) {
   ins_free(c->e);
   ins_free(c->pend);
-  ins_free(c->trans);
   memset(c, 0, sizeof *c);
 }
 
@@ -666,29 +664,28 @@ static inline void prefetch_rows(const ins_view *comp, int n, const int64_t node
         __builtin_prefetch((const char *)comp[q].data + nodes[j] * comp[q].stride);
 }
 
-/* The table's entry for h: the one the walk entered after the last hex
- * (without a lookup) or a lookup. */
-static inline const ins_hexgeom_entry *kept_entry(const ins_hexcache *c, int64_t h) {
+/* The walk reached entry k of the kept table.  Its own velocity rows unless
+ * they were requested before (as one of the entries ahead of the walk);
+ * then, if it is further than the walk was, the rows of the entries up to
+ * INS_HEXGEOM_LEAD beyond it not requested yet (one entry per hex of a walk
+ * that goes the way it went before, the whole lead when it starts or
+ * jumps), coordinates too on a mesh that may move, and the entries twice
+ * as far (whose nodes are read when their turn comes). */
+static void prefetch_ahead(ins_hexcache *c, const ins_mesh *m, int64_t k, const ins_view *u, int nu) {
   const ins_hexgeom *g = c->geo;
-  if (c->last_g && c->last_g->next >= 0 && g->e[c->last_g->next].h == h) return &g->e[c->last_g->next];
-  return ins_hexgeom_find(g, h);
-}
-
-/* Note the transition from the last hex filled to h when the table does
- * not know where the walk went after it. */
-static void note_transition(ins_hexcache *c, int64_t h) {
-  if (!c->keep_geo || c->last_h < 0 || c->last_h == h || (c->last_g && c->last_g->next >= 0)) return;
-  if (c->ntrans == c->trans_cap && c->ntrans < INS_HEXGEOM_MAX_SLOTS) {
-    int64_t cap = c->trans_cap ? 2 * c->trans_cap : 256;
-    int64_t(*tn)[2] = ins_realloc(c->trans, (size_t)cap * sizeof *tn);
-    if (tn) {
-      c->trans = tn;
-      c->trans_cap = cap;
-    }
-  }
-  if (c->ntrans < c->trans_cap) {
-    c->trans[c->ntrans][0] = c->last_h;
-    c->trans[c->ntrans++][1] = h;
+  const int64_t cur = c->cursor;
+  const bool seq = cur >= 0 && k > cur && k <= cur + INS_HEXGEOM_LEAD;
+  if (!seq && nu) prefetch_rows(u, nu, g->e[k].nodes);
+  if (k <= cur) return; /* back in an entry met before */
+  c->cursor = k;
+  const ins_view xv[3] = {m->x, m->y, m->z};
+  const int64_t to = k + INS_HEXGEOM_LEAD < g->used ? k + INS_HEXGEOM_LEAD : g->used - 1;
+  for (int64_t j = seq ? cur + INS_HEXGEOM_LEAD + 1 : k + 1; j <= to; j++) {
+    if (nu) prefetch_rows(u, nu, g->e[j].nodes);
+    if (!c->geo_fixed) prefetch_rows(xv, 3, g->e[j].nodes);
+    if (j + INS_HEXGEOM_LEAD < g->used)
+      for (size_t o = 0; o < sizeof *g->e; o += 64)
+        __builtin_prefetch((const char *)&g->e[j + INS_HEXGEOM_LEAD] + o);
   }
 }
 
@@ -709,7 +706,7 @@ static void note_pending(ins_hexcache *c, const ins_hexcache_entry *en) {
   memcpy(pe->c, en->c, sizeof pe->c);
   memcpy(pe->ai, en->ai, sizeof pe->ai);
   pe->kind = en->kind;
-  pe->next = -1;
+  pe->pad_ = 0;
 }
 
 ins_hexcache_entry *ins_hexcache_fill(ins_hexcache *c, const ins_mesh *m, int64_t h) {
@@ -720,23 +717,14 @@ ins_hexcache_entry *ins_hexcache_fill(ins_hexcache *c, const ins_mesh *m, int64_
   const ins_field *u = c->pf_u;
   const int nu = u && u->assoc == INS_NODAL ? (u->ncomp < 3 ? u->ncomp : 3) : 0;
   const ins_view xv[3] = {m->x, m->y, m->z};
-  const ins_hexgeom_entry *g = kept_entry(c, h);
-  note_transition(c, h);
-  c->last_h = h;
-  c->last_g = g;
+  const ins_hexgeom_entry *g = ins_hexgeom_find(c->geo, h);
   c->misses++;
   if (c->pf_act) __builtin_prefetch(c->pf_act + h);
   if (g) {
-    /* Known hex: its nodes need no connectivity read, and the rows of the
-     * hex the walk entered after it last time arrive while the particle
-     * crosses this one (with that hex's entry). */
+    /* Known hex: its nodes need no connectivity read, and its rows were
+     * requested a few hexes ago when the walk goes the way it went before. */
     c->geo_hits++;
-    if (g->next >= 0) {
-      const char *ne = (const char *)&c->geo->e[g->next];
-      for (size_t o = 0; o < sizeof *g; o += 64) __builtin_prefetch(ne + o);
-    }
-    if (nu) prefetch_rows(u->comp, nu, g->nodes);
-    if (nu && g->next >= 0) prefetch_rows(u->comp, nu, g->next_nodes);
+    prefetch_ahead(c, m, g - c->geo->e, u ? u->comp : NULL, nu);
     if (c->pf_nbr) __builtin_prefetch(c->pf_nbr + 6 * h); /* the face the walk leaves by */
     memcpy(en->nodes, g->nodes, sizeof en->nodes);
     en->h = h;
@@ -748,8 +736,6 @@ ins_hexcache_entry *ins_hexcache_fill(ins_hexcache *c, const ins_mesh *m, int64_
       return en;
     }
     /* The mesh may have moved: the geometry from the current coordinates. */
-    prefetch_rows(xv, 3, en->nodes);
-    if (g->next >= 0) prefetch_rows(xv, 3, g->next_nodes);
   } else {
     const ins_block *bk = &m->blocks[b];
     for (int j = 0; j < 8; j++) en->nodes[j] = ins_block_node(bk, k, j);
@@ -834,17 +820,6 @@ void ins_hexgeom_take(ins_hexgeom *g, ins_hexcache *c) {
   if (ins_reserve(&scratch, (void **)&g->e, &g->cap, g->used + (n < room ? n : room),
                   sizeof *g->e) == INS_OK)
     hexgeom_put(g, c->pend, n);
-}
-
-void ins_hexgeom_link(ins_hexgeom *g, ins_hexcache *c) {
-  for (int64_t k = 0; c->keep_geo && k < c->ntrans; k++) {
-    ins_hexgeom_entry *a = (ins_hexgeom_entry *)ins_hexgeom_find(g, c->trans[k][0]);
-    const ins_hexgeom_entry *b = a && a->next < 0 ? ins_hexgeom_find(g, c->trans[k][1]) : NULL;
-    if (!b) continue;
-    a->next = (int32_t)(b - g->e);
-    memcpy(a->next_nodes, b->nodes, sizeof a->next_nodes);
-  }
-  c->ntrans = 0;
 }
 
 void ins_hexgeom_clear(ins_hexgeom *g) {

@@ -147,27 +147,24 @@ int ins_loc_find_all(ins_locator *L, const ins_mesh *m, const double p[3], int64
                      double *xis, int max);
 
 /* What the walks learnt about the hexes they visited, kept across steps: each
- * hex's nodes and the hex a walk entered next after it (connectivity only,
- * valid until the next commit), and its inverse-map coefficients and kind
- * (ins_hex8_prep), which hold only while the coordinates do not change.  On
- * a mesh declared static a miss takes all of it; on a mesh that may move it
- * takes the nodes and the link (the coordinate and velocity rows of the hex
- * entered next are requested on arrival) and computes the geometry from the
- * current coordinates.  The entries are kept densely in the order they were
- * added, with an open-addressing index over them; the table is filled after
- * each step from the hex caches' pending lists (so it is read-only while
- * threads walk), bounded in size.  Its owner clears it whenever the mesh was
- * committed again or its activity changed. */
+ * hex's nodes (connectivity only, valid until the next commit) and its
+ * inverse-map coefficients and kind (ins_hex8_prep), which hold only while
+ * the coordinates do not change.  On a mesh declared static a miss takes
+ * all of it; on a mesh that may move it takes the nodes and computes the
+ * geometry from the current coordinates.  The entries are kept densely in
+ * the order the walks first reached them, with an open-addressing index over
+ * them: a walk that goes the way it went before meets them in that order, so
+ * the rows of the entries INS_HEXGEOM_LEAD further on are requested from
+ * memory while it crosses this one (coordinates too on a mesh that may
+ * move).  The table is filled after each step from the hex caches' pending
+ * lists (so it is read-only while threads walk), bounded in size.  Its owner
+ * clears it whenever the mesh was committed again or its activity changed. */
 typedef struct ins_hexgeom_entry {
   int64_t h;
   int64_t nodes[8];
   double c[3][8];
   double ai[3][3];
-  int32_t kind;
-  /* The entry (index into e) of the hex a walk entered next after this one
-   * (an earlier step; -1 none), and its nodes. */
-  int32_t next;
-  int64_t next_nodes[8];
+  int32_t kind, pad_;
 } ins_hexgeom_entry;
 typedef struct ins_hexgeom {
   ins_hexgeom_entry *e;  /* used entries, dense */
@@ -178,6 +175,8 @@ typedef struct ins_hexgeom {
 } ins_hexgeom;
 /* Most slots the index grows to; entries are kept in at most half of them. */
 #define INS_HEXGEOM_MAX_SLOTS (1 << 15)
+/* Entries ahead of the walk whose rows are requested (in the table's order). */
+#define INS_HEXGEOM_LEAD 8
 static inline uint64_t ins_hexgeom_slot(const ins_hexgeom *g, int64_t h) {
   return ((uint64_t)h * 0x9E3779B97F4A7C15ull) >> 20 & ((uint64_t)g->n - 1);
 }
@@ -221,22 +220,18 @@ typedef struct ins_hexcache {
   const int32_t *pf_nbr;
   const uint8_t *pf_act;  /* hex activity the walk checks */
   /* What was kept across steps (may be NULL): a miss takes the hex's nodes
-   * and link from it when there, and its geometry too when geo_fixed (the
-   * mesh is static); otherwise it lists what it computed in pend (when
-   * keep_geo is set) for the owner to add after the step (ins_hexgeom_take). */
+   * from it when there, and its geometry too when geo_fixed (the mesh is
+   * static); otherwise it lists what it computed in pend (when keep_geo is
+   * set) for the owner to add after the step (ins_hexgeom_take). */
   const ins_hexgeom *geo;
   bool geo_fixed;
   bool keep_geo;
   ins_hexgeom_entry *pend;
   int64_t npend, pend_cap;
   int64_t geo_hits;       /* misses served from geo */
-  /* The last hex filled (-1 none) and its kept entry (NULL: none), and the
-   * transitions from a hex without a known next to the one filled after it,
-   * for ins_hexgeom_link. */
-  int64_t last_h;
-  const ins_hexgeom_entry *last_g;
-  int64_t (*trans)[2];
-  int64_t ntrans, trans_cap;
+  /* The furthest entry of geo the current walk reached (-1: none yet; set
+   * to -1 when a particle starts moving): rows are requested ahead of it. */
+  int64_t cursor;
 } ins_hexcache;
 ins_status ins_hexcache_init(ins_err *e, ins_hexcache *c, int n);
 void ins_hexcache_reset(ins_hexcache *c);
@@ -256,9 +251,6 @@ static inline ins_hexcache_entry *ins_hexcache_get(ins_hexcache *c, const ins_me
  * storage rather than copied) and empties the list.  Never fails (a table
  * that cannot grow keeps what it has). */
 void ins_hexgeom_take(ins_hexgeom *g, ins_hexcache *c);
-/* Then, once every cache's hexes are in, the walks' transitions c listed
- * become the `next` of entries that have none yet (both hexes known). */
-void ins_hexgeom_link(ins_hexgeom *g, ins_hexcache *c);
 
 typedef enum ins_walk_result {
   INS_WALK_FOUND = 0,   /* *h, xi hold the containing hex */

@@ -122,6 +122,7 @@ int ins_particle_advance(const ins_flowfield *f, ins_particle *p, double t_end, 
     f->cache->pf_u = f->u1;
     f->cache->pf_nbr = f->nbr;
     f->cache->pf_act = f->act;
+    f->cache->cursor = -1; /* a walk of its own through the kept table */
   }
   const double te = fabs(t_end), eps = 1e-12 * (dt_max > te ? dt_max : te),
                dt_full = dt_max * (1 + 1e-9);
@@ -1705,8 +1706,6 @@ static void pool_free(trace *T) {
  * (read-only while the threads walked). */
 static void keep_geometry(trace *T) {
   for (int i = -1; i < T->nhcs; i++) ins_hexgeom_take(&T->geo, i < 0 ? &T->hc : &T->hcs[i].c);
-  for (int i = -1; i < T->nhcs; i++) /* once every hex of the step is in */
-    ins_hexgeom_link(&T->geo, i < 0 ? &T->hc : &T->hcs[i].c);
 }
 
 static ins_status tr_run(ins_context ctx, ins_extract *ex) {
