@@ -235,6 +235,25 @@ static int layout(int ncid, const char *path, char *msg, size_t len) {
                       path, one_value[i], n),
              -1;
   }
+  /* ex_open returns an error without closing the netCDF file (its memory and
+   * descriptor are lost) when the version is missing or below 2.0, or the
+   * word size is missing: refused here instead. */
+  float version = 0.0f;
+  if (nc_get_att_float(ncid, NC_GLOBAL, "version", &version) != NC_NOERR)
+    return snprintf(msg, len, "%s: no numeric Exodus 'version' attribute: not an Exodus II file",
+                    path),
+           -1;
+  if (!(version >= 2.0f))
+    return snprintf(msg, len, "%s: Exodus version %g is not supported (2.0 or later)", path,
+                    (double)version),
+           -1;
+  int ws = 0;
+  if (nc_get_att_int(ncid, NC_GLOBAL, "floating_point_word_size", &ws) != NC_NOERR &&
+      nc_get_att_int(ncid, NC_GLOBAL, "floating point word size", &ws) != NC_NOERR)
+    return snprintf(msg, len,
+                    "%s: no numeric 'floating_point_word_size' attribute: not an Exodus II file",
+                    path),
+           -1;
   enum { ANY, NBLK, NN, NE, NT, NEV };
   const size_t val[] = {0,
                         dim_len(ncid, "num_el_blk"),

@@ -3,7 +3,9 @@
  * written to a file, which is opened as the replay does: at 1 rank (every
  * step read, the model printed as for --list) and as rank 1 of 3 with the
  * death variable "cell_death" (every step read).  The reader's rules: no
- * crash, no leak, no hang; exo_model_open() and exo_model_read_step() return
+ * crash, no leak (of memory or of file descriptors: the Exodus library's
+ * ex_open used to keep the netCDF file open when it failed), no hang;
+ * exo_model_open() and exo_model_read_step() return
  * 0, or -1 with a non-empty message; a model that opened has a consistent
  * shape (local node indices in range, activity flags 0/1).  A broken rule is
  * __builtin_trap().
@@ -16,6 +18,7 @@
  * in the normal suite (fuzz_exodus_replay). */
 #include "exo_model.h"
 
+#include <dirent.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -79,13 +82,30 @@ static void one(int rank, int size, const char *death, int print) {
   exo_model_close(&m);
 }
 
+/* Open file descriptors of this process, -1 if /proc is not there. */
+static int open_fds(void) {
+  DIR *d = opendir("/proc/self/fd");
+  if (!d) return -1;
+  int n = 0;
+  while (readdir(d)) n++;
+  closedir(d);
+  return n;
+}
+
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
   if (!path[0]) LLVMFuzzerInitialize(NULL, NULL);
+  int fds = open_fds();
   FILE *f = fopen(path, "wb");
   if (!f) return 0;
   size_t w = fwrite(data, 1, size, f);
   if (fclose(f) != 0 || w != size) return 0;
   one(0, 1, NULL, 1);
   one(1, 3, "cell_death", 0);
+  int left = open_fds();
+  if (fds >= 0 && left != fds) {
+    fprintf(stderr, "fuzz_exodus: %d file descriptors open before the input, %d after\n", fds,
+            left);
+    __builtin_trap();
+  }
   return 0;
 }

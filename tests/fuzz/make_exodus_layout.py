@@ -23,6 +23,13 @@ its header while changing a variable's shape is unlikely).
   layout_nodvar_3d.e,        connect1 of 3 dimensions (read with 2-entry
   layout_conn3.e             start/count arrays): no crash seen, refused as
                              well (same class)
+  layout_open_version_1.e    version 1.0: ex_open fails without closing the
+                             netCDF file (a descriptor and its memory lost per
+                             open; the fuzzer found the same with a damaged
+                             version attribute, ex_open_no_version_leak.e)
+  counts_huge_nodes.e        2^28 nodes in the header, no coordinates: refused by
+                             the count check (huge_unused_counts.e now stops at
+                             the layout check)
   counts_truth_table.e       64 element blocks (63 empty) and 64 element variables
                              without a truth table in a 4 kB file: the table
                              (64 x 64) is more than the file could hold,
@@ -106,6 +113,26 @@ def truth_table(path, nblk=64, nev=64):
     f.close()
 
 
+def huge_nodes(path):
+    """A header of 2^28 nodes that no variable uses (no coordinates): the
+    count check of exo_model.c (huge_unused_counts.e, the input CI's fuzzer
+    found, now stops at the layout check: its coordx is shorter)."""
+    _, conn = M.hex_box(1)
+    f = netcdf_file(path, "w", version=1)
+    M.common(f, "huge", 3, 2 ** 28, 1, 1)
+    f.createVariable("eb_status", "i", ("num_el_blk",))[:] = 1
+    pr = f.createVariable("eb_prop1", "i", ("num_el_blk",))
+    pr.name = "ID"
+    pr[:] = 1
+    f.createDimension("num_el_in_blk1", 1)
+    f.createDimension("num_nod_per_el1", 8)
+    v = f.createVariable("connect1", "i", ("num_el_in_blk1", "num_nod_per_el1"))
+    v.elem_type = "HEX8"
+    v[:] = conn
+    f.variables["time_whole"][0] = 0.0
+    f.close()
+
+
 CASES = {
     "long_type": dict(elem_type="HEX8" + "X" * 400),
     "att_version": dict(att=("version", np.full(300, 5.22, dtype=np.float32))),
@@ -113,6 +140,7 @@ CASES = {
     "att_file_size": dict(att=("file_size", np.full(300, 1, dtype=np.int32))),
     "att_word_size": dict(att=("floating_point_word_size", np.full(300, 8, dtype=np.int32))),
     "att_name_length": dict(att=("maximum_name_length", np.full(300, 32, dtype=np.int32))),
+    "open_version_1": dict(att=("version", np.float32(1.0))),
     "coord_big": dict(coord_dim="big"),
     "ids_big": dict(ids_dim="big"),
     "status_big": dict(status_dim="big"),
@@ -129,6 +157,9 @@ if __name__ == "__main__":
         p = os.path.join(out, "layout_" + name + ".e")
         one_hex(p, **kw)
         print(p, os.path.getsize(p))
+    p = os.path.join(out, "counts_huge_nodes.e")
+    huge_nodes(p)
+    print(p, os.path.getsize(p))
     p = os.path.join(out, "counts_truth_table.e")
     truth_table(p)
     print(p, os.path.getsize(p))
