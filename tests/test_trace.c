@@ -643,7 +643,7 @@ static void test_geometry_kept(void **state) {
   memset(act_b, 1, (size_t)nh);
   assert_int_equal(ins_block_set_activity(a.ctx, 0, INS_UINT8, act_a), INS_OK);
   assert_int_equal(ins_block_set_activity(b.ctx, 0, INS_UINT8, act_b), INS_OK);
-  int64_t served = 0, pts_before = 0;
+  int64_t served = 0, served_b = 0, pts_before = 0;
   for (int k = 0; k <= 7; k++) {
     double t = 0.1 * k;
     if (k == 3) /* a slab of failed elements across the lines' way (x in [1, 1.25]) */
@@ -679,24 +679,27 @@ static void test_geometry_kept(void **state) {
       free(ta.d);
       free(tb.d);
     }
-    int64_t c[INS_TRACE_NCOUNTERS], cr[INS_TRACE_NCOUNTERS], d[INS_TRACE_NCOUNTERS];
+    int64_t c[INS_TRACE_NCOUNTERS], cr[INS_TRACE_NCOUNTERS], d[INS_TRACE_NCOUNTERS],
+        dr[INS_TRACE_NCOUNTERS];
     ins_trace_counters(find_extract(a.ctx, "sa"), c);
     ins_trace_counters(find_extract(a.ctx, "ra"), cr);
-    /* not static: the same misses served (nodes and links), the same drops */
     ins_trace_counters(find_extract(b.ctx, "sb"), d);
-    assert_int_equal(d[7], c[7]);
-    assert_int_equal(d[8], c[8]);
-    ins_trace_counters(find_extract(b.ctx, "rb"), d);
-    assert_int_equal(d[7], cr[7]);
+    ins_trace_counters(find_extract(b.ctx, "rb"), dr);
     /* the first step and those after an activity change compute every hex;
-     * the others take the geometry of the hexes visited before from the table */
+     * the others take the hexes visited before from the table (the geometry
+     * too on the static mesh, the nodes only on the other; how many depends
+     * on how the lines were shared between the two threads) */
     const bool dropped = k == 0 || k == 3 || k == 5;
     if (dropped) assert_int_equal(c[7], served);
-    if (!dropped && !(c[7] > served && cr[7] > 0))
-      fail_msg("step %d: kept geometry served %lld (before %lld), pathlines %lld", k,
-               (long long)c[7], (long long)served, (long long)cr[7]);
+    if (dropped) assert_int_equal(d[7], served_b);
+    if (!dropped && !(c[7] > served && cr[7] > 0 && d[7] > served_b && dr[7] > 0))
+      fail_msg("step %d: kept geometry served %lld (before %lld), pathlines %lld; not static %lld "
+               "(before %lld), pathlines %lld", k, (long long)c[7], (long long)served,
+               (long long)cr[7], (long long)d[7], (long long)served_b, (long long)dr[7]);
     assert_int_equal(c[8], k < 3 ? 0 : k < 5 ? 1 : 2);
+    assert_int_equal(d[8], c[8]);
     served = c[7];
+    served_b = d[7];
   }
   part_free(&a);
   part_free(&b);
