@@ -4,6 +4,7 @@
  * injection counter lets tests fail the n-th allocation. */
 #include "internal.h"
 #include <stdlib.h>
+#include <sys/mman.h>
 
 #define HDR 16
 
@@ -64,6 +65,18 @@ void ins_free(void *q) {
   char *p = (char *)q - HDR;
   __atomic_sub_fetch(&g_live, (int64_t)*(size_t *)p, __ATOMIC_RELAXED);
   g_alloc.free_fn(p, g_alloc.user);
+}
+
+void ins_advise_huge(void *p, size_t n) {
+#ifdef MADV_HUGEPAGE
+  const uintptr_t huge = (uintptr_t)2 << 20;
+  if (!p || n < 2 * huge) return;
+  uintptr_t lo = ((uintptr_t)p + huge - 1) & ~(huge - 1), hi = ((uintptr_t)p + n) & ~(huge - 1);
+  if (hi > lo) (void)madvise((void *)lo, hi - lo, MADV_HUGEPAGE);
+#else
+  (void)p;
+  (void)n;
+#endif
 }
 
 char *ins_strdup(const char *s) {

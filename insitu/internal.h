@@ -61,6 +61,11 @@ extern long ins__match_allocs[2];
 /* Grow *p (elements of size sz) so it holds at least need elements; keeps
  * capacity (so memory stays flat across steps). */
 ins_status ins_reserve(ins_err *e, void **p, int64_t *cap, int64_t need, size_t sz);
+/* Ask for transparent huge pages over the 2 MB-aligned part of a buffer of
+ * at least 4 MB (where the kernel offers them on request, a fresh buffer
+ * then takes one page fault per 2 MB instead of per 4 kB).  Advice only: no
+ * effect on the contents, ignored where unsupported. */
+void ins_advise_huge(void *p, size_t n);
 
 /* ---------------------------------------------------------------- io seam */
 /* Every file the library writes goes through these: they retry EINTR and

@@ -694,9 +694,14 @@ static void prefetch_ahead(ins_hexcache *c, const ins_mesh *m, int64_t k, const 
 static void note_pending(ins_hexcache *c, const ins_hexcache_entry *en) {
   if (!c->keep_geo || c->npend >= INS_HEXGEOM_MAX_SLOTS / 2) return;
   if (c->npend == c->pend_cap) {
-    int64_t cap = c->pend_cap ? 2 * c->pend_cap : 256;
+    /* Room for as many as the table keeps at once (address space: only the
+     * pages written are memory), in huge pages where the kernel offers
+     * them: a first step lists thousands of hexes, and 4 kB page faults
+     * cost about 15 us each on the VM of docs/performance.md. */
+    const int64_t cap = INS_HEXGEOM_MAX_SLOTS / 2;
     ins_hexgeom_entry *pn = ins_realloc(c->pend, (size_t)cap * sizeof *pn);
     if (!pn) return;
+    ins_advise_huge(pn, (size_t)cap * sizeof *pn);
     c->pend = pn;
     c->pend_cap = cap;
   }
