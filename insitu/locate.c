@@ -664,8 +664,8 @@ static inline void prefetch_rows(const ins_view *comp, int n, const int64_t node
         __builtin_prefetch((const char *)comp[q].data + nodes[j] * comp[q].stride);
 }
 
-/* The walk reached entry k of the kept table.  Its own velocity rows unless
- * they were requested before (as one of the entries ahead of the walk);
+/* The walk reached entry k of the kept table.  Its own velocity rows (needed
+ * soon; measured faster than skipping them when they were requested ahead);
  * then, if it is further than the walk was, the rows of the entries up to
  * INS_HEXGEOM_LEAD beyond it not requested yet (one entry per hex of a walk
  * that goes the way it went before, the whole lead when it starts or
@@ -675,7 +675,7 @@ static void prefetch_ahead(ins_hexcache *c, const ins_mesh *m, int64_t k, const 
   const ins_hexgeom *g = c->geo;
   const int64_t cur = c->cursor;
   const bool seq = cur >= 0 && k > cur && k <= cur + INS_HEXGEOM_LEAD;
-  if (!seq && nu) prefetch_rows(u, nu, g->e[k].nodes);
+  if (nu) prefetch_rows(u, nu, g->e[k].nodes); /* (no cost when they are here already) */
   if (k <= cur) return; /* back in an entry met before */
   c->cursor = k;
   const ins_view xv[3] = {m->x, m->y, m->z};
