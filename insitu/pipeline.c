@@ -31,7 +31,6 @@
 #include "render.h"
 
 #include <pthread.h>
-#include <sys/mman.h>
 #include <sys/prctl.h>
 #include <sys/resource.h>
 
@@ -181,16 +180,7 @@ static void wait_idle(ins_pipeline *P) {
 static ins_status snap_reserve(ins_err *e, snapbuf *b, int64_t bytes) {
   int64_t cap0 = b->cap;
   INS_TRY(ins_reserve(e, &b->p, &b->cap, bytes, 1));
-#ifdef MADV_HUGEPAGE
-  const uintptr_t huge = (uintptr_t)2 << 20;
-  if (b->cap != cap0 && b->cap >= 4 * (int64_t)huge) {
-    uintptr_t lo = ((uintptr_t)b->p + huge - 1) & ~(huge - 1);
-    uintptr_t hi = ((uintptr_t)b->p + (uintptr_t)b->cap) & ~(huge - 1);
-    if (hi > lo) (void)madvise((void *)lo, hi - lo, MADV_HUGEPAGE);
-  }
-#else
-  (void)cap0;
-#endif
+  if (b->cap != cap0) ins_advise_huge(b->p, (size_t)b->cap);
   return INS_OK;
 }
 

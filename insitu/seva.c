@@ -22,7 +22,6 @@
 
 #include <limits.h>
 #include <stdlib.h>
-#include <sys/mman.h>
 #ifdef _OPENMP
 #include <omp.h>
 #endif
@@ -35,13 +34,7 @@ const int ins_hex_face[6][4] = {{0, 1, 5, 4}, {1, 2, 6, 5}, {2, 3, 7, 6},
  * harmless where the allocator does not use fresh pages. */
 static void *huge_malloc(size_t n) {
   void *q = ins_malloc(n);
-#ifdef MADV_HUGEPAGE
-  if (q && n >= (4u << 20)) {
-    uintptr_t a = ((uintptr_t)q + 4095) & ~(uintptr_t)4095, z = ((uintptr_t)q + n) & ~(uintptr_t)4095;
-    if (z > a)
-      madvise((void *)a, z - a, MADV_HUGEPAGE);
-  }
-#endif
+  ins_advise_huge(q, n);
   return q;
 }
 
