@@ -243,10 +243,10 @@ static ins_status gather(ins_err *e, ins_renderer *r, const gather_in *g, int64_
   bool per_point = g->d->point_rgba != NULL && !g->edge_rgb;
   int64_t nv = 0, ni = 0;
   *nv_out = *ni_out = 0;
+  const int64_t nverts = pd->hide_verts ? 0 : pd->nverts; /* vertex cells drawn */
   if ((g->kind == PRIM_TRI && pd->npolys == 0) ||
       (g->kind == PRIM_LINE && pd->nlines == 0 && !(g->edges && pd->npolys > 0)) ||
-      (g->kind == PRIM_POINT && (pd->nverts == 0 || pd->hide_verts) &&
-       !(g->poly_points && pd->npolys > 0)))
+      (g->kind == PRIM_POINT && nverts == 0 && !(g->poly_points && pd->npolys > 0)))
     return INS_OK;
   if (per_point) {
     INS_TRY(ins_reserve(e, (void **)&r->remap, &r->remap_cap, pd->npts + 1, sizeof(int32_t)));
@@ -322,7 +322,7 @@ static ins_status gather(ins_err *e, ins_renderer *r, const gather_in *g, int64_
       }
     }
   } else {
-    for (int64_t v = 0; v < (pd->hide_verts ? 0 : pd->nverts); v++) {
+    for (int64_t v = 0; v < nverts; v++) {
       if (!IN_BATCH(v)) continue;
       EMIT(pd->vert_conn[v], v);
     }
