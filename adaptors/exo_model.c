@@ -27,7 +27,6 @@
 #include <stdlib.h>
 #include <string.h>
 #include <strings.h>
-#include <sys/stat.h>
 
 /* Most nodal (and most element) variables grouped into fields. */
 #define EXO_MAX_VARS 10000
@@ -592,14 +591,13 @@ int exo_model_open(exo_model *m, const char *path, int rank, int size, const cha
   FILE *probe = fopen(path, "rb");
   if (!probe) return fail(m, "%s: cannot open: %s", path, strerror(errno));
   fclose(probe);
-  int classic = exo_nc_check_size(path, m->err, sizeof m->err);
+  long long bytes = 0;
+  int classic = exo_nc_check_size(path, m->err, sizeof m->err, &bytes);
   if (classic < 0 || exo_nc_check_layout(path, m->err, sizeof m->err) < 0) return -1;
   /* A classic netCDF file stores every value it declares (at least 4 bytes
    * each): no count in its header can exceed its size / 4.  netCDF-4 (HDF5)
    * files may compress, so only an overflow bound applies to them. */
-  m->max_items = INT32_MAX;
-  struct stat sb;
-  if (classic == 0 && stat(path, &sb) == 0) m->max_items = (int64_t)sb.st_size / 4;
+  m->max_items = classic == 0 ? (int64_t)(bytes / 4) : INT32_MAX;
   m->exoid = ex_open(path, EX_READ, &cpu_ws, &io_ws, &version);
   if (m->exoid < 0) {
     int code = m->exoid;

@@ -88,9 +88,10 @@ static void skip_atts(rd *r) {
   }
 }
 
-int exo_nc_check_size(const char *path, char *msg, size_t len) {
+int exo_nc_check_size(const char *path, char *msg, size_t len, long long *bytes) {
   struct stat sb;
   if (stat(path, &sb) != 0) return snprintf(msg, len, "%s: %s", path, strerror(errno)), -1;
+  *bytes = (long long)sb.st_size;
   FILE *f = fopen(path, "rb");
   if (!f) return snprintf(msg, len, "%s: %s", path, strerror(errno)), -1;
   size_t want = (size_t)sb.st_size < ((size_t)64 << 20) ? (size_t)sb.st_size : ((size_t)64 << 20);
@@ -254,15 +255,11 @@ static int layout(int ncid, const char *path, char *msg, size_t len) {
                     "%s: no numeric 'floating_point_word_size' attribute: not an Exodus II file",
                     path),
            -1;
-  enum { ANY, NBLK, NN, NE, NT, NEV };
-  const size_t val[] = {0,
-                        dim_len(ncid, "num_el_blk"),
-                        dim_len(ncid, "num_nodes"),
-                        dim_len(ncid, "num_elem"),
-                        dim_len(ncid, "time_step"),
-                        dim_len(ncid, "num_elem_var")};
-  static const char *const dname[] = {"", "num_el_blk", "num_nodes", "num_elem", "time_step",
-                                      "num_elem_var"};
+  enum { ANY, NBLK, NN, NE, NT, NEV, NDIMS };
+  static const char *const dname[NDIMS] = {"", "num_el_blk", "num_nodes", "num_elem",
+                                           "time_step", "num_elem_var"};
+  size_t val[NDIMS] = {0};
+  for (int d = 1; d < NDIMS; d++) val[d] = dim_len(ncid, dname[d]);
   /* Variables read whole (dimension lengths fixed) or by start/count (rank fixed). */
   static const struct {
     const char *name;

@@ -5,8 +5,9 @@
 #include <stddef.h>
 
 /* 0: the file is as long as its header says; 1: not a classic netCDF file (not
- * checked); -1: truncated or malformed header, message in msg. */
-int exo_nc_check_size(const char *path, char *msg, size_t len);
+ * checked); -1: truncated or malformed header, message in msg.  *bytes: the
+ * file's size (when it could be read). */
+int exo_nc_check_size(const char *path, char *msg, size_t len, long long *bytes);
 
 /* 0: every global attribute and variable the Exodus library reads into a
  * fixed-size buffer has the shape the Exodus format gives it (or the file is
