@@ -184,6 +184,10 @@ ins_status ins_context_create_ext(MPI_Comm comm, const ins_options *opts, ins_co
 static void free_seva(ins_context ctx) {
   ins_seva_state_free(&ctx->st);
   ins_seva_free(&ctx->seva);
+  ins_free(ctx->seam_fp);
+  ctx->seam_fp = NULL;
+  ctx->seam_nfp = 0;
+  ctx->seam_fp_gen = 0;
   ctx->seva_built = false;
 }
 

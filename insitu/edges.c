@@ -119,7 +119,6 @@ void ins_seam_free(ins_seam *s) {
   ins_free(s->xyz);
   ins_free(s->tab);
   ins_free(s->decision);
-  ins_free(s->iso_fp);
   memset(s, 0, sizeof *s);
 }
 
@@ -169,8 +168,9 @@ static gedge2 gedge2_of(gedge x, gedge y) {
 
 /* iso_seam's table: the pairs of mesh edges (by global node ids) of every
  * face paired with another rank, sorted.  It depends on the mesh and the
- * partition faces only, so it is built once per SEVA build. */
-static ins_status iso_seam_faces(ins_context ctx, ins_seam *s) {
+ * partition faces only, so it is built once per SEVA build and shared by
+ * every extract (ctx->seam_fp). */
+static ins_status iso_seam_faces(ins_context ctx) {
   ins_err *e = &ctx->err;
   const ins_seva *sv = &ctx->seva;
   const ins_mesh *m = &ctx->mesh;
@@ -193,10 +193,10 @@ static ins_status iso_seam_faces(ins_context ctx, ins_seam *s) {
       for (int j = i + 1; j < ne; j++) fp[nfp++] = gedge2_of(ed[i], ed[j]);
   }
   qsort(fp, (size_t)nfp, sizeof *fp, cmp_gedge2);
-  ins_free(s->iso_fp);
-  s->iso_fp = fp;
-  s->iso_nfp = nfp;
-  s->iso_gen = ctx->seva_gen;
+  ins_free(ctx->seam_fp);
+  ctx->seam_fp = fp;
+  ctx->seam_nfp = nfp;
+  ctx->seam_fp_gen = ctx->seva_gen;
   return INS_OK;
 }
 
@@ -214,9 +214,9 @@ static ins_status iso_seam(ins_context ctx, const ins_iso *iso, const ins_polyda
   const ins_seva *sv = &ctx->seva;
   const ins_mesh *m = &ctx->mesh;
   if (iso->nv != pd->npts || iso->nt != pd->npolys || sv->n_remote == 0) return INS_OK;
-  if (s->iso_gen != ctx->seva_gen) INS_TRY(iso_seam_faces(ctx, s));
-  const gedge2 *fp = s->iso_fp;
-  const int64_t nfp = s->iso_nfp;
+  if (ctx->seam_fp_gen != ctx->seva_gen) INS_TRY(iso_seam_faces(ctx));
+  const gedge2 *fp = ctx->seam_fp;
+  const int64_t nfp = ctx->seam_nfp;
   ins_status st = INS_OK;
   for (int64_t t = 0; t < iso->nt && st == INS_OK; t++)
     for (int k = 0; k < 3; k++) {

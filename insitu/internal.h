@@ -549,6 +549,13 @@ struct ins_context_s {
   struct ins_writer *writer;   /* writer.h (NULL when synchronous) */
   uint64_t act_version;        /* bumped whenever this rank's SEVA state changes */
   uint64_t seva_gen;           /* bumped at every SEVA build (a commit, or its retry) */
+  /* The sorted pairs of mesh edges of the faces paired with other ranks,
+   * which every isosurface's and cut plane's seam looks its edges up in
+   * (edges.c): built once per SEVA build (seam_fp_gen = seva_gen; 0: not
+   * built), freed with the SEVA structures. */
+  void *seam_fp;
+  int64_t seam_nfp;
+  uint64_t seam_fp_gen;
   uint64_t act_gversion;       /* bumped (on every rank) whenever any rank's activity changes */
   int max_failures;            /* output.max_failures: switch an extract off after N */
   int threads;

@@ -218,12 +218,6 @@ typedef struct ins_seam {
    * 1 feature, 2 non-manifold). */
   int8_t *decision;
   int64_t decision_cap;
-  /* An isosurface's or cut plane's seam: the sorted pairs of mesh edges of
-   * the faces paired with other ranks (edges.c), built once per SEVA build
-   * (iso_gen = ctx->seva_gen; 0: not built). */
-  void *iso_fp;
-  int64_t iso_nfp;
-  uint64_t iso_gen;
 } ins_seam;
 ins_status ins_seam_build(ins_context ctx, const ins_extract *ex, const ins_field *disp,
                           ins_seam *s);
