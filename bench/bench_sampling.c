@@ -13,9 +13,12 @@
  * The spatial index is built once per mesh and reported on its own line.
  * Usage: bench_sampling [sizes] [peer script]. */
 #include "bench_util.h"
-#include "internal.h"
-#include "locate.h"
-#include "writer.h"
+#include "clock.h"
+#include "particles.h"
+#include "particle.h"
+#include "queue.h"
+#include "vtk.h"
+#include "context.h"
 #include <math.h>
 #include <stdlib.h>
 #include <time.h>

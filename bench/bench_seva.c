@@ -3,7 +3,9 @@
  * randomly permuted hex box, side by side with VTK 9.1's surface filters on
  * the same mesh (exported once as .vtu and timed by bench/vtk_peer.py).
  * Prints a table and one JSON object per line and measurement. */
-#include "internal.h"
+#include "alloc.h"
+#include "clock.h"
+#include "context.h"
 #include "testutil.h"
 #include <math.h>
 #include <stdlib.h>

@@ -14,8 +14,9 @@
  * once per mesh; its time and memory are printed on their own line.
  * Usage: bench_volume [sizes] [peer script]. */
 #include "bench_util.h"
-#include "internal.h"
-#include "volume.h"
+#include "clock.h"
+#include "hex_cut.h"
+#include "context.h"
 #include <math.h>
 #include <stdlib.h>
 #ifdef _OPENMP

@@ -16,7 +16,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "internal.h"
+#include "context.h"
 #include "testutil.h"
 
 #define HM_SHELL0 1000000

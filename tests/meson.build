@@ -123,3 +123,10 @@ if have_fortran and is_variable('cxx_example_exe')
     timeout : 600, suite : ['adaptors'], is_parallel : false,
     depends : [fortran_example_exe, cxx_example_exe, mock_solver_exe])
 endif
+
+# The layers of the library depend downwards only (scripts/check_layers.py:
+# includes, the symbols each object references, MPI calls only in comm/).
+if py_vtk.found()
+  test('layers', py_vtk, args : [files('../scripts/check_layers.py'), meson.project_build_root()],
+    suite : 'unit', depends : [insitu_lib.get_static_lib()])
+endif

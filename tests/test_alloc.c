@@ -5,7 +5,7 @@
 #include <stdint.h>
 #include <cmocka.h>
 #include <stdlib.h>
-#include "internal.h"
+#include "alloc.h"
 
 static void live_bytes_return_to_zero(void **state) {
   (void)state;

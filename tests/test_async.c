@@ -31,7 +31,8 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
-#include "internal.h"
+#include "alloc.h"
+#include "io.h"
 #include "render.h"
 
 static int rank, size;

@@ -3,6 +3,7 @@
  * the faces of three overlapping boxes are dealt out to the ranks (the last
  * rank gets none when there are several), each rank renders its own, and the
  * composited frame on rank 0 must match rank 0's render of all faces. */
+#include "render.h"
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>

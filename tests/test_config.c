@@ -9,7 +9,8 @@
 
 #include <cmocka.h>
 
-#include "internal.h"
+#include "alloc.h"
+#include "config.h"
 
 static const char *example =
     "output:\n"

@@ -9,7 +9,7 @@
 #include <cmocka.h>
 #include <math.h>
 #include <stdlib.h>
-#include "internal.h"
+#include "context.h"
 #include "testutil.h"
 
 static int rank, size;

@@ -11,7 +11,8 @@
 #include <stdlib.h>
 #include <unistd.h>
 
-#include "internal.h"
+#include "alloc.h"
+#include "context.h"
 #include "testutil.h"
 
 static char out_dir[256];

@@ -15,7 +15,8 @@
 #include <unistd.h>
 
 #include "testutil.h"
-#include "volume.h"
+#include "alloc.h"
+#include "context.h"
 
 static char out_dir[256];
 

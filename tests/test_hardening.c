@@ -24,6 +24,9 @@
  *
  * Figures (allocations tried, I/O operations failed) are printed with
  * HARDEN_REPORT=1 for docs/reliability.md. */
+#include "alloc.h"
+#include "io.h"
+#include "context.h"
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>

@@ -13,7 +13,8 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
-#include "internal.h"
+#include "alloc.h"
+#include "io.h"
 
 /* Injection plan: fail attempt `nth` of operation `op` with `err`; for short
  * writes return `short_n` on every write attempt up to `short_upto`; for EINTR

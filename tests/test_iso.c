@@ -8,7 +8,9 @@
 #include <stdlib.h>
 
 #include "testutil.h"
-#include "volume.h"
+#include "alloc.h"
+#include "plane_clip.h"
+#include "hex_cut.h"
 
 /* A one-block hex mesh over borrowed arrays. */
 typedef struct tmesh {

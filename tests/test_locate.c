@@ -10,6 +10,7 @@
 #include <math.h>
 
 #include "locate.h"
+#include "seva.h"
 #include "testutil.h"
 
 /* A random distorted hex: the reference cube [-1,1]^3 with every node moved

@@ -10,6 +10,7 @@
  *  - a field missing on one rank that has elements: every rank gets the error
  *    in that step, and once the field is there the next step is right;
  *  - more ranks than elements (2 hexes). */
+#include "extract.h"
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>

@@ -10,7 +10,8 @@
 
 #include <math.h>
 
-#include "internal.h"
+#include "alloc.h"
+#include "polydata.h"
 
 /*  3 ---- 2
  *  |      |     unit square, points 0..3 counter-clockwise

@@ -4,6 +4,8 @@
  * size, codec), and the failure policy: a failing recorder (disk full,
  * unwritable directory) reports once, later frames are dropped quietly and
  * earlier frames stay intact. */
+#include "io.h"
+#include "render.h"
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>

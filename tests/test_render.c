@@ -3,6 +3,7 @@
  * images (lighting, colour mapping, wireframe, edges, colour bar and text)
  * compared per pixel.  INS_UPDATE_GOLDEN=1 rewrites the golden files; on a
  * mismatch the rendered image is left in the build directory. */
+#include "render.h"
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>

@@ -17,7 +17,9 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include "periodogram.h"
 #include "render.h"
+#include "context.h"
 #include "testutil.h"
 
 static int rank, size;

@@ -12,6 +12,9 @@
  * quantities (derive.c, ins_derive_prepare) of a velocity whose gradient
  * varies: vorticity and Q-criterion at the surface nodes (40 of 368 corners
  * differ at 2 ranks without the exchange). */
+#include "alloc.h"
+#include "context.h"
+#include "partition_match.h"
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>

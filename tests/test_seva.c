@@ -8,7 +8,9 @@
 
 #include <cmocka.h>
 
-#include "internal.h"
+#include "alloc.h"
+#include "clock.h"
+#include "seva.h"
 #include "testutil.h"
 
 /* A hand-made mesh: coordinates are irrelevant to SEVA, only connectivity. */

@@ -12,7 +12,8 @@
 
 #include <cmocka.h>
 
-#include "internal.h"
+#include "alloc.h"
+#include "context.h"
 #include "testutil.h"
 
 static char out_dir[256];

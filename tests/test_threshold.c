@@ -11,7 +11,9 @@
 #include <unistd.h>
 
 #include "testutil.h"
-#include "volume.h"
+#include "alloc.h"
+#include "threshold.h"
+#include "context.h"
 
 static char out_dir[256];
 

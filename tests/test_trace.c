@@ -13,7 +13,9 @@
 #include <math.h>
 #include <unistd.h>
 
-#include "locate.h"
+#include "particles.h"
+#include "particle.h"
+#include "context.h"
 #include "testutil.h"
 
 /* ---------------------------------------------------------------- kernel */

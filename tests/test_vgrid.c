@@ -14,7 +14,8 @@
 #include <math.h>
 #include <unistd.h>
 
-#include "internal.h"
+#include "alloc.h"
+#include "context.h"
 #include "testutil.h"
 
 static char out_dir[256];

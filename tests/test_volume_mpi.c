@@ -12,7 +12,10 @@
 #include <unistd.h>
 
 #include "testutil.h"
-#include "volume.h"
+#include "alloc.h"
+#include "level_set.h"
+#include "threshold.h"
+#include "context.h"
 
 static int rank, size;
 static char out_dir[256];

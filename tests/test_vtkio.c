@@ -15,7 +15,10 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
-#include "internal.h"
+#include "alloc.h"
+#include "io.h"
+#include "vtk.h"
+#include "context.h"
 
 static char dir[256];
 static int rank, size;

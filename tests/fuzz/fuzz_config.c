@@ -15,7 +15,8 @@
  * Inputs that once crashed go to tests/fuzz/regress_config/ (none so far); replay them, and the
  * seed corpus, with: ./fuzz_config -runs=0 tests/fuzz/regress_config tests/fuzz/corpus_config
  */
-#include "internal.h"
+#include "alloc.h"
+#include "config.h"
 
 #include <limits.h>
 #include <stdint.h>

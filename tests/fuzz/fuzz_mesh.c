@@ -19,7 +19,7 @@
  * inputs through the same function in the normal test suite (fuzz_mesh_replay).
  */
 #define _XOPEN_SOURCE 700 /* nftw */
-#include "internal.h"
+#include "alloc.h"
 
 #include <ftw.h>
 #include <math.h>

@@ -1,0 +1,47 @@
+/* comm/comm.h -- every MPI call of the library, and the agreement of all ranks on a status. */
+#ifndef INSITU_COMM_H
+#define INSITU_COMM_H
+
+#include "status.h"
+#include <mpi.h>
+
+/* The library's MPI calls (mpiwait.c): the blocking MPI calls of the same
+ * name and arguments, except on a thread marked with ins_mpi_polite(true)
+ * (the output thread of output.overlap), where they run the non-blocking form
+ * and sleep between tests instead of polling a core away from the solver. */
+void ins_mpi_polite(bool on);
+/* The calling thread's polite waits so far: how many, and their seconds. */
+void ins_mpi_polite_stats(int64_t *calls, double *seconds);
+int ins_mpi_waitall(int n, MPI_Request *rq, MPI_Status *st);
+int ins_mpi_allreduce(const void *sbuf, void *rbuf, int n, MPI_Datatype t, MPI_Op op,
+                      MPI_Comm comm);
+int ins_mpi_allgather(const void *sbuf, int sn, MPI_Datatype st, void *rbuf, int rn,
+                      MPI_Datatype rt, MPI_Comm comm);
+int ins_mpi_allgatherv(const void *sbuf, int sn, MPI_Datatype st, void *rbuf, const int *rn,
+                       const int *displs, MPI_Datatype rt, MPI_Comm comm);
+int ins_mpi_alltoall(const void *sbuf, int sn, MPI_Datatype st, void *rbuf, int rn,
+                     MPI_Datatype rt, MPI_Comm comm);
+int ins_mpi_alltoallv(const void *sbuf, const int *sn, const int *sd, MPI_Datatype st, void *rbuf,
+                      const int *rn, const int *rd, MPI_Datatype rt, MPI_Comm comm);
+int ins_mpi_bcast(void *buf, int n, MPI_Datatype t, int root, MPI_Comm comm);
+int ins_mpi_gather(const void *sbuf, int sn, MPI_Datatype st, void *rbuf, int rn, MPI_Datatype rt,
+                   int root, MPI_Comm comm);
+int ins_mpi_gatherv(const void *sbuf, int sn, MPI_Datatype st, void *rbuf, const int *rn,
+                    const int *displs, MPI_Datatype rt, int root, MPI_Comm comm);
+int ins_mpi_exscan(const void *sbuf, void *rbuf, int n, MPI_Datatype t, MPI_Op op, MPI_Comm comm);
+int ins_mpi_send(const void *buf, int n, MPI_Datatype t, int dest, int tag, MPI_Comm comm);
+int ins_mpi_recv(void *buf, int n, MPI_Datatype t, int src, int tag, MPI_Comm comm,
+                 MPI_Status *st);
+
+
+/* Agree on a status across ranks (comm/agree.c): if any rank failed, every
+ * rank returns an error; the failing rank keeps its own message, the others get
+ * INS_ERR_REMOTE naming the lowest failing rank.  Collective.
+ * ins_agree(ctx, ...) on the context's communicator and error record. */
+ins_status ins_comm_agree(MPI_Comm comm, int rank, ins_err *err, ins_status local,
+                          const char *phase);
+/* MIN over an ok flag (1/0); 0 when the reduction itself fails.  Collective;
+ * works before a context exists. */
+int ins_comm_agree_flag(MPI_Comm comm, int ok);
+
+#endif

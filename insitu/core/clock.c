@@ -1,0 +1,9 @@
+/* core/clock.c -- a monotonic clock for the figures the library reports. */
+#include "clock.h"
+#include <time.h>
+
+double ins_now(void) {
+  struct timespec ts;
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}

@@ -1,0 +1,15 @@
+#include "config.h"
+#include "polydata.h"
+/* core/plane_clip.h -- the plane clip of a polydata, and a plane from a config map. */
+#ifndef INSITU_PLANE_CLIP_H
+#define INSITU_PLANE_CLIP_H
+
+
+/* A plane from a config map with `point` and `normal` (normal made
+ * unit); and the plane clip of a polydata, keeping (x - p).n >= 0 (in != out). */
+ins_status ins_cfg_plane(ins_err *e, const ins_cfg *cfg, ins_cfg_node *map, double pt[3],
+                         double nrm[3]);
+ins_status ins_pd_clip_plane(ins_err *e, const ins_polydata *in, const double p[3],
+                             const double n[3], ins_polydata *out);
+
+#endif

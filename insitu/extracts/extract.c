@@ -1,0 +1,126 @@
+/* The extract registry and the keys every extract type shares. */
+#include "alloc.h"
+#include "context.h"
+
+const ins_extract_ops *const ins_extract_types[] = {
+    &ins_extract_surface_ops,
+    &ins_extract_isosurface_ops,
+    &ins_extract_cutplane_ops,
+    &ins_extract_threshold_ops,
+    &ins_extract_edges_ops,
+    &ins_extract_reference_ops,
+    &ins_extract_vector_grid_ops,
+    &ins_extract_particles_ops,
+    &ins_extract_probes_ops,
+    NULL,
+};
+
+static const ins_extract_ops *find_type(const char *name) {
+  for (int i = 0; ins_extract_types[i]; i++)
+    if (strcmp(ins_extract_types[i]->type, name) == 0) return ins_extract_types[i];
+  return NULL;
+}
+
+/* Parse one entry of `extracts:`; the generic keys first, then the type's own. */
+ins_status ins__extract_parse(ins_context ctx, ins_extract *ex, ins_cfg_node *node) {
+  ins_err *e = &ctx->err;
+  const ins_cfg *cfg = &ctx->cfg;
+  if (node->kind != INS_CFG_MAP)
+    return ins_cfg_error(e, cfg, node, "an extract must be a map with at least a 'type' key");
+  INS_CHECK(e, strlen(node->key) < INS_NAME_MAX, INS_ERR_CONFIG,
+            "%s:%d:%d: extracts.%s: name longer than %d characters", cfg->file, node->key_line,
+            node->key_col, node->key, INS_NAME_MAX - 1);
+  for (const char *p = node->key; *p; p++)
+    if (!((*p >= 'a' && *p <= 'z') || (*p >= 'A' && *p <= 'Z') || (*p >= '0' && *p <= '9') ||
+          *p == '_' || *p == '-'))
+      return INS_ERR(e, INS_ERR_CONFIG,
+                     "%s:%d:%d: extracts.%s: an extract name may hold only letters, digits, '_' "
+                     "and '-' (it names files)",
+                     cfg->file, node->key_line, node->key_col, node->key);
+  snprintf(ex->name, sizeof ex->name, "%s", node->key);
+  ex->node = node;
+  const char *type;
+  ins_cfg_node *tn = ins_cfg_get(node, "type");
+  if (!tn) return ins_cfg_error(e, cfg, node, "missing key 'type'");
+  INS_TRY(ins_cfg_string(e, cfg, node, "type", NULL, &type));
+  ex->ops = find_type(type);
+  if (!ex->ops) {
+    char list[256] = "";
+    for (int i = 0; ins_extract_types[i]; i++) {
+      strncat(list, i ? ", " : "", sizeof list - strlen(list) - 1);
+      strncat(list, ins_extract_types[i]->type, sizeof list - strlen(list) - 1);
+    }
+    return ins_cfg_error(e, cfg, tn, "unknown extract type '%s' (known: %s)", type, list);
+  }
+  long every;
+  INS_TRY(ins_cfg_int(e, cfg, node, "every", 0, 0, 1000000000, &every));
+  ex->every = every;
+  ex->fields_node = ins_cfg_get(node, "fields");
+  if (ex->fields_node) INS_TRY(ins_cfg_strings(e, cfg, node, "fields", &ex->fields, &ex->nfields));
+  INS_TRY(ins_cfg_double(e, cfg, node, "displacement_scale", 1.0, -1e12, 1e12,
+                         &ex->displacement_scale));
+  INS_TRY(ins_cfg_string(e, cfg, node, "displacement_field", NULL, &ex->displacement_field));
+  if (ex->ops->parse) INS_TRY(ex->ops->parse(ctx, ex, node));
+  return INS_OK;
+}
+
+/* Check the field names of an extract against what the solver provides. */
+ins_status ins__extract_check_fields(ins_context ctx, ins_extract *ex) {
+  for (int i = 0; i < ex->nfields; i++)
+    if (!ins_field_known(ctx, ex->fields[i]))
+      return ins_cfg_error(&ctx->err, &ctx->cfg,
+                           ex->fields_node->kind == INS_CFG_SEQ ? ex->fields_node->child[i]
+                                                                : ex->fields_node,
+                           "unknown field '%s' (not registered by the solver and not derivable)",
+                           ex->fields[i]);
+  if (ex->displacement_field && !ins_field_known(ctx, ex->displacement_field))
+    return ins_cfg_error(&ctx->err, &ctx->cfg, ins_cfg_get(ex->node, "displacement_field"),
+                         "unknown displacement field '%s'", ex->displacement_field);
+  return INS_OK;
+}
+
+void ins__extract_free(ins_extract *ex) {
+  if (ex->ops && ex->ops->destroy) ex->ops->destroy(ex);
+  ex->priv = NULL;
+  ins_free(ex->fields);
+  ins_free(ex->out_step);
+  ins_free(ex->out_time);
+  ins_free(ex->out_file);
+  ins_pd_free(&ex->pd);
+  memset(ex, 0, sizeof *ex);
+}
+
+void ins_extract_node_xyz(ins_context ctx, const ins_extract *ex, const ins_field *disp, int64_t i,
+                          double p[3]) {
+  ins_node_xyz(&ctx->mesh, i, p);
+  if (disp && disp->assoc == INS_NODAL && disp->ncomp == 3) {
+    double s = ex ? ex->displacement_scale : 1.0;
+    for (int d = 0; d < 3; d++) p[d] += s * ins_field_nodal_get(disp, i, d);
+  }
+}
+
+/* The context's hex index, shared by its isosurfaces and cut planes: built on
+ * first use (at the commit, by their prepare), freed with the context. */
+ins_status ins_ctx_hexidx(ins_context ctx, const ins_hexidx **ix) {
+  *ix = NULL;
+  if (!ctx->hexidx) {
+    ins_hexidx *h = ins_calloc(1, sizeof *h);
+    INS_CHECK(&ctx->err, h, INS_ERR_NOMEM, "hex index: out of memory");
+    ins_status st = ins_hexidx_build(&ctx->err, &ctx->mesh, h);
+    if (st != INS_OK) {
+      ins_free(h);
+      return st;
+    }
+    ctx->hexidx = h;
+  }
+  *ix = ctx->hexidx;
+  return INS_OK;
+}
+
+void ins_ctx_hexidx_free(ins_context ctx) {
+  if (!ctx->hexidx) return;
+  ins_hexidx_free(ctx->hexidx);
+  ins_free(ctx->hexidx);
+  ctx->hexidx = NULL;
+}
+

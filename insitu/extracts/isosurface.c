@@ -1,0 +1,170 @@
+/* extracts/isosurface.c -- the `isosurface` extract (kernels/hex_cut.c cuts
+ * the hexes), and what it shares with the `cutplane` extract (level_set.h). */
+#include "alloc.h"
+#include "level_set.h"
+#include "context.h"
+
+#include <math.h>
+#include <stdlib.h>
+#ifdef _OPENMP
+#include <omp.h>
+#define OMP(x) _Pragma(#x)
+#else
+#define OMP(x)
+#endif
+
+/* ---------------------------------------------------------------- extracts */
+
+void ins_ls_xyz_deformed(void *user, int64_t i, double p[3]) {
+  const ins_ls_xyz *u = user;
+  ins_extract_node_xyz(u->ctx, u->ex, u->disp, i, p);
+}
+
+ins_status ins_ls_priv_new(ins_context ctx, ins_extract *ex, iso_priv **p) {
+  *p = ins_calloc(1, sizeof **p);
+  INS_CHECK(&ctx->err, *p, INS_ERR_NOMEM, "extract %s: out of memory", ex->name);
+  ex->priv = *p;
+  return INS_OK;
+}
+
+void ins_ls_destroy(ins_extract *ex) {
+  iso_priv *p = ex->priv;
+  if (!p) return;
+  ins_iso_free(&p->iso);
+  ins_free(p->dist);
+  ins_free(p->cut_act);
+  ins_free(p);
+  ex->priv = NULL;
+}
+
+/* Resolve the displacement field an extract asks for (NULL: undeformed). */
+ins_status ins_ls_disp(ins_context ctx, const ins_extract *ex, ins_field **disp) {
+  *disp = NULL;
+  if (ex->displacement_field && ex->displacement_scale != 0.0) {
+    INS_TRY(ins_field_resolve(ctx, ex->displacement_field, disp));
+    INS_CHECK(&ctx->err, (*disp)->assoc == INS_NODAL && (*disp)->ncomp == 3, INS_ERR_FIELD,
+              "extract %s: displacement field '%s' must be a nodal vector", ex->name,
+              ex->displacement_field);
+  }
+  return INS_OK;
+}
+
+/* The kernel's output as the extract's polydata: geometry, normals, the
+ * selected fields (nodal ones interpolated on the edges, element ones as cell
+ * data of the hex that made each triangle), material and element id. */
+ins_status ins_ls_fill(ins_context ctx, ins_extract *ex, const ins_iso *iso) {
+  ins_err *e = &ctx->err;
+  ins_polydata *pd = &ex->pd;
+  ins_pd_reset(pd);
+  INS_TRY(ins_iso_to_polydata(e, iso, pd));
+  for (int i = 0; i < ex->nfields; i++) {
+    ins_field *f;
+    INS_TRY(ins_field_resolve(ctx, ex->fields[i], &f));
+    float *out;
+    if (f->assoc == INS_NODAL) {
+      INS_TRY(ins_pd_point_array(e, pd, f->name, f->ncomp, INS_FLOAT32, iso->nv, (void **)&out));
+      ins_iso_interp(iso, f, out);
+    } else {
+      INS_TRY(ins_pd_cell_array(e, pd, f->name, f->ncomp, INS_FLOAT32, iso->nt, (void **)&out));
+      for (int64_t t = 0; t < iso->nt; t++)
+        for (int c = 0; c < f->ncomp; c++)
+          out[t * f->ncomp + c] = (float)ins_field_elem_get(f, iso->t[t].block, iso->t[t].elem, c);
+    }
+  }
+  int32_t *mat;
+  int64_t *gid;
+  INS_TRY(ins_pd_cell_array(e, pd, "material", 1, INS_INT32, iso->nt, (void **)&mat));
+  INS_TRY(ins_pd_cell_array(e, pd, "element_id", 1, INS_INT64, iso->nt, (void **)&gid));
+  OMP(omp parallel for num_threads(ins_iso_out_threads(iso, iso->nt)) schedule(static))
+  for (int64_t t = 0; t < iso->nt; t++) {
+    const ins_block *b = &ctx->mesh.blocks[iso->t[t].block];
+    mat[t] = ins_block_material(b, iso->t[t].elem);
+    gid[t] = ins_block_gid(b, iso->t[t].elem);
+  }
+  return INS_OK;
+}
+
+/* A name given by a type key (`field:`) must be known like the `fields:`. */
+ins_status ins_ls_check_field(ins_context ctx, const ins_cfg_node *n, const char *name) {
+  if (!ins_field_known(ctx, name))
+    return ins_cfg_error(&ctx->err, &ctx->cfg, n,
+                         "unknown field '%s' (not registered by the solver and not derivable)",
+                         name);
+  return INS_OK;
+}
+
+static ins_status isosurface_parse(ins_context ctx, ins_extract *ex, ins_cfg_node *node) {
+  iso_priv *p;
+  INS_TRY(ins_ls_priv_new(ctx, ex, &p));
+  ins_err *e = &ctx->err;
+  p->field_node = ins_cfg_get(node, "field");
+  if (!p->field_node) return ins_cfg_error(e, &ctx->cfg, node, "missing key 'field'");
+  INS_TRY(ins_cfg_string(e, &ctx->cfg, node, "field", NULL, &p->field));
+  if (!ins_cfg_get(node, "values")) return ins_cfg_error(e, &ctx->cfg, node, "missing key 'values'");
+  INS_TRY(ins_cfg_doubles(e, &ctx->cfg, node, "values", 1, ISO_MAX_LEVELS, p->lev, &p->nlev));
+  for (int i = 0; i < p->nlev; i++)
+    if (!isfinite(p->lev[i]))
+      return ins_cfg_error(e, &ctx->cfg, ins_cfg_get(node, "values"), "values must be finite");
+  if (ctx->declared_fields) INS_TRY(ins_ls_check_field(ctx, p->field_node, p->field));
+  return INS_OK;
+}
+
+/* At the commit: the mesh's hex index, shared by the context's isosurfaces
+ * and cut planes, is built once here rather than in a step. */
+static ins_status isosurface_prepare(ins_context ctx, ins_extract *ex) {
+  iso_priv *p = ex->priv;
+  INS_TRY(ins_ls_check_field(ctx, p->field_node, p->field));
+  const ins_hexidx *ix;
+  return ins_ctx_hexidx(ctx, &ix);
+}
+
+
+static ins_status isosurface_run_body(ins_context ctx, ins_extract *ex) {
+  iso_priv *p = ex->priv;
+  ins_err *e = &ctx->err;
+  ins_field *f, *disp;
+  INS_TRY(ins_field_resolve(ctx, p->field, &f));
+  INS_CHECK(e, f->assoc == INS_NODAL, INS_ERR_FIELD,
+            "extract %s: isosurface field '%s' is an element field; it needs nodal values",
+            ex->name, p->field);
+  INS_CHECK(e, f->ncomp == 1, INS_ERR_FIELD,
+            "extract %s: isosurface field '%s' has %d components; name a scalar such as "
+            "'%s_magnitude' or '%s_x'",
+            ex->name, p->field, f->ncomp, p->field, p->field);
+  INS_TRY(ins_ls_disp(ctx, ex, &disp));
+  ins_ls_xyz u = {ctx, ex, disp};
+  ins_iso_reset(&p->iso);
+  INS_TRY(ins_ctx_hexidx(ctx, &p->iso.idx));
+  INS_TRY(ins_iso_levels(e, &p->iso, &ctx->mesh, &f->comp[0], p->lev, p->nlev, 0,
+                         ctx->seva_built ? ctx->st.act : NULL, disp ? ins_ls_xyz_deformed : NULL, &u,
+                         ctx->threads));
+  INS_TRY(ins_ls_fill(ctx, ex, &p->iso));
+  float *lv;
+  INS_TRY(ins_pd_point_array(e, &ex->pd, p->field, 1, INS_FLOAT32, p->iso.nv, (void **)&lv));
+  for (int64_t i = 0; i < p->iso.nv; i++) lv[i] = (float)p->lev[p->iso.v[i].tag];
+  return INS_OK;
+}
+
+/* A failed run leaves no half-filled geometry behind. */
+static ins_status isosurface_run(ins_context ctx, ins_extract *ex) {
+  ins_status st = isosurface_run_body(ctx, ex);
+  if (st != INS_OK) ins_pd_reset(&ex->pd);
+  return st;
+}
+
+const ins_extract_ops ins_extract_isosurface_ops = {
+    .type = "isosurface",
+    .parse = isosurface_parse,
+    .prepare = isosurface_prepare,
+    .run = isosurface_run,
+    .destroy = ins_ls_destroy,
+    .collective = false,
+    .writes_vtk = true,
+};
+
+
+const ins_iso *ins_iso_of(const ins_extract *ex) {
+  if ((ex->ops != &ins_extract_isosurface_ops && ex->ops != &ins_extract_cutplane_ops) || !ex->priv)
+    return NULL;
+  return &((const iso_priv *)ex->priv)->iso;
+}

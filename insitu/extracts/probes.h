@@ -1,0 +1,13 @@
+/* extracts/probes.h -- the `probes` extract's checks for the context. */
+#ifndef INSITU_PROBES_H
+#define INSITU_PROBES_H
+
+#include "extract.h"
+
+/* Aliasing check of a `probes` extract's signals so far (the rendering
+ * issue's ins_alias_check with the probe cadence): number of signals with a
+ * strong dominant frequency sampled fewer than min_samples times per period;
+ * warns on rank 0 when verbose.  Also run at the end of the run. */
+int ins_probe_check_aliasing(ins_extract *ex);
+
+#endif

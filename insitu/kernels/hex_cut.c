@@ -1,0 +1,1247 @@
+/*
+ * iso.c -- isosurfaces and cut planes on hex8 elements, and the plane clip of
+ * a polydata.
+ *
+ * Why no marching-cubes table: the 256-case table needs a face decider that
+ * both hexes sharing a face agree on, and the degenerate hexes solvers write
+ * (wedges and tets as hexes with repeated nodes) fall outside the table's
+ * assumptions.  Instead each intersected hex is cut by the construction the
+ * table encodes:
+ *   1. every hex edge whose end values lie on both sides of the level carries
+ *      a vertex; the vertex is keyed by the mesh edge (the pair of local node
+ *      indices), so neighbouring hexes share it and a repeated edge of a
+ *      degenerate hex is one vertex;
+ *   2. on each face the crossings are joined into segments oriented with the
+ *      positive side (value >= level) on a fixed hand of the outward face
+ *      order; a face with alternating signs is resolved by the sign of its
+ *      centre average, summed as (v0 + v2) + (v1 + v3) so that both hexes
+ *      sharing the face get the same bits and the same answer;
+ *   3. the segments of the hex close into loops (each vertex has one incoming
+ *      and one outgoing segment); each loop is fan-triangulated.
+ * A segment on a shared face appears in the two hexes with opposite
+ * directions, so the triangulated surface is closed and consistently oriented
+ * wherever the level set is closed.  Hexes are rejected quickly by the per-node
+ * sign bits (one byte per node, so the 8 lookups per hex hit cache), and one
+ * pass handles up to 7 levels at once.
+ *
+ * Vertex normals are the gradient of the element's trilinear interpolant at
+ * the vertex, summed over the hexes sharing the vertex's edge.
+ */
+#include "alloc.h"
+#include "hex_cut.h"
+
+#include <math.h>
+#include <pthread.h>
+#include <stdlib.h>
+#ifdef __SSE2__
+#include <emmintrin.h>
+#endif
+#ifdef _OPENMP
+#include <omp.h>
+#define OMP(x) _Pragma(#x)
+#else
+#define OMP(x)
+#endif
+
+/* The 12 hex edges (local nodes), and the edge between consecutive corners of
+ * each face of ins_hex_face. */
+static const int hex_edge[12][2] = {{0, 1}, {1, 2}, {2, 3}, {3, 0}, {4, 5}, {5, 6},
+                                    {6, 7}, {7, 4}, {0, 4}, {1, 5}, {2, 6}, {3, 7}};
+static const double hex_xi[8][3] = {{-1, -1, -1}, {1, -1, -1}, {1, 1, -1}, {-1, 1, -1},
+                                    {-1, -1, 1},  {1, -1, 1},  {1, 1, 1},  {-1, 1, 1}};
+
+static int edge_of(int a, int b) {
+  for (int k = 0; k < 12; k++)
+    if ((hex_edge[k][0] == a && hex_edge[k][1] == b) || (hex_edge[k][0] == b && hex_edge[k][1] == a))
+      return k;
+  return -1;
+}
+
+void ins_iso_reset(ins_iso *iso) {
+  iso->nv = 0;
+  iso->nt = 0;
+  iso->ncen = 0;
+}
+
+void ins_iso_free(ins_iso *iso) {
+  ins_free(iso->v);
+  ins_free(iso->t);
+  ins_free(iso->hash);
+  ins_free(iso->sign);
+  ins_free(iso->bits);
+  ins_free(iso->cen);
+  for (int c = 0; c < INS_ISO_MAX_THREADS; c++) ins_free(iso->hit[c]);
+  if (iso->loc)
+    for (int c = 0; c < INS_ISO_MAX_THREADS; c++) ins_iso_free(&iso->loc[c]);
+  ins_free(iso->loc);
+  ins_free(iso->map);
+  ins_free(iso->gacc);
+  memset(iso, 0, sizeof *iso);
+}
+
+
+
+/* Clear the hash table and size it for `want` vertices (load <= 1/2). */
+static ins_status hash_init(ins_err *e, ins_iso *iso, int64_t want) {
+  int64_t cap = 1024;
+  while (cap < 2 * want) cap *= 2;
+  if (cap > iso->hcap) {
+    ins_free(iso->hash);
+    iso->hcap = 0;
+    iso->hash = ins_malloc((size_t)cap * sizeof *iso->hash);
+    INS_CHECK(e, iso->hash, INS_ERR_NOMEM, "isosurface: out of memory for a %lld-entry table",
+              (long long)cap);
+    iso->hcap = cap;
+  }
+  memset(iso->hash, 0, (size_t)iso->hcap * sizeof *iso->hash);
+  return INS_OK;
+}
+
+/* Per-pass state: the vertices of this pass start at `first`. */
+typedef struct pass {
+  ins_iso *iso;
+  int64_t first;
+  ins_err *e;
+  int64_t used; /* table entries in use */
+  const ins_mesh *m;
+  const uint64_t *seam; /* cutting a chunk of the hex index: its seam nodes (else NULL) */
+  int64_t nseam;        /* vertices made with seam = 1 */
+} pass;
+
+/* Bit n of a packed bit array (node signs, seam nodes). */
+static inline uint8_t bit_at(const uint64_t *bits, int64_t n) {
+  return (uint8_t)((bits[n >> 6] >> (n & 63)) & 1);
+}
+
+static inline uint64_t key_hash(uint64_t key, int32_t tag) {
+  uint64_t k = key * 0x9E3779B97F4A7C15ull + (uint64_t)(uint32_t)tag * 0xD6E8FEB86659FD93ull;
+  k ^= k >> 32;
+  k *= 0xBF58476D1CE4E5B9ull;
+  return k ^ (k >> 29);
+}
+
+/* Insert vertex i (known absent) into the table. */
+static void hash_put(ins_iso *iso, int64_t i) {
+  const ins_iso_vert *v = &iso->v[i];
+  uint64_t key = (uint64_t)v->a << 32 | (uint64_t)v->b;
+  uint64_t mask = (uint64_t)iso->hcap - 1, h = key_hash(key, v->tag) & mask;
+  while (iso->hash[h].id) h = (h + 1) & mask;
+  iso->hash[h] = (ins_iso_key){key, (int32_t)(i + 1), v->tag};
+}
+
+/* Append a zeroed vertex (and its zeroed gradient sum). */
+static ins_status vnew(ins_err *e, ins_iso *iso, int64_t *id) {
+  INS_CHECK(e, iso->nv < INT32_MAX - 1, INS_ERR_ARG,
+            "isosurface: more than 2^31 vertices on one rank");
+  if (iso->nv >= iso->vcap)
+    INS_TRY(ins_reserve(e, (void **)&iso->v, &iso->vcap, iso->nv + 1, sizeof *iso->v));
+  if (iso->nv >= iso->gacc_cap)
+    INS_TRY(ins_reserve(e, (void **)&iso->gacc, &iso->gacc_cap, iso->nv + 1, 3 * sizeof(double)));
+  *id = iso->nv++;
+  memset(&iso->v[*id], 0, sizeof *iso->v);
+  memset(&iso->gacc[3 * *id], 0, 3 * sizeof(double));
+  return INS_OK;
+}
+
+/* Vertex on mesh edge (a, b) at level tag: found or appended (*isnew).  A
+ * slot is 16 bytes, so the table of a pass stays in cache. */
+static ins_status vertex(pass *ps, int64_t a, int64_t b, int32_t tag, int64_t *id, bool *isnew) {
+  ins_iso *iso = ps->iso;
+  uint64_t key = (uint64_t)a << 32 | (uint64_t)b;
+  uint64_t mask = (uint64_t)iso->hcap - 1;
+  uint64_t h = key_hash(key, tag) & mask;
+  for (;;) {
+    const ins_iso_key *sl = &iso->hash[h];
+    if (!sl->id) break;
+    if (sl->key == key && sl->tag == tag) {
+      *id = sl->id - 1;
+      *isnew = false;
+      return INS_OK;
+    }
+    h = (h + 1) & mask;
+  }
+  INS_TRY(vnew(ps->e, iso, id));
+  ins_iso_vert *v = &iso->v[*id];
+  v->a = a;
+  v->b = b;
+  v->tag = tag;
+  v->seam = !ps->seam || (bit_at(ps->seam, a) & bit_at(ps->seam, b));
+  ps->nseam += v->seam;
+  iso->hash[h] = (ins_iso_key){key, (int32_t)(*id + 1), tag};
+  *isnew = true;
+  if (2 * ++ps->used > iso->hcap) {
+    int64_t cap = iso->hcap * 2;
+    ins_iso_key *nh = ins_calloc((size_t)cap, sizeof *nh);
+    INS_CHECK(ps->e, nh, INS_ERR_NOMEM, "isosurface: out of memory growing the vertex table");
+    ins_free(iso->hash);
+    iso->hash = nh;
+    iso->hcap = cap;
+    for (int64_t i = ps->first; i < iso->nv; i++)
+      if (iso->v[i].a >= 0 && (ps->seam || iso->v[i].seam)) hash_put(iso, i);
+  }
+  return INS_OK;
+}
+
+/* Jacobian determinant of a hex at its centre (dN_k/dxi_d = xi_k[d] / 8 there). */
+static double centre_det(const double x[8][3]) {
+  double J[3][3] = {{0}};
+  for (int k = 0; k < 8; k++)
+    for (int r = 0; r < 3; r++)
+      for (int c = 0; c < 3; c++) J[r][c] += 0.125 * hex_xi[k][r] * x[k][c];
+  return J[0][0] * (J[1][1] * J[2][2] - J[1][2] * J[2][1]) -
+         J[0][1] * (J[1][0] * J[2][2] - J[1][2] * J[2][0]) +
+         J[0][2] * (J[1][0] * J[2][1] - J[1][1] * J[2][0]);
+}
+
+/* Gradient g solving J g = gxi (Cramer); false when J is (nearly) singular. */
+static bool solve3(const double J[3][3], double det, const double b[3], double g[3]) {
+  double s = 0;
+  for (int r = 0; r < 3; r++)
+    for (int c = 0; c < 3; c++) s = fabs(J[r][c]) > s ? fabs(J[r][c]) : s; /* fmax, inline */
+  if (!(fabs(det) > 1e-12 * s * s * s)) return false;
+  for (int c = 0; c < 3; c++) {
+    double M[3][3];
+    memcpy(M, J, sizeof M);
+    for (int r = 0; r < 3; r++) M[r][c] = b[r];
+    g[c] = (M[0][0] * (M[1][1] * M[2][2] - M[1][2] * M[2][1]) -
+            M[0][1] * (M[1][0] * M[2][2] - M[1][2] * M[2][0]) +
+            M[0][2] * (M[1][0] * M[2][1] - M[1][1] * M[2][0])) /
+           det;
+  }
+  return true;
+}
+
+typedef struct hexcut {
+  int face_edge[6][4]; /* hex edge between corner k and k+1 of face f */
+  int edge_faces[12];  /* bit f: the edge lies on face f */
+} hexcut;
+
+static void hexcut_init(hexcut *hc) {
+  memset(hc->edge_faces, 0, sizeof hc->edge_faces);
+  for (int f = 0; f < 6; f++)
+    for (int k = 0; k < 4; k++) {
+      hc->face_edge[f][k] = edge_of(ins_hex_face[f][k], ins_hex_face[f][(k + 1) & 3]);
+      hc->edge_faces[hc->face_edge[f][k]] |= 1 << f;
+    }
+}
+
+static ins_status add_tri(pass *ps, const int64_t v[3], int block, int64_t elem, int32_t tag) {
+  ins_iso *iso = ps->iso;
+  if (iso->nt >= iso->tcap)
+    INS_TRY(ins_reserve(ps->e, (void **)&iso->t, &iso->tcap, iso->nt + 1, sizeof *iso->t));
+  ins_iso_tri *t = &iso->t[iso->nt++];
+  t->v[0] = v[0];
+  t->v[1] = v[1];
+  t->v[2] = v[2];
+  t->block = block;
+  t->elem = elem;
+  t->tag = tag;
+  return INS_OK;
+}
+
+/* A vertex at the centroid of the loop's nl vertices (a = -1, the loop listed
+ * in iso->cen from offset b: see ins_iso_vert). */
+static ins_status centroid(pass *ps, const int64_t *loop, int nl, int32_t tag, int64_t *out) {
+  ins_iso *iso = ps->iso;
+  if (iso->ncen + nl + 1 > iso->cen_cap)
+    INS_TRY(ins_reserve(ps->e, (void **)&iso->cen, &iso->cen_cap, iso->ncen + nl + 1,
+                        sizeof *iso->cen));
+  int64_t c;
+  INS_TRY(vnew(ps->e, iso, &c));
+  ins_iso_vert *v = &iso->v[c];
+  v->a = -1;
+  v->b = iso->ncen;
+  v->tag = tag;
+  iso->cen[iso->ncen++] = nl;
+  for (int k = 0; k < nl; k++) {
+    iso->cen[iso->ncen++] = loop[k];
+    for (int d = 0; d < 3; d++) v->p[d] += iso->v[loop[k]].p[d] / nl;
+  }
+  *out = c;
+  return INS_OK;
+}
+
+/* Triangulate a closed loop of a hex.  A fan diagonal joining two vertices
+ * that lie on one hex face would be a chord of that face, and the hex across
+ * the face may draw the same chord: the edge would then have four triangles.
+ * So the fan starts at a vertex none of whose diagonals is a face chord; when
+ * there is none, the loop is fanned around its centroid (centroid()). */
+static ins_status triangulate(pass *ps, const int64_t *loop, const int *lmask, int nl, int block,
+                              int64_t elem, int32_t tag) {
+  for (int s0 = 0; s0 < nl; s0++) {
+    bool ok = true;
+    for (int k = 2; k + 1 < nl && ok; k++) ok = !(lmask[s0] & lmask[(s0 + k) % nl]);
+    if (!ok) continue;
+    for (int k = 1; k + 1 < nl; k++) {
+      int64_t tv[3] = {loop[s0], loop[(s0 + k) % nl], loop[(s0 + k + 1) % nl]};
+      if (tv[0] == tv[1] || tv[1] == tv[2] || tv[0] == tv[2]) continue;
+      INS_TRY(add_tri(ps, tv, block, elem, tag));
+    }
+    return INS_OK;
+  }
+  int64_t c;
+  INS_TRY(centroid(ps, loop, nl, tag, &c));
+  for (int k = 0; k < nl; k++) {
+    int64_t tv[3] = {c, loop[k], loop[(k + 1) % nl]};
+    if (tv[1] != tv[2]) INS_TRY(add_tri(ps, tv, block, elem, tag));
+  }
+  return INS_OK;
+}
+
+/* Step 2 of the construction, shared by cut_hex and the case table: the
+ * oriented segments joining the crossings of each face, from[i] -> to[i]
+ * between the vertices eid[k] of the crossed hex edges k (s: corner signs).  A
+ * face with four crossings is joined as its centre's side says (bit f of
+ * pos).  Returns the number of segments (at most 24). */
+static int face_segments(const hexcut *hc, const int s[8], const int64_t eid[12], int pos,
+                         int64_t from[24], int64_t to[24]) {
+  int ns = 0;
+  for (int f = 0; f < 6; f++) {
+    const int *c = ins_hex_face[f];
+    int64_t xv[4];
+    int start[4], nx = 0;
+    for (int k = 0; k < 4; k++) {
+      int a = c[k], b = c[(k + 1) & 3];
+      if (s[a] == s[b]) continue;
+      xv[nx] = eid[hc->face_edge[f][k]];
+      start[nx] = s[a];
+      nx++;
+    }
+    if (nx == 2) {
+      from[ns] = start[0] ? xv[0] : xv[1];
+      to[ns] = start[0] ? xv[1] : xv[0];
+      ns++;
+    } else if (nx == 4) {
+      bool p = (pos >> f) & 1;
+      for (int i = 0; i < 4; i++) {
+        if (!start[i]) continue;
+        from[ns] = xv[i];
+        to[ns] = xv[p ? (i + 1) & 3 : (i + 3) & 3];
+        ns++;
+      }
+    }
+  }
+  return ns;
+}
+
+/* Cut one hex at one level.  nd: local node indices; d: value - level at the
+ * 8 corners; s: sign bits (1 = d >= 0, from the shared classification). */
+static ins_status cut_hex(pass *ps, const hexcut *hc, const int64_t nd[8], const double d[8],
+                          const int s[8], const double x[8][3], int32_t tag, int block,
+                          int64_t elem, const double *grad) {
+  /* The interpolant of x, y, z and the value in monomial form, once per hex:
+   * f = a0 + a1 xi + a2 eta + a3 zeta + a4 xi eta + a5 eta zeta + a6 xi zeta
+   *     + a7 xi eta zeta, so each vertex's Jacobian costs a few products. */
+  double a[8][4] = {{0}};
+  if (!grad)
+    for (int k = 0; k < 8; k++) {
+      double sx = hex_xi[k][0], sy = hex_xi[k][1], sz = hex_xi[k][2];
+      double w[8] = {1, sx, sy, sz, sx * sy, sy * sz, sx * sz, sx * sy * sz};
+      double f[4] = {x[k][0], x[k][1], x[k][2], d[k]};
+      for (int q = 0; q < 8; q++)
+        for (int c = 0; c < 4; c++) a[q][c] += 0.125 * w[q] * f[c];
+    }
+  int64_t eid[12];
+  for (int k = 0; k < 12; k++) {
+    eid[k] = -1;
+    int la = hex_edge[k][0], lb = hex_edge[k][1];
+    if (s[la] == s[lb]) continue;
+    /* An edge's vertex is computed from its end with the lower global id, so
+     * that ranks sharing the edge get the same bits. */
+    if (ins_node_gid(ps->m, nd[la]) > ins_node_gid(ps->m, nd[lb])) {
+      int t = la;
+      la = lb;
+      lb = t;
+    }
+    bool isnew;
+    INS_TRY(vertex(ps, nd[la], nd[lb], tag, &eid[k], &isnew));
+    ins_iso_vert *v = &ps->iso->v[eid[k]];
+    double *vg = &ps->iso->gacc[3 * eid[k]];
+    double xi[3], t = d[la] / (d[la] - d[lb]);
+    if (isnew) {
+      v->t = t;
+      for (int c = 0; c < 3; c++) v->p[c] = x[la][c] + t * (x[lb][c] - x[la][c]);
+    }
+    if (grad) { /* a known constant gradient (cut planes): no Jacobian solve */
+      for (int c = 0; c < 3; c++) vg[c] += grad[c];
+      continue;
+    }
+    for (int c = 0; c < 3; c++) xi[c] = hex_xi[la][c] + t * (hex_xi[lb][c] - hex_xi[la][c]);
+    double J[3][3], gxi[3], g[3];
+    for (int c = 0; c < 4; c++) {
+      double *o[3] = {c < 3 ? &J[0][c] : &gxi[0], c < 3 ? &J[1][c] : &gxi[1],
+                      c < 3 ? &J[2][c] : &gxi[2]};
+      *o[0] = a[1][c] + a[4][c] * xi[1] + a[6][c] * xi[2] + a[7][c] * xi[1] * xi[2];
+      *o[1] = a[2][c] + a[4][c] * xi[0] + a[5][c] * xi[2] + a[7][c] * xi[0] * xi[2];
+      *o[2] = a[3][c] + a[5][c] * xi[1] + a[6][c] * xi[0] + a[7][c] * xi[0] * xi[1];
+    }
+    double det = J[0][0] * (J[1][1] * J[2][2] - J[1][2] * J[2][1]) -
+                 J[0][1] * (J[1][0] * J[2][2] - J[1][2] * J[2][0]) +
+                 J[0][2] * (J[1][0] * J[2][1] - J[1][1] * J[2][0]);
+    if (solve3(J, det, gxi, g))
+      for (int c = 0; c < 3; c++) vg[c] += g[c];
+  }
+  /* Orientation of the hex: an inverted (mirrored) hex reverses its loops. */
+  bool flip = centre_det(x) < 0;
+
+  int pos = 0; /* the side of each face's centre (used for faces with four crossings) */
+  for (int f = 0; f < 6; f++) {
+    const int *c = ins_hex_face[f];
+    pos |= ((d[c[0]] + d[c[2]]) + (d[c[1]] + d[c[3]]) >= 0) << f;
+  }
+  int64_t from[24], to[24];
+  int ns = face_segments(hc, s, eid, pos, from, to);
+  /* Faces each vertex lies on (a repeated edge of a degenerate hex: the union). */
+  int64_t mid[12];
+  int mmask[12], nm = 0;
+  for (int k = 0; k < 12; k++) {
+    if (eid[k] < 0) continue;
+    int j = 0;
+    while (j < nm && mid[j] != eid[k]) j++;
+    if (j == nm) {
+      mid[nm] = eid[k];
+      mmask[nm++] = 0;
+    }
+    mmask[j] |= hc->edge_faces[k];
+  }
+  bool used[24] = {false};
+  for (int i = 0; i < ns; i++) {
+    if (used[i] || from[i] == to[i]) continue;
+    int64_t loop[24];
+    int lmask[24];
+    int nl = 0;
+    loop[nl++] = from[i];
+    used[i] = true;
+    int64_t cur = to[i];
+    bool closed = false;
+    while (nl < 24) {
+      if (cur == loop[0]) {
+        closed = true;
+        break;
+      }
+      int j = -1;
+      for (int k = 0; k < ns; k++)
+        if (!used[k] && from[k] == cur && to[k] != cur) {
+          j = k;
+          break;
+        }
+      if (j < 0) break;
+      used[j] = true;
+      loop[nl++] = cur;
+      cur = to[j];
+    }
+    if (!closed || nl < 3) continue;
+    if (flip)
+      for (int k = 0; k < nl / 2; k++) {
+        int64_t t = loop[k];
+        loop[k] = loop[nl - 1 - k];
+        loop[nl - 1 - k] = t;
+      }
+    for (int k = 0; k < nl; k++) {
+      lmask[k] = 0;
+      for (int j = 0; j < nm; j++)
+        if (mid[j] == loop[k]) lmask[k] = mmask[j];
+    }
+    INS_TRY(triangulate(ps, loop, lmask, nl, block, elem, tag));
+  }
+  return INS_OK;
+}
+
+/* ---------------------------------------------------------------- case table */
+/* For a hex whose 8 nodes are distinct, the construction of cut_hex depends
+ * only on the corner signs, the decision of each face with four crossings and
+ * the hex's orientation.  Those 656 x 2 outcomes are built once, by the same
+ * construction run on the hex edge numbers, into a table: a crossing hex then
+ * costs its vertices, gradients and a table lookup.  Hexes with repeated nodes
+ * (wedges, tets, collapsed hexes) keep the general path, whose output the
+ * table reproduces exactly for the others. */
+typedef struct topo {
+  uint16_t emask;     /* crossing hex edges */
+  uint8_t ntri, ncen;
+  uint8_t tri[12][3]; /* codes: 0..11 the vertex of hex edge k, 12 + j centroid j */
+  uint8_t cen_n[4];   /* loop length of centroid j */
+  uint8_t cen[12];    /* the centroids' loops (edge codes), one after the other */
+} topo;
+
+#define TOPO_N 1312
+static topo topo_tab[TOPO_N];
+static int topo_base[256];     /* first entry of a case; -1: not tabulated */
+static uint8_t topo_amb[256];  /* bit f: face f has four crossings in the case */
+static pthread_once_t topo_once = PTHREAD_ONCE_INIT;
+static bool topo_ok;
+
+/* The construction of cut_hex on hex edge numbers: case cs, face decisions
+ * pos (bit f: the centre of face f is on the positive side), orientation. */
+static bool topo_make(const hexcut *hc, int cs, int pos, bool flip, topo *tp) {
+  int s[8];
+  for (int k = 0; k < 8; k++) s[k] = (cs >> k) & 1;
+  memset(tp, 0, sizeof *tp);
+  int eid[12];
+  for (int k = 0; k < 12; k++) {
+    eid[k] = s[hex_edge[k][0]] != s[hex_edge[k][1]] ? k : -1;
+    if (eid[k] >= 0) tp->emask |= (uint16_t)(1u << k);
+  }
+  int64_t eid64[12], from[24], to[24];
+  for (int k = 0; k < 12; k++) eid64[k] = eid[k];
+  int ns = face_segments(hc, s, eid64, pos, from, to); /* the same step as cut_hex's */
+  bool used[24] = {false};
+  for (int i = 0; i < ns; i++) {
+    if (used[i]) continue;
+    int loop[24], lmask[24], nl = 0;
+    loop[nl++] = (int)from[i];
+    used[i] = true;
+    int cur = (int)to[i];
+    bool closed = false;
+    while (nl < 24) {
+      if (cur == loop[0]) {
+        closed = true;
+        break;
+      }
+      int j = -1;
+      for (int k = 0; k < ns; k++)
+        if (!used[k] && from[k] == cur) {
+          j = k;
+          break;
+        }
+      if (j < 0) break;
+      used[j] = true;
+      loop[nl++] = cur;
+      cur = (int)to[j];
+    }
+    if (!closed || nl < 3) return false; /* cannot happen with distinct nodes */
+    if (flip)
+      for (int k = 0; k < nl / 2; k++) {
+        int t = loop[k];
+        loop[k] = loop[nl - 1 - k];
+        loop[nl - 1 - k] = t;
+      }
+    for (int k = 0; k < nl; k++) lmask[k] = hc->edge_faces[loop[k]];
+    bool done = false;
+    for (int s0 = 0; s0 < nl && !done; s0++) {
+      bool ok = true;
+      for (int k = 2; k + 1 < nl && ok; k++) ok = !(lmask[s0] & lmask[(s0 + k) % nl]);
+      if (!ok) continue;
+      for (int k = 1; k + 1 < nl; k++) {
+        if (tp->ntri >= 12) return false;
+        uint8_t *t = tp->tri[tp->ntri++];
+        t[0] = (uint8_t)loop[s0];
+        t[1] = (uint8_t)loop[(s0 + k) % nl];
+        t[2] = (uint8_t)loop[(s0 + k + 1) % nl];
+      }
+      done = true;
+    }
+    if (done) continue;
+    int nc0 = 0;
+    for (int j = 0; j < tp->ncen; j++) nc0 += tp->cen_n[j];
+    if (tp->ncen >= 4 || nc0 + nl > 12) return false;
+    int code = 12 + tp->ncen;
+    tp->cen_n[tp->ncen++] = (uint8_t)nl;
+    for (int k = 0; k < nl; k++) tp->cen[nc0 + k] = (uint8_t)loop[k];
+    for (int k = 0; k < nl; k++) {
+      if (tp->ntri >= 12) return false;
+      uint8_t *t = tp->tri[tp->ntri++];
+      t[0] = (uint8_t)code;
+      t[1] = (uint8_t)loop[k];
+      t[2] = (uint8_t)loop[(k + 1) % nl];
+    }
+  }
+  return true;
+}
+
+static void topo_init(void) {
+  hexcut hc;
+  hexcut_init(&hc);
+  int n = 0;
+  bool ok = true;
+  for (int cs = 0; cs < 256; cs++) {
+    uint8_t am = 0;
+    for (int f = 0; f < 6; f++) {
+      const int *c = ins_hex_face[f];
+      int s0 = (cs >> c[0]) & 1, s1 = (cs >> c[1]) & 1, s2 = (cs >> c[2]) & 1, s3 = (cs >> c[3]) & 1;
+      if (s0 == s2 && s1 == s3 && s0 != s1) am |= (uint8_t)(1u << f);
+    }
+    topo_amb[cs] = am;
+    int na = __builtin_popcount(am);
+    if (n + (2 << na) > TOPO_N) {
+      ok = false;
+      break;
+    }
+    topo_base[cs] = n;
+    /* entry 2 * ai + flip, ai: the decisions of the ambiguous faces in face
+     * order, the first one the most significant bit */
+    for (int ai = 0; ai < (1 << na); ai++) {
+      int pos = 0, q = na - 1;
+      for (int f = 0; f < 6; f++)
+        if ((am >> f) & 1) pos |= ((ai >> q--) & 1) << f;
+      for (int fl = 0; fl < 2; fl++) ok = ok && topo_make(&hc, cs, pos, fl, &topo_tab[n + 2 * ai + fl]);
+    }
+    n += 2 << na;
+  }
+  topo_ok = ok;
+}
+
+/* Monomial coefficients of the trilinear interpolant of x, y, z and the value
+ * over the hex (see cut_hex): a[q][c], q = 1, xi, eta, zeta, xi eta, eta zeta,
+ * xi zeta, xi eta zeta, by butterflies over the corners. */
+static void monomials(const double x[8][3], const double val[8], double a[8][4]) {
+  for (int c = 0; c < 4; c++) {
+    double f[8];
+    for (int k = 0; k < 8; k++) f[k] = 0.125 * (c < 3 ? x[k][c] : val[k]);
+    /* corners: 0 (-,-,-) 1 (+,-,-) 2 (+,+,-) 3 (-,+,-), 4..7 the same at zeta = +1 */
+    double s01 = f[1] + f[0], d01 = f[1] - f[0], s32 = f[2] + f[3], d32 = f[2] - f[3];
+    double s45 = f[5] + f[4], d45 = f[5] - f[4], s76 = f[6] + f[7], d76 = f[6] - f[7];
+    double b0 = s01 + s32, bx = d01 + d32, by = s32 - s01, bxy = d32 - d01; /* zeta = -1 */
+    double t0 = s45 + s76, tx = d45 + d76, ty = s76 - s45, txy = d76 - d45; /* zeta = +1 */
+    a[0][c] = b0 + t0;
+    a[1][c] = bx + tx;
+    a[2][c] = by + ty;
+    a[3][c] = t0 - b0;
+    a[4][c] = bxy + txy;
+    a[5][c] = ty - by;
+    a[6][c] = tx - bx;
+    a[7][c] = txy - bxy;
+  }
+}
+
+/* Cut one hex with distinct nodes by its table entry (the same vertices, in
+ * the same order, and the same triangles as cut_hex). */
+static ins_status cut_hex_table(pass *ps, const topo *tp, const int64_t nd[8], const double d[8],
+                                const double x[8][3], const double a[8][4], int32_t tag,
+                                int block, int64_t elem, const double *grad) {
+  ins_iso *iso = ps->iso;
+  int64_t vid[16];
+  for (unsigned em = tp->emask; em; em &= em - 1) {
+    int k = __builtin_ctz(em);
+    int la = hex_edge[k][0], lb = hex_edge[k][1];
+    if (ins_node_gid(ps->m, nd[la]) > ins_node_gid(ps->m, nd[lb])) {
+      int t = la;
+      la = lb;
+      lb = t;
+    }
+    bool isnew;
+    INS_TRY(vertex(ps, nd[la], nd[lb], tag, &vid[k], &isnew));
+    double *vg = &iso->gacc[3 * vid[k]];
+    double t = d[la] / (d[la] - d[lb]);
+    if (isnew) {
+      ins_iso_vert *v = &iso->v[vid[k]];
+      v->t = t;
+      for (int c = 0; c < 3; c++) v->p[c] = x[la][c] + t * (x[lb][c] - x[la][c]);
+    }
+    if (grad) {
+      for (int c = 0; c < 3; c++) vg[c] += grad[c];
+      continue;
+    }
+    double xi[3];
+    for (int c = 0; c < 3; c++) xi[c] = hex_xi[la][c] + t * (hex_xi[lb][c] - hex_xi[la][c]);
+    /* J[r][c] = d x_c / d xi_r, gxi[r] = d value / d xi_r */
+    double J[3][4];
+    for (int c = 0; c < 4; c++) {
+      J[0][c] = a[1][c] + a[4][c] * xi[1] + a[6][c] * xi[2] + a[7][c] * xi[1] * xi[2];
+      J[1][c] = a[2][c] + a[4][c] * xi[0] + a[5][c] * xi[2] + a[7][c] * xi[0] * xi[2];
+      J[2][c] = a[3][c] + a[5][c] * xi[1] + a[6][c] * xi[0] + a[7][c] * xi[0] * xi[1];
+    }
+    double c00 = J[1][1] * J[2][2] - J[1][2] * J[2][1], c01 = J[1][2] * J[2][0] - J[1][0] * J[2][2],
+           c02 = J[1][0] * J[2][1] - J[1][1] * J[2][0];
+    double det = J[0][0] * c00 + J[0][1] * c01 + J[0][2] * c02;
+    double sc = 0;
+    for (int r = 0; r < 3; r++)
+      for (int c = 0; c < 3; c++) sc = fabs(J[r][c]) > sc ? fabs(J[r][c]) : sc; /* fmax, inline */
+    if (!(fabs(det) > 1e-12 * sc * sc * sc)) continue;
+    /* g = J^-1 gxi by the adjugate */
+    double c10 = J[0][2] * J[2][1] - J[0][1] * J[2][2], c11 = J[0][0] * J[2][2] - J[0][2] * J[2][0],
+           c12 = J[0][1] * J[2][0] - J[0][0] * J[2][1];
+    double c20 = J[0][1] * J[1][2] - J[0][2] * J[1][1], c21 = J[0][2] * J[1][0] - J[0][0] * J[1][2],
+           c22 = J[0][0] * J[1][1] - J[0][1] * J[1][0];
+    double inv = 1.0 / det, g0 = J[0][3], g1 = J[1][3], g2 = J[2][3];
+    vg[0] += (c00 * g0 + c10 * g1 + c20 * g2) * inv;
+    vg[1] += (c01 * g0 + c11 * g1 + c21 * g2) * inv;
+    vg[2] += (c02 * g0 + c12 * g1 + c22 * g2) * inv;
+  }
+  int64_t cid[4];
+  if (tp->ncen) {
+    const uint8_t *cl = tp->cen;
+    for (int j = 0; j < tp->ncen; j++) {
+      int nl = tp->cen_n[j];
+      int64_t loop[12];
+      for (int k = 0; k < nl; k++) loop[k] = vid[cl[k]];
+      INS_TRY(centroid(ps, loop, nl, tag, &cid[j]));
+      cl += nl;
+    }
+  }
+  if (iso->nt + 12 > iso->tcap)
+    INS_TRY(ins_reserve(ps->e, (void **)&iso->t, &iso->tcap, iso->nt + 12, sizeof *iso->t));
+  for (int q = 0; q < tp->ntri; q++) {
+    ins_iso_tri *t = &iso->t[iso->nt++];
+    for (int k = 0; k < 3; k++) {
+      int code = tp->tri[q][k];
+      t->v[k] = code < 12 ? vid[code] : cid[code - 12];
+    }
+    t->block = block;
+    t->elem = elem;
+    t->tag = tag;
+  }
+  return INS_OK;
+}
+
+
+
+static inline uint8_t sign_of(double v, const double *lev, int n) {
+  if (!isfinite(v)) return 0x80;
+  uint8_t s = 0;
+  for (int j = 0; j < n; j++) s |= (uint8_t)((v >= lev[j]) << j);
+  return s;
+}
+
+/* Sign bits of nodes for levels lev[0..n-1] (n <= 7). */
+static void classify(const ins_view *sv, int64_t nn, const double *lev, int n, uint8_t *sign,
+                     int threads) {
+  (void)threads;
+  if (sv->type == INS_FLOAT64) {
+    const char *base = sv->data;
+    int64_t st = sv->stride;
+    OMP(omp parallel for num_threads(threads) schedule(static))
+    for (int64_t i = 0; i < nn; i++) sign[i] = sign_of(*(const double *)(base + i * st), lev, n);
+  } else {
+    OMP(omp parallel for num_threads(threads) schedule(static))
+    for (int64_t i = 0; i < nn; i++) sign[i] = sign_of(ins_view_get(sv, i), lev, n);
+  }
+}
+
+/* Signed distance to the plane pl (point pl[0..2], unit normal pl[3..5]): the
+ * scan's signs and the cut's values come from this one expression. */
+static inline double plane_dist(const double *pl, double x, double y, double z) {
+  return (x - pl[0]) * pl[3] + (y - pl[1]) * pl[4] + (z - pl[2]) * pl[5];
+}
+
+/* 64 values into bits (d >= 0); *bad set when one is not finite. */
+static inline uint64_t pack_bits(const double *d, int n, int *bad) {
+  uint64_t v = 0;
+#ifdef __SSE2__
+  if (n == 64) {
+    __m128d z = _mm_setzero_pd(), acc = _mm_setzero_pd();
+    for (int i = 0; i < 64; i += 2) {
+      __m128d x = _mm_loadu_pd(d + i), t = _mm_sub_pd(x, x); /* NaN unless finite */
+      v |= (uint64_t)_mm_movemask_pd(_mm_cmpge_pd(x, z)) << i;
+      acc = _mm_or_pd(acc, _mm_cmpunord_pd(t, t));
+    }
+    *bad |= _mm_movemask_pd(acc) != 0;
+    return v;
+  }
+#endif
+  for (int i = 0; i < n; i++) {
+    v |= (uint64_t)(d[i] >= 0) << i;
+    *bad |= !isfinite(d[i]);
+  }
+  return v;
+}
+
+/* One level straight into bits (value >= level, or the plane's distance >= 0
+ * from the coordinates when pl is set); false when a value is not finite
+ * (the bits are then not usable: the caller classifies into bytes). */
+static bool classify_bits(const ins_mesh *m, const ins_view *sv, double lev, const double *pl,
+                          int64_t nn, uint64_t *bits, int threads) {
+  (void)threads;
+  int64_t nw = (nn + 63) / 64;
+  int bad = 0;
+  bool fast = pl ? m->x.type == INS_FLOAT64 && m->y.type == INS_FLOAT64 && m->z.type == INS_FLOAT64
+                 : sv->type == INS_FLOAT64;
+  int mode = pl ? (fast ? 0 : 1) : (fast ? 2 : 3);
+  OMP(omp parallel for num_threads(threads) schedule(static) reduction(| : bad))
+  for (int64_t w = 0; w < nw; w++) {
+    double d[64];
+    int64_t i0 = 64 * w;
+    int n = i0 + 64 < nn ? 64 : (int)(nn - i0);
+    switch (mode) {
+    case 0: {
+      const char *xp = (const char *)m->x.data + i0 * m->x.stride,
+                 *yp = (const char *)m->y.data + i0 * m->y.stride,
+                 *zp = (const char *)m->z.data + i0 * m->z.stride;
+      for (int i = 0; i < n; i++)
+        d[i] = plane_dist(pl, *(const double *)(xp + i * m->x.stride),
+                          *(const double *)(yp + i * m->y.stride),
+                          *(const double *)(zp + i * m->z.stride));
+      break;
+    }
+    case 1:
+      for (int i = 0; i < n; i++)
+        d[i] = plane_dist(pl, ins_view_get(&m->x, i0 + i), ins_view_get(&m->y, i0 + i),
+                          ins_view_get(&m->z, i0 + i));
+      break;
+    case 2: {
+      const char *vp = (const char *)sv->data + i0 * sv->stride;
+      for (int i = 0; i < n; i++) d[i] = *(const double *)(vp + i * sv->stride) - lev;
+      break;
+    }
+    default:
+      for (int i = 0; i < n; i++) d[i] = ins_view_get(sv, i0 + i) - lev;
+    }
+    bits[w] = pack_bits(d, n, &bad);
+  }
+  return !bad;
+}
+
+/* Sign bytes of the plane's distance (non-finite: 0x80). */
+static void classify_plane(const ins_mesh *m, const double *pl, int64_t nn, uint8_t *sign,
+                           int threads) {
+  (void)threads;
+  OMP(omp parallel for num_threads(threads) schedule(static))
+  for (int64_t i = 0; i < nn; i++)
+    sign[i] = sign_of(plane_dist(pl, ins_view_get(&m->x, i), ins_view_get(&m->y, i),
+                                 ins_view_get(&m->z, i)), (const double[]){0.0}, 1);
+}
+
+/* Hexes k0..k1-1 of block bi whose corner signs differ, appended to one list. */
+static ins_status scan(ins_err *e, ins_iso *iso, int slot, const ins_block *b, int bi,
+                       int64_t k0, int64_t k1, const uint8_t *hex_act, const uint64_t *bits) {
+  const uint8_t *sign = iso->sign;
+  for (int64_t k = k0; k < k1; k++) {
+    if (hex_act && !hex_act[b->first + k]) continue;
+    int64_t nd[8];
+    ins_hex_nodes(b, k, nd);
+    uint8_t sg[8], an = 0xff, orr = 0;
+    if (bits) {
+      for (int j = 0; j < 8; j++) {
+        sg[j] = bit_at(bits, nd[j]);
+        an &= sg[j];
+        orr |= sg[j];
+      }
+    } else {
+      for (int j = 0; j < 8; j++) {
+        sg[j] = sign[nd[j]];
+        an &= sg[j];
+        orr |= sg[j];
+      }
+    }
+    uint8_t cross = (uint8_t)(an ^ orr);
+    if (!cross || (orr & 0x80)) continue;
+    if (iso->nhit[slot] == iso->hit_cap[slot])
+      INS_TRY(ins_reserve(e, (void **)&iso->hit[slot], &iso->hit_cap[slot], iso->nhit[slot] + 1,
+                          sizeof **iso->hit));
+    ins_iso_hit *h = &iso->hit[slot][iso->nhit[slot]++];
+    h->elem = k;
+    h->block = bi;
+    h->cross = cross;
+    for (int j = 0; j < 8; j++) {
+      h->nd[j] = (uint32_t)nd[j];
+      h->sg[j] = sg[j];
+    }
+  }
+  return INS_OK;
+}
+
+/* The hexes of chunk c of the index whose corner signs differ, in slot order,
+ * appended to hit list c.  A cluster whose distinct nodes all have the same
+ * signs is skipped whole.  The hex activity is left to the cut. */
+static ins_status scan_idx(ins_err *e, ins_iso *iso, int c, const ins_hexidx *ix,
+                           const uint64_t *bits) {
+  const uint8_t *sign = iso->sign;
+  for (int64_t q = ix->chunk[c]; q < ix->chunk[c + 1]; q++) {
+    const uint32_t *nl = ix->node + ix->clu_node[q];
+    int nn = (int)(ix->clu_node[q + 1] - ix->clu_node[q]);
+    uint8_t ls[HEXIDX_CLU_NODE];
+    uint8_t an = 0xff, orr = 0;
+    if (bits) {
+      for (int i = 0; i < nn; i++) {
+        uint8_t sj = bit_at(bits, nl[i]);
+        ls[i] = sj;
+        an &= sj;
+        orr |= sj;
+      }
+    } else {
+      for (int i = 0; i < nn; i++) {
+        uint8_t sj = sign[nl[i]];
+        ls[i] = sj;
+        an &= sj;
+        orr |= sj;
+      }
+    }
+    if (!(an ^ orr)) continue; /* one side of every level (or every node not finite) */
+    int bi = ix->clu_block[q];
+    for (int64_t sl = ix->clu_slot[q]; sl < ix->clu_slot[q + 1]; sl++) {
+      const uint8_t *l = ix->lnd + 8 * sl;
+      uint8_t a2 = 0xff, o2 = 0;
+      for (int j = 0; j < 8; j++) {
+        a2 &= ls[l[j]];
+        o2 |= ls[l[j]];
+      }
+      uint8_t cross = (uint8_t)(a2 ^ o2);
+      if (!cross || (o2 & 0x80)) continue;
+      int64_t k = ix->elem[sl]; /* the hex activity is checked by the cut (prefetched) */
+      if (iso->nhit[c] == iso->hit_cap[c])
+        INS_TRY(ins_reserve(e, (void **)&iso->hit[c], &iso->hit_cap[c], iso->nhit[c] + 1,
+                            sizeof **iso->hit));
+      ins_iso_hit *h = &iso->hit[c][iso->nhit[c]++];
+      h->elem = k;
+      h->block = bi;
+      h->cross = cross;
+      for (int j = 0; j < 8; j++) {
+        h->nd[j] = nl[l[j]];
+        h->sg[j] = ls[l[j]];
+      }
+    }
+  }
+  return INS_OK;
+}
+
+/* What one pass over a block needs to cut its hits. */
+typedef struct cutjob {
+  const ins_mesh *m;
+  const ins_block *b;
+  int bi;
+  const ins_view *scalar;
+  const double *lev; /* the pass's levels */
+  int nl, tag;       /* tag of the pass's first level */
+  ins_xyz_fn xyz;
+  void *xyz_user;
+  const hexcut *hc;
+  const uint8_t *sign;
+  const uint64_t *bits; /* one level: the signs as bits (then sign is not read) */
+  const double *grad;   /* ins_iso.grad */
+  const double *plane;  /* ins_iso.plane: values from the coordinates */
+  const uint8_t *act;   /* hex activity still to check (the index's scan leaves it to the
+                           cut, which prefetches it: a random read per crossed hex) */
+} cutjob;
+
+/* Cut the hexes of one hit list into the vertices/triangles of ps->iso. */
+static ins_status cut_hits(pass *ps, const cutjob *j, const ins_iso_hit *hits, int64_t nhit) {
+  const ins_mesh *m = j->m;
+  const ins_view *scalar = j->scalar;
+  for (int64_t q = 0; q < nhit; q++) {
+    const ins_iso_hit *hit = &hits[q];
+    int64_t nd[8];
+    if (j->act) {
+      if (q + 8 < nhit) __builtin_prefetch(&j->act[m->blocks[hits[q + 8].block].first + hits[q + 8].elem]);
+      if (!j->act[m->blocks[hit->block].first + hit->elem]) continue;
+    }
+    if (q + 8 < nhit) { /* the corners of a later hex: random nodes, far apart */
+      const uint32_t *pn = hits[q + 8].nd;
+      for (int k = 0; k < 8; k++) {
+        __builtin_prefetch((const char *)m->x.data + (int64_t)pn[k] * m->x.stride);
+        if (!j->plane)
+          __builtin_prefetch((const char *)scalar->data + (int64_t)pn[k] * scalar->stride);
+      }
+    }
+    for (int k = 0; k < 8; k++) nd[k] = hit->nd[k];
+    double x[8][3], val[8];
+    if (j->xyz)
+      for (int k = 0; k < 8; k++) j->xyz(j->xyz_user, nd[k], x[k]);
+    else
+      for (int k = 0; k < 8; k++) ins_node_xyz(m, nd[k], x[k]);
+    if (j->plane)
+      for (int k = 0; k < 8; k++) val[k] = plane_dist(j->plane, x[k][0], x[k][1], x[k][2]);
+    else if (scalar->type == INS_FLOAT64)
+      for (int k = 0; k < 8; k++)
+        val[k] = *(const double *)((const char *)scalar->data + nd[k] * scalar->stride);
+    else
+      for (int k = 0; k < 8; k++) val[k] = ins_view_get(scalar, nd[k]);
+    bool distinct = topo_ok;
+    for (int p = 0; p < 8 && distinct; p++)
+      for (int q = p + 1; q < 8; q++) distinct = distinct && nd[p] != nd[q];
+    double a[8][4] = {{0}}; /* set below for distinct nodes (zeroed: -Wmaybe-uninitialized) */
+    bool flip = false;
+    if (distinct) {
+      monomials((const double(*)[3])x, val, a);
+      /* orientation: the Jacobian determinant at the centre (rows a[1..3]) */
+      flip = a[1][0] * (a[2][1] * a[3][2] - a[2][2] * a[3][1]) -
+                 a[1][1] * (a[2][0] * a[3][2] - a[2][2] * a[3][0]) +
+                 a[1][2] * (a[2][0] * a[3][1] - a[2][1] * a[3][0]) <
+             0;
+    }
+    for (int l = 0; l < j->nl; l++) {
+      if (!((hit->cross >> l) & 1)) continue;
+      double d[8];
+      int sg[8], cs = 0;
+      for (int k = 0; k < 8; k++) {
+        d[k] = val[k] - j->lev[l];
+        sg[k] = (hit->sg[k] >> l) & 1;
+        cs |= sg[k] << k;
+      }
+      if (!distinct) {
+        INS_TRY(cut_hex(ps, j->hc, nd, d, sg, (const double(*)[3])x, j->tag + l, hit->block,
+                        hit->elem, j->grad));
+        continue;
+      }
+      int ai = 0;
+      for (unsigned am = topo_amb[cs]; am; am &= am - 1) {
+        const int *c = ins_hex_face[__builtin_ctz(am)];
+        ai = 2 * ai + ((d[c[0]] + d[c[2]]) + (d[c[1]] + d[c[3]]) >= 0);
+      }
+      INS_TRY(cut_hex_table(ps, &topo_tab[topo_base[cs] + 2 * ai + flip], nd, d,
+                            (const double(*)[3])x, (const double(*)[4])a, j->tag + l, hit->block,
+                            hit->elem, j->grad));
+    }
+  }
+  return INS_OK;
+}
+
+/* Append a thread's local cut to the global one: vertices are looked up by
+ * their edge key (chunks in order, so the vertex order is the serial one),
+ * gradients summed, triangles and centroid lists renumbered. */
+static ins_status merge_local(pass *ps, ins_iso *loc) {
+  ins_iso *iso = ps->iso;
+  INS_TRY(ins_reserve(ps->e, (void **)&loc->map, &loc->map_cap, loc->nv, sizeof *loc->map));
+  INS_TRY(ins_reserve(ps->e, (void **)&iso->v, &iso->vcap, iso->nv + loc->nv, sizeof *iso->v));
+  INS_TRY(ins_reserve(ps->e, (void **)&iso->gacc, &iso->gacc_cap, iso->nv + loc->nv,
+                      3 * sizeof(double)));
+  for (int64_t i = 0; i < loc->nv; i++) {
+    const ins_iso_vert *lv = &loc->v[i];
+    int64_t id;
+    if (lv->a >= 0 && !lv->seam) { /* its edge is cut in this chunk only */
+      id = iso->nv++;
+      iso->v[id] = *lv;
+      memcpy(&iso->gacc[3 * id], &loc->gacc[3 * i], 3 * sizeof(double));
+    } else if (lv->a >= 0) {
+      bool isnew;
+      INS_TRY(vertex(ps, lv->a, lv->b, lv->tag, &id, &isnew));
+      ins_iso_vert *v = &iso->v[id];
+      if (isnew) {
+        v->t = lv->t;
+        memcpy(v->p, lv->p, sizeof v->p);
+      }
+      for (int c = 0; c < 3; c++) iso->gacc[3 * id + c] += loc->gacc[3 * i + c];
+    } else {
+      const int64_t *cl = loc->cen + lv->b;
+      INS_TRY(ins_reserve(ps->e, (void **)&iso->cen, &iso->cen_cap, iso->ncen + cl[0] + 1,
+                          sizeof *iso->cen));
+      INS_TRY(vnew(ps->e, iso, &id));
+      iso->v[id] = *lv;
+      iso->v[id].b = iso->ncen;
+      iso->cen[iso->ncen++] = cl[0];
+      for (int64_t k = 1; k <= cl[0]; k++) iso->cen[iso->ncen++] = loc->map[cl[k]];
+    }
+    loc->map[i] = id;
+  }
+  INS_TRY(ins_reserve(ps->e, (void **)&iso->t, &iso->tcap, iso->nt + loc->nt, sizeof *iso->t));
+  for (int64_t t = 0; t < loc->nt; t++) {
+    ins_iso_tri *o = &iso->t[iso->nt++];
+    *o = loc->t[t];
+    for (int k = 0; k < 3; k++) o->v[k] = loc->map[o->v[k]];
+  }
+  return INS_OK;
+}
+
+#include <time.h>
+ins_status ins_iso_levels(ins_err *e, ins_iso *iso, const ins_mesh *m, const ins_view *scalar,
+                          const double *lev, int nlev, int tag0, const uint8_t *hex_act,
+                          ins_xyz_fn xyz, void *xyz_user, int threads) {
+  INS_CHECK(e, nlev >= 0 && (nlev == 0 || lev), INS_ERR_ARG, "isosurface: bad level list");
+  if (nlev == 0 || m->n_nodes == 0 || m->n_hex == 0) return INS_OK;
+  INS_CHECK(e, (uint64_t)m->n_nodes <= UINT32_MAX, INS_ERR_ARG,
+            "isosurface: more than 2^32 nodes on one rank (%lld)", (long long)m->n_nodes);
+  int nth = 1;
+  (void)threads;
+#ifdef _OPENMP
+  nth = threads > 0 ? threads : omp_get_max_threads();
+#endif
+  if (nth > INS_ISO_MAX_THREADS) nth = INS_ISO_MAX_THREADS;
+  if (nth < 1) nth = 1;
+  iso->threads = nth;
+  if (nth > 1 && !iso->loc) {
+    iso->loc = ins_calloc(INS_ISO_MAX_THREADS, sizeof *iso->loc);
+    INS_CHECK(e, iso->loc, INS_ERR_NOMEM, "isosurface: out of memory");
+  }
+  hexcut hc;
+  hexcut_init(&hc);
+  pthread_once(&topo_once, topo_init);
+  for (int l0 = 0; l0 < nlev; l0 += INS_ISO_PASS) {
+    int nl = nlev - l0 < INS_ISO_PASS ? nlev - l0 : INS_ISO_PASS;
+    const uint64_t *bits = NULL;
+    const double *plane = iso->plane && nlev == 1 && !xyz ? iso->plane : NULL;
+    if (nl == 1) {
+      INS_TRY(ins_reserve(e, (void **)&iso->bits, &iso->bits_cap, (m->n_nodes + 63) / 64,
+                          sizeof *iso->bits));
+      if (classify_bits(m, scalar, lev[l0], plane, m->n_nodes, iso->bits, nth)) bits = iso->bits;
+    }
+    if (!bits) {
+      INS_TRY(ins_reserve(e, (void **)&iso->sign, &iso->sign_cap, m->n_nodes, 1));
+      if (plane)
+        classify_plane(m, plane, m->n_nodes, iso->sign, nth);
+      else
+        classify(scalar, m->n_nodes, lev + l0, nl, iso->sign, nth);
+    }
+    pass ps = {iso, iso->nv, e, 0, m, NULL, 0};
+    const ins_hexidx *ix = iso->idx && iso->idx->n_hex == m->n_hex ? iso->idx : NULL;
+    /* A surface crosses O(n^(2/3)) of n hexes; start the table there. */
+    double side = cbrt((double)m->n_hex);
+    if (!ix) INS_TRY(hash_init(e, iso, (int64_t)(side * side)));
+    if (ix) {
+      /* The index's fixed chunks: scanned and cut in parallel (any thread
+       * takes the next chunk), merged in chunk order. */
+      ins_status st[INS_ISO_MAX_THREADS];
+      ins_err te[INS_ISO_MAX_THREADS];
+      int64_t nseam[INS_ISO_MAX_THREADS];
+      int nch = ix->nchunk;
+      cutjob job = {m,   NULL,     0,   scalar,    lev + l0, nl,   tag0 + l0,
+                    xyz, xyz_user, &hc, iso->sign, bits,     plane ? plane + 3 : iso->grad,
+                    plane, hex_act};
+      if (!iso->loc) {
+        iso->loc = ins_calloc(INS_ISO_MAX_THREADS, sizeof *iso->loc);
+        INS_CHECK(e, iso->loc, INS_ERR_NOMEM, "isosurface: out of memory");
+      }
+      OMP(omp parallel for num_threads(nth) schedule(dynamic, 1))
+      for (int c = 0; c < nch; c++) {
+        iso->nhit[c] = 0;
+        st[c] = scan_idx(&te[c], iso, c, ix, bits);
+        if (st[c] != INS_OK) continue;
+        ins_iso *loc = &iso->loc[c];
+        ins_iso_reset(loc);
+        st[c] = hash_init(&te[c], loc, iso->nhit[c]);
+        pass pl = {loc, 0, &te[c], 0, m, ix->seam, 0};
+        if (st[c] == INS_OK) st[c] = cut_hits(&pl, &job, iso->hit[c], iso->nhit[c]);
+        nseam[c] = pl.nseam;
+      }
+      for (int c = 0; c < nch; c++)
+        if (st[c] != INS_OK) {
+          *e = te[c];
+          return st[c];
+        }
+      int64_t ns = 0;
+      for (int c = 0; c < nch; c++) ns += nseam[c];
+      INS_TRY(hash_init(e, iso, ns));
+      for (int c = 0; c < nch; c++) INS_TRY(merge_local(&ps, &iso->loc[c]));
+    }
+    for (int bi = 0; bi < m->n_blocks && !ix; bi++) {
+      const ins_block *b = &m->blocks[bi];
+      if (b->type != INS_HEX8 || b->n == 0) continue;
+      /* Scan in nc contiguous chunks, cut each chunk into its own local
+       * buffers (in parallel), then merge the chunks in order: the geometry
+       * does not depend on the thread count. */
+      ins_status st[INS_ISO_MAX_THREADS];
+      ins_err te[INS_ISO_MAX_THREADS];
+      int nc = b->n < 4096 ? 1 : nth;
+      cutjob job = {m,   b,        bi,  scalar,    lev + l0, nl,   tag0 + l0,
+                    xyz, xyz_user, &hc, iso->sign, bits,     plane ? plane + 3 : iso->grad,
+                    plane, NULL};
+      OMP(omp parallel for num_threads(nc) schedule(static, 1))
+      for (int c = 0; c < nc; c++) {
+        iso->nhit[c] = 0;
+        st[c] = scan(&te[c], iso, c, b, bi, b->n * c / nc, b->n * (c + 1) / nc, hex_act, bits);
+        if (st[c] != INS_OK || nc == 1) continue;
+        ins_iso *loc = &iso->loc[c];
+        ins_iso_reset(loc);
+        st[c] = hash_init(&te[c], loc, iso->nhit[c]);
+        pass pl = {loc, 0, &te[c], 0, m, NULL, 0};
+        if (st[c] == INS_OK) st[c] = cut_hits(&pl, &job, iso->hit[c], iso->nhit[c]);
+      }
+      for (int c = 0; c < nc; c++)
+        if (st[c] != INS_OK) {
+          *e = te[c];
+          return st[c];
+        }
+      if (nc == 1)
+        INS_TRY(cut_hits(&ps, &job, iso->hit[0], iso->nhit[0]));
+      else
+        for (int c = 0; c < nc; c++) INS_TRY(merge_local(&ps, &iso->loc[c]));
+    }
+    OMP(omp parallel for num_threads(ins_iso_out_threads(iso, iso->nv - ps.first)) schedule(static))
+    for (int64_t i = ps.first; i < iso->nv; i++) memcpy(iso->v[i].g, &iso->gacc[3 * i], 3 * sizeof(double));
+  }
+  return INS_OK;
+}
+
+/* Effective gradient of vertex i: its own sum, or the sum over a centroid's loop. */
+static void vert_grad(const ins_iso *iso, int64_t i, double g[3]) {
+  const ins_iso_vert *v = &iso->v[i];
+  if (v->a >= 0) {
+    memcpy(g, v->g, 3 * sizeof *g);
+    return;
+  }
+  g[0] = g[1] = g[2] = 0;
+  const int64_t *c = iso->cen + v->b;
+  for (int64_t k = 1; k <= c[0]; k++)
+    for (int d = 0; d < 3; d++) g[d] += iso->v[c[k]].g[d];
+}
+
+void ins_iso_normals(const ins_iso *iso, float *nrm) {
+  bool any_zero = false;
+  (void)ins_iso_out_threads;
+  OMP(omp parallel for num_threads(ins_iso_out_threads(iso, iso->nv)) schedule(static) reduction(|| : any_zero))
+  for (int64_t i = 0; i < iso->nv; i++) {
+    double g[3];
+    vert_grad(iso, i, g);
+    double l = sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
+    if (l > 0) {
+      for (int c = 0; c < 3; c++) nrm[3 * i + c] = (float)(g[c] / l);
+    } else {
+      nrm[3 * i] = nrm[3 * i + 1] = nrm[3 * i + 2] = 0;
+      any_zero = true;
+    }
+  }
+  if (!any_zero) return;
+  /* Where the gradient vanished (collapsed corners): area-weighted triangle
+   * normals, which point the same way by the winding. */
+  for (int64_t t = 0; t < iso->nt; t++) {
+    const int64_t *v = iso->t[t].v;
+    const double *p0 = iso->v[v[0]].p, *p1 = iso->v[v[1]].p, *p2 = iso->v[v[2]].p;
+    double a[3] = {p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2]};
+    double b[3] = {p2[0] - p0[0], p2[1] - p0[1], p2[2] - p0[2]};
+    double n[3] = {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
+    for (int k = 0; k < 3; k++) {
+      double g[3];
+      vert_grad(iso, v[k], g);
+      if (g[0] == 0 && g[1] == 0 && g[2] == 0)
+        for (int c = 0; c < 3; c++) nrm[3 * v[k] + c] += (float)n[c];
+    }
+  }
+  for (int64_t i = 0; i < iso->nv; i++) {
+    double g[3];
+    vert_grad(iso, i, g);
+    if (g[0] != 0 || g[1] != 0 || g[2] != 0) continue;
+    float *q = nrm + 3 * i;
+    double l = sqrt((double)q[0] * q[0] + (double)q[1] * q[1] + (double)q[2] * q[2]);
+    if (l > 0)
+      for (int c = 0; c < 3; c++) q[c] = (float)(q[c] / l);
+  }
+}
+
+void ins_iso_interp(const ins_iso *iso, const ins_field *f, float *out) {
+  int nc = f->ncomp;
+  /* edge vertices in parallel, then the centroids (their loops' vertices come first) */
+  OMP(omp parallel for num_threads(ins_iso_out_threads(iso, iso->nv)) schedule(static))
+  for (int64_t i = 0; i < iso->nv; i++) {
+    const ins_iso_vert *v = &iso->v[i];
+    float *o = out + (int64_t)nc * i;
+    if (v->a >= 0)
+      for (int c = 0; c < nc; c++) {
+        double fa = ins_field_nodal_get(f, v->a, c), fb = ins_field_nodal_get(f, v->b, c);
+        o[c] = (float)(fa + v->t * (fb - fa));
+      }
+  }
+  if (iso->ncen == 0) return;
+  for (int64_t i = 0; i < iso->nv; i++) {
+    const ins_iso_vert *v = &iso->v[i];
+    float *o = out + (int64_t)nc * i;
+    if (v->a >= 0) {
+      continue;
+    } else {
+      const int64_t *cl = iso->cen + v->b;
+      for (int c = 0; c < nc; c++) {
+        double s = 0;
+        for (int64_t k = 1; k <= cl[0]; k++) s += out[(int64_t)nc * cl[k] + c];
+        o[c] = (float)(s / (double)cl[0]);
+      }
+    }
+  }
+}
+
+ins_status ins_iso_to_polydata(ins_err *e, const ins_iso *iso, ins_polydata *pd) {
+  INS_TRY(ins_pd_reserve_points(e, pd, iso->nv));
+  OMP(omp parallel for num_threads(ins_iso_out_threads(iso, iso->nv)) schedule(static))
+  for (int64_t i = 0; i < iso->nv; i++) memcpy(pd->pts + 3 * i, iso->v[i].p, 3 * sizeof(double));
+  pd->npts = iso->nv;
+  INS_TRY(ins_reserve(e, (void **)&pd->poly_off, &pd->poly_off_cap, iso->nt + 1,
+                      sizeof *pd->poly_off));
+  INS_TRY(ins_reserve(e, (void **)&pd->poly_conn, &pd->poly_conn_cap, 3 * iso->nt,
+                      sizeof *pd->poly_conn));
+  OMP(omp parallel for num_threads(ins_iso_out_threads(iso, iso->nt)) schedule(static))
+  for (int64_t t = 0; t < iso->nt; t++) {
+    pd->poly_off[t] = 3 * t;
+    memcpy(pd->poly_conn + 3 * t, iso->t[t].v, 3 * sizeof(int64_t));
+  }
+  pd->poly_off[iso->nt] = 3 * iso->nt;
+  pd->npolys = iso->nt;
+  float *nrm;
+  INS_TRY(ins_pd_point_array(e, pd, "Normals", 3, INS_FLOAT32, iso->nv, (void **)&nrm));
+  ins_iso_normals(iso, nrm);
+  return INS_OK;
+}

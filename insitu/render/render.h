@@ -1,0 +1,331 @@
+/*
+ * render.h -- private interfaces of the picture path: colour maps, text,
+ * the OSMesa renderer, sort-last compositing, recorder drivers and scenes.
+ *
+ *   scene.c ─► colormap.c (Eq. 16) ─► render_osmesa.c (one rank's primitives
+ *   with depth) ─► composite.c (binary swap over MPI) ─► text.c (colour bar,
+ *   annotation, rank 0) ─► recorder.c ─► rec_exr.c | rec_png.c | rec_video.c
+ *
+ * Everything here except composite.c and scene.c is a kernel: no MPI, no
+ * global state.  Images are stored top row first.
+ */
+#ifndef INSITU_RENDER_H
+#define INSITU_RENDER_H
+
+#include "config.h"
+#include "polydata.h"
+
+/* ---------------------------------------------------------------- images */
+/* An RGBA8 colour image with a depth value per pixel.  Depth is the window
+ * depth of OpenGL in [0,1] (1 = background) while rendering and compositing;
+ * recorders receive eye-space distances instead (see ins_frame). */
+typedef struct ins_image {
+  int w, h;
+  uint8_t *rgba;   /* w*h*4, row 0 at the top */
+  float *depth;    /* w*h */
+  int64_t cap;     /* pixels allocated */
+  /* compositing scratch, kept between frames (no allocation per frame) */
+  uint8_t *xrgba;
+  float *xdepth;
+  int64_t xcap;
+} ins_image;
+
+/* (Re)size an image, keeping its memory when it is large enough. */
+ins_status ins_image_resize(ins_err *e, ins_image *img, int w, int h);
+/* Fill with a background colour (components 0..1) and depth 1. */
+void ins_image_clear(ins_image *img, const float bg[4]);
+void ins_image_free(ins_image *img);
+
+/* ---------------------------------------------------------------- colour maps */
+typedef enum ins_cmap_id {
+  INS_CMAP_VIRIDIS = 0,   /* perceptually uniform, dark blue -> yellow */
+  INS_CMAP_PLASMA,        /* perceptually uniform, indigo -> yellow */
+  INS_CMAP_COOL_WARM,     /* Moreland's diverging blue -> white -> red */
+  INS_CMAP_ZERO_EMPHASIS, /* diverging with a dark band where the value is 0 */
+  INS_CMAP_RAINBOW,       /* blue -> cyan -> green -> yellow -> red */
+  INS_CMAP_GRAY,          /* black -> white */
+  INS_CMAP_COUNT
+} ins_cmap_id;
+/* Config words of the maps above, in order, NULL-terminated. */
+extern const char *const ins_cmap_names[];
+
+/* How a scalar becomes a colour. */
+typedef struct ins_colorby {
+  int cmap;            /* ins_cmap_id */
+  double lo, hi;       /* theta_min, theta_max of Eq. 16 */
+  bool has_cutoff;     /* values below cutoff get `neutral` */
+  double cutoff;
+  float neutral[3];    /* 0..1 */
+  float nan_rgb[3];    /* colour of NaN and +-Inf values */
+} ins_colorby;
+
+/* Eq. 16: phi = (theta - theta_min) / (theta_max - theta_min), clamped to
+ * [0,1]; a degenerate range maps everything to 0.5. */
+double ins_cmap_phi(double theta, double lo, double hi);
+/* Colour of map `cmap` at phi in [0,1]; `zero_phi` is where the value 0 falls
+ * (used by the zero-emphasis map, ignored by the others; pass 0.5 otherwise). */
+void ins_cmap_eval(int cmap, double phi, double zero_phi, float rgb[3]);
+/* Full mapping of one value: NaN colour, cutoff, then Eq. 16 and the map. */
+void ins_colorby_map(const ins_colorby *cb, double theta, uint8_t rgba[4]);
+
+/* ---------------------------------------------------------------- text */
+/* A font: FreeType with a TrueType file when built with FreeType and the file
+ * opens, else an embedded bitmap font scaled to the requested size. */
+typedef struct ins_font ins_font;
+/* path NULL: DejaVu Sans from fonts-dejavu-core, falling back to the embedded
+ * font; "builtin": the embedded font.  px: pixel height of the em square. */
+ins_status ins_font_open(ins_err *e, const char *path, int px, ins_font **font);
+void ins_font_close(ins_font **font);
+bool ins_font_is_freetype(const ins_font *font);
+/* Line metrics in pixels. */
+int ins_font_ascent(const ins_font *font);
+int ins_font_line_height(const ins_font *font);
+/* Advance width of a string (ASCII; other bytes draw as '?'). */
+int ins_text_width(ins_font *font, const char *s);
+/* Draw s with its baseline at row y, starting at column x, alpha-blended in
+ * colour rgb (0..255).  Clipped to the image. */
+ins_status ins_text_draw(ins_err *e, ins_font *font, ins_image *img, int x, int y, const char *s,
+                         const uint8_t rgb[3]);
+
+/* Overlays drawn on rank 0 after compositing. */
+typedef struct ins_overlay {
+  const ins_colorby *cb;   /* colour bar, or NULL */
+  const char *bar_title;   /* field name over the bar */
+  const char *annotation;  /* e.g. "t = 1.2e-03   step 40", or NULL */
+  const char *title;       /* scene title, or NULL */
+  float fg[3];             /* text colour 0..1 */
+} ins_overlay;
+/* Colour bar along the right edge (labelled ticks at round values: 1, 2 or 5
+ * times a power of ten, about five of them) and text in the upper-left corner. */
+ins_status ins_overlay_draw(ins_err *e, ins_font *font, ins_image *img, const ins_overlay *ov);
+
+/* ---------------------------------------------------------------- rendering */
+typedef enum ins_rep {
+  INS_REP_SOLID = 0,
+  INS_REP_WIREFRAME,
+  INS_REP_SOLID_EDGES,
+  INS_REP_POINTS
+} ins_rep;
+extern const char *const ins_rep_names[];
+
+typedef struct ins_camera {
+  double eye[3], at[3], up[3];
+  double view_angle;   /* vertical, degrees */
+  double znear, zfar;  /* > 0 */
+} ins_camera;
+
+#define INS_MAX_LIGHTS 8
+typedef struct ins_light {
+  double pos[3];       /* world coordinates (a point), or a direction if directional */
+  float rgb[3];
+  bool directional;
+  bool headlight;      /* at the eye, pointing at look_at (pos ignored) */
+} ins_light;
+
+typedef struct ins_material {
+  int id;              /* material number (cell array "material") */
+  float rgb[3];        /* colour when the scene is not coloured by a field */
+  float diffuse, specular, shininess, opacity;
+} ins_material;
+
+/* One polydata to draw, with its colours already mapped: either one RGBA per
+ * point or one per cell (VTK cell order: verts, lines, polys). */
+typedef struct ins_drawable {
+  const ins_polydata *pd;
+  const uint8_t *point_rgba;
+  const uint8_t *cell_rgba;
+  int rep;             /* ins_rep */
+} ins_drawable;
+
+typedef struct ins_render_scene {
+  int width, height;
+  float bg[4];
+  ins_camera cam;
+  int nlights;
+  ins_light lights[INS_MAX_LIGHTS];
+  int nmat;
+  const ins_material *mat;    /* looked up by id; others use dflt */
+  ins_material dflt;
+  float edge_rgb[3];
+  float line_width, point_size;
+  int ndraw;
+  const ins_drawable *draw;
+} ins_render_scene;
+
+/* Camera framing the sphere (center, radius): the eye sits along `dir` (from
+ * look_at towards the eye) far enough for the sphere to fit the view angle. */
+void ins_camera_fit(ins_camera *cam, const double center[3], double radius, const double dir[3],
+                    const double up[3], double view_angle, double aspect);
+/* Near/far planes enclosing the box lo..hi as seen from cam->eye. */
+void ins_camera_clip(ins_camera *cam, const double lo[3], const double hi[3]);
+/* Rotate eye about the up axis through look_at by `deg` degrees. */
+void ins_camera_orbit(ins_camera *cam, double deg);
+/* Eye-space distance of window depth d (1 -> INFINITY). */
+float ins_depth_to_distance(const ins_camera *cam, float d);
+
+typedef struct ins_renderer ins_renderer;
+/* False when the library was built without OSMesa (rendering then returns
+ * INS_ERR_UNSUPPORTED). */
+bool ins_render_available(void);
+ins_status ins_renderer_create(ins_err *e, ins_renderer **r);
+void ins_renderer_destroy(ins_renderer **r);
+/* Draw the scene into out (resized to the scene's size): colour and window
+ * depth, top row first.  Not thread-safe per renderer. */
+ins_status ins_render(ins_err *e, ins_renderer *r, const ins_render_scene *sc, ins_image *out);
+
+/* ---------------------------------------------------------------- compositing */
+/* Kernel: per pixel keep the nearer of dst and src (depth test).  On equal
+ * depth src wins only when src_first (it comes from lower ranks). */
+void ins_composite_span(uint8_t *dst_rgba, float *dst_z, const uint8_t *src_rgba,
+                        const float *src_z, int64_t n, bool src_first);
+/* Sort-last depth compositing of every rank's img into the finished image on
+ * rank 0 of comm: fold ranks beyond the largest power of two, binary swap
+ * (each stage exchanges half of the current pixel range with the partner), then
+ * gather the 1/P pieces to rank 0.  Collective; every rank must pass an image
+ * of the same size (a rank with nothing to draw passes a cleared image).
+ * On ranks other than 0 img is scratch afterwards. */
+ins_status ins_composite(ins_err *e, MPI_Comm comm, ins_image *img);
+
+/* ---------------------------------------------------------------- recorders */
+/* A finished frame as a recorder driver receives it (rank 0 only). */
+typedef struct ins_frame {
+  int width, height;
+  const uint8_t *rgba;  /* width*height*4, row 0 at the top, alpha 255 */
+  const float *depth;   /* eye-space distance per pixel, INFINITY on background; NULL
+                           when no recorder of the scene uses it (scenes recording only
+                           video, png, null or exr with depth: false skip the conversion) */
+  int64_t index;        /* frame number within this recording, from 0 */
+  int64_t step;         /* solver step of the key state (the next key for in-betweens) */
+  double time;          /* simulation time of the frame (interpolated for in-betweens) */
+  bool key;             /* false for in-between frames */
+} ins_frame;
+
+typedef struct ins_recorder ins_recorder;
+
+/* A recorder driver.  To add one, fill this table in a new rec_NAME.c and list
+ * it in ins_recorder_types (recorder.c).  All callbacks run on rank 0 only, get
+ * an error record to fill, and must not abort.
+ *  parse: read the driver's own config keys from the recorder map (the
+ *         common keys type/path/fps/every/inbetween are read already); may be NULL.
+ *  open:  called before the first frame, with r->path, r->width, r->height and
+ *         r->fps set; allocate r->priv.
+ *  frame: consume one frame (copy what you keep; the buffers are reused).
+ *  close: flush and finish the output; free r->priv.  Called once, also after
+ *         a failed open or frame.  */
+typedef struct ins_recorder_ops {
+  const char *type;
+  const char *default_path;   /* relative to output.dir, "%s" = scene name */
+  ins_status (*parse)(ins_err *e, const ins_cfg *cfg, ins_cfg_node *node, ins_recorder *r);
+  ins_status (*open)(ins_err *e, ins_recorder *r);
+  ins_status (*frame)(ins_err *e, ins_recorder *r, const ins_frame *f);
+  ins_status (*close)(ins_err *e, ins_recorder *r);
+  /* Image sequences (one file per frame): after a frame fails with INS_ERR_IO
+   * or INS_ERR_NOMEM (disk full, quota, memory pressure) the recorder is
+   * suspended instead of switched off: later frames are tried, dropped
+   * silently while they fail, and recording resumes with the first frame that
+   * is written.  Drivers whose output is one stream (video) leave it false. */
+  bool resumable;
+} ins_recorder_ops;
+
+struct ins_recorder {
+  const ins_recorder_ops *ops;
+  char path[1024];      /* file (video) or pattern with one %d / %0Nd (image sequences) */
+  int width, height;
+  double fps;
+  /* driver options */
+  char codec[32];       /* video: libx264 (default), mpeg4, ... */
+  char preset[32];      /* video: x264 preset */
+  int crf;              /* video: x264 constant rate factor */
+  int64_t bitrate;      /* video: bits/s for codecs without crf */
+  bool depth;           /* exr: write the "Z" channel */
+  bool half;            /* exr: RGBA as half (else float) */
+  int compression;      /* exr: exr_compression_t */
+  void *priv;
+  /* state kept by recorder.c */
+  bool opened, failed, closed;
+  bool suspended;       /* resumable driver: the last frame failed, waiting for room */
+  int64_t frames;       /* frames accepted */
+  int64_t dropped;      /* frames lost while suspended (the failing one included) */
+  int64_t suspensions;  /* times suspended (each reported once) */
+  int64_t bytes;        /* bytes written (drivers add to it) */
+  double seconds;       /* time spent in frame() (including open) */
+  double write_seconds; /* time spent writing the file (video: muxing and writing
+                           packets, on the encoder thread) */
+  double background_seconds; /* time a driver's own thread worked for it, off the
+                                caller's path (video: conversion, encoding, writing) */
+  char used_codec[32];  /* video: codec actually used */
+  char warning[1280];   /* driver note for the log (e.g. codec fallback) */
+};
+
+/* All drivers (NULL-terminated): null, png, exr, video. */
+extern const ins_recorder_ops *const ins_recorder_types[];
+extern const ins_recorder_ops ins_rec_null_ops, ins_rec_png_ops, ins_rec_exr_ops,
+    ins_rec_video_ops;
+const ins_recorder_ops *ins_recorder_find(const char *type);
+/* Set the common fields to their defaults for driver ops. */
+void ins_recorder_init(ins_recorder *r, const ins_recorder_ops *ops);
+/* Deliver a frame: opens on the first call; after a failure the recorder is
+ * switched off and later frames are dropped silently (the failure is reported
+ * once, by the call that failed) -- except for a resumable driver's I/O or
+ * memory failure, which suspends it until a frame is written again (reported
+ * once per suspension; see ins_recorder_ops.resumable). */
+ins_status ins_recorder_frame(ins_err *e, ins_recorder *r, const ins_frame *f);
+/* Close if opened (idempotent). */
+ins_status ins_recorder_close(ins_err *e, ins_recorder *r);
+/* The file name of frame `index` for a pattern with one %d or %0Nd. */
+ins_status ins_recorder_frame_path(ins_err *e, const char *pattern, int64_t index, char *out,
+                                   size_t len);
+/* True when pattern has exactly one %d / %0Nd and no other '%'. */
+bool ins_recorder_pattern_ok(const char *pattern);
+/* Make the directory that will hold path. */
+ins_status ins_recorder_mkdir_for(ins_err *e, const char *path);
+
+/* ---------------------------------------------------------------- animation kernels */
+/* out[i] = a[i] + s * (b[i] - a[i]); exact at s = 0 and s = 1. */
+void ins_lerp(double *out, const double *a, const double *b, int64_t n, double s);
+
+
+/* ---------------------------------------------------------------- scenes */
+/* Hooks for context.c.  Scenes are parsed after the extracts (they refer to
+ * them by name) from the top-level `scenes:` map of the config. */
+typedef struct ins_scenes ins_scenes;
+ins_status ins_scenes_parse(ins_context ctx, ins_cfg_node *root);
+/* Render the scenes due at ctx->step (after the extracts ran) and the
+ * in-between frames before them.  Collective. */
+ins_status ins_scenes_execute(ins_context ctx);
+/* Is any scene due at ctx->step?  Local. */
+bool ins_scenes_due(ins_context ctx);
+/* The same for a given step, from the cadences only (no state: callable
+ * while an overlapped step runs). */
+bool ins_scenes_due_at(ins_context ctx, int64_t step);
+/* Close the recorders (finishes the videos).  Collective. */
+ins_status ins_scenes_finish(ins_context ctx);
+void ins_scenes_free(ins_context ctx);
+/* For tests and reports: aliasing warnings issued by scene i so far (and the
+ * last message), frames rendered by scene i; -1 if there is no such scene. */
+int ins_scenes_alias_warnings(ins_context ctx, int scene_index, const char **msg);
+int64_t ins_scenes_frames(ins_context ctx, int scene_index);
+/* Non-finite (NaN, +-Inf) colour values scene i met in its last frame (the
+ * largest count of any rank; also warned about), and in *frames how many of
+ * its frames had any; -1 if there is no such scene. */
+int64_t ins_scenes_nonfinite(ins_context ctx, int scene_index, int64_t *frames);
+/* Per-frame cost of scene i, summed over its frames so far (for benchmarks
+ * and reports).  Returns false if there is no such scene. */
+typedef struct ins_scene_times {
+  int64_t frames;
+  double prepare;     /* colours, bounds and camera (with their MPI agreement) */
+  double render;      /* this rank's OSMesa rendering and readback */
+  double composite;   /* depth compositing over MPI */
+  double record;      /* rank 0: overlays, depth conversion and the recorders */
+  double rec_seconds; /* rank 0: in the recorders (part of record) */
+  double rec_write;   /* rank 0: writing files (drivers that tell; may be on their thread) */
+  double rec_background; /* rank 0: recorders' own threads (video encoding), off the path */
+  int64_t rec_bytes;
+} ins_scene_times;
+bool ins_scenes_times(ins_context ctx, int scene_index, ins_scene_times *out);
+/* Frame bytes written by the asynchronous writer so far (waits for it). */
+int64_t ins_scenes_async_bytes(ins_context ctx);
+/* The geometry of the scene's j-th extract in the last in-between frame. */
+const ins_polydata *ins_scenes_tween_pd(ins_context ctx, int scene_index, int j);
+
+#endif

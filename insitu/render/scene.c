@@ -1,0 +1,646 @@
+/* Scenes: the `scenes:` part of the config and the frames made from it.
+ *
+ * At a key step of a scene (every `every` solver steps) each rank maps the
+ * colour field of its share of the scene's extracts (Eq. 16, with a fixed,
+ * running or per-step range agreed over the ranks), renders it with depth,
+ * the images are depth-composited to rank 0, which draws the colour bar and
+ * the annotation and hands the frame to the scene's recorders.
+ *
+ * In-betweening (the paper's TWEENER): a scene asking for N in-between frames
+ * keeps the previous key state in memory (node coordinates, every registered
+ * field, the SEVA visibility state).  Before the key frame of step K it renders
+ * N frames at s = k/(N+1) of the way from the previous key: the context's
+ * coordinate and field views are pointed at interpolated copies, derived
+ * fields are invalidated, and the scene's extracts are re-run on that state,
+ * so isosurfaces, cut planes and thresholds move smoothly.  Element failures
+ * between the keys take effect half way (the previous key's visibility state
+ * is used for s < 1/2).  A material may be held (drawn in its previous key
+ * state until the next key) inside or outside configured time windows, for
+ * events such as an impact falling between two keys.
+ *
+ * Temporal aliasing (Eq. 17): with a characteristic frequency f (given, or
+ * St*U/L), key frames every dt_key time units give 1/(f dt_key) samples per
+ * period; fewer than the configured minimum is warned about when the step size
+ * is first seen and whenever it changes, naming the cadence that would do. */
+#include "alloc.h"
+#include "clock.h"
+#include "periodogram.h"
+#include "scene_priv.h"
+#include "context.h"
+#include <math.h>
+#include <stdio.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+
+/* Material colours when a scene names none: by material id modulo 8. */
+const float ins_scene_palette[8][3] = {{0.80f, 0.80f, 0.82f}, {0.85f, 0.45f, 0.25f},
+                                    {0.30f, 0.55f, 0.85f}, {0.45f, 0.75f, 0.40f},
+                                    {0.90f, 0.75f, 0.30f}, {0.65f, 0.45f, 0.80f},
+                                    {0.40f, 0.80f, 0.80f}, {0.85f, 0.40f, 0.55f}};
+
+/* ---------------------------------------------------------------- helpers */
+
+/* The scalar the scene colours by, for tuple i of array a. */
+static double scalar_of(const scene *s, const ins_array *a, int64_t i) {
+  if (a->ncomp == 1) return ins_array_get(a, i);
+  if (s->comp >= 0) return s->comp < a->ncomp ? ins_array_get(a, i * a->ncomp + s->comp) : NAN;
+  double q = 0;
+  for (int c = 0; c < a->ncomp; c++) {
+    double v = ins_array_get(a, i * a->ncomp + c);
+    q += v * v;
+  }
+  return sqrt(q);
+}
+
+static const ins_polydata *scene_pd(ins_context ctx, scene *s, int i, bool tween) {
+  return tween ? &s->scratch[i] : &ctx->extracts[s->ex[i]].pd;
+}
+
+static ins_status mpi_check(ins_context ctx, int rc, const char *what) {
+  if (rc == MPI_SUCCESS) return INS_OK;
+  return INS_CTX_ERR(ctx, INS_ERR_MPI, "scene: %s failed (%d)", what, rc);
+}
+
+/* Global bounding box of the scene's geometry (lo > hi when empty). */
+static ins_status scene_bounds(ins_context ctx, scene *s, bool tween, double lo[3], double hi[3]) {
+  double b[6] = {INFINITY, INFINITY, INFINITY, INFINITY, INFINITY, INFINITY}, g[6];
+  for (int i = 0; i < s->nex; i++) {
+    const ins_polydata *pd = scene_pd(ctx, s, i, tween);
+    for (int64_t p = 0; p < pd->npts; p++)
+      for (int d = 0; d < 3; d++) {
+        double v = pd->pts[3 * p + d];
+        if (v < b[d]) b[d] = v;
+        if (-v < b[3 + d]) b[3 + d] = -v;
+      }
+  }
+  INS_TRY(mpi_check(ctx, ins_mpi_allreduce(b, g, 6, MPI_DOUBLE, MPI_MIN, ctx->comm), "bounds"));
+  for (int d = 0; d < 3; d++) {
+    lo[d] = g[d];
+    hi[d] = -g[3 + d];
+  }
+  return INS_OK;
+}
+
+/* Colour arrays of the drawables; range agreed across ranks.  *found says
+ * whether any rank has the colour field. */
+static ins_status map_colors(ins_context ctx, scene *s, bool tween, bool *found) {
+  ins_err *e = &ctx->err;
+  double mm[4] = {INFINITY, INFINITY, 0, 0}, g[4]; /* min, -max, have, -non-finite count */
+  int64_t nonfinite = 0;
+  for (int i = 0; i < s->nex && s->color; i++) {
+    ins_polydata *pd = (ins_polydata *)scene_pd(ctx, s, i, tween);
+    const ins_array *a = ins_pd_find_point_array(pd, s->field);
+    int64_t n = a ? pd->npts : 0;
+    if (!a && (a = ins_pd_find_cell_array(pd, s->field))) n = ins_pd_ncells(pd);
+    if (!a) continue;
+    mm[2] = 1;
+    for (int64_t k = 0; k < n; k++) {
+      double v = scalar_of(s, a, k);
+      if (!isfinite(v)) { /* NaN and +-Inf are drawn in the NaN colour */
+        nonfinite++;
+        continue;
+      }
+      if (v < mm[0]) mm[0] = v;
+      if (-v < mm[1]) mm[1] = -v;
+    }
+  }
+  mm[2] = -mm[2];
+  mm[3] = -(double)nonfinite;
+  INS_TRY(mpi_check(ctx, ins_mpi_allreduce(mm, g, 4, MPI_DOUBLE, MPI_MIN, ctx->comm), "colour range"));
+  *found = g[2] < 0;
+  s->nonfinite_last = (int64_t)-g[3];
+  if (s->nonfinite_last > 0) {
+    /* Reported the first time and then every 100th frame that has them, so a
+     * long run's log names the problem without being flooded. */
+    if (s->nonfinite_frames % 100 == 0)
+      ins_warn(ctx,
+               "scene '%s': colour field '%s' has %lld non-finite values (NaN or +-Inf) on a rank "
+               "at step %lld (frame %lld with such values); they are drawn in the NaN colour and "
+               "left out of the colour range",
+               s->name, s->field, (long long)s->nonfinite_last, (long long)ctx->step,
+               (long long)s->nonfinite_frames + 1);
+    s->nonfinite_frames++;
+  }
+  double lo = g[0], hi = -g[1];
+  if (s->color && *found && lo <= hi) {
+    if (s->range_mode == 1) {
+      if (!s->run_valid) s->run_lo = lo, s->run_hi = hi, s->run_valid = true;
+      if (lo < s->run_lo) s->run_lo = lo;
+      if (hi > s->run_hi) s->run_hi = hi;
+      s->cb.lo = s->run_lo;
+      s->cb.hi = s->run_hi;
+    } else if (s->range_mode == 2) {
+      s->cb.lo = lo;
+      s->cb.hi = hi;
+    }
+  }
+  for (int i = 0; i < s->nex; i++) {
+    ins_polydata *pd = (ins_polydata *)scene_pd(ctx, s, i, tween);
+    ins_drawable *d = &s->draw[i];
+    memset(d, 0, sizeof *d);
+    d->pd = pd;
+    d->rep = s->rep;
+    const ins_array *a = s->color ? ins_pd_find_point_array(pd, s->field) : NULL;
+    bool per_point = a && a->n == pd->npts;
+    if (!per_point) a = s->color ? ins_pd_find_cell_array(pd, s->field) : NULL;
+    if (a && !per_point && a->n != ins_pd_ncells(pd)) a = NULL;
+    int64_t n = per_point ? pd->npts : ins_pd_ncells(pd);
+    INS_TRY(ins_reserve(e, (void **)&s->colors[i], &s->colors_cap[i], 4 * n + 4, 1));
+    uint8_t *c = s->colors[i];
+    if (a) {
+      for (int64_t k = 0; k < n; k++) ins_colorby_map(&s->cb, scalar_of(s, a, k), c + 4 * k);
+    } else { /* material colours */
+      const ins_array *mat = ins_pd_find_cell_array(pd, "material");
+      for (int64_t k = 0; k < n; k++) {
+        int id = mat && mat->n == n ? (int)ins_array_get(mat, k) : 0;
+        const float *rgb = ins_scene_palette[((id % 8) + 8) % 8];
+        for (int m = 0; m < s->nmat; m++)
+          if (s->mats[m].m.id == id) rgb = s->mats[m].m.rgb;
+        for (int q = 0; q < 3; q++) c[4 * k + q] = (uint8_t)lrintf(rgb[q] * 255.0f);
+        c[4 * k + 3] = 255;
+      }
+    }
+    if (per_point) d->point_rgba = c;
+    else d->cell_rgba = c;
+  }
+  return INS_OK;
+}
+
+static ins_status scene_camera(ins_context ctx, scene *s, bool tween, double frac_step,
+                               double time, ins_camera *cam) {
+  double lo[3], hi[3];
+  INS_TRY(scene_bounds(ctx, s, tween, lo, hi));
+  bool empty = !(lo[0] <= hi[0]);
+  if (s->fit && (!s->fitted || s->refit) && !empty) {
+    double c[3], r = 0;
+    for (int d = 0; d < 3; d++) {
+      c[d] = 0.5 * (lo[d] + hi[d]);
+      r += 0.25 * (hi[d] - lo[d]) * (hi[d] - lo[d]);
+    }
+    r = sqrt(r) / s->zoom;
+    ins_camera_fit(&s->base, c, r, s->dir, s->up, s->view_angle, (double)s->width / s->height);
+    s->fitted = true;
+  } else if (!s->fit && !s->fitted) {
+    memcpy(s->base.eye, s->pos, sizeof s->pos);
+    memcpy(s->base.at, s->at, sizeof s->at);
+    memcpy(s->base.up, s->up, sizeof s->up);
+    s->base.view_angle = s->view_angle;
+    s->fitted = true;
+  }
+  if (!s->fitted) { /* nothing to fit yet: a default view */
+    double c[3] = {0, 0, 0};
+    ins_camera_fit(&s->base, c, 1, s->dir, s->up, s->view_angle, (double)s->width / s->height);
+  }
+  *cam = s->base;
+  if (s->orbit != 0) {
+    if (!s->origin_set) {
+      s->origin_set = true;
+      s->orbit_t0 = time;
+      s->orbit_s0 = (int64_t)frac_step;
+    }
+    double amount = s->orbit_time ? time - s->orbit_t0 : frac_step - (double)s->orbit_s0;
+    ins_camera_orbit(cam, s->orbit * amount);
+  }
+  if (!empty) ins_camera_clip(cam, lo, hi);
+  return INS_OK;
+}
+
+/* ---------------------------------------------------------------- frames */
+
+static ins_status ensure_frame_buffers(ins_context ctx, scene *s) {
+  ins_err *e = &ctx->err;
+  if (!s->draw) {
+    s->draw = ins_calloc((size_t)(s->nex > 0 ? s->nex : 1), sizeof *s->draw);
+    s->colors = ins_calloc((size_t)(s->nex > 0 ? s->nex : 1), sizeof *s->colors);
+    s->colors_cap = ins_calloc((size_t)(s->nex > 0 ? s->nex : 1), sizeof *s->colors_cap);
+    s->scratch = ins_calloc((size_t)(s->nex > 0 ? s->nex : 1), sizeof *s->scratch);
+    if (!s->draw || !s->colors || !s->colors_cap || !s->scratch) {
+      /* all or none: the next frame tries again */
+      ins_free(s->draw), ins_free(s->colors), ins_free(s->colors_cap), ins_free(s->scratch);
+      s->draw = NULL, s->colors = NULL, s->colors_cap = NULL, s->scratch = NULL;
+      return INS_ERR(e, INS_ERR_NOMEM, "out of memory for scene '%s'", s->name);
+    }
+  }
+  if (!s->font && ctx->rank == 0) {
+    int px = s->font_size > 0 ? (int)s->font_size : s->height / 30 < 11 ? 11 : s->height / 30;
+    INS_TRY(ins_font_open(e, s->font_path, px, &s->font));
+  }
+  return INS_OK;
+}
+
+/* Rank 0: overlays on the composited image, eye-space depth, the recorders.
+ * Runs on the main thread, or on the writer thread for output.async (then
+ * only the writer uses the font and the recorders). */
+static ins_status finish_frame(ins_context ctx, scene *s, ins_image *img, float **zbuf,
+                               int64_t *zbuf_cap, const ins_camera *cam, const ins_colorby *cb,
+                               const char *ann, int64_t index, int64_t key_step, double time,
+                               bool key, ins_err *e, int64_t *bytes) {
+  ins_overlay ov = {.cb = cb,
+                    .bar_title = s->field,
+                    .annotation = s->annotate ? ann : NULL,
+                    .title = s->title};
+  memcpy(ov.fg, s->fg, sizeof ov.fg);
+  ins_status st = ins_overlay_draw(e, s->font, img, &ov);
+  int64_t np = (int64_t)img->w * img->h;
+  /* eye-space depth only when a recorder uses it (the built-in video, png
+   * and null drivers and exr with depth: false do not) */
+  bool need_depth = false;
+  for (int r = 0; r < s->nrec; r++) {
+    const ins_recorder_ops *o = s->rec[r].ops;
+    if (o != &ins_rec_video_ops && o != &ins_rec_png_ops && o != &ins_rec_null_ops &&
+        !(o == &ins_rec_exr_ops && !s->rec[r].depth))
+      need_depth = true;
+  }
+  if (st == INS_OK && need_depth) st = ins_reserve(e, (void **)zbuf, zbuf_cap, np, sizeof(float));
+  if (st != INS_OK) return st;
+  for (int64_t i = 0; need_depth && i < np; i++)
+    (*zbuf)[i] = ins_depth_to_distance(cam, img->depth[i]);
+  ins_frame f = {.width = img->w, .height = img->h, .rgba = img->rgba,
+                 .depth = need_depth ? *zbuf : NULL, .index = index, .step = key_step,
+                 .time = time, .key = key};
+  for (int r = 0; r < s->nrec; r++) {
+    ins_recorder *rec = &s->rec[r];
+    bool was_open = rec->opened;
+    int64_t b0 = rec->bytes;
+    ins_status rst = ins_recorder_frame(e, rec, &f);
+    *bytes += rec->bytes - b0;
+    if (!was_open && rec->warning[0]) ins_warn(ctx, "%s", rec->warning);
+    if (rst != INS_OK && st == INS_OK) {
+      st = rst;
+      ins_warn(ctx, "scene '%s': %s", s->name, e->msg);
+    }
+  }
+  return st;
+}
+
+static ins_status fjob_run(ins_job *j) {
+  fjob *f = (fjob *)j;
+  double t0 = ins_now();
+  f->bytes_out = 0;
+  ins_status st = finish_frame(f->ctx, f->s, &f->img, &f->zbuf, &f->zbuf_cap, &f->cam,
+                               f->has_cb ? &f->cb : NULL, f->ann, f->index, f->step, f->time,
+                               f->key, &j->err, &f->bytes_out);
+  f->s->t_async += ins_now() - t0; /* writer only; read after it drained */
+  return st;
+}
+
+/* Writer thread, queue lock held. */
+static void fjob_done(ins_job *j) {
+  fjob *f = (fjob *)j;
+  scene *s = f->s;
+  f->ctx->scenes->async_bytes += f->bytes_out;
+  if (j->status != INS_OK && !s->async_failed) {
+    s->async_failed = true;
+    s->async_err = j->err;
+  }
+  f->next_free = s->fpool;
+  s->fpool = f;
+}
+
+/* Rank 0, output.async: copy the composited frame and queue it.  Returns the
+ * failure of an earlier frame found since the last call (reported once). */
+static ins_status queue_frame(ins_context ctx, scene *s, const ins_camera *cam, bool has_cb,
+                              const char *ann, int64_t key_step, double time, bool key) {
+  ins_scenes *sc = ctx->scenes;
+  ins_err *e = &ctx->err;
+  ins_writer_lock(sc->writer);
+  fjob *f = s->fpool;
+  if (f) s->fpool = f->next_free;
+  ins_status prev = INS_OK;
+  if (s->async_failed) {
+    s->async_failed = false;
+    ctx->err = s->async_err;
+    prev = s->async_err.status;
+  }
+  ins_writer_unlock(sc->writer);
+  if (prev != INS_OK) {
+    size_t n = strlen(e->msg);
+    snprintf(e->msg + n, sizeof e->msg - n, " (an earlier frame, written asynchronously)");
+  }
+  if (!f) {
+    f = ins_calloc(1, sizeof *f);
+    if (!f) return prev != INS_OK ? prev : INS_ERR(e, INS_ERR_NOMEM, "out of memory (frame)");
+    f->ctx = ctx;
+    f->s = s;
+  }
+  ins_err tmp = {0};
+  ins_status st = ins_image_resize(&tmp, &f->img, s->img.w, s->img.h);
+  if (st != INS_OK) {
+    ins_writer_lock(sc->writer);
+    f->next_free = s->fpool;
+    s->fpool = f;
+    ins_writer_unlock(sc->writer);
+    if (prev == INS_OK) ctx->err = tmp;
+    return prev != INS_OK ? prev : st;
+  }
+  int64_t np = (int64_t)s->img.w * s->img.h;
+  memcpy(f->img.rgba, s->img.rgba, (size_t)np * 4);
+  memcpy(f->img.depth, s->img.depth, (size_t)np * sizeof *f->img.depth);
+  f->cam = *cam;
+  f->cb = s->cb;
+  f->has_cb = has_cb;
+  snprintf(f->ann, sizeof f->ann, "%s", ann);
+  f->index = s->frame_index;
+  f->step = key_step;
+  f->time = time;
+  f->key = key;
+  f->base.run = fjob_run;
+  f->base.done = fjob_done;
+  f->base.bytes = (int64_t)sizeof *f + 12 * np;
+  ins_writer_submit(sc->writer, &f->base);
+  return prev;
+}
+
+/* One frame: colours, camera, local render, composite, overlays and recorders
+ * on rank 0.  Collective; every rank reaches every collective call even after
+ * a local failure. */
+ins_status ins_scene_render_frame(ins_context ctx, scene *s, bool tween, int64_t key_step,
+                               double frac_step, double time) {
+  ins_scenes *sc = ctx->scenes;
+  ins_err *e = &ctx->err;
+  double t0 = ins_now();
+  ins_status st = ensure_frame_buffers(ctx, s);
+  INS_TRY(ins_agree(ctx, st, "scene setup"));
+  bool found = false;
+  INS_TRY(ins_agree(ctx, map_colors(ctx, s, tween, &found), "scene colours"));
+  ins_status missing = INS_OK;
+  if (s->color && !found && !s->missing_reported) {
+    s->missing_reported = true;
+    missing = INS_CTX_ERR(ctx, INS_ERR_FIELD,
+                          "scene '%s': no extract of the scene carries the colour field '%s' (add "
+                          "it to the extracts' fields); drawing material colours",
+                          s->name, s->field);
+  }
+  ins_render_scene rs = {.width = s->width, .height = s->height, .nlights = s->nlights,
+                         .nmat = s->nmat, .mat = s->mat_flat, .line_width = 1.5f,
+                         .point_size = 3, .ndraw = s->nex, .draw = s->draw};
+  memcpy(rs.bg, s->bg, sizeof rs.bg);
+  memcpy(rs.lights, s->lights, sizeof rs.lights);
+  rs.dflt = (ins_material){.id = 0, .rgb = {0.8f, 0.8f, 0.8f}, .diffuse = 1, .specular = 0.3f,
+                           .shininess = 30, .opacity = 1};
+  rs.edge_rgb[0] = rs.edge_rgb[1] = rs.edge_rgb[2] = 0.08f;
+  INS_TRY(ins_agree(ctx, scene_camera(ctx, s, tween, frac_step, time, &rs.cam), "scene camera"));
+  double t1 = ins_now();
+  st = ins_image_resize(e, &s->img, s->width, s->height);
+  if (st == INS_OK) {
+    if (!sc->r) st = ins_renderer_create(e, &sc->r);
+    if (st == INS_OK) st = ins_render(e, sc->r, &rs, &s->img);
+    if (st != INS_OK && s->img.rgba) ins_image_clear(&s->img, s->bg);
+  }
+  INS_TRY(ins_agree(ctx, st, "scene rendering"));
+  double t2 = ins_now();
+  INS_TRY(ins_agree(ctx, ins_composite(e, ctx->comm, &s->img), "compositing"));
+  double t3 = ins_now();
+  st = INS_OK;
+  if (ctx->rank == 0) {
+    char ann[160];
+    if (tween)
+      snprintf(ann, sizeof ann, "t = %.4g   step %.2f", time, frac_step);
+    else
+      snprintf(ann, sizeof ann, "t = %.4g   step %lld", time, (long long)key_step);
+    bool has_cb = s->color && s->colorbar && found;
+    if (sc->writer)
+      st = queue_frame(ctx, s, &rs.cam, has_cb, ann, key_step, time, !tween);
+    else
+      st = finish_frame(ctx, s, &s->img, &s->zbuf, &s->zbuf_cap, &rs.cam, has_cb ? &s->cb : NULL,
+                        ann, s->frame_index, key_step, time, !tween, e, &ctx->stats.bytes_written);
+  }
+  s->frame_index++;
+  s->frames++;
+  double t4 = ins_now();
+  s->t_prepare += t1 - t0;
+  if (s->frames == 1) s->t_render1 = t2 - t1;
+  s->t_render += t2 - t1;
+  s->t_composite += t3 - t2;
+  s->t_record += t4 - t3;
+  INS_TRY(ins_agree(ctx, st, "recording"));
+  return missing;
+}
+
+/* ---------------------------------------------------------------- schedule */
+
+static void alias_check(ins_context ctx, scene *s, double dt) {
+  double samples, need;
+  double dt_key = dt * (double)s->every;
+  if (!ins_alias_check(s->freq, dt_key, s->min_samples, &samples, &need)) return;
+  long ok_every = (long)floor(need / dt);
+  char cad[128];
+  if (ok_every >= 1)
+    snprintf(cad, sizeof cad, "every: %ld (or less) at dt = %.4g", ok_every, dt);
+  else
+    snprintf(cad, sizeof cad, "a solver step below %.4g (even every: 1 is too coarse)", need);
+  snprintf(s->alias_msg, sizeof s->alias_msg,
+           "scene '%s': temporal aliasing: key frames every %.4g time units (every %ld steps of "
+           "dt = %.4g) give %.3g samples per period of the characteristic frequency %.4g (%s); "
+           "at least %.3g are needed: a key-frame interval of %.4g or less, i.e. %s; "
+           "N_samp = tau N_per f = %.4g key frames per unit time (Eq. 17)",
+           s->name, dt_key, s->every, dt, samples, s->freq, s->freq_src, s->min_samples, need, cad,
+           s->min_samples * s->freq);
+  s->alias_warnings++;
+  ins_warn(ctx, "%s", s->alias_msg);
+}
+
+static void check_cadence(ins_context ctx) {
+  ins_scenes *sc = ctx->scenes;
+  /* the solver's step: time since the previous ins_execute (context.c), also
+   * when output.overlap hands over only the steps with something due */
+  double dt = ctx->step_dt > 0 ? ctx->step_dt : 0;
+  for (int i = 0; i < sc->n; i++) {
+    scene *s = &sc->s[i];
+    if (!s->alias) continue;
+    if (s->last_dt < 0) { /* the config's dt, at start-up */
+      alias_check(ctx, s, -s->last_dt);
+      s->last_dt = -s->last_dt;
+    }
+    if (!(dt > 0)) continue;
+    if (s->last_dt > 0 && fabs(dt - s->last_dt) <= 1e-6 * s->last_dt) continue;
+    s->last_dt = dt;
+    alias_check(ctx, s, dt);
+  }
+}
+
+bool ins_scenes_due_at(ins_context ctx, int64_t step) {
+  ins_scenes *sc = ctx->scenes;
+  if (!sc) return false;
+  for (int i = 0; i < sc->n; i++)
+    if (step % sc->s[i].every == 0) return true;
+  return false;
+}
+
+bool ins_scenes_due(ins_context ctx) { return ins_scenes_due_at(ctx, ctx->step); }
+
+ins_status ins_scenes_execute(ins_context ctx) {
+  ins_scenes *sc = ctx->scenes;
+  if (!sc) return INS_OK;
+  sc->writer = ctx->rank == 0 ? ctx->writer : NULL;
+  check_cadence(ctx);
+  ins_status result = INS_OK;
+  ins_err first = {0};
+  for (int i = 0; i < sc->n; i++) {
+    scene *s = &sc->s[i];
+    if (ctx->step % s->every != 0) continue;
+    ins_status st = ins_agree(ctx, ins_tween_run_extracts(ctx, s, false), "scene extracts");
+    if (st == INS_OK && s->inbetween > 0 && s->prev.valid && s->prev.step < ctx->step)
+      st = ins_tween_frames(ctx, s);
+    if (st == INS_OK) st = ins_scene_render_frame(ctx, s, false, ctx->step, (double)ctx->step, ctx->time);
+    if (s->inbetween > 0) {
+      ins_status cs = ins_agree(ctx, ins_tween_capture(ctx, s), "keeping the key state");
+      if (st == INS_OK) st = cs;
+    }
+    if (st != INS_OK && result == INS_OK) {
+      result = st;
+      first = ctx->err;
+    }
+  }
+  if (result != INS_OK) ctx->err = first;
+  return result;
+}
+
+ins_status ins_scenes_finish(ins_context ctx) {
+  ins_scenes *sc = ctx->scenes;
+  if (!sc) return INS_OK;
+  ins_status result = INS_OK;
+  ins_writer_drain(ctx->writer);
+  for (int i = 0; i < sc->n; i++) {
+    scene *s = &sc->s[i];
+    if (s->async_failed) { /* the last frames' failure, not reported yet */
+      s->async_failed = false;
+      ctx->err = s->async_err;
+      if (result == INS_OK) result = s->async_err.status;
+    }
+    for (int r = 0; r < s->nrec; r++) {
+      ins_status st = ins_recorder_close(&ctx->err, &s->rec[r]);
+      if (st != INS_OK && result == INS_OK) result = st;
+    }
+    if (ctx->verbose >= 2 && ctx->rank == 0 && s->frames > 0)
+      fprintf(stderr,
+              "insitu: scene '%s': %lld frames, per frame %.4f s prepare, %.4f s render, %.4f s "
+              "composite, %.4f s overlay+record%s; render of the first frame %.4f s, of later "
+              "ones %.4f s\n",
+              s->name, (long long)s->frames, s->t_prepare / s->frames, s->t_render / s->frames,
+              s->t_composite / s->frames,
+              (ctx->async ? s->t_async : s->t_record) / s->frames,
+              ctx->async ? " on the writer thread (hand-off on the main thread: see below)" : "",
+              s->t_render1,
+              s->frames > 1 ? (s->t_render - s->t_render1) / (double)(s->frames - 1) : 0.0);
+    if (ctx->verbose >= 2 && ctx->rank == 0 && s->frames > 0 && ctx->async)
+      fprintf(stderr, "insitu: scene '%s': per frame %.4f s handing the frame to the writer\n",
+              s->name, s->t_record / s->frames);
+    for (int r = 0; ctx->verbose >= 2 && ctx->rank == 0 && r < s->nrec; r++)
+      if (s->rec[r].frames > 0)
+        fprintf(stderr, "insitu: scene '%s': recorder %s: %lld frames, %.4f s and %lld bytes per frame\n",
+                s->name, s->rec[r].ops->type, (long long)s->rec[r].frames,
+                s->rec[r].seconds / s->rec[r].frames, (long long)(s->rec[r].bytes / s->rec[r].frames));
+  }
+  return result;
+}
+
+static void key_free(key_state *k) {
+  ins_free(k->xyz);
+  for (int i = 0; i < k->nf_cap; i++) {
+    ins_free(k->fc[i].v);
+    ins_free(k->fc[i].present);
+  }
+  ins_free(k->fc);
+  ins_free(k->st.act);
+  ins_free(k->st.shell_act);
+  ins_free(k->st.remote_act);
+  ins_free(k->st.vis);
+}
+
+void ins_scenes_free(ins_context ctx) {
+  ins_scenes *sc = ctx->scenes;
+  if (!sc) return;
+  for (int i = 0; i < sc->n; i++) {
+    scene *s = &sc->s[i];
+    for (int r = 0; r < s->nrec; r++) ins_recorder_close(&ctx->err, &s->rec[r]);
+    ins_free(s->rec);
+    ins_free(s->ex);
+    for (int m = 0; m < s->nmat; m++) {
+      ins_free(s->mats[m].hold);
+      ins_free(s->mats[m].interp);
+    }
+    ins_free(s->mats);
+    ins_free(s->mat_flat);
+    key_free(&s->prev);
+    ins_free(s->node_mat_held);
+    while (s->fpool) {
+      fjob *f = s->fpool;
+      s->fpool = f->next_free;
+      ins_image_free(&f->img);
+      ins_free(f->zbuf);
+      ins_free(f);
+    }
+    for (int j = 0; s->scratch && j < s->nex; j++) ins_pd_free(&s->scratch[j]);
+    ins_free(s->scratch);
+    for (int j = 0; s->colors && j < s->nex; j++) ins_free(s->colors[j]);
+    ins_free(s->colors);
+    ins_free(s->colors_cap);
+    ins_free(s->draw);
+    ins_image_free(&s->img);
+    ins_free(s->zbuf);
+    ins_font_close(&s->font);
+  }
+  ins_free(sc->s);
+  ins_renderer_destroy(&sc->r);
+  ins_free(sc);
+  ctx->scenes = NULL;
+}
+
+int64_t ins_scenes_nonfinite(ins_context ctx, int scene_index, int64_t *frames) {
+  ins_scenes *sc = ctx->scenes;
+  if (!sc || scene_index < 0 || scene_index >= sc->n) return -1;
+  if (frames) *frames = sc->s[scene_index].nonfinite_frames;
+  return sc->s[scene_index].nonfinite_last;
+}
+
+int ins_scenes_alias_warnings(ins_context ctx, int scene_index, const char **msg) {
+  ins_scenes *sc = ctx->scenes;
+  if (!sc || scene_index < 0 || scene_index >= sc->n) return -1;
+  if (msg) *msg = sc->s[scene_index].alias_msg;
+  return sc->s[scene_index].alias_warnings;
+}
+
+int64_t ins_scenes_frames(ins_context ctx, int scene_index) {
+  ins_scenes *sc = ctx->scenes;
+  if (!sc || scene_index < 0 || scene_index >= sc->n) return -1;
+  return sc->s[scene_index].frames;
+}
+
+bool ins_scenes_times(ins_context ctx, int scene_index, ins_scene_times *out) {
+  ins_scenes *sc = ctx->scenes;
+  memset(out, 0, sizeof *out);
+  if (!sc || scene_index < 0 || scene_index >= sc->n) return false;
+  ins_writer_drain(ctx->writer); /* output.async: the recorders' figures are complete */
+  const scene *s = &sc->s[scene_index];
+  out->frames = s->frames;
+  out->prepare = s->t_prepare;
+  out->render = s->t_render;
+  out->composite = s->t_composite;
+  out->record = s->t_record + s->t_async; /* hand-off + writer thread when async */
+  for (int r = 0; r < s->nrec; r++) {
+    out->rec_seconds += s->rec[r].seconds;
+    out->rec_write += s->rec[r].write_seconds;
+    out->rec_background += s->rec[r].background_seconds;
+    out->rec_bytes += s->rec[r].bytes;
+  }
+  return true;
+}
+
+const ins_polydata *ins_scenes_tween_pd(ins_context ctx, int scene_index, int j) {
+  ins_scenes *sc = ctx->scenes;
+  if (!sc || scene_index < 0 || scene_index >= sc->n) return NULL;
+  scene *s = &sc->s[scene_index];
+  return s->scratch && j >= 0 && j < s->nex ? &s->scratch[j] : NULL;
+}
+
+int64_t ins_scenes_async_bytes(ins_context ctx) {
+  ins_scenes *sc = ctx->scenes;
+  if (!sc || !ctx->writer) return 0;
+  ins_writer_drain(ctx->writer);
+  ins_writer_lock(ctx->writer);
+  int64_t b = sc->async_bytes;
+  ins_writer_unlock(ctx->writer);
+  return b;
+}

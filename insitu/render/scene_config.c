@@ -1,0 +1,414 @@
+/* render/scene_config.c -- the `scenes:` part of the config: colour, camera,
+ * lights, materials, recorders and cadence of each scene. */
+#include "alloc.h"
+#include "scene_priv.h"
+#include "context.h"
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+
+/* ---------------------------------------------------------------- config */
+
+
+static ins_status get_rgb(ins_err *e, const ins_cfg *cfg, ins_cfg_node *map, const char *key,
+                          float *rgb, int ncomp) {
+  ins_cfg_node *n = ins_cfg_get(map, key);
+  if (!n) return INS_OK;
+  double v[4];
+  int k = 0;
+  INS_TRY(ins_cfg_doubles(e, cfg, map, key, 3, ncomp, v, &k));
+  for (int i = 0; i < k; i++) {
+    if (!(v[i] >= 0 && v[i] <= 1))
+      return ins_cfg_error(e, cfg, n, "colour components must lie in [0,1]");
+    rgb[i] = (float)v[i];
+  }
+  return INS_OK;
+}
+
+static ins_status get_vec3(ins_err *e, const ins_cfg *cfg, ins_cfg_node *map, const char *key,
+                           double *v, bool *given) {
+  int k = 0;
+  if (given) *given = ins_cfg_get(map, key) != NULL;
+  if (!ins_cfg_get(map, key)) return INS_OK;
+  return ins_cfg_doubles(e, cfg, map, key, 3, 3, v, &k);
+}
+
+static ins_status scalar_double(ins_err *e, const ins_cfg *cfg, const ins_cfg_node *n, double *v) {
+  if (n->kind != INS_CFG_SCALAR) return ins_cfg_error(e, cfg, n, "expected a number");
+  char *end;
+  *v = strtod(n->value, &end);
+  if (end == n->value || *end || !isfinite(*v)) return ins_cfg_error(e, cfg, n, "expected a number");
+  return INS_OK;
+}
+
+/* A list of [t0, t1] time windows. */
+static ins_status get_windows(ins_err *e, const ins_cfg *cfg, ins_cfg_node *map, const char *key,
+                              window **out, int *nout) {
+  ins_cfg_node *n = ins_cfg_get(map, key);
+  if (!n) return INS_OK;
+  if (n->kind != INS_CFG_SEQ)
+    return ins_cfg_error(e, cfg, n, "expected a list of [t0, t1] time windows");
+  bool single = n->n == 2 && n->child[0]->kind == INS_CFG_SCALAR; /* one window written flat */
+  int count = single ? 1 : n->n;
+  *out = ins_calloc((size_t)(count > 0 ? count : 1), sizeof **out);
+  INS_CHECK(e, *out, INS_ERR_NOMEM, "out of memory reading time windows");
+  *nout = count;
+  for (int i = 0; i < count; i++) {
+    const ins_cfg_node *w = single ? n : n->child[i];
+    if (w->kind != INS_CFG_SEQ || w->n != 2)
+      return ins_cfg_error(e, cfg, w, "a time window is a list [t0, t1]");
+    INS_TRY(scalar_double(e, cfg, w->child[0], &(*out)[i].t0));
+    INS_TRY(scalar_double(e, cfg, w->child[1], &(*out)[i].t1));
+    if (!((*out)[i].t1 >= (*out)[i].t0))
+      return ins_cfg_error(e, cfg, w, "a time window [t0, t1] needs t1 >= t0");
+  }
+  return INS_OK;
+}
+
+static ins_status parse_color_by(ins_context ctx, scene *s, ins_cfg_node *cb) {
+  ins_err *e = &ctx->err;
+  const ins_cfg *cfg = &ctx->cfg;
+  if (cb->kind == INS_CFG_SCALAR) { /* color_by: pressure */
+    snprintf(s->field, sizeof s->field, "%s", cb->value);
+  } else {
+    if (cb->kind != INS_CFG_MAP) return ins_cfg_error(e, cfg, cb, "expected a map or a field name");
+    const char *field = NULL, *comp = "magnitude";
+    INS_TRY(ins_cfg_string(e, cfg, cb, "field", NULL, &field));
+    if (!field) return ins_cfg_error(e, cfg, cb, "color_by needs a 'field'");
+    snprintf(s->field, sizeof s->field, "%s", field);
+    INS_TRY(ins_cfg_string(e, cfg, cb, "component", "magnitude", &comp));
+    static const char *const comps[] = {"x", "y", "z", "0", "1", "2", "3", "4", "5"};
+    s->comp = -2;
+    if (strcmp(comp, "magnitude") == 0) s->comp = -1;
+    for (int i = 0; i < 9; i++)
+      if (strcmp(comp, comps[i]) == 0) s->comp = i < 3 ? i : i - 3;
+    if (s->comp == -2)
+      return ins_cfg_error(e, cfg, ins_cfg_get(cb, "component"),
+                           "component must be magnitude, x, y, z or 0..5");
+    ins_cfg_node *rn = ins_cfg_get(cb, "range");
+    if (rn && rn->kind == INS_CFG_SEQ) {
+      double v[2];
+      int k;
+      INS_TRY(ins_cfg_doubles(e, cfg, cb, "range", 2, 2, v, &k));
+      if (!(v[1] > v[0])) return ins_cfg_error(e, cfg, rn, "a fixed range [lo, hi] needs hi > lo");
+      s->range_mode = 0;
+      s->cb.lo = v[0];
+      s->cb.hi = v[1];
+    } else {
+      static const char *const modes[] = {"running", "per_step", NULL};
+      int m = 0;
+      INS_TRY(ins_cfg_enum(e, cfg, cb, "range", modes, 0, &m));
+      s->range_mode = m + 1;
+    }
+    int cm = 0;
+    INS_TRY(ins_cfg_enum(e, cfg, cb, "colormap", ins_cmap_names, INS_CMAP_VIRIDIS, &cm));
+    s->cb.cmap = cm;
+    if (ins_cfg_get(cb, "cutoff")) {
+      s->cb.has_cutoff = true;
+      INS_TRY(ins_cfg_double(e, cfg, cb, "cutoff", 0, -INFINITY, INFINITY, &s->cb.cutoff));
+    }
+    INS_TRY(get_rgb(e, cfg, cb, "neutral_color", s->cb.neutral, 3));
+    INS_TRY(get_rgb(e, cfg, cb, "nan_color", s->cb.nan_rgb, 3));
+    INS_TRY(ins_cfg_bool(e, cfg, cb, "colorbar", true, &s->colorbar));
+  }
+  s->color = true;
+  return INS_OK;
+}
+
+static ins_status parse_camera(ins_context ctx, scene *s, ins_cfg_node *cam) {
+  ins_err *e = &ctx->err;
+  const ins_cfg *cfg = &ctx->cfg;
+  if (cam->kind != INS_CFG_MAP) return ins_cfg_error(e, cfg, cam, "expected a map");
+  bool has_pos = false, has_at = false;
+  INS_TRY(get_vec3(e, cfg, cam, "position", s->pos, &has_pos));
+  INS_TRY(get_vec3(e, cfg, cam, "look_at", s->at, &has_at));
+  INS_TRY(get_vec3(e, cfg, cam, "up", s->up, NULL));
+  INS_TRY(get_vec3(e, cfg, cam, "direction", s->dir, NULL));
+  INS_TRY(ins_cfg_double(e, cfg, cam, "view_angle", 30, 1, 170, &s->view_angle));
+  INS_TRY(ins_cfg_double(e, cfg, cam, "zoom", 1, 0.01, 100, &s->zoom));
+  INS_TRY(ins_cfg_bool(e, cfg, cam, "fit", !(has_pos && has_at), &s->fit));
+  INS_TRY(ins_cfg_bool(e, cfg, cam, "refit", false, &s->refit));
+  INS_TRY(ins_cfg_double(e, cfg, cam, "orbit", 0, -360, 360, &s->orbit));
+  static const char *const per[] = {"step", "time", NULL};
+  int p = 0;
+  INS_TRY(ins_cfg_enum(e, cfg, cam, "orbit_per", per, 0, &p));
+  s->orbit_time = p == 1;
+  if (!s->fit && !(has_pos && has_at))
+    return ins_cfg_error(e, cfg, cam, "a camera without fit needs position and look_at");
+  if (has_pos && has_at && !s->fit) {
+    double d[3] = {s->pos[0] - s->at[0], s->pos[1] - s->at[1], s->pos[2] - s->at[2]};
+    if (!(d[0] * d[0] + d[1] * d[1] + d[2] * d[2] > 0))
+      return ins_cfg_error(e, cfg, cam, "position and look_at must differ");
+  }
+  if (has_pos && has_at && s->fit && !ins_cfg_get(cam, "direction"))
+    for (int i = 0; i < 3; i++) s->dir[i] = s->pos[i] - s->at[i];
+  return INS_OK;
+}
+
+static ins_status parse_lights(ins_context ctx, scene *s, ins_cfg_node *ln) {
+  ins_err *e = &ctx->err;
+  const ins_cfg *cfg = &ctx->cfg;
+  if (ln->kind != INS_CFG_SEQ) return ins_cfg_error(e, cfg, ln, "expected a list of lights");
+  if (ln->n > INS_MAX_LIGHTS)
+    return ins_cfg_error(e, cfg, ln, "at most %d lights (got %d)", INS_MAX_LIGHTS, ln->n);
+  s->nlights = ln->n;
+  for (int i = 0; i < ln->n; i++) {
+    ins_cfg_node *l = ln->child[i];
+    if (l->kind != INS_CFG_MAP) return ins_cfg_error(e, cfg, l, "a light is a map");
+    ins_light *L = &s->lights[i];
+    L->rgb[0] = L->rgb[1] = L->rgb[2] = 1;
+    bool has_pos = false;
+    INS_TRY(get_vec3(e, cfg, l, "position", L->pos, &has_pos));
+    INS_TRY(get_rgb(e, cfg, l, "color", L->rgb, 3));
+    INS_TRY(ins_cfg_bool(e, cfg, l, "directional", false, &L->directional));
+    INS_TRY(ins_cfg_bool(e, cfg, l, "headlight", !has_pos, &L->headlight));
+  }
+  return INS_OK;
+}
+
+static ins_status parse_materials(ins_context ctx, scene *s, ins_cfg_node *mn) {
+  ins_err *e = &ctx->err;
+  const ins_cfg *cfg = &ctx->cfg;
+  if (mn->kind != INS_CFG_MAP) return ins_cfg_error(e, cfg, mn, "expected a map number -> material");
+  s->mats = ins_calloc((size_t)(mn->n > 0 ? mn->n : 1), sizeof *s->mats);
+  s->mat_flat = ins_calloc((size_t)(mn->n > 0 ? mn->n : 1), sizeof *s->mat_flat);
+  INS_CHECK(e, s->mats && s->mat_flat, INS_ERR_NOMEM, "out of memory reading materials");
+  for (int i = 0; i < mn->n; i++) {
+    ins_cfg_node *m = mn->child[i];
+    m->used = true;
+    char *end;
+    long id = strtol(m->key, &end, 10);
+    if (end == m->key || *end) return ins_cfg_error(e, cfg, m, "a material key is its number");
+    if (m->kind != INS_CFG_MAP) return ins_cfg_error(e, cfg, m, "a material is a map");
+    s->nmat = i + 1;
+    mat_cfg *mc = &s->mats[i];
+    mc->m.id = (int)id;
+    memcpy(mc->m.rgb, ins_scene_palette[((id % 8) + 8) % 8], sizeof mc->m.rgb);
+    double d, sp, sh, op;
+    INS_TRY(get_rgb(e, cfg, m, "color", mc->m.rgb, 3));
+    INS_TRY(ins_cfg_double(e, cfg, m, "diffuse", 1, 0, 1, &d));
+    INS_TRY(ins_cfg_double(e, cfg, m, "specular", 0.3, 0, 1, &sp));
+    INS_TRY(ins_cfg_double(e, cfg, m, "shininess", 30, 0, 128, &sh));
+    INS_TRY(ins_cfg_double(e, cfg, m, "opacity", 1, 0, 1, &op));
+    mc->m.diffuse = (float)d;
+    mc->m.specular = (float)sp;
+    mc->m.shininess = (float)sh;
+    mc->m.opacity = (float)op;
+    INS_TRY(get_windows(e, cfg, m, "hold", &mc->hold, &mc->nhold));
+    INS_TRY(get_windows(e, cfg, m, "interpolate", &mc->interp, &mc->ninterp));
+    s->mat_flat[i] = mc->m;
+  }
+  return INS_OK;
+}
+
+static ins_status parse_recorder(ins_context ctx, scene *s, ins_cfg_node *rn, ins_recorder *r,
+                                 long *every, long *inbetween) {
+  ins_err *e = &ctx->err;
+  const ins_cfg *cfg = &ctx->cfg;
+  if (rn->kind != INS_CFG_MAP) return ins_cfg_error(e, cfg, rn, "a recorder is a map");
+  const char *type = NULL;
+  INS_TRY(ins_cfg_string(e, cfg, rn, "type", NULL, &type));
+  if (!type) return ins_cfg_error(e, cfg, rn, "a recorder needs a 'type' (null, png, exr, video)");
+  const ins_recorder_ops *ops = ins_recorder_find(type);
+  if (!ops)
+    return ins_cfg_error(e, cfg, ins_cfg_get(rn, "type"),
+                         "unknown recorder type '%s' (null, png, exr, video)", type);
+  ins_recorder_init(r, ops);
+  char dflt[512];
+  snprintf(dflt, sizeof dflt, ops->default_path, s->name);
+  const char *path = dflt;
+  INS_TRY(ins_cfg_string(e, cfg, rn, "path", dflt, &path));
+  int n = path[0] == '/' ? snprintf(r->path, sizeof r->path, "%s", path)
+                         : snprintf(r->path, sizeof r->path, "%s/%s", ctx->out_dir, path);
+  if (n < 0 || (size_t)n >= sizeof r->path) return ins_cfg_error(e, cfg, rn, "path too long");
+  if ((ops == &ins_rec_png_ops || ops == &ins_rec_exr_ops) && !ins_recorder_pattern_ok(r->path))
+    return ins_cfg_error(e, cfg, ins_cfg_get(rn, "path"),
+                         "an image-sequence path needs exactly one %%d or %%0Nd (the frame number)");
+  INS_TRY(ins_cfg_double(e, cfg, rn, "fps", 30, 0.1, 1000, &r->fps));
+  INS_TRY(ins_cfg_int(e, cfg, rn, "every", *every, 1, 1000000000, every));
+  INS_TRY(ins_cfg_int(e, cfg, rn, "inbetween", *inbetween, 0, 1000, inbetween));
+  if (ops == &ins_rec_video_ops) {
+    char dcodec[32], dpreset[32]; /* defaults, copied: r->codec is overwritten below */
+    snprintf(dcodec, sizeof dcodec, "%s", r->codec);
+    snprintf(dpreset, sizeof dpreset, "%s", r->preset);
+    const char *codec = dcodec, *preset = dpreset;
+    long crf = r->crf, rate = (long)r->bitrate;
+    INS_TRY(ins_cfg_string(e, cfg, rn, "codec", codec, &codec));
+    INS_TRY(ins_cfg_string(e, cfg, rn, "preset", preset, &preset));
+    INS_TRY(ins_cfg_int(e, cfg, rn, "crf", crf, 0, 51, &crf));
+    INS_TRY(ins_cfg_int(e, cfg, rn, "bitrate", rate, 10000, 1000000000, &rate));
+    if (strlen(codec) >= sizeof r->codec || strlen(preset) >= sizeof r->preset)
+      return ins_cfg_error(e, cfg, rn, "codec and preset names are at most %d characters",
+                           (int)sizeof r->codec - 1);
+    snprintf(r->codec, sizeof r->codec, "%s", codec);
+    snprintf(r->preset, sizeof r->preset, "%s", preset);
+    r->crf = (int)crf;
+    r->bitrate = rate;
+    if (s->width % 2 || s->height % 2)
+      return ins_cfg_error(e, cfg, rn, "a video needs an even image width and height (%dx%d)",
+                           s->width, s->height);
+  }
+  if (ops == &ins_rec_exr_ops) {
+    INS_TRY(ins_cfg_bool(e, cfg, rn, "depth", true, &r->depth));
+    static const char *const px[] = {"half", "float", NULL};
+    int p = 0;
+    INS_TRY(ins_cfg_enum(e, cfg, rn, "pixel", px, 0, &p));
+    r->half = p == 0;
+    static const char *const comp[] = {"none", "rle", "zips", "zip", "piz", NULL};
+    int c = 3;
+    INS_TRY(ins_cfg_enum(e, cfg, rn, "compression", comp, 3, &c));
+    r->compression = c;
+  }
+  if (ops->parse) INS_TRY(ops->parse(e, cfg, rn, r));
+  return INS_OK;
+}
+
+static ins_status parse_scene(ins_context ctx, scene *s, ins_cfg_node *node) {
+  ins_err *e = &ctx->err;
+  const ins_cfg *cfg = &ctx->cfg;
+  node->used = true;
+  s->node = node;
+  if (node->kind != INS_CFG_MAP) return ins_cfg_error(e, cfg, node, "a scene is a map");
+  if (strlen(node->key) >= INS_NAME_MAX)
+    return ins_cfg_error(e, cfg, node, "scene name longer than %d characters", INS_NAME_MAX - 1);
+  snprintf(s->name, sizeof s->name, "%s", node->key);
+  /* defaults */
+  s->comp = -1;
+  s->range_mode = 1;
+  s->cb.cmap = INS_CMAP_VIRIDIS;
+  s->cb.neutral[0] = s->cb.neutral[1] = s->cb.neutral[2] = 0.72f;
+  s->cb.nan_rgb[0] = 1.0f, s->cb.nan_rgb[1] = 0.0f, s->cb.nan_rgb[2] = 1.0f;
+  s->colorbar = true;
+  s->fit = true;
+  s->up[2] = 1;
+  s->dir[0] = 1, s->dir[1] = -1.4, s->dir[2] = 0.9;
+  s->view_angle = 30;
+  s->zoom = 1;
+  s->bg[0] = 0.10f, s->bg[1] = 0.11f, s->bg[2] = 0.13f, s->bg[3] = 1;
+  s->fg[0] = s->fg[1] = s->fg[2] = 0.95f;
+  s->annotate = true;
+  s->every = ctx->every;
+  s->min_samples = 10;
+
+  const char **names = NULL;
+  int nn = 0;
+  ins_cfg_node *exn = ins_cfg_get(node, "extracts");
+  if (!exn) return ins_cfg_error(e, cfg, node, "a scene needs 'extracts' (a list of extract names)");
+  INS_TRY(ins_cfg_strings(e, cfg, node, "extracts", &names, &nn));
+  s->ex = ins_calloc((size_t)(nn > 0 ? nn : 1), sizeof *s->ex);
+  if (!s->ex) {
+    ins_free(names);
+    return INS_ERR(e, INS_ERR_NOMEM, "out of memory reading scene '%s'", s->name);
+  }
+  for (int i = 0; i < nn; i++) {
+    int k = -1;
+    for (int j = 0; j < ctx->n_extracts; j++)
+      if (strcmp(ctx->extracts[j].name, names[i]) == 0) k = j;
+    if (k < 0) {
+      ins_status st = ins_cfg_error(e, cfg, exn->kind == INS_CFG_SEQ ? exn->child[i] : exn,
+                                    "no extract named '%s'", names[i]);
+      ins_free(names);
+      return st;
+    }
+    s->ex[s->nex++] = k;
+  }
+  ins_free(names);
+  int rep = 0;
+  INS_TRY(ins_cfg_enum(e, cfg, node, "representation", ins_rep_names, 0, &rep));
+  s->rep = rep;
+  INS_TRY(ins_cfg_int(e, cfg, node, "every", s->every, 1, 1000000000, &s->every));
+  INS_TRY(ins_cfg_int(e, cfg, node, "inbetween", 0, 0, 1000, &s->inbetween));
+  ins_cfg_node *n;
+  if ((n = ins_cfg_get(node, "color_by"))) INS_TRY(parse_color_by(ctx, s, n));
+  if ((n = ins_cfg_get(node, "camera"))) INS_TRY(parse_camera(ctx, s, n));
+  if ((n = ins_cfg_get(node, "lights"))) INS_TRY(parse_lights(ctx, s, n));
+  else {
+    s->nlights = 1;
+    s->lights[0] = (ins_light){.rgb = {0.9f, 0.9f, 0.9f}, .headlight = true};
+  }
+  if ((n = ins_cfg_get(node, "materials"))) INS_TRY(parse_materials(ctx, s, n));
+  long w = 800, h = 600;
+  if ((n = ins_cfg_get(node, "image"))) {
+    if (n->kind != INS_CFG_MAP) return ins_cfg_error(e, cfg, n, "expected a map");
+    INS_TRY(ins_cfg_int(e, cfg, n, "width", 800, 16, 16384, &w));
+    INS_TRY(ins_cfg_int(e, cfg, n, "height", 600, 16, 16384, &h));
+    INS_TRY(get_rgb(e, cfg, n, "background", s->bg, 3));
+    INS_TRY(get_rgb(e, cfg, n, "foreground", s->fg, 3));
+    INS_TRY(ins_cfg_string(e, cfg, n, "font", NULL, &s->font_path));
+    INS_TRY(ins_cfg_int(e, cfg, n, "font_size", 0, 0, 512, &s->font_size));
+  }
+  s->width = (int)w;
+  s->height = (int)h;
+  INS_TRY(ins_cfg_string(e, cfg, node, "title", NULL, &s->title));
+  INS_TRY(ins_cfg_bool(e, cfg, node, "annotation", true, &s->annotate));
+
+  ins_cfg_node *one = ins_cfg_get(node, "recorder"), *many = ins_cfg_get(node, "recorders");
+  if (one && many) return ins_cfg_error(e, cfg, many, "give either 'recorder' or 'recorders'");
+  ins_cfg_node *rl = one ? one : many;
+  if (rl && rl->kind == INS_CFG_SEQ && rl->n == 0)
+    return ins_cfg_error(e, cfg, rl, "an empty list of recorders");
+  int nrec = !rl ? 0 : rl->kind == INS_CFG_SEQ ? rl->n : 1;
+  s->rec = ins_calloc((size_t)(nrec > 0 ? nrec : 1), sizeof *s->rec);
+  INS_CHECK(e, s->rec, INS_ERR_NOMEM, "out of memory reading recorders");
+  /* every/inbetween may be given on a recorder (they apply to the whole scene);
+   * two recorders giving different values is an error */
+  bool ev_given = false, ib_given = false;
+  for (int i = 0; i < nrec; i++) {
+    ins_cfg_node *rn = rl->kind == INS_CFG_SEQ ? rl->child[i] : rl;
+    long ev = s->every, ib = s->inbetween;
+    bool has_ev = rn->kind == INS_CFG_MAP && ins_cfg_get(rn, "every");
+    bool has_ib = rn->kind == INS_CFG_MAP && ins_cfg_get(rn, "inbetween");
+    INS_TRY(parse_recorder(ctx, s, rn, &s->rec[i], &ev, &ib));
+    s->nrec = i + 1;
+    if ((has_ev && ev_given && ev != s->every) || (has_ib && ib_given && ib != s->inbetween))
+      return ins_cfg_error(e, cfg, rn,
+                           "the recorders of one scene share 'every' and 'inbetween' (put them "
+                           "on the scene)");
+    if (has_ev) s->every = ev, ev_given = true;
+    if (has_ib) s->inbetween = ib, ib_given = true;
+  }
+  if ((n = ins_cfg_get(node, "aliasing"))) {
+    if (n->kind != INS_CFG_MAP) return ins_cfg_error(e, cfg, n, "expected a map");
+    double f = 0, st = 0, u = 0, len = 0;
+    INS_TRY(ins_cfg_double(e, cfg, n, "frequency", 0, 0, INFINITY, &f));
+    INS_TRY(ins_cfg_double(e, cfg, n, "strouhal", 0, 0, INFINITY, &st));
+    INS_TRY(ins_cfg_double(e, cfg, n, "velocity", 0, 0, INFINITY, &u));
+    INS_TRY(ins_cfg_double(e, cfg, n, "length", 0, 0, INFINITY, &len));
+    INS_TRY(ins_cfg_double(e, cfg, n, "min_samples", 10, 2, 1e6, &s->min_samples));
+    if (f > 0 && st > 0)
+      return ins_cfg_error(e, cfg, n, "give either frequency or strouhal (with velocity, length)");
+    if (st > 0) {
+      if (!(u > 0 && len > 0))
+        return ins_cfg_error(e, cfg, n, "strouhal needs a velocity and a length (f = St U / L)");
+      f = st * u / len;
+      s->freq_src = "St U / L";
+    } else {
+      s->freq_src = "frequency";
+    }
+    if (!(f > 0)) return ins_cfg_error(e, cfg, n, "needs a frequency or a strouhal number");
+    s->alias = true;
+    s->freq = f;
+    double dt = 0;
+    INS_TRY(ins_cfg_double(e, cfg, n, "dt", 0, 0, INFINITY, &dt));
+    if (dt > 0) s->last_dt = -dt; /* checked at the first step (negative: from the config) */
+  }
+  return INS_OK;
+}
+
+ins_status ins_scenes_parse(ins_context ctx, ins_cfg_node *root) {
+  ins_cfg_node *sn = ins_cfg_get(root, "scenes");
+  if (!sn) return INS_OK;
+  ins_err *e = &ctx->err;
+  if (sn->kind != INS_CFG_MAP)
+    return ins_cfg_error(e, &ctx->cfg, sn, "expected a map of scene name -> scene");
+  ins_scenes *sc = ins_calloc(1, sizeof *sc);
+  INS_CHECK(e, sc, INS_ERR_NOMEM, "out of memory reading the scenes");
+  ctx->scenes = sc;
+  sc->s = ins_calloc((size_t)(sn->n > 0 ? sn->n : 1), sizeof *sc->s);
+  INS_CHECK(e, sc->s, INS_ERR_NOMEM, "out of memory reading the scenes");
+  for (int i = 0; i < sn->n; i++) {
+    sc->n = i + 1;
+    INS_TRY(parse_scene(ctx, &sc->s[i], sn->child[i]));
+  }
+  return INS_OK;
+}

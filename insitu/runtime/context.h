@@ -1,0 +1,75 @@
+/* runtime/context.h -- the context: the state of one ins_context handle. */
+#ifndef INSITU_CONTEXT_H
+#define INSITU_CONTEXT_H
+
+#include "comm.h"
+#include "log.h"
+#include "extract.h"
+
+/* ---------------------------------------------------------------- context */
+struct ins_context_s {
+  MPI_Comm comm;
+  int rank, size;
+  ins_err err;                 /* last error */
+  ins_cfg cfg;
+  bool have_cfg;
+  char out_dir[512];
+  long every;                  /* output.every */
+  bool compress;               /* output.compress (zlib) */
+  bool async;                  /* output.async: a background thread writes the files */
+  struct ins_writer *writer;   /* writer.h (NULL when synchronous) */
+  uint64_t act_version;        /* bumped whenever this rank's SEVA state changes */
+  uint64_t seva_gen;           /* bumped at every SEVA build (a commit, or its retry) */
+  /* The sorted pairs of mesh edges of the faces paired with other ranks,
+   * which every isosurface's and cut plane's seam looks its edges up in
+   * (edges.c): built once per SEVA build (seam_fp_gen = seva_gen; 0: not
+   * built), freed with the SEVA structures. */
+  void *seam_fp;
+  int64_t seam_nfp;
+  uint64_t seam_fp_gen;
+  uint64_t act_gversion;       /* bumped (on every rank) whenever any rank's activity changes */
+  int max_failures;            /* output.max_failures: switch an extract off after N */
+  int threads;
+  int verbose;
+  ins_mesh mesh;
+  int n_fields;
+  int64_t fields_cap;
+  ins_field **fields;          /* each field allocated on its own: pointers stay valid */
+  void **act_copy;             /* per block: bytes of the activity vector last seen */
+  const char **declared_fields; /* from ins_options.fields, or NULL */
+  ins_seva seva;
+  ins_seva_state st;
+  bool seva_built;
+  int64_t *changed_hex, *changed_shell, *changed_remote; /* scratch lists */
+  int64_t changed_hex_cap, changed_shell_cap, changed_remote_cap;
+  uint8_t *remote_tmp;
+  int64_t remote_tmp_cap;
+  int n_extracts;
+  ins_extract *extracts;
+  ins_stats stats;
+  int64_t step;                /* current step (valid inside ins_execute) */
+  double time;
+  int64_t n_inverted;          /* inverted/zero-volume hexes seen at commit */
+  bool activity_resync;        /* an activity update failed part-way: rebuild it in full */
+  struct ins_scenes *scenes;   /* scene.c: scenes, recorders, in-between state (or NULL) */
+  bool overlap;                /* output.overlap: output steps run on a library thread */
+  struct ins_pipeline *pipe;   /* pipeline.c (NULL when synchronous) */
+  double step_dt;              /* solver time since the previous ins_execute (-1: first) */
+  double last_call_time;       /* time of the previous ins_execute (stats.steps > 1) */
+  char **need_names;           /* fields extracts read without the config naming them */
+  int n_need_names;
+  struct ins_hexidx *hexidx;   /* iso.c: the hex index of the volumetric extracts (or NULL) */
+};
+
+
+/* Record an error on the context (the message is kept for ins_last_error). */
+#define INS_CTX_ERR(ctx, st, ...) INS_ERR(&(ctx)->err, (st), __VA_ARGS__)
+
+
+/* Warnings and status agreement with the context's verbosity, rank, communicator
+ * and error record (core/log.h, comm/comm.h). */
+#define ins_warn(ctx, ...) ins_log_warn((ctx)->verbose, (ctx)->rank, __VA_ARGS__)
+#define ins_agree(ctx, local, phase) \
+  ins_comm_agree((ctx)->comm, (ctx)->rank, &(ctx)->err, (local), (phase))
+
+#endif
