@@ -22,8 +22,8 @@
  *   RECORDER: video (default; MP4, libx264 superfast), null, png (frames
  *   under OUT/frames_<scene>/).  Prints one JSON line per picture on stdout
  *   (rank 0) with the per-frame seconds, the camera and the triangle count. */
-#include "render.h"
 #include "context.h"
+#include "render.h"
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>

@@ -14,11 +14,12 @@
  * Usage: bench_sampling [sizes] [peer script]. */
 #include "bench_util.h"
 #include "clock.h"
+#include "context.h"
+#include "fields.h"
 #include "particles.h"
 #include "particle.h"
 #include "queue.h"
 #include "vtk.h"
-#include "context.h"
 #include <math.h>
 #include <stdlib.h>
 #include <time.h>

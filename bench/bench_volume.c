@@ -15,8 +15,9 @@
  * Usage: bench_volume [sizes] [peer script]. */
 #include "bench_util.h"
 #include "clock.h"
-#include "hex_cut.h"
 #include "context.h"
+#include "fields.h"
+#include "hex_cut.h"
 #include <math.h>
 #include <stdlib.h>
 #ifdef _OPENMP

@@ -20,6 +20,15 @@
  *  - Arrays passed in are borrowed: the caller keeps ownership and must keep
  *    them alive (at the same address) until the context is destroyed or the
  *    view is replaced by a new call with the same name/block.
+ *  - Threads: a context is used from one thread at a time (the solver's).
+ *    Different contexts may be used from different threads.  With
+ *    output.overlap the library runs the output steps on a thread of its own;
+ *    every call on the context first waits for the step in flight, so the
+ *    solver may change its arrays as soon as a call returns.  MPI must then be
+ *    initialised with MPI_THREAD_MULTIPLE (the library falls back to
+ *    synchronous output and says so otherwise).  ins_status_string() and
+ *    ins_version() may be called from any thread.
+ *  - Only the functions declared here are exported by the shared library.
  */
 #ifndef INSITU_H
 #define INSITU_H
@@ -30,6 +39,14 @@
 
 #ifdef __cplusplus
 extern "C" {
+#endif
+
+/* The shared library exports these declarations only (it is built with hidden
+ * visibility). */
+#if defined(__GNUC__)
+#define INS_EXPORT __attribute__((visibility("default")))
+#else
+#define INS_EXPORT
 #endif
 
 #define INSITU_VERSION_MAJOR 0
@@ -91,7 +108,10 @@ typedef struct ins_options {
   const char *config_path;  /**< YAML config file, or NULL */
   const char *config_text;  /**< YAML config text (used if config_path is NULL) */
   const char *output_dir;   /**< overrides output.dir of the config when not NULL */
-  const ins_allocator *allocator; /**< NULL: malloc/realloc/free */
+  const ins_allocator *allocator; /**< NULL: malloc/realloc/free.  Process-wide: it is
+                                       installed for every context of the process (the
+                                       library's memory is one pool); set the same
+                                       allocator for all contexts, before the first */
   int threads;              /**< worker threads for kernels, 0 = config/default */
   int verbose;              /**< 0 silent, 1 warnings to stderr on rank 0, 2 info */
   const char *const *fields; /**< NULL-terminated names of the fields the solver will
@@ -100,10 +120,10 @@ typedef struct ins_options {
 } ins_options;
 
 /** Brief: human-readable name of a status code. Not collective. Never NULL. */
-const char *ins_status_string(ins_status status);
+INS_EXPORT const char *ins_status_string(ins_status status);
 
 /** Brief: library version string. Not collective. */
-const char *ins_version(void);
+INS_EXPORT const char *ins_version(void);
 
 /**
  * Brief: create a context from a config file.
@@ -115,18 +135,20 @@ const char *ins_version(void);
  * in which case *ctx may be NULL; destroy it in every case.
  * config_path may be NULL: then nothing is extracted until a config is given.
  */
-ins_status ins_context_create(MPI_Comm comm, const char *config_path, ins_context *ctx);
+INS_EXPORT ins_status ins_context_create(MPI_Comm comm, const char *config_path, ins_context *ctx);
 
 /** Brief: like ins_context_create() with more options.  Collective. */
-ins_status ins_context_create_ext(MPI_Comm comm, const ins_options *opts, ins_context *ctx);
+INS_EXPORT ins_status ins_context_create_ext(MPI_Comm comm, const ins_options *opts, ins_context *ctx);
 
 /** Brief: finish outputs (close series, recorders), free everything, set *ctx = NULL.
- *  Collective.  Accepts NULL and *ctx == NULL. */
-ins_status ins_context_destroy(ins_context *ctx);
+ *  Collective: every rank returns the same status (a failure on one rank, such
+ *  as a recorder that could not close its file on rank 0, is returned on all).
+ *  Accepts NULL and *ctx == NULL. */
+INS_EXPORT ins_status ins_context_destroy(ins_context *ctx);
 
 /** Brief: message for the last failure on this context ("" if none).  Not
  *  collective.  The string is owned by the context, valid until the next call. */
-const char *ins_last_error(ins_context ctx);
+INS_EXPORT const char *ins_last_error(ins_context ctx);
 
 /* ------------------------------------------------------------------------- */
 /* Mesh description.  Not collective; make these calls before the first      */
@@ -137,10 +159,10 @@ const char *ins_last_error(ins_context ctx);
  * type is INS_FLOAT32 or INS_FLOAT64.  Coordinates are re-read at every step,
  * so a Lagrangian solver may move its nodes in place.
  */
-ins_status ins_mesh_set_coords(ins_context ctx, int64_t n_nodes, ins_dtype type, const void *xyz);
+INS_EXPORT ins_status ins_mesh_set_coords(ins_context ctx, int64_t n_nodes, ins_dtype type, const void *xyz);
 
 /** Brief: node coordinates as three separate arrays (each n_nodes long). */
-ins_status ins_mesh_set_coords_xyz(ins_context ctx, int64_t n_nodes, ins_dtype type, const void *x,
+INS_EXPORT ins_status ins_mesh_set_coords_xyz(ins_context ctx, int64_t n_nodes, ins_dtype type, const void *x,
                                    const void *y, const void *z);
 
 /**
@@ -152,14 +174,14 @@ ins_status ins_mesh_set_coords_xyz(ins_context ctx, int64_t n_nodes, ins_dtype t
  * step.  Default: coordinates may move (a Lagrangian solver).  Moving the
  * nodes after declaring them static gives stale pictures, never a crash.
  */
-ins_status ins_mesh_set_coords_static(ins_context ctx, int is_static);
+INS_EXPORT ins_status ins_mesh_set_coords_static(ins_context ctx, int is_static);
 
 /**
  * Brief: global node ids (INS_INT32 or INS_INT64), one per local node.
  * Required under MPI when ranks share nodes: faces on partition boundaries are
  * recognised by their global node ids.  Optional on one rank.
  */
-ins_status ins_mesh_set_global_node_ids(ins_context ctx, ins_dtype type, const void *ids);
+INS_EXPORT ins_status ins_mesh_set_global_node_ids(ins_context ctx, ins_dtype type, const void *ids);
 
 /**
  * Brief: add an element block.
@@ -168,18 +190,18 @@ ins_status ins_mesh_set_global_node_ids(ins_context ctx, ins_dtype type, const v
  * solver's id (any int, unique per rank, the same id on every rank for the
  * same block).  *block receives the handle used by the calls below.
  */
-ins_status ins_mesh_add_block(ins_context ctx, int block_id, ins_elem_type type, int64_t n_elems,
+INS_EXPORT ins_status ins_mesh_add_block(ins_context ctx, int block_id, ins_elem_type type, int64_t n_elems,
                               ins_dtype conn_type, const void *conn, int base, int *block);
 
 /** Brief: one material number for the whole block (default: the block id). */
-ins_status ins_block_set_material(ins_context ctx, int block, int material);
+INS_EXPORT ins_status ins_block_set_material(ins_context ctx, int block, int material);
 
 /** Brief: a material number per element (INS_INT32 or INS_INT64, n_elems values). */
-ins_status ins_block_set_materials(ins_context ctx, int block, ins_dtype type, const void *mat);
+INS_EXPORT ins_status ins_block_set_materials(ins_context ctx, int block, ins_dtype type, const void *mat);
 
 /** Brief: global element ids (INS_INT32 or INS_INT64, n_elems values).  Default:
  *  a global numbering made from the block order and the rank order. */
-ins_status ins_block_set_global_elem_ids(ins_context ctx, int block, ins_dtype type, const void *ids);
+INS_EXPORT ins_status ins_block_set_global_elem_ids(ins_context ctx, int block, ins_dtype type, const void *ids);
 
 /**
  * Brief: the block's element activity vector (nonzero = active, 0 = failed).
@@ -188,14 +210,14 @@ ins_status ins_block_set_global_elem_ids(ins_context ctx, int block, ins_dtype t
  * and touches only the faces of elements that changed.  Without it, all
  * elements are active.
  */
-ins_status ins_block_set_activity(ins_context ctx, int block, ins_dtype type, const void *activity);
+INS_EXPORT ins_status ins_block_set_activity(ins_context ctx, int block, ins_dtype type, const void *activity);
 
 /**
  * Brief: a side set (reference surface): n faces given as (element index within
  * `block`, local face 0..5 of the hex face table) pairs, 0-based, borrowed.
  * The `name` is what a `reference` extract refers to.
  */
-ins_status ins_mesh_add_side_set(ins_context ctx, const char *name, int block, int64_t n,
+INS_EXPORT ins_status ins_mesh_add_side_set(ins_context ctx, const char *name, int block, int64_t n,
                                  const int64_t *elem_face_pairs);
 
 /* ------------------------------------------------------------------------- */
@@ -206,16 +228,16 @@ ins_status ins_mesh_add_side_set(ins_context ctx, const char *name, int block, i
  * Brief: a nodal field, interleaved components (n_nodes * kind values).
  * type INS_FLOAT32 or INS_FLOAT64.
  */
-ins_status ins_field_nodal(ins_context ctx, const char *name, ins_field_kind kind, ins_dtype type,
+INS_EXPORT ins_status ins_field_nodal(ins_context ctx, const char *name, ins_field_kind kind, ins_dtype type,
                            const void *data);
 
 /** Brief: a nodal field given as one array per component (kind arrays). */
-ins_status ins_field_nodal_components(ins_context ctx, const char *name, ins_field_kind kind,
+INS_EXPORT ins_status ins_field_nodal_components(ins_context ctx, const char *name, ins_field_kind kind,
                                       ins_dtype type, const void *const *components);
 
 /** Brief: an element field on one block, interleaved (n_elems * kind values).
  *  Elements of blocks without this field read as NaN (excluded from ranges). */
-ins_status ins_field_element(ins_context ctx, const char *name, int block, ins_field_kind kind,
+INS_EXPORT ins_status ins_field_element(ins_context ctx, const char *name, int block, ins_field_kind kind,
                              ins_dtype type, const void *data);
 
 /**
@@ -224,7 +246,7 @@ ins_status ins_field_element(ins_context ctx, const char *name, int block, ins_f
  * into out; it returns 0 on success.  Called during ins_execute() only.
  */
 typedef int (*ins_nodal_fn)(void *user, int64_t first, int64_t count, double *out);
-ins_status ins_field_nodal_callback(ins_context ctx, const char *name, ins_field_kind kind,
+INS_EXPORT ins_status ins_field_nodal_callback(ins_context ctx, const char *name, ins_field_kind kind,
                                     ins_nodal_fn fn, void *user);
 
 /* ------------------------------------------------------------------------- */
@@ -255,7 +277,7 @@ ins_status ins_field_nodal_callback(ins_context ctx, const char *name, ins_field
  * the next ins_execute() that waits (or by ins_context_destroy()), on every
  * rank, its message starting with "step N (overlapped):".
  */
-ins_status ins_execute(ins_context ctx, int64_t step, double time);
+INS_EXPORT ins_status ins_execute(ins_context ctx, int64_t step, double time);
 
 /** Timing and volume figures of a context (local to the calling rank). */
 typedef struct ins_stats {
@@ -272,11 +294,11 @@ typedef struct ins_stats {
 } ins_stats;
 
 /** Brief: figures for the calling rank.  Not collective. */
-ins_status ins_get_stats(ins_context ctx, ins_stats *stats);
+INS_EXPORT ins_status ins_get_stats(ins_context ctx, ins_stats *stats);
 
 /** Brief: per-extract figures: name (owned by ctx), seconds spent, bytes written,
  *  cells in the last output.  Not collective. */
-ins_status ins_get_extract_stats(ins_context ctx, int index, const char **name, double *seconds,
+INS_EXPORT ins_status ins_get_extract_stats(ins_context ctx, int index, const char **name, double *seconds,
                                  int64_t *bytes, int64_t *cells);
 
 /**
@@ -292,7 +314,7 @@ ins_status ins_get_extract_stats(ins_context ctx, int index, const char **name, 
  * same answer.  INS_ERR_ARG: no such probe set or signal; INS_ERR_STATE: fewer
  * than 8 samples so far, or a constant signal.
  */
-ins_status ins_get_probe_frequency(ins_context ctx, const char *probe_set, int index, double *hz);
+INS_EXPORT ins_status ins_get_probe_frequency(ins_context ctx, const char *probe_set, int index, double *hz);
 
 #ifdef __cplusplus
 }

@@ -1,5 +1,5 @@
 # The library, one folder per layer (docs/architecture.md); calls go down only:
-# runtime -> render -> extracts -> output -> kernels -> seva -> mesh -> comm -> core
+# runtime -> render -> output -> extracts -> kernels -> seva -> mesh -> comm -> core
 # (scripts/check_layers.py, run by the tests).
 insitu_sources = files(
   'core/alloc.c',
@@ -14,8 +14,6 @@ insitu_sources = files(
   'core/threads.c',
   'comm/agree.c',
   'comm/mpi.c',
-  'mesh/derive.c',
-  'mesh/field.c',
   'mesh/mesh.c',
   'seva/partition_match.c',
   'seva/seva.c',
@@ -27,12 +25,11 @@ insitu_sources = files(
   'kernels/particle.c',
   'kernels/periodogram.c',
   'kernels/seam_set.c',
-  'output/queue.c',
-  'output/series.c',
-  'output/vtp.c',
   'extracts/cutplane.c',
+  'extracts/derive.c',
   'extracts/edges.c',
   'extracts/extract.c',
+  'extracts/fields.c',
   'extracts/isosurface.c',
   'extracts/particles.c',
   'extracts/probes.c',
@@ -41,6 +38,9 @@ insitu_sources = files(
   'extracts/surface.c',
   'extracts/threshold.c',
   'extracts/vector_grid.c',
+  'output/queue.c',
+  'output/series.c',
+  'output/vtp.c',
   'render/colormap.c',
   'render/composite.c',
   'render/osmesa.c',
@@ -52,6 +52,8 @@ insitu_sources = files(
   'render/scene_config.c',
   'render/text.c',
   'render/tween.c',
+  'runtime/api_fields.c',
+  'runtime/api_mesh.c',
   'runtime/context.c',
   'runtime/pipeline.c',
 )
@@ -70,13 +72,18 @@ if have_video
   insitu_cargs += '-DINS_HAVE_VIDEO=1'
 endif
 
+# Debug builds say where each error was recorded (file:line after the message).
+if get_option('buildtype') == 'debug'
+  insitu_cargs += '-DINS_DEBUG_ERRORS=1'
+endif
+
 insitu_inc = include_directories('.')
 insitu_priv_inc = include_directories('.', 'core', 'comm', 'mesh', 'seva', 'kernels', 'output', 'extracts', 'render', 'render/recorders', 'runtime')
 insitu_lib = both_libraries('insitu', insitu_sources,
   dependencies : insitu_deps,
   c_args : insitu_cargs,
   include_directories : insitu_priv_inc,
-  gnu_symbol_visibility : 'default',
+  gnu_symbol_visibility : 'hidden',
   install : true)
 install_headers('insitu.h')
 

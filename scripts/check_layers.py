@@ -5,7 +5,7 @@
 
 The layers, lowest first, are the folders under insitu/:
 
-    core < comm < mesh < seva < kernels < output < extracts < render < runtime
+    core < comm < mesh < seva < kernels < extracts < output < render < runtime
 
 Three rules, each a failure when broken:
   1. includes: a file includes private headers of its own layer or of lower
@@ -16,7 +16,7 @@ Three rules, each a failure when broken:
   3. MPI: only comm/ calls MPI functions (types and constants may appear
      elsewhere, e.g. an MPI_Comm held in a struct).
 The folders below kernels/ (core, comm, mesh, seva, kernels) must not see the
-context at all (no runtime/context.h, no `ctx->`).
+context at all (no extracts/context.h, no `ctx->`).
 
 KNOWN lists the upward dependencies that are still there, each to be removed;
 the check fails both on a new one and on a listed one that is gone (so the
@@ -30,7 +30,7 @@ import sys
 
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
 LIB = os.path.join(ROOT, "insitu")
-LAYERS = ["core", "comm", "mesh", "seva", "kernels", "output", "extracts", "render", "runtime"]
+LAYERS = ["core", "comm", "mesh", "seva", "kernels", "extracts", "output", "render", "runtime"]
 CONTEXT_FREE = {"core", "comm", "mesh", "seva", "kernels"}
 
 # Upward dependencies still present: (kind, from file, to file).  Each is a
@@ -38,62 +38,6 @@ CONTEXT_FREE = {"core", "comm", "mesh", "seva", "kernels"}
 KNOWN = set(
     tuple(line.split())
     for line in """
-call extracts/particles.c runtime/pipeline.c:ins_pipeline_need
-call extracts/probes.c runtime/pipeline.c:ins_pipeline_enter
-call extracts/vector_grid.c runtime/pipeline.c:ins_pipeline_need
-call mesh/derive.c seva/partition_match.c:ins_shared_sum
-call mesh/field.c runtime/pipeline.c:ins_pipeline_enter
-call mesh/mesh.c runtime/pipeline.c:ins_pipeline_enter
-context mesh/derive.c runtime/context.h
-context mesh/field.c runtime/context.h
-context mesh/mesh.c runtime/context.h
-context seva/partition_match.c runtime/context.h
-context seva/partition_match.h runtime/context.h
-include core/plane_clip.c kernels/hex_cut.h
-include extracts/cutplane.c runtime/context.h
-include extracts/edges.c runtime/context.h
-include extracts/extract.c runtime/context.h
-include extracts/isosurface.c runtime/context.h
-include extracts/particles.c runtime/context.h
-include extracts/particles.c runtime/pipeline.h
-include extracts/probes.c runtime/context.h
-include extracts/probes.c runtime/pipeline.h
-include extracts/reference.c runtime/context.h
-include extracts/seams.c runtime/context.h
-include extracts/surface.c runtime/context.h
-include extracts/threshold.c runtime/context.h
-include extracts/vector_grid.c runtime/context.h
-include extracts/vector_grid.c runtime/pipeline.h
-include mesh/derive.c runtime/context.h
-include mesh/derive.c seva/partition_match.h
-include mesh/field.c runtime/context.h
-include mesh/field.c runtime/pipeline.h
-include mesh/mesh.c runtime/context.h
-include mesh/mesh.c runtime/pipeline.h
-include output/series.c runtime/context.h
-include output/vtk.h extracts/extract.h
-include render/scene.c runtime/context.h
-include render/scene_config.c runtime/context.h
-include render/tween.c runtime/context.h
-include seva/partition_match.c runtime/context.h
-mpi output/series.c MPI_Op_create
-mpi output/series.c MPI_Op_free
-mpi output/series.c MPI_Type_commit
-mpi output/series.c MPI_Type_contiguous
-mpi output/series.c MPI_Type_free
-mpi render/composite.c MPI_Comm_rank
-mpi render/composite.c MPI_Comm_size
-mpi render/composite.c MPI_Irecv
-mpi render/composite.c MPI_Isend
-mpi runtime/context.c MPI_Comm_dup
-mpi runtime/context.c MPI_Comm_free
-mpi runtime/context.c MPI_Comm_rank
-mpi runtime/context.c MPI_Comm_set_errhandler
-mpi runtime/context.c MPI_Comm_size
-mpi runtime/context.c MPI_Comm_split_type
-mpi runtime/pipeline.c MPI_Query_thread
-mpi seva/partition_match.c MPI_Irecv
-mpi seva/partition_match.c MPI_Isend
 """.strip().splitlines()
     if line.strip()
 )
@@ -136,7 +80,7 @@ def check_includes(found):
             if rank(layer_of(target)) > rank(me):
                 found.add(("include", rel(path), rel(target)))
         if me in CONTEXT_FREE and re.search(r"\bctx->|ins_context_s\b", text):
-            found.add(("context", rel(path), "runtime/context.h"))
+            found.add(("context", rel(path), "the context (ctx->)"))
 
 
 def check_mpi(found):
@@ -176,7 +120,39 @@ def check_calls(found, build):
     return True
 
 
+def self_test():
+    """The check catches what it is meant to: in a copy of the tree, a kernel
+    that includes the context, a core file that calls MPI and a mesh file that
+    reads ctx-> must each be reported."""
+    import shutil
+    import tempfile
+    global LIB
+    real = LIB
+    with tempfile.TemporaryDirectory() as tmp:
+        LIB = os.path.join(tmp, "insitu")
+        shutil.copytree(real, LIB)
+        with open(os.path.join(LIB, "kernels", "locate.c"), "a") as f:
+            f.write('\n#include "context.h"\n')
+        with open(os.path.join(LIB, "core", "clock.c"), "a") as f:
+            f.write("\nstatic void f(void) { MPI_Barrier(MPI_COMM_WORLD); }\n")
+        with open(os.path.join(LIB, "mesh", "mesh.c"), "a") as f:
+            f.write("\nstatic int g(ins_context ctx) { return ctx->rank; }\n")
+        found = set()
+        check_includes(found)
+        check_mpi(found)
+        LIB = real
+    want = {("include", "kernels/locate.c", "extracts/context.h"),
+            ("mpi", "core/clock.c", "MPI_Barrier"),
+            ("context", "mesh/mesh.c", "the context (ctx->)")}
+    missed = want - found
+    for m in sorted(missed):
+        print("layering self-test: not caught:", *m)
+    return not missed
+
+
 def main():
+    if not self_test():
+        return 1
     build = sys.argv[1] if len(sys.argv) > 1 else os.path.join(ROOT, "build")
     found = set()
     check_includes(found)

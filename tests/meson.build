@@ -2,7 +2,7 @@
 #   unit_tests : name -> sources, run once (1 process, MPI singleton)
 #   mpi_tests  : name -> sources, run at 1, 2 and 4 ranks under mpirun
 #   py_tests   : name -> [script, args...], run with /usr/bin/python3 (VTK readers)
-# Tests link the static library, so internal.h symbols are available.
+# Tests link the static library, so the private headers' symbols are available.
 mpirun = find_program('mpirun', required : false)
 # Under AddressSanitizer (scripts/test.sh), LeakSanitizer needs full stack
 # unwinding to recognise Open MPI's own allocations (its plugins have no frame
@@ -108,7 +108,7 @@ foreach name, cmd : py_tests
 endforeach
 
 # The shared library has no undefined reference to abort/exit/assert/MPI_Abort.
-test('symbols', find_program('sh'), args : [files('test_symbols.sh'), insitu_lib.get_shared_lib()],
+test('symbols', find_program('bash'), args : [files('test_symbols.sh'), insitu_lib.get_shared_lib(), files('../insitu/insitu.h')],
   suite : 'unit')
 
 # Adaptors: the Exodus II replay against VTK's reader (test_exodus.py); the

@@ -4,8 +4,8 @@
  * and in fields (excluded from colour ranges, drawn in the NaN colour, never
  * a blank image), and configs with every kind of mistake (each named with
  * file:line:col and key path). */
-#include "render.h"
 #include "context.h"
+#include "render.h"
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>

@@ -13,6 +13,7 @@
 
 #include "alloc.h"
 #include "context.h"
+#include "fields.h"
 #include "testutil.h"
 
 static char out_dir[256];

@@ -12,9 +12,9 @@
 #include <math.h>
 #include <unistd.h>
 
+#include "context.h"
 #include "probes.h"
 #include "periodogram.h"
-#include "context.h"
 #include "testutil.h"
 
 static char out_dir[256];

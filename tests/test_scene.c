@@ -17,9 +17,9 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include "context.h"
 #include "periodogram.h"
 #include "render.h"
-#include "context.h"
 #include "testutil.h"
 
 static int rank, size;

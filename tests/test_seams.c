@@ -14,7 +14,6 @@
  * differ at 2 ranks without the exchange). */
 #include "alloc.h"
 #include "context.h"
-#include "partition_match.h"
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>

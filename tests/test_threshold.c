@@ -12,8 +12,9 @@
 
 #include "testutil.h"
 #include "alloc.h"
-#include "threshold.h"
 #include "context.h"
+#include "fields.h"
+#include "threshold.h"
 
 static char out_dir[256];
 

@@ -13,9 +13,9 @@
 #include <math.h>
 #include <unistd.h>
 
+#include "context.h"
 #include "particles.h"
 #include "particle.h"
-#include "context.h"
 #include "testutil.h"
 
 /* ---------------------------------------------------------------- kernel */

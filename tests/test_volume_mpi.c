@@ -13,9 +13,9 @@
 
 #include "testutil.h"
 #include "alloc.h"
+#include "context.h"
 #include "level_set.h"
 #include "threshold.h"
-#include "context.h"
 
 static int rank, size;
 static char out_dir[256];

@@ -17,8 +17,8 @@
 
 #include "alloc.h"
 #include "io.h"
-#include "vtk.h"
 #include "context.h"
+#include "vtk.h"
 
 static char dir[256];
 static int rank, size;

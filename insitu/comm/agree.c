@@ -11,6 +11,15 @@ int ins_comm_agree_flag(MPI_Comm comm, int ok) {
   return all;
 }
 
+ins_status ins_comm_all(MPI_Comm comm, ins_err *e, int mine, bool *all, const char *what) {
+  int ok = mine != 0, every = 0;
+  *all = false;
+  if (ins_mpi_allreduce(&ok, &every, 1, MPI_INT, MPI_MIN, comm) != MPI_SUCCESS)
+    return INS_ERR(e, INS_ERR_MPI, "MPI_Allreduce failed %s", what);
+  *all = every != 0;
+  return INS_OK;
+}
+
 ins_status ins_comm_agree(MPI_Comm comm, int rank, ins_err *err, ins_status local,
                           const char *phase) {
   int mine = local == INS_OK ? INT_MAX : rank, first = INT_MAX;

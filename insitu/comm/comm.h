@@ -34,6 +34,32 @@ int ins_mpi_recv(void *buf, int n, MPI_Datatype t, int src, int tag, MPI_Comm co
                  MPI_Status *st);
 
 
+/* Non-blocking point to point (wait with ins_mpi_waitall). */
+int ins_mpi_isend(const void *buf, int n, MPI_Datatype t, int dest, int tag, MPI_Comm comm,
+                  MPI_Request *rq);
+int ins_mpi_irecv(void *buf, int n, MPI_Datatype t, int src, int tag, MPI_Comm comm,
+                  MPI_Request *rq);
+/* The library's own communicator: a duplicate whose errors return codes
+ * (MPI_ERRORS_RETURN) instead of ending the process.  Collective. */
+int ins_comm_dup(MPI_Comm comm, MPI_Comm *out);
+void ins_comm_free(MPI_Comm *comm);
+int ins_comm_rank_size(MPI_Comm comm, int *rank, int *size);
+/* Ranks of comm on this node (1 when that cannot be found out).  Collective. */
+int ins_comm_ranks_on_node(MPI_Comm comm);
+/* The thread level MPI was initialised with. */
+int ins_mpi_thread_level(void);
+/* Allreduce of one block of nbytes with a user reduction fn. */
+int ins_mpi_allreduce_bytes(const void *sbuf, void *rbuf, int nbytes, MPI_User_function *fn,
+                            MPI_Comm comm);
+/* The one check of an MPI return: record "<what> failed (<code>)" in e and
+ * return INS_ERR_MPI from the calling function. */
+#define INS_MPI(e, call, what)                                                                     \
+  do {                                                                                             \
+    int ins__rc = (call);                                                                          \
+    if (ins__rc != MPI_SUCCESS)                                                                    \
+      return INS_ERR((e), INS_ERR_MPI, "%s failed (MPI error %d)", (what), ins__rc);              \
+  } while (0)
+
 /* Agree on a status across ranks (comm/agree.c): if any rank failed, every
  * rank returns an error; the failing rank keeps its own message, the others get
  * INS_ERR_REMOTE naming the lowest failing rank.  Collective.
@@ -43,5 +69,9 @@ ins_status ins_comm_agree(MPI_Comm comm, int rank, ins_err *err, ins_status loca
 /* MIN over an ok flag (1/0); 0 when the reduction itself fails.  Collective;
  * works before a context exists. */
 int ins_comm_agree_flag(MPI_Comm comm, int ok);
+/* Whether every rank passes mine != 0: *all.  INS_ERR_MPI naming `what` when
+ * the reduction fails (*all is then false).  Collective.  The one way the
+ * library asks "did every rank succeed?" short of agreeing a status. */
+ins_status ins_comm_all(MPI_Comm comm, ins_err *e, int mine, bool *all, const char *what);
 
 #endif

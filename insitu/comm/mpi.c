@@ -136,3 +136,59 @@ int ins_mpi_recv(void *buf, int n, MPI_Datatype t, int src, int tag, MPI_Comm co
   return rc == MPI_SUCCESS ? ins_mpi_waitall(1, &r, st == MPI_STATUS_IGNORE ? MPI_STATUSES_IGNORE : st)
                            : rc;
 }
+
+/* ---------------------------------------------------------------- point to point, communicators */
+
+int ins_mpi_isend(const void *buf, int n, MPI_Datatype t, int dest, int tag, MPI_Comm comm,
+                  MPI_Request *rq) {
+  return MPI_Isend(buf, n, t, dest, tag, comm, rq);
+}
+
+int ins_mpi_irecv(void *buf, int n, MPI_Datatype t, int src, int tag, MPI_Comm comm,
+                  MPI_Request *rq) {
+  return MPI_Irecv(buf, n, t, src, tag, comm, rq);
+}
+
+int ins_comm_dup(MPI_Comm comm, MPI_Comm *out) {
+  if (MPI_Comm_dup(comm, out) != MPI_SUCCESS) return MPI_ERR_COMM;
+  return MPI_Comm_set_errhandler(*out, MPI_ERRORS_RETURN);
+}
+
+void ins_comm_free(MPI_Comm *comm) { MPI_Comm_free(comm); }
+
+int ins_comm_rank_size(MPI_Comm comm, int *rank, int *size) {
+  int rc = MPI_Comm_rank(comm, rank);
+  return rc != MPI_SUCCESS ? rc : MPI_Comm_size(comm, size);
+}
+
+int ins_comm_ranks_on_node(MPI_Comm comm) {
+  MPI_Comm node;
+  int on_node = 1;
+  if (MPI_Comm_split_type(comm, MPI_COMM_TYPE_SHARED, 0, MPI_INFO_NULL, &node) == MPI_SUCCESS) {
+    MPI_Comm_size(node, &on_node);
+    MPI_Comm_free(&node);
+  }
+  return on_node;
+}
+
+int ins_mpi_thread_level(void) {
+  int level = MPI_THREAD_SINGLE;
+  MPI_Query_thread(&level);
+  return level;
+}
+
+int ins_mpi_allreduce_bytes(const void *sbuf, void *rbuf, int nbytes, MPI_User_function *fn,
+                            MPI_Comm comm) {
+  MPI_Datatype t;
+  MPI_Op op;
+  int rc = MPI_Type_contiguous(nbytes, MPI_BYTE, &t);
+  if (rc != MPI_SUCCESS) return rc;
+  MPI_Type_commit(&t);
+  rc = MPI_Op_create(fn, 0, &op);
+  if (rc == MPI_SUCCESS) {
+    rc = ins_mpi_allreduce(sbuf, rbuf, 1, t, op, comm);
+    MPI_Op_free(&op);
+  }
+  MPI_Type_free(&t);
+  return rc;
+}

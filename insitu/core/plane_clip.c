@@ -2,7 +2,7 @@
  * and a plane read from a config map with `point` and `normal`. */
 #include "alloc.h"
 #include "plane_clip.h"
-#include "hex_cut.h"
+#include "view.h"
 
 #include <math.h>
 #include <stdlib.h>

@@ -63,4 +63,22 @@ static inline int64_t ins_lower_i32_by(const int32_t *a, const int32_t *order, i
   return lo;
 }
 
+/* A 64-bit hash of an edge (a, b) at a level tag (splitmix64 finaliser). */
+static inline uint64_t ins_hash3(int64_t a, int64_t b, int32_t tag) {
+  uint64_t k = (uint64_t)a * 0x9E3779B97F4A7C15ull ^ (uint64_t)b ^ ((uint64_t)(uint32_t)tag << 40);
+  k ^= k >> 30; /* splitmix64 finaliser */
+  k *= 0xBF58476D1CE4E5B9ull;
+  k ^= k >> 27;
+  k *= 0x94D049BB133111EBull;
+  return k ^ (k >> 31);
+}
+
+/* A slot of an edge-keyed hash table (the isosurface kernel's vertices, the
+ * plane clip's cut points). */
+typedef struct ins_iso_slot {
+  int64_t a, b;
+  int64_t tag;
+  int64_t id; /* vertex index + 1, 0 = empty */
+} ins_iso_slot;
+
 #endif

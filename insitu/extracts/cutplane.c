@@ -3,8 +3,8 @@
  * distance"), with the chosen fields interpolated onto it. */
 #include "alloc.h"
 #include "plane_clip.h"
-#include "level_set.h"
 #include "context.h"
+#include "level_set.h"
 
 #include <math.h>
 #include <stdlib.h>

@@ -1,10 +1,11 @@
 /* extracts/edges.c -- the `edges` extract: feature and boundary edges of a
  * surface (kernels/feature_edges.c) with their seams (extracts/seams.c). */
 #include "alloc.h"
+#include "context.h"
+#include "fields.h"
 #include "seams.h"
 #include "beam_lines.h"
 #include "feature_edges.h"
-#include "context.h"
 
 #include <math.h>
 

@@ -1,6 +1,7 @@
 /* The extract registry and the keys every extract type shares. */
 #include "alloc.h"
 #include "context.h"
+#include "fields.h"
 
 const ins_extract_ops *const ins_extract_types[] = {
     &ins_extract_surface_ops,
@@ -124,3 +125,22 @@ void ins_ctx_hexidx_free(ins_context ctx) {
   ctx->hexidx = NULL;
 }
 
+/* A field an extract reads that its config does not name (output.overlap copies
+ * the fields the extracts read before the solver goes on; runtime/pipeline.c). */
+ins_status ins_extract_need_field(ins_context ctx, const char *name) {
+  if (!name) return INS_OK;
+  char **nn = ins_realloc(ctx->need_names, (size_t)(ctx->n_need_names + 1) * sizeof *nn);
+  INS_CHECK(&ctx->err, nn, INS_ERR_NOMEM, "out of memory");
+  ctx->need_names = nn;
+  nn[ctx->n_need_names] = ins_strdup(name);
+  INS_CHECK(&ctx->err, nn[ctx->n_need_names], INS_ERR_NOMEM, "out of memory");
+  ctx->n_need_names++;
+  return INS_OK;
+}
+
+ins_status ins_extract_run(ins_context ctx, ins_extract *ex) {
+  ins_status st = ex->ops->collective ? ex->ops->run(ctx, ex)
+                                      : ins_agree(ctx, ex->ops->run(ctx, ex), ex->name);
+  if (ex->ops->collective) st = ins_agree(ctx, st, ex->name);
+  return st;
+}

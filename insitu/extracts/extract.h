@@ -50,6 +50,9 @@ struct ins_extract {
    * what the files of step file_step hold (have_files); the step is then
    * listed in the .pvd with those files and nothing is written. */
   bool unchanged;
+  /* Set by a run of an extract that writes at its own cadence (writes_vtk
+   * false: particles run every step): write the files of this step now. */
+  bool write_now;
   bool have_files;
   int64_t file_step;
   uint64_t pd_version, file_version; /* content version of ex->pd (bumped by extracts
@@ -106,5 +109,14 @@ struct ins_hexidx;
 ins_status ins_ctx_hexidx(ins_context ctx, const struct ins_hexidx **ix);
 /* Free the context's hex index (iso.c; nothing when none was built). */
 void ins_ctx_hexidx_free(ins_context ctx);
+
+/* Run one extract for the current step into ex->pd, agreeing its status over
+ * the ranks (a collective run communicates itself, a local one is agreed after).
+ * Collective.  The one way every caller runs an extract. */
+ins_status ins_extract_run(ins_context ctx, ins_extract *ex);
+
+/* Record that an extract reads field `name` without its config naming it, so
+ * that output.overlap copies it (runtime/pipeline.c reads the list). */
+ins_status ins_extract_need_field(ins_context ctx, const char *name);
 
 #endif

@@ -1,8 +1,9 @@
 /* extracts/isosurface.c -- the `isosurface` extract (kernels/hex_cut.c cuts
  * the hexes), and what it shares with the `cutplane` extract (level_set.h). */
 #include "alloc.h"
-#include "level_set.h"
 #include "context.h"
+#include "fields.h"
+#include "level_set.h"
 
 #include <math.h>
 #include <stdlib.h>

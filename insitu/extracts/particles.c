@@ -23,11 +23,10 @@
  */
 #include "alloc.h"
 #include "clock.h"
+#include "context.h"
+#include "fields.h"
 #include "particles.h"
 #include "particle.h"
-#include "vtk.h"
-#include "context.h"
-#include "pipeline.h"
 
 #include <limits.h>
 #include <math.h>
@@ -220,7 +219,7 @@ static ins_status tr_parse(ins_context ctx, ins_extract *ex, ins_cfg_node *node)
                          "displacement_field is not supported here");
   INS_TRY(ins_cfg_enum(e, cfg, node, "mode", mode_words, 0, &T->mode));
   INS_TRY(ins_cfg_string(e, cfg, node, "velocity", "velocity", &T->velocity));
-  INS_TRY(ins_pipeline_need(ctx, T->velocity)); /* output.overlap copies it */
+  INS_TRY(ins_extract_need_field(ctx, T->velocity)); /* output.overlap copies it */
   INS_TRY(parse_rake(ctx, ex, T, node));
   INS_TRY(ins_cfg_double(e, cfg, node, "release", -INFINITY, -1e300, 1e300, &T->release));
   INS_TRY(ins_cfg_double(e, cfg, node, "release_every", 0.0, 0.0, 1e300, &T->release_every));
@@ -391,9 +390,9 @@ static ins_status release_rake(trace *T, const ins_flowfield *f, long k, double 
   int cnt = T->n_seeds;
   int32_t *buf = own ? own : &dummy;
   if (!own) cnt = 1;
-  int ok = own != NULL, all_ok = 0;
-  if (ins_mpi_allreduce(&ok, &all_ok, 1, MPI_INT, MPI_MIN, ctx->comm) != MPI_SUCCESS)
-    st = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Allreduce failed releasing particles");
+  bool all_ok;
+  ins_status ast = ins_comm_all(ctx->comm, &ctx->err, own != NULL, &all_ok, "releasing particles");
+  if (ast != INS_OK) st = ast;
   if (all_ok && ctx->size > 1 &&
       ins_mpi_allreduce(MPI_IN_PLACE, buf, cnt, MPI_INT32_T, MPI_MIN, ctx->comm) != MPI_SUCCESS)
     st = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Allreduce failed releasing particles");
@@ -912,9 +911,9 @@ static ins_status gather_current(trace *T, double **all, int64_t *nall) {
   if (ctx->rank == 0 && (!buf || !rc || tot > INT_MAX / 2)) {
     st = INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory gathering time lines");
   }
-  int ok = st == INS_OK || ctx->rank != 0, all_ok;
-  if (ins_mpi_allreduce(&ok, &all_ok, 1, MPI_INT, MPI_MIN, ctx->comm) != MPI_SUCCESS)
-    return INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Allreduce failed for time lines");
+  bool all_ok;
+  INS_TRY(ins_comm_all(ctx->comm, &ctx->err, st == INS_OK || ctx->rank != 0, &all_ok,
+                       "for time lines"));
   if (all_ok && ins_mpi_gatherv(mine ? mine : (double *)dummy, cnt, MPI_DOUBLE, buf, rc,
                             rc ? rc + P : NULL, MPI_DOUBLE, 0, ctx->comm) != MPI_SUCCESS)
     st = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Gatherv failed for time lines");
@@ -1446,10 +1445,9 @@ static ins_status keep_velocity_sparse_mpi(trace *T, const ins_flowfield *f, con
      * learn it at the next reduction) */
   }
   if (mpi == INS_OK) {
-    int mine = ok, all = 0;
-    if (ins_mpi_allreduce(&mine, &all, 1, MPI_INT, MPI_MIN, ctx->comm) != MPI_SUCCESS)
-      mpi = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Allreduce failed keeping the previous velocity");
-    ok = all != 0;
+    bool all;
+    mpi = ins_comm_all(ctx->comm, &ctx->err, ok, &all, "keeping the previous velocity");
+    ok = all;
   }
   if (out)
     for (int r = 0; r < P; r++) ins_free(out[r].buf);
@@ -1686,8 +1684,8 @@ static ins_status tr_run(ins_context ctx, ins_extract *ex) {
   if (st != INS_OK) T->have_u0 = false;
   if (st != INS_OK || ctx->step % T->out_every != 0) return st;
   st = ins_agree(ctx, build_output(T, ex), ex->name);
-  if (st != INS_OK) return st;
-  return ins_vtk_write_step(ctx, ex);
+  if (st == INS_OK) ex->write_now = true; /* the caller writes the step (output/series.c) */
+  return st;
 }
 
 static void tr_destroy(ins_extract *ex) {

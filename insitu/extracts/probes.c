@@ -23,11 +23,11 @@
  */
 #include "alloc.h"
 #include "io.h"
+#include "context.h"
+#include "fields.h"
 #include "probes.h"
 #include "locate.h"
 #include "periodogram.h"
-#include "context.h"
-#include "pipeline.h"
 
 #include <errno.h>
 #include <limits.h>
@@ -460,9 +460,9 @@ const ins_extract_ops ins_extract_probes_ops = {
     .writes_vtk = false,
 };
 
-ins_status ins_get_probe_frequency(ins_context ctx, const char *probe_set, int index, double *hz) {
-  if (!ctx) return INS_ERR_ARG;
-  ins_pipeline_enter(ctx);
+/* The dominant frequency of signal `index` of probe set `probe_set` (the
+ * public ins_get_probe_frequency, runtime/context.c). */
+ins_status ins_probes_frequency(ins_context ctx, const char *probe_set, int index, double *hz) {
   INS_CHECK(&ctx->err, probe_set && hz, INS_ERR_ARG, "ins_get_probe_frequency: NULL argument");
   for (int i = 0; i < ctx->n_extracts; i++) {
     ins_extract *ex = &ctx->extracts[i];

@@ -10,4 +10,7 @@
  * warns on rank 0 when verbose.  Also run at the end of the run. */
 int ins_probe_check_aliasing(ins_extract *ex);
 
+/* ins_get_probe_frequency for runtime/context.c (messages in ctx->err). */
+ins_status ins_probes_frequency(ins_context ctx, const char *probe_set, int index, double *hz);
+
 #endif

@@ -2,9 +2,8 @@
  * as its own surface (a side set, or the boundary of the elements of some
  * materials or blocks), built by ins_surface_build like every other surface. */
 #include "alloc.h"
-#include "beam_lines.h"
 #include "context.h"
-#include "partition_match.h"
+#include "beam_lines.h"
 
 #include <math.h>
 
@@ -130,7 +129,7 @@ static ins_status ref_run_body(ins_context ctx, ins_extract *ex) {
   if (!all) {
     p->sel_valid = false;
     ref_select(ctx, p);
-    INS_TRY(ins_seva_exchange_remote(ctx, p->st.act, p->st.shell_act, p->st.remote_act));
+    INS_TRY(ins_seva_exchange_remote(INS_PART(ctx), p->st.act, p->st.shell_act, p->st.remote_act));
     ins_seva_state_full(s, &p->st);
     p->sel_valid = true;
     p->sel_gversion = ctx->act_gversion;

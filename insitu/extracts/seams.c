@@ -2,9 +2,9 @@
  * the edges of its polygons that lie on faces shared with another rank, so that
  * feature edges are decided the same way at any rank count. */
 #include "alloc.h"
+#include "context.h"
 #include "level_set.h"
 #include "seams.h"
-#include "context.h"
 
 #include <math.h>
 #include <stdlib.h>
@@ -167,10 +167,10 @@ static int cmp_seam_rec(const void *a, const void *b) {
 
 /* Collective: every rank learns whether every rank got its memory. */
 static ins_status seam_agree_alloc(ins_context ctx, int ok) {
-  int all = 0;
-  if (ins_mpi_allreduce(&ok, &all, 1, MPI_INT, MPI_MIN, ctx->comm) == MPI_SUCCESS && all)
-    return INS_OK;
-  return ok ? INS_ERR(&ctx->err, INS_ERR_REMOTE, "edges: another rank failed in the seam exchange")
+  bool all;
+  ins_status st = ins_comm_all(ctx->comm, &ctx->err, ok, &all, "in the seam exchange");
+  if (all) return INS_OK;
+  return st != INS_OK ? st : ok ? INS_ERR(&ctx->err, INS_ERR_REMOTE, "edges: another rank failed in the seam exchange")
             : INS_ERR(&ctx->err, INS_ERR_NOMEM, "edges: out of memory for the seam exchange");
 }
 

@@ -14,7 +14,7 @@
 #include "alloc.h"
 #include "plane_clip.h"
 #include "context.h"
-#include "partition_match.h"
+#include "fields.h"
 
 #include <math.h>
 #include <stdlib.h>
@@ -520,7 +520,7 @@ static ins_status seams(ins_context ctx, ins_status rc, surf_scratch *s, double 
         memcpy(s->shv + 3 * s->sidx[u], s->unrm + 3 * u, 3 * sizeof(double));
     }
   }
-  rc = ins_shared_sum(ctx, rc, s->shv, 3);
+  rc = ins_shared_sum(INS_PART(ctx), rc, s->shv, 3);
   if (rc == INS_OK) {
     for (int64_t u = 0; u < s->nu; u++) {
       if (s->sidx[u] >= 0)
@@ -535,7 +535,7 @@ static ins_status seams(ins_context ctx, ins_status rc, surf_scratch *s, double 
       if (s->sidx[u] >= 0 && s->upt[u] == -2)
         s->shv[s->sidx[u]] = 1.0;
   }
-  rc = ins_shared_sum(ctx, rc, s->shv, 1);
+  rc = ins_shared_sum(INS_PART(ctx), rc, s->shv, 1);
   if (rc == INS_OK) {
     for (int64_t i = 0; i < ns; i++)
       s->shsel[i] = s->shv[i] > 0.5;
@@ -556,7 +556,7 @@ static ins_status seams(ins_context ctx, ins_status rc, surf_scratch *s, double 
         v[0] += 1;
       }
   }
-  rc = ins_shared_exchange(ctx, rc, s->shv, SEAM_K, s->shsel, s->shr);
+  rc = ins_shared_exchange(INS_PART(ctx), rc, s->shv, SEAM_K, s->shsel, s->shr);
   /* the entries of every split shared node (CSR) */
   if (rc == INS_OK)
     rc = RESERVE(e, s, est, ns + 1);

@@ -14,10 +14,10 @@
  * selected by the same rule (beams drawn as lines when selected).
  */
 #include "alloc.h"
+#include "context.h"
+#include "fields.h"
 #include "threshold.h"
 #include "beam_lines.h"
-#include "context.h"
-#include "partition_match.h"
 
 #include <math.h>
 
@@ -180,7 +180,7 @@ static ins_status thr_run_body(ins_context ctx, ins_extract *ex) {
     memcpy(p->hex_new, p->st.act, (size_t)s->n_hex);
     memcpy(p->shell_new, p->st.shell_act, (size_t)s->n_shell);
   }
-  ins_status xs = ins_seva_exchange_remote(ctx, p->hex_new, p->shell_new, p->remote_new);
+  ins_status xs = ins_seva_exchange_remote(INS_PART(ctx), p->hex_new, p->shell_new, p->remote_new);
   INS_TRY(st);
   INS_TRY(xs);
   /* Incremental when few changed (a changed element touches its 6 faces and

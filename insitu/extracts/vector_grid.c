@@ -28,9 +28,9 @@
  */
 #include "alloc.h"
 #include "clock.h"
-#include "locate.h"
 #include "context.h"
-#include "pipeline.h"
+#include "fields.h"
+#include "locate.h"
 
 #include <limits.h>
 #include <math.h>
@@ -95,7 +95,7 @@ static ins_status vg_parse(ins_context ctx, ins_extract *ex, ins_cfg_node *node)
                          "a vector grid samples the mesh as the solver moves it; "
                          "displacement_field is not supported here");
   INS_TRY(ins_cfg_string(e, cfg, node, "vector", "velocity", &g->vector));
-  INS_TRY(ins_pipeline_need(ctx, g->vector)); /* output.overlap copies it */
+  INS_TRY(ins_extract_need_field(ctx, g->vector)); /* output.overlap copies it */
   INS_TRY(ins_cfg_string(e, cfg, node, "color_by", NULL, &g->color_by));
   int gl, sc;
   INS_TRY(ins_cfg_enum(e, cfg, node, "glyph", glyph_words, 0, &gl));

@@ -6,15 +6,6 @@
 #include "hex_index.h"
 #include "field.h"
 
-/* A 64-bit hash of an edge (a, b) at a level tag (splitmix64 finaliser). */
-static inline uint64_t ins_hash3(int64_t a, int64_t b, int32_t tag) {
-  uint64_t k = (uint64_t)a * 0x9E3779B97F4A7C15ull ^ (uint64_t)b ^ ((uint64_t)(uint32_t)tag << 40);
-  k ^= k >> 30; /* splitmix64 finaliser */
-  k *= 0xBF58476D1CE4E5B9ull;
-  k ^= k >> 27;
-  k *= 0x94D049BB133111EBull;
-  return k ^ (k >> 31);
-}
 
 /* Node position for a kernel (e.g. deformed x + s*u); NULL = mesh coordinates. */
 typedef void (*ins_xyz_fn)(void *user, int64_t node, double p[3]);
@@ -41,11 +32,6 @@ typedef struct ins_iso_tri {
   int64_t elem;  /* element index within the block */
 } ins_iso_tri;
 
-typedef struct ins_iso_slot {
-  int64_t a, b;
-  int64_t tag;
-  int64_t id; /* vertex index + 1, 0 = empty */
-} ins_iso_slot;
 
 /* A slot of the kernel's vertex table: key = a << 32 | b (local node
  * indices, so a rank holds fewer than 2^32 nodes), the level tag, and the

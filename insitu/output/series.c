@@ -6,10 +6,10 @@
 #include "alloc.h"
 #include "clock.h"
 #include "io.h"
+#include "context.h"
 #include "queue.h"
 #include "vtk.h"
 #include "vtp_priv.h"
-#include "context.h"
 
 #include <mpi.h>
 #include <stdlib.h>
@@ -56,16 +56,8 @@ static ins_status gather_decls(ins_context ctx, const ins_polydata *pd, decls *o
   decl_add(&mine, pd->pa, pd->npa, 0);
   decl_add(&mine, pd->ca, pd->nca, 1);
   *out = mine;
-  MPI_Datatype t;
-  MPI_Op op;
-  if (MPI_Type_contiguous((int)sizeof mine, MPI_BYTE, &t) != MPI_SUCCESS)
-    return INS_ERR(&ctx->err, INS_ERR_MPI, "MPI_Type_contiguous failed");
-  MPI_Type_commit(&t);
-  MPI_Op_create(decl_union, 0, &op);
-  int rc = ins_mpi_allreduce(&mine, out, 1, t, op, ctx->comm);
-  MPI_Op_free(&op);
-  MPI_Type_free(&t);
-  INS_CHECK(&ctx->err, rc == MPI_SUCCESS, INS_ERR_MPI, "gathering array declarations failed");
+  INS_MPI(&ctx->err, ins_mpi_allreduce_bytes(&mine, out, (int)sizeof mine, decl_union, ctx->comm),
+          "gathering array declarations");
   return INS_OK;
 }
 
@@ -223,11 +215,8 @@ static void pvd_path(ins_context ctx, const ins_extract *ex, char *path, size_t 
 /* Reuse the files of ex->file_step for this step?  Every rank must agree
  * (the .pvtp names one file per rank, all of the same step). */
 static ins_status agree_reuse(ins_context ctx, ins_extract *ex, bool *reuse) {
-  int mine = ex->unchanged && ex->have_files && ex->file_version == ex->pd_version, all = 0;
-  if (ins_mpi_allreduce(&mine, &all, 1, MPI_INT, MPI_MIN, ctx->comm) != MPI_SUCCESS)
-    return INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Allreduce failed agreeing on file reuse");
-  *reuse = all != 0;
-  return INS_OK;
+  int mine = ex->unchanged && ex->have_files && ex->file_version == ex->pd_version;
+  return ins_comm_all(ctx->comm, &ctx->err, mine, reuse, "agreeing on file reuse");
 }
 
 static ins_status write_step_async(ins_context ctx, ins_extract *ex, const char *dir, bool reuse);

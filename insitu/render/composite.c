@@ -85,24 +85,19 @@ static void final_range(int r, int p2, int64_t n, int64_t *lo, int64_t *hi) {
   *hi = b;
 }
 
-#define MPI_OK(e, call, what)                                                                      \
-  do {                                                                                             \
-    int rc_ = (call);                                                                              \
-    if (rc_ != MPI_SUCCESS) return INS_ERR((e), INS_ERR_MPI, "compositing: %s failed (%d)", what, rc_); \
-  } while (0)
 
 /* Exchange: send n pixels starting at `so`, receive n2 pixels into scratch;
  * colour and depth travel at the same time. */
 static ins_status swap(ins_err *e, MPI_Comm comm, int peer, const ins_image *img, int64_t so,
                        int64_t sn, uint8_t *rc, float *rz, int64_t rn) {
   MPI_Request rq[4];
-  MPI_OK(e, MPI_Irecv(rc, (int)(4 * rn), MPI_BYTE, peer, 71, comm, &rq[0]), "colour exchange");
-  MPI_OK(e, MPI_Irecv(rz, (int)rn, MPI_FLOAT, peer, 72, comm, &rq[1]), "depth exchange");
-  MPI_OK(e, MPI_Isend(img->rgba + 4 * so, (int)(4 * sn), MPI_BYTE, peer, 71, comm, &rq[2]),
+  INS_MPI(e, ins_mpi_irecv(rc, (int)(4 * rn), MPI_BYTE, peer, 71, comm, &rq[0]), "colour exchange");
+  INS_MPI(e, ins_mpi_irecv(rz, (int)rn, MPI_FLOAT, peer, 72, comm, &rq[1]), "depth exchange");
+  INS_MPI(e, ins_mpi_isend(img->rgba + 4 * so, (int)(4 * sn), MPI_BYTE, peer, 71, comm, &rq[2]),
          "colour exchange");
-  MPI_OK(e, MPI_Isend(img->depth + so, (int)sn, MPI_FLOAT, peer, 72, comm, &rq[3]),
+  INS_MPI(e, ins_mpi_isend(img->depth + so, (int)sn, MPI_FLOAT, peer, 72, comm, &rq[3]),
          "depth exchange");
-  MPI_OK(e, ins_mpi_waitall(4, rq, MPI_STATUSES_IGNORE), "exchange");
+  INS_MPI(e, ins_mpi_waitall(4, rq, MPI_STATUSES_IGNORE), "exchange");
   return INS_OK;
 }
 
@@ -112,13 +107,13 @@ static ins_status composite(ins_err *e, MPI_Comm comm, ins_image *img, uint8_t *
   int p2 = 1;
   while (p2 * 2 <= size) p2 *= 2;
   if (rank >= p2) {
-    MPI_OK(e, ins_mpi_send(img->rgba, (int)(4 * n), MPI_BYTE, rank - p2, 73, comm), "fold send");
-    MPI_OK(e, ins_mpi_send(img->depth, (int)n, MPI_FLOAT, rank - p2, 74, comm), "fold send");
+    INS_MPI(e, ins_mpi_send(img->rgba, (int)(4 * n), MPI_BYTE, rank - p2, 73, comm), "fold send");
+    INS_MPI(e, ins_mpi_send(img->depth, (int)n, MPI_FLOAT, rank - p2, 74, comm), "fold send");
   } else {
     if (rank + p2 < size) {
-      MPI_OK(e, ins_mpi_recv(sc, (int)(4 * n), MPI_BYTE, rank + p2, 73, comm, MPI_STATUS_IGNORE),
+      INS_MPI(e, ins_mpi_recv(sc, (int)(4 * n), MPI_BYTE, rank + p2, 73, comm, MPI_STATUS_IGNORE),
              "fold receive");
-      MPI_OK(e, ins_mpi_recv(sz, (int)n, MPI_FLOAT, rank + p2, 74, comm, MPI_STATUS_IGNORE),
+      INS_MPI(e, ins_mpi_recv(sz, (int)n, MPI_FLOAT, rank + p2, 74, comm, MPI_STATUS_IGNORE),
              "fold receive");
       ins_composite_span(img->rgba, img->depth, sc, sz, n, false);
     }
@@ -143,13 +138,13 @@ static ins_status composite(ins_err *e, MPI_Comm comm, ins_image *img, uint8_t *
     for (int r = 1; r < p2; r++) {
       int64_t lo, hi;
       final_range(r, p2, n, &lo, &hi);
-      MPI_OK(e,
-             MPI_Irecv(img->rgba + 4 * lo, (int)(4 * (hi - lo)), MPI_BYTE, r, 75, comm, &rq[nr++]),
+      INS_MPI(e,
+             ins_mpi_irecv(img->rgba + 4 * lo, (int)(4 * (hi - lo)), MPI_BYTE, r, 75, comm, &rq[nr++]),
              "gather receive");
-      MPI_OK(e, MPI_Irecv(img->depth + lo, (int)(hi - lo), MPI_FLOAT, r, 76, comm, &rq[nr++]),
+      INS_MPI(e, ins_mpi_irecv(img->depth + lo, (int)(hi - lo), MPI_FLOAT, r, 76, comm, &rq[nr++]),
              "gather receive");
       if (nr == 2 * 64 || r == p2 - 1) {
-        MPI_OK(e, ins_mpi_waitall(nr, rq, MPI_STATUSES_IGNORE), "gather receive");
+        INS_MPI(e, ins_mpi_waitall(nr, rq, MPI_STATUSES_IGNORE), "gather receive");
         nr = 0;
       }
     }
@@ -157,19 +152,18 @@ static ins_status composite(ins_err *e, MPI_Comm comm, ins_image *img, uint8_t *
     int64_t lo, hi;
     final_range(rank, p2, n, &lo, &hi);
     MPI_Request rq[2];
-    MPI_OK(e, MPI_Isend(img->rgba + 4 * lo, (int)(4 * (hi - lo)), MPI_BYTE, 0, 75, comm, &rq[0]),
+    INS_MPI(e, ins_mpi_isend(img->rgba + 4 * lo, (int)(4 * (hi - lo)), MPI_BYTE, 0, 75, comm, &rq[0]),
            "gather send");
-    MPI_OK(e, MPI_Isend(img->depth + lo, (int)(hi - lo), MPI_FLOAT, 0, 76, comm, &rq[1]),
+    INS_MPI(e, ins_mpi_isend(img->depth + lo, (int)(hi - lo), MPI_FLOAT, 0, 76, comm, &rq[1]),
            "gather send");
-    MPI_OK(e, ins_mpi_waitall(2, rq, MPI_STATUSES_IGNORE), "gather send");
+    INS_MPI(e, ins_mpi_waitall(2, rq, MPI_STATUSES_IGNORE), "gather send");
   }
   return INS_OK;
 }
 
 ins_status ins_composite(ins_err *e, MPI_Comm comm, ins_image *img) {
   int rank, size;
-  MPI_OK(e, MPI_Comm_rank(comm, &rank), "MPI_Comm_rank");
-  MPI_OK(e, MPI_Comm_size(comm, &size), "MPI_Comm_size");
+  INS_MPI(e, ins_comm_rank_size(comm, &rank, &size), "MPI_Comm_rank/size");
   if (size == 1) return INS_OK;
   int64_t n = (int64_t)img->w * img->h;
   /* scratch for the received halves, kept in the image between frames */
@@ -185,7 +179,7 @@ ins_status ins_composite(ins_err *e, MPI_Comm comm, ins_image *img) {
   /* one collective: every rank must agree on the size (or the exchanges would
    * mismatch) and have its scratch */
   int v[5] = {img->w, img->h, -img->w, -img->h, ok}, m[5];
-  MPI_OK(e, ins_mpi_allreduce(v, m, 5, MPI_INT, MPI_MIN, comm), "size check");
+  INS_MPI(e, ins_mpi_allreduce(v, m, 5, MPI_INT, MPI_MIN, comm), "size check");
   INS_CHECK(e, m[0] == -m[2] && m[1] == -m[3], INS_ERR_INTERNAL,
             "compositing: ranks disagree on the image size (%dx%d .. %dx%d)", m[0], m[1], -m[2],
             -m[3]);

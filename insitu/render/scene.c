@@ -24,9 +24,9 @@
  * is first seen and whenever it changes, naming the cadence that would do. */
 #include "alloc.h"
 #include "clock.h"
+#include "context.h"
 #include "periodogram.h"
 #include "scene_priv.h"
-#include "context.h"
 #include <math.h>
 #include <stdio.h>
 #include <math.h>

@@ -1,8 +1,8 @@
 /* render/scene_config.c -- the `scenes:` part of the config: colour, camera,
  * lights, materials, recorders and cadence of each scene. */
 #include "alloc.h"
-#include "scene_priv.h"
 #include "context.h"
+#include "scene_priv.h"
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>

@@ -2,8 +2,10 @@
  * of a scene kept in memory and the frames between two key states rendered from
  * linearly interpolated coordinates and fields (see render/scene.c). */
 #include "alloc.h"
-#include "scene_priv.h"
 #include "context.h"
+#include "fields.h"
+#include "vtk.h"
+#include "scene_priv.h"
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -288,9 +290,9 @@ ins_status ins_tween_run_extracts(ins_context ctx, scene *s, bool tween) {
     if (!tween && ex->every > 0 && ctx->step % ex->every == 0) continue; /* the context ran it */
     ins_polydata keep = ex->pd;
     if (tween) ex->pd = s->scratch[i];
-    ins_status st = ex->ops->collective ? ex->ops->run(ctx, ex)
-                                        : ins_agree(ctx, ex->ops->run(ctx, ex), ex->name);
-    if (ex->ops->collective) st = ins_agree(ctx, st, ex->name);
+    ex->write_now = false;
+    ins_status st = ins_extract_run(ctx, ex);
+    if (st == INS_OK && ex->write_now) st = ins_vtk_write_step(ctx, ex); /* particles */
     if (tween) {
       s->scratch[i] = ex->pd;
       ex->pd = keep;

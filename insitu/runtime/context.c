@@ -4,13 +4,14 @@
  * in a collective that another rank skipped. */
 #include "alloc.h"
 #include "clock.h"
+#include "context.h"
 #include "derive.h"
+#include "fields.h"
+#include "probes.h"
 #include "queue.h"
 #include "vtk.h"
 #include "render.h"
-#include "context.h"
 #include "pipeline.h"
-#include "partition_match.h"
 #include "render.h" /* scene hooks: ins_scenes_parse/execute/finish/free */
 #include <limits.h>
 #include <stdlib.h>
@@ -63,13 +64,7 @@ static ins_status parse_config(ins_context ctx, const ins_options *o) {
   ctx->threads = o->threads > 0 ? o->threads : (int)threads;
   if (ctx->threads <= 0) {
     /* cores of this node shared by the ranks on it */
-    MPI_Comm node;
-    int on_node = 1;
-    if (MPI_Comm_split_type(ctx->comm, MPI_COMM_TYPE_SHARED, 0, MPI_INFO_NULL, &node) ==
-        MPI_SUCCESS) {
-      MPI_Comm_size(node, &on_node);
-      MPI_Comm_free(&node);
-    }
+    int on_node = ins_comm_ranks_on_node(ctx->comm);
     long cores = sysconf(_SC_NPROCESSORS_ONLN);
     ctx->threads = cores > on_node ? (int)(cores / on_node) : 1;
   }
@@ -122,17 +117,15 @@ ins_status ins_context_create_ext(MPI_Comm comm, const ins_options *opts, ins_co
   if (opts) o = *opts;
   if (o.allocator) ins_alloc_set(o.allocator);
   MPI_Comm dup;
-  if (MPI_Comm_dup(comm, &dup) != MPI_SUCCESS) return INS_ERR_MPI;
-  MPI_Comm_set_errhandler(dup, MPI_ERRORS_RETURN);
+  if (ins_comm_dup(comm, &dup) != MPI_SUCCESS) return INS_ERR_MPI;
   ins_context ctx = ins_calloc(1, sizeof *ctx);
   if (!ins_comm_agree_flag(dup, ctx != NULL)) {
     ins_free(ctx);
-    MPI_Comm_free(&dup);
+    ins_comm_free(&dup);
     return INS_ERR_NOMEM;
   }
   ctx->comm = dup;
-  MPI_Comm_rank(dup, &ctx->rank);
-  MPI_Comm_size(dup, &ctx->size);
+  ins_comm_rank_size(dup, &ctx->rank, &ctx->size);
   ctx->verbose = o.verbose;
   ctx->max_failures = 3;
   ctx->every = 1;
@@ -242,7 +235,7 @@ static ins_status commit(ins_context ctx) {
   ctx->seva_built = true;
   ctx->seva_gen++;
   ins__match_allocs[0] = ins__alloc_count();
-  ins_status mst = ins_seva_match_remote(ctx);
+  ins_status mst = ins_seva_match_remote(INS_PART(ctx));
   ins__match_allocs[1] = ins__alloc_count();
   INS_TRY(ins_agree(ctx, mst, "partition face matching"));
   ins_status st = ins_seva_state_init(&ctx->err, &ctx->seva, &ctx->st);
@@ -250,7 +243,7 @@ static ins_status commit(ins_context ctx) {
   INS_TRY(ins_agree(ctx, st, "activity"));
   fill_state_activity(ctx);
   INS_TRY(ins_agree(ctx,
-                    ins_seva_exchange_remote(ctx, ctx->st.act, ctx->st.shell_act,
+                    ins_seva_exchange_remote(INS_PART(ctx), ctx->st.act, ctx->st.shell_act,
                                              ctx->st.remote_act),
                     "partition activity exchange"));
   ins_seva_state_full(&ctx->seva, &ctx->st);
@@ -356,7 +349,7 @@ static ins_status update_remote(ins_context ctx) {
                     ins_reserve(&ctx->err, (void **)&ctx->remote_tmp, &ctx->remote_tmp_cap,
                                 n > 0 ? n : 1, 1),
                     "partition activity"));
-  INS_TRY(ins_seva_exchange_remote(ctx, ctx->st.act, ctx->st.shell_act, ctx->remote_tmp));
+  INS_TRY(ins_seva_exchange_remote(INS_PART(ctx), ctx->st.act, ctx->st.shell_act, ctx->remote_tmp));
   int64_t nc = 0;
   for (int64_t k = 0; k < n; k++)
     if (ctx->remote_tmp[k] != ctx->st.remote_act[k]) {
@@ -383,7 +376,7 @@ static ins_status resync_activity(ins_context ctx) {
              (size_t)m->blocks[b].n * ins_dtype_size(m->blocks[b].act.type));
   fill_state_activity(ctx);
   INS_TRY(ins_agree(ctx,
-                    ins_seva_exchange_remote(ctx, ctx->st.act, ctx->st.shell_act,
+                    ins_seva_exchange_remote(INS_PART(ctx), ctx->st.act, ctx->st.shell_act,
                                              ctx->st.remote_act),
                     "partition activity exchange"));
   ins_seva_state_full(&ctx->seva, &ctx->st);
@@ -429,11 +422,10 @@ static ins_status run_extract(ins_context ctx, ins_extract *ex) {
   double t0 = ins_now();
   int64_t b0 = ctx->stats.bytes_written;
   ex->unchanged = false;
-  ins_status st = ex->ops->collective ? ex->ops->run(ctx, ex)
-                                      : ins_agree(ctx, ex->ops->run(ctx, ex), ex->name);
-  if (ex->ops->collective) st = ins_agree(ctx, st, ex->name);
+  ex->write_now = false;
+  ins_status st = ins_extract_run(ctx, ex);
   double t1 = ins_now();
-  if (st == INS_OK && ex->ops->writes_vtk) st = ins_vtk_write_step(ctx, ex);
+  if (st == INS_OK && (ex->ops->writes_vtk || ex->write_now)) st = ins_vtk_write_step(ctx, ex);
   double t2 = ins_now();
   if (ex->t_compute == 0) ex->t_compute1 = t1 - t0;
   ex->t_compute += t1 - t0;
@@ -617,6 +609,9 @@ ins_status ins_context_destroy(ins_context *pctx) {
     }
   ins_status sst = ins_scenes_finish(ctx); /* scene.c: close recorders (rank 0) */
   if (result == INS_OK) result = sst;
+  /* Collective: every rank returns the same status (a recorder that failed to
+   * close on rank 0 is every rank's failure). */
+  result = ins_agree(ctx, result, "context destruction");
   ins_scenes_free(ctx);
   for (int i = 0; i < ctx->n_extracts; i++) {
     ins_vtk_async_free(&ctx->extracts[i]);
@@ -641,8 +636,14 @@ ins_status ins_context_destroy(ins_context *pctx) {
   for (int i = 0; i < ctx->n_need_names; i++) ins_free(ctx->need_names[i]);
   ins_free(ctx->need_names);
   if (ctx->have_cfg) ins_cfg_free(&ctx->cfg);
-  MPI_Comm_free(&ctx->comm);
+  ins_comm_free(&ctx->comm);
   ins_free(ctx);
   *pctx = NULL;
   return result;
+}
+
+ins_status ins_get_probe_frequency(ins_context ctx, const char *probe_set, int index, double *hz) {
+  if (!ctx) return INS_ERR_ARG;
+  ins_pipeline_enter(ctx);
+  return ins_probes_frequency(ctx, probe_set, index, hz);
 }

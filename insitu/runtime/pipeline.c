@@ -29,6 +29,7 @@
 #include "alloc.h"
 #include "clock.h"
 #include "context.h"
+#include "fields.h"
 #include "pipeline.h"
 
 #include <pthread.h>
@@ -326,8 +327,7 @@ static void restore_views(ins_context ctx) {
 /* ------------------------------------------------------------- interface */
 
 ins_status ins_pipeline_create(ins_context ctx) {
-  int level = MPI_THREAD_SINGLE;
-  MPI_Query_thread(&level);
+  int level = ins_mpi_thread_level();
   if (level < MPI_THREAD_MULTIPLE) {
     if (ctx->verbose >= 1 && ctx->rank == 0)
       fprintf(stderr,
@@ -359,16 +359,6 @@ ins_status ins_pipeline_create(ins_context ctx) {
   return INS_OK;
 }
 
-ins_status ins_pipeline_need(ins_context ctx, const char *name) {
-  if (!name) return INS_OK;
-  char **nn = ins_realloc(ctx->need_names, (size_t)(ctx->n_need_names + 1) * sizeof *nn);
-  INS_CHECK(&ctx->err, nn, INS_ERR_NOMEM, "out of memory");
-  ctx->need_names = nn;
-  nn[ctx->n_need_names] = ins_strdup(name);
-  INS_CHECK(&ctx->err, nn[ctx->n_need_names], INS_ERR_NOMEM, "out of memory");
-  ctx->n_need_names++;
-  return INS_OK;
-}
 
 void ins_pipeline_enter(ins_context ctx) {
   if (!ctx || !ctx->pipe) return;

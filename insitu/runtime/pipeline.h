@@ -13,9 +13,6 @@ typedef struct ins_pipeline ins_pipeline;
 /* Start the output thread (ctx->pipe), or leave ctx->pipe NULL with a warning
  * when MPI was not initialised with MPI_THREAD_MULTIPLE.  Local. */
 ins_status ins_pipeline_create(ins_context ctx);
-/* Extracts that read a field the config does not name (a default such as
- * "velocity") declare it at parse time, so the copy includes it. */
-ins_status ins_pipeline_need(ins_context ctx, const char *name);
 /* Every public call but ins_execute/ins_last_error starts here: wait for the
  * step in flight (no-op when not overlapping). */
 void ins_pipeline_enter(ins_context ctx);

@@ -13,8 +13,8 @@
  * shell whose key no unpaired face matches may lie on a face interior to one
  * other rank (both hexes there): such "orphan" keys are sent to every rank,
  * which looks them up among its locally paired faces. */
+#include "comm.h"
 #include "alloc.h"
-#include "context.h"
 #include "partition_match.h"
 #include <stdlib.h>
 
@@ -103,23 +103,23 @@ static int owner_of(const int64_t key[4], int p) {
 
 /* An all-to-all of variable-size records.  Allocation failures are agreed on
  * before each collective so that no rank is left waiting in one. */
-static ins_status alltoallv_bytes(ins_context ctx, ins_status st, const void *send,
+static ins_status alltoallv_bytes(const ins_part *pt, ins_status st, const void *send,
                                   const int *scount, void **recv, int64_t *nrecv, size_t rec) {
-  int p = ctx->size;
+  int p = pt->size;
   *recv = NULL;
   *nrecv = 0;
   int *rcount = ins_calloc((size_t)p * 5, sizeof(int));
   if (!rcount && st == INS_OK)
-    st = INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory in partition face matching");
-  st = ins_agree(ctx, st, "partition face matching");
+    st = INS_ERR(pt->err, INS_ERR_NOMEM, "out of memory in partition face matching");
+  st = ins_comm_agree(pt->comm, pt->rank, pt->err, st, "partition face matching");
   if (st != INS_OK) {
     ins_free(rcount);
     return st;
   }
   int *sdisp = rcount + p, *rdisp = rcount + 2 * p, *sb = rcount + 3 * p, *rb = rcount + 4 * p;
-  if (ins_mpi_alltoall(scount, 1, MPI_INT, rcount, 1, MPI_INT, ctx->comm) != MPI_SUCCESS) {
+  if (ins_mpi_alltoall(scount, 1, MPI_INT, rcount, 1, MPI_INT, pt->comm) != MPI_SUCCESS) {
     ins_free(rcount);
-    return INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Alltoall failed in partition face matching");
+    return INS_ERR(pt->err, INS_ERR_MPI, "MPI_Alltoall failed in partition face matching");
   }
   int64_t ts = 0, tr = 0;
   for (int r = 0; r < p; r++) {
@@ -131,15 +131,15 @@ static ins_status alltoallv_bytes(ins_context ctx, ins_status st, const void *se
     tr += rcount[r];
   }
   if ((ts + tr) * (int64_t)rec > INT32_MAX)
-    st = INS_CTX_ERR(ctx, INS_ERR_MESH, "too many partition-boundary faces on one rank");
+    st = INS_ERR(pt->err, INS_ERR_MESH, "too many partition-boundary faces on one rank");
   if (st == INS_OK) {
     *recv = ins_malloc((size_t)(tr > 0 ? tr : 1) * rec);
-    if (!*recv) st = INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory in partition face matching");
+    if (!*recv) st = INS_ERR(pt->err, INS_ERR_NOMEM, "out of memory in partition face matching");
   }
-  st = ins_agree(ctx, st, "partition face matching");
+  st = ins_comm_agree(pt->comm, pt->rank, pt->err, st, "partition face matching");
   if (st == INS_OK &&
-      ins_mpi_alltoallv(send, sb, sdisp, MPI_BYTE, *recv, rb, rdisp, MPI_BYTE, ctx->comm) != MPI_SUCCESS)
-    st = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Alltoallv failed in partition face matching");
+      ins_mpi_alltoallv(send, sb, sdisp, MPI_BYTE, *recv, rb, rdisp, MPI_BYTE, pt->comm) != MPI_SUCCESS)
+    st = INS_ERR(pt->err, INS_ERR_MPI, "MPI_Alltoallv failed in partition face matching");
   if (st == INS_OK) *nrecv = tr;
   ins_free(rcount);
   return st;
@@ -186,35 +186,35 @@ static int cmp_i64v(const void *a, const void *b) {
   return (x > y) - (x < y);
 }
 
-static ins_status nomem_cov(ins_context ctx) {
-  return INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory matching shells across ranks");
+static ins_status nomem_cov(const ins_part *pt) {
+  return INS_ERR(pt->err, INS_ERR_NOMEM, "out of memory matching shells across ranks");
 }
 
 /* Orphan shells (their key matched no unpaired face) from every rank: looked
  * up among the local faces shared by two local hexes.  Appends cover records
  * (kind 0 kept here, kind 1 for the shell's rank) to *out. */
-static ins_status orphan_lookup(ins_context ctx, ins_status st, const face_rec *orph, int64_t no,
+static ins_status orphan_lookup(const ins_part *pt, ins_status st, const face_rec *orph, int64_t no,
                                 cov_rec **out, int64_t *nout, int64_t *cap) {
-  const ins_seva *s = &ctx->seva;
-  const ins_mesh *m = &ctx->mesh;
-  int *cnt = ins_calloc((size_t)ctx->size * 2, sizeof(int));
+  const ins_seva *s = pt->seva;
+  const ins_mesh *m = pt->mesh;
+  int *cnt = ins_calloc((size_t)pt->size * 2, sizeof(int));
   int mine = (int)no, tot = 0;
-  if (!cnt && st == INS_OK) st = nomem_cov(ctx);
-  st = ins_agree(ctx, st, "partition shell matching");
+  if (!cnt && st == INS_OK) st = nomem_cov(pt);
+  st = ins_comm_agree(pt->comm, pt->rank, pt->err, st, "partition shell matching");
   if (st != INS_OK) {
     ins_free(cnt);
     return st;
   }
-  if (ins_mpi_allgather(&mine, 1, MPI_INT, cnt, 1, MPI_INT, ctx->comm) != MPI_SUCCESS) {
+  if (ins_mpi_allgather(&mine, 1, MPI_INT, cnt, 1, MPI_INT, pt->comm) != MPI_SUCCESS) {
     ins_free(cnt);
-    return INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Allgather failed in partition shell matching");
+    return INS_ERR(pt->err, INS_ERR_MPI, "MPI_Allgather failed in partition shell matching");
   }
-  int *disp = cnt + ctx->size;
+  int *disp = cnt + pt->size;
   int64_t all = 0;
-  for (int r = 0; r < ctx->size; r++) {
+  for (int r = 0; r < pt->size; r++) {
     if ((all + cnt[r]) * (int64_t)sizeof(face_rec) > INT32_MAX) {
       ins_free(cnt);
-      return INS_CTX_ERR(ctx, INS_ERR_MESH, "too many unmatched shells for partition matching");
+      return INS_ERR(pt->err, INS_ERR_MESH, "too many unmatched shells for partition matching");
     }
     disp[r] = (int)(all * (int64_t)sizeof(face_rec));
     all += cnt[r];
@@ -228,12 +228,12 @@ static ins_status orphan_lookup(ins_context ctx, ins_status st, const face_rec *
   face_rec *g = ins_malloc((size_t)tot * sizeof *g);
   int64_t *gids = ins_malloc((size_t)tot * 4 * sizeof *gids);
   uint8_t *mark = ins_calloc((size_t)(m->n_nodes > 0 ? m->n_nodes : 1), 1);
-  if (!g || !gids || !mark) st = nomem_cov(ctx);
-  st = ins_agree(ctx, st, "partition shell matching");
+  if (!g || !gids || !mark) st = nomem_cov(pt);
+  st = ins_comm_agree(pt->comm, pt->rank, pt->err, st, "partition shell matching");
   if (st == INS_OK &&
       ins_mpi_allgatherv(orph, (int)(no * (int64_t)sizeof *orph), MPI_BYTE, g, cnt, disp, MPI_BYTE,
-                     ctx->comm) != MPI_SUCCESS)
-    st = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Allgatherv failed in partition shell matching");
+                     pt->comm) != MPI_SUCCESS)
+    st = INS_ERR(pt->err, INS_ERR_MPI, "MPI_Allgatherv failed in partition shell matching");
   if (st == INS_OK) {
     qsort(g, (size_t)tot, sizeof *g, cmp_face);
     int64_t ng = 0;
@@ -258,12 +258,12 @@ static ins_status orphan_lookup(ins_context ctx, ins_status st, const face_rec *
           face_rec k;
           face_key(m, slot, k.key);
           for (int64_t i = key_lower(g, tot, k.key); i < tot && cmp_key_only(&g[i], &k) == 0; i++) {
-            if (g[i].rank == ctx->rank) continue;
-            st = ins_reserve(&ctx->err, (void **)out, cap, *nout + 2, sizeof **out);
+            if (g[i].rank == pt->rank) continue;
+            st = ins_reserve(pt->err, (void **)out, cap, *nout + 2, sizeof **out);
             if (st != INS_OK) break;
             const int64_t sh = -g[i].slot - 1;
-            (*out)[(*nout)++] = (cov_rec){0, slot, g[i].rank, sh, ctx->rank};
-            (*out)[(*nout)++] = (cov_rec){1, sh, ctx->rank, sh, g[i].rank};
+            (*out)[(*nout)++] = (cov_rec){0, slot, g[i].rank, sh, pt->rank};
+            (*out)[(*nout)++] = (cov_rec){1, sh, pt->rank, sh, g[i].rank};
           }
         }
     }
@@ -278,19 +278,19 @@ static ins_status orphan_lookup(ins_context ctx, ins_status st, const face_rec *
 /* Owner side of the shell matching (hrec: the unpaired faces it received,
  * sorted; srec: the shells, sorted), then the cover tables on every rank.
  * Collective; st is agreed at every stage. */
-static ins_status match_covers(ins_context ctx, const face_rec *hrec, int64_t nh,
+static ins_status match_covers(const ins_part *pt, const face_rec *hrec, int64_t nh,
                                const face_rec *srec, int64_t ns) {
-  ins_seva *s = &ctx->seva;
-  const int p = ctx->size;
+  ins_seva *s = pt->seva;
+  const int p = pt->size;
   ins_status st = INS_OK;
   cov_rec *out = NULL, *recv = NULL, *sendb = NULL;
   face_rec *orph = NULL;
   int64_t nout = 0, cap = 0, no = 0, nrecv = 0;
   int *scount = ins_calloc((size_t)p * 2, sizeof(int));
-  if (!scount) st = nomem_cov(ctx);
+  if (!scount) st = nomem_cov(pt);
   if (st == INS_OK && ns) {
     orph = ins_malloc((size_t)ns * sizeof *orph);
-    if (!orph) st = nomem_cov(ctx);
+    if (!orph) st = nomem_cov(pt);
   }
   for (int64_t i = 0; i < ns && st == INS_OK; i++) {
     const face_rec *sr = &srec[i];
@@ -301,18 +301,18 @@ static ins_status match_covers(ins_context ctx, const face_rec *hrec, int64_t nh
     }
     for (; k < nh && cmp_key_only(&hrec[k], sr) == 0 && st == INS_OK; k++) {
       if (hrec[k].rank == sr->rank) continue; /* covered there already */
-      st = ins_reserve(&ctx->err, (void **)&out, &cap, nout + 2, sizeof *out);
+      st = ins_reserve(pt->err, (void **)&out, &cap, nout + 2, sizeof *out);
       if (st != INS_OK) break;
       out[nout++] = (cov_rec){0, hrec[k].slot, sr->rank, sh, hrec[k].rank};
       out[nout++] = (cov_rec){1, sh, hrec[k].rank, sh, sr->rank};
     }
   }
-  st = orphan_lookup(ctx, st, orph, no, &out, &nout, &cap);
+  st = orphan_lookup(pt, st, orph, no, &out, &nout, &cap);
   /* Kind-0 records of the orphan look-up are for this rank itself: they go
    * through the exchange like the others (dest = own rank). */
   if (st == INS_OK && nout) {
     sendb = ins_malloc((size_t)nout * sizeof *sendb);
-    if (!sendb) st = nomem_cov(ctx);
+    if (!sendb) st = nomem_cov(pt);
   }
   if (st == INS_OK) {
     int *fill = scount + p;
@@ -328,9 +328,9 @@ static ins_status match_covers(ins_context ctx, const face_rec *hrec, int64_t nh
   if (!scount) { /* meets the others in alltoallv_bytes' first agreement */
     ins_free(out);
     ins_free(orph);
-    return ins_agree(ctx, st, "partition shell matching");
+    return ins_comm_agree(pt->comm, pt->rank, pt->err, st, "partition shell matching");
   }
-  st = alltoallv_bytes(ctx, st, sendb, scount, (void **)&recv, &nrecv, sizeof *recv);
+  st = alltoallv_bytes(pt, st, sendb, scount, (void **)&recv, &nrecv, sizeof *recv);
   ins_free(sendb);
   ins_free(out);
   ins_free(orph);
@@ -362,7 +362,7 @@ static ins_status match_covers(ins_context ctx, const face_rec *hrec, int64_t nh
     s->rsend_peer_count = ins_malloc(sp1 * sizeof(int));
     if (!slot || !code || !s->rcov_peer_rank || !s->rcov_peer_first || !s->rcov_peer_count ||
         !s->rsend_shell || !s->rsend_peer_rank || !s->rsend_peer_first || !s->rsend_peer_count) {
-      st = nomem_cov(ctx);
+      st = nomem_cov(pt);
     } else {
       int64_t r = -1;
       for (int64_t i = 0; i < n0; i++) {
@@ -393,7 +393,7 @@ static ins_status match_covers(ins_context ctx, const face_rec *hrec, int64_t nh
         s->rsend_peer_count[s->n_rsend_peers - 1]++;
         s->rsend_shell[s->n_rsend++] = (int32_t)recv[i].a;
       }
-      st = ins_seva_add_covers(&ctx->err, s, slot, code, ne);
+      st = ins_seva_add_covers(pt->err, s, slot, code, ne);
     }
     ins_free(slot);
     ins_free(code);
@@ -404,10 +404,10 @@ static ins_status match_covers(ins_context ctx, const face_rec *hrec, int64_t nh
 
 /* Every rank reaches both all-to-all exchanges whatever happened locally: a
  * local failure is carried in `st` and sends nothing. */
-static ins_status match_faces(ins_context ctx) {
-  ins_seva *s = &ctx->seva;
-  const ins_mesh *m = &ctx->mesh;
-  int p = ctx->size;
+static ins_status match_faces(const ins_part *pt) {
+  ins_seva *s = pt->seva;
+  const ins_mesh *m = pt->mesh;
+  int p = pt->size;
   if (p == 1) return INS_OK;
   ins_status st = INS_OK;
   int64_t nb = 0, nsh = 0;
@@ -430,8 +430,8 @@ static ins_status match_faces(ins_context ctx) {
   face_rec *tmp = ins_malloc((size_t)(nb > 0 ? nb : 1) * sizeof *tmp);
   face_rec *srec = NULL;
   if (!send || !scount || !fill || !tmp || !inner)
-    st = INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory in partition face matching");
-  st = ins_agree(ctx, st, "partition face matching");
+    st = INS_ERR(pt->err, INS_ERR_NOMEM, "out of memory in partition face matching");
+  st = ins_comm_agree(pt->comm, pt->rank, pt->err, st, "partition face matching");
   if (st != INS_OK) {
     ins_free(tmp);
     goto out;
@@ -469,12 +469,12 @@ static ins_status match_faces(ins_context ctx) {
     for (int64_t i = 0; i < nb; i++) {
       int r = (int)tmp[i].rank;
       send[fill[r]] = tmp[i];
-      send[fill[r]].rank = ctx->rank;
+      send[fill[r]].rank = pt->rank;
       fill[r]++;
     }
   }
   ins_free(tmp);
-  st = alltoallv_bytes(ctx, st, send, scount, (void **)&recv, &nrecv, sizeof(face_rec));
+  st = alltoallv_bytes(pt, st, send, scount, (void **)&recv, &nrecv, sizeof(face_rec));
   if (st != INS_OK) goto out;
   /* Owner: pair equal keys coming from different ranks. */
   int64_t npairs = 0;
@@ -484,7 +484,7 @@ static ins_status match_faces(ins_context ctx) {
     qsort(recv, (size_t)nrecv, sizeof *recv, cmp_face);
     psend = ins_malloc((size_t)nrecv * sizeof *psend);
     srec = ins_malloc((size_t)nrecv * sizeof *srec);
-    if (!psend || !srec) st = INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory in partition face matching");
+    if (!psend || !srec) st = INS_ERR(pt->err, INS_ERR_NOMEM, "out of memory in partition face matching");
   }
   if (st == INS_OK) { /* shells apart; the faces stay in order */
     int64_t nh = 0;
@@ -500,7 +500,7 @@ static ins_status match_faces(ins_context ctx) {
     for (int64_t i = 0; i + 1 < nrecv; i++) {
       face_rec *a = &recv[i], *b = &recv[i + 1];
       if (memcmp(a->key, b->key, sizeof a->key) != 0 || a->rank == b->rank) continue;
-      int64_t pid = ((int64_t)ctx->rank << 40) | npairs;
+      int64_t pid = ((int64_t)pt->rank << 40) | npairs;
       psend[2 * npairs] = (pair_rec){a->slot, b->rank, pid};
       psend[2 * npairs + 1] = (pair_rec){b->slot, a->rank, pid};
       /* destinations: a->rank gets the first, b->rank the second */
@@ -512,7 +512,7 @@ static ins_status match_faces(ins_context ctx) {
   pair_rec *pbuck = NULL;
   if (st == INS_OK && npairs) {
     pbuck = ins_malloc((size_t)(2 * npairs) * sizeof *pbuck);
-    if (!pbuck) st = INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory in partition face matching");
+    if (!pbuck) st = INS_ERR(pt->err, INS_ERR_NOMEM, "out of memory in partition face matching");
   }
   if (st == INS_OK && npairs) {
     for (int64_t k = 0; k < npairs; k++) {
@@ -533,7 +533,7 @@ static ins_status match_faces(ins_context ctx) {
     memset(scount, 0, (size_t)p * sizeof(int));
     npairs = 0;
   }
-  st = alltoallv_bytes(ctx, st, pbuck, scount, (void **)&precv, &nprecv, sizeof(pair_rec));
+  st = alltoallv_bytes(pt, st, pbuck, scount, (void **)&precv, &nprecv, sizeof(pair_rec));
   ins_free(pbuck);
   if (st == INS_OK) {
     qsort(precv, (size_t)nprecv, sizeof *precv, cmp_pair);
@@ -551,7 +551,7 @@ static ins_status match_faces(ins_context ctx) {
     s->peer_count = ins_malloc(np1 * sizeof(int));
     if (!s->remote_slot || !s->remote_rank || !s->remote_sorted || !s->peer_rank ||
         !s->peer_first || !s->peer_count) {
-      st = INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory in partition face matching");
+      st = INS_ERR(pt->err, INS_ERR_NOMEM, "out of memory in partition face matching");
     } else {
       s->n_peers = 0;
       for (int64_t k = 0; k < nprecv; k++) {
@@ -571,8 +571,8 @@ static ins_status match_faces(ins_context ctx) {
       qsort(s->remote_sorted, (size_t)nprecv, sizeof(int32_t), cmp_by_slot);
     }
   }
-  st = ins_agree(ctx, st, "partition face matching");
-  if (st == INS_OK) st = match_covers(ctx, recv, nrecv, srec, nsrec);
+  st = ins_comm_agree(pt->comm, pt->rank, pt->err, st, "partition face matching");
+  if (st == INS_OK) st = match_covers(pt, recv, nrecv, srec, nsrec);
 out:
   ins_free(inner);
   ins_free(srec);
@@ -625,14 +625,14 @@ int64_t ins_shared_index(const ins_seva *s, int64_t node) {
   return lo < s->n_shared && s->shared_node[lo] == node ? lo : -1;
 }
 
-static ins_status nomem_nodes(ins_context ctx) {
-  return INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory matching partition nodes");
+static ins_status nomem_nodes(const ins_part *pt) {
+  return INS_ERR(pt->err, INS_ERR_NOMEM, "out of memory matching partition nodes");
 }
 
-static ins_status match_nodes(ins_context ctx, ins_status st) {
-  ins_seva *s = &ctx->seva;
-  const ins_mesh *m = &ctx->mesh;
-  const int p = ctx->size;
+static ins_status match_nodes(const ins_part *pt, ins_status st) {
+  ins_seva *s = pt->seva;
+  const ins_mesh *m = pt->mesh;
+  const int p = pt->size;
   uint8_t *mark = NULL;
   node_rec *send = NULL, *recv = NULL;
   nshare_rec *ps = NULL, *pr = NULL;
@@ -640,7 +640,7 @@ static ins_status match_nodes(ins_context ctx, ins_status st) {
   int *scount = ins_calloc((size_t)p, sizeof(int)), *fill = ins_calloc((size_t)p, sizeof(int));
   if (st == INS_OK) {
     mark = ins_calloc((size_t)(m->n_nodes > 0 ? m->n_nodes : 1), 1);
-    if (!mark || !scount || !fill) st = nomem_nodes(ctx);
+    if (!mark || !scount || !fill) st = nomem_nodes(pt);
   }
   if (st == INS_OK) {
     for (int bi = 0; bi < m->n_blocks; bi++) {
@@ -668,7 +668,7 @@ static ins_status match_nodes(ins_context ctx, ins_status st) {
     }
     for (int64_t i = 0; i < m->n_nodes; i++) nc += mark[i];
     send = ins_malloc((size_t)(nc > 0 ? nc : 1) * sizeof *send);
-    if (!send) st = nomem_nodes(ctx);
+    if (!send) st = nomem_nodes(pt);
   }
   if (st == INS_OK) {
     for (int64_t i = 0; i < m->n_nodes; i++)
@@ -680,20 +680,20 @@ static ins_status match_nodes(ins_context ctx, ins_status st) {
     for (int64_t i = 0; i < m->n_nodes; i++)
       if (mark[i]) {
         const int64_t g = ins_node_gid(m, i);
-        send[fill[mix((uint64_t)g + 0x51ed27ull) % (uint64_t)p]++] = (node_rec){g, ctx->rank, i};
+        send[fill[mix((uint64_t)g + 0x51ed27ull) % (uint64_t)p]++] = (node_rec){g, pt->rank, i};
       }
   } else if (scount) {
     memset(scount, 0, (size_t)p * sizeof(int));
   }
   ins_free(mark);
   if (!scount || !fill) { /* meets the others in the first agreement of alltoallv_bytes */
-    if (st == INS_OK) st = nomem_nodes(ctx);
+    if (st == INS_OK) st = nomem_nodes(pt);
     ins_free(scount);
     ins_free(fill);
     ins_free(send);
-    return ins_agree(ctx, st, "partition node matching");
+    return ins_comm_agree(pt->comm, pt->rank, pt->err, st, "partition node matching");
   }
-  st = alltoallv_bytes(ctx, st, send, scount, (void **)&recv, &nrecv, sizeof *recv);
+  st = alltoallv_bytes(pt, st, send, scount, (void **)&recv, &nrecv, sizeof *recv);
   ins_free(send);
   send = NULL;
   if (st != INS_OK) { /* agreed: every rank stops here (a rank without scount is already out) */
@@ -714,12 +714,12 @@ static ins_status match_nodes(ins_context ctx, ins_status st) {
       i = j;
     }
     ps = ins_malloc((size_t)(nout > 0 ? nout : 1) * sizeof *ps);
-    if (!ps) st = nomem_nodes(ctx);
+    if (!ps) st = nomem_nodes(pt);
   }
   nshare_rec *pb = NULL;
   if (st == INS_OK && nout) {
     pb = ins_malloc((size_t)nout * sizeof *pb);
-    if (!pb) st = nomem_nodes(ctx);
+    if (!pb) st = nomem_nodes(pt);
   }
   if (st == INS_OK && nout) {
     int64_t k = 0;
@@ -756,7 +756,7 @@ static ins_status match_nodes(ins_context ctx, ins_status st) {
     }
   }
   if (st != INS_OK) memset(scount, 0, (size_t)p * sizeof(int));
-  st = alltoallv_bytes(ctx, st, pb, scount, (void **)&pr, &npr, sizeof *pr);
+  st = alltoallv_bytes(pt, st, pb, scount, (void **)&pr, &npr, sizeof *pr);
   ins_free(pb);
   if (st == INS_OK) {
     qsort(pr, (size_t)npr, sizeof *pr, cmp_nshare);
@@ -770,7 +770,7 @@ static ins_status match_nodes(ins_context ctx, ins_status st) {
     s->shpeer_count = ins_malloc(np1 * sizeof(int));
     if (!s->shared_node || !s->shent_idx || !s->shpeer_rank || !s->shpeer_first ||
         !s->shpeer_count) {
-      st = nomem_nodes(ctx);
+      st = nomem_nodes(pt);
     } else {
       for (int64_t k = 0; k < npr; k++) s->shared_node[k] = (int32_t)pr[k].local;
       qsort(s->shared_node, (size_t)npr, sizeof(int32_t), cmp_i32);
@@ -800,15 +800,15 @@ static ins_status match_nodes(ins_context ctx, ins_status st) {
   return st;
 }
 
-ins_status ins_seva_match_remote(ins_context ctx) {
-  if (ctx->size == 1) return INS_OK;
-  return match_nodes(ctx, match_faces(ctx));
+ins_status ins_seva_match_remote(const ins_part *pt) {
+  if (pt->size == 1) return INS_OK;
+  return match_nodes(pt, match_faces(pt));
 }
 
-ins_status ins_shared_exchange(ins_context ctx, ins_status local, const double *send, int k,
+ins_status ins_shared_exchange(const ins_part *pt, ins_status local, const double *send, int k,
                                const uint8_t *sel, double *recv) {
-  const ins_seva *s = &ctx->seva;
-  if (ctx->size == 1) return local;
+  const ins_seva *s = pt->seva;
+  if (pt->size == 1) return local;
   const int np = s->n_shpeers;
   /* entries exchanged per peer, packed */
   int64_t n = 0;
@@ -831,16 +831,16 @@ ins_status ins_shared_exchange(ins_context ctx, ins_status local, const double *
       rb = ins_malloc((size_t)(n > 0 ? n : 1) * (size_t)k * sizeof *rb);
     }
     if (!cnt || !req || !sb || !rb)
-      local = INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory exchanging values at partition nodes");
+      local = INS_ERR(pt->err, INS_ERR_NOMEM, "out of memory exchanging values at partition nodes");
   }
   /* Every rank learns whether all can go on before any message is posted. */
   int mine = local == INS_OK, all = 0;
-  if (ins_mpi_allreduce(&mine, &all, 1, MPI_INT, MPI_MIN, ctx->comm) != MPI_SUCCESS) all = -1;
+  if (ins_mpi_allreduce(&mine, &all, 1, MPI_INT, MPI_MIN, pt->comm) != MPI_SUCCESS) all = -1;
   ins_status st = INS_OK;
   if (all != 1) {
     if (!mine) st = local;
-    else if (all < 0) st = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Allreduce failed at partition nodes");
-    else st = INS_CTX_ERR(ctx, INS_ERR_REMOTE, "another rank could not exchange partition node values");
+    else if (all < 0) st = INS_ERR(pt->err, INS_ERR_MPI, "MPI_Allreduce failed at partition nodes");
+    else st = INS_ERR(pt->err, INS_ERR_REMOTE, "another rank could not exchange partition node values");
   } else if (np) {
     for (int i = 0, q = 0; i < np; i++)
       for (int e = s->shpeer_first[i]; e < s->shpeer_first[i] + s->shpeer_count[i]; e++) {
@@ -851,14 +851,14 @@ ins_status ins_shared_exchange(ins_context ctx, ins_status local, const double *
       }
     int ok = 1;
     for (int i = 0; i < np; i++) {
-      ok &= MPI_Irecv(rb + (int64_t)first[i] * k, cnt[i] * k, MPI_DOUBLE, s->shpeer_rank[i], 7102,
-                      ctx->comm, &req[2 * i]) == MPI_SUCCESS;
-      ok &= MPI_Isend(sb + (int64_t)first[i] * k, cnt[i] * k, MPI_DOUBLE, s->shpeer_rank[i], 7102,
-                      ctx->comm, &req[2 * i + 1]) == MPI_SUCCESS;
+      ok &= ins_mpi_irecv(rb + (int64_t)first[i] * k, cnt[i] * k, MPI_DOUBLE, s->shpeer_rank[i], 7102,
+                      pt->comm, &req[2 * i]) == MPI_SUCCESS;
+      ok &= ins_mpi_isend(sb + (int64_t)first[i] * k, cnt[i] * k, MPI_DOUBLE, s->shpeer_rank[i], 7102,
+                      pt->comm, &req[2 * i + 1]) == MPI_SUCCESS;
     }
     ok &= ins_mpi_waitall(2 * np, req, MPI_STATUSES_IGNORE) == MPI_SUCCESS;
     if (!ok) {
-      st = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI exchange of partition node values failed");
+      st = INS_ERR(pt->err, INS_ERR_MPI, "MPI exchange of partition node values failed");
     } else if (recv) {
       for (int i = 0, q = 0; i < np; i++)
         for (int e = s->shpeer_first[i]; e < s->shpeer_first[i] + s->shpeer_count[i]; e++) {
@@ -875,16 +875,16 @@ ins_status ins_shared_exchange(ins_context ctx, ins_status local, const double *
   return st;
 }
 
-ins_status ins_shared_sum(ins_context ctx, ins_status local, double *vals, int k) {
-  const ins_seva *s = &ctx->seva;
-  if (ctx->size == 1) return local;
+ins_status ins_shared_sum(const ins_part *pt, ins_status local, double *vals, int k) {
+  const ins_seva *s = pt->seva;
+  if (pt->size == 1) return local;
   double *recv = NULL;
   if (local == INS_OK) {
     recv = ins_malloc((size_t)(s->n_shent > 0 ? s->n_shent : 1) * (size_t)k * sizeof *recv);
     if (!recv)
-      local = INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory summing values at partition nodes");
+      local = INS_ERR(pt->err, INS_ERR_NOMEM, "out of memory summing values at partition nodes");
   }
-  ins_status st = ins_shared_exchange(ctx, local, vals, k, NULL, recv);
+  ins_status st = ins_shared_exchange(pt, local, vals, k, NULL, recv);
   if (st == INS_OK)
     for (int64_t e = 0; e < s->n_shent; e++)
       for (int c = 0; c < k; c++) vals[(int64_t)s->shent_idx[e] * k + c] += recv[e * k + c];
@@ -892,10 +892,10 @@ ins_status ins_shared_sum(ins_context ctx, ins_status local, double *vals, int k
   return st;
 }
 
-ins_status ins_seva_exchange_remote(ins_context ctx, const uint8_t *act, const uint8_t *shell_act,
+ins_status ins_seva_exchange_remote(const ins_part *pt, const uint8_t *act, const uint8_t *shell_act,
                                    uint8_t *remote_act) {
-  const ins_seva *s = &ctx->seva;
-  if (ctx->size == 1) return INS_OK;
+  const ins_seva *s = pt->seva;
+  if (pt->size == 1) return INS_OK;
   const int64_t n = s->n_remote, ns = s->n_rsend;
   const int nq = 2 * s->n_peers + s->n_rcov_peers + s->n_rsend_peers;
   uint8_t *sbuf = nq ? ins_malloc((size_t)(n + ns > 0 ? n + ns : 1)) : NULL;
@@ -903,13 +903,13 @@ ins_status ins_seva_exchange_remote(ins_context ctx, const uint8_t *act, const u
   /* Every rank learns whether all could allocate before any message is
    * posted: a rank that returned early would leave its peers waiting. */
   int mine = !nq || (sbuf && req), all = 0;
-  if (ins_mpi_allreduce(&mine, &all, 1, MPI_INT, MPI_MIN, ctx->comm) != MPI_SUCCESS) all = -1;
+  if (ins_mpi_allreduce(&mine, &all, 1, MPI_INT, MPI_MIN, pt->comm) != MPI_SUCCESS) all = -1;
   if (all != 1 || nq == 0) {
     ins_free(sbuf);
     ins_free(req);
-    if (!mine) return INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory exchanging partition activity");
-    if (all < 0) return INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Allreduce failed exchanging partition activity");
-    if (all == 0) return INS_CTX_ERR(ctx, INS_ERR_REMOTE, "another rank could not exchange partition activity");
+    if (!mine) return INS_ERR(pt->err, INS_ERR_NOMEM, "out of memory exchanging partition activity");
+    if (all < 0) return INS_ERR(pt->err, INS_ERR_MPI, "MPI_Allreduce failed exchanging partition activity");
+    if (all == 0) return INS_ERR(pt->err, INS_ERR_REMOTE, "another rank could not exchange partition activity");
     return INS_OK;
   }
   for (int64_t k = 0; k < n; k++) sbuf[k] = act[s->remote_slot[k] / 6];
@@ -917,21 +917,21 @@ ins_status ins_seva_exchange_remote(ins_context ctx, const uint8_t *act, const u
   int ok = 1, q = 0;
   for (int i = 0; i < s->n_peers; i++) {
     int f = s->peer_first[i], c = s->peer_count[i];
-    ok &= MPI_Irecv(remote_act + f, c, MPI_BYTE, s->peer_rank[i], 7101, ctx->comm, &req[q++]) ==
+    ok &= ins_mpi_irecv(remote_act + f, c, MPI_BYTE, s->peer_rank[i], 7101, pt->comm, &req[q++]) ==
           MPI_SUCCESS;
-    ok &= MPI_Isend(sbuf + f, c, MPI_BYTE, s->peer_rank[i], 7101, ctx->comm, &req[q++]) ==
+    ok &= ins_mpi_isend(sbuf + f, c, MPI_BYTE, s->peer_rank[i], 7101, pt->comm, &req[q++]) ==
           MPI_SUCCESS;
   }
   /* shells lying on other ranks' faces: their activity one way */
   for (int i = 0; i < s->n_rcov_peers; i++)
-    ok &= MPI_Irecv(remote_act + n + s->rcov_peer_first[i], s->rcov_peer_count[i], MPI_BYTE,
-                    s->rcov_peer_rank[i], 7103, ctx->comm, &req[q++]) == MPI_SUCCESS;
+    ok &= ins_mpi_irecv(remote_act + n + s->rcov_peer_first[i], s->rcov_peer_count[i], MPI_BYTE,
+                    s->rcov_peer_rank[i], 7103, pt->comm, &req[q++]) == MPI_SUCCESS;
   for (int i = 0; i < s->n_rsend_peers; i++)
-    ok &= MPI_Isend(sbuf + n + s->rsend_peer_first[i], s->rsend_peer_count[i], MPI_BYTE,
-                    s->rsend_peer_rank[i], 7103, ctx->comm, &req[q++]) == MPI_SUCCESS;
+    ok &= ins_mpi_isend(sbuf + n + s->rsend_peer_first[i], s->rsend_peer_count[i], MPI_BYTE,
+                    s->rsend_peer_rank[i], 7103, pt->comm, &req[q++]) == MPI_SUCCESS;
   ok &= ins_mpi_waitall(q, req, MPI_STATUSES_IGNORE) == MPI_SUCCESS;
   ins_free(sbuf);
   ins_free(req);
-  if (!ok) return INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI point-to-point exchange of partition activity failed");
+  if (!ok) return INS_ERR(pt->err, INS_ERR_MPI, "MPI point-to-point exchange of partition activity failed");
   return INS_OK;
 }

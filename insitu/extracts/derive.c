@@ -33,9 +33,9 @@
  * NaN.
  */
 #include "alloc.h"
-#include "derive.h"
 #include "context.h"
-#include "partition_match.h"
+#include "derive.h"
+#include "fields.h"
 #include <math.h>
 
 typedef enum {
@@ -209,7 +209,7 @@ ins_status ins_shared_node_gradient_sum(ins_context ctx, ins_status local, doubl
       memcpy(v + 10 * i, L + 9 * (int64_t)s->shared_node[i], 9 * sizeof *v);
       v[10 * i + 9] = w[s->shared_node[i]];
     }
-  ins_status st = ins_shared_sum(ctx, local, v, 10);
+  ins_status st = ins_shared_sum(INS_PART(ctx), local, v, 10);
   if (st == INS_OK)
     for (int64_t i = 0; i < ns; i++) {
       memcpy(L + 9 * (int64_t)s->shared_node[i], v + 10 * i, 9 * sizeof *v);

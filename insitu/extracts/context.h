@@ -5,6 +5,7 @@
 #include "comm.h"
 #include "log.h"
 #include "extract.h"
+#include "partition_match.h"
 
 /* ---------------------------------------------------------------- context */
 struct ins_context_s {
@@ -71,5 +72,9 @@ struct ins_context_s {
 #define ins_warn(ctx, ...) ins_log_warn((ctx)->verbose, (ctx)->rank, __VA_ARGS__)
 #define ins_agree(ctx, local, phase) \
   ins_comm_agree((ctx)->comm, (ctx)->rank, &(ctx)->err, (local), (phase))
+
+/* The partition view of a context (seva/partition_match.h). */
+#define INS_PART(ctx)                                                                              \
+  (&(ins_part){(ctx)->comm, (ctx)->rank, (ctx)->size, &(ctx)->err, &(ctx)->seva, &(ctx)->mesh})
 
 #endif
