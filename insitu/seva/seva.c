@@ -545,7 +545,7 @@ static inline void load8(const ins_block *b, int64_t el, int32_t nd[8]) {
  * the error names; called from the counting pass's threads. */
 static void note_bad(fplan *p, int bi, int64_t el) {
 #ifdef _OPENMP
-#pragma omp critical(seva_bad)
+#pragma omp critical /* unnamed: a named one would be an exported symbol */
 #endif
   if (p->first_bad_blk < 0 || bi < p->first_bad_blk ||
       (bi == p->first_bad_blk && el < p->first_bad_el)) {
