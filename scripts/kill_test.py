@@ -17,6 +17,7 @@ Prints "corrupt/total" and exits 1 if anything was corrupt.
 """
 import argparse
 import os
+import glob
 import random
 import re
 import shutil
@@ -165,11 +166,27 @@ def main():
         cmd = ["mpirun", "--oversubscribe", "-np", str(a.np)] + cmd
     corrupt = total = temps = series = 0
     t_start = time.time()
+    # How long the solver takes to write its first series on this machine now
+    # (start-up and the first steps vary with the load): the kills fall after
+    # that, while it writes, not before it has written anything.
+    first = os.path.join(work, "first")
+    p = subprocess.Popen(cmd + ["--out", first], cwd=work, env=env, stdout=subprocess.DEVNULL,
+                         stderr=subprocess.DEVNULL, start_new_session=True)
+    t0 = time.time()
+    while time.time() - t0 < 120 and not glob.glob(os.path.join(first, "*.pvd")):
+        time.sleep(0.05)
+    t_first = time.time() - t0
+    try:
+        os.killpg(p.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+    p.wait()
+    shutil.rmtree(first, ignore_errors=True)
     for k in range(a.kills):
         out = os.path.join(work, "out")  # the same directory every time: a restart overwrites it
         if k % 10 == 0:
             shutil.rmtree(out, ignore_errors=True)
-        delay = rng.uniform(0.3, 1.5 if a.quick else 4.0)
+        delay = t_first + rng.uniform(0.0, 1.2 if a.quick else 3.7)
         p = subprocess.Popen(cmd + ["--out", out], cwd=work, env=env, stdout=subprocess.DEVNULL,
                              stderr=subprocess.DEVNULL, start_new_session=True)
         time.sleep(delay)
