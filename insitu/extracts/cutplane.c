@@ -58,7 +58,7 @@ static bool cut_cache_valid(ins_context ctx, const iso_priv *p, const ins_field 
   return !act || memcmp(act, p->cut_act, (size_t)ctx->mesh.n_hex) == 0;
 }
 
-static ins_status cutplane_run_body(ins_context ctx, ins_extract *ex) {
+static ins_status cutplane_run(ins_context ctx, ins_extract *ex) {
   iso_priv *p = ex->priv;
   ins_err *e = &ctx->err;
   const ins_mesh *m = &ctx->mesh;
@@ -112,15 +112,8 @@ static ins_status cutplane_run_body(ins_context ctx, ins_extract *ex) {
   return INS_OK;
 }
 
-/* A failed run leaves no half-filled geometry behind. */
-static ins_status cutplane_run(ins_context ctx, ins_extract *ex) {
-  ins_status st = cutplane_run_body(ctx, ex);
-  if (st != INS_OK) {
-    ins_pd_reset(&ex->pd);
-    ((iso_priv *)ex->priv)->cut_cached = false;
-  }
-  return st;
-}
+/* A failed run leaves no cut cached that it did not finish. */
+static void cutplane_on_failure(ins_extract *ex) { ((iso_priv *)ex->priv)->cut_cached = false; }
 
 int64_t ins_cutplane_reused(const ins_extract *ex) {
   return ex->ops == &ins_extract_cutplane_ops && ex->priv ? ((const iso_priv *)ex->priv)->cut_reused
@@ -132,6 +125,7 @@ const ins_extract_ops ins_extract_cutplane_ops = {
     .parse = cutplane_parse,
     .prepare = cutplane_prepare,
     .run = cutplane_run,
+    .on_failure = cutplane_on_failure,
     .destroy = ins_ls_destroy,
     .collective = false,
     .writes_vtk = true,

@@ -66,7 +66,7 @@ static ins_status edges_parse(ins_context ctx, ins_extract *ex, ins_cfg_node *no
  * drawn once.  The seam is found by the coordinates of the seam faces' nodes
  * (computed as the source computed its points) for node-based sources, and by
  * the mesh edges under an isosurface's or cut plane's points (iso_seam). */
-static ins_status edges_run_extract_body(ins_context ctx, ins_extract *ex) {
+static ins_status edges_run_extract(ins_context ctx, ins_extract *ex) {
   edges_priv *p = ex->priv;
   const ins_extract *geo = p->src ? p->src : ex;
   /* The mesh's edges change only with the activity (the SEVA state) or the
@@ -115,13 +115,6 @@ static ins_status edges_run_extract_body(ins_context ctx, ins_extract *ex) {
     }
   }
   return INS_OK;
-}
-
-/* A failed run leaves no half-filled geometry behind. */
-static ins_status edges_run_extract(ins_context ctx, ins_extract *ex) {
-  ins_status st = edges_run_extract_body(ctx, ex);
-  if (st != INS_OK) ins_pd_reset(&ex->pd);
-  return st;
 }
 
 const ins_extract_ops ins_extract_edges_ops = {

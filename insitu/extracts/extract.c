@@ -138,9 +138,21 @@ ins_status ins_extract_need_field(ins_context ctx, const char *name) {
   return INS_OK;
 }
 
+/* The run itself, on this rank: a failed run leaves no half-filled geometry
+ * behind (ex->pd is reset, and the type's on_failure hook drops what else
+ * the run had begun to keep). */
+static ins_status run_local(ins_context ctx, ins_extract *ex) {
+  ins_status st = ex->ops->run(ctx, ex);
+  if (st != INS_OK) {
+    ins_pd_reset(&ex->pd);
+    if (ex->ops->on_failure) ex->ops->on_failure(ex);
+  }
+  return st;
+}
+
 ins_status ins_extract_run(ins_context ctx, ins_extract *ex) {
-  ins_status st = ex->ops->collective ? ex->ops->run(ctx, ex)
-                                      : ins_agree(ctx, ex->ops->run(ctx, ex), ex->name);
+  ins_status st = ex->ops->collective ? run_local(ctx, ex)
+                                      : ins_agree(ctx, run_local(ctx, ex), ex->name);
   if (ex->ops->collective) st = ins_agree(ctx, st, ex->name);
   return st;
 }

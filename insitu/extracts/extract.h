@@ -18,12 +18,16 @@ typedef struct ins_extract ins_extract;
  *   only: no MPI calls (the context agrees on the status across ranks after),
  *   unless `collective` is set: then run may communicate on ctx->comm but must
  *   reach every collective call even after a local error (carry the error on).
+ *   A failed run may leave ex->pd half-filled: ins_extract_run resets it.
+ * on_failure: called after a failed run, to drop other state the run had begun
+ *   to keep (a cache); may be NULL.
  * destroy: free ex->priv. */
 typedef struct ins_extract_ops {
   const char *type;
   ins_status (*parse)(ins_context ctx, ins_extract *ex, ins_cfg_node *node);
   ins_status (*prepare)(ins_context ctx, ins_extract *ex);
   ins_status (*run)(ins_context ctx, ins_extract *ex);
+  void (*on_failure)(ins_extract *ex);
   void (*destroy)(ins_extract *ex);
   bool collective;
   bool writes_vtk;   /* false for extracts that write their own files (probes CSV) */

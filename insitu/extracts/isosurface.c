@@ -120,7 +120,7 @@ static ins_status isosurface_prepare(ins_context ctx, ins_extract *ex) {
 }
 
 
-static ins_status isosurface_run_body(ins_context ctx, ins_extract *ex) {
+static ins_status isosurface_run(ins_context ctx, ins_extract *ex) {
   iso_priv *p = ex->priv;
   ins_err *e = &ctx->err;
   ins_field *f, *disp;
@@ -144,13 +144,6 @@ static ins_status isosurface_run_body(ins_context ctx, ins_extract *ex) {
   INS_TRY(ins_pd_point_array(e, &ex->pd, p->field, 1, INS_FLOAT32, p->iso.nv, (void **)&lv));
   for (int64_t i = 0; i < p->iso.nv; i++) lv[i] = (float)p->lev[p->iso.v[i].tag];
   return INS_OK;
-}
-
-/* A failed run leaves no half-filled geometry behind. */
-static ins_status isosurface_run(ins_context ctx, ins_extract *ex) {
-  ins_status st = isosurface_run_body(ctx, ex);
-  if (st != INS_OK) ins_pd_reset(&ex->pd);
-  return st;
 }
 
 const ins_extract_ops ins_extract_isosurface_ops = {

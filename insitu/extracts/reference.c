@@ -98,7 +98,7 @@ static void ref_select(ins_context ctx, ref_priv *p) {
   }
 }
 
-static ins_status ref_run_body(ins_context ctx, ins_extract *ex) {
+static ins_status ref_run(ins_context ctx, ins_extract *ex) {
   ref_priv *p = ex->priv;
   const ins_seva *s = &ctx->seva;
   const ins_mesh *m = &ctx->mesh;
@@ -137,13 +137,6 @@ static ins_status ref_run_body(ins_context ctx, ins_extract *ex) {
   }
   INS_TRY(ins_surface_build(ctx, ex, &p->st, NULL, &ex->pd, p->angle));
   return ins_pd_keep_lines(&ctx->err, m, p->beam_sel, &ex->pd);
-}
-
-/* A failed run leaves no half-filled geometry behind. */
-static ins_status ref_run(ins_context ctx, ins_extract *ex) {
-  ins_status st = ref_run_body(ctx, ex);
-  if (st != INS_OK) ins_pd_reset(&ex->pd);
-  return st;
 }
 
 const ins_extract_ops ins_extract_reference_ops = {

@@ -172,7 +172,7 @@ static ins_status select_local(ins_context ctx, thr_priv *p) {
 
 /* Collective: every rank reaches the exchange, even after a local error
  * (prepare ran on every rank at commit, or no extract runs). */
-static ins_status thr_run_body(ins_context ctx, ins_extract *ex) {
+static ins_status thr_run(ins_context ctx, ins_extract *ex) {
   thr_priv *p = ex->priv;
   const ins_seva *s = &ctx->seva;
   ins_status st = select_local(ctx, p);
@@ -201,13 +201,6 @@ static ins_status thr_run_body(ins_context ctx, ins_extract *ex) {
   p->have_state = true;
   INS_TRY(ins_surface_build(ctx, ex, &p->st, NULL, &ex->pd, p->feature_angle));
   return ins_pd_keep_lines(&ctx->err, &ctx->mesh, p->beam_new, &ex->pd);
-}
-
-/* A failed run leaves no half-filled geometry behind. */
-static ins_status thr_run(ins_context ctx, ins_extract *ex) {
-  ins_status st = thr_run_body(ctx, ex);
-  if (st != INS_OK) ins_pd_reset(&ex->pd);
-  return st;
 }
 
 const ins_extract_ops ins_extract_threshold_ops = {

@@ -324,6 +324,43 @@ static int face_segments(const hexcut *hc, const int s[8], const int64_t eid[12]
   return ns;
 }
 
+/* Chains the unused segments from[k] -> to[k] (k < ns) into one closed loop,
+ * starting with segment i (marked used, as is every segment it takes), into
+ * loop[] (reversed when flip).  Returns the loop's length, or 0 when the chain
+ * does not close or closes with fewer than 3 vertices. */
+static int close_loop(const int64_t *from, const int64_t *to, int ns, bool used[24], int i,
+                      bool flip, int64_t loop[24]) {
+  int nl = 0;
+  loop[nl++] = from[i];
+  used[i] = true;
+  int64_t cur = to[i];
+  bool closed = false;
+  while (nl < 24) {
+    if (cur == loop[0]) {
+      closed = true;
+      break;
+    }
+    int j = -1;
+    for (int k = 0; k < ns; k++)
+      if (!used[k] && from[k] == cur && to[k] != cur) {
+        j = k;
+        break;
+      }
+    if (j < 0) break;
+    used[j] = true;
+    loop[nl++] = cur;
+    cur = to[j];
+  }
+  if (!closed || nl < 3) return 0;
+  if (flip)
+    for (int k = 0; k < nl / 2; k++) {
+      int64_t t = loop[k];
+      loop[k] = loop[nl - 1 - k];
+      loop[nl - 1 - k] = t;
+    }
+  return nl;
+}
+
 /* Cut one hex at one level.  nd: local node indices; d: value - level at the
  * 8 corners; s: sign bits (1 = d >= 0, from the shared classification). */
 static ins_status cut_hex(pass *ps, const hexcut *hc, const int64_t nd[8], const double d[8],
@@ -409,34 +446,8 @@ static ins_status cut_hex(pass *ps, const hexcut *hc, const int64_t nd[8], const
     if (used[i] || from[i] == to[i]) continue;
     int64_t loop[24];
     int lmask[24];
-    int nl = 0;
-    loop[nl++] = from[i];
-    used[i] = true;
-    int64_t cur = to[i];
-    bool closed = false;
-    while (nl < 24) {
-      if (cur == loop[0]) {
-        closed = true;
-        break;
-      }
-      int j = -1;
-      for (int k = 0; k < ns; k++)
-        if (!used[k] && from[k] == cur && to[k] != cur) {
-          j = k;
-          break;
-        }
-      if (j < 0) break;
-      used[j] = true;
-      loop[nl++] = cur;
-      cur = to[j];
-    }
-    if (!closed || nl < 3) continue;
-    if (flip)
-      for (int k = 0; k < nl / 2; k++) {
-        int64_t t = loop[k];
-        loop[k] = loop[nl - 1 - k];
-        loop[nl - 1 - k] = t;
-      }
+    int nl = close_loop(from, to, ns, used, i, flip, loop);
+    if (nl == 0) continue;
     for (int k = 0; k < nl; k++) {
       lmask[k] = 0;
       for (int j = 0; j < nm; j++)
@@ -486,35 +497,11 @@ static bool topo_make(const hexcut *hc, int cs, int pos, bool flip, topo *tp) {
   int ns = face_segments(hc, s, eid64, pos, from, to); /* the same step as cut_hex's */
   bool used[24] = {false};
   for (int i = 0; i < ns; i++) {
-    if (used[i]) continue;
-    int loop[24], lmask[24], nl = 0;
-    loop[nl++] = (int)from[i];
-    used[i] = true;
-    int cur = (int)to[i];
-    bool closed = false;
-    while (nl < 24) {
-      if (cur == loop[0]) {
-        closed = true;
-        break;
-      }
-      int j = -1;
-      for (int k = 0; k < ns; k++)
-        if (!used[k] && from[k] == cur) {
-          j = k;
-          break;
-        }
-      if (j < 0) break;
-      used[j] = true;
-      loop[nl++] = cur;
-      cur = (int)to[j];
-    }
-    if (!closed || nl < 3) return false; /* cannot happen with distinct nodes */
-    if (flip)
-      for (int k = 0; k < nl / 2; k++) {
-        int t = loop[k];
-        loop[k] = loop[nl - 1 - k];
-        loop[nl - 1 - k] = t;
-      }
+    if (used[i]) continue; /* (no segment of distinct nodes starts where it ends) */
+    int64_t loop[24];
+    int lmask[24];
+    int nl = close_loop(from, to, ns, used, i, flip, loop);
+    if (nl == 0) return false; /* cannot happen with distinct nodes */
     for (int k = 0; k < nl; k++) lmask[k] = hc->edge_faces[loop[k]];
     bool done = false;
     for (int s0 = 0; s0 < nl && !done; s0++) {
