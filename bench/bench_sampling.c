@@ -18,7 +18,7 @@
 #include "fields.h"
 #include "particles.h"
 #include "particle.h"
-#include "queue.h"
+#include "worker.h"
 #include "vtk.h"
 #include <math.h>
 #include <stdlib.h>
@@ -435,14 +435,14 @@ int main(int argc, char **argv) {
         if (r == 0 && !async) t_nf21 = t - (x->t_encode + x->t_io - w0);
         if (r == 0) { /* the first step: not among the steady ones */
           if (async) {
-            ins_writer_drain(ctx->writer);
+            ins_worker_drain(ctx->writer);
             if ((st = ins_vtk_async_poll(ctx, false))) die(ctx, st, "async write");
           }
           continue;
         }
         if (async) {
           t_as2 = fmin(t_as2, t);
-          ins_writer_drain(ctx->writer); /* the next run starts with an idle writer */
+          ins_worker_drain(ctx->writer); /* the next run starts with an idle writer */
           if ((st = ins_vtk_async_poll(ctx, false))) die(ctx, st, "async write");
         } else {
           t_sl2 = fmin(t_sl2, t);

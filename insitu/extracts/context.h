@@ -18,7 +18,7 @@ struct ins_context_s {
   long every;                  /* output.every */
   bool compress;               /* output.compress (zlib) */
   bool async;                  /* output.async: a background thread writes the files */
-  struct ins_writer *writer;   /* writer.h (NULL when synchronous) */
+  struct ins_worker *writer;   /* core/worker.h (NULL when synchronous) */
   uint64_t act_version;        /* bumped whenever this rank's SEVA state changes */
   uint64_t seva_gen;           /* bumped at every SEVA build (a commit, or its retry) */
   /* The sorted pairs of mesh edges of the faces paired with other ranks,

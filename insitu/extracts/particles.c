@@ -27,11 +27,10 @@
 #include "fields.h"
 #include "particles.h"
 #include "particle.h"
+#include "worker.h"
 
 #include <limits.h>
 #include <math.h>
-#include <pthread.h>
-#include <sched.h>
 #include <stdatomic.h>
 #include <stdlib.h>
 #ifdef _OPENMP
@@ -456,15 +455,17 @@ typedef struct sl_job {
   trace *T;
   ins_flowfield f;
   double t_end, dt_max;
+  int64_t n;                  /* lines of the step */
 } sl_job;
 
+/* The helper is a worker (core/worker.h) with one reused job: a step's job
+ * submitted while the helper has not yet taken the previous one is the one
+ * it takes (it reads the latest under the worker's lock). */
 struct helper {
-  pthread_t th;
-  pthread_mutex_t mu;
-  pthread_cond_t cv;
-  uint32_t gen;               /* the last job published (under mu) */
-  bool quit;                  /* under mu */
-  sl_job job;                 /* under mu */
+  ins_job wake;               /* first: the worker's job */
+  ins_worker *w;
+  uint32_t gen;               /* the last job published (under the worker's lock) */
+  sl_job job;                 /* under the worker's lock */
   _Atomic uint64_t ticket;
   _Atomic int64_t done;       /* lines of the current job finished, by either thread */
   ins_err err;                /* the helper's first failure in the current job */
@@ -509,45 +510,37 @@ static void line_cache(trace *T, ins_flowfield *ft, int k) {
   ft->cache->keep_geo = T->hc.keep_geo;
 }
 
-static void *helper_main(void *arg) {
-  struct helper *H = arg;
-  uint32_t seen = 0;
-  pthread_mutex_lock(&H->mu);
-  for (;;) {
-    while (!H->quit && H->gen == seen) pthread_cond_wait(&H->cv, &H->mu);
-    if (H->quit) break;
-    seen = H->gen;
-    sl_job job = H->job;
-    pthread_mutex_unlock(&H->mu);
-    /* Nothing of the job is touched before a line is taken: a job that is
-     * over may already be followed by other uses of its data. */
-    int64_t i = tk_claim(H, seen, false);
-    if (i >= 0) {
-      trace *T = job.T;
-      ins_flowfield ft = job.f;
-      line_cache(T, &ft, 1);
-      step_ctx sc = {T, &ft, &H->err, &H->st};
-      do {
-        run_line(T, &ft, &sc, i, job.t_end, job.dt_max);
-        atomic_fetch_add(&H->done, 1);
-      } while ((i = tk_claim(H, seen, false)) >= 0);
-    }
-    pthread_mutex_lock(&H->mu);
+/* The helper's part of the latest job: lines from the back, until none is left. */
+static ins_status helper_run(ins_job *j) {
+  struct helper *H = (struct helper *)j;
+  ins_worker_lock(H->w);
+  const uint32_t gen = H->gen;
+  sl_job job = H->job;
+  ins_worker_unlock(H->w);
+  /* Nothing of the job is touched before a line is taken: a job that is
+   * over may already be followed by other uses of its data. */
+  int64_t i = tk_claim(H, gen, false);
+  if (i >= 0) {
+    trace *T = job.T;
+    ins_flowfield ft = job.f;
+    line_cache(T, &ft, 1);
+    step_ctx sc = {T, &ft, &H->err, &H->st};
+    do {
+      run_line(T, &ft, &sc, i, job.t_end, job.dt_max);
+      if (atomic_fetch_add(&H->done, 1) + 1 == job.n) { /* the step's last line: wake the caller */
+        ins_worker_lock(H->w);
+        ins_worker_notify(H->w);
+        ins_worker_unlock(H->w);
+      }
+    } while ((i = tk_claim(H, gen, false)) >= 0);
   }
-  pthread_mutex_unlock(&H->mu);
-  return NULL;
+  return INS_OK;
 }
 
 static void helper_stop(trace *T) {
   struct helper *H = T->hp;
   if (!H) return;
-  pthread_mutex_lock(&H->mu);
-  H->quit = true;
-  pthread_cond_signal(&H->cv);
-  pthread_mutex_unlock(&H->mu);
-  pthread_join(H->th, NULL);
-  pthread_cond_destroy(&H->cv);
-  pthread_mutex_destroy(&H->mu);
+  ins_worker_destroy(&H->w);
   ins_free(H);
   T->hp = NULL;
 }
@@ -559,35 +552,29 @@ static bool advance_two(trace *T, const ins_flowfield *f, double t_end, double d
   if (!T->hp) {
     struct helper *H = ins_calloc(1, sizeof *H);
     if (!H) return false;
-    if (pthread_mutex_init(&H->mu, NULL) != 0) {
-      ins_free(H);
-      return false;
-    }
-    if (pthread_cond_init(&H->cv, NULL) != 0) {
-      pthread_mutex_destroy(&H->mu);
-      ins_free(H);
-      return false;
-    }
     atomic_init(&H->ticket, 0);
     atomic_init(&H->done, 0);
-    if (pthread_create(&H->th, NULL, helper_main, H) != 0) {
-      pthread_cond_destroy(&H->cv);
-      pthread_mutex_destroy(&H->mu);
+    H->wake.run = helper_run;
+    /* two jobs at the most: the one running (a late helper's, over) and the
+     * next, so that handing a step over never waits for the helper */
+    static const ins_worker_opts opts = {.what = "streamline helper", .max_jobs = 2};
+    ins_err scratch;
+    if (ins_worker_create(&scratch, &opts, &H->w) != INS_OK) {
       ins_free(H);
       return false;
     }
     T->hp = H;
   }
   struct helper *H = T->hp;
-  pthread_mutex_lock(&H->mu);
-  H->job = (sl_job){T, *f, t_end, dt_max};
+  ins_worker_lock(H->w);
+  H->job = (sl_job){T, *f, t_end, dt_max, T->np};
   H->st = INS_OK;
   H->gen++;
   const uint32_t gen = H->gen;
   atomic_store(&H->done, 0);
   atomic_store(&H->ticket, tk_pack(gen, 0, (uint64_t)T->np));
-  pthread_cond_signal(&H->cv);
-  pthread_mutex_unlock(&H->mu);
+  ins_worker_unlock(H->w);
+  ins_worker_submit(H->w, &H->wake);
   ins_flowfield ft = *f;
   line_cache(T, &ft, 0);
   ins_err err = {0};
@@ -597,7 +584,11 @@ static bool advance_two(trace *T, const ins_flowfield *f, double t_end, double d
     run_line(T, &ft, &sc, i, t_end, dt_max);
     atomic_fetch_add(&H->done, 1);
   }
-  while (atomic_load(&H->done) < T->np) sched_yield(); /* the helper's last line */
+  if (atomic_load(&H->done) < T->np) { /* the helper's last line: it wakes us */
+    ins_worker_lock(H->w);
+    while (atomic_load(&H->done) < T->np) ins_worker_wait(H->w);
+    ins_worker_unlock(H->w);
+  }
   if (st != INS_OK && T->err == INS_OK) {
     T->ctx->err = err;
     T->err = st;

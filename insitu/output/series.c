@@ -7,7 +7,7 @@
 #include "clock.h"
 #include "io.h"
 #include "context.h"
-#include "queue.h"
+#include "worker.h"
 #include "vtk.h"
 #include "vtp_priv.h"
 
@@ -406,10 +406,10 @@ static struct ins_series_async *series_async(ins_context ctx, ins_extract *ex) {
 }
 
 static ins_status get_job(ins_context ctx, struct ins_series_async *sa, vjob **out) {
-  ins_writer_lock(ctx->writer);
+  ins_worker_lock(ctx->writer);
   vjob *v = sa->pool;
   if (v) sa->pool = v->next_free;
-  ins_writer_unlock(ctx->writer);
+  ins_worker_unlock(ctx->writer);
   if (!v) {
     v = ins_calloc(1, sizeof *v);
     INS_CHECK(&ctx->err, v, INS_ERR_NOMEM, "extract %s: out of memory for a write job",
@@ -425,10 +425,10 @@ static ins_status get_job(ins_context ctx, struct ins_series_async *sa, vjob **o
 }
 
 static void put_job(ins_context ctx, vjob *v) {
-  ins_writer_lock(ctx->writer);
+  ins_worker_lock(ctx->writer);
   v->next_free = v->sa->pool;
   v->sa->pool = v;
-  ins_writer_unlock(ctx->writer);
+  ins_worker_unlock(ctx->writer);
 }
 
 static int64_t pd_bytes(const ins_polydata *pd) {
@@ -464,7 +464,7 @@ static ins_status queue_pvd(ins_context ctx, ins_extract *ex) {
   snprintf(v->name, sizeof v->name, "%s", ex->name);
   pvd_path(ctx, ex, v->path, sizeof v->path);
   v->base.bytes = (int64_t)sizeof *v + 16 * v->n;
-  ins_writer_submit(ctx->writer, &v->base);
+  ins_worker_submit(ctx->writer, &v->base);
   return INS_OK;
 }
 
@@ -475,7 +475,7 @@ static ins_status write_step_async(ins_context ctx, ins_extract *ex, const char 
                                                 ex->name),
                     "write"));
   if (sa->np == MAX_PENDING) { /* the same on every rank: wait for the writer, then confirm */
-    ins_writer_drain(ctx->writer);
+    ins_worker_drain(ctx->writer);
     INS_TRY(ins_vtk_async_poll(ctx, false));
   }
   if (reuse) {
@@ -509,11 +509,11 @@ static ins_status write_step_async(ins_context ctx, ins_extract *ex, const char 
   snprintf(v->pvtp_path, sizeof v->pvtp_path, "%s/%s_s%08lld.pvtp", dir, ex->name,
            (long long)ctx->step);
   v->base.bytes = pd_bytes(&v->pd);
-  ins_writer_lock(ctx->writer);
+  ins_worker_lock(ctx->writer);
   sa->p[sa->np++] = (pend){.seq = v->seq, .step = ctx->step, .file = ctx->step,
                            .time = ctx->time, .reuse = false, .state = 0};
-  ins_writer_unlock(ctx->writer);
-  ins_writer_submit(ctx->writer, &v->base);
+  ins_worker_unlock(ctx->writer);
+  ins_worker_submit(ctx->writer, &v->base);
   ex->have_files = true; /* optimistic: a failure found by the poll clears it */
   ex->file_step = ctx->step;
   ex->file_version = ex->pd_version;
@@ -523,7 +523,7 @@ static ins_status write_step_async(ins_context ctx, ins_extract *ex, const char 
 
 ins_status ins_vtk_async_poll(ins_context ctx, bool final) {
   if (!ctx->writer) return INS_OK;
-  if (final) ins_writer_drain(ctx->writer);
+  if (final) ins_worker_drain(ctx->writer);
   ins_err *e = &ctx->err;
   /* flags: per pending entry (not finished, failed), per extract (.pvd failed) */
   int nflags = 0;
@@ -540,7 +540,7 @@ ins_status ins_vtk_async_poll(ins_context ctx, bool final) {
                     "asynchronous write"));
   int *all = fl + nflags;
   ins_err mine = {0};
-  ins_writer_lock(ctx->writer);
+  ins_worker_lock(ctx->writer);
   int k = 0;
   for (int i = 0; i < ctx->n_extracts; i++) {
     struct ins_series_async *sa = ctx->extracts[i].async;
@@ -552,7 +552,7 @@ ins_status ins_vtk_async_poll(ins_context ctx, bool final) {
       fl[k++] = sa->p[j].state == 2;
     }
   }
-  ins_writer_unlock(ctx->writer);
+  ins_worker_unlock(ctx->writer);
   if (ins_mpi_allreduce(fl, all, nflags, MPI_INT, MPI_MAX, ctx->comm) != MPI_SUCCESS) {
     if (fl != stack) ins_free(fl);
     return INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Allreduce failed collecting the writes");
@@ -567,7 +567,7 @@ ins_status ins_vtk_async_poll(ins_context ctx, bool final) {
     if (!sa) continue;
     int done = 0;
     bool listed = false;
-    ins_writer_lock(ctx->writer);
+    ins_worker_lock(ctx->writer);
     for (; done < sa->np && !all[k + 2 * done]; done++) {
       pend *p = &sa->p[done];
       bool ok = !all[k + 2 * done + 1];
@@ -592,7 +592,7 @@ ins_status ins_vtk_async_poll(ins_context ctx, bool final) {
     memmove(sa->p, sa->p + done, (size_t)(sa->np - done) * sizeof *sa->p);
     k += 2 * sa->np;
     sa->np -= done;
-    ins_writer_unlock(ctx->writer);
+    ins_worker_unlock(ctx->writer);
     if (listed) sa->pvd_stale = true;
     if (sa->pvd_stale && ctx->rank == 0 && st == INS_OK &&
         (final || ins_now() - sa->pvd_time >= PVD_INTERVAL)) {

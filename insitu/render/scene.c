@@ -304,7 +304,7 @@ static ins_status queue_frame(ins_context ctx, scene *s, const ins_camera *cam, 
                               const char *ann, int64_t key_step, double time, bool key) {
   ins_scenes *sc = ctx->scenes;
   ins_err *e = &ctx->err;
-  ins_writer_lock(sc->writer);
+  ins_worker_lock(sc->writer);
   fjob *f = s->fpool;
   if (f) s->fpool = f->next_free;
   ins_status prev = INS_OK;
@@ -313,7 +313,7 @@ static ins_status queue_frame(ins_context ctx, scene *s, const ins_camera *cam, 
     ctx->err = s->async_err;
     prev = s->async_err.status;
   }
-  ins_writer_unlock(sc->writer);
+  ins_worker_unlock(sc->writer);
   if (prev != INS_OK) {
     size_t n = strlen(e->msg);
     snprintf(e->msg + n, sizeof e->msg - n, " (an earlier frame, written asynchronously)");
@@ -327,10 +327,10 @@ static ins_status queue_frame(ins_context ctx, scene *s, const ins_camera *cam, 
   ins_err tmp = {0};
   ins_status st = ins_image_resize(&tmp, &f->img, s->img.w, s->img.h);
   if (st != INS_OK) {
-    ins_writer_lock(sc->writer);
+    ins_worker_lock(sc->writer);
     f->next_free = s->fpool;
     s->fpool = f;
-    ins_writer_unlock(sc->writer);
+    ins_worker_unlock(sc->writer);
     if (prev == INS_OK) ctx->err = tmp;
     return prev != INS_OK ? prev : st;
   }
@@ -348,7 +348,7 @@ static ins_status queue_frame(ins_context ctx, scene *s, const ins_camera *cam, 
   f->base.run = fjob_run;
   f->base.done = fjob_done;
   f->base.bytes = (int64_t)sizeof *f + 12 * np;
-  ins_writer_submit(sc->writer, &f->base);
+  ins_worker_submit(sc->writer, &f->base);
   return prev;
 }
 
@@ -501,7 +501,7 @@ ins_status ins_scenes_finish(ins_context ctx) {
   ins_scenes *sc = ctx->scenes;
   if (!sc) return INS_OK;
   ins_status result = INS_OK;
-  ins_writer_drain(ctx->writer);
+  ins_worker_drain(ctx->writer);
   for (int i = 0; i < sc->n; i++) {
     scene *s = &sc->s[i];
     if (s->async_failed) { /* the last frames' failure, not reported yet */
@@ -612,7 +612,7 @@ bool ins_scenes_times(ins_context ctx, int scene_index, ins_scene_times *out) {
   ins_scenes *sc = ctx->scenes;
   memset(out, 0, sizeof *out);
   if (!sc || scene_index < 0 || scene_index >= sc->n) return false;
-  ins_writer_drain(ctx->writer); /* output.async: the recorders' figures are complete */
+  ins_worker_drain(ctx->writer); /* output.async: the recorders' figures are complete */
   const scene *s = &sc->s[scene_index];
   out->frames = s->frames;
   out->prepare = s->t_prepare;
@@ -638,9 +638,9 @@ const ins_polydata *ins_scenes_tween_pd(ins_context ctx, int scene_index, int j)
 int64_t ins_scenes_async_bytes(ins_context ctx) {
   ins_scenes *sc = ctx->scenes;
   if (!sc || !ctx->writer) return 0;
-  ins_writer_drain(ctx->writer);
-  ins_writer_lock(ctx->writer);
+  ins_worker_drain(ctx->writer);
+  ins_worker_lock(ctx->writer);
   int64_t b = sc->async_bytes;
-  ins_writer_unlock(ctx->writer);
+  ins_worker_unlock(ctx->writer);
   return b;
 }

@@ -3,7 +3,7 @@
 #ifndef INSITU_SCENE_PRIV_H
 #define INSITU_SCENE_PRIV_H
 #include "field.h"
-#include "queue.h"
+#include "worker.h"
 #include "render.h"
 #include "seva.h"
 
@@ -139,7 +139,7 @@ struct ins_scenes {
   int n;
   scene *s;
   ins_renderer *r;
-  struct ins_writer *writer; /* the context's, when output.async (rank 0 uses it) */
+  struct ins_worker *writer; /* the context's, when output.async (rank 0 uses it) */
   int64_t async_bytes;       /* frame bytes written by the writer (its lock) */
 };
 

@@ -8,7 +8,7 @@
 #include "derive.h"
 #include "fields.h"
 #include "probes.h"
-#include "queue.h"
+#include "worker.h"
 #include "vtk.h"
 #include "render.h"
 #include "pipeline.h"
@@ -134,8 +134,13 @@ ins_status ins_context_create_ext(MPI_Comm comm, const ins_options *opts, ins_co
   if (o.fields) st = copy_declared(ctx, o.fields);
   if (st == INS_OK) st = parse_config(ctx, &o);
   if (st == INS_OK && ctx->overlap) st = ins_pipeline_create(ctx);
-  /* the writer thread: 16 jobs or 512 MiB of queued geometry at most */
-  if (st == INS_OK && ctx->async) st = ins_writer_create(&ctx->err, 16, (int64_t)512 << 20, &ctx->writer);
+  /* the writer thread (output.async): encodes and writes finished geometry,
+   * frames and index files; no MPI on it; 16 jobs or 512 MiB of queued
+   * geometry at most */
+  static const ins_worker_opts writer_opts = {
+      .what = "asynchronous writer", .key = "output.async", .max_jobs = 16,
+      .max_bytes = (int64_t)512 << 20};
+  if (st == INS_OK && ctx->async) st = ins_worker_create(&ctx->err, &writer_opts, &ctx->writer);
   return ins_agree(ctx, st, "context creation");
 }
 
@@ -550,10 +555,10 @@ const char *ins_last_error(ins_context ctx) {
  * the figures are complete; local, no MPI). */
 static int64_t async_bytes(ins_context ctx, const ins_extract *ex) {
   if (!ctx->writer) return 0;
-  ins_writer_drain(ctx->writer);
-  ins_writer_lock(ctx->writer);
+  ins_worker_drain(ctx->writer);
+  ins_worker_lock(ctx->writer);
   int64_t b = ex->bytes_async;
-  ins_writer_unlock(ctx->writer);
+  ins_worker_unlock(ctx->writer);
   return b;
 }
 
@@ -590,7 +595,7 @@ ins_status ins_context_destroy(ins_context *pctx) {
     ins_status pst = ins_vtk_async_poll(ctx, true);
     if (result == INS_OK) result = pst;
   }
-  ins_writer_destroy(&ctx->writer);
+  ins_worker_destroy(&ctx->writer);
   if (ctx->verbose >= 2 && ctx->rank == 0)
     for (int i = 0; i < ctx->n_extracts; i++) {
       const ins_extract *ex = &ctx->extracts[i];

@@ -31,8 +31,8 @@
 #include "context.h"
 #include "fields.h"
 #include "pipeline.h"
+#include "worker.h"
 
-#include <pthread.h>
 #include <sys/prctl.h>
 #include <sys/resource.h>
 
@@ -60,11 +60,8 @@ typedef struct snapfield {
 } snapfield;
 
 struct ins_pipeline {
-  pthread_t th;
-  pthread_mutex_t mu;
-  pthread_cond_t cv;
-  bool started, quit;
-  bool busy;              /* a step is in flight */
+  ins_job job;            /* first: the step handed to the thread (one in flight at the most) */
+  ins_worker *w;          /* the output thread */
   /* the step handed over */
   ins_status copy_status; /* of taking the copy on this rank */
   ins_status (*body)(ins_context);
@@ -92,10 +89,14 @@ struct ins_pipeline {
   int64_t steps;
   double t_copy, t_wait, t_thread;
   double t_copy1, t_thread1; /* the first output step's (fresh buffers; run by the caller) */
-  int64_t mpi_calls;         /* the output thread's MPI waits (mpiwait.c) */
+  int64_t mpi_calls;         /* the output thread's MPI waits (comm/mpi.c) */
   double t_mpi;
   long f_copy, f_thread;     /* minor page faults, steps after the first */
   long f_copy1;              /* and the first copy's */
+  /* the running step's figures, taken on the thread, added up by job_done */
+  double j_dt, j_mpi;
+  long j_faults;
+  int64_t j_calls;
 };
 
 /* ------------------------------------------------------------- the thread */
@@ -113,63 +114,58 @@ static ins_status run_step(ins_context ctx, ins_status copy_status,
   return st;
 }
 
-static void *pipe_main(void *arg) {
-  ins_pipeline *P = arg;
-  ins_mpi_polite(true); /* mpiwait.c: waits for late ranks sleep, leaving the core to the solver */
+/* First thing on the output thread. */
+static void pipe_thread_start(void) {
+  ins_mpi_polite(true); /* comm/mpi.c: waits for late ranks sleep, leaving the core to the solver */
 #ifdef PR_SET_TIMERSLACK
   /* those sleeps are 10-100 us: the default 50 us timer slack would double them */
   (void)prctl(PR_SET_TIMERSLACK, 1000UL, 0UL, 0UL, 0UL);
 #endif
-  pthread_mutex_lock(&P->mu);
-  for (;;) {
-    while (!P->busy && !P->quit) pthread_cond_wait(&P->cv, &P->mu);
-    if (!P->busy) break;
-    ins_context ctx = P->ctx;
-    pthread_mutex_unlock(&P->mu);
-    double t0 = ins_now();
-    long f0 = thread_faults();
-    int64_t c0;
-    double m0;
-    ins_mpi_polite_stats(&c0, &m0);
-    ins_status st = run_step(ctx, P->copy_status, P->body);
-    if (st != INS_OK) {
-      char pre[64];
-      int n = snprintf(pre, sizeof pre, "step %lld (overlapped): ", (long long)ctx->step);
-      if (n < 0 || n >= (int)sizeof pre) n = 0;
-      char *msg = ctx->err.msg;
-      size_t ml = strnlen(msg, sizeof ctx->err.msg - 1);
-      if ((size_t)n + ml >= sizeof ctx->err.msg) ml = sizeof ctx->err.msg - 1 - (size_t)n;
-      memmove(msg + n, msg, ml);
-      memcpy(msg, pre, (size_t)n);
-      msg[(size_t)n + ml] = 0;
-    }
-    double dt = ins_now() - t0;
-    pthread_mutex_lock(&P->mu);
-    P->t_thread += dt;
-    { /* the thread runs the output steps after the first (ins_pipeline_step) */
-      int64_t c1;
-      double m1;
-      ins_mpi_polite_stats(&c1, &m1);
-      P->f_thread += thread_faults() - f0;
-      P->mpi_calls += c1 - c0;
-      P->t_mpi += m1 - m0;
-    }
-    if (st != INS_OK && !P->pending) { /* the first unreported failure is kept */
-      P->pending = true;
-      P->pend_status = st;
-      P->pend_err = ctx->err;
-    }
-    P->busy = false;
-    pthread_cond_broadcast(&P->cv);
-  }
-  pthread_mutex_unlock(&P->mu);
-  return NULL;
 }
 
-static void wait_idle(ins_pipeline *P) {
-  pthread_mutex_lock(&P->mu);
-  while (P->busy) pthread_cond_wait(&P->cv, &P->mu);
-  pthread_mutex_unlock(&P->mu);
+/* The step handed over, on the output thread; a failure's message names it. */
+static ins_status pipe_job_run(ins_job *j) {
+  ins_pipeline *P = (ins_pipeline *)j;
+  ins_context ctx = P->ctx;
+  double t0 = ins_now();
+  long f0 = thread_faults();
+  int64_t c0;
+  double m0;
+  ins_mpi_polite_stats(&c0, &m0);
+  ins_status st = run_step(ctx, P->copy_status, P->body);
+  if (st != INS_OK) {
+    char pre[64];
+    int n = snprintf(pre, sizeof pre, "step %lld (overlapped): ", (long long)ctx->step);
+    if (n < 0 || n >= (int)sizeof pre) n = 0;
+    char *msg = ctx->err.msg;
+    size_t ml = strnlen(msg, sizeof ctx->err.msg - 1);
+    if ((size_t)n + ml >= sizeof ctx->err.msg) ml = sizeof ctx->err.msg - 1 - (size_t)n;
+    memmove(msg + n, msg, ml);
+    memcpy(msg, pre, (size_t)n);
+    msg[(size_t)n + ml] = 0;
+  }
+  P->j_dt = ins_now() - t0;
+  int64_t c1;
+  double m1;
+  ins_mpi_polite_stats(&c1, &m1);
+  P->j_faults = thread_faults() - f0;
+  P->j_calls = c1 - c0;
+  P->j_mpi = m1 - m0;
+  return st;
+}
+
+/* The step's end, on the output thread with the worker's lock held. */
+static void pipe_job_done(ins_job *j) {
+  ins_pipeline *P = (ins_pipeline *)j;
+  P->t_thread += P->j_dt; /* the thread runs the output steps after the first (ins_pipeline_step) */
+  P->f_thread += P->j_faults;
+  P->mpi_calls += P->j_calls;
+  P->t_mpi += P->j_mpi;
+  if (j->status != INS_OK && !P->pending) { /* the first unreported failure is kept */
+    P->pending = true;
+    P->pend_status = j->status;
+    P->pend_err = P->ctx->err;
+  }
 }
 
 /* ------------------------------------------------------------- the copy */
@@ -338,23 +334,18 @@ ins_status ins_pipeline_create(ins_context ctx) {
   }
   ins_pipeline *P = ins_calloc(1, sizeof *P);
   INS_CHECK(&ctx->err, P, INS_ERR_NOMEM, "out of memory creating the output thread");
-  if (pthread_mutex_init(&P->mu, NULL) != 0) {
-    ins_free(P);
-    return INS_CTX_ERR(ctx, INS_ERR_INTERNAL, "output.overlap: pthread_mutex_init failed");
-  }
-  pthread_cond_init(&P->cv, NULL);
   P->ctx = ctx;
-  int rc = pthread_create(&P->th, NULL, pipe_main, P);
-  if (rc != 0) {
-    pthread_cond_destroy(&P->cv);
-    pthread_mutex_destroy(&P->mu);
+  P->job.run = pipe_job_run;
+  P->job.done = pipe_job_done;
+  /* at most one step in flight: the caller waits for the thread to be idle
+   * before it hands over the next (ins_pipeline_enter) */
+  static const ins_worker_opts opts = {
+      .what = "output", .key = "output.overlap", .max_jobs = 1, .on_start = pipe_thread_start};
+  ins_status st = ins_worker_create(&ctx->err, &opts, &P->w);
+  if (st != INS_OK) {
     ins_free(P);
-    return INS_CTX_ERR(ctx, INS_ERR_INTERNAL,
-                       "output.overlap: cannot start the output thread (%s); set output.overlap: "
-                       "false",
-                       strerror(rc));
+    return st;
   }
-  P->started = true;
   ctx->pipe = P;
   return INS_OK;
 }
@@ -364,7 +355,7 @@ void ins_pipeline_enter(ins_context ctx) {
   if (!ctx || !ctx->pipe) return;
   ins_pipeline *P = ctx->pipe;
   double t0 = ins_now();
-  wait_idle(P);
+  ins_worker_drain(P->w);
   P->t_wait += ins_now() - t0;
   P->shown_valid = false;
   if (P->def_n > 0) { /* the calls that did not wait: as if they had run here */
@@ -393,14 +384,14 @@ const char *ins_pipeline_shown_error(ins_context ctx) {
 
 /* Take (and clear) the unreported failure of an earlier step: INS_OK if none. */
 static ins_status take_pending(ins_pipeline *P, ins_err *out) {
-  pthread_mutex_lock(&P->mu);
+  ins_worker_lock(P->w);
   ins_status st = INS_OK;
   if (P->pending) {
     st = P->pend_status;
     *out = P->pend_err;
     P->pending = false;
   }
-  pthread_mutex_unlock(&P->mu);
+  ins_worker_unlock(P->w);
   return st;
 }
 
@@ -430,12 +421,9 @@ ins_status ins_pipeline_step(ins_context ctx, bool due, ins_status (*body)(ins_c
       P->shown_valid = false; /* ins_last_error: ctx->err */
       return prev_st != INS_OK ? prev_st : st;
     }
-    pthread_mutex_lock(&P->mu);
-    P->copy_status = cst;
+    P->copy_status = cst; /* the thread is idle: it reads them once the job is queued */
     P->body = body;
-    P->busy = true;
-    pthread_cond_broadcast(&P->cv);
-    pthread_mutex_unlock(&P->mu);
+    ins_worker_submit(P->w, &P->job);
     /* On a failed copy the thread agrees on it, restores the views and
      * reports it: every rank handed the step over. */
   }
@@ -457,14 +445,7 @@ ins_status ins_pipeline_finish(ins_context ctx) {
 void ins_pipeline_destroy(ins_context ctx) {
   ins_pipeline *P = ctx->pipe;
   if (!P) return;
-  if (P->started) {
-    pthread_mutex_lock(&P->mu);
-    while (P->busy) pthread_cond_wait(&P->cv, &P->mu);
-    P->quit = true;
-    pthread_cond_broadcast(&P->cv);
-    pthread_mutex_unlock(&P->mu);
-    pthread_join(P->th, NULL);
-  }
+  ins_worker_destroy(&P->w); /* the step in flight finishes first */
   if (ctx->verbose >= 2 && ctx->rank == 0 && P->steps > 0)
     fprintf(stderr,
             "insitu: overlap: %lld output steps; per step %.4f s copying the solver's arrays and "
@@ -499,8 +480,6 @@ void ins_pipeline_destroy(ins_context ctx) {
     ins_free(s->blk);
   }
   ins_free(P->sf);
-  pthread_cond_destroy(&P->cv);
-  pthread_mutex_destroy(&P->mu);
   ins_free(P);
   ctx->pipe = NULL;
 }

@@ -27,9 +27,10 @@
 #include <libavutil/imgutils.h>
 #include <libavutil/opt.h>
 #include <libswscale/swscale.h>
-#include <pthread.h>
+#include "worker.h"
 
 typedef struct video_priv {
+  ins_job job;          /* first: the worker's job (encode the frame in `pending`) */
   AVFormatContext *fmt;
   AVCodecContext *cc;
   AVStream *st;
@@ -38,15 +39,13 @@ typedef struct video_priv {
   struct SwsContext *sws;
   char part[1100];
   bool header_written;
-  /* hand-over to the encoder thread (fields below `mu` are guarded by it) */
+  /* hand-over to the encoder thread (a core worker; the fields below
+   * thread_started are guarded by its lock) */
   uint8_t *pending;     /* one RGBA frame */
   int width, height;
-  pthread_t thread;
-  bool thread_started;
-  pthread_mutex_t mu;
-  pthread_cond_t cv;
-  bool mu_init;
-  bool has_pending, stop;
+  ins_worker *w;
+  bool thread_started;  /* frames are encoded on w */
+  bool has_pending;
   int64_t pending_pts;
   int err_rc;           /* first failure of the encoder (0: none) */
   const char *err_what;
@@ -96,10 +95,10 @@ static int encode_pending(video_priv *v, int64_t pts, int64_t *bytes, double *wr
   const int stride[1] = {4 * v->width};
   sws_scale(v->sws, src, stride, 0, v->height, v->frame->data, v->frame->linesize);
   if (v->thread_started) { /* the caller may fill the buffer again */
-    pthread_mutex_lock(&v->mu);
+    ins_worker_lock(v->w);
     v->has_pending = false;
-    pthread_cond_broadcast(&v->cv);
-    pthread_mutex_unlock(&v->mu);
+    ins_worker_notify(v->w);
+    ins_worker_unlock(v->w);
   }
   v->frame->pts = pts;
   rc = avcodec_send_frame(v->cc, v->frame);
@@ -110,41 +109,38 @@ static int encode_pending(video_priv *v, int64_t pts, int64_t *bytes, double *wr
   return drain_rc(v, bytes, write_s, what);
 }
 
-static void *encoder_thread(void *arg) {
-  video_priv *v = arg;
-  for (;;) {
-    pthread_mutex_lock(&v->mu);
-    while (!v->has_pending && !v->stop) pthread_cond_wait(&v->cv, &v->mu);
-    if (!v->has_pending) { /* stop, and nothing left */
-      pthread_mutex_unlock(&v->mu);
-      return NULL;
-    }
-    int64_t pts = v->pending_pts;
-    bool failed = v->err_rc != 0;
-    pthread_mutex_unlock(&v->mu);
-    if (failed) { /* after a failure frames are dropped */
-      pthread_mutex_lock(&v->mu);
-      v->has_pending = false;
-      pthread_cond_broadcast(&v->cv);
-      pthread_mutex_unlock(&v->mu);
-      continue;
-    }
-    double t0 = ins_now(), write_s = 0;
-    int64_t bytes = 0;
-    const char *what = NULL;
-    int rc = encode_pending(v, pts, &bytes, &write_s, &what);
-    pthread_mutex_lock(&v->mu);
-    if (v->has_pending && rc < 0) v->has_pending = false; /* failed before the release */
-    v->bytes += bytes;
-    v->write_s += write_s;
-    v->work_s += ins_now() - t0;
-    if (rc < 0 && v->err_rc == 0) {
-      v->err_rc = rc;
-      v->err_what = what;
-    }
-    pthread_cond_broadcast(&v->cv);
-    pthread_mutex_unlock(&v->mu);
+/* The frame handed over, on the encoder thread. */
+static ins_status encoder_run(ins_job *j) {
+  video_priv *v = (video_priv *)j;
+  ins_worker_lock(v->w);
+  if (!v->has_pending) { /* nothing handed over */
+    ins_worker_unlock(v->w);
+    return INS_OK;
   }
+  int64_t pts = v->pending_pts;
+  bool failed = v->err_rc != 0;
+  if (failed) { /* after a failure frames are dropped */
+    v->has_pending = false;
+    ins_worker_notify(v->w);
+  }
+  ins_worker_unlock(v->w);
+  if (failed) return INS_OK;
+  double t0 = ins_now(), write_s = 0;
+  int64_t bytes = 0;
+  const char *what = NULL;
+  int rc = encode_pending(v, pts, &bytes, &write_s, &what);
+  ins_worker_lock(v->w);
+  if (v->has_pending && rc < 0) v->has_pending = false; /* failed before the release */
+  v->bytes += bytes;
+  v->write_s += write_s;
+  v->work_s += ins_now() - t0;
+  if (rc < 0 && v->err_rc == 0) {
+    v->err_rc = rc;
+    v->err_what = what;
+  }
+  ins_worker_notify(v->w);
+  ins_worker_unlock(v->w);
+  return INS_OK;
 }
 
 /* Copy the worker's counters into the recorder; returns its failure, if any. */
@@ -224,14 +220,11 @@ static ins_status video_open(ins_err *e, ins_recorder *r) {
   v->pending = ins_malloc((size_t)r->width * r->height * 4);
   INS_CHECK(e, v->pending, INS_ERR_NOMEM, "video: out of memory for a %dx%d frame", r->width,
             r->height);
-  if (pthread_mutex_init(&v->mu, NULL) == 0) {
-    if (pthread_cond_init(&v->cv, NULL) == 0) {
-      v->mu_init = true;
-      v->thread_started = pthread_create(&v->thread, NULL, encoder_thread, v) == 0;
-    } else {
-      pthread_mutex_destroy(&v->mu);
-    }
-  }
+  /* one frame encoding and the next handed over at the most */
+  static const ins_worker_opts wopts = {.what = "video encoder", .max_jobs = 2};
+  ins_err scratch; /* without the thread, frames are encoded in the caller's */
+  v->job.run = encoder_run;
+  v->thread_started = ins_worker_create(&scratch, &wopts, &v->w) == INS_OK;
   return INS_OK;
 }
 
@@ -246,17 +239,17 @@ static ins_status video_frame(ins_err *e, ins_recorder *r, const ins_frame *f) {
     rc = sync_counters(r, v, &what);
     return rc < 0 ? av_fail(e, r, what, rc) : INS_OK;
   }
-  pthread_mutex_lock(&v->mu);
-  while (v->has_pending && v->err_rc == 0) pthread_cond_wait(&v->cv, &v->mu);
+  ins_worker_lock(v->w);
+  while (v->has_pending && v->err_rc == 0) ins_worker_wait(v->w);
   int rc = sync_counters(r, v, &what);
-  pthread_mutex_unlock(&v->mu);
+  ins_worker_unlock(v->w);
   if (rc < 0) return av_fail(e, r, what, rc);
   memcpy(v->pending, f->rgba, nbytes); /* the worker does not touch it now */
-  pthread_mutex_lock(&v->mu);
+  ins_worker_lock(v->w);
   v->pending_pts = r->frames;
   v->has_pending = true;
-  pthread_cond_broadcast(&v->cv);
-  pthread_mutex_unlock(&v->mu);
+  ins_worker_unlock(v->w);
+  ins_worker_submit(v->w, &v->job);
   return INS_OK;
 }
 
@@ -264,13 +257,7 @@ static ins_status video_close(ins_err *e, ins_recorder *r) {
   video_priv *v = r->priv;
   if (!v) return INS_OK;
   ins_status st = INS_OK;
-  if (v->thread_started) { /* the worker finishes the frame it has, then stops */
-    pthread_mutex_lock(&v->mu);
-    v->stop = true;
-    pthread_cond_broadcast(&v->cv);
-    pthread_mutex_unlock(&v->mu);
-    pthread_join(v->thread, NULL);
-  }
+  ins_worker_destroy(&v->w); /* the worker finishes the frame it has, then stops */
   const char *what = NULL;
   int rc = sync_counters(r, v, &what);
   if (rc < 0 && !r->failed) st = av_fail(e, r, what, rc);
@@ -291,10 +278,6 @@ static ins_status video_close(ins_err *e, ins_recorder *r) {
   if (had_file && r->frames > 0 && rename(v->part, r->path) != 0 && st == INS_OK)
     st = INS_ERR(e, INS_ERR_IO, "video %s: renaming %s failed", r->path, v->part);
   if (had_file && r->frames == 0) remove(v->part);
-  if (v->mu_init) {
-    pthread_cond_destroy(&v->cv);
-    pthread_mutex_destroy(&v->mu);
-  }
   ins_free(v->pending);
   sws_freeContext(v->sws);
   av_frame_free(&v->frame);
