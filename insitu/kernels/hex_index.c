@@ -54,6 +54,135 @@ static void sort_hi32(uint64_t *key, uint64_t *tmp, int64_t n) {
   /* four passes: the sorted keys are back in the caller's `key` array */
 }
 
+/* The bounding box of the nodes (lo) and the scale of a 10-bit grid over it. */
+static void node_grid(const ins_mesh *m, double lo[3], double sc[3]) {
+  double lo0 = INFINITY, lo1 = INFINITY, lo2 = INFINITY, hi0 = -INFINITY, hi1 = -INFINITY,
+         hi2 = -INFINITY;
+  OMP(omp parallel for schedule(static) reduction(min : lo0, lo1, lo2) reduction(max : hi0, hi1, hi2))
+  for (int64_t i = 0; i < m->n_nodes; i++) {
+    double p[3];
+    ins_node_xyz(m, i, p);
+    lo0 = fmin(lo0, p[0]);
+    lo1 = fmin(lo1, p[1]);
+    lo2 = fmin(lo2, p[2]);
+    hi0 = fmax(hi0, p[0]);
+    hi1 = fmax(hi1, p[1]);
+    hi2 = fmax(hi2, p[2]);
+  }
+  double hi[3] = {hi0, hi1, hi2};
+  lo[0] = lo0;
+  lo[1] = lo1;
+  lo[2] = lo2;
+  for (int d = 0; d < 3; d++) sc[d] = hi[d] > lo[d] ? 1023.999 / (hi[d] - lo[d]) : 0.0;
+}
+
+/* The hexes of block b in space-filling-curve order: key[r] = code << 32 | k. */
+static void block_order(const ins_mesh *m, const ins_block *b, const double lo[3],
+                        const double sc[3], uint64_t *key, uint64_t *tmp) {
+  /* the hex's place: its first node (as good as the centre for an order,
+   * and one random read per hex instead of eight) */
+  OMP(omp parallel for schedule(static))
+  for (int64_t k = 0; k < b->n; k++) {
+    if (k + 16 < b->n) {
+      int64_t ahead = ins_block_node(b, k + 16, 0);
+      __builtin_prefetch((const char *)m->x.data + ahead * m->x.stride);
+    }
+    double c[3];
+    ins_node_xyz(m, ins_block_node(b, k, 0), c);
+    uint32_t q[3];
+    for (int d = 0; d < 3; d++) {
+      double u = (c[d] - lo[d]) * sc[d];
+      q[d] = u > 0 && u < 1024 ? (uint32_t)u : 0; /* NaN or out of the box: corner */
+    }
+    uint64_t code = spread3(q[0]) | spread3(q[1]) << 1 | spread3(q[2]) << 2;
+    key[k] = code << 32 | (uint64_t)k;
+  }
+  sort_hi32(key, tmp, b->n);
+}
+
+/* Where the clustering stands: the next hex slot, cluster and node entry. */
+typedef struct clu_fill {
+  int64_t slot, nclu, nnode;
+  uint32_t *stamp; /* per node: the cluster number + 1 that last took it */
+  uint8_t *pos;    /* per node: its place in that cluster */
+} clu_fill;
+
+/* Cut the hexes of block bi, in the order of key, into clusters of at most
+ * HEXIDX_CLU_HEX hexes and HEXIDX_CLU_NODE distinct nodes. */
+static ins_status cluster_block(ins_err *e, ins_hexidx *ix, const ins_block *b, int bi,
+                                const uint64_t *key, clu_fill *cf) {
+  ins_status st = INS_OK;
+  uint32_t *stamp = cf->stamp;
+  uint8_t *pos = cf->pos;
+  int64_t slot = cf->slot, nclu = cf->nclu, nnode = cf->nnode;
+  int64_t cnode = 0, chex = 0; /* the open cluster's nodes and hexes (chex 0: none open) */
+  for (int64_t r = 0; r < b->n && st == INS_OK; r++) {
+    int64_t k = (int64_t)(key[r] & 0xffffffffu), nd[8];
+    if (r + 16 < b->n) /* random rows of the connectivity, and their nodes' marks */
+      __builtin_prefetch((const char *)b->conn.data +
+                         (int64_t)(key[r + 16] & 0xffffffffu) * 8 * b->conn.stride);
+    if (r + 6 < b->n) {
+      int64_t ahead[8];
+      ins_hex_nodes(b, (int64_t)(key[r + 6] & 0xffffffffu), ahead);
+      for (int j = 0; j < 8; j++) {
+        __builtin_prefetch(&stamp[ahead[j]]);
+        __builtin_prefetch(&pos[ahead[j]]);
+      }
+    }
+    ins_hex_nodes(b, k, nd);
+    int fresh = 0;
+    for (int j = 0; j < 8; j++) {
+      if (chex && stamp[nd[j]] == (uint32_t)nclu + 1) continue;
+      bool dup = false;
+      for (int i = 0; i < j && !dup; i++) dup = nd[i] == nd[j];
+      fresh += !dup;
+    }
+    if (!chex || chex == HEXIDX_CLU_HEX || cnode + fresh > HEXIDX_CLU_NODE) {
+      /* open cluster nclu + 1 (stamps hold the cluster number + 1) */
+      if (chex) nclu++;
+      ix->clu_slot[nclu] = slot;
+      ix->clu_node[nclu] = nnode;
+      ix->clu_block[nclu] = bi;
+      cnode = chex = 0;
+    }
+    uint32_t mark = (uint32_t)nclu + 1;
+    if (nnode + 8 > ix->node_cap &&
+        (st = ins_reserve(e, (void **)&ix->node, &ix->node_cap, nnode + 8, sizeof *ix->node)))
+      break;
+    for (int j = 0; j < 8; j++) {
+      if (stamp[nd[j]] != mark) {
+        stamp[nd[j]] = mark;
+        pos[nd[j]] = (uint8_t)cnode++;
+        ix->node[nnode++] = (uint32_t)nd[j];
+      }
+      ix->lnd[8 * slot + j] = pos[nd[j]];
+    }
+    ix->elem[slot++] = (uint32_t)k;
+    chex++;
+  }
+  if (chex) nclu++; /* close the block's last cluster */
+  /* a new block starts a new cluster, and stamps of the next one differ */
+  cf->slot = slot;
+  cf->nclu = nclu;
+  cf->nnode = nnode;
+  return st;
+}
+
+/* Seam nodes: those referenced by more than one chunk (stamp, zeroed here,
+ * holds the first chunk + 1 that references a node). */
+static void mark_seams(ins_hexidx *ix, int nch, int64_t nnode, uint32_t *stamp, int64_t n_nodes) {
+  memset(stamp, 0, (size_t)(n_nodes > 0 ? n_nodes : 1) * sizeof *stamp);
+  for (int c = 0; c < nch; c++)
+    for (int64_t i = ix->clu_node[ix->chunk[c]]; i < ix->clu_node[ix->chunk[c + 1]]; i++) {
+      uint32_t v = ix->node[i];
+      if (i + 16 < nnode) __builtin_prefetch(&stamp[ix->node[i + 16]]);
+      if (!stamp[v])
+        stamp[v] = (uint32_t)c + 1;
+      else if (stamp[v] != (uint32_t)c + 1)
+        ix->seam[v >> 6] |= 1ull << (v & 63);
+    }
+}
+
 ins_status ins_hexidx_build(ins_err *e, const ins_mesh *m, ins_hexidx *ix) {
   double t0 = ins_now();
   ins_hexidx_free(ix);
@@ -68,23 +197,8 @@ ins_status ins_hexidx_build(ins_err *e, const ins_mesh *m, ins_hexidx *ix) {
     nh += b->n;
     if (b->n > maxn) maxn = b->n;
   }
-  /* bounding box of the nodes */
-  double lo0 = INFINITY, lo1 = INFINITY, lo2 = INFINITY, hi0 = -INFINITY, hi1 = -INFINITY,
-         hi2 = -INFINITY;
-  OMP(omp parallel for schedule(static) reduction(min : lo0, lo1, lo2) reduction(max : hi0, hi1, hi2))
-  for (int64_t i = 0; i < m->n_nodes; i++) {
-    double p[3];
-    ins_node_xyz(m, i, p);
-    lo0 = fmin(lo0, p[0]);
-    lo1 = fmin(lo1, p[1]);
-    lo2 = fmin(lo2, p[2]);
-    hi0 = fmax(hi0, p[0]);
-    hi1 = fmax(hi1, p[1]);
-    hi2 = fmax(hi2, p[2]);
-  }
-  double lo[3] = {lo0, lo1, lo2}, hi[3] = {hi0, hi1, hi2};
-  double sc[3];
-  for (int d = 0; d < 3; d++) sc[d] = hi[d] > lo[d] ? 1023.999 / (hi[d] - lo[d]) : 0.0;
+  double lo[3], sc[3];
+  node_grid(m, lo, sc);
   /* upper bounds: a cluster has at least one hex, so at most nh clusters */
   uint64_t *key = ins_malloc((size_t)(maxn > 0 ? maxn : 1) * sizeof *key);
   uint64_t *tmp = ins_malloc((size_t)(maxn > 0 ? maxn : 1) * sizeof *tmp);
@@ -99,77 +213,14 @@ ins_status ins_hexidx_build(ins_err *e, const ins_mesh *m, ins_hexidx *ix) {
   if (!key || !tmp || !stamp || !pos || !ix->clu_slot || !ix->clu_node || !ix->clu_block ||
       !ix->lnd || !ix->elem)
     st = INS_ERR(e, INS_ERR_NOMEM, "hex index: out of memory for %lld hexes", (long long)nh);
-  int64_t slot = 0, nclu = 0, nnode = 0;
+  clu_fill cf = {0, 0, 0, stamp, pos};
   for (int bi = 0; bi < m->n_blocks && st == INS_OK; bi++) {
     const ins_block *b = &m->blocks[bi];
     if (b->type != INS_HEX8 || b->n == 0) continue;
-    /* the hex's place: its first node (as good as the centre for an order,
-     * and one random read per hex instead of eight) */
-    OMP(omp parallel for schedule(static))
-    for (int64_t k = 0; k < b->n; k++) {
-      if (k + 16 < b->n) {
-        int64_t ahead = ins_block_node(b, k + 16, 0);
-        __builtin_prefetch((const char *)m->x.data + ahead * m->x.stride);
-      }
-      double c[3];
-      ins_node_xyz(m, ins_block_node(b, k, 0), c);
-      uint32_t q[3];
-      for (int d = 0; d < 3; d++) {
-        double u = (c[d] - lo[d]) * sc[d];
-        q[d] = u > 0 && u < 1024 ? (uint32_t)u : 0; /* NaN or out of the box: corner */
-      }
-      uint64_t code = spread3(q[0]) | spread3(q[1]) << 1 | spread3(q[2]) << 2;
-      key[k] = code << 32 | (uint64_t)k;
-    }
-    sort_hi32(key, tmp, b->n);
-    int64_t cnode = 0, chex = 0; /* the open cluster's nodes and hexes (chex 0: none open) */
-    for (int64_t r = 0; r < b->n && st == INS_OK; r++) {
-      int64_t k = (int64_t)(key[r] & 0xffffffffu), nd[8];
-      if (r + 16 < b->n) /* random rows of the connectivity, and their nodes' marks */
-        __builtin_prefetch((const char *)b->conn.data +
-                           (int64_t)(key[r + 16] & 0xffffffffu) * 8 * b->conn.stride);
-      if (r + 6 < b->n) {
-        int64_t ahead[8];
-        ins_hex_nodes(b, (int64_t)(key[r + 6] & 0xffffffffu), ahead);
-        for (int j = 0; j < 8; j++) {
-          __builtin_prefetch(&stamp[ahead[j]]);
-          __builtin_prefetch(&pos[ahead[j]]);
-        }
-      }
-      ins_hex_nodes(b, k, nd);
-      int fresh = 0;
-      for (int j = 0; j < 8; j++) {
-        if (chex && stamp[nd[j]] == (uint32_t)nclu + 1) continue;
-        bool dup = false;
-        for (int i = 0; i < j && !dup; i++) dup = nd[i] == nd[j];
-        fresh += !dup;
-      }
-      if (!chex || chex == HEXIDX_CLU_HEX || cnode + fresh > HEXIDX_CLU_NODE) {
-        /* open cluster nclu + 1 (stamps hold the cluster number + 1) */
-        if (chex) nclu++;
-        ix->clu_slot[nclu] = slot;
-        ix->clu_node[nclu] = nnode;
-        ix->clu_block[nclu] = bi;
-        cnode = chex = 0;
-      }
-      uint32_t mark = (uint32_t)nclu + 1;
-      if (nnode + 8 > ix->node_cap &&
-          (st = ins_reserve(e, (void **)&ix->node, &ix->node_cap, nnode + 8, sizeof *ix->node)))
-        break;
-      for (int j = 0; j < 8; j++) {
-        if (stamp[nd[j]] != mark) {
-          stamp[nd[j]] = mark;
-          pos[nd[j]] = (uint8_t)cnode++;
-          ix->node[nnode++] = (uint32_t)nd[j];
-        }
-        ix->lnd[8 * slot + j] = pos[nd[j]];
-      }
-      ix->elem[slot++] = (uint32_t)k;
-      chex++;
-    }
-    if (chex) nclu++; /* close the block's last cluster */
-    /* a new block starts a new cluster, and stamps of the next one differ */
+    block_order(m, b, lo, sc, key, tmp);
+    st = cluster_block(e, ix, b, bi, key, &cf);
   }
+  const int64_t slot = cf.slot, nclu = cf.nclu, nnode = cf.nnode;
   ins_free(key);
   ins_free(tmp);
   ins_free(pos);
@@ -193,16 +244,7 @@ ins_status ins_hexidx_build(ins_err *e, const ins_mesh *m, ins_hexidx *ix) {
     return INS_ERR(e, INS_ERR_NOMEM, "hex index: out of memory for %lld nodes",
                    (long long)m->n_nodes);
   }
-  memset(stamp, 0, (size_t)(m->n_nodes > 0 ? m->n_nodes : 1) * sizeof *stamp);
-  for (int c = 0; c < nch; c++)
-    for (int64_t i = ix->clu_node[ix->chunk[c]]; i < ix->clu_node[ix->chunk[c + 1]]; i++) {
-      uint32_t v = ix->node[i];
-      if (i + 16 < nnode) __builtin_prefetch(&stamp[ix->node[i + 16]]);
-      if (!stamp[v])
-        stamp[v] = (uint32_t)c + 1;
-      else if (stamp[v] != (uint32_t)c + 1)
-        ix->seam[v >> 6] |= 1ull << (v & 63);
-    }
+  mark_seams(ix, nch, nnode, stamp, m->n_nodes);
   ins_free(stamp);
   if (nnode > 0 && nnode < ix->node_cap) { /* give back the growth slack */
     uint32_t *q = ins_realloc(ix->node, (size_t)nnode * sizeof *q);

@@ -357,8 +357,8 @@ static inline int cell_coord(const ins_locator *L, int d, double x) {
   return (int)t;
 }
 
-ins_status ins_loc_build(ins_err *e, const ins_mesh *m, ins_locator *L) {
-  double t0 = ins_now();
+/* Free the index, keeping its counters and the lazy-build state. */
+static void loc_reset(ins_locator *L) {
   int64_t builds = L->n_builds, refreshes = L->n_refreshes;
   ins_err *lazy_err = L->err;
   ins_status lazy_status = L->status;
@@ -371,22 +371,11 @@ ins_status ins_loc_build(ins_err *e, const ins_mesh *m, ins_locator *L) {
   L->status = lazy_status;
   atomic_store(&L->stale, stale);
   atomic_store(&L->busy, busy);
-  const int64_t n = m->n_hex;
-  L->n_elem = n;
-  L->n_nodes = m->n_nodes;
-  L->x0 = ins_malloc((size_t)(m->n_nodes > 0 ? 3 * m->n_nodes : 1) * sizeof *L->x0);
-  L->box = ins_malloc((size_t)(n > 0 ? 6 * n : 1) * sizeof *L->box);
-  if (!L->x0 || !L->box) {
-    ins_loc_free(L);
-    return INS_ERR(e, INS_ERR_NOMEM, "out of memory building the point-location index (%lld hexes)",
-                   (long long)n);
-  }
-  {
-    double *x0 = L->x0;
-#pragma omp parallel for num_threads(ins_threads_get()) schedule(static) if (m->n_nodes > 100000)
-    for (int64_t i = 0; i < m->n_nodes; i++) ins_node_xyz(m, i, x0 + 3 * i);
-  }
-  double lo[3] = {DBL_MAX, DBL_MAX, DBL_MAX}, hi[3] = {-DBL_MAX, -DBL_MAX, -DBL_MAX};
+}
+
+/* The bounding box of every hex into L->box (float), and the bounds of them
+ * all into lo/hi.  Returns the sum of the boxes' largest extents. */
+static double elem_boxes(const ins_mesh *m, ins_locator *L, double lo[3], double hi[3]) {
   double diag = 0.0;
   for (int b = 0; b < m->n_blocks; b++) {
     const ins_block *bk = &m->blocks[b];
@@ -431,20 +420,14 @@ ins_status ins_loc_build(ins_err *e, const ins_mesh *m, ins_locator *L) {
     hi[2] = fmax(hi[2], h2);
     diag += dsum;
   }
-  L->h_mean = n > 0 ? diag / (double)n : 0.0;
-  L->margin = 0.05 * L->h_mean;
-  if (n == 0) {
-    L->dim[0] = L->dim[1] = L->dim[2] = 1;
-    L->cell_start = ins_calloc(2, sizeof *L->cell_start);
-    L->cell_elem = ins_malloc(sizeof *L->cell_elem);
-    if (!L->cell_start || !L->cell_elem) {
-      ins_loc_free(L);
-      return INS_ERR(e, INS_ERR_NOMEM, "out of memory building the point-location index");
-    }
-    L->build_seconds = ins_now() - t0;
-    return INS_OK;
-  }
-  /* Grow the boxes (rounded outwards to float) and the grid bounds by the margin. */
+  return diag;
+}
+
+/* Grow the boxes (rounded outwards to float) and the grid bounds by the
+ * margin; size the grid for about four elements per cell (a box, an element
+ * and its margin, then touches about five cells, and a query tests about
+ * twenty boxes).  Returns the number of cells. */
+static int64_t size_grid(ins_locator *L, int64_t n, const double lo[3], const double hi[3]) {
   for (int64_t h = 0; h < n; h++) {
     float *bx = L->box + 6 * h;
     for (int d = 0; d < 3; d++) {
@@ -463,8 +446,6 @@ ins_status ins_loc_build(ins_err *e, const ins_mesh *m, ins_locator *L) {
       nd++;
     }
   }
-  /* About four elements per cell: a box (an element and its margin) then
-   * touches about five cells, and a query tests about twenty boxes. */
   double cell = nd > 0 ? pow(4.0 * vol / (double)n, 1.0 / nd) : 1.0;
   int64_t ncell = 1;
   for (int d = 0; d < 3; d++) {
@@ -483,6 +464,12 @@ ins_status ins_loc_build(ins_err *e, const ins_mesh *m, ins_locator *L) {
       L->inv_cell[d] = ext[d] > 0 ? L->dim[d] / ext[d] : 0.0;
     }
   }
+  return ncell;
+}
+
+/* The cells' element lists (L->cell_start, L->cell_elem): a counting pass,
+ * then a filling pass over the boxes. */
+static ins_status fill_grid(ins_err *e, ins_locator *L, int64_t n, int64_t ncell) {
   L->cell_start = ins_calloc((size_t)ncell + 1, sizeof *L->cell_start);
   if (!L->cell_start) {
     ins_loc_free(L);
@@ -521,6 +508,43 @@ ins_status ins_loc_build(ins_err *e, const ins_mesh *m, ins_locator *L) {
       L->cell_start[0] = 0;
     }
   }
+  return INS_OK;
+}
+
+ins_status ins_loc_build(ins_err *e, const ins_mesh *m, ins_locator *L) {
+  double t0 = ins_now();
+  loc_reset(L);
+  const int64_t n = m->n_hex;
+  L->n_elem = n;
+  L->n_nodes = m->n_nodes;
+  L->x0 = ins_malloc((size_t)(m->n_nodes > 0 ? 3 * m->n_nodes : 1) * sizeof *L->x0);
+  L->box = ins_malloc((size_t)(n > 0 ? 6 * n : 1) * sizeof *L->box);
+  if (!L->x0 || !L->box) {
+    ins_loc_free(L);
+    return INS_ERR(e, INS_ERR_NOMEM, "out of memory building the point-location index (%lld hexes)",
+                   (long long)n);
+  }
+  {
+    double *x0 = L->x0;
+#pragma omp parallel for num_threads(ins_threads_get()) schedule(static) if (m->n_nodes > 100000)
+    for (int64_t i = 0; i < m->n_nodes; i++) ins_node_xyz(m, i, x0 + 3 * i);
+  }
+  double lo[3] = {DBL_MAX, DBL_MAX, DBL_MAX}, hi[3] = {-DBL_MAX, -DBL_MAX, -DBL_MAX};
+  double diag = elem_boxes(m, L, lo, hi);
+  L->h_mean = n > 0 ? diag / (double)n : 0.0;
+  L->margin = 0.05 * L->h_mean;
+  if (n == 0) {
+    L->dim[0] = L->dim[1] = L->dim[2] = 1;
+    L->cell_start = ins_calloc(2, sizeof *L->cell_start);
+    L->cell_elem = ins_malloc(sizeof *L->cell_elem);
+    if (!L->cell_start || !L->cell_elem) {
+      ins_loc_free(L);
+      return INS_ERR(e, INS_ERR_NOMEM, "out of memory building the point-location index");
+    }
+    L->build_seconds = ins_now() - t0;
+    return INS_OK;
+  }
+  INS_TRY(fill_grid(e, L, n, size_grid(L, n, lo, hi)));
   L->build_seconds = ins_now() - t0;
   return INS_OK;
 }

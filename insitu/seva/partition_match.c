@@ -402,42 +402,30 @@ static ins_status match_covers(const ins_part *pt, const face_rec *hrec, int64_t
   return st;
 }
 
-/* Every rank reaches both all-to-all exchanges whatever happened locally: a
- * local failure is carried in `st` and sends nothing. */
-static ins_status match_faces(const ins_part *pt) {
-  ins_seva *s = pt->seva;
-  const ins_mesh *m = pt->mesh;
-  int p = pt->size;
-  if (p == 1) return INS_OK;
-  ins_status st = INS_OK;
+/* The faces left unpaired on this rank and the shells to send along: a shell
+ * lying on a face shared by two local hexes needs nobody else (no third hex
+ * has that face; inner[shell] = 1), the others go to the owners too.  Their
+ * count (with inner NULL: the faces only). */
+static int64_t count_unpaired(const ins_seva *s, uint8_t *inner) {
   int64_t nb = 0, nsh = 0;
   for (int64_t i = 0; i < 6 * s->n_hex; i++) nb += s->nbr[i] == INS_NBR_BOUNDARY;
-  /* Shells lying on a face shared by two local hexes need nobody else (no
-   * third hex has that face); the others go to the owners too. */
-  uint8_t *inner = ins_calloc((size_t)(s->n_shell > 0 ? s->n_shell : 1), 1);
   if (inner) {
     for (int64_t i = 0; i < s->n_cover; i++)
       if (s->cover_shell[i] >= 0 && s->nbr[s->cover_slot[i]] >= 0) inner[s->cover_shell[i]] = 1;
     for (int64_t i = 0; i < s->n_shell; i++) nsh += !inner[i];
   }
-  nb += nsh;
-  face_rec *send = ins_malloc((size_t)(nb > 0 ? nb : 1) * sizeof *send);
-  int *scount = ins_calloc((size_t)p, sizeof(int));
-  int *fill = ins_calloc((size_t)p, sizeof(int));
-  face_rec *recv = NULL;
-  pair_rec *psend = NULL, *precv = NULL;
-  int64_t nrecv = 0, nprecv = 0;
-  face_rec *tmp = ins_malloc((size_t)(nb > 0 ? nb : 1) * sizeof *tmp);
-  face_rec *srec = NULL;
-  if (!send || !scount || !fill || !tmp || !inner)
-    st = INS_ERR(pt->err, INS_ERR_NOMEM, "out of memory in partition face matching");
-  st = ins_comm_agree(pt->comm, pt->rank, pt->err, st, "partition face matching");
-  if (st != INS_OK) {
-    ins_free(tmp);
-    goto out;
-  }
-  /* Bucket the unpaired faces and the shells (slot -(shell + 1)) by owner
-   * rank. */
+  return nb + nsh;
+}
+
+/* Bucket the unpaired faces and the shells (slot -(shell + 1)) by owner rank
+ * into send (scount records for each rank; tmp and fill are scratch of nb
+ * records and p ints).  Returns the number of records (shells without a face
+ * are left out). */
+static int64_t bucket_by_owner(const ins_part *pt, const uint8_t *inner, int64_t nb,
+                               face_rec *tmp, face_rec *send, int *scount, int *fill) {
+  const ins_seva *s = pt->seva;
+  const ins_mesh *m = pt->mesh;
+  int p = pt->size;
   int64_t j = 0;
   for (int64_t i = 0; i < 6 * s->n_hex && j < nb; i++) {
     if (s->nbr[i] != INS_NBR_BOUNDARY) continue;
@@ -460,128 +448,181 @@ static ins_status match_faces(const ins_part *pt) {
     tmp[j].rank = owner;
     j++;
   }
-  {
-    int off = 0;
-    for (int r = 0; r < p; r++) {
-      fill[r] = off;
-      off += scount[r];
-    }
-    for (int64_t i = 0; i < nb; i++) {
-      int r = (int)tmp[i].rank;
-      send[fill[r]] = tmp[i];
-      send[fill[r]].rank = pt->rank;
-      fill[r]++;
-    }
+  int off = 0;
+  for (int r = 0; r < p; r++) {
+    fill[r] = off;
+    off += scount[r];
   }
-  ins_free(tmp);
-  st = alltoallv_bytes(pt, st, send, scount, (void **)&recv, &nrecv, sizeof(face_rec));
-  if (st != INS_OK) goto out;
-  /* Owner: pair equal keys coming from different ranks. */
-  int64_t npairs = 0;
-  memset(scount, 0, (size_t)p * sizeof(int));
-  int64_t nsrec = 0;
-  if (st == INS_OK && nrecv) {
-    qsort(recv, (size_t)nrecv, sizeof *recv, cmp_face);
-    psend = ins_malloc((size_t)nrecv * sizeof *psend);
-    srec = ins_malloc((size_t)nrecv * sizeof *srec);
-    if (!psend || !srec) st = INS_ERR(pt->err, INS_ERR_NOMEM, "out of memory in partition face matching");
+  for (int64_t i = 0; i < nb; i++) {
+    int r = (int)tmp[i].rank;
+    send[fill[r]] = tmp[i];
+    send[fill[r]].rank = pt->rank;
+    fill[r]++;
+  }
+  return nb;
+}
+
+/* What the face matching keeps between its phases. */
+typedef struct face_match {
+  int *scount, *fill;      /* p ints each */
+  face_rec *recv, *srec;   /* the keys this rank owns: faces, and shells apart */
+  int64_t nrecv, nsrec;
+  pair_rec *psend, *precv; /* pair records made here (2 per pair), and received */
+  int64_t npairs, nprecv;
+} face_match;
+
+/* Owner: set the shells apart and pair equal face keys coming from different
+ * ranks (two records psend[2k], psend[2k+1] per pair).  Local. */
+static ins_status pair_keys(const ins_part *pt, face_match *x) {
+  ins_status st = INS_OK;
+  x->npairs = 0;
+  memset(x->scount, 0, (size_t)pt->size * sizeof(int));
+  x->nsrec = 0;
+  if (x->nrecv) {
+    qsort(x->recv, (size_t)x->nrecv, sizeof *x->recv, cmp_face);
+    x->psend = ins_malloc((size_t)x->nrecv * sizeof *x->psend);
+    x->srec = ins_malloc((size_t)x->nrecv * sizeof *x->srec);
+    if (!x->psend || !x->srec)
+      st = INS_ERR(pt->err, INS_ERR_NOMEM, "out of memory in partition face matching");
   }
   if (st == INS_OK) { /* shells apart; the faces stay in order */
     int64_t nh = 0;
-    for (int64_t i = 0; i < nrecv; i++) {
-      if (recv[i].slot < 0)
-        srec[nsrec++] = recv[i];
+    for (int64_t i = 0; i < x->nrecv; i++) {
+      if (x->recv[i].slot < 0)
+        x->srec[x->nsrec++] = x->recv[i];
       else
-        recv[nh++] = recv[i];
+        x->recv[nh++] = x->recv[i];
     }
-    nrecv = nh;
+    x->nrecv = nh;
   }
   if (st == INS_OK) {
-    for (int64_t i = 0; i + 1 < nrecv; i++) {
-      face_rec *a = &recv[i], *b = &recv[i + 1];
+    for (int64_t i = 0; i + 1 < x->nrecv; i++) {
+      face_rec *a = &x->recv[i], *b = &x->recv[i + 1];
       if (memcmp(a->key, b->key, sizeof a->key) != 0 || a->rank == b->rank) continue;
-      int64_t pid = ((int64_t)pt->rank << 40) | npairs;
-      psend[2 * npairs] = (pair_rec){a->slot, b->rank, pid};
-      psend[2 * npairs + 1] = (pair_rec){b->slot, a->rank, pid};
+      int64_t pid = ((int64_t)pt->rank << 40) | x->npairs;
+      x->psend[2 * x->npairs] = (pair_rec){a->slot, b->rank, pid};
+      x->psend[2 * x->npairs + 1] = (pair_rec){b->slot, a->rank, pid};
       /* destinations: a->rank gets the first, b->rank the second */
-      npairs++;
+      x->npairs++;
       i++; /* a key is paired once; further copies stay boundary */
     }
   }
-  /* Re-bucket the pair records by destination rank. */
+  return st;
+}
+
+/* Re-bucket the pair records by destination rank (x->scount for each); NULL
+ * with every count 0 when there is none or after a failure (*st). */
+static pair_rec *bucket_pairs(const ins_part *pt, ins_status *st, face_match *x) {
+  int p = pt->size;
+  const pair_rec *psend = x->psend;
+  int64_t npairs = x->npairs;
   pair_rec *pbuck = NULL;
-  if (st == INS_OK && npairs) {
+  if (*st == INS_OK && npairs) {
     pbuck = ins_malloc((size_t)(2 * npairs) * sizeof *pbuck);
-    if (!pbuck) st = INS_ERR(pt->err, INS_ERR_NOMEM, "out of memory in partition face matching");
+    if (!pbuck) *st = INS_ERR(pt->err, INS_ERR_NOMEM, "out of memory in partition face matching");
   }
-  if (st == INS_OK && npairs) {
+  if (*st == INS_OK && npairs) {
     for (int64_t k = 0; k < npairs; k++) {
-      scount[psend[2 * k + 1].peer]++; /* record 2k goes to the rank of its partner's peer */
-      scount[psend[2 * k].peer]++;
+      x->scount[psend[2 * k + 1].peer]++; /* record 2k goes to the rank of its partner's peer */
+      x->scount[psend[2 * k].peer]++;
     }
     int off = 0;
     for (int r = 0; r < p; r++) {
-      fill[r] = off;
-      off += scount[r];
+      x->fill[r] = off;
+      off += x->scount[r];
     }
     for (int64_t k = 0; k < npairs; k++) {
       /* record 2k is for the rank that is peer of record 2k+1, and vice versa */
-      pbuck[fill[psend[2 * k + 1].peer]++] = psend[2 * k];
-      pbuck[fill[psend[2 * k].peer]++] = psend[2 * k + 1];
+      pbuck[x->fill[psend[2 * k + 1].peer]++] = psend[2 * k];
+      pbuck[x->fill[psend[2 * k].peer]++] = psend[2 * k + 1];
     }
   } else {
-    memset(scount, 0, (size_t)p * sizeof(int));
-    npairs = 0;
+    memset(x->scount, 0, (size_t)p * sizeof(int));
+    x->npairs = 0;
   }
-  st = alltoallv_bytes(pt, st, pbuck, scount, (void **)&precv, &nprecv, sizeof(pair_rec));
-  ins_free(pbuck);
-  if (st == INS_OK) {
-    qsort(precv, (size_t)nprecv, sizeof *precv, cmp_pair);
-    s->n_remote = nprecv;
-    int np = 0;
-    for (int64_t k = 0; k < nprecv; k++)
-      if (k == 0 || precv[k].peer != precv[k - 1].peer) np++;
-    size_t n1 = (size_t)(nprecv > 0 ? nprecv : 1);
-    s->remote_slot = ins_malloc(n1 * sizeof(int32_t));
-    s->remote_rank = ins_malloc(n1 * sizeof(int32_t));
-    s->remote_sorted = ins_malloc(n1 * sizeof(int32_t));
-    size_t np1 = (size_t)(np > 0 ? np : 1);
-    s->peer_rank = ins_malloc(np1 * sizeof(int));
-    s->peer_first = ins_malloc(np1 * sizeof(int));
-    s->peer_count = ins_malloc(np1 * sizeof(int));
-    if (!s->remote_slot || !s->remote_rank || !s->remote_sorted || !s->peer_rank ||
-        !s->peer_first || !s->peer_count) {
-      st = INS_ERR(pt->err, INS_ERR_NOMEM, "out of memory in partition face matching");
-    } else {
-      s->n_peers = 0;
-      for (int64_t k = 0; k < nprecv; k++) {
-        s->remote_slot[k] = (int32_t)precv[k].slot;
-        s->remote_rank[k] = (int32_t)precv[k].peer;
-        s->remote_sorted[k] = (int32_t)k;
-        s->nbr[precv[k].slot] = INS_NBR_REMOTE;
-        if (k == 0 || precv[k].peer != precv[k - 1].peer) {
-          s->peer_rank[s->n_peers] = (int)precv[k].peer;
-          s->peer_first[s->n_peers] = (int)k;
-          s->peer_count[s->n_peers] = 0;
-          s->n_peers++;
-        }
-        s->peer_count[s->n_peers - 1]++;
-      }
-      g_slots = s->remote_slot;
-      qsort(s->remote_sorted, (size_t)nprecv, sizeof(int32_t), cmp_by_slot);
+  return pbuck;
+}
+
+/* This rank's side of the pairs it received: its remote faces, by peer rank
+ * (s->remote_*, s->peer_*), and those slots marked INS_NBR_REMOTE.  Local. */
+static ins_status store_remote(const ins_part *pt, pair_rec *precv, int64_t nprecv) {
+  ins_seva *s = pt->seva;
+  qsort(precv, (size_t)nprecv, sizeof *precv, cmp_pair);
+  s->n_remote = nprecv;
+  int np = 0;
+  for (int64_t k = 0; k < nprecv; k++)
+    if (k == 0 || precv[k].peer != precv[k - 1].peer) np++;
+  size_t n1 = (size_t)(nprecv > 0 ? nprecv : 1);
+  s->remote_slot = ins_malloc(n1 * sizeof(int32_t));
+  s->remote_rank = ins_malloc(n1 * sizeof(int32_t));
+  s->remote_sorted = ins_malloc(n1 * sizeof(int32_t));
+  size_t np1 = (size_t)(np > 0 ? np : 1);
+  s->peer_rank = ins_malloc(np1 * sizeof(int));
+  s->peer_first = ins_malloc(np1 * sizeof(int));
+  s->peer_count = ins_malloc(np1 * sizeof(int));
+  if (!s->remote_slot || !s->remote_rank || !s->remote_sorted || !s->peer_rank ||
+      !s->peer_first || !s->peer_count)
+    return INS_ERR(pt->err, INS_ERR_NOMEM, "out of memory in partition face matching");
+  s->n_peers = 0;
+  for (int64_t k = 0; k < nprecv; k++) {
+    s->remote_slot[k] = (int32_t)precv[k].slot;
+    s->remote_rank[k] = (int32_t)precv[k].peer;
+    s->remote_sorted[k] = (int32_t)k;
+    s->nbr[precv[k].slot] = INS_NBR_REMOTE;
+    if (k == 0 || precv[k].peer != precv[k - 1].peer) {
+      s->peer_rank[s->n_peers] = (int)precv[k].peer;
+      s->peer_first[s->n_peers] = (int)k;
+      s->peer_count[s->n_peers] = 0;
+      s->n_peers++;
     }
+    s->peer_count[s->n_peers - 1]++;
   }
+  g_slots = s->remote_slot;
+  qsort(s->remote_sorted, (size_t)nprecv, sizeof(int32_t), cmp_by_slot);
+  return INS_OK;
+}
+
+/* Every rank reaches both all-to-all exchanges whatever happened locally: a
+ * local failure is carried in `st` and sends nothing. */
+static ins_status match_faces(const ins_part *pt) {
+  ins_seva *s = pt->seva;
+  int p = pt->size;
+  if (p == 1) return INS_OK;
+  ins_status st = INS_OK;
+  uint8_t *inner = ins_calloc((size_t)(s->n_shell > 0 ? s->n_shell : 1), 1);
+  int64_t nb = count_unpaired(s, inner);
+  face_rec *send = ins_malloc((size_t)(nb > 0 ? nb : 1) * sizeof *send);
+  face_match x = {0};
+  x.scount = ins_calloc((size_t)p, sizeof(int));
+  x.fill = ins_calloc((size_t)p, sizeof(int));
+  face_rec *tmp = ins_malloc((size_t)(nb > 0 ? nb : 1) * sizeof *tmp);
+  if (!send || !x.scount || !x.fill || !tmp || !inner)
+    st = INS_ERR(pt->err, INS_ERR_NOMEM, "out of memory in partition face matching");
   st = ins_comm_agree(pt->comm, pt->rank, pt->err, st, "partition face matching");
-  if (st == INS_OK) st = match_covers(pt, recv, nrecv, srec, nsrec);
+  if (st != INS_OK) {
+    ins_free(tmp);
+    goto out;
+  }
+  nb = bucket_by_owner(pt, inner, nb, tmp, send, x.scount, x.fill);
+  ins_free(tmp);
+  st = alltoallv_bytes(pt, st, send, x.scount, (void **)&x.recv, &x.nrecv, sizeof(face_rec));
+  if (st != INS_OK) goto out;
+  st = pair_keys(pt, &x);
+  pair_rec *pbuck = bucket_pairs(pt, &st, &x);
+  st = alltoallv_bytes(pt, st, pbuck, x.scount, (void **)&x.precv, &x.nprecv, sizeof(pair_rec));
+  ins_free(pbuck);
+  if (st == INS_OK) st = store_remote(pt, x.precv, x.nprecv);
+  st = ins_comm_agree(pt->comm, pt->rank, pt->err, st, "partition face matching");
+  if (st == INS_OK) st = match_covers(pt, x.recv, x.nrecv, x.srec, x.nsrec);
 out:
   ins_free(inner);
-  ins_free(srec);
+  ins_free(x.srec);
   ins_free(send);
-  ins_free(scount);
-  ins_free(fill);
-  ins_free(recv);
-  ins_free(psend);
-  ins_free(precv);
+  ins_free(x.scount);
+  ins_free(x.fill);
+  ins_free(x.recv);
+  ins_free(x.psend);
+  ins_free(x.precv);
   return st;
 }
 
@@ -629,83 +670,70 @@ static ins_status nomem_nodes(const ins_part *pt) {
   return INS_ERR(pt->err, INS_ERR_NOMEM, "out of memory matching partition nodes");
 }
 
-static ins_status match_nodes(const ins_part *pt, ins_status st) {
-  ins_seva *s = pt->seva;
+/* Mark the nodes other ranks may hold too: those of faces left unpaired or
+ * remote, of every non-hex element, and of faces under shells of other
+ * ranks.  Returns their count. */
+static int64_t mark_candidates(const ins_part *pt, uint8_t *mark) {
+  const ins_seva *s = pt->seva;
+  const ins_mesh *m = pt->mesh;
+  for (int bi = 0; bi < m->n_blocks; bi++) {
+    const ins_block *b = &m->blocks[bi];
+    for (int64_t el = 0; el < b->n; el++) {
+      if (b->type == INS_HEX8) {
+        const int32_t *nb = s->nbr + 6 * (b->first + el);
+        for (int f = 0; f < 6; f++)
+          if (nb[f] == INS_NBR_BOUNDARY || nb[f] == INS_NBR_REMOTE)
+            for (int j = 0; j < 4; j++) mark[ins_block_node(b, el, ins_hex_face[f][j])] = 1;
+      } else {
+        for (int j = 0; j < b->npe; j++) mark[ins_block_node(b, el, j)] = 1;
+      }
+    }
+  }
+  /* faces under shells of other ranks: their nodes are on those ranks too
+   * (the face itself may be interior here) */
+  for (int64_t i = 0; i < s->n_cover; i++) {
+    if (s->cover_shell[i] >= 0) continue;
+    int64_t local;
+    const int b = ins_mesh_find_elem(m, INS_HEX8, s->cover_slot[i] / 6, &local);
+    if (b < 0) continue;
+    for (int j = 0; j < 4; j++)
+      mark[ins_block_node(&m->blocks[b], local, ins_hex_face[s->cover_slot[i] % 6][j])] = 1;
+  }
+  int64_t nc = 0;
+  for (int64_t i = 0; i < m->n_nodes; i++) nc += mark[i];
+  return nc;
+}
+
+/* The marked nodes into send, bucketed by the owner of their global id
+ * (scount records for each rank; fill is scratch). */
+static void bucket_nodes(const ins_part *pt, const uint8_t *mark, node_rec *send, int *scount,
+                         int *fill) {
   const ins_mesh *m = pt->mesh;
   const int p = pt->size;
-  uint8_t *mark = NULL;
-  node_rec *send = NULL, *recv = NULL;
-  nshare_rec *ps = NULL, *pr = NULL;
-  int64_t nrecv = 0, npr = 0, nc = 0;
-  int *scount = ins_calloc((size_t)p, sizeof(int)), *fill = ins_calloc((size_t)p, sizeof(int));
-  if (st == INS_OK) {
-    mark = ins_calloc((size_t)(m->n_nodes > 0 ? m->n_nodes : 1), 1);
-    if (!mark || !scount || !fill) st = nomem_nodes(pt);
+  for (int64_t i = 0; i < m->n_nodes; i++)
+    if (mark[i]) scount[mix((uint64_t)ins_node_gid(m, i) + 0x51ed27ull) % (uint64_t)p]++;
+  for (int r = 0, off = 0; r < p; r++) {
+    fill[r] = off;
+    off += scount[r];
   }
-  if (st == INS_OK) {
-    for (int bi = 0; bi < m->n_blocks; bi++) {
-      const ins_block *b = &m->blocks[bi];
-      for (int64_t el = 0; el < b->n; el++) {
-        if (b->type == INS_HEX8) {
-          const int32_t *nb = s->nbr + 6 * (b->first + el);
-          for (int f = 0; f < 6; f++)
-            if (nb[f] == INS_NBR_BOUNDARY || nb[f] == INS_NBR_REMOTE)
-              for (int j = 0; j < 4; j++) mark[ins_block_node(b, el, ins_hex_face[f][j])] = 1;
-        } else {
-          for (int j = 0; j < b->npe; j++) mark[ins_block_node(b, el, j)] = 1;
-        }
-      }
+  for (int64_t i = 0; i < m->n_nodes; i++)
+    if (mark[i]) {
+      const int64_t g = ins_node_gid(m, i);
+      send[fill[mix((uint64_t)g + 0x51ed27ull) % (uint64_t)p]++] = (node_rec){g, pt->rank, i};
     }
-    /* faces under shells of other ranks: their nodes are on those ranks too
-     * (the face itself may be interior here) */
-    for (int64_t i = 0; i < s->n_cover; i++) {
-      if (s->cover_shell[i] >= 0) continue;
-      int64_t local;
-      const int b = ins_mesh_find_elem(m, INS_HEX8, s->cover_slot[i] / 6, &local);
-      if (b < 0) continue;
-      for (int j = 0; j < 4; j++)
-        mark[ins_block_node(&m->blocks[b], local, ins_hex_face[s->cover_slot[i] % 6][j])] = 1;
-    }
-    for (int64_t i = 0; i < m->n_nodes; i++) nc += mark[i];
-    send = ins_malloc((size_t)(nc > 0 ? nc : 1) * sizeof *send);
-    if (!send) st = nomem_nodes(pt);
-  }
-  if (st == INS_OK) {
-    for (int64_t i = 0; i < m->n_nodes; i++)
-      if (mark[i]) scount[mix((uint64_t)ins_node_gid(m, i) + 0x51ed27ull) % (uint64_t)p]++;
-    for (int r = 0, off = 0; r < p; r++) {
-      fill[r] = off;
-      off += scount[r];
-    }
-    for (int64_t i = 0; i < m->n_nodes; i++)
-      if (mark[i]) {
-        const int64_t g = ins_node_gid(m, i);
-        send[fill[mix((uint64_t)g + 0x51ed27ull) % (uint64_t)p]++] = (node_rec){g, pt->rank, i};
-      }
-  } else if (scount) {
-    memset(scount, 0, (size_t)p * sizeof(int));
-  }
-  ins_free(mark);
-  if (!scount || !fill) { /* meets the others in the first agreement of alltoallv_bytes */
-    if (st == INS_OK) st = nomem_nodes(pt);
-    ins_free(scount);
-    ins_free(fill);
-    ins_free(send);
-    return ins_comm_agree(pt->comm, pt->rank, pt->err, st, "partition node matching");
-  }
-  st = alltoallv_bytes(pt, st, send, scount, (void **)&recv, &nrecv, sizeof *recv);
-  ins_free(send);
-  send = NULL;
-  if (st != INS_OK) { /* agreed: every rank stops here (a rank without scount is already out) */
-    ins_free(scount);
-    ins_free(fill);
-    ins_free(recv);
-    return st;
-  }
-  /* Owner: every holder of a global id learns the other holders. */
+}
+
+/* Owner: every holder of a global id learns the other holders.  The records
+ * for the holders (*ps, in the order of the groups) go into *pb bucketed by
+ * destination rank (scount records for each; fill is scratch).  Local. */
+static ins_status tell_holders(const ins_part *pt, node_rec *recv, int64_t nrecv, int *scount,
+                               int *fill, nshare_rec **ps_out, nshare_rec **pb_out) {
+  const int p = pt->size;
+  ins_status st = INS_OK;
   int64_t nout = 0;
+  nshare_rec *ps = NULL, *pb = NULL;
   memset(scount, 0, (size_t)p * sizeof(int));
-  if (st == INS_OK && nrecv) {
+  if (nrecv) {
     qsort(recv, (size_t)nrecv, sizeof *recv, cmp_node_rec);
     for (int64_t i = 0; i < nrecv;) {
       int64_t j = i, g = 0;
@@ -716,11 +744,12 @@ static ins_status match_nodes(const ins_part *pt, ins_status st) {
     ps = ins_malloc((size_t)(nout > 0 ? nout : 1) * sizeof *ps);
     if (!ps) st = nomem_nodes(pt);
   }
-  nshare_rec *pb = NULL;
+  *ps_out = ps;
   if (st == INS_OK && nout) {
     pb = ins_malloc((size_t)nout * sizeof *pb);
     if (!pb) st = nomem_nodes(pt);
   }
+  *pb_out = pb;
   if (st == INS_OK && nout) {
     int64_t k = 0;
     for (int64_t i = 0; i < nrecv;) {
@@ -755,43 +784,88 @@ static ins_status match_nodes(const ins_part *pt, ins_status st) {
       i = j;
     }
   }
+  return st;
+}
+
+/* This rank's shared nodes (sorted, distinct) and, per peer rank, the
+ * entries it exchanges with it (s->shared_node, s->shent_idx, s->shpeer_*).
+ * Local. */
+static ins_status store_shared(const ins_part *pt, nshare_rec *pr, int64_t npr) {
+  ins_seva *s = pt->seva;
+  qsort(pr, (size_t)npr, sizeof *pr, cmp_nshare);
+  int np = 0;
+  for (int64_t k = 0; k < npr; k++) np += k == 0 || pr[k].peer != pr[k - 1].peer;
+  const size_t n1 = (size_t)(npr > 0 ? npr : 1), np1 = (size_t)(np > 0 ? np : 1);
+  s->shared_node = ins_malloc(n1 * sizeof(int32_t));
+  s->shent_idx = ins_malloc(n1 * sizeof(int32_t));
+  s->shpeer_rank = ins_malloc(np1 * sizeof(int));
+  s->shpeer_first = ins_malloc(np1 * sizeof(int));
+  s->shpeer_count = ins_malloc(np1 * sizeof(int));
+  if (!s->shared_node || !s->shent_idx || !s->shpeer_rank || !s->shpeer_first ||
+      !s->shpeer_count)
+    return nomem_nodes(pt);
+  for (int64_t k = 0; k < npr; k++) s->shared_node[k] = (int32_t)pr[k].local;
+  qsort(s->shared_node, (size_t)npr, sizeof(int32_t), cmp_i32);
+  int64_t nu = 0;
+  for (int64_t k = 0; k < npr; k++)
+    if (nu == 0 || s->shared_node[k] != s->shared_node[nu - 1]) s->shared_node[nu++] = s->shared_node[k];
+  s->n_shared = nu;
+  s->n_shent = npr;
+  s->n_shpeers = 0;
+  for (int64_t k = 0; k < npr; k++) {
+    s->shent_idx[k] = (int32_t)ins_shared_index(s, pr[k].local);
+    if (k == 0 || pr[k].peer != pr[k - 1].peer) {
+      s->shpeer_rank[s->n_shpeers] = (int)pr[k].peer;
+      s->shpeer_first[s->n_shpeers] = (int)k;
+      s->shpeer_count[s->n_shpeers] = 0;
+      s->n_shpeers++;
+    }
+    s->shpeer_count[s->n_shpeers - 1]++;
+  }
+  return INS_OK;
+}
+
+static ins_status match_nodes(const ins_part *pt, ins_status st) {
+  const ins_mesh *m = pt->mesh;
+  const int p = pt->size;
+  uint8_t *mark = NULL;
+  node_rec *send = NULL, *recv = NULL;
+  nshare_rec *ps = NULL, *pr = NULL, *pb = NULL;
+  int64_t nrecv = 0, npr = 0;
+  int *scount = ins_calloc((size_t)p, sizeof(int)), *fill = ins_calloc((size_t)p, sizeof(int));
+  if (st == INS_OK) {
+    mark = ins_calloc((size_t)(m->n_nodes > 0 ? m->n_nodes : 1), 1);
+    if (!mark || !scount || !fill) st = nomem_nodes(pt);
+  }
+  if (st == INS_OK) {
+    int64_t nc = mark_candidates(pt, mark);
+    send = ins_malloc((size_t)(nc > 0 ? nc : 1) * sizeof *send);
+    if (!send) st = nomem_nodes(pt);
+  }
+  if (st == INS_OK) bucket_nodes(pt, mark, send, scount, fill);
+  else if (scount) memset(scount, 0, (size_t)p * sizeof(int));
+  ins_free(mark);
+  if (!scount || !fill) { /* meets the others in the first agreement of alltoallv_bytes */
+    if (st == INS_OK) st = nomem_nodes(pt);
+    ins_free(scount);
+    ins_free(fill);
+    ins_free(send);
+    return ins_comm_agree(pt->comm, pt->rank, pt->err, st, "partition node matching");
+  }
+  st = alltoallv_bytes(pt, st, send, scount, (void **)&recv, &nrecv, sizeof *recv);
+  ins_free(send);
+  send = NULL;
+  if (st != INS_OK) { /* agreed: every rank stops here (a rank without scount is already out) */
+    ins_free(scount);
+    ins_free(fill);
+    ins_free(recv);
+    return st;
+  }
+  st = tell_holders(pt, recv, nrecv, scount, fill, &ps, &pb);
   if (st != INS_OK) memset(scount, 0, (size_t)p * sizeof(int));
   st = alltoallv_bytes(pt, st, pb, scount, (void **)&pr, &npr, sizeof *pr);
   ins_free(pb);
-  if (st == INS_OK) {
-    qsort(pr, (size_t)npr, sizeof *pr, cmp_nshare);
-    int np = 0;
-    for (int64_t k = 0; k < npr; k++) np += k == 0 || pr[k].peer != pr[k - 1].peer;
-    const size_t n1 = (size_t)(npr > 0 ? npr : 1), np1 = (size_t)(np > 0 ? np : 1);
-    s->shared_node = ins_malloc(n1 * sizeof(int32_t));
-    s->shent_idx = ins_malloc(n1 * sizeof(int32_t));
-    s->shpeer_rank = ins_malloc(np1 * sizeof(int));
-    s->shpeer_first = ins_malloc(np1 * sizeof(int));
-    s->shpeer_count = ins_malloc(np1 * sizeof(int));
-    if (!s->shared_node || !s->shent_idx || !s->shpeer_rank || !s->shpeer_first ||
-        !s->shpeer_count) {
-      st = nomem_nodes(pt);
-    } else {
-      for (int64_t k = 0; k < npr; k++) s->shared_node[k] = (int32_t)pr[k].local;
-      qsort(s->shared_node, (size_t)npr, sizeof(int32_t), cmp_i32);
-      int64_t nu = 0;
-      for (int64_t k = 0; k < npr; k++)
-        if (nu == 0 || s->shared_node[k] != s->shared_node[nu - 1]) s->shared_node[nu++] = s->shared_node[k];
-      s->n_shared = nu;
-      s->n_shent = npr;
-      s->n_shpeers = 0;
-      for (int64_t k = 0; k < npr; k++) {
-        s->shent_idx[k] = (int32_t)ins_shared_index(s, pr[k].local);
-        if (k == 0 || pr[k].peer != pr[k - 1].peer) {
-          s->shpeer_rank[s->n_shpeers] = (int)pr[k].peer;
-          s->shpeer_first[s->n_shpeers] = (int)k;
-          s->shpeer_count[s->n_shpeers] = 0;
-          s->n_shpeers++;
-        }
-        s->shpeer_count[s->n_shpeers - 1]++;
-      }
-    }
-  }
+  if (st == INS_OK) st = store_shared(pt, pr, npr);
   ins_free(scount);
   ins_free(fill);
   ins_free(recv);
