@@ -919,18 +919,14 @@ static ins_status gather_current(trace *T, double **all, int64_t *nall) {
   return INS_OK;
 }
 
-static ins_status build_output(trace *T, ins_extract *ex) {
-  ins_context ctx = T->ctx;
-  ins_err *e = &ctx->err;
-  ins_polydata *pd = &ex->pd;
-  ins_pd_reset(pd);
-  if (T->np > 0) qsort(T->P, (size_t)T->np, sizeof *T->P, cmp_particle);
-  double *tl = NULL;
-  int64_t ntl = 0;
+/* Points: every path point (or only the current point without paths), each
+ * path one polyline of consecutive ids, a vert at every alive particle's
+ * current point; rec[k] the record behind point k (room is made for ntl
+ * time-line points after them). */
+static ins_status add_paths(trace *T, ins_polydata *pd, int64_t ntl, const double ***rec_out,
+                            int64_t *rec_cap) {
+  ins_err *e = &T->ctx->err;
   ins_status st = INS_OK;
-  if (T->time_lines) st = gather_current(T, &tl, &ntl);
-  /* Points: every path point (or only the current point without paths),
-   * then the time-line points. */
   int64_t npts = 0, nvert = 0, nline = 0;
   for (int64_t i = 0; i < T->np; i++) {
     const ins_particle *p = &T->P[i];
@@ -938,17 +934,12 @@ static ins_status build_output(trace *T, ins_extract *ex) {
     nvert += p->status == INS_PT_ALIVE && p->npath > 0;
     nline += T->paths && p->npath >= 2;
   }
-  const int w = 2 + T->stride;
-  int64_t *vert_pt = NULL;
-  if (st == INS_OK) {
-    vert_pt = ins_malloc((size_t)(nvert + 1) * sizeof *vert_pt);
-    if (!vert_pt) st = INS_ERR(e, INS_ERR_NOMEM, "out of memory building particle output");
-  }
+  int64_t *vert_pt = ins_malloc((size_t)(nvert + 1) * sizeof *vert_pt);
+  if (!vert_pt) st = INS_ERR(e, INS_ERR_NOMEM, "out of memory building particle output");
   if (st == INS_OK) st = ins_pd_reserve_points(e, pd, npts + ntl);
-  const double **rec = NULL; /* the record behind each point */
-  int64_t rec_cap = 0;
   if (st == INS_OK)
-    st = ins_reserve(e, (void **)&rec, &rec_cap, npts + ntl + 1, sizeof *rec);
+    st = ins_reserve(e, (void **)rec_out, rec_cap, npts + ntl + 1, sizeof **rec_out);
+  const double **rec = *rec_out;
   /* The paths' points go straight into the reserved point array, and each
    * path becomes one polyline of consecutive ids (connectivity reserved once). */
   int64_t nv = 0, nlpts = 0;
@@ -983,37 +974,53 @@ static ins_status build_output(trace *T, ins_extract *ex) {
     }
   }
   for (int64_t k = 0; k < nv && st == INS_OK; k++) st = ins_pd_add_vert(e, pd, vert_pt[k]);
-  /* Time lines (rank 0): the particles of one release joined in rake order,
-   * one polyline per row of a plane rake. */
-  int32_t *tl_release = NULL;
-  int64_t ntl_lines = 0, tlr_cap = 0;
-  if (st == INS_OK && ntl > 0) {
-    qsort(tl, (size_t)ntl, (size_t)w * sizeof *tl, cmp_tl);
-    int64_t base = pd->npts;
-    for (int64_t k = 0; k < ntl && st == INS_OK; k++) {
-      rec[pd->npts] = tl + k * w + 2;
-      st = ins_pd_add_point(e, pd, tl + k * w + 2, NULL);
-    }
-    int nu = T->rake == RAKE_PLANE ? T->rake_dim[0] : T->n_seeds;
-    int64_t *ids = ins_malloc((size_t)(ntl + 1) * sizeof *ids);
-    if (!ids && st == INS_OK) st = INS_ERR(e, INS_ERR_NOMEM, "out of memory for time lines");
-    for (int64_t a = 0; st == INS_OK && a < ntl;) {
-      int64_t b = a, row = (int64_t)tl[a * w + 1] / nu;
-      while (b < ntl && tl[b * w] == tl[a * w] && (int64_t)tl[b * w + 1] / nu == row) b++;
-      if (b - a >= 2) {
-        for (int64_t k = a; k < b; k++) ids[k - a] = base + k;
-        st = ins_pd_add_line(e, pd, ids, (int)(b - a));
-        if (st == INS_OK)
-          st = ins_reserve(e, (void **)&tl_release, &tlr_cap, ntl_lines + 1, sizeof *tl_release);
-        if (st == INS_OK) tl_release[ntl_lines++] = (int32_t)tl[a * w];
-      }
-      a = b;
-    }
-    ins_free(ids);
+  ins_free(vert_pt);
+  return st;
+}
+
+/* Time lines (rank 0): the ntl gathered particles (records of 2 + stride:
+ * release, seed, then the particle's) of one release joined in rake order,
+ * one polyline per row of a plane rake; the release of each line. */
+static ins_status add_time_lines(trace *T, ins_polydata *pd, double *tl, int64_t ntl,
+                                 const double **rec, int32_t **tl_release, int64_t *ntl_lines) {
+  ins_err *e = &T->ctx->err;
+  const int w = 2 + T->stride;
+  int64_t tlr_cap = 0;
+  ins_status st = INS_OK;
+  qsort(tl, (size_t)ntl, (size_t)w * sizeof *tl, cmp_tl);
+  int64_t base = pd->npts;
+  for (int64_t k = 0; k < ntl && st == INS_OK; k++) {
+    rec[pd->npts] = tl + k * w + 2;
+    st = ins_pd_add_point(e, pd, tl + k * w + 2, NULL);
   }
-  /* Point arrays. */
+  int nu = T->rake == RAKE_PLANE ? T->rake_dim[0] : T->n_seeds;
+  int64_t *ids = ins_malloc((size_t)(ntl + 1) * sizeof *ids);
+  if (!ids && st == INS_OK) st = INS_ERR(e, INS_ERR_NOMEM, "out of memory for time lines");
+  for (int64_t a = 0; st == INS_OK && a < ntl;) {
+    int64_t b = a, row = (int64_t)tl[a * w + 1] / nu;
+    while (b < ntl && tl[b * w] == tl[a * w] && (int64_t)tl[b * w + 1] / nu == row) b++;
+    if (b - a >= 2) {
+      for (int64_t k = a; k < b; k++) ids[k - a] = base + k;
+      st = ins_pd_add_line(e, pd, ids, (int)(b - a));
+      if (st == INS_OK)
+        st = ins_reserve(e, (void **)tl_release, &tlr_cap, *ntl_lines + 1, sizeof **tl_release);
+      if (st == INS_OK) (*tl_release)[(*ntl_lines)++] = (int32_t)tl[a * w];
+    }
+    a = b;
+  }
+  ins_free(ids);
+  return st;
+}
+
+/* Point arrays "time", "speed" and the fields from the records; cell arrays
+ * "particle_id" and "release" (verts, then paths, then time lines). */
+static ins_status particle_arrays(trace *T, ins_extract *ex, const double **rec,
+                                  const int32_t *tl_release, int64_t ntl_lines) {
+  ins_err *e = &T->ctx->err;
+  ins_polydata *pd = &ex->pd;
   const int64_t np = pd->npts;
-  if (st == INS_OK) {
+  ins_status st = INS_OK;
+  {
     double *t, *sp;
     st = ins_pd_point_array(e, pd, "time", 1, INS_FLOAT64, np, (void **)&t);
     if (st == INS_OK) st = ins_pd_point_array(e, pd, "speed", 1, INS_FLOAT64, np, (void **)&sp);
@@ -1031,7 +1038,6 @@ static ins_status build_output(trace *T, ins_extract *ex) {
       memcpy(a + nc * k, rec[k] + off, (size_t)nc * sizeof *a);
     off += nc;
   }
-  /* Cell arrays: verts, then paths, then time lines. */
   if (st == INS_OK) {
     int64_t nc = ins_pd_ncells(pd), c = 0;
     int64_t *pid;
@@ -1053,7 +1059,24 @@ static ins_status build_output(trace *T, ins_extract *ex) {
       rel[c] = tl_release[k];
     }
   }
-  ins_free(vert_pt);
+  return st;
+}
+
+static ins_status build_output(trace *T, ins_extract *ex) {
+  ins_polydata *pd = &ex->pd;
+  ins_pd_reset(pd);
+  if (T->np > 0) qsort(T->P, (size_t)T->np, sizeof *T->P, cmp_particle);
+  double *tl = NULL;
+  int64_t ntl = 0;
+  ins_status st = INS_OK;
+  if (T->time_lines) st = gather_current(T, &tl, &ntl);
+  const double **rec = NULL; /* the record behind each point */
+  int64_t rec_cap = 0;
+  if (st == INS_OK) st = add_paths(T, pd, ntl, &rec, &rec_cap);
+  int32_t *tl_release = NULL;
+  int64_t ntl_lines = 0;
+  if (st == INS_OK && ntl > 0) st = add_time_lines(T, pd, tl, ntl, rec, &tl_release, &ntl_lines);
+  if (st == INS_OK) st = particle_arrays(T, ex, rec, tl_release, ntl_lines);
   ins_free(rec);
   ins_free(tl);
   ins_free(tl_release);

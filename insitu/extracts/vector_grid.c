@@ -309,95 +309,109 @@ static void arrow(double L, const double d[3], const double p[3], double out[13]
   for (int c = 0; c < 3; c++) out[12][c] = p[c] + L * d[c];
 }
 
-static ins_status vg_build(ins_context ctx, ins_extract *ex, vgrid *g) {
+/* One step's samples: the vectors of the active grid points (which[k]: the
+ * grid point of sample k), and the sample of each glyph point. */
+typedef struct vg_samples {
+  double *vec;
+  int64_t vec_cap;
+  int64_t *which, which_cap;
+  int64_t nv;
+  int64_t *glyph_of, glyph_cap, nglyph_pts;
+} vg_samples;
+
+/* Vectors of the active points (they fix the automatic scale); *vmax the
+ * longest. */
+static ins_status sample_active(ins_context ctx, const vgrid *g, const ins_field *vf,
+                                vg_samples *S, double *vmax) {
   ins_err *e = &ctx->err;
-  ins_polydata *pd = &ex->pd;
   const ins_mesh *m = &ctx->mesh;
-  ins_pd_reset(pd);
-  pd->hide_verts = g->glyph; /* drawn as arrows, not as points under them */
-  ins_field *vf = NULL, *cf = NULL;
-  /* No early return before the reduction of the glyph scale below. */
-  ins_status st = ins_field_resolve(ctx, g->vector, &vf);
-  if (st == INS_OK && vf->ncomp != 3)
-    st = INS_ERR(e, INS_ERR_FIELD, "vector grid '%s': field '%s' has %d components, a vector has 3",
-                 ex->name, g->vector, vf->ncomp);
-  if (st == INS_OK && g->color_by) st = ins_field_resolve(ctx, g->color_by, &cf);
-  (void)cf;
   const uint8_t *act = ctx->st.act;
-  /* Vectors of the active points first (they fix the automatic scale). */
-  int64_t nv = 0;
-  double vmax = 0.0;
-  double *vec = NULL;
-  int64_t vec_cap = 0;
-  int64_t *which = NULL, which_cap = 0;
+  ins_status st = INS_OK;
   for (int64_t i = 0; i < g->npt && st == INS_OK; i++) {
     const vg_point *q = &g->pt[i];
     if (act && q->h < m->n_hex && !act[q->h]) continue;
-    st = ins_reserve(e, (void **)&vec, &vec_cap, 3 * (nv + 1), sizeof *vec);
-    if (st == INS_OK) st = ins_reserve(e, (void **)&which, &which_cap, nv + 1, sizeof *which);
+    st = ins_reserve(e, (void **)&S->vec, &S->vec_cap, 3 * (S->nv + 1), sizeof *S->vec);
+    if (st == INS_OK) st = ins_reserve(e, (void **)&S->which, &S->which_cap, S->nv + 1, sizeof *S->which);
     if (st != INS_OK) break;
-    ins_loc_sample(m, vf, q->h, q->nodes, q->N, vec + 3 * nv);
-    const double *v = vec + 3 * nv;
-    vmax = fmax(vmax, sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]));
-    which[nv++] = i;
+    ins_loc_sample(m, vf, q->h, q->nodes, q->N, S->vec + 3 * S->nv);
+    const double *v = S->vec + 3 * S->nv;
+    *vmax = fmax(*vmax, sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]));
+    S->which[S->nv++] = i;
   }
+  return st;
+}
+
+/* The glyph scale: the configured one, or 0.9 spacing over the longest arrow
+ * over all ranks (a rank that failed takes part in the reduction, and the
+ * failure, *st, is agreed by it).  Returns the failure of the reduction
+ * itself. */
+static ins_status glyph_scale(ins_context ctx, ins_extract *ex, const vgrid *g, double vmax,
+                              ins_status *st, double *sf_out) {
   double sf = g->scale_factor;
   if (sf == 0.0 && !g->fixed && ctx->size > 1) {
-    /* The longest arrow over all ranks (a rank that failed above still takes
-     * part, and the failure is agreed afterwards). */
-    double v[2] = {vmax, st != INS_OK ? 1.0 : 0.0}, all[2];
-    if (ins_mpi_allreduce(v, all, 2, MPI_DOUBLE, MPI_MAX, ctx->comm) != MPI_SUCCESS) {
-      ins_free(vec);
-      ins_free(which);
+    double v[2] = {vmax, *st != INS_OK ? 1.0 : 0.0}, all[2];
+    if (ins_mpi_allreduce(v, all, 2, MPI_DOUBLE, MPI_MAX, ctx->comm) != MPI_SUCCESS)
       return INS_CTX_ERR(ctx, INS_ERR_MPI, "vector grid '%s': MPI_Allreduce failed", ex->name);
-    }
     vmax = all[0];
-    if (all[1] != 0.0 && st == INS_OK)
-      st = INS_CTX_ERR(ctx, INS_ERR_STATE, "vector grid '%s': another rank failed", ex->name);
+    if (all[1] != 0.0 && *st == INS_OK)
+      *st = INS_CTX_ERR(ctx, INS_ERR_STATE, "vector grid '%s': another rank failed", ex->name);
   }
   if (sf == 0.0) {
     double h = g->spacing > 0 ? g->spacing : g->loc.h_mean;
     sf = g->fixed ? 0.9 * h : (vmax > 0 ? 0.9 * h / vmax : 0.0);
   }
-  /* Geometry: verts, then glyph polygons. */
-  for (int64_t k = 0; k < nv && st == INS_OK; k++) {
-    int64_t id;
-    st = ins_pd_add_point(e, pd, g->pt[which[k]].x, &id);
-    if (st == INS_OK) st = ins_pd_add_vert(e, pd, id);
-  }
-  int64_t *glyph_of = NULL, glyph_cap = 0, nglyph_pts = 0; /* grid point of each glyph point */
-  if (g->glyph) {
-    for (int64_t k = 0; k < nv && st == INS_OK; k++) {
-      const double *v = vec + 3 * k;
-      double mag = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
-      double L = g->fixed ? sf : sf * mag;
-      if (!(mag > 0) || !(L > 0) || !isfinite(L)) continue;
-      double d[3] = {v[0] / mag, v[1] / mag, v[2] / mag}, P[13][3];
-      arrow(L, d, g->pt[which[k]].x, P);
-      int64_t base = pd->npts;
-      for (int j = 0; j < 13 && st == INS_OK; j++) st = ins_pd_add_point(e, pd, P[j], NULL);
-      if (st == INS_OK)
-        st = ins_reserve(e, (void **)&glyph_of, &glyph_cap, nglyph_pts + 13, sizeof *glyph_of);
-      if (st != INS_OK) break;
-      for (int j = 0; j < 13; j++) glyph_of[nglyph_pts++] = k;
-      for (int s = 0; s < 4 && st == INS_OK; s++) { /* shaft sides */
-        int64_t q[4] = {base + s, base + (s + 1) % 4, base + 4 + (s + 1) % 4, base + 4 + s};
-        st = ins_pd_add_poly(e, pd, q, 4);
-      }
-      for (int s = 0; s < 4 && st == INS_OK; s++) { /* head sides */
-        int64_t q[3] = {base + 8 + s, base + 8 + (s + 1) % 4, base + 12};
-        st = ins_pd_add_poly(e, pd, q, 3);
-      }
-      if (st == INS_OK) { /* head base, facing back */
-        int64_t q[4] = {base + 11, base + 10, base + 9, base + 8};
-        st = ins_pd_add_poly(e, pd, q, 4);
-      }
+  *sf_out = sf;
+  return INS_OK;
+}
+
+/* An arrow of 13 points and 9 polygons per sample with a length. */
+static ins_status add_glyphs(ins_err *e, ins_polydata *pd, const vgrid *g, double sf,
+                             vg_samples *S) {
+  ins_status st = INS_OK;
+  for (int64_t k = 0; k < S->nv && st == INS_OK; k++) {
+    const double *v = S->vec + 3 * k;
+    double mag = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+    double L = g->fixed ? sf : sf * mag;
+    if (!(mag > 0) || !(L > 0) || !isfinite(L)) continue;
+    double d[3] = {v[0] / mag, v[1] / mag, v[2] / mag}, P[13][3];
+    arrow(L, d, g->pt[S->which[k]].x, P);
+    int64_t base = pd->npts;
+    for (int j = 0; j < 13 && st == INS_OK; j++) st = ins_pd_add_point(e, pd, P[j], NULL);
+    if (st == INS_OK)
+      st = ins_reserve(e, (void **)&S->glyph_of, &S->glyph_cap, S->nglyph_pts + 13,
+                       sizeof *S->glyph_of);
+    if (st != INS_OK) break;
+    for (int j = 0; j < 13; j++) S->glyph_of[S->nglyph_pts++] = k;
+    for (int s = 0; s < 4 && st == INS_OK; s++) { /* shaft sides */
+      int64_t q[4] = {base + s, base + (s + 1) % 4, base + 4 + (s + 1) % 4, base + 4 + s};
+      st = ins_pd_add_poly(e, pd, q, 4);
+    }
+    for (int s = 0; s < 4 && st == INS_OK; s++) { /* head sides */
+      int64_t q[3] = {base + 8 + s, base + 8 + (s + 1) % 4, base + 12};
+      st = ins_pd_add_poly(e, pd, q, 3);
+    }
+    if (st == INS_OK) { /* head base, facing back */
+      int64_t q[4] = {base + 11, base + 10, base + 9, base + 8};
+      st = ins_pd_add_poly(e, pd, q, 4);
     }
   }
-  /* Point arrays over all points: glyph points repeat their grid point. */
+  return st;
+}
+
+/* Point arrays over all points (glyph points repeat their grid point's
+ * values): the vector, its magnitude, "color" and the extract's fields; the
+ * cell array "grid_index". */
+static ins_status vg_arrays(ins_context ctx, ins_extract *ex, const vgrid *g, const vg_samples *S) {
+  ins_err *e = &ctx->err;
+  ins_polydata *pd = &ex->pd;
+  const ins_mesh *m = &ctx->mesh;
+  const double *vec = S->vec;
+  const int64_t *which = S->which, *glyph_of = S->glyph_of;
+  const int64_t nv = S->nv;
   const int64_t np = pd->npts;
+  ins_status st = INS_OK;
 #define SRC(p) ((p) < nv ? (p) : glyph_of[(p)-nv])
-  if (st == INS_OK) {
+  {
     double *a;
     st = ins_pd_point_array(e, pd, g->vector, 3, INS_FLOAT64, np, (void **)&a);
     for (int64_t p = 0; st == INS_OK && p < np; p++) memcpy(a + 3 * p, vec + 3 * SRC(p), 24);
@@ -441,9 +455,42 @@ static ins_status vg_build(ins_context ctx, ins_extract *ex, vgrid *g) {
     for (int64_t c = 0; st == INS_OK && c < nc; c++)
       gi[c] = g->pt[which[c < nv ? c : glyph_of[13 * ((c - nv) / 9)]]].index;
   }
-  ins_free(vec);
-  ins_free(which);
-  ins_free(glyph_of);
+  return st;
+}
+
+static ins_status vg_build(ins_context ctx, ins_extract *ex, vgrid *g) {
+  ins_err *e = &ctx->err;
+  ins_polydata *pd = &ex->pd;
+  ins_pd_reset(pd);
+  pd->hide_verts = g->glyph; /* drawn as arrows, not as points under them */
+  ins_field *vf = NULL, *cf = NULL;
+  /* No early return before the reduction of the glyph scale below. */
+  ins_status st = ins_field_resolve(ctx, g->vector, &vf);
+  if (st == INS_OK && vf->ncomp != 3)
+    st = INS_ERR(e, INS_ERR_FIELD, "vector grid '%s': field '%s' has %d components, a vector has 3",
+                 ex->name, g->vector, vf->ncomp);
+  if (st == INS_OK && g->color_by) st = ins_field_resolve(ctx, g->color_by, &cf);
+  (void)cf;
+  vg_samples S = {0};
+  double vmax = 0.0, sf = 0.0;
+  if (st == INS_OK) st = sample_active(ctx, g, vf, &S, &vmax);
+  ins_status mst = glyph_scale(ctx, ex, g, vmax, &st, &sf);
+  if (mst != INS_OK) {
+    ins_free(S.vec);
+    ins_free(S.which);
+    return mst;
+  }
+  /* Geometry: verts, then glyph polygons. */
+  for (int64_t k = 0; k < S.nv && st == INS_OK; k++) {
+    int64_t id;
+    st = ins_pd_add_point(e, pd, g->pt[S.which[k]].x, &id);
+    if (st == INS_OK) st = ins_pd_add_vert(e, pd, id);
+  }
+  if (g->glyph && st == INS_OK) st = add_glyphs(e, pd, g, sf, &S);
+  if (st == INS_OK) st = vg_arrays(ctx, ex, g, &S);
+  ins_free(S.vec);
+  ins_free(S.which);
+  ins_free(S.glyph_of);
   return st;
 }
 

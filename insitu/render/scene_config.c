@@ -263,16 +263,7 @@ static ins_status parse_recorder(ins_context ctx, scene *s, ins_cfg_node *rn, in
   return INS_OK;
 }
 
-static ins_status parse_scene(ins_context ctx, scene *s, ins_cfg_node *node) {
-  ins_err *e = &ctx->err;
-  const ins_cfg *cfg = &ctx->cfg;
-  node->used = true;
-  s->node = node;
-  if (node->kind != INS_CFG_MAP) return ins_cfg_error(e, cfg, node, "a scene is a map");
-  if (strlen(node->key) >= INS_NAME_MAX)
-    return ins_cfg_error(e, cfg, node, "scene name longer than %d characters", INS_NAME_MAX - 1);
-  snprintf(s->name, sizeof s->name, "%s", node->key);
-  /* defaults */
+static void scene_defaults(ins_context ctx, scene *s) {
   s->comp = -1;
   s->range_mode = 1;
   s->cb.cmap = INS_CMAP_VIRIDIS;
@@ -289,7 +280,12 @@ static ins_status parse_scene(ins_context ctx, scene *s, ins_cfg_node *node) {
   s->annotate = true;
   s->every = ctx->every;
   s->min_samples = 10;
+}
 
+/* `extracts:` -- the names of the scene's extracts, looked up. */
+static ins_status parse_scene_extracts(ins_context ctx, scene *s, ins_cfg_node *node) {
+  ins_err *e = &ctx->err;
+  const ins_cfg *cfg = &ctx->cfg;
   const char **names = NULL;
   int nn = 0;
   ins_cfg_node *exn = ins_cfg_get(node, "extracts");
@@ -313,22 +309,15 @@ static ins_status parse_scene(ins_context ctx, scene *s, ins_cfg_node *node) {
     s->ex[s->nex++] = k;
   }
   ins_free(names);
-  int rep = 0;
-  INS_TRY(ins_cfg_enum(e, cfg, node, "representation", ins_rep_names, 0, &rep));
-  s->rep = rep;
-  INS_TRY(ins_cfg_int(e, cfg, node, "every", s->every, 1, 1000000000, &s->every));
-  INS_TRY(ins_cfg_int(e, cfg, node, "inbetween", 0, 0, 1000, &s->inbetween));
-  ins_cfg_node *n;
-  if ((n = ins_cfg_get(node, "color_by"))) INS_TRY(parse_color_by(ctx, s, n));
-  if ((n = ins_cfg_get(node, "camera"))) INS_TRY(parse_camera(ctx, s, n));
-  if ((n = ins_cfg_get(node, "lights"))) INS_TRY(parse_lights(ctx, s, n));
-  else {
-    s->nlights = 1;
-    s->lights[0] = (ins_light){.rgb = {0.9f, 0.9f, 0.9f}, .headlight = true};
-  }
-  if ((n = ins_cfg_get(node, "materials"))) INS_TRY(parse_materials(ctx, s, n));
+  return INS_OK;
+}
+
+/* `image:` -- size, colours, font (n may be NULL: the defaults). */
+static ins_status parse_image(ins_context ctx, scene *s, ins_cfg_node *n) {
+  ins_err *e = &ctx->err;
+  const ins_cfg *cfg = &ctx->cfg;
   long w = 800, h = 600;
-  if ((n = ins_cfg_get(node, "image"))) {
+  if (n) {
     if (n->kind != INS_CFG_MAP) return ins_cfg_error(e, cfg, n, "expected a map");
     INS_TRY(ins_cfg_int(e, cfg, n, "width", 800, 16, 16384, &w));
     INS_TRY(ins_cfg_int(e, cfg, n, "height", 600, 16, 16384, &h));
@@ -339,9 +328,15 @@ static ins_status parse_scene(ins_context ctx, scene *s, ins_cfg_node *node) {
   }
   s->width = (int)w;
   s->height = (int)h;
-  INS_TRY(ins_cfg_string(e, cfg, node, "title", NULL, &s->title));
-  INS_TRY(ins_cfg_bool(e, cfg, node, "annotation", true, &s->annotate));
+  return INS_OK;
+}
 
+/* `recorder:` or `recorders:`.  every/inbetween may be given on a recorder
+ * (they apply to the whole scene); two recorders giving different values is
+ * an error. */
+static ins_status parse_recorders(ins_context ctx, scene *s, ins_cfg_node *node) {
+  ins_err *e = &ctx->err;
+  const ins_cfg *cfg = &ctx->cfg;
   ins_cfg_node *one = ins_cfg_get(node, "recorder"), *many = ins_cfg_get(node, "recorders");
   if (one && many) return ins_cfg_error(e, cfg, many, "give either 'recorder' or 'recorders'");
   ins_cfg_node *rl = one ? one : many;
@@ -350,8 +345,6 @@ static ins_status parse_scene(ins_context ctx, scene *s, ins_cfg_node *node) {
   int nrec = !rl ? 0 : rl->kind == INS_CFG_SEQ ? rl->n : 1;
   s->rec = ins_calloc((size_t)(nrec > 0 ? nrec : 1), sizeof *s->rec);
   INS_CHECK(e, s->rec, INS_ERR_NOMEM, "out of memory reading recorders");
-  /* every/inbetween may be given on a recorder (they apply to the whole scene);
-   * two recorders giving different values is an error */
   bool ev_given = false, ib_given = false;
   for (int i = 0; i < nrec; i++) {
     ins_cfg_node *rn = rl->kind == INS_CFG_SEQ ? rl->child[i] : rl;
@@ -367,31 +360,69 @@ static ins_status parse_scene(ins_context ctx, scene *s, ins_cfg_node *node) {
     if (has_ev) s->every = ev, ev_given = true;
     if (has_ib) s->inbetween = ib, ib_given = true;
   }
-  if ((n = ins_cfg_get(node, "aliasing"))) {
-    if (n->kind != INS_CFG_MAP) return ins_cfg_error(e, cfg, n, "expected a map");
-    double f = 0, st = 0, u = 0, len = 0;
-    INS_TRY(ins_cfg_double(e, cfg, n, "frequency", 0, 0, INFINITY, &f));
-    INS_TRY(ins_cfg_double(e, cfg, n, "strouhal", 0, 0, INFINITY, &st));
-    INS_TRY(ins_cfg_double(e, cfg, n, "velocity", 0, 0, INFINITY, &u));
-    INS_TRY(ins_cfg_double(e, cfg, n, "length", 0, 0, INFINITY, &len));
-    INS_TRY(ins_cfg_double(e, cfg, n, "min_samples", 10, 2, 1e6, &s->min_samples));
-    if (f > 0 && st > 0)
-      return ins_cfg_error(e, cfg, n, "give either frequency or strouhal (with velocity, length)");
-    if (st > 0) {
-      if (!(u > 0 && len > 0))
-        return ins_cfg_error(e, cfg, n, "strouhal needs a velocity and a length (f = St U / L)");
-      f = st * u / len;
-      s->freq_src = "St U / L";
-    } else {
-      s->freq_src = "frequency";
-    }
-    if (!(f > 0)) return ins_cfg_error(e, cfg, n, "needs a frequency or a strouhal number");
-    s->alias = true;
-    s->freq = f;
-    double dt = 0;
-    INS_TRY(ins_cfg_double(e, cfg, n, "dt", 0, 0, INFINITY, &dt));
-    if (dt > 0) s->last_dt = -dt; /* checked at the first step (negative: from the config) */
+  return INS_OK;
+}
+
+/* `aliasing:` -- the frequency of the phenomenon the frames must resolve. */
+static ins_status parse_aliasing(ins_context ctx, scene *s, ins_cfg_node *n) {
+  ins_err *e = &ctx->err;
+  const ins_cfg *cfg = &ctx->cfg;
+  if (n->kind != INS_CFG_MAP) return ins_cfg_error(e, cfg, n, "expected a map");
+  double f = 0, st = 0, u = 0, len = 0;
+  INS_TRY(ins_cfg_double(e, cfg, n, "frequency", 0, 0, INFINITY, &f));
+  INS_TRY(ins_cfg_double(e, cfg, n, "strouhal", 0, 0, INFINITY, &st));
+  INS_TRY(ins_cfg_double(e, cfg, n, "velocity", 0, 0, INFINITY, &u));
+  INS_TRY(ins_cfg_double(e, cfg, n, "length", 0, 0, INFINITY, &len));
+  INS_TRY(ins_cfg_double(e, cfg, n, "min_samples", 10, 2, 1e6, &s->min_samples));
+  if (f > 0 && st > 0)
+    return ins_cfg_error(e, cfg, n, "give either frequency or strouhal (with velocity, length)");
+  if (st > 0) {
+    if (!(u > 0 && len > 0))
+      return ins_cfg_error(e, cfg, n, "strouhal needs a velocity and a length (f = St U / L)");
+    f = st * u / len;
+    s->freq_src = "St U / L";
+  } else {
+    s->freq_src = "frequency";
   }
+  if (!(f > 0)) return ins_cfg_error(e, cfg, n, "needs a frequency or a strouhal number");
+  s->alias = true;
+  s->freq = f;
+  double dt = 0;
+  INS_TRY(ins_cfg_double(e, cfg, n, "dt", 0, 0, INFINITY, &dt));
+  if (dt > 0) s->last_dt = -dt; /* checked at the first step (negative: from the config) */
+  return INS_OK;
+}
+
+static ins_status parse_scene(ins_context ctx, scene *s, ins_cfg_node *node) {
+  ins_err *e = &ctx->err;
+  const ins_cfg *cfg = &ctx->cfg;
+  node->used = true;
+  s->node = node;
+  if (node->kind != INS_CFG_MAP) return ins_cfg_error(e, cfg, node, "a scene is a map");
+  if (strlen(node->key) >= INS_NAME_MAX)
+    return ins_cfg_error(e, cfg, node, "scene name longer than %d characters", INS_NAME_MAX - 1);
+  snprintf(s->name, sizeof s->name, "%s", node->key);
+  scene_defaults(ctx, s);
+  INS_TRY(parse_scene_extracts(ctx, s, node));
+  int rep = 0;
+  INS_TRY(ins_cfg_enum(e, cfg, node, "representation", ins_rep_names, 0, &rep));
+  s->rep = rep;
+  INS_TRY(ins_cfg_int(e, cfg, node, "every", s->every, 1, 1000000000, &s->every));
+  INS_TRY(ins_cfg_int(e, cfg, node, "inbetween", 0, 0, 1000, &s->inbetween));
+  ins_cfg_node *n;
+  if ((n = ins_cfg_get(node, "color_by"))) INS_TRY(parse_color_by(ctx, s, n));
+  if ((n = ins_cfg_get(node, "camera"))) INS_TRY(parse_camera(ctx, s, n));
+  if ((n = ins_cfg_get(node, "lights"))) INS_TRY(parse_lights(ctx, s, n));
+  else {
+    s->nlights = 1;
+    s->lights[0] = (ins_light){.rgb = {0.9f, 0.9f, 0.9f}, .headlight = true};
+  }
+  if ((n = ins_cfg_get(node, "materials"))) INS_TRY(parse_materials(ctx, s, n));
+  INS_TRY(parse_image(ctx, s, ins_cfg_get(node, "image")));
+  INS_TRY(ins_cfg_string(e, cfg, node, "title", NULL, &s->title));
+  INS_TRY(ins_cfg_bool(e, cfg, node, "annotation", true, &s->annotate));
+  INS_TRY(parse_recorders(ctx, s, node));
+  if ((n = ins_cfg_get(node, "aliasing"))) INS_TRY(parse_aliasing(ctx, s, n));
   return INS_OK;
 }
 
