@@ -26,7 +26,7 @@ render_env = environment(env_vars)
 render_env.set('ASAN_OPTIONS', 'detect_leaks=0')
 render_tests = ['render', 'recorder', 'composite', 'scene', 'hardening', 'badinput', 'async']
 
-test_common = files('testutil.c')
+test_common = files('testutil.c', 'testmain.c')
 
 unit_tests = {
   'io' : files('test_io.c'),

@@ -212,22 +212,10 @@ static void test_config_errors(void **state) {
 }
 
 int main(int argc, char **argv) {
-  MPI_Init(&argc, &argv);
-  snprintf(out_dir, sizeof out_dir, "/tmp/ins_edges_XXXXXX");
-  if (!mkdtemp(out_dir)) return 1;
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_feature_edges),
       cmocka_unit_test(test_reference),
       cmocka_unit_test(test_config_errors),
   };
-  int rc = cmocka_run_group_tests(tests, NULL, NULL);
-  if (ins__alloc_live_bytes() != 0) { /* everything the library allocated is freed */
-    fprintf(stderr, "%lld bytes still allocated\n", (long long)ins__alloc_live_bytes());
-    rc = 1;
-  }
-  char cmd[300];
-  snprintf(cmd, sizeof cmd, "rm -rf %s", out_dir);
-  if (system(cmd) != 0) rc = 1;
-  MPI_Finalize();
-  return rc;
+  return TU_MPI_MAIN("/tmp/ins_edges_XXXXXX", out_dir, tests, NULL);
 }

@@ -415,15 +415,14 @@ static void test_cut_cache(void **state) {
   slab_free(&sb);
 }
 
-int main(int argc, char **argv) {
-  MPI_Init(&argc, &argv);
+static int ranks(void **state) {
+  (void)state;
   MPI_Comm_rank(MPI_COMM_WORLD, &rank);
   MPI_Comm_size(MPI_COMM_WORLD, &size);
-  if (rank == 0) {
-    snprintf(out_dir, sizeof out_dir, "/tmp/ins_volume_XXXXXX");
-    if (!mkdtemp(out_dir)) out_dir[0] = 0;
-  }
-  MPI_Bcast(out_dir, sizeof out_dir, MPI_CHAR, 0, MPI_COMM_WORLD);
+  return 0;
+}
+
+int main(int argc, char **argv) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_iso_cut_ranks),
       cmocka_unit_test(test_threshold_ranks),
@@ -431,17 +430,5 @@ int main(int argc, char **argv) {
       cmocka_unit_test(test_reference_ranks),
       cmocka_unit_test(test_cut_cache),
   };
-  int rc = cmocka_run_group_tests(tests, NULL, NULL);
-  if (ins__alloc_live_bytes() != 0) { /* everything the library allocated is freed */
-    fprintf(stderr, "%lld bytes still allocated\n", (long long)ins__alloc_live_bytes());
-    rc = 1;
-  }
-  MPI_Barrier(MPI_COMM_WORLD);
-  if (rank == 0 && out_dir[0]) {
-    char cmd[300];
-    snprintf(cmd, sizeof cmd, "rm -rf %s", out_dir);
-    if (system(cmd) != 0) rc = 1;
-  }
-  MPI_Finalize();
-  return rc;
+  return TU_MPI_MAIN("/tmp/ins_volume_XXXXXX", out_dir, tests, ranks);
 }

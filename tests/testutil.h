@@ -1,6 +1,7 @@
 /* Shared helpers for tests: small meshes whose answers can be counted by hand. */
 #ifndef INS_TESTUTIL_H
 #define INS_TESTUTIL_H
+#include <stddef.h>
 #include <stdint.h>
 
 /* An nx*ny*nz hex box over [0,lx]x[0,ly]x[0,lz]; nodes and elements randomly
@@ -16,6 +17,18 @@ typedef struct tu_box {
 void tu_box_make(tu_box *b, int nx, int ny, int nz, double lx, double ly, double lz,
                  unsigned seed);
 void tu_box_free(tu_box *b);
+
+/* The main of a cmocka test on MPI with a temporary output directory:
+ * MPI_Init, out_dir made by rank 0 from the mkdtemp template tmpl and
+ * broadcast, the group of tests (after group_setup, which may be NULL), the check that the library freed all it
+ * allocated, the directory removed, MPI_Finalize.  Returns the exit code (1
+ * when the directory cannot be made, a test fails or memory is left). */
+struct CMUnitTest;
+int tu_mpi_main(int *argc, char ***argv, const char *tmpl, char *out_dir, size_t out_len,
+                const struct CMUnitTest *tests, size_t n, int (*group_setup)(void **state));
+#define TU_MPI_MAIN(tmpl, out_dir, tests, group_setup)                                             \
+  tu_mpi_main(&argc, &argv, (tmpl), (out_dir), sizeof(out_dir), (tests),                         \
+              sizeof(tests) / sizeof((tests)[0]), (group_setup))
 
 /* Deterministic pseudo-random numbers for tests (xorshift). */
 uint64_t tu_rand(uint64_t *state);
