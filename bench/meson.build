@@ -14,3 +14,7 @@ bench_sampling_exe = executable('bench_sampling',
   dependencies : [insitu_static_dep])
 bench_render_exe = executable('bench_render', files('bench_render.c'),
   dependencies : [insitu_static_dep])
+bench_real_mesh_exe = executable('bench_real_mesh',
+  files('bench_real_mesh.c', 'bench_util.c', '../tests/testutil.c'),
+  include_directories : bench_inc,
+  dependencies : [insitu_static_dep])
