@@ -45,6 +45,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/wait.h>
 #include <unistd.h>
 #include <time.h>
 #ifdef _OPENMP
@@ -387,6 +388,23 @@ static void die(ins_context ctx, ins_status st, const char *what) {
   exit(1);
 }
 
+/* BENCH_PERF_CTL=fifo: profile only the later steps, with
+ *   mkfifo ctl; perf record -D -1 --control fifo:ctl -e cpu-clock -g ./bench_real_mesh ...
+ * (perf starts disabled; "enable"/"disable" are written around the timed steps). */
+static void perf_ctl(const char *cmd) {
+  static FILE *f;
+  static int tried;
+  if (!tried) {
+    tried = 1;
+    const char *p = getenv("BENCH_PERF_CTL");
+    if (p) f = fopen(p, "w");
+  }
+  if (f) {
+    fprintf(f, "%s\n", cmd);
+    fflush(f);
+  }
+}
+
 static void run_case(rm_mesh *M, const rm_case *C, int threads, rm_fields *F, int nsteps,
                      const char *outroot, rm_result *R) {
   char dir[512], cfg[2048];
@@ -435,9 +453,11 @@ static void run_case(rm_mesh *M, const rm_case *C, int threads, rm_fields *F, in
         int64_t e = (int64_t)(tu_rand(&rs) % (uint64_t)M->ne);
         g[e] = -g[e];
       }
+    perf_ctl("enable");
     t0 = now_s();
     if ((st = ins_execute(ctx, step, 0.1 * (double)step))) die(ctx, st, "step");
     ts[s] = now_s() - t0;
+    perf_ctl("disable");
   }
   ins_get_extract_stats(ctx, 0, NULL, NULL, &b1, &R->cells_last);
   R->bytes_step = nsteps > 0 ? (b1 - b0) / nsteps : 0;
@@ -449,6 +469,60 @@ static void run_case(rm_mesh *M, const rm_case *C, int threads, rm_fields *F, in
   char rm[600];
   snprintf(rm, sizeof rm, "rm -rf '%s'", dir);
   if (system(rm) != 0) fprintf(stderr, "bench_real_mesh: could not remove %s\n", dir);
+}
+
+/* The VTK peer as a child process that answers filter names on its stdin. */
+typedef struct rm_peer {
+  FILE *to, *from;
+  pid_t pid;
+} rm_peer;
+
+static int peer_start(rm_peer *p, char *const argv[], char *hello, size_t len) {
+  int a[2], b[2];
+  memset(p, 0, sizeof *p);
+  if (pipe(a) || pipe(b)) return -1;
+  pid_t pid = fork();
+  if (pid < 0) return -1;
+  if (pid == 0) {
+    dup2(a[0], 0);
+    dup2(b[1], 1);
+    close(a[0]);
+    close(a[1]);
+    close(b[0]);
+    close(b[1]);
+    execv(argv[0], argv);
+    _exit(127);
+  }
+  close(a[0]);
+  close(b[1]);
+  p->pid = pid;
+  p->to = fdopen(a[1], "w");
+  p->from = fdopen(b[0], "r");
+  hello[0] = 0;
+  if (!p->to || !p->from || !fgets(hello, (int)len, p->from)) return -1;
+  return 0;
+}
+
+/* VTK's seconds for one filter (NaN without a peer); its JSON line in buf. */
+static double peer_ask(rm_peer *p, const char *op, char *buf, size_t len) {
+  buf[0] = 0;
+  if (!p->to) return NAN;
+  fprintf(p->to, "%s\n", op);
+  fflush(p->to);
+  if (!fgets(buf, (int)len, p->from)) {
+    buf[0] = 0;
+    return NAN;
+  }
+  return bu_json(buf, op, "seconds");
+}
+
+static void peer_stop(rm_peer *p) {
+  if (!p->to) return;
+  fclose(p->to);
+  fclose(p->from);
+  int stt;
+  waitpid(p->pid, &stt, 0);
+  memset(p, 0, sizeof *p);
 }
 
 static int wanted(const char *list, const char *name) {
@@ -552,31 +626,34 @@ int main(int argc, char **argv) {
                     "\"crossed_f1\":%s,\"crossed_f10\":%s,\"crossed_f30\":%s,\"selected\":%lld}\n",
             ne, (long long)M.nn, bu_j(fr1), bu_j(fr10), bu_j(fr30), (long long)nsel);
     fflush(stdout);
-    /* the peer */
+    /* the peer: started now (it reads the .vtu once), asked case by case below */
     char js[16384] = "";
-    double tp = 0;
+    rm_peer peer = {0};
     if (!getenv("BENCH_NO_PEER")) {
-      char vtu[600], cmd[2048];
+      char vtu[600], plane[256];
       snprintf(vtu, sizeof vtu, "%s/insitu_real_mesh_%d_%lld.vtu", outroot, (int)getpid(), ne);
       tu_box bx = {M.nn, M.ne, M.xyz0, M.conn, NULL, NULL};
       bu_array pa[4] = {{"f1", 1, f1}, {"f10", 1, f10}, {"f30", 1, f30}, {"f2", 1, f2}},
                ca[1] = {{"g", 1, g0}};
       bu_write_vtu(vtu, &bx, pa, 4, ca, 1);
-      snprintf(cmd, sizeof cmd,
-               "/usr/bin/python3 %s %s --repeat 3 --threads 2 --plane=%.17g,%.17g,%.17g,%.17g,"
-               "%.17g,%.17g --threshold=0,1e300",
-               peer_script, vtu, CP[0], CP[1], CP[2], CN[0], CN[1], CN[2]);
-      tp = now_s();
-      bu_run_peer(cmd, js, sizeof js);
+      snprintf(plane, sizeof plane, "--plane=%.17g,%.17g,%.17g,%.17g,%.17g,%.17g", CP[0], CP[1],
+               CP[2], CN[0], CN[1], CN[2]);
+      char *pargv[] = {"/usr/bin/python3", (char *)peer_script, vtu, "--serve", "--repeat", "3",
+                       "--threads", "2", plane, "--threshold=0,1e300", NULL};
+      double tp = now_s();
+      if (peer_start(&peer, pargv, js, sizeof js)) {
+        fprintf(stderr, "bench_real_mesh: the VTK peer did not start (%s)\n", peer_script);
+        peer_stop(&peer);
+      }
       tp = now_s() - tp;
       if (!getenv("BENCH_KEEP_VTU")) remove(vtu);
-      if (!js[0]) fprintf(stderr, "bench_real_mesh: the VTK peer gave no answer (%s)\n", cmd);
-      printf("VTK (%.1f s including reading the .vtu): %s\n", tp, js);
+      printf("VTK peer (read the .vtu in %.1f s): %s", tp, js);
     }
-    printf("%-44s %3s %10s %10s %10s %10s %10s %10s %8s\n", "case", "thr", "first_ms",
-           "median_ms", "best_ms", "cells", "MB/step", "vtk_ms", "ratio");
+    printf("%-44s %3s %10s %10s %10s %10s %10s %10s %10s %8s\n", "case", "thr", "first_ms",
+           "median_ms", "best_ms", "cells_1st", "vtk_cells", "MB/step", "vtk_ms", "ratio");
     rm_result res[2][sizeof cases / sizeof cases[0]];
     int have[2][sizeof cases / sizeof cases[0]];
+    double vtk_s[2][sizeof cases / sizeof cases[0]];
     memset(have, 0, sizeof have);
     for (int threads = 1; threads <= 2; threads++) {
       char tb[8];
@@ -588,12 +665,17 @@ int main(int argc, char **argv) {
       for (int c = 0; c < ncase; c++) {
         if (!wanted(cases_env, cases[c].name)) continue;
         rm_result *r = &res[threads - 1][c];
+        char pj[4096];
+        double v = peer_ask(&peer, cases[c].peer, pj, sizeof pj);
+        vtk_s[threads - 1][c] = v;
+        if (peer.to) usleep(300000); /* let VTK's TBB workers go to sleep first */
         run_case(&M, &cases[c], threads, &F, nsteps, outroot, r);
         have[threads - 1][c] = 1;
-        double v = bu_json(js, cases[c].peer, "seconds");
         int hv = isfinite(v) && v > 0;
-        printf("%-44s %3d %10.2f %10.2f %10.2f %10lld %10.2f %10.2f %8.2f\n", cases[c].label,
-               threads, 1e3 * r->first, 1e3 * r->median, 1e3 * r->best, (long long)r->cells_last,
+        /* cells of step 1 (the fields VTK read) against VTK's polygons */
+        printf("%-44s %3d %10.2f %10.2f %10.2f %10lld %10.0f %10.2f %10.2f %8.2f\n",
+               cases[c].label, threads, 1e3 * r->first, 1e3 * r->median, 1e3 * r->best,
+               (long long)r->cells_first, bu_json(pj, cases[c].peer, "polys"),
                r->bytes_step / 1e6, hv ? 1e3 * v : NAN, hv ? v / r->median : NAN);
         fprintf(stderr,
                 "{\"operation\":\"real_mesh:%s\",\"elements\":%lld,\"threads\":%d,"
@@ -615,7 +697,7 @@ int main(int argc, char **argv) {
     for (int c = 0; c < ncase; c++) {
       int t = have[1][c] ? 1 : have[0][c] ? 0 : -1;
       if (t < 0) continue;
-      double v = bu_json(js, cases[c].peer, "seconds");
+      double v = vtk_s[t][c];
       int hv = isfinite(v) && v > 0;
       double ours = res[t][c].median, ratio = hv ? v / ours : NAN;
       const char *met = "";
@@ -639,7 +721,10 @@ int main(int argc, char **argv) {
                hv ? (rf >= 10 ? "yes" : "no") : "–");
       }
     }
-    printf("(ours: median of %d later steps; VTK: best of 3; ratio = VTK / ours)\n", nsteps);
+    printf("(ours: median of %d later steps; VTK: best of 3, timed just before ours; ratio = VTK / "
+           "ours)\n",
+           nsteps);
+    peer_stop(&peer);
     printf("peak RSS of this process so far: %.0f MB (%.0f B/hex)\n\n", bu_peak_rss_mb(),
            bu_peak_rss_mb() * 1048576.0 / (double)ne);
     fflush(stdout);
