@@ -390,7 +390,8 @@ static void die(ins_context ctx, ins_status st, const char *what) {
 
 /* BENCH_PERF_CTL=fifo: profile only the later steps, with
  *   mkfifo ctl; perf record -D -1 --control fifo:ctl -e cpu-clock -g ./bench_real_mesh ...
- * (perf starts disabled; "enable"/"disable" are written around the timed steps). */
+ * (perf starts disabled; "enable"/"disable" are written around the timed steps; with
+ * BENCH_PERF_FIRST=1 around step 1, the commit and first output, instead). */
 static void perf_ctl(const char *cmd) {
   static FILE *f;
   static int tried;
@@ -436,9 +437,12 @@ static void run_case(rm_mesh *M, const rm_case *C, int threads, rm_fields *F, in
       (st = ins_field_nodal(ctx, "f2", INS_SCALAR, INS_FLOAT64, F->f2)) ||
       (st = ins_field_element(ctx, "g", blk, INS_SCALAR, INS_FLOAT64, g)))
     die(ctx, st, "mesh");
+  int prof_first = getenv("BENCH_PERF_FIRST") != NULL; /* profile step 1 instead */
+  if (prof_first) perf_ctl("enable");
   double t0 = now_s();
   if ((st = ins_execute(ctx, 1, 0.0))) die(ctx, st, "step 1");
   R->first = now_s() - t0;
+  if (prof_first) perf_ctl("disable");
   int64_t b0 = 0, b1 = 0;
   ins_get_extract_stats(ctx, 0, NULL, NULL, &b0, &R->cells_first);
   double *ts = malloc((size_t)nsteps * sizeof *ts);
@@ -453,11 +457,11 @@ static void run_case(rm_mesh *M, const rm_case *C, int threads, rm_fields *F, in
         int64_t e = (int64_t)(tu_rand(&rs) % (uint64_t)M->ne);
         g[e] = -g[e];
       }
-    perf_ctl("enable");
+    if (!prof_first) perf_ctl("enable");
     t0 = now_s();
     if ((st = ins_execute(ctx, step, 0.1 * (double)step))) die(ctx, st, "step");
     ts[s] = now_s() - t0;
-    perf_ctl("disable");
+    if (!prof_first) perf_ctl("disable");
   }
   ins_get_extract_stats(ctx, 0, NULL, NULL, &b1, &R->cells_last);
   R->bytes_step = nsteps > 0 ? (b1 - b0) / nsteps : 0;

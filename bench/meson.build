@@ -18,3 +18,7 @@ bench_real_mesh_exe = executable('bench_real_mesh',
   files('bench_real_mesh.c', 'bench_util.c', '../tests/testutil.c'),
   include_directories : bench_inc,
   dependencies : [insitu_static_dep])
+bench_spin_exe = executable('bench_spin',
+  files('bench_spin.c', 'bench_util.c', '../tests/testutil.c'),
+  include_directories : bench_inc,
+  dependencies : [insitu_static_dep, dependency('threads')])
