@@ -11,6 +11,7 @@
  *    /proc/self/task/<tid>/schedstat (nanoseconds on a CPU);
  *  - the wall time of the solver phase, against the same phases without any
  *    library context (median of the steps).
+ *  - the median time of ins_execute() itself.
  * Modes: none (no context), idle (configured, nothing due: every = 1000000),
  * every10, every1.  Usage: bench_spin [box n, default 60] [steps, default 60].
  * One line per mode on stdout, one JSON object per mode on stderr. */
@@ -110,8 +111,8 @@ int main(int argc, char **argv) {
   for (int64_t e = 0; e < b.n_hex; e++) g[e] = f[b.conn[8 * e]];
   const char *modes[] = {"none", "idle", "every10", "every1"};
   const long every[] = {0, 1000000, 10, 1};
-  printf("%-8s %6s %14s %14s %16s %16s %8s\n", "mode", "hexes", "solver_med_ms", "solver_max_ms",
-         "other_cpu_ms/st", "max_other_ms/st", "threads");
+  printf("%-8s %6s %14s %14s %16s %16s %8s %12s\n", "mode", "hexes", "solver_med_ms",
+         "solver_max_ms", "other_cpu_ms/st", "max_other_ms/st", "threads", "ins_exec_ms");
   char dir[256];
   const char *root = getenv("BENCH_OUT_DIR") ? getenv("BENCH_OUT_DIR") : "/dev/shm";
   snprintf(dir, sizeof dir, "%s/insitu_bench_spin_%d", root, (int)getpid());
@@ -140,14 +141,18 @@ int main(int argc, char **argv) {
         return 1;
       }
     }
-    double *ts = malloc((size_t)steps * sizeof *ts), *oc = malloc((size_t)steps * sizeof *oc);
+    double *ts = malloc((size_t)steps * sizeof *ts), *oc = malloc((size_t)steps * sizeof *oc),
+           *te = calloc((size_t)steps, sizeof *te);
     double other = 0;
     int nth = 0;
     for (int s = 0; s < steps; s++) {
       if (ctx) {
         /* the field changes a little at every step, as a solver's does */
         for (int64_t i = 0; i < b.n_nodes; i++) f[i] += 1e-6;
-        if (ins_execute(ctx, 1 + s, 0.1 * (1 + s))) {
+        double e0 = now_s();
+        int bad = ins_execute(ctx, 1 + s, 0.1 * (1 + s));
+        te[s] = now_s() - e0;
+        if (bad) {
           fprintf(stderr, "bench_spin: %s\n", ins_last_error(ctx));
           return 1;
         }
@@ -162,18 +167,21 @@ int main(int argc, char **argv) {
     }
     qsort(ts, (size_t)steps, sizeof *ts, cmpd);
     qsort(oc, (size_t)steps, sizeof *oc, cmpd);
-    printf("%-8s %6lld %14.3f %14.3f %16.4f %16.4f %8d\n", modes[mi], (long long)b.n_hex,
+    qsort(te, (size_t)steps, sizeof *te, cmpd);
+    printf("%-8s %6lld %14.3f %14.3f %16.4f %16.4f %8d %12.3f\n", modes[mi], (long long)b.n_hex,
            1e3 * ts[steps / 2], 1e3 * ts[steps - 1], 1e-6 * other / steps, 1e-6 * oc[steps - 1],
-           nth);
+           nth, 1e3 * te[steps / 2]);
     fprintf(stderr,
             "{\"operation\":\"spin:%s\",\"elements\":%lld,\"steps\":%d,\"solver_median_seconds\":%s,"
             "\"solver_max_seconds\":%s,\"other_threads_cpu_seconds_per_step\":%s,"
-            "\"other_threads_cpu_seconds_max_step\":%s,\"other_threads\":%d}\n",
+            "\"other_threads_cpu_seconds_max_step\":%s,\"other_threads\":%d,"
+            "\"ins_execute_median_seconds\":%s}\n",
             modes[mi], (long long)b.n_hex, steps, bu_j(ts[steps / 2]), bu_j(ts[steps - 1]),
-            bu_j(1e-9 * other / steps), bu_j(1e-9 * oc[steps - 1]), nth);
+            bu_j(1e-9 * other / steps), bu_j(1e-9 * oc[steps - 1]), nth, bu_j(te[steps / 2]));
     fflush(stdout);
     free(ts);
     free(oc);
+    free(te);
     ins_context_destroy(&ctx);
     char rm[400];
     snprintf(rm, sizeof rm, "rm -rf '%s'", dir);
