@@ -424,6 +424,7 @@ static void run_case(rm_mesh *M, const rm_case *C, int threads, rm_fields *F, in
   ins_options o = {0};
   o.config_text = cfg;
   o.threads = threads;
+  o.verbose = getenv("BENCH_VERBOSE") ? atoi(getenv("BENCH_VERBOSE")) : 0; /* 2: per-extract times */
   ins_context ctx = NULL;
   ins_status st = ins_context_create_ext(MPI_COMM_WORLD, &o, &ctx);
   if (st) die(ctx, st, "create");
