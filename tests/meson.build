@@ -44,6 +44,8 @@ unit_tests = {
   'alloc' : files('test_alloc.c'),
   'seva' : files('test_seva.c'),
   'surface' : files('test_surface.c'),
+  'keep' : files('test_keep.c'),
+  'policies' : files('test_policies.c'),
   'config' : files('test_config.c'),
   'badinput' : files('test_badinput.c'),
 }

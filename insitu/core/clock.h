@@ -13,5 +13,9 @@ double ins_now(void);
  * so an MPI job that already fills the cores does not oversubscribe them. */
 int ins_threads_get(void);
 void ins_threads_set(int n);
+/* End the calling thread's OpenMP team (its workers exit instead of spinning,
+ * then sleeping, until the next parallel region): the context calls it after
+ * every step that ran the library's parallel work (output.release_threads). */
+void ins_threads_release(void);
 
 #endif

@@ -39,7 +39,12 @@ struct ins_file {
   char *buf;
   size_t len;
   int64_t size;    /* bytes handed to write(2) so far */
+  bool nosync;     /* ins_file_set_sync(f, false): no fsync at the commit */
 };
+
+void ins_file_set_sync(ins_file *f, bool sync) {
+  if (f) f->nosync = !sync;
+}
 
 void ins__io_set_hooks(const ins_io_hooks *h) {
   if (h)
@@ -232,7 +237,7 @@ ins_status ins_file_commit(ins_err *e, ins_file **fp, int64_t *bytes_written) {
   }
   st = flush(e, f);
   if (st != INS_OK) goto done;
-  for (;;) {
+  for (; !f->nosync;) {
     int r = hook(OP_FSYNC, f->path) < 0 ? -1 : fsync(f->fd);
     if (r == 0) break;
     if (errno == EINTR) continue;
@@ -268,7 +273,7 @@ ins_status ins_file_commit(ins_err *e, ins_file **fp, int64_t *bytes_written) {
     st = io_fail(e, f->path, OP_RENAME, err);
     goto done;
   }
-  sync_dir(f->path);
+  if (!f->nosync) sync_dir(f->path);
   if (bytes_written) *bytes_written += f->size;
 done:
   file_free(f);

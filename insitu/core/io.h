@@ -32,6 +32,10 @@ ins_status ins_file_printf(ins_err *e, ins_file *f, const char *fmt, ...)
  * any earlier file under the final name is untouched. *f is freed either way. */
 ins_status ins_file_commit(ins_err *e, ins_file **f, int64_t *bytes_written);
 void ins_file_abort(ins_file **f); /* close and unlink the temp file */
+/* sync false: ins_file_commit() skips the fsync of the file and of its
+ * directory (output.fsync: false).  The file still appears whole or not at
+ * all (rename), but a crash of the machine may lose the last ones written. */
+void ins_file_set_sync(ins_file *f, bool sync);
 ins_status ins_mkdir_p(ins_err *e, const char *dir);
 
 #endif

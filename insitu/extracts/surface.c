@@ -15,6 +15,7 @@
 #include "plane_clip.h"
 #include "context.h"
 #include "fields.h"
+#include "comm.h"
 
 #include <math.h>
 #include <stdlib.h>
@@ -97,6 +98,11 @@ typedef struct surf_priv {
   bool clip;                     /* `clip: {point, normal}`: keep (x - point).normal >= 0 */
   double clip_pt[3], clip_n[3];
   ins_polydata unclipped;
+  /* ex->pd and sc hold the surface of the last run, built from the activity
+   * of act_gversion, the SEVA build seva_gen and the (static) coordinates:
+   * while all three hold on every rank, a run only reads the fields again. */
+  bool kept;
+  uint64_t kept_gversion, kept_seva_gen;
 } surf_priv;
 
 static void scratch_free(surf_scratch *s) {
@@ -699,9 +705,11 @@ static ins_status build(ins_context ctx, ins_extract *ex, const ins_seva_state *
 ins_status ins_surface_build(ins_context ctx, ins_extract *ex, const ins_seva_state *st,
                              const uint8_t *shell_act_override, ins_polydata *pd,
                              double feature_angle) {
-  if (ex->ops == &ins_extract_surface_ops && ex->priv)
+  if (ex->ops == &ins_extract_surface_ops && ex->priv) {
+    ((surf_priv *)ex->priv)->kept = false; /* the scratch now describes pd, not ex->pd */
     return build(ctx, ex, st, shell_act_override, pd, feature_angle,
                  &((surf_priv *)ex->priv)->sc, false);
+  }
   surf_scratch s = {0};
   ins_status rc = build(ctx, ex, st, shell_act_override, pd, feature_angle, &s, false);
   scratch_free(&s);
@@ -721,6 +729,14 @@ static ins_status surface_parse(ins_context ctx, ins_extract *ex, ins_cfg_node *
   }
   return ins_cfg_double(&ctx->err, &ctx->cfg, node, "feature_angle", 30.0, 0.0, 180.0,
                         &p->feature_angle);
+}
+
+/* Beams are drawn from the solver's activity array as it is now (their
+ * changes do not bump act_gversion): a surface with beams is always rebuilt. */
+static bool has_beams(const ins_mesh *m) {
+  for (int b = 0; b < m->n_blocks; b++)
+    if (m->blocks[b].type == INS_BEAM2 && m->blocks[b].n > 0) return true;
+  return false;
 }
 
 /* Collective (the seam normals): every rank gets through build()'s exchanges. */
@@ -744,7 +760,30 @@ static ins_status surface_run(ins_context ctx, ins_extract *ex) {
     INS_TRY(build(ctx, ex, &ctx->st, NULL, &p->unclipped, p->feature_angle, &p->sc, true));
     return ins_pd_clip_plane(&ctx->err, &p->unclipped, p->clip_pt, p->clip_n, &ex->pd);
   }
-  return build(ctx, ex, &ctx->st, NULL, &ex->pd, p->feature_angle, &p->sc, true);
+  /* Nothing the geometry depends on changed since the last run: the same
+   * polygons, points, normals and splits, so only the fields are read again
+   * (into the arrays a rebuild makes, in the same order: the same bytes).
+   * Decided alike on every rank (build() exchanges seam normals). */
+  int keep = p->kept && p->kept_gversion == ctx->act_gversion &&
+             p->kept_seva_gen == ctx->seva_gen && ctx->mesh.coords_static &&
+             !has_beams(&ctx->mesh) && !(ex->displacement_field && ex->displacement_scale != 0.0);
+  if (ctx->size > 1) keep = ins_comm_agree_flag(ctx->comm, keep);
+  if (keep) {
+    ins_status rc = add_fields(&ctx->err, ctx, ex, &p->sc, &ex->pd, ex->pd.npts);
+    if (rc != INS_OK) {
+      p->kept = false;
+      ins_pd_reset(&ex->pd);
+    }
+    return rc;
+  }
+  p->kept = false;
+  ins_status rc = build(ctx, ex, &ctx->st, NULL, &ex->pd, p->feature_angle, &p->sc, true);
+  if (rc == INS_OK) {
+    p->kept = true;
+    p->kept_gversion = ctx->act_gversion;
+    p->kept_seva_gen = ctx->seva_gen;
+  }
+  return rc;
 }
 
 static void surface_destroy(ins_extract *ex) {

@@ -128,10 +128,11 @@ static ins_status pvd_body(ins_err *e, ins_file *f, const char *name, const doub
   return ins_file_printf(e, f, "  </Collection>\n</VTKFile>\n");
 }
 
-static ins_status write_pvtp(ins_err *e, const char *path, const decls *d, const char *name,
-                             int nranks, int64_t step, int64_t *bytes) {
+static ins_status write_pvtp(ins_err *e, const char *path, bool sync, const decls *d,
+                             const char *name, int nranks, int64_t step, int64_t *bytes) {
   ins_file *f = NULL;
   INS_TRY(ins_file_open(e, path, &f));
+  ins_file_set_sync(f, sync);
   ins_status st = pvtp_body(e, f, d, name, nranks, step);
   if (st != INS_OK) {
     ins_file_abort(&f);
@@ -140,10 +141,11 @@ static ins_status write_pvtp(ins_err *e, const char *path, const decls *d, const
   return ins_file_commit(e, &f, bytes);
 }
 
-static ins_status write_pvd(ins_err *e, const char *path, const char *name, const double *time,
-                            const int64_t *file, int64_t n, int64_t *bytes) {
+static ins_status write_pvd(ins_err *e, const char *path, bool sync, const char *name,
+                            const double *time, const int64_t *file, int64_t n, int64_t *bytes) {
   ins_file *f = NULL;
   INS_TRY(ins_file_open(e, path, &f));
+  ins_file_set_sync(f, sync);
   ins_status st = pvd_body(e, f, name, time, file, n);
   if (st != INS_OK) {
     ins_file_abort(&f);
@@ -248,7 +250,7 @@ ins_status ins_vtk_write_step(ins_context ctx, ins_extract *ex) {
     ex->have_files = false; /* until this step's files are complete */
     st = gather_decls(ctx, &ex->pd, &d);
     snprintf(path, sizeof path, "%s/%s_s%08lld_r%04d.vtp", dir, ex->name, step, ctx->rank);
-    if (st == INS_OK) st = ins_vtp_write_decl(e, path, &ex->pd, &d, ctx->compress, &b, &tenc);
+    if (st == INS_OK) st = ins_vtp_write_decl(e, path, &ex->pd, ctx->fsync, &d, ctx->compress, &b, &tenc);
     ctx->stats.bytes_written += b;
     INS_TRY(ins_agree(ctx, st, "write"));
   }
@@ -265,11 +267,11 @@ ins_status ins_vtk_write_step(ins_context ctx, ins_extract *ex) {
     b = 0;
     if (!reuse) {
       snprintf(path, sizeof path, "%s/%s_s%08lld.pvtp", dir, ex->name, step);
-      st = write_pvtp(e, path, &d, ex->name, ctx->size, ctx->step, &b);
+      st = write_pvtp(e, path, ctx->fsync, &d, ex->name, ctx->size, ctx->step, &b);
     }
     if (st == INS_OK) {
       pvd_path(ctx, ex, path, sizeof path);
-      st = write_pvd(e, path, ex->name, ex->out_time, series_files(ex), n, &b);
+      st = write_pvd(e, path, ctx->fsync, ex->name, ex->out_time, series_files(ex), n, &b);
     }
     ctx->stats.bytes_written += b;
   }
@@ -315,6 +317,7 @@ typedef struct vjob {
   struct vjob *next_free;
   int64_t seq;        /* -1: a .pvd */
   bool compress;
+  bool sync;            /* output.fsync of the context */
   char path[1280];    /* piece (.vtp), or the .pvd */
   ins_polydata pd;    /* the library's copy of the piece */
   decls d;
@@ -356,16 +359,16 @@ static ins_status vjob_run(ins_job *j) {
   ins_status st = INS_OK;
   if (v->seq >= 0) {
     int64_t b = 0;
-    st = ins_vtp_write_decl(e, v->path, &v->pd, &v->d, v->compress, &b, &v->t_encode);
+    st = ins_vtp_write_decl(e, v->path, &v->pd, v->sync, &v->d, v->compress, &b, &v->t_encode);
     v->bytes_out += b;
     if (st == INS_OK && v->pvtp) {
       b = 0;
-      st = write_pvtp(e, v->pvtp_path, &v->d, v->name, v->nranks, v->step, &b);
+      st = write_pvtp(e, v->pvtp_path, v->sync, &v->d, v->name, v->nranks, v->step, &b);
       v->bytes_out += b;
     }
   } else {
     int64_t b = 0;
-    st = write_pvd(e, v->path, v->name, v->time, v->file, v->n, &b);
+    st = write_pvd(e, v->path, v->sync, v->name, v->time, v->file, v->n, &b);
     v->bytes_out += b;
   }
   v->t_io = ins_now() - t0 - v->t_encode;
@@ -417,6 +420,7 @@ static ins_status get_job(ins_context ctx, struct ins_series_async *sa, vjob **o
     v->sa = sa;
     sa->live_jobs++;
   }
+  v->sync = ctx->fsync;
   v->base.run = vjob_run;
   v->base.done = vjob_done;
   v->base.status = INS_OK;
@@ -602,7 +606,8 @@ ins_status ins_vtk_async_poll(ins_context ctx, bool final) {
         char path[1280];
         int64_t b = 0;
         pvd_path(ctx, ex, path, sizeof path);
-        st = write_pvd(e, path, ex->name, ex->out_time, series_files(ex), ex->n_out, &b);
+        st = write_pvd(e, path, ctx->fsync, ex->name, ex->out_time, series_files(ex), ex->n_out,
+                       &b);
         ctx->stats.bytes_written += b;
         ex->bytes += b;
       } else {

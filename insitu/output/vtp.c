@@ -351,7 +351,7 @@ static ins_status vtp_body(vtp_writer *w, const ins_polydata *pd, const decls *m
   return ins_file_printf(e, w->f, "\n  </AppendedData>\n</VTKFile>\n");
 }
 
-ins_status ins_vtp_write_decl(ins_err *e, const char *path, const ins_polydata *pd,
+ins_status ins_vtp_write_decl(ins_err *e, const char *path, const ins_polydata *pd, bool sync,
                             const decls *more, bool compress, int64_t *bytes, double *t_encode) {
   INS_CHECK(e, path && pd, INS_ERR_ARG, "ins_vtp_write: NULL argument");
   vtp_writer *w = ins_calloc(1, sizeof *w);
@@ -359,6 +359,7 @@ ins_status ins_vtp_write_decl(ins_err *e, const char *path, const ins_polydata *
   w->e = e;
   w->compress = compress;
   ins_status st = ins_file_open(e, path, &w->f);
+  if (st == INS_OK) ins_file_set_sync(w->f, sync);
   if (st == INS_OK) st = vtp_body(w, pd, more);
   if (st == INS_OK)
     st = ins_file_commit(e, &w->f, bytes);
@@ -376,5 +377,5 @@ ins_status ins_vtp_write_decl(ins_err *e, const char *path, const ins_polydata *
 
 ins_status ins_vtp_write(ins_err *e, const char *path, const ins_polydata *pd, bool compress,
                          int64_t *bytes) {
-  return ins_vtp_write_decl(e, path, pd, NULL, compress, bytes, NULL);
+  return ins_vtp_write_decl(e, path, pd, true, NULL, compress, bytes, NULL);
 }

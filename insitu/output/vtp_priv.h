@@ -31,6 +31,6 @@ const char *ins_vtk_type(ins_dtype t);
 /* XML attribute text: escape the five special characters. */
 const char *ins_xml_attr(char *buf, size_t len, const char *s);
 /* One .vtp, atomically; `more`: declarations of arrays this piece lacks, written filled. */
-ins_status ins_vtp_write_decl(ins_err *e, const char *path, const ins_polydata *pd, const decls *more,
+ins_status ins_vtp_write_decl(ins_err *e, const char *path, const ins_polydata *pd, bool sync, const decls *more,
                             bool compress, int64_t *bytes, double *t_encode);
 #endif

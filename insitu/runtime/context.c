@@ -35,7 +35,7 @@ static ins_status parse_config(ins_context ctx, const ins_options *o) {
   ins_cfg_node *out = ins_cfg_get(root, "output");
   const char *dir = "insitu_out";
   long every = 1, maxf = 3, threads = 0;
-  bool compress = true, async = false, overlap = false;
+  bool compress = true, async = false, overlap = false, release = true, fsync = true;
   if (out) {
     if (out->kind != INS_CFG_MAP) return ins_cfg_error(e, cfg, out, "expected a map");
     INS_TRY(ins_cfg_string(e, cfg, out, "dir", dir, &dir));
@@ -45,6 +45,8 @@ static ins_status parse_config(ins_context ctx, const ins_options *o) {
     INS_TRY(ins_cfg_bool(e, cfg, out, "overlap", false, &overlap));
     INS_TRY(ins_cfg_int(e, cfg, out, "max_failures", 3, 1, 1000000, &maxf));
     INS_TRY(ins_cfg_int(e, cfg, out, "threads", 0, 0, 1024, &threads));
+    INS_TRY(ins_cfg_bool(e, cfg, out, "release_threads", true, &release));
+    INS_TRY(ins_cfg_bool(e, cfg, out, "fsync", true, &fsync));
   }
   if (o->output_dir) dir = o->output_dir;
   if (!(strlen(dir) > 0 && strlen(dir) < sizeof ctx->out_dir - 80)) {
@@ -61,6 +63,8 @@ static ins_status parse_config(ins_context ctx, const ins_options *o) {
   ctx->overlap = overlap;
   ctx->async = async || overlap; /* the output thread hands its files to the writer */
   ctx->max_failures = (int)maxf;
+  ctx->release_threads = release;
+  ctx->fsync = fsync;
   ctx->threads = o->threads > 0 ? o->threads : (int)threads;
   if (ctx->threads <= 0) {
     /* cores of this node shared by the ranks on it */
@@ -128,6 +132,8 @@ ins_status ins_context_create_ext(MPI_Comm comm, const ins_options *opts, ins_co
   ins_comm_rank_size(dup, &ctx->rank, &ctx->size);
   ctx->verbose = o.verbose;
   ctx->max_failures = 3;
+  ctx->fsync = true;
+  ctx->release_threads = true;
   ctx->every = 1;
   *out = ctx;
   ins_status st = INS_OK;
@@ -455,9 +461,11 @@ static ins_status run_extract(ins_context ctx, ins_extract *ex) {
   return st;
 }
 
+static bool step_due(ins_context ctx);
+
 /* The step after the commit: activity, extracts, scenes.  Runs on the
  * caller's thread, or on the output thread with output.overlap. */
-static ins_status step_body(ins_context ctx) {
+static ins_status step_work(ins_context ctx) {
   double t0 = ins_now();
   ins_status result = activity_phase(ctx);
   if (result != INS_OK) return result;
@@ -486,6 +494,20 @@ static ins_status step_body(ins_context ctx) {
   }
   if (wrote) ctx->stats.output_steps++;
   if (ctx->pipe) ctx->stats.seconds_background += ins_now() - t0;
+  return result;
+}
+
+/* The step on whichever thread runs it.  When it ran the library's parallel
+ * work (anything due, or an activity change), that thread's OpenMP team is
+ * ended afterwards, so that no worker of it spins or holds a core until the
+ * next such step.  A step with nothing due and no activity change leaves the
+ * team alone (on the caller's thread it may be the solver's own). */
+static ins_status step_body(ins_context ctx) {
+  const uint64_t gv = ctx->act_gversion;
+  const bool due = step_due(ctx);
+  ins_status result = step_work(ctx);
+  if (ctx->release_threads && ctx->threads > 1 && (due || ctx->act_gversion != gv))
+    ins_threads_release();
   return result;
 }
 
@@ -530,6 +552,7 @@ ins_status ins_execute(ins_context ctx, int64_t step, double time) {
   ins_status result = INS_OK;
   if (!ctx->mesh.committed) {
     result = commit(ctx);
+    if (ctx->release_threads && ctx->threads > 1) ins_threads_release(); /* as in step_body */
     if (result != INS_OK) {
       ctx->stats.seconds_total += ins_now() - t0;
       return result;
