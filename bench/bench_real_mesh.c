@@ -37,7 +37,8 @@
  * bench/real_mesh_peer.py].  Env: BENCH_STEPS (later steps timed, default 5),
  * BENCH_OUT_DIR, BENCH_NO_PEER=1 (skip VTK), BENCH_CASES (comma list of case
  * names to run, default all), BENCH_THREADS (e.g. "2"; default "1,2"),
- * BENCH_KEEP_VTU=1, BENCH_FSYNC=0 (output.fsync: false), BENCH_VERBOSE=2.
+ * BENCH_KEEP_VTU=1, BENCH_FSYNC=0 (output.fsync: false), BENCH_RELEASE=0
+ * (output.release_threads: false), BENCH_VERBOSE=2.
  * Table on stdout, one JSON object per measurement on stderr. */
 #include "bench_util.h"
 #include "insitu.h"
@@ -413,9 +414,10 @@ static void run_case(rm_mesh *M, const rm_case *C, int threads, rm_fields *F, in
   snprintf(dir, sizeof dir, "%s/insitu_real_mesh_%d_%s_%d", outroot, (int)getpid(), C->name,
            threads);
   snprintf(cfg, sizeof cfg,
-           "output: {dir: %s, every: 1, compress: false, fsync: %s}\n"
+           "output: {dir: %s, every: 1, compress: false, fsync: %s, release_threads: %s}\n"
            "extracts:\n  x: %s\n",
            dir, getenv("BENCH_FSYNC") && atoi(getenv("BENCH_FSYNC")) == 0 ? "false" : "true",
+           getenv("BENCH_RELEASE") && atoi(getenv("BENCH_RELEASE")) == 0 ? "false" : "true",
            C->yaml);
   memcpy(F->g, F->g0, (size_t)M->ne * sizeof *F->g);
   for (int i = 0; i < 3; i++) level_set(M, F->k[i], 0, F->f[i]);

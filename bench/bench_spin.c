@@ -12,6 +12,8 @@
  *  - the wall time of the solver phase, against the same phases without any
  *    library context (median of the steps).
  *  - the median time of ins_execute() itself.
+ * BENCH_RELEASE=0 sets output.release_threads: false (the library's OpenMP
+ * team is kept between steps, as without the release).
  * Modes: none (no context), idle (configured, nothing due: every = 1000000),
  * every10, every1.  Usage: bench_spin [box n, default 60] [steps, default 60].
  * One line per mode on stdout, one JSON object per mode on stderr. */
@@ -110,6 +112,8 @@ int main(int argc, char **argv) {
   }
   for (int64_t e = 0; e < b.n_hex; e++) g[e] = f[b.conn[8 * e]];
   const char *modes[] = {"none", "idle", "every10", "every1"};
+  /* BENCH_RELEASE=0: output.release_threads false (the OpenMP team is kept) */
+  const int release = !(getenv("BENCH_RELEASE") && atoi(getenv("BENCH_RELEASE")) == 0);
   const long every[] = {0, 1000000, 10, 1};
   printf("%-8s %6s %14s %14s %16s %16s %8s %12s\n", "mode", "hexes", "solver_med_ms",
          "solver_max_ms", "other_cpu_ms/st", "max_other_ms/st", "threads", "ins_exec_ms");
@@ -121,11 +125,11 @@ int main(int argc, char **argv) {
     if (every[mi]) {
       char cfg[1024];
       snprintf(cfg, sizeof cfg,
-               "output: {dir: %s, every: %ld, compress: false}\n"
+               "output: {dir: %s, every: %ld, compress: false, release_threads: %s}\n"
                "extracts:\n"
                "  iso: {type: isosurface, field: f, values: [0.3]}\n"
                "  thr: {type: threshold, field: g, range: [0, 0.25]}\n",
-               dir, every[mi]);
+               dir, every[mi], release ? "true" : "false");
       ins_options o = {0};
       o.config_text = cfg;
       o.threads = 2;
