@@ -117,7 +117,9 @@ static void test_surface_keep(void **state) {
 
 static int setup(void **state) {
   (void)state;
-  snprintf(out_dir, sizeof out_dir, "/tmp/test_keep_XXXXXX");
+  /* under the build tree (INS_BUILD_ROOT, set by tests/meson.build), else here */
+  const char *root = getenv("INS_BUILD_ROOT") ? getenv("INS_BUILD_ROOT") : ".";
+  snprintf(out_dir, sizeof out_dir, "%s/test_keep_XXXXXX", root);
   return mkdtemp(out_dir) ? 0 : -1;
 }
 

@@ -125,7 +125,9 @@ static void test_release_threads(void **state) {
 
 static int setup(void **state) {
   (void)state;
-  snprintf(out_dir, sizeof out_dir, "/tmp/test_policies_XXXXXX");
+  /* under the build tree (INS_BUILD_ROOT, set by tests/meson.build), else here */
+  const char *root = getenv("INS_BUILD_ROOT") ? getenv("INS_BUILD_ROOT") : ".";
+  snprintf(out_dir, sizeof out_dir, "%s/test_policies_XXXXXX", root);
   return mkdtemp(out_dir) ? 0 : -1;
 }
 
