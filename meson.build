@@ -18,6 +18,8 @@ endif
 mpi_dep = dependency('mpi', language : 'c')
 yaml_dep = dependency('yaml-0.1')
 zlib_dep = dependency('zlib')
+# expat: the XML of the extract database read back by insitu-render (output/vtp_read.c)
+expat_dep = dependency('expat')
 m_dep = cc.find_library('m', required : false)
 omp_dep = dependency('openmp', required : get_option('openmp'))
 

@@ -60,3 +60,8 @@ if add_languages('cpp', required : false, native : false)
     override_options : ['cpp_std=c++17'],
     dependencies : [insitu_dep])
 endif
+
+# A recorder of the solver's own through the public recorder interface
+# (ins_recorder_register): one checksum line per composited frame.
+checksum_recorder_exe = executable('checksum_recorder', files('checksum_recorder.c'),
+  dependencies : [insitu_dep, m_dep])

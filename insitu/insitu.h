@@ -316,6 +316,86 @@ INS_EXPORT ins_status ins_get_extract_stats(ins_context ctx, int index, const ch
  */
 INS_EXPORT ins_status ins_get_probe_frequency(ins_context ctx, const char *probe_set, int index, double *hz);
 
+/* ------------------------------------------------------------------------- */
+/* Recorders of your own: receive each finished frame of a scene in your code. */
+
+/** A finished frame: composited over every rank, colour bar and annotation
+ *  drawn.  The built-in recorders (png, exr, video, null) receive the same
+ *  struct. */
+typedef struct ins_frame {
+  int width, height;
+  const uint8_t *rgba;  /**< width*height*4 bytes RGBA, row 0 at the top, alpha 255 */
+  const float *depth;   /**< width*height eye-space distances from the camera, INFINITY on
+                             the background; NULL unless the recorder asked for depth */
+  int64_t index;        /**< frame number within this recording, from 0 */
+  int64_t step;         /**< solver step of the key state (the next key for in-betweens) */
+  double time;          /**< simulation time of the frame (interpolated for in-betweens) */
+  int key;              /**< 0 for in-between frames, 1 for key frames */
+} ins_frame;
+
+/** What a recorder is told when it opens (strings owned by the library, valid
+ *  until close returns). */
+typedef struct ins_recorder_info {
+  const char *type;     /**< the name it was registered under */
+  const char *scene;    /**< the scene's name */
+  const char *path;     /**< the recorder's `path` key resolved against output.dir (default
+                             output.dir/<scene name>); the library writes nothing there */
+  int width, height;    /**< frame size (every frame of the recording has it) */
+  double fps;           /**< the recorder's `fps` key (default 30) */
+  const char *const *options; /**< NULL-terminated key, value, key, value ... of the
+                                   recorder map's other scalar keys, as written */
+} ins_recorder_info;
+
+/** The callbacks of a recorder.  Each returns 0 on success; on failure it
+ *  returns non-zero and may write a message into msg (msg_len bytes, already
+ *  "" on entry). */
+typedef struct ins_recorder_ops {
+  /** Before the first frame of one recording (one scene's `recorder:` entry).
+   *  *state is NULL on entry; set it to what frame and close need. */
+  int (*open)(void *user, const ins_recorder_info *info, void **state, char *msg,
+              size_t msg_len);
+  /** One frame.  The buffers belong to the library and are reused after the
+   *  call returns: copy what you keep. */
+  int (*frame)(void *user, void *state, const ins_frame *frame, char *msg, size_t msg_len);
+  /** Flush and free `state`.  Called exactly once for every open that was
+   *  called (also after open or a frame failed), when the context is
+   *  destroyed.  May be NULL. */
+  int (*close)(void *user, void *state, char *msg, size_t msg_len);
+  /** Non-zero: fill ins_frame.depth (costs a conversion per pixel). */
+  int wants_depth;
+} ins_recorder_ops;
+
+/**
+ * Brief: make a recorder type `name` that a scene of the config can name with
+ * `recorder: {type: <name>, ...}` (also in a `recorders:` list, beside the
+ * built-in null, png, exr and video).
+ *
+ * Call it on every rank (not collective: it only records `ops` and `user`),
+ * after ins_context_create() and before the first ins_execute(); scene
+ * recorders of a type that is neither built in nor registered by then make
+ * that ins_execute() return INS_ERR_CONFIG on every rank (once, naming the
+ * config line) and are switched off.  `name`: letters, digits, '_' and '-',
+ * at most 63 characters, not a built-in's name nor registered twice
+ * (INS_ERR_ARG).  `ops` is copied; `user` is handed to every callback and must
+ * stay valid until ins_context_destroy() returns.
+ *
+ * Who calls what: the callbacks run on rank 0 only (the frame is composited
+ * there), in frame order, one at a time for the whole context -- never
+ * concurrently -- on the thread that calls ins_execute() or, with
+ * output.async or output.overlap, on a library thread: keep them free of
+ * calls into this context.  open runs before the first frame, with the size
+ * of that frame; close runs at ins_context_destroy().
+ *
+ * A failure (non-zero return) is reported once: the ins_execute() (or, for
+ * output.async, a later one; or ins_context_destroy() for close) returns
+ * INS_ERR_IO (INS_ERR_REMOTE on the other ranks, as for every collective
+ * failure) with the message "scene 'S': recorder T: <msg>",
+ * the recorder is switched off (no later frame, close still called) and the
+ * solver, the scene's other recorders and the extracts go on.
+ */
+INS_EXPORT ins_status ins_recorder_register(ins_context ctx, const char *name,
+                                            const ins_recorder_ops *ops, void *user);
+
 #ifdef __cplusplus
 }
 #endif

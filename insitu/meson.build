@@ -41,6 +41,7 @@ insitu_sources = files(
   'extracts/vector_grid.c',
   'output/series.c',
   'output/vtp.c',
+  'output/vtp_read.c',
   'render/colormap.c',
   'render/composite.c',
   'render/osmesa.c',
@@ -58,7 +59,7 @@ insitu_sources = files(
   'runtime/pipeline.c',
 )
 
-insitu_deps = [mpi_dep, yaml_dep, zlib_dep, m_dep, omp_dep, dependency('threads')]
+insitu_deps = [mpi_dep, yaml_dep, zlib_dep, expat_dep, m_dep, omp_dep, dependency('threads')]
 insitu_cargs = []
 foreach d : [['osmesa', osmesa_dep], ['exr', exr_dep], ['png', png_dep], ['freetype', freetype_dep], ['libdeflate', deflate_dep]]
   if d[1].found()

@@ -3,7 +3,7 @@
 set -eu
 export DEBIAN_FRONTEND=noninteractive
 PKGS="build-essential meson ninja-build pkg-config libopenmpi-dev openmpi-bin libyaml-dev
-  zlib1g-dev libdeflate-dev libpng-dev libosmesa6-dev libopenexr-dev libavcodec-dev libavformat-dev
+  zlib1g-dev libdeflate-dev libexpat1-dev libpng-dev libosmesa6-dev libopenexr-dev libavcodec-dev libavformat-dev
   libavutil-dev libswscale-dev libcmocka-dev libfreetype-dev fonts-dejavu-core
   libexodusii-dev gfortran g++ python3 python3-vtk9 python3-numpy ffmpeg clang libclang-rt-14-dev valgrind"
 missing=""

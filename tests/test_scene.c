@@ -20,6 +20,7 @@
 #include "context.h"
 #include "periodogram.h"
 #include "render.h"
+#include "render_util.h"
 #include "testutil.h"
 
 static int rank, size;
@@ -335,7 +336,6 @@ static void expect_error(const char *scenes, const char *needle) {
 static void test_config_errors(void **state) {
   (void)state;
   expect_error("    extracts: [nope]\n", "no extract named 'nope'");
-  expect_error("    extracts: [skin]\n    recorder: {type: gif}\n", "unknown recorder type");
   expect_error("    extracts: [skin]\n    image: {width: 33, height: 32}\n    recorder: {type: "
                "video}\n",
                "even");
@@ -348,6 +348,181 @@ static void test_config_errors(void **state) {
   expect_error("    extracts: [skin]\n    materials: {1: {hold: [[2, 1]]}}\n", "t1 >= t0");
   expect_error("    extracts: [skin]\n    camera: {fit: false}\n", "position and look_at");
   expect_error("    extracts: [skin]\n    colour_by: {field: p}\n", "colour_by");
+}
+
+
+/* ---------------------------------------------------------------- registered recorders */
+
+/* A recorder of the test's own (ins_recorder_register): keeps a copy of every
+ * frame it is handed, and what it was told at open. */
+typedef struct grab {
+  int opens, closes, frames, fail_at;
+  char path[512], tag[64], scene[64];
+  int w, h;
+  uint8_t *rgba[8];
+  int64_t finite_depth[8], index[8];
+  double time[8];
+  int key[8];
+} grab;
+
+static int grab_open(void *user, const ins_recorder_info *info, void **state, char *msg,
+                     size_t len) {
+  (void)msg, (void)len;
+  grab *g = user;
+  g->opens++;
+  snprintf(g->path, sizeof g->path, "%s", info->path);
+  snprintf(g->scene, sizeof g->scene, "%s", info->scene);
+  g->w = info->width, g->h = info->height;
+  for (int i = 0; info->options[i]; i += 2)
+    if (strcmp(info->options[i], "tag") == 0) snprintf(g->tag, sizeof g->tag, "%s", info->options[i + 1]);
+  *state = g;
+  return 0;
+}
+
+static int grab_frame(void *user, void *state, const ins_frame *f, char *msg, size_t len) {
+  grab *g = user;
+  assert_ptr_equal(state, g);
+  if (g->frames == g->fail_at) {
+    snprintf(msg, len, "no room for frame %lld", (long long)f->index);
+    g->frames++;
+    return 1;
+  }
+  int k = g->frames++;
+  if (k >= 8) return 0;
+  g->rgba[k] = malloc((size_t)f->width * f->height * 4);
+  memcpy(g->rgba[k], f->rgba, (size_t)f->width * f->height * 4);
+  g->finite_depth[k] = 0;
+  for (int64_t i = 0; f->depth && i < (int64_t)f->width * f->height; i++)
+    g->finite_depth[k] += isfinite(f->depth[i]) ? 1 : 0;
+  g->index[k] = f->index;
+  g->time[k] = f->time;
+  g->key[k] = f->key;
+  return 0;
+}
+
+static int grab_close(void *user, void *state, char *msg, size_t len) {
+  (void)state, (void)msg, (void)len;
+  ((grab *)user)->closes++;
+  return 0;
+}
+
+static const ins_recorder_ops grab_ops = {.open = grab_open, .frame = grab_frame,
+                                          .close = grab_close, .wants_depth = 1};
+
+static const char *user_cfg =
+    "output: {every: 1000}\n"
+    "extracts: {skin: {type: surface, fields: [pressure], every: 1000}}\n"
+    "scenes:\n"
+    "  shot:\n"
+    "    extracts: [skin]\n"
+    "    color_by: {field: pressure, range: [0, 10]}\n"
+    "    image: {width: 64, height: 48}\n"
+    "    every: 1\n"
+    "    inbetween: 1\n"
+    "    recorders:\n"
+    "      - {type: png, path: 'ur/p_%03d.png'}\n"
+    "      - {type: grab, path: ur/mine, tag: hello}\n";
+
+/* The frames a registered recorder receives are the PNG recorder's frames,
+ * pixel for pixel; in-between frames reach it too; close is called once. */
+static void test_user_recorder(void **state) {
+  (void)state;
+  if (!ins_render_available()) skip();
+  int parts = size > 1 ? size - 1 : 1;
+  part_mesh p;
+  make_part(&p, 4, 2, 2, parts, rank);
+  ins_context ctx;
+  assert_int_equal(make_ctx(user_cfg, &p, 1, &ctx), INS_OK);
+  grab g = {.fail_at = -1};
+  assert_int_equal(ins_recorder_register(ctx, "png", &grab_ops, &g), INS_ERR_ARG);
+  assert_int_equal(ins_recorder_register(ctx, "a b", &grab_ops, &g), INS_ERR_ARG);
+  assert_int_equal(ins_recorder_register(ctx, "grab", &grab_ops, &g), INS_OK);
+  assert_int_equal(ins_recorder_register(ctx, "grab", &grab_ops, &g), INS_ERR_ARG);
+  assert_non_null(strstr(ins_last_error(ctx), "twice"));
+  for (int s = 0; s < 3; s++) {
+    move(&p, 0.1 * s);
+    assert_int_equal(ins_execute(ctx, s, 0.1 * s), INS_OK);
+  }
+  assert_int_equal(ins_recorder_register(ctx, "late", &grab_ops, &g), INS_ERR_STATE);
+  assert_int_equal(ins_context_destroy(&ctx), INS_OK);
+  if (rank == 0) {
+    assert_int_equal(g.opens, 1);
+    assert_int_equal(g.closes, 1);
+    assert_int_equal(g.frames, 5); /* 3 keys and 2 in-betweens */
+    assert_string_equal(g.tag, "hello");
+    assert_string_equal(g.scene, "shot");
+    assert_non_null(strstr(g.path, "/ur/mine"));
+    assert_int_equal(g.w, 64);
+    assert_int_equal(g.h, 48);
+    for (int k = 0; k < 5; k++) {
+      assert_int_equal(g.index[k], k);
+      assert_int_equal(g.key[k], k % 2 == 0);
+    }
+    assert_true(fabs(g.time[1] - 0.05) < 1e-12); /* half way between the keys 0 and 0.1 */
+#ifdef INS_HAVE_PNG
+    for (int k = 0; k < 5; k++) {
+      char path[400];
+      snprintf(path, sizeof path, "%s/ur/p_%03d.png", dir, k);
+      uint8_t *png = NULL;
+      int w = 0, h = 0;
+      assert_int_equal(ru_png_read(path, &png, &w, &h), 0);
+      assert_int_equal(w, 64);
+      assert_int_equal(h, 48);
+      assert_int_equal(ru_diff(png, g.rgba[k], (int64_t)w * h, 0), 0); /* exactly equal */
+      /* not a blank picture: the background colour (0.10, 0.11, 0.13) is
+       * (26, 28, 33); the box covers some pixels, with depth there only */
+      int64_t drawn = 0;
+      for (int64_t i = 0; i < (int64_t)w * h; i++)
+        drawn += !(png[4 * i] == 26 && png[4 * i + 1] == 28 && png[4 * i + 2] == 33);
+      assert_true(drawn > 100);
+      assert_true(g.finite_depth[k] > 100 && g.finite_depth[k] < (int64_t)w * h);
+      free(png);
+    }
+#endif
+  } else {
+    assert_int_equal(g.opens + g.frames + g.closes, 0); /* rank 0 only */
+  }
+  for (int k = 0; k < 8; k++) free(g.rgba[k]);
+  free_part(&p);
+}
+
+static const char *fail_cfg =
+    "output: {every: 1000}\n"
+    "extracts: {skin: {type: surface, every: 1000}}\n"
+    "scenes:\n"
+    "  a: {extracts: [skin], every: 1, image: {width: 32, height: 32}, recorder: {type: grab}}\n"
+    "  b: {extracts: [skin], every: 1, image: {width: 32, height: 32}, recorder: {type: gif}}\n";
+
+/* A failing registered recorder is reported once (INS_ERR_IO on every rank,
+ * its message), switched off, closed once; an unregistered type is a config
+ * error at the first ins_execute, naming the line; the solver goes on. */
+static void test_user_recorder_failure(void **state) {
+  (void)state;
+  if (!ins_render_available()) skip();
+  int parts = size > 1 ? size - 1 : 1;
+  part_mesh p;
+  make_part(&p, 2, 2, 1, parts, rank);
+  ins_context ctx;
+  assert_int_equal(make_ctx(fail_cfg, &p, 1, &ctx), INS_OK);
+  grab g = {.fail_at = 1};
+  assert_int_equal(ins_recorder_register(ctx, "grab", &grab_ops, &g), INS_OK);
+  ins_status st = ins_execute(ctx, 0, 0.0);
+  assert_int_equal(st, INS_ERR_CONFIG);
+  assert_non_null(strstr(ins_last_error(ctx), "unknown recorder type 'gif'"));
+  assert_non_null(strstr(ins_last_error(ctx), "<config>:5"));
+  st = ins_execute(ctx, 1, 0.1);
+  assert_int_equal(st, rank == 0 ? INS_ERR_IO : INS_ERR_REMOTE);
+  assert_non_null(strstr(ins_last_error(ctx), "no room for frame 1"));
+  assert_non_null(strstr(ins_last_error(ctx), "scene 'a': recorder grab"));
+  for (int s = 2; s < 5; s++) assert_int_equal(ins_execute(ctx, s, 0.1 * s), INS_OK);
+  assert_int_equal(ins_scenes_frames(ctx, 0), 5);
+  assert_int_equal(ins_context_destroy(&ctx), INS_OK);
+  if (rank == 0) {
+    assert_int_equal(g.frames, 2); /* switched off after the failing one */
+    assert_int_equal(g.closes, 1);
+  }
+  for (int k = 0; k < 8; k++) free(g.rgba[k]);
+  free_part(&p);
 }
 
 int main(int argc, char **argv) {
@@ -363,6 +538,7 @@ int main(int argc, char **argv) {
       cmocka_unit_test(test_alias_kernel),   cmocka_unit_test(test_tween_linear),
       cmocka_unit_test(test_tween_held),     cmocka_unit_test(test_alias_context),
       cmocka_unit_test(test_files_and_failure), cmocka_unit_test(test_config_errors),
+      cmocka_unit_test(test_user_recorder),  cmocka_unit_test(test_user_recorder_failure),
   };
   int rc = cmocka_run_group_tests(tests, NULL, NULL);
   int any = 0;

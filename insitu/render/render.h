@@ -187,20 +187,20 @@ void ins_composite_span(uint8_t *dst_rgba, float *dst_z, const uint8_t *src_rgba
 ins_status ins_composite(ins_err *e, MPI_Comm comm, ins_image *img);
 
 /* ---------------------------------------------------------------- recorders */
-/* A finished frame as a recorder driver receives it (rank 0 only). */
-typedef struct ins_frame {
-  int width, height;
-  const uint8_t *rgba;  /* width*height*4, row 0 at the top, alpha 255 */
-  const float *depth;   /* eye-space distance per pixel, INFINITY on background; NULL
-                           when no recorder of the scene uses it (scenes recording only
-                           video, png, null or exr with depth: false skip the conversion) */
-  int64_t index;        /* frame number within this recording, from 0 */
-  int64_t step;         /* solver step of the key state (the next key for in-betweens) */
-  double time;          /* simulation time of the frame (interpolated for in-betweens) */
-  bool key;             /* false for in-between frames */
-} ins_frame;
+/* A finished frame as a recorder driver receives it (rank 0 only): the public
+ * ins_frame of insitu.h, which recorders registered with ins_recorder_register
+ * receive too.  depth is NULL when no recorder of the scene uses it. */
 
 typedef struct ins_recorder ins_recorder;
+
+/* A recorder type registered with ins_recorder_register (insitu.h): the
+ * solver's callbacks, called through ins_rec_user_driver. */
+typedef struct ins_user_rec {
+  char name[64];
+  ins_recorder_ops ops;
+  void *user;
+  struct ins_user_rec *next;
+} ins_user_rec;
 
 /* A recorder driver.  To add one, fill this table in a new rec_NAME.c and list
  * it in ins_recorder_types (recorder.c).  All callbacks run on rank 0 only, get
@@ -212,7 +212,7 @@ typedef struct ins_recorder ins_recorder;
  *  frame: consume one frame (copy what you keep; the buffers are reused).
  *  close: flush and finish the output; free r->priv.  Called once, also after
  *         a failed open or frame.  */
-typedef struct ins_recorder_ops {
+typedef struct ins_rec_driver {
   const char *type;
   const char *default_path;   /* relative to output.dir, "%s" = scene name */
   ins_status (*parse)(ins_err *e, const ins_cfg *cfg, ins_cfg_node *node, ins_recorder *r);
@@ -225,10 +225,10 @@ typedef struct ins_recorder_ops {
    * silently while they fail, and recording resumes with the first frame that
    * is written.  Drivers whose output is one stream (video) leave it false. */
   bool resumable;
-} ins_recorder_ops;
+} ins_rec_driver;
 
 struct ins_recorder {
-  const ins_recorder_ops *ops;
+  const ins_rec_driver *ops;
   char path[1024];      /* file (video) or pattern with one %d / %0Nd (image sequences) */
   int width, height;
   double fps;
@@ -253,22 +253,35 @@ struct ins_recorder {
                            packets, on the encoder thread) */
   double background_seconds; /* time a driver's own thread worked for it, off the
                                 caller's path (video: conversion, encoding, writing) */
+  /* registered recorders (ins_rec_user_driver) */
+  char type[64];        /* the config's type word */
+  const char *scene;    /* the scene's name (owned by the scene) */
+  ins_cfg_node *node;   /* the recorder's config map (its other keys are the options) */
+  const ins_user_rec *user; /* NULL until registered */
+  bool unresolved;      /* the type is neither built in nor registered (yet) */
+  char unresolved_msg[1024]; /* the config error to report if it stays so */
   char used_codec[32];  /* video: codec actually used */
   char warning[1280];   /* driver note for the log (e.g. codec fallback) */
 };
 
 /* All drivers (NULL-terminated): null, png, exr, video. */
-extern const ins_recorder_ops *const ins_recorder_types[];
-extern const ins_recorder_ops ins_rec_null_ops, ins_rec_png_ops, ins_rec_exr_ops,
+extern const ins_rec_driver *const ins_recorder_types[];
+extern const ins_rec_driver ins_rec_null_ops, ins_rec_png_ops, ins_rec_exr_ops,
     ins_rec_video_ops;
-const ins_recorder_ops *ins_recorder_find(const char *type);
+/* The driver of every registered recorder type: it calls the solver's
+ * ins_recorder_ops (r->user) with the same ins_frame the built-ins get. */
+extern const ins_rec_driver ins_rec_user_driver;
+/* A built-in driver by its config word, or NULL. */
+const ins_rec_driver *ins_recorder_find(const char *type);
+/* Does recorder r want ins_frame.depth (exr with depth, registered ones that ask)? */
+bool ins_recorder_uses_depth(const ins_recorder *r);
 /* Set the common fields to their defaults for driver ops. */
-void ins_recorder_init(ins_recorder *r, const ins_recorder_ops *ops);
+void ins_recorder_init(ins_recorder *r, const ins_rec_driver *ops);
 /* Deliver a frame: opens on the first call; after a failure the recorder is
  * switched off and later frames are dropped silently (the failure is reported
  * once, by the call that failed) -- except for a resumable driver's I/O or
  * memory failure, which suspends it until a frame is written again (reported
- * once per suspension; see ins_recorder_ops.resumable). */
+ * once per suspension; see ins_rec_driver.resumable). */
 ins_status ins_recorder_frame(ins_err *e, ins_recorder *r, const ins_frame *f);
 /* Close if opened (idempotent). */
 ins_status ins_recorder_close(ins_err *e, ins_recorder *r);
@@ -298,6 +311,10 @@ bool ins_scenes_due(ins_context ctx);
 /* The same for a given step, from the cadences only (no state: callable
  * while an overlapped step runs). */
 bool ins_scenes_due_at(ins_context ctx, int64_t step);
+/* ins_recorder_register (insitu.h): add a recorder type; the scenes'
+ * recorders of that type use it.  Local. */
+ins_status ins_scenes_register_recorder(ins_context ctx, const char *name,
+                                        const ins_recorder_ops *ops, void *user);
 /* Close the recorders (finishes the videos).  Collective. */
 ins_status ins_scenes_finish(ins_context ctx);
 void ins_scenes_free(ins_context ctx);

@@ -246,12 +246,8 @@ static ins_status finish_frame(ins_context ctx, scene *s, ins_image *img, float 
   /* eye-space depth only when a recorder uses it (the built-in video, png
    * and null drivers and exr with depth: false do not) */
   bool need_depth = false;
-  for (int r = 0; r < s->nrec; r++) {
-    const ins_recorder_ops *o = s->rec[r].ops;
-    if (o != &ins_rec_video_ops && o != &ins_rec_png_ops && o != &ins_rec_null_ops &&
-        !(o == &ins_rec_exr_ops && !s->rec[r].depth))
-      need_depth = true;
-  }
+  for (int r = 0; r < s->nrec; r++)
+    if (ins_recorder_uses_depth(&s->rec[r])) need_depth = true;
   if (st == INS_OK && need_depth) st = ins_reserve(e, (void **)zbuf, zbuf_cap, np, sizeof(float));
   if (st != INS_OK) return st;
   for (int64_t i = 0; need_depth && i < np; i++)
@@ -470,6 +466,68 @@ bool ins_scenes_due_at(ins_context ctx, int64_t step) {
 
 bool ins_scenes_due(ins_context ctx) { return ins_scenes_due_at(ctx, ctx->step); }
 
+/* ---------------------------------------------------------------- registered recorders */
+
+ins_status ins_scenes_register_recorder(ins_context ctx, const char *name,
+                                        const ins_recorder_ops *ops, void *user) {
+  ins_err *e = &ctx->err;
+  INS_CHECK(e, name && ops, INS_ERR_ARG, "ins_recorder_register: name and ops must not be NULL");
+  size_t len = strlen(name);
+  INS_CHECK(e, len > 0 && len < sizeof ((ins_user_rec *)0)->name, INS_ERR_ARG,
+            "ins_recorder_register: a recorder name has 1 to 63 characters");
+  for (size_t i = 0; i < len; i++) {
+    char c = name[i];
+    INS_CHECK(e, (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') ||
+                     c == '_' || c == '-',
+              INS_ERR_ARG,
+              "ins_recorder_register: recorder name '%s' has a character other than letters, "
+              "digits, '_' and '-'",
+              name);
+  }
+  INS_CHECK(e, !ins_recorder_find(name), INS_ERR_ARG,
+            "ins_recorder_register: '%s' is a built-in recorder", name);
+  INS_CHECK(e, ops->frame, INS_ERR_ARG, "ins_recorder_register: recorder '%s' has no frame callback",
+            name);
+  ins_scenes *sc = ctx->scenes;
+  if (!sc) return INS_OK; /* no scene: nothing records */
+  INS_CHECK(e, !sc->started, INS_ERR_STATE,
+            "ins_recorder_register: recorder '%s' registered after the first ins_execute", name);
+  for (ins_user_rec *u = sc->users; u; u = u->next)
+    INS_CHECK(e, strcmp(u->name, name) != 0, INS_ERR_ARG,
+              "ins_recorder_register: recorder '%s' registered twice", name);
+  ins_user_rec *u = ins_calloc(1, sizeof *u);
+  INS_CHECK(e, u, INS_ERR_NOMEM, "ins_recorder_register: out of memory");
+  snprintf(u->name, sizeof u->name, "%s", name);
+  u->ops = *ops;
+  u->user = user;
+  u->next = sc->users;
+  sc->users = u;
+  for (int i = 0; i < sc->n; i++)
+    for (int r = 0; r < sc->s[i].nrec; r++) {
+      ins_recorder *rec = &sc->s[i].rec[r];
+      if (rec->unresolved && strcmp(rec->type, name) == 0) {
+        rec->user = u;
+        rec->unresolved = false;
+      }
+    }
+  return INS_OK;
+}
+
+/* At the first execute: a recorder whose type was never registered is a
+ * config error (reported once, the recorder switched off).  Collective. */
+static ins_status check_recorder_types(ins_context ctx) {
+  ins_scenes *sc = ctx->scenes;
+  ins_status st = INS_OK;
+  for (int i = 0; i < sc->n; i++)
+    for (int r = 0; r < sc->s[i].nrec; r++) {
+      ins_recorder *rec = &sc->s[i].rec[r];
+      if (!rec->unresolved) continue;
+      if (st == INS_OK) st = INS_CTX_ERR(ctx, INS_ERR_CONFIG, "%s", rec->unresolved_msg);
+      rec->failed = true;
+    }
+  return ins_agree(ctx, st, "recorder types");
+}
+
 ins_status ins_scenes_execute(ins_context ctx) {
   ins_scenes *sc = ctx->scenes;
   if (!sc) return INS_OK;
@@ -477,6 +535,11 @@ ins_status ins_scenes_execute(ins_context ctx) {
   check_cadence(ctx);
   ins_status result = INS_OK;
   ins_err first = {0};
+  if (!sc->started) {
+    sc->started = true;
+    result = check_recorder_types(ctx);
+    if (result != INS_OK) first = ctx->err;
+  }
   for (int i = 0; i < sc->n; i++) {
     scene *s = &sc->s[i];
     if (ctx->step % s->every != 0) continue;
@@ -583,6 +646,11 @@ void ins_scenes_free(ins_context ctx) {
     ins_font_close(&s->font);
   }
   ins_free(sc->s);
+  while (sc->users) {
+    ins_user_rec *u = sc->users;
+    sc->users = u->next;
+    ins_free(u);
+  }
   ins_renderer_destroy(&sc->r);
   ins_free(sc);
   ctx->scenes = NULL;

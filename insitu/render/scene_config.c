@@ -209,11 +209,31 @@ static ins_status parse_recorder(ins_context ctx, scene *s, ins_cfg_node *rn, in
   const char *type = NULL;
   INS_TRY(ins_cfg_string(e, cfg, rn, "type", NULL, &type));
   if (!type) return ins_cfg_error(e, cfg, rn, "a recorder needs a 'type' (null, png, exr, video)");
-  const ins_recorder_ops *ops = ins_recorder_find(type);
-  if (!ops)
-    return ins_cfg_error(e, cfg, ins_cfg_get(rn, "type"),
-                         "unknown recorder type '%s' (null, png, exr, video)", type);
+  const ins_rec_driver *ops = ins_recorder_find(type);
+  bool registered = !ops;
+  if (registered) {
+    /* not built in: a type the solver registers (ins_recorder_register)
+     * before its first ins_execute, which checks that it did */
+    if (strlen(type) >= sizeof r->type)
+      return ins_cfg_error(e, cfg, ins_cfg_get(rn, "type"), "recorder type name too long");
+    ops = &ins_rec_user_driver;
+  }
   ins_recorder_init(r, ops);
+  r->scene = s->name;
+  r->node = rn;
+  if (registered) {
+    snprintf(r->type, sizeof r->type, "%s", type);
+    r->unresolved = true;
+    ins_err tmp = {0};
+    ins_cfg_error(&tmp, cfg, ins_cfg_get(rn, "type"),
+                  "unknown recorder type '%s' (null, png, exr, video, or one registered with "
+                  "ins_recorder_register before the first ins_execute)",
+                  type);
+    snprintf(r->unresolved_msg, sizeof r->unresolved_msg, "%s", tmp.msg);
+    for (int i = 0; i < rn->n; i++) rn->child[i]->used = true; /* its options */
+  } else {
+    snprintf(r->type, sizeof r->type, "%s", type);
+  }
   char dflt[512];
   snprintf(dflt, sizeof dflt, ops->default_path, s->name);
   const char *path = dflt;

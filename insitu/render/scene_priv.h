@@ -141,6 +141,8 @@ struct ins_scenes {
   ins_renderer *r;
   struct ins_worker *writer; /* the context's, when output.async (rank 0 uses it) */
   int64_t async_bytes;       /* frame bytes written by the writer (its lock) */
+  ins_user_rec *users;       /* recorder types registered by the solver */
+  bool started;              /* the first ins_scenes_execute ran (recorder types checked) */
 };
 
 

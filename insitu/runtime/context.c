@@ -675,3 +675,10 @@ ins_status ins_get_probe_frequency(ins_context ctx, const char *probe_set, int i
   ins_pipeline_enter(ctx);
   return ins_probes_frequency(ctx, probe_set, index, hz);
 }
+
+ins_status ins_recorder_register(ins_context ctx, const char *name, const ins_recorder_ops *ops,
+                                 void *user) {
+  if (!ctx) return INS_ERR_ARG;
+  ins_pipeline_enter(ctx);
+  return ins_scenes_register_recorder(ctx, name, ops, user);
+}

@@ -231,7 +231,7 @@ static ins_status exr_close(ins_err *e, ins_recorder *r) {
   return INS_OK;
 }
 
-const ins_recorder_ops ins_rec_exr_ops = {.type = "exr",
+const ins_rec_driver ins_rec_exr_ops = {.type = "exr",
                                           .default_path = "%s/frame_%%06d.exr",
                                           .open = exr_open,
                                           .frame = exr_frame,
@@ -248,6 +248,6 @@ static ins_status exr_frame(ins_err *e, ins_recorder *r, const ins_frame *f) {
   (void)f;
   return INS_ERR(e, INS_ERR_UNSUPPORTED, "exr recorder not built");
 }
-const ins_recorder_ops ins_rec_exr_ops = {
+const ins_rec_driver ins_rec_exr_ops = {
     .type = "exr", .default_path = "%s/frame_%%06d.exr", .open = exr_open, .frame = exr_frame};
 #endif

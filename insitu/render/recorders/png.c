@@ -131,7 +131,7 @@ static ins_status png_close(ins_err *e, ins_recorder *r) {
   return INS_OK;
 }
 
-const ins_recorder_ops ins_rec_png_ops = {.type = "png",
+const ins_rec_driver ins_rec_png_ops = {.type = "png",
                                           .default_path = "%s/frame_%%06d.png",
                                           .open = png_open,
                                           .frame = png_frame,
@@ -148,6 +148,6 @@ static ins_status png_frame(ins_err *e, ins_recorder *r, const ins_frame *f) {
   (void)f;
   return INS_ERR(e, INS_ERR_UNSUPPORTED, "png recorder not built");
 }
-const ins_recorder_ops ins_rec_png_ops = {
+const ins_rec_driver ins_rec_png_ops = {
     .type = "png", .default_path = "%s/frame_%%06d.png", .open = png_open, .frame = png_frame};
 #endif

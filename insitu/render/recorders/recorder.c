@@ -1,4 +1,4 @@
-/* Recorder drivers behind one interface (render.h: ins_recorder_ops): the
+/* Recorder drivers behind one interface (render.h: ins_rec_driver): the
  * table of drivers, the failure policy shared by all of them, file-name
  * patterns, and the null driver.
  *
@@ -15,21 +15,22 @@
  * every frame atomically through the io seam, so frames written before the
  * failure stay intact; the video driver writes a fragmented MP4, whose
  * fragments before the failure stay playable. */
+#include "alloc.h"
 #include "clock.h"
 #include "io.h"
 #include "render.h"
 #include <stdio.h>
 
-const ins_recorder_ops *const ins_recorder_types[] = {&ins_rec_null_ops, &ins_rec_png_ops,
+const ins_rec_driver *const ins_recorder_types[] = {&ins_rec_null_ops, &ins_rec_png_ops,
                                                        &ins_rec_exr_ops, &ins_rec_video_ops, NULL};
 
-const ins_recorder_ops *ins_recorder_find(const char *type) {
+const ins_rec_driver *ins_recorder_find(const char *type) {
   for (int i = 0; ins_recorder_types[i]; i++)
     if (strcmp(ins_recorder_types[i]->type, type) == 0) return ins_recorder_types[i];
   return NULL;
 }
 
-void ins_recorder_init(ins_recorder *r, const ins_recorder_ops *ops) {
+void ins_recorder_init(ins_recorder *r, const ins_rec_driver *ops) {
   memset(r, 0, sizeof *r);
   r->ops = ops;
   r->fps = 30;
@@ -156,5 +157,87 @@ static ins_status null_frame(ins_err *e, ins_recorder *r, const ins_frame *f) {
   return INS_OK;
 }
 
-const ins_recorder_ops ins_rec_null_ops = {
+const ins_rec_driver ins_rec_null_ops = {
     .type = "null", .default_path = "%s", .frame = null_frame};
+
+bool ins_recorder_uses_depth(const ins_recorder *r) {
+  if (r->ops == &ins_rec_exr_ops) return r->depth;
+  if (r->ops == &ins_rec_user_driver) return r->user && r->user->ops.wants_depth;
+  return false;
+}
+
+/* ---------------------------------------------------------------- registered recorders */
+
+/* The keys every recorder map has; the others are the options of a
+ * registered recorder. */
+static bool common_key(const char *k) {
+  static const char *const common[] = {"type", "path", "fps", "every", "inbetween", NULL};
+  for (int i = 0; common[i]; i++)
+    if (strcmp(k, common[i]) == 0) return true;
+  return false;
+}
+
+typedef struct user_priv {
+  void *state;
+  const char **options;
+} user_priv;
+
+static ins_status user_fail(ins_err *e, const ins_recorder *r, const char *what, const char *msg) {
+  return INS_ERR(e, INS_ERR_IO, "scene '%s': recorder %s: %s", r->scene ? r->scene : "?", r->type,
+                 msg[0] ? msg : what);
+}
+
+static ins_status user_open(ins_err *e, ins_recorder *r) {
+  INS_CHECK(e, r->user, INS_ERR_CONFIG, "%s", r->unresolved_msg);
+  user_priv *p = ins_calloc(1, sizeof *p);
+  INS_CHECK(e, p, INS_ERR_NOMEM, "recorder %s: out of memory", r->type);
+  r->priv = p;
+  int n = 0;
+  for (int i = 0; r->node && r->node->kind == INS_CFG_MAP && i < r->node->n; i++) n++;
+  p->options = ins_calloc((size_t)(2 * n + 1), sizeof *p->options);
+  INS_CHECK(e, p->options, INS_ERR_NOMEM, "recorder %s: out of memory", r->type);
+  int k = 0;
+  for (int i = 0; i < n; i++) {
+    const ins_cfg_node *c = r->node->child[i];
+    if (c->kind != INS_CFG_SCALAR || common_key(c->key)) continue;
+    p->options[k++] = c->key;
+    p->options[k++] = c->value ? c->value : "";
+  }
+  ins_recorder_info info = {.type = r->type, .scene = r->scene ? r->scene : "", .path = r->path,
+                            .width = r->width, .height = r->height, .fps = r->fps,
+                            .options = p->options};
+  if (!r->user->ops.open) return INS_OK;
+  char msg[512] = "";
+  if (r->user->ops.open(r->user->user, &info, &p->state, msg, sizeof msg) != 0)
+    return user_fail(e, r, "open failed", msg);
+  return INS_OK;
+}
+
+static ins_status user_frame(ins_err *e, ins_recorder *r, const ins_frame *f) {
+  user_priv *p = r->priv;
+  if (!r->user->ops.frame) return INS_OK;
+  char msg[512] = "";
+  if (r->user->ops.frame(r->user->user, p->state, f, msg, sizeof msg) != 0)
+    return user_fail(e, r, "frame failed", msg);
+  return INS_OK;
+}
+
+static ins_status user_close(ins_err *e, ins_recorder *r) {
+  user_priv *p = r->priv;
+  ins_status st = INS_OK;
+  if (p && r->user && r->user->ops.close) {
+    char msg[512] = "";
+    if (r->user->ops.close(r->user->user, p->state, msg, sizeof msg) != 0)
+      st = user_fail(e, r, "close failed", msg);
+  }
+  if (p) ins_free(p->options);
+  ins_free(p);
+  r->priv = NULL;
+  return st;
+}
+
+const ins_rec_driver ins_rec_user_driver = {.type = "(registered)",
+                                            .default_path = "%s",
+                                            .open = user_open,
+                                            .frame = user_frame,
+                                            .close = user_close};

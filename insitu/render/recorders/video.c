@@ -289,7 +289,7 @@ static ins_status video_close(ins_err *e, ins_recorder *r) {
   return st;
 }
 
-const ins_recorder_ops ins_rec_video_ops = {.type = "video",
+const ins_rec_driver ins_rec_video_ops = {.type = "video",
                                             .default_path = "%s.mp4",
                                             .open = video_open,
                                             .frame = video_frame,
@@ -305,6 +305,6 @@ static ins_status video_frame(ins_err *e, ins_recorder *r, const ins_frame *f) {
   (void)f;
   return INS_ERR(e, INS_ERR_UNSUPPORTED, "video recorder not built");
 }
-const ins_recorder_ops ins_rec_video_ops = {
+const ins_rec_driver ins_rec_video_ops = {
     .type = "video", .default_path = "%s.mp4", .open = video_open, .frame = video_frame};
 #endif
