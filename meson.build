@@ -39,6 +39,7 @@ py_vtk = find_program('/usr/bin/python3', required : false)
 
 subdir('insitu')
 subdir('adaptors')
+subdir('tools')
 subdir('mock_solver')
 if get_option('tests').allowed()
   subdir('tests')

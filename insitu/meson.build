@@ -49,6 +49,7 @@ insitu_sources = files(
   'render/recorders/png.c',
   'render/recorders/recorder.c',
   'render/recorders/video.c',
+  'render/replay.c',
   'render/scene.c',
   'render/scene_config.c',
   'render/text.c',

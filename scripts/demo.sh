@@ -15,6 +15,10 @@ export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
 NP=${NP:-2}
 run() { mpirun --oversubscribe -np "$NP" ./build/mock_solver/mock_solver --quiet "$@"; }
 run --out out/impact "$@"
+# After the run: the impact movie re-rendered from its extract database with the
+# plastic-strain range of the whole run (insitu-render, docs/rendering.md)
+mpirun --oversubscribe -np "$NP" ./build/tools/insitu-render out/impact \
+  --config mock_solver/configs/impact_whole_run.yaml --out out/impact/rendered
 run --problem flow --steps 200 --out out/flow
 run --problem acoustic --steps 120 --out out/acoustic
-echo "outputs in ./out/{impact,flow,acoustic}: open the .pvd files in ParaView; movies *.mp4; frames impact/impact/*.png|exr, flow/vectors/*.png"
+echo "outputs in ./out/{impact,flow,acoustic}: open the .pvd files in ParaView; movies *.mp4; frames impact/impact/*.png|exr, flow/vectors/*.png; re-rendered: impact/rendered/impact_whole_run.mp4"

@@ -69,6 +69,8 @@ py_tests = {
   'kill' : [files('../scripts/kill_test.py'), mock_solver_exe.full_path(), '--kills', '20',
     '--quick', '--vtk'],
   'volume_extracts' : [files('test_volume_extracts.py'), mock_solver_exe.full_path()],
+  'insitu_render' : [files('test_insitu_render.py'), mock_solver_exe.full_path(),
+    insitu_render_exe.full_path()],
 }
 
 foreach name, srcs : unit_tests
@@ -105,7 +107,7 @@ endforeach
 foreach name, cmd : py_tests
   if py_vtk.found()
     test(name, py_vtk, args : cmd, env : render_env, timeout : 300, suite : 'python',
-      is_parallel : false, depends : [mock_solver_exe])
+      is_parallel : false, depends : [mock_solver_exe, insitu_render_exe])
   endif
 endforeach
 

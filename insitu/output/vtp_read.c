@@ -261,9 +261,12 @@ static ins_status read_block(ins_err *e, const vtp_ud *u, const char *base, cons
   ins_status st = INS_OK;
   if (!u->compressed) {
     uint64_t n = get64(p);
-    if (n != (uint64_t)want || (uint64_t)(end - p - 8) < n)
+    if (n != (uint64_t)want)
       st = INS_ERR(e, INS_ERR_IO, "%s: an array holds %llu bytes, %lld expected", u->path,
                    (unsigned long long)n, (long long)want);
+    else if ((uint64_t)(end - p - 8) < n)
+      st = INS_ERR(e, INS_ERR_IO, "%s: an array of %llu bytes runs past the end of the file",
+                   u->path, (unsigned long long)n);
     else
       memcpy(dst, p + 8, (size_t)n);
   } else {

@@ -42,7 +42,7 @@ const float ins_scene_palette[8][3] = {{0.80f, 0.80f, 0.82f}, {0.85f, 0.45f, 0.2
 /* ---------------------------------------------------------------- helpers */
 
 /* The scalar the scene colours by, for tuple i of array a. */
-static double scalar_of(const scene *s, const ins_array *a, int64_t i) {
+double ins_scene_scalar(const scene *s, const ins_array *a, int64_t i) {
   if (a->ncomp == 1) return ins_array_get(a, i);
   if (s->comp >= 0) return s->comp < a->ncomp ? ins_array_get(a, i * a->ncomp + s->comp) : NAN;
   double q = 0;
@@ -96,7 +96,7 @@ static ins_status map_colors(ins_context ctx, scene *s, bool tween, bool *found)
     if (!a) continue;
     mm[2] = 1;
     for (int64_t k = 0; k < n; k++) {
-      double v = scalar_of(s, a, k);
+      double v = ins_scene_scalar(s, a, k);
       if (!isfinite(v)) { /* NaN and +-Inf are drawn in the NaN colour */
         nonfinite++;
         continue;
@@ -124,7 +124,7 @@ static ins_status map_colors(ins_context ctx, scene *s, bool tween, bool *found)
   }
   double lo = g[0], hi = -g[1];
   if (s->color && *found && lo <= hi) {
-    if (s->range_mode == 1) {
+    if (s->range_mode == 1 || s->range_mode == 3) { /* whole_run in situ: running */
       if (!s->run_valid) s->run_lo = lo, s->run_hi = hi, s->run_valid = true;
       if (lo < s->run_lo) s->run_lo = lo;
       if (hi > s->run_hi) s->run_hi = hi;
@@ -149,7 +149,7 @@ static ins_status map_colors(ins_context ctx, scene *s, bool tween, bool *found)
     INS_TRY(ins_reserve(e, (void **)&s->colors[i], &s->colors_cap[i], 4 * n + 4, 1));
     uint8_t *c = s->colors[i];
     if (a) {
-      for (int64_t k = 0; k < n; k++) ins_colorby_map(&s->cb, scalar_of(s, a, k), c + 4 * k);
+      for (int64_t k = 0; k < n; k++) ins_colorby_map(&s->cb, ins_scene_scalar(s, a, k), c + 4 * k);
     } else { /* material colours */
       const ins_array *mat = ins_pd_find_cell_array(pd, "material");
       for (int64_t k = 0; k < n; k++) {
@@ -635,6 +635,8 @@ void ins_scenes_free(ins_context ctx) {
       ins_free(f->zbuf);
       ins_free(f);
     }
+    for (int j = 0; s->rprev && j < s->nex; j++) ins_pd_free(&s->rprev[j]);
+    ins_free(s->rprev);
     for (int j = 0; s->scratch && j < s->nex; j++) ins_pd_free(&s->scratch[j]);
     ins_free(s->scratch);
     for (int j = 0; s->colors && j < s->nex; j++) ins_free(s->colors[j]);

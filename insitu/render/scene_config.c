@@ -95,7 +95,7 @@ static ins_status parse_color_by(ins_context ctx, scene *s, ins_cfg_node *cb) {
       s->cb.lo = v[0];
       s->cb.hi = v[1];
     } else {
-      static const char *const modes[] = {"running", "per_step", NULL};
+      static const char *const modes[] = {"running", "per_step", "whole_run", NULL};
       int m = 0;
       INS_TRY(ins_cfg_enum(e, cfg, cb, "range", modes, 0, &m));
       s->range_mode = m + 1;

@@ -49,7 +49,7 @@ typedef struct scene {
   bool color;
   char field[INS_NAME_MAX];
   int comp;           /* -1: magnitude */
-  int range_mode;     /* 0 fixed, 1 running, 2 per_step */
+  int range_mode;     /* 0 fixed, 1 running, 2 per_step, 3 whole_run (insitu-render; running in situ) */
   ins_colorby cb;
   bool colorbar;
   bool run_valid;
@@ -92,6 +92,10 @@ typedef struct scene {
   char alias_msg[1024];
   /* in-betweening */
   key_state prev;
+  ins_polydata *rprev;     /* insitu-render: the previous key's geometry per extract */
+  bool rprev_valid;
+  int64_t rprev_step;
+  double rprev_time;
   uint8_t *node_mat_held;  /* scratch: node held in this frame */
   int64_t held_cap;
   /* per frame scratch */
@@ -148,6 +152,8 @@ struct ins_scenes {
 
 /* scene.c: material colours by material id modulo 8. */
 extern const float ins_scene_palette[8][3];
+/* scene.c: the scalar scene s colours by, of tuple i of a (a component or the magnitude). */
+double ins_scene_scalar(const scene *s, const ins_array *a, int64_t i);
 /* scene.c: render and queue one frame of scene s (tween: from the in-between state). */
 ins_status ins_scene_render_frame(ins_context ctx, scene *s, bool tween, int64_t key_step, double frac_step, double t);
 /* tween.c: keep the key state of a scene; re-run its extracts on the
