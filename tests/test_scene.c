@@ -347,6 +347,11 @@ static void test_config_errors(void **state) {
   expect_error("    extracts: [skin]\n    aliasing: {strouhal: 0.2}\n", "velocity");
   expect_error("    extracts: [skin]\n    materials: {1: {hold: [[2, 1]]}}\n", "t1 >= t0");
   expect_error("    extracts: [skin]\n    camera: {fit: false}\n", "position and look_at");
+  expect_error("    extracts: [skin]\n    camera: {keys: [{time: 1, position: [0, 0, 1], look_at: "
+               "[0, 0, 0]}, {time: 1, position: [0, 0, 2], look_at: [0, 0, 0]}]}\n",
+               "must increase");
+  expect_error("    extracts: [skin]\n    camera: {keys: [{time: 0, look_at: [0, 0, 0]}]}\n",
+               "needs position and look_at");
   expect_error("    extracts: [skin]\n    colour_by: {field: p}\n", "colour_by");
 }
 
@@ -525,6 +530,84 @@ static void test_user_recorder_failure(void **state) {
   free_part(&p);
 }
 
+/* ---------------------------------------------------------------- camera path */
+
+static const char *path_cfg =
+    "output: {every: 1000}\n"
+    "extracts: {skin: {type: surface, every: 1000}}\n"
+    "scenes:\n"
+    "  fly:\n"
+    "    extracts: [skin]\n"
+    "    every: 1\n"
+    "    inbetween: 1\n"
+    "    annotation: false\n"
+    "    image: {width: 64, height: 48}\n"
+    "    camera:\n"
+    "      up: [0, 0, 1]\n"
+    "      view_angle: 30\n"
+    "      keys:\n"
+    "        - {time: 0, position: [1, -6, 0.5], look_at: [1, 0.5, 0.5]}\n"
+    "        - {time: 1, position: [1.5, -6, 0.5], look_at: [1.5, 0.5, 0.5]}\n"
+    "    recorder: {type: grab}\n";
+
+/* Columns [l, r) covered by anything but the background (26, 28, 33). */
+static void covered_cols(const uint8_t *rgba, int w, int h, int *l, int *r) {
+  *l = w, *r = 0;
+  for (int y = 0; y < h; y++)
+    for (int x = 0; x < w; x++) {
+      const uint8_t *p = rgba + 4 * ((int64_t)y * w + x);
+      if (p[0] == 26 && p[1] == 28 && p[2] == 33) continue;
+      if (x < *l) *l = x;
+      if (x + 1 > *r) *r = x + 1;
+    }
+}
+
+/* A camera path of two key views: at a key time the camera is that key; half
+ * way (the in-between frame at t = 0.5) it is the interpolation, seen on the
+ * pixel columns of the box's front face [0, 2] at distance 6 from the eye:
+ * edges at 32 + (x - cx) f / 6 with f = 24 / tan(15 deg) pixels; after the
+ * last key the camera stays there. */
+static void test_camera_path(void **state) {
+  (void)state;
+  if (!ins_render_available()) skip();
+  int parts = size > 1 ? size - 1 : 1;
+  part_mesh p;
+  make_part(&p, 4, 2, 2, parts, rank);
+  ins_context ctx;
+  assert_int_equal(make_ctx(path_cfg, &p, 1, &ctx), INS_OK);
+  grab g = {.fail_at = -1};
+  assert_int_equal(ins_recorder_register(ctx, "grab", &grab_ops, &g), INS_OK);
+  static const double times[3] = {0, 1, 1.5}, key_x[3] = {1, 1.5, 1.5};
+  for (int st = 0; st < 3; st++) {
+    assert_int_equal(ins_execute(ctx, st, times[st]), INS_OK);
+    ins_camera cam;
+    assert_true(ins_scenes_last_camera(ctx, 0, &cam));
+    double want_eye[3] = {key_x[st], -6, 0.5}, want_at[3] = {key_x[st], 0.5, 0.5};
+    for (int d = 0; d < 3; d++) {
+      assert_true(cam.eye[d] == want_eye[d]); /* exactly the key */
+      assert_true(cam.at[d] == want_at[d]);
+    }
+    assert_true(cam.view_angle == 30);
+  }
+  assert_int_equal(ins_context_destroy(&ctx), INS_OK);
+  if (rank == 0) {
+    /* frames: t = 0 (key), 0.5 (in-between), 1 (key), 1.25 (in-between), 1.5 (key) */
+    static const double cx[5] = {1, 1.25, 1.5, 1.5, 1.5};
+    assert_int_equal(g.frames, 5);
+    double f = 24.0 / tan(15.0 * M_PI / 180.0);
+    for (int k = 0; k < 5; k++) {
+      int l, r;
+      covered_cols(g.rgba[k], 64, 48, &l, &r);
+      double el = 32 + (0 - cx[k]) * f / 6, er = 32 + (2 - cx[k]) * f / 6;
+      if (fabs(l - el) > 1 || fabs(r - er) > 1)
+        fail_msg("frame %d (camera x %.2f): columns [%d, %d), expected [%.2f, %.2f)", k, cx[k], l,
+                 r, el, er);
+    }
+  }
+  for (int k = 0; k < 8; k++) free(g.rgba[k]);
+  free_part(&p);
+}
+
 int main(int argc, char **argv) {
   MPI_Init(&argc, &argv);
   MPI_Comm_rank(MPI_COMM_WORLD, &rank);
@@ -539,6 +622,7 @@ int main(int argc, char **argv) {
       cmocka_unit_test(test_tween_held),     cmocka_unit_test(test_alias_context),
       cmocka_unit_test(test_files_and_failure), cmocka_unit_test(test_config_errors),
       cmocka_unit_test(test_user_recorder),  cmocka_unit_test(test_user_recorder_failure),
+      cmocka_unit_test(test_camera_path),
   };
   int rc = cmocka_run_group_tests(tests, NULL, NULL);
   int any = 0;

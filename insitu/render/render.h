@@ -342,6 +342,8 @@ typedef struct ins_scene_times {
 bool ins_scenes_times(ins_context ctx, int scene_index, ins_scene_times *out);
 /* Frame bytes written by the asynchronous writer so far (waits for it). */
 int64_t ins_scenes_async_bytes(ins_context ctx);
+/* The camera of scene i's last frame (false: no such scene). */
+bool ins_scenes_last_camera(ins_context ctx, int scene_index, ins_camera *cam);
 /* The geometry of the scene's j-th extract in the last in-between frame. */
 const ins_polydata *ins_scenes_tween_pd(ins_context ctx, int scene_index, int j);
 

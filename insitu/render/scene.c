@@ -188,6 +188,24 @@ static ins_status scene_camera(ins_context ctx, scene *s, bool tween, double fra
     s->base.view_angle = s->view_angle;
     s->fitted = true;
   }
+  if (s->nkeys > 0) { /* a camera path: the key views interpolated at the frame's time */
+    const cam_key *a = &s->keys[0], *b = a;
+    double f = 0;
+    if (time >= s->keys[s->nkeys - 1].t) {
+      a = b = &s->keys[s->nkeys - 1];
+    } else if (time > s->keys[0].t) {
+      int i = 0;
+      while (i + 1 < s->nkeys && s->keys[i + 1].t <= time) i++;
+      a = &s->keys[i];
+      b = &s->keys[i + 1];
+      f = (time - a->t) / (b->t - a->t);
+    }
+    ins_lerp(s->base.eye, a->pos, b->pos, 3, f);
+    ins_lerp(s->base.at, a->at, b->at, 3, f);
+    ins_lerp(s->base.up, a->up, b->up, 3, f);
+    ins_lerp(&s->base.view_angle, &a->view_angle, &b->view_angle, 1, f);
+    s->fitted = true;
+  }
   if (!s->fitted) { /* nothing to fit yet: a default view */
     double c[3] = {0, 0, 0};
     ins_camera_fit(&s->base, c, 1, s->dir, s->up, s->view_angle, (double)s->width / s->height);
@@ -203,6 +221,7 @@ static ins_status scene_camera(ins_context ctx, scene *s, bool tween, double fra
     ins_camera_orbit(cam, s->orbit * amount);
   }
   if (!empty) ins_camera_clip(cam, lo, hi);
+  s->last_cam = *cam;
   return INS_OK;
 }
 
@@ -626,6 +645,7 @@ void ins_scenes_free(ins_context ctx) {
     }
     ins_free(s->mats);
     ins_free(s->mat_flat);
+    ins_free(s->keys);
     key_free(&s->prev);
     ins_free(s->node_mat_held);
     while (s->fpool) {
@@ -713,4 +733,11 @@ int64_t ins_scenes_async_bytes(ins_context ctx) {
   int64_t b = sc->async_bytes;
   ins_worker_unlock(ctx->writer);
   return b;
+}
+
+bool ins_scenes_last_camera(ins_context ctx, int scene_index, ins_camera *cam) {
+  ins_scenes *sc = ctx->scenes;
+  if (!sc || scene_index < 0 || scene_index >= sc->n) return false;
+  *cam = sc->s[scene_index].last_cam;
+  return true;
 }

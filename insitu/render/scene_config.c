@@ -133,6 +133,40 @@ static ins_status parse_camera(ins_context ctx, scene *s, ins_cfg_node *cam) {
   int p = 0;
   INS_TRY(ins_cfg_enum(e, cfg, cam, "orbit_per", per, 0, &p));
   s->orbit_time = p == 1;
+  ins_cfg_node *kn = ins_cfg_get(cam, "keys");
+  if (kn) {
+    if (kn->kind != INS_CFG_SEQ || kn->n < 1)
+      return ins_cfg_error(e, cfg, kn, "camera keys are a list of {time, position, look_at, up, "
+                                       "view_angle}");
+    if (ins_cfg_get(cam, "fit") && s->fit)
+      return ins_cfg_error(e, cfg, ins_cfg_get(cam, "fit"), "a camera path (keys) is not fitted");
+    s->fit = false;
+    s->keys = ins_calloc((size_t)kn->n, sizeof *s->keys);
+    INS_CHECK(e, s->keys, INS_ERR_NOMEM, "out of memory reading camera keys");
+    for (int i = 0; i < kn->n; i++) {
+      ins_cfg_node *k = kn->child[i];
+      if (k->kind != INS_CFG_MAP) return ins_cfg_error(e, cfg, k, "a camera key is a map");
+      cam_key *ck = &s->keys[i];
+      bool hp = false, ha = false;
+      if (!ins_cfg_get(k, "time")) return ins_cfg_error(e, cfg, k, "a camera key needs a 'time'");
+      INS_TRY(ins_cfg_double(e, cfg, k, "time", 0, -INFINITY, INFINITY, &ck->t));
+      INS_TRY(get_vec3(e, cfg, k, "position", ck->pos, &hp));
+      INS_TRY(get_vec3(e, cfg, k, "look_at", ck->at, &ha));
+      memcpy(ck->up, s->up, sizeof ck->up);
+      INS_TRY(get_vec3(e, cfg, k, "up", ck->up, NULL));
+      INS_TRY(ins_cfg_double(e, cfg, k, "view_angle", s->view_angle, 1, 170, &ck->view_angle));
+      if (!hp || !ha) return ins_cfg_error(e, cfg, k, "a camera key needs position and look_at");
+      double d[3] = {ck->pos[0] - ck->at[0], ck->pos[1] - ck->at[1], ck->pos[2] - ck->at[2]};
+      if (!(d[0] * d[0] + d[1] * d[1] + d[2] * d[2] > 0))
+        return ins_cfg_error(e, cfg, k, "position and look_at must differ");
+      if (i > 0 && !(ck->t > s->keys[i - 1].t))
+        return ins_cfg_error(e, cfg, ins_cfg_get(k, "time"),
+                             "camera key times must increase (%g after %g)", ck->t,
+                             s->keys[i - 1].t);
+      s->nkeys = i + 1;
+    }
+    return INS_OK;
+  }
   if (!s->fit && !(has_pos && has_at))
     return ins_cfg_error(e, cfg, cam, "a camera without fit needs position and look_at");
   if (has_pos && has_at && !s->fit) {

@@ -13,6 +13,11 @@ typedef struct window {
   double t0, t1;
 } window;
 
+/* A key view of a camera path (camera.keys). */
+typedef struct cam_key {
+  double t, pos[3], at[3], up[3], view_angle;
+} cam_key;
+
 typedef struct mat_cfg {
   ins_material m;
   int nhold, ninterp;
@@ -64,6 +69,9 @@ typedef struct scene {
   double orbit_t0;
   int64_t orbit_s0;
   ins_camera base;
+  int nkeys;               /* camera.keys: a path of key views, interpolated in time */
+  cam_key *keys;
+  ins_camera last_cam;     /* the camera of the last frame (tests, reports) */
   int nlights;
   ins_light lights[INS_MAX_LIGHTS];
   int nmat;
