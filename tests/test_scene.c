@@ -347,6 +347,14 @@ static void test_config_errors(void **state) {
   expect_error("    extracts: [skin]\n    aliasing: {strouhal: 0.2}\n", "velocity");
   expect_error("    extracts: [skin]\n    materials: {1: {hold: [[2, 1]]}}\n", "t1 >= t0");
   expect_error("    extracts: [skin]\n    camera: {fit: false}\n", "position and look_at");
+  expect_error("    extracts: [skin]\n    color_by: {field: p, colormap: {points: [[0, 1, 0, 0]]}}\n",
+               "2 to 1024 control points");
+  expect_error("    extracts: [skin]\n    color_by: {field: p, colormap: {points: [[1, 1, 0, 0], "
+               "[0, 0, 0, 1]]}}\n",
+               "must increase");
+  expect_error("    extracts: [skin]\n    color_by: {field: p, colormap: {file: /nonexistent.json}}\n",
+               "cannot be read");
+  expect_error("    extracts: [{color_by: p}]\n", "needs 'extract'");
   expect_error("    extracts: [skin]\n    camera: {keys: [{time: 1, position: [0, 0, 1], look_at: "
                "[0, 0, 0]}, {time: 1, position: [0, 0, 2], look_at: [0, 0, 0]}]}\n",
                "must increase");
@@ -608,6 +616,101 @@ static void test_camera_path(void **state) {
   free_part(&p);
 }
 
+/* ---------------------------------------------------------------- colour tables */
+
+/* Covered pixels (not the background) whose largest channel is c, by a margin. */
+static int64_t dominant(const uint8_t *rgba, int64_t n, int c, int64_t *covered) {
+  int64_t k = 0;
+  *covered = 0;
+  for (int64_t i = 0; i < n; i++) {
+    const uint8_t *p = rgba + 4 * i;
+    if (p[0] == 26 && p[1] == 28 && p[2] == 33) continue;
+    (*covered)++;
+    int o1 = (c + 1) % 3, o2 = (c + 2) % 3;
+    if (p[c] > 40 && p[c] > 3 * p[o1] && p[c] > 3 * p[o2]) k++;
+  }
+  return k;
+}
+
+/* A colour table from control points (pressure 0..5 red, 5..10 green) and a
+ * ParaView .json colour map file (all blue) given to one extract of a scene
+ * whose own color_by is the red/green table: at t = 0 (pressure 0) every
+ * covered pixel of the first scene is red, at t = 0.9 (pressure 9) green; the
+ * second scene's extract, coloured by its own color_by, is blue at both, on
+ * the same pixels. */
+static void test_color_tables(void **state) {
+  (void)state;
+  if (!ins_render_available()) skip();
+  char json[400];
+  snprintf(json, sizeof json, "%s/blue.json", dir);
+  if (rank == 0) {
+    FILE *f = fopen(json, "w");
+    assert_non_null(f);
+    fprintf(f, "[{\"ColorSpace\": \"RGB\", \"Name\": \"other\", \"RGBPoints\": [0, 1, 1, 1, 1, 1, 1, 1]},\n"
+               " {\"ColorSpace\": \"RGB\", \"Name\": \"all blue\",\n"
+               "  \"RGBPoints\": [-1, 0.0, 0.0, 0.9, 0.5, 0.0, 0.0, 1.0, 1, 0.0, 0.0, 0.8]}]\n");
+    fclose(f);
+  }
+  MPI_Barrier(MPI_COMM_WORLD);
+  char cfg[2400];
+  snprintf(cfg, sizeof cfg,
+           "output: {every: 1000}\n"
+           "extracts: {skin: {type: surface, fields: [pressure], every: 1000}}\n"
+           "scenes:\n"
+           "  table:\n"
+           "    extracts: [skin]\n"
+           "    every: 1\n"
+           "    annotation: false\n"
+           "    image: {width: 64, height: 48}\n"
+           "    color_by:\n"
+           "      field: pressure\n"
+           "      range: [0, 10]\n"
+           "      colorbar: false\n"
+           "      colormap: {points: [[0, 1, 0, 0], [0.5, 1, 0, 0], [0.5001, 0, 1, 0], [1, 0, 1, 0]]}\n"
+           "    recorder: {type: grab_a}\n"
+           "  own:\n"
+           "    extracts:\n"
+           "      - {extract: skin, color_by: {field: pressure, range: [0, 10],\n"
+           "                                   colormap: {file: '%s', name: all blue}}}\n"
+           "    every: 1\n"
+           "    annotation: false\n"
+           "    image: {width: 64, height: 48}\n"
+           "    color_by:\n"
+           "      field: pressure\n"
+           "      range: [0, 10]\n"
+           "      colorbar: false\n"
+           "      colormap: {points: [[0, 1, 0, 0], [1, 1, 0, 0]]}\n"
+           "    recorder: {type: grab_b}\n",
+           json);
+  int parts = size > 1 ? size - 1 : 1;
+  part_mesh p;
+  make_part(&p, 4, 2, 2, parts, rank);
+  ins_context ctx;
+  if (make_ctx(cfg, &p, 1, &ctx) != INS_OK) fail_msg("%s", ins_last_error(ctx));
+  grab ga = {.fail_at = -1}, gb = {.fail_at = -1};
+  assert_int_equal(ins_recorder_register(ctx, "grab_a", &grab_ops, &ga), INS_OK);
+  assert_int_equal(ins_recorder_register(ctx, "grab_b", &grab_ops, &gb), INS_OK);
+  move(&p, 0);
+  if (ins_execute(ctx, 0, 0.0) != INS_OK) fail_msg("%s", ins_last_error(ctx));
+  move(&p, 0.9);
+  if (ins_execute(ctx, 1, 0.9) != INS_OK) fail_msg("%s", ins_last_error(ctx));
+  assert_int_equal(ins_context_destroy(&ctx), INS_OK);
+  if (rank == 0) {
+    assert_int_equal(ga.frames, 2);
+    assert_int_equal(gb.frames, 2);
+    int64_t n = 64 * 48, cov_a, cov_b;
+    for (int k = 0; k < 2; k++) {
+      int64_t a = dominant(ga.rgba[k], n, k == 0 ? 0 : 1, &cov_a); /* red, then green */
+      int64_t b = dominant(gb.rgba[k], n, 2, &cov_b);              /* blue */
+      if (!(cov_a > 200 && a == cov_a && b == cov_b && cov_a == cov_b))
+        fail_msg("frame %d: %lld of %lld pixels %s, %lld of %lld blue", k, (long long)a,
+                 (long long)cov_a, k == 0 ? "red" : "green", (long long)b, (long long)cov_b);
+    }
+  }
+  for (int k = 0; k < 8; k++) free(ga.rgba[k]), free(gb.rgba[k]);
+  free_part(&p);
+}
+
 int main(int argc, char **argv) {
   MPI_Init(&argc, &argv);
   MPI_Comm_rank(MPI_COMM_WORLD, &rank);
@@ -622,7 +725,7 @@ int main(int argc, char **argv) {
       cmocka_unit_test(test_tween_held),     cmocka_unit_test(test_alias_context),
       cmocka_unit_test(test_files_and_failure), cmocka_unit_test(test_config_errors),
       cmocka_unit_test(test_user_recorder),  cmocka_unit_test(test_user_recorder_failure),
-      cmocka_unit_test(test_camera_path),
+      cmocka_unit_test(test_camera_path),    cmocka_unit_test(test_color_tables),
   };
   int rc = cmocka_run_group_tests(tests, NULL, NULL);
   int any = 0;

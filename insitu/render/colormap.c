@@ -73,6 +73,19 @@ void ins_cmap_eval(int cmap, double phi, double zero_phi, float rgb[3]) {
   }
 }
 
+void ins_ctable_eval(const ins_ctable *t, double phi, float rgb[3]) {
+  if (!(phi > 0)) phi = 0;
+  if (phi > 1) phi = 1;
+  double x = t->x[0] + phi * (t->x[t->n - 1] - t->x[0]);
+  int i = 0;
+  while (i + 2 < t->n && t->x[i + 1] <= x) i++;
+  double w = t->x[i + 1] - t->x[i], f = w > 0 ? (x - t->x[i]) / w : 0;
+  if (f < 0) f = 0;
+  if (f > 1) f = 1;
+  for (int c = 0; c < 3; c++)
+    rgb[c] = (float)(t->rgb[i][c] + f * (t->rgb[i + 1][c] - t->rgb[i][c]));
+}
+
 static uint8_t to8(float v) {
   if (!(v > 0)) return 0;
   if (v >= 1) return 255;
@@ -88,7 +101,10 @@ void ins_colorby_map(const ins_colorby *cb, double theta, uint8_t rgba[4]) {
   } else {
     double zp = ins_cmap_phi(0.0, cb->lo, cb->hi);
     if (!(cb->hi > cb->lo)) zp = 0.5;
-    ins_cmap_eval(cb->cmap, ins_cmap_phi(theta, cb->lo, cb->hi), zp, rgb);
+    if (cb->table)
+      ins_ctable_eval(cb->table, ins_cmap_phi(theta, cb->lo, cb->hi), rgb);
+    else
+      ins_cmap_eval(cb->cmap, ins_cmap_phi(theta, cb->lo, cb->hi), zp, rgb);
   }
   rgba[0] = to8(rgb[0]);
   rgba[1] = to8(rgb[1]);

@@ -49,9 +49,21 @@ typedef enum ins_cmap_id {
 /* Config words of the maps above, in order, NULL-terminated. */
 extern const char *const ins_cmap_names[];
 
+/* A colour table of the user's: control points x (increasing; the first is
+ * phi = 0, the last phi = 1) with colours, interpolated linearly in RGB. */
+#define INS_CTABLE_MAX 1024
+typedef struct ins_ctable {
+  int n;
+  double x[INS_CTABLE_MAX];
+  float rgb[INS_CTABLE_MAX][3];
+} ins_ctable;
+/* Colour of table t at phi in [0,1]. */
+void ins_ctable_eval(const ins_ctable *t, double phi, float rgb[3]);
+
 /* How a scalar becomes a colour. */
 typedef struct ins_colorby {
-  int cmap;            /* ins_cmap_id */
+  int cmap;            /* ins_cmap_id (unused when table is set) */
+  const ins_ctable *table; /* a user colour table, or NULL */
   double lo, hi;       /* theta_min, theta_max of Eq. 16 */
   bool has_cutoff;     /* values below cutoff get `neutral` */
   double cutoff;

@@ -42,15 +42,19 @@ const float ins_scene_palette[8][3] = {{0.80f, 0.80f, 0.82f}, {0.85f, 0.45f, 0.2
 /* ---------------------------------------------------------------- helpers */
 
 /* The scalar the scene colours by, for tuple i of array a. */
-double ins_scene_scalar(const scene *s, const ins_array *a, int64_t i) {
+static double scalar_c(int comp, const ins_array *a, int64_t i) {
   if (a->ncomp == 1) return ins_array_get(a, i);
-  if (s->comp >= 0) return s->comp < a->ncomp ? ins_array_get(a, i * a->ncomp + s->comp) : NAN;
+  if (comp >= 0) return comp < a->ncomp ? ins_array_get(a, i * a->ncomp + comp) : NAN;
   double q = 0;
   for (int c = 0; c < a->ncomp; c++) {
     double v = ins_array_get(a, i * a->ncomp + c);
     q += v * v;
   }
   return sqrt(q);
+}
+
+double ins_scene_scalar(const scene *s, const ins_array *a, int64_t i) {
+  return scalar_c(s->comp, a, i);
 }
 
 static const ins_polydata *scene_pd(ins_context ctx, scene *s, int i, bool tween) {
@@ -88,7 +92,11 @@ static ins_status map_colors(ins_context ctx, scene *s, bool tween, bool *found)
   ins_err *e = &ctx->err;
   double mm[4] = {INFINITY, INFINITY, 0, 0}, g[4]; /* min, -max, have, -non-finite count */
   int64_t nonfinite = 0;
+  int own = 0; /* extracts coloured by a color_by of their own */
+  for (int i = 0; s->exc && i < s->nex; i++) own += s->exc[i].set;
+  if (s->exc && own == s->nex) mm[2] = 1; /* the scene's colour field is not asked for */
   for (int i = 0; i < s->nex && s->color; i++) {
+    if (s->exc && s->exc[i].set) continue; /* coloured by its own color_by */
     ins_polydata *pd = (ins_polydata *)scene_pd(ctx, s, i, tween);
     const ins_array *a = ins_pd_find_point_array(pd, s->field);
     int64_t n = a ? pd->npts : 0;
@@ -135,21 +143,55 @@ static ins_status map_colors(ins_context ctx, scene *s, bool tween, bool *found)
       s->cb.hi = hi;
     }
   }
+  /* extracts with a color_by of their own: their range, agreed over the ranks */
+  for (int i = 0; s->exc && i < s->nex; i++) {
+    ex_color *x = &s->exc[i];
+    if (!x->set) continue;
+    ins_polydata *pd = (ins_polydata *)scene_pd(ctx, s, i, tween);
+    double m[2] = {INFINITY, INFINITY}, gm[2];
+    const ins_array *a = ins_pd_find_point_array(pd, x->field);
+    int64_t n = a ? pd->npts : 0;
+    if (!a && (a = ins_pd_find_cell_array(pd, x->field))) n = ins_pd_ncells(pd);
+    for (int64_t k = 0; a && k < n; k++) {
+      double v = scalar_c(x->comp, a, k);
+      if (!isfinite(v)) continue;
+      if (v < m[0]) m[0] = v;
+      if (-v < m[1]) m[1] = -v;
+    }
+    INS_TRY(mpi_check(ctx, ins_mpi_allreduce(m, gm, 2, MPI_DOUBLE, MPI_MIN, ctx->comm),
+                      "colour range"));
+    double xlo = gm[0], xhi = -gm[1];
+    if (xlo <= xhi && x->range_mode != 0) {
+      if (x->range_mode == 2) {
+        x->cb.lo = xlo, x->cb.hi = xhi;
+      } else {
+        if (!x->run_valid) x->run_lo = xlo, x->run_hi = xhi, x->run_valid = true;
+        if (xlo < x->run_lo) x->run_lo = xlo;
+        if (xhi > x->run_hi) x->run_hi = xhi;
+        x->cb.lo = x->run_lo, x->cb.hi = x->run_hi;
+      }
+    }
+  }
   for (int i = 0; i < s->nex; i++) {
     ins_polydata *pd = (ins_polydata *)scene_pd(ctx, s, i, tween);
     ins_drawable *d = &s->draw[i];
     memset(d, 0, sizeof *d);
     d->pd = pd;
     d->rep = s->rep;
-    const ins_array *a = s->color ? ins_pd_find_point_array(pd, s->field) : NULL;
+    const ex_color *xc = s->exc && s->exc[i].set ? &s->exc[i] : NULL;
+    bool color = xc || s->color;
+    const char *field = xc ? xc->field : s->field;
+    const ins_colorby *cby = xc ? &xc->cb : &s->cb;
+    int comp = xc ? xc->comp : s->comp;
+    const ins_array *a = color ? ins_pd_find_point_array(pd, field) : NULL;
     bool per_point = a && a->n == pd->npts;
-    if (!per_point) a = s->color ? ins_pd_find_cell_array(pd, s->field) : NULL;
+    if (!per_point) a = color ? ins_pd_find_cell_array(pd, field) : NULL;
     if (a && !per_point && a->n != ins_pd_ncells(pd)) a = NULL;
     int64_t n = per_point ? pd->npts : ins_pd_ncells(pd);
     INS_TRY(ins_reserve(e, (void **)&s->colors[i], &s->colors_cap[i], 4 * n + 4, 1));
     uint8_t *c = s->colors[i];
     if (a) {
-      for (int64_t k = 0; k < n; k++) ins_colorby_map(&s->cb, ins_scene_scalar(s, a, k), c + 4 * k);
+      for (int64_t k = 0; k < n; k++) ins_colorby_map(cby, scalar_c(comp, a, k), c + 4 * k);
     } else { /* material colours */
       const ins_array *mat = ins_pd_find_cell_array(pd, "material");
       for (int64_t k = 0; k < n; k++) {
@@ -646,6 +688,9 @@ void ins_scenes_free(ins_context ctx) {
     ins_free(s->mats);
     ins_free(s->mat_flat);
     ins_free(s->keys);
+    ins_free(s->table);
+    for (int j = 0; s->exc && j < s->nex; j++) ins_free(s->exc[j].table);
+    ins_free(s->exc);
     key_free(&s->prev);
     ins_free(s->node_mat_held);
     while (s->fpool) {

@@ -65,6 +65,135 @@ static ins_status get_windows(ins_err *e, const ins_cfg *cfg, ins_cfg_node *map,
   return INS_OK;
 }
 
+/* Control points [x, r, g, b] (flat, n of them) into a table: x strictly
+ * increasing, colours in [0, 1].  `what` names the source for messages. */
+static ins_status ctable_fill(ins_err *e, ins_ctable *t, const double *v, int n, const char *what) {
+  INS_CHECK(e, n >= 2 && n <= INS_CTABLE_MAX, INS_ERR_CONFIG,
+            "%s: a colour table needs 2 to %d control points (got %d)", what, INS_CTABLE_MAX, n);
+  t->n = n;
+  for (int i = 0; i < n; i++) {
+    t->x[i] = v[4 * i];
+    INS_CHECK(e, isfinite(t->x[i]) && (i == 0 || t->x[i] > t->x[i - 1]), INS_ERR_CONFIG,
+              "%s: control point %d: the positions must increase", what, i);
+    for (int c = 0; c < 3; c++) {
+      double x = v[4 * i + 1 + c];
+      INS_CHECK(e, x >= 0 && x <= 1, INS_ERR_CONFIG,
+                "%s: control point %d: colour components must lie in [0,1]", what, i);
+      t->rgb[i][c] = (float)x;
+    }
+  }
+  return INS_OK;
+}
+
+/* colormap: {points: [[x, r, g, b], ...]} or {file: map.json, name: NAME}
+ * (a ParaView colour map file: a list of maps with Name and RGBPoints, a flat
+ * list x, r, g, b, ...; JSON is read by the YAML parser, of which it is a
+ * subset; without `name` the file's first map). */
+static ins_status parse_ctable(ins_context ctx, scene *s, ins_cfg_node *cm) {
+  ins_err *e = &ctx->err;
+  const ins_cfg *cfg = &ctx->cfg;
+  if (cm->kind != INS_CFG_MAP)
+    return ins_cfg_error(e, cfg, cm, "colormap is a name, {points: [[x, r, g, b], ...]} or "
+                                     "{file: paraview.json, name: NAME}");
+  ins_ctable *t = ins_calloc(1, sizeof *t);
+  INS_CHECK(e, t, INS_ERR_NOMEM, "out of memory (colour table)");
+  s->table = t;
+  s->cb.table = t;
+  double *v = ins_calloc(4 * INS_CTABLE_MAX, sizeof *v);
+  INS_CHECK(e, v, INS_ERR_NOMEM, "out of memory (colour table)");
+  ins_status st = INS_OK;
+  ins_cfg_node *pts = ins_cfg_get(cm, "points"), *file = ins_cfg_get(cm, "file");
+  char what[600];
+  if (!!pts == !!file) {
+    st = ins_cfg_error(e, cfg, cm, "a colour table has either 'points' or 'file'");
+  } else if (pts) {
+    ins_cfg_path(pts, what, sizeof what);
+    int n = 0;
+    if (pts->kind != INS_CFG_SEQ) st = ins_cfg_error(e, cfg, pts, "expected a list of [x, r, g, b]");
+    for (int i = 0; st == INS_OK && i < pts->n; i++) {
+      ins_cfg_node *p = pts->child[i];
+      if (i >= INS_CTABLE_MAX) {
+        st = ins_cfg_error(e, cfg, pts, "at most %d control points", INS_CTABLE_MAX);
+        break;
+      }
+      if (p->kind != INS_CFG_SEQ || p->n != 4) {
+        st = ins_cfg_error(e, cfg, p, "a control point is [x, r, g, b]");
+        break;
+      }
+      for (int c = 0; c < 4 && st == INS_OK; c++) {
+        char *end;
+        v[4 * i + c] = strtod(p->child[c]->value ? p->child[c]->value : "", &end);
+        if (!p->child[c]->value || end == p->child[c]->value || *end)
+          st = ins_cfg_error(e, cfg, p->child[c], "expected a number");
+      }
+      n = i + 1;
+    }
+    if (st == INS_OK) {
+      ins_err tmp = {0};
+      if (ctable_fill(&tmp, t, v, n, what) != INS_OK) st = ins_cfg_error(e, cfg, pts, "%s", tmp.msg);
+    }
+  } else {
+    const char *path = NULL, *name = NULL;
+    st = ins_cfg_string(e, cfg, cm, "file", NULL, &path);
+    if (st == INS_OK) st = ins_cfg_string(e, cfg, cm, "name", NULL, &name);
+    ins_cfg jf = {0};
+    ins_err je = {0};
+    /* the file is a JSON list (or one map): parsed as the value of a key */
+    char *text = NULL;
+    if (st == INS_OK) {
+      FILE *f = fopen(path, "rb");
+      long len = -1;
+      if (f && fseek(f, 0, SEEK_END) == 0) len = ftell(f);
+      if (f && len >= 0 && len < (16L << 20) && fseek(f, 0, SEEK_SET) == 0 &&
+          (text = ins_malloc((size_t)len + 16))) {
+        memcpy(text, "maps: ", 6);
+        size_t got = fread(text + 6, 1, (size_t)len, f);
+        text[6 + got] = 0;
+      }
+      if (f) fclose(f);
+      if (!text) st = ins_cfg_error(e, cfg, file, "colour map file %s cannot be read", path);
+    }
+    if (st == INS_OK && ins_cfg_parse_text(&je, text, path, &jf) != INS_OK)
+      st = ins_cfg_error(e, cfg, file, "colour map file: %s", je.msg);
+    ins_free(text);
+    ins_cfg_node *root = st == INS_OK ? ins_cfg_get(jf.root, "maps") : NULL, *map = NULL;
+    /* a list of maps, or one map */
+    if (st == INS_OK && root && root->kind == INS_CFG_SEQ) {
+      for (int i = 0; i < root->n && !map; i++) {
+        ins_cfg_node *m = root->child[i], *nm;
+        if (m->kind != INS_CFG_MAP || !ins_cfg_get(m, "RGBPoints")) continue;
+        if (!name || ((nm = ins_cfg_get(m, "Name")) && nm->value && strcmp(nm->value, name) == 0))
+          map = m;
+      }
+    } else if (st == INS_OK && root && ins_cfg_get(root, "RGBPoints")) {
+      map = root;
+    }
+    if (st == INS_OK && !map)
+      st = ins_cfg_error(e, cfg, file, "%s has no colour map %s%s%swith RGBPoints", path,
+                         name ? "named '" : "", name ? name : "", name ? "' " : "");
+    ins_cfg_node *rp = map ? ins_cfg_get(map, "RGBPoints") : NULL;
+    int n = 0;
+    if (st == INS_OK && (rp->kind != INS_CFG_SEQ || rp->n % 4 || rp->n / 4 > INS_CTABLE_MAX))
+      st = ins_cfg_error(e, cfg, file, "%s: RGBPoints is not a list of x, r, g, b (at most %d)",
+                         path, INS_CTABLE_MAX);
+    for (int i = 0; st == INS_OK && i < rp->n; i++) {
+      char *end;
+      const char *val = rp->child[i]->value;
+      v[i] = strtod(val ? val : "", &end);
+      if (!val || end == val || *end)
+        st = ins_cfg_error(e, cfg, file, "%s: RGBPoints[%d] is not a number", path, i);
+    }
+    if (st == INS_OK) n = rp->n / 4;
+    if (st == INS_OK) {
+      ins_err tmp = {0};
+      if (ctable_fill(&tmp, t, v, n, path) != INS_OK) st = ins_cfg_error(e, cfg, file, "%s", tmp.msg);
+    }
+    ins_cfg_free(&jf);
+  }
+  ins_free(v);
+  return st;
+}
+
 static ins_status parse_color_by(ins_context ctx, scene *s, ins_cfg_node *cb) {
   ins_err *e = &ctx->err;
   const ins_cfg *cfg = &ctx->cfg;
@@ -100,9 +229,14 @@ static ins_status parse_color_by(ins_context ctx, scene *s, ins_cfg_node *cb) {
       INS_TRY(ins_cfg_enum(e, cfg, cb, "range", modes, 0, &m));
       s->range_mode = m + 1;
     }
-    int cm = 0;
-    INS_TRY(ins_cfg_enum(e, cfg, cb, "colormap", ins_cmap_names, INS_CMAP_VIRIDIS, &cm));
-    s->cb.cmap = cm;
+    ins_cfg_node *cmn = ins_cfg_get(cb, "colormap");
+    if (cmn && cmn->kind != INS_CFG_SCALAR) {
+      INS_TRY(parse_ctable(ctx, s, cmn));
+    } else {
+      int cm = 0;
+      INS_TRY(ins_cfg_enum(e, cfg, cb, "colormap", ins_cmap_names, INS_CMAP_VIRIDIS, &cm));
+      s->cb.cmap = cm;
+    }
     if (ins_cfg_get(cb, "cutoff")) {
       s->cb.has_cutoff = true;
       INS_TRY(ins_cfg_double(e, cfg, cb, "cutoff", 0, -INFINITY, INFINITY, &s->cb.cutoff));
@@ -344,7 +478,61 @@ static ins_status parse_scene_extracts(ins_context ctx, scene *s, ins_cfg_node *
   int nn = 0;
   ins_cfg_node *exn = ins_cfg_get(node, "extracts");
   if (!exn) return ins_cfg_error(e, cfg, node, "a scene needs 'extracts' (a list of extract names)");
-  INS_TRY(ins_cfg_strings(e, cfg, node, "extracts", &names, &nn));
+  /* items are names, or {extract: NAME, color_by: ...} for an extract with
+   * a colouring of its own */
+  bool any_map = false;
+  for (int i = 0; exn->kind == INS_CFG_SEQ && i < exn->n; i++)
+    if (exn->child[i]->kind == INS_CFG_MAP) any_map = true;
+  if (any_map) {
+    names = ins_calloc((size_t)exn->n, sizeof *names);
+    s->exc = ins_calloc((size_t)exn->n, sizeof *s->exc);
+    INS_CHECK(e, names && s->exc, INS_ERR_NOMEM, "out of memory reading scene '%s'", s->name);
+    for (int i = 0; i < exn->n; i++) {
+      ins_cfg_node *it = exn->child[i];
+      it->used = true;
+      if (it->kind == INS_CFG_SCALAR) {
+        names[nn++] = it->value;
+        continue;
+      }
+      ins_status st = INS_OK;
+      const char *nm = NULL;
+      if (it->kind != INS_CFG_MAP)
+        st = ins_cfg_error(e, cfg, it, "an item of extracts is a name or {extract: NAME, color_by: ...}");
+      if (st == INS_OK) st = ins_cfg_string(e, cfg, it, "extract", NULL, &nm);
+      if (st == INS_OK && !nm) st = ins_cfg_error(e, cfg, it, "needs 'extract' (the extract's name)");
+      ins_cfg_node *cbn = st == INS_OK ? ins_cfg_get(it, "color_by") : NULL;
+      if (st == INS_OK && cbn) {
+        scene *tmp = ins_calloc(1, sizeof *tmp);
+        if (!tmp) st = INS_ERR(e, INS_ERR_NOMEM, "out of memory reading scene '%s'", s->name);
+        if (tmp) {
+          tmp->comp = -1;
+          tmp->range_mode = 1;
+          tmp->cb.cmap = INS_CMAP_VIRIDIS;
+          tmp->cb.neutral[0] = tmp->cb.neutral[1] = tmp->cb.neutral[2] = 0.72f;
+          tmp->cb.nan_rgb[0] = 1.0f, tmp->cb.nan_rgb[1] = 0.0f, tmp->cb.nan_rgb[2] = 1.0f;
+          st = parse_color_by(ctx, tmp, cbn);
+          ex_color *x = &s->exc[nn];
+          x->set = true;
+          snprintf(x->field, sizeof x->field, "%s", tmp->field);
+          x->comp = tmp->comp;
+          x->range_mode = tmp->range_mode;
+          x->cb = tmp->cb;
+          x->table = tmp->table;
+          if (st == INS_OK && ins_cfg_get(cbn, "colorbar") && tmp->colorbar && cbn->kind == INS_CFG_MAP)
+            st = ins_cfg_error(e, cfg, ins_cfg_get(cbn, "colorbar"),
+                               "only the scene's own color_by has a colour bar");
+          ins_free(tmp);
+        }
+      }
+      if (st != INS_OK) {
+        ins_free(names);
+        return st;
+      }
+      names[nn++] = nm;
+    }
+  } else {
+    INS_TRY(ins_cfg_strings(e, cfg, node, "extracts", &names, &nn));
+  }
   s->ex = ins_calloc((size_t)(nn > 0 ? nn : 1), sizeof *s->ex);
   if (!s->ex) {
     ins_free(names);

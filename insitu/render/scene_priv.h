@@ -18,6 +18,18 @@ typedef struct cam_key {
   double t, pos[3], at[3], up[3], view_angle;
 } cam_key;
 
+/* An extract's own color_by inside a scene (extracts: [{extract: NAME, color_by: ...}]). */
+typedef struct ex_color {
+  bool set;
+  char field[INS_NAME_MAX];
+  int comp;
+  int range_mode;      /* as scene.range_mode (whole_run: running) */
+  ins_colorby cb;
+  ins_ctable *table;
+  bool run_valid;
+  double run_lo, run_hi;
+} ex_color;
+
 typedef struct mat_cfg {
   ins_material m;
   int nhold, ninterp;
@@ -49,6 +61,7 @@ typedef struct scene {
   ins_cfg_node *node;
   int nex;
   int *ex;
+  ex_color *exc;      /* nex entries, or NULL when no extract has its own color_by */
   int rep;
   /* colour */
   bool color;
@@ -56,6 +69,7 @@ typedef struct scene {
   int comp;           /* -1: magnitude */
   int range_mode;     /* 0 fixed, 1 running, 2 per_step, 3 whole_run (insitu-render; running in situ) */
   ins_colorby cb;
+  ins_ctable *table;  /* colormap given as a table (cb.table), or NULL */
   bool colorbar;
   bool run_valid;
   double run_lo, run_hi;
