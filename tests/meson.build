@@ -128,6 +128,13 @@ if have_fortran and is_variable('cxx_example_exe')
     depends : [fortran_example_exe, cxx_example_exe, mock_solver_exe])
 endif
 
+# A recorder of the solver's own through the public interface (adaptors/checksum_recorder.c).
+if mpirun.found()
+  test('checksum_recorder', find_program('sh'), args : [files('test_checksum_recorder.sh'),
+    checksum_recorder_exe.full_path()], env : render_env, timeout : 300, suite : ['adaptors'],
+    is_parallel : false, depends : [checksum_recorder_exe])
+endif
+
 # The layers of the library depend downwards only (scripts/check_layers.py:
 # includes, the symbols each object references, MPI calls only in comm/).
 if py_vtk.found()
