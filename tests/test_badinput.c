@@ -290,8 +290,10 @@ static void config_mistakes(void **state) {
       {"extracts: {s: {type: surface}}\nscenes: {v: {extracts: [nope]}}\n", "nope"},
       {"extracts: {s: {type: surface}}\nscenes: {v: {extracts: [s], representation: blobs}}\n",
        "representation"},
-      {"extracts: {s: {type: surface}}\nscenes: {v: {extracts: [s], recorder: {type: gif}}}\n",
-       "gif"},
+      /* an unknown recorder type is a config error at the first ins_execute
+       * (a solver may register it after creating the context; test_scene.c) */
+      {"extracts: {s: {type: surface}}\nscenes: {v: {extracts: [s], recorder: {fps: 5}}}\n",
+       "needs a 'type'"},
       {"extracts: {s: {type: surface}}\nscenes: {v: {extracts: [s], image: {width: 5}}}\n",
        "width"},
       {"extracts: {s: {type: surface}}\nscenes: {v: {extracts: [s], color_by: {field: p, "

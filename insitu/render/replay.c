@@ -51,7 +51,14 @@ static ins_status load_step(ins_context ctx, const char *dir, const char *name, 
     st = ins_vtp_read(e, piece, pd);
   }
   ins_free(src);
-  (void)name;
+  /* a vector grid drawn with arrows hides its anchor points, as in situ */
+  const ins_extract *ex = NULL;
+  for (int k = 0; k < ctx->n_extracts; k++)
+    if (strcmp(ctx->extracts[k].name, name) == 0) ex = &ctx->extracts[k];
+  if (ex && ex->ops && strcmp(ex->ops->type, "vector_grid") == 0) {
+    ins_cfg_node *g = ex->node && ex->node->kind == INS_CFG_MAP ? ins_cfg_get(ex->node, "glyph") : NULL;
+    pd->hide_verts = !(g && g->value && strcmp(g->value, "none") == 0);
+  }
   return st;
 }
 
@@ -132,6 +139,13 @@ ins_status ins_replay_run(ins_context ctx, const char *dir, const ins_replay_opt
     snprintf(path, sizeof path, "%s/%s.pvd", dir, ctx->extracts[k].name);
     st = ins_pvd_read(e, path, &sr[k].e, &sr[k].n);
     total += sr[k].n;
+    /* An unchanged step is listed with the files of an earlier one (its step
+     * number is not in the file name then): it follows the previous entry by
+     * the extract's cadence. */
+    const ins_extract *ex = &ctx->extracts[k];
+    long cad = ex->every > 0 ? ex->every : ctx->every > 0 ? ctx->every : 1;
+    for (int i = 1; st == INS_OK && i < sr[k].n; i++)
+      if (sr[k].e[i].step <= sr[k].e[i - 1].step) sr[k].e[i].step = sr[k].e[i - 1].step + cad;
   }
   st = ins_agree(ctx, st, "reading the series");
   if (st == INS_OK) {
