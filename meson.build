@@ -38,6 +38,7 @@ py_vtk = find_program('/usr/bin/python3', required : false)
 subdir('insitu')
 subdir('adaptors')
 subdir('mock_solver')
+subdir('viewer')
 if get_option('tests').allowed()
   subdir('tests')
 endif

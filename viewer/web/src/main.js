@@ -1,0 +1,856 @@
+// The insitu-view page: lists the extract database (GET /api/index), reads each step's
+// pieces (one .vtp per rank, /data/...) and draws them with three.js.
+import * as THREE from 'three';
+import { OrbitControls } from 'three/examples/jsm/controls/OrbitControls.js';
+import { parseVtp } from './vtp.js';
+import * as cm from './colormap.js';
+
+const $ = (id) => document.getElementById(id);
+const token = new URLSearchParams(location.search).get('token') || '';
+const CACHE_STATES = 3; // states kept per extract (shown, next, previous)
+const FETCH_PARALLEL = 4;
+
+// ---------------------------------------------------------------- fetching
+
+async function get(path, kind) {
+  const headers = token ? { Authorization: `Bearer ${token}` } : {};
+  const r = await fetch(path, { headers, cache: 'no-cache' });
+  if (!r.ok) throw new Error(`${path}: HTTP ${r.status}`);
+  return kind === 'json' ? r.json() : r.arrayBuffer();
+}
+const dataUrl = (rel) => '/data/' + rel.split('/').map(encodeURIComponent).join('/');
+
+let inflight = 0;
+const waiting = [];
+async function limited(fn) {
+  if (inflight >= FETCH_PARALLEL) await new Promise((res) => waiting.push(res));
+  inflight++;
+  try { return await fn(); } finally {
+    inflight--;
+    const next = waiting.shift();
+    if (next) next();
+  }
+}
+
+// ---------------------------------------------------------------- state
+
+const S = {
+  index: null,
+  extracts: [], // {name, steps, pointArrays, cellArrays, visible, states: Map, shown, stepAt}
+  times: [],
+  ti: 0,
+  field: '', // '' (material colours) | 'p:NAME' | 'c:NAME'
+  component: 'mag',
+  cmap: 'viridis',
+  rangeMode: 'step',
+  range: [0, 1],
+  allRanges: new Map(), // field|component -> [lo, hi] over all steps
+  cutoffOn: false,
+  cutoff: 0.1,
+  materials: new Set(),
+  ranks: new Set(),
+  hiddenMaterials: new Set(),
+  hiddenRanks: new Set(),
+  playing: false,
+  rate: 5,
+  pending: new Set(),
+  scenes: [],
+  fitted: false,
+};
+
+// ---------------------------------------------------------------- three.js
+
+const container = $('view3d');
+const renderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffer: true });
+renderer.setPixelRatio(1);
+renderer.setClearColor(new THREE.Color(0.1, 0.11, 0.13), 1);
+container.appendChild(renderer.domElement);
+const scene = new THREE.Scene();
+const camera = new THREE.PerspectiveCamera(28, 1, 0.01, 1000);
+camera.up.set(0, 0, 1);
+camera.position.set(1, -1.6, 0.9);
+scene.add(camera);
+scene.add(new THREE.AmbientLight(0xffffff, 0.25));
+const headlight = new THREE.DirectionalLight(0xffffff, 0.85);
+headlight.position.set(0, 0, 1);
+camera.add(headlight);
+const controls = new OrbitControls(camera, renderer.domElement);
+controls.enableDamping = false;
+controls.screenSpacePanning = true;
+controls.addEventListener('change', () => requestRender());
+
+let renderQueued = false;
+let frames = 0;
+function renderNow() {
+  renderQueued = false;
+  updateClip();
+  renderer.render(scene, camera);
+  frames++;
+}
+function requestRender() {
+  if (renderQueued) return;
+  renderQueued = true;
+  requestAnimationFrame(renderNow);
+}
+function resize() {
+  const w = container.clientWidth, h = container.clientHeight;
+  renderer.setSize(w, h, true);
+  camera.aspect = w / Math.max(1, h);
+  camera.updateProjectionMatrix();
+  requestRender();
+}
+window.addEventListener('resize', resize);
+
+// Near/far from the visible bounds, so large and small models both draw.
+let sceneSphere = new THREE.Sphere(new THREE.Vector3(), 1);
+function updateClip() {
+  const d = camera.position.distanceTo(sceneSphere.center);
+  const r = Math.max(sceneSphere.radius, 1e-9);
+  camera.near = Math.max(d - r * 1.5, r * 1e-3);
+  camera.far = d + r * 1.5;
+  camera.updateProjectionMatrix();
+}
+
+// ---------------------------------------------------------------- building pieces
+
+const SOLID_MAT = new Map(); // material id -> three material (no vertex colours)
+function solidMaterial(kind, id) {
+  const key = `${kind}:${id}`;
+  if (!SOLID_MAT.has(key)) {
+    const c = cm.materialColor(id);
+    const color = new THREE.Color(c[0], c[1], c[2]);
+    SOLID_MAT.set(key, kind === 'tri' ? new THREE.MeshLambertMaterial({ color, side: THREE.DoubleSide })
+      : kind === 'line' ? new THREE.LineBasicMaterial({ color })
+        : new THREE.PointsMaterial({ color, size: 4, sizeAttenuation: false }));
+  }
+  return SOLID_MAT.get(key);
+}
+const VC_MAT = {
+  tri: new THREE.MeshLambertMaterial({ vertexColors: true, side: THREE.DoubleSide }),
+  line: new THREE.LineBasicMaterial({ vertexColors: true }),
+  point: new THREE.PointsMaterial({ vertexColors: true, size: 4, sizeAttenuation: false }),
+};
+
+// Groups the piece's cells by kind (point / line / tri) and material; each group is one
+// three.js object over the piece's shared points and normals.
+function buildPiece(d, rank) {
+  const group = new THREE.Group();
+  const position = new THREE.BufferAttribute(d.points, 3);
+  let normal = d.normals ? new THREE.BufferAttribute(d.normals, 3) : null;
+  const mat = d.cellData.material ? d.cellData.material.data : null;
+  const nv = d.verts.n, nl = d.lines.n;
+  const meshes = [];
+  const kinds = [
+    ['point', d.verts, 0, (n) => n, (off, n, conn, out, o) => { for (let k = 0; k < n; k++) out[o++] = conn[off + k]; return o; }],
+    ['line', d.lines, nv, (n) => 2 * Math.max(0, n - 1), (off, n, conn, out, o) => {
+      for (let k = 0; k + 1 < n; k++) { out[o++] = conn[off + k]; out[o++] = conn[off + k + 1]; } return o; }],
+    ['tri', d.polys, nv + nl, (n) => 3 * Math.max(0, n - 2), (off, n, conn, out, o) => {
+      for (let k = 1; k + 1 < n; k++) { out[o++] = conn[off]; out[o++] = conn[off + k]; out[o++] = conn[off + k + 1]; } return o; }],
+  ];
+  for (const [kind, cells, base, per, emit] of kinds) {
+    if (!cells.n) continue;
+    // pass 1: sizes per material
+    const size = new Map();
+    let start = 0;
+    for (let c = 0; c < cells.n; c++) {
+      const end = cells.offsets[c];
+      const m = mat ? mat[base + c] : 0;
+      const e = size.get(m) || { idx: 0, cells: 0 };
+      e.idx += per(end - start);
+      e.cells++;
+      size.set(m, e);
+      start = end;
+    }
+    // pass 2: indices and the cell of each primitive
+    const fill = new Map();
+    for (const [m, e] of size) fill.set(m, { index: new Uint32Array(e.idx), cellOf: new Int32Array(e.idx), o: 0, cells: e.cells });
+    start = 0;
+    for (let c = 0; c < cells.n; c++) {
+      const end = cells.offsets[c];
+      const f = fill.get(mat ? mat[base + c] : 0);
+      const o0 = f.o;
+      f.o = emit(start, end - start, cells.conn, f.index, f.o);
+      for (let k = o0; k < f.o; k++) f.cellOf[k] = base + c;
+      start = end;
+    }
+    for (const [m, f] of fill) {
+      const geom = new THREE.BufferGeometry();
+      geom.setAttribute('position', position);
+      geom.setIndex(new THREE.BufferAttribute(f.index, 1));
+      if (kind === 'tri') {
+        if (!normal) {
+          // no written normals: computed once over all the piece's triangles
+          const g2 = new THREE.BufferGeometry();
+          g2.setAttribute('position', position);
+          g2.setIndex(new THREE.BufferAttribute(f.index, 1));
+          g2.computeVertexNormals();
+          normal = g2.getAttribute('normal');
+        }
+        geom.setAttribute('normal', normal);
+      }
+      const obj = kind === 'tri' ? new THREE.Mesh(geom, solidMaterial(kind, m))
+        : kind === 'line' ? new THREE.LineSegments(geom, solidMaterial(kind, m))
+          : new THREE.Points(geom, solidMaterial(kind, m));
+      obj.frustumCulled = false;
+      group.add(obj);
+      meshes.push({ kind, material: m, cells: f.cells, prims: f.index.length / (kind === 'tri' ? 3 : kind === 'line' ? 2 : 1), obj, geom, index: f.index, cellOf: f.cellOf, flat: null });
+      S.materials.add(m);
+    }
+  }
+  return { rank, d, group, meshes, colorAttr: null };
+}
+
+function disposePiece(p) {
+  for (const m of p.meshes) {
+    m.geom.dispose();
+    if (m.flat) m.flat.dispose();
+  }
+}
+
+// ---------------------------------------------------------------- colouring
+
+function fieldArray(d, field) {
+  if (!field) return null;
+  const name = field.slice(2);
+  return field[0] === 'p' ? d.pointData[name] : d.cellData[name];
+}
+
+// theta of tuple i of an array (component or magnitude)
+function thetaOf(a, i, comp) {
+  if (a.comps === 1) return a.data[i];
+  if (comp === 'mag') {
+    let s = 0;
+    for (let k = 0; k < a.comps; k++) { const v = a.data[i * a.comps + k]; s += v * v; }
+    return Math.sqrt(s);
+  }
+  return a.data[i * a.comps + Math.min(+comp, a.comps - 1)];
+}
+
+function arrayRange(a, comp) {
+  let lo = Infinity, hi = -Infinity;
+  const n = a.data.length / a.comps;
+  for (let i = 0; i < n; i++) {
+    const t = thetaOf(a, i, comp);
+    if (Number.isFinite(t)) { if (t < lo) lo = t; if (t > hi) hi = t; }
+  }
+  return [lo, hi];
+}
+
+function stateRange(st, field, comp) {
+  const key = `${field}|${comp}`;
+  if (st.ranges.has(key)) return st.ranges.get(key);
+  let lo = Infinity, hi = -Infinity;
+  for (const p of st.pieces) {
+    if (!p) continue;
+    const a = fieldArray(p.d, field);
+    if (!a) continue;
+    const [l, h] = arrayRange(a, comp);
+    lo = Math.min(lo, l); hi = Math.max(hi, h);
+  }
+  const r = [lo, hi];
+  if (st.complete) st.ranges.set(key, r);
+  return r;
+}
+
+function currentRange() {
+  if (S.rangeMode === 'fixed') return [+$('range-lo').value, +$('range-hi').value];
+  if (S.rangeMode === 'all') {
+    const r = S.allRanges.get(`${S.field}|${S.component}`);
+    if (r) return r;
+  }
+  let lo = Infinity, hi = -Infinity;
+  for (const e of S.extracts) {
+    const st = e.shownState;
+    if (!e.visible || !st) continue;
+    const [l, h] = stateRange(st, S.field, S.component);
+    lo = Math.min(lo, l); hi = Math.max(hi, h);
+  }
+  return [lo, hi];
+}
+
+let lut = null, lutKey = '';
+function colorOf(theta, lo, hi, out, o) {
+  if (!Number.isFinite(theta)) {
+    out[o] = 255 * cm.NAN_COLOR[0]; out[o + 1] = 255 * cm.NAN_COLOR[1]; out[o + 2] = 255 * cm.NAN_COLOR[2];
+  } else if (S.cutoffOn && theta < S.cutoff) {
+    out[o] = out[o + 1] = out[o + 2] = Math.round(255 * cm.NEUTRAL[0]);
+  } else {
+    const k = Math.round(cm.phiOf(theta, lo, hi) * 1023) * 3;
+    out[o] = lut[k]; out[o + 1] = lut[k + 1]; out[o + 2] = lut[k + 2];
+  }
+}
+
+// Flat (per-cell) geometry of a group: every primitive's corners of its own.
+function flatGeometry(p, m) {
+  if (m.flat) return m.flat;
+  const per = m.kind === 'tri' ? 3 : m.kind === 'line' ? 2 : 1;
+  const n = m.index.length;
+  const pos = new Float32Array(3 * n);
+  const P = p.d.points;
+  for (let i = 0; i < n; i++) { const v = m.index[i]; pos[3 * i] = P[3 * v]; pos[3 * i + 1] = P[3 * v + 1]; pos[3 * i + 2] = P[3 * v + 2]; }
+  const g = new THREE.BufferGeometry();
+  g.setAttribute('position', new THREE.BufferAttribute(pos, 3));
+  if (m.kind === 'tri') {
+    const src = m.geom.getAttribute('normal').array;
+    const nr = new Float32Array(3 * n);
+    for (let i = 0; i < n; i++) { const v = m.index[i]; nr[3 * i] = src[3 * v]; nr[3 * i + 1] = src[3 * v + 1]; nr[3 * i + 2] = src[3 * v + 2]; }
+    g.setAttribute('normal', new THREE.BufferAttribute(nr, 3));
+  }
+  g.setAttribute('color', new THREE.BufferAttribute(new Uint8Array(3 * n), 3, true));
+  void per;
+  m.flat = g;
+  return g;
+}
+
+function colorizeState(st, range) {
+  const [lo, hi] = range;
+  const key = `${S.cmap}|${lo}|${hi}`;
+  if (key !== lutKey) { lut = cm.makeLut(S.cmap, lo, hi); lutKey = key; }
+  for (const p of st.pieces) if (p) colorizePiece(p, lo, hi);
+}
+
+function colorizePiece(p, lo, hi) {
+  const a = fieldArray(p.d, S.field);
+  for (const m of p.meshes) {
+    if (!a) {
+      m.obj.geometry = m.geom;
+      m.obj.material = solidMaterial(m.kind, m.material);
+      continue;
+    }
+    m.obj.material = VC_MAT[m.kind];
+    if (S.field[0] === 'p') {
+      if (!p.colorAttr) {
+        p.colorAttr = new THREE.BufferAttribute(new Uint8Array(3 * p.d.nPoints), 3, true);
+      }
+      m.geom.setAttribute('color', p.colorAttr);
+      m.obj.geometry = m.geom;
+    } else {
+      const g = flatGeometry(p, m);
+      const col = g.getAttribute('color');
+      const out = col.array;
+      for (let i = 0; i < m.cellOf.length; i++) colorOf(thetaOf(a, m.cellOf[i], S.component), lo, hi, out, 3 * i);
+      col.needsUpdate = true;
+      m.obj.geometry = g;
+    }
+  }
+  if (a && S.field[0] === 'p' && p.colorAttr) {
+    const out = p.colorAttr.array;
+    for (let i = 0; i < p.d.nPoints; i++) colorOf(thetaOf(a, i, S.component), lo, hi, out, 3 * i);
+    p.colorAttr.needsUpdate = true;
+  }
+}
+
+function recolorAll() {
+  const range = S.field ? currentRange() : [0, 1];
+  S.range = range;
+  for (const e of S.extracts) if (e.shownState) colorizeState(e.shownState, range);
+  drawColorbar();
+  requestRender();
+}
+
+// ---------------------------------------------------------------- colour bar
+
+function niceTicks(lo, hi, n) {
+  const span = hi - lo;
+  if (!(span > 0)) return [lo];
+  const raw = span / n, mag = Math.pow(10, Math.floor(Math.log10(raw)));
+  const step = [1, 2, 5, 10].map((f) => f * mag).find((s) => s >= raw);
+  const t = [];
+  for (let v = Math.ceil(lo / step) * step; v <= hi + step * 1e-9; v += step) t.push(Math.abs(v) < step * 1e-9 ? 0 : v);
+  return t;
+}
+
+function drawColorbar() {
+  const c = $('colorbar'), g = c.getContext('2d');
+  g.clearRect(0, 0, c.width, c.height);
+  c.style.display = S.field ? 'block' : 'none';
+  if (!S.field) return;
+  const [lo, hi] = S.range;
+  const x = 8, y0 = 26, w = 20, h = c.height - 40;
+  const rgb = [0, 0, 0];
+  const zp = hi > lo ? cm.phiOf(0, lo, hi) : 0.5;
+  for (let j = 0; j < h; j++) {
+    const phi = 1 - j / (h - 1);
+    const theta = lo + phi * (hi - lo);
+    if (S.cutoffOn && theta < S.cutoff) g.fillStyle = `rgb(${cm.NEUTRAL.map((v) => Math.round(255 * v)).join(',')})`;
+    else { cm.evalMap(S.cmap, phi, zp, rgb); g.fillStyle = `rgb(${rgb.map((v) => Math.round(255 * v)).join(',')})`; }
+    g.fillRect(x, y0 + j, w, 1);
+  }
+  g.strokeStyle = '#ddd';
+  g.strokeRect(x - 0.5, y0 - 0.5, w + 1, h + 1);
+  g.fillStyle = '#eee';
+  g.font = '12px "DejaVu Sans", sans-serif';
+  g.fillText(S.field.slice(2) + (S.component !== 'mag' ? `[${S.component}]` : ''), 2, 14);
+  if (Number.isFinite(lo) && Number.isFinite(hi)) {
+    for (const v of niceTicks(lo, hi, 5)) {
+      const yy = y0 + (hi > lo ? (1 - (v - lo) / (hi - lo)) * (h - 1) : h / 2);
+      g.fillRect(x + w, yy, 4, 1);
+      g.fillText(Number(v.toPrecision(4)).toString(), x + w + 7, yy + 4);
+    }
+  }
+}
+
+// ---------------------------------------------------------------- states
+
+function applyVisibility() {
+  for (const e of S.extracts) {
+    for (const st of e.states.values()) {
+      st.group.visible = e.visible && st === e.shownState;
+      for (const p of st.pieces) {
+        if (!p) continue;
+        p.group.visible = !S.hiddenRanks.has(p.rank);
+        for (const m of p.meshes) m.obj.visible = !S.hiddenMaterials.has(m.material);
+      }
+    }
+  }
+  updateStatus();
+  requestRender();
+}
+
+function track(promise) {
+  S.pending.add(promise);
+  promise.finally(() => S.pending.delete(promise));
+  return promise;
+}
+
+// Loads (or returns the cached) state of extract e at step index si.  Pieces are added to the
+// state's group as they arrive; onPiece is called for each.
+function loadState(e, si, onPiece) {
+  if (e.states.has(si)) return e.states.get(si);
+  const step = e.steps[si];
+  const st = { e, si, step, pieces: new Array(step.pieces.length).fill(null), group: new THREE.Group(), complete: false, ranges: new Map(), loaded: 0, error: null };
+  st.group.visible = false;
+  scene.add(st.group);
+  e.states.set(si, st);
+  st.promise = track(Promise.all(step.pieces.map((pc, k) => pc.missing ? null : limited(async () => {
+    const buf = await get(dataUrl(pc.file));
+    if (!e.states.has(si)) return; // evicted meanwhile
+    const d = parseVtp(buf);
+    const p = buildPiece(d, pc.rank);
+    st.pieces[k] = p;
+    st.loaded++;
+    st.group.add(p.group);
+    if (st.onPiece) st.onPiece(p);
+  }))).then(() => { st.complete = true; }, (err) => { st.error = err; st.complete = true; setStatus(`error: ${err.message}`); }));
+  st.onPiece = onPiece || null;
+  evict(e);
+  return st;
+}
+
+function evict(e) {
+  if (e.states.size <= CACHE_STATES) return;
+  const keep = new Set([e.shown, e.stepAt[S.ti], e.stepAt[(S.ti + 1) % S.times.length]]);
+  for (const [si, st] of e.states) {
+    if (e.states.size <= CACHE_STATES) break;
+    if (keep.has(si) || !st.complete) continue;
+    scene.remove(st.group);
+    for (const p of st.pieces) if (p) disposePiece(p);
+    e.states.delete(si);
+  }
+}
+
+// Shows time index ti: every visible extract's state at that time, swapped in when complete
+// (the first one shows progressively, piece by piece).
+async function showTime(ti) {
+  S.ti = ti;
+  $('slider').value = String(ti);
+  updateLabel();
+  const waits = [];
+  for (const e of S.extracts) {
+    const si = e.stepAt[ti];
+    if (si === e.shown) continue;
+    if (e.shown < 0) {
+      // nothing shown yet: progressive
+      const st = loadState(e, si, (p) => {
+        if (e.shownState !== st) return;
+        const r = S.field ? currentRange() : [0, 1];
+        S.range = r;
+        colorizePiece(p, ...(lutFor(r)));
+        applyVisibility();
+        maybeFit();
+      });
+      e.shown = si;
+      e.shownState = st;
+      for (const p of st.pieces) if (p) colorizePiece(p, ...lutFor(S.range));
+      waits.push(st.promise);
+    } else {
+      const st = loadState(e, si);
+      waits.push(st.promise.then(() => {
+        if (S.ti !== ti) return; // moved on
+        e.shown = si;
+        e.shownState = st;
+      }));
+    }
+  }
+  await Promise.all(waits);
+  if (S.ti !== ti) return;
+  if (S.rangeMode === 'all' && S.field && !S.allRanges.has(`${S.field}|${S.component}`)) computeAllRange();
+  recolorAll();
+  applyVisibility();
+  maybeFit();
+  updateLabel();
+  // prefetch the next state
+  if (S.times.length > 1) {
+    const nt = (ti + 1) % S.times.length;
+    for (const e of S.extracts) if (e.visible) loadState(e, e.stepAt[nt]);
+  }
+}
+
+function lutFor(r) {
+  const key = `${S.cmap}|${r[0]}|${r[1]}`;
+  if (key !== lutKey) { lut = cm.makeLut(S.cmap, r[0], r[1]); lutKey = key; }
+  return r;
+}
+
+// Range over every step of every visible extract that has the field (the paper's Eq. 16
+// over the whole database): each piece is read and dropped, only its range is kept.
+let allRangeJob = null;
+function computeAllRange() {
+  const key = `${S.field}|${S.component}`;
+  if (allRangeJob === key) return;
+  allRangeJob = key;
+  const field = S.field, comp = S.component;
+  const jobs = [];
+  let lo = Infinity, hi = -Infinity, done = 0, total = 0;
+  for (const e of S.extracts) {
+    if (!e.visible) continue;
+    for (const step of e.steps) for (const pc of step.pieces) {
+      if (pc.missing) continue;
+      total++;
+      jobs.push(limited(async () => {
+        const d = parseVtp(await get(dataUrl(pc.file)));
+        const a = fieldArray(d, field);
+        if (a) { const [l, h] = arrayRange(a, comp); lo = Math.min(lo, l); hi = Math.max(hi, h); }
+        done++;
+        if (done % 8 === 0) setStatus(`range over all steps: ${done}/${total} pieces`);
+      }));
+    }
+  }
+  track(Promise.all(jobs).then(() => {
+    S.allRanges.set(key, [lo, hi]);
+    allRangeJob = null;
+    if (S.rangeMode === 'all' && S.field === field && S.component === comp) recolorAll();
+    updateStatus();
+  }));
+}
+
+// ---------------------------------------------------------------- camera
+
+function visibleBox() {
+  const box = new THREE.Box3();
+  for (const e of S.extracts) {
+    const st = e.shownState;
+    if (!e.visible || !st) continue;
+    for (const p of st.pieces) {
+      if (!p || S.hiddenRanks.has(p.rank) || !(p.d.bounds[0] <= p.d.bounds[1])) continue;
+      box.expandByPoint(new THREE.Vector3(p.d.bounds[0], p.d.bounds[2], p.d.bounds[4]));
+      box.expandByPoint(new THREE.Vector3(p.d.bounds[1], p.d.bounds[3], p.d.bounds[5]));
+    }
+  }
+  return box;
+}
+
+function maybeFit() {
+  const box = visibleBox();
+  if (box.isEmpty()) return;
+  box.getBoundingSphere(sceneSphere);
+  if (!S.fitted) { S.fitted = true; fit(); }
+}
+
+const PRESETS = {
+  iso: { dir: [1, -1.6, 0.9], up: [0, 0, 1] },
+  '+x': { dir: [1, 0, 0], up: [0, 0, 1] }, '-x': { dir: [-1, 0, 0], up: [0, 0, 1] },
+  '+y': { dir: [0, 1, 0], up: [0, 0, 1] }, '-y': { dir: [0, -1, 0], up: [0, 0, 1] },
+  '+z': { dir: [0, 0, 1], up: [0, 1, 0] }, '-z': { dir: [0, 0, -1], up: [0, 1, 0] },
+};
+
+// Frames the visible bounding sphere, looking along -dir (dir: from the centre to the eye).
+function fit(dir, up, viewAngle) {
+  const box = visibleBox();
+  if (box.isEmpty()) return;
+  box.getBoundingSphere(sceneSphere);
+  const c = sceneSphere.center, r = Math.max(sceneSphere.radius, 1e-9);
+  const d = dir ? new THREE.Vector3(...dir).normalize() : camera.position.clone().sub(controls.target).normalize();
+  if (up) camera.up.set(...up).normalize();
+  if (viewAngle) camera.fov = viewAngle;
+  const fov = THREE.MathUtils.degToRad(camera.fov);
+  const dist = r / Math.sin(Math.min(fov, fov * camera.aspect) / 2);
+  camera.position.copy(c).addScaledVector(d, dist);
+  controls.target.copy(c);
+  camera.lookAt(c);
+  controls.update();
+  requestRender();
+}
+
+function applyPreset(name) {
+  if (name.startsWith('scene:')) {
+    const sc = S.scenes[+name.slice(6)];
+    if (!sc) return;
+    const cam = sc.camera;
+    camera.up.set(...cam.up);
+    camera.fov = cam.view_angle || camera.fov;
+    camera.position.set(...cam.position);
+    controls.target.set(...cam.focal_point);
+    camera.lookAt(controls.target);
+    controls.update();
+    // the scene's extracts and colouring
+    if (sc.extracts) for (const e of S.extracts) {
+      e.visible = sc.extracts.includes(e.name.split('/').pop());
+      const cb = document.querySelector(`#extracts input[data-extract="${CSS.escape(e.name)}"]`);
+      if (cb) cb.checked = e.visible;
+    }
+    const col = sc.color_by;
+    if (col && col.field) {
+      const opt = [...$('field').options].find((o) => o.value.slice(2) === col.field);
+      if (opt) { $('field').value = opt.value; S.field = opt.value; fillComponents(); }
+      if (col.colormap && cm.colormapNames.includes(col.colormap)) { S.cmap = col.colormap; $('cmap').value = col.colormap; }
+      if (Array.isArray(col.range)) {
+        S.rangeMode = 'fixed'; $('range-mode').value = 'fixed';
+        $('range-lo').value = col.range[0]; $('range-hi').value = col.range[1];
+      } else if (col.range === 'per_step') { S.rangeMode = 'step'; $('range-mode').value = 'step'; }
+      if (typeof col.cutoff === 'number') { S.cutoffOn = true; S.cutoff = col.cutoff; $('cutoff-on').checked = true; $('cutoff').value = col.cutoff; }
+    }
+    showTime(S.ti).then(() => { recolorAll(); applyVisibility(); });
+    requestRender();
+    return;
+  }
+  const p = PRESETS[name];
+  if (p) fit(p.dir, p.up);
+}
+
+// ---------------------------------------------------------------- UI
+
+function setStatus(text) { $('status').textContent = text; }
+
+function stats() {
+  const s = { cells: 0, verts: 0, lines: 0, polys: 0, triangles: 0, pieces: 0, extracts: 0 };
+  for (const e of S.extracts) {
+    const st = e.shownState;
+    if (!e.visible || !st) continue;
+    s.extracts++;
+    for (const p of st.pieces) {
+      if (!p || S.hiddenRanks.has(p.rank)) continue;
+      s.pieces++;
+      for (const m of p.meshes) {
+        if (S.hiddenMaterials.has(m.material)) continue;
+        s.cells += m.cells;
+        if (m.kind === 'tri') { s.polys += m.cells; s.triangles += m.prims; }
+        else if (m.kind === 'line') s.lines += m.cells;
+        else s.verts += m.cells;
+      }
+    }
+  }
+  return s;
+}
+
+function updateStatus() {
+  const s = stats();
+  let loading = 0, total = 0;
+  for (const e of S.extracts) if (e.shownState) { loading += e.shownState.loaded; total += e.shownState.pieces.length; }
+  const r = S.field && Number.isFinite(S.range[0]) ? `\nrange ${S.range[0].toPrecision(4)} .. ${S.range[1].toPrecision(4)}` : '';
+  setStatus(`pieces ${loading}/${total} loaded\ncells drawn ${s.cells} (polygons ${s.polys}, lines ${s.lines}, vertices ${s.verts})\ntriangles ${s.triangles}${r}`);
+}
+
+function updateLabel() {
+  const t = S.times[S.ti];
+  const steps = S.extracts.filter((e) => e.visible).map((e) => e.steps[e.stepAt[S.ti]].step);
+  const step = steps.length ? steps[0] : '';
+  $('step-label').textContent = `state ${S.ti + 1}/${S.times.length}  step ${step}  t = ${t === undefined || t === null ? '?' : Number(t).toPrecision(6)}`;
+  $('label').textContent = `t = ${t === undefined || t === null ? '?' : Number(t).toPrecision(6)}   step ${step}`;
+}
+
+function checkbox(parent, text, attrs, checked, onChange, swatch) {
+  const l = document.createElement('label');
+  const cb = document.createElement('input');
+  cb.type = 'checkbox';
+  cb.checked = checked;
+  for (const [k, v] of Object.entries(attrs)) cb.setAttribute(k, v);
+  cb.addEventListener('change', () => onChange(cb.checked));
+  l.appendChild(cb);
+  if (swatch) {
+    const s = document.createElement('span');
+    s.className = 'swatch';
+    s.style.background = `rgb(${swatch.map((v) => Math.round(255 * v)).join(',')})`;
+    l.appendChild(s);
+  }
+  l.appendChild(document.createTextNode(' ' + text));
+  parent.appendChild(l);
+  return cb;
+}
+
+function fillMaterialsRanks() {
+  const mats = [...S.materials].sort((a, b) => a - b);
+  const md = $('materials');
+  if (md.childElementCount !== mats.length) {
+    md.textContent = '';
+    for (const m of mats) checkbox(md, `material ${m}`, { 'data-material': String(m) }, !S.hiddenMaterials.has(m), (on) => {
+      if (on) S.hiddenMaterials.delete(m); else S.hiddenMaterials.add(m);
+      applyVisibility();
+    }, cm.materialColor(m));
+  }
+  const rd = $('ranks');
+  const ranks = [...S.ranks].sort((a, b) => a - b);
+  if (rd.childElementCount !== ranks.length) {
+    rd.textContent = '';
+    for (const r of ranks) checkbox(rd, `rank ${r}`, { 'data-rank': String(r) }, !S.hiddenRanks.has(r), (on) => {
+      if (on) S.hiddenRanks.delete(r); else S.hiddenRanks.add(r);
+      applyVisibility();
+    });
+  }
+}
+
+function fillComponents() {
+  const sel = $('component');
+  const prev = sel.value;
+  sel.textContent = '';
+  let comps = 1;
+  for (const e of S.extracts) {
+    const list = S.field[0] === 'p' ? e.pointArrays : e.cellArrays;
+    const a = (list || []).find((x) => x.name === S.field.slice(2));
+    if (a) comps = Math.max(comps, a.components);
+  }
+  const opts = comps === 1 ? [['mag', 'value']] : [['mag', 'magnitude'], ...Array.from({ length: comps }, (_, k) => [String(k), comps === 3 ? 'xyz'[k] : String(k)])];
+  for (const [v, t] of opts) { const o = document.createElement('option'); o.value = v; o.textContent = t; sel.appendChild(o); }
+  sel.value = opts.some((o) => o[0] === prev) ? prev : 'mag';
+  S.component = sel.value;
+}
+
+function buildUi() {
+  const ed = $('extracts');
+  ed.textContent = '';
+  for (const e of S.extracts) {
+    checkbox(ed, `${e.name} (${e.steps.length} steps)`, { 'data-extract': e.name }, e.visible, (on) => {
+      e.visible = on;
+      if (on) showTime(S.ti); else applyVisibility();
+    });
+  }
+  // fields: union of arrays (Normals left out)
+  const fsel = $('field');
+  fsel.textContent = '';
+  const add = (v, t) => { const o = document.createElement('option'); o.value = v; o.textContent = t; fsel.appendChild(o); };
+  add('', 'material colours');
+  const seen = new Set();
+  for (const e of S.extracts) {
+    for (const a of e.pointArrays) if (a.name !== 'Normals' && !seen.has('p:' + a.name)) { seen.add('p:' + a.name); add('p:' + a.name, `${a.name} (points)`); }
+    for (const a of e.cellArrays) if (!seen.has('c:' + a.name)) { seen.add('c:' + a.name); add('c:' + a.name, `${a.name} (cells)`); }
+  }
+  const csel = $('cmap');
+  csel.textContent = '';
+  for (const n of cm.colormapNames) { const o = document.createElement('option'); o.value = n; o.textContent = n; csel.appendChild(o); }
+  const vsel = $('view');
+  vsel.textContent = '';
+  const addv = (v, t) => { const o = document.createElement('option'); o.value = v; o.textContent = t; vsel.appendChild(o); };
+  addv('', '(choose)');
+  for (const k of Object.keys(PRESETS)) addv(k, k === 'iso' ? 'isometric' : `from ${k}`);
+  S.scenes.forEach((sc, i) => addv(`scene:${i}`, `scene ${sc.name}`));
+  $('slider').max = String(Math.max(0, S.times.length - 1));
+}
+
+function wireUi() {
+  $('field').addEventListener('change', () => { S.field = $('field').value; fillComponents(); if (S.rangeMode === 'all' && S.field) computeAllRange(); recolorAll(); });
+  $('component').addEventListener('change', () => { S.component = $('component').value; if (S.rangeMode === 'all' && S.field) computeAllRange(); recolorAll(); });
+  $('cmap').addEventListener('change', () => { S.cmap = $('cmap').value; recolorAll(); });
+  $('range-mode').addEventListener('change', () => {
+    S.rangeMode = $('range-mode').value;
+    if (S.rangeMode === 'fixed' && Number.isFinite(S.range[0])) { $('range-lo').value = S.range[0]; $('range-hi').value = S.range[1]; }
+    if (S.rangeMode === 'all' && S.field) computeAllRange();
+    recolorAll();
+  });
+  for (const id of ['range-lo', 'range-hi']) $(id).addEventListener('change', () => { if (S.rangeMode === 'fixed') recolorAll(); });
+  $('cutoff-on').addEventListener('change', () => { S.cutoffOn = $('cutoff-on').checked; recolorAll(); });
+  $('cutoff').addEventListener('change', () => { S.cutoff = +$('cutoff').value; recolorAll(); });
+  $('slider').addEventListener('input', () => showTime(+$('slider').value));
+  $('rate').addEventListener('change', () => { S.rate = Math.max(0.5, Math.min(60, +$('rate').value || 5)); });
+  $('play').addEventListener('click', () => { S.playing = !S.playing; $('play').innerHTML = S.playing ? '&#10074;&#10074;' : '&#9654;'; if (S.playing) playLoop(); });
+  $('reset').addEventListener('click', () => fit());
+  $('view').addEventListener('change', () => { const v = $('view').value; if (v) applyPreset(v); });
+  $('screenshot').addEventListener('click', screenshot);
+}
+
+async function playLoop() {
+  while (S.playing && S.times.length > 1) {
+    const t0 = performance.now();
+    await showTime((S.ti + 1) % S.times.length);
+    const wait = 1000 / S.rate - (performance.now() - t0);
+    if (wait > 0) await new Promise((r) => setTimeout(r, wait));
+  }
+}
+
+function screenshotCanvas() {
+  renderNow();
+  const gl = renderer.domElement;
+  const out = document.createElement('canvas');
+  out.width = gl.width; out.height = gl.height;
+  const g = out.getContext('2d');
+  g.drawImage(gl, 0, 0);
+  if (S.field) { const cb = $('colorbar'); g.drawImage(cb, out.width - cb.width - 12, 40); }
+  g.fillStyle = '#eee';
+  g.font = '15px "DejaVu Sans", sans-serif';
+  g.fillText($('label').textContent, 12, 22);
+  return out;
+}
+
+function screenshot() {
+  screenshotCanvas().toBlob((blob) => {
+    const a = document.createElement('a');
+    a.href = URL.createObjectURL(blob);
+    const step = S.extracts.length ? S.extracts[0].steps[S.extracts[0].stepAt[S.ti]].step : 0;
+    a.download = `insitu_view_step${step}.png`;
+    document.body.appendChild(a);
+    a.click();
+    setTimeout(() => { URL.revokeObjectURL(a.href); a.remove(); }, 1000);
+  }, 'image/png');
+}
+
+// ---------------------------------------------------------------- start
+
+async function start() {
+  resize();
+  setStatus('reading the database listing ...');
+  const idx = await get('/api/index', 'json');
+  S.index = idx;
+  const times = new Set();
+  for (const x of idx.extracts) {
+    if (!x.steps.length) continue;
+    for (const s of x.steps) { times.add(s.time); for (const p of s.pieces) if (!p.missing) S.ranks.add(p.rank); }
+    S.extracts.push({ name: x.name, steps: x.steps, pointArrays: x.point_arrays, cellArrays: x.cell_arrays, visible: true, states: new Map(), shown: -1, shownState: null, stepAt: [] });
+  }
+  S.times = [...times].sort((a, b) => a - b);
+  for (const e of S.extracts) {
+    let si = 0;
+    const order = e.steps.map((s, i) => [s.time, i]).sort((a, b) => a[0] - b[0]);
+    e.stepAt = S.times.map((t) => { while (si + 1 < order.length && order[si + 1][0] <= t) si++; return order[si][1]; });
+  }
+  for (const f of idx.scenes || []) {
+    try {
+      const sj = await get(dataUrl(f), 'json');
+      for (const sc of sj.scenes || []) if (sc.camera) S.scenes.push(sc);
+    } catch (err) { console.warn(err); }
+  }
+  buildUi();
+  wireUi();
+  if (!S.extracts.length) { setStatus('no extract (.pvd) in this directory'); return; }
+  const poll = setInterval(() => { fillMaterialsRanks(); updateStatus(); }, 250);
+  await showTime(0);
+  fillMaterialsRanks();
+  updateStatus();
+  clearInterval(poll);
+  setInterval(fillMaterialsRanks, 1000);
+}
+
+// For tests and benchmarks: what is drawn, and a way to wait until it is.
+window.insituView = {
+  stats,
+  state: () => ({ ti: S.ti, times: S.times.length, field: S.field, range: S.range, shown: S.extracts.map((e) => e.shown), frames }),
+  async idle() {
+    while (S.pending.size) await Promise.allSettled([...S.pending]);
+    renderNow();
+    return stats();
+  },
+  renderSync: () => { renderNow(); const gl = renderer.getContext(); const px = new Uint8Array(4); gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, px); },
+  orbit: (deg) => { const q = new THREE.Quaternion().setFromAxisAngle(camera.up, THREE.MathUtils.degToRad(deg)); camera.position.sub(controls.target).applyQuaternion(q).add(controls.target); camera.lookAt(controls.target); },
+  showTime,
+  screenshotDataUrl: () => screenshotCanvas().toDataURL('image/png'),
+  ready: null,
+};
+window.insituView.ready = start().catch((err) => { setStatus(`error: ${err.message}`); throw err; });
