@@ -4,7 +4,7 @@
 #
 #   scripts/fuzz.sh [--time SECONDS] [--seed N] [--build DIR] [--keep-crashes] [TARGET...]
 #
-# TARGET: config, mesh, exodus (default: all three).  Each target runs on a
+# TARGET: config, mesh, exodus, viewer (default: all four).  Each target runs on a
 # scratch copy of its seed corpus (tests/fuzz/corpus_NAME, plus
 # tests/fuzz/regress_NAME), so the repository is not changed; with
 # --keep-crashes an input that breaks a rule is copied to
@@ -34,18 +34,18 @@ while [ $# -gt 0 ]; do
     --build) build=$2; shift 2 ;;
     --seed) seed=$2; shift 2 ;;
     --keep-crashes) keep=1; shift ;;
-    config|mesh|exodus) targets+=("$1"); shift ;;
+    config|mesh|exodus|viewer) targets+=("$1"); shift ;;
     *) echo "unknown argument $1"; exit 2 ;;
   esac
 done
-[ ${#targets[@]} -eq 0 ] && targets=(config mesh exodus)
+[ ${#targets[@]} -eq 0 ] && targets=(config mesh exodus viewer)
 if ! command -v clang > /dev/null; then
   echo "fuzz: clang not installed (Debian package clang): fuzzing skipped"
   exit 77
 fi
 if [ ! -f "$build/build.ninja" ]; then
   CC=clang meson setup "$build" -Dfuzzing=true -Db_sanitize=address,undefined -Db_lundef=false \
-    -Dtests=disabled -Dopenmp=disabled -Dfortran=disabled -Dbuildtype=debugoptimized \
+    -Dtests=disabled -Dviewer=disabled -Dopenmp=disabled -Dfortran=disabled -Dbuildtype=debugoptimized \
     > "$build.setup.log" 2>&1 || { cat "$build.setup.log"; echo "fuzz: meson setup failed"; exit 1; }
   rm -f "$build.setup.log"
 fi

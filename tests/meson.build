@@ -132,3 +132,22 @@ if py_vtk.found()
   test('layers', py_vtk, args : [files('../scripts/check_layers.py'), meson.project_build_root()],
     suite : 'unit', depends : [insitu_lib.get_static_lib()])
 endif
+
+# insitu-view (viewer/, docs/viewer.md): the server against bad requests and VTK's reader
+# (test_viewer_http.py), and the page in Debian's headless chromium through playwright-core
+# (test_viewer_browser.mjs; skipped, exit 77, without /usr/bin/chromium).
+if is_variable('insitu_view_exe')
+  if py_vtk.found() and mpirun.found()
+    test('viewer_http', py_vtk, args : [files('test_viewer_http.py'), insitu_view_exe.full_path(),
+      mock_solver_exe.full_path()], env : render_env, timeout : 300, suite : 'viewer',
+      is_parallel : false, depends : [insitu_view_exe, mock_solver_exe])
+  endif
+  if is_variable('viewer_web') and mpirun.found()
+    viewer_env = environment(env_vars)
+    viewer_env.set('ASAN_OPTIONS', 'detect_leaks=0')
+    viewer_env.set('INS_VIEWER_NPM', meson.project_build_root() / 'viewer' / 'npm')
+    test('viewer_browser', node_prog, args : [files('test_viewer_browser.mjs'),
+      insitu_view_exe.full_path(), mock_solver_exe.full_path()], env : viewer_env, timeout : 400,
+      suite : 'viewer', is_parallel : false, depends : [insitu_view_exe, mock_solver_exe, viewer_web])
+  endif
+endif

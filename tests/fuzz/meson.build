@@ -15,7 +15,9 @@ if exodus_dep.found()
                                      '../../adaptors/exo_ncheck.c'),
                                [insitu_dep, exodus_dep, m_dep]]}
 endif
-fuzz_inc = include_directories('../../adaptors')
+# The viewer's request routing (viewer/ivroute.c: plain C, no libwebsockets needed).
+fuzz_targets += {'viewer' : [files('fuzz_viewer.c', '../../viewer/ivroute.c'), []]}
+fuzz_inc = include_directories('../../adaptors', '../../viewer')
 
 foreach name, t : fuzz_targets
   if get_option('fuzzing')

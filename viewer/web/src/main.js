@@ -56,12 +56,17 @@ const S = {
   pending: new Set(),
   scenes: [],
   fitted: false,
+  shownCount: 0, // states shown (for tests and benchmarks)
 };
 
 // ---------------------------------------------------------------- three.js
 
 const container = $('view3d');
+// Colours go to the screen as they are computed (as in the library's frames): no colour
+// management, so a colour map's bytes are the bytes shown.
+THREE.ColorManagement.enabled = false;
 const renderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffer: true });
+renderer.outputColorSpace = THREE.LinearSRGBColorSpace;
 renderer.setPixelRatio(1);
 renderer.setClearColor(new THREE.Color(0.1, 0.11, 0.13), 1);
 container.appendChild(renderer.domElement);
@@ -70,8 +75,10 @@ const camera = new THREE.PerspectiveCamera(28, 1, 0.01, 1000);
 camera.up.set(0, 0, 1);
 camera.position.set(1, -1.6, 0.9);
 scene.add(camera);
-scene.add(new THREE.AmbientLight(0xffffff, 0.25));
-const headlight = new THREE.DirectionalLight(0xffffff, 0.85);
+// three.js divides the lights by pi (Lambert BRDF): these are an ambient 0.2 and a white
+// headlight 0.8, as the library's default scene light.
+scene.add(new THREE.AmbientLight(0xffffff, 0.2 * Math.PI));
+const headlight = new THREE.DirectionalLight(0xffffff, 0.8 * Math.PI);
 headlight.position.set(0, 0, 1);
 camera.add(headlight);
 const controls = new OrbitControls(camera, renderer.domElement);
@@ -345,6 +352,7 @@ function recolorAll() {
   S.range = range;
   for (const e of S.extracts) if (e.shownState) colorizeState(e.shownState, range);
   drawColorbar();
+  updateStatus();
   requestRender();
 }
 
@@ -467,7 +475,8 @@ async function showTime(ti) {
         S.range = r;
         colorizePiece(p, ...(lutFor(r)));
         applyVisibility();
-        maybeFit();
+        const box = visibleBox();
+        if (!box.isEmpty()) box.getBoundingSphere(sceneSphere);
       });
       e.shown = si;
       e.shownState = st;
@@ -489,6 +498,7 @@ async function showTime(ti) {
   applyVisibility();
   maybeFit();
   updateLabel();
+  S.shownCount++;
   // prefetch the next state
   if (S.times.length > 1) {
     const nt = (ti + 1) % S.times.length;
@@ -623,11 +633,12 @@ function applyPreset(name) {
 function setStatus(text) { $('status').textContent = text; }
 
 function stats() {
-  const s = { cells: 0, verts: 0, lines: 0, polys: 0, triangles: 0, pieces: 0, extracts: 0 };
+  const s = { cells: 0, verts: 0, lines: 0, polys: 0, triangles: 0, pieces: 0, extracts: 0, byExtract: {} };
   for (const e of S.extracts) {
     const st = e.shownState;
     if (!e.visible || !st) continue;
     s.extracts++;
+    const before = s.cells;
     for (const p of st.pieces) {
       if (!p || S.hiddenRanks.has(p.rank)) continue;
       s.pieces++;
@@ -639,6 +650,7 @@ function stats() {
         else s.verts += m.cells;
       }
     }
+    s.byExtract[e.name] = { step: st.step.step, cells: s.cells - before };
   }
   return s;
 }
@@ -652,11 +664,12 @@ function updateStatus() {
 }
 
 function updateLabel() {
-  const t = S.times[S.ti];
+  const t0 = S.times[S.ti];
+  const t = t0 === undefined || t0 === null ? null : Number(Number(t0).toPrecision(6));
   const steps = S.extracts.filter((e) => e.visible).map((e) => e.steps[e.stepAt[S.ti]].step);
   const step = steps.length ? steps[0] : '';
-  $('step-label').textContent = `state ${S.ti + 1}/${S.times.length}  step ${step}  t = ${t === undefined || t === null ? '?' : Number(t).toPrecision(6)}`;
-  $('label').textContent = `t = ${t === undefined || t === null ? '?' : Number(t).toPrecision(6)}   step ${step}`;
+  $('step-label').textContent = `state ${S.ti + 1}/${S.times.length}  step ${step}  t = ${t === null ? '?' : t}`;
+  $('label').textContent = `t = ${t === null ? '?' : t}   step ${step}`;
 }
 
 function checkbox(parent, text, attrs, checked, onChange, swatch) {
@@ -841,7 +854,7 @@ async function start() {
 // For tests and benchmarks: what is drawn, and a way to wait until it is.
 window.insituView = {
   stats,
-  state: () => ({ ti: S.ti, times: S.times.length, field: S.field, range: S.range, shown: S.extracts.map((e) => e.shown), frames }),
+  state: () => ({ shownCount: S.shownCount, ti: S.ti, times: S.times.length, field: S.field, range: S.range, shown: S.extracts.map((e) => e.shown), frames }),
   async idle() {
     while (S.pending.size) await Promise.allSettled([...S.pending]);
     renderNow();
@@ -851,6 +864,19 @@ window.insituView = {
   orbit: (deg) => { const q = new THREE.Quaternion().setFromAxisAngle(camera.up, THREE.MathUtils.degToRad(deg)); camera.position.sub(controls.target).applyQuaternion(q).add(controls.target); camera.lookAt(controls.target); },
   showTime,
   screenshotDataUrl: () => screenshotCanvas().toDataURL('image/png'),
+  // The 3-D view's pixels, w x h RGB (nearest samples), for tests.
+  pixels(w = 240, h = 160) {
+    renderNow();
+    const c = document.createElement('canvas');
+    c.width = w; c.height = h;
+    const g = c.getContext('2d');
+    g.imageSmoothingEnabled = false;
+    g.drawImage(renderer.domElement, 0, 0, w, h);
+    const d = g.getImageData(0, 0, w, h).data;
+    const out = new Array(w * h * 3);
+    for (let i = 0; i < w * h; i++) { out[3 * i] = d[4 * i]; out[3 * i + 1] = d[4 * i + 1]; out[3 * i + 2] = d[4 * i + 2]; }
+    return out;
+  },
   ready: null,
 };
 window.insituView.ready = start().catch((err) => { setStatus(`error: ${err.message}`); throw err; });
