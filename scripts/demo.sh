@@ -17,4 +17,9 @@ run() { mpirun --oversubscribe -np "$NP" ./build/mock_solver/mock_solver --quiet
 run --out out/impact "$@"
 run --problem flow --steps 200 --out out/flow
 run --problem acoustic --steps 120 --out out/acoustic
-echo "outputs in ./out/{impact,flow,acoustic}: open the .pvd files in ParaView; movies *.mp4; frames impact/impact/*.png|exr, flow/vectors/*.png"
+echo "outputs in ./out/{impact,flow,acoustic}: movies *.mp4; frames impact/impact/*.png|exr, flow/vectors/*.png"
+if [ -x build/viewer/insitu-view ]; then
+  echo "to look at the extracts in a browser: ./build/viewer/insitu-view out   (then open the address it prints; docs/viewer.md)"
+else
+  echo "open the .pvd files in ParaView (insitu-view was not built: libwebsockets-dev, expat and node/npm are needed)"
+fi

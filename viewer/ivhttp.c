@@ -232,6 +232,9 @@ int ivh_start(const ivh_config *cfg, ivh_server **out, char *err, size_t errlen)
   info.max_http_header_pool = (unsigned short)maxc;
   info.timeout_secs = (unsigned)(cfg->idle_timeout > 0 ? cfg->idle_timeout : 10);
   info.keepalive_timeout = cfg->idle_timeout > 0 ? cfg->idle_timeout : 10;
+  /* files go out in pieces of this size per writable event (the default 4 KiB makes a
+   * 10 MB piece thousands of poll rounds) */
+  info.pt_serv_buf_size = 256 * 1024;
   info.options = LWS_SERVER_OPTION_DISABLE_IPV6 * (strchr(s->bind, ':') == NULL);
   s->ctx = lws_create_context(&info);
   if (!s->ctx) {

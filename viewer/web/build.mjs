@@ -21,4 +21,15 @@ await build({
   outfile: join(out, 'app.js'),
   logLevel: 'warning',
 });
+await build({
+  entryPoints: [join(here, 'src', 'worker.js')],
+  bundle: true,
+  format: 'iife',
+  target: ['es2020'],
+  minify: true,
+  legalComments: 'eof',
+  nodePaths,
+  outfile: join(out, 'worker.js'),
+  logLevel: 'warning',
+});
 for (const f of ['index.html', 'app.css']) copyFileSync(join(here, 'src', f), join(out, f));

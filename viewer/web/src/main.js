@@ -2,13 +2,12 @@
 // pieces (one .vtp per rank, /data/...) and draws them with three.js.
 import * as THREE from 'three';
 import { OrbitControls } from 'three/examples/jsm/controls/OrbitControls.js';
-import { parseVtp } from './vtp.js';
 import * as cm from './colormap.js';
+import { fieldArray, thetaOf, arrayRange } from './geom.js';
 
 const $ = (id) => document.getElementById(id);
 const token = new URLSearchParams(location.search).get('token') || '';
 const CACHE_STATES = 3; // states kept per extract (shown, next, previous)
-const FETCH_PARALLEL = 4;
 
 // ---------------------------------------------------------------- fetching
 
@@ -20,16 +19,40 @@ async function get(path, kind) {
 }
 const dataUrl = (rel) => '/data/' + rel.split('/').map(encodeURIComponent).join('/');
 
-let inflight = 0;
-const waiting = [];
-async function limited(fn) {
-  if (inflight >= FETCH_PARALLEL) await new Promise((res) => waiting.push(res));
-  inflight++;
-  try { return await fn(); } finally {
-    inflight--;
-    const next = waiting.shift();
-    if (next) next();
+// Time spent per stage (ms, summed over pieces; fetches overlap), for the benchmark.
+const T = { fetch: 0, build: 0, color: 0, render: 0, pieces: 0 }; // fetch: fetch + read (workers)
+
+// The workers that fetch and read the pieces (worker.js), as many as the machine has cores
+// (2 to 4); jobs wait in a queue for a free one.
+const NWORKERS = Math.max(2, Math.min(4, navigator.hardwareConcurrency || 2));
+const pool = [];
+const jobs = [];
+let jobId = 0;
+function pump() {
+  for (const w of pool) {
+    if (w.busy || !jobs.length) continue;
+    const j = jobs.shift();
+    w.busy = j;
+    w.postMessage(j.msg);
   }
+}
+for (let i = 0; i < NWORKERS; i++) {
+  const w = new Worker('worker.js');
+  w.busy = null;
+  w.onmessage = (ev) => {
+    const j = w.busy;
+    w.busy = null;
+    if (ev.data.error) j.reject(new Error(ev.data.error)); else j.resolve(ev.data);
+    pump();
+  };
+  w.onerror = (ev) => { const j = w.busy; w.busy = null; if (j) j.reject(new Error(ev.message || 'worker error')); pump(); };
+  pool.push(w);
+}
+function work(msg) {
+  return new Promise((resolve, reject) => {
+    jobs.push({ msg: { ...msg, id: ++jobId, token }, resolve, reject });
+    pump();
+  });
 }
 
 // ---------------------------------------------------------------- state
@@ -65,7 +88,9 @@ const container = $('view3d');
 // Colours go to the screen as they are computed (as in the library's frames): no colour
 // management, so a colour map's bytes are the bytes shown.
 THREE.ColorManagement.enabled = false;
-const renderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffer: true });
+// Multisampling costs much in software GL (no GPU): off unless the address asks (&aa=1).
+const antialias = new URLSearchParams(location.search).get('aa') === '1';
+const renderer = new THREE.WebGLRenderer({ antialias, preserveDrawingBuffer: true });
 renderer.outputColorSpace = THREE.LinearSRGBColorSpace;
 renderer.setPixelRatio(1);
 renderer.setClearColor(new THREE.Color(0.1, 0.11, 0.13), 1);
@@ -86,12 +111,90 @@ controls.enableDamping = false;
 controls.screenSpacePanning = true;
 controls.addEventListener('change', () => requestRender());
 
+// ---------------------------------------------------------------- level of detail
+// While the camera moves, a state of more than LOD_TRIS triangles is drawn coarser: vertex
+// clustering (points snapped to a grid, triangles whose corners fall into fewer than three
+// cells dropped), each cell represented by one of its own points, so the coarse index reuses
+// the piece's points, normals and colours; and at half the resolution.  The full geometry is
+// drawn again when the mouse is released.
+const LOD_TRIS = 100000;
+let lodOn = false;
+function visibleTris() {
+  let n = 0;
+  for (const e of S.extracts) {
+    if (!e.visible || !e.shownState) continue;
+    for (const p of e.shownState.pieces) if (p && !S.hiddenRanks.has(p.rank)) for (const m of p.meshes) if (m.kind === 'tri' && !S.hiddenMaterials.has(m.material)) n += m.prims;
+  }
+  return n;
+}
+function lodGeometry(p, m, h, org) {
+  if (m.lod && m.lod.h === h) return m.lod.geom;
+  const P = p.d.points, idx = m.index;
+  const cell = new Map();
+  const rep = new Int32Array(p.d.nPoints).fill(-1);
+  const out = new Uint32Array(idx.length);
+  let o = 0;
+  const cl = (v) => {
+    if (rep[v] >= 0) return rep[v];
+    // cells counted from the visible box's corner: at most sqrt(LOD_TRIS) + 1 along each axis
+    const key = (Math.floor((P[3 * v] - org.x) / h) * 4096 + Math.floor((P[3 * v + 1] - org.y) / h)) * 4096 + Math.floor((P[3 * v + 2] - org.z) / h);
+    let r = cell.get(key);
+    if (r === undefined) { r = v; cell.set(key, v); }
+    rep[v] = r;
+    return r;
+  };
+  for (let i = 0; i < idx.length; i += 3) {
+    const a = cl(idx[i]), b = cl(idx[i + 1]), c = cl(idx[i + 2]);
+    if (a === b || b === c || a === c) continue;
+    out[o++] = a; out[o++] = b; out[o++] = c;
+  }
+  const g = new THREE.BufferGeometry();
+  for (const name of ['position', 'normal']) g.setAttribute(name, m.geom.getAttribute(name));
+  g.setIndex(new THREE.BufferAttribute(out.slice(0, o), 1));
+  if (m.lod) m.lod.geom.dispose();
+  m.lod = { h, geom: g, prims: o / 3 };
+  return g;
+}
+function setLod(on) {
+  if (on === lodOn) return;
+  lodOn = on;
+  const n = on ? visibleTris() : 0;
+  if (on && n <= LOD_TRIS) { lodOn = false; return; }
+  const box = visibleBox();
+  const diag = box.isEmpty() ? 1 : box.getSize(new THREE.Vector3()).length();
+  const h = diag / Math.sqrt(LOD_TRIS);
+  renderer.setPixelRatio(on ? 0.5 : 1);
+  resize();
+  for (const e of S.extracts) {
+    if (!e.shownState) continue;
+    for (const p of e.shownState.pieces) {
+      if (!p) continue;
+      for (const m of p.meshes) {
+        if (m.kind !== 'tri') continue;
+        if (on && m.obj.geometry === m.geom && m.prims > 1000) {
+          const g = lodGeometry(p, m, h, box.min);
+          const col = m.geom.getAttribute('color');
+          if (col) g.setAttribute('color', col); else g.deleteAttribute('color');
+          m.obj.geometry = g;
+        } else if (!on && m.lod && m.obj.geometry === m.lod.geom) {
+          m.obj.geometry = m.geom;
+        }
+      }
+    }
+  }
+  requestRender();
+}
+controls.addEventListener('start', () => setLod(true));
+controls.addEventListener('end', () => setLod(false));
+
 let renderQueued = false;
 let frames = 0;
 function renderNow() {
   renderQueued = false;
+  const t0 = performance.now();
   updateClip();
   renderer.render(scene, camera);
+  T.render += performance.now() - t0;
   frames++;
 }
 function requestRender() {
@@ -138,71 +241,33 @@ const VC_MAT = {
   point: new THREE.PointsMaterial({ vertexColors: true, size: 4, sizeAttenuation: false }),
 };
 
-// Groups the piece's cells by kind (point / line / tri) and material; each group is one
-// three.js object over the piece's shared points and normals.
+// One three.js object per group of cells (kind and material, grouped by the worker) over the
+// piece's shared points and normals.
 function buildPiece(d, rank) {
   const group = new THREE.Group();
   const position = new THREE.BufferAttribute(d.points, 3);
   let normal = d.normals ? new THREE.BufferAttribute(d.normals, 3) : null;
-  const mat = d.cellData.material ? d.cellData.material.data : null;
-  const nv = d.verts.n, nl = d.lines.n;
   const meshes = [];
-  const kinds = [
-    ['point', d.verts, 0, (n) => n, (off, n, conn, out, o) => { for (let k = 0; k < n; k++) out[o++] = conn[off + k]; return o; }],
-    ['line', d.lines, nv, (n) => 2 * Math.max(0, n - 1), (off, n, conn, out, o) => {
-      for (let k = 0; k + 1 < n; k++) { out[o++] = conn[off + k]; out[o++] = conn[off + k + 1]; } return o; }],
-    ['tri', d.polys, nv + nl, (n) => 3 * Math.max(0, n - 2), (off, n, conn, out, o) => {
-      for (let k = 1; k + 1 < n; k++) { out[o++] = conn[off]; out[o++] = conn[off + k]; out[o++] = conn[off + k + 1]; } return o; }],
-  ];
-  for (const [kind, cells, base, per, emit] of kinds) {
-    if (!cells.n) continue;
-    // pass 1: sizes per material
-    const size = new Map();
-    let start = 0;
-    for (let c = 0; c < cells.n; c++) {
-      const end = cells.offsets[c];
-      const m = mat ? mat[base + c] : 0;
-      const e = size.get(m) || { idx: 0, cells: 0 };
-      e.idx += per(end - start);
-      e.cells++;
-      size.set(m, e);
-      start = end;
-    }
-    // pass 2: indices and the cell of each primitive
-    const fill = new Map();
-    for (const [m, e] of size) fill.set(m, { index: new Uint32Array(e.idx), cellOf: new Int32Array(e.idx), o: 0, cells: e.cells });
-    start = 0;
-    for (let c = 0; c < cells.n; c++) {
-      const end = cells.offsets[c];
-      const f = fill.get(mat ? mat[base + c] : 0);
-      const o0 = f.o;
-      f.o = emit(start, end - start, cells.conn, f.index, f.o);
-      for (let k = o0; k < f.o; k++) f.cellOf[k] = base + c;
-      start = end;
-    }
-    for (const [m, f] of fill) {
-      const geom = new THREE.BufferGeometry();
-      geom.setAttribute('position', position);
-      geom.setIndex(new THREE.BufferAttribute(f.index, 1));
-      if (kind === 'tri') {
-        if (!normal) {
-          // no written normals: computed once over all the piece's triangles
-          const g2 = new THREE.BufferGeometry();
-          g2.setAttribute('position', position);
-          g2.setIndex(new THREE.BufferAttribute(f.index, 1));
-          g2.computeVertexNormals();
-          normal = g2.getAttribute('normal');
-        }
-        geom.setAttribute('normal', normal);
+  for (const f of d.groups) {
+    const kind = f.kind, m = f.material;
+    const geom = new THREE.BufferGeometry();
+    geom.setAttribute('position', position);
+    geom.setIndex(new THREE.BufferAttribute(f.index, 1));
+    if (kind === 'tri') {
+      if (!normal) {
+        // no written normals: computed once from these triangles
+        geom.computeVertexNormals();
+        normal = geom.getAttribute('normal');
       }
-      const obj = kind === 'tri' ? new THREE.Mesh(geom, solidMaterial(kind, m))
-        : kind === 'line' ? new THREE.LineSegments(geom, solidMaterial(kind, m))
-          : new THREE.Points(geom, solidMaterial(kind, m));
-      obj.frustumCulled = false;
-      group.add(obj);
-      meshes.push({ kind, material: m, cells: f.cells, prims: f.index.length / (kind === 'tri' ? 3 : kind === 'line' ? 2 : 1), obj, geom, index: f.index, cellOf: f.cellOf, flat: null });
-      S.materials.add(m);
+      geom.setAttribute('normal', normal);
     }
+    const obj = kind === 'tri' ? new THREE.Mesh(geom, solidMaterial(kind, m))
+      : kind === 'line' ? new THREE.LineSegments(geom, solidMaterial(kind, m))
+        : new THREE.Points(geom, solidMaterial(kind, m));
+    obj.frustumCulled = false;
+    group.add(obj);
+    meshes.push({ kind, material: m, cells: f.cells, prims: f.prims, obj, geom, index: f.index, cellOf: f.cellOf, flat: null });
+    S.materials.add(m);
   }
   return { rank, d, group, meshes, colorAttr: null };
 }
@@ -215,33 +280,6 @@ function disposePiece(p) {
 }
 
 // ---------------------------------------------------------------- colouring
-
-function fieldArray(d, field) {
-  if (!field) return null;
-  const name = field.slice(2);
-  return field[0] === 'p' ? d.pointData[name] : d.cellData[name];
-}
-
-// theta of tuple i of an array (component or magnitude)
-function thetaOf(a, i, comp) {
-  if (a.comps === 1) return a.data[i];
-  if (comp === 'mag') {
-    let s = 0;
-    for (let k = 0; k < a.comps; k++) { const v = a.data[i * a.comps + k]; s += v * v; }
-    return Math.sqrt(s);
-  }
-  return a.data[i * a.comps + Math.min(+comp, a.comps - 1)];
-}
-
-function arrayRange(a, comp) {
-  let lo = Infinity, hi = -Infinity;
-  const n = a.data.length / a.comps;
-  for (let i = 0; i < n; i++) {
-    const t = thetaOf(a, i, comp);
-    if (Number.isFinite(t)) { if (t < lo) lo = t; if (t > hi) hi = t; }
-  }
-  return [lo, hi];
-}
 
 function stateRange(st, field, comp) {
   const key = `${field}|${comp}`;
@@ -348,9 +386,11 @@ function colorizePiece(p, lo, hi) {
 }
 
 function recolorAll() {
+  const t0 = performance.now();
   const range = S.field ? currentRange() : [0, 1];
   S.range = range;
   for (const e of S.extracts) if (e.shownState) colorizeState(e.shownState, range);
+  T.color += performance.now() - t0;
   drawColorbar();
   updateStatus();
   requestRender();
@@ -430,16 +470,19 @@ function loadState(e, si, onPiece) {
   st.group.visible = false;
   scene.add(st.group);
   e.states.set(si, st);
-  st.promise = track(Promise.all(step.pieces.map((pc, k) => pc.missing ? null : limited(async () => {
-    const buf = await get(dataUrl(pc.file));
+  st.promise = track(Promise.all(step.pieces.map((pc, k) => pc.missing ? null : (async () => {
+    const t0 = performance.now();
+    const { piece: d } = await work({ op: 'piece', url: dataUrl(pc.file) });
+    const t1 = performance.now();
     if (!e.states.has(si)) return; // evicted meanwhile
-    const d = parseVtp(buf);
     const p = buildPiece(d, pc.rank);
+    T.fetch += t1 - t0; T.build += performance.now() - t1; T.pieces++;
+    if (d.timing) { T.wFetch = (T.wFetch || 0) + d.timing.fetch; T.wParse = (T.wParse || 0) + d.timing.parse; T.wGroup = (T.wGroup || 0) + d.timing.group; }
     st.pieces[k] = p;
     st.loaded++;
     st.group.add(p.group);
     if (st.onPiece) st.onPiece(p);
-  }))).then(() => { st.complete = true; }, (err) => { st.error = err; st.complete = true; setStatus(`error: ${err.message}`); }));
+  })())).then(() => { st.complete = true; }, (err) => { st.error = err; st.complete = true; setStatus(`error: ${err.message}`); }));
   st.onPiece = onPiece || null;
   evict(e);
   return st;
@@ -520,23 +563,21 @@ function computeAllRange() {
   if (allRangeJob === key) return;
   allRangeJob = key;
   const field = S.field, comp = S.component;
-  const jobs = [];
+  const rjobs = [];
   let lo = Infinity, hi = -Infinity, done = 0, total = 0;
   for (const e of S.extracts) {
     if (!e.visible) continue;
     for (const step of e.steps) for (const pc of step.pieces) {
       if (pc.missing) continue;
       total++;
-      jobs.push(limited(async () => {
-        const d = parseVtp(await get(dataUrl(pc.file)));
-        const a = fieldArray(d, field);
-        if (a) { const [l, h] = arrayRange(a, comp); lo = Math.min(lo, l); hi = Math.max(hi, h); }
+      rjobs.push(work({ op: 'range', url: dataUrl(pc.file), field, comp }).then(({ range: r }) => {
+        if (r) { lo = Math.min(lo, r[0]); hi = Math.max(hi, r[1]); }
         done++;
         if (done % 8 === 0) setStatus(`range over all steps: ${done}/${total} pieces`);
       }));
     }
   }
-  track(Promise.all(jobs).then(() => {
+  track(Promise.all(rjobs).then(() => {
     S.allRanges.set(key, [lo, hi]);
     allRangeJob = null;
     if (S.rangeMode === 'all' && S.field === field && S.component === comp) recolorAll();
@@ -854,6 +895,7 @@ async function start() {
 // For tests and benchmarks: what is drawn, and a way to wait until it is.
 window.insituView = {
   stats,
+  timings: () => ({ ...T }),
   state: () => ({ shownCount: S.shownCount, ti: S.ti, times: S.times.length, field: S.field, range: S.range, shown: S.extracts.map((e) => e.shown), frames }),
   async idle() {
     while (S.pending.size) await Promise.allSettled([...S.pending]);
@@ -863,6 +905,9 @@ window.insituView = {
   renderSync: () => { renderNow(); const gl = renderer.getContext(); const px = new Uint8Array(4); gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, px); },
   orbit: (deg) => { const q = new THREE.Quaternion().setFromAxisAngle(camera.up, THREE.MathUtils.degToRad(deg)); camera.position.sub(controls.target).applyQuaternion(q).add(controls.target); camera.lookAt(controls.target); },
   showTime,
+  setPixelRatio: (r) => { renderer.setPixelRatio(r); resize(); },
+  // the coarse geometry drawn while the camera moves (see LOD_TRIS); returns the triangles drawn
+  setLod: (on) => { setLod(on); let n = 0; for (const e of S.extracts) if (e.visible && e.shownState) for (const p of e.shownState.pieces) if (p && !S.hiddenRanks.has(p.rank)) for (const m of p.meshes) if (m.kind === 'tri' && !S.hiddenMaterials.has(m.material) && m.obj.visible) n += m.lod && m.obj.geometry === m.lod.geom ? m.lod.prims : m.prims; return n; },
   screenshotDataUrl: () => screenshotCanvas().toDataURL('image/png'),
   // The 3-D view's pixels, w x h RGB (nearest samples), for tests.
   pixels(w = 240, h = 160) {

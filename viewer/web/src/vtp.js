@@ -20,8 +20,19 @@ function readHeaderWord(dv, off, h64) {
   return h64 ? Number(dv.getBigUint64(off, true)) : dv.getUint32(off, true);
 }
 
-// Bytes of one appended array starting at byte `off` of `bin` (a Uint8Array).
-function arrayBytes(bin, off, h64, zlib) {
+// zlib streams inflated by fflate, into out (the exact-size destination).  The browser's own
+// DecompressionStream (native = true) was measured 2.5 times slower on these 64 KiB blocks (one
+// stream per block) in chromium's workers, so it is left off.
+const native = false;
+async function inflateInto(src, out) {
+  if (!native) { unzlibSync(src, { out }); return; }
+  const ab = await new Response(new Blob([src]).stream().pipeThrough(new DecompressionStream('deflate'))).arrayBuffer();
+  out.set(new Uint8Array(ab));
+}
+
+// Bytes of one appended array starting at byte `off` of `bin` (a Uint8Array); compressed
+// blocks are queued on `pending` (promises) and filled in when they resolve.
+function arrayBytes(bin, off, h64, zlib, pending) {
   const dv = new DataView(bin.buffer, bin.byteOffset, bin.byteLength);
   const w = h64 ? 8 : 4;
   if (!zlib) {
@@ -37,7 +48,8 @@ function arrayBytes(bin, off, h64, zlib) {
   for (let i = 0; i < nb; i++) {
     const cs = readHeaderWord(dv, off + (3 + i) * w, h64);
     const raw = i === nb - 1 && last ? last : bs;
-    unzlibSync(bin.subarray(src, src + cs), { out: out.subarray(dst, dst + raw) });
+    const dest = out.subarray(dst, dst + raw), blk = bin.subarray(src, src + cs);
+    if (pending) pending.push(inflateInto(blk, dest)); else unzlibSync(blk, { out: dest });
     src += cs;
     dst += raw;
   }
@@ -49,6 +61,7 @@ function typed(bytes, type) {
   if (!t) throw new Error(`unsupported array type ${type}`);
   const [T, size] = t;
   const n = Math.floor(bytes.byteLength / size);
+  if (bytes.byteOffset % size === 0) return new T(bytes.buffer, bytes.byteOffset, n);
   // copy into an aligned buffer
   const copy = new Uint8Array(n * size);
   copy.set(bytes.subarray(0, n * size));
@@ -79,7 +92,7 @@ const asInt32 = (a) => (a instanceof Int32Array ? a : Int32Array.from(a));
 // Parses one .vtp (ArrayBuffer).  Returns {nPoints, points: Float32Array (x,y,z), bounds,
 // normals: Float32Array|null, pointData: {name: {data, comps, type}}, cellData: {...},
 // verts, lines, polys: {offsets: Int32Array, conn: Int32Array, n}}.
-export function parseVtp(buffer) {
+export async function parseVtp(buffer) {
   const u8 = new Uint8Array(buffer);
   // The XML head: everything before the appended data's '_' marker.
   const limit = Math.min(u8.length, 1 << 20);
@@ -114,14 +127,16 @@ export function parseVtp(buffer) {
     const m = head.match(new RegExp(`<${name}\\b[^>]*?(/>|>([\\s\\S]*?)</${name}>)`));
     return m ? { open: m[0], body: m[2] || '' } : null;
   };
-  const readArrays = (body) => {
+  const readArrays = async (body) => {
     const out = [];
+    const pending = [];
+    const later = [];
     for (const m of body.matchAll(/<DataArray\b([^>]*?)(\/>|>([\s\S]*?)<\/DataArray>)/g)) {
       const a = attrs(m[1]);
       let bytes;
       if (a.format === 'appended') {
         if (!bin) throw new Error('appended array without AppendedData');
-        bytes = arrayBytes(bin, +a.offset, h64, zlib);
+        bytes = arrayBytes(bin, +a.offset, h64, zlib, pending);
       } else if (a.format === 'binary') {
         const raw = Uint8Array.from(atob((m[3] || '').trim()), (c) => c.charCodeAt(0));
         bytes = arrayBytes(raw, 0, h64, zlib);
@@ -132,13 +147,17 @@ export function parseVtp(buffer) {
         out.push({ name: a.Name, type: a.type, comps: +(a.NumberOfComponents || 1), data: arr });
         continue;
       }
-      out.push({ name: a.Name, type: a.type, comps: +(a.NumberOfComponents || 1), data: typed(bytes, a.type) });
+      const entry = { name: a.Name, type: a.type, comps: +(a.NumberOfComponents || 1), data: null };
+      later.push([entry, bytes]);
+      out.push(entry);
     }
+    await Promise.all(pending);
+    for (const [entry, bytes] of later) entry.data = typed(bytes, entry.type);
     return out;
   };
   const res = { counts, nPoints: counts.points, normals: null, pointData: {}, cellData: {} };
   const pts = section('Points');
-  const pArr = pts ? readArrays(pts.body) : [];
+  const pArr = pts ? await readArrays(pts.body) : [];
   const P = pArr.length ? narrow(pArr[0].data) : new Float64Array(0);
   res.points = Float32Array.from(P);
   const bounds = [Infinity, -Infinity, Infinity, -Infinity, Infinity, -Infinity];
@@ -153,20 +172,20 @@ export function parseVtp(buffer) {
   const pd = section('PointData');
   if (pd) {
     const na = attrs(pd.open).Normals;
-    for (const a of readArrays(pd.body)) {
+    for (const a of await readArrays(pd.body)) {
       const d = narrow(a.data);
       if (a.name === na && a.comps === 3) res.normals = d instanceof Float32Array ? d : Float32Array.from(d);
       res.pointData[a.name] = { data: d, comps: a.comps, type: a.type };
     }
   }
   const cd = section('CellData');
-  if (cd) for (const a of readArrays(cd.body)) res.cellData[a.name] = { data: narrow(a.data), comps: a.comps, type: a.type };
+  if (cd) for (const a of await readArrays(cd.body)) res.cellData[a.name] = { data: narrow(a.data), comps: a.comps, type: a.type };
   for (const kind of ['Verts', 'Lines', 'Polys']) {
     const s = section(kind);
     const key = kind.toLowerCase();
     res[key] = { offsets: new Int32Array(0), conn: new Int32Array(0), n: 0 };
     if (!s) continue;
-    const arrs = readArrays(s.body);
+    const arrs = await readArrays(s.body);
     const conn = arrs.find((a) => a.name === 'connectivity');
     const offs = arrs.find((a) => a.name === 'offsets');
     if (!conn || !offs) continue;
