@@ -92,6 +92,19 @@ try {
           return 40 / ((performance.now() - t0) / 1000);
         });
         report({ bench: 'viewer_orbit_fps', triangles: o.st.triangles, colour: field || 'material', fps: +fps.toFixed(2) });
+        // as the browser shows them: a frame per animation frame, not waited for (pipelined)
+        const rafFps = await o.page.evaluate(() => new Promise((res) => {
+          const v = window.insituView;
+          let n = 0;
+          const t0 = performance.now();
+          const tick = () => {
+            v.orbit(3); v.renderNow(); n++;
+            if (performance.now() - t0 < 5000) requestAnimationFrame(tick);
+            else { v.renderSync(); res(n / ((performance.now() - t0) / 1000)); }
+          };
+          requestAnimationFrame(tick);
+        }));
+        report({ bench: 'viewer_orbit_fps_raf', triangles: o.st.triangles, colour: field || 'material', fps: +rafFps.toFixed(2) });
         // the same while the mouse moves the camera: the coarse geometry at half resolution
         const lod = await o.page.evaluate(async () => {
           const v = window.insituView;
@@ -119,9 +132,14 @@ try {
     const n = v.state().times;
     const t0 = performance.now();
     for (let i = 1; i < n; i++) { await v.showTime(i); v.renderSync(); }
-    return { states: n - 1, perSecond: (n - 1) / ((performance.now() - t0) / 1000) };
+    const t1 = performance.now();
+    // as the browser shows them: each state drawn at the next animation frame (pipelined)
+    for (let i = 0; i < n; i++) { await v.showTime((n - 1 + i) % n); await new Promise((r) => requestAnimationFrame(() => r())); }
+    v.renderSync();
+    return { states: n - 1, perSecond: (n - 1) / ((t1 - t0) / 1000), rafPerSecond: n / ((performance.now() - t1) / 1000) };
   });
   report({ bench: 'viewer_states_per_second', triangles: o.st.triangles, states: sps.states, per_second: +sps.perSecond.toFixed(2) });
+  report({ bench: 'viewer_states_per_second_raf', triangles: o.st.triangles, states: sps.states + 1, per_second: +sps.rafPerSecond.toFixed(2) });
   await o.ctx.close();
   o.s.p.kill('SIGTERM');
 } finally {
@@ -131,6 +149,7 @@ try {
 console.log('\nbenchmark                          triangles      value');
 for (const r of results) {
   const v = r.ms !== undefined ? `${(r.ms / 1000).toFixed(2)} s to first picture`
-    : r.fps !== undefined ? `${r.fps} frames/s orbiting (${r.colour}${r.drawn ? `, moving: ${r.drawn} triangles drawn at half resolution` : ''})` : `${r.per_second} states/s (${r.states} states)`;
+    : r.bench === 'viewer_states_per_second_raf' ? `${r.per_second} states/s (${r.states} states, each drawn at the next animation frame, pipelined)`
+    : r.fps !== undefined ? `${r.fps} frames/s orbiting (${r.colour}${r.drawn ? `, moving: ${r.drawn} triangles drawn at half resolution` : ''}${r.bench.endsWith('_raf') ? ', one per animation frame, pipelined' : ''})` : `${r.per_second} states/s (${r.states} states)`;
   console.log(`${r.bench.padEnd(34)} ${String(r.triangles).padStart(9)}      ${v}`);
 }

@@ -7,7 +7,11 @@ import { fieldArray, thetaOf, arrayRange } from './geom.js';
 
 const $ = (id) => document.getElementById(id);
 const token = new URLSearchParams(location.search).get('token') || '';
-const CACHE_STATES = 3; // states kept per extract (shown, next, previous)
+// States read ahead while one is shown: 3 for states under 3e5 triangles, else 1; kept per
+// extract: those, the shown one and the one before.
+const AHEAD_SMALL = 3, SMALL_TRIS = 300000;
+let ahead = 1;
+const cacheStates = () => ahead + 2;
 
 // ---------------------------------------------------------------- fetching
 
@@ -90,7 +94,8 @@ const container = $('view3d');
 THREE.ColorManagement.enabled = false;
 // Multisampling costs much in software GL (no GPU): off unless the address asks (&aa=1).
 const antialias = new URLSearchParams(location.search).get('aa') === '1';
-const renderer = new THREE.WebGLRenderer({ antialias, preserveDrawingBuffer: true });
+// The drawing buffer is not preserved (a copy per frame); pixels are read right after a render.
+const renderer = new THREE.WebGLRenderer({ antialias, preserveDrawingBuffer: false });
 renderer.outputColorSpace = THREE.LinearSRGBColorSpace;
 renderer.setPixelRatio(1);
 renderer.setClearColor(new THREE.Color(0.1, 0.11, 0.13), 1);
@@ -100,12 +105,6 @@ const camera = new THREE.PerspectiveCamera(28, 1, 0.01, 1000);
 camera.up.set(0, 0, 1);
 camera.position.set(1, -1.6, 0.9);
 scene.add(camera);
-// three.js divides the lights by pi (Lambert BRDF): these are an ambient 0.2 and a white
-// headlight 0.8, as the library's default scene light.
-scene.add(new THREE.AmbientLight(0xffffff, 0.2 * Math.PI));
-const headlight = new THREE.DirectionalLight(0xffffff, 0.8 * Math.PI);
-headlight.position.set(0, 0, 1);
-camera.add(headlight);
 const controls = new OrbitControls(camera, renderer.domElement);
 controls.enableDamping = false;
 controls.screenSpacePanning = true;
@@ -223,20 +222,44 @@ function updateClip() {
 
 // ---------------------------------------------------------------- building pieces
 
+// Polygons are lit per vertex (Gouraud) by a headlight along the view axis, both sides alike:
+// ambient 0.2 + diffuse 0.8 |n.z| (n in eye space), the library's default light; the fragment
+// shader only writes the interpolated colour, which keeps software GL (no GPU) fast.
+const LIT_VS = `
+uniform vec3 uColor;
+varying vec3 vColor;
+void main() {
+  vec3 n = normalize(normalMatrix * normal);
+#ifdef USE_COLOR
+  vec3 base = color;
+#else
+  vec3 base = uColor;
+#endif
+  vColor = base * (0.2 + 0.8 * abs(n.z));
+  gl_Position = projectionMatrix * modelViewMatrix * vec4(position, 1.0);
+}`;
+const LIT_FS = `
+varying vec3 vColor;
+void main() { gl_FragColor = vec4(vColor, 1.0); }`;
+function litMaterial(color, vertexColors) {
+  return new THREE.ShaderMaterial({ vertexShader: LIT_VS, fragmentShader: LIT_FS, vertexColors, side: THREE.DoubleSide,
+    uniforms: { uColor: { value: color || new THREE.Color(1, 1, 1) } } });
+}
+
 const SOLID_MAT = new Map(); // material id -> three material (no vertex colours)
 function solidMaterial(kind, id) {
   const key = `${kind}:${id}`;
   if (!SOLID_MAT.has(key)) {
     const c = cm.materialColor(id);
     const color = new THREE.Color(c[0], c[1], c[2]);
-    SOLID_MAT.set(key, kind === 'tri' ? new THREE.MeshLambertMaterial({ color, side: THREE.DoubleSide })
+    SOLID_MAT.set(key, kind === 'tri' ? litMaterial(color, false)
       : kind === 'line' ? new THREE.LineBasicMaterial({ color })
         : new THREE.PointsMaterial({ color, size: 4, sizeAttenuation: false }));
   }
   return SOLID_MAT.get(key);
 }
 const VC_MAT = {
-  tri: new THREE.MeshLambertMaterial({ vertexColors: true, side: THREE.DoubleSide }),
+  tri: litMaterial(null, true),
   line: new THREE.LineBasicMaterial({ vertexColors: true }),
   point: new THREE.PointsMaterial({ vertexColors: true, size: 4, sizeAttenuation: false }),
 };
@@ -489,10 +512,11 @@ function loadState(e, si, onPiece) {
 }
 
 function evict(e) {
-  if (e.states.size <= CACHE_STATES) return;
-  const keep = new Set([e.shown, e.stepAt[S.ti], e.stepAt[(S.ti + 1) % S.times.length]]);
+  if (e.states.size <= cacheStates()) return;
+  const keep = new Set([e.shown]);
+  for (let k = 0; k <= ahead; k++) keep.add(e.stepAt[(S.ti + k) % S.times.length]);
   for (const [si, st] of e.states) {
-    if (e.states.size <= CACHE_STATES) break;
+    if (e.states.size <= cacheStates()) break;
     if (keep.has(si) || !st.complete) continue;
     scene.remove(st.group);
     for (const p of st.pieces) if (p) disposePiece(p);
@@ -542,9 +566,10 @@ async function showTime(ti) {
   maybeFit();
   updateLabel();
   S.shownCount++;
-  // prefetch the next state
-  if (S.times.length > 1) {
-    const nt = (ti + 1) % S.times.length;
+  // read the next states ahead
+  ahead = visibleTris() < SMALL_TRIS ? AHEAD_SMALL : 1;
+  for (let k = 1; k <= ahead && k < S.times.length; k++) {
+    const nt = (ti + k) % S.times.length;
     for (const e of S.extracts) if (e.visible) loadState(e, e.stepAt[nt]);
   }
 }
@@ -638,28 +663,36 @@ function applyPreset(name) {
     const sc = S.scenes[+name.slice(6)];
     if (!sc) return;
     const cam = sc.camera;
-    camera.up.set(...cam.up);
+    if (Array.isArray(cam.up)) camera.up.set(...cam.up);
     camera.fov = cam.view_angle || camera.fov;
     camera.position.set(...cam.position);
     controls.target.set(...cam.focal_point);
     camera.lookAt(controls.target);
     controls.update();
     // the scene's extracts and colouring
-    if (sc.extracts) for (const e of S.extracts) {
-      e.visible = sc.extracts.includes(e.name.split('/').pop());
+    if (sc.extractPaths && sc.extractPaths.length) for (const e of S.extracts) {
+      e.visible = sc.extractPaths.includes(e.name);
       const cb = document.querySelector(`#extracts input[data-extract="${CSS.escape(e.name)}"]`);
       if (cb) cb.checked = e.visible;
     }
     const col = sc.color_by;
     if (col && col.field) {
       const opt = [...$('field').options].find((o) => o.value.slice(2) === col.field);
-      if (opt) { $('field').value = opt.value; S.field = opt.value; fillComponents(); }
+      if (opt) {
+        $('field').value = opt.value; S.field = opt.value; fillComponents();
+        const c = { magnitude: 'mag', x: '0', y: '1', z: '2' }[col.component] ?? (col.component !== undefined ? String(col.component) : 'mag');
+        if ([...$('component').options].some((o) => o.value === c)) { $('component').value = c; S.component = c; }
+      }
       if (col.colormap && cm.colormapNames.includes(col.colormap)) { S.cmap = col.colormap; $('cmap').value = col.colormap; }
-      if (Array.isArray(col.range)) {
+      // fixed: the scene's range; running: the range of the scene's last frame; per_step
+      const fixed = Array.isArray(col.range) ? col.range : (col.range === 'running' && Array.isArray(col.range_used) ? col.range_used : null);
+      if (fixed) {
         S.rangeMode = 'fixed'; $('range-mode').value = 'fixed';
-        $('range-lo').value = col.range[0]; $('range-hi').value = col.range[1];
+        $('range-lo').value = fixed[0]; $('range-hi').value = fixed[1];
       } else if (col.range === 'per_step') { S.rangeMode = 'step'; $('range-mode').value = 'step'; }
-      if (typeof col.cutoff === 'number') { S.cutoffOn = true; S.cutoff = col.cutoff; $('cutoff-on').checked = true; $('cutoff').value = col.cutoff; }
+      S.cutoffOn = typeof col.cutoff === 'number';
+      $('cutoff-on').checked = S.cutoffOn;
+      if (S.cutoffOn) { S.cutoff = col.cutoff; $('cutoff').value = col.cutoff; }
     }
     showTime(S.ti).then(() => { recolorAll(); applyVisibility(); });
     requestRender();
@@ -796,7 +829,7 @@ function buildUi() {
   const addv = (v, t) => { const o = document.createElement('option'); o.value = v; o.textContent = t; vsel.appendChild(o); };
   addv('', '(choose)');
   for (const k of Object.keys(PRESETS)) addv(k, k === 'iso' ? 'isometric' : `from ${k}`);
-  S.scenes.forEach((sc, i) => addv(`scene:${i}`, `scene ${sc.name}`));
+  S.scenes.forEach((sc, i) => addv(`scene:${i}`, `scene ${sc.label}`));
   $('slider').max = String(Math.max(0, S.times.length - 1));
 }
 
@@ -878,7 +911,14 @@ async function start() {
   for (const f of idx.scenes || []) {
     try {
       const sj = await get(dataUrl(f), 'json');
-      for (const sc of sj.scenes || []) if (sc.camera) S.scenes.push(sc);
+      // the scenes' extracts are named relative to the sidecar's directory
+      const dir = f.includes('/') ? f.slice(0, f.lastIndexOf('/') + 1) : '';
+      for (const sc of sj.scenes || []) {
+        if (!sc.camera || !Array.isArray(sc.camera.position) || !Array.isArray(sc.camera.focal_point)) continue;
+        sc.extractPaths = (sc.extracts || []).map((n) => dir + n);
+        sc.label = dir + sc.name;
+        S.scenes.push(sc);
+      }
     } catch (err) { console.warn(err); }
   }
   buildUi();
@@ -902,6 +942,7 @@ window.insituView = {
     renderNow();
     return stats();
   },
+  renderNow,
   renderSync: () => { renderNow(); const gl = renderer.getContext(); const px = new Uint8Array(4); gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, px); },
   orbit: (deg) => { const q = new THREE.Quaternion().setFromAxisAngle(camera.up, THREE.MathUtils.degToRad(deg)); camera.position.sub(controls.target).applyQuaternion(q).add(controls.target); camera.lookAt(controls.target); },
   showTime,
