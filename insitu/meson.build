@@ -40,6 +40,7 @@ insitu_sources = files(
   'extracts/threshold.c',
   'extracts/vector_grid.c',
   'output/series.c',
+  'output/scenes_index.c',
   'output/vtp.c',
   'render/colormap.c',
   'render/composite.c',

@@ -69,6 +69,7 @@ py_tests = {
   'kill' : [files('../scripts/kill_test.py'), mock_solver_exe.full_path(), '--kills', '20',
     '--quick', '--vtk'],
   'volume_extracts' : [files('test_volume_extracts.py'), mock_solver_exe.full_path()],
+  'scenes_index' : [files('test_scenes_index.py'), mock_solver_exe.full_path()],
 }
 
 foreach name, srcs : unit_tests

@@ -27,6 +27,7 @@
 #include "context.h"
 #include "periodogram.h"
 #include "scene_priv.h"
+#include "scenes_index.h"
 #include <math.h>
 #include <stdio.h>
 #include <math.h>
@@ -406,6 +407,14 @@ ins_status ins_scene_render_frame(ins_context ctx, scene *s, bool tween, int64_t
       st = finish_frame(ctx, s, &s->img, &s->zbuf, &s->zbuf_cap, &rs.cam, has_cb ? &s->cb : NULL,
                         ann, s->frame_index, key_step, time, !tween, e, &ctx->stats.bytes_written);
   }
+  if (!tween) { /* the view of this key frame, for the scenes index */
+    s->have_view = true;
+    s->view_cam = rs.cam;
+    s->view_lo = s->cb.lo;
+    s->view_hi = s->cb.hi;
+    s->view_step = key_step;
+    s->view_time = time;
+  }
   s->frame_index++;
   s->frames++;
   double t4 = ins_now();
@@ -460,6 +469,52 @@ static void check_cadence(ins_context ctx) {
   }
 }
 
+/* Rank 0: insitu_scenes.json in output.dir, every scene's extracts, the camera of its last key
+ * frame and its colouring (output/scenes_index.c).  Other ranks: nothing. */
+static ins_status write_scenes_index(ins_context ctx) {
+  ins_scenes *sc = ctx->scenes;
+  if (ctx->rank != 0 || sc->n == 0) return INS_OK;
+  ins_scene_view *v = ins_calloc((size_t)sc->n, sizeof *v);
+  int total = 0;
+  for (int i = 0; i < sc->n; i++) total += sc->s[i].nex;
+  const char **names = ins_calloc((size_t)(total > 0 ? total : 1), sizeof *names);
+  if (!v || !names) {
+    ins_free(v);
+    ins_free(names);
+    return INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory for the scenes index");
+  }
+  int k = 0;
+  for (int i = 0; i < sc->n; i++) {
+    scene *s = &sc->s[i];
+    ins_scene_view *w = &v[i];
+    w->name = s->name;
+    w->nex = s->nex;
+    w->ex = names + k;
+    for (int j = 0; j < s->nex; j++) names[k++] = ctx->extracts[s->ex[j]].name;
+    w->have_frame = s->have_view;
+    if (!s->have_view) continue;
+    w->step = s->view_step;
+    w->time = s->view_time;
+    memcpy(w->eye, s->view_cam.eye, sizeof w->eye);
+    memcpy(w->at, s->view_cam.at, sizeof w->at);
+    memcpy(w->up, s->view_cam.up, sizeof w->up);
+    w->view_angle = s->view_cam.view_angle;
+    w->color = s->color;
+    w->field = s->field;
+    w->comp = s->comp;
+    w->colormap = ins_cmap_names[s->cb.cmap];
+    w->range_mode = s->range_mode;
+    w->lo = s->view_lo;
+    w->hi = s->view_hi;
+    w->has_cutoff = s->cb.has_cutoff;
+    w->cutoff = s->cb.cutoff;
+  }
+  ins_status st = ins_scenes_index_write(&ctx->err, ctx->out_dir, v, sc->n, &ctx->stats.bytes_written);
+  ins_free(v);
+  ins_free(names);
+  return st;
+}
+
 bool ins_scenes_due_at(ins_context ctx, int64_t step) {
   ins_scenes *sc = ctx->scenes;
   if (!sc) return false;
@@ -477,6 +532,7 @@ ins_status ins_scenes_execute(ins_context ctx) {
   check_cadence(ctx);
   ins_status result = INS_OK;
   ins_err first = {0};
+  bool rendered = false; /* the same on every rank: the cadences are */
   for (int i = 0; i < sc->n; i++) {
     scene *s = &sc->s[i];
     if (ctx->step % s->every != 0) continue;
@@ -484,6 +540,7 @@ ins_status ins_scenes_execute(ins_context ctx) {
     if (st == INS_OK && s->inbetween > 0 && s->prev.valid && s->prev.step < ctx->step)
       st = ins_tween_frames(ctx, s);
     if (st == INS_OK) st = ins_scene_render_frame(ctx, s, false, ctx->step, (double)ctx->step, ctx->time);
+    rendered = true;
     if (s->inbetween > 0) {
       ins_status cs = ins_agree(ctx, ins_tween_capture(ctx, s), "keeping the key state");
       if (st == INS_OK) st = cs;
@@ -494,6 +551,10 @@ ins_status ins_scenes_execute(ins_context ctx) {
     }
   }
   if (result != INS_OK) ctx->err = first;
+  if (rendered) {
+    ins_status st = ins_agree(ctx, write_scenes_index(ctx), "the scenes index");
+    if (st != INS_OK && result == INS_OK) result = st;
+  }
   return result;
 }
 

@@ -64,6 +64,11 @@ typedef struct scene {
   double orbit_t0;
   int64_t orbit_s0;
   ins_camera base;
+  /* the last key frame's view, for the scenes index (output/scenes_index.h) */
+  bool have_view;
+  ins_camera view_cam;
+  double view_lo, view_hi, view_time;
+  int64_t view_step;
   int nlights;
   ins_light lights[INS_MAX_LIGHTS];
   int nmat;
