@@ -327,6 +327,25 @@ try {
   const n1 = (await pstate()).shownCount;
   check(n1 - n0 >= 5, `play at 20/s shows ${n1 - n0} states in 1.5 s`);
 
+  // the scenes of the config as view presets (insitu_scenes.json)
+  const sj = JSON.parse(readFileSync(join(db, 'impact', 'insitu_scenes.json'), 'utf8'));
+  const presets = await page.$$eval('#view option', (l) => l.map((o) => [o.value, o.textContent]));
+  const sc0 = presets.find((x) => x[0] === 'scene:0');
+  check(sc0 && sc0[1] === `scene ${sj.scenes[0].name}`, `the scene '${sj.scenes[0].name}' is a view preset (${presets.map((x) => x[1]).join(', ')})`);
+  await page.selectOption('#field', 'p:velocity');
+  await page.uncheck('#cutoff-on');
+  await page.selectOption('#view', 'scene:0');
+  await idle();
+  const ps = await pstate();
+  const cam = sj.scenes[0].camera;
+  check(near(ps.camera.slice(0, 2), cam.position.slice(0, 2)) && Math.abs(ps.camera[2] - cam.position[2]) < 1e-6 * (1 + Math.abs(cam.position[2])) &&
+    near(ps.target.slice(0, 2), cam.focal_point.slice(0, 2)) && ps.fov === cam.view_angle, `the preset puts the camera where the scene's last frame had it (${ps.camera.map((x) => x.toFixed(3))})`);
+  check(ps.field === 'c:plastic_strain' && ps.rangeMode === 'fixed' && near(ps.range, [0, 1]) && ps.cutoffOn && ps.cutoff === 0.1 && ps.cmap === 'viridis',
+    `the preset colours as the scene: ${ps.field} ${ps.cmap} ${ps.rangeMode} [${ps.range}] cutoff ${ps.cutoffOn ? ps.cutoff : 'off'}`);
+  const near58 = D.times.reduce((b, t, i) => (Math.abs(t - sj.scenes[0].time) < Math.abs(D.times[b] - sj.scenes[0].time) ? i : b), 0);
+  check(ps.ti === near58, `the preset shows the state nearest the scene's last frame (t = ${sj.scenes[0].time}: state ${ps.ti + 1})`);
+  for (const d of shots) await page.screenshot({ path: join(d, 'viewer_scene.png') });
+
   // the screenshot button
   const [dl] = await Promise.all([page.waitForEvent('download'), page.click('#screenshot')]);
   const png = readFileSync(await dl.path());

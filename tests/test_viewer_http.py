@@ -168,6 +168,10 @@ def main():
                         bad.append(pc["file"] + ": bytes")
         check(not bad and npieces > 20, f"listing: times, pieces per rank and counts of {npieces} pieces "
               f"equal VTK's reader {bad[:3]}")
+        check(idx.get("scenes") == ["flow/insitu_scenes.json", "impact/insitu_scenes.json"],
+              f"listing: the scenes indexes ({idx.get('scenes')})")
+        st, body, _ = get(port, "/data/impact/insitu_scenes.json?" + T)
+        check(st == 200 and json.loads(body)["scenes"][0]["name"] == "impact", "the scenes index is served")
         names = {a["name"] for e in idx["extracts"] for a in e["cell_arrays"]}
         check({"material", "element_id"} <= names, "listing: cell arrays material and element_id")
         pc = idx["extracts"][0]["steps"][-1]["pieces"][1]

@@ -694,7 +694,13 @@ function applyPreset(name) {
       $('cutoff-on').checked = S.cutoffOn;
       if (S.cutoffOn) { S.cutoff = col.cutoff; $('cutoff').value = col.cutoff; }
     }
-    showTime(S.ti).then(() => { recolorAll(); applyVisibility(); });
+    // the state of the scene's last frame (the nearest output time)
+    let ti = S.ti;
+    if (typeof sc.time === 'number' && S.times.length) {
+      ti = 0;
+      S.times.forEach((t, i) => { if (Math.abs(t - sc.time) < Math.abs(S.times[ti] - sc.time)) ti = i; });
+    }
+    showTime(ti).then(() => { recolorAll(); applyVisibility(); });
     requestRender();
     return;
   }
@@ -936,7 +942,7 @@ async function start() {
 window.insituView = {
   stats,
   timings: () => ({ ...T }),
-  state: () => ({ shownCount: S.shownCount, ti: S.ti, times: S.times.length, field: S.field, range: S.range, shown: S.extracts.map((e) => e.shown), frames }),
+  state: () => ({ camera: camera.position.toArray(), target: controls.target.toArray(), fov: camera.fov, rangeMode: S.rangeMode, cutoffOn: S.cutoffOn, cutoff: S.cutoff, cmap: S.cmap, visible: S.extracts.filter((e) => e.visible).map((e) => e.name), shownCount: S.shownCount, ti: S.ti, times: S.times.length, field: S.field, range: S.range, shown: S.extracts.map((e) => e.shown), frames }),
   async idle() {
     while (S.pending.size) await Promise.allSettled([...S.pending]);
     renderNow();
