@@ -37,7 +37,7 @@ static void put(const char *dir, const char *name, const char *text) {
 static void setup(void) {
   const char *tmp = getenv("TMPDIR");
   char base[PATH_MAX];
-  snprintf(base, sizeof base, "%s/fuzz_viewer_XXXXXX", tmp && *tmp ? tmp : "/tmp");
+  snprintf(base, sizeof base, "%s/fuzz_viewer_XXXXXX", tmp && *tmp ? tmp : P_tmpdir);
   if (!mkdtemp(base)) __builtin_trap();
   char db[PATH_MAX + 16], page[PATH_MAX + 16], outside[PATH_MAX + 16], link[PATH_MAX + 64];
   snprintf(db, sizeof db, "%s/db", base);
