@@ -23,6 +23,24 @@
 
 static ivh_router router;
 static int ready;
+static char base_dir[PATH_MAX];
+
+/* The temporary tree goes away at exit (what setup() made, in reverse). */
+static void cleanup(void) {
+  static const char *const files[] = {"db/skin/skin_s00000000_r0000.vtp", "db/skin.pvd",
+                                      "db/.hidden.json", "db/out.vtp", "db/outdir",
+                                      "secret/secret.vtp", "page/index.html", "page/app.js"};
+  static const char *const dirs[] = {"db/skin", "db", "page", "secret", ""};
+  char p[PATH_MAX + 64];
+  for (size_t i = 0; i < sizeof files / sizeof files[0]; i++) {
+    snprintf(p, sizeof p, "%s/%s", base_dir, files[i]);
+    unlink(p);
+  }
+  for (size_t i = 0; i < sizeof dirs / sizeof dirs[0]; i++) {
+    snprintf(p, sizeof p, "%s/%s", base_dir, dirs[i]);
+    rmdir(p);
+  }
+}
 
 static void put(const char *dir, const char *name, const char *text) {
   char p[PATH_MAX + 64];
@@ -39,6 +57,8 @@ static void setup(void) {
   char base[PATH_MAX];
   snprintf(base, sizeof base, "%s/fuzz_viewer_XXXXXX", tmp && *tmp ? tmp : P_tmpdir);
   if (!mkdtemp(base)) __builtin_trap();
+  memcpy(base_dir, base, sizeof base_dir);
+  atexit(cleanup);
   char db[PATH_MAX + 16], page[PATH_MAX + 16], outside[PATH_MAX + 16], link[PATH_MAX + 64];
   snprintf(db, sizeof db, "%s/db", base);
   snprintf(page, sizeof page, "%s/page", base);
