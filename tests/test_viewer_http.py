@@ -117,6 +117,22 @@ def main():
         proc, port, tok = start(db)
         T = "token=" + tok
 
+        # -- idle, the server sleeps (its thread blocks in poll): no CPU time, no wake-ups
+        def sched(pid):
+            ticks = sum(int(x) for x in open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()[11:13])
+            sw = 0
+            for t in os.listdir(f"/proc/{pid}/task"):
+                for line in open(f"/proc/{pid}/task/{t}/status"):
+                    if line.startswith(("voluntary_ctxt_switches", "nonvoluntary_ctxt_switches")):
+                        sw += int(line.split()[1])
+            return ticks, sw
+        time.sleep(0.5)
+        t0, s0 = sched(proc.pid)
+        time.sleep(3)
+        t1, s1 = sched(proc.pid)
+        check(t1 - t0 <= 2 and s1 - s0 <= 10,
+              f"idle for 3 s: {t1 - t0} CPU ticks, {s1 - s0} context switches (the thread sleeps in poll)")
+
         # -- the token
         check(get(port, "/")[0] == 401, "GET / without the token: 401")
         check(get(port, "/api/index")[0] == 401, "GET /api/index without the token: 401")
