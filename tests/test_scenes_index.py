@@ -9,9 +9,10 @@ output.dir, against what the configs ask and what the files hold:
   step and time of the last key frame (58 and 50), the focal point at the
   centre of the skin's bounding box at the first frame (read with VTK), the
   eye along the configured direction from it;
-- flow (1 rank, 30 steps; `range: running` and `range: [0, 1.6]`): the
-  running range used holds the pressure range of the last key frame's step
-  (read with VTK), the fixed one is [0, 1.6];
+- flow (1 rank, 41 steps; `range: running` and `range: [0, 1.6]`): the
+  running range used holds the pressure ranges of the steps that were both
+  key frames and output steps (0, 20, 40; read with VTK), the fixed one is
+  [0, 1.6];
 - a config without scenes writes no index; the file is the same at 1 and 2
   ranks for the impact run (up to rounding of the camera).
 
@@ -102,27 +103,29 @@ def main():
 
         # flow: the running range
         outf = os.path.join(tmp, "flow")
-        run(1, outf, "--problem", "flow", "--steps", "30")
+        run(1, outf, "--problem", "flow", "--steps", "41")  # steps 0..40: key frames every 4
         fl = {s["name"]: s for s in json.load(open(os.path.join(outf, "insitu_scenes.json")))["scenes"]}
         main_scene = [s for s in fl.values() if (s.get("color_by") or {}).get("range") == "running"]
         check(len(main_scene) == 1, f"flow: one scene with a running range ({sorted(fl)})")
         if main_scene:
             s = main_scene[0]
             ru = s["color_by"]["range_used"]
-            # the running range holds every key frame's own range: that of the last key frame's
-            # step, read from the files when that step was written
+            # the running range holds every key frame's own range: those of the steps that are
+            # both key frames (every 4) and output steps (every 10), read from the files
             lo, hi, seen = math.inf, -math.inf, 0
-            for ex in s["extracts"]:
-                f = os.path.join(outf, ex, f"{ex}_s{s['step']:08d}.pvtp")
-                if not os.path.isfile(f):
-                    continue
-                a = read_pvtp(f).GetPointData().GetArray(s["color_by"]["field"])
-                if a is not None and a.GetNumberOfTuples():
-                    r = a.GetRange()
-                    lo, hi, seen = min(lo, r[0]), max(hi, r[1]), seen + 1
+            for step in range(0, s["step"] + 1, 20):
+                for ex in s["extracts"]:
+                    f = os.path.join(outf, ex, f"{ex}_s{step:08d}.pvtp")
+                    if not os.path.isfile(f):
+                        continue
+                    a = read_pvtp(f).GetPointData().GetArray(s["color_by"]["field"])
+                    if a is not None and a.GetNumberOfTuples():
+                        r = a.GetRange()
+                        lo, hi, seen = min(lo, r[0]), max(hi, r[1]), seen + 1
+            check(s["step"] == 40, f"flow: the last key frame is step 40 ({s['step']})")
             check(all(isinstance(x, float) and math.isfinite(x) for x in ru) and ru[0] < ru[1] and
-                  (seen == 0 or (ru[0] <= lo + 1e-6 * abs(lo) and ru[1] >= hi - 1e-6 * abs(hi))),
-                  f"flow: running range used {ru} holds the last key frame's range {[lo, hi]} ({seen} files)")
+                  seen >= 3 and ru[0] <= lo + 1e-6 * abs(lo) and ru[1] >= hi - 1e-6 * abs(hi),
+                  f"flow: running range used {ru} holds the key frames' ranges read from {seen} files {[lo, hi]}")
             check(s["color_by"]["cutoff"] is None, "flow: no cutoff: null")
         fixed = [s for s in fl.values() if isinstance((s.get("color_by") or {}).get("range"), list)]
         check(len(fixed) == 1 and fixed[0]["color_by"]["range"] == [0, 1.6] and fixed[0]["color_by"]["range_used"] == [0, 1.6],
