@@ -24,6 +24,8 @@ import { inflateSync } from 'node:zlib';
 const [VIEW, SOLVER] = process.argv.slice(2);
 const CHROMIUM = process.env.CHROMIUM || '/usr/bin/chromium';
 if (!existsSync(CHROMIUM)) { console.log(`no ${CHROMIUM}: skipped`); process.exit(77); }
+// playwright-core 1.65 needs node 20 (Debian 12's own nodejs is 18; this machine kind has 20)
+if (+process.versions.node.split('.')[0] < 20) { console.log(`node ${process.versions.node} < 20 (playwright-core): skipped`); process.exit(77); }
 const require = createRequire(resolve(process.env.INS_VIEWER_NPM || '.', 'node_modules') + '/');
 const { chromium } = require('playwright-core');
 
