@@ -261,9 +261,9 @@ static void test_async_identical(void **state) {
   if (rank == 0) {
     int n = compare_trees(da, db, "");
     /* per extract: a .pvd; skin and iso: STEPS pvtp + STEPS*size vtp; edges: steps 0 and 4;
-     * and a frame per step */
+     * and a frame per step, and the scenes index (insitu_scenes.json) */
     assert_int_equal(n, 2 * (1 + STEPS * (1 + size)) + 1 + 2 * (1 + size) +
-                            (ins_render_available() ? STEPS : 0));
+                            (ins_render_available() ? STEPS + 1 : 0));
     char path[700];
     long len;
     snprintf(path, sizeof path, "%s/mesh_edges.pvd", db);
@@ -386,8 +386,8 @@ static void test_overlap_cadence(void **state) {
     int n = compare_trees(da, db, "");
     /* skin, iso, cut, sel, arrows (no particles: they would make every step
      * an output step): a .pvd, and at steps 0, 2, 4 a .pvtp and a .vtp per
-     * rank; edges: steps 0 and 4; a frame per output step */
-    int want = 5 * (1 + 3 * (1 + size)) + 1 + 2 * (1 + size) + (ins_render_available() ? 3 : 0);
+     * rank; edges: steps 0 and 4; a frame per output step and the scenes index */
+    int want = 5 * (1 + 3 * (1 + size)) + 1 + 2 * (1 + size) + (ins_render_available() ? 3 + 1 : 0);
     if (n != want) fail_msg("%d files compared, %d expected", n, want);
   }
   slab_free(&s);
@@ -414,8 +414,8 @@ static void test_overlap_identical(void **state) {
   if (rank == 0) {
     int n = compare_trees(da, db, "");
     /* per extract a .pvd; skin, iso, cut, sel, arrows, trace: every step's .pvtp
-     * and a .vtp per rank; edges: steps 0 and 4; a frame per step */
-    int want = 6 * (1 + STEPS * (1 + size)) + 1 + 2 * (1 + size) + (ins_render_available() ? STEPS : 0);
+     * and a .vtp per rank; edges: steps 0 and 4; a frame per step and the scenes index */
+    int want = 6 * (1 + STEPS * (1 + size)) + 1 + 2 * (1 + size) + (ins_render_available() ? STEPS + 1 : 0);
     if (n != want) fail_msg("%d files compared, %d expected", n, want);
     /* the scribbled NaN never reached a file: the cut carries finite p */
     char path[700];

@@ -532,7 +532,7 @@ ins_status ins_scenes_execute(ins_context ctx) {
   check_cadence(ctx);
   ins_status result = INS_OK;
   ins_err first = {0};
-  bool rendered = false; /* the same on every rank: the cadences are */
+  bool rendered = false; /* a key frame was made (the same on every rank) */
   for (int i = 0; i < sc->n; i++) {
     scene *s = &sc->s[i];
     if (ctx->step % s->every != 0) continue;
@@ -540,7 +540,7 @@ ins_status ins_scenes_execute(ins_context ctx) {
     if (st == INS_OK && s->inbetween > 0 && s->prev.valid && s->prev.step < ctx->step)
       st = ins_tween_frames(ctx, s);
     if (st == INS_OK) st = ins_scene_render_frame(ctx, s, false, ctx->step, (double)ctx->step, ctx->time);
-    rendered = true;
+    if (st == INS_OK) rendered = true; /* agreed: every rank has the same st */
     if (s->inbetween > 0) {
       ins_status cs = ins_agree(ctx, ins_tween_capture(ctx, s), "keeping the key state");
       if (st == INS_OK) st = cs;
