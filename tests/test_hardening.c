@@ -503,6 +503,9 @@ static void check_files(const char *dir, const snap *before, const char *failed,
       if ((ends_with(nm, ".vtp") || ends_with(nm, ".pvtp") || ends_with(nm, ".pvd")) &&
           (after.len[i] < 11 || memcmp(after.data[i] + after.len[i] - 11, "</VTKFile>\n", 11) != 0))
         fail_msg("%s: new file %s is incomplete", what, nm);
+      if (strcmp(nm, "insitu_scenes.json") == 0 &&
+          (after.len[i] < 2 || memcmp(after.data[i] + after.len[i] - 2, "}\n", 2) != 0))
+        fail_msg("%s: new file %s is incomplete", what, nm);
       continue;
     }
     bool same = before->len[j] == after.len[i] &&
@@ -510,7 +513,10 @@ static void check_files(const char *dir, const snap *before, const char *failed,
     if (same) continue;
     char o[1024];
     owner_of(nm, o, sizeof o);
-    bool may_change = ends_with(nm, ".csv") || (ends_with(nm, ".pvd") && strcmp(o, owner) != 0);
+    /* indexes rewritten at every step: an extract's .pvd (unless that extract's write failed)
+     * and the scenes index (unless its own write failed) */
+    bool may_change = ends_with(nm, ".csv") || (ends_with(nm, ".pvd") && strcmp(o, owner) != 0) ||
+                      (strcmp(nm, "insitu_scenes.json") == 0 && strcmp(failed, nm) != 0);
     if (!may_change) fail_msg("%s: earlier file %s changed", what, nm);
   }
   for (int j = 0; j < before->n; j++)
