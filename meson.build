@@ -41,6 +41,7 @@ subdir('insitu')
 subdir('adaptors')
 subdir('tools')
 subdir('mock_solver')
+subdir('viewer')
 if get_option('tests').allowed()
   subdir('tests')
 endif

@@ -86,6 +86,11 @@ typedef struct scene {
   int nkeys;               /* camera.keys: a path of key views, interpolated in time */
   cam_key *keys;
   ins_camera last_cam;     /* the camera of the last frame (tests, reports) */
+  /* the last key frame's view, for the scenes index (output/scenes_index.h) */
+  bool have_view;
+  ins_camera view_cam;
+  double view_lo, view_hi, view_time;
+  int64_t view_step;
   int nlights;
   ins_light lights[INS_MAX_LIGHTS];
   int nmat;
