@@ -102,6 +102,12 @@ foreach np : [1, 2, 4]
     env : render_env, timeout : np == 1 ? 600 : 400, suite : 'mpi', is_parallel : false)
 endforeach
 
+# Hardening, second round (issue 18, docs/reliability.md): one regression
+# test per item and the sweep families "disk fills then clears" and
+# "rank-divergent input".  Built, not registered yet: the fixes follow.
+hardening2_exe = executable('test_hardening2', files('test_hardening2.c') + test_common,
+  dependencies : [insitu_static_dep, cmocka_dep], c_args : insitu_cargs)
+
 foreach name, cmd : py_tests
   if py_vtk.found()
     test(name, py_vtk, args : cmd, env : render_env, timeout : 300, suite : 'python',
