@@ -127,7 +127,13 @@ INS_EXPORT const char *ins_version(void);
 
 /**
  * Brief: create a context from a config file.
- * Collective over `comm`.  The communicator is duplicated (the library owns the
+ * Collective over `comm`.  Before MPI_Init or after MPI_Finalize it returns
+ * INS_ERR_STATE, for MPI_COMM_NULL INS_ERR_ARG, with no MPI call on the
+ * communicator (*ctx then only carries the message).  Every rank must be
+ * given the same config: the ranks compare a hash of the parsed config (every
+ * key but output.dir -- the directory in use is compared instead -- and
+ * output.threads) and refuse a config that differs with INS_ERR_CONFIG on
+ * every rank.  The communicator is duplicated (the library owns the
  * duplicate and sets MPI_ERRORS_RETURN on it); the caller keeps `comm`.
  * The config file is read and fully validated here: an error names the file,
  * line, column and key path.  On failure *ctx is still a valid handle (so that
@@ -143,8 +149,20 @@ INS_EXPORT ins_status ins_context_create_ext(MPI_Comm comm, const ins_options *o
 /** Brief: finish outputs (close series, recorders), free everything, set *ctx = NULL.
  *  Collective: every rank returns the same status (a failure on one rank, such
  *  as a recorder that could not close its file on rank 0, is returned on all).
- *  Accepts NULL and *ctx == NULL. */
+ *  Accepts NULL and *ctx == NULL.  The message of a failure cannot be read
+ *  afterwards (the handle is gone): ins_context_destroy_ex() hands it back.
+ *  After MPI_Finalize it frees the memory without any MPI call (outputs still
+ *  queued are not finished) and returns INS_ERR_STATE. */
 INS_EXPORT ins_status ins_context_destroy(ins_context *ctx);
+
+/** Brief: ins_context_destroy() that hands back its message: on failure the
+ *  message of the first failure of destroy (what ins_last_error() would have
+ *  said: the last overlapped or asynchronous write, a recorder that could not
+ *  finish its file, a probes' _frequency.csv that could not be written ...;
+ *  on the other ranks "rank N failed (...): ..."), on success "".  `msg`
+ *  receives at most len-1 characters and a terminating NUL; it may be NULL
+ *  (then len is ignored).  Collective, as ins_context_destroy(). */
+INS_EXPORT ins_status ins_context_destroy_ex(ins_context *ctx, char *msg, size_t len);
 
 /** Brief: message for the last failure on this context ("" if none).  Not
  *  collective.  The string is owned by the context, valid until the next call. */
@@ -260,6 +278,13 @@ INS_EXPORT ins_status ins_field_nodal_callback(ins_context ctx, const char *name
  * updates the surfaces incrementally, and runs the extracts and scenes that are
  * due at this step.  An extract that fails is reported (status and message),
  * the others still run, and the solver may go on: the next call works.
+ * The ranks first agree on the step: different step numbers, a NaN or
+ * infinite time on any rank, a mesh described on no rank (first call), a
+ * block connectivity changed in place since the commit or a non-finite
+ * coordinate (steps with something due; coordinates not declared static)
+ * are refused on every rank (INS_ERR_ARG, INS_ERR_STATE, INS_ERR_MESH) and
+ * the next good step works.  A repeated or decreasing step number is
+ * accepted with a warning (once each).  INS_ERR_STATE after MPI_Finalize.
  *
  * With `output.overlap: true` (and MPI initialised with MPI_THREAD_MULTIPLE;
  * otherwise the steps stay synchronous, with a warning), a step with anything

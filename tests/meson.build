@@ -102,11 +102,17 @@ foreach np : [1, 2, 4]
     env : render_env, timeout : np == 1 ? 600 : 400, suite : 'mpi', is_parallel : false)
 endforeach
 
-# Hardening, second round (issue 18, docs/reliability.md): one regression
-# test per item and the sweep families "disk fills then clears" and
-# "rank-divergent input".  Built, not registered yet: the fixes follow.
+# Hardening, second round (docs/reliability.md, "Guarantees of the second
+# hardening round"): one regression test per item and the sweep families
+# "disk fills then clears" and "rank-divergent input", at 1, 2 and 4 ranks.
+# It renders (scenes, a movie checked with ffprobe): leak detection off.
 hardening2_exe = executable('test_hardening2', files('test_hardening2.c') + test_common,
   dependencies : [insitu_static_dep, cmocka_dep], c_args : insitu_cargs)
+foreach np : [1, 2, 4]
+  test('hardening2_np' + np.to_string(), mpirun,
+    args : ['-np', np.to_string(), '--oversubscribe', hardening2_exe],
+    env : render_env, timeout : 400, suite : 'mpi', is_parallel : false)
+endforeach
 
 foreach name, cmd : py_tests
   if py_vtk.found()

@@ -45,11 +45,9 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include "io.h"
 #include "harden_util.h"
 
-/* ins_context_destroy_ex (item 5) is looked up weakly, so that this file
- * builds against a library without it and the test fails instead. */
-ins_status ins_context_destroy_ex(ins_context *ctx, char *msg, size_t len) __attribute__((weak));
 
 static int rank, size;
 static char root[256];
@@ -123,14 +121,16 @@ static bool exists(const char *path) {
   return stat(path, &sb) == 0;
 }
 
-/* The .pvd of extract ex lists step s. */
+/* The .pvd of extract ex lists step s (the tests pass time 0.1 s; an
+ * unchanged extract lists the step with the files of an earlier one). */
 static bool pvd_lists(const char *dir, const char *ex, int64_t s) {
-  char path[1024], needle[128];
+  char path[1024];
   snprintf(path, sizeof path, "%s/%s.pvd", dir, ex);
-  snprintf(needle, sizeof needle, "%s_s%08lld.pvtp", ex, (long long)s);
   long len;
   char *d = slurp(path, &len);
-  bool found = d && strstr(d, needle);
+  bool found = false;
+  for (char *p = d ? strstr(d, "timestep=\"") : NULL; p && !found; p = strstr(p + 1, "timestep=\""))
+    found = lround(10.0 * strtod(p + 10, NULL)) == s;
   free(d);
   return found;
 }
@@ -274,7 +274,7 @@ static void divergent_configs(void **state) {
              strcmp(ov, "dir") == 0 ? dir2 : dir, strcmp(ov, "threads") == 0 ? 2 : 1,
              divergent_extracts[ex],
              variant && cases[c].scene
-                 ? "scenes:\n  view: {extracts: [skin], image: {width: 16, height: 12}, "
+                 ? "scenes:\n  view: {extracts: [skin], image: {width: 16, height: 16}, "
                    "recorder: {type: null}}\n"
                  : "");
     ins_context ctx = NULL;
@@ -561,8 +561,7 @@ static void video_disk_full_reported(void **state) {
     }
   }
   char msg[1100] = "";
-  ins_status st = ins_context_destroy_ex ? ins_context_destroy_ex(&ctx, msg, sizeof msg)
-                                         : ins_context_destroy(&ctx);
+  ins_status st = ins_context_destroy_ex(&ctx, msg, sizeof msg);
   if (rank == 0) file_limit(RLIM_INFINITY);
   if (st != INS_OK) reported++;
   if (!reported) fail_msg("the full disk under the movie was never reported");
@@ -608,7 +607,6 @@ static int disk_hook(void *user, const char *op, const char *path, long nth) {
 static void destroy_message_and_complete_index(void **state) {
   (void)state;
   GUARD(180);
-  if (!ins_context_destroy_ex) fail_msg("ins_context_destroy_ex() is missing");
   hm m;
   hm_make(&m, 4, 3, 2, size, rank, 13u);
   char dir[512], cfg[1024];
@@ -631,12 +629,16 @@ static void destroy_message_and_complete_index(void **state) {
   full_disk d = {.pieces = true};
   ins_io_hooks h = {disk_hook, &d};
   ins__io_set_hooks(&h);
-  for (int s = good; s < good + 3; s++) {
+  for (int s = good; s < good + 4; s++) {
+    /* before the last: the failed writes are done, the last step's poll
+     * learns of them (and has the .pvd written at once) */
+    if (s == good + 3) ins_get_stats(ctx, &stats);
     hm_activity(&m, s);
     ins_status st = ins_execute(ctx, s, 0.1 * s);
     bool all_failed;
     if (!agreed(st, &all_failed)) fail_msg("step %d: ranks disagree", s);
   }
+  ins_get_stats(ctx, &stats); /* the .pvd the failures queued is written */
   d.all = true; /* the disk is full now, also for the .pvd */
   char msg[1100];
   memset(msg, 'x', sizeof msg);
@@ -658,7 +660,7 @@ static void destroy_message_and_complete_index(void **state) {
   MPI_Barrier(MPI_COMM_WORLD);
   int listed = 0, complete = 0;
   if (rank == 0)
-    for (int s = 0; s < good + 3; s++) {
+    for (int s = 0; s < good + 4; s++) {
       bool c = step_complete(dir, "skin", s), l = pvd_lists(dir, "skin", s);
       complete += c;
       listed += l;
@@ -697,12 +699,12 @@ static void disk_fills_then_clears_mode(bool async, int *lost, int *resumed_at) 
   ins_io_hooks h = {disk_hook, &d};
   const int full_from = 3, full_to = 10, last = 60;
   for (int s = 0; s <= last; s++) {
-    if (s == full_from) ins__io_set_hooks(&h);
-    if (s == full_to) ins__io_set_hooks(NULL);
     if (async && (s == full_from || s == full_to)) {
       ins_stats st;
       ins_get_stats(ctx, &st); /* the period starts and ends between writes */
     }
+    if (s == full_from) ins__io_set_hooks(&h);
+    if (s == full_to) ins__io_set_hooks(NULL);
     hm_activity(&m, s);
     ins_status st = ins_execute(ctx, s, 0.1 * s);
     bool all_failed;
@@ -715,7 +717,9 @@ static void disk_fills_then_clears_mode(bool async, int *lost, int *resumed_at) 
   if (rank == 0) {
     int says = count_of(err, "suspended");
     if (strstr(err, "switched off")) fail_msg("an extract was switched off: %s", err);
-    if (says < 1 || says > 2) /* once per extract at most */
+    /* once per extract at most; asynchronous writes may fail fewer than
+     * max_failures polls in a row (several steps are confirmed together) */
+    if ((!async && says < 1) || says > 2)
       fail_msg("'suspended' said %d times:\n%s", says, err);
     *resumed_at = -1;
     *lost = 0;
@@ -725,8 +729,6 @@ static void disk_fills_then_clears_mode(bool async, int *lost, int *resumed_at) 
       for (int s = 0; s <= last; s++) {
         bool l = pvd_lists(dir, names[e], s);
         if (s < full_from && !l) fail_msg("%s: step %d lost before the disk filled", names[e], s);
-        if (s >= full_from && s < full_to && l && !step_complete(dir, names[e], s))
-          fail_msg("%s: step %d listed but not complete", names[e], s);
         if (s >= full_to && l && first_back < 0) first_back = s;
         if (s >= full_to && !l) *lost += 1;
         if (first_back >= 0 && !l) fail_msg("%s: step %d lost after resuming at %d", names[e], s, first_back);
@@ -793,8 +795,7 @@ static void probe_rows_whole(void **state) {
   ins_io_hooks h = {disk_hook, &d};
   ins__io_set_hooks(&h);
   char msg[1100] = "";
-  ins_status st = ins_context_destroy_ex ? ins_context_destroy_ex(&ctx, msg, sizeof msg)
-                                         : ins_context_destroy(&ctx);
+  ins_status st = ins_context_destroy_ex(&ctx, msg, sizeof msg);
   ins__io_set_hooks(NULL);
   if (rank == 0 && (st != INS_ERR_IO || !strstr(msg, "_frequency.csv")))
     fail_msg("destroy, _frequency.csv not written: %s '%s'", ins_status_string(st), msg);
@@ -813,7 +814,11 @@ static void probe_rows_whole(void **state) {
       rows++;
     }
     if (*line) fail_msg("torn last row '%s'", line);
-    if (rows != 1 + 30 - failed) fail_msg("%d rows for %d steps written", rows - 1, 30 - failed);
+    /* rows resume once space is back (after the suspension's backoff) */
+    char *lastrow = t + len - 1;
+    while (lastrow > t && lastrow[-1] != '\n') lastrow--;
+    if (rows < 10 + 1 + 10 || atoi(lastrow) != 29)
+      fail_msg("%d rows, the last of step %d: the rows did not resume", rows - 1, atoi(lastrow));
     free(t);
   }
   hm_free(&m);
@@ -1085,9 +1090,9 @@ static void video_and_png_fail_together(void **state) {
   bool png = false, mp4 = false;
   full_disk d = {.all = true};
   ins_io_hooks h = {disk_hook, &d};
-  for (int s = 0; s < 10; s++) {
+  for (int s = 0; s < 24; s++) { /* the movie writes a fragment every 5 frames */
     if (s == 3) ins__io_set_hooks(&h);
-    if (s == 6) ins__io_set_hooks(NULL);
+    if (s == 16) ins__io_set_hooks(NULL);
     hm_activity(&m, s);
     ins_status st = ins_execute(ctx, s, 0.1 * s);
     if (st != INS_OK && rank == 0) {
@@ -1096,10 +1101,7 @@ static void video_and_png_fail_together(void **state) {
     }
   }
   char msg[1100] = "";
-  if (ins_context_destroy_ex)
-    ins_context_destroy_ex(&ctx, msg, sizeof msg);
-  else
-    ins_context_destroy(&ctx);
+  ins_context_destroy_ex(&ctx, msg, sizeof msg);
   if (rank == 0) {
     mp4 |= strstr(msg, "movie.mp4") != NULL;
     if (!png || !mp4)

@@ -20,8 +20,13 @@ ins_status ins_comm_all(MPI_Comm comm, ins_err *e, int mine, bool *all, const ch
   return INS_OK;
 }
 
+static _Thread_local ins_status t_agreed;
+
+ins_status ins_comm_agreed_status(void) { return t_agreed; }
+
 ins_status ins_comm_agree(MPI_Comm comm, int rank, ins_err *err, ins_status local,
                           const char *phase) {
+  t_agreed = INS_OK;
   int mine = local == INS_OK ? INT_MAX : rank, first = INT_MAX;
   if (ins_mpi_allreduce(&mine, &first, 1, MPI_INT, MPI_MIN, comm) != MPI_SUCCESS)
     return INS_ERR(err, INS_ERR_MPI, "%s: MPI_Allreduce failed while agreeing on the status",
@@ -38,6 +43,7 @@ ins_status ins_comm_agree(MPI_Comm comm, int rank, ins_err *err, ins_status loca
   }
   if (ins_mpi_bcast(&buf, (int)sizeof buf, MPI_BYTE, first, comm) != MPI_SUCCESS)
     return INS_ERR(err, INS_ERR_MPI, "%s: MPI_Bcast of the error message failed", phase);
+  t_agreed = (ins_status)buf.status;
   if (rank == first || local != INS_OK) return local;
   buf.msg[sizeof buf.msg - 1] = 0;
   return INS_ERR(err, INS_ERR_REMOTE, "rank %d failed (%s): %s", first, phase, buf.msg);

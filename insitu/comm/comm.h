@@ -42,6 +42,9 @@ int ins_mpi_irecv(void *buf, int n, MPI_Datatype t, int src, int tag, MPI_Comm c
 /* The library's own communicator: a duplicate whose errors return codes
  * (MPI_ERRORS_RETURN) instead of ending the process.  Collective. */
 int ins_comm_dup(MPI_Comm comm, MPI_Comm *out);
+/* MPI can be used: MPI_Init done and MPI_Finalize not yet (asked without
+ * touching any communicator; safe before MPI_Init and after MPI_Finalize). */
+bool ins_mpi_usable(void);
 void ins_comm_free(MPI_Comm *comm);
 int ins_comm_rank_size(MPI_Comm comm, int *rank, int *size);
 /* Ranks of comm on this node (1 when that cannot be found out).  Collective. */
@@ -69,6 +72,10 @@ ins_status ins_comm_agree(MPI_Comm comm, int rank, ins_err *err, ins_status loca
 /* MIN over an ok flag (1/0); 0 when the reduction itself fails.  Collective;
  * works before a context exists. */
 int ins_comm_agree_flag(MPI_Comm comm, int ok);
+/* The status of the first failing rank of the calling thread's last
+ * ins_comm_agree (INS_OK when none failed): what a rank that got
+ * INS_ERR_REMOTE uses to take the same decision as the failing one. */
+ins_status ins_comm_agreed_status(void);
 /* Whether every rank passes mine != 0: *all.  INS_ERR_MPI naming `what` when
  * the reduction fails (*all is then false).  Collective.  The one way the
  * library asks "did every rank succeed?" short of agreeing a status. */

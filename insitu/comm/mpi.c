@@ -149,6 +149,13 @@ int ins_mpi_irecv(void *buf, int n, MPI_Datatype t, int src, int tag, MPI_Comm c
   return MPI_Irecv(buf, n, t, src, tag, comm, rq);
 }
 
+bool ins_mpi_usable(void) {
+  int init = 0, fin = 0;
+  MPI_Initialized(&init);
+  MPI_Finalized(&fin);
+  return init && !fin;
+}
+
 int ins_comm_dup(MPI_Comm comm, MPI_Comm *out) {
   if (MPI_Comm_dup(comm, out) != MPI_SUCCESS) return MPI_ERR_COMM;
   return MPI_Comm_set_errhandler(*out, MPI_ERRORS_RETURN);

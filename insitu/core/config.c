@@ -27,6 +27,9 @@
 
 #include <ctype.h>
 #include <errno.h>
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
 #include <float.h>
 #include <limits.h>
 #include <math.h>
@@ -386,8 +389,28 @@ ins_status ins_cfg_parse_file(ins_err *e, const char *path, ins_cfg *cfg) {
   if (!path) return INS_ERR(e, INS_ERR_ARG, "config path is NULL");
   snprintf(cfg->file, sizeof cfg->file, "%s", path);
 
-  FILE *f = fopen(path, "rb");
-  if (!f) return INS_ERR(e, INS_ERR_IO, "cannot open config file %s: %s", path, strerror(errno));
+  /* Opened without blocking and checked to be a regular file: a FIFO (or a
+   * device) would block the read -- and the collective creation -- for ever. */
+  int fd = open(path, O_RDONLY | O_NONBLOCK | O_CLOEXEC);
+  if (fd < 0) return INS_ERR(e, INS_ERR_IO, "cannot open config file %s: %s", path, strerror(errno));
+  struct stat sb;
+  if (fstat(fd, &sb) == 0 && S_ISDIR(sb.st_mode)) {
+    close(fd);
+    return INS_ERR(e, INS_ERR_IO, "cannot read config file %s: %s", path, strerror(EISDIR));
+  }
+  if (fstat(fd, &sb) != 0 || !S_ISREG(sb.st_mode)) {
+    close(fd);
+    return INS_ERR(e, INS_ERR_CONFIG, "config file %s is not a regular file (a FIFO or a device "
+                   "cannot be read as a config)", path);
+  }
+  int fl = fcntl(fd, F_GETFL);
+  if (fl >= 0) fcntl(fd, F_SETFL, fl & ~O_NONBLOCK);
+  FILE *f = fdopen(fd, "rb");
+  if (!f) {
+    int err = errno;
+    close(fd);
+    return INS_ERR(e, INS_ERR_IO, "cannot open config file %s: %s", path, strerror(err));
+  }
   char *buf = NULL;
   size_t len = 0, cap = 0;
   ins_status st = INS_OK;

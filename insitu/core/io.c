@@ -313,3 +313,97 @@ ins_status ins_mkdir_p(ins_err *e, const char *dir) {
   ins_free(p);
   return st;
 }
+
+/* ------------------------------------------------------------ append files */
+
+/* A file written in place, record by record (the probes' CSV rows, the
+ * fragments of a movie): each ins_append_write() lands whole or not at all --
+ * after a failed or short write the file is cut back to its length before
+ * it, so a full disk never leaves a torn record, and the next record may be
+ * tried again.  Through the same hooks as above ("open", "write"). */
+struct ins_append {
+  int fd;
+  char *path;
+  int64_t size; /* bytes of whole records */
+};
+
+ins_status ins_append_open(ins_err *e, const char *path, ins_append **out) {
+  INS_CHECK(e, path && out, INS_ERR_ARG, "ins_append_open: NULL argument");
+  *out = NULL;
+  ins_append *a = ins_calloc(1, sizeof *a);
+  char *p = ins_strdup(path);
+  if (!a || !p) {
+    ins_free(a);
+    ins_free(p);
+    return INS_ERR(e, INS_ERR_NOMEM, "%s: out of memory opening the file", path);
+  }
+  a->path = p;
+  a->fd = -1;
+  for (;;) {
+    if (hook(OP_OPEN, path) < 0) {
+      if (errno == EINTR) continue;
+      break;
+    }
+    a->fd = open(path, O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+    if (a->fd >= 0 || errno != EINTR) break;
+  }
+  if (a->fd < 0) {
+    int err = errno;
+    ins_free(a->path);
+    ins_free(a);
+    return io_fail(e, path, OP_OPEN, err);
+  }
+  *out = a;
+  return INS_OK;
+}
+
+ins_status ins_append_write(ins_err *e, ins_append *a, const void *buf, size_t n) {
+  INS_CHECK(e, a && a->fd >= 0, INS_ERR_ARG, "ins_append_write: file not open");
+  const char *p = buf;
+  size_t left = n;
+  int err = 0;
+  while (left > 0) {
+    size_t chunk = left;
+    long h = hook(OP_WRITE, a->path);
+    if (h < 0) {
+      if (errno == EINTR) continue;
+      err = errno;
+      break;
+    }
+    if (h > 0 && (size_t)h < chunk) chunk = (size_t)h;
+    ssize_t w = write(a->fd, p, chunk);
+    if (w < 0) {
+      if (errno == EINTR) continue;
+      err = errno;
+      break;
+    }
+    if (w == 0) {
+      err = ENOSPC;
+      break;
+    }
+    p += w;
+    left -= (size_t)w;
+  }
+  if (err == 0) {
+    a->size += (int64_t)n;
+    return INS_OK;
+  }
+  /* cut the torn record off (and put the offset back: O_APPEND is not used) */
+  if (ftruncate(a->fd, (off_t)a->size) != 0 || lseek(a->fd, (off_t)a->size, SEEK_SET) < 0) {
+    int terr = errno;
+    return INS_ERR(e, INS_ERR_IO, "%s: write failed: %s, and cutting the torn record off failed: %s",
+                   a->path, strerror(err), strerror(terr));
+  }
+  return io_fail(e, a->path, OP_WRITE, err);
+}
+
+int64_t ins_append_size(const ins_append *a) { return a ? a->size : 0; }
+
+void ins_append_close(ins_append **ap) {
+  if (!ap || !*ap) return;
+  ins_append *a = *ap;
+  if (a->fd >= 0) close(a->fd);
+  ins_free(a->path);
+  ins_free(a);
+  *ap = NULL;
+}

@@ -37,5 +37,14 @@ void ins_file_abort(ins_file **f); /* close and unlink the temp file */
  * all (rename), but a crash of the machine may lose the last ones written. */
 void ins_file_set_sync(ins_file *f, bool sync);
 ins_status ins_mkdir_p(ins_err *e, const char *dir);
+/* A file written in place record by record (probe CSV rows, movie
+ * fragments): each ins_append_write() lands whole or not at all (a failed
+ * write is cut off again, the next one may be tried).  Hooked like the
+ * above ("open", "write", with the file's own name). */
+typedef struct ins_append ins_append;
+ins_status ins_append_open(ins_err *e, const char *path, ins_append **a);
+ins_status ins_append_write(ins_err *e, ins_append *a, const void *buf, size_t n);
+int64_t ins_append_size(const ins_append *a); /* bytes of whole records written */
+void ins_append_close(ins_append **a);
 
 #endif

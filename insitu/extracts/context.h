@@ -62,6 +62,9 @@ struct ins_context_s {
   char **need_names;           /* fields extracts read without the config naming them */
   int n_need_names;
   struct ins_hexidx *hexidx;   /* iso.c: the hex index of the volumetric extracts (or NULL) */
+  int64_t last_step;           /* step of the previous ins_execute (have_last_step) */
+  bool have_last_step;
+  bool warned_repeat, warned_back; /* said once: a repeated / an earlier step */
 };
 
 

@@ -385,7 +385,7 @@ void ins_derive_prepare(ins_context ctx) {
   bool due = false;
   for (int i = 0; i < ctx->n_extracts; i++) {
     const ins_extract *ex = &ctx->extracts[i];
-    due |= !ex->disabled && ex->every > 0 && ctx->step % ex->every == 0;
+    due |= ins_extract_runs(ctx, ex) && ex->every > 0 && ctx->step % ex->every == 0;
   }
   if (!due) return;
   const char *names[32];

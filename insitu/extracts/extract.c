@@ -156,3 +156,51 @@ ins_status ins_extract_run(ins_context ctx, ins_extract *ex) {
   if (ex->ops->collective) st = ins_agree(ctx, st, ex->name);
   return st;
 }
+
+/* ------------------------------------------------------------ failure policy */
+
+#define INS_BACKOFF_MAX 32
+
+bool ins_extract_runs(ins_context ctx, const ins_extract *ex) {
+  return !ex->disabled && ex->resume_at <= ctx->stats.steps;
+}
+
+void ins_extract_failed(ins_context ctx, ins_extract *ex, bool transient, const char *cause) {
+  ex->failures++;
+  if (ex->suspended_since < 0 || ex->failures == 1) ex->suspended_since = ctx->stats.steps;
+  if (ex->failures < ctx->max_failures) return;
+  char note[200];
+  if (!transient) {
+    ex->disabled = true;
+    snprintf(note, sizeof note, " [extract '%s' failed %d times in a row and is switched off]",
+             ex->name, ex->failures);
+  } else {
+    if (ex->backoff < 1) ex->backoff = 1;
+    ex->resume_at = ctx->stats.steps + 1 + ex->backoff;
+    ex->backoff = ex->backoff * 2 > INS_BACKOFF_MAX ? INS_BACKOFF_MAX : ex->backoff * 2;
+    if (ex->said_suspended) return;
+    ex->said_suspended = true;
+    snprintf(note, sizeof note,
+             " [extract '%s' failed %d times in a row: suspended, retried after 1, 2, 4 ... at "
+             "most %d steps while it fails; said once]",
+             ex->name, ex->failures, INS_BACKOFF_MAX);
+  }
+  if (cause == ctx->err.msg) { /* the step's own message: the note goes with it */
+    size_t n = strlen(ctx->err.msg);
+    snprintf(ctx->err.msg + n, sizeof ctx->err.msg - n, "%s", note);
+    ins_warn(ctx, "%s", ctx->err.msg);
+  } else {
+    ins_warn(ctx, "%s%s", cause, note);
+  }
+}
+
+void ins_extract_succeeded(ins_context ctx, ins_extract *ex) {
+  if (ex->said_suspended)
+    ins_warn(ctx, "extract '%s' writes again (after %lld steps)", ex->name,
+             (long long)(ctx->stats.steps - ex->suspended_since));
+  ex->failures = 0;
+  ex->backoff = 1;
+  ex->resume_at = 0;
+  ex->said_suspended = false;
+  ex->suspended_since = -1;
+}

@@ -67,13 +67,29 @@ struct ins_extract {
   int64_t bytes;
   int64_t bytes_async;         /* written by the writer thread (under its lock) */
   int64_t cells;
-  int failures;
-  bool disabled;
+  int failures;                /* in a row */
+  bool disabled;               /* switched off (a failure that is not the disk's) */
+  int64_t resume_at;           /* suspended (disk full) until ctx->stats.steps reaches it */
+  int64_t backoff;             /* calls skipped at the next suspension (1, 2, 4 ... 32) */
+  int64_t suspended_since;     /* stats.steps at the first failure of the period (-1: none) */
+  bool said_suspended;         /* warned for the current period */
   double t_compute, t_write;   /* main thread: run, and write (or hand-off) */
   double t_compute1;           /* the first output's compute (builds, fresh buffers) */
   double t_encode, t_io;       /* encoding+compression, file output (writer lock when async) */
   int64_t n_written, n_reused; /* output steps written, and listed with earlier files */
 };
+
+/* The failure policy: after output.max_failures failures in a row an
+ * extract is switched off, unless the failures are the disk's (INS_ERR_IO,
+ * INS_ERR_NOMEM: `transient`): then it is suspended and retried after 1, 2,
+ * 4 ... at most 32 calls of ins_execute while it fails, said once per period
+ * (`cause`: the failure's message; when it is ctx->err.msg the note is added
+ * to it); a success ends the period.  Callers agree on the outcome, so every
+ * rank keeps the same state. */
+void ins_extract_failed(ins_context ctx, ins_extract *ex, bool transient, const char *cause);
+void ins_extract_succeeded(ins_context ctx, ins_extract *ex);
+/* Not switched off and not suspended at this call of ins_execute. */
+bool ins_extract_runs(ins_context ctx, const ins_extract *ex);
 
 ins_status ins__extract_parse(ins_context ctx, ins_extract *ex, ins_cfg_node *node);
 ins_status ins__extract_check_fields(ins_context ctx, ins_extract *ex);

@@ -66,7 +66,11 @@ typedef struct probes {
   /* history: times and rows */
   double *t, *v;
   int64_t n, t_cap, v_cap;
-  FILE *csv;
+  ins_append *csv;       /* rows land whole or not at all (io.c) */
+  char *line;            /* one formatted row */
+  int64_t line_cap;
+  bool reported;         /* the _frequency.csv was written (or tried) */
+  bool warned_outside;
   char path[1024];
   int64_t rows_written;
   int64_t csv_bytes;      /* counted into the context's bytes written */
@@ -279,22 +283,53 @@ static void sample(const probes *P, ins_extract *ex, const probe *q, double *out
   }
 }
 
+/* Append one formatted line to the CSV (whole or not at all). */
+static ins_status csv_line(ins_context ctx, ins_extract *ex, probes *P, size_t n) {
+  ins_err *e = &ctx->err;
+  if (ins_append_write(e, P->csv, P->line, n) != INS_OK) {
+    char why[sizeof e->msg];
+    snprintf(why, sizeof why, "%s", e->msg);
+    return INS_ERR(e, INS_ERR_IO, "probes '%s': %s (the row of step %lld is not in the file; "
+                   "the next rows are tried)", ex->name, why, (long long)ctx->step);
+  }
+  return INS_OK;
+}
+
+/* Format into P->line (grown as needed); returns the length or -1. */
+static long line_printf(ins_err *e, probes *P, long at, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 4, 5)))
+#endif
+    ;
+static long line_printf(ins_err *e, probes *P, long at, const char *fmt, ...) {
+  if (at < 0) return -1;
+  for (;;) {
+    va_list ap;
+    va_start(ap, fmt);
+    int n = vsnprintf(P->line ? P->line + at : NULL, P->line ? (size_t)(P->line_cap - at) : 0,
+                      fmt, ap);
+    va_end(ap);
+    if (n < 0) return -1;
+    if (P->line && at + n < P->line_cap) return at + n;
+    if (ins_reserve(e, (void **)&P->line, &P->line_cap, 2 * (at + n + 64), 1) != INS_OK)
+      return -1;
+  }
+}
+
 static ins_status open_csv(ins_context ctx, ins_extract *ex, probes *P) {
   ins_err *e = &ctx->err;
   const char *dir = ctx->out_dir[0] ? ctx->out_dir : ".";
   INS_TRY(ins_mkdir_p(e, dir));
   INS_CHECK(e, snprintf(P->path, sizeof P->path, "%s/%s.csv", dir, ex->name) < (int)sizeof P->path,
             INS_ERR_ARG, "probe file name too long");
-  P->csv = fopen(P->path, "w");
-  INS_CHECK(e, P->csv, INS_ERR_IO, "probes '%s': cannot create %s: %s", ex->name, P->path,
-            strerror(errno));
-  int r = fprintf(P->csv, "step,time");
-  for (int k = 0; k < P->ncol && r >= 0; k++) r = fprintf(P->csv, ",%s", P->label[k]);
-  if (r >= 0) r = fprintf(P->csv, "\n");
-  if (r < 0 || fflush(P->csv) != 0)
-    return INS_ERR(e, INS_ERR_IO, "probes '%s': writing %s: %s", ex->name, P->path,
-                   strerror(errno));
-  return INS_OK;
+  long n = line_printf(e, P, 0, "step,time");
+  for (int k = 0; k < P->ncol; k++) n = line_printf(e, P, n, ",%s", P->label[k]);
+  n = line_printf(e, P, n, "\n");
+  INS_CHECK(e, n >= 0, INS_ERR_NOMEM, "probes '%s': out of memory formatting the header", ex->name);
+  INS_TRY(ins_append_open(e, P->path, &P->csv));
+  ins_status st = csv_line(ctx, ex, P, (size_t)n);
+  if (st != INS_OK) ins_append_close(&P->csv); /* the header first, next time */
+  return st;
 }
 
 static ins_status pb_run(ins_context ctx, ins_extract *ex) {
@@ -323,6 +358,31 @@ static ins_status pb_run(ins_context ctx, ins_extract *ex) {
     return INS_CTX_ERR(ctx, INS_ERR_MPI, "probes '%s': MPI_Allreduce failed", ex->name);
   if (any_bad) return st;
   if (locate) P->located = true; /* only once every rank found its probes */
+  if (locate && !P->warned_outside) {
+    char list[400];
+    int nout = 0;
+    size_t at = 0;
+    list[0] = 0;
+    for (int i = 0; i < P->np; i++) {
+      if (P->owner[i] != INT_MAX) continue;
+      const probe *q = &P->p[i];
+      if (at + 80 < sizeof list) {
+        int w = q->kind == AT_POINT
+                    ? snprintf(list + at, sizeof list - at, "%s%d at (%g, %g, %g)", nout ? ", " : "",
+                               i + 1, q->x[0], q->x[1], q->x[2])
+                    : snprintf(list + at, sizeof list - at, "%s%d (%s global id %lld)",
+                               nout ? ", " : "", i + 1, q->kind == AT_NODE ? "node" : "element",
+                               (long long)q->gid);
+        at += w > 0 ? (size_t)w : 0;
+      }
+      nout++;
+    }
+    P->warned_outside = true;
+    if (nout)
+      ins_warn(ctx,
+               "probes '%s': %d probe%s outside the mesh (found on no rank): %s; %s columns are NaN",
+               ex->name, nout, nout > 1 ? "s" : "", list, nout > 1 ? "their" : "its");
+  }
   if (ctx->size > 1 && ins_mpi_allreduce(MPI_IN_PLACE, P->row, P->ncol, MPI_DOUBLE, MPI_SUM,
                                      ctx->comm) != MPI_SUCCESS)
     return INS_CTX_ERR(ctx, INS_ERR_MPI, "probes '%s': MPI_Allreduce of values failed", ex->name);
@@ -341,13 +401,12 @@ static ins_status pb_run(ins_context ctx, ins_extract *ex) {
   P->n++;
   if (ctx->rank != 0) return INS_OK;
   if (!P->csv) INS_TRY(open_csv(ctx, ex, P));
-  int r = fprintf(P->csv, "%lld,%.17g", (long long)ctx->step, ctx->time);
-  for (int k = 0; k < P->ncol && r >= 0; k++) r = fprintf(P->csv, ",%.17g", P->row[k]);
-  if (r >= 0) r = fprintf(P->csv, "\n");
-  if (r < 0 || fflush(P->csv) != 0)
-    return INS_ERR(e, INS_ERR_IO, "probes '%s': writing %s: %s", ex->name, P->path,
-                   strerror(errno));
-  long pos = ftell(P->csv);
+  long len = line_printf(e, P, 0, "%lld,%.17g", (long long)ctx->step, ctx->time);
+  for (int k = 0; k < P->ncol; k++) len = line_printf(e, P, len, ",%.17g", P->row[k]);
+  len = line_printf(e, P, len, "\n");
+  INS_CHECK(e, len >= 0, INS_ERR_NOMEM, "probes '%s': out of memory formatting a row", ex->name);
+  INS_TRY(csv_line(ctx, ex, P, (size_t)len));
+  int64_t pos = ins_append_size(P->csv);
   if (pos > P->csv_bytes) {
     ctx->stats.bytes_written += pos - P->csv_bytes;
     P->csv_bytes = pos;
@@ -412,10 +471,13 @@ int ins_probe_check_aliasing(ins_extract *ex) {
   return scan_signals(P, ex, NULL, NULL);
 }
 
-/* End of run: <name>_frequency.csv on rank 0, aliasing warnings. */
-static void report(probes *P, ins_extract *ex) {
-  ins_context ctx = P->ctx;
-  if (!ctx || ctx->rank != 0 || P->n < 8) return;
+/* End of run: <name>_frequency.csv on rank 0, aliasing warnings.  A file
+ * that cannot be written is reported (INS_ERR_IO, in ctx->err). */
+static ins_status report(ins_context ctx, probes *P, ins_extract *ex) {
+  if (P->reported) return INS_OK;
+  P->reported = true;
+  if (!ctx || ctx->rank != 0 || P->n < 8) return INS_OK;
+  P->ctx = ctx;
   char path[1100];
   const char *dir = ctx->out_dir[0] ? ctx->out_dir : ".";
   snprintf(path, sizeof path, "%s/%s_frequency.csv", dir, ex->name);
@@ -426,17 +488,27 @@ static void report(probes *P, ins_extract *ex) {
   scan_signals(P, ex, f, &ok);
   if (f) {
     if (ok)
-      ins_file_commit(&e, &f, NULL);
+      ok = ins_file_commit(&e, &f, NULL) == INS_OK;
     else
       ins_file_abort(&f);
   }
+  if (ok) return INS_OK;
+  return INS_CTX_ERR(ctx, e.status == INS_OK ? INS_ERR_IO : e.status,
+                     "probes '%s': %s could not be written: %s", ex->name, path,
+                     e.msg[0] ? e.msg : "unknown error");
+}
+
+ins_status ins_probe_report(ins_context ctx, ins_extract *ex) {
+  if (!ex || ex->ops != &ins_extract_probes_ops || !ex->priv) return INS_OK;
+  return report(ctx, ex->priv, ex);
 }
 
 static void pb_destroy(ins_extract *ex) {
   probes *P = ex->priv;
   if (!P) return;
-  report(P, ex);
-  if (P->csv) fclose(P->csv);
+  report(P->ctx, P, ex); /* if destroy did not (an extract freed on its own) */
+  ins_append_close(&P->csv);
+  ins_free(P->line);
   if (P->label)
     for (int k = 0; k < P->ncol; k++) ins_free(P->label[k]);
   ins_free(P->label);

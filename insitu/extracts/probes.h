@@ -9,6 +9,10 @@
  * strong dominant frequency sampled fewer than min_samples times per period;
  * warns on rank 0 when verbose.  Also run at the end of the run. */
 int ins_probe_check_aliasing(ins_extract *ex);
+/* End of run (ins_context_destroy): write the probe set's _frequency.csv on
+ * rank 0; INS_ERR_IO (message in ctx->err) when it cannot be written.  Once;
+ * INS_OK for an extract that is not a probe set. */
+ins_status ins_probe_report(ins_context ctx, ins_extract *ex);
 
 /* ins_get_probe_frequency for runtime/context.c (messages in ctx->err). */
 ins_status ins_probes_frequency(ins_context ctx, const char *probe_set, int index, double *hz);

@@ -3,6 +3,11 @@
 #include "clock.h"
 #include "mesh.h"
 #include <math.h>
+#ifdef INS_HAVE_LIBDEFLATE
+#include <libdeflate.h>
+#else
+#include <zlib.h>
+#endif
 
 int ins_mesh_find_elem(const ins_mesh *m, ins_elem_type t, int64_t k, int64_t *local) {
   for (int b = 0; b < m->n_blocks; b++) {
@@ -57,11 +62,7 @@ static bool conn_in_range(const ins_block *b, int64_t n_nodes) {
   return ok;
 }
 
-ins_status ins_mesh_validate(ins_err *e, const ins_mesh *m, int64_t *n_inverted) {
-  *n_inverted = 0;
-  if (m->n_nodes > 0)
-    INS_CHECK(e, m->x.data && m->y.data && m->z.data, INS_ERR_MESH,
-              "mesh: %lld nodes but no coordinates (ins_mesh_set_coords)", (long long)m->n_nodes);
+ins_status ins_mesh_check_coords(ins_err *e, const ins_mesh *m) {
   bool finite = true;
 #pragma omp parallel for reduction(&& : finite) num_threads(ins_threads_get()) if (m->n_nodes > 100000)
   for (int64_t i = 0; i < m->n_nodes; i++) {
@@ -77,6 +78,39 @@ ins_status ins_mesh_validate(ins_err *e, const ins_mesh *m, int64_t *n_inverted)
                      "mesh: node %lld (global id %lld) has a non-finite coordinate (%g, %g, %g)",
                      (long long)i, (long long)ins_node_gid(m, i), p[0], p[1], p[2]);
   }
+  return INS_OK;
+}
+
+/* CRC-32 of a block's connectivity bytes (libdeflate's, else zlib's). */
+uint32_t ins_block_conn_crc(const ins_block *b) {
+  size_t n = (size_t)b->n * (size_t)b->npe * ins_dtype_size(b->conn.type);
+  if (!b->conn.data || n == 0) return 0;
+#ifdef INS_HAVE_LIBDEFLATE
+  return libdeflate_crc32(0, b->conn.data, n);
+#else
+  return (uint32_t)crc32_z(0, b->conn.data, n);
+#endif
+}
+
+ins_status ins_mesh_check_conn(ins_err *e, const ins_mesh *m) {
+  for (int bi = 0; bi < m->n_blocks; bi++) {
+    const ins_block *b = &m->blocks[bi];
+    if (ins_block_conn_crc(b) != b->conn_crc)
+      return INS_ERR(e, INS_ERR_MESH,
+                     "mesh: the connectivity of block %d changed after the commit (it is read in "
+                     "place at every step and must not change; a new mesh needs a new context); "
+                     "the step is refused",
+                     b->id);
+  }
+  return INS_OK;
+}
+
+ins_status ins_mesh_validate(ins_err *e, const ins_mesh *m, int64_t *n_inverted) {
+  *n_inverted = 0;
+  if (m->n_nodes > 0)
+    INS_CHECK(e, m->x.data && m->y.data && m->z.data, INS_ERR_MESH,
+              "mesh: %lld nodes but no coordinates (ins_mesh_set_coords)", (long long)m->n_nodes);
+  INS_TRY(ins_mesh_check_coords(e, m));
   for (int bi = 0; bi < m->n_blocks; bi++) {
     const ins_block *b = &m->blocks[bi];
     if (!conn_in_range(b, m->n_nodes))

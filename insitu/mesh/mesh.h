@@ -21,6 +21,7 @@ typedef struct ins_block {
   int64_t gid_offset;   /* default global ids: gid_offset + local index + 1 */
   ins_view act;         /* activity or absent (all active) */
   int64_t first;        /* index of the block's first element among elements of its type */
+  uint32_t conn_crc;    /* CRC-32 of the connectivity at the commit */
 } ins_block;
 
 typedef struct ins_side_set {
@@ -86,5 +87,12 @@ int ins_mesh_find_elem(const ins_mesh *m, ins_elem_type t, int64_t k, int64_t *l
 /* Validate connectivity range, NaN/Inf coordinates; count inverted/zero-volume
  * hexes into *n_inverted (a warning, not an error). */
 ins_status ins_mesh_validate(ins_err *e, const ins_mesh *m, int64_t *n_inverted);
+/* Coordinates all finite (else INS_ERR_MESH naming the first bad node and its
+ * global id). */
+ins_status ins_mesh_check_coords(ins_err *e, const ins_mesh *m);
+/* CRC-32 of a block's connectivity; and the check that no block's
+ * connectivity changed since the commit stored it in conn_crc. */
+uint32_t ins_block_conn_crc(const ins_block *b);
+ins_status ins_mesh_check_conn(ins_err *e, const ins_mesh *m);
 
 #endif

@@ -550,6 +550,7 @@ ins_status ins_vtk_async_poll(ins_context ctx, bool final) {
     struct ins_series_async *sa = ctx->extracts[i].async;
     fl[k++] = sa && sa->pvd_failed;
     if (sa && sa->pvd_failed && mine.status == INS_OK) mine = sa->pvd_err;
+    if (sa && sa->pvd_failed) sa->pvd_stale = true; /* written again by a later poll */
     if (sa) sa->pvd_failed = false;
     for (int j = 0; sa && j < sa->np; j++) {
       fl[k++] = sa->p[j].state == 0;
@@ -570,7 +571,9 @@ ins_status ins_vtk_async_poll(ins_context ctx, bool final) {
     if (all[k++]) any_failed = true;
     if (!sa) continue;
     int done = 0;
-    bool listed = false;
+    bool listed = false, failed_here = false;
+    int last = 0; /* outcome of the last step confirmed: 1 written, 2 failed */
+    ins_err cause = {.status = INS_ERR_IO, .msg = "a write failed on another rank"};
     ins_worker_lock(ctx->writer);
     for (; done < sa->np && !all[k + 2 * done]; done++) {
       pend *p = &sa->p[done];
@@ -581,11 +584,12 @@ ins_status ins_vtk_async_poll(ins_context ctx, bool final) {
         any_failed = true;
         if (p->state == 2 && mine.status == INS_OK) mine = p->err;
         if (!p->reuse && p->step == ex->file_step) ex->have_files = false;
-        ex->failures++;
-        if (ex->failures >= ctx->max_failures) ex->disabled = true;
+        failed_here = true;
+        last = 2;
+        if (p->state == 2) cause = p->err;
         continue;
       }
-      ex->failures = 0;
+      last = 1;
       int64_t idx, n;
       if (st == INS_OK) st = series_slot(e, ex, p->step, &idx, &n);
       if (st == INS_OK) st = series_set(e, ex, idx, p->step, p->time, p->file);
@@ -593,13 +597,18 @@ ins_status ins_vtk_async_poll(ins_context ctx, bool final) {
       ex->n_out = n;
       listed = true;
     }
+    /* one outcome per poll: the steps confirmed together count as one try */
+    if (last == 2) ins_extract_failed(ctx, ex, true, cause.msg); /* a write: the disk's */
+    if (last == 1) ins_extract_succeeded(ctx, ex);
     memmove(sa->p, sa->p + done, (size_t)(sa->np - done) * sizeof *sa->p);
     k += 2 * sa->np;
     sa->np -= done;
     ins_worker_unlock(ctx->writer);
     if (listed) sa->pvd_stale = true;
+    /* A failed write (a disk filling up) has the .pvd written at once: it
+     * lists every step complete so far while there may still be room. */
     if (sa->pvd_stale && ctx->rank == 0 && st == INS_OK &&
-        (final || ins_now() - sa->pvd_time >= PVD_INTERVAL)) {
+        (final || failed_here || ins_now() - sa->pvd_time >= PVD_INTERVAL)) {
       sa->pvd_stale = false;
       sa->pvd_time = ins_now();
       if (final) {

@@ -263,12 +263,20 @@ static ins_status finish_frame(ins_context ctx, scene *s, ins_image *img, float 
     ins_recorder *rec = &s->rec[r];
     bool was_open = rec->opened;
     int64_t b0 = rec->bytes;
+    ins_err before = *e; /* an earlier recorder's failure of this frame */
     ins_status rst = ins_recorder_frame(e, rec, &f);
     *bytes += rec->bytes - b0;
     if (!was_open && rec->warning[0]) ins_warn(ctx, "%s", rec->warning);
     if (rst != INS_OK && st == INS_OK) {
       st = rst;
       ins_warn(ctx, "scene '%s': %s", s->name, e->msg);
+    } else if (rst != INS_OK) { /* a second recorder failed in the same frame: both are said */
+      char second[sizeof e->msg];
+      snprintf(second, sizeof second, "%s", e->msg);
+      *e = before;
+      size_t n = strlen(e->msg);
+      snprintf(e->msg + n, sizeof e->msg - n, "; and %s", second);
+      ins_warn(ctx, "scene '%s': %s", s->name, second);
     }
   }
   return st;

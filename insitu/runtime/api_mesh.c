@@ -30,6 +30,10 @@ ins_status ins_mesh_set_coords(ins_context ctx, int64_t n, ins_dtype type, const
             "ins_mesh_set_coords: coordinates must be INS_FLOAT32 or INS_FLOAT64");
   INS_CHECK(&ctx->err, xyz || n == 0, INS_ERR_ARG, "ins_mesh_set_coords: NULL array");
   size_t sz = ins_dtype_size(type);
+  INS_CHECK(&ctx->err, n <= INT64_MAX / (3 * (int64_t)sz), INS_ERR_ARG,
+            "ins_mesh_set_coords: %lld nodes: the byte count of the coordinates (3 x %d bytes "
+            "per node) overflows 64 bits",
+            (long long)n, (int)sz);
   const char *p = xyz;
   ctx->mesh.n_nodes = n;
   ctx->mesh.x = view(p, type, 3 * (int64_t)sz);
@@ -45,6 +49,10 @@ ins_status ins_mesh_set_coords_xyz(ins_context ctx, int64_t n, ins_dtype type, c
   INS_CHECK(&ctx->err, is_real(type), INS_ERR_ARG,
             "ins_mesh_set_coords_xyz: coordinates must be INS_FLOAT32 or INS_FLOAT64");
   INS_CHECK(&ctx->err, (x && y && z) || n == 0, INS_ERR_ARG, "ins_mesh_set_coords_xyz: NULL array");
+  INS_CHECK(&ctx->err, n <= INT64_MAX / (3 * (int64_t)ins_dtype_size(type)), INS_ERR_ARG,
+            "ins_mesh_set_coords_xyz: %lld nodes: the byte count of the coordinates overflows "
+            "64 bits",
+            (long long)n);
   ctx->mesh.n_nodes = n;
   ctx->mesh.x = view(x, type, 0);
   ctx->mesh.y = view(y, type, 0);
@@ -91,6 +99,13 @@ ins_status ins_mesh_add_block(ins_context ctx, int block_id, ins_elem_type type,
   INS_CHECK(e, base == 0 || base == 1, INS_ERR_ARG,
             "ins_mesh_add_block %d: base must be 0 or 1, got %d", block_id, base);
   INS_CHECK(e, conn || n == 0, INS_ERR_ARG, "ins_mesh_add_block %d: NULL connectivity", block_id);
+  {
+    const int64_t npe = type == INS_HEX8 ? 8 : type == INS_QUAD4 ? 4 : 2;
+    INS_CHECK(e, n <= INT64_MAX / (npe * 8), INS_ERR_ARG,
+              "ins_mesh_add_block %d: %lld elements: the byte count of the connectivity (%d "
+              "nodes of 8 bytes per element) overflows 64 bits",
+              block_id, (long long)n, (int)npe);
+  }
   for (int i = 0; i < ctx->mesh.n_blocks; i++)
     INS_CHECK(e, ctx->mesh.blocks[i].id != block_id, INS_ERR_ARG,
               "ins_mesh_add_block: block id %d added twice", block_id);
@@ -120,6 +135,10 @@ ins_status ins_mesh_add_block(ins_context ctx, int block_id, ins_elem_type type,
 static ins_status get_block(ins_context ctx, int block, const char *fn, ins_block **b) {
   if (!ctx) return INS_ERR_ARG;
   ins_pipeline_enter(ctx);
+  /* the activity vector may be re-pointed after the commit (same length) */
+  INS_CHECK(&ctx->err, !ctx->mesh.committed || strcmp(fn, "ins_block_set_activity") == 0,
+            INS_ERR_STATE,
+            "%s: the mesh is committed at the first ins_execute(); it cannot change after", fn);
   INS_CHECK(&ctx->err, block >= 0 && block < ctx->mesh.n_blocks, INS_ERR_ARG,
             "%s: no block with handle %d (%d blocks)", fn, block, ctx->mesh.n_blocks);
   *b = &ctx->mesh.blocks[block];

@@ -14,10 +14,68 @@
 #include "pipeline.h"
 #include "render.h" /* scene hooks: ins_scenes_parse/execute/finish/free */
 #include <limits.h>
+#include <math.h>
 #include <stdlib.h>
 #include <unistd.h>
 
 long ins__match_allocs[2];
+
+/* FNV-1a over the parsed config: kinds, keys and values in order, leaving
+ * out output.dir (the effective directory is hashed instead: ins_options may
+ * override it) and output.threads (a per-node choice). */
+static uint64_t fnv(uint64_t h, const void *p, size_t n) {
+  const unsigned char *c = p;
+  for (size_t i = 0; i < n; i++) h = (h ^ c[i]) * 1099511628211ull;
+  return h;
+}
+
+static uint64_t cfg_hash(uint64_t h, const ins_cfg_node *n, int depth) {
+  int k = (int)n->kind;
+  h = fnv(h, &k, sizeof k);
+  if (n->key) h = fnv(h, n->key, strlen(n->key) + 1);
+  if (n->value) h = fnv(h, n->value, strlen(n->value) + 1);
+  h = fnv(h, &n->n, sizeof n->n);
+  for (int i = 0; i < n->n; i++) {
+    const ins_cfg_node *c = n->child[i];
+    if (depth == 1 && n->key && strcmp(n->key, "output") == 0 && c->key &&
+        (strcmp(c->key, "dir") == 0 || strcmp(c->key, "threads") == 0))
+      continue;
+    h = cfg_hash(h, c, depth + 1);
+  }
+  return h;
+}
+
+/* Every rank must run the same extracts and scenes, or the collective ones
+ * wait for each other for ever: the ranks compare a hash of the parsed
+ * config (collective; after a creation that succeeded everywhere). */
+static ins_status agree_config(ins_context ctx) {
+  uint64_t h = ctx->have_cfg && ctx->cfg.root ? cfg_hash(14695981039346656037ull, ctx->cfg.root, 0)
+                                              : 0;
+  h = fnv(h, ctx->out_dir, strlen(ctx->out_dir) + 1);
+  if (ctx->size == 1) return INS_OK;
+  uint64_t *all = ins_malloc((size_t)ctx->size * sizeof *all);
+  bool every = false;
+  INS_TRY(ins_comm_all(ctx->comm, &ctx->err, all != NULL, &every, "comparing the configs"));
+  if (!every) {
+    ins_free(all);
+    return INS_CTX_ERR(ctx, all ? INS_ERR_REMOTE : INS_ERR_NOMEM,
+                       "context creation: out of memory comparing the configs of the ranks");
+  }
+  if (ins_mpi_allgather(&h, 1, MPI_UINT64_T, all, 1, MPI_UINT64_T, ctx->comm) != MPI_SUCCESS) {
+    ins_free(all);
+    return INS_CTX_ERR(ctx, INS_ERR_MPI, "context creation: MPI_Allgather of the config hashes failed");
+  }
+  int other = -1;
+  for (int r = 1; r < ctx->size && other < 0; r++)
+    if (all[r] != all[0]) other = r;
+  ins_free(all);
+  if (other < 0) return INS_OK;
+  return INS_CTX_ERR(ctx, INS_ERR_CONFIG,
+                     "the config differs between ranks (rank 0 and rank %d were given different "
+                     "extracts, scenes or output settings, e.g. another file or output "
+                     "directory): every rank must be given the same config",
+                     other);
+}
 
 /* ------------------------------------------------------------- config */
 
@@ -84,6 +142,8 @@ static ins_status parse_config(ins_context ctx, const ins_options *o) {
       ctx->n_extracts = i + 1;
       INS_TRY(ins__extract_parse(ctx, &ctx->extracts[i], exs->child[i]));
       if (ctx->extracts[i].every == 0) ctx->extracts[i].every = ctx->every;
+      ctx->extracts[i].backoff = 1;
+      ctx->extracts[i].suspended_since = -1;
     }
   }
   INS_TRY(ins_scenes_parse(ctx, root)); /* scene.c: after the extracts it names */
@@ -114,12 +174,35 @@ static ins_status copy_declared(ins_context ctx, const char *const *names) {
   return INS_OK;
 }
 
+/* A context that only carries a message (no communicator): creation refused
+ * before MPI could be used.  NULL when even that cannot be allocated. */
+static ins_context refused(ins_status st, const char *msg) {
+  ins_context ctx = ins_calloc(1, sizeof *ctx);
+  if (!ctx) return NULL;
+  ctx->comm = MPI_COMM_NULL;
+  INS_CTX_ERR(ctx, st, "%s", msg);
+  return ctx;
+}
+
 ins_status ins_context_create_ext(MPI_Comm comm, const ins_options *opts, ins_context *out) {
   if (!out) return INS_ERR_ARG;
   *out = NULL;
   ins_options o = {0};
   if (opts) o = *opts;
   if (o.allocator) ins_alloc_set(o.allocator);
+  /* Nothing touches MPI before these checks: an MPI call before MPI_Init,
+   * after MPI_Finalize or on MPI_COMM_NULL (with the caller's communicator's
+   * error handler, usually MPI_ERRORS_ARE_FATAL) would end the process. */
+  if (!ins_mpi_usable()) {
+    *out = refused(INS_ERR_STATE,
+                   "ins_context_create: MPI is not initialised or already finalised (call it "
+                   "between MPI_Init and MPI_Finalize)");
+    return INS_ERR_STATE;
+  }
+  if (comm == MPI_COMM_NULL) {
+    *out = refused(INS_ERR_ARG, "ins_context_create: the communicator is MPI_COMM_NULL");
+    return INS_ERR_ARG;
+  }
   MPI_Comm dup;
   if (ins_comm_dup(comm, &dup) != MPI_SUCCESS) return INS_ERR_MPI;
   ins_context ctx = ins_calloc(1, sizeof *ctx);
@@ -147,7 +230,8 @@ ins_status ins_context_create_ext(MPI_Comm comm, const ins_options *opts, ins_co
       .what = "asynchronous writer", .key = "output.async", .max_jobs = 16,
       .max_bytes = (int64_t)512 << 20};
   if (st == INS_OK && ctx->async) st = ins_worker_create(&ctx->err, &writer_opts, &ctx->writer);
-  return ins_agree(ctx, st, "context creation");
+  INS_TRY(ins_agree(ctx, st, "context creation"));
+  return ins_agree(ctx, agree_config(ctx), "context creation");
 }
 
 /* ------------------------------------------------------------- commit */
@@ -202,7 +286,68 @@ static ins_status commit_local_mesh(ins_context ctx) {
             "more ranks)",
             (long long)m->n_hex, INT32_MAX / 6);
   INS_TRY(ins_mesh_validate(&ctx->err, m, &ctx->n_inverted));
+  for (int b = 0; b < m->n_blocks; b++) m->blocks[b].conn_crc = ins_block_conn_crc(&m->blocks[b]);
   return INS_OK;
+}
+
+/* The same block id must have the same element type on every rank (faces are
+ * matched, and extracts select, by block): the ranks' (id, type) pairs are
+ * gathered and compared.  Collective; every rank reaches the same verdict. */
+static ins_status agree_blocks(ins_context ctx) {
+  if (ctx->size == 1) return INS_OK;
+  const ins_mesh *m = &ctx->mesh;
+  int nb = m->n_blocks, *counts = ins_malloc((size_t)ctx->size * 2 * sizeof(int));
+  bool every = false;
+  INS_TRY(ins_comm_all(ctx->comm, &ctx->err, counts != NULL, &every, "comparing the blocks"));
+  if (!every) {
+    ins_free(counts);
+    return INS_CTX_ERR(ctx, counts ? INS_ERR_REMOTE : INS_ERR_NOMEM,
+                       "mesh: out of memory comparing the blocks of the ranks");
+  }
+  int *displs = counts + ctx->size, *mine = NULL, *all = NULL;
+  ins_status st = INS_OK;
+  if (ins_mpi_allgather(&nb, 1, MPI_INT, counts, 1, MPI_INT, ctx->comm) != MPI_SUCCESS) {
+    st = INS_CTX_ERR(ctx, INS_ERR_MPI, "mesh: MPI_Allgather of the block counts failed");
+    goto done;
+  }
+  long total = 0;
+  for (int r = 0; r < ctx->size; r++) {
+    displs[r] = (int)(2 * total);
+    total += counts[r];
+    counts[r] *= 2;
+  }
+  mine = ins_malloc((size_t)(2 * nb + 1) * sizeof(int));
+  all = ins_malloc((size_t)(2 * total + 1) * sizeof(int));
+  st = ins_comm_all(ctx->comm, &ctx->err, mine && all, &every, "comparing the blocks");
+  if (st == INS_OK && !every)
+    st = INS_CTX_ERR(ctx, mine && all ? INS_ERR_REMOTE : INS_ERR_NOMEM,
+                     "mesh: out of memory comparing the blocks of the ranks");
+  if (st != INS_OK) goto done;
+  for (int b = 0; b < nb; b++) mine[2 * b] = m->blocks[b].id, mine[2 * b + 1] = (int)m->blocks[b].type;
+  if (ins_mpi_allgatherv(mine, 2 * nb, MPI_INT, all, counts, displs, MPI_INT, ctx->comm) !=
+      MPI_SUCCESS) {
+    st = INS_CTX_ERR(ctx, INS_ERR_MPI, "mesh: MPI_Allgatherv of the blocks failed");
+    goto done;
+  }
+  static const char *const tname[] = {"hex8", "quad4", "beam2"};
+  for (int r = 0, at = 0; r < ctx->size && st == INS_OK; at += counts[r], r++)
+    for (int i = 0; i < counts[r] && st == INS_OK; i += 2)
+      for (int q = 0, at2 = 0; q < r && st == INS_OK; at2 += counts[q], q++)
+        for (int j = 0; j < counts[q]; j += 2)
+          if (all[at2 + j] == all[at + i] && all[at2 + j + 1] != all[at + i + 1]) {
+            int t1 = all[at2 + j + 1], t2 = all[at + i + 1];
+            st = INS_CTX_ERR(ctx, INS_ERR_MESH,
+                             "mesh: block %d is %s on rank %d but %s on rank %d (a block id "
+                             "must name the same block, of one element type, on every rank)",
+                             all[at + i], t1 >= 0 && t1 < 3 ? tname[t1] : "?", q,
+                             t2 >= 0 && t2 < 3 ? tname[t2] : "?", r);
+            break;
+          }
+done:
+  ins_free(mine);
+  ins_free(all);
+  ins_free(counts);
+  return st;
 }
 
 static ins_status default_elem_ids(ins_context ctx) {
@@ -241,6 +386,7 @@ static ins_status commit(ins_context ctx) {
   double t0 = ins_now();
   free_seva(ctx);
   INS_TRY(ins_agree(ctx, commit_local_mesh(ctx), "mesh validation"));
+  INS_TRY(agree_blocks(ctx)); /* the same verdict on every rank */
   INS_TRY(ins_agree(ctx, default_elem_ids(ctx), "element numbering"));
   INS_TRY(ins_agree(ctx, ins_seva_build(&ctx->err, &ctx->mesh, &ctx->seva), "SEVA build"));
   ctx->seva_built = true;
@@ -445,18 +591,12 @@ static ins_status run_extract(ins_context ctx, ins_extract *ex) {
   ex->bytes += ctx->stats.bytes_written - b0;
   ex->cells = ins_pd_ncells(&ex->pd);
   /* Failures in a row count: a disk that was full for a while does not switch
-   * an extract off for the rest of the run once it works again. */
-  if (st == INS_OK && !(ctx->writer && ex->ops->writes_vtk)) ex->failures = 0; /* async: at the poll */
+   * an extract off for the rest of the run once it works again (extract.h). */
+  if (st == INS_OK && !(ctx->writer && ex->ops->writes_vtk))
+    ins_extract_succeeded(ctx, ex); /* async: at the poll */
   if (st != INS_OK) {
-    ex->failures++;
-    if (ex->failures >= ctx->max_failures) {
-      ex->disabled = true;
-      size_t n = strlen(ctx->err.msg);
-      snprintf(ctx->err.msg + n, sizeof ctx->err.msg - n,
-               " [extract '%s' failed %d times in a row and is switched off]", ex->name,
-               ex->failures);
-      ins_warn(ctx, "%s", ctx->err.msg);
-    }
+    ins_status why = st == INS_ERR_REMOTE ? ins_comm_agreed_status() : st; /* as on every rank */
+    ins_extract_failed(ctx, ex, why == INS_ERR_IO || why == INS_ERR_NOMEM, ctx->err.msg);
   }
   return st;
 }
@@ -478,7 +618,7 @@ static ins_status step_work(ins_context ctx) {
   }
   for (int i = 0; i < ctx->n_extracts; i++) {
     ins_extract *ex = &ctx->extracts[i];
-    if (ex->disabled || ex->every <= 0 || ctx->step % ex->every != 0) continue;
+    if (!ins_extract_runs(ctx, ex) || ex->every <= 0 || ctx->step % ex->every != 0) continue;
     ins_status st = run_extract(ctx, ex);
     if (st == INS_OK) wrote = true;
     if (st != INS_OK && result == INS_OK) {
@@ -516,7 +656,7 @@ static ins_status step_body(ins_context ctx) {
 static bool step_due(ins_context ctx) {
   for (int i = 0; i < ctx->n_extracts; i++) {
     const ins_extract *ex = &ctx->extracts[i];
-    if (!ex->disabled && ex->every > 0 && ctx->step % ex->every == 0) return true;
+    if (ins_extract_runs(ctx, ex) && ex->every > 0 && ctx->step % ex->every == 0) return true;
   }
   return ins_scenes_due(ctx);
 }
@@ -532,8 +672,63 @@ static bool step_maybe_due(ins_context ctx, int64_t step) {
   return ins_scenes_due_at(ctx, step);
 }
 
+/* Before anything else of a step: the ranks agree on the step number and
+ * on finite times (one reduction), on whether any rank described a mesh
+ * (before the commit), and after the commit that the connectivity is the
+ * committed one and the coordinates are finite (at steps with something due:
+ * only those read them).  Collective; refused on every rank. */
+static ins_status agree_step(ins_context ctx, int64_t step, double time) {
+  const ins_mesh *m = &ctx->mesh;
+  ins_status mst = INS_OK;
+  if (m->committed && step_maybe_due(ctx, step)) {
+    mst = ins_mesh_check_conn(&ctx->err, m);
+    if (mst == INS_OK && !m->coords_static) mst = ins_mesh_check_coords(&ctx->err, m);
+  }
+  int64_t v[5] = {step, -step, !isfinite(time), m->n_blocks > 0 || m->x.data != NULL,
+                  mst != INS_OK},
+          all[5];
+  if (ins_mpi_allreduce(v, all, 5, MPI_INT64_T, MPI_MAX, ctx->comm) != MPI_SUCCESS)
+    return INS_CTX_ERR(ctx, INS_ERR_MPI, "ins_execute: MPI_Allreduce of the step number failed");
+  if (all[4]) return ins_agree(ctx, mst, "mesh check");
+  if (all[0] != -all[1])
+    return INS_CTX_ERR(ctx, INS_ERR_ARG,
+                       "ins_execute: the ranks passed different step numbers (from %lld to %lld; "
+                       "this rank %lld): every rank must pass the same step; the step is refused",
+                       (long long)-all[1], (long long)all[0], (long long)step);
+  if (all[2])
+    return INS_CTX_ERR(ctx, INS_ERR_ARG,
+                       "ins_execute: step %lld: the time is NaN or infinite on %s; the step is "
+                       "refused",
+                       (long long)step, v[2] ? "this rank" : "another rank");
+  if (!m->committed && !all[3])
+    return INS_CTX_ERR(ctx, INS_ERR_STATE,
+                       "ins_execute: no mesh was described on any rank (ins_mesh_set_coords, "
+                       "ins_mesh_add_block before the first step)");
+  if (ctx->have_last_step && step == ctx->last_step && !ctx->warned_repeat) {
+    ctx->warned_repeat = true;
+    ins_warn(ctx,
+             "ins_execute: step %lld repeated (the previous call passed it too): its files "
+             "replace the earlier ones (said once)",
+             (long long)step);
+  } else if (ctx->have_last_step && step < ctx->last_step && !ctx->warned_back) {
+    ctx->warned_back = true;
+    ins_warn(ctx,
+             "ins_execute: step %lld is earlier than the previous step %lld (a restart?): the "
+             "series lists the steps in order, later files of a step replace earlier ones (said "
+             "once)",
+             (long long)step, (long long)ctx->last_step);
+  }
+  ctx->have_last_step = true;
+  ctx->last_step = step;
+  return INS_OK;
+}
+
 ins_status ins_execute(ins_context ctx, int64_t step, double time) {
   if (!ctx) return INS_ERR_ARG;
+  if (ctx->comm == MPI_COMM_NULL || !ins_mpi_usable())
+    return INS_CTX_ERR(ctx, INS_ERR_STATE, "ins_execute: %s",
+                       ctx->comm == MPI_COMM_NULL ? "the context was not created"
+                                                  : "MPI is finalised (or not initialised)");
   double t0 = ins_now();
   /* output.overlap: a step with nothing due does not wait for the step in
    * flight (pipeline.h); any other waits for it first */
@@ -544,6 +739,7 @@ ins_status ins_execute(ins_context ctx, int64_t step, double time) {
   ins_pipeline_enter(ctx);
   ctx->err.status = INS_OK;
   ctx->err.msg[0] = 0;
+  INS_TRY(agree_step(ctx, step, time));
   ctx->stats.steps++;
   ctx->step = step;
   ctx->time = time;
@@ -609,15 +805,31 @@ ins_status ins_get_extract_stats(ins_context ctx, int i, const char **name, doub
   return INS_OK;
 }
 
-ins_status ins_context_destroy(ins_context *pctx) {
-  if (!pctx || !*pctx) return INS_OK;
+/* The first failure of destroy keeps its message (later stages may write
+ * ctx->err again). */
+static void keep_first(ins_context ctx, ins_status *result, ins_status st, char *msg, size_t len) {
+  if (st == INS_OK || *result != INS_OK) return;
+  *result = st;
+  snprintf(msg, len, "%s", ctx->err.msg);
+}
+
+static ins_status destroy(ins_context *pctx, char *first, size_t flen) {
   ins_context ctx = *pctx;
-  ins_status result = ins_pipeline_finish(ctx); /* output.overlap: the last step and its error */
-  ins_pipeline_destroy(ctx);
-  if (ctx->writer) { /* the last steps: wait for them, list them, report their errors */
-    ins_status pst = ins_vtk_async_poll(ctx, true);
-    if (result == INS_OK) result = pst;
+  ins_status result = INS_OK;
+  /* MPI finalised (or never usable for this context): local clean-up only,
+   * no collective, the communicator is not freed. */
+  const bool mpi = ctx->comm != MPI_COMM_NULL && ins_mpi_usable();
+  if (!mpi && ctx->comm != MPI_COMM_NULL) {
+    INS_CTX_ERR(ctx, INS_ERR_STATE,
+                "ins_context_destroy: MPI was finalised before the context was destroyed: the "
+                "outputs were not finished (steps still queued, the .pvd of output.async and "
+                "the probes' _frequency.csv may be missing); memory is freed");
+    keep_first(ctx, &result, INS_ERR_STATE, first, flen);
   }
+  if (mpi) keep_first(ctx, &result, ins_pipeline_finish(ctx), first, flen); /* output.overlap */
+  ins_pipeline_destroy(ctx);
+  if (ctx->writer && mpi) /* the last steps: wait for them, list them, report their errors */
+    keep_first(ctx, &result, ins_vtk_async_poll(ctx, true), first, flen);
   ins_worker_destroy(&ctx->writer);
   if (ctx->verbose >= 2 && ctx->rank == 0)
     for (int i = 0; i < ctx->n_extracts; i++) {
@@ -635,11 +847,16 @@ ins_status ins_context_destroy(ins_context *pctx) {
               ex->n_written ? ex->t_io / (double)ex->n_written : 0.0,
               ctx->async ? " (on the writer thread)" : "");
     }
-  ins_status sst = ins_scenes_finish(ctx); /* scene.c: close recorders (rank 0) */
-  if (result == INS_OK) result = sst;
+  keep_first(ctx, &result, ins_scenes_finish(ctx), first, flen); /* close recorders (rank 0) */
+  for (int i = 0; i < ctx->n_extracts; i++) /* probes: the _frequency.csv (rank 0) */
+    keep_first(ctx, &result, ins_probe_report(ctx, &ctx->extracts[i]), first, flen);
   /* Collective: every rank returns the same status (a recorder that failed to
    * close on rank 0 is every rank's failure). */
-  result = ins_agree(ctx, result, "context destruction");
+  if (mpi) {
+    if (result != INS_OK) snprintf(ctx->err.msg, sizeof ctx->err.msg, "%s", first);
+    ins_status ag = ins_agree(ctx, result, "context destruction");
+    keep_first(ctx, &result, ag, first, flen);
+  }
   ins_scenes_free(ctx);
   for (int i = 0; i < ctx->n_extracts; i++) {
     ins_vtk_async_free(&ctx->extracts[i]);
@@ -664,10 +881,25 @@ ins_status ins_context_destroy(ins_context *pctx) {
   for (int i = 0; i < ctx->n_need_names; i++) ins_free(ctx->need_names[i]);
   ins_free(ctx->need_names);
   if (ctx->have_cfg) ins_cfg_free(&ctx->cfg);
-  ins_comm_free(&ctx->comm);
+  if (mpi) ins_comm_free(&ctx->comm);
   ins_free(ctx);
   *pctx = NULL;
   return result;
+}
+
+ins_status ins_context_destroy(ins_context *pctx) {
+  if (!pctx || !*pctx) return INS_OK;
+  char first[sizeof((ins_err *)0)->msg];
+  first[0] = 0;
+  return destroy(pctx, first, sizeof first);
+}
+
+ins_status ins_context_destroy_ex(ins_context *pctx, char *msg, size_t len) {
+  char first[sizeof((ins_err *)0)->msg];
+  first[0] = 0;
+  ins_status st = pctx && *pctx ? destroy(pctx, first, sizeof first) : INS_OK;
+  if (msg && len > 0) snprintf(msg, len, "%s", st == INS_OK ? "" : first);
+  return st;
 }
 
 ins_status ins_get_probe_frequency(ins_context ctx, const char *probe_set, int index, double *hz) {

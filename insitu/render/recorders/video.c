@@ -18,6 +18,7 @@
  * stay playable.  It is written to "<path>.part" and renamed at close. */
 #include "alloc.h"
 #include "clock.h"
+#include "io.h"
 #include "render.h"
 #include <stdio.h>
 
@@ -51,9 +52,32 @@ typedef struct video_priv {
   const char *err_what;
   int64_t bytes;
   double write_s, work_s;
+  /* the file: written through the io seam (io.c), each buffer whole or not at
+   * all; its first failure keeps the seam's message (path, errno) */
+  ins_append *out;
+  ins_err io_err;
+  bool io_failed;
 } video_priv;
 
+/* AVIO write callback (caller's or encoder thread): into the .part file. */
+#if LIBAVFORMAT_VERSION_MAJOR >= 61
+static int avio_write_cb(void *opaque, const uint8_t *buf, int n) {
+#else
+static int avio_write_cb(void *opaque, uint8_t *buf, int n) {
+#endif
+  video_priv *v = opaque;
+  if (v->io_failed) return AVERROR(EIO);
+  if (ins_append_write(&v->io_err, v->out, buf, (size_t)n) != INS_OK) {
+    v->io_failed = true;
+    return AVERROR(EIO);
+  }
+  return n;
+}
+
 static ins_status av_fail(ins_err *e, const ins_recorder *r, const char *what, int rc) {
+  const video_priv *v = r->priv;
+  if (v && v->io_failed) /* the file's own failure names the file and the errno */
+    return INS_ERR(e, INS_ERR_IO, "video %s: %s failed: %s", r->path, what, v->io_err.msg);
   char buf[AV_ERROR_MAX_STRING_SIZE] = {0};
   av_strerror(rc, buf, sizeof buf);
   return INS_ERR(e, INS_ERR_IO, "video %s: %s failed: %s", r->path, what, buf);
@@ -75,6 +99,7 @@ static int drain_rc(video_priv *v, int64_t *bytes, double *write_s, const char *
     double t0 = ins_now();
     rc = av_interleaved_write_frame(v->fmt, v->pkt);
     *write_s += ins_now() - t0;
+    if (rc >= 0 && v->io_failed) rc = AVERROR(EIO); /* the file failed under the muxer */
     if (rc < 0) {
       *what = "writing";
       return rc;
@@ -199,10 +224,26 @@ static ins_status video_open(ins_err *e, ins_recorder *r) {
   rc = avcodec_parameters_from_context(v->st->codecpar, v->cc);
   if (rc < 0) return av_fail(e, r, "setting the stream parameters", rc);
   v->st->time_base = v->cc->time_base;
-  rc = avio_open(&v->fmt->pb, v->part, AVIO_FLAG_WRITE);
-  if (rc < 0) return av_fail(e, r, "opening the file", rc);
+  INS_TRY(ins_append_open(e, v->part, &v->out));
+  {
+    const int bufsize = 1 << 15;
+    uint8_t *iobuf = av_malloc(bufsize);
+    INS_CHECK(e, iobuf, INS_ERR_NOMEM, "video: out of memory");
+    v->fmt->pb = avio_alloc_context(iobuf, bufsize, 1, v, NULL, avio_write_cb, NULL);
+    if (!v->fmt->pb) {
+      av_free(iobuf);
+      return INS_ERR(e, INS_ERR_NOMEM, "video: out of memory");
+    }
+  }
+  /* every fragment reaches the file when it is complete (no byte waits in
+   * the AVIO buffer) */
+  v->fmt->flags |= AVFMT_FLAG_FLUSH_PACKETS;
+  v->fmt->flush_packets = 1;
   AVDictionary *opts = NULL;
+  /* a fragment at every key frame and at most every 0.5 s: a killed run or a
+   * full disk loses the frames of the last fragment at most */
   av_dict_set(&opts, "movflags", "frag_keyframe+empty_moov+default_base_moof", 0);
+  av_dict_set(&opts, "frag_duration", "500000", 0);
   rc = avformat_write_header(v->fmt, &opts);
   av_dict_free(&opts);
   if (rc < 0) return av_fail(e, r, "writing the MP4 header", rc);
@@ -273,11 +314,18 @@ static ins_status video_close(ins_err *e, ins_recorder *r) {
     if (rc < 0 && st == INS_OK && !r->failed) st = av_fail(e, r, "finishing the MP4", rc);
   }
   bool had_file = v->fmt && v->fmt->pb;
-  if (had_file) avio_closep(&v->fmt->pb);
+  if (had_file) {
+    avio_flush(v->fmt->pb);
+    if (v->io_failed && st == INS_OK && !r->failed) st = av_fail(e, r, "writing", AVERROR(EIO));
+    av_freep(&v->fmt->pb->buffer);
+    avio_context_free(&v->fmt->pb);
+  }
+  ins_append_close(&v->out);
   /* the fragments written so far are playable even after a failure */
   if (had_file && r->frames > 0 && rename(v->part, r->path) != 0 && st == INS_OK)
     st = INS_ERR(e, INS_ERR_IO, "video %s: renaming %s failed", r->path, v->part);
   if (had_file && r->frames == 0) remove(v->part);
+  if (!had_file) ins_append_close(&v->out);
   ins_free(v->pending);
   sws_freeContext(v->sws);
   av_frame_free(&v->frame);
