@@ -13,9 +13,12 @@
  * or by close().  If the thread cannot be started, frames are encoded in the
  * caller's thread.
  *
- * The MP4 is fragmented (a fragment per key frame, one per second by
- * default): if the disk fills or the solver dies, the fragments written so far
- * stay playable.  It is written to "<path>.part" and renamed at close. */
+ * The MP4 is fragmented (a fragment at every key frame and at most every
+ * 0.5 s of movie time, each flushed to the file when it is complete) and
+ * written through the io seam (ins_append, a custom AVIOContext): if the disk
+ * fills or the solver dies, the fragments written so far stay playable, and
+ * a failed write is reported by the next frame() or close().  It is written
+ * to "<path>.part" and renamed at close. */
 #include "alloc.h"
 #include "clock.h"
 #include "io.h"
