@@ -291,6 +291,8 @@ typedef struct ins_stats {
   int n_extracts;            /**< number of configured extracts */
   double seconds_background; /**< output.overlap: output-thread time of the steps handed over
                                   (not part of seconds_total, which is the caller's thread) */
+  int64_t triggers_fired;    /**< times a trigger's condition fired (docs/config.md, triggers:) */
+  int64_t pre_trigger_states; /**< pre-trigger states written when triggers fired */
 } ins_stats;
 
 /** Brief: figures for the calling rank.  Not collective. */

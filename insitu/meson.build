@@ -6,6 +6,7 @@ insitu_sources = files(
   'core/clock.c',
   'core/config.c',
   'core/dtype.c',
+  'core/expr.c',
   'core/io.c',
   'core/log.c',
   'core/plane_clip.c',
@@ -44,6 +45,7 @@ insitu_sources = files(
   'render/colormap.c',
   'render/composite.c',
   'render/osmesa.c',
+  'render/plot.c',
   'render/recorders/exr.c',
   'render/recorders/png.c',
   'render/recorders/recorder.c',
@@ -56,6 +58,8 @@ insitu_sources = files(
   'runtime/api_mesh.c',
   'runtime/context.c',
   'runtime/pipeline.c',
+  'runtime/queries.c',
+  'runtime/triggers.c',
 )
 
 insitu_deps = [mpi_dep, yaml_dep, zlib_dep, m_dep, omp_dep, dependency('threads')]

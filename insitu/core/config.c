@@ -96,6 +96,16 @@ ins_status ins_cfg_error(ins_err *e, const ins_cfg *cfg, const ins_cfg_node *n, 
   return st;
 }
 
+ins_status ins_cfg_error_col(ins_err *e, const ins_cfg *cfg, const ins_cfg_node *n, int offset,
+                             const char *fmt, ...) {
+  va_list ap;
+  va_start(ap, fmt);
+  int col = n ? n->col + (n->quoted ? 1 : 0) + offset : 0;
+  ins_status st = cfg_verror_at(e, cfg, n, n ? n->line : 0, col, fmt, ap);
+  va_end(ap);
+  return st;
+}
+
 /* The user's text for a message: quoted, control characters escaped, long
  * values cut. */
 static const char *quote(const char *s, char *buf, size_t len) {
@@ -307,6 +317,8 @@ static ins_status take_node(builder *b, const yaml_event_t *ev) {
   if (kind == INS_CFG_SCALAR) {
     n->value = dup_len((const char *)ev->data.scalar.value, ev->data.scalar.length);
     if (!n->value) return nomem(b);
+    n->quoted = ev->data.scalar.style == YAML_SINGLE_QUOTED_SCALAR_STYLE ||
+                ev->data.scalar.style == YAML_DOUBLE_QUOTED_SCALAR_STYLE;
   } else {
     b->stack[b->depth++] = n;
   }

@@ -21,6 +21,7 @@ struct ins_cfg_node {
   ins_cfg_node *parent;
   int index;            /* position in a parent sequence, -1 otherwise */
   bool used;
+  bool quoted;          /* a quoted scalar: its text starts one column after `col` */
   char hint[32];        /* closest key a getter asked the parent for and missed ("did you mean") */
 };
 typedef struct ins_cfg {
@@ -60,6 +61,14 @@ ins_status ins_cfg_error(ins_err *e, const ins_cfg *cfg, const ins_cfg_node *n, 
                          ...)
 #if defined(__GNUC__)
     __attribute__((format(printf, 4, 5)))
+#endif
+    ;
+/* Error at a character of a scalar's text: the column is the node's plus
+ * `offset` (plus one past the opening quote of a quoted scalar). */
+ins_status ins_cfg_error_col(ins_err *e, const ins_cfg *cfg, const ins_cfg_node *n, int offset,
+                             const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 5, 6)))
 #endif
     ;
 /* First unused key anywhere below n -> error naming it ("unknown key"). */

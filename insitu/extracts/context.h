@@ -59,6 +59,7 @@ struct ins_context_s {
   double last_call_time;       /* time of the previous ins_execute (stats.steps > 1) */
   char **need_names;           /* fields extracts read without the config naming them */
   int n_need_names;
+  struct ins_queries *queries; /* runtime/queries.c: queries, plots and triggers (or NULL) */
   struct ins_hexidx *hexidx;   /* iso.c: the hex index of the volumetric extracts (or NULL) */
 };
 

@@ -69,6 +69,11 @@ struct ins_extract {
   double t_compute1;           /* the first output's compute (builds, fresh buffers) */
   double t_encode, t_io;       /* encoding+compression, file output (writer lock when async) */
   int64_t n_written, n_reused; /* output steps written, and listed with earlier files */
+  /* triggers (runtime/triggers.c): a gated extract runs only while a
+   * trigger's window is open (gate_open), or once for a snapshot (snap) */
+  bool gated, gate_open, snap;
+  bool ran;                    /* ran at the current step */
+  struct ins_prering *pre;     /* pre-trigger history (NULL: none) */
 };
 
 ins_status ins__extract_parse(ins_context ctx, ins_extract *ex, ins_cfg_node *node);

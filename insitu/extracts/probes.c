@@ -478,3 +478,19 @@ ins_status ins_probes_frequency(ins_context ctx, const char *probe_set, int inde
   return INS_CTX_ERR(ctx, INS_ERR_ARG, "ins_get_probe_frequency: no extract named '%s'",
                      probe_set);
 }
+
+/* The latest sample of the signal labelled `label` of a probe set (the CSV
+ * column name): *v is NaN before the first sample.  INS_ERR_ARG: not a probe
+ * set or no such signal (known after the mesh commit). */
+ins_status ins_probes_signal(ins_extract *ex, const char *label, double *v) {
+  *v = NAN;
+  if (ex->ops != &ins_extract_probes_ops || !ex->priv) return INS_ERR_ARG;
+  probes *P = ex->priv;
+  if (!P->label) return INS_ERR_ARG;
+  for (int k = 0; k < P->ncol; k++)
+    if (strcmp(P->label[k], label) == 0) {
+      if (P->n > 0) *v = P->v[(P->n - 1) * P->ncol + k];
+      return INS_OK;
+    }
+  return INS_ERR_ARG;
+}

@@ -13,4 +13,9 @@ int ins_probe_check_aliasing(ins_extract *ex);
 /* ins_get_probe_frequency for runtime/context.c (messages in ctx->err). */
 ins_status ins_probes_frequency(ins_context ctx, const char *probe_set, int index, double *hz);
 
+/* The latest sample of signal `label` (a CSV column name such as
+ * p0_velocity_y) of probe set ex; NaN before the first.  Local, no message:
+ * INS_ERR_ARG when ex is not a probe set or has no such signal. */
+ins_status ins_probes_signal(ins_extract *ex, const char *label, double *v);
+
 #endif

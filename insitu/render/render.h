@@ -280,6 +280,19 @@ bool ins_recorder_pattern_ok(const char *pattern);
 /* Make the directory that will hold path. */
 ins_status ins_recorder_mkdir_for(ins_err *e, const char *path);
 
+/* ---------------------------------------------------------------- plots */
+/* A time-history plot (plot.c): one line per series over a shared x axis,
+ * axes with round ticks, labels in `font`, a legend.  Kernel, rank 0. */
+typedef struct ins_plot_series {
+  const char *name;
+  const double *x, *y;   /* n points (NaN y: a gap) */
+  int64_t n;
+} ins_plot_series;
+ins_status ins_plot_draw(ins_err *e, ins_font *font, ins_image *img, const char *title,
+                         const char *xlabel, const ins_plot_series *s, int ns);
+/* Write an image as an RGB PNG, atomically (recorders/png.c). */
+ins_status ins_png_write(ins_err *e, const char *path, const ins_image *img, int64_t *bytes);
+
 /* ---------------------------------------------------------------- animation kernels */
 /* out[i] = a[i] + s * (b[i] - a[i]); exact at s = 0 and s = 1. */
 void ins_lerp(double *out, const double *a, const double *b, int64_t n, double s);
@@ -298,6 +311,11 @@ bool ins_scenes_due(ins_context ctx);
 /* The same for a given step, from the cadences only (no state: callable
  * while an overlapped step runs). */
 bool ins_scenes_due_at(ins_context ctx, int64_t step);
+/* Scene named `name` (index) or -1.  Local. */
+int ins_scenes_find(ins_context ctx, const char *name);
+/* A scene switched on by triggers: while gated it renders only when open
+ * (the same on every rank: triggers agree).  Local. */
+void ins_scenes_gate(ins_context ctx, int i, bool gated, bool open);
 /* Close the recorders (finishes the videos).  Collective. */
 ins_status ins_scenes_finish(ins_context ctx);
 void ins_scenes_free(ins_context ctx);

@@ -470,6 +470,21 @@ bool ins_scenes_due_at(ins_context ctx, int64_t step) {
 
 bool ins_scenes_due(ins_context ctx) { return ins_scenes_due_at(ctx, ctx->step); }
 
+int ins_scenes_find(ins_context ctx, const char *name) {
+  ins_scenes *sc = ctx->scenes;
+  if (!sc) return -1;
+  for (int i = 0; i < sc->n; i++)
+    if (strcmp(sc->s[i].name, name) == 0) return i;
+  return -1;
+}
+
+void ins_scenes_gate(ins_context ctx, int i, bool gated, bool open) {
+  ins_scenes *sc = ctx->scenes;
+  if (!sc || i < 0 || i >= sc->n) return;
+  sc->s[i].gated = gated;
+  sc->s[i].open = open;
+}
+
 ins_status ins_scenes_execute(ins_context ctx) {
   ins_scenes *sc = ctx->scenes;
   if (!sc) return INS_OK;
@@ -480,6 +495,7 @@ ins_status ins_scenes_execute(ins_context ctx) {
   for (int i = 0; i < sc->n; i++) {
     scene *s = &sc->s[i];
     if (ctx->step % s->every != 0) continue;
+    if (s->gated && !s->open) continue; /* a trigger's scene outside its windows */
     ins_status st = ins_agree(ctx, ins_tween_run_extracts(ctx, s, false), "scene extracts");
     if (st == INS_OK && s->inbetween > 0 && s->prev.valid && s->prev.step < ctx->step)
       st = ins_tween_frames(ctx, s);

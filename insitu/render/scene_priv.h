@@ -41,6 +41,7 @@ typedef struct key_state {
 
 typedef struct scene {
   char name[INS_NAME_MAX];
+  bool gated, open;   /* switched on by a trigger's window only (ins_scenes_gate) */
   ins_cfg_node *node;
   int nex;
   int *ex;

@@ -12,6 +12,7 @@
 #include "vtk.h"
 #include "render.h"
 #include "pipeline.h"
+#include "queries.h"
 #include "render.h" /* scene hooks: ins_scenes_parse/execute/finish/free */
 #include <limits.h>
 #include <stdlib.h>
@@ -83,6 +84,7 @@ static ins_status parse_config(ins_context ctx, const ins_options *o) {
     }
   }
   INS_TRY(ins_scenes_parse(ctx, root)); /* scene.c: after the extracts it names */
+  INS_TRY(ins_queries_parse(ctx, root)); /* queries.c, triggers.c: after extracts and scenes */
   INS_TRY(ins_cfg_check_unused(e, cfg, root));
   if (ctx->declared_fields)
     for (int i = 0; i < ctx->n_extracts; i++)
@@ -255,6 +257,7 @@ static ins_status commit(ins_context ctx) {
     st = ins__extract_check_fields(ctx, ex);
     if (st == INS_OK && ex->ops->prepare) st = ex->ops->prepare(ctx, ex);
   }
+  if (st == INS_OK) st = ins_queries_prepare(ctx);
   INS_TRY(ins_agree(ctx, st, "extract setup"));
   if (ctx->n_inverted > 0)
     ins_warn(ctx,
@@ -450,6 +453,39 @@ static ins_status run_extract(ins_context ctx, ins_extract *ex) {
   return st;
 }
 
+/* Extracts switched by triggers: those whose window is open and whose
+ * cadence names the step are written; outside their windows, those with a
+ * pre-trigger history are computed and kept in memory; a snapshot writes an
+ * extract once whatever its cadence.  The same choices on every rank. */
+static ins_status gated_extracts(ins_context ctx, bool *wrote) {
+  ins_status result = INS_OK;
+  ins_err first = {0};
+  for (int i = 0; i < ctx->n_extracts; i++) {
+    ins_extract *ex = &ctx->extracts[i];
+    bool snap = ex->snap;
+    ex->snap = false;
+    if (ex->disabled || ex->ran) continue;
+    bool due = ex->every > 0 && ctx->step % ex->every == 0;
+    ins_status st;
+    if ((ex->gated && ex->gate_open && due) || snap) {
+      st = run_extract(ctx, ex);
+      ex->ran = true;
+      if (st == INS_OK) *wrote = true;
+    } else if (ex->gated && ex->pre && due) {
+      st = ins_extract_run(ctx, ex); /* kept in memory, not written */
+      if (st == INS_OK) st = ins_prering_push(ctx, ex);
+    } else {
+      continue;
+    }
+    if (st != INS_OK && result == INS_OK) {
+      result = st;
+      first = ctx->err;
+    }
+  }
+  if (result != INS_OK) ctx->err = first;
+  return result;
+}
+
 /* The step after the commit: activity, extracts, scenes.  Runs on the
  * caller's thread, or on the output thread with output.overlap. */
 static ins_status step_body(ins_context ctx) {
@@ -465,9 +501,24 @@ static ins_status step_body(ins_context ctx) {
   }
   for (int i = 0; i < ctx->n_extracts; i++) {
     ins_extract *ex = &ctx->extracts[i];
-    if (ex->disabled || ex->every <= 0 || ctx->step % ex->every != 0) continue;
+    ex->ran = false;
+    if (ex->disabled || ex->every <= 0 || ctx->step % ex->every != 0 || ex->gated) continue;
     ins_status st = run_extract(ctx, ex);
+    ex->ran = true;
     if (st == INS_OK) wrote = true;
+    if (st != INS_OK && result == INS_OK) {
+      result = st;
+      first = ctx->err;
+    }
+  }
+  if (ctx->queries) { /* queries.c, triggers.c: after the extracts they read (probes) */
+    ins_status st = ins_queries_evaluate(ctx);
+    if (st == INS_OK) st = ins_triggers_evaluate(ctx);
+    if (st != INS_OK && result == INS_OK) {
+      result = st;
+      first = ctx->err;
+    }
+    st = gated_extracts(ctx, &wrote);
     if (st != INS_OK && result == INS_OK) {
       result = st;
       first = ctx->err;
@@ -491,7 +542,7 @@ static bool step_due(ins_context ctx) {
     const ins_extract *ex = &ctx->extracts[i];
     if (!ex->disabled && ex->every > 0 && ctx->step % ex->every == 0) return true;
   }
-  return ins_scenes_due(ctx);
+  return ins_queries_active(ctx) || ins_scenes_due(ctx);
 }
 
 /* Could anything be due at `step`?  From the cadences alone (they do not
@@ -502,7 +553,7 @@ static bool step_maybe_due(ins_context ctx, int64_t step) {
     const ins_extract *ex = &ctx->extracts[i];
     if (ex->every > 0 && step % ex->every == 0) return true;
   }
-  return ins_scenes_due_at(ctx, step);
+  return ins_queries_active(ctx) || ins_scenes_due_at(ctx, step);
 }
 
 ins_status ins_execute(ins_context ctx, int64_t step, double time) {
@@ -609,10 +660,13 @@ ins_status ins_context_destroy(ins_context *pctx) {
     }
   ins_status sst = ins_scenes_finish(ctx); /* scene.c: close recorders (rank 0) */
   if (result == INS_OK) result = sst;
+  sst = ins_queries_finish(ctx); /* queries.c: the plots (rank 0) */
+  if (result == INS_OK) result = sst;
   /* Collective: every rank returns the same status (a recorder that failed to
    * close on rank 0 is every rank's failure). */
   result = ins_agree(ctx, result, "context destruction");
   ins_scenes_free(ctx);
+  ins_queries_free(ctx);
   for (int i = 0; i < ctx->n_extracts; i++) {
     ins_vtk_async_free(&ctx->extracts[i]);
     ins__extract_free(&ctx->extracts[i]);

@@ -131,6 +131,22 @@ static ins_status png_close(ins_err *e, ins_recorder *r) {
   return INS_OK;
 }
 
+ins_status ins_png_write(ins_err *e, const char *path, const ins_image *img, int64_t *bytes) {
+  png_priv pp = {0};
+  ins_frame f = {.width = img->w, .height = img->h, .rgba = img->rgba};
+  ins_status st = encode(e, &pp, &f);
+  ins_file *file = NULL;
+  if (st == INS_OK) st = ins_file_open(e, path, &file);
+  if (st == INS_OK) {
+    st = ins_file_write(e, file, pp.buf.p, pp.buf.n);
+    if (st != INS_OK) ins_file_abort(&file);
+    else st = ins_file_commit(e, &file, bytes);
+  }
+  ins_free(pp.buf.p);
+  ins_free(pp.rows);
+  return st;
+}
+
 const ins_recorder_ops ins_rec_png_ops = {.type = "png",
                                           .default_path = "%s/frame_%%06d.png",
                                           .open = png_open,
@@ -147,6 +163,12 @@ static ins_status png_frame(ins_err *e, ins_recorder *r, const ins_frame *f) {
   (void)r;
   (void)f;
   return INS_ERR(e, INS_ERR_UNSUPPORTED, "png recorder not built");
+}
+ins_status ins_png_write(ins_err *e, const char *path, const ins_image *img, int64_t *bytes) {
+  (void)path;
+  (void)img;
+  (void)bytes;
+  return INS_ERR(e, INS_ERR_UNSUPPORTED, "plots need libpng (libpng-dev)");
 }
 const ins_recorder_ops ins_rec_png_ops = {
     .type = "png", .default_path = "%s/frame_%%06d.png", .open = png_open, .frame = png_frame};
