@@ -198,6 +198,9 @@ void mock_adaptor_summary(mock_adaptor *ad, FILE *out) {
     human(rt, sizeof rt, raw_total);
     fprintf(out, "  bytes written: %lld (%s) at %lld output steps (summed over ranks)\n",
             (long long)sum[0], w, ad->size ? (long long)(sum[2] / ad->size) : 0LL);
+    if (s.triggers_fired > 0)
+      fprintf(out, "  triggers fired: %lld times, %lld pre-trigger states written\n",
+              (long long)s.triggers_fired, (long long)s.pre_trigger_states);
     fprintf(out, "  raw state: %lld bytes per step (%s) x %lld steps = %.0f (%s)\n",
             (long long)sum[1], r, (long long)ad->n_steps, raw_total, rt);
     if (sum[0] > 0)

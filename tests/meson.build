@@ -107,6 +107,14 @@ foreach name, cmd : py_tests
   endif
 endforeach
 
+# Queries and triggers on the impact problem: the script runs it at 1, 2 and 4
+# ranks under mpirun and compares the runs (test_triggers.py).
+if py_vtk.found() and mpirun.found()
+  test('triggers_mpi', py_vtk, args : [files('test_triggers.py'), mock_solver_exe.full_path()],
+    env : render_env, timeout : 600, suite : ['mpi', 'python'], is_parallel : false,
+    depends : [mock_solver_exe])
+endif
+
 # The shared library has no undefined reference to abort/exit/assert/MPI_Abort.
 test('symbols', find_program('bash'), args : [files('test_symbols.sh'), insitu_lib.get_shared_lib(), files('../insitu/insitu.h')],
   suite : 'unit')

@@ -5,7 +5,8 @@
 # plane coloured by pressure and vorticity isosurfaces as a movie, a vector
 # grid, a particle rake upstream of the cylinder (both drawn from above as PNG
 # stills), and a probe in the wake whose dominant frequency gives back the
-# Strouhal number.
+# Strouhal number; that probe's cross-flow velocity v is also drawn as a
+# time-history plot next to the movie (queries and plots: docs/config.md).
 output:
   dir: out
   every: 10
@@ -40,6 +41,14 @@ extracts:
     type: probes
     fields: [velocity, pressure]
     points: [[4.0, 0.0, 1.0]]
+queries:
+  wake_v: {probe: wake, signal: p0_velocity_y}
+plots:
+  wake_v:
+    queries: [wake_v]
+    every: 100
+    title: "flow past a cylinder: cross-flow velocity v at the wake probe (4, 0, 1)"
+    image: {width: 800, height: 360}
 scenes:
   flow:
     extracts: [cut, vort]
