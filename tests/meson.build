@@ -45,6 +45,7 @@ unit_tests = {
   'seva' : files('test_seva.c'),
   'surface' : files('test_surface.c'),
   'config' : files('test_config.c'),
+  'expr' : files('test_expr.c'),
   'badinput' : files('test_badinput.c'),
 }
 
