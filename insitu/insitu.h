@@ -279,6 +279,22 @@ INS_EXPORT ins_status ins_field_nodal_callback(ins_context ctx, const char *name
  */
 INS_EXPORT ins_status ins_execute(ins_context ctx, int64_t step, double time);
 
+/**
+ * Brief: replace the config during the run.  Collective: every rank passes the
+ * same text.  The text is validated in full first (parsed, every extract,
+ * scene, query and trigger read, fields checked against the registered ones,
+ * new extracts prepared); on an error the call returns INS_ERR_CONFIG with the
+ * file:line:col message in ins_last_error(), rank 0 prints it once, and the
+ * old config stays.  On success the new config takes effect at the next
+ * ins_execute(): extracts whose definition did not change keep their state
+ * and series; a new extract starts a series; a changed one starts afresh with
+ * its series going on; a removed one has its files and series completed.
+ * scenes:, queries:, plots:, triggers: and the output keys other than
+ * `every` and `reload` cannot change (INS_ERR_CONFIG).  With output.overlap the
+ * call waits for the step in flight.  docs/config.md, "Reloading".
+ */
+INS_EXPORT ins_status ins_context_reconfigure(ins_context ctx, const char *config_text);
+
 /** Timing and volume figures of a context (local to the calling rank). */
 typedef struct ins_stats {
   int64_t steps;             /**< ins_execute() calls */
@@ -293,6 +309,7 @@ typedef struct ins_stats {
                                   (not part of seconds_total, which is the caller's thread) */
   int64_t triggers_fired;    /**< times a trigger's condition fired (docs/config.md, triggers:) */
   int64_t pre_trigger_states; /**< pre-trigger states written when triggers fired */
+  int64_t reloads;           /**< configs taken by ins_context_reconfigure or output.reload */
 } ins_stats;
 
 /** Brief: figures for the calling rank.  Not collective. */

@@ -59,6 +59,7 @@ insitu_sources = files(
   'runtime/context.c',
   'runtime/pipeline.c',
   'runtime/queries.c',
+  'runtime/reload.c',
   'runtime/triggers.c',
 )
 

@@ -60,6 +60,7 @@ mpi_tests = {
   'seams' : files('test_seams.c'),
   'acoustic' : files('test_acoustic.c', '../mock_solver/acoustic.c'),
   'async' : files('test_async.c'),
+  'reload' : files('test_reload.c'),
 }
 
 py_tests = {

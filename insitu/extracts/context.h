@@ -59,6 +59,11 @@ struct ins_context_s {
   double last_call_time;       /* time of the previous ins_execute (stats.steps > 1) */
   char **need_names;           /* fields extracts read without the config naming them */
   int n_need_names;
+  bool reload;                 /* output.reload: watch the config file (runtime/reload.c) */
+  char *config_path;           /* the config file (NULL: given as text) */
+  int64_t config_mtime;        /* rank 0: its modification time last seen, ns */
+  ins_cfg *old_cfgs;           /* configs replaced by reloads (kept extracts point into them) */
+  int n_old_cfgs;
   struct ins_queries *queries; /* runtime/queries.c: queries, plots and triggers (or NULL) */
   struct ins_hexidx *hexidx;   /* iso.c: the hex index of the volumetric extracts (or NULL) */
 };

@@ -313,6 +313,8 @@ bool ins_scenes_due(ins_context ctx);
 bool ins_scenes_due_at(ins_context ctx, int64_t step);
 /* Scene named `name` (index) or -1.  Local. */
 int ins_scenes_find(ins_context ctx, const char *name);
+/* The extracts were renumbered (a reload): old index j is now map[j]. */
+void ins_scenes_remap(ins_context ctx, const int *map);
 /* A scene switched on by triggers: while gated it renders only when open
  * (the same on every rank: triggers agree).  Local. */
 void ins_scenes_gate(ins_context ctx, int i, bool gated, bool open);

@@ -478,6 +478,13 @@ int ins_scenes_find(ins_context ctx, const char *name) {
   return -1;
 }
 
+void ins_scenes_remap(ins_context ctx, const int *map) {
+  ins_scenes *sc = ctx->scenes;
+  if (!sc) return;
+  for (int i = 0; i < sc->n; i++)
+    for (int k = 0; k < sc->s[i].nex; k++) sc->s[i].ex[k] = map[sc->s[i].ex[k]];
+}
+
 void ins_scenes_gate(ins_context ctx, int i, bool gated, bool open) {
   ins_scenes *sc = ctx->scenes;
   if (!sc || i < 0 || i >= sc->n) return;

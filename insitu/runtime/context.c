@@ -13,6 +13,8 @@
 #include "render.h"
 #include "pipeline.h"
 #include "queries.h"
+#include "reload.h"
+#include <sys/stat.h>
 #include "render.h" /* scene hooks: ins_scenes_parse/execute/finish/free */
 #include <limits.h>
 #include <stdlib.h>
@@ -36,7 +38,7 @@ static ins_status parse_config(ins_context ctx, const ins_options *o) {
   ins_cfg_node *out = ins_cfg_get(root, "output");
   const char *dir = "insitu_out";
   long every = 1, maxf = 3, threads = 0;
-  bool compress = true, async = false, overlap = false;
+  bool compress = true, async = false, overlap = false, reload = false;
   if (out) {
     if (out->kind != INS_CFG_MAP) return ins_cfg_error(e, cfg, out, "expected a map");
     INS_TRY(ins_cfg_string(e, cfg, out, "dir", dir, &dir));
@@ -46,6 +48,18 @@ static ins_status parse_config(ins_context ctx, const ins_options *o) {
     INS_TRY(ins_cfg_bool(e, cfg, out, "overlap", false, &overlap));
     INS_TRY(ins_cfg_int(e, cfg, out, "max_failures", 3, 1, 1000000, &maxf));
     INS_TRY(ins_cfg_int(e, cfg, out, "threads", 0, 0, 1024, &threads));
+    INS_TRY(ins_cfg_bool(e, cfg, out, "reload", false, &reload));
+  }
+  if (reload && !o->config_path)
+    return ins_cfg_error(e, cfg, ins_cfg_get(out, "reload"),
+                         "output.reload needs a config file (the config was given as text)");
+  ctx->reload = reload;
+  if (o->config_path) {
+    ctx->config_path = ins_strdup(o->config_path);
+    INS_CHECK(e, ctx->config_path, INS_ERR_NOMEM, "out of memory");
+    struct stat sb;
+    if (reload && stat(o->config_path, &sb) == 0)
+      ctx->config_mtime = (int64_t)sb.st_mtim.tv_sec * 1000000000 + sb.st_mtim.tv_nsec;
   }
   if (o->output_dir) dir = o->output_dir;
   if (!(strlen(dir) > 0 && strlen(dir) < sizeof ctx->out_dir - 80)) {
@@ -561,13 +575,18 @@ ins_status ins_execute(ins_context ctx, int64_t step, double time) {
   double t0 = ins_now();
   /* output.overlap: a step with nothing due does not wait for the step in
    * flight (pipeline.h); any other waits for it first */
-  if (ctx->pipe && !step_maybe_due(ctx, step) && ins_pipeline_defer(ctx, step, time)) {
+  if (ctx->pipe && !ctx->reload && !step_maybe_due(ctx, step) &&
+      ins_pipeline_defer(ctx, step, time)) {
     ctx->stats.seconds_total += ins_now() - t0;
     return INS_OK;
   }
   ins_pipeline_enter(ctx);
   ctx->err.status = INS_OK;
   ctx->err.msg[0] = 0;
+  if (ctx->reload && ins_reload_check(ctx) != INS_OK) { /* reload.c: the old config stays */
+    ctx->err.status = INS_OK;
+    ctx->err.msg[0] = 0;
+  }
   ctx->stats.steps++;
   ctx->step = step;
   ctx->time = time;
@@ -690,6 +709,7 @@ ins_status ins_context_destroy(ins_context *pctx) {
   for (int i = 0; i < ctx->n_need_names; i++) ins_free(ctx->need_names[i]);
   ins_free(ctx->need_names);
   if (ctx->have_cfg) ins_cfg_free(&ctx->cfg);
+  ins_reload_free(ctx);
   ins_comm_free(&ctx->comm);
   ins_free(ctx);
   *pctx = NULL;

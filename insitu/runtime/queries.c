@@ -496,6 +496,19 @@ ins_status ins_queries_finish(ins_context ctx) {
   return result;
 }
 
+void ins_queries_remap(ins_context ctx, const int *map) {
+  ins_queries *Q = ctx->queries;
+  if (!Q) return;
+  for (int i = 0; i < Q->nq; i++)
+    if (Q->q[i].probe >= 0) Q->q[i].probe = map[Q->q[i].probe];
+  for (int i = 0; i < Q->nt; i++) {
+    ins_trigger *t = &Q->t[i];
+    for (int k = 0; k < t->n_enable_ex; k++) t->enable_ex[k] = map[t->enable_ex[k]];
+    for (int k = 0; k < t->n_snap_ex; k++) t->snap_ex[k] = map[t->snap_ex[k]];
+    for (int k = 0; k < t->n_pre_ex; k++) t->pre_ex[k] = map[t->pre_ex[k]];
+  }
+}
+
 void ins_queries_free(ins_context ctx) {
   ins_queries *Q = ctx->queries;
   if (!Q) return;

@@ -94,6 +94,8 @@ bool ins_queries_active(ins_context ctx);
 /* End of the run: the plots (rank 0). */
 ins_status ins_queries_finish(ins_context ctx);
 void ins_queries_free(ins_context ctx);
+/* The extracts were renumbered (a reload): old index j is now map[j]. */
+void ins_queries_remap(ins_context ctx, const int *map);
 /* Add (or find) a query; for triggers.c. */
 ins_status ins_queries_add(ins_context ctx, const ins_query *q, int *index);
 

@@ -1,0 +1,333 @@
+/*
+ * reload.c -- a new config during the run: ins_context_reconfigure() and
+ * output.reload (rank 0 watches the config file's modification time).
+ *
+ * The new text is validated in full first, on every rank, against the live
+ * mesh and fields: parsed, its extracts, scenes, queries and triggers read,
+ * unknown keys refused, the extracts' fields checked and the new extracts
+ * prepared.  Any error (file:line:col) leaves the old config in place.  On
+ * success an extract whose definition did not change keeps its state (its
+ * series, caches, particle and probe histories, the SEVA and the hex index are
+ * the context's and stay); a new extract starts a series; a changed one starts
+ * afresh but its .pvd goes on listing the files written before; a removed one
+ * has its last files and .pvd complete (the writer is drained first) and is
+ * freed.  The sections scenes:, queries:, plots:, triggers: and the output
+ * keys other than `every` and `reload` cannot change during a run.
+ */
+#include "alloc.h"
+#include "context.h"
+#include "pipeline.h"
+#include "queries.h"
+#include "reload.h"
+#include "render.h"
+#include "vtk.h"
+#include <errno.h>
+#include <stdlib.h>
+#include <sys/stat.h>
+
+static bool node_equal(const ins_cfg_node *a, const ins_cfg_node *b) {
+  if (!a || !b) return a == b;
+  if (a->kind != b->kind || a->n != b->n) return false;
+  if ((a->key == NULL) != (b->key == NULL) || (a->key && strcmp(a->key, b->key))) return false;
+  if (a->kind == INS_CFG_SCALAR) return strcmp(a->value ? a->value : "", b->value ? b->value : "") == 0;
+  for (int i = 0; i < a->n; i++)
+    if (!node_equal(a->child[i], b->child[i])) return false;
+  return true;
+}
+
+static ins_cfg_node *peek(const ins_cfg_node *map, const char *key) {
+  if (!map || map->kind != INS_CFG_MAP) return NULL;
+  for (int i = 0; i < map->n; i++)
+    if (map->child[i]->key && !strcmp(map->child[i]->key, key)) return map->child[i];
+  return NULL;
+}
+
+/* Output keys other than every/reload must be as before. */
+static bool output_equal(const ins_cfg_node *a, const ins_cfg_node *b) {
+  static const char *const keys[] = {"dir", "compress", "async", "overlap", "max_failures",
+                                     "threads", NULL};
+  for (int k = 0; keys[k]; k++)
+    if (!node_equal(peek(a, keys[k]), peek(b, keys[k]))) return false;
+  return true;
+}
+
+typedef struct saved {
+  ins_cfg cfg;
+  ins_extract *extracts;
+  int n_extracts;
+  struct ins_scenes *scenes;
+  struct ins_queries *queries;
+  long every;
+} saved;
+
+static void free_fresh(ins_context ctx) {
+  ins_queries_free(ctx);
+  ins_scenes_free(ctx);
+  for (int i = 0; i < ctx->n_extracts; i++) ins__extract_free(&ctx->extracts[i]);
+  ins_free(ctx->extracts);
+  ctx->extracts = NULL;
+  ctx->n_extracts = 0;
+}
+
+/* Parse and check the new config into ctx (the old parts saved in sv);
+ * keep[i] = index of the old extract fresh extract i replaces unchanged (-1). */
+static ins_status validate(ins_context ctx, const saved *sv, int **keep_out) {
+  ins_err *e = &ctx->err;
+  const ins_cfg *cfg = &ctx->cfg;
+  ins_cfg_node *root = cfg->root;
+  ins_cfg_node *out = ins_cfg_get(root, "output");
+  ins_cfg_node *old_out = peek(sv->cfg.root, "output");
+  if (!output_equal(old_out, out))
+    return ins_cfg_error(e, cfg, out ? out : root,
+                         "reload: only output.every and output.reload can change during a run");
+  long every = 1;
+  if (out) {
+    for (int i = 0; i < out->n; i++) out->child[i]->used = true; /* as before (checked) */
+    out->used = true;
+    INS_TRY(ins_cfg_int(e, cfg, out, "every", 1, 1, 1000000000, &every));
+    bool reload = false;
+    INS_TRY(ins_cfg_bool(e, cfg, out, "reload", false, &reload));
+  }
+  static const char *const fixed[] = {"scenes", "queries", "plots", "triggers", NULL};
+  for (int k = 0; fixed[k]; k++)
+    if (!node_equal(peek(sv->cfg.root, fixed[k]), peek(root, fixed[k]))) {
+      ins_cfg_node *n = peek(root, fixed[k]);
+      return ins_cfg_error(e, cfg, n ? n : root,
+                           "reload: the %s: section cannot change during a run", fixed[k]);
+    }
+  ctx->every = every;
+  ins_cfg_node *exs = ins_cfg_get(root, "extracts");
+  if (exs) {
+    if (exs->kind != INS_CFG_MAP)
+      return ins_cfg_error(e, cfg, exs, "expected a map of extract name -> extract");
+    ctx->extracts = ins_calloc((size_t)(exs->n > 0 ? exs->n : 1), sizeof *ctx->extracts);
+    INS_CHECK(e, ctx->extracts, INS_ERR_NOMEM, "out of memory reading the extracts");
+    for (int i = 0; i < exs->n; i++) {
+      ctx->n_extracts = i + 1;
+      INS_TRY(ins__extract_parse(ctx, &ctx->extracts[i], exs->child[i]));
+      if (ctx->extracts[i].every == 0) ctx->extracts[i].every = ctx->every;
+    }
+  }
+  INS_TRY(ins_scenes_parse(ctx, root));
+  INS_TRY(ins_queries_parse(ctx, root));
+  INS_TRY(ins_cfg_check_unused(e, cfg, root));
+  int *keep = ins_calloc((size_t)ctx->n_extracts + 1, sizeof *keep);
+  INS_CHECK(e, keep, INS_ERR_NOMEM, "out of memory");
+  *keep_out = keep;
+  for (int i = 0; i < ctx->n_extracts; i++) {
+    keep[i] = -1;
+    for (int j = 0; j < sv->n_extracts; j++)
+      if (!strcmp(sv->extracts[j].name, ctx->extracts[i].name) &&
+          node_equal(sv->extracts[j].node, ctx->extracts[i].node) &&
+          ctx->extracts[i].every == sv->extracts[j].every)
+        keep[i] = j;
+  }
+  for (int i = 0; i < ctx->n_extracts; i++) {
+    ins_extract *ex = &ctx->extracts[i];
+    if (keep[i] >= 0) continue;
+    if (ctx->declared_fields || ctx->mesh.committed) INS_TRY(ins__extract_check_fields(ctx, ex));
+    if (ctx->mesh.committed && ex->ops->prepare) INS_TRY(ex->ops->prepare(ctx, ex));
+  }
+  return INS_OK;
+}
+
+static void retire_cfg(ins_context ctx, ins_cfg *old) {
+  ins_cfg *n = ins_realloc(ctx->old_cfgs, (size_t)(ctx->n_old_cfgs + 1) * sizeof *n);
+  if (!n) { /* keep it anyway: nodes may be referenced; leak is better than a dangling pointer */
+    return;
+  }
+  ctx->old_cfgs = n;
+  ctx->old_cfgs[ctx->n_old_cfgs++] = *old;
+}
+
+static ins_status reconfigure(ins_context ctx, const char *text, const char *name) {
+  ins_err *e = &ctx->err;
+  ins_cfg ncfg = {0};
+  ins_status st = ins_cfg_parse_text(e, text, name, &ncfg);
+  st = ins_agree(ctx, st, "reload: parsing the config");
+  if (st != INS_OK) return st;
+  saved sv = {ctx->cfg, ctx->extracts, ctx->n_extracts, ctx->scenes, ctx->queries, ctx->every};
+  ctx->cfg = ncfg;
+  ctx->extracts = NULL;
+  ctx->n_extracts = 0;
+  ctx->scenes = NULL;
+  ctx->queries = NULL;
+  int *keep = NULL;
+  st = ins_agree(ctx, validate(ctx, &sv, &keep), "reload: checking the config");
+  if (st != INS_OK) {
+    ins_err kept = ctx->err;
+    free_fresh(ctx);
+    ins_cfg_free(&ctx->cfg);
+    ctx->cfg = sv.cfg;
+    ctx->extracts = sv.extracts;
+    ctx->n_extracts = sv.n_extracts;
+    ctx->scenes = sv.scenes;
+    ctx->queries = sv.queries;
+    ctx->every = sv.every;
+    ins_free(keep);
+    ctx->err = kept;
+    if (ctx->rank == 0)
+      fprintf(stderr, "insitu: reload refused, the previous config stays: %s\n", ctx->err.msg);
+    return st;
+  }
+  /* Success.  The writer's pending steps are finished first, so that every
+   * series' .pvd is complete before extracts move, change or go. */
+  ins_status wst = INS_OK;
+  ins_extract *fresh = ctx->extracts;
+  int nfresh = ctx->n_extracts;
+  if (ctx->writer) {
+    ctx->extracts = sv.extracts;
+    ctx->n_extracts = sv.n_extracts;
+    wst = ins_vtk_async_poll(ctx, true);
+    ctx->extracts = fresh;
+    ctx->n_extracts = nfresh;
+  }
+  /* the fresh scenes and queries were for checking: the old ones stay
+   * (their sections are equal), their extract indices remapped */
+  ins_queries_free(ctx);
+  ins_scenes_free(ctx);
+  int *map = ins_malloc((size_t)(sv.n_extracts + 1) * sizeof *map);
+  for (int j = 0; j < sv.n_extracts && map; j++) map[j] = -1;
+  for (int i = 0; i < nfresh; i++) {
+    ins_extract *nx = &fresh[i];
+    int j = keep[i];
+    int same = -1;
+    for (int k = 0; k < sv.n_extracts; k++)
+      if (!strcmp(sv.extracts[k].name, nx->name)) same = k;
+    if (j >= 0) { /* unchanged: the old one, state and all */
+      ins__extract_free(nx);
+      *nx = sv.extracts[j];
+      memset(&sv.extracts[j], 0, sizeof sv.extracts[j]);
+    } else if (same >= 0) { /* changed: new state, the series goes on */
+      ins_extract *ox = &sv.extracts[same];
+      if (ctx->writer) ins_vtk_async_free(ox);
+      ins_free(nx->out_step);
+      ins_free(nx->out_time);
+      ins_free(nx->out_file);
+      nx->n_out = ox->n_out;
+      nx->out_cap = ox->out_cap;
+      nx->out_step = ox->out_step;
+      nx->out_time = ox->out_time;
+      nx->out_file = ox->out_file;
+      ox->out_step = NULL;
+      ox->out_time = NULL;
+      ox->out_file = NULL;
+      nx->gated = ox->gated;
+      nx->pre = ox->pre; /* the triggers are the old ones; the history of the old definition goes */
+      ox->pre = NULL;
+      if (nx->pre) {
+        while (nx->pre->n > 0) {
+          ins_pd_free(&nx->pre->e[nx->pre->head].pd);
+          nx->pre->head = (nx->pre->head + 1) % nx->pre->cap;
+          nx->pre->n--;
+        }
+      }
+    }
+    if (same >= 0 && map) map[same] = i;
+  }
+  /* removed (and replaced) old extracts */
+  for (int j = 0; j < sv.n_extracts; j++) {
+    ins_extract *ox = &sv.extracts[j];
+    if (!ox->ops) continue; /* moved */
+    if (ctx->writer) ins_vtk_async_free(ox);
+    if (ox->pre) {
+      while (ox->pre->n > 0) {
+        ins_pd_free(&ox->pre->e[ox->pre->head].pd);
+        ox->pre->head = (ox->pre->head + 1) % ox->pre->cap;
+        ox->pre->n--;
+      }
+      ins_free(ox->pre->e);
+      ins_free(ox->pre);
+      ox->pre = NULL;
+    }
+    ins__extract_free(ox);
+  }
+  ins_free(sv.extracts);
+  ctx->scenes = sv.scenes;
+  ctx->queries = sv.queries;
+  if (map) {
+    ins_scenes_remap(ctx, map);
+    ins_queries_remap(ctx, map);
+  }
+  ins_free(map);
+  ins_free(keep);
+  retire_cfg(ctx, &sv.cfg); /* kept extracts, scenes and triggers point into it */
+  ctx->act_gversion++;
+  ctx->stats.reloads++;
+  if (ctx->rank == 0 && ctx->verbose >= 1)
+    fprintf(stderr, "insitu: config reloaded from %s (%d extracts)\n", name, ctx->n_extracts);
+  return ins_agree(ctx, wst, "reload: finishing the writes");
+}
+
+ins_status ins_context_reconfigure(ins_context ctx, const char *config_text) {
+  if (!ctx) return INS_ERR_ARG;
+  ins_pipeline_enter(ctx); /* an overlapped step in flight finishes first */
+  ctx->err.status = INS_OK;
+  ctx->err.msg[0] = 0;
+  int ok = config_text != NULL, all = 0;
+  if (ins_mpi_allreduce(&ok, &all, 1, MPI_INT, MPI_MIN, ctx->comm) != MPI_SUCCESS)
+    return INS_CTX_ERR(ctx, INS_ERR_MPI, "ins_context_reconfigure: MPI_Allreduce failed");
+  if (!all) return INS_CTX_ERR(ctx, INS_ERR_ARG, "ins_context_reconfigure: NULL config text");
+  return reconfigure(ctx, config_text, "<reconfigure>");
+}
+
+/* output.reload: rank 0 looks at the file's modification time; a change is
+ * read there and broadcast, then applied as ins_context_reconfigure.  Collective
+ * (one broadcast per step while output.reload is on). */
+ins_status ins_reload_check(ins_context ctx) {
+  if (!ctx->reload || !ctx->config_path) return INS_OK;
+  int64_t len = -1; /* -1: unchanged, -2: unreadable */
+  char *text = NULL;
+  if (ctx->rank == 0) {
+    struct stat sb;
+    if (stat(ctx->config_path, &sb) == 0) {
+      int64_t m = (int64_t)sb.st_mtim.tv_sec * 1000000000 + sb.st_mtim.tv_nsec;
+      if (m != ctx->config_mtime) {
+        ctx->config_mtime = m;
+        FILE *f = fopen(ctx->config_path, "rb");
+        len = -2;
+        if (f && sb.st_size >= 0 && sb.st_size < (1 << 24)) {
+          text = ins_malloc((size_t)sb.st_size + 1);
+          if (text && fread(text, 1, (size_t)sb.st_size, f) == (size_t)sb.st_size) {
+            text[sb.st_size] = 0;
+            len = sb.st_size;
+          }
+        }
+        if (f) fclose(f);
+        if (len < 0)
+          ins_warn(ctx, "reload: cannot read %s: %s; the config stays", ctx->config_path,
+                   strerror(errno));
+      }
+    }
+  }
+  if (ins_mpi_bcast(&len, 1, MPI_INT64_T, 0, ctx->comm) != MPI_SUCCESS) {
+    ins_free(text);
+    return INS_CTX_ERR(ctx, INS_ERR_MPI, "reload: MPI_Bcast failed");
+  }
+  if (len < 0) {
+    ins_free(text);
+    return INS_OK;
+  }
+  if (ctx->rank != 0) text = ins_malloc((size_t)len + 1);
+  int ok = text != NULL, all = 0;
+  if (ins_mpi_allreduce(&ok, &all, 1, MPI_INT, MPI_MIN, ctx->comm) != MPI_SUCCESS || !all) {
+    ins_free(text);
+    return INS_CTX_ERR(ctx, INS_ERR_NOMEM, "reload: out of memory for the config text");
+  }
+  if (ins_mpi_bcast(text, (int)len + 1, MPI_CHAR, 0, ctx->comm) != MPI_SUCCESS) {
+    ins_free(text);
+    return INS_CTX_ERR(ctx, INS_ERR_MPI, "reload: MPI_Bcast failed");
+  }
+  ins_status st = reconfigure(ctx, text, ctx->config_path);
+  ins_free(text);
+  return st;
+}
+
+void ins_reload_free(ins_context ctx) {
+  for (int i = 0; i < ctx->n_old_cfgs; i++) ins_cfg_free(&ctx->old_cfgs[i]);
+  ins_free(ctx->old_cfgs);
+  ctx->old_cfgs = NULL;
+  ctx->n_old_cfgs = 0;
+  ins_free(ctx->config_path);
+  ctx->config_path = NULL;
+}
