@@ -301,9 +301,9 @@ static ins_status prering_flush(ins_context ctx, ins_extract *ex) {
 static ins_status log_firing(ins_context ctx, ins_trigger *t) {
   ins_queries *Q = ctx->queries;
   if (ctx->rank != 0) return INS_OK;
-  if (t->message)
-    ins_warn(ctx, "trigger '%s' fired at step %lld (t = %.6g): %s", t->name,
-             (long long)ctx->step, ctx->time, t->message);
+  if (t->message && ctx->verbose >= 1)
+    fprintf(stderr, "insitu: trigger '%s' fired at step %lld (t = %.6g): %s\n", t->name,
+            (long long)ctx->step, ctx->time, t->message);
   ins_err *e = &ctx->err;
   if (!Q->tcsv) {
     char path[1100];
