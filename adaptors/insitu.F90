@@ -52,6 +52,7 @@ module insitu
     integer(c_int64_t) :: bytes_written = 0, raw_state_bytes = 0
     integer(c_int) :: n_extracts = 0
     real(c_double) :: seconds_background = 0
+    integer(c_int64_t) :: triggers_fired = 0, pre_trigger_states = 0, reloads = 0
   end type ins_stats
 
   type, bind(C) :: c_options
@@ -232,6 +233,12 @@ module insitu
       real(c_double), value :: time
       integer(c_int) :: st
     end function
+    function c_context_reconfigure(ctx, text) bind(C, name='ins_context_reconfigure') result(st)
+      import :: c_int, c_ptr, c_char
+      type(c_ptr), value :: ctx
+      character(kind=c_char), dimension(*) :: text
+      integer(c_int) :: st
+    end function
     function c_get_stats(ctx, stats) bind(C, name='ins_get_stats') result(st)
       import :: c_int, c_ptr, ins_stats
       type(c_ptr), value :: ctx
@@ -266,6 +273,7 @@ module insitu
 
   public :: ins_status_string, ins_version, ins_context_create, ins_context_create_ext
   public :: ins_context_destroy, ins_last_error, ins_block_set_material
+  public :: ins_context_reconfigure
   public :: ins_field_nodal_components, ins_field_nodal_callback, ins_get_stats
   public :: ins_get_extract_stats, ins_get_probe_frequency
 
@@ -459,6 +467,14 @@ contains
     st = c_context_destroy(ctx%ptr)
     ctx%ptr = c_null_ptr
   end function ins_context_destroy
+
+  !> Replace the config during the run (collective; insitu.h).
+  function ins_context_reconfigure(ctx, text) result(st)
+    type(ins_context), intent(in) :: ctx
+    character(*), intent(in) :: text
+    integer(c_int) :: st
+    st = c_context_reconfigure(ctx%ptr, to_c(text))
+  end function ins_context_reconfigure
 
   !> Message of the last failure on this context ('' if none).
   function ins_last_error(ctx) result(s)
