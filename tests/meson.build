@@ -47,6 +47,7 @@ unit_tests = {
   'keep' : files('test_keep.c'),
   'policies' : files('test_policies.c'),
   'config' : files('test_config.c'),
+  'expr' : files('test_expr.c'),
   'badinput' : files('test_badinput.c'),
 }
 
@@ -61,6 +62,7 @@ mpi_tests = {
   'seams' : files('test_seams.c'),
   'acoustic' : files('test_acoustic.c', '../mock_solver/acoustic.c'),
   'async' : files('test_async.c'),
+  'reload' : files('test_reload.c'),
 }
 
 py_tests = {
@@ -123,6 +125,14 @@ foreach name, cmd : py_tests
       is_parallel : false, depends : [mock_solver_exe, insitu_render_exe])
   endif
 endforeach
+
+# Queries and triggers on the impact problem: the script runs it at 1, 2 and 4
+# ranks under mpirun and compares the runs (test_triggers.py).
+if py_vtk.found() and mpirun.found()
+  test('triggers_mpi', py_vtk, args : [files('test_triggers.py'), mock_solver_exe.full_path()],
+    env : render_env, timeout : 600, suite : ['mpi', 'python'], is_parallel : false,
+    depends : [mock_solver_exe])
+endif
 
 # The shared library has no undefined reference to abort/exit/assert/MPI_Abort.
 test('symbols', find_program('bash'), args : [files('test_symbols.sh'), insitu_lib.get_shared_lib(), files('../insitu/insitu.h')],

@@ -12,6 +12,9 @@
 #include "vtk.h"
 #include "render.h"
 #include "pipeline.h"
+#include "queries.h"
+#include "reload.h"
+#include <sys/stat.h>
 #include "render.h" /* scene hooks: ins_scenes_parse/execute/finish/free */
 #include <limits.h>
 #include <math.h>
@@ -93,7 +96,7 @@ static ins_status parse_config(ins_context ctx, const ins_options *o) {
   ins_cfg_node *out = ins_cfg_get(root, "output");
   const char *dir = "insitu_out";
   long every = 1, maxf = 3, threads = 0;
-  bool compress = true, async = false, overlap = false, release = true, fsync = true;
+  bool compress = true, async = false, overlap = false, release = true, fsync = true, reload = false;
   if (out) {
     if (out->kind != INS_CFG_MAP) return ins_cfg_error(e, cfg, out, "expected a map");
     INS_TRY(ins_cfg_string(e, cfg, out, "dir", dir, &dir));
@@ -105,6 +108,18 @@ static ins_status parse_config(ins_context ctx, const ins_options *o) {
     INS_TRY(ins_cfg_int(e, cfg, out, "threads", 0, 0, 1024, &threads));
     INS_TRY(ins_cfg_bool(e, cfg, out, "release_threads", true, &release));
     INS_TRY(ins_cfg_bool(e, cfg, out, "fsync", true, &fsync));
+    INS_TRY(ins_cfg_bool(e, cfg, out, "reload", false, &reload));
+  }
+  if (reload && !o->config_path)
+    return ins_cfg_error(e, cfg, ins_cfg_get(out, "reload"),
+                         "output.reload needs a config file (the config was given as text)");
+  ctx->reload = reload;
+  if (o->config_path) {
+    ctx->config_path = ins_strdup(o->config_path);
+    INS_CHECK(e, ctx->config_path, INS_ERR_NOMEM, "out of memory");
+    struct stat sb;
+    if (reload && stat(o->config_path, &sb) == 0)
+      ctx->config_mtime = (int64_t)sb.st_mtim.tv_sec * 1000000000 + sb.st_mtim.tv_nsec;
   }
   if (o->output_dir) dir = o->output_dir;
   if (!(strlen(dir) > 0 && strlen(dir) < sizeof ctx->out_dir - 80)) {
@@ -147,6 +162,7 @@ static ins_status parse_config(ins_context ctx, const ins_options *o) {
     }
   }
   INS_TRY(ins_scenes_parse(ctx, root)); /* scene.c: after the extracts it names */
+  INS_TRY(ins_queries_parse(ctx, root)); /* queries.c, triggers.c: after extracts and scenes */
   INS_TRY(ins_cfg_check_unused(e, cfg, root));
   if (ctx->declared_fields)
     for (int i = 0; i < ctx->n_extracts; i++)
@@ -412,6 +428,7 @@ static ins_status commit(ins_context ctx) {
     st = ins__extract_check_fields(ctx, ex);
     if (st == INS_OK && ex->ops->prepare) st = ex->ops->prepare(ctx, ex);
   }
+  if (st == INS_OK) st = ins_queries_prepare(ctx);
   INS_TRY(ins_agree(ctx, st, "extract setup"));
   if (ctx->n_inverted > 0)
     ins_warn(ctx,
@@ -602,6 +619,38 @@ static ins_status run_extract(ins_context ctx, ins_extract *ex) {
 }
 
 static bool step_due(ins_context ctx);
+/* Extracts switched by triggers: those whose window is open and whose
+ * cadence names the step are written; outside their windows, those with a
+ * pre-trigger history are computed and kept in memory; a snapshot writes an
+ * extract once whatever its cadence.  The same choices on every rank. */
+static ins_status gated_extracts(ins_context ctx, bool *wrote) {
+  ins_status result = INS_OK;
+  ins_err first = {0};
+  for (int i = 0; i < ctx->n_extracts; i++) {
+    ins_extract *ex = &ctx->extracts[i];
+    bool snap = ex->snap;
+    ex->snap = false;
+    if (!ins_extract_runs(ctx, ex) || ex->ran) continue;
+    bool due = ex->every > 0 && ctx->step % ex->every == 0;
+    ins_status st;
+    if ((ex->gated && ex->gate_open && due) || snap) {
+      st = run_extract(ctx, ex);
+      ex->ran = true;
+      if (st == INS_OK) *wrote = true;
+    } else if (ex->gated && ex->pre && due) {
+      st = ins_extract_run(ctx, ex); /* kept in memory, not written */
+      if (st == INS_OK) st = ins_prering_push(ctx, ex);
+    } else {
+      continue;
+    }
+    if (st != INS_OK && result == INS_OK) {
+      result = st;
+      first = ctx->err;
+    }
+  }
+  if (result != INS_OK) ctx->err = first;
+  return result;
+}
 
 /* The step after the commit: activity, extracts, scenes.  Runs on the
  * caller's thread, or on the output thread with output.overlap. */
@@ -618,9 +667,25 @@ static ins_status step_work(ins_context ctx) {
   }
   for (int i = 0; i < ctx->n_extracts; i++) {
     ins_extract *ex = &ctx->extracts[i];
-    if (!ins_extract_runs(ctx, ex) || ex->every <= 0 || ctx->step % ex->every != 0) continue;
+    ex->ran = false;
+    if (!ins_extract_runs(ctx, ex) || ex->every <= 0 || ctx->step % ex->every != 0 || ex->gated)
+      continue;
     ins_status st = run_extract(ctx, ex);
+    ex->ran = true;
     if (st == INS_OK) wrote = true;
+    if (st != INS_OK && result == INS_OK) {
+      result = st;
+      first = ctx->err;
+    }
+  }
+  if (ctx->queries) { /* queries.c, triggers.c: after the extracts they read (probes) */
+    ins_status st = ins_queries_evaluate(ctx);
+    if (st == INS_OK) st = ins_triggers_evaluate(ctx);
+    if (st != INS_OK && result == INS_OK) {
+      result = st;
+      first = ctx->err;
+    }
+    st = gated_extracts(ctx, &wrote);
     if (st != INS_OK && result == INS_OK) {
       result = st;
       first = ctx->err;
@@ -658,7 +723,7 @@ static bool step_due(ins_context ctx) {
     const ins_extract *ex = &ctx->extracts[i];
     if (ins_extract_runs(ctx, ex) && ex->every > 0 && ctx->step % ex->every == 0) return true;
   }
-  return ins_scenes_due(ctx);
+  return ins_queries_active(ctx) || ins_scenes_due(ctx);
 }
 
 /* Could anything be due at `step`?  From the cadences alone (they do not
@@ -669,7 +734,7 @@ static bool step_maybe_due(ins_context ctx, int64_t step) {
     const ins_extract *ex = &ctx->extracts[i];
     if (ex->every > 0 && step % ex->every == 0) return true;
   }
-  return ins_scenes_due_at(ctx, step);
+  return ins_queries_active(ctx) || ins_scenes_due_at(ctx, step);
 }
 
 /* Before anything else of a step: the ranks agree on the step number and
@@ -732,7 +797,8 @@ ins_status ins_execute(ins_context ctx, int64_t step, double time) {
   double t0 = ins_now();
   /* output.overlap: a step with nothing due does not wait for the step in
    * flight (pipeline.h); any other waits for it first */
-  if (ctx->pipe && !step_maybe_due(ctx, step) && ins_pipeline_defer(ctx, step, time)) {
+  if (ctx->pipe && !ctx->reload && !step_maybe_due(ctx, step) &&
+      ins_pipeline_defer(ctx, step, time)) {
     ctx->stats.seconds_total += ins_now() - t0;
     return INS_OK;
   }
@@ -740,6 +806,10 @@ ins_status ins_execute(ins_context ctx, int64_t step, double time) {
   ctx->err.status = INS_OK;
   ctx->err.msg[0] = 0;
   INS_TRY(agree_step(ctx, step, time));
+  if (ctx->reload && ins_reload_check(ctx) != INS_OK) { /* reload.c: the old config stays */
+    ctx->err.status = INS_OK;
+    ctx->err.msg[0] = 0;
+  }
   ctx->stats.steps++;
   ctx->step = step;
   ctx->time = time;
@@ -850,6 +920,7 @@ static ins_status destroy(ins_context *pctx, char *first, size_t flen) {
   keep_first(ctx, &result, ins_scenes_finish(ctx), first, flen); /* close recorders (rank 0) */
   for (int i = 0; i < ctx->n_extracts; i++) /* probes: the _frequency.csv (rank 0) */
     keep_first(ctx, &result, ins_probe_report(ctx, &ctx->extracts[i]), first, flen);
+  keep_first(ctx, &result, ins_queries_finish(ctx), first, flen); /* queries.c: the plots (rank 0) */
   /* Collective: every rank returns the same status (a recorder that failed to
    * close on rank 0 is every rank's failure). */
   if (mpi) {
@@ -858,6 +929,7 @@ static ins_status destroy(ins_context *pctx, char *first, size_t flen) {
     keep_first(ctx, &result, ag, first, flen);
   }
   ins_scenes_free(ctx);
+  ins_queries_free(ctx);
   for (int i = 0; i < ctx->n_extracts; i++) {
     ins_vtk_async_free(&ctx->extracts[i]);
     ins__extract_free(&ctx->extracts[i]);
@@ -881,6 +953,7 @@ static ins_status destroy(ins_context *pctx, char *first, size_t flen) {
   for (int i = 0; i < ctx->n_need_names; i++) ins_free(ctx->need_names[i]);
   ins_free(ctx->need_names);
   if (ctx->have_cfg) ins_cfg_free(&ctx->cfg);
+  ins_reload_free(ctx);
   if (mpi) ins_comm_free(&ctx->comm);
   ins_free(ctx);
   *pctx = NULL;
