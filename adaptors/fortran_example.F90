@@ -7,8 +7,13 @@
 ! `pressure` is computed on demand through a bind(C) callback
 ! (ins_field_nodal_callback), the other fields are arrays.
 !
-! usage: fortran_example NX NY NZ STEPS CONFIG OUTDIR
+! usage: fortran_example NX NY NZ STEPS CONFIG OUTDIR [strided]
 !   time t = step * 0.01 for step = 0 .. STEPS-1, as `mock_solver --problem box`.
+!   With `strided`, the coordinates and the velocity are rows of one array
+!   state(7, n) (x, y, z, u, v, w and a spare row per node) and the temperature
+!   is the first row of ftemp(2, n): they are handed over as non-contiguous
+!   sections (ins_mesh_set_coords_strided, ins_field_nodal_strided), read in
+!   place; the extracts are the same, byte for byte.
 module box_pressure
   use, intrinsic :: iso_c_binding
   implicit none
@@ -49,8 +54,9 @@ program fortran_example
   integer :: nx, ny, nz, nsteps, rank, nranks, ierr, k0, k1, nn, ne
   integer :: i, j, k, e, s, blk, st
   character(len=512) :: config, outdir, arg
-  real(c_double), allocatable, target :: xyz(:, :), vel(:, :), cx(:)
-  real(c_float), allocatable, target :: temperature(:), density(:)
+  real(c_double), allocatable, target :: xyz(:, :), vel(:, :), cx(:), state(:, :)
+  real(c_float), allocatable, target :: temperature(:), density(:), ftemp(:, :)
+  logical :: use_strided
   integer(c_int32_t), allocatable, target :: conn(:, :)
   integer(c_int64_t), allocatable, target :: gnode(:), gelem(:)
   type(ins_context) :: ctx
@@ -63,8 +69,13 @@ program fortran_example
   call MPI_Init(ierr)
   call MPI_Comm_rank(MPI_COMM_WORLD, rank, ierr)
   call MPI_Comm_size(MPI_COMM_WORLD, nranks, ierr)
-  if (command_argument_count() /= 6) then
-    if (rank == 0) write (*, '(a)') 'usage: fortran_example NX NY NZ STEPS CONFIG OUTDIR'
+  use_strided = .false.
+  if (command_argument_count() == 7) then
+    call get_command_argument(7, arg)
+    use_strided = trim(arg) == 'strided'
+  end if
+  if (command_argument_count() /= 6 .and. .not. use_strided) then
+    if (rank == 0) write (*, '(a)') 'usage: fortran_example NX NY NZ STEPS CONFIG OUTDIR [strided]'
     call MPI_Finalize(ierr)
     error stop 2
   end if
@@ -120,7 +131,16 @@ program fortran_example
                                     output_dir=trim(outdir), verbose=1, &
                                     fields=[character(len=11) :: 'pressure', 'velocity', &
                                             'temperature', 'density']), 'ins_context_create_ext')
-  call check(ins_mesh_set_coords(ctx, xyz), 'ins_mesh_set_coords')
+  if (use_strided) then
+    allocate(state(7, nn), ftemp(2, nn))
+    state = -1
+    ftemp = -1
+    state(1:3, :) = xyz
+    ftemp(1, :) = temperature
+    call check(ins_mesh_set_coords_strided(ctx, state(1:3, :)), 'ins_mesh_set_coords_strided')
+  else
+    call check(ins_mesh_set_coords(ctx, xyz), 'ins_mesh_set_coords')
+  end if
   call check(ins_mesh_set_global_node_ids(ctx, gnode), 'ins_mesh_set_global_node_ids')
   call check(ins_mesh_set_coords_static(ctx, .true.), 'ins_mesh_set_coords_static')
   call check(ins_mesh_add_block(ctx, 1, INS_HEX8, conn, blk), 'ins_mesh_add_block')
@@ -128,13 +148,21 @@ program fortran_example
   node_xyz => xyz
   call check(ins_field_nodal_callback(ctx, 'pressure', INS_SCALAR, pressure_cb, c_loc(t)), &
              'ins_field_nodal_callback')
-  call check(ins_field_nodal(ctx, 'velocity', INS_VECTOR, vel), 'ins_field_nodal')
-  call check(ins_field_nodal(ctx, 'temperature', INS_SCALAR, temperature), 'ins_field_nodal')
+  if (use_strided) then
+    call check(ins_field_nodal_strided(ctx, 'velocity', INS_VECTOR, state(4:6, :)), &
+               'ins_field_nodal_strided')
+    call check(ins_field_nodal_strided(ctx, 'temperature', INS_SCALAR, ftemp(1, :)), &
+               'ins_field_nodal_strided')
+  else
+    call check(ins_field_nodal(ctx, 'velocity', INS_VECTOR, vel), 'ins_field_nodal')
+    call check(ins_field_nodal(ctx, 'temperature', INS_SCALAR, temperature), 'ins_field_nodal')
+  end if
   call check(ins_field_element(ctx, 'density', blk, INS_SCALAR, density), 'ins_field_element')
 
   do s = 0, nsteps - 1
     t = s * dt
     call advance(t)
+    if (use_strided) state(4:6, :) = vel
     call check(ins_execute(ctx, int(s, c_int64_t), t), 'ins_execute')
   end do
 

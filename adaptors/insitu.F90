@@ -124,6 +124,23 @@ module insitu
       integer(c_int), value :: dtype
       integer(c_int) :: st
     end function
+    function c_mesh_set_coords_strided(ctx, n, dtype, xyz, stride) &
+        bind(C, name='ins_mesh_set_coords_strided') result(st)
+      import :: c_int, c_ptr, c_int64_t
+      type(c_ptr), value :: ctx, xyz
+      integer(c_int64_t), value :: n, stride
+      integer(c_int), value :: dtype
+      integer(c_int) :: st
+    end function
+    function c_field_nodal_strided(ctx, name, kind, dtype, data, stride) &
+        bind(C, name='ins_field_nodal_strided') result(st)
+      import :: c_int, c_ptr, c_char, c_int64_t
+      type(c_ptr), value :: ctx, data
+      character(kind=c_char) :: name(*)
+      integer(c_int), value :: kind, dtype
+      integer(c_int64_t), value :: stride
+      integer(c_int) :: st
+    end function
     function c_mesh_set_coords_xyz(ctx, n, dtype, x, y, z) bind(C, name='ins_mesh_set_coords_xyz') &
         result(st)
       import :: c_int, c_ptr, c_int64_t
@@ -296,6 +313,20 @@ module insitu
   interface ins_field_nodal
     module procedure nodal_f64_1, nodal_f64_2, nodal_f32_1, nodal_f32_2
   end interface
+  !> Views with any stride: array sections read in place, e.g. rows of a
+  !> state(7, n_nodes) array holding x, y, z, u, v, w, T per node
+  !> (state(1:3, :) as coordinates, state(4:6, :) as a vector field,
+  !> state(7, :) as a scalar), or a component of an array of derived types
+  !> (nodes%p).  A rank-2 section (kind, n_nodes) must have the components of a
+  !> node next to each other; a rank-1 section gives the first component of
+  !> each node, the others following it in memory.
+  interface ins_field_nodal_strided
+    module procedure nodal_strided_f64_1, nodal_strided_f64_2, nodal_strided_f32_1, &
+      nodal_strided_f32_2
+  end interface
+  interface ins_mesh_set_coords_strided
+    module procedure coords_strided_f64_2, coords_strided_f32_2
+  end interface
   interface ins_field_element
     module procedure elem_f64_1, elem_f64_2, elem_f32_1, elem_f32_2
   end interface
@@ -306,6 +337,7 @@ module insitu
   public :: ins_mesh_add_block, ins_block_set_materials, ins_block_set_global_elem_ids
   public :: ins_block_set_activity, ins_mesh_add_side_set, ins_field_nodal, ins_field_element
   public :: ins_execute, ins_mesh_set_coords_static
+  public :: ins_field_nodal_strided, ins_mesh_set_coords_strided
 
   ! Message of the last failure detected on the Fortran side (a non-contiguous
   ! array, a connectivity array of the wrong shape), returned by ins_last_error.
@@ -378,6 +410,41 @@ contains
       p = first
     end if
   end function checked
+
+  !> Address and byte stride of a section of n items whose first item starts
+  !> at `first`, whose second starts at `second` (unused when n < 2) and whose
+  !> first item's last component is at `last`, kind components of bsize bytes:
+  !> C NULL (with a Fortran-side message) when the components of an item are
+  !> not next to each other.
+  function strided(ctx, first, second, last, n, kind, bsize, what, stride) result(p)
+    type(ins_context), intent(in) :: ctx
+    type(c_ptr), intent(in) :: first, second, last
+    integer(c_int64_t), intent(in) :: n
+    integer, intent(in) :: kind, bsize
+    character(*), intent(in) :: what
+    integer(c_int64_t), intent(out) :: stride
+    type(c_ptr) :: p
+    integer(c_intptr_t) :: a, b, c
+    f_error = ''
+    stride = 0
+    if (n == 0) then
+      p = c_loc(empty_target)
+      return
+    end if
+    a = transfer(first, a)
+    c = transfer(last, c)
+    if (c - a /= int(kind - 1, c_intptr_t) * bsize) then
+      f_error = what // ': the components of a node are not next to each other'
+      f_error_ctx = ctx%ptr
+      p = c_null_ptr
+      return
+    end if
+    if (n > 1) then
+      b = transfer(second, b)
+      stride = int(b - a, c_int64_t)
+    end if
+    p = first
+  end function strided
 
   ! ----------------------------------------------------------------- context
 
@@ -587,6 +654,164 @@ contains
       p = checked(ctx, c_loc(a(1)), c_loc(a(size(a))), size(a, kind=c_int64_t), 8, what)
     end if
   end function vec_i64
+
+  !> Coordinates read in place from a (3, n_nodes) section, e.g. state(1:3, :).
+  function coords_strided_f64_2(ctx, xyz) result(st)
+    type(ins_context), intent(in) :: ctx
+    real(c_double), intent(in), target :: xyz(:, :)
+    integer(c_int) :: st
+    type(c_ptr) :: p
+    integer(c_int64_t) :: n, stride
+    st = INS_ERR_ARG
+    n = size(xyz, 2, kind=c_int64_t)
+    if (size(xyz, 1) /= 3) then
+      f_error = 'ins_mesh_set_coords_strided: xyz must be dimensioned (3, n_nodes)'
+      f_error_ctx = ctx%ptr
+      return
+    end if
+    if (n == 0) then
+      p = strided(ctx, c_null_ptr, c_null_ptr, c_null_ptr, n, 3, 8, 'ins_mesh_set_coords_strided', stride)
+    else if (n == 1) then
+      p = strided(ctx, c_loc(xyz(1, 1)), c_null_ptr, c_loc(xyz(3, 1)), n, 3, 8, &
+                  'ins_mesh_set_coords_strided', stride)
+    else
+      p = strided(ctx, c_loc(xyz(1, 1)), c_loc(xyz(1, 2)), c_loc(xyz(3, 1)), n, 3, 8, &
+                  'ins_mesh_set_coords_strided', stride)
+    end if
+    if (c_associated(p)) st = c_mesh_set_coords_strided(ctx%ptr, n, INS_FLOAT64, p, stride)
+  end function coords_strided_f64_2
+
+  !> A nodal field read in place from a rank-1 section (the first component of
+  !> each node, e.g. state(7, :) or nodes%p).
+  function nodal_strided_f64_1(ctx, name, kind, data) result(st)
+    type(ins_context), intent(in) :: ctx
+    character(*), intent(in) :: name
+    integer, intent(in) :: kind
+    real(c_double), intent(in), target :: data(:)
+    integer(c_int) :: st
+    type(c_ptr) :: p
+    integer(c_int64_t) :: n, stride
+    n = size(data, kind=c_int64_t)
+    if (n == 0) then
+      p = strided(ctx, c_null_ptr, c_null_ptr, c_null_ptr, n, 1, 8, 'ins_field_nodal_strided', stride)
+    else if (n == 1) then
+      p = strided(ctx, c_loc(data(1)), c_null_ptr, c_loc(data(1)), n, 1, 8, &
+                  'ins_field_nodal_strided ' // trim(name), stride)
+    else
+      p = strided(ctx, c_loc(data(1)), c_loc(data(2)), c_loc(data(1)), n, 1, 8, &
+                  'ins_field_nodal_strided ' // trim(name), stride)
+    end if
+    st = c_field_nodal_strided(ctx%ptr, to_c(name), int(kind, c_int), INS_FLOAT64, p, stride)
+  end function nodal_strided_f64_1
+
+  !> A nodal field read in place from a (kind, n_nodes) section, e.g. state(4:6, :).
+  function nodal_strided_f64_2(ctx, name, kind, data) result(st)
+    type(ins_context), intent(in) :: ctx
+    character(*), intent(in) :: name
+    integer, intent(in) :: kind
+    real(c_double), intent(in), target :: data(:, :)
+    integer(c_int) :: st
+    type(c_ptr) :: p
+    integer(c_int64_t) :: n, stride
+    st = INS_ERR_ARG
+    n = size(data, 2, kind=c_int64_t)
+    if (size(data, 1) /= kind) then
+      f_error = 'ins_field_nodal_strided ' // trim(name) // ': data must be dimensioned (kind, n_nodes)'
+      f_error_ctx = ctx%ptr
+      return
+    end if
+    if (n == 0) then
+      p = strided(ctx, c_null_ptr, c_null_ptr, c_null_ptr, n, kind, 8, 'ins_field_nodal_strided', &
+                  stride)
+    else if (n == 1) then
+      p = strided(ctx, c_loc(data(1, 1)), c_null_ptr, c_loc(data(kind, 1)), n, kind, 8, &
+                  'ins_field_nodal_strided ' // trim(name), stride)
+    else
+      p = strided(ctx, c_loc(data(1, 1)), c_loc(data(1, 2)), c_loc(data(kind, 1)), n, kind, 8, &
+                  'ins_field_nodal_strided ' // trim(name), stride)
+    end if
+    if (c_associated(p)) st = c_field_nodal_strided(ctx%ptr, to_c(name), int(kind, c_int), INS_FLOAT64, &
+                                                    p, stride)
+  end function nodal_strided_f64_2
+
+  !> Coordinates read in place from a (3, n_nodes) section, e.g. state(1:3, :).
+  function coords_strided_f32_2(ctx, xyz) result(st)
+    type(ins_context), intent(in) :: ctx
+    real(c_float), intent(in), target :: xyz(:, :)
+    integer(c_int) :: st
+    type(c_ptr) :: p
+    integer(c_int64_t) :: n, stride
+    st = INS_ERR_ARG
+    n = size(xyz, 2, kind=c_int64_t)
+    if (size(xyz, 1) /= 3) then
+      f_error = 'ins_mesh_set_coords_strided: xyz must be dimensioned (3, n_nodes)'
+      f_error_ctx = ctx%ptr
+      return
+    end if
+    if (n == 0) then
+      p = strided(ctx, c_null_ptr, c_null_ptr, c_null_ptr, n, 3, 4, 'ins_mesh_set_coords_strided', stride)
+    else if (n == 1) then
+      p = strided(ctx, c_loc(xyz(1, 1)), c_null_ptr, c_loc(xyz(3, 1)), n, 3, 4, &
+                  'ins_mesh_set_coords_strided', stride)
+    else
+      p = strided(ctx, c_loc(xyz(1, 1)), c_loc(xyz(1, 2)), c_loc(xyz(3, 1)), n, 3, 4, &
+                  'ins_mesh_set_coords_strided', stride)
+    end if
+    if (c_associated(p)) st = c_mesh_set_coords_strided(ctx%ptr, n, INS_FLOAT32, p, stride)
+  end function coords_strided_f32_2
+
+  !> A nodal field read in place from a rank-1 section (the first component of
+  !> each node, e.g. state(7, :) or nodes%p).
+  function nodal_strided_f32_1(ctx, name, kind, data) result(st)
+    type(ins_context), intent(in) :: ctx
+    character(*), intent(in) :: name
+    integer, intent(in) :: kind
+    real(c_float), intent(in), target :: data(:)
+    integer(c_int) :: st
+    type(c_ptr) :: p
+    integer(c_int64_t) :: n, stride
+    n = size(data, kind=c_int64_t)
+    if (n == 0) then
+      p = strided(ctx, c_null_ptr, c_null_ptr, c_null_ptr, n, 1, 4, 'ins_field_nodal_strided', stride)
+    else if (n == 1) then
+      p = strided(ctx, c_loc(data(1)), c_null_ptr, c_loc(data(1)), n, 1, 4, &
+                  'ins_field_nodal_strided ' // trim(name), stride)
+    else
+      p = strided(ctx, c_loc(data(1)), c_loc(data(2)), c_loc(data(1)), n, 1, 4, &
+                  'ins_field_nodal_strided ' // trim(name), stride)
+    end if
+    st = c_field_nodal_strided(ctx%ptr, to_c(name), int(kind, c_int), INS_FLOAT32, p, stride)
+  end function nodal_strided_f32_1
+
+  !> A nodal field read in place from a (kind, n_nodes) section, e.g. state(4:6, :).
+  function nodal_strided_f32_2(ctx, name, kind, data) result(st)
+    type(ins_context), intent(in) :: ctx
+    character(*), intent(in) :: name
+    integer, intent(in) :: kind
+    real(c_float), intent(in), target :: data(:, :)
+    integer(c_int) :: st
+    type(c_ptr) :: p
+    integer(c_int64_t) :: n, stride
+    st = INS_ERR_ARG
+    n = size(data, 2, kind=c_int64_t)
+    if (size(data, 1) /= kind) then
+      f_error = 'ins_field_nodal_strided ' // trim(name) // ': data must be dimensioned (kind, n_nodes)'
+      f_error_ctx = ctx%ptr
+      return
+    end if
+    if (n == 0) then
+      p = strided(ctx, c_null_ptr, c_null_ptr, c_null_ptr, n, kind, 4, 'ins_field_nodal_strided', &
+                  stride)
+    else if (n == 1) then
+      p = strided(ctx, c_loc(data(1, 1)), c_null_ptr, c_loc(data(kind, 1)), n, kind, 4, &
+                  'ins_field_nodal_strided ' // trim(name), stride)
+    else
+      p = strided(ctx, c_loc(data(1, 1)), c_loc(data(1, 2)), c_loc(data(kind, 1)), n, kind, 4, &
+                  'ins_field_nodal_strided ' // trim(name), stride)
+    end if
+    if (c_associated(p)) st = c_field_nodal_strided(ctx%ptr, to_c(name), int(kind, c_int), INS_FLOAT32, &
+                                                    p, stride)
+  end function nodal_strided_f32_2
 
   function coords_xyz_f64(ctx, x, y, z) result(st)
     type(ins_context), intent(in) :: ctx

@@ -161,6 +161,20 @@ INS_EXPORT const char *ins_last_error(ins_context ctx);
  */
 INS_EXPORT ins_status ins_mesh_set_coords(ins_context ctx, int64_t n_nodes, ins_dtype type, const void *xyz);
 
+/**
+ * Brief: node coordinates read in place from an array of records: node i's x,
+ * y, z are the three consecutive values (of `type`) at byte offset
+ * i * byte_stride from xyz, e.g. inside an array of structs
+ * `struct node { double x, y, z, p, T; }` (xyz = &nodes[0].x, byte_stride =
+ * sizeof(struct node)).  byte_stride 0 means packed (3 values); a nonzero
+ * stride is at least 3 values or negative, and xyz and byte_stride are
+ * multiples of the value size (the alignment of the type), which C
+ * structs of float or double members always satisfy.  Otherwise as
+ * ins_mesh_set_coords.
+ */
+INS_EXPORT ins_status ins_mesh_set_coords_strided(ins_context ctx, int64_t n_nodes, ins_dtype type,
+                                                  const void *xyz, int64_t byte_stride);
+
 /** Brief: node coordinates as three separate arrays (each n_nodes long). */
 INS_EXPORT ins_status ins_mesh_set_coords_xyz(ins_context ctx, int64_t n_nodes, ins_dtype type, const void *x,
                                    const void *y, const void *z);
@@ -230,6 +244,20 @@ INS_EXPORT ins_status ins_mesh_add_side_set(ins_context ctx, const char *name, i
  */
 INS_EXPORT ins_status ins_field_nodal(ins_context ctx, const char *name, ins_field_kind kind, ins_dtype type,
                            const void *data);
+
+/**
+ * Brief: a nodal field read in place from an array of records: node i's
+ * `kind` components are consecutive values (of `type`) at byte offset
+ * i * byte_stride from data, e.g. the pressure inside an array of
+ * `struct node { double x, y, z, p, T; }` (data = &nodes[0].p, byte_stride =
+ * sizeof(struct node)), or a Fortran array section.  byte_stride 0 means
+ * packed (kind values, as ins_field_nodal); a nonzero stride spans at least
+ * the kind values or is negative (records in reverse order), and data and
+ * byte_stride are multiples of the value size.  The extracts are the same,
+ * byte for byte, as from a packed copy.
+ */
+INS_EXPORT ins_status ins_field_nodal_strided(ins_context ctx, const char *name, ins_field_kind kind,
+                                              ins_dtype type, const void *data, int64_t byte_stride);
 
 /** Brief: a nodal field given as one array per component (kind arrays). */
 INS_EXPORT ins_status ins_field_nodal_components(ins_context ctx, const char *name, ins_field_kind kind,

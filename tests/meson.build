@@ -41,6 +41,7 @@ unit_tests = {
   'locate' : files('test_locate.c'),
   'vgrid' : files('test_vgrid.c'),
   'probe' : files('test_probe.c'),
+  'strided' : files('test_strided.c'),
   'alloc' : files('test_alloc.c'),
   'seva' : files('test_seva.c'),
   'surface' : files('test_surface.c'),

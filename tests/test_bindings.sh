@@ -4,7 +4,8 @@
 #  2. adaptors/fortran_example (Fortran, module insitu) at 1 and 2 ranks and
 #     adaptors/cxx_example (C++) write the same surface as the C mock solver's
 #     box problem on the same mesh: same polygon count, same area, same field
-#     ranges (the analytic box fields at the same times).
+#     ranges (the analytic box fields at the same times); the Fortran example
+#     with its arrays as non-contiguous sections writes the same bytes.
 #  3. `meson install --destdir` puts the library, insitu.h, insitu.mod and
 #     insitu.pc in place, and a C and a Fortran program build against the
 #     installed tree with pkg-config and run.
@@ -48,6 +49,14 @@ EOF
 quiet "$MOCK" --problem box --dims 6,5,4 --steps 12 --config "$T/box.yaml" --out "$T/mock" --quiet
 quiet "$FEX" 6 5 4 12 "$T/box.yaml" "$T/f1"
 quiet mpirun -np 2 "$FEX" 6 5 4 12 "$T/box.yaml" "$T/f2"
+# the same with coordinates and fields as non-contiguous array sections
+# (ins_mesh_set_coords_strided, ins_field_nodal_strided): the same bytes
+quiet "$FEX" 6 5 4 12 "$T/box.yaml" "$T/fs1" strided
+quiet mpirun -np 2 "$FEX" 6 5 4 12 "$T/box.yaml" "$T/fs2" strided
+for r in 1 2; do
+  [ -n "$(ls "$T/f$r")" ] || fail "fortran_example at $r ranks wrote nothing"
+  diff -r "$T/f$r" "$T/fs$r" >/dev/null || fail "fortran_example strided at $r ranks: other extract files"
+done
 quiet "$CEX" 6 5 4 12 "$T/box.yaml" "$T/c1"
 quiet mpirun -np 3 "$CEX" 6 5 4 12 "$T/box.yaml" "$T/c3"
 grep -q "extract skin: 148 cells" "$T/log" || fail "cxx_example at 3 ranks: $(cat "$T/log")"

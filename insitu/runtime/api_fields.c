@@ -34,6 +34,30 @@ ins_status ins_field_nodal(ins_context ctx, const char *name, ins_field_kind kin
   return INS_OK;
 }
 
+ins_status ins_field_nodal_strided(ins_context ctx, const char *name, ins_field_kind kind,
+                                   ins_dtype type, const void *data, int64_t byte_stride) {
+  const char *fn = "ins_field_nodal_strided";
+  INS_TRY(check_args(ctx, fn, name, kind, type));
+  INS_CHECK(&ctx->err, data || ctx->mesh.n_nodes == 0, INS_ERR_ARG, "%s: field '%s': NULL array",
+            fn, name);
+  int64_t sz = (int64_t)ins_dtype_size(type);
+  if (byte_stride == 0) byte_stride = kind * sz;
+  INS_CHECK(&ctx->err, byte_stride < 0 || byte_stride >= kind * sz, INS_ERR_ARG,
+            "%s: field '%s': byte stride %lld is shorter than the %d values of a node (%lld bytes)",
+            fn, name, (long long)byte_stride, (int)kind, (long long)(kind * sz));
+  INS_CHECK(&ctx->err, byte_stride % sz == 0 && (uintptr_t)data % (uintptr_t)sz == 0,
+            INS_ERR_ARG,
+            "%s: field '%s': the array and the byte stride %lld must be multiples of the value "
+            "size (%lld bytes)",
+            fn, name, (long long)byte_stride, (long long)sz);
+  ins_field *f;
+  INS_TRY(ins__field_get_or_add(ctx, fn, name, INS_NODAL, kind, false, &f));
+  for (int c = 0; c < (int)kind; c++)
+    f->comp[c] = (ins_view){data ? (const char *)data + c * sz : NULL, type, byte_stride};
+  f->fn = NULL;
+  return INS_OK;
+}
+
 ins_status ins_field_nodal_components(ins_context ctx, const char *name, ins_field_kind kind,
                                       ins_dtype type, const void *const *components) {
   INS_TRY(check_args(ctx, "ins_field_nodal_components", name, kind, type));

@@ -38,6 +38,31 @@ ins_status ins_mesh_set_coords(ins_context ctx, int64_t n, ins_dtype type, const
   return INS_OK;
 }
 
+ins_status ins_mesh_set_coords_strided(ins_context ctx, int64_t n, ins_dtype type, const void *xyz,
+                                       int64_t byte_stride) {
+  const char *fn = "ins_mesh_set_coords_strided";
+  INS_TRY(check_ctx(ctx));
+  INS_CHECK(&ctx->err, n >= 0, INS_ERR_ARG, "%s: negative node count %lld", fn, (long long)n);
+  INS_CHECK(&ctx->err, is_real(type), INS_ERR_ARG,
+            "%s: coordinates must be INS_FLOAT32 or INS_FLOAT64", fn);
+  INS_CHECK(&ctx->err, xyz || n == 0, INS_ERR_ARG, "%s: NULL array", fn);
+  int64_t sz = (int64_t)ins_dtype_size(type);
+  if (byte_stride == 0) byte_stride = 3 * sz;
+  INS_CHECK(&ctx->err, byte_stride < 0 || byte_stride >= 3 * sz, INS_ERR_ARG,
+            "%s: byte stride %lld is shorter than the 3 coordinates of a node (%lld bytes)", fn,
+            (long long)byte_stride, (long long)(3 * sz));
+  INS_CHECK(&ctx->err, byte_stride % sz == 0 && (uintptr_t)xyz % (uintptr_t)sz == 0, INS_ERR_ARG,
+            "%s: the array and the byte stride %lld must be multiples of the value size (%lld "
+            "bytes)",
+            fn, (long long)byte_stride, (long long)sz);
+  const char *p = xyz;
+  ctx->mesh.n_nodes = n;
+  ctx->mesh.x = view(p, type, byte_stride);
+  ctx->mesh.y = view(p ? p + sz : NULL, type, byte_stride);
+  ctx->mesh.z = view(p ? p + 2 * sz : NULL, type, byte_stride);
+  return INS_OK;
+}
+
 ins_status ins_mesh_set_coords_xyz(ins_context ctx, int64_t n, ins_dtype type, const void *x,
                                    const void *y, const void *z) {
   INS_TRY(check_ctx(ctx));
