@@ -25,6 +25,7 @@ insitu_sources = files(
   'kernels/locate.c',
   'kernels/particle.c',
   'kernels/periodogram.c',
+  'kernels/planar.c',
   'kernels/seam_set.c',
   'extracts/cutplane.c',
   'extracts/derive.c',

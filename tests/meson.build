@@ -42,6 +42,8 @@ unit_tests = {
   'vgrid' : files('test_vgrid.c'),
   'probe' : files('test_probe.c'),
   'strided' : files('test_strided.c'),
+  'planar' : files('test_planar.c'),
+  'wall_shear' : files('test_wall_shear.c'),
   'alloc' : files('test_alloc.c'),
   'seva' : files('test_seva.c'),
   'surface' : files('test_surface.c'),

@@ -41,6 +41,7 @@ struct ins_context_s {
   void **act_copy;             /* per block: bytes of the activity vector last seen */
   const char **declared_fields; /* from ins_options.fields, or NULL */
   ins_seva seva;
+  int32_t *planar_nbr;         /* planar mesh: the quads' edge adjacency (kernels/planar.h) */
   ins_seva_state st;
   bool seva_built;
   int64_t *changed_hex, *changed_shell, *changed_remote; /* scratch lists */
@@ -74,6 +75,16 @@ struct ins_context_s {
 #define ins_warn(ctx, ...) ins_log_warn((ctx)->verbose, (ctx)->rank, __VA_ARGS__)
 #define ins_agree(ctx, local, phase) \
   ins_comm_agree((ctx)->comm, (ctx)->rank, &(ctx)->err, (local), (phase))
+
+/* What point location walks through (locate.h): the SEVA face adjacency and
+ * hex activity, or on a planar mesh (ins_mesh.planar) the quads' edge
+ * adjacency and shell activity. */
+static inline const int32_t *ins_ctx_loc_nbr(const struct ins_context_s *ctx) {
+  return ctx->mesh.planar ? ctx->planar_nbr : ctx->seva.nbr;
+}
+static inline const uint8_t *ins_ctx_loc_act(const struct ins_context_s *ctx) {
+  return ctx->mesh.planar ? ctx->st.shell_act : ctx->st.act;
+}
 
 /* The partition view of a context (seva/partition_match.h). */
 #define INS_PART(ctx)                                                                              \

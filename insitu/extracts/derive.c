@@ -17,6 +17,10 @@
  *   _helicity       nodal vector      u . curl u
  *   _q_criterion    nodal vector      Q = (|W|^2 - |S|^2)/2 = -tr(L L)/2, L = grad u
  *   _divergence     nodal vector      tr L
+ *   _stream_function nodal vector     psi of a planar flow: dpsi/dy = u, dpsi/dx = -v
+ *                   (planar mesh)     (kernels/planar.c: u dy - v dx integrated along
+ *                                     the quads' edges from a reference node, psi = 0
+ *                                     at the node of smallest global id)
  *
  * The pointwise quantities keep the association of their base (nodal or
  * element).  The gradient ones use the element shape functions: for each
@@ -36,16 +40,17 @@
 #include "context.h"
 #include "derive.h"
 #include "fields.h"
+#include "planar.h"
 #include <math.h>
 
 typedef enum {
   D_MAG, D_X, D_Y, D_Z,
   D_XX, D_YY, D_ZZ, D_XY, D_YZ, D_XZ,
   D_VON_MISES, D_PRESSURE,
-  D_VORTICITY, D_HELICITY, D_Q, D_DIV
+  D_VORTICITY, D_HELICITY, D_Q, D_DIV, D_STREAM
 } dkind;
 
-typedef enum { NEEDS_ANY, NEEDS_VECTOR, NEEDS_TENSOR, NEEDS_NODAL_VECTOR } dneeds;
+typedef enum { NEEDS_ANY, NEEDS_VECTOR, NEEDS_TENSOR, NEEDS_NODAL_VECTOR, NEEDS_PLANAR } dneeds;
 
 static const struct {
   const char *suffix;
@@ -53,6 +58,7 @@ static const struct {
   dneeds needs;
   int ncomp; /* of the result */
 } suffixes[] = {
+    {"_stream_function", D_STREAM, NEEDS_PLANAR, 1},
     {"_magnitude", D_MAG, NEEDS_ANY, 1},
     {"_von_mises", D_VON_MISES, NEEDS_TENSOR, 1},
     {"_pressure", D_PRESSURE, NEEDS_TENSOR, 1},
@@ -301,6 +307,12 @@ ins_status ins_derive(ins_context ctx, const char *name, ins_field **out) {
               "field '%s': '%s' has %d components; %s needs a symmetric tensor (6)", name, base,
               src->ncomp, suffixes[si].suffix);
     break;
+  case NEEDS_PLANAR:
+    INS_CHECK(&ctx->err, ctx->mesh.planar, INS_ERR_FIELD,
+              "field '%s': a stream function needs a planar mesh (quad4 elements only, all in "
+              "one plane z = const)",
+              name);
+    __attribute__((fallthrough)); /* and a nodal vector */
   case NEEDS_NODAL_VECTOR:
     INS_CHECK(&ctx->err, src->ncomp == 3 && src->assoc == INS_NODAL, INS_ERR_FIELD,
               "field '%s': %s needs a nodal vector field; '%s' is %s with %d components", name,
@@ -312,6 +324,17 @@ ins_status ins_derive(ins_context ctx, const char *name, ins_field **out) {
   ins_field *f;
   INS_TRY(ins__field_get_or_add(ctx, "derive", name, src->assoc, nc, true, &f));
   if (f->cache_step == ctx->stats.steps) {
+    *out = f;
+    return INS_OK;
+  }
+  if (suffixes[si].needs == NEEDS_PLANAR) {
+    const ins_mesh *m = &ctx->mesh;
+    INS_TRY(ins_reserve(&ctx->err, (void **)&f->cache, &f->cache_cap,
+                        m->n_nodes > 0 ? m->n_nodes : 1, sizeof(double)));
+    INS_TRY(ins_planar_stream_function(&ctx->err, m, ctx->seva_built ? ctx->st.shell_act : NULL,
+                                       src, f->cache));
+    f->comp[0] = (ins_view){f->cache, INS_FLOAT64, (int64_t)sizeof(double)};
+    f->cache_step = ctx->stats.steps;
     *out = f;
     return INS_OK;
   }

@@ -357,7 +357,7 @@ static bool find_seed(trace *T, const ins_flowfield *f, int i, int64_t *h, doubl
   const ins_mesh *m = f->m;
   const double *q = T->seeds + 3 * i;
   int64_t slot, h0 = T->seed_h[i];
-  bool found = h0 >= 0 && h0 < m->n_hex
+  bool found = h0 >= 0 && h0 < ins_mesh_n_cells(m)
                    ? ins_loc_walk(f->loc, m, f->nbr, f->act, q, h0, h, xi, &slot, NULL) ==
                          INS_WALK_FOUND
                    : ins_loc_find(f->loc, m, f->act, q, h, xi);
@@ -1487,7 +1487,9 @@ static ins_status keep_velocity_sparse_mpi(trace *T, const ins_flowfield *f, con
  * Collective under MPI (every rank calls it, the same decision everywhere). */
 static ins_status keep_velocity(trace *T, const ins_flowfield *f, const ins_field *u, double dt) {
   ins_context ctx = T->ctx;
-  if (T->prev_velocity == 0 && !T->sparse_off && (ctx->size > 1 || ctx->seva.nbr)) {
+  /* (a planar mesh keeps full copies: the neighbourhood search is the hexes') */
+  if (T->prev_velocity == 0 && !T->sparse_off && !ctx->mesh.planar &&
+      (ctx->size > 1 || ctx->seva.nbr)) {
     bool done = false;
     if (ctx->size == 1)
       INS_TRY(keep_velocity_sparse(T, f, u, dt, NULL, &done));
@@ -1604,7 +1606,7 @@ static ins_status tr_run(ins_context ctx, ins_extract *ex) {
   T->hc.geo_fixed = fixed;
   /* a full table keeps what it has (nothing more is listed for it) */
   T->hc.keep_geo = ins_hexgeom_room(&T->geo);
-  ins_flowfield f = {&ctx->mesh, &T->loc, ctx->seva.nbr, ctx->st.act, u, NULL, t1, t1,
+  ins_flowfield f = {&ctx->mesh, &T->loc, ins_ctx_loc_nbr(ctx), ins_ctx_loc_act(ctx), u, NULL, t1, t1,
                      NULL, &T->u0_misses, T->hc.e ? &T->hc : NULL};
   T->u0_misses = 0;
   T->loc.status = INS_OK;

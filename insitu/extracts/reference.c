@@ -4,6 +4,9 @@
 #include "alloc.h"
 #include "context.h"
 #include "beam_lines.h"
+#include "fields.h"
+#include "locate.h"
+#include <stdlib.h>
 
 #include <math.h>
 
@@ -25,6 +28,11 @@ typedef struct ref_priv {
   bool sel_valid;
   uint64_t sel_gversion;
   const void *sel_act;
+  /* wall_shear: {velocity, viscosity}: the wall shear stress on every face */
+  const char *ws_velocity;  /* NULL: not asked for */
+  double viscosity;
+  int64_t (*gid_hex)[2];    /* (global element id, hex) of every hex, sorted */
+  int64_t n_gid_hex;
 } ref_priv;
 
 static void ref_destroy(ins_extract *ex) {
@@ -33,6 +41,7 @@ static void ref_destroy(ins_extract *ex) {
   ins_seva_state_free(&p->st);
   ins_free(p->shell_off);
   ins_free(p->beam_sel);
+  ins_free(p->gid_hex);
   ins_free(p);
   ex->priv = NULL;
 }
@@ -46,6 +55,17 @@ static ins_status ref_parse(ins_context ctx, ins_extract *ex, ins_cfg_node *node
   INS_TRY(ins_cfg_doubles(e, &ctx->cfg, node, "material", 0, REF_MAX_IDS, p->mat, &p->nmat));
   INS_TRY(ins_cfg_doubles(e, &ctx->cfg, node, "block", 0, REF_MAX_IDS, p->blk, &p->nblk));
   INS_TRY(ins_cfg_double(e, &ctx->cfg, node, "feature_angle", 30.0, 0.0, 180.0, &p->angle));
+  ins_cfg_node *ws = ins_cfg_get(node, "wall_shear");
+  if (ws) {
+    if (ws->kind != INS_CFG_MAP)
+      return ins_cfg_error(e, &ctx->cfg, ws, "expected a map {velocity: FIELD, viscosity: MU}");
+    INS_TRY(ins_cfg_string(e, &ctx->cfg, ws, "velocity", "velocity", &p->ws_velocity));
+    INS_CHECK(e, ins_cfg_get(ws, "viscosity"), INS_ERR_CONFIG,
+              "%s:%d:%d: extracts.%s.wall_shear: needs 'viscosity' (the dynamic viscosity mu)",
+              ctx->cfg.file, ws->line, ws->col, ex->name);
+    INS_TRY(ins_cfg_double(e, &ctx->cfg, ws, "viscosity", 0.0, 0.0, 1e300, &p->viscosity));
+    INS_TRY(ins_extract_need_field(ctx, p->ws_velocity));
+  }
   int kinds = (p->side_set != NULL) + (p->nmat > 0) + (p->nblk > 0);
   if (kinds != 1)
     return ins_cfg_error(e, &ctx->cfg, node,
@@ -56,6 +76,109 @@ static ins_status ref_parse(ins_context ctx, ins_extract *ex, ins_cfg_node *node
     if (ids[i] != floor(ids[i]))
       return ins_cfg_error(e, &ctx->cfg, ins_cfg_get(node, p->nmat ? "material" : "block"),
                            "ids must be integers");
+  return INS_OK;
+}
+
+static int cmp_pair(const void *a, const void *b) {
+  const int64_t *x = a, *y = b;
+  if (x[0] != y[0]) return x[0] < y[0] ? -1 : 1;
+  return x[1] < y[1] ? -1 : x[1] > y[1];
+}
+
+/* The hex of every global element id (the faces know their element by it). */
+static ins_status gid_table(ins_context ctx, ins_extract *ex, ref_priv *p) {
+  const ins_mesh *m = &ctx->mesh;
+  p->gid_hex = ins_malloc((size_t)(m->n_hex > 0 ? m->n_hex : 1) * sizeof *p->gid_hex);
+  INS_CHECK(&ctx->err, p->gid_hex, INS_ERR_NOMEM, "extract %s: out of memory", ex->name);
+  int64_t n = 0;
+  for (int b = 0; b < m->n_blocks; b++) {
+    const ins_block *bk = &m->blocks[b];
+    if (bk->type != INS_HEX8) continue;
+    for (int64_t k = 0; k < bk->n; k++) {
+      p->gid_hex[n][0] = ins_block_gid(bk, k);
+      p->gid_hex[n++][1] = bk->first + k;
+    }
+  }
+  qsort(p->gid_hex, (size_t)n, sizeof *p->gid_hex, cmp_pair);
+  p->n_gid_hex = n;
+  return INS_OK;
+}
+
+static int64_t hex_of_gid(const ref_priv *p, int64_t gid) {
+  int64_t lo = 0, hi = p->n_gid_hex;
+  while (lo < hi) {
+    int64_t mid = lo + (hi - lo) / 2;
+    if (p->gid_hex[mid][0] < gid)
+      lo = mid + 1;
+    else
+      hi = mid;
+  }
+  return lo < p->n_gid_hex && p->gid_hex[lo][0] == gid ? p->gid_hex[lo][1] : -1;
+}
+
+/* The wall shear stress on every face of the surface: tau = mu (L + L^T) n
+ * with its normal part taken off, n the face's unit normal into the element
+ * (the fluid side of a wall), L the velocity gradient of the element at its
+ * centre (exact for a linear flow).  Cell arrays wall_shear (the vector, in
+ * the direction the fluid drags the wall) and wall_shear_magnitude; NaN on
+ * lines and on faces whose element has no gradient. */
+static ins_status wall_shear(ins_context ctx, ins_extract *ex, ref_priv *p) {
+  ins_polydata *pd = &ex->pd;
+  const ins_mesh *m = &ctx->mesh;
+  ins_field *u;
+  INS_TRY(ins_field_resolve(ctx, p->ws_velocity, &u));
+  INS_CHECK(&ctx->err, u->assoc == INS_NODAL && u->ncomp == 3, INS_ERR_FIELD,
+            "extract %s: wall_shear needs a nodal vector velocity; '%s' is not one", ex->name,
+            p->ws_velocity);
+  ins_array *ga = ins_pd_find_cell_array(pd, "element_id");
+  const int64_t nc = pd->nverts + pd->nlines + pd->npolys;
+  float *tw, *tm;
+  INS_TRY(ins_pd_cell_array(&ctx->err, pd, "wall_shear", 3, INS_FLOAT32, nc, (void **)&tw));
+  INS_TRY(ins_pd_cell_array(&ctx->err, pd, "wall_shear_magnitude", 1, INS_FLOAT32, nc,
+                            (void **)&tm));
+  for (int64_t k = 0; k < nc; k++) tw[3 * k] = tw[3 * k + 1] = tw[3 * k + 2] = tm[k] = NAN;
+  if (!ga) return INS_OK;
+  const int64_t *gid = ga->data;
+  for (int64_t q = 0; q < pd->npolys; q++) {
+    const int64_t cell = pd->nverts + pd->nlines + q;
+    int64_t h = hex_of_gid(p, gid[cell]), nodes[8];
+    double X[8][3], v[8][3], L[9];
+    if (h < 0 || !ins_loc_hex(m, h, nodes, X)) continue;
+    for (int j = 0; j < 8; j++)
+      for (int c = 0; c < 3; c++) v[j][c] = ins_field_nodal_get(u, nodes[j], c);
+    if (!ins_hex8_center_gradient(X, v, L)) continue;
+    /* face normal (Newell) and centre; oriented into the element */
+    double n[3] = {0, 0, 0}, fc[3] = {0, 0, 0}, hc[3] = {0, 0, 0};
+    const int64_t a = pd->poly_off[q], b = pd->poly_off[q + 1];
+    for (int64_t k = a; k < b; k++) {
+      const double *x0 = pd->pts + 3 * pd->poly_conn[k];
+      const double *x1 = pd->pts + 3 * pd->poly_conn[k + 1 < b ? k + 1 : a];
+      n[0] += (x0[1] - x1[1]) * (x0[2] + x1[2]);
+      n[1] += (x0[2] - x1[2]) * (x0[0] + x1[0]);
+      n[2] += (x0[0] - x1[0]) * (x0[1] + x1[1]);
+      for (int c = 0; c < 3; c++) fc[c] += x0[c] / (double)(b - a);
+    }
+    for (int j = 0; j < 8; j++)
+      for (int c = 0; c < 3; c++) hc[c] += 0.125 * X[j][c];
+    double nn = sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+    if (!(nn > 0)) continue;
+    double side = 0;
+    for (int c = 0; c < 3; c++) side += (hc[c] - fc[c]) * n[c];
+    for (int c = 0; c < 3; c++) n[c] *= (side < 0 ? -1.0 : 1.0) / nn;
+    double t[3], tn = 0;
+    for (int r = 0; r < 3; r++) {
+      t[r] = 0;
+      for (int c = 0; c < 3; c++) t[r] += p->viscosity * (L[3 * r + c] + L[3 * c + r]) * n[c];
+      tn += t[r] * n[r];
+    }
+    double s2 = 0;
+    for (int r = 0; r < 3; r++) {
+      t[r] -= tn * n[r];
+      tw[3 * cell + r] = (float)t[r];
+      s2 += t[r] * t[r];
+    }
+    tm[cell] = (float)sqrt(s2);
+  }
   return INS_OK;
 }
 
@@ -73,6 +196,10 @@ static ins_status ref_prepare(ins_context ctx, ins_extract *ex) {
   p->beam_sel = ins_calloc((size_t)(ctx->mesh.n_beam > 0 ? ctx->mesh.n_beam : 1), 1);
   INS_CHECK(&ctx->err, p->shell_off && p->beam_sel, INS_ERR_NOMEM,
             "extract %s: out of memory", ex->name);
+  ins_free(p->gid_hex);
+  p->gid_hex = NULL;
+  p->n_gid_hex = 0;
+  if (p->ws_velocity) INS_TRY(gid_table(ctx, ex, p));
   return INS_OK;
 }
 
@@ -119,6 +246,7 @@ static ins_status ref_run(ins_context ctx, ins_extract *ex) {
       }
     }
     INS_TRY(ins_surface_build(ctx, ex, &p->st, p->shell_off, &ex->pd, p->angle));
+    if (p->ws_velocity) INS_TRY(wall_shear(ctx, ex, p));
     return ins_pd_keep_lines(&ctx->err, m, NULL, &ex->pd);
   }
   /* collective: every rank reaches the exchange, or every rank skips it */
@@ -136,6 +264,7 @@ static ins_status ref_run(ins_context ctx, ins_extract *ex) {
     p->sel_act = ctx->st.act;
   }
   INS_TRY(ins_surface_build(ctx, ex, &p->st, NULL, &ex->pd, p->angle));
+  if (p->ws_velocity) INS_TRY(wall_shear(ctx, ex, p));
   return ins_pd_keep_lines(&ctx->err, m, p->beam_sel, &ex->pd);
 }
 

@@ -227,13 +227,13 @@ static ins_status locate_grid(ins_context ctx, vgrid *g) {
  * global id.  Returns whether any choice changed since the last call. */
 static bool choose_local(ins_context ctx, vgrid *g) {
   const ins_mesh *m = &ctx->mesh;
-  const uint8_t *act = ctx->st.act;
+  const uint8_t *act = ins_ctx_loc_act(ctx);
   bool changed = false;
   for (int64_t i = 0; i < grid_count(g); i++) {
     int64_t best = INT64_MAX;
     for (int64_t c = g->cand_off[i]; c < g->cand_off[i + 1]; c++) {
       int64_t h = g->cand_h[c];
-      if (act && h < m->n_hex && !act[h]) continue;
+      if (act && h < ins_mesh_n_cells(m) && !act[h]) continue;
       int64_t id = hex_gid(m, h);
       if (id < best) best = id;
     }
@@ -325,11 +325,11 @@ static ins_status sample_active(ins_context ctx, const vgrid *g, const ins_field
                                 vg_samples *S, double *vmax) {
   ins_err *e = &ctx->err;
   const ins_mesh *m = &ctx->mesh;
-  const uint8_t *act = ctx->st.act;
+  const uint8_t *act = ins_ctx_loc_act(ctx);
   ins_status st = INS_OK;
   for (int64_t i = 0; i < g->npt && st == INS_OK; i++) {
     const vg_point *q = &g->pt[i];
-    if (act && q->h < m->n_hex && !act[q->h]) continue;
+    if (act && q->h < ins_mesh_n_cells(m) && !act[q->h]) continue;
     st = ins_reserve(e, (void **)&S->vec, &S->vec_cap, 3 * (S->nv + 1), sizeof *S->vec);
     if (st == INS_OK) st = ins_reserve(e, (void **)&S->which, &S->which_cap, S->nv + 1, sizeof *S->which);
     if (st != INS_OK) break;

@@ -209,6 +209,40 @@ int ins_hex8_exit_faces(const double xi[3], double slack, int order[3]) {
   return n;
 }
 
+bool ins_hex8_center_gradient(const double X[8][3], const double v[8][3], double L[9]) {
+  /* At the centre dN_j/dxi_d = xi_j[d] / 8; J[d][c] = dx_c/dxi_d, G[d][a] = dv_a/dxi_d. */
+  double J[3][3] = {{0}}, G[3][3] = {{0}};
+  for (int j = 0; j < 8; j++)
+    for (int d = 0; d < 3; d++) {
+      double dn = 0.125 * ins_hex8_node_xi[j][d];
+      for (int c = 0; c < 3; c++) {
+        J[d][c] += dn * X[j][c];
+        G[d][c] += dn * v[j][c];
+      }
+    }
+  double det = J[0][0] * (J[1][1] * J[2][2] - J[1][2] * J[2][1]) -
+               J[0][1] * (J[1][0] * J[2][2] - J[1][2] * J[2][0]) +
+               J[0][2] * (J[1][0] * J[2][1] - J[1][1] * J[2][0]);
+  if (!(fabs(det) > 0) || !isfinite(det)) return false;
+  double Ji[3][3]; /* dxi_d/dx_c = Ji[c][d] */
+  Ji[0][0] = (J[1][1] * J[2][2] - J[1][2] * J[2][1]) / det;
+  Ji[0][1] = (J[0][2] * J[2][1] - J[0][1] * J[2][2]) / det;
+  Ji[0][2] = (J[0][1] * J[1][2] - J[0][2] * J[1][1]) / det;
+  Ji[1][0] = (J[1][2] * J[2][0] - J[1][0] * J[2][2]) / det;
+  Ji[1][1] = (J[0][0] * J[2][2] - J[0][2] * J[2][0]) / det;
+  Ji[1][2] = (J[0][2] * J[1][0] - J[0][0] * J[1][2]) / det;
+  Ji[2][0] = (J[1][0] * J[2][1] - J[1][1] * J[2][0]) / det;
+  Ji[2][1] = (J[0][1] * J[2][0] - J[0][0] * J[2][1]) / det;
+  Ji[2][2] = (J[0][0] * J[1][1] - J[0][1] * J[1][0]) / det;
+  for (int a = 0; a < 3; a++)
+    for (int c = 0; c < 3; c++) {
+      double t = 0;
+      for (int d = 0; d < 3; d++) t += Ji[c][d] * G[d][a];
+      L[3 * a + c] = t;
+    }
+  return true;
+}
+
 void ins_quad4_shape(const double xi[2], double N[4]) {
   double a0 = 0.5 * (1 - xi[0]), a1 = 0.5 * (1 + xi[0]);
   double b0 = 0.5 * (1 - xi[1]), b1 = 0.5 * (1 + xi[1]);
@@ -287,11 +321,11 @@ int ins_quad4_exit_edges(const double xi[2], double slack, int order[2]) {
 /* ---------------------------------------------------------------- mesh access */
 
 int ins_loc_hex_block(const ins_mesh *m, int64_t h, int64_t *local) {
-  if (h < 0 || h >= m->n_hex) {
+  if (h < 0 || h >= ins_mesh_n_cells(m)) {
     *local = -1;
     return -1;
   }
-  return ins_mesh_find_elem(m, INS_HEX8, h, local);
+  return ins_mesh_find_elem(m, ins_mesh_cell_type(m), h, local);
 }
 
 bool ins_loc_hex(const ins_mesh *m, int64_t h, int64_t nodes[8], double X[8][3]) {
@@ -300,8 +334,8 @@ bool ins_loc_hex(const ins_mesh *m, int64_t h, int64_t nodes[8], double X[8][3])
   if (b < 0) return false;
   const ins_block *bk = &m->blocks[b];
   for (int j = 0; j < 8; j++) {
-    nodes[j] = ins_block_node(bk, k, j);
-    ins_node_xyz(m, nodes[j], X[j]);
+    nodes[j] = ins_cell_node(bk, k, j);
+    ins_cell_xyz(m, nodes[j], j, X[j]);
   }
   return true;
 }
@@ -311,7 +345,7 @@ bool ins_loc_hex_nodes(const ins_mesh *m, int64_t h, int64_t nodes[8]) {
   int b = ins_loc_hex_block(m, h, &k);
   if (b < 0) return false;
   const ins_block *bk = &m->blocks[b];
-  for (int j = 0; j < 8; j++) nodes[j] = ins_block_node(bk, k, j);
+  for (int j = 0; j < 8; j++) nodes[j] = ins_cell_node(bk, k, j);
   return true;
 }
 
@@ -379,8 +413,9 @@ static double elem_boxes(const ins_mesh *m, ins_locator *L, double lo[3], double
   double diag = 0.0;
   for (int b = 0; b < m->n_blocks; b++) {
     const ins_block *bk = &m->blocks[b];
-    if (bk->type != INS_HEX8) continue;
+    if (bk->type != ins_mesh_cell_type(m)) continue;
     const double *x0 = L->x0;
+    const double zh = m->planar ? m->planar_half : 0.0; /* a quad's swept hex */
     float *box = L->box + 6 * bk->first;
     double l0 = DBL_MAX, l1 = DBL_MAX, l2 = DBL_MAX, h0 = -DBL_MAX, h1 = -DBL_MAX, h2 = -DBL_MAX;
     double dsum = 0.0;
@@ -391,14 +426,16 @@ static double elem_boxes(const ins_mesh *m, ins_locator *L, double lo[3], double
       /* Node numbers are in no spatial order: ask for the coordinates of an
        * element ahead while this one waits for memory. */
       if (k + 8 < bk->n)
-        for (int j = 0; j < 8; j++) __builtin_prefetch(x0 + 3 * ins_block_node(bk, k + 8, j));
+        for (int j = 0; j < 8; j++) __builtin_prefetch(x0 + 3 * ins_cell_node(bk, k + 8, j));
       for (int j = 0; j < 8; j++) {
-        const double *x = x0 + 3 * ins_block_node(bk, k, j);
+        const double *x = x0 + 3 * ins_cell_node(bk, k, j);
         for (int d = 0; d < 3; d++) {
           bl[d] = fmin(bl[d], x[d]);
           bh[d] = fmax(bh[d], x[d]);
         }
       }
+      bl[2] -= zh;
+      bh[2] += zh;
       float *bx = box + 6 * k;
       for (int d = 0; d < 3; d++) {
         bx[d] = (float)bl[d];
@@ -514,7 +551,7 @@ static ins_status fill_grid(ins_err *e, ins_locator *L, int64_t n, int64_t ncell
 ins_status ins_loc_build(ins_err *e, const ins_mesh *m, ins_locator *L) {
   double t0 = ins_now();
   loc_reset(L);
-  const int64_t n = m->n_hex;
+  const int64_t n = ins_mesh_n_cells(m);
   L->n_elem = n;
   L->n_nodes = m->n_nodes;
   L->x0 = ins_malloc((size_t)(m->n_nodes > 0 ? 3 * m->n_nodes : 1) * sizeof *L->x0);
@@ -553,7 +590,7 @@ ins_status ins_loc_refresh(ins_err *e, const ins_mesh *m, ins_locator *L, bool *
                            bool *rebuilt) {
   *moved = false;
   *rebuilt = false;
-  if (L->n_nodes != m->n_nodes || L->n_elem != m->n_hex || !L->cell_start) {
+  if (L->n_nodes != m->n_nodes || L->n_elem != ins_mesh_n_cells(m) || !L->cell_start) {
     INS_TRY(ins_loc_build(e, m, L));
     *moved = *rebuilt = true;
     return INS_OK;
@@ -770,7 +807,7 @@ ins_hexcache_entry *ins_hexcache_fill(ins_hexcache *c, const ins_mesh *m, int64_
     /* The mesh may have moved: the geometry from the current coordinates. */
   } else {
     const ins_block *bk = &m->blocks[b];
-    for (int j = 0; j < 8; j++) en->nodes[j] = ins_block_node(bk, k, j);
+    for (int j = 0; j < 8; j++) en->nodes[j] = ins_cell_node(bk, k, j);
     /* All of the element's node rows and the rows of the velocity the
      * kernel will read next are requested before the first is read (one
      * memory round trip instead of two), and the connectivity of the
@@ -788,7 +825,7 @@ ins_hexcache_entry *ins_hexcache_fill(ins_hexcache *c, const ins_mesh *m, int64_
       }
   }
   double X[8][3];
-  for (int j = 0; j < 8; j++) ins_node_xyz(m, en->nodes[j], X[j]);
+  for (int j = 0; j < 8; j++) ins_cell_xyz(m, en->nodes[j], j, X[j]);
   ins_hex8_coef(X, en->c);
   en->kind = ins_hex8_prep((const double(*)[8])en->c, en->ai);
   en->h = h;
@@ -884,7 +921,8 @@ ins_walk_result ins_loc_walk_cached(ins_locator *L, ins_hexcache *hc, const ins_
   int nrecent = 0, n = 0;
   int64_t remote = -1;
   *slot = -1;
-  while (cur >= 0 && cur < m->n_hex && n < WALK_MAX) {
+  const int64_t ncell = ins_mesh_n_cells(m);
+  while (cur >= 0 && cur < ncell && n < WALK_MAX) {
     n++;
     double q[3];
     int it;

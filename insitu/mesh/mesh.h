@@ -41,7 +41,24 @@ typedef struct ins_mesh {
   ins_side_set *side_sets;
   bool committed;
   bool coords_static; /* ins_mesh_set_coords_static: coordinates never move */
+  /* A planar mesh (kernels/planar.c, set at commit): quad4 elements only, all
+   * their nodes at z = planar_z.  Point location (locate.h) then works on the
+   * quads, each seen as the hex it sweeps from z - planar_half to
+   * z + planar_half (nodes 4-7 are nodes 0-3 again): the trilinear shape
+   * functions of that hex are the quad's bilinear ones at any zeta, and its
+   * inverse map is the quad's 2-D Newton inverse with zeta = (z - planar_z) /
+   * planar_half. */
+  bool planar;
+  double planar_z, planar_half;
 } ins_mesh;
+
+/* Elements point location works on: the hexes, or a planar mesh's quads. */
+static inline int64_t ins_mesh_n_cells(const ins_mesh *m) {
+  return m->planar ? m->n_shell : m->n_hex;
+}
+static inline ins_elem_type ins_mesh_cell_type(const ins_mesh *m) {
+  return m->planar ? INS_QUAD4 : INS_HEX8;
+}
 
 /* Local node index (0-based) of node j of element e of block b. */
 static inline int64_t ins_block_node(const ins_block *b, int64_t e, int j) {
@@ -65,6 +82,17 @@ static inline void ins_node_xyz(const ins_mesh *m, int64_t i, double p[3]) {
   p[0] = ins_view_get(&m->x, i);
   p[1] = ins_view_get(&m->y, i);
   p[2] = ins_view_get(&m->z, i);
+}
+/* Node j (0..7) of element e of block b as a located cell: a hex's node j,
+ * a planar quad's node j % 4 (the swept hex's nodes). */
+static inline int64_t ins_cell_node(const ins_block *b, int64_t e, int j) {
+  return ins_block_node(b, e, b->type == INS_QUAD4 ? (j & 3) : j);
+}
+/* Coordinates of node j (0..7) of a located cell whose node is n: on a planar
+ * mesh, nodes 0-3 at z - planar_half and 4-7 at z + planar_half. */
+static inline void ins_cell_xyz(const ins_mesh *m, int64_t n, int j, double p[3]) {
+  ins_node_xyz(m, n, p);
+  if (m->planar) p[2] += j < 4 ? -m->planar_half : m->planar_half;
 }
 /* Load the 8 local node indices of hex e of block b. */
 static inline void ins_hex_nodes(const ins_block *b, int64_t e, int64_t nd[8]) {

@@ -7,6 +7,7 @@
 #include "context.h"
 #include "derive.h"
 #include "fields.h"
+#include "planar.h"
 #include "probes.h"
 #include "worker.h"
 #include "vtk.h"
@@ -157,6 +158,8 @@ static void free_seva(ins_context ctx) {
   ins_seva_free(&ctx->seva);
   ins_free(ctx->seam_fp);
   ctx->seam_fp = NULL;
+  ins_free(ctx->planar_nbr);
+  ctx->planar_nbr = NULL;
   ctx->seam_nfp = 0;
   ctx->seam_fp_gen = 0;
   ctx->seva_built = false;
@@ -243,6 +246,11 @@ static ins_status commit(ins_context ctx) {
   INS_TRY(ins_agree(ctx, commit_local_mesh(ctx), "mesh validation"));
   INS_TRY(ins_agree(ctx, default_elem_ids(ctx), "element numbering"));
   INS_TRY(ins_agree(ctx, ins_seva_build(&ctx->err, &ctx->mesh, &ctx->seva), "SEVA build"));
+  ins_planar_detect(&ctx->mesh);
+  INS_TRY(ins_agree(ctx,
+                    ctx->mesh.planar ? ins_planar_adjacency(&ctx->err, &ctx->mesh, &ctx->planar_nbr)
+                                     : INS_OK,
+                    "planar mesh adjacency"));
   ctx->seva_built = true;
   ctx->seva_gen++;
   ins__match_allocs[0] = ins__alloc_count();

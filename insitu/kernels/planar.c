@@ -1,0 +1,191 @@
+/* kernels/planar.c -- planar meshes: detection and the quads' edge adjacency. */
+#include "planar.h"
+
+#include "alloc.h"
+#include "seva.h"
+
+#include <float.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+void ins_planar_detect(ins_mesh *m) {
+  m->planar = false;
+  m->planar_z = 0.0;
+  m->planar_half = 0.0;
+  if (m->n_hex > 0 || m->n_shell == 0) return;
+  double lo[3] = {DBL_MAX, DBL_MAX, DBL_MAX}, hi[3] = {-DBL_MAX, -DBL_MAX, -DBL_MAX};
+  double size = 0.0;
+  int64_t nq = 0;
+  for (int b = 0; b < m->n_blocks; b++) {
+    const ins_block *bk = &m->blocks[b];
+    if (bk->type != INS_QUAD4) continue;
+    for (int64_t k = 0; k < bk->n; k++) {
+      double ql[2] = {DBL_MAX, DBL_MAX}, qh[2] = {-DBL_MAX, -DBL_MAX};
+      for (int j = 0; j < 4; j++) {
+        double p[3];
+        ins_node_xyz(m, ins_block_node(bk, k, j), p);
+        for (int d = 0; d < 3; d++) {
+          lo[d] = fmin(lo[d], p[d]);
+          hi[d] = fmax(hi[d], p[d]);
+        }
+        for (int d = 0; d < 2; d++) {
+          ql[d] = fmin(ql[d], p[d]);
+          qh[d] = fmax(qh[d], p[d]);
+        }
+      }
+      size += fmax(qh[0] - ql[0], qh[1] - ql[1]);
+      nq++;
+    }
+  }
+  double ext = fmax(hi[0] - lo[0], hi[1] - lo[1]);
+  if (nq == 0 || !(ext > 0) || !(hi[2] - lo[2] <= 1e-9 * ext)) return;
+  m->planar = true;
+  m->planar_z = 0.5 * (lo[2] + hi[2]);
+  m->planar_half = size > 0 ? 0.5 * size / (double)nq : 0.5 * ext;
+}
+
+typedef struct edge_key {
+  int64_t a, b; /* node indices, a < b */
+  int64_t slot; /* 6 q + f */
+} edge_key;
+
+static int cmp_edge(const void *x, const void *y) {
+  const edge_key *p = x, *q = y;
+  if (p->a != q->a) return p->a < q->a ? -1 : 1;
+  if (p->b != q->b) return p->b < q->b ? -1 : 1;
+  return p->slot < q->slot ? -1 : p->slot > q->slot;
+}
+
+ins_status ins_planar_adjacency(ins_err *e, const ins_mesh *m, int32_t **nbr) {
+  const int64_t nq = m->n_shell;
+  INS_CHECK(e, 6 * nq < INT32_MAX, INS_ERR_UNSUPPORTED,
+            "planar mesh: %lld quads are more than the adjacency's 32-bit slots hold",
+            (long long)nq);
+  int32_t *s = ins_malloc((size_t)(nq > 0 ? 6 * nq : 1) * sizeof *s);
+  edge_key *k = ins_malloc((size_t)(nq > 0 ? 4 * nq : 1) * sizeof *k);
+  if (!s || !k) {
+    ins_free(s);
+    ins_free(k);
+    return INS_ERR(e, INS_ERR_NOMEM, "out of memory for the edge adjacency of %lld quads",
+                   (long long)nq);
+  }
+  int64_t n = 0;
+  for (int b = 0; b < m->n_blocks; b++) {
+    const ins_block *bk = &m->blocks[b];
+    if (bk->type != INS_QUAD4) continue;
+    for (int64_t q = 0; q < bk->n; q++) {
+      int64_t nd[4], h = bk->first + q;
+      for (int j = 0; j < 4; j++) nd[j] = ins_block_node(bk, q, j);
+      for (int f = 0; f < 4; f++) {
+        int64_t a = nd[f], c = nd[(f + 1) & 3];
+        if (a == c) {
+          s[6 * h + f] = INS_NBR_DEGENERATE;
+          continue;
+        }
+        s[6 * h + f] = INS_NBR_BOUNDARY;
+        k[n++] = (edge_key){a < c ? a : c, a < c ? c : a, 6 * h + f};
+      }
+      s[6 * h + 4] = s[6 * h + 5] = INS_NBR_BOUNDARY;
+    }
+  }
+  qsort(k, (size_t)n, sizeof *k, cmp_edge);
+  /* Pairs of equal edges; an edge of more than two quads pairs its first two. */
+  for (int64_t i = 0; i + 1 < n; i++) {
+    if (k[i].a != k[i + 1].a || k[i].b != k[i + 1].b) continue;
+    s[k[i].slot] = (int32_t)k[i + 1].slot;
+    s[k[i + 1].slot] = (int32_t)k[i].slot;
+    int64_t j = i + 2;
+    while (j < n && k[j].a == k[i].a && k[j].b == k[i].b) j++;
+    i = j - 1;
+  }
+  ins_free(k);
+  *nbr = s;
+  return INS_OK;
+}
+
+typedef struct node_key {
+  int64_t gid, node;
+} node_key;
+
+static int cmp_node_key(const void *x, const void *y) {
+  const node_key *p = x, *q = y;
+  if (p->gid != q->gid) return p->gid < q->gid ? -1 : 1;
+  return p->node < q->node ? -1 : p->node > q->node;
+}
+
+ins_status ins_planar_stream_function(ins_err *e, const ins_mesh *m, const uint8_t *act,
+                                      const ins_field *u, double *psi) {
+  const int64_t nn = m->n_nodes;
+  for (int64_t i = 0; i < nn; i++) psi[i] = NAN;
+  /* node adjacency through the edges of the active quads (CSR, both ways) */
+  int64_t *deg = ins_calloc((size_t)nn + 1, sizeof *deg);
+  if (!deg) return INS_ERR(e, INS_ERR_NOMEM, "out of memory for the stream function");
+  int64_t ne = 0;
+  for (int b = 0; b < m->n_blocks; b++) {
+    const ins_block *bk = &m->blocks[b];
+    if (bk->type != INS_QUAD4) continue;
+    for (int64_t q = 0; q < bk->n; q++) {
+      if (act && !act[bk->first + q]) continue;
+      for (int f = 0; f < 4; f++) {
+        int64_t a = ins_block_node(bk, q, f), c = ins_block_node(bk, q, (f + 1) & 3);
+        if (a == c) continue;
+        deg[a + 1]++, deg[c + 1]++;
+      }
+    }
+  }
+  for (int64_t i = 0; i < nn; i++) deg[i + 1] += deg[i];
+  ne = deg[nn];
+  int64_t *adj = ins_malloc((size_t)(ne > 0 ? ne : 1) * sizeof *adj);
+  int64_t *fill = ins_malloc((size_t)(nn > 0 ? nn : 1) * sizeof *fill);
+  int64_t *queue = ins_malloc((size_t)(nn > 0 ? nn : 1) * sizeof *queue);
+  node_key *keys = ins_malloc((size_t)(nn > 0 ? nn : 1) * sizeof *keys);
+  if (!adj || !fill || !queue || !keys) {
+    ins_free(deg), ins_free(adj), ins_free(fill), ins_free(queue), ins_free(keys);
+    return INS_ERR(e, INS_ERR_NOMEM, "out of memory for the stream function");
+  }
+  memcpy(fill, deg, (size_t)nn * sizeof *fill);
+  for (int b = 0; b < m->n_blocks; b++) {
+    const ins_block *bk = &m->blocks[b];
+    if (bk->type != INS_QUAD4) continue;
+    for (int64_t q = 0; q < bk->n; q++) {
+      if (act && !act[bk->first + q]) continue;
+      for (int f = 0; f < 4; f++) {
+        int64_t a = ins_block_node(bk, q, f), c = ins_block_node(bk, q, (f + 1) & 3);
+        if (a == c) continue;
+        adj[fill[a]++] = c;
+        adj[fill[c]++] = a;
+      }
+    }
+  }
+  /* reference nodes in global id order: the first unreached one starts a part */
+  int64_t nk = 0;
+  for (int64_t i = 0; i < nn; i++)
+    if (deg[i + 1] > deg[i]) keys[nk++] = (node_key){ins_node_gid(m, i), i};
+  qsort(keys, (size_t)nk, sizeof *keys, cmp_node_key);
+  for (int64_t r = 0; r < nk; r++) {
+    int64_t s = keys[r].node;
+    if (!isnan(psi[s])) continue;
+    psi[s] = 0.0;
+    int64_t head = 0, tail = 0;
+    queue[tail++] = s;
+    while (head < tail) {
+      int64_t a = queue[head++];
+      double pa[3], ua = ins_field_nodal_get(u, a, 0), va = ins_field_nodal_get(u, a, 1);
+      ins_node_xyz(m, a, pa);
+      for (int64_t k = deg[a]; k < deg[a + 1]; k++) {
+        int64_t c = adj[k];
+        if (!isnan(psi[c])) continue;
+        double pc[3], uc = ins_field_nodal_get(u, c, 0), vc = ins_field_nodal_get(u, c, 1);
+        ins_node_xyz(m, c, pc);
+        psi[c] = psi[a] + 0.5 * (ua + uc) * (pc[1] - pa[1]) - 0.5 * (va + vc) * (pc[0] - pa[0]);
+        if (isnan(psi[c])) psi[c] = INFINITY; /* a bad velocity: reached, not a number */
+        queue[tail++] = c;
+      }
+    }
+  }
+  for (int64_t i = 0; i < nn; i++)
+    if (isinf(psi[i])) psi[i] = NAN;
+  ins_free(deg), ins_free(adj), ins_free(fill), ins_free(queue), ins_free(keys);
+  return INS_OK;
+}

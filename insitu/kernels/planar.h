@@ -1,0 +1,40 @@
+/* kernels/planar.h -- planar (2-D) meshes: quad4 elements in a plane z = const
+ * (the paper's planar flows, Eqs. 6-9).  Point location, probes, vector grids
+ * and particle traces work on their quads as on hexes (mesh.h: ins_mesh.planar):
+ * each quad is seen as the hex it sweeps through its plane, and the walk goes
+ * from quad to quad through their shared edges (ins_planar_adjacency). */
+#ifndef INSITU_PLANAR_H
+#define INSITU_PLANAR_H
+
+#include "field.h"
+#include "mesh.h"
+
+/* Decide whether m is planar (quad4 elements and no hexes, every quad node at
+ * the same z to 1e-9 of the mesh's extent) and set m->planar, planar_z and
+ * planar_half (half the mean quad size).  Never fails. */
+void ins_planar_detect(ins_mesh *m);
+
+/* The edge adjacency of the quads, in the layout of the SEVA face adjacency
+ * (seva.h): 6 slots per quad (over all quad blocks), slot 6 q + f for the
+ * swept hex's face f -- faces 0-3 are the quad's edges n0-n1, n1-n2, n2-n3,
+ * n3-n0, faces 4-5 its two sides in z (always INS_NBR_BOUNDARY).  A slot holds
+ * 6 q' + f' of the other quad's edge through the same two nodes,
+ * INS_NBR_BOUNDARY when no other quad has it (also an edge between ranks) and
+ * INS_NBR_DEGENERATE when its two nodes are one.  *nbr is allocated
+ * (ins_free). */
+ins_status ins_planar_adjacency(ins_err *e, const ins_mesh *m, int32_t **nbr);
+
+#endif
+
+/* The stream function psi of a planar flow u = (u, v) at the nodes of the
+ * quads: dpsi/dy = u, dpsi/dx = -v, so psi_b - psi_a = integral of
+ * u dy - v dx along the path from a to b, integrated edge by edge (trapezoid
+ * rule) along a breadth-first tree of the quads' edges from a reference node
+ * (psi = 0 there): the node of smallest global id of each connected part of
+ * the active quads.  Exact for linear velocity fields; path-independent when
+ * the discrete flux through every quad's edges adds up to zero (an
+ * incompressible flow resolved by the mesh).  act (n_shell bytes, may be
+ * NULL) excludes failed quads; nodes of no active quad read NaN.  u: a nodal
+ * vector (the z component is ignored).  psi: n_nodes values. */
+ins_status ins_planar_stream_function(ins_err *e, const ins_mesh *m, const uint8_t *act,
+                                      const ins_field *u, double *psi);
