@@ -241,6 +241,69 @@ static void test_paths(void **state) {
   quads_free(&q);
 }
 
+/* Distance from point x to the polyline of cell c of pd. */
+static double dist_to_line(const ins_polydata *pd, int64_t c, const double *x) {
+  double best = INFINITY;
+  for (int64_t k = pd->line_off[c]; k + 1 < pd->line_off[c + 1]; k++) {
+    const double *a = pd->pts + 3 * pd->line_conn[k], *b = pd->pts + 3 * pd->line_conn[k + 1];
+    double ab[2] = {b[0] - a[0], b[1] - a[1]}, ax[2] = {x[0] - a[0], x[1] - a[1]};
+    double l2 = ab[0] * ab[0] + ab[1] * ab[1];
+    double t = l2 > 0 ? (ax[0] * ab[0] + ax[1] * ab[1]) / l2 : 0;
+    t = t < 0 ? 0 : t > 1 ? 1 : t;
+    best = fmin(best, hypot(ax[0] - t * ab[0], ax[1] - t * ab[1]));
+  }
+  return best;
+}
+
+/* Streaklines of a steady flow are its streamlines: a solid-body rotation
+ * u = w (-(y - 1.5), x - 2) about (2, 1.5) (linear: exact on the quads), a
+ * seed at radius 0.8 releasing a particle every 0.25 for 30 steps.  The
+ * streakline joins the 30 particles, the newest (at the seed) first, and
+ * every one lies on the streamline from the same seed (a circle, integrated
+ * with step 0.02) to 1e-3: the particles' midpoint-RK2 steps (dt = 0.0625)
+ * drift outwards by about (w dt)^4 / 8 r per step, 2e-4 over the run, and the
+ * streamline's chords miss the circle by (0.016)^2 / (8 r) = 4e-5. */
+static void test_streaklines(void **state) {
+  (void)state;
+  quads q;
+  quads_make(&q, 13);
+  const double w = 1.0;
+  for (int64_t i = 0; i < q.n_nodes; i++) {
+    q.u[3 * i] = -w * (q.xyz[3 * i + 1] - 1.5);
+    q.u[3 * i + 1] = w * (q.xyz[3 * i] - 2.0);
+  }
+  ins_context c =
+      start(&q, "  streak:\n    type: particles\n    seeds: {points: [[2.8, 1.5, 0.5]]}\n"
+                "    release: 0\n    release_every: 0.25\n    streaklines: true\n    paths: false\n"
+                "  stream:\n    type: particles\n    mode: streamlines\n    step: 0.02\n"
+                "    max_steps: 400\n    seeds: {points: [[2.8, 1.5, 0.5]]}\n");
+  for (int s = 0; s < 30; s++) exec(c, s, 0.25 * s);
+  ins_polydata *sk = pd_of(c, "streak"), *sl = pd_of(c, "stream");
+  assert_int_equal(sl->nlines, 1);
+  assert_int_equal(sk->nlines, 1);
+  const int64_t *pid = ins_pd_find_cell_array(sk, "particle_id")->data;
+  assert_int_equal(pid[sk->nverts], -2); /* seed 0's streakline */
+  int64_t a = sk->line_off[0], b = sk->line_off[1];
+  assert_int_equal(b - a, 30);
+  const double *x0 = sk->pts + 3 * sk->line_conn[a];
+  assert_true(fabs(x0[0] - 2.8) < 1e-12 && fabs(x0[1] - 1.5) < 1e-12);
+  for (int64_t k = a; k < b; k++) {
+    const double *x = sk->pts + 3 * sk->line_conn[k];
+    assert_true(dist_to_line(sl, 0, x) < 1e-3);
+    /* older particles further round the circle (angle w (t - t_release)) */
+    double ang = atan2(x[1] - 1.5, x[0] - 2.0);
+    if (ang < -1e-9) ang += 2 * M_PI;
+    double expect = w * 0.25 * (double)(k - a);
+    while (expect >= 2 * M_PI) expect -= 2 * M_PI;
+    /* the midpoint rule's phase error, (w dt)^3 / 6 per step of 0.0625, is 1.6e-4
+     * per 0.25 of age (measured 1.63e-4) */
+    const double tol = 2e-4 * (double)(k - a) + 1e-9;
+    assert_true(fabs(ang - expect) < tol || fabs(fabs(ang - expect) - 2 * M_PI) < tol);
+  }
+  assert_int_equal(ins_context_destroy(&c), INS_OK);
+  quads_free(&q);
+}
+
 /* The stream function of a uniform flow is psi = U y - V x (+ 0 at the
  * reference node, the one of smallest global id: the corner (0, 0)), and of
  * the linear flow u = (x, -y) psi = x y: the trapezoid rule along straight
@@ -304,6 +367,7 @@ int main(int argc, char **argv) {
       cmocka_unit_test(test_probes),
       cmocka_unit_test(test_vector_grid),
       cmocka_unit_test(test_paths),
+      cmocka_unit_test(test_streaklines),
       cmocka_unit_test(test_stream_function),
       cmocka_unit_test(test_not_planar),
   };

@@ -53,6 +53,7 @@ typedef struct trace {
   long substeps;
   double max_dt;
   bool paths, time_lines;
+  bool streaklines;         /* one polyline per seed through the particles it released */
   long max_points;
   double step;              /* streamlines: integration step (time) */
   long max_steps;
@@ -227,6 +228,7 @@ static ins_status tr_parse(ins_context ctx, ins_extract *ex, ins_cfg_node *node)
   INS_TRY(ins_cfg_double(e, cfg, node, "max_dt", 0.0, 0.0, 1e300, &T->max_dt));
   INS_TRY(ins_cfg_bool(e, cfg, node, "paths", true, &T->paths));
   INS_TRY(ins_cfg_bool(e, cfg, node, "time_lines", false, &T->time_lines));
+  INS_TRY(ins_cfg_bool(e, cfg, node, "streaklines", false, &T->streaklines));
   INS_TRY(ins_cfg_int(e, cfg, node, "max_points", 0, 0, 1000000000, &T->max_points));
   INS_TRY(ins_cfg_double(e, cfg, node, "step", 0.0, 0.0, 1e300, &T->step));
   INS_TRY(ins_cfg_int(e, cfg, node, "max_steps", 1000, 1, 100000000, &T->max_steps));
@@ -234,6 +236,10 @@ static ins_status tr_parse(ins_context ctx, ins_extract *ex, ins_cfg_node *node)
   INS_TRY(ins_cfg_enum(e, cfg, node, "previous_velocity", prev_words, 0, &T->prev_velocity));
   if (T->mode == 1 && !(T->step > 0))
     return ins_cfg_error(e, cfg, node, "streamlines need 'step' (the integration step, > 0)");
+  if (T->streaklines && T->mode == 1)
+    return ins_cfg_error(e, cfg, ins_cfg_get(node, "streaklines"),
+                         "streaklines belong to pathlines (released particles), not to "
+                         "streamlines");
   if (T->time_lines && T->mode == 1)
     return ins_cfg_error(e, cfg, ins_cfg_get(node, "time_lines"),
                          "time lines belong to pathlines, not to streamlines");
@@ -978,21 +984,32 @@ static ins_status add_paths(trace *T, ins_polydata *pd, int64_t ntl, const doubl
   return st;
 }
 
-/* Time lines (rank 0): the ntl gathered particles (records of 2 + stride:
- * release, seed, then the particle's) of one release joined in rake order,
- * one polyline per row of a plane rake; the release of each line. */
-static ins_status add_time_lines(trace *T, ins_polydata *pd, double *tl, int64_t ntl,
-                                 const double **rec, int32_t **tl_release, int64_t *ntl_lines) {
+/* The ntl gathered particles (records of 2 + stride: release, seed, then the
+ * particle's) as points, sorted by (release, seed); *base the id of the
+ * first. */
+static ins_status add_gathered_points(trace *T, ins_polydata *pd, double *tl, int64_t ntl,
+                                      const double **rec, int64_t *base) {
   ins_err *e = &T->ctx->err;
   const int w = 2 + T->stride;
-  int64_t tlr_cap = 0;
   ins_status st = INS_OK;
   qsort(tl, (size_t)ntl, (size_t)w * sizeof *tl, cmp_tl);
-  int64_t base = pd->npts;
+  *base = pd->npts;
   for (int64_t k = 0; k < ntl && st == INS_OK; k++) {
     rec[pd->npts] = tl + k * w + 2;
     st = ins_pd_add_point(e, pd, tl + k * w + 2, NULL);
   }
+  return st;
+}
+
+/* Time lines (rank 0): the gathered particles (points base..base+ntl-1) of
+ * one release joined in rake order, one polyline per row of a plane rake;
+ * the release of each line. */
+static ins_status add_time_lines(trace *T, ins_polydata *pd, const double *tl, int64_t ntl,
+                                 int64_t base, int32_t **tl_release, int64_t *ntl_lines) {
+  ins_err *e = &T->ctx->err;
+  const int w = 2 + T->stride;
+  int64_t tlr_cap = 0;
+  ins_status st = INS_OK;
   int nu = T->rake == RAKE_PLANE ? T->rake_dim[0] : T->n_seeds;
   int64_t *ids = ins_malloc((size_t)(ntl + 1) * sizeof *ids);
   if (!ids && st == INS_OK) st = INS_ERR(e, INS_ERR_NOMEM, "out of memory for time lines");
@@ -1012,10 +1029,36 @@ static ins_status add_time_lines(trace *T, ins_polydata *pd, double *tl, int64_t
   return st;
 }
 
+/* Streaklines (rank 0): the current particles of each seed (points
+ * base..base+ntl-1), the newest release (nearest the seed) first; the seed of
+ * each line. */
+static ins_status add_streaklines(trace *T, ins_polydata *pd, const double *tl, int64_t ntl,
+                                  int64_t base, int32_t **sk_seed, int64_t *nsk) {
+  ins_err *e = &T->ctx->err;
+  const int w = 2 + T->stride;
+  int64_t sk_cap = 0;
+  ins_status st = INS_OK;
+  int64_t *ids = ins_malloc((size_t)(ntl + 1) * sizeof *ids);
+  if (!ids) st = INS_ERR(e, INS_ERR_NOMEM, "out of memory for streaklines");
+  for (int sd = 0; st == INS_OK && sd < T->n_seeds; sd++) {
+    int64_t n = 0;
+    for (int64_t k = ntl - 1; k >= 0; k--) /* (release, seed) order, read backwards */
+      if ((int64_t)tl[k * w + 1] == sd) ids[n++] = base + k;
+    if (n < 2) continue;
+    st = ins_pd_add_line(e, pd, ids, (int)n);
+    if (st == INS_OK) st = ins_reserve(e, (void **)sk_seed, &sk_cap, *nsk + 1, sizeof **sk_seed);
+    if (st == INS_OK) (*sk_seed)[(*nsk)++] = sd;
+  }
+  ins_free(ids);
+  return st;
+}
+
 /* Point arrays "time", "speed" and the fields from the records; cell arrays
- * "particle_id" and "release" (verts, then paths, then time lines). */
+ * "particle_id" and "release" (verts, then paths, then time lines, then
+ * streaklines: particle_id -2 - seed, release -1). */
 static ins_status particle_arrays(trace *T, ins_extract *ex, const double **rec,
-                                  const int32_t *tl_release, int64_t ntl_lines) {
+                                  const int32_t *tl_release, int64_t ntl_lines,
+                                  const int32_t *sk_seed, int64_t nsk) {
   ins_err *e = &T->ctx->err;
   ins_polydata *pd = &ex->pd;
   const int64_t np = pd->npts;
@@ -1058,6 +1101,10 @@ static ins_status particle_arrays(trace *T, ins_extract *ex, const double **rec,
       pid[c] = -1;
       rel[c] = tl_release[k];
     }
+    for (int64_t k = 0; st == INS_OK && k < nsk; k++, c++) {
+      pid[c] = -2 - (int64_t)sk_seed[k];
+      rel[c] = -1;
+    }
   }
   return st;
 }
@@ -1069,17 +1116,22 @@ static ins_status build_output(trace *T, ins_extract *ex) {
   double *tl = NULL;
   int64_t ntl = 0;
   ins_status st = INS_OK;
-  if (T->time_lines) st = gather_current(T, &tl, &ntl);
+  if (T->time_lines || T->streaklines) st = gather_current(T, &tl, &ntl);
   const double **rec = NULL; /* the record behind each point */
   int64_t rec_cap = 0;
   if (st == INS_OK) st = add_paths(T, pd, ntl, &rec, &rec_cap);
-  int32_t *tl_release = NULL;
-  int64_t ntl_lines = 0;
-  if (st == INS_OK && ntl > 0) st = add_time_lines(T, pd, tl, ntl, rec, &tl_release, &ntl_lines);
-  if (st == INS_OK) st = particle_arrays(T, ex, rec, tl_release, ntl_lines);
+  int32_t *tl_release = NULL, *sk_seed = NULL;
+  int64_t ntl_lines = 0, nsk = 0, base = pd->npts;
+  if (st == INS_OK && ntl > 0) st = add_gathered_points(T, pd, tl, ntl, rec, &base);
+  if (st == INS_OK && ntl > 0 && T->time_lines)
+    st = add_time_lines(T, pd, tl, ntl, base, &tl_release, &ntl_lines);
+  if (st == INS_OK && ntl > 0 && T->streaklines)
+    st = add_streaklines(T, pd, tl, ntl, base, &sk_seed, &nsk);
+  if (st == INS_OK) st = particle_arrays(T, ex, rec, tl_release, ntl_lines, sk_seed, nsk);
   ins_free(rec);
   ins_free(tl);
   ins_free(tl_release);
+  ins_free(sk_seed);
   return st;
 }
 
