@@ -44,6 +44,7 @@ unit_tests = {
   'strided' : files('test_strided.c'),
   'planar' : files('test_planar.c'),
   'wall_shear' : files('test_wall_shear.c'),
+  'clip' : files('test_clip.c'),
   'alloc' : files('test_alloc.c'),
   'seva' : files('test_seva.c'),
   'surface' : files('test_surface.c'),

@@ -2,6 +2,7 @@
 #include "alloc.h"
 #include "context.h"
 #include "fields.h"
+#include "plane_clip.h"
 
 const ins_extract_ops *const ins_extract_types[] = {
     &ins_extract_surface_ops,
@@ -61,6 +62,15 @@ ins_status ins__extract_parse(ins_context ctx, ins_extract *ex, ins_cfg_node *no
   INS_TRY(ins_cfg_double(e, cfg, node, "displacement_scale", 1.0, -1e12, 1e12,
                          &ex->displacement_scale));
   INS_TRY(ins_cfg_string(e, cfg, node, "displacement_field", NULL, &ex->displacement_field));
+  ins_cfg_node *clip = ins_cfg_get(node, "clip");
+  if (clip && ex->ops != &ins_extract_surface_ops) { /* (a surface clips its own) */
+    if (ex->ops == &ins_extract_probes_ops)
+      return ins_cfg_error(e, cfg, clip, "probes have no geometry to clip");
+    if (clip->kind != INS_CFG_MAP)
+      return ins_cfg_error(e, cfg, clip, "expected a map with 'point' and 'normal'");
+    INS_TRY(ins_cfg_plane(e, cfg, clip, ex->clip_pt, ex->clip_n));
+    ex->clip = true;
+  }
   if (ex->ops->parse) INS_TRY(ex->ops->parse(ctx, ex, node));
   return INS_OK;
 }
@@ -88,6 +98,7 @@ void ins__extract_free(ins_extract *ex) {
   ins_free(ex->out_time);
   ins_free(ex->out_file);
   ins_pd_free(&ex->pd);
+  ins_pd_free(&ex->unclipped);
   memset(ex, 0, sizeof *ex);
 }
 
@@ -138,13 +149,33 @@ ins_status ins_extract_need_field(ins_context ctx, const char *name) {
   return INS_OK;
 }
 
-/* The run itself, on this rank: a failed run leaves no half-filled geometry
- * behind (ex->pd is reset, and the type's on_failure hook drops what else
- * the run had begun to keep). */
-static ins_status run_local(ins_context ctx, ins_extract *ex) {
+static void pd_swap(ins_polydata *a, ins_polydata *b) {
+  ins_polydata t = *a;
+  *a = *b;
+  *b = t;
+}
+
+/* The run, and the plane clip of its result when the extract has one. */
+static ins_status run_clipped(ins_context ctx, ins_extract *ex) {
+  if (!ex->clip) return ex->ops->run(ctx, ex);
+  pd_swap(&ex->pd, &ex->unclipped); /* the extract builds on its own last result */
   ins_status st = ex->ops->run(ctx, ex);
+  pd_swap(&ex->pd, &ex->unclipped);
+  if (st == INS_OK) {
+    st = ins_pd_clip_plane(&ctx->err, &ex->unclipped, ex->clip_pt, ex->clip_n, &ex->pd);
+    ex->pd.hide_verts = ex->unclipped.hide_verts;
+  }
+  return st;
+}
+
+/* The run itself (clipped), on this rank: a failed run leaves no half-filled
+ * geometry behind (ex->pd and the run's unclipped result are reset, and the
+ * type's on_failure hook drops what else the run had begun to keep). */
+static ins_status run_local(ins_context ctx, ins_extract *ex) {
+  ins_status st = run_clipped(ctx, ex);
   if (st != INS_OK) {
     ins_pd_reset(&ex->pd);
+    if (ex->clip) ins_pd_reset(&ex->unclipped);
     if (ex->ops->on_failure) ex->ops->on_failure(ex);
   }
   return st;

@@ -45,6 +45,12 @@ struct ins_extract {
   double displacement_scale;   /* 0: undeformed */
   const char *displacement_field;
   ins_polydata pd;             /* this rank's geometry of the last run */
+  /* `clip: {point, normal}` on any extract with geometry but `surface` (which
+   * clips its own): the run builds into `unclipped` (the extract finds its own
+   * last result there) and pd is its plane clip, (x - point).normal >= 0 */
+  bool clip;
+  double clip_pt[3], clip_n[3];
+  ins_polydata unclipped;
   /* series (.pvd) state, rank 0 */
   int64_t n_out, out_cap;
   int64_t *out_step;
