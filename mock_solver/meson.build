@@ -1,7 +1,7 @@
 # The mock transient FE solver.  One file per problem (problem_<name>.c), listed
 # in problems.c; each problem's default config is configs/<name>.yaml, compiled
 # into the binary by embed_configs.py.
-mock_configs = files('configs/box.yaml', 'configs/impact.yaml', 'configs/flow.yaml',
+mock_configs = files('configs/box.yaml', 'configs/impact.yaml', 'configs/flow.yaml', 'configs/flow2d.yaml',
   'configs/acoustic.yaml')
 mock_configs_c = custom_target('mock_configs',
   input : mock_configs,

@@ -52,12 +52,14 @@ const mock_problem *mock_problem_find(const char *name);
 extern const mock_problem mock_problem_box;
 extern const mock_problem mock_problem_impact;
 extern const mock_problem mock_problem_flow;
+extern const mock_problem mock_problem_flow2d;
 extern const mock_problem mock_problem_acoustic;
 
 /* Default configs, generated from configs/<name>.yaml (mock_configs.c). */
 extern const char mock_config_box[];
 extern const char mock_config_impact[];
 extern const char mock_config_flow[];
+extern const char mock_config_flow2d[];
 extern const char mock_config_acoustic[];
 
 /* ------------------------------------------------------------------ meshes */

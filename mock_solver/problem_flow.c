@@ -20,12 +20,17 @@
  * Pressure: Bernoulli for the potential part plus a low-pressure Gaussian in
  * each vortex core.  vorticity: the z vorticity of the cores.
  *
+ * flow2d: the same O-grid and field as one layer of quad4 elements in the
+ * plane z = 0 (a planar mesh: the library's 2-D point location, the stream
+ * function of the flow).
+ *
  * Layout exercised: float64 interleaved coordinates, 0-based int32
  * connectivity, int64 node ids, float32 pressure.
  */
 #include "mock.h"
 
 #include <math.h>
+#include <stdbool.h>
 #include <stdio.h>
 #include <stdlib.h>
 
@@ -46,6 +51,7 @@
 #define GRADING 1.06
 
 typedef struct flow {
+  bool planar;       /* flow2d: quads in z = 0 (nz = 0) */
   int nt, nr, nz;
   int64_t g_nodes, g_elems;
   mg_local L;
@@ -79,15 +85,17 @@ static void perimeter(double s, double *x, double *y) {
   }
 }
 
-static int setup(const mock_args *a, MPI_Comm comm, void **state, mock_state *v) {
+/* planar: the flow2d variant, one layer of quad4 elements in z = 0. */
+static int setup_any(const mock_args *a, MPI_Comm comm, void **state, mock_state *v, bool planar) {
   int rank, size;
   MPI_Comm_rank(comm, &rank);
   MPI_Comm_size(comm, &size);
   flow *p = mg_alloc(sizeof *p);
+  p->planar = planar;
   double n = (double)a->elements;
-  p->nz = (int)lround(0.25 * cbrt(n));
-  if (p->nz < 1) p->nz = 1;
-  p->nr = (int)lround(sqrt(n / p->nz / 3.0));
+  p->nz = planar ? 0 : (int)lround(0.25 * cbrt(n));
+  if (p->nz < 1 && !planar) p->nz = 1;
+  p->nr = (int)lround(sqrt(n / (planar ? 1 : p->nz) / 3.0));
   if (p->nr < 2) p->nr = 2;
   p->nt = 4 * (int)lround(3.0 * p->nr / 4.0);
   if (p->nt < 8) p->nt = 8;
@@ -109,12 +117,20 @@ static int setup(const mock_args *a, MPI_Comm comm, void **state, mock_state *v)
         double *x = g.xyz + 3 * FN(i, j, k);
         x[0] = xi + s * (xo - xi);
         x[1] = yi + s * (yo - yi);
-        x[2] = LZ * k / nz;
+        x[2] = planar ? 0.0 : LZ * k / nz;
       }
     }
   }
-  int hb = mg_add_block(&g, 1, 1, INS_HEX8, (int64_t)nt * nr * nz);
+  int hb = mg_add_block(&g, 1, 1, planar ? INS_QUAD4 : INS_HEX8,
+                        (int64_t)nt * nr * (planar ? 1 : nz));
   int64_t e = 0;
+  if (planar) /* counter-clockwise seen from +z */
+    for (int j = 0; j < nr; j++)
+      for (int i = 0; i < nt; i++, e++) {
+        int64_t *c = g.blocks[hb].conn + 4 * e;
+        int64_t q[4] = {FN(i, j, 0), FN(i + 1, j, 0), FN(i + 1, j + 1, 0), FN(i, j + 1, 0)};
+        for (int t = 0; t < 4; t++) c[t] = q[t];
+      }
   for (int k = 0; k < nz; k++)
     for (int j = 0; j < nr; j++)
       for (int i = 0; i < nt; i++, e++) {
@@ -145,10 +161,11 @@ static int setup(const mock_args *a, MPI_Comm comm, void **state, mock_state *v)
 
   mg_local *L = &p->L;
   int64_t nn = L->n_nodes, ne = L->blocks[0].n;
+  const int npe = planar ? 4 : 8;
   p->xyz = L->X;
-  p->conn = mg_alloc((size_t)(8 * ne) * sizeof(int32_t));
+  p->conn = mg_alloc((size_t)(npe * ne) * sizeof(int32_t));
   p->egid = mg_alloc((size_t)ne * sizeof(int32_t));
-  for (int64_t k = 0; k < 8 * ne; k++) p->conn[k] = (int32_t)L->blocks[0].conn[k];
+  for (int64_t k = 0; k < npe * ne; k++) p->conn[k] = (int32_t)L->blocks[0].conn[k];
   for (int64_t k = 0; k < ne; k++) p->egid[k] = (int32_t)L->blocks[0].egid[k];
   p->vel = mg_alloc((size_t)(3 * nn) * sizeof(double));
   p->pressure = mg_alloc((size_t)nn * sizeof(float));
@@ -176,7 +193,7 @@ static int setup(const mock_args *a, MPI_Comm comm, void **state, mock_state *v)
   v->node_gid_type = INS_INT64;
   v->node_gid = L->gnode;
   v->n_blocks = 1;
-  v->blocks[0] = (mock_block_desc){.id = 1, .type = INS_HEX8, .n = ne, .conn_type = INS_INT32,
+  v->blocks[0] = (mock_block_desc){.id = 1, .type = planar ? INS_QUAD4 : INS_HEX8, .n = ne, .conn_type = INS_INT32,
                                    .conn = p->conn, .base = 0, .material = 1,
                                    .gid_type = INS_INT32, .gid = p->egid};
   v->n_fields = 3;
@@ -188,6 +205,14 @@ static int setup(const mock_args *a, MPI_Comm comm, void **state, mock_state *v)
                                    .type = INS_FLOAT64, .data = p->vort};
   *state = p;
   return 0;
+}
+
+static int setup(const mock_args *a, MPI_Comm comm, void **state, mock_state *v) {
+  return setup_any(a, comm, state, v, false);
+}
+
+static int setup2d(const mock_args *a, MPI_Comm comm, void **state, mock_state *v) {
+  return setup_any(a, comm, state, v, true);
 }
 
 typedef struct vortex {
@@ -262,6 +287,14 @@ static void advance(void *s, int64_t step, double t) {
 
 static void describe(void *s, char *buf, size_t n) {
   flow *p = s;
+  if (p->planar) {
+    snprintf(buf, n,
+             "flow2d: planar cylinder O-grid %d around x %d radial: %lld quads, %lld nodes in z = 0; "
+             "St %.2f, shedding frequency %.4f, period %.4f",
+             p->nt, p->nr, (long long)p->g_elems, (long long)p->g_nodes, ST, ST * U / D,
+             D / (ST * U));
+    return;
+  }
   snprintf(buf, n,
            "flow: cylinder O-grid %d around x %d radial x %d span: %lld hexes, %lld nodes; "
            "St %.2f, shedding frequency %.4f, period %.4f",
@@ -297,6 +330,20 @@ const mock_problem mock_problem_flow = {
     .default_steps = 400,
     .default_dt = 1.0 / (40.0 * ST),
     .setup = setup,
+    .advance = advance,
+    .describe = describe,
+    .failed = failed,
+    .destroy = destroy,
+};
+
+const mock_problem mock_problem_flow2d = {
+    .name = "flow2d",
+    .summary = "2-D flow past a cylinder: the flow problem's O-grid as quads in z = 0 (a planar mesh)",
+    .default_config = mock_config_flow2d,
+    .default_elements = 6000,
+    .default_steps = 200,
+    .default_dt = 1.0 / (40.0 * ST),
+    .setup = setup2d,
     .advance = advance,
     .describe = describe,
     .failed = failed,

@@ -10,7 +10,10 @@
 - impact: the number of surface cells changes as elements fail and is the same at 1/2/4 ranks
   (and at 3 ranks in slabs);
 - flow: at a wake point on the centre line the velocity is periodic with the shedding period
-  (v flips sign every half period), so a probe measures St = 0.21.
+  (v flips sign every half period), so a probe measures St = 0.21;
+- flow2d (its built-in config): a planar quad mesh in z = 0; the stream function on the plane
+  is constant along the cylinder wall (a streamline, to 2% of its range over the domain, which
+  is about U * 10) and grows with y across the far field; the PNG stills are written.
 Prints only on failure.  Must run with /usr/bin/python3 (the interpreter that has vtk).
 """
 import math
@@ -239,11 +242,39 @@ def test_flow():
           "flow: wake velocity not periodic at f = 0.21: %g %g %g" % (err_p, err_h, err_u))
 
 
+def test_flow2d():
+    out = os.path.join(TMP, "flow2d")
+    run(["--problem", "flow2d", "--elements", "1500", "--steps", "51", "--out", out, "--quiet"])
+    s = series(out, "plane")
+    if not check(len(s) == 6, "flow2d: %d outputs, expected 6" % len(s)):
+        return
+    _, pd = s[-1]
+    pts = points(pd)
+    check(all(z == 0.0 for _, _, z in pts), "flow2d: the plane is not z = 0")
+    psi = point_array(pd, "velocity_stream_function")
+    if not check(psi is not None, "flow2d: no velocity_stream_function on the plane"):
+        return
+    psi = [t[0] for t in psi]
+    check(all(math.isfinite(v) for v in psi), "flow2d: stream function not finite everywhere")
+    span = max(psi) - min(psi)
+    wall = [psi[i] for i, (x, y, _) in enumerate(pts) if abs(math.hypot(x, y) - 0.5) < 1e-6]
+    check(len(wall) > 8 and span > 8, "flow2d: %d wall points, psi range %g" % (len(wall), span))
+    check(max(wall) - min(wall) < 0.02 * span,
+          "flow2d: psi varies by %g along the cylinder wall (range %g)" % (max(wall) - min(wall), span))
+    top = [psi[i] for i, (x, y, _) in enumerate(pts) if y > 4.9]
+    bot = [psi[i] for i, (x, y, _) in enumerate(pts) if y < -4.9]
+    check(top and bot and min(top) > max(bot) + 8, "flow2d: psi does not grow with y across the flow")
+    for k in range(2):
+        png = os.path.join(out, "stream", "frame_%04d.png" % k)
+        check(os.path.exists(png) and os.path.getsize(png) > 10000, "flow2d: %s missing" % png)
+
+
 def main():
     test_cli()
     test_box()
     test_impact()
     test_flow()
+    test_flow2d()
     if FAILURES:
         print("test_mock_solver.py: %d failure(s):" % len(FAILURES))
         for f in FAILURES:
