@@ -307,7 +307,9 @@ static void test_streaklines(void **state) {
 /* The stream function of a uniform flow is psi = U y - V x (+ 0 at the
  * reference node, the one of smallest global id: the corner (0, 0)), and of
  * the linear flow u = (x, -y) psi = x y: the trapezoid rule along straight
- * edges is exact for both, on the distorted quads too. */
+ * edges is exact for both, on the distorted quads too.  The gradient
+ * quantities work on the quads as well: a solid-body rotation has vorticity
+ * (0, 0, 2) and divergence 0 at every node. */
 static void test_stream_function(void **state) {
   (void)state;
   quads q;
@@ -337,6 +339,21 @@ static void test_stream_function(void **state) {
   for (int64_t i = 0; i < q.n_nodes; i++) {
     const double *x = q.xyz + 3 * i;
     assert_true(fabs(ins_field_nodal_get(f, i, 0) - x[0] * x[1]) < 1e-13);
+  }
+  /* solid-body rotation u = (-y, x): vorticity (0, 0, 2), divergence 0, exact */
+  for (int64_t i = 0; i < q.n_nodes; i++) {
+    q.u[3 * i] = -q.xyz[3 * i + 1];
+    q.u[3 * i + 1] = q.xyz[3 * i];
+  }
+  exec(c, 2, 0.2);
+  ins_field *om = NULL, *dv = NULL;
+  assert_int_equal(ins_derive(c, "velocity_vorticity", &om), INS_OK);
+  assert_int_equal(ins_derive(c, "velocity_divergence", &dv), INS_OK);
+  for (int64_t i = 0; i < q.n_nodes; i++) {
+    assert_true(fabs(ins_field_nodal_get(om, i, 0)) < 1e-12);
+    assert_true(fabs(ins_field_nodal_get(om, i, 1)) < 1e-12);
+    assert_true(fabs(ins_field_nodal_get(om, i, 2) - 2.0) < 1e-12);
+    assert_true(fabs(ins_field_nodal_get(dv, i, 0)) < 1e-12);
   }
   assert_int_equal(ins_context_destroy(&c), INS_OK);
   quads_free(&q);

@@ -27,7 +27,8 @@
  * active hex the gradient of its trilinear interpolant at the element centre,
  * L = J^-1 dN/dxi u (exact for a linear field, and defined for the degenerate
  * hexes solvers write as wedges and tets), averaged at each node over its
- * hexes weighted by their volume.  Under MPI the sums at a node on a
+ * hexes weighted by their volume (on a planar mesh: each quad as the hex it
+ * sweeps through its plane, so d/dz = 0 and the weights are the areas).  Under MPI the sums at a node on a
  * partition boundary are added over the ranks holding it (seva_mpi.c shared
  * nodes), so the result equals the 1-rank one.  That exchange is collective:
  * it happens in ins_derive_prepare(), which the context calls on every rank
@@ -133,17 +134,18 @@ static ins_status nodal_gradient(ins_context ctx, const ins_field *u, double *L,
   const ins_mesh *m = &ctx->mesh;
   memset(L, 0, (size_t)m->n_nodes * 9 * sizeof *L);
   memset(w, 0, (size_t)m->n_nodes * sizeof *w);
-  const uint8_t *act = ctx->seva_built ? ctx->st.act : NULL;
+  /* (on a planar mesh the quads as the hexes they sweep: mesh.h) */
+  const uint8_t *act = ctx->seva_built ? ins_ctx_loc_act(ctx) : NULL;
   for (int bi = 0; bi < m->n_blocks; bi++) {
     const ins_block *b = &m->blocks[bi];
-    if (b->type != INS_HEX8) continue;
+    if (b->type != ins_mesh_cell_type(m)) continue;
     for (int64_t k = 0; k < b->n; k++) {
       if (act && !act[b->first + k]) continue;
       int64_t nd[8];
       double x[8][3], v[8][3];
       for (int j = 0; j < 8; j++) {
-        nd[j] = ins_block_node(b, k, j);
-        ins_node_xyz(m, nd[j], x[j]);
+        nd[j] = ins_cell_node(b, k, j);
+        ins_cell_xyz(m, nd[j], j, x[j]);
         for (int c = 0; c < 3; c++) v[j][c] = ins_field_nodal_get(u, nd[j], c);
       }
       /* At the centre dN_j/dxi_d = xi_j[d] / 8. */
