@@ -17,13 +17,18 @@
  *   _helicity       nodal vector      u . curl u
  *   _q_criterion    nodal vector      Q = (|W|^2 - |S|^2)/2 = -tr(L L)/2, L = grad u
  *   _divergence     nodal vector      tr L
+ *   _stream_function nodal vector     psi of a planar flow: dpsi/dy = u, dpsi/dx = -v
+ *                   (planar mesh)     (kernels/planar.c: u dy - v dx integrated along
+ *                                     the quads' edges from a reference node, psi = 0
+ *                                     at the node of smallest global id)
  *
  * The pointwise quantities keep the association of their base (nodal or
  * element).  The gradient ones use the element shape functions: for each
  * active hex the gradient of its trilinear interpolant at the element centre,
  * L = J^-1 dN/dxi u (exact for a linear field, and defined for the degenerate
  * hexes solvers write as wedges and tets), averaged at each node over its
- * hexes weighted by their volume.  Under MPI the sums at a node on a
+ * hexes weighted by their volume (on a planar mesh: each quad as the hex it
+ * sweeps through its plane, so d/dz = 0 and the weights are the areas).  Under MPI the sums at a node on a
  * partition boundary are added over the ranks holding it (seva_mpi.c shared
  * nodes), so the result equals the 1-rank one.  That exchange is collective:
  * it happens in ins_derive_prepare(), which the context calls on every rank
@@ -36,16 +41,17 @@
 #include "context.h"
 #include "derive.h"
 #include "fields.h"
+#include "planar.h"
 #include <math.h>
 
 typedef enum {
   D_MAG, D_X, D_Y, D_Z,
   D_XX, D_YY, D_ZZ, D_XY, D_YZ, D_XZ,
   D_VON_MISES, D_PRESSURE,
-  D_VORTICITY, D_HELICITY, D_Q, D_DIV
+  D_VORTICITY, D_HELICITY, D_Q, D_DIV, D_STREAM
 } dkind;
 
-typedef enum { NEEDS_ANY, NEEDS_VECTOR, NEEDS_TENSOR, NEEDS_NODAL_VECTOR } dneeds;
+typedef enum { NEEDS_ANY, NEEDS_VECTOR, NEEDS_TENSOR, NEEDS_NODAL_VECTOR, NEEDS_PLANAR } dneeds;
 
 static const struct {
   const char *suffix;
@@ -53,6 +59,7 @@ static const struct {
   dneeds needs;
   int ncomp; /* of the result */
 } suffixes[] = {
+    {"_stream_function", D_STREAM, NEEDS_PLANAR, 1},
     {"_magnitude", D_MAG, NEEDS_ANY, 1},
     {"_von_mises", D_VON_MISES, NEEDS_TENSOR, 1},
     {"_pressure", D_PRESSURE, NEEDS_TENSOR, 1},
@@ -127,17 +134,18 @@ static ins_status nodal_gradient(ins_context ctx, const ins_field *u, double *L,
   const ins_mesh *m = &ctx->mesh;
   memset(L, 0, (size_t)m->n_nodes * 9 * sizeof *L);
   memset(w, 0, (size_t)m->n_nodes * sizeof *w);
-  const uint8_t *act = ctx->seva_built ? ctx->st.act : NULL;
+  /* (on a planar mesh the quads as the hexes they sweep: mesh.h) */
+  const uint8_t *act = ctx->seva_built ? ins_ctx_loc_act(ctx) : NULL;
   for (int bi = 0; bi < m->n_blocks; bi++) {
     const ins_block *b = &m->blocks[bi];
-    if (b->type != INS_HEX8) continue;
+    if (b->type != ins_mesh_cell_type(m)) continue;
     for (int64_t k = 0; k < b->n; k++) {
       if (act && !act[b->first + k]) continue;
       int64_t nd[8];
       double x[8][3], v[8][3];
       for (int j = 0; j < 8; j++) {
-        nd[j] = ins_block_node(b, k, j);
-        ins_node_xyz(m, nd[j], x[j]);
+        nd[j] = ins_cell_node(b, k, j);
+        ins_cell_xyz(m, nd[j], j, x[j]);
         for (int c = 0; c < 3; c++) v[j][c] = ins_field_nodal_get(u, nd[j], c);
       }
       /* At the centre dN_j/dxi_d = xi_j[d] / 8. */
@@ -301,6 +309,12 @@ ins_status ins_derive(ins_context ctx, const char *name, ins_field **out) {
               "field '%s': '%s' has %d components; %s needs a symmetric tensor (6)", name, base,
               src->ncomp, suffixes[si].suffix);
     break;
+  case NEEDS_PLANAR:
+    INS_CHECK(&ctx->err, ctx->mesh.planar, INS_ERR_FIELD,
+              "field '%s': a stream function needs a planar mesh (quad4 elements only, all in "
+              "one plane z = const)",
+              name);
+    __attribute__((fallthrough)); /* and a nodal vector */
   case NEEDS_NODAL_VECTOR:
     INS_CHECK(&ctx->err, src->ncomp == 3 && src->assoc == INS_NODAL, INS_ERR_FIELD,
               "field '%s': %s needs a nodal vector field; '%s' is %s with %d components", name,
@@ -312,6 +326,17 @@ ins_status ins_derive(ins_context ctx, const char *name, ins_field **out) {
   ins_field *f;
   INS_TRY(ins__field_get_or_add(ctx, "derive", name, src->assoc, nc, true, &f));
   if (f->cache_step == ctx->stats.steps) {
+    *out = f;
+    return INS_OK;
+  }
+  if (suffixes[si].needs == NEEDS_PLANAR) {
+    const ins_mesh *m = &ctx->mesh;
+    INS_TRY(ins_reserve(&ctx->err, (void **)&f->cache, &f->cache_cap,
+                        m->n_nodes > 0 ? m->n_nodes : 1, sizeof(double)));
+    INS_TRY(ins_planar_stream_function(&ctx->err, m, ctx->seva_built ? ctx->st.shell_act : NULL,
+                                       src, f->cache));
+    f->comp[0] = (ins_view){f->cache, INS_FLOAT64, (int64_t)sizeof(double)};
+    f->cache_step = ctx->stats.steps;
     *out = f;
     return INS_OK;
   }
