@@ -5,7 +5,7 @@
 #include "status.h"
 #include <mpi.h>
 
-/* The library's MPI calls (mpiwait.c): the blocking MPI calls of the same
+/* The library's MPI calls (comm/mpi.c): the blocking MPI calls of the same
  * name and arguments, except on a thread marked with ins_mpi_polite(true)
  * (the output thread of output.overlap), where they run the non-blocking form
  * and sleep between tests instead of polling a core away from the solver. */

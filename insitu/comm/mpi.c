@@ -1,5 +1,5 @@
 /*
- * mpiwait.c -- the library's MPI collectives and waits, polite on the output
+ * comm/mpi.c -- the library's MPI collectives and waits, polite on the output
  * thread.
  *
  * Open MPI (like most MPIs) waits for a message by polling: a rank whose peer

@@ -7,7 +7,7 @@
 
 /* Every file the library writes goes through these: they retry EINTR and
  * short writes, and a test can inject failures (ENOSPC, EIO, short write ...).
- * ins_file_write_atomic() writes to "<path>.tmp.<pid>", fsyncs, renames: a file
+ * ins_file_open() ... ins_file_commit() write to "<path>.tmp.<pid>", fsyncs, renames: a file
  * appears whole or not at all. */
 typedef struct ins_io_hooks {
   /* Returns -1 with errno set to inject a failure, or 0 to proceed; for "write"

@@ -25,7 +25,7 @@ struct ins_context_s {
   uint64_t seva_gen;           /* bumped at every SEVA build (a commit, or its retry) */
   /* The sorted pairs of mesh edges of the faces paired with other ranks,
    * which every isosurface's and cut plane's seam looks its edges up in
-   * (edges.c): built once per SEVA build (seam_fp_gen = seva_gen; 0: not
+   * (extracts/seams.c): built once per SEVA build (seam_fp_gen = seva_gen; 0: not
    * built), freed with the SEVA structures. */
   void *seam_fp;
   int64_t seam_nfp;
@@ -55,7 +55,7 @@ struct ins_context_s {
   double time;
   int64_t n_inverted;          /* inverted/zero-volume hexes seen at commit */
   bool activity_resync;        /* an activity update failed part-way: rebuild it in full */
-  struct ins_scenes *scenes;   /* scene.c: scenes, recorders, in-between state (or NULL) */
+  struct ins_scenes *scenes;   /* render/scene.c: scenes, recorders, in-between state (or NULL) */
   bool overlap;                /* output.overlap: output steps run on a library thread */
   struct ins_pipeline *pipe;   /* pipeline.c (NULL when synchronous) */
   double step_dt;              /* solver time since the previous ins_execute (-1: first) */
@@ -68,7 +68,7 @@ struct ins_context_s {
   ins_cfg *old_cfgs;           /* configs replaced by reloads (kept extracts point into them) */
   int n_old_cfgs;
   struct ins_queries *queries; /* runtime/queries.c: queries, plots and triggers (or NULL) */
-  struct ins_hexidx *hexidx;   /* iso.c: the hex index of the volumetric extracts (or NULL) */
+  struct ins_hexidx *hexidx;   /* extracts/extract.c: the hex index of the volumetric extracts (or NULL) */
   int64_t last_step;           /* step of the previous ins_execute (have_last_step) */
   bool have_last_step;
   bool warned_repeat, warned_back; /* said once: a repeated / an earlier step */

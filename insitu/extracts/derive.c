@@ -29,7 +29,7 @@
  * hexes solvers write as wedges and tets), averaged at each node over its
  * hexes weighted by their volume (on a planar mesh: each quad as the hex it
  * sweeps through its plane, so d/dz = 0 and the weights are the areas).  Under MPI the sums at a node on a
- * partition boundary are added over the ranks holding it (seva_mpi.c shared
+ * partition boundary are added over the ranks holding it (seva/partition_match.c shared
  * nodes), so the result equals the 1-rank one.  That exchange is collective:
  * it happens in ins_derive_prepare(), which the context calls on every rank
  * before the extracts of an output step for every gradient quantity named in

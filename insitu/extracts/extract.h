@@ -67,7 +67,7 @@ struct ins_extract {
   int64_t file_step;
   uint64_t pd_version, file_version; /* content version of ex->pd (bumped by extracts
                                         that set `unchanged`), and of the files */
-  struct ins_series_async *async; /* vtkio.c: steps queued on the asynchronous writer */
+  struct ins_series_async *async; /* output/series.c: steps queued on the asynchronous writer */
   /* figures */
   double seconds;
   int64_t bytes;
@@ -109,11 +109,11 @@ void ins__extract_free(ins_extract *ex);
 /* All extract types known to the library (NULL-terminated). */
 extern const ins_extract_ops *const ins_extract_types[];
 extern const ins_extract_ops ins_extract_surface_ops;
-/* Volumetric extracts (iso.c, threshold.c, edges.c). */
+/* Volumetric extracts (isosurface.c, cutplane.c, threshold.c, edges.c, reference.c). */
 extern const ins_extract_ops ins_extract_isosurface_ops, ins_extract_cutplane_ops;
 extern const ins_extract_ops ins_extract_threshold_ops;
 extern const ins_extract_ops ins_extract_edges_ops, ins_extract_reference_ops;
-/* vgrid.c, trace.c, probe.c (point location kernels: locate.h) */
+/* vector_grid.c, particles.c, probes.c (point location: kernels/locate.h) */
 extern const ins_extract_ops ins_extract_vector_grid_ops, ins_extract_particles_ops;
 extern const ins_extract_ops ins_extract_probes_ops;
 
@@ -138,7 +138,7 @@ void ins_extract_node_xyz(ins_context ctx, const ins_extract *ex, const ins_fiel
  * on first use; extract.c).  The index type is in kernels/hex_index.h. */
 struct ins_hexidx;
 ins_status ins_ctx_hexidx(ins_context ctx, const struct ins_hexidx **ix);
-/* Free the context's hex index (iso.c; nothing when none was built). */
+/* Free the context's hex index (extract.c; nothing when none was built). */
 void ins_ctx_hexidx_free(ins_context ctx);
 
 /* Run one extract for the current step into ex->pd, agreeing its status over

@@ -1,5 +1,5 @@
 /*
- * trace.c -- the `particles` extract (paper, "Particle Traces").
+ * extracts/particles.c -- the `particles` extract (paper, "Particle Traces").
  *
  * A rake of seeds (points, a line or a plane) is released at a given time, and
  * optionally again at a fixed interval (time lines).  Particles move through
@@ -16,7 +16,7 @@
  * Under MPI a particle whose next point lies beyond a partition face is sent,
  * with its path so far and the state of its RK2 step, to the rank that owns the
  * element on the other side (the two sides of a partition face know each other
- * by their pair index, seva_mpi.c), which resumes it there.  The velocity at a
+ * by their pair index, seva/partition_match.c), which resumes it there.  The velocity at a
  * point is evaluated in the same element on every partition, so the paths are
  * the same at any number of ranks.  The run is collective: every rank takes
  * part in every exchange round even after a local error.

@@ -1,5 +1,5 @@
 /*
- * probe.c -- the `probes` extract: time histories (paper, Fig. 9d).
+ * extracts/probes.c -- the `probes` extract: time histories (paper, Fig. 9d).
  *
  * Probes sit at nodes (global node id), elements (global element id) or
  * points (located once, at the first step, by the inverse isoparametric map;

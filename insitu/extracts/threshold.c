@@ -2,7 +2,7 @@
  * threshold.c -- the `threshold` extract: the external surface of the
  * elements whose scalar lies in a range.
  *
- * A threshold is just another activity vector (DESIGN.md): the selection is
+ * A threshold is just another activity vector (the SEVA design): the selection is
  * combined with the solver's activity and drawn through a SEVA state over the
  * same topology (ctx->seva), so no second face structure is built.  Between
  * output steps only the elements whose selection changed are touched

@@ -1,5 +1,5 @@
 /*
- * vgrid.c -- the `vector_grid` extract (paper, "Vector Grids").
+ * extracts/vector_grid.c -- the `vector_grid` extract (paper, "Vector Grids").
  *
  * A regular grid given by a box (or a plane) and its dimensions, independent of
  * the mesh resolution.  Each grid point is located once (bounding-box index,

@@ -1,5 +1,6 @@
 /*
- * edges.c -- the `edges` extract (feature and boundary edges of a surface)
+ * kernels/feature_edges.c -- feature and boundary edges of a surface (the kernel of
+ * the `edges` extract, extracts/edges.c; the `reference` extract is extracts/reference.c)
  * and the `reference` extract (a named set of faces drawn as its own
  * surface: a side set, or the boundary of the elements of some materials or
  * element blocks), paper section 4: "reference surfaces, cutplanes,

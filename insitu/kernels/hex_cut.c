@@ -1,5 +1,6 @@
 /*
- * iso.c -- isosurfaces and cut planes on hex8 elements, and the plane clip of
+ * kernels/hex_cut.c -- the cut of hex8 elements at levels of a nodal scalar (the
+ * kernel of isosurfaces and cut planes; the plane clip of a polydata is core/plane_clip.c);
  * a polydata.
  *
  * Why no marching-cubes table: the 256-case table needs a face decider that

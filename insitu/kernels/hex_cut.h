@@ -127,7 +127,7 @@ void ins_iso_interp(const ins_iso *iso, const ins_field *f, float *out);
  * point array "Normals".  Fields are added by the caller. */
 ins_status ins_iso_to_polydata(ins_err *e, const ins_iso *iso, ins_polydata *pd);
 
-/* ins_pd_clip_plane() (declared in internal.h for surface.c) keeps the part
+/* ins_pd_clip_plane() (core/plane_clip.h) keeps the part
  * of a polydata on the side (x - p).n >= 0 of a plane: polygons are clipped
  * (Sutherland-Hodgman on each polygon, new points shared between neighbouring
  * polygons through their edge), lines cut, vertices kept or dropped.  Point

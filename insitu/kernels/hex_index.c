@@ -1,5 +1,5 @@
 /* kernels/hex_index.c -- the hex index: hexes clustered along a Morton curve,
- * with per-cluster bounds and node lists (see ins_hexidx in volume.h). */
+ * with per-cluster bounds and node lists (see ins_hexidx in hex_index.h). */
 #include "alloc.h"
 #include "clock.h"
 #include "hex_index.h"
@@ -14,7 +14,7 @@
 #endif
 
 /* ---------------------------------------------------------------- hex index */
-/* See ins_hexidx in volume.h. */
+/* See ins_hexidx in hex_index.h. */
 
 #define HEXIDX_CHUNKS 32
 

@@ -1,7 +1,7 @@
 /*
- * vtkio.c -- VTK XML output of extracts: one stand-alone .vtp per rank per
- * output step (the paper's processor-local datasets), a .pvtp per step and a
- * .pvd time series per extract written by rank 0.  See docs/formats.md.
+ * output/vtp.c -- the .vtp encoder: one stand-alone .vtp per rank per output
+ * step (the paper's processor-local datasets); the .pvtp per step and the .pvd
+ * series that rank 0 writes are output/series.c.  See docs/formats.md.
  *
  * The .vtp files use binary *appended* data (raw, after the XML) with 64-bit
  * block headers, optionally compressed in VTK's zlib block format:

@@ -2,9 +2,9 @@
  * render.h -- private interfaces of the picture path: colour maps, text,
  * the OSMesa renderer, sort-last compositing, recorder drivers and scenes.
  *
- *   scene.c ─► colormap.c (Eq. 16) ─► render_osmesa.c (one rank's primitives
+ *   scene.c ─► colormap.c (Eq. 16) ─► osmesa.c (one rank's primitives
  *   with depth) ─► composite.c (binary swap over MPI) ─► text.c (colour bar,
- *   annotation, rank 0) ─► recorder.c ─► rec_exr.c | rec_png.c | rec_video.c
+ *   annotation, rank 0) ─► recorders/recorder.c ─► recorders/{exr,png,video}.c
  *
  * Everything here except composite.c and scene.c is a kernel: no MPI, no
  * global state.  Images are stored top row first.

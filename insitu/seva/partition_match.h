@@ -26,7 +26,7 @@ typedef struct ins_part {
  * with the peers; every rank must call it, ranks without peers too). */
 ins_status ins_seva_exchange_remote(const ins_part *pt, const uint8_t *act, const uint8_t *shell_act,
                                    uint8_t *remote_act);
-/* Match unpaired faces across ranks by global node ids (seva_mpi.c), and the
+/* Match unpaired faces across ranks by global node ids (partition_match.c), and the
  * nodes shared with other ranks.  Collective. */
 ins_status ins_seva_match_remote(const ins_part *pt);
 /* Index of a local node among the shared ones (seva.n_shared), or -1. */

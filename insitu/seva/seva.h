@@ -33,7 +33,7 @@ typedef struct ins_seva {
    * index); its activity is remote_act[n_remote + r], and the faces it covers
    * are in cover_* with cover_shell = -(r + 1).  The other way round, the
    * local shells whose activity peers need: rsend_shell, ordered by (peer,
-   * shell).  Built with the partition faces (seva_mpi.c). */
+   * shell).  Built with the partition faces (seva/partition_match.c). */
   int64_t n_rcov;
   int n_rcov_peers;
   int *rcov_peer_rank, *rcov_peer_first, *rcov_peer_count;
