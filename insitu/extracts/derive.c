@@ -41,6 +41,7 @@
 #include "context.h"
 #include "derive.h"
 #include "fields.h"
+#include "locate.h"
 #include "planar.h"
 #include <math.h>
 
@@ -122,8 +123,6 @@ static double pointwise(dkind k, int ncomp, const double *v) {
   }
 }
 
-static const double hex_xi[8][3] = {{-1, -1, -1}, {1, -1, -1}, {1, 1, -1}, {-1, 1, -1},
-                                    {-1, -1, 1},  {1, -1, 1},  {1, 1, 1},  {-1, 1, 1}};
 
 /* Volume-weighted nodal average of the element-centre velocity gradients:
  * L[9*i + 3*a + b] = d u_a / d x_b.  w: per-node weight scratch.  collective
@@ -148,38 +147,8 @@ static ins_status nodal_gradient(ins_context ctx, const ins_field *u, double *L,
         ins_cell_xyz(m, nd[j], j, x[j]);
         for (int c = 0; c < 3; c++) v[j][c] = ins_field_nodal_get(u, nd[j], c);
       }
-      /* At the centre dN_j/dxi_d = xi_j[d] / 8. */
-      double J[3][3] = {{0}}, G[3][3] = {{0}}; /* J[d][c] = dx_c/dxi_d, G[d][a] = du_a/dxi_d */
-      for (int j = 0; j < 8; j++)
-        for (int d = 0; d < 3; d++) {
-          double dn = 0.125 * hex_xi[j][d];
-          for (int c = 0; c < 3; c++) {
-            J[d][c] += dn * x[j][c];
-            G[d][c] += dn * v[j][c];
-          }
-        }
-      double det = J[0][0] * (J[1][1] * J[2][2] - J[1][2] * J[2][1]) -
-                   J[0][1] * (J[1][0] * J[2][2] - J[1][2] * J[2][0]) +
-                   J[0][2] * (J[1][0] * J[2][1] - J[1][1] * J[2][0]);
-      if (!(fabs(det) > 0) || !isfinite(det)) continue;
-      double Ji[3][3]; /* inverse of J: dxi_d/dx_c = Ji[c][d] */
-      Ji[0][0] = (J[1][1] * J[2][2] - J[1][2] * J[2][1]) / det;
-      Ji[0][1] = (J[0][2] * J[2][1] - J[0][1] * J[2][2]) / det;
-      Ji[0][2] = (J[0][1] * J[1][2] - J[0][2] * J[1][1]) / det;
-      Ji[1][0] = (J[1][2] * J[2][0] - J[1][0] * J[2][2]) / det;
-      Ji[1][1] = (J[0][0] * J[2][2] - J[0][2] * J[2][0]) / det;
-      Ji[1][2] = (J[0][2] * J[1][0] - J[0][0] * J[1][2]) / det;
-      Ji[2][0] = (J[1][0] * J[2][1] - J[1][1] * J[2][0]) / det;
-      Ji[2][1] = (J[0][1] * J[2][0] - J[0][0] * J[2][1]) / det;
-      Ji[2][2] = (J[0][0] * J[1][1] - J[0][1] * J[1][0]) / det;
-      /* du_a/dxi_d = sum_c J[d][c] du_a/dx_c, so du_a/dx_c = sum_d Ji[c][d] G[d][a]. */
-      double Le[9];
-      for (int a = 0; a < 3; a++)
-        for (int c = 0; c < 3; c++) {
-          double s = 0;
-          for (int d = 0; d < 3; d++) s += Ji[c][d] * G[d][a];
-          Le[3 * a + c] = s;
-        }
+      double Le[9], det;
+      if (!ins_hex8_center_gradient(x, v, Le, &det)) continue;
       double vol = 8 * fabs(det);
       for (int j = 0; j < 8; j++) {
         int dup = 0; /* a repeated node of a degenerate hex counts once */

@@ -146,7 +146,7 @@ static ins_status wall_shear(ins_context ctx, ins_extract *ex, ref_priv *p) {
     if (h < 0 || !ins_loc_hex(m, h, nodes, X)) continue;
     for (int j = 0; j < 8; j++)
       for (int c = 0; c < 3; c++) v[j][c] = ins_field_nodal_get(u, nodes[j], c);
-    if (!ins_hex8_center_gradient(X, v, L)) continue;
+    if (!ins_hex8_center_gradient(X, v, L, NULL)) continue;
     /* face normal (Newell) and centre; oriented into the element */
     double n[3] = {0, 0, 0}, fc[3] = {0, 0, 0}, hc[3] = {0, 0, 0};
     const int64_t a = pd->poly_off[q], b = pd->poly_off[q + 1];

@@ -209,7 +209,8 @@ int ins_hex8_exit_faces(const double xi[3], double slack, int order[3]) {
   return n;
 }
 
-bool ins_hex8_center_gradient(const double X[8][3], const double v[8][3], double L[9]) {
+bool ins_hex8_center_gradient(const double X[8][3], const double v[8][3], double L[9],
+                              double *det_out) {
   /* At the centre dN_j/dxi_d = xi_j[d] / 8; J[d][c] = dx_c/dxi_d, G[d][a] = dv_a/dxi_d. */
   double J[3][3] = {{0}}, G[3][3] = {{0}};
   for (int j = 0; j < 8; j++)
@@ -224,6 +225,7 @@ bool ins_hex8_center_gradient(const double X[8][3], const double v[8][3], double
                J[0][1] * (J[1][0] * J[2][2] - J[1][2] * J[2][0]) +
                J[0][2] * (J[1][0] * J[2][1] - J[1][1] * J[2][0]);
   if (!(fabs(det) > 0) || !isfinite(det)) return false;
+  if (det_out) *det_out = det;
   double Ji[3][3]; /* dxi_d/dx_c = Ji[c][d] */
   Ji[0][0] = (J[1][1] * J[2][2] - J[1][2] * J[2][1]) / det;
   Ji[0][1] = (J[0][2] * J[2][1] - J[0][1] * J[2][2]) / det;

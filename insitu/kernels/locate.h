@@ -57,7 +57,8 @@ int ins_hex8_inverse_prep(const double c[3][8], int kind, const double ai[3][3],
  * interpolant of the nodal vectors v: L[3 a + b] = d v_a / d x_b (exact for a
  * linear field).  Returns false (L untouched) when the Jacobian there is
  * singular. */
-bool ins_hex8_center_gradient(const double X[8][3], const double v[8][3], double L[9]);
+bool ins_hex8_center_gradient(const double X[8][3], const double v[8][3], double L[9],
+                              double *det_out); /* det_out (may be NULL): the Jacobian at the centre */
 
 /* Face (0..5 of ins_hex_face) a point at natural coordinates xi lies beyond,
  * the most violated bound first: order[0..n-1] lists the faces whose bound is
