@@ -8,6 +8,7 @@ insitu_sources = files(
   'core/dtype.c',
   'core/expr.c',
   'core/io.c',
+  'core/jbuf.c',
   'core/log.c',
   'core/plane_clip.c',
   'core/polydata.c',

@@ -4,61 +4,15 @@
 #define _GNU_SOURCE /* memmem */
 #include "dbindex.h"
 
+#include "jbuf.h"
+
 #include <dirent.h>
 #include <expat.h>
 #include <limits.h>
-#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
-
-typedef struct sbuf {
-  char *p;
-  size_t n, cap;
-  int oom;
-} sbuf;
-
-static void sb_put(sbuf *b, const char *s, size_t n) {
-  if (b->oom) return;
-  if (b->n + n + 1 > b->cap) {
-    size_t cap = b->cap ? b->cap : 4096;
-    while (b->n + n + 1 > cap) cap *= 2;
-    char *q = realloc(b->p, cap);
-    if (!q) {
-      b->oom = 1;
-      return;
-    }
-    b->p = q;
-    b->cap = cap;
-  }
-  memcpy(b->p + b->n, s, n);
-  b->n += n;
-  b->p[b->n] = 0;
-}
-static void sb_s(sbuf *b, const char *s) { sb_put(b, s, strlen(s)); }
-static void sb_f(sbuf *b, const char *fmt, ...) {
-  char tmp[512];
-  va_list ap;
-  va_start(ap, fmt);
-  int n = vsnprintf(tmp, sizeof tmp, fmt, ap);
-  va_end(ap);
-  if (n > 0) sb_put(b, tmp, (size_t)n < sizeof tmp ? (size_t)n : sizeof tmp - 1);
-}
-static void sb_json_str(sbuf *b, const char *s) {
-  sb_s(b, "\"");
-  for (const unsigned char *p = (const unsigned char *)s; *p; p++) {
-    if (*p == '"' || *p == '\\') {
-      char e[3] = {'\\', (char)*p, 0};
-      sb_s(b, e);
-    } else if (*p < 0x20) {
-      sb_f(b, "\\u%04x", *p);
-    } else {
-      sb_put(b, (const char *)p, 1);
-    }
-  }
-  sb_s(b, "\"");
-}
 
 /* ---- reading XML files with expat ---- */
 
@@ -228,7 +182,7 @@ static long long num_after(const char *s, const char *tag) {
   return p ? atoll(p + strlen(tag)) : -1;
 }
 
-static void list_extract(sbuf *b, const char *root, const char *rel, int *first) {
+static void list_extract(ins_jbuf *b, const char *root, const char *rel, int *first) {
   char abs[PATH_MAX];
   if (inside(root, rel, abs, NULL) != 0) return;
   pvd_ctx pc = {0};
@@ -241,14 +195,14 @@ static void list_extract(sbuf *b, const char *root, const char *rel, int *first)
   char name[PATH_MAX];
   snprintf(name, sizeof name, "%s", rel);
   name[strlen(name) - 4] = 0;
-  sb_s(b, *first ? "\n" : ",\n");
+  ins_jbuf_puts(b, *first ? "\n" : ",\n");
   *first = 0;
-  sb_s(b, "{\"name\":");
-  sb_json_str(b, name);
-  sb_s(b, ",\"pvd\":");
-  sb_json_str(b, rel);
+  ins_jbuf_puts(b, "{\"name\":");
+  ins_jbuf_str(b, name);
+  ins_jbuf_puts(b, ",\"pvd\":");
+  ins_jbuf_str(b, rel);
   /* scenes sidecar beside the .pvd */
-  sb_s(b, ",\"steps\":[");
+  ins_jbuf_puts(b, ",\"steps\":[");
   pvtp_ctx *uni = calloc(1, sizeof *uni);
   pvtp_ctx *c = calloc(1, sizeof *c);
   for (int i = 0; uni && c && i < pc.n; i++) {
@@ -275,7 +229,7 @@ static void list_extract(sbuf *b, const char *root, const char *rel, int *first)
     char prel_clean[PATH_MAX];
     /* the .pvtp relative to root, without "./" */
     snprintf(prel_clean, sizeof prel_clean, "%s", pabs + strlen(root) + 1);
-    sb_s(b, i ? ",\n " : "\n ");
+    ins_jbuf_puts(b, i ? ",\n " : "\n ");
     char *tend;
     double tv = strtod(pc.e[i].time, &tend);
     char ts[40];
@@ -284,44 +238,44 @@ static void list_extract(sbuf *b, const char *root, const char *rel, int *first)
       if (strtod(ts, NULL) != tv) snprintf(ts, sizeof ts, "%.17g", tv);
     }
     else snprintf(ts, sizeof ts, "null");
-    sb_f(b, "{\"index\":%d,\"step\":%lld,\"time\":%s,\"file\":", i,
+    ins_jbuf_printf(b, "{\"index\":%d,\"step\":%lld,\"time\":%s,\"file\":", i,
          num_after(pc.e[i].file, "_s"), ts);
-    sb_json_str(b, prel_clean);
-    sb_s(b, ",\"pieces\":[");
+    ins_jbuf_str(b, prel_clean);
+    ins_jbuf_puts(b, ",\"pieces\":[");
     for (int k = 0; k < c->nsrc; k++) {
       char vrel[PATH_MAX * 2], vabs[PATH_MAX];
       long long size = 0;
       snprintf(vrel, sizeof vrel, "%s%s", pdir, c->src[k]);
-      sb_s(b, k ? "," : "");
+      ins_jbuf_puts(b, k ? "," : "");
       if (inside(root, vrel, vabs, &size) != 0) {
-        sb_f(b, "{\"rank\":%d,\"missing\":true}", k);
+        ins_jbuf_printf(b, "{\"rank\":%d,\"missing\":true}", k);
         continue;
       }
       piece_ctx pcx = {0};
       parse_file(vabs, 65536, piece_elem, &pcx);
       long long rank = num_after(c->src[k], "_r");
-      sb_f(b, "{\"rank\":%lld,\"file\":", rank >= 0 ? rank : k);
-      sb_json_str(b, vabs + strlen(root) + 1);
-      sb_f(b, ",\"bytes\":%lld,\"points\":%lld,\"verts\":%lld,\"lines\":%lld,\"polys\":%lld}",
+      ins_jbuf_printf(b, "{\"rank\":%lld,\"file\":", rank >= 0 ? rank : k);
+      ins_jbuf_str(b, vabs + strlen(root) + 1);
+      ins_jbuf_printf(b, ",\"bytes\":%lld,\"points\":%lld,\"verts\":%lld,\"lines\":%lld,\"polys\":%lld}",
            size, pcx.np, pcx.nv, pcx.nl, pcx.npoly);
     }
-    sb_s(b, "]}");
+    ins_jbuf_puts(b, "]}");
   }
-  sb_s(b, "]");
+  ins_jbuf_puts(b, "]");
   for (int w = 0; uni && w < 2; w++) {
-    sb_s(b, w ? ",\"cell_arrays\":[" : ",\"point_arrays\":[");
+    ins_jbuf_puts(b, w ? ",\"cell_arrays\":[" : ",\"point_arrays\":[");
     arr *a = w ? uni->carr : uni->parr;
     int n = w ? uni->nc : uni->np;
     for (int k = 0; k < n; k++) {
-      sb_s(b, k ? ",{\"name\":" : "{\"name\":");
-      sb_json_str(b, a[k].name);
-      sb_s(b, ",\"type\":");
-      sb_json_str(b, a[k].type);
-      sb_f(b, ",\"components\":%d}", a[k].comps);
+      ins_jbuf_puts(b, k ? ",{\"name\":" : "{\"name\":");
+      ins_jbuf_str(b, a[k].name);
+      ins_jbuf_puts(b, ",\"type\":");
+      ins_jbuf_str(b, a[k].type);
+      ins_jbuf_printf(b, ",\"components\":%d}", a[k].comps);
     }
-    sb_s(b, "]");
+    ins_jbuf_puts(b, "]");
   }
-  sb_s(b, "}");
+  ins_jbuf_puts(b, "}");
   free(uni);
   free(c);
   free(pc.e);
@@ -375,30 +329,32 @@ static void walk(const char *root, const char *rel, int depth, char ***list, int
 }
 
 int ivd_index_json(const char *root, char **out, size_t *len) {
-  sbuf b = {0};
+  ins_jbuf b = {0};
   char **list = NULL, **scenes = NULL;
   int n = 0, cap = 0, ns = 0, scap = 0;
   walk(root, "", 0, &list, &n, &cap, &scenes, &ns, &scap);
   if (n > 1) qsort(list, (size_t)n, sizeof *list, cmp_str);
   if (ns > 1) qsort(scenes, (size_t)ns, sizeof *scenes, cmp_str);
-  sb_s(&b, "{\"version\":1,\"extracts\":[");
+  ins_jbuf_puts(&b, "{\"version\":1,\"extracts\":[");
   int first = 1;
   for (int i = 0; i < n; i++) list_extract(&b, root, list[i], &first);
-  sb_s(&b, "],\n\"scenes\":[");
+  ins_jbuf_puts(&b, "],\n\"scenes\":[");
   for (int i = 0; i < ns; i++) {
-    sb_s(&b, i ? "," : "");
-    sb_json_str(&b, scenes[i]);
+    ins_jbuf_puts(&b, i ? "," : "");
+    ins_jbuf_str(&b, scenes[i]);
   }
-  sb_s(&b, "]}\n");
+  ins_jbuf_puts(&b, "]}\n");
   for (int i = 0; i < n; i++) free(list[i]);
   for (int i = 0; i < ns; i++) free(scenes[i]);
   free(list);
   free(scenes);
-  if (b.oom) {
-    free(b.p);
-    return -1;
-  }
-  *out = b.p;
-  *len = b.n;
+  /* The listing is handed to the HTTP layer, which frees it with free(). */
+  char *copy = b.oom ? NULL : malloc(b.n + 1);
+  if (copy) memcpy(copy, b.p ? b.p : "", b.n + 1);
+  size_t n_out = b.n;
+  ins_jbuf_free(&b);
+  if (!copy) return -1;
+  *out = copy;
+  *len = n_out;
   return 0;
 }

@@ -5,131 +5,80 @@
 
 #include "alloc.h"
 #include "io.h"
-#include <math.h>
-#include <stdarg.h>
+#include "jbuf.h"
 #include <stdio.h>
 #include <string.h>
 
-typedef struct jbuf {
-  char *p;
-  size_t n, cap;
-  bool oom;
-} jbuf;
-
-static void put(jbuf *b, const char *s, size_t n) {
-  if (b->oom) return;
-  if (b->n + n + 1 > b->cap) {
-    size_t cap = b->cap ? b->cap : 1024;
-    while (b->n + n + 1 > cap) cap *= 2;
-    char *q = ins_realloc(b->p, cap);
-    if (!q) {
-      b->oom = true;
-      return;
-    }
-    b->p = q;
-    b->cap = cap;
-  }
-  memcpy(b->p + b->n, s, n);
-  b->n += n;
-  b->p[b->n] = 0;
-}
-static void puts_(jbuf *b, const char *s) { put(b, s, strlen(s)); }
-static void putf(jbuf *b, const char *fmt, ...) {
-  char t[128];
-  va_list ap;
-  va_start(ap, fmt);
-  int n = vsnprintf(t, sizeof t, fmt, ap);
-  va_end(ap);
-  if (n > 0) put(b, t, (size_t)n < sizeof t ? (size_t)n : sizeof t - 1);
-}
-static void num(jbuf *b, double v) {
-  if (isfinite(v)) putf(b, "%.17g", v);
-  else puts_(b, "null");
-}
-static void str(jbuf *b, const char *s) {
-  puts_(b, "\"");
-  for (const unsigned char *p = (const unsigned char *)(s ? s : ""); *p; p++) {
-    if (*p == '"' || *p == '\\') {
-      char t[3] = {'\\', (char)*p, 0};
-      puts_(b, t);
-    } else if (*p < 0x20) {
-      putf(b, "\\u%04x", *p);
-    } else {
-      put(b, (const char *)p, 1);
-    }
-  }
-  puts_(b, "\"");
-}
-static void vec3(jbuf *b, const double v[3]) {
-  puts_(b, "[");
+static void vec3(ins_jbuf *b, const double v[3]) {
+  ins_jbuf_puts(b, "[");
   for (int k = 0; k < 3; k++) {
-    if (k) puts_(b, ", ");
-    num(b, v[k]);
+    if (k) ins_jbuf_puts(b, ", ");
+    ins_jbuf_num(b, v[k]);
   }
-  puts_(b, "]");
+  ins_jbuf_puts(b, "]");
 }
 
 ins_status ins_scenes_index_text(ins_err *e, const ins_scene_view *v, int n, char **out,
                                  size_t *len) {
   INS_CHECK(e, out && len && (n == 0 || v), INS_ERR_ARG, "ins_scenes_index_text: NULL argument");
-  jbuf b = {0};
-  puts_(&b, "{\n  \"version\": 1,\n  \"scenes\": [");
+  ins_jbuf b = {0};
+  ins_jbuf_puts(&b, "{\n  \"version\": 1,\n  \"scenes\": [");
   for (int i = 0; i < n; i++) {
     const ins_scene_view *s = &v[i];
-    puts_(&b, i ? ",\n    {" : "\n    {");
-    puts_(&b, "\"name\": ");
-    str(&b, s->name);
-    puts_(&b, ", \"extracts\": [");
+    ins_jbuf_puts(&b, i ? ",\n    {" : "\n    {");
+    ins_jbuf_puts(&b, "\"name\": ");
+    ins_jbuf_str(&b, s->name);
+    ins_jbuf_puts(&b, ", \"extracts\": [");
     for (int k = 0; k < s->nex; k++) {
-      if (k) puts_(&b, ", ");
-      str(&b, s->ex[k]);
+      if (k) ins_jbuf_puts(&b, ", ");
+      ins_jbuf_str(&b, s->ex[k]);
     }
-    puts_(&b, "]");
+    ins_jbuf_puts(&b, "]");
     if (!s->have_frame) {
-      puts_(&b, ", \"camera\": null}");
+      ins_jbuf_puts(&b, ", \"camera\": null}");
       continue;
     }
-    putf(&b, ", \"step\": %lld, \"time\": ", (long long)s->step);
-    num(&b, s->time);
-    puts_(&b, ",\n     \"camera\": {\"position\": ");
+    ins_jbuf_printf(&b, ", \"step\": %lld, \"time\": ", (long long)s->step);
+    ins_jbuf_num(&b, s->time);
+    ins_jbuf_puts(&b, ",\n     \"camera\": {\"position\": ");
     vec3(&b, s->eye);
-    puts_(&b, ", \"focal_point\": ");
+    ins_jbuf_puts(&b, ", \"focal_point\": ");
     vec3(&b, s->at);
-    puts_(&b, ", \"up\": ");
+    ins_jbuf_puts(&b, ", \"up\": ");
     vec3(&b, s->up);
-    puts_(&b, ", \"view_angle\": ");
-    num(&b, s->view_angle);
-    puts_(&b, "},\n     \"color_by\": ");
+    ins_jbuf_puts(&b, ", \"view_angle\": ");
+    ins_jbuf_num(&b, s->view_angle);
+    ins_jbuf_puts(&b, "},\n     \"color_by\": ");
     if (!s->color) {
-      puts_(&b, "null}");
+      ins_jbuf_puts(&b, "null}");
       continue;
     }
-    puts_(&b, "{\"field\": ");
-    str(&b, s->field);
-    if (s->comp < 0) puts_(&b, ", \"component\": \"magnitude\"");
-    else putf(&b, ", \"component\": %d", s->comp);
-    puts_(&b, ", \"colormap\": ");
-    str(&b, s->colormap);
-    puts_(&b, ", \"range\": ");
+    ins_jbuf_puts(&b, "{\"field\": ");
+    ins_jbuf_str(&b, s->field);
+    if (s->comp < 0) ins_jbuf_puts(&b, ", \"component\": \"magnitude\"");
+    else ins_jbuf_printf(&b, ", \"component\": %d", s->comp);
+    ins_jbuf_puts(&b, ", \"colormap\": ");
+    ins_jbuf_str(&b, s->colormap);
+    ins_jbuf_puts(&b, ", \"range\": ");
     if (s->range_mode == 0) {
-      puts_(&b, "[");
-      num(&b, s->lo);
-      puts_(&b, ", ");
-      num(&b, s->hi);
-      puts_(&b, "]");
+      ins_jbuf_puts(&b, "[");
+      ins_jbuf_num(&b, s->lo);
+      ins_jbuf_puts(&b, ", ");
+      ins_jbuf_num(&b, s->hi);
+      ins_jbuf_puts(&b, "]");
     } else {
-      puts_(&b, s->range_mode == 1 ? "\"running\"" : "\"per_step\"");
+      ins_jbuf_puts(&b, s->range_mode == 1 ? "\"running\"" : "\"per_step\"");
     }
-    puts_(&b, ", \"range_used\": [");
-    num(&b, s->lo);
-    puts_(&b, ", ");
-    num(&b, s->hi);
-    puts_(&b, "], \"cutoff\": ");
-    if (s->has_cutoff) num(&b, s->cutoff);
-    else puts_(&b, "null");
-    puts_(&b, "}}");
+    ins_jbuf_puts(&b, ", \"range_used\": [");
+    ins_jbuf_num(&b, s->lo);
+    ins_jbuf_puts(&b, ", ");
+    ins_jbuf_num(&b, s->hi);
+    ins_jbuf_puts(&b, "], \"cutoff\": ");
+    if (s->has_cutoff) ins_jbuf_num(&b, s->cutoff);
+    else ins_jbuf_puts(&b, "null");
+    ins_jbuf_puts(&b, "}}");
   }
-  puts_(&b, "\n  ]\n}\n");
+  ins_jbuf_puts(&b, "\n  ]\n}\n");
   if (b.oom) {
     ins_free(b.p);
     return INS_ERR(e, INS_ERR_NOMEM, "out of memory writing the scenes index");
