@@ -237,6 +237,10 @@ typedef struct ins_rec_driver {
    * silently while they fail, and recording resumes with the first frame that
    * is written.  Drivers whose output is one stream (video) leave it false. */
   bool resumable;
+  /* Set (to what the build lacks, e.g. "the library was built without libpng
+   * (libpng-dev)") for a built-in type compiled out: the type still parses,
+   * and opening it fails with INS_ERR_UNSUPPORTED and this text. */
+  const char *missing;
 } ins_rec_driver;
 
 struct ins_recorder {

@@ -238,16 +238,7 @@ const ins_rec_driver ins_rec_exr_ops = {.type = "exr",
                                           .close = exr_close,
                                           .resumable = true};
 #else
-static ins_status exr_open(ins_err *e, ins_recorder *r) {
-  (void)r;
-  return INS_ERR(e, INS_ERR_UNSUPPORTED,
-                 "exr recorder: the library was built without OpenEXR (libopenexr-dev)");
-}
-static ins_status exr_frame(ins_err *e, ins_recorder *r, const ins_frame *f) {
-  (void)r;
-  (void)f;
-  return INS_ERR(e, INS_ERR_UNSUPPORTED, "exr recorder not built");
-}
-const ins_rec_driver ins_rec_exr_ops = {
-    .type = "exr", .default_path = "%s/frame_%%06d.exr", .open = exr_open, .frame = exr_frame};
+const ins_rec_driver ins_rec_exr_ops = {.type = "exr",
+                                          .default_path = "%s/frame_%%06d.exr",
+                                          .missing = "the library was built without OpenEXR (libopenexr-dev)"};
 #endif

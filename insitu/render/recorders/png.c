@@ -154,22 +154,13 @@ const ins_rec_driver ins_rec_png_ops = {.type = "png",
                                           .close = png_close,
                                           .resumable = true};
 #else
-static ins_status png_open(ins_err *e, ins_recorder *r) {
-  (void)r;
-  return INS_ERR(e, INS_ERR_UNSUPPORTED,
-                 "png recorder: the library was built without libpng (libpng-dev)");
-}
-static ins_status png_frame(ins_err *e, ins_recorder *r, const ins_frame *f) {
-  (void)r;
-  (void)f;
-  return INS_ERR(e, INS_ERR_UNSUPPORTED, "png recorder not built");
-}
 ins_status ins_png_write(ins_err *e, const char *path, const ins_image *img, int64_t *bytes) {
   (void)path;
   (void)img;
   (void)bytes;
   return INS_ERR(e, INS_ERR_UNSUPPORTED, "plots need libpng (libpng-dev)");
 }
-const ins_rec_driver ins_rec_png_ops = {
-    .type = "png", .default_path = "%s/frame_%%06d.png", .open = png_open, .frame = png_frame};
+const ins_rec_driver ins_rec_png_ops = {.type = "png",
+                                          .default_path = "%s/frame_%%06d.png",
+                                          .missing = "the library was built without libpng (libpng-dev)"};
 #endif

@@ -51,7 +51,9 @@ ins_status ins_recorder_frame(ins_err *e, ins_recorder *r, const ins_frame *f) {
   if (!r->opened) {
     r->width = f->width;
     r->height = f->height;
-    st = r->ops->open ? r->ops->open(e, r) : INS_OK;
+    if (r->ops->missing)
+      st = INS_ERR(e, INS_ERR_UNSUPPORTED, "%s recorder: %s", r->ops->type, r->ops->missing);
+    else st = r->ops->open ? r->ops->open(e, r) : INS_OK;
     r->opened = true; /* close() runs even after a failed open */
   }
   if (st == INS_OK) {

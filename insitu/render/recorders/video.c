@@ -346,16 +346,7 @@ const ins_rec_driver ins_rec_video_ops = {.type = "video",
                                             .frame = video_frame,
                                             .close = video_close};
 #else
-static ins_status video_open(ins_err *e, ins_recorder *r) {
-  (void)r;
-  return INS_ERR(e, INS_ERR_UNSUPPORTED,
-                 "video recorder: the library was built without libavcodec/libavformat");
-}
-static ins_status video_frame(ins_err *e, ins_recorder *r, const ins_frame *f) {
-  (void)r;
-  (void)f;
-  return INS_ERR(e, INS_ERR_UNSUPPORTED, "video recorder not built");
-}
-const ins_rec_driver ins_rec_video_ops = {
-    .type = "video", .default_path = "%s.mp4", .open = video_open, .frame = video_frame};
+const ins_rec_driver ins_rec_video_ops = {.type = "video",
+                                            .default_path = "%s.mp4",
+                                            .missing = "the library was built without libavcodec/libavformat"};
 #endif
