@@ -556,96 +556,65 @@ contains
 
   ! ----------------------------------------------------------------- mesh
 
-  function coords_f64_2(ctx, xyz) result(st)
-    type(ins_context), intent(in) :: ctx
-    real(c_double), intent(in), target :: xyz(:, :)
-    integer(c_int) :: st
-    type(c_ptr) :: p
-    integer(c_int64_t) :: n
-    n = size(xyz, kind=c_int64_t)
-    if (n == 0) then
-      p = checked(ctx, c_null_ptr, c_null_ptr, n, 8, 'ins_mesh_set_coords')
-    else
-      p = checked(ctx, c_loc(xyz(1, 1)), c_loc(xyz(size(xyz, 1), size(xyz, 2))), n, 8, &
-                  'ins_mesh_set_coords')
-    end if
-    st = INS_ERR_ARG
-    if (size(xyz, 1) /= 3) then
-      f_error = 'ins_mesh_set_coords: xyz must be dimensioned (3, n_nodes)'
-      f_error_ctx = ctx%ptr
-    else if (c_associated(p)) then
-      st = c_mesh_set_coords(ctx%ptr, size(xyz, 2, kind=c_int64_t), INS_FLOAT64, p)
-    end if
-  end function coords_f64_2
-
-  function coords_f32_2(ctx, xyz) result(st)
-    type(ins_context), intent(in) :: ctx
-    real(c_float), intent(in), target :: xyz(:, :)
-    integer(c_int) :: st
-    type(c_ptr) :: p
-    integer(c_int64_t) :: n
-    n = size(xyz, kind=c_int64_t)
-    if (n == 0) then
-      p = checked(ctx, c_null_ptr, c_null_ptr, n, 4, 'ins_mesh_set_coords')
-    else
-      p = checked(ctx, c_loc(xyz(1, 1)), c_loc(xyz(size(xyz, 1), size(xyz, 2))), n, 4, &
-                  'ins_mesh_set_coords')
-    end if
-    st = INS_ERR_ARG
-    if (size(xyz, 1) /= 3) then
-      f_error = 'ins_mesh_set_coords: xyz must be dimensioned (3, n_nodes)'
-      f_error_ctx = ctx%ptr
-    else if (c_associated(p)) then
-      st = c_mesh_set_coords(ctx%ptr, size(xyz, 2, kind=c_int64_t), INS_FLOAT32, p)
-    end if
-  end function coords_f32_2
-
-  !> Interleaved x1 y1 z1 x2 ... in a rank-1 array of 3*n_nodes values.
-  function coords_f64_1(ctx, xyz) result(st)
-    type(ins_context), intent(in) :: ctx
-    real(c_double), intent(in), target :: xyz(:)
-    integer(c_int) :: st
-    type(c_ptr) :: p
-    p = vec_f64(ctx, xyz, 'ins_mesh_set_coords')
-    st = INS_ERR_ARG
-    if (c_associated(p)) st = c_mesh_set_coords(ctx%ptr, size(xyz, kind=c_int64_t) / 3, &
-                                                INS_FLOAT64, p)
-  end function coords_f64_1
-
-  function coords_f32_1(ctx, xyz) result(st)
-    type(ins_context), intent(in) :: ctx
-    real(c_float), intent(in), target :: xyz(:)
-    integer(c_int) :: st
-    type(c_ptr) :: p
-    p = vec_f32(ctx, xyz, 'ins_mesh_set_coords')
-    st = INS_ERR_ARG
-    if (c_associated(p)) st = c_mesh_set_coords(ctx%ptr, size(xyz, kind=c_int64_t) / 3, &
-                                                INS_FLOAT32, p)
-  end function coords_f32_1
-
-  function vec_f64(ctx, a, what) result(p)
-    type(ins_context), intent(in) :: ctx
-    real(c_double), intent(in), target :: a(:)
-    character(*), intent(in) :: what
-    type(c_ptr) :: p
-    if (size(a) == 0) then
-      p = checked(ctx, c_null_ptr, c_null_ptr, 0_c_int64_t, 8, what)
-    else
-      p = checked(ctx, c_loc(a(1)), c_loc(a(size(a))), size(a, kind=c_int64_t), 8, what)
-    end if
-  end function vec_f64
-
-  function vec_f32(ctx, a, what) result(p)
-    type(ins_context), intent(in) :: ctx
-    real(c_float), intent(in), target :: a(:)
-    character(*), intent(in) :: what
-    type(c_ptr) :: p
-    if (size(a) == 0) then
-      p = checked(ctx, c_null_ptr, c_null_ptr, 0_c_int64_t, 4, what)
-    else
-      p = checked(ctx, c_loc(a(1)), c_loc(a(size(a))), size(a, kind=c_int64_t), 4, what)
-    end if
-  end function vec_f32
+  ! The procedures that take real arrays, once per kind (insitu_real.inc).
+#define RK c_double
+#define BS 8
+#define DT INS_FLOAT64
+#define COORDS_2 coords_f64_2
+#define COORDS_1 coords_f64_1
+#define VEC_REAL vec_f64
+#define COORDS_STRIDED_2 coords_strided_f64_2
+#define NODAL_STRIDED_1 nodal_strided_f64_1
+#define NODAL_STRIDED_2 nodal_strided_f64_2
+#define COORDS_XYZ coords_xyz_f64
+#define NODAL_1 nodal_f64_1
+#define NODAL_2 nodal_f64_2
+#define ELEM_1 elem_f64_1
+#define ELEM_2 elem_f64_2
+#include "insitu_real.inc"
+#undef RK
+#undef BS
+#undef DT
+#undef COORDS_2
+#undef COORDS_1
+#undef VEC_REAL
+#undef COORDS_STRIDED_2
+#undef NODAL_STRIDED_1
+#undef NODAL_STRIDED_2
+#undef COORDS_XYZ
+#undef NODAL_1
+#undef NODAL_2
+#undef ELEM_1
+#undef ELEM_2
+#define RK c_float
+#define BS 4
+#define DT INS_FLOAT32
+#define COORDS_2 coords_f32_2
+#define COORDS_1 coords_f32_1
+#define VEC_REAL vec_f32
+#define COORDS_STRIDED_2 coords_strided_f32_2
+#define NODAL_STRIDED_1 nodal_strided_f32_1
+#define NODAL_STRIDED_2 nodal_strided_f32_2
+#define COORDS_XYZ coords_xyz_f32
+#define NODAL_1 nodal_f32_1
+#define NODAL_2 nodal_f32_2
+#define ELEM_1 elem_f32_1
+#define ELEM_2 elem_f32_2
+#include "insitu_real.inc"
+#undef RK
+#undef BS
+#undef DT
+#undef COORDS_2
+#undef COORDS_1
+#undef VEC_REAL
+#undef COORDS_STRIDED_2
+#undef NODAL_STRIDED_1
+#undef NODAL_STRIDED_2
+#undef COORDS_XYZ
+#undef NODAL_1
+#undef NODAL_2
+#undef ELEM_1
+#undef ELEM_2
 
   function vec_i32(ctx, a, what) result(p)
     type(ins_context), intent(in) :: ctx
@@ -670,204 +639,6 @@ contains
       p = checked(ctx, c_loc(a(1)), c_loc(a(size(a))), size(a, kind=c_int64_t), 8, what)
     end if
   end function vec_i64
-
-  !> Coordinates read in place from a (3, n_nodes) section, e.g. state(1:3, :).
-  function coords_strided_f64_2(ctx, xyz) result(st)
-    type(ins_context), intent(in) :: ctx
-    real(c_double), intent(in), target :: xyz(:, :)
-    integer(c_int) :: st
-    type(c_ptr) :: p
-    integer(c_int64_t) :: n, stride
-    st = INS_ERR_ARG
-    n = size(xyz, 2, kind=c_int64_t)
-    if (size(xyz, 1) /= 3) then
-      f_error = 'ins_mesh_set_coords_strided: xyz must be dimensioned (3, n_nodes)'
-      f_error_ctx = ctx%ptr
-      return
-    end if
-    if (n == 0) then
-      p = strided(ctx, c_null_ptr, c_null_ptr, c_null_ptr, n, 3, 8, 'ins_mesh_set_coords_strided', stride)
-    else if (n == 1) then
-      p = strided(ctx, c_loc(xyz(1, 1)), c_null_ptr, c_loc(xyz(3, 1)), n, 3, 8, &
-                  'ins_mesh_set_coords_strided', stride)
-    else
-      p = strided(ctx, c_loc(xyz(1, 1)), c_loc(xyz(1, 2)), c_loc(xyz(3, 1)), n, 3, 8, &
-                  'ins_mesh_set_coords_strided', stride)
-    end if
-    if (c_associated(p)) st = c_mesh_set_coords_strided(ctx%ptr, n, INS_FLOAT64, p, stride)
-  end function coords_strided_f64_2
-
-  !> A nodal field read in place from a rank-1 section (the first component of
-  !> each node, e.g. state(7, :) or nodes%p).
-  function nodal_strided_f64_1(ctx, name, kind, data) result(st)
-    type(ins_context), intent(in) :: ctx
-    character(*), intent(in) :: name
-    integer, intent(in) :: kind
-    real(c_double), intent(in), target :: data(:)
-    integer(c_int) :: st
-    type(c_ptr) :: p
-    integer(c_int64_t) :: n, stride
-    n = size(data, kind=c_int64_t)
-    if (n == 0) then
-      p = strided(ctx, c_null_ptr, c_null_ptr, c_null_ptr, n, 1, 8, 'ins_field_nodal_strided', stride)
-    else if (n == 1) then
-      p = strided(ctx, c_loc(data(1)), c_null_ptr, c_loc(data(1)), n, 1, 8, &
-                  'ins_field_nodal_strided ' // trim(name), stride)
-    else
-      p = strided(ctx, c_loc(data(1)), c_loc(data(2)), c_loc(data(1)), n, 1, 8, &
-                  'ins_field_nodal_strided ' // trim(name), stride)
-    end if
-    st = c_field_nodal_strided(ctx%ptr, to_c(name), int(kind, c_int), INS_FLOAT64, p, stride)
-  end function nodal_strided_f64_1
-
-  !> A nodal field read in place from a (kind, n_nodes) section, e.g. state(4:6, :).
-  function nodal_strided_f64_2(ctx, name, kind, data) result(st)
-    type(ins_context), intent(in) :: ctx
-    character(*), intent(in) :: name
-    integer, intent(in) :: kind
-    real(c_double), intent(in), target :: data(:, :)
-    integer(c_int) :: st
-    type(c_ptr) :: p
-    integer(c_int64_t) :: n, stride
-    st = INS_ERR_ARG
-    n = size(data, 2, kind=c_int64_t)
-    if (size(data, 1) /= kind) then
-      f_error = 'ins_field_nodal_strided ' // trim(name) // ': data must be dimensioned (kind, n_nodes)'
-      f_error_ctx = ctx%ptr
-      return
-    end if
-    if (n == 0) then
-      p = strided(ctx, c_null_ptr, c_null_ptr, c_null_ptr, n, kind, 8, 'ins_field_nodal_strided', &
-                  stride)
-    else if (n == 1) then
-      p = strided(ctx, c_loc(data(1, 1)), c_null_ptr, c_loc(data(kind, 1)), n, kind, 8, &
-                  'ins_field_nodal_strided ' // trim(name), stride)
-    else
-      p = strided(ctx, c_loc(data(1, 1)), c_loc(data(1, 2)), c_loc(data(kind, 1)), n, kind, 8, &
-                  'ins_field_nodal_strided ' // trim(name), stride)
-    end if
-    if (c_associated(p)) st = c_field_nodal_strided(ctx%ptr, to_c(name), int(kind, c_int), INS_FLOAT64, &
-                                                    p, stride)
-  end function nodal_strided_f64_2
-
-  !> Coordinates read in place from a (3, n_nodes) section, e.g. state(1:3, :).
-  function coords_strided_f32_2(ctx, xyz) result(st)
-    type(ins_context), intent(in) :: ctx
-    real(c_float), intent(in), target :: xyz(:, :)
-    integer(c_int) :: st
-    type(c_ptr) :: p
-    integer(c_int64_t) :: n, stride
-    st = INS_ERR_ARG
-    n = size(xyz, 2, kind=c_int64_t)
-    if (size(xyz, 1) /= 3) then
-      f_error = 'ins_mesh_set_coords_strided: xyz must be dimensioned (3, n_nodes)'
-      f_error_ctx = ctx%ptr
-      return
-    end if
-    if (n == 0) then
-      p = strided(ctx, c_null_ptr, c_null_ptr, c_null_ptr, n, 3, 4, 'ins_mesh_set_coords_strided', stride)
-    else if (n == 1) then
-      p = strided(ctx, c_loc(xyz(1, 1)), c_null_ptr, c_loc(xyz(3, 1)), n, 3, 4, &
-                  'ins_mesh_set_coords_strided', stride)
-    else
-      p = strided(ctx, c_loc(xyz(1, 1)), c_loc(xyz(1, 2)), c_loc(xyz(3, 1)), n, 3, 4, &
-                  'ins_mesh_set_coords_strided', stride)
-    end if
-    if (c_associated(p)) st = c_mesh_set_coords_strided(ctx%ptr, n, INS_FLOAT32, p, stride)
-  end function coords_strided_f32_2
-
-  !> A nodal field read in place from a rank-1 section (the first component of
-  !> each node, e.g. state(7, :) or nodes%p).
-  function nodal_strided_f32_1(ctx, name, kind, data) result(st)
-    type(ins_context), intent(in) :: ctx
-    character(*), intent(in) :: name
-    integer, intent(in) :: kind
-    real(c_float), intent(in), target :: data(:)
-    integer(c_int) :: st
-    type(c_ptr) :: p
-    integer(c_int64_t) :: n, stride
-    n = size(data, kind=c_int64_t)
-    if (n == 0) then
-      p = strided(ctx, c_null_ptr, c_null_ptr, c_null_ptr, n, 1, 4, 'ins_field_nodal_strided', stride)
-    else if (n == 1) then
-      p = strided(ctx, c_loc(data(1)), c_null_ptr, c_loc(data(1)), n, 1, 4, &
-                  'ins_field_nodal_strided ' // trim(name), stride)
-    else
-      p = strided(ctx, c_loc(data(1)), c_loc(data(2)), c_loc(data(1)), n, 1, 4, &
-                  'ins_field_nodal_strided ' // trim(name), stride)
-    end if
-    st = c_field_nodal_strided(ctx%ptr, to_c(name), int(kind, c_int), INS_FLOAT32, p, stride)
-  end function nodal_strided_f32_1
-
-  !> A nodal field read in place from a (kind, n_nodes) section, e.g. state(4:6, :).
-  function nodal_strided_f32_2(ctx, name, kind, data) result(st)
-    type(ins_context), intent(in) :: ctx
-    character(*), intent(in) :: name
-    integer, intent(in) :: kind
-    real(c_float), intent(in), target :: data(:, :)
-    integer(c_int) :: st
-    type(c_ptr) :: p
-    integer(c_int64_t) :: n, stride
-    st = INS_ERR_ARG
-    n = size(data, 2, kind=c_int64_t)
-    if (size(data, 1) /= kind) then
-      f_error = 'ins_field_nodal_strided ' // trim(name) // ': data must be dimensioned (kind, n_nodes)'
-      f_error_ctx = ctx%ptr
-      return
-    end if
-    if (n == 0) then
-      p = strided(ctx, c_null_ptr, c_null_ptr, c_null_ptr, n, kind, 4, 'ins_field_nodal_strided', &
-                  stride)
-    else if (n == 1) then
-      p = strided(ctx, c_loc(data(1, 1)), c_null_ptr, c_loc(data(kind, 1)), n, kind, 4, &
-                  'ins_field_nodal_strided ' // trim(name), stride)
-    else
-      p = strided(ctx, c_loc(data(1, 1)), c_loc(data(1, 2)), c_loc(data(kind, 1)), n, kind, 4, &
-                  'ins_field_nodal_strided ' // trim(name), stride)
-    end if
-    if (c_associated(p)) st = c_field_nodal_strided(ctx%ptr, to_c(name), int(kind, c_int), INS_FLOAT32, &
-                                                    p, stride)
-  end function nodal_strided_f32_2
-
-  function coords_xyz_f64(ctx, x, y, z) result(st)
-    type(ins_context), intent(in) :: ctx
-    real(c_double), intent(in), target :: x(:), y(:), z(:)
-    integer(c_int) :: st
-    type(c_ptr) :: px, py, pz
-    st = INS_ERR_ARG
-    px = vec_f64(ctx, x, 'ins_mesh_set_coords_xyz: x')
-    if (.not. c_associated(px)) return
-    py = vec_f64(ctx, y, 'ins_mesh_set_coords_xyz: y')
-    if (.not. c_associated(py)) return
-    pz = vec_f64(ctx, z, 'ins_mesh_set_coords_xyz: z')
-    if (.not. c_associated(pz)) return
-    if (size(y) /= size(x) .or. size(z) /= size(x)) then
-      f_error = 'ins_mesh_set_coords_xyz: x, y and z differ in size'
-      f_error_ctx = ctx%ptr
-      return
-    end if
-    st = c_mesh_set_coords_xyz(ctx%ptr, size(x, kind=c_int64_t), INS_FLOAT64, px, py, pz)
-  end function coords_xyz_f64
-
-  function coords_xyz_f32(ctx, x, y, z) result(st)
-    type(ins_context), intent(in) :: ctx
-    real(c_float), intent(in), target :: x(:), y(:), z(:)
-    integer(c_int) :: st
-    type(c_ptr) :: px, py, pz
-    st = INS_ERR_ARG
-    px = vec_f32(ctx, x, 'ins_mesh_set_coords_xyz: x')
-    if (.not. c_associated(px)) return
-    py = vec_f32(ctx, y, 'ins_mesh_set_coords_xyz: y')
-    if (.not. c_associated(py)) return
-    pz = vec_f32(ctx, z, 'ins_mesh_set_coords_xyz: z')
-    if (.not. c_associated(pz)) return
-    if (size(y) /= size(x) .or. size(z) /= size(x)) then
-      f_error = 'ins_mesh_set_coords_xyz: x, y and z differ in size'
-      f_error_ctx = ctx%ptr
-      return
-    end if
-    st = c_mesh_set_coords_xyz(ctx%ptr, size(x, kind=c_int64_t), INS_FLOAT32, px, py, pz)
-  end function coords_xyz_f32
 
   function gnode_i32(ctx, ids) result(st)
     type(ins_context), intent(in) :: ctx
@@ -1119,76 +890,6 @@ contains
 
   ! ----------------------------------------------------------------- fields
 
-  !> data(kind * n_nodes): interleaved components.
-  function nodal_f64_1(ctx, name, kind, data) result(st)
-    type(ins_context), intent(in) :: ctx
-    character(*), intent(in) :: name
-    integer, intent(in) :: kind
-    real(c_double), intent(in), target :: data(:)
-    integer(c_int) :: st
-    type(c_ptr) :: p
-    st = INS_ERR_ARG
-    p = vec_f64(ctx, data, 'ins_field_nodal ' // trim(name))
-    if (c_associated(p)) st = c_field_nodal(ctx%ptr, to_c(name), int(kind, c_int), INS_FLOAT64, p)
-  end function nodal_f64_1
-
-  !> data(kind, n_nodes).
-  function nodal_f64_2(ctx, name, kind, data) result(st)
-    type(ins_context), intent(in) :: ctx
-    character(*), intent(in) :: name
-    integer, intent(in) :: kind
-    real(c_double), intent(in), target :: data(:, :)
-    integer(c_int) :: st
-    type(c_ptr) :: p
-    st = INS_ERR_ARG
-    if (size(data, 1) /= kind) then
-      f_error = 'ins_field_nodal ' // trim(name) // ': data must be dimensioned (kind, n_nodes)'
-      f_error_ctx = ctx%ptr
-      return
-    end if
-    if (size(data) == 0) then
-      p = checked(ctx, c_null_ptr, c_null_ptr, 0_c_int64_t, 8, 'ins_field_nodal')
-    else
-      p = checked(ctx, c_loc(data(1, 1)), c_loc(data(size(data, 1), size(data, 2))), &
-                  size(data, kind=c_int64_t), 8, 'ins_field_nodal ' // trim(name))
-    end if
-    if (c_associated(p)) st = c_field_nodal(ctx%ptr, to_c(name), int(kind, c_int), INS_FLOAT64, p)
-  end function nodal_f64_2
-
-  function nodal_f32_1(ctx, name, kind, data) result(st)
-    type(ins_context), intent(in) :: ctx
-    character(*), intent(in) :: name
-    integer, intent(in) :: kind
-    real(c_float), intent(in), target :: data(:)
-    integer(c_int) :: st
-    type(c_ptr) :: p
-    st = INS_ERR_ARG
-    p = vec_f32(ctx, data, 'ins_field_nodal ' // trim(name))
-    if (c_associated(p)) st = c_field_nodal(ctx%ptr, to_c(name), int(kind, c_int), INS_FLOAT32, p)
-  end function nodal_f32_1
-
-  function nodal_f32_2(ctx, name, kind, data) result(st)
-    type(ins_context), intent(in) :: ctx
-    character(*), intent(in) :: name
-    integer, intent(in) :: kind
-    real(c_float), intent(in), target :: data(:, :)
-    integer(c_int) :: st
-    type(c_ptr) :: p
-    st = INS_ERR_ARG
-    if (size(data, 1) /= kind) then
-      f_error = 'ins_field_nodal ' // trim(name) // ': data must be dimensioned (kind, n_nodes)'
-      f_error_ctx = ctx%ptr
-      return
-    end if
-    if (size(data) == 0) then
-      p = checked(ctx, c_null_ptr, c_null_ptr, 0_c_int64_t, 4, 'ins_field_nodal')
-    else
-      p = checked(ctx, c_loc(data(1, 1)), c_loc(data(size(data, 1), size(data, 2))), &
-                  size(data, kind=c_int64_t), 4, 'ins_field_nodal ' // trim(name))
-    end if
-    if (c_associated(p)) st = c_field_nodal(ctx%ptr, to_c(name), int(kind, c_int), INS_FLOAT32, p)
-  end function nodal_f32_2
-
   !> One array per component: components(kind) = c_loc(x), c_loc(y), ...; dtype
   !> INS_FLOAT32 or INS_FLOAT64.  The arrays must be contiguous and TARGET.
   function ins_field_nodal_components(ctx, name, kind, dtype, components) result(st)
@@ -1209,78 +910,6 @@ contains
     comps(1:kind) = components
     st = c_field_nodal_components(ctx%ptr, to_c(name), int(kind, c_int), int(dtype, c_int), comps)
   end function ins_field_nodal_components
-
-  function elem_f64_1(ctx, name, block, kind, data) result(st)
-    type(ins_context), intent(in) :: ctx
-    character(*), intent(in) :: name
-    integer, intent(in) :: block, kind
-    real(c_double), intent(in), target :: data(:)
-    integer(c_int) :: st
-    type(c_ptr) :: p
-    st = INS_ERR_ARG
-    p = vec_f64(ctx, data, 'ins_field_element ' // trim(name))
-    if (c_associated(p)) st = c_field_element(ctx%ptr, to_c(name), int(block, c_int), &
-                                              int(kind, c_int), INS_FLOAT64, p)
-  end function elem_f64_1
-
-  function elem_f64_2(ctx, name, block, kind, data) result(st)
-    type(ins_context), intent(in) :: ctx
-    character(*), intent(in) :: name
-    integer, intent(in) :: block, kind
-    real(c_double), intent(in), target :: data(:, :)
-    integer(c_int) :: st
-    type(c_ptr) :: p
-    st = INS_ERR_ARG
-    if (size(data, 1) /= kind) then
-      f_error = 'ins_field_element ' // trim(name) // ': data must be dimensioned (kind, n_elems)'
-      f_error_ctx = ctx%ptr
-      return
-    end if
-    if (size(data) == 0) then
-      p = checked(ctx, c_null_ptr, c_null_ptr, 0_c_int64_t, 8, 'ins_field_element')
-    else
-      p = checked(ctx, c_loc(data(1, 1)), c_loc(data(size(data, 1), size(data, 2))), &
-                  size(data, kind=c_int64_t), 8, 'ins_field_element ' // trim(name))
-    end if
-    if (c_associated(p)) st = c_field_element(ctx%ptr, to_c(name), int(block, c_int), &
-                                              int(kind, c_int), INS_FLOAT64, p)
-  end function elem_f64_2
-
-  function elem_f32_1(ctx, name, block, kind, data) result(st)
-    type(ins_context), intent(in) :: ctx
-    character(*), intent(in) :: name
-    integer, intent(in) :: block, kind
-    real(c_float), intent(in), target :: data(:)
-    integer(c_int) :: st
-    type(c_ptr) :: p
-    st = INS_ERR_ARG
-    p = vec_f32(ctx, data, 'ins_field_element ' // trim(name))
-    if (c_associated(p)) st = c_field_element(ctx%ptr, to_c(name), int(block, c_int), &
-                                              int(kind, c_int), INS_FLOAT32, p)
-  end function elem_f32_1
-
-  function elem_f32_2(ctx, name, block, kind, data) result(st)
-    type(ins_context), intent(in) :: ctx
-    character(*), intent(in) :: name
-    integer, intent(in) :: block, kind
-    real(c_float), intent(in), target :: data(:, :)
-    integer(c_int) :: st
-    type(c_ptr) :: p
-    st = INS_ERR_ARG
-    if (size(data, 1) /= kind) then
-      f_error = 'ins_field_element ' // trim(name) // ': data must be dimensioned (kind, n_elems)'
-      f_error_ctx = ctx%ptr
-      return
-    end if
-    if (size(data) == 0) then
-      p = checked(ctx, c_null_ptr, c_null_ptr, 0_c_int64_t, 4, 'ins_field_element')
-    else
-      p = checked(ctx, c_loc(data(1, 1)), c_loc(data(size(data, 1), size(data, 2))), &
-                  size(data, kind=c_int64_t), 4, 'ins_field_element ' // trim(name))
-    end if
-    if (c_associated(p)) st = c_field_element(ctx%ptr, to_c(name), int(block, c_int), &
-                                              int(kind, c_int), INS_FLOAT32, p)
-  end function elem_f32_2
 
   !> A nodal field computed on demand by fn (a bind(C) function, see ins_nodal_fn).
   function ins_field_nodal_callback(ctx, name, kind, fn, user) result(st)
