@@ -15,6 +15,7 @@
 #include <time.h>
 #include <unistd.h>
 #include "context.h"
+#include "render_util.h"
 #include "testutil.h"
 
 static int rank, size;
@@ -199,6 +200,142 @@ static void reload_file(void **state) {
   free(p.gid);
 }
 
+/* Scenes change during the run.  At step 4 "view" changes its colour map
+ * (its PNG sequence goes on: frames 0-3 alike, 4-7 alike and different),
+ * "gone" is removed (4 frames), "fresh" is added (4 frames from 0), and the
+ * scenes are reordered, so the trigger's gated scene "lit" moves from index 2
+ * to 1 and must still be the one its window opens at step 6 (2 frames).  At
+ * step 8 a new image size and then new recorders for "view" are refused
+ * (named) and the old scenes stay (frame 8 is frame 7 again). */
+static const char *SA =
+    "output: {dir: DIR, every: 1}\n"
+    "extracts: {skin: {type: surface, fields: [pressure]}}\n"
+    "triggers: {late: {when: step >= 6, enable: [lit], window: {steps: 100}}}\n"
+    "scenes:\n"
+    "  view:\n"
+    "    extracts: [skin]\n"
+    "    color_by: {field: pressure, range: [0, 2], colormap: viridis}\n"
+    "    annotation: false\n"
+    "    image: {width: 48, height: 32}\n"
+    "    recorder: {type: png}\n"
+    "  gone: {extracts: [skin], image: {width: 32, height: 32}, recorder: {type: png}}\n"
+    "  lit: {extracts: [skin], image: {width: 32, height: 32}, recorder: {type: png}}\n";
+static const char *SB =
+    "output: {dir: DIR, every: 1}\n"
+    "extracts: {skin: {type: surface, fields: [pressure]}}\n"
+    "triggers: {late: {when: step >= 6, enable: [lit], window: {steps: 100}}}\n"
+    "scenes:\n"
+    "  fresh: {extracts: [skin], image: {width: 32, height: 32}, recorder: {type: png}}\n"
+    "  lit: {extracts: [skin], image: {width: 32, height: 32}, recorder: {type: png}}\n"
+    "  view:\n"
+    "    extracts: [skin]\n"
+    "    color_by: {field: pressure, range: [0, 2], colormap: cool_warm}\n"
+    "    annotation: false\n"
+    "    image: {width: 48, height: 32}\n"
+    "    recorder: {type: png}\n";
+
+static char *replace1(const char *t, const char *from, const char *to) {
+  static char buf[4][2048];
+  static int k;
+  char *out = buf[k++ % 4];
+  const char *at = strstr(t, from);
+  snprintf(out, 2048, "%.*s%s%s", (int)(at - t), t, to, at + strlen(from));
+  return out;
+}
+
+#ifdef INS_HAVE_PNG
+static int frame_count(const char *dir, const char *scene) {
+  int n = 0;
+  for (;; n++) {
+    char path[600];
+    snprintf(path, sizeof path, "%s/%s/frame_%06d.png", dir, scene, n);
+    if (access(path, F_OK) != 0) return n;
+  }
+}
+
+static int64_t frame_diff(const char *dir, const char *scene, int a, int b) {
+  char pa[600], pb[600];
+  snprintf(pa, sizeof pa, "%s/%s/frame_%06d.png", dir, scene, a);
+  snprintf(pb, sizeof pb, "%s/%s/frame_%06d.png", dir, scene, b);
+  uint8_t *ia = NULL, *ib = NULL;
+  int wa = 0, ha = 0, wb = 0, hb = 0;
+  assert_int_equal(ru_png_read(pa, &ia, &wa, &ha), 0);
+  assert_int_equal(ru_png_read(pb, &ib, &wb, &hb), 0);
+  assert_int_equal(wa, wb);
+  assert_int_equal(ha, hb);
+  int64_t d = ru_diff(ia, ib, (int64_t)wa * ha, 0);
+  free(ia);
+  free(ib);
+  return d;
+}
+#endif
+
+#ifdef INS_HAVE_PNG
+static void scenes_case(bool async) {
+  char dir[64]; /* one per rank count: the np variants may run at once */
+  snprintf(dir, sizeof dir, "reload_test_scenes%s_%d", async ? "_async" : "", size);
+  part_mesh p;
+  make_part(&p, 8, 3, 2);
+  double *pres = malloc((size_t)(p.nn + 1) * sizeof *pres);
+  for (int64_t i = 0; i < p.nn; i++) pres[i] = p.xyz[3 * i]; /* x, 0..2 */
+  ins_options o = {0};
+  const char *sa = with_dir(SA, dir), *sb = with_dir(SB, dir);
+  if (async) { /* frames recorded on the writer thread: drained before scenes move */
+    sa = replace1(sa, "every: 1}", "every: 1, async: true}");
+    sb = replace1(sb, "every: 1}", "every: 1, async: true}");
+  }
+  o.config_text = sa;
+  ins_context ctx;
+  assert_int_equal(ins_context_create_ext(MPI_COMM_WORLD, &o, &ctx), INS_OK);
+  setup_mesh(ctx, &p);
+  assert_int_equal(ins_field_nodal(ctx, "pressure", INS_SCALAR, INS_FLOAT64, pres), INS_OK);
+  for (int s = 0; s < 10; s++) {
+    if (s == 4) assert_int_equal(ins_context_reconfigure(ctx, sb), INS_OK);
+    if (s == 8) {
+      assert_int_equal(ins_context_reconfigure(ctx, replace1(sb, "width: 48", "width: 64")),
+                       INS_ERR_CONFIG);
+      assert_non_null(strstr(ins_last_error(ctx), "scene 'view': the image size cannot change"));
+      assert_int_equal(
+          ins_context_reconfigure(ctx, replace1(sb, "height: 32}\n    recorder: {type: png}",
+                                                "height: 32}\n    recorder: {type: null}")),
+          INS_ERR_CONFIG);
+      assert_non_null(strstr(ins_last_error(ctx), "scene 'view': its recorders cannot change"));
+    }
+    ins_status xs = ins_execute(ctx, s, 0.1 * s);
+    if (xs != INS_OK) fprintf(stderr, "step %d: %s\n", s, ins_last_error(ctx));
+    assert_int_equal(xs, INS_OK);
+  }
+  ins_stats st;
+  assert_int_equal(ins_get_stats(ctx, &st), INS_OK);
+  assert_int_equal(st.reloads, 1);
+  assert_int_equal(ins_context_destroy(&ctx), INS_OK);
+  if (rank == 0) {
+    assert_int_equal(frame_count(dir, "view"), 10);
+    assert_int_equal(frame_count(dir, "gone"), 4);
+    assert_int_equal(frame_count(dir, "fresh"), 6);
+    assert_int_equal(frame_count(dir, "lit"), 4); /* steps 6-9 */
+    for (int k = 1; k < 4; k++) assert_int_equal(frame_diff(dir, "view", 0, k), 0);
+    for (int k = 5; k < 10; k++) assert_int_equal(frame_diff(dir, "view", 4, k), 0);
+    assert_true(frame_diff(dir, "view", 0, 4) > 100); /* viridis -> cool_warm */
+  }
+  free(pres);
+  free(p.xyz);
+  free(p.conn);
+  free(p.gid);
+}
+#endif
+
+static void reload_scenes(void **state) {
+  (void)state;
+#ifndef INS_HAVE_PNG
+  skip();
+#else
+  if (!ins_render_available()) skip();
+  scenes_case(false);
+  scenes_case(true);
+#endif
+}
+
 int main(int argc, char **argv) {
   MPI_Init(&argc, &argv);
   MPI_Comm_rank(MPI_COMM_WORLD, &rank);
@@ -206,6 +343,7 @@ int main(int argc, char **argv) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(reconfigure_mid_run),
       cmocka_unit_test(reload_file),
+      cmocka_unit_test(reload_scenes),
   };
   int r = cmocka_run_group_tests(tests, NULL, NULL);
   MPI_Finalize();

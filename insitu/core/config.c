@@ -489,6 +489,24 @@ static int suggest_distance(const char *a, const char *b) {
   return d <= 2 && d < la && d < lb ? d : INT_MAX;
 }
 
+ins_cfg_node *ins_cfg_peek(const ins_cfg_node *map, const char *key) {
+  if (!map || map->kind != INS_CFG_MAP || !key) return NULL;
+  for (int i = 0; i < map->n; i++)
+    if (map->child[i]->key && strcmp(map->child[i]->key, key) == 0) return map->child[i];
+  return NULL;
+}
+
+bool ins_cfg_node_equal(const ins_cfg_node *a, const ins_cfg_node *b) {
+  if (!a || !b) return a == b;
+  if (a->kind != b->kind || a->n != b->n) return false;
+  if ((a->key == NULL) != (b->key == NULL) || (a->key && strcmp(a->key, b->key))) return false;
+  if (a->kind == INS_CFG_SCALAR)
+    return strcmp(a->value ? a->value : "", b->value ? b->value : "") == 0;
+  for (int i = 0; i < a->n; i++)
+    if (!ins_cfg_node_equal(a->child[i], b->child[i])) return false;
+  return true;
+}
+
 ins_cfg_node *ins_cfg_get(ins_cfg_node *map, const char *key) {
   if (!map || map->kind != INS_CFG_MAP || !key) return NULL;
   for (int i = 0; i < map->n; i++) {

@@ -36,6 +36,10 @@ void ins_cfg_free(ins_cfg *cfg);
 void ins_cfg_path(const ins_cfg_node *n, char *buf, size_t len);
 /* Child of a map by key (marks it used) or NULL. */
 ins_cfg_node *ins_cfg_get(ins_cfg_node *map, const char *key);
+/* The entry `key` of a map without marking it used (NULL when absent). */
+ins_cfg_node *ins_cfg_peek(const ins_cfg_node *map, const char *key);
+/* Two subtrees with the same keys, kinds and scalar texts (positions aside). */
+bool ins_cfg_node_equal(const ins_cfg_node *a, const ins_cfg_node *b);
 /* Typed getters: absent key -> *out = dflt, INS_OK; present but wrong type or
  * out of [lo,hi] -> INS_ERR_CONFIG with "file:line:col: key.path: message". */
 ins_status ins_cfg_double(ins_err *e, const ins_cfg *cfg, ins_cfg_node *map, const char *key,

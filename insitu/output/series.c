@@ -635,6 +635,10 @@ ins_status ins_vtk_async_poll(ins_context ctx, bool final) {
   return INS_OK;
 }
 
+void ins_vtk_async_moved(ins_extract *ex) {
+  if (ex->async) ex->async->ex = ex;
+}
+
 void ins_vtk_async_free(ins_extract *ex) {
   struct ins_series_async *sa = ex->async;
   if (!sa) return;

@@ -17,6 +17,9 @@ ins_status ins_vtk_write_step(ins_context ctx, ins_extract *ex);
 ins_status ins_vtk_async_poll(ins_context ctx, bool final);
 /* Free an extract's asynchronous state (the writer must be idle). */
 void ins_vtk_async_free(ins_extract *ex);
+/* The extract struct moved to another address (a reload renumbers the
+ * extracts; the writer must be idle): its asynchronous state follows. */
+void ins_vtk_async_moved(ins_extract *ex);
 /* Kernel: one stand-alone .vtp (binary appended, optional zlib), atomically. */
 ins_status ins_vtp_write(ins_err *e, const char *path, const ins_polydata *pd, bool compress,
                          int64_t *bytes);

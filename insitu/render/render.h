@@ -346,11 +346,22 @@ ins_status ins_scenes_register_recorder(ins_context ctx, const char *name,
                                         const ins_recorder_ops *ops, void *user);
 /* Scene named `name` (index) or -1.  Local. */
 int ins_scenes_find(ins_context ctx, const char *name);
-/* The extracts were renumbered (a reload): old index j is now map[j]. */
-void ins_scenes_remap(ins_context ctx, const int *map);
 /* A scene switched on by triggers: while gated it renders only when open
  * (the same on every rank: triggers agree).  Local. */
 void ins_scenes_gate(ins_context ctx, int i, bool gated, bool open);
+/* A reload (runtime/reload.c) with ctx->scenes freshly parsed from the new
+ * config and `old` the running scenes.  reload_check: a scene that keeps its
+ * name but changes may not change its image size or recorders (they go on in
+ * the same files); a new scene's registered recorder types are resolved.
+ * adopt: an unchanged scene stays as it was (state, recorders, in-between
+ * state); a changed one takes the new settings and the old recorders, frame
+ * numbers and counters (its in-between state starts again); a removed one
+ * has its recorders closed (a movie is complete).  `old` is freed;
+ * exmap[old extract] = new extract, scmap[old scene] = new scene or -1.
+ * Writer drained first.  Local (the recorders' closes on rank 0). */
+int ins_scenes_count(const ins_scenes *sc);
+ins_status ins_scenes_reload_check(ins_context ctx, const ins_scenes *old);
+ins_status ins_scenes_adopt(ins_context ctx, ins_scenes *old, const int *exmap, int *scmap);
 /* Close the recorders (finishes the videos).  Collective. */
 ins_status ins_scenes_finish(ins_context ctx);
 void ins_scenes_free(ins_context ctx);

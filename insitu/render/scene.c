@@ -30,8 +30,6 @@
 #include "scenes_index.h"
 #include <math.h>
 #include <stdio.h>
-#include <math.h>
-#include <stdio.h>
 #include <stdlib.h>
 
 /* Material colours when a scene names none: by material id modulo 8. */
@@ -660,13 +658,6 @@ int ins_scenes_find(ins_context ctx, const char *name) {
   return -1;
 }
 
-void ins_scenes_remap(ins_context ctx, const int *map) {
-  ins_scenes *sc = ctx->scenes;
-  if (!sc) return;
-  for (int i = 0; i < sc->n; i++)
-    for (int k = 0; k < sc->s[i].nex; k++) sc->s[i].ex[k] = map[sc->s[i].ex[k]];
-}
-
 void ins_scenes_gate(ins_context ctx, int i, bool gated, bool open) {
   ins_scenes *sc = ctx->scenes;
   if (!sc || i < 0 || i >= sc->n) return;
@@ -765,45 +756,46 @@ static void key_free(key_state *k) {
   ins_free(k->st.vis);
 }
 
-void ins_scenes_free(ins_context ctx) {
-  ins_scenes *sc = ctx->scenes;
-  if (!sc) return;
-  for (int i = 0; i < sc->n; i++) {
-    scene *s = &sc->s[i];
-    for (int r = 0; r < s->nrec; r++) ins_recorder_close(&ctx->err, &s->rec[r]);
-    ins_free(s->rec);
-    ins_free(s->ex);
-    for (int m = 0; m < s->nmat; m++) {
-      ins_free(s->mats[m].hold);
-      ins_free(s->mats[m].interp);
-    }
-    ins_free(s->mats);
-    ins_free(s->mat_flat);
-    ins_free(s->keys);
-    ins_free(s->table);
-    for (int j = 0; s->exc && j < s->nex; j++) ins_free(s->exc[j].table);
-    ins_free(s->exc);
-    key_free(&s->prev);
-    ins_free(s->node_mat_held);
-    while (s->fpool) {
-      fjob *f = s->fpool;
-      s->fpool = f->next_free;
-      ins_image_free(&f->img);
-      ins_free(f->zbuf);
-      ins_free(f);
-    }
-    for (int j = 0; s->rprev && j < s->nex; j++) ins_pd_free(&s->rprev[j]);
-    ins_free(s->rprev);
-    for (int j = 0; s->scratch && j < s->nex; j++) ins_pd_free(&s->scratch[j]);
-    ins_free(s->scratch);
-    for (int j = 0; s->colors && j < s->nex; j++) ins_free(s->colors[j]);
-    ins_free(s->colors);
-    ins_free(s->colors_cap);
-    ins_free(s->draw);
-    ins_image_free(&s->img);
-    ins_free(s->zbuf);
-    ins_font_close(&s->font);
+/* Everything a scene owns (its recorders closed, errors not reported). */
+static void scene_free(ins_context ctx, scene *s) {
+  for (int r = 0; r < s->nrec; r++) ins_recorder_close(&ctx->err, &s->rec[r]);
+  ins_free(s->rec);
+  ins_free(s->ex);
+  for (int m = 0; m < s->nmat; m++) {
+    ins_free(s->mats[m].hold);
+    ins_free(s->mats[m].interp);
   }
+  ins_free(s->mats);
+  ins_free(s->mat_flat);
+  ins_free(s->keys);
+  ins_free(s->table);
+  for (int j = 0; s->exc && j < s->nex; j++) ins_free(s->exc[j].table);
+  ins_free(s->exc);
+  key_free(&s->prev);
+  ins_free(s->node_mat_held);
+  while (s->fpool) {
+    fjob *f = s->fpool;
+    s->fpool = f->next_free;
+    ins_image_free(&f->img);
+    ins_free(f->zbuf);
+    ins_free(f);
+  }
+  for (int j = 0; s->rprev && j < s->nex; j++) ins_pd_free(&s->rprev[j]);
+  ins_free(s->rprev);
+  for (int j = 0; s->scratch && j < s->nex; j++) ins_pd_free(&s->scratch[j]);
+  ins_free(s->scratch);
+  for (int j = 0; s->colors && j < s->nex; j++) ins_free(s->colors[j]);
+  ins_free(s->colors);
+  ins_free(s->colors_cap);
+  ins_free(s->draw);
+  ins_image_free(&s->img);
+  ins_free(s->zbuf);
+  ins_font_close(&s->font);
+}
+
+static void scenes_free(ins_context ctx, ins_scenes *sc) {
+  if (!sc) return;
+  for (int i = 0; i < sc->n; i++) scene_free(ctx, &sc->s[i]);
   ins_free(sc->s);
   while (sc->users) {
     ins_user_rec *u = sc->users;
@@ -812,6 +804,10 @@ void ins_scenes_free(ins_context ctx) {
   }
   ins_renderer_destroy(&sc->r);
   ins_free(sc);
+}
+
+void ins_scenes_free(ins_context ctx) {
+  scenes_free(ctx, ctx->scenes);
   ctx->scenes = NULL;
 }
 
@@ -877,4 +873,123 @@ bool ins_scenes_last_camera(ins_context ctx, int scene_index, ins_camera *cam) {
   if (!sc || scene_index < 0 || scene_index >= sc->n) return false;
   *cam = sc->s[scene_index].last_cam;
   return true;
+}
+
+/* ---- a new config during the run (runtime/reload.c) ---- */
+
+int ins_scenes_count(const ins_scenes *sc) { return sc ? sc->n : 0; }
+
+static int old_index(const ins_scenes *old, const char *name) {
+  for (int j = 0; old && j < old->n; j++)
+    if (strcmp(old->s[j].name, name) == 0) return j;
+  return -1;
+}
+
+static ins_cfg_node *recorders_node(const scene *s) {
+  ins_cfg_node *n = ins_cfg_peek(s->node, "recorders");
+  return n ? n : ins_cfg_peek(s->node, "recorder");
+}
+
+ins_status ins_scenes_reload_check(ins_context ctx, const ins_scenes *old) {
+  ins_scenes *sc = ctx->scenes;
+  for (int i = 0; sc && i < sc->n; i++) {
+    scene *s = &sc->s[i];
+    int j = old_index(old, s->name);
+    if (j >= 0 && !ins_cfg_node_equal(old->s[j].node, s->node)) {
+      const scene *o = &old->s[j];
+      if (s->width != o->width || s->height != o->height)
+        return ins_cfg_error(&ctx->err, &ctx->cfg, s->node,
+                             "reload: scene '%s': the image size cannot change during a run "
+                             "(%dx%d; its recorders go on in the same files): give the new view "
+                             "another scene name",
+                             s->name, o->width, o->height);
+      if (!ins_cfg_node_equal(recorders_node(o), recorders_node(s)))
+        return ins_cfg_error(&ctx->err, &ctx->cfg, recorders_node(s) ? recorders_node(s) : s->node,
+                             "reload: scene '%s': its recorders cannot change during a run (they "
+                             "go on in the same files): give the new recorders another scene name",
+                             s->name);
+      continue; /* takes the old scene's recorders over */
+    }
+    if (j >= 0) continue; /* unchanged: the old scene stays */
+    /* a new scene: its registered recorder types are the run's */
+    for (int r = 0; r < s->nrec; r++) {
+      ins_recorder *rec = &s->rec[r];
+      if (!rec->unresolved) continue;
+      for (const ins_user_rec *u = old ? old->users : NULL; u; u = u->next)
+        if (strcmp(u->name, rec->type) == 0) {
+          rec->user = u;
+          rec->unresolved = false;
+        }
+      if (rec->unresolved && old && old->started)
+        return ins_cfg_error(&ctx->err, &ctx->cfg, rec->node ? rec->node : s->node, "%s",
+                             rec->unresolved_msg);
+    }
+  }
+  return INS_OK;
+}
+
+ins_status ins_scenes_adopt(ins_context ctx, ins_scenes *old, const int *exmap, int *scmap) {
+  ins_scenes *sc = ctx->scenes;
+  ins_status result = INS_OK;
+  ins_worker_drain(ctx->writer); /* frames in flight point at the old scenes */
+  for (int j = 0; old && j < old->n; j++) scmap[j] = -1;
+  if (old && sc) {
+    sc->r = old->r; /* the GL context and its buffers */
+    old->r = NULL;
+    sc->users = old->users;
+    old->users = NULL;
+    sc->started = old->started;
+    sc->async_bytes = old->async_bytes;
+  }
+  for (int i = 0; sc && i < sc->n; i++) {
+    scene *s = &sc->s[i];
+    int j = old_index(old, s->name);
+    if (j < 0) continue; /* a new scene: starts now */
+    scene *o = &old->s[j];
+    scmap[j] = i;
+    if (ins_cfg_node_equal(o->node, s->node)) { /* unchanged: the old scene, state and all */
+      scene t = *s;
+      *s = *o;
+      *o = t;
+      for (int k = 0; k < s->nex; k++) s->ex[k] = exmap[s->ex[k]];
+      for (int r = 0; r < s->nrec; r++) s->rec[r].scene = s->name; /* it moved */
+      for (fjob *f = s->fpool; f; f = f->next_free) f->s = s;
+      continue;
+    }
+    /* changed: the new settings, the old recorders (the same files go on),
+     * frame numbers and counters; the in-between state starts again */
+    ins_recorder *rec = s->rec;
+    int nrec = s->nrec;
+    s->rec = o->rec;
+    s->nrec = o->nrec;
+    o->rec = rec;
+    o->nrec = nrec;
+    for (int r = 0; r < s->nrec; r++) s->rec[r].scene = s->name;
+    s->rec_reported = o->rec_reported;
+    s->frame_index = o->frame_index;
+    s->frames = o->frames;
+    s->t_prepare = o->t_prepare;
+    s->t_render = o->t_render;
+    s->t_composite = o->t_composite;
+    s->t_record = o->t_record;
+    s->t_render1 = o->t_render1;
+    s->t_async = o->t_async;
+    s->open = o->open;
+    s->alias_warnings = o->alias_warnings;
+    s->nonfinite_frames = o->nonfinite_frames;
+    if (o->async_failed) {
+      s->async_failed = true;
+      s->async_err = o->async_err;
+    }
+  }
+  /* removed scenes: their recorders finish (the movie is complete) */
+  for (int j = 0; old && j < old->n; j++) {
+    if (scmap[j] >= 0) continue;
+    for (int r = 0; r < old->s[j].nrec; r++) {
+      ins_status st = ins_recorder_close(&ctx->err, &old->s[j].rec[r]);
+      if (st != INS_OK && result == INS_OK) result = st;
+    }
+  }
+  scenes_free(ctx, old);
+  return result;
 }

@@ -509,6 +509,13 @@ void ins_queries_remap(ins_context ctx, const int *map) {
   }
 }
 
+void ins_queries_remap_scenes(ins_context ctx, const int *map) {
+  ins_queries *Q = ctx->queries;
+  if (!Q) return;
+  for (int i = 0; i < Q->nt; i++)
+    for (int k = 0; k < Q->t[i].n_enable_sc; k++) Q->t[i].enable_sc[k] = map[Q->t[i].enable_sc[k]];
+}
+
 void ins_queries_free(ins_context ctx) {
   ins_queries *Q = ctx->queries;
   if (!Q) return;

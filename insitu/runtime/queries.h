@@ -96,6 +96,8 @@ ins_status ins_queries_finish(ins_context ctx);
 void ins_queries_free(ins_context ctx);
 /* The extracts were renumbered (a reload): old index j is now map[j]. */
 void ins_queries_remap(ins_context ctx, const int *map);
+/* The scenes were renumbered (a reload): old scene j is now map[j]. */
+void ins_queries_remap_scenes(ins_context ctx, const int *map);
 /* Add (or find) a query; for triggers.c. */
 ins_status ins_queries_add(ins_context ctx, const ins_query *q, int *index);
 

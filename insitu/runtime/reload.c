@@ -11,8 +11,11 @@
  * the context's and stay); a new extract starts a series; a changed one starts
  * afresh but its .pvd goes on listing the files written before; a removed one
  * has its last files and .pvd complete (the writer is drained first) and is
- * freed.  The sections scenes:, queries:, plots:, triggers: and the output
- * keys other than `every` and `reload` cannot change during a run.
+ * freed.  Scenes are taken over by name (render/scene.c: ins_scenes_adopt):
+ * unchanged ones stay, changed ones keep their recorders and files, new ones
+ * start, removed ones are closed.  The sections queries:, plots:, triggers:
+ * and the output keys other than `every` and `reload` cannot change during a
+ * run.
  */
 #include "alloc.h"
 #include "context.h"
@@ -25,29 +28,12 @@
 #include <stdlib.h>
 #include <sys/stat.h>
 
-static bool node_equal(const ins_cfg_node *a, const ins_cfg_node *b) {
-  if (!a || !b) return a == b;
-  if (a->kind != b->kind || a->n != b->n) return false;
-  if ((a->key == NULL) != (b->key == NULL) || (a->key && strcmp(a->key, b->key))) return false;
-  if (a->kind == INS_CFG_SCALAR) return strcmp(a->value ? a->value : "", b->value ? b->value : "") == 0;
-  for (int i = 0; i < a->n; i++)
-    if (!node_equal(a->child[i], b->child[i])) return false;
-  return true;
-}
-
-static ins_cfg_node *peek(const ins_cfg_node *map, const char *key) {
-  if (!map || map->kind != INS_CFG_MAP) return NULL;
-  for (int i = 0; i < map->n; i++)
-    if (map->child[i]->key && !strcmp(map->child[i]->key, key)) return map->child[i];
-  return NULL;
-}
-
 /* Output keys other than every/reload must be as before. */
 static bool output_equal(const ins_cfg_node *a, const ins_cfg_node *b) {
   static const char *const keys[] = {"dir", "compress", "async", "overlap", "max_failures",
                                      "threads", NULL};
   for (int k = 0; keys[k]; k++)
-    if (!node_equal(peek(a, keys[k]), peek(b, keys[k]))) return false;
+    if (!ins_cfg_node_equal(ins_cfg_peek(a, keys[k]), ins_cfg_peek(b, keys[k]))) return false;
   return true;
 }
 
@@ -76,7 +62,7 @@ static ins_status validate(ins_context ctx, const saved *sv, int **keep_out) {
   const ins_cfg *cfg = &ctx->cfg;
   ins_cfg_node *root = cfg->root;
   ins_cfg_node *out = ins_cfg_get(root, "output");
-  ins_cfg_node *old_out = peek(sv->cfg.root, "output");
+  ins_cfg_node *old_out = ins_cfg_peek(sv->cfg.root, "output");
   if (!output_equal(old_out, out))
     return ins_cfg_error(e, cfg, out ? out : root,
                          "reload: only output.every and output.reload can change during a run");
@@ -88,10 +74,10 @@ static ins_status validate(ins_context ctx, const saved *sv, int **keep_out) {
     bool reload = false;
     INS_TRY(ins_cfg_bool(e, cfg, out, "reload", false, &reload));
   }
-  static const char *const fixed[] = {"scenes", "queries", "plots", "triggers", NULL};
+  static const char *const fixed[] = {"queries", "plots", "triggers", NULL};
   for (int k = 0; fixed[k]; k++)
-    if (!node_equal(peek(sv->cfg.root, fixed[k]), peek(root, fixed[k]))) {
-      ins_cfg_node *n = peek(root, fixed[k]);
+    if (!ins_cfg_node_equal(ins_cfg_peek(sv->cfg.root, fixed[k]), ins_cfg_peek(root, fixed[k]))) {
+      ins_cfg_node *n = ins_cfg_peek(root, fixed[k]);
       return ins_cfg_error(e, cfg, n ? n : root,
                            "reload: the %s: section cannot change during a run", fixed[k]);
     }
@@ -111,14 +97,20 @@ static ins_status validate(ins_context ctx, const saved *sv, int **keep_out) {
   INS_TRY(ins_scenes_parse(ctx, root));
   INS_TRY(ins_queries_parse(ctx, root));
   INS_TRY(ins_cfg_check_unused(e, cfg, root));
-  int *keep = ins_calloc((size_t)ctx->n_extracts + 1, sizeof *keep);
+  INS_TRY(ins_scenes_reload_check(ctx, sv->scenes));
+  /* keep[n_extracts], then the reload's renumberings of the old extracts and
+   * scenes (allocated here so that running out of memory refuses the reload
+   * on every rank alike) */
+  int *keep = ins_calloc((size_t)ctx->n_extracts + (size_t)sv->n_extracts +
+                             (size_t)ins_scenes_count(sv->scenes) + 1,
+                         sizeof *keep);
   INS_CHECK(e, keep, INS_ERR_NOMEM, "out of memory");
   *keep_out = keep;
   for (int i = 0; i < ctx->n_extracts; i++) {
     keep[i] = -1;
     for (int j = 0; j < sv->n_extracts; j++)
       if (!strcmp(sv->extracts[j].name, ctx->extracts[i].name) &&
-          node_equal(sv->extracts[j].node, ctx->extracts[i].node) &&
+          ins_cfg_node_equal(sv->extracts[j].node, ctx->extracts[i].node) &&
           ctx->extracts[i].every == sv->extracts[j].every)
         keep[i] = j;
   }
@@ -182,12 +174,12 @@ static ins_status reconfigure(ins_context ctx, const char *text, const char *nam
     ctx->extracts = fresh;
     ctx->n_extracts = nfresh;
   }
-  /* the fresh scenes and queries were for checking: the old ones stay
-   * (their sections are equal), their extract indices remapped */
+  /* the fresh queries were for checking: the old ones stay (their sections
+   * are equal), their extract and scene indices remapped; the fresh scenes
+   * take over the old ones (ins_scenes_adopt) */
   ins_queries_free(ctx);
-  ins_scenes_free(ctx);
-  int *map = ins_malloc((size_t)(sv.n_extracts + 1) * sizeof *map);
-  for (int j = 0; j < sv.n_extracts && map; j++) map[j] = -1;
+  int *map = keep + nfresh, *scmap = map + sv.n_extracts; /* see validate() */
+  for (int j = 0; j < sv.n_extracts; j++) map[j] = -1;
   for (int i = 0; i < nfresh; i++) {
     ins_extract *nx = &fresh[i];
     int j = keep[i];
@@ -198,6 +190,7 @@ static ins_status reconfigure(ins_context ctx, const char *text, const char *nam
       ins__extract_free(nx);
       *nx = sv.extracts[j];
       memset(&sv.extracts[j], 0, sizeof sv.extracts[j]);
+      ins_vtk_async_moved(nx); /* the writer is idle: drained above */
     } else if (same >= 0) { /* changed: new state, the series goes on */
       ins_extract *ox = &sv.extracts[same];
       if (ctx->writer) ins_vtk_async_free(ox);
@@ -223,7 +216,7 @@ static ins_status reconfigure(ins_context ctx, const char *text, const char *nam
         }
       }
     }
-    if (same >= 0 && map) map[same] = i;
+    if (same >= 0) map[same] = i;
   }
   /* removed (and replaced) old extracts */
   for (int j = 0; j < sv.n_extracts; j++) {
@@ -243,13 +236,11 @@ static ins_status reconfigure(ins_context ctx, const char *text, const char *nam
     ins__extract_free(ox);
   }
   ins_free(sv.extracts);
-  ctx->scenes = sv.scenes;
   ctx->queries = sv.queries;
-  if (map) {
-    ins_scenes_remap(ctx, map);
-    ins_queries_remap(ctx, map);
-  }
-  ins_free(map);
+  ins_queries_remap(ctx, map);
+  ins_status sst = ins_scenes_adopt(ctx, sv.scenes, map, scmap);
+  ins_queries_remap_scenes(ctx, scmap);
+  if (wst == INS_OK) wst = sst;
   ins_free(keep);
   retire_cfg(ctx, &sv.cfg); /* kept extracts, scenes and triggers point into it */
   ctx->act_gversion++;
