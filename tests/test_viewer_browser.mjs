@@ -321,13 +321,15 @@ try {
   await idle();
   await page.fill('#rate', '20');
   await page.dispatchEvent('#rate', 'change');
-  const n0 = (await pstate()).shownCount;
+  const p0 = await pstate();
   await page.click('#play');
-  await page.waitForTimeout(1500);
+  // (however slow the machine: each state is drawn before the next is shown)
+  const advanced = await page.waitForFunction((n) => window.insituView.state().shownCount >= n + 5, p0.shownCount, { timeout: 60000 }).then(() => true, () => false);
   await page.click('#play');
   await idle();
-  const n1 = (await pstate()).shownCount;
-  check(n1 - n0 >= 5, `play at 20/s shows ${n1 - n0} states in 1.5 s`);
+  const p1 = await pstate();
+  check(advanced && p1.shownCount - p0.shownCount >= 5, `play at 20/s shows states by itself (${p1.shownCount - p0.shownCount})`);
+  check(p1.drawnStates - p0.drawnStates >= 5, `play draws every state it shows (${p1.drawnStates - p0.drawnStates} drawn)`);
 
   // the scenes of the config as view presets (insitu_scenes.json)
   const sj = JSON.parse(readFileSync(join(db, 'impact', 'insitu_scenes.json'), 'utf8'));

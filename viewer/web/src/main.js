@@ -27,29 +27,38 @@ const dataUrl = (rel) => '/data/' + rel.split('/').map(encodeURIComponent).join(
 const T = { fetch: 0, build: 0, color: 0, render: 0, pieces: 0 }; // fetch: fetch + read (workers)
 
 // The workers that fetch and read the pieces (worker.js), as many as the machine has cores
-// (2 to 4); jobs wait in a queue for a free one.
+// (2 to 4), each with up to 2 jobs at once (one fetching while the other is read: a fetch
+// mostly waits); jobs wait in a queue for a free one.
 const NWORKERS = Math.max(2, Math.min(4, navigator.hardwareConcurrency || 2));
+const PER_WORKER = 2;
 const pool = [];
 const jobs = [];
 let jobId = 0;
 function pump() {
-  for (const w of pool) {
-    if (w.busy || !jobs.length) continue;
-    const j = jobs.shift();
-    w.busy = j;
-    w.postMessage(j.msg);
+  for (let round = 0; round < PER_WORKER; round++) {
+    for (const w of pool) {
+      if (w.jobs.size > round || !jobs.length) continue;
+      const j = jobs.shift();
+      w.jobs.set(j.msg.id, j);
+      w.postMessage(j.msg);
+    }
   }
 }
 for (let i = 0; i < NWORKERS; i++) {
   const w = new Worker('worker.js');
-  w.busy = null;
+  w.jobs = new Map();
   w.onmessage = (ev) => {
-    const j = w.busy;
-    w.busy = null;
-    if (ev.data.error) j.reject(new Error(ev.data.error)); else j.resolve(ev.data);
+    const j = w.jobs.get(ev.data.id);
+    w.jobs.delete(ev.data.id);
+    if (j) { if (ev.data.error) j.reject(new Error(ev.data.error)); else j.resolve(ev.data); }
     pump();
   };
-  w.onerror = (ev) => { const j = w.busy; w.busy = null; if (j) j.reject(new Error(ev.message || 'worker error')); pump(); };
+  w.onerror = (ev) => {
+    const failed = [...w.jobs.values()];
+    w.jobs.clear();
+    for (const j of failed) j.reject(new Error(ev.message || 'worker error'));
+    pump();
+  };
   pool.push(w);
 }
 function work(msg) {
@@ -127,8 +136,9 @@ function visibleTris() {
   return n;
 }
 function lodGeometry(p, m, h, org) {
-  if (m.lod && m.lod.h === h) return m.lod.geom;
-  const P = p.d.points, idx = m.index;
+  const gr = m.g;
+  if (gr.lod && gr.lod.h === h) return gr.lod.geom;
+  const P = p.d.points, idx = gr.index;
   const cell = new Map();
   const rep = new Int32Array(p.d.nPoints).fill(-1);
   const out = new Uint32Array(idx.length);
@@ -148,10 +158,10 @@ function lodGeometry(p, m, h, org) {
     out[o++] = a; out[o++] = b; out[o++] = c;
   }
   const g = new THREE.BufferGeometry();
-  for (const name of ['position', 'normal']) g.setAttribute(name, m.geom.getAttribute(name));
+  for (const name of ['position', 'normal']) g.setAttribute(name, gr.geom.getAttribute(name));
   g.setIndex(new THREE.BufferAttribute(out.slice(0, o), 1));
-  if (m.lod) m.lod.geom.dispose();
-  m.lod = { h, geom: g, prims: o / 3 };
+  if (gr.lod) gr.lod.geom.dispose();
+  gr.lod = { h, geom: g, prims: o / 3 };
   return g;
 }
 function setLod(on) {
@@ -170,13 +180,13 @@ function setLod(on) {
       if (!p) continue;
       for (const m of p.meshes) {
         if (m.kind !== 'tri') continue;
-        if (on && m.obj.geometry === m.geom && m.prims > 1000) {
+        if (on && m.obj.geometry === m.g.geom && m.prims > 1000) {
           const g = lodGeometry(p, m, h, box.min);
-          const col = m.geom.getAttribute('color');
+          const col = m.g.geom.getAttribute('color');
           if (col) g.setAttribute('color', col); else g.deleteAttribute('color');
           m.obj.geometry = g;
-        } else if (!on && m.lod && m.obj.geometry === m.lod.geom) {
-          m.obj.geometry = m.geom;
+        } else if (!on && m.g.lod && m.obj.geometry === m.g.lod.geom) {
+          m.obj.geometry = m.g.geom;
         }
       }
     }
@@ -186,8 +196,12 @@ function setLod(on) {
 controls.addEventListener('start', () => setLod(true));
 controls.addEventListener('end', () => setLod(false));
 
+// Frames are drawn on demand only: at the next animation frame after something changed, once
+// however many changes came before it (and not again if drawn meanwhile).
 let renderQueued = false;
 let frames = 0;
+let drawnStates = 0, lastDrawn = ''; // states drawn (each counted at its first frame)
+let frameWaiters = [];
 function renderNow() {
   renderQueued = false;
   const t0 = performance.now();
@@ -195,11 +209,20 @@ function renderNow() {
   renderer.render(scene, camera);
   T.render += performance.now() - t0;
   frames++;
+  const sig = S.ti + ':' + S.extracts.map((e) => (e.visible ? e.shown : -1)).join(',');
+  if (sig !== lastDrawn) { lastDrawn = sig; drawnStates++; }
+  const w = frameWaiters;
+  frameWaiters = [];
+  for (const f of w) f();
 }
 function requestRender() {
   if (renderQueued) return;
   renderQueued = true;
-  requestAnimationFrame(renderNow);
+  requestAnimationFrame(() => { if (renderQueued) renderNow(); });
+}
+// Resolves after the next frame is drawn (one is requested).
+function nextFrame() {
+  return new Promise((res) => { frameWaiters.push(res); requestRender(); });
 }
 function resize() {
   const w = container.clientWidth, h = container.clientHeight;
@@ -264,19 +287,22 @@ const VC_MAT = {
   point: new THREE.PointsMaterial({ vertexColors: true, size: 4, sizeAttenuation: false }),
 };
 
-// One three.js object per group of cells (kind and material, grouped by the worker) over the
-// piece's shared points and normals.
-function buildPiece(d, rank) {
-  const group = new THREE.Group();
+// A piece's geometry, shared by the states whose pieces of the same rank have the same stored
+// geometry bytes (a mesh that does not move): the points and normals, and per group of cells
+// (kind and material, grouped by the worker) one BufferGeometry over them, with the colour
+// attribute of the state shown and, made when first needed, the per-cell (flat) and coarse
+// (LOD) geometries.  So the next state of a fixed mesh uploads only its colours and builds no
+// geometry.  Counted references: the pieces that use it and the extract's reference for the
+// next pieces' comparison (e.geoRef).
+function buildBase(d) {
   const position = new THREE.BufferAttribute(d.points, 3);
   let normal = d.normals ? new THREE.BufferAttribute(d.normals, 3) : null;
-  const meshes = [];
+  const groups = [];
   for (const f of d.groups) {
-    const kind = f.kind, m = f.material;
     const geom = new THREE.BufferGeometry();
     geom.setAttribute('position', position);
     geom.setIndex(new THREE.BufferAttribute(f.index, 1));
-    if (kind === 'tri') {
+    if (f.kind === 'tri') {
       if (!normal) {
         // no written normals: computed once from these triangles
         geom.computeVertexNormals();
@@ -284,23 +310,44 @@ function buildPiece(d, rank) {
       }
       geom.setAttribute('normal', normal);
     }
-    const obj = kind === 'tri' ? new THREE.Mesh(geom, solidMaterial(kind, m))
-      : kind === 'line' ? new THREE.LineSegments(geom, solidMaterial(kind, m))
-        : new THREE.Points(geom, solidMaterial(kind, m));
-    obj.frustumCulled = false;
-    group.add(obj);
-    meshes.push({ kind, material: m, cells: f.cells, prims: f.prims, obj, geom, index: f.index, cellOf: f.cellOf, flat: null });
-    S.materials.add(m);
+    groups.push({ kind: f.kind, material: f.material, cells: f.cells, prims: f.prims, geom, index: f.index, cellOf: f.cellOf, flat: null, lod: null });
   }
-  return { rank, d, group, meshes, colorAttr: null };
+  const g = { d: { points: d.points, normals: d.normals, bounds: d.bounds, nPoints: d.nPoints, material: d.cellData.material || null }, groups, colorAttr: null, refs: 0 };
+  return g;
 }
 
-function disposePiece(p) {
-  for (const m of p.meshes) {
-    m.geom.dispose();
-    if (m.flat) m.flat.dispose();
+function releaseBase(b) {
+  if (--b.refs > 0) return;
+  for (const g of b.groups) {
+    g.geom.dispose();
+    if (g.flat) g.flat.dispose();
+    if (g.lod) g.lod.geom.dispose();
   }
 }
+
+// One three.js object per group of cells of the piece's (shared) geometry.
+// The caller holds a reference to base for it.
+function buildPiece(d, rank, base) {
+  if (d.sameGeometry) {
+    d.points = base.d.points; d.normals = base.d.normals; d.bounds = base.d.bounds;
+    if (base.d.material) d.cellData.material = base.d.material;
+  }
+  const group = new THREE.Group();
+  const meshes = [];
+  for (const g of base.groups) {
+    const kind = g.kind, m = g.material;
+    const obj = kind === 'tri' ? new THREE.Mesh(g.geom, solidMaterial(kind, m))
+      : kind === 'line' ? new THREE.LineSegments(g.geom, solidMaterial(kind, m))
+        : new THREE.Points(g.geom, solidMaterial(kind, m));
+    obj.frustumCulled = false;
+    group.add(obj);
+    meshes.push({ kind, material: m, cells: g.cells, prims: g.prims, obj, g });
+    S.materials.add(m);
+  }
+  return { rank, d, group, meshes, base };
+}
+
+function disposePiece(p) { releaseBase(p.base); }
 
 // ---------------------------------------------------------------- colouring
 
@@ -350,23 +397,22 @@ function colorOf(theta, lo, hi, out, o) {
 
 // Flat (per-cell) geometry of a group: every primitive's corners of its own.
 function flatGeometry(p, m) {
-  if (m.flat) return m.flat;
-  const per = m.kind === 'tri' ? 3 : m.kind === 'line' ? 2 : 1;
-  const n = m.index.length;
+  const gr = m.g;
+  if (gr.flat) return gr.flat;
+  const n = gr.index.length;
   const pos = new Float32Array(3 * n);
   const P = p.d.points;
-  for (let i = 0; i < n; i++) { const v = m.index[i]; pos[3 * i] = P[3 * v]; pos[3 * i + 1] = P[3 * v + 1]; pos[3 * i + 2] = P[3 * v + 2]; }
+  for (let i = 0; i < n; i++) { const v = gr.index[i]; pos[3 * i] = P[3 * v]; pos[3 * i + 1] = P[3 * v + 1]; pos[3 * i + 2] = P[3 * v + 2]; }
   const g = new THREE.BufferGeometry();
   g.setAttribute('position', new THREE.BufferAttribute(pos, 3));
   if (m.kind === 'tri') {
-    const src = m.geom.getAttribute('normal').array;
+    const src = gr.geom.getAttribute('normal').array;
     const nr = new Float32Array(3 * n);
-    for (let i = 0; i < n; i++) { const v = m.index[i]; nr[3 * i] = src[3 * v]; nr[3 * i + 1] = src[3 * v + 1]; nr[3 * i + 2] = src[3 * v + 2]; }
+    for (let i = 0; i < n; i++) { const v = gr.index[i]; nr[3 * i] = src[3 * v]; nr[3 * i + 1] = src[3 * v + 1]; nr[3 * i + 2] = src[3 * v + 2]; }
     g.setAttribute('normal', new THREE.BufferAttribute(nr, 3));
   }
   g.setAttribute('color', new THREE.BufferAttribute(new Uint8Array(3 * n), 3, true));
-  void per;
-  m.flat = g;
+  gr.flat = g;
   return g;
 }
 
@@ -381,30 +427,31 @@ function colorizePiece(p, lo, hi) {
   const a = fieldArray(p.d, S.field);
   for (const m of p.meshes) {
     if (!a) {
-      m.obj.geometry = m.geom;
+      m.obj.geometry = m.g.geom;
       m.obj.material = solidMaterial(m.kind, m.material);
       continue;
     }
     m.obj.material = VC_MAT[m.kind];
     if (S.field[0] === 'p') {
-      if (!p.colorAttr) {
-        p.colorAttr = new THREE.BufferAttribute(new Uint8Array(3 * p.d.nPoints), 3, true);
+      if (!p.base.colorAttr) {
+        p.base.colorAttr = new THREE.BufferAttribute(new Uint8Array(3 * p.d.nPoints), 3, true);
       }
-      m.geom.setAttribute('color', p.colorAttr);
-      m.obj.geometry = m.geom;
+      if (m.g.geom.getAttribute('color') !== p.base.colorAttr) m.g.geom.setAttribute('color', p.base.colorAttr);
+      m.obj.geometry = m.g.geom;
     } else {
       const g = flatGeometry(p, m);
       const col = g.getAttribute('color');
       const out = col.array;
-      for (let i = 0; i < m.cellOf.length; i++) colorOf(thetaOf(a, m.cellOf[i], S.component), lo, hi, out, 3 * i);
+      const co = m.g.cellOf;
+      for (let i = 0; i < co.length; i++) colorOf(thetaOf(a, co[i], S.component), lo, hi, out, 3 * i);
       col.needsUpdate = true;
       m.obj.geometry = g;
     }
   }
-  if (a && S.field[0] === 'p' && p.colorAttr) {
-    const out = p.colorAttr.array;
+  if (a && S.field[0] === 'p' && p.base.colorAttr) {
+    const out = p.base.colorAttr.array;
     for (let i = 0; i < p.d.nPoints; i++) colorOf(thetaOf(a, i, S.component), lo, hi, out, 3 * i);
-    p.colorAttr.needsUpdate = true;
+    p.base.colorAttr.needsUpdate = true;
   }
 }
 
@@ -495,10 +542,32 @@ function loadState(e, si, onPiece) {
   e.states.set(si, st);
   st.promise = track(Promise.all(step.pieces.map((pc, k) => pc.missing ? null : (async () => {
     const t0 = performance.now();
-    const { piece: d } = await work({ op: 'piece', url: dataUrl(pc.file) });
+    // the geometry of the last piece of this rank read: not read again if the same
+    const ref = e.geoRef.get(pc.rank) || null;
+    if (ref) ref.base.refs++;
+    let d;
+    try {
+      ({ piece: d } = await work({ op: 'piece', url: dataUrl(pc.file), ref: ref && ref.raw }));
+    } catch (err) { if (ref) releaseBase(ref.base); throw err; }
     const t1 = performance.now();
-    if (!e.states.has(si)) return; // evicted meanwhile
-    const p = buildPiece(d, pc.rank);
+    // base: the piece's geometry, with one reference held here (for the piece)
+    let base;
+    if (d.sameGeometry) base = ref.base; // the reference taken above
+    else {
+      if (ref) releaseBase(ref.base);
+      base = buildBase(d);
+      base.refs++;
+      if (d.geomRaw) {
+        // the reference for the next pieces of this rank
+        const old = e.geoRef.get(pc.rank);
+        base.refs++;
+        e.geoRef.set(pc.rank, { raw: d.geomRaw, base });
+        if (old) releaseBase(old.base);
+      }
+      d.geomRaw = null;
+    }
+    if (!e.states.has(si)) { releaseBase(base); return; } // evicted meanwhile
+    const p = buildPiece(d, pc.rank, base);
     T.fetch += t1 - t0; T.build += performance.now() - t1; T.pieces++;
     if (d.timing) { T.wFetch = (T.wFetch || 0) + d.timing.fetch; T.wParse = (T.wParse || 0) + d.timing.parse; T.wGroup = (T.wGroup || 0) + d.timing.group; }
     st.pieces[k] = p;
@@ -860,10 +929,13 @@ function wireUi() {
   $('screenshot').addEventListener('click', screenshot);
 }
 
+// Plays at S.rate states per second at most: each state is drawn (its frame issued) before the
+// next is shown, so a state that comes late is late, never skipped.
 async function playLoop() {
   while (S.playing && S.times.length > 1) {
     const t0 = performance.now();
     await showTime((S.ti + 1) % S.times.length);
+    await nextFrame();
     const wait = 1000 / S.rate - (performance.now() - t0);
     if (wait > 0) await new Promise((r) => setTimeout(r, wait));
   }
@@ -906,7 +978,7 @@ async function start() {
   for (const x of idx.extracts) {
     if (!x.steps.length) continue;
     for (const s of x.steps) { times.add(s.time); for (const p of s.pieces) if (!p.missing) S.ranks.add(p.rank); }
-    S.extracts.push({ name: x.name, steps: x.steps, pointArrays: x.point_arrays, cellArrays: x.cell_arrays, visible: true, states: new Map(), shown: -1, shownState: null, stepAt: [] });
+    S.extracts.push({ name: x.name, steps: x.steps, pointArrays: x.point_arrays, cellArrays: x.cell_arrays, visible: true, states: new Map(), shown: -1, shownState: null, stepAt: [], geoRef: new Map() });
   }
   S.times = [...times].sort((a, b) => a - b);
   for (const e of S.extracts) {
@@ -942,7 +1014,9 @@ async function start() {
 window.insituView = {
   stats,
   timings: () => ({ ...T }),
-  state: () => ({ camera: camera.position.toArray(), target: controls.target.toArray(), fov: camera.fov, rangeMode: S.rangeMode, cutoffOn: S.cutoffOn, cutoff: S.cutoff, cmap: S.cmap, visible: S.extracts.filter((e) => e.visible).map((e) => e.name), shownCount: S.shownCount, ti: S.ti, times: S.times.length, field: S.field, range: S.range, shown: S.extracts.map((e) => e.shown), frames }),
+  state: () => ({ camera: camera.position.toArray(), target: controls.target.toArray(), fov: camera.fov, rangeMode: S.rangeMode, cutoffOn: S.cutoffOn, cutoff: S.cutoff, cmap: S.cmap, visible: S.extracts.filter((e) => e.visible).map((e) => e.name), shownCount: S.shownCount, ti: S.ti, times: S.times.length, field: S.field, range: S.range, shown: S.extracts.map((e) => e.shown), frames, drawnStates, playing: S.playing }),
+  nextFrame,
+  play: (on, rate) => { if (rate) { S.rate = rate; $('rate').value = String(rate); } if (on !== S.playing) $('play').click(); },
   async idle() {
     while (S.pending.size) await Promise.allSettled([...S.pending]);
     renderNow();
@@ -954,7 +1028,7 @@ window.insituView = {
   showTime,
   setPixelRatio: (r) => { renderer.setPixelRatio(r); resize(); },
   // the coarse geometry drawn while the camera moves (see LOD_TRIS); returns the triangles drawn
-  setLod: (on) => { setLod(on); let n = 0; for (const e of S.extracts) if (e.visible && e.shownState) for (const p of e.shownState.pieces) if (p && !S.hiddenRanks.has(p.rank)) for (const m of p.meshes) if (m.kind === 'tri' && !S.hiddenMaterials.has(m.material) && m.obj.visible) n += m.lod && m.obj.geometry === m.lod.geom ? m.lod.prims : m.prims; return n; },
+  setLod: (on) => { setLod(on); let n = 0; for (const e of S.extracts) if (e.visible && e.shownState) for (const p of e.shownState.pieces) if (p && !S.hiddenRanks.has(p.rank)) for (const m of p.meshes) if (m.kind === 'tri' && !S.hiddenMaterials.has(m.material) && m.obj.visible) n += m.g.lod && m.obj.geometry === m.g.lod.geom ? m.g.lod.prims : m.prims; return n; },
   screenshotDataUrl: () => screenshotCanvas().toDataURL('image/png'),
   // The 3-D view's pixels, w x h RGB (nearest samples), for tests.
   pixels(w = 240, h = 160) {

@@ -56,6 +56,24 @@ function arrayBytes(bin, off, h64, zlib, pending) {
   return out;
 }
 
+// The bytes of one appended array as stored (header and compressed blocks), for comparing
+// two files' arrays without inflating them.
+function rawBytes(bin, off, h64, zlib) {
+  const dv = new DataView(bin.buffer, bin.byteOffset, bin.byteLength);
+  const w = h64 ? 8 : 4;
+  if (!zlib) return bin.subarray(off, off + w + readHeaderWord(dv, off, h64));
+  const nb = readHeaderWord(dv, off, h64);
+  let end = off + (3 + nb) * w;
+  for (let i = 0; i < nb; i++) end += readHeaderWord(dv, off + (3 + i) * w, h64);
+  return bin.subarray(off, end);
+}
+
+function sameBytes(a, b) {
+  if (!a || !b || a.length !== b.length) return false;
+  for (let i = 0; i < a.length; i++) if (a[i] !== b[i]) return false;
+  return true;
+}
+
 function typed(bytes, type) {
   const t = TYPES[type];
   if (!t) throw new Error(`unsupported array type ${type}`);
@@ -89,24 +107,39 @@ function narrow(a, kind) {
 
 const asInt32 = (a) => (a instanceof Int32Array ? a : Int32Array.from(a));
 
+// First index at or after `from` of the ASCII string s in the bytes u8, or -1.
+function indexOfAscii(u8, s, from) {
+  const c0 = s.charCodeAt(0), n = s.length;
+  for (let i = u8.indexOf(c0, from); i >= 0 && i + n <= u8.length; i = u8.indexOf(c0, i + 1)) {
+    let k = 1;
+    while (k < n && u8[i + k] === s.charCodeAt(k)) k++;
+    if (k === n) return i;
+  }
+  return -1;
+}
+
 // Parses one .vtp (ArrayBuffer).  Returns {nPoints, points: Float32Array (x,y,z), bounds,
 // normals: Float32Array|null, pointData: {name: {data, comps, type}}, cellData: {...},
-// verts, lines, polys: {offsets: Int32Array, conn: Int32Array, n}}.
-export async function parseVtp(buffer) {
+// verts, lines, polys: {offsets: Int32Array, conn: Int32Array, n}, geomRaw}.
+// The geometry is the points, the normals, the `material` cell array and the cells'
+// connectivity and offsets; geomRaw holds their bytes as stored (copies; null unless all are
+// appended).  With `ref` (the geomRaw of another piece) whose bytes are the same as this file's,
+// the geometry is not read: the result has sameGeometry = true and points, normals, material
+// and cells left out (a mesh that does not move between states is read once).  With
+// fieldsOnly, the points, normals and cells are never read (for a field's range).
+export async function parseVtp(buffer, ref = null, fieldsOnly = false) {
   const u8 = new Uint8Array(buffer);
-  // The XML head: everything before the appended data's '_' marker.
-  const limit = Math.min(u8.length, 1 << 20);
-  let headEnd = u8.length;
-  const probe = new TextDecoder('latin1').decode(u8.subarray(0, limit));
-  const ad = probe.indexOf('<AppendedData');
+  // The XML head: everything before the appended data's '_' marker, found in the bytes (the
+  // binary after it is never decoded as text).
+  const ad = indexOfAscii(u8, '<AppendedData', 0);
   let bin = null;
   if (ad >= 0) {
-    const us = probe.indexOf('_', probe.indexOf('>', ad));
+    const gt = indexOfAscii(u8, '>', ad);
+    const us = gt < 0 ? -1 : indexOfAscii(u8, '_', gt);
     if (us < 0) throw new Error('AppendedData without its "_" marker');
-    headEnd = ad;
     bin = u8.subarray(us + 1);
   }
-  const head = ad >= 0 ? probe.slice(0, headEnd) : new TextDecoder('latin1').decode(u8);
+  const head = new TextDecoder('latin1').decode(ad >= 0 ? u8.subarray(0, ad) : u8);
   const vf = head.match(/<VTKFile\b[^>]*>/);
   if (!vf) throw new Error('not a VTK XML file');
   const fa = attrs(vf[0]);
@@ -127,12 +160,33 @@ export async function parseVtp(buffer) {
     const m = head.match(new RegExp(`<${name}\\b[^>]*?(/>|>([\\s\\S]*?)</${name}>)`));
     return m ? { open: m[0], body: m[2] || '' } : null;
   };
-  const readArrays = async (body) => {
+  const arraysOf = (name) => {
+    const s = section(name);
+    if (!s) return { s: null, list: [] };
+    const list = [...s.body.matchAll(/<DataArray\b([^>]*?)(\/>|>([\s\S]*?)<\/DataArray>)/g)].map((m) => ({ m, a: attrs(m[1]) }));
+    return { s, list };
+  };
+  const SECTIONS = ['Points', 'PointData', 'CellData', 'Verts', 'Lines', 'Polys'];
+  const sec = {};
+  for (const n of SECTIONS) sec[n] = arraysOf(n);
+  const normalsName = sec.PointData.s ? attrs(sec.PointData.s.open).Normals : undefined;
+  // the geometry's arrays, by key
+  const geom = new Map();
+  sec.Points.list.slice(0, 1).forEach((x) => geom.set('Points', x));
+  for (const x of sec.PointData.list) if (x.a.Name === normalsName && +(x.a.NumberOfComponents || 1) === 3) geom.set('Normals', x);
+  for (const x of sec.CellData.list) if (x.a.Name === 'material') geom.set('material', x);
+  for (const n of ['Verts', 'Lines', 'Polys']) for (const x of sec[n].list) if (x.a.Name === 'connectivity' || x.a.Name === 'offsets') geom.set(`${n}.${x.a.Name}`, x);
+  let geomRaw = bin && [...geom.values()].every((x) => x.a.format === 'appended') ? {} : null;
+  if (geomRaw) for (const [k, x] of geom) geomRaw[k] = rawBytes(bin, +x.a.offset, h64, zlib);
+  const same = !!(geomRaw && ref && Object.keys(ref).length === geom.size && [...geom.keys()].every((k) => sameBytes(geomRaw[k], ref[k])));
+  const skip = new Set(same ? geom.values() : fieldsOnly ? [...geom].filter(([k]) => k !== 'material').map(([, x]) => x) : []);
+  const readArrays = async (list) => {
     const out = [];
     const pending = [];
     const later = [];
-    for (const m of body.matchAll(/<DataArray\b([^>]*?)(\/>|>([\s\S]*?)<\/DataArray>)/g)) {
-      const a = attrs(m[1]);
+    for (const x of list) {
+      if (skip.has(x)) continue;
+      const { m, a } = x;
       let bytes;
       if (a.format === 'appended') {
         if (!bin) throw new Error('appended array without AppendedData');
@@ -155,9 +209,18 @@ export async function parseVtp(buffer) {
     for (const [entry, bytes] of later) entry.data = typed(bytes, entry.type);
     return out;
   };
-  const res = { counts, nPoints: counts.points, normals: null, pointData: {}, cellData: {} };
-  const pts = section('Points');
-  const pArr = pts ? await readArrays(pts.body) : [];
+  const res = { counts, nPoints: counts.points, normals: null, pointData: {}, cellData: {}, sameGeometry: same, geomRaw: null };
+  for (const a of await readArrays(sec.PointData.list)) {
+    const d = narrow(a.data);
+    if (a.name === normalsName && a.comps === 3) res.normals = d instanceof Float32Array ? d : Float32Array.from(d);
+    res.pointData[a.name] = { data: d, comps: a.comps, type: a.type };
+  }
+  for (const a of await readArrays(sec.CellData.list)) res.cellData[a.name] = { data: narrow(a.data), comps: a.comps, type: a.type };
+  if (same || fieldsOnly) return res;
+  // copies of the geometry's stored bytes (the file's buffer is dropped)
+  if (geomRaw) for (const k of Object.keys(geomRaw)) geomRaw[k] = geomRaw[k].slice();
+  res.geomRaw = geomRaw;
+  const pArr = await readArrays(sec.Points.list.slice(0, 1));
   const P = pArr.length ? narrow(pArr[0].data) : new Float64Array(0);
   res.points = Float32Array.from(P);
   const bounds = [Infinity, -Infinity, Infinity, -Infinity, Infinity, -Infinity];
@@ -169,23 +232,10 @@ export async function parseVtp(buffer) {
     }
   }
   res.bounds = bounds;
-  const pd = section('PointData');
-  if (pd) {
-    const na = attrs(pd.open).Normals;
-    for (const a of await readArrays(pd.body)) {
-      const d = narrow(a.data);
-      if (a.name === na && a.comps === 3) res.normals = d instanceof Float32Array ? d : Float32Array.from(d);
-      res.pointData[a.name] = { data: d, comps: a.comps, type: a.type };
-    }
-  }
-  const cd = section('CellData');
-  if (cd) for (const a of await readArrays(cd.body)) res.cellData[a.name] = { data: narrow(a.data), comps: a.comps, type: a.type };
   for (const kind of ['Verts', 'Lines', 'Polys']) {
-    const s = section(kind);
     const key = kind.toLowerCase();
     res[key] = { offsets: new Int32Array(0), conn: new Int32Array(0), n: 0 };
-    if (!s) continue;
-    const arrs = await readArrays(s.body);
+    const arrs = await readArrays(sec[kind].list);
     const conn = arrs.find((a) => a.name === 'connectivity');
     const offs = arrs.find((a) => a.name === 'offsets');
     if (!conn || !offs) continue;

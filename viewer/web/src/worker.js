@@ -1,6 +1,8 @@
 // A worker of the page: fetches one piece (.vtp), reads it and groups its cells by kind and
 // material into index arrays, off the page's thread (several run in parallel); or computes a
-// field's range over a piece.  Messages: {id, op: 'piece'|'range', url, token, field, comp}.
+// field's range over a piece.  Messages: {id, op: 'piece'|'range', url, token, field, comp, ref}:
+// with ref (the stored bytes of another piece's geometry, parseVtp's geomRaw) a piece whose
+// geometry has the same bytes comes back with sameGeometry and only its fields.
 import { parseVtp } from './vtp.js';
 import { groupCells, fieldArray, arrayRange } from './geom.js';
 
@@ -11,26 +13,27 @@ async function load(url, token) {
 }
 
 self.onmessage = async (ev) => {
-  const { id, op, url, token, field, comp } = ev.data;
+  const { id, op, url, token, field, comp, ref } = ev.data;
   try {
     const t0 = performance.now();
     const buf = await load(url, token);
     const t1 = performance.now();
-    const d = await parseVtp(buf);
+    const d = await parseVtp(buf, op === 'piece' ? ref || null : null, op === 'range');
     const t2 = performance.now();
     if (op === 'range') {
       const a = fieldArray(d, field);
       self.postMessage({ id, range: a ? arrayRange(a, comp) : null });
       return;
     }
-    d.groups = groupCells(d);
+    d.groups = d.sameGeometry ? null : groupCells(d);
     d.timing = { fetch: t1 - t0, parse: t2 - t1, group: performance.now() - t2 };
     const bufs = new Set();
     const add = (x) => { if (x && x.buffer) bufs.add(x.buffer); };
     add(d.points); add(d.normals);
     for (const a of Object.values(d.pointData)) add(a.data);
     for (const a of Object.values(d.cellData)) add(a.data);
-    for (const g of d.groups) { add(g.index); add(g.cellOf); }
+    for (const g of d.groups || []) { add(g.index); add(g.cellOf); }
+    for (const r of Object.values(d.geomRaw || {})) add(r);
     delete d.verts; delete d.lines; delete d.polys; // grouped: not needed by the page
     self.postMessage({ id, piece: d }, [...bufs]);
   } catch (err) {
