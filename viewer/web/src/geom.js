@@ -1,5 +1,6 @@
 // Shared by the page and its workers: the cells of a piece grouped by kind and material, and
 // the scalar of an array (component or magnitude).
+import { arrayData } from './vtp.js';
 
 // Groups the cells of a parsed piece: for each kind ('point' verts, 'line' segments of the
 // polylines, 'tri' fans of the polygons) and material number, the primitives' point indices and
@@ -52,10 +53,13 @@ export function groupCells(d) {
   return out;
 }
 
+// The array of a field ('p:NAME' or 'c:NAME') of a piece, read now if it was left for later.
 export function fieldArray(d, field) {
   if (!field) return null;
   const name = field.slice(2);
-  return field[0] === 'p' ? d.pointData[name] : d.cellData[name];
+  const a = field[0] === 'p' ? d.pointData[name] : d.cellData[name];
+  if (a) arrayData(a);
+  return a;
 }
 
 // theta of tuple i of an array (one component, or the magnitude)

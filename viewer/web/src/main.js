@@ -547,7 +547,8 @@ function loadState(e, si, onPiece) {
     if (ref) ref.base.refs++;
     let d;
     try {
-      ({ piece: d } = await work({ op: 'piece', url: dataUrl(pc.file), ref: ref && ref.raw }));
+      // only the field coloured by is read now; the others when first asked for (fieldArray)
+      ({ piece: d } = await work({ op: 'piece', url: dataUrl(pc.file), ref: ref && ref.raw, fields: S.field ? [S.field] : [] }));
     } catch (err) { if (ref) releaseBase(ref.base); throw err; }
     const t1 = performance.now();
     // base: the piece's geometry, with one reference held here (for the piece)

@@ -123,11 +123,14 @@ function indexOfAscii(u8, s, from) {
 // verts, lines, polys: {offsets: Int32Array, conn: Int32Array, n}, geomRaw}.
 // The geometry is the points, the normals, the `material` cell array and the cells'
 // connectivity and offsets; geomRaw holds their bytes as stored (copies; null unless all are
-// appended).  With `ref` (the geomRaw of another piece) whose bytes are the same as this file's,
-// the geometry is not read: the result has sameGeometry = true and points, normals, material
-// and cells left out (a mesh that does not move between states is read once).  With
-// fieldsOnly, the points, normals and cells are never read (for a field's range).
-export async function parseVtp(buffer, ref = null, fieldsOnly = false) {
+// appended).  Options:
+//  - ref: the geomRaw of another piece; when this file's geometry has the same bytes it is not
+//    read: the result has sameGeometry = true and points, normals, material and cells left out
+//    (a mesh that does not move between states is read once);
+//  - fieldsOnly: the points, normals and cells are not read (for a field's range);
+//  - fields: the point and cell arrays to read now ('p:NAME', 'c:NAME'); the others keep their
+//    stored bytes (a copy) and are read when first asked for (arrayData).  Default: all.
+export async function parseVtp(buffer, { ref = null, fieldsOnly = false, fields = null } = {}) {
   const u8 = new Uint8Array(buffer);
   // The XML head: everything before the appended data's '_' marker, found in the bytes (the
   // binary after it is never decoded as text).
@@ -180,7 +183,8 @@ export async function parseVtp(buffer, ref = null, fieldsOnly = false) {
   if (geomRaw) for (const [k, x] of geom) geomRaw[k] = rawBytes(bin, +x.a.offset, h64, zlib);
   const same = !!(geomRaw && ref && Object.keys(ref).length === geom.size && [...geom.keys()].every((k) => sameBytes(geomRaw[k], ref[k])));
   const skip = new Set(same ? geom.values() : fieldsOnly ? [...geom].filter(([k]) => k !== 'material').map(([, x]) => x) : []);
-  const readArrays = async (list) => {
+  const geomSet = new Set(geom.values());
+  const readArrays = async (list, prefix) => {
     const out = [];
     const pending = [];
     const later = [];
@@ -188,6 +192,12 @@ export async function parseVtp(buffer, ref = null, fieldsOnly = false) {
       if (skip.has(x)) continue;
       const { m, a } = x;
       let bytes;
+      if (a.format === 'appended' && fields && prefix && !geomSet.has(x) && !fields.includes(prefix + a.Name)) {
+        // read when asked for
+        if (!bin) throw new Error('appended array without AppendedData');
+        out.push({ name: a.Name, type: a.type, comps: +(a.NumberOfComponents || 1), data: null, lazy: { raw: rawBytes(bin, +a.offset, h64, zlib).slice(), h64, zlib } });
+        continue;
+      }
       if (a.format === 'appended') {
         if (!bin) throw new Error('appended array without AppendedData');
         bytes = arrayBytes(bin, +a.offset, h64, zlib, pending);
@@ -210,12 +220,13 @@ export async function parseVtp(buffer, ref = null, fieldsOnly = false) {
     return out;
   };
   const res = { counts, nPoints: counts.points, normals: null, pointData: {}, cellData: {}, sameGeometry: same, geomRaw: null };
-  for (const a of await readArrays(sec.PointData.list)) {
+  for (const a of await readArrays(sec.PointData.list, 'p:')) {
+    if (a.lazy) { res.pointData[a.name] = a; continue; }
     const d = narrow(a.data);
     if (a.name === normalsName && a.comps === 3) res.normals = d instanceof Float32Array ? d : Float32Array.from(d);
     res.pointData[a.name] = { data: d, comps: a.comps, type: a.type };
   }
-  for (const a of await readArrays(sec.CellData.list)) res.cellData[a.name] = { data: narrow(a.data), comps: a.comps, type: a.type };
+  for (const a of await readArrays(sec.CellData.list, 'c:')) res.cellData[a.name] = a.lazy ? a : { data: narrow(a.data), comps: a.comps, type: a.type };
   if (same || fieldsOnly) return res;
   // copies of the geometry's stored bytes (the file's buffer is dropped)
   if (geomRaw) for (const k of Object.keys(geomRaw)) geomRaw[k] = geomRaw[k].slice();
@@ -242,4 +253,15 @@ export async function parseVtp(buffer, ref = null, fieldsOnly = false) {
     res[key] = { offsets: asInt32(narrow(offs.data, 'index')), conn: asInt32(narrow(conn.data, 'index')), n: offs.data.length };
   }
   return res;
+}
+
+// The values of a point or cell array of parseVtp's result, read from its stored bytes the
+// first time when parseVtp left it for later.
+export function arrayData(entry) {
+  if (entry.data === null && entry.lazy) {
+    const { raw, h64, zlib } = entry.lazy;
+    entry.data = narrow(typed(arrayBytes(raw, 0, h64, zlib, null), entry.type));
+    entry.lazy = null;
+  }
+  return entry.data;
 }

@@ -2,7 +2,8 @@
 // material into index arrays, off the page's thread (several run in parallel); or computes a
 // field's range over a piece.  Messages: {id, op: 'piece'|'range', url, token, field, comp, ref}:
 // with ref (the stored bytes of another piece's geometry, parseVtp's geomRaw) a piece whose
-// geometry has the same bytes comes back with sameGeometry and only its fields.
+// geometry has the same bytes comes back with sameGeometry and only its fields; fields: the
+// arrays to read now (the others are read by the page when it needs them).
 import { parseVtp } from './vtp.js';
 import { groupCells, fieldArray, arrayRange } from './geom.js';
 
@@ -13,12 +14,13 @@ async function load(url, token) {
 }
 
 self.onmessage = async (ev) => {
-  const { id, op, url, token, field, comp, ref } = ev.data;
+  const { id, op, url, token, field, comp, ref, fields } = ev.data;
   try {
     const t0 = performance.now();
     const buf = await load(url, token);
     const t1 = performance.now();
-    const d = await parseVtp(buf, op === 'piece' ? ref || null : null, op === 'range');
+    const d = op === 'range' ? await parseVtp(buf, { fieldsOnly: true, fields: [field] })
+      : await parseVtp(buf, { ref: ref || null, fields: fields || null });
     const t2 = performance.now();
     if (op === 'range') {
       const a = fieldArray(d, field);
@@ -30,8 +32,7 @@ self.onmessage = async (ev) => {
     const bufs = new Set();
     const add = (x) => { if (x && x.buffer) bufs.add(x.buffer); };
     add(d.points); add(d.normals);
-    for (const a of Object.values(d.pointData)) add(a.data);
-    for (const a of Object.values(d.cellData)) add(a.data);
+    for (const a of [...Object.values(d.pointData), ...Object.values(d.cellData)]) { add(a.data); if (a.lazy) add(a.lazy.raw); }
     for (const g of d.groups || []) { add(g.index); add(g.cellOf); }
     for (const r of Object.values(d.geomRaw || {})) add(r);
     delete d.verts; delete d.lines; delete d.polys; // grouped: not needed by the page
