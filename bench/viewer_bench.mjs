@@ -1,20 +1,30 @@
-// Speed of insitu-view's page in Debian's headless chromium (software WebGL: SwiftShader),
-// on box databases written by the mock solver at 2 ranks (a flat NX x NY x 1 hex block, its
-// surface quads drawn as two triangles each):
-//  - time to first picture: page opened -> every piece fetched, read, built and drawn once
-//    (gl.readPixels forces the frame to finish), for 1e5, 1e6, 1e7 triangles;
-//  - orbit frames per second of a 1e6-triangle state (camera turned 3 degrees, frame drawn and
-//    finished, 40 times), solid and coloured by a point field: the full geometry (what is drawn
-//    when the mouse stops) and the coarse one drawn while the mouse moves it (LOD_TRIS);
+// Speed of insitu-view's page in Debian's headless chromium (software WebGL: SwiftShader, through
+// ANGLE's Vulkan back end, software compositing), on box databases written by the mock solver
+// at 2 ranks (a flat NX x NY x 1 hex block, its surface quads drawn as two triangles each):
+//  - time to first picture: page opened -> every piece fetched, read, built and drawn once,
+//    the frame finished (gl.readPixels), for 1e5, 1e6, 1e7 triangles; with the page's own
+//    marks (listing read, first piece built, state complete) and the workers' stage times;
+//  - orbit frames per second of a 1e6-triangle state, in material colours and coloured by a
+//    point field: the camera turned 3 degrees a frame, each frame finished before the next
+//    (`finished`), and one frame per animation frame without waiting (`raf`, as a browser
+//    shows them); with the full geometry (what is drawn when the mouse stops) and with the
+//    coarse one drawn while the mouse moves the camera (vertex clustering to about LOD_TRIS
+//    triangles, at half resolution);
 //  - states per second stepping through a 20-state 1e5-triangle database coloured by a point
-//    field, each state fetched, read, built, coloured and drawn (the page prefetches the next).
+//    field, every triangle of every state drawn: each state shown and its frame finished
+//    (`finished`), and the page's own play button at 60/s, each state drawn at an animation
+//    frame before the next is shown (`play`); both with the geometry shared between states
+//    (the box does not move: only the colours change) and with it read and uploaded whole for
+//    every state (&share=0, as for a mesh that moves).
+// With each frame figure, the CPU time the browser's GPU process (SwiftShader) spent per
+// frame (from /proc: what a loaded machine does not change much, unlike the wall clock).
 //
 //   node bench/viewer_bench.mjs INSITU_VIEW MOCK_SOLVER [--sizes 1e5,1e6,1e7] [--keep DIR]
 // (bench/viewer_bench.sh builds a release tree and runs this.)  Prints a table and one JSON
 // line per measurement.
 import { spawn, spawnSync } from 'node:child_process';
 import { createRequire } from 'node:module';
-import { existsSync, mkdirSync, mkdtempSync, rmSync, writeFileSync } from 'node:fs';
+import { existsSync, mkdirSync, mkdtempSync, readFileSync, readdirSync, rmSync, writeFileSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { join, resolve, dirname } from 'node:path';
 
@@ -55,6 +65,34 @@ function serve(dir) {
   });
 }
 
+// CPU milliseconds used so far by this process's chromium GPU processes (Linux /proc).
+function gpuCpuMs() {
+  let t = 0;
+  for (const p of readdirSync('/proc')) {
+    if (!/^\d+$/.test(p)) continue;
+    try {
+      if (!readFileSync(`/proc/${p}/cmdline`, 'latin1').includes('--type=gpu-process')) continue;
+      const st = readFileSync(`/proc/${p}/stat`, 'latin1');
+      const f = st.slice(st.lastIndexOf(')') + 2).split(' ');
+      let q = +f[1], mine = false; // a descendant of this node process?
+      for (let k = 0; k < 8 && q > 1; k++) {
+        if (q === process.pid) { mine = true; break; }
+        const s2 = readFileSync(`/proc/${q}/stat`, 'latin1');
+        q = +s2.slice(s2.lastIndexOf(')') + 2).split(' ')[1];
+      }
+      if (mine) t += (+f[11] + +f[12]) * 1000 / 100; // clock ticks (USER_HZ 100)
+    } catch { /* gone */ }
+  }
+  return t;
+}
+// runs f() (which returns the number of frames it drew) and adds the GPU process's CPU ms per frame
+async function perFrame(f) {
+  const c0 = gpuCpuMs();
+  const r = await f();
+  r.gpu_cpu_ms_per_frame = r.frames ? Math.round((gpuCpuMs() - c0) / r.frames) : null;
+  return r;
+}
+
 const browser = await chromium.launch({
   executablePath: '/usr/bin/chromium', headless: true,
   args: ['--headless', '--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run', '--disable-background-networking',
@@ -63,93 +101,111 @@ const browser = await chromium.launch({
 const results = [];
 function report(r) { results.push(r); console.log(JSON.stringify(r)); }
 
-async function openPage(dir) {
+async function openPage(dir, query = '') {
   const s = await serve(dir);
   const ctx = await browser.newContext({ viewport: { width: 1280, height: 800 } });
   const page = await ctx.newPage();
   const t0 = Date.now();
-  await page.goto(s.url);
+  await page.goto(s.url + query);
   await page.evaluate(() => window.insituView.ready);
-  const st = await page.evaluate(async () => { const x = await window.insituView.idle(); window.insituView.renderSync(); return x; });
+  const st = await page.evaluate(async () => { await window.insituView.drawn(); return window.insituView.stats(); });
   const ms = Date.now() - t0;
   return { s, ctx, page, ms, st };
 }
+async function closePage(o) { await o.ctx.close(); o.s.p.kill('SIGTERM'); }
+
+// orbit: n frames each finished, or as many as animation frames give in 5 s
+const orbitFinished = (page) => perFrame(() => page.evaluate(async () => {
+  const v = window.insituView;
+  await v.drawn();
+  const t0 = performance.now();
+  for (let i = 0; i < 20; i++) { v.orbit(3); await v.drawn(); }
+  return { frames: 20, fps: 20 / ((performance.now() - t0) / 1000) };
+}));
+const orbitRaf = (page) => perFrame(() => page.evaluate(() => new Promise((res) => {
+  const v = window.insituView;
+  let n = 0;
+  const t0 = performance.now();
+  const tick = () => {
+    v.orbit(3); v.renderNow(); n++;
+    if (performance.now() - t0 < 5000) requestAnimationFrame(tick);
+    else { v.renderSync(); res({ frames: n, fps: n / ((performance.now() - t0) / 1000) }); }
+  };
+  requestAnimationFrame(tick);
+})));
 
 try {
   for (const tris of sizes) {
     const dir = database(tris, 1);
     const o = await openPage(dir);
     const tm = await o.page.evaluate(() => window.insituView.timings());
-    report({ bench: 'viewer_first_picture', triangles: o.st.triangles, ms: o.ms, worker_fetch_ms: Math.round(tm.wFetch), worker_read_ms: Math.round(tm.wParse), worker_group_ms: Math.round(tm.wGroup), draw_ms: Math.round(tm.render) });
+    const nav = await o.page.evaluate(() => performance.getEntriesByType('navigation')[0].startTime);
+    const at = (x) => (x === undefined ? null : Math.round(x - nav));
+    report({ bench: 'viewer_first_picture', triangles: o.st.triangles, ms: o.ms, listing_at_ms: at(tm.indexAt), first_piece_at_ms: at(tm.pieceAt), state_at_ms: at(tm.state0At), worker_fetch_ms: Math.round(tm.wFetch), worker_read_ms: Math.round(tm.wParse), worker_group_ms: Math.round(tm.wGroup) });
     if (tris === 1e6) {
       for (const field of ['', 'p:pressure']) {
-        if (field) { await o.page.selectOption('#field', field); await o.page.evaluate(() => window.insituView.idle()); }
-        const fps = await o.page.evaluate(async () => {
-          const v = window.insituView;
-          v.renderSync();
-          const t0 = performance.now();
-          for (let i = 0; i < 40; i++) { v.orbit(3); v.renderSync(); }
-          return 40 / ((performance.now() - t0) / 1000);
-        });
-        report({ bench: 'viewer_orbit_fps', triangles: o.st.triangles, colour: field || 'material', fps: +fps.toFixed(2) });
-        // as the browser shows them: a frame per animation frame, not waited for (pipelined)
-        const rafFps = await o.page.evaluate(() => new Promise((res) => {
-          const v = window.insituView;
-          let n = 0;
-          const t0 = performance.now();
-          const tick = () => {
-            v.orbit(3); v.renderNow(); n++;
-            if (performance.now() - t0 < 5000) requestAnimationFrame(tick);
-            else { v.renderSync(); res(n / ((performance.now() - t0) / 1000)); }
-          };
-          requestAnimationFrame(tick);
-        }));
-        report({ bench: 'viewer_orbit_fps_raf', triangles: o.st.triangles, colour: field || 'material', fps: +rafFps.toFixed(2) });
+        if (field) { await o.page.selectOption('#field', field); await o.page.evaluate(() => window.insituView.drawn()); }
+        const colour = field || 'material';
+        for (const [how, f] of [['finished', orbitFinished], ['raf', orbitRaf]]) {
+          const r = await f(o.page);
+          report({ bench: 'viewer_orbit_fps', triangles: o.st.triangles, drawn: o.st.triangles, colour, how, fps: +r.fps.toFixed(2), gpu_cpu_ms_per_frame: r.gpu_cpu_ms_per_frame });
+        }
         // the same while the mouse moves the camera: the coarse geometry at half resolution
-        const lod = await o.page.evaluate(async () => {
-          const v = window.insituView;
-          const tris = v.setLod(true);
-          v.renderSync();
-          const t0 = performance.now();
-          for (let i = 0; i < 40; i++) { v.orbit(3); v.renderSync(); }
-          const fps = 40 / ((performance.now() - t0) / 1000);
-          v.setLod(false);
-          return { tris, fps };
-        });
-        report({ bench: 'viewer_orbit_fps_moving', triangles: o.st.triangles, drawn: lod.tris, colour: field || 'material', fps: +lod.fps.toFixed(2) });
+        const drawn = await o.page.evaluate(async () => { const n = window.insituView.setLod(true); await window.insituView.drawn(); return n; });
+        for (const [how, f] of [['finished', orbitFinished], ['raf', orbitRaf]]) {
+          const r = await f(o.page);
+          report({ bench: 'viewer_orbit_fps_moving', triangles: o.st.triangles, drawn, colour, how, fps: +r.fps.toFixed(2), gpu_cpu_ms_per_frame: r.gpu_cpu_ms_per_frame });
+        }
+        await o.page.evaluate(() => window.insituView.setLod(false));
       }
     }
-    await o.ctx.close();
-    o.s.p.kill('SIGTERM');
+    await closePage(o);
   }
-  // stepping through 20 states of 1e5 triangles, coloured by pressure
+  // stepping through 20 states of 1e5 triangles, coloured by pressure: shared geometry (the
+  // box does not move) and, with &share=0, every piece read and uploaded whole
   const dir = database(1e5, 20);
-  const o = await openPage(dir);
-  await o.page.selectOption('#field', 'p:pressure');
-  await o.page.evaluate(() => window.insituView.idle());
-  const sps = await o.page.evaluate(async () => {
-    const v = window.insituView;
-    const n = v.state().times;
-    const t0 = performance.now();
-    for (let i = 1; i < n; i++) { await v.showTime(i); v.renderSync(); }
-    const t1 = performance.now();
-    // as the browser shows them: each state drawn at the next animation frame (pipelined)
-    for (let i = 0; i < n; i++) { await v.showTime((n - 1 + i) % n); await new Promise((r) => requestAnimationFrame(() => r())); }
-    v.renderSync();
-    return { states: n - 1, perSecond: (n - 1) / ((t1 - t0) / 1000), rafPerSecond: n / ((performance.now() - t1) / 1000) };
-  });
-  report({ bench: 'viewer_states_per_second', triangles: o.st.triangles, states: sps.states, per_second: +sps.perSecond.toFixed(2) });
-  report({ bench: 'viewer_states_per_second_raf', triangles: o.st.triangles, states: sps.states + 1, per_second: +sps.rafPerSecond.toFixed(2) });
-  await o.ctx.close();
-  o.s.p.kill('SIGTERM');
+  for (const query of ['', '&share=0']) {
+    const o = await openPage(dir, query);
+    await o.page.selectOption('#field', 'p:pressure');
+    await o.page.evaluate(() => window.insituView.drawn());
+    const geometry = query ? 'read whole every state' : 'shared';
+    const fin = await perFrame(() => o.page.evaluate(async () => {
+      const v = window.insituView;
+      const n = v.state().times;
+      const t0 = performance.now();
+      for (let i = 1; i < n; i++) { await v.showTime(i); await v.drawn(); }
+      return { frames: n - 1, perSecond: (n - 1) / ((performance.now() - t0) / 1000) };
+    }));
+    report({ bench: 'viewer_states_per_second', triangles: o.st.triangles, geometry, how: 'finished', states: fin.frames, per_second: +fin.perSecond.toFixed(2), gpu_cpu_ms_per_frame: fin.gpu_cpu_ms_per_frame });
+    // the play button at 60/s for 8 s (from state 1: the states ahead are not read yet)
+    await o.page.evaluate(async () => { await window.insituView.showTime(0); await window.insituView.drawn(); });
+    const play = await perFrame(() => o.page.evaluate(async () => {
+      const v = window.insituView;
+      const a = v.state();
+      const t0 = performance.now();
+      v.play(true, 60);
+      await new Promise((r) => setTimeout(r, 8000));
+      v.play(false);
+      const b = v.state();
+      const dt = (performance.now() - t0) / 1000;
+      await v.drawn();
+      return { frames: b.frames - a.frames, states: b.drawnStates - a.drawnStates, perSecond: (b.drawnStates - a.drawnStates) / dt };
+    }));
+    report({ bench: 'viewer_states_per_second', triangles: o.st.triangles, geometry, how: 'play', states: play.states, per_second: +play.perSecond.toFixed(2), gpu_cpu_ms_per_frame: play.gpu_cpu_ms_per_frame });
+    await closePage(o);
+  }
 } finally {
   await browser.close();
   if (!keep) rmSync(work, { recursive: true, force: true });
 }
-console.log('\nbenchmark                          triangles      value');
+console.log('\nbenchmark                    triangles  value');
 for (const r of results) {
-  const v = r.ms !== undefined ? `${(r.ms / 1000).toFixed(2)} s to first picture`
-    : r.bench === 'viewer_states_per_second_raf' ? `${r.per_second} states/s (${r.states} states, each drawn at the next animation frame, pipelined)`
-    : r.fps !== undefined ? `${r.fps} frames/s orbiting (${r.colour}${r.drawn ? `, moving: ${r.drawn} triangles drawn at half resolution` : ''}${r.bench.endsWith('_raf') ? ', one per animation frame, pipelined' : ''})` : `${r.per_second} states/s (${r.states} states)`;
-  console.log(`${r.bench.padEnd(34)} ${String(r.triangles).padStart(9)}      ${v}`);
+  const cpu = r.gpu_cpu_ms_per_frame ? `; GPU process ${r.gpu_cpu_ms_per_frame} ms CPU a frame` : '';
+  const how = r.how === 'raf' ? 'one per animation frame' : r.how === 'play' ? 'play button, each drawn at an animation frame' : 'each frame finished';
+  const v = r.bench === 'viewer_first_picture'
+    ? `${(r.ms / 1000).toFixed(2)} s to first picture (listing ${r.listing_at_ms} ms, first piece ${r.first_piece_at_ms} ms, state ${r.state_at_ms} ms after navigation; workers: fetch ${r.worker_fetch_ms}, read ${r.worker_read_ms}, group ${r.worker_group_ms} ms summed)`
+    : r.bench === 'viewer_states_per_second'
+      ? `${r.per_second} states/s (${r.states} states, geometry ${r.geometry}, ${how}${cpu})`
+      : `${r.fps} frames/s orbiting (${r.colour}, ${r.bench.endsWith('moving') ? `moving: ${r.drawn} triangles at half resolution` : 'full geometry'}, ${how}${cpu})`;
+  console.log(`${r.bench.padEnd(28)} ${String(r.triangles).padStart(9)}  ${v}`);
 }

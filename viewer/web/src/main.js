@@ -12,6 +12,9 @@ const token = new URLSearchParams(location.search).get('token') || '';
 const AHEAD_SMALL = 3, SMALL_TRIS = 300000;
 let ahead = 1;
 const cacheStates = () => ahead + 2;
+// Geometry shared between states when its stored bytes are the same (&share=0 turns it off:
+// every piece read and uploaded whole, as for a mesh that moves).
+const SHARE = new URLSearchParams(location.search).get('share') !== '0';
 
 // ---------------------------------------------------------------- fetching
 
@@ -125,7 +128,7 @@ controls.addEventListener('change', () => requestRender());
 // cells dropped), each cell represented by one of its own points, so the coarse index reuses
 // the piece's points, normals and colours; and at half the resolution.  The full geometry is
 // drawn again when the mouse is released.
-const LOD_TRIS = 100000;
+const LOD_TRIS = Math.max(1000, +new URLSearchParams(location.search).get('lod') || 30000);
 let lodOn = false;
 function visibleTris() {
   let n = 0;
@@ -543,7 +546,7 @@ function loadState(e, si, onPiece) {
   st.promise = track(Promise.all(step.pieces.map((pc, k) => pc.missing ? null : (async () => {
     const t0 = performance.now();
     // the geometry of the last piece of this rank read: not read again if the same
-    const ref = e.geoRef.get(pc.rank) || null;
+    const ref = (SHARE && e.geoRef.get(pc.rank)) || null;
     if (ref) ref.base.refs++;
     let d;
     try {
@@ -573,6 +576,7 @@ function loadState(e, si, onPiece) {
     if (d.timing) { T.wFetch = (T.wFetch || 0) + d.timing.fetch; T.wParse = (T.wParse || 0) + d.timing.parse; T.wGroup = (T.wGroup || 0) + d.timing.group; }
     st.pieces[k] = p;
     st.loaded++;
+    if (!T.pieceAt) T.pieceAt = performance.now();
     st.group.add(p.group);
     if (st.onPiece) st.onPiece(p);
   })())).then(() => { st.complete = true; }, (err) => { st.error = err; st.complete = true; setStatus(`error: ${err.message}`); }));
@@ -970,10 +974,27 @@ function screenshot() {
 
 // ---------------------------------------------------------------- start
 
+// The shader programs of every material kind, compiled (by the GPU process, in parallel) while
+// the listing and the first pieces are read, instead of at the first frame.
+function warmUp() {
+  const g = new THREE.BufferGeometry();
+  g.setAttribute('position', new THREE.BufferAttribute(new Float32Array(9), 3));
+  g.setAttribute('normal', new THREE.BufferAttribute(new Float32Array(9), 3));
+  g.setAttribute('color', new THREE.BufferAttribute(new Uint8Array(9), 3, true));
+  const sc = new THREE.Scene();
+  for (const kind of ['tri', 'line', 'point']) {
+    const O = kind === 'tri' ? THREE.Mesh : kind === 'line' ? THREE.LineSegments : THREE.Points;
+    sc.add(new O(g, VC_MAT[kind]), new O(g, solidMaterial(kind, 1)));
+  }
+  renderer.compile(sc, camera);
+}
+
 async function start() {
   resize();
+  warmUp();
   setStatus('reading the database listing ...');
   const idx = await get('/api/index', 'json');
+  T.indexAt = performance.now();
   S.index = idx;
   const times = new Set();
   for (const x of idx.extracts) {
@@ -1005,11 +1026,15 @@ async function start() {
   if (!S.extracts.length) { setStatus('no extract (.pvd) in this directory'); return; }
   const poll = setInterval(() => { fillMaterialsRanks(); updateStatus(); }, 250);
   await showTime(0);
+  T.state0At = performance.now();
   fillMaterialsRanks();
   updateStatus();
   clearInterval(poll);
   setInterval(fillMaterialsRanks, 1000);
 }
+
+// The frames issued so far finished (a pixel read back: the GPU side has drawn them).
+function finish() { const gl = renderer.getContext(); const px = new Uint8Array(4); gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, px); }
 
 // For tests and benchmarks: what is drawn, and a way to wait until it is.
 window.insituView = {
@@ -1024,8 +1049,15 @@ window.insituView = {
     return stats();
   },
   renderNow,
-  renderSync: () => { renderNow(); const gl = renderer.getContext(); const px = new Uint8Array(4); gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, px); },
-  orbit: (deg) => { const q = new THREE.Quaternion().setFromAxisAngle(camera.up, THREE.MathUtils.degToRad(deg)); camera.position.sub(controls.target).applyQuaternion(q).add(controls.target); camera.lookAt(controls.target); },
+  renderSync: () => { renderNow(); finish(); },
+  // for benchmarks: waits for every pending read, draws the frame if anything changed since the
+  // last one (as the next animation frame would) and waits until it is finished
+  async drawn() {
+    while (S.pending.size) await Promise.allSettled([...S.pending]);
+    if (renderQueued) renderNow();
+    finish();
+  },
+  orbit: (deg) => { const q = new THREE.Quaternion().setFromAxisAngle(camera.up, THREE.MathUtils.degToRad(deg)); camera.position.sub(controls.target).applyQuaternion(q).add(controls.target); camera.lookAt(controls.target); requestRender(); },
   showTime,
   setPixelRatio: (r) => { renderer.setPixelRatio(r); resize(); },
   // the coarse geometry drawn while the camera moves (see LOD_TRIS); returns the triangles drawn
