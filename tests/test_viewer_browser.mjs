@@ -6,7 +6,9 @@
 //  - hiding an extract, a material or a rank removes exactly its cells (counted in the files);
 //  - choosing a colour field changes the pixels; the range per step and over all steps equal
 //    the field's min/max in the files; the time slider changes the state (cells of that step,
-//    pixels, label); play advances; the screenshot button gives a PNG;
+//    pixels, label); pieces of a mesh that does not move share their geometry; as many
+//    geometries on the GPU after two passes through the states as after one; play advances
+//    and draws every state; the screenshot button gives a PNG;
 //  - no token: 401; `..`: 403/404.
 // Screenshots: viewer_*.png into $INS_BUILD_ROOT/viewer_screenshots, and into docs/images when
 // INS_VIEWER_DOC_IMAGES=1.
@@ -201,7 +203,25 @@ try {
       }
       return out;
     };
-    return { files, names, times, st, expectAt, base: `http://127.0.0.1:${server.port}` };
+    return { dir, files, names, times, st, expectAt, base: `http://127.0.0.1:${server.port}` };
+  }
+
+  // Steps through every state of D twice (the cells drawn checked against the files' at each):
+  // as many geometries on the GPU after the second pass as after the first.
+  async function twoPasses(D, only) {
+    const pass = async () => {
+      for (let i = 0; i < D.times.length; i++) {
+        await page.locator('#slider').fill(String(i));
+        const s = await idle();
+        if (JSON.stringify(drawn(s)) !== JSON.stringify(D.expectAt(i, { only }))) return null;
+      }
+      return (await pstate()).gpu;
+    };
+    const g1 = await pass(), g2 = await pass();
+    const name = relative(db, D.dir);
+    check(g1 && g2, `${name}: at every state of two passes the cells drawn equal the files'`);
+    check(g1 && g2 && g2.geometries === g1.geometries && g1.geometries > 0, `${name}: GPU geometries after one and two passes through the ${D.times.length} states: ${g1 && g1.geometries}, ${g2 && g2.geometries}`);
+    return { tm: await page.evaluate(() => window.insituView.timings()) };
   }
 
   // ================= the flow database: five extracts
@@ -232,6 +252,10 @@ try {
   st = await idle();
   exp = D.expectAt(lastF, { only: D.names.filter((n) => n !== 'skin') });
   check(JSON.stringify(drawn(st)) === JSON.stringify(exp), `at the last state the cells drawn equal the files' ${JSON.stringify(drawn(st))}`);
+  // a mesh that does not move is read once (a piece with the same stored geometry as the last
+  // piece of its rank shares it); memory flat over passes through the states
+  const flowPasses = await twoPasses(D, D.names.filter((n) => n !== 'skin'));
+  check(flowPasses.tm.sharedPieces > 0, `flow: pieces whose geometry did not change share it (${flowPasses.tm.sharedPieces} of ${flowPasses.tm.pieces} read)`);
   await page.selectOption('#view', 'iso');
   await idle();
   for (const d of shots) await page.screenshot({ path: join(d, 'viewer_flow.png') });
@@ -284,6 +308,7 @@ try {
   check(st.cells === exp.skin, `cells drawn equal the files' at the last state (${st.cells} vs ${exp.skin})`);
   const fsl = diffFraction(pxBefore, await pixels());
   check(fsl > 0.005, `the slider changes ${(100 * fsl).toFixed(2)}% of the pixels`);
+  await twoPasses(D, null);
 
   // per material and per rank
   const lastPieces = skin[stepAt(skin, D.times[last])].pieces;

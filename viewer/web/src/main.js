@@ -27,7 +27,7 @@ async function get(path, kind) {
 const dataUrl = (rel) => '/data/' + rel.split('/').map(encodeURIComponent).join('/');
 
 // Time spent per stage (ms, summed over pieces; fetches overlap), for the benchmark.
-const T = { fetch: 0, build: 0, color: 0, render: 0, pieces: 0 }; // fetch: fetch + read (workers)
+const T = { fetch: 0, build: 0, color: 0, render: 0, pieces: 0, sharedPieces: 0 }; // fetch: fetch + read (workers)
 
 // The workers that fetch and read the pieces (worker.js), as many as the machine has cores
 // (2 to 4), each with up to 2 jobs at once (one fetching while the other is read: a fetch
@@ -556,7 +556,7 @@ function loadState(e, si, onPiece) {
     const t1 = performance.now();
     // base: the piece's geometry, with one reference held here (for the piece)
     let base;
-    if (d.sameGeometry) base = ref.base; // the reference taken above
+    if (d.sameGeometry) { base = ref.base; T.sharedPieces++; } // the reference taken above
     else {
       if (ref) releaseBase(ref.base);
       base = buildBase(d);
@@ -1040,7 +1040,7 @@ function finish() { const gl = renderer.getContext(); const px = new Uint8Array(
 window.insituView = {
   stats,
   timings: () => ({ ...T }),
-  state: () => ({ camera: camera.position.toArray(), target: controls.target.toArray(), fov: camera.fov, rangeMode: S.rangeMode, cutoffOn: S.cutoffOn, cutoff: S.cutoff, cmap: S.cmap, visible: S.extracts.filter((e) => e.visible).map((e) => e.name), shownCount: S.shownCount, ti: S.ti, times: S.times.length, field: S.field, range: S.range, shown: S.extracts.map((e) => e.shown), frames, drawnStates, playing: S.playing }),
+  state: () => ({ camera: camera.position.toArray(), target: controls.target.toArray(), fov: camera.fov, rangeMode: S.rangeMode, cutoffOn: S.cutoffOn, cutoff: S.cutoff, cmap: S.cmap, visible: S.extracts.filter((e) => e.visible).map((e) => e.name), shownCount: S.shownCount, ti: S.ti, times: S.times.length, field: S.field, range: S.range, shown: S.extracts.map((e) => e.shown), frames, drawnStates, playing: S.playing, gpu: { ...renderer.info.memory } }),
   nextFrame,
   play: (on, rate) => { if (rate) { S.rate = rate; $('rate').value = String(rate); } if (on !== S.playing) $('play').click(); },
   async idle() {
