@@ -8,7 +8,10 @@
  *
  * The library runs its normal path: ins_execute() per step, one scene per
  * picture, every step a frame; the scene's own timers give the split into
- * prepare (colours, bounds, camera), render (OSMesa and readback), composite
+ * prepare (colours, bounds, camera), render (OSMesa and readback; split into
+ * upload: comparing with the kept buffers, gathering and uploading, draw: GL
+ * work up to glFinish, read: the depth read back; render_cpu: the CPU seconds
+ * of the process during the render, all threads), composite
  * (binary swap over MPI), and on rank 0 overlay (colour bar, text, depth
  * conversion), encode (libx264) and write (MP4 muxing and file writes).  The
  * first frame (step 0: shader compilation, font and encoder set-up) is a
@@ -173,10 +176,14 @@ int main(int argc, char **argv) {
   /* rank 0's recorder figures; render and composite: the slowest rank */
   for (int s = 0; s < 2; s++) {
     double nf = (double)(b[s].frames - a[s].frames);
-    double v[4] = {(b[s].prepare - a[s].prepare) / nf, (b[s].render - a[s].render) / nf,
-                   (b[s].composite - a[s].composite) / nf, (b[s].record - a[s].record) / nf};
-    double vmax[4];
-    MPI_Reduce(v, vmax, 4, MPI_DOUBLE, MPI_MAX, 0, MPI_COMM_WORLD);
+    double v[8] = {(b[s].prepare - a[s].prepare) / nf, (b[s].render - a[s].render) / nf,
+                   (b[s].composite - a[s].composite) / nf, (b[s].record - a[s].record) / nf,
+                   (b[s].render_upload - a[s].render_upload) / nf,
+                   (b[s].render_draw - a[s].render_draw) / nf,
+                   (b[s].render_read - a[s].render_read) / nf,
+                   (b[s].render_cpu - a[s].render_cpu) / nf};
+    double vmax[8];
+    MPI_Reduce(v, vmax, 8, MPI_DOUBLE, MPI_MAX, 0, MPI_COMM_WORLD);
     if (rank != 0) continue;
     double rec_s = (b[s].rec_seconds - a[s].rec_seconds) / nf;
     double write = (b[s].rec_write - a[s].rec_write) / nf;
@@ -185,14 +192,15 @@ int main(int argc, char **argv) {
     double frame = vmax[0] + vmax[1] + vmax[2] + v[3];
     printf("{\"picture\": \"%s\", \"ranks\": %d, \"n\": %d, \"hexes\": %lld, \"triangles\": %.0f, "
            "\"width\": %d, \"height\": %d, \"frames\": %.0f, \"recorder\": \"%s\", "
-           "\"prepare\": %.6f, \"render\": %.6f, \"composite\": %.6f, \"overlay\": %.6f, "
+           "\"prepare\": %.6f, \"render\": %.6f, \"render_upload\": %.6f, \"render_draw\": %.6f, "
+           "\"render_read\": %.6f, \"render_cpu\": %.6f, \"composite\": %.6f, \"overlay\": %.6f, "
            "\"record\": %.6f, \"encoder_thread\": %.6f, \"write\": %.6f, \"frame\": %.6f, \"bytes_per_frame\": %.0f, "
            "\"warmup_step\": %.4f, \"wall_per_step\": %.4f, "
            "\"camera\": {\"eye\": [%.9g, %.9g, %.9g], \"at\": [%g, %g, %g], \"up\": [%g, %g, %g], "
            "\"view_angle\": %g, \"orbit\": %g}, \"background\": [%g, %g, %g], "
            "\"range\": [0, 4], \"extract\": \"%s\"}\n",
            pics[s], size, n, (long long)n * n * n, tri[s], W, H, nf, recorder, vmax[0], vmax[1],
-           vmax[2], overlay, rec_s, bgnd, write, frame,
+           vmax[4], vmax[5], vmax[6], vmax[7], vmax[2], overlay, rec_s, bgnd, write, frame,
            (double)(b[s].rec_bytes - a[s].rec_bytes) / nf, warm, wall / frames, eye[0], eye[1],
            eye[2], at[0], at[1], at[2], up[0], up[1], up[2], va, ORBIT, bg[0], bg[1], bg[2],
            exs[s]);

@@ -22,3 +22,9 @@ bench_spin_exe = executable('bench_spin',
   files('bench_spin.c', 'bench_util.c', '../tests/testutil.c'),
   include_directories : bench_inc,
   dependencies : [insitu_static_dep, dependency('threads')])
+# The renderer's floor: a bare OSMesa program drawing an extract piece's triangles
+# (bench/osmesa_floor.c; docs/performance.md).
+if osmesa_dep.found()
+  osmesa_floor_exe = executable('osmesa_floor', files('osmesa_floor.c'),
+    dependencies : [insitu_static_dep, osmesa_dep])
+endif

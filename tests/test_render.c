@@ -308,12 +308,109 @@ static void test_hidden_verts(void **state) {
   ins_pd_free(&pd);
 }
 
+/* The GL-side buffers kept between frames (ins_drawable.key): a keyed drawable
+ * drawn again after nothing changed, after only its colours changed, after
+ * its points moved in place (same arrays, same counts), after a face was
+ * added, with another representation and with per-point colours, gives
+ * exactly the pixels and depths of the same frame drawn without a key
+ * (nothing kept), and the counts of a square seen face on. */
+static int64_t covered_px(const ins_image *img) {
+  int64_t n = 0;
+  for (int64_t i = 0; i < (int64_t)img->w * img->h; i++) n += img->depth[i] < 1.0f;
+  return n;
+}
+
+static void render_both(ins_render_scene *sc, ins_drawable *d, const void *key, ins_image *kept,
+                        ins_image *fresh) {
+  ins_err e;
+  d->key = key;
+  assert_int_equal(ins_render(&e, R, sc, kept), INS_OK);
+  d->key = NULL;
+  assert_int_equal(ins_render(&e, R, sc, fresh), INS_OK);
+  int64_t np = (int64_t)kept->w * kept->h;
+  assert_int_equal(kept->w, fresh->w);
+  assert_memory_equal(kept->rgba, fresh->rgba, (size_t)np * 4);
+  assert_memory_equal(kept->depth, fresh->depth, (size_t)np * sizeof(float));
+}
+
+static void test_kept_buffers(void **state) {
+  (void)state;
+  if (!R) skip();
+  ins_polydata pd = {0};
+  double lo[3] = {-1, -1, 0}, hi[3] = {1, 1, 0};
+  ru_box(&pd, lo, hi, 1, 1, 1u << 1); /* the top face, normal +z */
+  ins_material grey = {.id = 1, .rgb = {0.5f, 0.5f, 0.5f}, .diffuse = 1, .specular = 0, .opacity = 1};
+  uint8_t cell[8] = {128, 128, 128, 255, 128, 128, 128, 255};
+  ins_drawable d = {.pd = &pd, .cell_rgba = cell, .rep = INS_REP_SOLID};
+  ins_render_scene sc = {.width = 100, .height = 100, .bg = {0, 0, 0, 1},
+                         .cam = {.eye = {0, 0, 2}, .at = {0, 0, 0}, .up = {0, 1, 0},
+                                 .view_angle = 90, .znear = 0.5, .zfar = 10},
+                         .nlights = 1, .lights = {{.rgb = {0.9f, 0.9f, 0.9f}, .headlight = true}},
+                         .nmat = 1, .mat = &grey, .dflt = grey, .ndraw = 1, .draw = &d};
+  static const int key = 0;
+  ins_image a = {0}, b = {0};
+  for (int again = 0; again < 2; again++) { /* first upload, then drawn from the kept buffers */
+    render_both(&sc, &d, &key, &a, &b);
+    assert_int_equal(covered_px(&a), 2500);
+    assert_true(a.rgba[4 * (50 * 100 + 50)] > 100);
+  }
+  /* only the colour changed: every covered pixel is red */
+  cell[0] = 255, cell[1] = 0, cell[2] = 0;
+  render_both(&sc, &d, &key, &a, &b);
+  int64_t red = 0;
+  for (int64_t i = 0; i < 100 * 100; i++)
+    red += a.depth[i] < 1.0f && a.rgba[4 * i] > 200 && a.rgba[4 * i + 1] == 0 && a.rgba[4 * i + 2] == 0;
+  assert_int_equal(red, 2500);
+  /* the points moved in place (the same arrays): the square [-0.5, 0.5]^2 covers the central
+   * 25x25 */
+  for (int64_t i = 0; i < 3 * pd.npts; i++)
+    if (i % 3 != 2) pd.pts[i] *= 0.5;
+  render_both(&sc, &d, &key, &a, &b);
+  assert_int_equal(covered_px(&a), 625);
+  render_both(&sc, &d, &key, &a, &b); /* and kept again */
+  assert_int_equal(covered_px(&a), 625);
+  /* a face added (the bottom, seen edge on from below: hidden) and the top grown back */
+  for (int64_t i = 0; i < 3 * pd.npts; i++)
+    if (i % 3 != 2) pd.pts[i] *= 2;
+  ru_box(&pd, lo, hi, 1, 1, 1u << 0);
+  render_both(&sc, &d, &key, &a, &b);
+  assert_int_equal(covered_px(&a), 2500);
+  /* another representation (the edges over the faces), and the square shrunk to
+   * [-0.9, 0.9]^2: pixels 27 to 72 (edges through their centres) */
+  d.rep = INS_REP_SOLID_EDGES;
+  for (int64_t i = 0; i < 3 * pd.npts; i++)
+    if (i % 3 != 2) pd.pts[i] *= 0.9;
+  render_both(&sc, &d, &key, &a, &b);
+  render_both(&sc, &d, &key, &a, &b);
+  assert_int_equal(covered_px(&a), 46 * 46);
+  for (int64_t i = 0; i < 3 * pd.npts; i++)
+    if (i % 3 != 2) pd.pts[i] /= 0.9;
+  /* per-point colours, then only they change */
+  uint8_t *rgba = malloc((size_t)pd.npts * 4);
+  assert_non_null(rgba);
+  for (int64_t i = 0; i < 4 * pd.npts; i++) rgba[i] = (uint8_t)(i % 4 == 3 ? 255 : 40 + i % 200);
+  d.rep = INS_REP_SOLID;
+  d.point_rgba = rgba;
+  render_both(&sc, &d, &key, &a, &b);
+  for (int64_t i = 0; i < 4 * pd.npts; i++)
+    if (i % 4 == 1) rgba[i] = 250;
+  render_both(&sc, &d, &key, &a, &b);
+  int64_t green = 0;
+  for (int64_t i = 0; i < 100 * 100; i++) green += a.depth[i] < 1.0f && a.rgba[4 * i + 1] > 200;
+  assert_int_equal(green, 2500);
+  free(rgba);
+  ins_image_free(&a);
+  ins_image_free(&b);
+  ins_pd_free(&pd);
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_camera),        cmocka_unit_test(test_square),
       cmocka_unit_test(test_fonts),         cmocka_unit_test(test_golden_solid),
       cmocka_unit_test(test_golden_wire),   cmocka_unit_test(test_golden_edges),
       cmocka_unit_test(test_points),        cmocka_unit_test(test_hidden_verts),
+      cmocka_unit_test(test_kept_buffers),
   };
   return cmocka_run_group_tests(tests, setup, teardown);
 }

@@ -90,16 +90,73 @@ float ins_depth_to_distance(const ins_camera *cam, float d) {
 }
 
 #ifdef INS_HAVE_OSMESA
+#define GL_GLEXT_PROTOTYPES 1
+#include "clock.h"
+#include "view.h"
+#include <time.h>
 #include <GL/osmesa.h>
 #include <GL/gl.h>
+#include <GL/glext.h>
+
+/* GL-side buffers are kept between frames (issue 15): every draw call of a
+ * drawable (one per material batch and primitive kind: a "gather") has its
+ * positions, normals, colours and indices in buffer objects.  At the next
+ * frame the drawable's inputs are compared with a copy of what was drawn:
+ * geometry (points, cells, normals, materials) and colours separately, byte
+ * for byte.  Unchanged geometry is drawn from the kept buffers; when only the
+ * colours changed only the colour buffers are rewritten (each vertex knows
+ * the point or cell its colour comes from).  The same vertices and triangles
+ * in the same order reach GL either way, so the pixels do not depend on what
+ * was kept. */
+
+/* A byte copy of one input array. */
+typedef struct snap {
+  void *p;
+  int64_t n, cap; /* bytes */
+} snap;
+
+enum { SN_PTS, SN_VERT, SN_LOFF, SN_LCONN, SN_POFF, SN_PCONN, SN_NRM, SN_MAT, SN_COUNT };
+
+/* What a drawable's gathers depend on besides its arrays. */
+typedef struct geo_head {
+  int64_t npts, nverts, nlines, npolys;
+  int rep, colour_kind; /* colour_kind: 0 none, 1 per point, 2 per cell */
+  int nrm_type, mat_type; /* -1: absent */
+  bool hide_verts;
+} geo_head;
+
+/* One draw call's buffers and the parameters of the gather that filled them. */
+typedef struct gl_item {
+  bool valid;
+  GLuint buf[4];   /* positions, normals, colours, indices */
+  int64_t cap[4];  /* bytes allocated to each */
+  int64_t nv, ni;
+  int mat_id, kind;
+  uint8_t alpha;
+  bool edges, poly_points, has_edge_rgb;
+  float edge_rgb[3];
+  int32_t *src;    /* per vertex: the point (or cell) whose colour it takes */
+  int64_t src_cap;
+} gl_item;
+
+/* The kept state of one drawable (ins_drawable.key). */
+typedef struct gl_slot {
+  const void *key;
+  uint64_t used;   /* ins_render call that last drew it */
+  bool valid;
+  geo_head head;
+  snap geo[SN_COUNT];
+  snap rgba;
+  gl_item *items;
+  int nitems, items_cap, next;
+} gl_slot;
 
 struct ins_renderer {
   OSMesaContext gl;
-  uint8_t *buf;
-  int64_t buf_cap;
   /* batch scratch */
   float *pos, *nrm;
   uint8_t *col;
+  int32_t *src;
   int64_t vcap;      /* vertices */
   uint32_t *idx;
   int64_t icap;
@@ -107,7 +164,16 @@ struct ins_renderer {
   int64_t remap_cap;
   float *fnrm;       /* computed normals when the data has none */
   int64_t fnrm_cap;
+  /* kept GL-side state */
+  gl_slot *slots;
+  int nslots, slots_cap;
+  gl_slot tmp;       /* drawables without a key: nothing kept */
+  uint64_t calls;
+  ins_render_times t; /* of the last ins_render */
 };
+
+/* Slots not drawn for this many ins_render calls are freed. */
+#define SLOT_IDLE_CALLS 64
 
 bool ins_render_available(void) { return true; }
 
@@ -127,19 +193,45 @@ ins_status ins_renderer_create(ins_err *e, ins_renderer **out) {
   return INS_OK;
 }
 
+/* gl: the context is current (buffers are deleted), else it is being
+ * destroyed with them. */
+static void item_free(gl_item *it, bool gl) {
+  if (gl)
+    for (int k = 0; k < 4; k++)
+      if (it->buf[k]) glDeleteBuffers(1, &it->buf[k]);
+  ins_free(it->src);
+  memset(it, 0, sizeof *it);
+}
+
+static void slot_free(gl_slot *sl, bool gl) {
+  for (int i = 0; i < sl->nitems; i++) item_free(&sl->items[i], gl);
+  ins_free(sl->items);
+  for (int k = 0; k < SN_COUNT; k++) ins_free(sl->geo[k].p);
+  ins_free(sl->rgba.p);
+  memset(sl, 0, sizeof *sl);
+}
+
 void ins_renderer_destroy(ins_renderer **pr) {
   if (!pr || !*pr) return;
   ins_renderer *r = *pr;
-  if (r->gl) OSMesaDestroyContext(r->gl);
-  ins_free(r->buf);
+  for (int i = 0; i < r->nslots; i++) slot_free(&r->slots[i], false);
+  ins_free(r->slots);
+  slot_free(&r->tmp, false);
+  if (r->gl) OSMesaDestroyContext(r->gl); /* with its buffer objects */
   ins_free(r->pos);
   ins_free(r->nrm);
   ins_free(r->col);
+  ins_free(r->src);
   ins_free(r->idx);
   ins_free(r->remap);
   ins_free(r->fnrm);
   ins_free(r);
   *pr = NULL;
+}
+
+void ins_renderer_times(const ins_renderer *r, ins_render_times *t) {
+  if (r) *t = r->t;
+  else memset(t, 0, sizeof *t);
 }
 
 /* Column-major matrices for glLoadMatrixd. */
@@ -183,8 +275,10 @@ static ins_status grow(ins_err *e, ins_renderer *r, int64_t nv, int64_t ni) {
     float *q = p ? ins_realloc(r->nrm, (size_t)cap * 3 * sizeof(float)) : NULL;
     if (q) r->nrm = q;
     uint8_t *c = q ? ins_realloc(r->col, (size_t)cap * 4) : NULL;
-    INS_CHECK(e, c, INS_ERR_NOMEM, "out of memory for %lld render vertices", (long long)cap);
-    r->col = c;
+    if (c) r->col = c;
+    int32_t *w = c ? ins_realloc(r->src, (size_t)cap * sizeof(int32_t)) : NULL;
+    INS_CHECK(e, w, INS_ERR_NOMEM, "out of memory for %lld render vertices", (long long)cap);
+    r->src = w;
     r->vcap = cap;
   }
   if (ni > r->icap) {
@@ -232,7 +326,23 @@ typedef struct gather_in {
   prim kind;
   bool edges, poly_points;
   const float *edge_rgb;  /* override colour, or NULL */
+  const float *fnrm;      /* computed normals of the polydata (no "Normals"), or NULL */
 } gather_in;
+
+/* The colour of a vertex taking its colour from point or cell `src` (which
+ * one: per_point); the same for a gather and for a later recolouring. */
+static inline void vertex_colour(const gather_in *g, bool per_point, int64_t src, uint8_t *c) {
+  if (g->edge_rgb) {
+    for (int d = 0; d < 3; d++) c[d] = (uint8_t)lrintf(g->edge_rgb[d] * 255.0f);
+  } else if (per_point) {
+    memcpy(c, g->d->point_rgba + 4 * src, 3);
+  } else if (g->d->cell_rgba) {
+    memcpy(c, g->d->cell_rgba + 4 * src, 3);
+  } else {
+    c[0] = c[1] = c[2] = 200;
+  }
+  c[3] = g->alpha;
+}
 
 static int cell_mat(const gather_in *g, int64_t cell) {
   return g->mat ? (int)ins_array_get(g->mat, cell) : 0;
@@ -271,19 +381,10 @@ static ins_status gather(ins_err *e, ins_renderer *r, const gather_in *g, int64_
                                     ? ((const float *)g->nrm->data)[3 * p_ + d_]                   \
                                     : (float)((const double *)g->nrm->data)[3 * p_ + d_];          \
       } else {                                                                                     \
-        for (int d_ = 0; d_ < 3; d_++) r->nrm[3 * v_ + d_] = r->fnrm ? r->fnrm[3 * p_ + d_] : 0; \
+        for (int d_ = 0; d_ < 3; d_++) r->nrm[3 * v_ + d_] = g->fnrm ? g->fnrm[3 * p_ + d_] : 0; \
       }                                                                                            \
-      uint8_t *c_ = r->col + 4 * v_;                                                               \
-      if (g->edge_rgb) {                                                                           \
-        for (int d_ = 0; d_ < 3; d_++) c_[d_] = (uint8_t)lrintf(g->edge_rgb[d_] * 255.0f);        \
-      } else if (per_point) {                                                                      \
-        memcpy(c_, g->d->point_rgba + 4 * p_, 3);                                                  \
-      } else if (g->d->cell_rgba) {                                                                \
-        memcpy(c_, g->d->cell_rgba + 4 * (cell), 3);                                               \
-      } else {                                                                                     \
-        c_[0] = c_[1] = c_[2] = 200;                                                               \
-      }                                                                                            \
-      c_[3] = g->alpha;                                                                            \
+      r->src[v_] = (int32_t)(per_point ? p_ : (cell));                                             \
+      vertex_colour(g, per_point, r->src[v_], r->col + 4 * v_);                                    \
       if (per_point) r->remap[p_] = (int32_t)v_;                                                   \
     }                                                                                              \
     INS_TRY(grow(e, r, nv, ni + 1));                                                               \
@@ -357,21 +458,6 @@ static void set_material(const ins_render_scene *sc, const ins_material *m) {
   glMaterialf(GL_FRONT_AND_BACK, GL_SHININESS, sh);
 }
 
-static void draw_arrays(const ins_renderer *r, GLenum mode, int64_t ni, bool lit) {
-  if (ni == 0) return;
-  glVertexPointer(3, GL_FLOAT, 0, r->pos);
-  glColorPointer(4, GL_UNSIGNED_BYTE, 0, r->col);
-  if (lit) {
-    glEnableClientState(GL_NORMAL_ARRAY);
-    glNormalPointer(GL_FLOAT, 0, r->nrm);
-    glEnable(GL_LIGHTING);
-  } else {
-    glDisableClientState(GL_NORMAL_ARRAY);
-    glDisable(GL_LIGHTING);
-  }
-  glDrawElements(mode, (GLsizei)ni, GL_UNSIGNED_INT, r->idx);
-}
-
 /* Distinct material ids among the cells of a drawable (few in practice). */
 static ins_status material_ids(ins_err *e, const ins_array *mat, int64_t ncells, int **ids,
                                int *nids, int *cap) {
@@ -396,20 +482,215 @@ static ins_status material_ids(ins_err *e, const ins_array *mat, int64_t ncells,
   return INS_OK;
 }
 
-static ins_status draw_drawable(ins_err *e, ins_renderer *r, const ins_render_scene *sc,
-                                const ins_drawable *d, bool translucent_pass) {
+/* ---------------------------------------------------------------- kept state */
+
+static bool snap_same(const snap *sn, const void *src, int64_t bytes) {
+  return sn->n == bytes && (bytes == 0 || memcmp(sn->p, src, (size_t)bytes) == 0);
+}
+
+static ins_status snap_set(ins_err *e, snap *sn, const void *src, int64_t bytes) {
+  INS_TRY(ins_reserve(e, &sn->p, &sn->cap, bytes + 1, 1));
+  if (bytes > 0) memcpy(sn->p, src, (size_t)bytes);
+  sn->n = bytes;
+  return INS_OK;
+}
+
+static int64_t array_bytes(const ins_array *a) {
+  return a ? a->n * a->ncomp * (int64_t)ins_dtype_size(a->type) : 0;
+}
+
+/* This frame's view of one drawable. */
+typedef struct dframe {
+  const ins_drawable *d;
+  const ins_array *mat, *nrm;
+  gl_slot *sl;
+  bool geo_same, col_same; /* as drawn from sl the last time */
+  bool need_normals, fnrm_ready;
+} dframe;
+
+/* Compare the drawable's inputs with the slot's copies (and keep the new
+ * ones): geo_same when points, cells, normals and materials are the same
+ * bytes, col_same when the colours are too.  A slot without a key keeps
+ * nothing. */
+static ins_status slot_inputs(ins_err *e, dframe *f) {
+  gl_slot *sl = f->sl;
+  const ins_drawable *d = f->d;
   const ins_polydata *pd = d->pd;
-  if (!pd || ins_pd_ncells(pd) == 0) return INS_OK;
+  geo_head h;
+  memset(&h, 0, sizeof h);
+  h.npts = pd->npts, h.nverts = pd->nverts, h.nlines = pd->nlines, h.npolys = pd->npolys;
+  h.rep = d->rep;
+  h.colour_kind = d->point_rgba ? 1 : d->cell_rgba ? 2 : 0;
+  h.nrm_type = f->nrm ? (int)f->nrm->type : -1;
+  h.mat_type = f->mat ? (int)f->mat->type : -1;
+  h.hide_verts = pd->hide_verts;
+  const void *src[SN_COUNT] = {pd->pts,      pd->vert_conn, pd->line_off,
+                               pd->line_conn, pd->poly_off,  pd->poly_conn,
+                               f->nrm ? f->nrm->data : NULL, f->mat ? f->mat->data : NULL};
+  int64_t n[SN_COUNT] = {
+      3 * pd->npts * (int64_t)sizeof(double),
+      pd->nverts * (int64_t)sizeof(int64_t),
+      pd->nlines > 0 ? (pd->nlines + 1) * (int64_t)sizeof(int64_t) : 0,
+      pd->nlines > 0 ? pd->line_off[pd->nlines] * (int64_t)sizeof(int64_t) : 0,
+      pd->npolys > 0 ? (pd->npolys + 1) * (int64_t)sizeof(int64_t) : 0,
+      pd->npolys > 0 ? pd->poly_off[pd->npolys] * (int64_t)sizeof(int64_t) : 0,
+      array_bytes(f->nrm),
+      array_bytes(f->mat)};
+  const uint8_t *rgba = d->point_rgba ? d->point_rgba : d->cell_rgba;
+  int64_t nrgba = d->point_rgba ? 4 * pd->npts : d->cell_rgba ? 4 * ins_pd_ncells(pd) : 0;
+  f->geo_same = f->col_same = false;
+  if (!sl->key) return INS_OK;
+  bool same = sl->valid && memcmp(&h, &sl->head, sizeof h) == 0;
+  sl->valid = false; /* until every copy is taken */
+  sl->head = h;
+  for (int k = 0; k < SN_COUNT; k++) {
+    if (same && snap_same(&sl->geo[k], src[k], n[k])) continue;
+    same = false;
+    INS_TRY(snap_set(e, &sl->geo[k], src[k], n[k]));
+  }
+  f->geo_same = same;
+  f->col_same = same && snap_same(&sl->rgba, rgba, nrgba);
+  if (!f->col_same) INS_TRY(snap_set(e, &sl->rgba, rgba, nrgba));
+  sl->valid = true;
+  return INS_OK;
+}
+
+/* The slot of key (NULL: a new slot without key, freed after the frame). */
+static ins_status find_slot(ins_err *e, ins_renderer *r, const void *key, int *out) {
+  if (key)
+    for (int i = 0; i < r->nslots; i++)
+      if (r->slots[i].key == key) {
+        *out = i;
+        return INS_OK;
+      }
+  if (r->nslots == r->slots_cap) {
+    int cap = r->slots_cap ? 2 * r->slots_cap : 8;
+    gl_slot *p = ins_realloc(r->slots, (size_t)cap * sizeof *p);
+    INS_CHECK(e, p, INS_ERR_NOMEM, "out of memory for the renderer's kept buffers");
+    r->slots = p;
+    r->slots_cap = cap;
+  }
+  memset(&r->slots[r->nslots], 0, sizeof r->slots[0]);
+  r->slots[r->nslots].key = key;
+  *out = r->nslots++;
+  return INS_OK;
+}
+
+/* Free the slots without a key and those not drawn for SLOT_IDLE_CALLS
+ * calls (the context is current). */
+static void prune_slots(ins_renderer *r) {
+  int k = 0;
+  for (int i = 0; i < r->nslots; i++) {
+    gl_slot *sl = &r->slots[i];
+    if (!sl->key || r->calls - sl->used > SLOT_IDLE_CALLS) {
+      slot_free(sl, true);
+      continue;
+    }
+    if (k != i) r->slots[k] = *sl;
+    k++;
+  }
+  r->nslots = k;
+}
+
+static void upload(GLenum target, gl_item *it, int k, const void *data, int64_t bytes) {
+  if (!it->buf[k]) glGenBuffers(1, &it->buf[k]);
+  glBindBuffer(target, it->buf[k]);
+  /* a new store when it grows or is far too large, else overwritten in place */
+  if (bytes > it->cap[k] || bytes < it->cap[k] / 4) {
+    glBufferData(target, (GLsizeiptr)bytes, data, GL_DYNAMIC_DRAW);
+    it->cap[k] = bytes;
+  } else {
+    glBufferSubData(target, 0, (GLsizeiptr)bytes, data);
+  }
+}
+
+/* One draw call: gathered and uploaded when the drawable's geometry or the
+ * gather's parameters changed, recoloured when only the colours did, else
+ * drawn from the kept buffers. */
+static ins_status draw_item(ins_err *e, ins_renderer *r, dframe *f, gather_in *g, GLenum mode,
+                            bool lit) {
+  double t0 = ins_now();
+  gl_slot *sl = f->sl;
+  if (sl->next == sl->items_cap) {
+    int cap = sl->items_cap ? 2 * sl->items_cap : 4;
+    gl_item *p = ins_realloc(sl->items, (size_t)cap * sizeof *p);
+    INS_CHECK(e, p, INS_ERR_NOMEM, "out of memory for the renderer's kept buffers");
+    memset(p + sl->items_cap, 0, (size_t)(cap - sl->items_cap) * sizeof *p);
+    sl->items = p;
+    sl->items_cap = cap;
+  }
+  gl_item *it = &sl->items[sl->next++];
+  if (sl->next > sl->nitems) sl->nitems = sl->next;
+  bool params = it->valid && it->mat_id == g->mat_id && it->kind == (int)g->kind &&
+                it->alpha == g->alpha && it->edges == g->edges &&
+                it->poly_points == g->poly_points && it->has_edge_rgb == (g->edge_rgb != NULL) &&
+                (!g->edge_rgb || memcmp(it->edge_rgb, g->edge_rgb, sizeof it->edge_rgb) == 0);
+  if (f->geo_same && params) {
+    if (!f->col_same && it->nv > 0) {
+      INS_TRY(grow(e, r, it->nv, 0));
+      bool per_point = f->d->point_rgba != NULL && !g->edge_rgb;
+      for (int64_t v = 0; v < it->nv; v++) vertex_colour(g, per_point, it->src[v], r->col + 4 * v);
+      upload(GL_ARRAY_BUFFER, it, 2, r->col, 4 * it->nv);
+    }
+  } else {
+    it->valid = false;
+    if (f->need_normals && !f->fnrm_ready) {
+      INS_TRY(face_normals(e, r, f->d->pd));
+      f->fnrm_ready = true;
+    }
+    g->fnrm = f->fnrm_ready ? r->fnrm : NULL;
+    int64_t nv, ni;
+    INS_TRY(gather(e, r, g, &nv, &ni));
+    if (ni > 0) {
+      upload(GL_ARRAY_BUFFER, it, 0, r->pos, 12 * nv);
+      upload(GL_ARRAY_BUFFER, it, 1, r->nrm, 12 * nv);
+      upload(GL_ARRAY_BUFFER, it, 2, r->col, 4 * nv);
+      upload(GL_ELEMENT_ARRAY_BUFFER, it, 3, r->idx, 4 * ni);
+      INS_TRY(ins_reserve(e, (void **)&it->src, &it->src_cap, nv + 1, sizeof(int32_t)));
+      memcpy(it->src, r->src, (size_t)nv * sizeof(int32_t));
+    } else {
+      nv = 0;
+    }
+    it->nv = nv;
+    it->ni = ni;
+    it->mat_id = g->mat_id;
+    it->kind = (int)g->kind;
+    it->alpha = g->alpha;
+    it->edges = g->edges;
+    it->poly_points = g->poly_points;
+    it->has_edge_rgb = g->edge_rgb != NULL;
+    if (g->edge_rgb) memcpy(it->edge_rgb, g->edge_rgb, sizeof it->edge_rgb);
+    it->valid = true;
+  }
+  double t1 = ins_now();
+  r->t.upload += t1 - t0;
+  if (it->ni > 0) {
+    glBindBuffer(GL_ARRAY_BUFFER, it->buf[0]);
+    glVertexPointer(3, GL_FLOAT, 0, NULL);
+    glBindBuffer(GL_ARRAY_BUFFER, it->buf[2]);
+    glColorPointer(4, GL_UNSIGNED_BYTE, 0, NULL);
+    if (lit) {
+      glEnableClientState(GL_NORMAL_ARRAY);
+      glBindBuffer(GL_ARRAY_BUFFER, it->buf[1]);
+      glNormalPointer(GL_FLOAT, 0, NULL);
+      glEnable(GL_LIGHTING);
+    } else {
+      glDisableClientState(GL_NORMAL_ARRAY);
+      glDisable(GL_LIGHTING);
+    }
+    glBindBuffer(GL_ELEMENT_ARRAY_BUFFER, it->buf[3]);
+    glDrawElements(mode, (GLsizei)it->ni, GL_UNSIGNED_INT, NULL);
+  }
+  r->t.draw += ins_now() - t1;
+  return INS_OK;
+}
+
+static ins_status draw_drawable(ins_err *e, ins_renderer *r, const ins_render_scene *sc,
+                                dframe *f, bool translucent_pass) {
+  const ins_drawable *d = f->d;
+  const ins_polydata *pd = d->pd;
   ins_polydata *mpd = (ins_polydata *)pd; /* the find functions take non-const */
-  const ins_array *mat = ins_pd_find_cell_array(mpd, "material");
-  if (mat && mat->n != ins_pd_ncells(pd)) mat = NULL;
-  const ins_array *nrm = ins_pd_find_point_array(mpd, "Normals");
-  if (nrm && (nrm->ncomp != 3 || nrm->n != pd->npts ||
-              (nrm->type != INS_FLOAT32 && nrm->type != INS_FLOAT64)))
-    nrm = NULL;
-  bool need_normals = !nrm && pd->npolys > 0 &&
-                      (d->rep == INS_REP_SOLID || d->rep == INS_REP_SOLID_EDGES);
-  if (need_normals) INS_TRY(face_normals(e, r, pd));
+  const ins_array *mat = f->mat, *nrm = f->nrm;
   int *ids = NULL, nids = 0, cap = 0;
   ins_status st = material_ids(e, mat, ins_pd_ncells(pd), &ids, &nids, &cap);
   for (int b = 0; st == INS_OK && b < nids; b++) {
@@ -419,50 +700,93 @@ static ins_status draw_drawable(ins_err *e, ins_renderer *r, const ins_render_sc
     float op = m->opacity < 0 ? 0 : m->opacity > 1 ? 1 : m->opacity;
     gather_in g = {.d = d, .mat = mat, .nrm = nrm, .mat_id = mat ? ids[b] : INT32_MIN,
                    .alpha = (uint8_t)lrintf(op * 255.0f)};
-    int64_t nv, ni;
     set_material(sc, m);
     if (d->rep == INS_REP_SOLID || d->rep == INS_REP_SOLID_EDGES) {
       g.kind = PRIM_TRI;
-      if ((st = gather(e, r, &g, &nv, &ni)) != INS_OK) break;
       if (d->rep == INS_REP_SOLID_EDGES) {
         glEnable(GL_POLYGON_OFFSET_FILL);
         glPolygonOffset(1.0f, 1.0f);
       }
-      draw_arrays(r, GL_TRIANGLES, ni, true);
+      st = draw_item(e, r, f, &g, GL_TRIANGLES, true);
       glDisable(GL_POLYGON_OFFSET_FILL);
+      if (st != INS_OK) break;
     }
     g.kind = PRIM_LINE;
     g.edges = d->rep == INS_REP_WIREFRAME || d->rep == INS_REP_SOLID_EDGES;
-    if ((st = gather(e, r, &g, &nv, &ni)) != INS_OK) break;
-    draw_arrays(r, GL_LINES, ni, false);
+    if ((st = draw_item(e, r, f, &g, GL_LINES, false)) != INS_OK) break;
     if (d->rep == INS_REP_SOLID_EDGES) { /* the edges on top, in the edge colour */
       g.edges = true;
       g.edge_rgb = sc->edge_rgb;
       gather_in only_edges = g;
       int64_t nl = pd->nlines;
       mpd->nlines = 0; /* edges of polygons only: lines were drawn in colour above */
-      st = gather(e, r, &only_edges, &nv, &ni);
+      st = draw_item(e, r, f, &only_edges, GL_LINES, false);
       mpd->nlines = nl;
       if (st != INS_OK) break;
-      draw_arrays(r, GL_LINES, ni, false);
       g.edge_rgb = NULL;
     }
     g.kind = PRIM_POINT;
     g.edges = false;
     g.poly_points = d->rep == INS_REP_POINTS;
-    if ((st = gather(e, r, &g, &nv, &ni)) != INS_OK) break;
-    draw_arrays(r, GL_POINTS, ni, false);
+    if ((st = draw_item(e, r, f, &g, GL_POINTS, false)) != INS_OK) break;
   }
   ins_free(ids);
   return st;
 }
 
+/* CPU seconds of the whole process (every thread: llvmpipe's, and any other
+ * thread that runs meanwhile). */
+static double cpu_now(void) {
+  struct timespec ts;
+  if (clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts) != 0) return 0;
+  return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
 ins_status ins_render(ins_err *e, ins_renderer *r, const ins_render_scene *sc, ins_image *out) {
+  double t0 = ins_now(), c0 = cpu_now();
+  memset(&r->t, 0, sizeof r->t);
+  r->calls++;
   int w = sc->width, h = sc->height;
   INS_TRY(ins_image_resize(e, out, w, h));
-  INS_TRY(ins_reserve(e, (void **)&r->buf, &r->buf_cap, (int64_t)w * h * 4, 1));
-  if (!OSMesaMakeCurrent(r->gl, r->buf, GL_UNSIGNED_BYTE, w, h))
+  /* OSMesa renders into the image's own colour memory, top row first (it
+   * copies its colour buffer there at glFinish) */
+  if (!OSMesaMakeCurrent(r->gl, out->rgba, GL_UNSIGNED_BYTE, w, h))
     return INS_ERR(e, INS_ERR_UNSUPPORTED, "OSMesaMakeCurrent failed for a %dx%d image", w, h);
+  OSMesaPixelStore(OSMESA_Y_UP, 0);
+  /* the drawables' kept state: which slot, what changed since it was drawn */
+  dframe *fr = ins_calloc((size_t)(sc->ndraw > 0 ? sc->ndraw : 1), sizeof *fr);
+  INS_CHECK(e, fr, INS_ERR_NOMEM, "out of memory rendering %d drawables", sc->ndraw);
+  int *slot = ins_calloc((size_t)(sc->ndraw > 0 ? sc->ndraw : 1), sizeof *slot);
+  ins_status st = slot ? INS_OK : INS_ERR(e, INS_ERR_NOMEM, "out of memory rendering %d drawables", sc->ndraw);
+  for (int i = 0; st == INS_OK && i < sc->ndraw; i++) {
+    const ins_drawable *d = &sc->draw[i];
+    slot[i] = -1;
+    if (!d->pd || ins_pd_ncells(d->pd) == 0) continue;
+    st = find_slot(e, r, d->key, &slot[i]);
+    if (st == INS_OK && r->slots[slot[i]].used == r->calls) /* a key given twice: keep nothing */
+      st = find_slot(e, r, NULL, &slot[i]);
+    if (st == INS_OK) r->slots[slot[i]].used = r->calls;
+  }
+  for (int i = 0; st == INS_OK && i < sc->ndraw; i++) {
+    dframe *f = &fr[i];
+    f->d = &sc->draw[i];
+    if (slot[i] < 0) continue;
+    f->sl = &r->slots[slot[i]]; /* no slot is added after this */
+    f->sl->next = 0;
+    ins_polydata *mpd = (ins_polydata *)f->d->pd;
+    f->mat = ins_pd_find_cell_array(mpd, "material");
+    if (f->mat && f->mat->n != ins_pd_ncells(mpd)) f->mat = NULL;
+    f->nrm = ins_pd_find_point_array(mpd, "Normals");
+    if (f->nrm && (f->nrm->ncomp != 3 || f->nrm->n != mpd->npts ||
+                   (f->nrm->type != INS_FLOAT32 && f->nrm->type != INS_FLOAT64)))
+      f->nrm = NULL;
+    f->need_normals = !f->nrm && mpd->npolys > 0 &&
+                      (f->d->rep == INS_REP_SOLID || f->d->rep == INS_REP_SOLID_EDGES);
+    double tu = ins_now();
+    st = slot_inputs(e, f);
+    r->t.upload += ins_now() - tu;
+  }
+  double t1 = ins_now();
   glViewport(0, 0, w, h);
   glClearColor(sc->bg[0], sc->bg[1], sc->bg[2], sc->bg[3]);
   glClearDepth(1.0);
@@ -511,8 +835,8 @@ ins_status ins_render(ins_err *e, ins_renderer *r, const ins_render_scene *sc, i
   glColorMaterial(GL_FRONT_AND_BACK, GL_AMBIENT_AND_DIFFUSE);
   glEnableClientState(GL_VERTEX_ARRAY);
   glEnableClientState(GL_COLOR_ARRAY);
+  r->t.draw += ins_now() - t1;
 
-  ins_status st = INS_OK;
   for (int pass = 0; pass < 2 && st == INS_OK; pass++) {
     if (pass == 1) { /* translucent materials over the opaque ones, not writing depth */
       glEnable(GL_BLEND);
@@ -520,18 +844,34 @@ ins_status ins_render(ins_err *e, ins_renderer *r, const ins_render_scene *sc, i
       glDepthMask(GL_FALSE);
     }
     for (int i = 0; i < sc->ndraw && st == INS_OK; i++)
-      st = draw_drawable(e, r, sc, &sc->draw[i], pass == 1);
+      if (fr[i].sl) st = draw_drawable(e, r, sc, &fr[i], pass == 1);
   }
+  double t2 = ins_now();
   glDepthMask(GL_TRUE);
+  glBindBuffer(GL_ARRAY_BUFFER, 0);
+  glBindBuffer(GL_ELEMENT_ARRAY_BUFFER, 0);
   glDisableClientState(GL_VERTEX_ARRAY);
   glDisableClientState(GL_COLOR_ARRAY);
   glDisableClientState(GL_NORMAL_ARRAY);
   glFinish();
-  INS_TRY(st);
   GLenum gerr = glGetError();
-  INS_CHECK(e, gerr == GL_NO_ERROR, INS_ERR_INTERNAL, "OpenGL error 0x%x while rendering",
-            (unsigned)gerr);
-  /* read back, flipping to top row first */
+  if (st == INS_OK && gerr != GL_NO_ERROR)
+    st = INS_ERR(e, INS_ERR_INTERNAL, "OpenGL error 0x%x while rendering", (unsigned)gerr);
+  /* items a drawable no longer has (fewer batches than before) */
+  for (int i = 0; i < sc->ndraw; i++) {
+    gl_slot *sl = fr[i].sl;
+    if (!sl) continue;
+    for (int k = sl->next; k < sl->nitems; k++) item_free(&sl->items[k], true);
+    if (sl->nitems > sl->next) sl->nitems = sl->next;
+    if (st != INS_OK) sl->valid = false; /* drawn only in part: compared again from scratch */
+  }
+  prune_slots(r);
+  ins_free(fr);
+  ins_free(slot);
+  double t3 = ins_now();
+  r->t.draw += t3 - t2;
+  INS_TRY(st);
+  /* depth read back, flipped to top row first (the colour is there already) */
   glPixelStorei(GL_PACK_ALIGNMENT, 1);
   glReadPixels(0, 0, w, h, GL_DEPTH_COMPONENT, GL_FLOAT, out->depth);
   for (int y = 0; y < h / 2; y++) {
@@ -542,8 +882,10 @@ ins_status ins_render(ins_err *e, ins_renderer *r, const ins_render_scene *sc, i
       b[x] = t;
     }
   }
-  for (int y = 0; y < h; y++)
-    memcpy(out->rgba + (int64_t)y * w * 4, r->buf + (int64_t)(h - 1 - y) * w * 4, (size_t)w * 4);
+  double t4 = ins_now();
+  r->t.read = t4 - t3;
+  r->t.total = t4 - t0;
+  r->t.cpu = cpu_now() - c0;
   return INS_OK;
 }
 
@@ -560,6 +902,10 @@ ins_status ins_renderer_create(ins_err *e, ins_renderer **r) {
 }
 void ins_renderer_destroy(ins_renderer **r) {
   if (r) *r = NULL;
+}
+void ins_renderer_times(const ins_renderer *r, ins_render_times *t) {
+  (void)r;
+  memset(t, 0, sizeof *t);
 }
 ins_status ins_render(ins_err *e, ins_renderer *r, const ins_render_scene *sc, ins_image *out) {
   (void)r;

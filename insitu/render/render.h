@@ -147,6 +147,12 @@ typedef struct ins_drawable {
   const uint8_t *point_rgba;
   const uint8_t *cell_rgba;
   int rep;             /* ins_rep */
+  /* Identity of the drawable from frame to frame (e.g. the scene's slot for
+   * one of its extracts), or NULL.  With a key the renderer keeps the GL-side
+   * buffers of what it drew and, at the next frame with the same key, draws
+   * them again when the geometry is the same bytes (uploading the colours
+   * alone when only they changed).  Keys must be unique within a frame. */
+  const void *key;
 } ins_drawable;
 
 typedef struct ins_render_scene {
@@ -184,6 +190,15 @@ void ins_renderer_destroy(ins_renderer **r);
 /* Draw the scene into out (resized to the scene's size): colour and window
  * depth, top row first.  Not thread-safe per renderer. */
 ins_status ins_render(ins_err *e, ins_renderer *r, const ins_render_scene *sc, ins_image *out);
+/* Where the last ins_render's time went (seconds). */
+typedef struct ins_render_times {
+  double upload;  /* comparing the drawables with the kept copies, gathering, uploading */
+  double draw;    /* GL state, draw calls and glFinish (llvmpipe's vertex and pixel work) */
+  double read;    /* the depth read back */
+  double total;
+  double cpu;     /* CPU seconds of the process meanwhile (all its threads) */
+} ins_render_times;
+void ins_renderer_times(const ins_renderer *r, ins_render_times *t);
 
 /* ---------------------------------------------------------------- compositing */
 /* Kernel: per pixel keep the nearer of dst and src (depth test).  On equal
@@ -379,6 +394,8 @@ typedef struct ins_scene_times {
   int64_t frames;
   double prepare;     /* colours, bounds and camera (with their MPI agreement) */
   double render;      /* this rank's OSMesa rendering and readback */
+  double render_upload, render_draw, render_read; /* its parts (ins_render_times) */
+  double render_cpu;  /* CPU seconds of the process during the render (all threads) */
   double composite;   /* depth compositing over MPI */
   double record;      /* rank 0: overlays, depth conversion and the recorders */
   double rec_seconds; /* rank 0: in the recorders (part of record) */

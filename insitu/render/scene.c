@@ -175,6 +175,7 @@ static ins_status map_colors(ins_context ctx, scene *s, bool tween, bool *found)
     ins_polydata *pd = (ins_polydata *)scene_pd(ctx, s, i, tween);
     ins_drawable *d = &s->draw[i];
     memset(d, 0, sizeof *d);
+    d->key = d; /* the same slot from frame to frame: the renderer keeps its buffers */
     d->pd = pd;
     d->rep = s->rep;
     const ex_color *xc = s->exc && s->exc[i].set ? &s->exc[i] : NULL;
@@ -451,6 +452,12 @@ ins_status ins_scene_render_frame(ins_context ctx, scene *s, bool tween, int64_t
     if (!sc->r) st = ins_renderer_create(e, &sc->r);
     if (st == INS_OK) st = ins_render(e, sc->r, &rs, &s->img);
     if (st != INS_OK && s->img.rgba) ins_image_clear(&s->img, s->bg);
+    ins_render_times rt;
+    ins_renderer_times(sc->r, &rt);
+    s->t_upload += rt.upload;
+    s->t_draw += rt.draw;
+    s->t_read += rt.read;
+    s->t_render_cpu += rt.cpu;
   }
   INS_TRY(ins_agree(ctx, st, "scene rendering"));
   double t2 = ins_now();
@@ -840,6 +847,10 @@ bool ins_scenes_times(ins_context ctx, int scene_index, ins_scene_times *out) {
   out->frames = s->frames;
   out->prepare = s->t_prepare;
   out->render = s->t_render;
+  out->render_upload = s->t_upload;
+  out->render_draw = s->t_draw;
+  out->render_read = s->t_read;
+  out->render_cpu = s->t_render_cpu;
   out->composite = s->t_composite;
   out->record = s->t_record + s->t_async; /* hand-off + writer thread when async */
   for (int r = 0; r < s->nrec; r++) {

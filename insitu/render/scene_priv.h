@@ -140,6 +140,8 @@ typedef struct scene {
   int64_t frames;
   double t_prepare, t_render, t_composite, t_record;
   double t_render1; /* the first frame's render (the GL context, first uploads) */
+  double t_upload, t_draw, t_read; /* parts of t_render (ins_render_times) */
+  double t_render_cpu;             /* process CPU time during the renders */
   /* output.async: finished frames go to the writer thread (rank 0), which
    * draws the overlays and runs the recorders; fields below under its lock */
   struct fjob *fpool;
