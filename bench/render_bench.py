@@ -16,6 +16,9 @@ python3-paraview conflicts with python3-vtk9 (both own the vtkmodules
 folder), so it is unpacked into a private prefix (build-bench/pvpython) and
 given to pvbatch through PYTHONPATH; /usr/bin/python3's VTK is left alone.
 
+bench/osmesa_floor (a bare OSMesa program, built with the benchmarks) draws the same
+pieces in the same way, as the floor of what a renderer can do on this machine.
+
 Usage: bench/render_bench.py BUILD_DIR [--ranks 1,2] [--n 100] [--frames 10]
                              [--images DIR]   (save ours and pvbatch's frame 0 as PNG)
 """
@@ -55,6 +58,32 @@ def run_ours(build, out, ranks, n, frames, recorder):
            os.path.join(build, "bench", "bench_render"), out, str(n), str(frames), recorder]
     res = subprocess.run(cmd, env=MPI_ENV, check=True, stdout=subprocess.PIPE, text=True)
     return {d["picture"]: d for d in map(json.loads, res.stdout.splitlines()) if d}
+
+
+def run_floor(build, out, ranks, frames, pic):
+    """bench/osmesa_floor on the pieces bench_render wrote for this picture, one process
+    per rank's piece, all at once and started by mpirun as ours are (so that they run
+    bound to the same cores: Open MPI binds each of 1 or 2 processes to a core, and
+    llvmpipe then rasterises on the drawing thread); per phase the slowest piece.  None
+    when the floor is not built (no OSMesa)."""
+    exe = os.path.join(build, "bench", "osmesa_floor")
+    if not os.path.exists(exe):
+        return None
+    ex = {"surface": "skin", "isosurface": "iso"}[pic]
+    pieces = sorted(glob.glob(os.path.join(out, ex, "%s_s00000000_r*.vtp" % ex)))
+    if len(pieces) != ranks:
+        return None
+    res = {}
+    for case in ("kept", "upload"):
+        cmd = ["mpirun", "--oversubscribe"]
+        for k, piece in enumerate(pieces):
+            cmd += ([":"] if k else []) + ["-np", "1", exe, piece, str(frames), case]
+        res_ = subprocess.run(cmd, env=MPI_ENV, stdout=subprocess.PIPE, text=True)
+        rows = [json.loads(l) for l in res_.stdout.splitlines() if l.startswith("{")]
+        if len(rows) != ranks:
+            return None
+        res[case] = {k: max(r[k] for r in rows) for k in rows[0] if isinstance(rows[0][k], float)}
+    return res
 
 
 def start_xvfb():
@@ -126,6 +155,11 @@ def main():
           "the frame on the caller's path;")
     print("pvbatch: render = Render(view) (IceT compositing at P > 1), frame = render + "
           "readback; ratio = pvbatch frame / our frame (null recorder)")
+    print("floor: bench/osmesa_floor on the same pieces (one process per rank's piece, at "
+          "the same time, under mpirun as ours), geometry kept / uploaded every frame; x floor = our frame / floor "
+          "frame (kept); our render split into upload (compare, gather, upload), draw (GL up "
+          "to glFinish), read (depth), cpu = process CPU seconds during the render, the "
+          "floor's cpu likewise")
     print(hdr)
     for ranks in [int(r) for r in a.ranks.split(",")]:
         out = os.path.join(work, "p%d" % ranks)
@@ -140,6 +174,8 @@ def main():
             pngdir = os.path.join(work, "png")
             os.makedirs(pngdir, exist_ok=True)
         peer = run_peer(site, results, out, ranks, a.frames, pngdir)
+        floors = {pic: run_floor(build, out + "_null", ranks, a.frames, pic)
+                  for pic in ("surface", "isosurface")}
         for pic in ("surface", "isosurface"):
             o, v, p = null[pic], video[pic], peer.get(pic, {})
             share = v["record"] / (v["frame"] - v["record"])
@@ -149,9 +185,20 @@ def main():
                   (pic, ranks, o["triangles"], o["prepare"], o["render"], o["composite"],
                    o["overlay"], o["frame"], v["record"], v["encoder_thread"], v["frame"],
                    100 * share, "", p.get("render", float("nan")), pvf, pvf / o["frame"]))
+            fl = floors[pic]
+            if fl:
+                print("%-10s %2d   render: upload %.4f draw %.4f read %.4f cpu %.4f | floor kept: "
+                      "frame %.4f (best %.4f) cpu %.4f; upload every frame: frame %.4f cpu %.4f | "
+                      "x floor %.2f (render alone %.2f)" %
+                      ("", ranks, o.get("render_upload", float("nan")),
+                       o.get("render_draw", float("nan")), o.get("render_read", float("nan")),
+                       o.get("render_cpu", float("nan")), fl["kept"]["frame"],
+                       fl["kept"]["frame_best"], fl["kept"]["cpu"], fl["upload"]["frame"],
+                       fl["upload"]["cpu"], o["frame"] / fl["kept"]["frame"],
+                       o["render"] / fl["kept"]["frame"]))
             sys.stderr.write(json.dumps({"bench": "render", "picture": pic, "ranks": ranks,
                                          "ours_null": o, "ours_video": v, "pvbatch": p,
-                                         "video_share": share,
+                                         "video_share": share, "floor": floors[pic],
                                          "ratio_pvbatch_over_ours": pvf / o["frame"]}) + "\n")
         if pngdir:
             shutil.rmtree(out + "_png", ignore_errors=True)

@@ -4,7 +4,11 @@
  * injection counter lets tests fail the n-th allocation. */
 #include "alloc.h"
 #include <stdlib.h>
+#include <string.h>
 #include <sys/mman.h>
+#ifdef __GLIBC__
+#include <malloc.h>
+#endif
 
 #define HDR 16
 
@@ -101,4 +105,23 @@ ins_status ins_reserve(ins_err *e, void **p, int64_t *cap, int64_t need, size_t 
   *p = q;
   *cap = nc;
   return INS_OK;
+}
+
+bool ins_malloc_keep_freed(void) {
+#ifdef __GLIBC__
+  static int done; /* 0 not yet, 1 set, -1 left to the environment */
+  if (done) return done > 0;
+  const char *t = getenv("GLIBC_TUNABLES");
+  if ((t && strstr(t, "glibc.malloc.")) || getenv("MALLOC_TRIM_THRESHOLD_") ||
+      getenv("MALLOC_MMAP_THRESHOLD_") || getenv("MALLOC_TOP_PAD_")) {
+    done = -1;
+    return false;
+  }
+  /* glibc's DEFAULT_MMAP_THRESHOLD_MAX on 64-bit, and twice that to trim */
+  int ok = mallopt(M_MMAP_THRESHOLD, 32 << 20) && mallopt(M_TRIM_THRESHOLD, 64 << 20);
+  done = ok ? 1 : -1;
+  return ok;
+#else
+  return false;
+#endif
 }

@@ -26,5 +26,14 @@ ins_status ins_reserve(ins_err *e, void **p, int64_t *cap, int64_t need, size_t 
  * then takes one page fault per 2 MB instead of per 4 kB).  Advice only: no
  * effect on the contents, ignored where unsupported. */
 void ins_advise_huge(void *p, size_t n);
+/* Raise glibc's trim and mmap thresholds to the maxima its own dynamic
+ * adjustment reaches (64 MiB and 32 MiB), once per process, unless the
+ * environment sets them (GLIBC_TUNABLES with malloc settings, or
+ * MALLOC_TRIM_THRESHOLD_ / MALLOC_MMAP_THRESHOLD_): memory freed at the top of
+ * the heap is then kept for the next allocations instead of being handed back
+ * to the kernel and faulted in again (llvmpipe allocates and frees its binning
+ * memory at every frame).  No effect without glibc.  Returns true when it set
+ * them. */
+bool ins_malloc_keep_freed(void);
 
 #endif

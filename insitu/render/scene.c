@@ -449,7 +449,12 @@ ins_status ins_scene_render_frame(ins_context ctx, scene *s, bool tween, int64_t
   double t1 = ins_now();
   st = ins_image_resize(e, &s->img, s->width, s->height);
   if (st == INS_OK) {
-    if (!sc->r) st = ins_renderer_create(e, &sc->r);
+    if (!sc->r) {
+      /* llvmpipe's per-frame memory: kept by malloc rather than faulted in again
+       * at every frame (docs/performance.md, "Pictures") */
+      if (ctx->keep_heap) ins_malloc_keep_freed();
+      st = ins_renderer_create(e, &sc->r);
+    }
     if (st == INS_OK) st = ins_render(e, sc->r, &rs, &s->img);
     if (st != INS_OK && s->img.rgba) ins_image_clear(&s->img, s->bg);
     ins_render_times rt;

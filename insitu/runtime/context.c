@@ -98,6 +98,7 @@ static ins_status parse_config(ins_context ctx, const ins_options *o) {
   const char *dir = "insitu_out";
   long every = 1, maxf = 3, threads = 0;
   bool compress = true, async = false, overlap = false, release = true, fsync = true, reload = false;
+  bool keep_heap = true;
   if (out) {
     if (out->kind != INS_CFG_MAP) return ins_cfg_error(e, cfg, out, "expected a map");
     INS_TRY(ins_cfg_string(e, cfg, out, "dir", dir, &dir));
@@ -109,6 +110,7 @@ static ins_status parse_config(ins_context ctx, const ins_options *o) {
     INS_TRY(ins_cfg_int(e, cfg, out, "threads", 0, 0, 1024, &threads));
     INS_TRY(ins_cfg_bool(e, cfg, out, "release_threads", true, &release));
     INS_TRY(ins_cfg_bool(e, cfg, out, "fsync", true, &fsync));
+    INS_TRY(ins_cfg_bool(e, cfg, out, "keep_heap", true, &keep_heap));
     INS_TRY(ins_cfg_bool(e, cfg, out, "reload", false, &reload));
   }
   if (reload && !o->config_path)
@@ -138,6 +140,7 @@ static ins_status parse_config(ins_context ctx, const ins_options *o) {
   ctx->async = async || overlap; /* the output thread hands its files to the writer */
   ctx->max_failures = (int)maxf;
   ctx->release_threads = release;
+  ctx->keep_heap = keep_heap;
   ctx->fsync = fsync;
   ctx->threads = o->threads > 0 ? o->threads : (int)threads;
   if (ctx->threads <= 0) {
@@ -234,6 +237,7 @@ ins_status ins_context_create_ext(MPI_Comm comm, const ins_options *opts, ins_co
   ctx->max_failures = 3;
   ctx->fsync = true;
   ctx->release_threads = true;
+  ctx->keep_heap = true;
   ctx->every = 1;
   *out = ctx;
   ins_status st = INS_OK;
