@@ -6,6 +6,11 @@
  * about z by ORBIT degrees per frame.  Run under mpirun at 1 or 2 ranks: each
  * rank owns a slab of the box along x (with global node and element ids).
  *
+ * "frame" is the sum of the phases' maxima over the ranks (prepare, render,
+ * composite) and rank 0's overlay and recording; "frame_rank" the slowest
+ * rank's own prepare + render + composite (waits for the other ranks fall in
+ * its prepare and composite) plus the same overlay and recording.
+ *
  * The library runs its normal path: ins_execute() per step, one scene per
  * picture, every step a frame; the scene's own timers give the split into
  * prepare (colours, bounds, camera), render (OSMesa and readback; split into
@@ -184,23 +189,30 @@ int main(int argc, char **argv) {
                    (b[s].render_cpu - a[s].render_cpu) / nf};
     double vmax[8];
     MPI_Reduce(v, vmax, 8, MPI_DOUBLE, MPI_MAX, 0, MPI_COMM_WORLD);
+    /* a rank's own prepare + render + composite: its wall time up to the
+     * finished composite (a rank waiting for a slower one waits inside its
+     * prepare or composite); the slowest rank's, unlike the sum of the
+     * phases' maxima, counts no wait twice */
+    double own = v[0] + v[1] + v[2], own_max;
+    MPI_Reduce(&own, &own_max, 1, MPI_DOUBLE, MPI_MAX, 0, MPI_COMM_WORLD);
     if (rank != 0) continue;
     double rec_s = (b[s].rec_seconds - a[s].rec_seconds) / nf;
     double write = (b[s].rec_write - a[s].rec_write) / nf;
     double bgnd = (b[s].rec_background - a[s].rec_background) / nf;
     double overlay = v[3] - rec_s; /* rank 0 only */
     double frame = vmax[0] + vmax[1] + vmax[2] + v[3];
+    double frame_rank = own_max + v[3];
     printf("{\"picture\": \"%s\", \"ranks\": %d, \"n\": %d, \"hexes\": %lld, \"triangles\": %.0f, "
            "\"width\": %d, \"height\": %d, \"frames\": %.0f, \"recorder\": \"%s\", "
            "\"prepare\": %.6f, \"render\": %.6f, \"render_upload\": %.6f, \"render_draw\": %.6f, "
            "\"render_read\": %.6f, \"render_cpu\": %.6f, \"composite\": %.6f, \"overlay\": %.6f, "
-           "\"record\": %.6f, \"encoder_thread\": %.6f, \"write\": %.6f, \"frame\": %.6f, \"bytes_per_frame\": %.0f, "
+           "\"record\": %.6f, \"encoder_thread\": %.6f, \"write\": %.6f, \"frame\": %.6f, \"frame_rank\": %.6f, \"bytes_per_frame\": %.0f, "
            "\"warmup_step\": %.4f, \"wall_per_step\": %.4f, "
            "\"camera\": {\"eye\": [%.9g, %.9g, %.9g], \"at\": [%g, %g, %g], \"up\": [%g, %g, %g], "
            "\"view_angle\": %g, \"orbit\": %g}, \"background\": [%g, %g, %g], "
            "\"range\": [0, 4], \"extract\": \"%s\"}\n",
            pics[s], size, n, (long long)n * n * n, tri[s], W, H, nf, recorder, vmax[0], vmax[1],
-           vmax[4], vmax[5], vmax[6], vmax[7], vmax[2], overlay, rec_s, bgnd, write, frame,
+           vmax[4], vmax[5], vmax[6], vmax[7], vmax[2], overlay, rec_s, bgnd, write, frame, frame_rank,
            (double)(b[s].rec_bytes - a[s].rec_bytes) / nf, warm, wall / frames, eye[0], eye[1],
            eye[2], at[0], at[1], at[2], up[0], up[1], up[2], va, ORBIT, bg[0], bg[1], bg[2],
            exs[s]);

@@ -108,7 +108,17 @@ def start_xvfb():
     raise RuntimeError("could not start Xvfb")
 
 
-def run_peer(site, results, out, ranks, frames, pngdir=None):
+def run_peer(site, results, out, ranks, frames, pngdir=None, tries=3):
+    """pvbatch under its own Xvfb; tried again (a new Xvfb) when it fails, as it does now
+    and then on a loaded machine when it cannot open its window."""
+    for k in range(tries):
+        peer = run_peer_once(site, results, out, ranks, frames, pngdir, last=k == tries - 1)
+        if peer:
+            return peer
+    return {}
+
+
+def run_peer_once(site, results, out, ranks, frames, pngdir, last):
     xvfb, display = start_xvfb()
     env = dict(MPI_ENV, PYTHONPATH=site, DISPLAY=display)
     cmd = ["mpirun", "--oversubscribe", "-np", str(ranks), "-x", "DISPLAY", "-x", "PYTHONPATH",
@@ -127,8 +137,9 @@ def run_peer(site, results, out, ranks, frames, pngdir=None):
             d = json.loads(line)
             peer[d["picture"]] = d
     if not peer:
-        sys.stderr.write("render_bench: pvbatch failed (rc %d):\n%s\n" %
-                         (res.returncode, res.stderr[-3000:]))
+        sys.stderr.write("render_bench: pvbatch failed (rc %d)%s:\n%s\n" %
+                         (res.returncode, "" if last else ", trying again",
+                          res.stderr[:1500] + " ... " + res.stderr[-1500:]))
     return peer
 
 
@@ -159,7 +170,9 @@ def main():
           "the same time, under mpirun as ours), geometry kept / uploaded every frame; x floor = our frame / floor "
           "frame (kept); our render split into upload (compare, gather, upload), draw (GL up "
           "to glFinish), read (depth), cpu = process CPU seconds during the render, the "
-          "floor's cpu likewise")
+          "floor's cpu likewise; slowest rank's frame = the largest over the ranks of a rank's "
+          "own prepare + render + composite, plus the overlay (frame above sums each phase's "
+          "largest, counting a wait for another rank twice)")
     print(hdr)
     for ranks in [int(r) for r in a.ranks.split(",")]:
         out = os.path.join(work, "p%d" % ranks)
@@ -187,15 +200,17 @@ def main():
                    100 * share, "", p.get("render", float("nan")), pvf, pvf / o["frame"]))
             fl = floors[pic]
             if fl:
+                fr = o.get("frame_rank", o["frame"])
                 print("%-10s %2d   render: upload %.4f draw %.4f read %.4f cpu %.4f | floor kept: "
                       "frame %.4f (best %.4f) cpu %.4f; upload every frame: frame %.4f cpu %.4f | "
-                      "x floor %.2f (render alone %.2f)" %
+                      "x floor %.2f (render alone %.2f) | slowest rank's frame %.4f: x floor %.2f, "
+                      "pvbatch / it %.1fx" %
                       ("", ranks, o.get("render_upload", float("nan")),
                        o.get("render_draw", float("nan")), o.get("render_read", float("nan")),
                        o.get("render_cpu", float("nan")), fl["kept"]["frame"],
                        fl["kept"]["frame_best"], fl["kept"]["cpu"], fl["upload"]["frame"],
                        fl["upload"]["cpu"], o["frame"] / fl["kept"]["frame"],
-                       o["render"] / fl["kept"]["frame"]))
+                       o["render"] / fl["kept"]["frame"], fr, fr / fl["kept"]["frame"], pvf / fr))
             sys.stderr.write(json.dumps({"bench": "render", "picture": pic, "ranks": ranks,
                                          "ours_null": o, "ours_video": v, "pvbatch": p,
                                          "video_share": share, "floor": floors[pic],

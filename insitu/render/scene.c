@@ -807,6 +807,7 @@ static void scene_free(ins_context ctx, scene *s) {
 
 static void scenes_free(ins_context ctx, ins_scenes *sc) {
   if (!sc) return;
+  ins_renderer_destroy(&sc->r); /* first: its context last drew into the scenes' images */
   for (int i = 0; i < sc->n; i++) scene_free(ctx, &sc->s[i]);
   ins_free(sc->s);
   while (sc->users) {
@@ -814,7 +815,6 @@ static void scenes_free(ins_context ctx, ins_scenes *sc) {
     sc->users = u->next;
     ins_free(u);
   }
-  ins_renderer_destroy(&sc->r);
   ins_free(sc);
 }
 
