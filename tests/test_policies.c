@@ -5,7 +5,9 @@
  *  - release_threads: after a step that ran parallel work with 2 threads, the
  *    process has no more threads than before the context existed (the OpenMP
  *    workers were joined); with `release_threads: false` the worker is still
- *    there.  A step with nothing due leaves the caller's team alone. */
+ *    there.  A step with nothing due leaves the caller's team alone.
+ *  - keep_heap: true by default, false when the config says so, and a value
+ *    that is not a bool is a config error naming the key. */
 #include <dirent.h>
 #include <setjmp.h>
 #include <stdarg.h>
@@ -123,6 +125,27 @@ static void test_release_threads(void **state) {
   tu_box_free(&b);
 }
 
+static void test_keep_heap_key(void **state) {
+  (void)state;
+  char cfg[512];
+  const char *extra[3] = {"", ", keep_heap: false", ", keep_heap: 3"};
+  for (int k = 0; k < 3; k++) {
+    snprintf(cfg, sizeof cfg, "output: {dir: %s%s}\n", out_dir, extra[k]);
+    ins_options o = {0};
+    o.config_text = cfg;
+    ins_context ctx = NULL;
+    ins_status st = ins_context_create_ext(MPI_COMM_SELF, &o, &ctx);
+    if (k < 2) {
+      assert_int_equal(st, INS_OK);
+      assert_int_equal(ctx->keep_heap, k == 0);
+    } else {
+      assert_int_equal(st, INS_ERR_CONFIG);
+      assert_non_null(strstr(ins_last_error(ctx), "keep_heap"));
+    }
+    ins_context_destroy(&ctx);
+  }
+}
+
 static int setup(void **state) {
   (void)state;
   /* under the build tree (INS_BUILD_ROOT, set by tests/meson.build), else here */
@@ -143,6 +166,7 @@ int main(int argc, char **argv) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_fsync),
       cmocka_unit_test(test_release_threads),
+      cmocka_unit_test(test_keep_heap_key),
   };
   int rc = cmocka_run_group_tests(tests, setup, teardown);
   MPI_Finalize();
