@@ -11,6 +11,7 @@ insitu_sources = files(
   'core/jbuf.c',
   'core/log.c',
   'core/plane_clip.c',
+  'core/pool.c',
   'core/polydata.c',
   'core/status.c',
   'core/threads.c',

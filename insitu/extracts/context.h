@@ -20,6 +20,7 @@ struct ins_context_s {
   bool fsync;                  /* output.fsync: fsync every extract file and its directory */
   bool async;                  /* output.async: a background thread writes the files */
   bool release_threads;        /* output.release_threads: end the OpenMP team after a step */
+  bool pool_held;           /* holds the kernels' helper threads (core/pool.h) */
   struct ins_worker *writer;   /* core/worker.h (NULL when synchronous) */
   uint64_t act_version;        /* bumped whenever this rank's SEVA state changes */
   uint64_t seva_gen;           /* bumped at every SEVA build (a commit, or its retry) */

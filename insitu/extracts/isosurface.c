@@ -4,15 +4,10 @@
 #include "context.h"
 #include "fields.h"
 #include "level_set.h"
+#include "pool.h"
 
 #include <math.h>
 #include <stdlib.h>
-#ifdef _OPENMP
-#include <omp.h>
-#define OMP(x) _Pragma(#x)
-#else
-#define OMP(x)
-#endif
 
 /* ---------------------------------------------------------------- extracts */
 
@@ -50,6 +45,23 @@ ins_status ins_ls_disp(ins_context ctx, const ins_extract *ex, ins_field **disp)
   return INS_OK;
 }
 
+typedef struct ids_job {
+  const ins_mesh *m;
+  const ins_iso *iso;
+  int32_t *mat;
+  int64_t *gid;
+} ids_job;
+
+static void ids_range(void *arg, int64_t lo, int64_t hi, int slot) {
+  (void)slot;
+  const ids_job *j = arg;
+  for (int64_t t = lo; t < hi; t++) {
+    const ins_block *b = &j->m->blocks[j->iso->t[t].block];
+    j->mat[t] = ins_block_material(b, j->iso->t[t].elem);
+    j->gid[t] = ins_block_gid(b, j->iso->t[t].elem);
+  }
+}
+
 /* The kernel's output as the extract's polydata: geometry, normals, the
  * selected fields (nodal ones interpolated on the edges, element ones as cell
  * data of the hex that made each triangle), material and element id. */
@@ -76,12 +88,8 @@ ins_status ins_ls_fill(ins_context ctx, ins_extract *ex, const ins_iso *iso) {
   int64_t *gid;
   INS_TRY(ins_pd_cell_array(e, pd, "material", 1, INS_INT32, iso->nt, (void **)&mat));
   INS_TRY(ins_pd_cell_array(e, pd, "element_id", 1, INS_INT64, iso->nt, (void **)&gid));
-  OMP(omp parallel for num_threads(ins_iso_out_threads(iso, iso->nt)) schedule(static))
-  for (int64_t t = 0; t < iso->nt; t++) {
-    const ins_block *b = &ctx->mesh.blocks[iso->t[t].block];
-    mat[t] = ins_block_material(b, iso->t[t].elem);
-    gid[t] = ins_block_gid(b, iso->t[t].elem);
-  }
+  ids_job ij = {&ctx->mesh, iso, mat, gid};
+  ins_pool_range(ins_iso_out_threads(iso, iso->nt), iso->nt, 16384, ids_range, &ij);
   return INS_OK;
 }
 

@@ -30,9 +30,11 @@
  */
 #include "alloc.h"
 #include "hex_cut.h"
+#include "pool.h"
 
 #include <math.h>
 #include <pthread.h>
+#include <stdatomic.h>
 #include <stdlib.h>
 #ifdef __SSE2__
 #include <emmintrin.h>
@@ -680,19 +682,35 @@ static inline uint8_t sign_of(double v, const double *lev, int n) {
   return s;
 }
 
-/* Sign bits of nodes for levels lev[0..n-1] (n <= 7). */
-static void classify(const ins_view *sv, int64_t nn, const double *lev, int n, uint8_t *sign,
-                     int threads) {
-  (void)threads;
+/* Grain of the kernels' element-wise loops on the pool (items per chunk). */
+#define GRAIN 16384
+
+typedef struct classify_job {
+  const ins_view *sv;
+  const double *lev;
+  int n;
+  uint8_t *sign;
+} classify_job;
+
+static void classify_range(void *arg, int64_t lo, int64_t hi, int slot) {
+  (void)slot;
+  const classify_job *j = arg;
+  const ins_view *sv = j->sv;
   if (sv->type == INS_FLOAT64) {
     const char *base = sv->data;
     int64_t st = sv->stride;
-    OMP(omp parallel for num_threads(threads) schedule(static))
-    for (int64_t i = 0; i < nn; i++) sign[i] = sign_of(*(const double *)(base + i * st), lev, n);
+    for (int64_t i = lo; i < hi; i++)
+      j->sign[i] = sign_of(*(const double *)(base + i * st), j->lev, j->n);
   } else {
-    OMP(omp parallel for num_threads(threads) schedule(static))
-    for (int64_t i = 0; i < nn; i++) sign[i] = sign_of(ins_view_get(sv, i), lev, n);
+    for (int64_t i = lo; i < hi; i++) j->sign[i] = sign_of(ins_view_get(sv, i), j->lev, j->n);
   }
+}
+
+/* Sign bits of nodes for levels lev[0..n-1] (n <= 7). */
+static void classify(const ins_view *sv, int64_t nn, const double *lev, int n, uint8_t *sign,
+                     int threads) {
+  classify_job j = {sv, lev, n, sign};
+  ins_pool_range(threads, nn, GRAIN, classify_range, &j);
 }
 
 /* Signed distance to the plane pl (point pl[0..2], unit normal pl[3..5]): the
@@ -723,23 +741,31 @@ static inline uint64_t pack_bits(const double *d, int n, int *bad) {
   return v;
 }
 
-/* One level straight into bits (value >= level, or the plane's distance >= 0
- * from the coordinates when pl is set); false when a value is not finite
- * (the bits are then not usable: the caller classifies into bytes). */
-static bool classify_bits(const ins_mesh *m, const ins_view *sv, double lev, const double *pl,
-                          int64_t nn, uint64_t *bits, int threads) {
-  (void)threads;
-  int64_t nw = (nn + 63) / 64;
+typedef struct bits_job {
+  const ins_mesh *m;
+  const ins_view *sv;
+  double lev;
+  const double *pl;
+  int64_t nn;
+  uint64_t *bits;
+  int mode;
+  atomic_int bad;
+} bits_job;
+
+static void bits_range(void *arg, int64_t w0, int64_t w1, int slot) {
+  (void)slot;
+  bits_job *j = arg;
+  const ins_mesh *m = j->m;
+  const ins_view *sv = j->sv;
+  const double *pl = j->pl;
+  const double lev = j->lev;
+  int64_t nn = j->nn;
   int bad = 0;
-  bool fast = pl ? m->x.type == INS_FLOAT64 && m->y.type == INS_FLOAT64 && m->z.type == INS_FLOAT64
-                 : sv->type == INS_FLOAT64;
-  int mode = pl ? (fast ? 0 : 1) : (fast ? 2 : 3);
-  OMP(omp parallel for num_threads(threads) schedule(static) reduction(| : bad))
-  for (int64_t w = 0; w < nw; w++) {
+  for (int64_t w = w0; w < w1; w++) {
     double d[64];
     int64_t i0 = 64 * w;
     int n = i0 + 64 < nn ? 64 : (int)(nn - i0);
-    switch (mode) {
+    switch (j->mode) {
     case 0: {
       const char *xp = (const char *)m->x.data + i0 * m->x.stride,
                  *yp = (const char *)m->y.data + i0 * m->y.stride,
@@ -763,19 +789,44 @@ static bool classify_bits(const ins_mesh *m, const ins_view *sv, double lev, con
     default:
       for (int i = 0; i < n; i++) d[i] = ins_view_get(sv, i0 + i) - lev;
     }
-    bits[w] = pack_bits(d, n, &bad);
+    j->bits[w] = pack_bits(d, n, &bad);
   }
-  return !bad;
+  if (bad) atomic_store_explicit(&j->bad, 1, memory_order_relaxed);
+}
+
+/* One level straight into bits (value >= level, or the plane's distance >= 0
+ * from the coordinates when pl is set); false when a value is not finite
+ * (the bits are then not usable: the caller classifies into bytes). */
+static bool classify_bits(const ins_mesh *m, const ins_view *sv, double lev, const double *pl,
+                          int64_t nn, uint64_t *bits, int threads) {
+  int64_t nw = (nn + 63) / 64;
+  bool fast = pl ? m->x.type == INS_FLOAT64 && m->y.type == INS_FLOAT64 && m->z.type == INS_FLOAT64
+                 : sv->type == INS_FLOAT64;
+  bits_job j = {m, sv, lev, pl, nn, bits, pl ? (fast ? 0 : 1) : (fast ? 2 : 3), 0};
+  ins_pool_range(threads, nw, GRAIN / 64, bits_range, &j);
+  return !atomic_load(&j.bad);
 }
 
 /* Sign bytes of the plane's distance (non-finite: 0x80). */
+typedef struct plane_job {
+  const ins_mesh *m;
+  const double *pl;
+  uint8_t *sign;
+} plane_job;
+
+static void plane_range(void *arg, int64_t lo, int64_t hi, int slot) {
+  (void)slot;
+  const plane_job *j = arg;
+  const ins_mesh *m = j->m;
+  for (int64_t i = lo; i < hi; i++)
+    j->sign[i] = sign_of(plane_dist(j->pl, ins_view_get(&m->x, i), ins_view_get(&m->y, i),
+                                    ins_view_get(&m->z, i)), (const double[]){0.0}, 1);
+}
+
 static void classify_plane(const ins_mesh *m, const double *pl, int64_t nn, uint8_t *sign,
                            int threads) {
-  (void)threads;
-  OMP(omp parallel for num_threads(threads) schedule(static))
-  for (int64_t i = 0; i < nn; i++)
-    sign[i] = sign_of(plane_dist(pl, ins_view_get(&m->x, i), ins_view_get(&m->y, i),
-                                 ins_view_get(&m->z, i)), (const double[]){0.0}, 1);
+  plane_job j = {m, pl, sign};
+  ins_pool_range(threads, nn, GRAIN, plane_range, &j);
 }
 
 /* Hexes k0..k1-1 of block bi whose corner signs differ, appended to one list. */
@@ -1008,7 +1059,74 @@ static ins_status merge_local(pass *ps, ins_iso *loc) {
   return INS_OK;
 }
 
-#include <time.h>
+/* One chunk of the hex index: scanned and cut into its own partial output. */
+typedef struct idx_job {
+  ins_iso *iso;
+  const ins_hexidx *ix;
+  const uint64_t *bits;
+  const cutjob *job;
+  ins_status *st;
+  ins_err *te;
+  int64_t *nseam;
+} idx_job;
+
+static void idx_chunk(void *arg, int64_t c, int slot) {
+  (void)slot;
+  const idx_job *j = arg;
+  ins_iso *iso = j->iso;
+  iso->nhit[c] = 0;
+  j->st[c] = scan_idx(&j->te[c], iso, (int)c, j->ix, j->bits);
+  j->nseam[c] = 0;
+  if (j->st[c] != INS_OK) return;
+  ins_iso *loc = &iso->loc[c];
+  ins_iso_reset(loc);
+  j->st[c] = hash_init(&j->te[c], loc, iso->nhit[c]);
+  pass pl = {loc, 0, &j->te[c], 0, j->job->m, j->ix->seam, 0};
+  if (j->st[c] == INS_OK) j->st[c] = cut_hits(&pl, j->job, iso->hit[c], iso->nhit[c]);
+  j->nseam[c] = pl.nseam;
+}
+
+/* One contiguous chunk of a block (no index). */
+typedef struct blk_job {
+  ins_iso *iso;
+  const ins_block *b;
+  int bi, nc;
+  const uint8_t *hex_act;
+  const uint64_t *bits;
+  const cutjob *job;
+  ins_status *st;
+  ins_err *te;
+} blk_job;
+
+static void blk_chunk(void *arg, int64_t c, int slot) {
+  (void)slot;
+  const blk_job *j = arg;
+  ins_iso *iso = j->iso;
+  const ins_block *b = j->b;
+  int nc = j->nc;
+  iso->nhit[c] = 0;
+  j->st[c] = scan(&j->te[c], iso, (int)c, b, j->bi, b->n * c / nc, b->n * (c + 1) / nc, j->hex_act,
+                  j->bits);
+  if (j->st[c] != INS_OK || nc == 1) return;
+  ins_iso *loc = &iso->loc[c];
+  ins_iso_reset(loc);
+  j->st[c] = hash_init(&j->te[c], loc, iso->nhit[c]);
+  pass pl = {loc, 0, &j->te[c], 0, j->job->m, NULL, 0};
+  if (j->st[c] == INS_OK) j->st[c] = cut_hits(&pl, j->job, iso->hit[c], iso->nhit[c]);
+}
+
+typedef struct gcopy_job {
+  ins_iso *iso;
+  int64_t first;
+} gcopy_job;
+
+static void gcopy_range(void *arg, int64_t lo, int64_t hi, int slot) {
+  (void)slot;
+  const gcopy_job *j = arg;
+  for (int64_t i = j->first + lo; i < j->first + hi; i++)
+    memcpy(j->iso->v[i].g, &j->iso->gacc[3 * i], 3 * sizeof(double));
+}
+
 ins_status ins_iso_levels(ins_err *e, ins_iso *iso, const ins_mesh *m, const ins_view *scalar,
                           const double *lev, int nlev, int tag0, const uint8_t *hex_act,
                           ins_xyz_fn xyz, void *xyz_user, int threads) {
@@ -1066,18 +1184,8 @@ ins_status ins_iso_levels(ins_err *e, ins_iso *iso, const ins_mesh *m, const ins
         iso->loc = ins_calloc(INS_ISO_MAX_THREADS, sizeof *iso->loc);
         INS_CHECK(e, iso->loc, INS_ERR_NOMEM, "isosurface: out of memory");
       }
-      OMP(omp parallel for num_threads(nth) schedule(dynamic, 1))
-      for (int c = 0; c < nch; c++) {
-        iso->nhit[c] = 0;
-        st[c] = scan_idx(&te[c], iso, c, ix, bits);
-        if (st[c] != INS_OK) continue;
-        ins_iso *loc = &iso->loc[c];
-        ins_iso_reset(loc);
-        st[c] = hash_init(&te[c], loc, iso->nhit[c]);
-        pass pl = {loc, 0, &te[c], 0, m, ix->seam, 0};
-        if (st[c] == INS_OK) st[c] = cut_hits(&pl, &job, iso->hit[c], iso->nhit[c]);
-        nseam[c] = pl.nseam;
-      }
+      idx_job ij = {iso, ix, bits, &job, st, te, nseam};
+      ins_pool_for(nth, nch, idx_chunk, &ij);
       for (int c = 0; c < nch; c++)
         if (st[c] != INS_OK) {
           *e = te[c];
@@ -1100,17 +1208,8 @@ ins_status ins_iso_levels(ins_err *e, ins_iso *iso, const ins_mesh *m, const ins
       cutjob job = {m,   b,        bi,  scalar,    lev + l0, nl,   tag0 + l0,
                     xyz, xyz_user, &hc, iso->sign, bits,     plane ? plane + 3 : iso->grad,
                     plane, NULL};
-      OMP(omp parallel for num_threads(nc) schedule(static, 1))
-      for (int c = 0; c < nc; c++) {
-        iso->nhit[c] = 0;
-        st[c] = scan(&te[c], iso, c, b, bi, b->n * c / nc, b->n * (c + 1) / nc, hex_act, bits);
-        if (st[c] != INS_OK || nc == 1) continue;
-        ins_iso *loc = &iso->loc[c];
-        ins_iso_reset(loc);
-        st[c] = hash_init(&te[c], loc, iso->nhit[c]);
-        pass pl = {loc, 0, &te[c], 0, m, NULL, 0};
-        if (st[c] == INS_OK) st[c] = cut_hits(&pl, &job, iso->hit[c], iso->nhit[c]);
-      }
+      blk_job bj = {iso, b, bi, nc, hex_act, bits, &job, st, te};
+      ins_pool_for(nc, nc, blk_chunk, &bj);
       for (int c = 0; c < nc; c++)
         if (st[c] != INS_OK) {
           *e = te[c];
@@ -1121,8 +1220,9 @@ ins_status ins_iso_levels(ins_err *e, ins_iso *iso, const ins_mesh *m, const ins
       else
         for (int c = 0; c < nc; c++) INS_TRY(merge_local(&ps, &iso->loc[c]));
     }
-    OMP(omp parallel for num_threads(ins_iso_out_threads(iso, iso->nv - ps.first)) schedule(static))
-    for (int64_t i = ps.first; i < iso->nv; i++) memcpy(iso->v[i].g, &iso->gacc[3 * i], 3 * sizeof(double));
+    gcopy_job gj = {iso, ps.first};
+    ins_pool_range(ins_iso_out_threads(iso, iso->nv - ps.first), iso->nv - ps.first, GRAIN,
+                   gcopy_range, &gj);
   }
   return INS_OK;
 }
@@ -1140,13 +1240,20 @@ static void vert_grad(const ins_iso *iso, int64_t i, double g[3]) {
     for (int d = 0; d < 3; d++) g[d] += iso->v[c[k]].g[d];
 }
 
-void ins_iso_normals(const ins_iso *iso, float *nrm) {
+typedef struct nrm_job {
+  const ins_iso *iso;
+  float *nrm;
+  atomic_int any_zero;
+} nrm_job;
+
+static void nrm_range(void *arg, int64_t lo, int64_t hi, int slot) {
+  (void)slot;
+  nrm_job *j = arg;
+  float *nrm = j->nrm;
   bool any_zero = false;
-  (void)ins_iso_out_threads;
-  OMP(omp parallel for num_threads(ins_iso_out_threads(iso, iso->nv)) schedule(static) reduction(|| : any_zero))
-  for (int64_t i = 0; i < iso->nv; i++) {
+  for (int64_t i = lo; i < hi; i++) {
     double g[3];
-    vert_grad(iso, i, g);
+    vert_grad(j->iso, i, g);
     double l = sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
     if (l > 0) {
       for (int c = 0; c < 3; c++) nrm[3 * i + c] = (float)(g[c] / l);
@@ -1155,7 +1262,13 @@ void ins_iso_normals(const ins_iso *iso, float *nrm) {
       any_zero = true;
     }
   }
-  if (!any_zero) return;
+  if (any_zero) atomic_store_explicit(&j->any_zero, 1, memory_order_relaxed);
+}
+
+void ins_iso_normals(const ins_iso *iso, float *nrm) {
+  nrm_job nj = {iso, nrm, 0};
+  ins_pool_range(ins_iso_out_threads(iso, iso->nv), iso->nv, GRAIN, nrm_range, &nj);
+  if (!atomic_load(&nj.any_zero)) return;
   /* Where the gradient vanished (collapsed corners): area-weighted triangle
    * normals, which point the same way by the winding. */
   for (int64_t t = 0; t < iso->nt; t++) {
@@ -1182,19 +1295,52 @@ void ins_iso_normals(const ins_iso *iso, float *nrm) {
   }
 }
 
-void ins_iso_interp(const ins_iso *iso, const ins_field *f, float *out) {
+typedef struct interp_job {
+  const ins_iso *iso;
+  const ins_field *f;
+  float *out;
+} interp_job;
+
+static void interp_range(void *arg, int64_t lo, int64_t hi, int slot) {
+  (void)slot;
+  const interp_job *j = arg;
+  const ins_field *f = j->f;
   int nc = f->ncomp;
-  /* edge vertices in parallel, then the centroids (their loops' vertices come first) */
-  OMP(omp parallel for num_threads(ins_iso_out_threads(iso, iso->nv)) schedule(static))
-  for (int64_t i = 0; i < iso->nv; i++) {
-    const ins_iso_vert *v = &iso->v[i];
-    float *o = out + (int64_t)nc * i;
+  const ins_view *v0 = &f->comp[0];
+  if (nc == 1 && v0->type == INS_FLOAT64) { /* the common case, without the view's switch */
+    const char *base = v0->data;
+    int64_t st = v0->stride;
+    for (int64_t i = lo; i < hi; i++) {
+      const ins_iso_vert *v = &j->iso->v[i];
+      if (i + 16 < hi) {
+        const ins_iso_vert *w = &j->iso->v[i + 16];
+        if (w->a >= 0) {
+          __builtin_prefetch(base + w->a * st);
+          __builtin_prefetch(base + w->b * st);
+        }
+      }
+      if (v->a < 0) continue;
+      double fa = *(const double *)(base + v->a * st), fb = *(const double *)(base + v->b * st);
+      j->out[i] = (float)(fa + v->t * (fb - fa));
+    }
+    return;
+  }
+  for (int64_t i = lo; i < hi; i++) {
+    const ins_iso_vert *v = &j->iso->v[i];
+    float *o = j->out + (int64_t)nc * i;
     if (v->a >= 0)
       for (int c = 0; c < nc; c++) {
         double fa = ins_field_nodal_get(f, v->a, c), fb = ins_field_nodal_get(f, v->b, c);
         o[c] = (float)(fa + v->t * (fb - fa));
       }
   }
+}
+
+void ins_iso_interp(const ins_iso *iso, const ins_field *f, float *out) {
+  int nc = f->ncomp;
+  /* edge vertices in parallel, then the centroids (their loops' vertices come first) */
+  interp_job ij = {iso, f, out};
+  ins_pool_range(ins_iso_out_threads(iso, iso->nv), iso->nv, GRAIN, interp_range, &ij);
   if (iso->ncen == 0) return;
   for (int64_t i = 0; i < iso->nv; i++) {
     const ins_iso_vert *v = &iso->v[i];
@@ -1212,20 +1358,36 @@ void ins_iso_interp(const ins_iso *iso, const ins_field *f, float *out) {
   }
 }
 
+typedef struct topd_job {
+  const ins_iso *iso;
+  ins_polydata *pd;
+} topd_job;
+
+static void pts_range(void *arg, int64_t lo, int64_t hi, int slot) {
+  (void)slot;
+  const topd_job *j = arg;
+  for (int64_t i = lo; i < hi; i++) memcpy(j->pd->pts + 3 * i, j->iso->v[i].p, 3 * sizeof(double));
+}
+
+static void tris_range(void *arg, int64_t lo, int64_t hi, int slot) {
+  (void)slot;
+  const topd_job *j = arg;
+  for (int64_t t = lo; t < hi; t++) {
+    j->pd->poly_off[t] = 3 * t;
+    memcpy(j->pd->poly_conn + 3 * t, j->iso->t[t].v, 3 * sizeof(int64_t));
+  }
+}
+
 ins_status ins_iso_to_polydata(ins_err *e, const ins_iso *iso, ins_polydata *pd) {
   INS_TRY(ins_pd_reserve_points(e, pd, iso->nv));
-  OMP(omp parallel for num_threads(ins_iso_out_threads(iso, iso->nv)) schedule(static))
-  for (int64_t i = 0; i < iso->nv; i++) memcpy(pd->pts + 3 * i, iso->v[i].p, 3 * sizeof(double));
+  topd_job j = {iso, pd};
+  ins_pool_range(ins_iso_out_threads(iso, iso->nv), iso->nv, GRAIN, pts_range, &j);
   pd->npts = iso->nv;
   INS_TRY(ins_reserve(e, (void **)&pd->poly_off, &pd->poly_off_cap, iso->nt + 1,
                       sizeof *pd->poly_off));
   INS_TRY(ins_reserve(e, (void **)&pd->poly_conn, &pd->poly_conn_cap, 3 * iso->nt,
                       sizeof *pd->poly_conn));
-  OMP(omp parallel for num_threads(ins_iso_out_threads(iso, iso->nt)) schedule(static))
-  for (int64_t t = 0; t < iso->nt; t++) {
-    pd->poly_off[t] = 3 * t;
-    memcpy(pd->poly_conn + 3 * t, iso->t[t].v, 3 * sizeof(int64_t));
-  }
+  ins_pool_range(ins_iso_out_threads(iso, iso->nt), iso->nt, GRAIN, tris_range, &j);
   pd->poly_off[iso->nt] = 3 * iso->nt;
   pd->npolys = iso->nt;
   float *nrm;

@@ -3,6 +3,9 @@
 #include "clock.h"
 #include "mesh.h"
 #include <math.h>
+#include <stdatomic.h>
+#include <string.h>
+#include "pool.h"
 #ifdef INS_HAVE_LIBDEFLATE
 #include <libdeflate.h>
 #else
@@ -62,14 +65,72 @@ static bool conn_in_range(const ins_block *b, int64_t n_nodes) {
   return ok;
 }
 
-ins_status ins_mesh_check_coords(ins_err *e, const ins_mesh *m) {
-  bool finite = true;
-#pragma omp parallel for reduction(&& : finite) num_threads(ins_threads_get()) if (m->n_nodes > 100000)
-  for (int64_t i = 0; i < m->n_nodes; i++) {
-    double p[3];
-    ins_node_xyz(m, i, p);
-    finite = finite && isfinite(p[0]) && isfinite(p[1]) && isfinite(p[2]);
+typedef struct finite_job {
+  const ins_mesh *m;
+  atomic_int bad;
+} finite_job;
+
+/* Not finite: all exponent bits set (an integer test the compiler vectorises). */
+static inline bool not_finite_bits(uint64_t u) {
+  return (u & 0x7ff0000000000000ull) == 0x7ff0000000000000ull;
+}
+
+static void finite_range(void *arg, int64_t lo, int64_t hi, int slot) {
+  (void)slot;
+  finite_job *j = arg;
+  const ins_mesh *m = j->m;
+  bool bad = false;
+  if (m->x.type == INS_FLOAT64 && m->y.type == INS_FLOAT64 && m->z.type == INS_FLOAT64) {
+    const ins_view *v[3] = {&m->x, &m->y, &m->z};
+    for (int d = 0; d < 3 && !bad; d++) {
+      const char *p = (const char *)v[d]->data;
+      int64_t st = v[d]->stride;
+      uint64_t acc = 0;
+      if (st == 8) {
+        const uint64_t *q = (const uint64_t *)(const void *)p;
+        for (int64_t i = lo; i < hi; i++) acc |= not_finite_bits(q[i]);
+      } else {
+        for (int64_t i = lo; i < hi; i++) {
+          uint64_t u;
+          memcpy(&u, p + i * st, 8);
+          acc |= not_finite_bits(u);
+        }
+      }
+      bad = acc != 0;
+    }
+  } else {
+    for (int64_t i = lo; i < hi && !bad; i++) {
+      double p[3];
+      ins_node_xyz(m, i, p);
+      bad = !isfinite(p[0]) || !isfinite(p[1]) || !isfinite(p[2]);
+    }
   }
+  if (bad) atomic_store_explicit(&j->bad, 1, memory_order_relaxed);
+}
+
+/* Interleaved coordinates (x, y, z of a node side by side, one array): the
+ * 3 n values as one flat array. */
+static void finite_flat(void *arg, int64_t lo, int64_t hi, int slot) {
+  (void)slot;
+  finite_job *j = arg;
+  const uint64_t *q = (const uint64_t *)j->m->x.data;
+  uint64_t acc = 0;
+  for (int64_t i = lo; i < hi; i++) acc |= not_finite_bits(q[i]);
+  if (acc) atomic_store_explicit(&j->bad, 1, memory_order_relaxed);
+}
+
+ins_status ins_mesh_check_coords(ins_err *e, const ins_mesh *m) {
+  finite_job j = {m, 0};
+  const char *x = m->x.data;
+  bool flat = m->x.type == INS_FLOAT64 && m->y.type == INS_FLOAT64 && m->z.type == INS_FLOAT64 &&
+              m->x.stride == 24 && m->y.stride == 24 && m->z.stride == 24 &&
+              (const char *)m->y.data == x + 8 && (const char *)m->z.data == x + 16 &&
+              ((uintptr_t)x & 7) == 0;
+  if (flat)
+    ins_pool_range(ins_threads_get(), 3 * m->n_nodes, 3 * 65536, finite_flat, &j);
+  else
+    ins_pool_range(ins_threads_get(), m->n_nodes, 65536, finite_range, &j);
+  bool finite = !atomic_load(&j.bad);
   for (int64_t i = 0; !finite && i < m->n_nodes; i++) {
     double p[3];
     ins_node_xyz(m, i, p);

@@ -220,6 +220,10 @@ static ins_status put_blocks(vtp_writer *w) {
     const blk *b = &w->b[i];
     uint64_t n = (uint64_t)b->nbytes;
     INS_TRY(ins_file_write(w->e, w->f, &n, 8));
+    if (b->kind == BLK_DATA) { /* in place, one write (a large one bypasses the buffer) */
+      if (b->nbytes > 0) INS_TRY(ins_file_write(w->e, w->f, b->data, (size_t)b->nbytes));
+      continue;
+    }
     for (int64_t at = 0; at < b->nbytes; at += ZBLOCK) {
       int64_t len = b->nbytes - at < ZBLOCK ? b->nbytes - at : ZBLOCK;
       INS_TRY(ins_file_write(w->e, w->f, blk_bytes(w, b, at, len), (size_t)len));

@@ -5,6 +5,7 @@
 #include "alloc.h"
 #include "clock.h"
 #include "context.h"
+#include "pool.h"
 #include "derive.h"
 #include "fields.h"
 #include "planar.h"
@@ -229,6 +230,8 @@ ins_status ins_context_create_ext(MPI_Comm comm, const ins_options *opts, ins_co
     return INS_ERR_NOMEM;
   }
   ctx->comm = dup;
+  ins_pool_hold(); /* the kernels' helper threads, started on first use */
+  ctx->pool_held = true;
   ins_comm_rank_size(dup, &ctx->rank, &ctx->size);
   ctx->verbose = o.verbose;
   ctx->max_failures = 3;
@@ -963,6 +966,7 @@ static ins_status destroy(ins_context *pctx, char *first, size_t flen) {
   if (ctx->have_cfg) ins_cfg_free(&ctx->cfg);
   ins_reload_free(ctx);
   if (mpi) ins_comm_free(&ctx->comm);
+  if (ctx->pool_held) ins_pool_drop();
   ins_free(ctx);
   *pctx = NULL;
   return result;
