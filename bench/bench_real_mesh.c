@@ -39,7 +39,9 @@
  * names to run, default all), BENCH_THREADS (e.g. "2"; default "1,2"),
  * BENCH_KEEP_VTU=1, BENCH_FSYNC=0 (output.fsync: false), BENCH_RELEASE=0
  * (output.release_threads: false), BENCH_VERBOSE=2.
- * Table on stdout, one JSON object per measurement on stderr. */
+ * Table on stdout (cpu_ms: the median CPU time of the whole process over a later step, every
+ * thread included: less sensitive to a loaded machine than the wall time), one JSON object per
+ * measurement on stderr. */
 #include "bench_util.h"
 #include "insitu.h"
 #include <math.h>
@@ -57,6 +59,13 @@
 static double now_s(void) {
   struct timespec ts;
   clock_gettime(CLOCK_MONOTONIC, &ts);
+  return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+/* CPU time of every thread of the process (the library's helpers included). */
+static double cpu_s(void) {
+  struct timespec ts;
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
   return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
@@ -376,6 +385,7 @@ static void fields_step(const rm_mesh *M, rm_fields *F, int lev, int64_t s) {
 
 typedef struct rm_result {
   double first, median, best;
+  double cpu; /* median CPU seconds of the process over a later step (all threads) */
   int64_t cells_first, cells_last, bytes_step;
 } rm_result;
 
@@ -450,7 +460,7 @@ static void run_case(rm_mesh *M, const rm_case *C, int threads, rm_fields *F, in
   if (prof_first) perf_ctl("disable");
   int64_t b0 = 0, b1 = 0;
   ins_get_extract_stats(ctx, 0, NULL, NULL, &b0, &R->cells_first);
-  double *ts = malloc((size_t)nsteps * sizeof *ts);
+  double *ts = malloc((size_t)nsteps * sizeof *ts), *cs = malloc((size_t)nsteps * sizeof *cs);
   uint64_t rs = 777;
   int64_t ntog = M->ne / 1000 > 0 ? M->ne / 1000 : 1;
   for (int s = 0; s < nsteps; s++) {
@@ -463,15 +473,20 @@ static void run_case(rm_mesh *M, const rm_case *C, int threads, rm_fields *F, in
         g[e] = -g[e];
       }
     if (!prof_first) perf_ctl("enable");
+    double c0 = cpu_s();
     t0 = now_s();
     if ((st = ins_execute(ctx, step, 0.1 * (double)step))) die(ctx, st, "step");
     ts[s] = now_s() - t0;
+    cs[s] = cpu_s() - c0;
     if (!prof_first) perf_ctl("disable");
   }
   ins_get_extract_stats(ctx, 0, NULL, NULL, &b1, &R->cells_last);
   R->bytes_step = nsteps > 0 ? (b1 - b0) / nsteps : 0;
   if ((st = ins_context_destroy(&ctx))) die(NULL, st, "destroy");
   qsort(ts, (size_t)nsteps, sizeof *ts, cmpd);
+  qsort(cs, (size_t)nsteps, sizeof *cs, cmpd);
+  R->cpu = nsteps % 2 ? cs[nsteps / 2] : 0.5 * (cs[nsteps / 2 - 1] + cs[nsteps / 2]);
+  free(cs);
   R->best = ts[0];
   R->median = nsteps % 2 ? ts[nsteps / 2] : 0.5 * (ts[nsteps / 2 - 1] + ts[nsteps / 2]);
   free(ts);
@@ -658,8 +673,8 @@ int main(int argc, char **argv) {
       if (!getenv("BENCH_KEEP_VTU")) remove(vtu);
       printf("VTK peer (read the .vtu in %.1f s): %s", tp, js);
     }
-    printf("%-44s %3s %10s %10s %10s %10s %10s %10s %10s %8s\n", "case", "thr", "first_ms",
-           "median_ms", "best_ms", "cells_1st", "vtk_cells", "MB/step", "vtk_ms", "ratio");
+    printf("%-44s %3s %10s %10s %10s %10s %10s %10s %10s %8s %8s\n", "case", "thr", "first_ms",
+           "median_ms", "best_ms", "cells_1st", "vtk_cells", "MB/step", "vtk_ms", "ratio", "cpu_ms");
     rm_result res[2][sizeof cases / sizeof cases[0]];
     int have[2][sizeof cases / sizeof cases[0]];
     double vtk_s[2][sizeof cases / sizeof cases[0]];
@@ -682,17 +697,17 @@ int main(int argc, char **argv) {
         have[threads - 1][c] = 1;
         int hv = isfinite(v) && v > 0;
         /* cells of step 1 (the fields VTK read) against VTK's polygons */
-        printf("%-44s %3d %10.2f %10.2f %10.2f %10lld %10.0f %10.2f %10.2f %8.2f\n",
+        printf("%-44s %3d %10.2f %10.2f %10.2f %10lld %10.0f %10.2f %10.2f %8.2f %8.2f\n",
                cases[c].label, threads, 1e3 * r->first, 1e3 * r->median, 1e3 * r->best,
                (long long)r->cells_first, bu_json(pj, cases[c].peer, "polys"),
-               r->bytes_step / 1e6, hv ? 1e3 * v : NAN, hv ? v / r->median : NAN);
+               r->bytes_step / 1e6, hv ? 1e3 * v : NAN, hv ? v / r->median : NAN, 1e3 * r->cpu);
         fprintf(stderr,
                 "{\"operation\":\"real_mesh:%s\",\"elements\":%lld,\"threads\":%d,"
-                "\"first_seconds\":%s,\"seconds\":%s,\"best_seconds\":%s,\"steps\":%d,"
+                "\"first_seconds\":%s,\"seconds\":%s,\"best_seconds\":%s,\"cpu_seconds\":%s,\"steps\":%d,"
                 "\"cells_first\":%lld,\"cells_last\":%lld,\"bytes_per_step\":%lld,\"peer\":\"%s\","
                 "\"peer_seconds\":%s,\"ratio\":%s}\n",
                 cases[c].name, ne, threads, bu_j(r->first), bu_j(r->median), bu_j(r->best),
-                nsteps, (long long)r->cells_first, (long long)r->cells_last,
+                bu_j(r->cpu), nsteps, (long long)r->cells_first, (long long)r->cells_last,
                 (long long)r->bytes_step, cases[c].peer, bu_j(hv ? v : NAN),
                 bu_j(hv ? v / r->median : NAN));
         fflush(stdout);

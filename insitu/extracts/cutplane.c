@@ -53,7 +53,7 @@ static ins_status cutplane_parse(ins_context ctx, ins_extract *ex, ins_cfg_node 
  * unchanged, and a step only re-interpolates the fields onto it. */
 static bool cut_cache_valid(ins_context ctx, const iso_priv *p, const ins_field *disp) {
   if (!p->cut_cached || disp || !ctx->mesh.coords_static) return false;
-  const uint8_t *act = ctx->seva_built ? ctx->st.act : NULL;
+  const uint8_t *act = ins_ls_hex_act(ctx);
   if ((act != NULL) != p->cut_act_set) return false;
   return !act || memcmp(act, p->cut_act, (size_t)ctx->mesh.n_hex) == 0;
 }
@@ -69,7 +69,7 @@ static ins_status cutplane_run(ins_context ctx, ins_extract *ex) {
   } else {
     p->cut_cached = false;
     ins_ls_xyz u = {ctx, ex, disp};
-    const uint8_t *act = ctx->seva_built ? ctx->st.act : NULL;
+    const uint8_t *act = ins_ls_hex_act(ctx);
     ins_iso_reset(&p->iso);
     INS_TRY(ins_ctx_hexidx(ctx, &p->iso.idx));
     ins_view dv = {p->dist, INS_FLOAT64, sizeof(double)};

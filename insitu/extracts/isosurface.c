@@ -7,6 +7,7 @@
 #include "pool.h"
 
 #include <math.h>
+#include <string.h>
 #include <stdlib.h>
 
 /* ---------------------------------------------------------------- extracts */
@@ -31,6 +32,12 @@ void ins_ls_destroy(ins_extract *ex) {
   ins_free(p->cut_act);
   ins_free(p);
   ex->priv = NULL;
+}
+
+const uint8_t *ins_ls_hex_act(ins_context ctx) {
+  const uint8_t *act = ctx->seva_built ? ctx->st.act : NULL;
+  if (act && ctx->mesh.n_hex > 0 && !memchr(act, 0, (size_t)ctx->mesh.n_hex)) act = NULL;
+  return act;
 }
 
 /* Resolve the displacement field an extract asks for (NULL: undeformed). */
@@ -145,7 +152,7 @@ static ins_status isosurface_run(ins_context ctx, ins_extract *ex) {
   ins_iso_reset(&p->iso);
   INS_TRY(ins_ctx_hexidx(ctx, &p->iso.idx));
   INS_TRY(ins_iso_levels(e, &p->iso, &ctx->mesh, &f->comp[0], p->lev, p->nlev, 0,
-                         ctx->seva_built ? ctx->st.act : NULL, disp ? ins_ls_xyz_deformed : NULL, &u,
+                         ins_ls_hex_act(ctx), disp ? ins_ls_xyz_deformed : NULL, &u,
                          ctx->threads));
   INS_TRY(ins_ls_fill(ctx, ex, &p->iso));
   float *lv;

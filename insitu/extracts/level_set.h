@@ -44,6 +44,9 @@ typedef struct ins_ls_xyz {
 void ins_ls_xyz_deformed(void *user, int64_t i, double p[3]);
 ins_status ins_ls_priv_new(ins_context ctx, ins_extract *ex, iso_priv **p);
 void ins_ls_destroy(ins_extract *ex);
+/* The hex activity for the kernel: NULL when every hex is active (the same
+ * output without a read of the activity per crossed hex). */
+const uint8_t *ins_ls_hex_act(ins_context ctx);
 /* The displacement field the extract asks for (NULL: undeformed). */
 ins_status ins_ls_disp(ins_context ctx, const ins_extract *ex, ins_field **disp);
 /* The kernel's output as the extract's polydata, with the chosen fields. */

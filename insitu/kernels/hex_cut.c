@@ -956,6 +956,8 @@ static ins_status cut_hits(pass *ps, const cutjob *j, const ins_iso_hit *hits, i
       const uint32_t *pn = hits[q + 8].nd;
       for (int k = 0; k < 8; k++) {
         __builtin_prefetch((const char *)m->x.data + (int64_t)pn[k] * m->x.stride);
+        /* z: the next cache line for a quarter of interleaved nodes */
+        __builtin_prefetch((const char *)m->z.data + (int64_t)pn[k] * m->z.stride);
         if (!j->plane)
           __builtin_prefetch((const char *)scalar->data + (int64_t)pn[k] * scalar->stride);
       }
