@@ -816,6 +816,14 @@ ins_status ins_execute(ins_context ctx, int64_t step, double time) {
   ins_pipeline_enter(ctx);
   ctx->err.status = INS_OK;
   ctx->err.msg[0] = 0;
+  /* A step with work to do runs on the library's helper threads (core/pool.h):
+   * end the caller's OpenMP team first, whose idle workers would otherwise spin
+   * on the cores the step needs (output.release_threads; the team is ended
+   * after such a step anyway).  Not with output.overlap: the caller goes back
+   * to the solver at once. */
+  if (ctx->release_threads && ctx->threads > 1 && !ctx->pipe && ctx->mesh.committed &&
+      step_maybe_due(ctx, step))
+    ins_threads_release();
   INS_TRY(agree_step(ctx, step, time));
   if (ctx->reload && ins_reload_check(ctx) != INS_OK) { /* reload.c: the old config stays */
     ctx->err.status = INS_OK;
