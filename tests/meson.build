@@ -46,6 +46,7 @@ unit_tests = {
   'wall_shear' : files('test_wall_shear.c'),
   'clip' : files('test_clip.c'),
   'alloc' : files('test_alloc.c'),
+  'pool' : files('test_pool.c'),
   'seva' : files('test_seva.c'),
   'surface' : files('test_surface.c'),
   'keep' : files('test_keep.c'),

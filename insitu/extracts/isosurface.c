@@ -135,6 +135,18 @@ static ins_status isosurface_prepare(ins_context ctx, ins_extract *ex) {
 }
 
 
+typedef struct lev_job {
+  const ins_iso *iso;
+  const double *lev;
+  float *out;
+} lev_job;
+
+static void lev_range(void *arg, int64_t lo, int64_t hi, int slot) {
+  (void)slot;
+  const lev_job *j = arg;
+  for (int64_t i = lo; i < hi; i++) j->out[i] = (float)j->lev[j->iso->v[i].tag];
+}
+
 static ins_status isosurface_run(ins_context ctx, ins_extract *ex) {
   iso_priv *p = ex->priv;
   ins_err *e = &ctx->err;
@@ -157,7 +169,8 @@ static ins_status isosurface_run(ins_context ctx, ins_extract *ex) {
   INS_TRY(ins_ls_fill(ctx, ex, &p->iso));
   float *lv;
   INS_TRY(ins_pd_point_array(e, &ex->pd, p->field, 1, INS_FLOAT32, p->iso.nv, (void **)&lv));
-  for (int64_t i = 0; i < p->iso.nv; i++) lv[i] = (float)p->lev[p->iso.v[i].tag];
+  lev_job lj = {&p->iso, p->lev, lv};
+  ins_pool_range(ins_iso_out_threads(&p->iso, p->iso.nv), p->iso.nv, 16384, lev_range, &lj);
   return INS_OK;
 }
 
