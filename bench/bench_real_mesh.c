@@ -37,8 +37,8 @@
  * bench/real_mesh_peer.py].  Env: BENCH_STEPS (later steps timed, default 5),
  * BENCH_OUT_DIR, BENCH_NO_PEER=1 (skip VTK), BENCH_CASES (comma list of case
  * names to run, default all), BENCH_THREADS (e.g. "2"; default "1,2"),
- * BENCH_KEEP_VTU=1, BENCH_FSYNC=0 (output.fsync: false), BENCH_RELEASE=0
- * (output.release_threads: false), BENCH_VERBOSE=2.
+ * BENCH_KEEP_VTU=1, BENCH_KEEP_OUT=1 (the extracts' files stay), BENCH_FSYNC=0 (output.fsync:
+ * false), BENCH_RELEASE=0 (output.release_threads: false), BENCH_VERBOSE=2.
  * Table on stdout (cpu_ms: the median CPU time of the whole process over a later step, every
  * thread included: less sensitive to a loaded machine than the wall time), one JSON object per
  * measurement on stderr. */
@@ -490,6 +490,7 @@ static void run_case(rm_mesh *M, const rm_case *C, int threads, rm_fields *F, in
   R->best = ts[0];
   R->median = nsteps % 2 ? ts[nsteps / 2] : 0.5 * (ts[nsteps / 2 - 1] + ts[nsteps / 2]);
   free(ts);
+  if (getenv("BENCH_KEEP_OUT")) return; /* the files stay (to compare two builds) */
   char rm[600];
   snprintf(rm, sizeof rm, "rm -rf '%s'", dir);
   if (system(rm) != 0) fprintf(stderr, "bench_real_mesh: could not remove %s\n", dir);

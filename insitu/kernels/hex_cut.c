@@ -64,6 +64,7 @@ void ins_iso_reset(ins_iso *iso) {
   iso->nv = 0;
   iso->nt = 0;
   iso->ncen = 0;
+  iso->nseam_list = 0;
 }
 
 void ins_iso_free(ins_iso *iso) {
@@ -78,6 +79,7 @@ void ins_iso_free(ins_iso *iso) {
     for (int c = 0; c < INS_ISO_MAX_THREADS; c++) ins_iso_free(&iso->loc[c]);
   ins_free(iso->loc);
   ins_free(iso->map);
+  ins_free(iso->seam_list);
   ins_free(iso->gacc);
   memset(iso, 0, sizeof *iso);
 }
@@ -170,6 +172,12 @@ static ins_status vertex(pass *ps, int64_t a, int64_t b, int32_t tag, int64_t *i
   v->tag = tag;
   v->seam = !ps->seam || (bit_at(ps->seam, a) & bit_at(ps->seam, b));
   ps->nseam += v->seam;
+  if (ps->seam && v->seam) {
+    if (iso->nseam_list == iso->seam_list_cap)
+      INS_TRY(ins_reserve(ps->e, (void **)&iso->seam_list, &iso->seam_list_cap,
+                          iso->nseam_list + 1, sizeof *iso->seam_list));
+    iso->seam_list[iso->nseam_list++] = *id;
+  }
   iso->hash[h] = (ins_iso_key){key, (int32_t)(*id + 1), tag};
   *isnew = true;
   if (2 * ++ps->used > iso->hcap) {
@@ -1061,6 +1069,125 @@ static ins_status merge_local(pass *ps, ins_iso *loc) {
   return INS_OK;
 }
 
+/* The partial cuts of the index's chunks appended to the global cut in chunk
+ * order, with the result merge_local would give one chunk after the other, in
+ * two phases: the vertices on chunk seams (few) are looked up in chunk order
+ * on the calling thread, which fixes every chunk's place in the output; then
+ * each chunk copies its own vertices, triangles and centroid lists there, in
+ * parallel. */
+typedef struct merge_job {
+  ins_iso *iso;
+  const int64_t *base_v, *base_t, *base_cen;
+} merge_job;
+
+static void merge_copy(void *arg, int64_t c, int slot) {
+  (void)slot;
+  const merge_job *j = arg;
+  ins_iso *iso = j->iso, *loc = &iso->loc[c];
+  int64_t next = j->base_v[c], first = j->base_v[c];
+  for (int64_t i = 0; i < loc->nv; i++) {
+    const ins_iso_vert *lv = &loc->v[i];
+    if (lv->a >= 0 && lv->seam) {
+      if (loc->map[i] >= first) next++; /* new here: written by the first phase */
+      continue;
+    }
+    int64_t id = next++;
+    iso->v[id] = *lv;
+    if (lv->a >= 0) {
+      memcpy(&iso->gacc[3 * id], &loc->gacc[3 * i], 3 * sizeof(double));
+    } else {
+      const int64_t *cl = loc->cen + lv->b;
+      int64_t b = j->base_cen[c] + lv->b;
+      iso->v[id].b = b;
+      iso->cen[b] = cl[0];
+      for (int64_t k = 1; k <= cl[0]; k++) iso->cen[b + k] = loc->map[cl[k]];
+      memset(&iso->gacc[3 * id], 0, 3 * sizeof(double));
+    }
+    loc->map[i] = id;
+  }
+  for (int64_t t = 0; t < loc->nt; t++) {
+    ins_iso_tri *o = &iso->t[j->base_t[c] + t];
+    *o = loc->t[t];
+    for (int k = 0; k < 3; k++) o->v[k] = loc->map[o->v[k]];
+  }
+}
+
+static ins_status merge_chunks(pass *ps, int nch, int threads) {
+  ins_iso *iso = ps->iso;
+  int64_t base_v[INS_ISO_MAX_THREADS], base_t[INS_ISO_MAX_THREADS],
+      base_cen[INS_ISO_MAX_THREADS];
+  int64_t sv = 0, st = 0, sc = 0;
+  for (int c = 0; c < nch; c++) {
+    ins_iso *loc = &iso->loc[c];
+    sv += loc->nv;
+    st += loc->nt;
+    sc += loc->ncen;
+    INS_TRY(ins_reserve(ps->e, (void **)&loc->map, &loc->map_cap, loc->nv > 0 ? loc->nv : 1,
+                        sizeof *loc->map));
+  }
+  INS_CHECK(ps->e, iso->nv + sv < INT32_MAX - 1, INS_ERR_ARG,
+            "isosurface: more than 2^31 vertices on one rank");
+  INS_TRY(ins_reserve(ps->e, (void **)&iso->v, &iso->vcap, iso->nv + sv + 1, sizeof *iso->v));
+  INS_TRY(ins_reserve(ps->e, (void **)&iso->gacc, &iso->gacc_cap, iso->nv + sv + 1,
+                      3 * sizeof(double)));
+  INS_TRY(ins_reserve(ps->e, (void **)&iso->t, &iso->tcap, iso->nt + st + 1, sizeof *iso->t));
+  INS_TRY(ins_reserve(ps->e, (void **)&iso->cen, &iso->cen_cap, iso->ncen + sc + 1,
+                      sizeof *iso->cen));
+  /* phase 1: the seam vertices in chunk order (the table, sized for all of
+   * them, stays at most half full) */
+  uint64_t mask = (uint64_t)iso->hcap - 1;
+  int64_t nv = iso->nv;
+  for (int c = 0; c < nch; c++) {
+    ins_iso *loc = &iso->loc[c];
+    base_v[c] = nv;
+    base_t[c] = iso->nt;
+    base_cen[c] = iso->ncen;
+    int64_t dups = 0;
+    for (int64_t q = 0; q < loc->nseam_list; q++) {
+      int64_t i = loc->seam_list[q];
+      const ins_iso_vert *lv = &loc->v[i];
+      uint64_t key = (uint64_t)lv->a << 32 | (uint64_t)lv->b;
+      uint64_t h = key_hash(key, lv->tag) & mask;
+      int64_t id = -1;
+      for (;;) {
+        const ins_iso_key *sl = &iso->hash[h];
+        if (!sl->id) break;
+        if (sl->key == key && sl->tag == lv->tag) {
+          id = sl->id - 1;
+          break;
+        }
+        h = (h + 1) & mask;
+      }
+      if (id >= 0) { /* cut in an earlier chunk too: one vertex, the gradients summed */
+        for (int d = 0; d < 3; d++) iso->gacc[3 * id + d] += loc->gacc[3 * i + d];
+        dups++;
+      } else {
+        id = nv + i - dups;
+        ins_iso_vert *v = &iso->v[id];
+        memset(v, 0, sizeof *v);
+        v->a = lv->a;
+        v->b = lv->b;
+        v->tag = lv->tag;
+        v->seam = 1;
+        v->t = lv->t;
+        memcpy(v->p, lv->p, sizeof v->p);
+        for (int d = 0; d < 3; d++) iso->gacc[3 * id + d] = 0.0 + loc->gacc[3 * i + d];
+        iso->hash[h] = (ins_iso_key){key, (int32_t)(id + 1), lv->tag};
+        ps->used++;
+      }
+      loc->map[i] = id;
+    }
+    nv += loc->nv - dups;
+    iso->nt += loc->nt;
+    iso->ncen += loc->ncen;
+  }
+  iso->nv = nv;
+  /* phase 2: every chunk's own vertices, triangles and centroid lists */
+  merge_job mj = {iso, base_v, base_t, base_cen};
+  ins_pool_for(threads, nch, merge_copy, &mj);
+  return INS_OK;
+}
+
 /* One chunk of the hex index: scanned and cut into its own partial output. */
 typedef struct idx_job {
   ins_iso *iso;
@@ -1196,7 +1323,7 @@ ins_status ins_iso_levels(ins_err *e, ins_iso *iso, const ins_mesh *m, const ins
       int64_t ns = 0;
       for (int c = 0; c < nch; c++) ns += nseam[c];
       INS_TRY(hash_init(e, iso, ns));
-      for (int c = 0; c < nch; c++) INS_TRY(merge_local(&ps, &iso->loc[c]));
+      INS_TRY(merge_chunks(&ps, nch, nth));
     }
     for (int bi = 0; bi < m->n_blocks && !ix; bi++) {
       const ins_block *b = &m->blocks[bi];

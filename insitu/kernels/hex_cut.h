@@ -76,6 +76,9 @@ typedef struct ins_iso {
   int64_t gacc_cap;
   int64_t *map;        /* local -> global vertex, while merging a partial cut */
   int64_t map_cap;
+  int64_t *seam_list;  /* a partial cut of a chunk of the hex index: its vertices on the
+                          chunk seam (seam = 1), in order */
+  int64_t nseam_list, seam_list_cap;
   const double *grad;  /* set by the caller when the scalar's gradient is this constant
                           vector (a plane's signed distance): used as is, not computed */
   int threads;           /* of the last ins_iso_levels: also used by ins_iso_normals,
