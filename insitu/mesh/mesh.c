@@ -166,6 +166,26 @@ ins_status ins_mesh_check_conn(ins_err *e, const ins_mesh *m) {
   return INS_OK;
 }
 
+typedef struct inverted_job {
+  const ins_mesh *m;
+  const ins_block *b;
+  atomic_llong bad;
+} inverted_job;
+
+static void inverted_range(void *arg, int64_t lo, int64_t hi, int slot) {
+  (void)slot;
+  inverted_job *j = arg;
+  long long bad = 0;
+  for (int64_t k = lo; k < hi; k++) {
+    if (k + 8 < hi) /* the corners of a later hex: random nodes on a permuted mesh */
+      for (int c = 0; c < 8; c++)
+        __builtin_prefetch((const char *)j->m->x.data +
+                           ins_block_node(j->b, k + 8, c) * j->m->x.stride);
+    bad += !(hex_center_jac(j->m, j->b, k) > 0);
+  }
+  atomic_fetch_add_explicit(&j->bad, bad, memory_order_relaxed);
+}
+
 ins_status ins_mesh_validate(ins_err *e, const ins_mesh *m, int64_t *n_inverted) {
   *n_inverted = 0;
   if (m->n_nodes > 0)
@@ -186,10 +206,9 @@ ins_status ins_mesh_validate(ins_err *e, const ins_mesh *m, int64_t *n_inverted)
                            (long long)(m->n_nodes - 1 + b->base));
         }
     if (b->type == INS_HEX8) {
-      int64_t bad = 0;
-#pragma omp parallel for reduction(+ : bad) num_threads(ins_threads_get()) if (b->n > 20000)
-      for (int64_t k = 0; k < b->n; k++) bad += !(hex_center_jac(m, b, k) > 0);
-      *n_inverted += bad;
+      inverted_job j = {m, b, 0};
+      ins_pool_range(ins_threads_get(), b->n, 16384, inverted_range, &j);
+      *n_inverted += atomic_load(&j.bad);
     }
   }
   return INS_OK;
