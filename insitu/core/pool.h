@@ -13,7 +13,8 @@
  * while another thread's loop runs (two contexts, or a nested call) runs its
  * items on the calling thread alone.  slot (0: the caller, 1..threads-1 the
  * helpers that joined) is distinct among the threads running one loop, for
- * per-thread scratch.  No MPI, no allocation on the loop's path.
+ * per-thread scratch (a loop run inline inside another one numbers its own:
+ * slot 0, which the outer loop's caller also has).  No MPI, no allocation on the loop's path.
  *
  * The helpers exist while a holder does (ins_pool_hold: the contexts); the last
  * ins_pool_drop stops and joins them.  Without a holder, or when a helper
