@@ -3,9 +3,11 @@
  *    hooks, are there by default and absent with `fsync: false`; the files
  *    are complete either way.
  *  - release_threads: after a step that ran parallel work with 2 threads, the
- *    process has no more threads than before the context existed (the OpenMP
- *    workers were joined); with `release_threads: false` the worker is still
- *    there.  A step with nothing due leaves the caller's team alone. */
+ *    process has no more threads than before the context existed but the
+ *    library's one sleeping helper (the OpenMP workers were joined; the helper
+ *    is joined with the context); with `release_threads: false` the OpenMP
+ *    worker is still there.  A step with nothing due leaves the caller's team
+ *    alone. */
 #include <dirent.h>
 #include <setjmp.h>
 #include <stdarg.h>
@@ -22,6 +24,7 @@
 #include "alloc.h"
 #include "context.h"
 #include "io.h"
+#include "pool.h"
 #include "testutil.h"
 
 static char out_dir[256];
@@ -110,14 +113,20 @@ static void test_release_threads(void **state) {
     int after_idle = n_tasks();
     assert_int_equal(ins_execute(ctx, 2, 0.2), INS_OK); /* iso */
     int after_step = n_tasks();
+    /* the library's own helper threads (core/pool.c) stay, asleep, while the context
+     * exists: the isosurface ran on them (one, at 2 threads) */
+    int helpers = ins_pool_helpers();
+    assert_true(helpers >= 1);
     if (!keep) {
-      assert_int_equal(after_commit, base);
-      assert_int_equal(after_idle, base);
-      assert_int_equal(after_step, base);
+      assert_int_equal(after_commit, base + helpers);
+      assert_int_equal(after_idle, base + helpers);
+      assert_int_equal(after_step, base + helpers);
     } else {
-      assert_true(after_step > base); /* the OpenMP worker is still there */
+      assert_true(after_step > base + helpers); /* the OpenMP worker is still there */
     }
     assert_int_equal(ins_context_destroy(&ctx), INS_OK);
+    assert_int_equal(ins_pool_helpers(), 0); /* joined with the last context */
+    if (!keep) assert_int_equal(n_tasks(), base);
   }
   free(f);
   tu_box_free(&b);
