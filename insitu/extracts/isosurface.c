@@ -4,15 +4,11 @@
 #include "context.h"
 #include "fields.h"
 #include "level_set.h"
+#include "pool.h"
 
 #include <math.h>
+#include <string.h>
 #include <stdlib.h>
-#ifdef _OPENMP
-#include <omp.h>
-#define OMP(x) _Pragma(#x)
-#else
-#define OMP(x)
-#endif
 
 /* ---------------------------------------------------------------- extracts */
 
@@ -38,6 +34,12 @@ void ins_ls_destroy(ins_extract *ex) {
   ex->priv = NULL;
 }
 
+const uint8_t *ins_ls_hex_act(ins_context ctx) {
+  const uint8_t *act = ctx->seva_built ? ctx->st.act : NULL;
+  if (act && ctx->mesh.n_hex > 0 && !memchr(act, 0, (size_t)ctx->mesh.n_hex)) act = NULL;
+  return act;
+}
+
 /* Resolve the displacement field an extract asks for (NULL: undeformed). */
 ins_status ins_ls_disp(ins_context ctx, const ins_extract *ex, ins_field **disp) {
   *disp = NULL;
@@ -48,6 +50,23 @@ ins_status ins_ls_disp(ins_context ctx, const ins_extract *ex, ins_field **disp)
               ex->displacement_field);
   }
   return INS_OK;
+}
+
+typedef struct ids_job {
+  const ins_mesh *m;
+  const ins_iso *iso;
+  int32_t *mat;
+  int64_t *gid;
+} ids_job;
+
+static void ids_range(void *arg, int64_t lo, int64_t hi, int slot) {
+  (void)slot;
+  const ids_job *j = arg;
+  for (int64_t t = lo; t < hi; t++) {
+    const ins_block *b = &j->m->blocks[j->iso->t[t].block];
+    j->mat[t] = ins_block_material(b, j->iso->t[t].elem);
+    j->gid[t] = ins_block_gid(b, j->iso->t[t].elem);
+  }
 }
 
 /* The kernel's output as the extract's polydata: geometry, normals, the
@@ -76,12 +95,8 @@ ins_status ins_ls_fill(ins_context ctx, ins_extract *ex, const ins_iso *iso) {
   int64_t *gid;
   INS_TRY(ins_pd_cell_array(e, pd, "material", 1, INS_INT32, iso->nt, (void **)&mat));
   INS_TRY(ins_pd_cell_array(e, pd, "element_id", 1, INS_INT64, iso->nt, (void **)&gid));
-  OMP(omp parallel for num_threads(ins_iso_out_threads(iso, iso->nt)) schedule(static))
-  for (int64_t t = 0; t < iso->nt; t++) {
-    const ins_block *b = &ctx->mesh.blocks[iso->t[t].block];
-    mat[t] = ins_block_material(b, iso->t[t].elem);
-    gid[t] = ins_block_gid(b, iso->t[t].elem);
-  }
+  ids_job ij = {&ctx->mesh, iso, mat, gid};
+  ins_pool_range(ins_iso_out_threads(iso, iso->nt), iso->nt, 16384, ids_range, &ij);
   return INS_OK;
 }
 
@@ -120,6 +135,18 @@ static ins_status isosurface_prepare(ins_context ctx, ins_extract *ex) {
 }
 
 
+typedef struct lev_job {
+  const ins_iso *iso;
+  const double *lev;
+  float *out;
+} lev_job;
+
+static void lev_range(void *arg, int64_t lo, int64_t hi, int slot) {
+  (void)slot;
+  const lev_job *j = arg;
+  for (int64_t i = lo; i < hi; i++) j->out[i] = (float)j->lev[j->iso->v[i].tag];
+}
+
 static ins_status isosurface_run(ins_context ctx, ins_extract *ex) {
   iso_priv *p = ex->priv;
   ins_err *e = &ctx->err;
@@ -137,12 +164,13 @@ static ins_status isosurface_run(ins_context ctx, ins_extract *ex) {
   ins_iso_reset(&p->iso);
   INS_TRY(ins_ctx_hexidx(ctx, &p->iso.idx));
   INS_TRY(ins_iso_levels(e, &p->iso, &ctx->mesh, &f->comp[0], p->lev, p->nlev, 0,
-                         ctx->seva_built ? ctx->st.act : NULL, disp ? ins_ls_xyz_deformed : NULL, &u,
+                         ins_ls_hex_act(ctx), disp ? ins_ls_xyz_deformed : NULL, &u,
                          ctx->threads));
   INS_TRY(ins_ls_fill(ctx, ex, &p->iso));
   float *lv;
   INS_TRY(ins_pd_point_array(e, &ex->pd, p->field, 1, INS_FLOAT32, p->iso.nv, (void **)&lv));
-  for (int64_t i = 0; i < p->iso.nv; i++) lv[i] = (float)p->lev[p->iso.v[i].tag];
+  lev_job lj = {&p->iso, p->lev, lv};
+  ins_pool_range(ins_iso_out_threads(&p->iso, p->iso.nv), p->iso.nv, 16384, lev_range, &lj);
   return INS_OK;
 }
 

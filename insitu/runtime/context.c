@@ -5,6 +5,7 @@
 #include "alloc.h"
 #include "clock.h"
 #include "context.h"
+#include "pool.h"
 #include "derive.h"
 #include "fields.h"
 #include "planar.h"
@@ -232,6 +233,8 @@ ins_status ins_context_create_ext(MPI_Comm comm, const ins_options *opts, ins_co
     return INS_ERR_NOMEM;
   }
   ctx->comm = dup;
+  ins_pool_hold(); /* the kernels' helper threads, started on first use */
+  ctx->pool_held = true;
   ins_comm_rank_size(dup, &ctx->rank, &ctx->size);
   ctx->verbose = o.verbose;
   ctx->max_failures = 3;
@@ -817,6 +820,14 @@ ins_status ins_execute(ins_context ctx, int64_t step, double time) {
   ins_pipeline_enter(ctx);
   ctx->err.status = INS_OK;
   ctx->err.msg[0] = 0;
+  /* A step with work to do runs on the library's helper threads (core/pool.h):
+   * end the caller's OpenMP team first, whose idle workers would otherwise spin
+   * on the cores the step needs (output.release_threads; the team is ended
+   * after such a step anyway).  Not with output.overlap: the caller goes back
+   * to the solver at once. */
+  if (ctx->release_threads && ctx->threads > 1 && !ctx->pipe && ctx->mesh.committed &&
+      step_maybe_due(ctx, step))
+    ins_threads_release();
   INS_TRY(agree_step(ctx, step, time));
   if (ctx->reload && ins_reload_check(ctx) != INS_OK) { /* reload.c: the old config stays */
     ctx->err.status = INS_OK;
@@ -967,6 +978,7 @@ static ins_status destroy(ins_context *pctx, char *first, size_t flen) {
   if (ctx->have_cfg) ins_cfg_free(&ctx->cfg);
   ins_reload_free(ctx);
   if (mpi) ins_comm_free(&ctx->comm);
+  if (ctx->pool_held) ins_pool_drop();
   ins_free(ctx);
   *pctx = NULL;
   return result;
