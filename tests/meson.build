@@ -61,6 +61,7 @@ mpi_tests = {
   'composite' : files('test_composite.c'),
   'scene' : files('test_scene.c'),
   'trace' : files('test_trace.c'),
+  'planar_mpi' : files('test_planar_mpi.c'),
   'volume_mpi' : files('test_volume_mpi.c'),
   'context' : files('test_context.c'),
   'partitions' : files('test_partitions.c'),

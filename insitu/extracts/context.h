@@ -43,7 +43,10 @@ struct ins_context_s {
   void **act_copy;             /* per block: bytes of the activity vector last seen */
   const char **declared_fields; /* from ins_options.fields, or NULL */
   ins_seva seva;
-  int32_t *planar_nbr;         /* planar mesh: the quads' edge adjacency (kernels/planar.h) */
+  /* planar mesh: the quads' edge adjacency (nbr, kernels/planar.h; n_hex = the
+   * number of quads) and its edges paired with other ranks (remote_*, peer_*:
+   * seva/partition_match.h, ins_seva_match_planar); nothing else is set */
+  ins_seva planar_seva;
   ins_seva_state st;
   bool seva_built;
   int64_t *changed_hex, *changed_shell, *changed_remote; /* scratch lists */
@@ -91,7 +94,12 @@ struct ins_context_s {
  * hex activity, or on a planar mesh (ins_mesh.planar) the quads' edge
  * adjacency and shell activity. */
 static inline const int32_t *ins_ctx_loc_nbr(const struct ins_context_s *ctx) {
-  return ctx->mesh.planar ? ctx->planar_nbr : ctx->seva.nbr;
+  return ctx->mesh.planar ? ctx->planar_seva.nbr : ctx->seva.nbr;
+}
+/* The structure that names the remote faces of that adjacency (INS_NBR_REMOTE
+ * slots: remote_*, peer_*): the SEVA one, or the planar mesh's edges. */
+static inline const ins_seva *ins_ctx_loc_seva(const struct ins_context_s *ctx) {
+  return ctx->mesh.planar ? &ctx->planar_seva : &ctx->seva;
 }
 static inline const uint8_t *ins_ctx_loc_act(const struct ins_context_s *ctx) {
   return ctx->mesh.planar ? ctx->st.shell_act : ctx->st.act;

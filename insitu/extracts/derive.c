@@ -43,6 +43,7 @@
 #include "fields.h"
 #include "locate.h"
 #include "planar.h"
+#include <limits.h>
 #include <math.h>
 
 typedef enum {
@@ -259,6 +260,228 @@ static ins_status gradient_into(ins_context ctx, const char *name, int si, const
   return INS_OK;
 }
 
+/* ---------------------------------------------------------------- stream function
+ * Each rank integrates psi over its own quads (kernels/planar.c), one
+ * constant per connected part of them (psi = 0 at the part's node of
+ * smallest global id).  Under MPI the constants are fixed over the ranks:
+ * the values at the shared partition nodes are exchanged with the ranks
+ * holding them (ins_shared_exchange); for each pair of parts (on two ranks)
+ * that meet at shared nodes the lower rank takes the mean difference of
+ * their values there; every rank gathers those differences and the parts'
+ * reference ids, and walks the same breadth-first spanning tree of the parts
+ * from the part with the smallest reference id of each connected set (its
+ * constant 0): psi = 0 at the node of smallest global id of every connected
+ * part of the whole mesh, as at one rank. */
+
+typedef struct sf_edge {
+  int64_t a, peer, b; /* local part, the peer rank's part */
+  double sum;
+  int64_t n;
+} sf_edge;
+
+/* The constants of this rank's parts (c[k] added to part k), from every
+ * rank's parts and differences.  all: per rank r, at off[r]: nparts, nedges,
+ * nparts reference ids, then (a, peer, b, d) per edge.  Local. */
+static ins_status sf_tree(ins_context ctx, const double *all, const int *off, int64_t nmine,
+                          double *c) {
+  const int P = ctx->size;
+  int64_t *first = ins_malloc((size_t)(P + 1) * sizeof *first);
+  if (!first) return INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory for the stream function");
+  int64_t ng = 0, ne = 0;
+  for (int r = 0; r < P; r++) {
+    first[r] = ng;
+    ng += (int64_t)all[off[r]];
+    ne += (int64_t)all[off[r] + 1];
+  }
+  first[P] = ng;
+  double *refg = ins_malloc((size_t)(ng + 1) * sizeof *refg), *cg = ins_malloc((size_t)(ng + 1) * sizeof *cg);
+  int64_t *deg = ins_calloc((size_t)ng + 2, sizeof *deg), *adj = ins_malloc((size_t)(2 * ne + 1) * sizeof *adj);
+  double *ad = ins_malloc((size_t)(2 * ne + 1) * sizeof *ad);
+  int64_t *order = ins_malloc((size_t)(ng + 1) * sizeof *order), *queue = ins_malloc((size_t)(ng + 1) * sizeof *queue);
+  int64_t *fill = ins_malloc((size_t)(ng + 1) * sizeof *fill);
+  ins_status st = INS_OK;
+  if (!refg || !cg || !deg || !adj || !ad || !order || !queue || !fill) {
+    st = INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory for the stream function");
+    goto out;
+  }
+  for (int r = 0; r < P; r++) {
+    const double *h = all + off[r];
+    const int64_t np = (int64_t)h[0], nr = (int64_t)h[1];
+    for (int64_t k = 0; k < np; k++) refg[first[r] + k] = h[2 + k];
+    for (int64_t k = 0; k < nr; k++) {
+      const double *q = h + 2 + np + 4 * k;
+      const int peer = (int)q[1];
+      const int64_t ga = first[r] + (int64_t)q[0], gb = first[peer] + (int64_t)q[2];
+      deg[ga + 1]++, deg[gb + 1]++;
+    }
+  }
+  for (int64_t g = 0; g < ng; g++) deg[g + 1] += deg[g];
+  memcpy(fill, deg, (size_t)ng * sizeof *fill);
+  for (int r = 0; r < P; r++) {
+    const double *h = all + off[r];
+    const int64_t np = (int64_t)h[0], nr = (int64_t)h[1];
+    for (int64_t k = 0; k < nr; k++) {
+      const double *q = h + 2 + np + 4 * k;
+      const int64_t ga = first[r] + (int64_t)q[0], gb = first[(int)q[1]] + (int64_t)q[2];
+      /* psi_a + c_a = psi_b + c_b at the shared nodes: c_b = c_a + d */
+      adj[fill[ga]] = gb, ad[fill[ga]++] = q[3];
+      adj[fill[gb]] = ga, ad[fill[gb]++] = -q[3];
+    }
+  }
+  /* roots: the parts in the order of their reference ids (then of their ranks) */
+  for (int64_t g = 0; g < ng; g++) order[g] = g, cg[g] = NAN;
+  for (int64_t i = 1; i < ng; i++) /* insertion sort: few parts */
+    for (int64_t j = i; j > 0 && (refg[order[j - 1]] > refg[order[j]] ||
+                                  (refg[order[j - 1]] == refg[order[j]] && order[j - 1] > order[j]));
+         j--) {
+      int64_t t = order[j];
+      order[j] = order[j - 1], order[j - 1] = t;
+    }
+  for (int64_t i = 0; i < ng; i++) {
+    const int64_t root = order[i];
+    if (!isnan(cg[root])) continue;
+    cg[root] = 0.0;
+    int64_t head = 0, tail = 0;
+    queue[tail++] = root;
+    while (head < tail) {
+      const int64_t a = queue[head++];
+      for (int64_t k = deg[a]; k < deg[a + 1]; k++)
+        if (isnan(cg[adj[k]])) {
+          cg[adj[k]] = cg[a] + ad[k];
+          queue[tail++] = adj[k];
+        }
+    }
+  }
+  for (int64_t k = 0; k < nmine; k++) c[k] = cg[first[ctx->rank] + k];
+out:
+  ins_free(first), ins_free(refg), ins_free(cg), ins_free(deg), ins_free(adj), ins_free(ad);
+  ins_free(order), ins_free(queue), ins_free(fill);
+  return st;
+}
+
+/* Fix the constants of this rank's parts over the ranks (see above).
+ * Collective: every rank reaches every exchange, `local` carrying its status. */
+static ins_status sf_join(ins_context ctx, ins_status local, double *psi, const int32_t *part,
+                          int64_t np, const int64_t *ref) {
+  const ins_seva *s = &ctx->seva;
+  const int P = ctx->size;
+  const int64_t ns = s->n_shared;
+  double *send = NULL, *recv = NULL, *mine = NULL, *all = NULL, *c = NULL;
+  int *cnt = NULL;
+  sf_edge *ed = NULL;
+  int64_t ned = 0, edcap = 0;
+  if (local == INS_OK) {
+    send = ins_malloc((size_t)(2 * ns + 1) * sizeof *send);
+    recv = ins_malloc((size_t)(2 * s->n_shent + 1) * sizeof *recv);
+    if (!send || !recv) local = INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory for the stream function");
+  }
+  if (local == INS_OK)
+    for (int64_t i = 0; i < ns; i++) {
+      const int64_t n = s->shared_node[i];
+      send[2 * i] = psi[n];
+      send[2 * i + 1] = part[n] >= 0 && isfinite(psi[n]) ? (double)part[n] : -1.0;
+    }
+  ins_status st = ins_shared_exchange(INS_PART(ctx), local, send, 2, NULL, recv);
+  /* the differences to the parts of higher ranks, in the shared nodes' order */
+  for (int i = 0; st == INS_OK && i < s->n_shpeers; i++) {
+    const int peer = s->shpeer_rank[i];
+    if (peer < ctx->rank) continue;
+    for (int e = s->shpeer_first[i]; e < s->shpeer_first[i] + s->shpeer_count[i]; e++) {
+      const int64_t idx = s->shent_idx[e], n = s->shared_node[idx];
+      const double b = recv[2 * (int64_t)e + 1];
+      if (send[2 * idx + 1] < 0 || b < 0) continue;
+      const double d = psi[n] - recv[2 * (int64_t)e];
+      if (!isfinite(d)) continue;
+      int64_t k = ned - 1;
+      while (k >= 0 && !(ed[k].a == part[n] && ed[k].peer == peer && ed[k].b == (int64_t)b)) k--;
+      if (k < 0) {
+        st = ins_reserve(&ctx->err, (void **)&ed, &edcap, ned + 1, sizeof *ed);
+        if (st != INS_OK) break;
+        k = ned++;
+        ed[k] = (sf_edge){part[n], peer, (int64_t)b, 0.0, 0};
+      }
+      ed[k].sum += d;
+      ed[k].n++;
+    }
+  }
+  int64_t len = 2 + np + 4 * ned;
+  if (st == INS_OK && len > INT_MAX / 4)
+    st = INS_CTX_ERR(ctx, INS_ERR_UNSUPPORTED, "stream function: too many parts on one rank");
+  if (st == INS_OK) {
+    mine = ins_malloc((size_t)len * sizeof *mine);
+    cnt = ins_malloc((size_t)2 * P * sizeof *cnt);
+    c = ins_malloc((size_t)(np + 1) * sizeof *c);
+    if (!mine || !cnt || !c) st = INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory for the stream function");
+  }
+  bool ok = false;
+  ins_status ast = ins_comm_all(ctx->comm, &ctx->err, st == INS_OK, &ok, "the stream function");
+  if (st == INS_OK && ast != INS_OK) st = ast;
+  if (st == INS_OK && !ok) st = INS_CTX_ERR(ctx, INS_ERR_REMOTE, "another rank could not compute the stream function");
+  if (ok) {
+    mine[0] = (double)np, mine[1] = (double)ned;
+    for (int64_t k = 0; k < np; k++) mine[2 + k] = (double)ins_node_gid(&ctx->mesh, ref[k]);
+    for (int64_t k = 0; k < ned; k++) {
+      double *q = mine + 2 + np + 4 * k;
+      q[0] = (double)ed[k].a, q[1] = (double)ed[k].peer, q[2] = (double)ed[k].b;
+      q[3] = ed[k].sum / (double)ed[k].n;
+    }
+    int n1 = (int)len, *rc = cnt, *rd = cnt + P;
+    if (ins_mpi_allgather(&n1, 1, MPI_INT, rc, 1, MPI_INT, ctx->comm) != MPI_SUCCESS) {
+      st = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Allgather failed for the stream function");
+    } else {
+      int64_t tot = 0;
+      for (int r = 0; r < P; r++) rd[r] = (int)tot, tot += rc[r];
+      int bad = tot > INT_MAX / 2;
+      if (!bad) {
+        all = ins_malloc((size_t)(tot + 1) * sizeof *all);
+        bad = !all;
+      }
+      bool all_ok = false;
+      ast = ins_comm_all(ctx->comm, &ctx->err, !bad, &all_ok, "the stream function");
+      if (ast != INS_OK || !all_ok)
+        st = ast != INS_OK ? ast
+             : bad ? INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory for the stream function")
+                   : INS_CTX_ERR(ctx, INS_ERR_REMOTE, "another rank could not compute the stream function");
+      else if (ins_mpi_allgatherv(mine, n1, MPI_DOUBLE, all, rc, rd, MPI_DOUBLE, ctx->comm) != MPI_SUCCESS)
+        st = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Allgatherv failed for the stream function");
+      else
+        st = sf_tree(ctx, all, rd, np, c);
+    }
+  }
+  if (st == INS_OK)
+    for (int64_t i = 0; i < ctx->mesh.n_nodes; i++)
+      if (part[i] >= 0) psi[i] += c[part[i]];
+  ins_free(send), ins_free(recv), ins_free(mine), ins_free(all), ins_free(c), ins_free(cnt), ins_free(ed);
+  return st;
+}
+
+/* The stream function of the nodal vector src into f's cache for this step.
+ * collective (under MPI, from ins_derive_prepare): one continuous field over
+ * the ranks; otherwise each rank's parts keep their own constants.  A rank
+ * that fails still takes part in the exchanges. */
+static ins_status stream_into(ins_context ctx, const ins_field *src, ins_field *f, bool collective) {
+  const ins_mesh *m = &ctx->mesh;
+  const bool join = collective && ctx->size > 1;
+  int32_t *part = NULL;
+  int64_t np = 0, *ref = NULL;
+  ins_status st = ins_reserve(&ctx->err, (void **)&f->cache, &f->cache_cap,
+                              m->n_nodes > 0 ? m->n_nodes : 1, sizeof(double));
+  if (st == INS_OK && join) {
+    part = ins_malloc((size_t)(m->n_nodes > 0 ? m->n_nodes : 1) * sizeof *part);
+    if (!part) st = INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory for the stream function");
+  }
+  if (st == INS_OK)
+    st = ins_planar_stream_function(&ctx->err, m, ctx->seva_built ? ctx->st.shell_act : NULL, src,
+                                    f->cache, part, join ? &np : NULL, join ? &ref : NULL);
+  if (join) st = sf_join(ctx, st, f->cache, part, np, ref);
+  ins_free(part);
+  ins_free(ref);
+  INS_TRY(st);
+  f->comp[0] = (ins_view){f->cache, INS_FLOAT64, (int64_t)sizeof(double)};
+  f->cache_step = ctx->stats.steps;
+  return INS_OK;
+}
+
 ins_status ins_derive(ins_context ctx, const char *name, ins_field **out) {
   char base[INS_NAME_MAX];
   int si = split(name, base, sizeof base);
@@ -299,13 +522,7 @@ ins_status ins_derive(ins_context ctx, const char *name, ins_field **out) {
     return INS_OK;
   }
   if (suffixes[si].needs == NEEDS_PLANAR) {
-    const ins_mesh *m = &ctx->mesh;
-    INS_TRY(ins_reserve(&ctx->err, (void **)&f->cache, &f->cache_cap,
-                        m->n_nodes > 0 ? m->n_nodes : 1, sizeof(double)));
-    INS_TRY(ins_planar_stream_function(&ctx->err, m, ctx->seva_built ? ctx->st.shell_act : NULL,
-                                       src, f->cache));
-    f->comp[0] = (ins_view){f->cache, INS_FLOAT64, (int64_t)sizeof(double)};
-    f->cache_step = ctx->stats.steps;
+    INS_TRY(stream_into(ctx, src, f, false));
     *out = f;
     return INS_OK;
   }
@@ -362,7 +579,9 @@ static void gradient_names(ins_context ctx, const ins_cfg_node *n, const char **
   if (n->kind == INS_CFG_SCALAR) {
     char base[INS_NAME_MAX];
     const int si = n->value ? split(n->value, base, sizeof base) : -1;
-    if (si < 0 || suffixes[si].needs != NEEDS_NODAL_VECTOR) return;
+    if (si < 0 || !(suffixes[si].needs == NEEDS_NODAL_VECTOR ||
+                    (suffixes[si].needs == NEEDS_PLANAR && ctx->mesh.planar)))
+      return;
     for (int i = 0; i < *nn; i++)
       if (strcmp(names[i], n->value) == 0) return;
     if (*nn < max) names[(*nn)++] = n->value;
@@ -395,12 +614,19 @@ void ins_derive_prepare(ins_context ctx) {
       st = INS_CTX_ERR(ctx, INS_ERR_FIELD, "'%s' is not a nodal vector", base);
     if (st == INS_OK)
       st = ins__field_get_or_add(ctx, "derive", names[i], INS_NODAL, suffixes[si].ncomp, true, &f);
+    const bool stream = suffixes[si].needs == NEEDS_PLANAR;
     if (st != INS_OK) { /* take part in the exchange all the same */
-      (void)ins_shared_node_gradient_sum(ctx, st, NULL, NULL);
+      if (stream)
+        (void)sf_join(ctx, st, NULL, NULL, 0, NULL);
+      else
+        (void)ins_shared_node_gradient_sum(ctx, st, NULL, NULL);
       continue;
     }
     if (f->cache_step == ctx->stats.steps) continue; /* same on every rank */
-    (void)gradient_into(ctx, names[i], si, src, f, true);
+    if (stream)
+      (void)stream_into(ctx, src, f, true);
+    else
+      (void)gradient_into(ctx, names[i], si, src, f, true);
   }
   ctx->err = saved;
 }

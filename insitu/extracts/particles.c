@@ -669,7 +669,7 @@ static bool advance_threads(trace *T, const ins_flowfield *f, double t_end, doub
 static int64_t advance_local(trace *T, const ins_flowfield *f, double t_end, double dt_max,
                              outbox *out) {
   ins_context ctx = T->ctx;
-  const ins_seva *s = &ctx->seva;
+  const ins_seva *s = ins_ctx_loc_seva(ctx);
   step_ctx sc = {T, f, &ctx->err, &T->err};
   if (advance_threads(T, f, t_end, dt_max)) return 0;
   int64_t sent = 0;
@@ -726,7 +726,7 @@ static int64_t advance_local(trace *T, const ins_flowfield *f, double t_end, dou
 /* Unpack particles received from rank src and locate them on this side. */
 static void receive(trace *T, const ins_flowfield *f, const char *buf, int64_t len, int src) {
   ins_context ctx = T->ctx;
-  const ins_seva *s = &ctx->seva;
+  const ins_seva *s = ins_ctx_loc_seva(ctx);
   int q = -1;
   for (int k = 0; k < s->n_peers; k++)
     if (s->peer_rank[k] == src) q = k;

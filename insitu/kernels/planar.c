@@ -9,14 +9,11 @@
 #include <stdlib.h>
 #include <string.h>
 
-void ins_planar_detect(ins_mesh *m) {
-  m->planar = false;
-  m->planar_z = 0.0;
-  m->planar_half = 0.0;
-  if (m->n_hex > 0 || m->n_shell == 0) return;
-  double lo[3] = {DBL_MAX, DBL_MAX, DBL_MAX}, hi[3] = {-DBL_MAX, -DBL_MAX, -DBL_MAX};
-  double size = 0.0;
-  int64_t nq = 0;
+void ins_planar_local(const ins_mesh *m, double v[INS_PLANAR_NSTATS]) {
+  for (int d = 0; d < 6; d++) v[d] = -DBL_MAX;
+  v[6] = 0.0;
+  v[7] = m->n_hex > 0;
+  v[8] = 0.0;
   for (int b = 0; b < m->n_blocks; b++) {
     const ins_block *bk = &m->blocks[b];
     if (bk->type != INS_QUAD4) continue;
@@ -26,23 +23,37 @@ void ins_planar_detect(ins_mesh *m) {
         double p[3];
         ins_node_xyz(m, ins_block_node(bk, k, j), p);
         for (int d = 0; d < 3; d++) {
-          lo[d] = fmin(lo[d], p[d]);
-          hi[d] = fmax(hi[d], p[d]);
+          v[2 * d] = fmax(v[2 * d], -p[d]);
+          v[2 * d + 1] = fmax(v[2 * d + 1], p[d]);
         }
         for (int d = 0; d < 2; d++) {
           ql[d] = fmin(ql[d], p[d]);
           qh[d] = fmax(qh[d], p[d]);
         }
       }
-      size += fmax(qh[0] - ql[0], qh[1] - ql[1]);
-      nq++;
+      v[6] = fmax(v[6], fmax(qh[0] - ql[0], qh[1] - ql[1]));
+      v[8] = 1.0;
     }
   }
+}
+
+void ins_planar_decide(ins_mesh *m, const double v[INS_PLANAR_NSTATS]) {
+  m->planar = false;
+  m->planar_z = 0.0;
+  m->planar_half = 0.0;
+  if (v[7] > 0 || !(v[8] > 0)) return;
+  const double lo[3] = {-v[0], -v[2], -v[4]}, hi[3] = {v[1], v[3], v[5]};
   double ext = fmax(hi[0] - lo[0], hi[1] - lo[1]);
-  if (nq == 0 || !(ext > 0) || !(hi[2] - lo[2] <= 1e-9 * ext)) return;
+  if (!(ext > 0) || !(hi[2] - lo[2] <= 1e-9 * ext)) return;
   m->planar = true;
   m->planar_z = 0.5 * (lo[2] + hi[2]);
-  m->planar_half = size > 0 ? 0.5 * size / (double)nq : 0.5 * ext;
+  m->planar_half = v[6] > 0 ? 0.5 * v[6] : 0.5 * ext;
+}
+
+void ins_planar_detect(ins_mesh *m) {
+  double v[INS_PLANAR_NSTATS];
+  ins_planar_local(m, v);
+  ins_planar_decide(m, v);
 }
 
 typedef struct edge_key {
@@ -115,9 +126,14 @@ static int cmp_node_key(const void *x, const void *y) {
 }
 
 ins_status ins_planar_stream_function(ins_err *e, const ins_mesh *m, const uint8_t *act,
-                                      const ins_field *u, double *psi) {
+                                      const ins_field *u, double *psi, int32_t *part,
+                                      int64_t *nparts, int64_t **ref) {
   const int64_t nn = m->n_nodes;
   for (int64_t i = 0; i < nn; i++) psi[i] = NAN;
+  if (part)
+    for (int64_t i = 0; i < nn; i++) part[i] = -1;
+  if (nparts) *nparts = 0;
+  if (ref) *ref = NULL;
   /* node adjacency through the edges of the active quads (CSR, both ways) */
   int64_t *deg = ins_calloc((size_t)nn + 1, sizeof *deg);
   if (!deg) return INS_ERR(e, INS_ERR_NOMEM, "out of memory for the stream function");
@@ -163,14 +179,17 @@ ins_status ins_planar_stream_function(ins_err *e, const ins_mesh *m, const uint8
   for (int64_t i = 0; i < nn; i++)
     if (deg[i + 1] > deg[i]) keys[nk++] = (node_key){ins_node_gid(m, i), i};
   qsort(keys, (size_t)nk, sizeof *keys, cmp_node_key);
+  int64_t np = 0;
   for (int64_t r = 0; r < nk; r++) {
     int64_t s = keys[r].node;
     if (!isnan(psi[s])) continue;
     psi[s] = 0.0;
+    keys[np++].node = s; /* the reference nodes, in part order (r >= np: read already) */
     int64_t head = 0, tail = 0;
     queue[tail++] = s;
     while (head < tail) {
       int64_t a = queue[head++];
+      if (part) part[a] = (int32_t)(np - 1);
       double pa[3], ua = ins_field_nodal_get(u, a, 0), va = ins_field_nodal_get(u, a, 1);
       ins_node_xyz(m, a, pa);
       for (int64_t k = deg[a]; k < deg[a + 1]; k++) {
@@ -186,6 +205,17 @@ ins_status ins_planar_stream_function(ins_err *e, const ins_mesh *m, const uint8
   }
   for (int64_t i = 0; i < nn; i++)
     if (isinf(psi[i])) psi[i] = NAN;
-  ins_free(deg), ins_free(adj), ins_free(fill), ins_free(queue), ins_free(keys);
+  ins_free(deg), ins_free(adj), ins_free(fill), ins_free(queue);
+  if (ref) {
+    int64_t *rf = ins_malloc((size_t)(np > 0 ? np : 1) * sizeof *rf);
+    if (!rf) {
+      ins_free(keys);
+      return INS_ERR(e, INS_ERR_NOMEM, "out of memory for the stream function");
+    }
+    for (int64_t k = 0; k < np; k++) rf[k] = keys[k].node;
+    *ref = rf;
+  }
+  if (nparts) *nparts = np;
+  ins_free(keys);
   return INS_OK;
 }

@@ -11,7 +11,14 @@
 
 /* Decide whether m is planar (quad4 elements and no hexes, every quad node at
  * the same z to 1e-9 of the mesh's extent) and set m->planar, planar_z and
- * planar_half (half the mean quad size).  Never fails. */
+ * planar_half (half the largest quad size).  Never fails.  Under MPI the
+ * verdict is the whole mesh's: each rank's ins_planar_local values, reduced
+ * by MPI_MAX over the ranks (exact in any order, so planar_z and planar_half
+ * are the same bits at any rank count), go to ins_planar_decide; a rank
+ * without elements takes part with values that change nothing. */
+#define INS_PLANAR_NSTATS 9
+void ins_planar_local(const ins_mesh *m, double v[INS_PLANAR_NSTATS]);
+void ins_planar_decide(ins_mesh *m, const double v[INS_PLANAR_NSTATS]);
 void ins_planar_detect(ins_mesh *m);
 
 /* The edge adjacency of the quads, in the layout of the SEVA face adjacency
@@ -35,6 +42,13 @@ ins_status ins_planar_adjacency(ins_err *e, const ins_mesh *m, int32_t **nbr);
  * the discrete flux through every quad's edges adds up to zero (an
  * incompressible flow resolved by the mesh).  act (n_shell bytes, may be
  * NULL) excludes failed quads; nodes of no active quad read NaN.  u: a nodal
- * vector (the z component is ignored).  psi: n_nodes values. */
+ * vector (the z component is ignored).  psi: n_nodes values.  The parts
+ * (may be NULL each): part[i] (n_nodes) the part of node i, numbered in the
+ * order of their reference nodes' global ids (-1: no active quad), *nparts
+ * their count, *ref (allocated, ins_free) the local index of each part's
+ * reference node.  Under MPI each rank integrates its own nodes; the
+ * constants of the parts are fixed over the ranks by the caller
+ * (extracts/derive.c). */
 ins_status ins_planar_stream_function(ins_err *e, const ins_mesh *m, const uint8_t *act,
-                                      const ins_field *u, double *psi);
+                                      const ins_field *u, double *psi, int32_t *part,
+                                      int64_t *nparts, int64_t **ref);

@@ -265,8 +265,7 @@ static void free_seva(ins_context ctx) {
   ins_seva_free(&ctx->seva);
   ins_free(ctx->seam_fp);
   ctx->seam_fp = NULL;
-  ins_free(ctx->planar_nbr);
-  ctx->planar_nbr = NULL;
+  ins_seva_free(&ctx->planar_seva);
   ctx->seam_nfp = 0;
   ctx->seam_fp_gen = 0;
   ctx->seva_built = false;
@@ -415,15 +414,32 @@ static ins_status commit(ins_context ctx) {
   INS_TRY(agree_blocks(ctx)); /* the same verdict on every rank */
   INS_TRY(ins_agree(ctx, default_elem_ids(ctx), "element numbering"));
   INS_TRY(ins_agree(ctx, ins_seva_build(&ctx->err, &ctx->mesh, &ctx->seva), "SEVA build"));
-  ins_planar_detect(&ctx->mesh);
+  {
+    double pv[INS_PLANAR_NSTATS];
+    ins_planar_local(&ctx->mesh, pv);
+    if (ctx->size > 1 &&
+        ins_mpi_allreduce(MPI_IN_PLACE, pv, INS_PLANAR_NSTATS, MPI_DOUBLE, MPI_MAX, ctx->comm) !=
+            MPI_SUCCESS)
+      INS_TRY(ins_agree(ctx, INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Allreduce failed detecting a planar mesh"),
+                        "planar mesh detection"));
+    ins_planar_decide(&ctx->mesh, pv);
+  }
   INS_TRY(ins_agree(ctx,
-                    ctx->mesh.planar ? ins_planar_adjacency(&ctx->err, &ctx->mesh, &ctx->planar_nbr)
+                    ctx->mesh.planar ? ins_planar_adjacency(&ctx->err, &ctx->mesh,
+                                                            &ctx->planar_seva.nbr)
                                      : INS_OK,
                     "planar mesh adjacency"));
   ctx->seva_built = true;
   ctx->seva_gen++;
   ins__match_allocs[0] = ins__alloc_count();
   ins_status mst = ins_seva_match_remote(INS_PART(ctx));
+  if (ctx->mesh.planar) { /* every rank: planar is agreed with the blocks */
+    ctx->planar_seva.n_hex = ctx->mesh.n_shell;
+    mst = ins_agree(ctx, mst, "partition face matching");
+    if (mst == INS_OK)
+      mst = ins_seva_match_planar(&(ins_part){ctx->comm, ctx->rank, ctx->size, &ctx->err,
+                                              &ctx->planar_seva, &ctx->mesh});
+  }
   ins__match_allocs[1] = ins__alloc_count();
   INS_TRY(ins_agree(ctx, mst, "partition face matching"));
   ins_status st = ins_seva_state_init(&ctx->err, &ctx->seva, &ctx->st);

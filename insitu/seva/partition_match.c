@@ -626,6 +626,85 @@ out:
   return st;
 }
 
+/* ------------------------------------------------------------ planar edges
+ * A planar mesh's quads are walked through their edges (kernels/planar.h:
+ * slot 6 q + f, f = 0..3 the edge from node f to node f + 1).  An edge left
+ * unpaired on this rank is keyed by its two global node ids and paired with
+ * the same edge of another rank exactly as a hex face is (the same owners,
+ * the same pair records), so a particle crossing it is handed over like one
+ * crossing a partition face. */
+static void edge_key(const ins_mesh *m, int64_t slot, int64_t key[4]) {
+  int64_t q = slot / 6, local;
+  int f = (int)(slot % 6);
+  int b = ins_mesh_find_elem(m, INS_QUAD4, q, &local);
+  int64_t a = ins_node_gid(m, ins_block_node(&m->blocks[b], local, f)),
+          c = ins_node_gid(m, ins_block_node(&m->blocks[b], local, (f + 1) & 3));
+  key[0] = a < c ? a : c;
+  key[1] = a < c ? c : a;
+  key[2] = key[3] = -1;
+}
+
+static ins_status match_edges(const ins_part *pt) {
+  ins_seva *s = pt->seva;
+  const int p = pt->size;
+  ins_status st = INS_OK;
+  int64_t nb = 0;
+  for (int64_t i = 0; i < 6 * s->n_hex; i++) nb += i % 6 < 4 && s->nbr[i] == INS_NBR_BOUNDARY;
+  face_rec *send = ins_malloc((size_t)(nb > 0 ? nb : 1) * sizeof *send);
+  face_match x = {0};
+  x.scount = ins_calloc((size_t)p, sizeof(int));
+  x.fill = ins_calloc((size_t)p, sizeof(int));
+  face_rec *tmp = ins_malloc((size_t)(nb > 0 ? nb : 1) * sizeof *tmp);
+  if (!send || !x.scount || !x.fill || !tmp)
+    st = INS_ERR(pt->err, INS_ERR_NOMEM, "out of memory matching planar partition edges");
+  st = ins_comm_agree(pt->comm, pt->rank, pt->err, st, "planar partition edge matching");
+  if (st == INS_OK) {
+    int64_t j = 0;
+    for (int64_t i = 0; i < 6 * s->n_hex; i++) {
+      if (i % 6 >= 4 || s->nbr[i] != INS_NBR_BOUNDARY) continue;
+      edge_key(pt->mesh, i, tmp[j].key);
+      tmp[j].slot = i;
+      tmp[j].rank = owner_of(tmp[j].key, p);
+      x.scount[tmp[j].rank]++;
+      j++;
+    }
+    for (int r = 0, off = 0; r < p; r++) {
+      x.fill[r] = off;
+      off += x.scount[r];
+    }
+    for (int64_t i = 0; i < nb; i++) {
+      const int r = (int)tmp[i].rank;
+      send[x.fill[r]] = tmp[i];
+      send[x.fill[r]].rank = pt->rank;
+      x.fill[r]++;
+    }
+    st = alltoallv_bytes(pt, st, send, x.scount, (void **)&x.recv, &x.nrecv, sizeof(face_rec));
+    if (st == INS_OK) {
+      st = pair_keys(pt, &x);
+      pair_rec *pbuck = bucket_pairs(pt, &st, &x);
+      st = alltoallv_bytes(pt, st, pbuck, x.scount, (void **)&x.precv, &x.nprecv,
+                           sizeof(pair_rec));
+      ins_free(pbuck);
+      if (st == INS_OK) st = store_remote(pt, x.precv, x.nprecv);
+      st = ins_comm_agree(pt->comm, pt->rank, pt->err, st, "planar partition edge matching");
+    }
+  }
+  ins_free(tmp);
+  ins_free(x.srec);
+  ins_free(send);
+  ins_free(x.scount);
+  ins_free(x.fill);
+  ins_free(x.recv);
+  ins_free(x.psend);
+  ins_free(x.precv);
+  return st;
+}
+
+ins_status ins_seva_match_planar(const ins_part *pt) {
+  if (pt->size == 1) return INS_OK;
+  return match_edges(pt);
+}
+
 /* ------------------------------------------------------------ shared nodes
  * Nodes with the same global id on several ranks.  Candidates are the nodes
  * of faces left unpaired on this rank (a node whose elements are split over

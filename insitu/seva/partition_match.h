@@ -29,6 +29,12 @@ ins_status ins_seva_exchange_remote(const ins_part *pt, const uint8_t *act, cons
 /* Match unpaired faces across ranks by global node ids (partition_match.c), and the
  * nodes shared with other ranks.  Collective. */
 ins_status ins_seva_match_remote(const ins_part *pt);
+/* The same for a planar mesh's quad edges: pt->seva holds only the edge
+ * adjacency (nbr: 6 slots per quad, kernels/planar.h; n_hex: the number of
+ * quads); its edges left INS_NBR_BOUNDARY (slots f < 4) are paired with the
+ * same edge (global node ids) of another rank, marked INS_NBR_REMOTE and
+ * listed in remote_* / peer_* as partition faces are.  Collective. */
+ins_status ins_seva_match_planar(const ins_part *pt);
 /* Index of a local node among the shared ones (seva.n_shared), or -1. */
 int64_t ins_shared_index(const ins_seva *s, int64_t node);
 

@@ -1,0 +1,408 @@
+/* Planar (2-D) meshes under MPI (run at 1, 2 and 4 ranks): particle paths,
+ * streamlines and streaklines cross the partition edges of a quad mesh
+ * (kernels/planar.h, seva/partition_match.c: ins_seva_match_planar), the
+ * stream function is one continuous field over the ranks
+ * (extracts/derive.c), and an isosurface of a quad mesh is its contour
+ * lines (kernels/planar.c: ins_planar_contour).
+ *
+ * The mesh: NX x NY quads of edge H over [0, 3] x [0, 2] in z = Z0, interior
+ * nodes moved by up to 0.04 (a function of the global id, so every rank
+ * moves a node alike), partitioned in strips of columns: rank r of P holds
+ * columns [r NX / P, (r + 1) NX / P).  Rank 0 also runs the whole mesh alone
+ * (MPI_COMM_SELF): the reference every partitioned run must reproduce.
+ * Linear velocity fields are reproduced exactly by the bilinear quads, so
+ * the answers are known by hand: a particle in a uniform flow is at
+ * x0 + u t (midpoint RK2 is exact there), one in a solid-body rotation on
+ * its circle to the RK2 error, and the stream functions of u = (U, V),
+ * u = (x, -y) and u = (-y, x) are U y - V x, x y and -(x^2 + y^2) / 2 with
+ * psi = 0 at the corner (0, 0) (global id 0), exact for the trapezoid rule
+ * along straight edges. */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include <cmocka.h>
+#include <math.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include "context.h"
+#include "derive.h"
+#include "testutil.h"
+
+#define NX 12
+#define NY 8
+#define H 0.25
+#define Z0 0.5
+#define U 0.7
+#define V 0.1
+
+static char out_dir[256];
+static int g_rank, g_size;
+
+typedef struct pmesh {
+  int i0, i1;               /* columns of quads held */
+  int64_t n_nodes, n_quad;
+  double *xyz, *u, *r2;
+  int64_t *conn, *gid, *egid;
+  ins_context ctx;
+} pmesh;
+
+static void node_xy(int i, int j, double x[2]) {
+  x[0] = H * i, x[1] = H * j;
+  if (i > 0 && i < NX && j > 0 && j < NY) {
+    uint64_t st = (uint64_t)(j * (NX + 1) + i) * 0x9e3779b97f4a7c15ull + 1;
+    x[0] += 0.08 * (tu_rand01(&st) - 0.5);
+    x[1] += 0.08 * (tu_rand01(&st) - 0.5);
+  }
+}
+
+/* Velocity kinds: 0 uniform, 1 rotation about (1.5, 1), 2 u = (x, -y), 3 u = (-y, x). */
+static void velocity(int kind, const double *x, double *u) {
+  switch (kind) {
+  case 0: u[0] = U, u[1] = V; break;
+  case 1: u[0] = -(x[1] - 1.0), u[1] = x[0] - 1.5; break;
+  case 2: u[0] = x[0], u[1] = -x[1]; break;
+  default: u[0] = -x[1], u[1] = x[0]; break;
+  }
+  u[2] = 0.0;
+}
+
+static void set_velocity(pmesh *m, int kind) {
+  for (int64_t n = 0; n < m->n_nodes; n++) velocity(kind, m->xyz + 3 * n, m->u + 3 * n);
+}
+
+/* Columns [i0, i1) of the mesh; local node numbers column by column, from
+ * the top of each column down (not the global order). */
+static void pmesh_make(pmesh *m, MPI_Comm comm, int rank, int size, const char *sub,
+                       const char *extracts) {
+  memset(m, 0, sizeof *m);
+  m->i0 = rank * NX / size, m->i1 = (rank + 1) * NX / size;
+  const int nc = m->i1 - m->i0;
+  m->n_nodes = (int64_t)(nc + 1) * (NY + 1);
+  m->n_quad = (int64_t)nc * NY;
+  m->xyz = malloc((size_t)(3 * m->n_nodes) * sizeof *m->xyz);
+  m->u = malloc((size_t)(3 * m->n_nodes) * sizeof *m->u);
+  m->r2 = malloc((size_t)m->n_nodes * sizeof *m->r2);
+  m->gid = malloc((size_t)m->n_nodes * sizeof *m->gid);
+  m->conn = malloc((size_t)(4 * m->n_quad) * sizeof *m->conn);
+  m->egid = malloc((size_t)m->n_quad * sizeof *m->egid);
+#define LOCAL(i, j) ((int64_t)((i) - m->i0) * (NY + 1) + (NY - (j)))
+  for (int i = m->i0; i <= m->i1; i++)
+    for (int j = 0; j <= NY; j++) {
+      int64_t n = LOCAL(i, j);
+      double x[2];
+      node_xy(i, j, x);
+      m->xyz[3 * n] = x[0], m->xyz[3 * n + 1] = x[1], m->xyz[3 * n + 2] = Z0;
+      m->gid[n] = (int64_t)j * (NX + 1) + i;
+      m->r2[n] = (x[0] - 1.5) * (x[0] - 1.5) + (x[1] - 1.0) * (x[1] - 1.0);
+    }
+  int64_t e = 0;
+  for (int i = m->i0; i < m->i1; i++)
+    for (int j = 0; j < NY; j++, e++) {
+      int64_t c[4] = {LOCAL(i, j), LOCAL(i + 1, j), LOCAL(i + 1, j + 1), LOCAL(i, j + 1)};
+      memcpy(m->conn + 4 * e, c, sizeof c);
+      m->egid[e] = (int64_t)j * NX + i + 1;
+    }
+#undef LOCAL
+  set_velocity(m, 0);
+  char dir[400], cfg[4096];
+  snprintf(dir, sizeof dir, "%s/%s", out_dir, sub);
+  snprintf(cfg, sizeof cfg, "output: {dir: %s, every: 1}\nextracts:\n%s", dir, extracts);
+  ins_options o = {0};
+  o.config_text = cfg;
+  if (ins_context_create_ext(comm, &o, &m->ctx) != INS_OK)
+    fail_msg("context: %s", ins_last_error(m->ctx));
+  int blk;
+  assert_int_equal(ins_mesh_set_coords(m->ctx, m->n_nodes, INS_FLOAT64, m->xyz), INS_OK);
+  assert_int_equal(ins_mesh_set_global_node_ids(m->ctx, INS_INT64, m->gid), INS_OK);
+  assert_int_equal(
+      ins_mesh_add_block(m->ctx, 1, INS_QUAD4, m->n_quad, INS_INT64, m->conn, 0, &blk), INS_OK);
+  assert_int_equal(ins_block_set_global_elem_ids(m->ctx, blk, INS_INT64, m->egid), INS_OK);
+  assert_int_equal(ins_field_nodal(m->ctx, "velocity", INS_VECTOR, INS_FLOAT64, m->u), INS_OK);
+  assert_int_equal(ins_field_nodal(m->ctx, "r2", INS_SCALAR, INS_FLOAT64, m->r2), INS_OK);
+}
+
+static void pmesh_free(pmesh *m) {
+  assert_int_equal(ins_context_destroy(&m->ctx), INS_OK);
+  free(m->xyz), free(m->u), free(m->r2), free(m->gid), free(m->conn), free(m->egid);
+}
+
+static void exec(pmesh *m, int s, double t) {
+  if (ins_execute(m->ctx, s, t) != INS_OK) fail_msg("step %d: %s", s, ins_last_error(m->ctx));
+}
+
+static ins_polydata *pd_of(ins_context c, const char *name) {
+  for (int i = 0; i < c->n_extracts; i++)
+    if (strcmp(c->extracts[i].name, name) == 0) return &c->extracts[i].pd;
+  fail_msg("no extract %s", name);
+  return NULL;
+}
+
+/* The lines of an extract gathered on rank 0 of comm as records
+ * (particle_id, n, then x y z t per point), sorted by particle_id (the
+ * streaklines' ids are negative and unique; time lines are not asked for). */
+typedef struct lines {
+  double *d;
+  int64_t n, nlines;
+} lines;
+
+static void collect(ins_context ctx, MPI_Comm comm, const char *name, lines *out) {
+  ins_polydata *pd = pd_of(ctx, name);
+  const int64_t *pid = ins_pd_find_cell_array(pd, "particle_id")->data;
+  const double *tm = ins_pd_find_point_array(pd, "time")->data;
+  int64_t n = 0, cap = 16;
+  double *mine = malloc((size_t)cap * sizeof *mine);
+  for (int64_t c = 0; c < pd->nlines; c++) {
+    const int64_t a = pd->line_off[c], b = pd->line_off[c + 1];
+    while (n + 2 + 4 * (b - a) > cap) cap *= 2, mine = realloc(mine, (size_t)cap * sizeof *mine);
+    mine[n++] = (double)pid[pd->nverts + c];
+    mine[n++] = (double)(b - a);
+    for (int64_t k = a; k < b; k++) {
+      const int64_t q = pd->line_conn[k];
+      for (int d = 0; d < 3; d++) mine[n++] = pd->pts[3 * q + d];
+      mine[n++] = tm[q];
+    }
+  }
+  int rank, size;
+  MPI_Comm_rank(comm, &rank);
+  MPI_Comm_size(comm, &size);
+  int cnt = (int)n, *rc = calloc((size_t)size, sizeof(int)), *rd = calloc((size_t)size, sizeof(int));
+  MPI_Gather(&cnt, 1, MPI_INT, rc, 1, MPI_INT, 0, comm);
+  int64_t tot = 0;
+  for (int r = 0; r < size; r++) rd[r] = (int)tot, tot += rc[r];
+  double *all = malloc((size_t)(tot + 1) * sizeof *all);
+  MPI_Gatherv(mine, cnt, MPI_DOUBLE, all, rc, rd, MPI_DOUBLE, 0, comm);
+  free(mine), free(rc), free(rd);
+  out->d = NULL, out->n = out->nlines = 0;
+  if (rank != 0) {
+    free(all);
+    return;
+  }
+  int64_t nrec = 0;
+  for (int64_t p = 0; p < tot; p += 2 + 4 * (int64_t)all[p + 1]) nrec++;
+  int64_t *off = malloc((size_t)(nrec + 1) * sizeof *off), k = 0;
+  for (int64_t p = 0; p < tot; p += 2 + 4 * (int64_t)all[p + 1]) off[k++] = p;
+  for (int64_t i = 1; i < nrec; i++)
+    for (int64_t j = i; j > 0 && all[off[j - 1]] > all[off[j]]; j--) {
+      int64_t t = off[j];
+      off[j] = off[j - 1], off[j - 1] = t;
+    }
+  out->d = malloc((size_t)(tot + 1) * sizeof *out->d);
+  for (int64_t i = 0; i < nrec; i++) {
+    const int64_t len = 2 + 4 * (int64_t)all[off[i] + 1];
+    memcpy(out->d + out->n, all + off[i], (size_t)len * sizeof *all);
+    out->n += len;
+  }
+  out->nlines = nrec;
+  free(off);
+  free(all);
+}
+
+/* Largest difference between two collections (INFINITY when their layout differs). */
+static double lines_diff(const lines *a, const lines *b) {
+  if (a->n != b->n || a->nlines != b->nlines) return INFINITY;
+  double d = 0;
+  for (int64_t k = 0; k < a->n; k++) d = fmax(d, fabs(a->d[k] - b->d[k]));
+  return d;
+}
+
+/* Run the same config on the whole mesh (rank 0, alone) and on the
+ * partitioned one, velocity kind vk, steps 0..nsteps of dt; gather the
+ * named extracts' lines. */
+static void run_both(const char *cfg, int vk, int nsteps, double dt, const char **names, int nn,
+                     lines *ref, lines *par) {
+  if (g_rank == 0) {
+    pmesh w;
+    pmesh_make(&w, MPI_COMM_SELF, 0, 1, "ref", cfg);
+    set_velocity(&w, vk);
+    for (int s = 0; s <= nsteps; s++) exec(&w, s, dt * s);
+    for (int k = 0; k < nn; k++) collect(w.ctx, MPI_COMM_SELF, names[k], &ref[k]);
+    pmesh_free(&w);
+  }
+  MPI_Barrier(MPI_COMM_WORLD);
+  pmesh m;
+  pmesh_make(&m, MPI_COMM_WORLD, g_rank, g_size, "par", cfg);
+  set_velocity(&m, vk);
+  for (int s = 0; s <= nsteps; s++) exec(&m, s, dt * s);
+  assert_true(m.ctx->mesh.planar);
+  if (g_size > 1) assert_true(m.ctx->planar_seva.n_remote >= NY); /* the strip's edges */
+  for (int k = 0; k < nn; k++) collect(m.ctx, MPI_COMM_WORLD, names[k], &par[k]);
+  pmesh_free(&m);
+}
+
+/* A uniform flow: two pathlines and a streamline across every strip, at
+ * x0 + u t to 1e-12 (RK2 is exact for a uniform flow on quads that
+ * reproduce it), the same at 1, 2 and 4 ranks to 1e-12 (bit for bit in
+ * practice), until they leave through x = 3. */
+static void test_uniform_paths(void **state) {
+  (void)state;
+  const char *cfg = "  path:\n    type: particles\n    seeds: {points: [[0.1, 0.9, 0.5], "
+                    "[0.05, 0.3, 0.5]]}\n    release: 0\n"
+                    "  stream:\n    type: particles\n    mode: streamlines\n    step: 0.05\n"
+                    "    max_steps: 200\n    seeds: {points: [[0.1, 0.9, 0.5]]}\n";
+  const char *names[2] = {"path", "stream"};
+  lines ref[2] = {{0}}, par[2] = {{0}};
+  run_both(cfg, 0, 45, 0.1, names, 2, ref, par);
+  if (g_rank == 0) {
+    assert_int_equal(ref[0].nlines, 2);
+    assert_int_equal(ref[1].nlines, 1);
+    const double seeds[3][2] = {{0.1, 0.9}, {0.05, 0.3}, {0.1, 0.9}};
+    for (int x = 0; x < 2; x++) {
+      int64_t p = 0;
+      for (int l = 0; p < ref[x].n; l++) {
+        const double *s = seeds[x == 0 ? l : 2];
+        const int64_t np = (int64_t)ref[x].d[p + 1];
+        const double *q = ref[x].d + p + 2;
+        double xmax = 0;
+        for (int64_t k = 0; k < np; k++, q += 4) {
+          /* streamlines: time = the integration time from the seed */
+          assert_true(fabs(q[0] - (s[0] + U * q[3])) < 1e-12);
+          assert_true(fabs(q[1] - (s[1] + V * q[3])) < 1e-12);
+          assert_true(q[2] == Z0);
+          xmax = fmax(xmax, q[0]);
+        }
+        /* it went through every strip: the last point within one step of x = 3 */
+        assert_true(xmax > 3.0 - U * 0.1 - 1e-9 && xmax <= 3.0 + 1e-12);
+        p += 2 + 4 * np;
+      }
+      const double d = lines_diff(&ref[x], &par[x]);
+      if (!(d <= 1e-12)) fail_msg("%s: %g between 1 and %d ranks", names[x], d, g_size);
+      print_message("%s at %d ranks: largest difference from 1 rank %g\n", names[x], g_size, d);
+    }
+  }
+  for (int x = 0; x < 2; x++) free(ref[x].d), free(par[x].d);
+}
+
+/* A solid-body rotation about (1.5, 1): pathlines on circles of radius 0.5
+ * and 0.9 (through 2 and 4 strips) for more than a turn, each point on its
+ * analytic position rotated by w t to the midpoint rule's phase error
+ * (w h)^3 / 6 per substep h; a streamline and a streakline of a seed; all
+ * the same at 1, 2 and 4 ranks. */
+static void test_rotating_paths(void **state) {
+  (void)state;
+  const char *cfg = "  path:\n    type: particles\n    seeds: {points: [[2.0, 1.0, 0.5], "
+                    "[1.5, 1.9, 0.5]]}\n    release: 0\n    substeps: 4\n"
+                    "  stream:\n    type: particles\n    mode: streamlines\n    step: 0.05\n"
+                    "    max_steps: 150\n    every: 10\n    seeds: {points: [[2.3, 1.0, 0.5]]}\n"
+                    "  streak:\n    type: particles\n    seeds: {points: [[1.5, 0.3, 0.5]]}\n"
+                    "    release: 0\n    release_every: 0.5\n    streaklines: true\n"
+                    "    paths: false\n    every: 10\n";
+  const char *names[3] = {"path", "stream", "streak"};
+  lines ref[3] = {{0}}, par[3] = {{0}};
+  const double dt = 0.1, h = dt / 4;
+  run_both(cfg, 1, 70, dt, names, 3, ref, par);
+  if (g_rank == 0) {
+    assert_int_equal(ref[0].nlines, 2);
+    const double seeds[2][2] = {{2.0, 1.0}, {1.5, 1.9}};
+    int64_t p = 0;
+    for (int l = 0; l < 2; l++) {
+      const int64_t np = (int64_t)ref[0].d[p + 1];
+      assert_int_equal(np, 71); /* steps 0 .. 70: it never leaves */
+      const double *q = ref[0].d + p + 2;
+      const double rx = seeds[l][0] - 1.5, ry = seeds[l][1] - 1.0, r = hypot(rx, ry);
+      for (int64_t k = 0; k < np; k++, q += 4) {
+        const double t = q[3], ex = 1.5 + rx * cos(t) - ry * sin(t),
+                     ey = 1.0 + rx * sin(t) + ry * cos(t);
+        const double bound = 1.1 * r * h * h * t / 6 + 1e-12;
+        if (!(hypot(q[0] - ex, q[1] - ey) <= bound))
+          fail_msg("path %d at t = %g: %g from the circle's point (bound %g)", l, t,
+                   hypot(q[0] - ex, q[1] - ey), bound);
+      }
+      p += 2 + 4 * np;
+    }
+    assert_int_equal(ref[1].nlines, 1);
+    assert_int_equal(ref[2].nlines, 1);
+    assert_true(ref[2].d[0] == -2.0);          /* seed 0's streakline */
+    assert_int_equal((int)ref[2].d[1], 15);    /* releases at 0, 0.5, .. 7.0 */
+    for (int x = 0; x < 3; x++) {
+      const double d = lines_diff(&ref[x], &par[x]);
+      if (!(d <= 1e-12)) fail_msg("%s: %g between 1 and %d ranks", names[x], d, g_size);
+      print_message("%s at %d ranks: largest difference from 1 rank %g\n", names[x], g_size, d);
+    }
+  }
+  for (int x = 0; x < 3; x++) free(ref[x].d), free(par[x].d);
+}
+
+/* The stream function is one field over the ranks: for three linear flows
+ * every node of every rank holds the analytic psi (psi = 0 at global node 0)
+ * to 1e-12, so the ranks agree at their shared nodes; and the values equal
+ * those of one rank on the whole mesh. */
+static void test_stream_function(void **state) {
+  (void)state;
+  const char *cfg = "  skin:\n    type: surface\n    fields: [velocity_stream_function]\n";
+  double *ref = NULL; /* rank 0: psi by global id, 3 flows */
+  const int64_t ng = (NX + 1) * (NY + 1);
+  if (g_rank == 0) {
+    ref = malloc((size_t)(3 * ng) * sizeof *ref);
+    pmesh w;
+    pmesh_make(&w, MPI_COMM_SELF, 0, 1, "ref", cfg);
+    for (int k = 0; k < 3; k++) {
+      set_velocity(&w, k == 0 ? 0 : k + 1);
+      exec(&w, k, 0.1 * k);
+      ins_field *f = NULL;
+      assert_int_equal(ins_derive(w.ctx, "velocity_stream_function", &f), INS_OK);
+      for (int64_t n = 0; n < w.n_nodes; n++) ref[k * ng + w.gid[n]] = ins_field_nodal_get(f, n, 0);
+    }
+    pmesh_free(&w);
+  }
+  pmesh m;
+  pmesh_make(&m, MPI_COMM_WORLD, g_rank, g_size, "par", cfg);
+  double *mine = malloc((size_t)(3 * ng) * sizeof *mine), *all = malloc((size_t)(3 * ng) * sizeof *all);
+  for (int64_t k = 0; k < 3 * ng; k++) mine[k] = -INFINITY;
+  double worst = 0;
+  for (int k = 0; k < 3; k++) {
+    set_velocity(&m, k == 0 ? 0 : k + 1);
+    exec(&m, k, 0.1 * k);
+    ins_field *f = NULL;
+    assert_int_equal(ins_derive(m.ctx, "velocity_stream_function", &f), INS_OK);
+    for (int64_t n = 0; n < m.n_nodes; n++) {
+      const double *x = m.xyz + 3 * n, psi = ins_field_nodal_get(f, n, 0);
+      const double exact = k == 0 ? U * x[1] - V * x[0]
+                         : k == 1 ? x[0] * x[1]
+                                  : -0.5 * (x[0] * x[0] + x[1] * x[1]);
+      worst = fmax(worst, fabs(psi - exact));
+      mine[k * ng + m.gid[n]] = psi;
+    }
+  }
+  if (!(worst <= 1e-12)) fail_msg("rank %d: stream function %g from psi (%d ranks)", g_rank, worst, g_size);
+  /* shared nodes: every rank holding a node has the same value (max == min) */
+  MPI_Allreduce(mine, all, (int)(3 * ng), MPI_DOUBLE, MPI_MAX, MPI_COMM_WORLD);
+  for (int64_t k = 0; k < 3 * ng; k++)
+    if (mine[k] == -INFINITY) mine[k] = INFINITY;
+  double *lo = malloc((size_t)(3 * ng) * sizeof *lo);
+  MPI_Allreduce(mine, lo, (int)(3 * ng), MPI_DOUBLE, MPI_MIN, MPI_COMM_WORLD);
+  if (g_rank == 0) {
+    double dj = 0, dr = 0;
+    for (int64_t k = 0; k < 3 * ng; k++) {
+      dj = fmax(dj, all[k] - lo[k]);
+      dr = fmax(dr, fabs(all[k] - ref[k]));
+    }
+    print_message("stream function at %d ranks: jump at shared nodes %g, from 1 rank %g\n",
+                  g_size, dj, dr);
+    assert_true(dj <= 1e-12);
+    assert_true(dr <= 1e-12);
+  }
+  free(mine), free(all), free(lo), free(ref);
+  pmesh_free(&m);
+}
+
+static int setup(void **state) {
+  (void)state;
+  MPI_Comm_rank(MPI_COMM_WORLD, &g_rank);
+  MPI_Comm_size(MPI_COMM_WORLD, &g_size);
+  return 0;
+}
+
+int main(int argc, char **argv) {
+  const struct CMUnitTest tests[] = {
+      cmocka_unit_test(test_uniform_paths),
+      cmocka_unit_test(test_rotating_paths),
+      cmocka_unit_test(test_stream_function),
+  };
+  return TU_MPI_MAIN("/tmp/ins_planar_mpi_XXXXXX", out_dir, tests, setup);
+}
