@@ -391,6 +391,111 @@ static void test_stream_function(void **state) {
   pmesh_free(&m);
 }
 
+/* Contour lines: the isosurface of r2 = |x - (1.5, 1)|^2 on the quads at
+ * levels 0.49 and 0.09 is two circles of radius R = 0.7 and 0.3.  Counted
+ * from the nodal values of each rank's quads: one segment per quad whose
+ * corners straddle a level (two in a saddle), one point per crossed edge;
+ * every point lies within the interpolation error of the circle (r2 is
+ * convex, so linear interpolation along an edge of length L puts the point
+ * inside, by at most L^2 / (8 R)); at one rank every point closes two
+ * segments; the length is 2 pi R to the error of the chords; and the
+ * totals over the ranks equal one rank's. */
+static void contour_stats(pmesh *m, const double *lev, const double R[2], double len[2], int64_t nseg[2],
+                          bool closed) {
+  ins_polydata *pd = pd_of(m->ctx, "iso");
+  const float *lv = ins_pd_find_point_array(pd, "r2")->data;
+  const int64_t *eid = ins_pd_find_cell_array(pd, "element_id")->data;
+  assert_int_equal(pd->npolys, 0);
+  int64_t want_seg = 0, want_pts = 0;
+  /* by hand: crossed edges (each counted from the quad below or left of it,
+   * or from the quad that holds it alone) and crossings per quad */
+  for (int l = 0; l < 2; l++) {
+    for (int64_t q = 0; q < m->n_quad; q++) {
+      const int64_t *c = m->conn + 4 * q;
+      int nx = 0;
+      for (int j = 0; j < 4; j++) nx += (m->r2[c[j]] >= lev[l]) != (m->r2[c[(j + 1) & 3]] >= lev[l]);
+      assert_true(nx == 0 || nx == 2); /* no saddle on this mesh */
+      want_seg += nx / 2;
+      /* edges 0 (bottom) and 3 (left) are this quad's; 1 (right) and 2 (top)
+       * when no quad of this rank lies beyond them */
+      const int64_t i = (m->egid[q] - 1) % NX, j = (m->egid[q] - 1) / NX;
+      for (int k = 0; k < 4; k++) {
+        const bool own = k == 0 || k == 3 || (k == 1 && i + 1 == m->i1) || (k == 2 && j + 1 == NY);
+        if (own && (m->r2[c[k]] >= lev[l]) != (m->r2[c[(k + 1) & 3]] >= lev[l])) want_pts++;
+      }
+    }
+  }
+  assert_int_equal(pd->nlines, want_seg);
+  assert_int_equal(pd->npts, want_pts);
+  int64_t *use = calloc((size_t)pd->npts + 1, sizeof *use);
+  len[0] = len[1] = 0;
+  nseg[0] = nseg[1] = 0;
+  for (int64_t c = 0; c < pd->nlines; c++) {
+    assert_int_equal(pd->line_off[c + 1] - pd->line_off[c], 2);
+    const int64_t a = pd->line_conn[pd->line_off[c]], b = pd->line_conn[pd->line_off[c] + 1];
+    const int l = lv[a] == (float)lev[0] ? 0 : 1;
+    assert_true(lv[b] == lv[a]);
+    len[l] += hypot(pd->pts[3 * a] - pd->pts[3 * b], pd->pts[3 * a + 1] - pd->pts[3 * b + 1]);
+    nseg[l]++;
+    use[a]++, use[b]++;
+    /* the segment's quad straddles the level */
+    int64_t q = 0;
+    while (q < m->n_quad && m->egid[q] != eid[c]) q++;
+    assert_true(q < m->n_quad);
+    double lo = INFINITY, hi = -INFINITY;
+    for (int j = 0; j < 4; j++) lo = fmin(lo, m->r2[m->conn[4 * q + j]]), hi = fmax(hi, m->r2[m->conn[4 * q + j]]);
+    assert_true(lo < lev[l] && hi >= lev[l]);
+  }
+  const double L = H + 0.08; /* the longest edge */
+  for (int64_t k = 0; k < pd->npts; k++) {
+    const double *x = pd->pts + 3 * k;
+    const int l = lv[k] == (float)lev[0] ? 0 : 1;
+    const double r = hypot(x[0] - 1.5, x[1] - 1.0);
+    assert_true(r <= R[l] + 1e-12 && r >= R[l] - L * L / (8 * R[l]));
+    assert_true(x[2] == Z0);
+    if (closed) assert_int_equal(use[k], 2);
+  }
+  free(use);
+}
+
+static void test_contour(void **state) {
+  (void)state;
+  const char *cfg = "  iso:\n    type: isosurface\n    field: r2\n    values: [0.49, 0.09]\n";
+  const double lev[2] = {0.49, 0.09}, R[2] = {0.7, 0.3};
+  double rlen[2] = {0}, rn[2] = {0};
+  if (g_rank == 0) {
+    pmesh w;
+    pmesh_make(&w, MPI_COMM_SELF, 0, 1, "ref", cfg);
+    exec(&w, 0, 0.0);
+    int64_t ns[2];
+    contour_stats(&w, lev, R, rlen, ns, true);
+    rn[0] = (double)ns[0], rn[1] = (double)ns[1];
+    for (int l = 0; l < 2; l++) {
+      /* chords of a circle: each short of its arc by c^3 / (24 R^2); inside by up to L^2 / 8R */
+      const double c = 2 * M_PI * R[l] / rn[l], L = H + 0.08;
+      const double lo = 2 * M_PI * (R[l] - L * L / (8 * R[l])) - rn[l] * c * c * c / (24 * R[l] * R[l]);
+      print_message("contour r = %g: %g segments, length %.6f (2 pi r = %.6f, bound %.6f)\n", R[l],
+                    rn[l], rlen[l], 2 * M_PI * R[l], lo);
+      assert_true(rlen[l] <= 2 * M_PI * R[l] && rlen[l] >= lo);
+    }
+    pmesh_free(&w);
+  }
+  pmesh m;
+  pmesh_make(&m, MPI_COMM_WORLD, g_rank, g_size, "par", cfg);
+  exec(&m, 0, 0.0);
+  double len[2];
+  int64_t ns[2];
+  contour_stats(&m, lev, R, len, ns, g_size == 1);
+  double v[4] = {len[0], len[1], (double)ns[0], (double)ns[1]}, tot[4];
+  MPI_Reduce(v, tot, 4, MPI_DOUBLE, MPI_SUM, 0, MPI_COMM_WORLD);
+  if (g_rank == 0)
+    for (int l = 0; l < 2; l++) {
+      assert_true(tot[2 + l] == rn[l]);
+      assert_true(fabs(tot[l] - rlen[l]) <= 1e-12);
+    }
+  pmesh_free(&m);
+}
+
 static int setup(void **state) {
   (void)state;
   MPI_Comm_rank(MPI_COMM_WORLD, &g_rank);
@@ -403,6 +508,7 @@ int main(int argc, char **argv) {
       cmocka_unit_test(test_uniform_paths),
       cmocka_unit_test(test_rotating_paths),
       cmocka_unit_test(test_stream_function),
+      cmocka_unit_test(test_contour),
   };
   return TU_MPI_MAIN("/tmp/ins_planar_mpi_XXXXXX", out_dir, tests, setup);
 }

@@ -28,6 +28,7 @@ void ins_ls_destroy(ins_extract *ex) {
   iso_priv *p = ex->priv;
   if (!p) return;
   ins_iso_free(&p->iso);
+  ins_contour_free(&p->ct);
   ins_free(p->dist);
   ins_free(p->cut_act);
   ins_free(p);
@@ -147,6 +148,60 @@ static void lev_range(void *arg, int64_t lo, int64_t hi, int slot) {
   for (int64_t i = lo; i < hi; i++) j->out[i] = (float)j->lev[j->iso->v[i].tag];
 }
 
+/* A mesh of quad4 elements and no hexes: the isosurface of a nodal scalar
+ * is its contour lines (kernels/planar.c), one two-point line per quad
+ * crossing, with the same arrays as the triangles of a hex mesh's
+ * isosurface: the level's value and the nodal fields at the points, element
+ * fields, material and element_id per line. */
+static ins_status contour_fill(ins_context ctx, ins_extract *ex, const iso_priv *p) {
+  ins_err *e = &ctx->err;
+  const ins_contour *ct = &p->ct;
+  ins_polydata *pd = &ex->pd;
+  ins_pd_reset(pd);
+  INS_TRY(ins_pd_reserve_points(e, pd, ct->nv));
+  for (int64_t i = 0; i < ct->nv; i++) memcpy(pd->pts + 3 * i, ct->v[i].p, 3 * sizeof(double));
+  pd->npts = ct->nv;
+  for (int64_t s = 0; s < ct->ns; s++) INS_TRY(ins_pd_add_line(e, pd, ct->s[s].v, 2));
+  for (int i = 0; i < ex->nfields; i++) {
+    ins_field *f;
+    INS_TRY(ins_field_resolve(ctx, ex->fields[i], &f));
+    float *out;
+    if (f->assoc == INS_NODAL) {
+      INS_TRY(ins_pd_point_array(e, pd, f->name, f->ncomp, INS_FLOAT32, ct->nv, (void **)&out));
+      for (int64_t k = 0; k < ct->nv; k++)
+        for (int c = 0; c < f->ncomp; c++) {
+          const double a = ins_field_nodal_get(f, ct->v[k].a, c), b = ins_field_nodal_get(f, ct->v[k].b, c);
+          out[k * f->ncomp + c] = (float)(a + ct->v[k].t * (b - a));
+        }
+    } else {
+      INS_TRY(ins_pd_cell_array(e, pd, f->name, f->ncomp, INS_FLOAT32, ct->ns, (void **)&out));
+      for (int64_t s = 0; s < ct->ns; s++)
+        for (int c = 0; c < f->ncomp; c++)
+          out[s * f->ncomp + c] = (float)ins_field_elem_get(f, ct->s[s].block, ct->s[s].elem, c);
+    }
+  }
+  int32_t *mat;
+  int64_t *gid;
+  INS_TRY(ins_pd_cell_array(e, pd, "material", 1, INS_INT32, ct->ns, (void **)&mat));
+  INS_TRY(ins_pd_cell_array(e, pd, "element_id", 1, INS_INT64, ct->ns, (void **)&gid));
+  for (int64_t s = 0; s < ct->ns; s++) {
+    const ins_block *b = &ctx->mesh.blocks[ct->s[s].block];
+    mat[s] = ins_block_material(b, ct->s[s].elem);
+    gid[s] = ins_block_gid(b, ct->s[s].elem);
+  }
+  float *lv;
+  INS_TRY(ins_pd_point_array(e, pd, p->field, 1, INS_FLOAT32, ct->nv, (void **)&lv));
+  for (int64_t i = 0; i < ct->nv; i++) lv[i] = (float)p->lev[ct->v[i].tag];
+  return INS_OK;
+}
+
+static bool quads_only(const ins_mesh *m) {
+  if (m->n_hex > 0) return false;
+  for (int b = 0; b < m->n_blocks; b++)
+    if (m->blocks[b].type == INS_QUAD4 && m->blocks[b].n > 0) return true;
+  return false;
+}
+
 static ins_status isosurface_run(ins_context ctx, ins_extract *ex) {
   iso_priv *p = ex->priv;
   ins_err *e = &ctx->err;
@@ -161,6 +216,12 @@ static ins_status isosurface_run(ins_context ctx, ins_extract *ex) {
             ex->name, p->field, f->ncomp, p->field, p->field);
   INS_TRY(ins_ls_disp(ctx, ex, &disp));
   ins_ls_xyz u = {ctx, ex, disp};
+  if (quads_only(&ctx->mesh)) {
+    INS_TRY(ins_planar_contour(e, &ctx->mesh, &f->comp[0], p->lev, p->nlev,
+                               ctx->seva_built ? ctx->st.shell_act : NULL,
+                               disp ? ins_ls_xyz_deformed : NULL, &u, &p->ct));
+    return contour_fill(ctx, ex, p);
+  }
   ins_iso_reset(&p->iso);
   INS_TRY(ins_ctx_hexidx(ctx, &p->iso.idx));
   INS_TRY(ins_iso_levels(e, &p->iso, &ctx->mesh, &f->comp[0], p->lev, p->nlev, 0,

@@ -5,6 +5,7 @@
 #define INSITU_LEVEL_SET_H
 #include "extract.h"
 #include "hex_cut.h"
+#include "planar.h"
 
 /* Runs of a cutplane extract that reused its kept geometry (static
  * coordinates, unchanged activity; -1: not a cutplane extract). */
@@ -25,6 +26,7 @@ typedef struct iso_priv {
   int nplanes;                /* cutplane */
   double pt[CUT_MAX_PLANES][3], nrm[CUT_MAX_PLANES][3];
   ins_iso iso;
+  ins_contour ct;             /* isosurface of a quad4-only mesh: its contour lines */
   double *dist;
   int64_t dist_cap;
   /* cutplane: the kept geometry (see cut_cache_valid) */

@@ -219,3 +219,117 @@ ins_status ins_planar_stream_function(ins_err *e, const ins_mesh *m, const uint8
   ins_free(keys);
   return INS_OK;
 }
+
+/* ---------------------------------------------------------------- contour lines */
+
+void ins_contour_free(ins_contour *c) {
+  ins_free(c->v);
+  ins_free(c->s);
+  memset(c, 0, sizeof *c);
+}
+
+typedef struct ct_end {
+  int64_t a, b; /* the edge's nodes, a of the smaller global id */
+  int64_t ga, gb;
+  int32_t tag;
+  int64_t seg2; /* 2 s + end */
+} ct_end;
+
+static int cmp_ct_end(const void *x, const void *y) {
+  const ct_end *p = x, *q = y;
+  if (p->tag != q->tag) return p->tag < q->tag ? -1 : 1;
+  if (p->ga != q->ga) return p->ga < q->ga ? -1 : 1;
+  if (p->gb != q->gb) return p->gb < q->gb ? -1 : 1;
+  return p->seg2 < q->seg2 ? -1 : p->seg2 > q->seg2;
+}
+
+ins_status ins_planar_contour(ins_err *e, const ins_mesh *m, const ins_view *f, const double *lev,
+                              int nlev, const uint8_t *act,
+                              void (*xyz)(void *user, int64_t node, double p[3]), void *user,
+                              ins_contour *c) {
+  c->nv = c->ns = 0;
+  ct_end *ends = NULL;
+  int64_t nends = 0, ends_cap = 0;
+  ins_status st = INS_OK;
+  for (int b = 0; b < m->n_blocks && st == INS_OK; b++) {
+    const ins_block *bk = &m->blocks[b];
+    if (bk->type != INS_QUAD4) continue;
+    for (int64_t q = 0; q < bk->n && st == INS_OK; q++) {
+      if (act && !act[bk->first + q]) continue;
+      int64_t nd[4];
+      double v[4];
+      bool finite = true;
+      for (int j = 0; j < 4; j++) {
+        nd[j] = ins_block_node(bk, q, j);
+        v[j] = ins_view_get(f, nd[j]);
+        finite &= isfinite(v[j]) != 0;
+      }
+      if (!finite) continue;
+      for (int l = 0; l < nlev && st == INS_OK; l++) {
+        int bit[4], nx = 0;
+        for (int j = 0; j < 4; j++) bit[j] = v[j] >= lev[l];
+        int cut[4]; /* the crossed edges, j from node j to node j + 1 */
+        for (int j = 0; j < 4; j++)
+          if (bit[j] != bit[(j + 1) & 3]) cut[nx++] = j;
+        if (nx == 0) continue;
+        int pairs[2][2], np = 0;
+        if (nx == 2) {
+          pairs[0][0] = cut[0], pairs[0][1] = cut[1];
+          np = 1;
+        } else { /* a saddle: the centre (the mean) decides which corners are cut off */
+          const int centre = 0.25 * (v[0] + v[1] + v[2] + v[3]) >= lev[l];
+          for (int j = 0; j < 4; j++)
+            if (bit[j] != centre) {
+              pairs[np][0] = (j + 3) & 3, pairs[np][1] = j;
+              np++;
+            }
+        }
+        st = ins_reserve(e, (void **)&c->s, &c->s_cap, c->ns + np, sizeof *c->s);
+        if (st == INS_OK) st = ins_reserve(e, (void **)&ends, &ends_cap, nends + 2 * np, sizeof *ends);
+        if (st != INS_OK) break;
+        for (int k = 0; k < np; k++) {
+          const int64_t s = c->ns++;
+          c->s[s] = (ins_contour_seg){{-1, -1}, b, q, l};
+          for (int h = 0; h < 2; h++) {
+            const int j = pairs[k][h];
+            int64_t a = nd[j], z = nd[(j + 1) & 3], ga = ins_node_gid(m, a), gz = ins_node_gid(m, z);
+            if (gz < ga || (gz == ga && z < a)) {
+              int64_t t = a;
+              a = z, z = t, t = ga, ga = gz, gz = t;
+            }
+            ends[nends++] = (ct_end){a, z, ga, gz, l, 2 * s + h};
+          }
+        }
+      }
+    }
+  }
+  if (st == INS_OK && nends > 0) {
+    qsort(ends, (size_t)nends, sizeof *ends, cmp_ct_end);
+    for (int64_t i = 0; i < nends && st == INS_OK; i++) {
+      const ct_end *x = &ends[i];
+      const bool same = i > 0 && ends[i - 1].tag == x->tag && ends[i - 1].ga == x->ga &&
+                        ends[i - 1].gb == x->gb && ends[i - 1].a == x->a && ends[i - 1].b == x->b;
+      if (!same) {
+        st = ins_reserve(e, (void **)&c->v, &c->v_cap, c->nv + 1, sizeof *c->v);
+        if (st != INS_OK) break;
+        const double fa = ins_view_get(f, x->a), fb = ins_view_get(f, x->b);
+        const double t = fb != fa ? (lev[x->tag] - fa) / (fb - fa) : 0.0;
+        ins_contour_pt *p = &c->v[c->nv++];
+        p->a = x->a, p->b = x->b, p->t = t, p->tag = x->tag;
+        double pa[3], pb[3];
+        if (xyz) {
+          xyz(user, x->a, pa);
+          xyz(user, x->b, pb);
+        } else {
+          ins_node_xyz(m, x->a, pa);
+          ins_node_xyz(m, x->b, pb);
+        }
+        for (int d = 0; d < 3; d++) p->p[d] = pa[d] + t * (pb[d] - pa[d]);
+      }
+      c->s[x->seg2 / 2].v[x->seg2 % 2] = c->nv - 1;
+    }
+  }
+  ins_free(ends);
+  if (st != INS_OK) c->nv = c->ns = 0;
+  return st;
+}

@@ -31,7 +31,7 @@ void ins_planar_detect(ins_mesh *m);
  * (ins_free). */
 ins_status ins_planar_adjacency(ins_err *e, const ins_mesh *m, int32_t **nbr);
 
-#endif
+
 
 /* The stream function psi of a planar flow u = (u, v) at the nodes of the
  * quads: dpsi/dy = u, dpsi/dx = -v, so psi_b - psi_a = integral of
@@ -52,3 +52,39 @@ ins_status ins_planar_adjacency(ins_err *e, const ins_mesh *m, int32_t **nbr);
 ins_status ins_planar_stream_function(ins_err *e, const ins_mesh *m, const uint8_t *act,
                                       const ins_field *u, double *psi, int32_t *part,
                                       int64_t *nparts, int64_t **ref);
+
+/* Contour lines of a nodal scalar on the quads (marching squares): for each
+ * level and each active quad4 whose corner values straddle it, one segment
+ * (two in a saddle, where the mean of the four values decides which pair of
+ * corners is cut off) between points on its crossed edges, linear in the
+ * values along each edge.  A point is shared by the segments of the quads on
+ * both sides of its edge; its position is computed from the edge's node of
+ * smaller global id, so ranks holding the same edge compute the same bits.
+ * Quads with a non-finite value are left out.  f: n_nodes values; act
+ * (n_shell bytes, may be NULL); xyz (may be NULL: the mesh's coordinates)
+ * gives node positions, e.g. displaced. */
+typedef struct ins_contour_pt {
+  int64_t a, b;   /* the edge's nodes: p = x_a + t (x_b - x_a) */
+  double t;
+  int32_t tag;    /* the level's index */
+  double p[3];
+} ins_contour_pt;
+typedef struct ins_contour_seg {
+  int64_t v[2];   /* indices into v */
+  int block;      /* the quad: block, element within the block */
+  int64_t elem;
+  int32_t tag;
+} ins_contour_seg;
+typedef struct ins_contour {
+  ins_contour_pt *v;
+  int64_t nv, v_cap;
+  ins_contour_seg *s;
+  int64_t ns, s_cap;
+} ins_contour;
+ins_status ins_planar_contour(ins_err *e, const ins_mesh *m, const ins_view *f, const double *lev,
+                              int nlev, const uint8_t *act,
+                              void (*xyz)(void *user, int64_t node, double p[3]), void *user,
+                              ins_contour *c);
+void ins_contour_free(ins_contour *c);
+
+#endif
