@@ -12,6 +12,10 @@
    reports is the min and max of plastic_strain over every step and piece, as
    VTK's own reader finds them.
 4. A damaged piece is an error naming the file (exit status 1), no crash.
+5. In-between frames (inbetween: 2): while the surface keeps its points and
+   cells (steps 0 to 20, before elements fail), the frames insitu-render
+   interpolates from the database equal the in-situ ones (which re-run the
+   extract on the interpolated state) pixel for pixel.
 
   test_insitu_render.py MOCK_SOLVER_EXE INSITU_RENDER_EXE
 """
@@ -179,6 +183,25 @@ try:
     r = run(1, [RENDER, raw, "--config", cfg3, "--out", os.path.join(tmp, "damaged"), "-q"])
     check(r.returncode == 1 and os.path.basename(piece) in r.stderr,
           "a truncated piece: exit 1 naming it (%s)" % r.stderr.strip()[-200:])
+
+    # 5. in-betweens: the same pixels as in situ while the topology holds
+    cfg5 = os.path.join(tmp, "tween.yaml")
+    open(cfg5, "w").write(CONFIG.format(compress="true", range="[0, 1]", cmap="viridis")
+                          .replace("    every: 10\n", "    every: 10\n    inbetween: 2\n"))
+    tw = os.path.join(tmp, "tween")
+    r = run(1, [MOCK, "--quiet", "--elements", "3000", "--steps", "41", "--config", cfg5,
+                "--out", tw])
+    check(r.returncode == 0, "mock solver with in-betweens")
+    r = run(1, [RENDER, tw, "--config", cfg5, "--out", os.path.join(tmp, "tween_re"), "-q"])
+    check(r.returncode == 0, "insitu-render with in-betweens")
+    # keys at steps 0, 10, 20 are frames 0, 3, 6; frames 1-2 and 4-5 lie between them
+    tframes = ["frame_%04d.png" % k for k in range(13)]
+    same = [png_pixels(os.path.join(tw, "stills", f)) ==
+            png_pixels(os.path.join(tmp, "tween_re", "stills", f)) for f in tframes]
+    check(all(same[:7]), "in-betweens up to step 20: %d of 7 frames equal pixel for pixel" %
+          sum(same[:7]))
+    print("     (after elements fail: %d of 6 frames equal; the database has no node identity "
+          "to carry a key's faces onto the interpolated positions)" % sum(same[7:]))
 finally:
     shutil.rmtree(tmp, ignore_errors=True)
 
