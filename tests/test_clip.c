@@ -125,10 +125,130 @@ static void test_clip_counts(void **state) {
   tu_box_free(&b);
 }
 
+/* Edges of pd's polygons by position (endpoints rounded to 1e-9), each with
+ * the number of polygons using it: a closed surface uses every edge twice. */
+typedef struct pos_edge {
+  int64_t k[6];
+} pos_edge;
+
+static int cmp_pos_edge(const void *a, const void *b) {
+  const pos_edge *x = a, *y = b;
+  for (int i = 0; i < 6; i++)
+    if (x->k[i] != y->k[i]) return x->k[i] < y->k[i] ? -1 : 1;
+  return 0;
+}
+
+/* The number of polygon edges used by other than two polygons. */
+static int64_t open_edges(const ins_polydata *pd) {
+  int64_t n = 0;
+  pos_edge *e = malloc((size_t)(pd->poly_off[pd->npolys] + 1) * sizeof *e);
+  for (int64_t q = 0; q < pd->npolys; q++) {
+    const int64_t o = pd->poly_off[q], m = pd->poly_off[q + 1] - o;
+    for (int64_t k = 0; k < m; k++) {
+      const double *a = pd->pts + 3 * pd->poly_conn[o + k], *b = pd->pts + 3 * pd->poly_conn[o + (k + 1) % m];
+      int64_t ka[3], kb[3];
+      for (int d = 0; d < 3; d++) ka[d] = llround(a[d] * 1e9), kb[d] = llround(b[d] * 1e9);
+      const bool sw = memcmp(ka, kb, sizeof ka) > 0;
+      for (int d = 0; d < 3; d++) e[n].k[d] = sw ? kb[d] : ka[d], e[n].k[3 + d] = sw ? ka[d] : kb[d];
+      n++;
+    }
+  }
+  qsort(e, (size_t)n, sizeof *e, cmp_pos_edge);
+  int64_t bad = 0;
+  for (int64_t i = 0; i < n;) {
+    int64_t j = i;
+    while (j < n && cmp_pos_edge(&e[i], &e[j]) == 0) j++;
+    bad += j - i != 2;
+    i = j;
+  }
+  free(e);
+  return bad;
+}
+
+/* `clip: {..., cap: true}`: the 4 x 3 x 2 box's surface clipped at its
+ * mid-planes is closed again by a cap of the box's cross-section: z >= 1 (a
+ * plane through a layer of nodes) keeps the top 12 and half the sides 14 and
+ * adds a cap of 4 x 3 = 12; y <= 1.5 (through the middle of the elements)
+ * keeps 52/2 and adds 4 x 2 = 8.  Every edge is shared by two polygons
+ * (matched by position: the surface splits its points along feature edges),
+ * the one cap polygon faces out of the kept part (its normals -n), and the
+ * threshold (clipped after its run, extract.c) is capped alike. */
+static void test_clip_cap(void **state) {
+  (void)state;
+  tu_box b;
+  tu_box_make(&b, 4, 3, 2, 4.0, 3.0, 2.0, 29);
+  double *p = malloc((size_t)b.n_nodes * sizeof *p);
+  for (int64_t i = 0; i < b.n_nodes; i++) p[i] = b.xyz[3 * i];
+  char cfg[4096];
+  snprintf(cfg, sizeof cfg,
+           "output: {dir: %s, every: 1}\nextracts:\n"
+           "  skin_z: {type: surface, clip: {point: [0, 0, 1], normal: [0, 0, 1], cap: true}}\n"
+           "  skin_y: {type: surface, fields: [p], clip: {point: [0, 1.5, 0], normal: [0, -1, 0], cap: true}}\n"
+           "  skin_open: {type: surface, clip: {point: [0, 1.5, 0], normal: [0, -1, 0]}}\n"
+           "  thr_y: {type: threshold, field: p, range: [-1, 10], clip: {point: [0, 1.5, 0], normal: [0, -1, 0], cap: true}}\n",
+           out_dir);
+  ins_options o = {0};
+  o.config_text = cfg;
+  ins_context c = NULL;
+  if (ins_context_create_ext(MPI_COMM_WORLD, &o, &c) != INS_OK)
+    fail_msg("context: %s", ins_last_error(c));
+  int blk;
+  assert_int_equal(ins_mesh_set_coords(c, b.n_nodes, INS_FLOAT64, b.xyz), INS_OK);
+  assert_int_equal(ins_mesh_set_global_node_ids(c, INS_INT64, b.gid), INS_OK);
+  assert_int_equal(ins_mesh_add_block(c, 1, INS_HEX8, b.n_hex, INS_INT64, b.conn, 0, &blk), INS_OK);
+  assert_int_equal(ins_field_nodal(c, "p", INS_SCALAR, INS_FLOAT64, p), INS_OK);
+  for (int s = 0; s < 2; s++)
+    if (ins_execute(c, s, 0.1 * s) != INS_OK) fail_msg("execute: %s", ins_last_error(c));
+  const char *names[3] = {"skin_z", "skin_y", "thr_y"};
+  const double total[3] = {26 + 12, 26 + 8, 26 + 8}, section[3] = {12, 8, 8};
+  const double nrm[3][3] = {{0, 0, 1}, {0, -1, 0}, {0, -1, 0}};
+  for (int x = 0; x < 3; x++) {
+    ins_polydata *pd = pd_of(c, names[x]);
+    assert_int_equal(open_edges(pd), 0);
+    assert_true(fabs(area(pd) - total[x]) < 1e-12);
+    const uint8_t *cap = ins_pd_find_cell_array(pd, "cap")->data;
+    int64_t ncap = 0, cq = -1;
+    for (int64_t q = 0; q < pd->npolys; q++)
+      if (cap[pd->nverts + pd->nlines + q]) ncap++, cq = q;
+    assert_int_equal(ncap, 1);
+    /* the cap alone: its area and orientation (Newell's normal along -n) */
+    const int64_t o = pd->poly_off[cq], m = pd->poly_off[cq + 1] - o;
+    double nw[3] = {0, 0, 0};
+    for (int64_t k = 0; k < m; k++) {
+      const double *a = pd->pts + 3 * pd->poly_conn[o + k], *bb = pd->pts + 3 * pd->poly_conn[o + (k + 1) % m];
+      nw[0] += (a[1] - bb[1]) * (a[2] + bb[2]);
+      nw[1] += (a[2] - bb[2]) * (a[0] + bb[0]);
+      nw[2] += (a[0] - bb[0]) * (a[1] + bb[1]);
+    }
+    const double dot = nw[0] * nrm[x][0] + nw[1] * nrm[x][1] + nw[2] * nrm[x][2];
+    assert_true(fabs(0.5 * dot + section[x]) < 1e-12); /* Newell's vector is twice the area */
+    ins_array *nr = ins_pd_find_point_array(pd, "Normals");
+    if (nr) {
+      const float *v = nr->data;
+      for (int64_t k = 0; k < m; k++)
+        for (int d = 0; d < 3; d++) assert_true(v[3 * pd->poly_conn[o + k] + d] == (float)-nrm[x][d]);
+    }
+    all_kept(pd, (const double[3]){0, x == 0 ? 0 : 1.5, x == 0 ? 1 : 0}, nrm[x]);
+  }
+  /* the y cap's points carry p = x */
+  ins_polydata *py = pd_of(c, "skin_y");
+  const float *pv = ins_pd_find_point_array(py, "p")->data;
+  for (int64_t k = 0; k < py->npts; k++) assert_true(fabs(pv[k] - py->pts[3 * k]) < 1e-6);
+  /* without cap: open along the cut, no cap array */
+  ins_polydata *op = pd_of(c, "skin_open");
+  assert_true(open_edges(op) > 0);
+  assert_true(fabs(area(op) - 26) < 1e-12);
+  assert_null(ins_pd_find_cell_array(op, "cap"));
+  assert_int_equal(ins_context_destroy(&c), INS_OK);
+  free(p);
+  tu_box_free(&b);
+}
+
 int main(int argc, char **argv) {
   MPI_Init(&argc, &argv);
   snprintf(out_dir, sizeof out_dir, "/tmp/ins_test_clip_%d", (int)getpid());
-  const struct CMUnitTest tests[] = {cmocka_unit_test(test_clip_counts)};
+  const struct CMUnitTest tests[] = {cmocka_unit_test(test_clip_counts),
+                                     cmocka_unit_test(test_clip_cap)};
   int r = cmocka_run_group_tests(tests, NULL, NULL);
   char cmd[300];
   snprintf(cmd, sizeof cmd, "rm -rf %s", out_dir);

@@ -34,6 +34,9 @@ typedef struct clipper {
   int64_t tcap, tused;
   int64_t *cell_src;   /* output cell -> input cell */
   int64_t ncell, cell_cap;
+  int64_t ncap;        /* cap polygons (the last ncap cells) */
+  int64_t cap_pts;     /* the caps' points: cap_pts .. npts - 1 */
+  double n[3];         /* the unit normal */
 } clipper;
 
 static ins_status clip_emit(clipper *c, int64_t a, int64_t b, double t, int64_t *id) {
@@ -164,6 +167,162 @@ static ins_status clip_run(clipper *c, int64_t **buf, int64_t *buf_cap) {
   return INS_OK;
 }
 
+
+/* ---------------------------------------------------------------- caps */
+
+typedef struct cap_edge {
+  int64_t a, b; /* rim point ids (canonical), a < b */
+  int64_t cell; /* the output cell it came from */
+} cap_edge;
+
+static int cmp_cap_edge(const void *x, const void *y) {
+  const cap_edge *p = x, *q = y;
+  if (p->a != q->a) return p->a < q->a ? -1 : 1;
+  if (p->b != q->b) return p->b < q->b ? -1 : 1;
+  return p->cell < q->cell ? -1 : p->cell > q->cell;
+}
+
+static const double *g_cap_pts; /* for sorting points by position (qsort has no context) */
+static int cmp_pos(const void *x, const void *y) {
+  const double *p = g_cap_pts + 3 * *(const int64_t *)x, *q = g_cap_pts + 3 * *(const int64_t *)y;
+  for (int d = 0; d < 3; d++)
+    if (p[d] != q[d]) return p[d] < q[d] ? -1 : 1;
+  return (*(const int64_t *)x > *(const int64_t *)y) - (*(const int64_t *)x < *(const int64_t *)y);
+}
+
+/* Is output point i on the plane (a cut point, or a kept point at distance 0)? */
+static bool on_plane(const clipper *c, int64_t i) {
+  return c->src[i].b >= 0 || c->d[c->src[i].a] == 0;
+}
+
+/* Close the cut.  The points of the output polygons on the plane are merged
+ * by position (to 1e-9 of the output's extent: a surface splits its points
+ * along feature edges); the edges between them that no other output polygon
+ * shares form the open rim; each closed loop of the rim becomes a polygon of
+ * its own points (copies, with the arrays of the points they copy; their
+ * normals set to -n after the arrays are made), wound to face -n.  A rim
+ * point where other than two rim edges meet leaves its chain open. */
+static ins_status clip_caps(clipper *c, const double n[3]) {
+  ins_polydata *out = c->out;
+  const int64_t np = out->npts, nv = out->nverts, nl = out->nlines, npoly = out->npolys;
+  int64_t *canon = ins_malloc((size_t)(np + 1) * sizeof *canon);
+  int64_t *ord = ins_malloc((size_t)(np + 1) * sizeof *ord);
+  cap_edge *ed = NULL;
+  int64_t ne = 0, ecap = 0, *deg = NULL, *adj = NULL, *loop = NULL, *slot = NULL;
+  uint8_t *seen = NULL;
+  ins_status st = canon && ord ? INS_OK : INS_ERR(c->e, INS_ERR_NOMEM, "clip: out of memory for the cap");
+  int64_t non = 0;
+  if (st == INS_OK) {
+    double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
+    for (int64_t i = 0; i < np; i++) {
+      canon[i] = -1;
+      for (int d = 0; d < 3; d++) lo[d] = fmin(lo[d], out->pts[3 * i + d]), hi[d] = fmax(hi[d], out->pts[3 * i + d]);
+      if (on_plane(c, i)) ord[non++] = i;
+    }
+    double ext = 0;
+    for (int d = 0; d < 3 && np > 0; d++) ext = fmax(ext, hi[d] - lo[d]);
+    const double eps = 1e-9 * ext;
+    g_cap_pts = out->pts;
+    qsort(ord, (size_t)non, sizeof *ord, cmp_pos);
+    for (int64_t k = 0; k < non; k++) {
+      const double *x = out->pts + 3 * ord[k];
+      canon[ord[k]] = ord[k];
+      for (int64_t j = k - 1; j >= 0 && x[0] - out->pts[3 * ord[j]] <= eps; j--) {
+        const double *y = out->pts + 3 * ord[j];
+        if (fabs(x[1] - y[1]) <= eps && fabs(x[2] - y[2]) <= eps) {
+          canon[ord[k]] = canon[ord[j]];
+          break;
+        }
+      }
+    }
+  }
+  for (int64_t q = 0; q < npoly && st == INS_OK; q++) {
+    const int64_t o = out->poly_off[q], m = out->poly_off[q + 1] - o;
+    for (int64_t k = 0; k < m; k++) {
+      const int64_t a = canon[out->poly_conn[o + k]], b = canon[out->poly_conn[o + (k + 1) % m]];
+      if (a < 0 || b < 0 || a == b) continue;
+      st = ins_reserve(c->e, (void **)&ed, &ecap, ne + 1, sizeof *ed);
+      if (st != INS_OK) break;
+      ed[ne++] = (cap_edge){a < b ? a : b, a < b ? b : a, nv + nl + q};
+    }
+  }
+  int64_t nr = 0; /* the rim: edges found once */
+  if (st == INS_OK && ne > 0) {
+    qsort(ed, (size_t)ne, sizeof *ed, cmp_cap_edge);
+    for (int64_t i = 0; i < ne;) {
+      int64_t j = i;
+      while (j < ne && ed[j].a == ed[i].a && ed[j].b == ed[i].b) j++;
+      if (j - i == 1) ed[nr++] = ed[i];
+      i = j;
+    }
+  }
+  if (st == INS_OK && nr > 0) {
+    deg = ins_calloc((size_t)(2 * nr) + 1, sizeof *deg); /* per rim point */
+    adj = ins_malloc((size_t)(4 * nr) * sizeof *adj);
+    loop = ins_malloc((size_t)(nr + 1) * sizeof *loop);
+    slot = ins_malloc((size_t)np * sizeof *slot);
+    seen = ins_calloc((size_t)(2 * nr) + 1, 1);
+    if (!deg || !adj || !loop || !slot || !seen)
+      st = INS_ERR(c->e, INS_ERR_NOMEM, "clip: out of memory for the cap");
+  }
+  if (st == INS_OK && nr > 0) {
+    for (int64_t i = 0; i < np; i++) slot[i] = -1;
+    int64_t ns = 0;
+    for (int64_t k = 0; k < nr; k++) /* rim point sl's first two neighbours: adj[2 sl], adj[2 sl + 1] */
+      for (int h = 0; h < 2; h++) {
+        const int64_t pnt = h ? ed[k].b : ed[k].a;
+        if (slot[pnt] < 0) slot[pnt] = ns++;
+        const int64_t sl = slot[pnt];
+        if (deg[sl] < 2) adj[2 * sl + deg[sl]] = h ? ed[k].a : ed[k].b;
+        deg[sl]++;
+      }
+    for (int64_t k = 0; st == INS_OK && k < nr; k++) {
+      const int64_t start = ed[k].a;
+      if (seen[slot[start]]) continue;
+      int64_t len = 0, prev = -1, cur = start;
+      bool closed = false;
+      for (;;) {
+        const int64_t sl = slot[cur];
+        if (deg[sl] != 2 || seen[sl]) break;
+        seen[sl] = 1;
+        loop[len++] = cur;
+        const int64_t nx = adj[2 * sl] != prev ? adj[2 * sl] : adj[2 * sl + 1];
+        prev = cur;
+        cur = nx;
+        if (cur == start) {
+          closed = true;
+          break;
+        }
+      }
+      if (!closed || len < 3 || len > INT32_MAX) continue;
+      double nw[3] = {0, 0, 0}; /* Newell's normal */
+      for (int64_t i = 0; i < len; i++) {
+        const double *x = out->pts + 3 * loop[i], *y = out->pts + 3 * loop[(i + 1) % len];
+        nw[0] += (x[1] - y[1]) * (x[2] + y[2]);
+        nw[1] += (x[2] - y[2]) * (x[0] + y[0]);
+        nw[2] += (x[0] - y[0]) * (x[1] + y[1]);
+      }
+      const bool flip = nw[0] * n[0] + nw[1] * n[1] + nw[2] * n[2] > 0;
+      for (int64_t i = 0; i < len && st == INS_OK; i++) { /* the cap's own points */
+        const clip_src sr = c->src[loop[i]];
+        st = clip_emit(c, sr.a, sr.b, sr.t, &loop[i]);
+      }
+      if (st == INS_OK && flip)
+        for (int64_t i = 0, j = len - 1; i < j; i++, j--) {
+          int64_t t = loop[i];
+          loop[i] = loop[j], loop[j] = t;
+        }
+      if (st == INS_OK) st = ins_pd_add_poly(c->e, out, loop, (int)len);
+      if (st == INS_OK) st = clip_cell(c, c->cell_src[ed[k].cell]);
+      if (st == INS_OK) c->ncap++;
+    }
+  }
+  if (st == INS_OK) c->cap_pts = np;
+  ins_free(canon), ins_free(ord), ins_free(ed), ins_free(deg), ins_free(adj), ins_free(loop);
+  ins_free(slot), ins_free(seen);
+  return st;
+}
+
 static void arr_set(ins_array *a, int64_t i, double v) {
   switch (a->type) {
   case INS_FLOAT32: ((float *)a->data)[i] = (float)v; break;
@@ -213,8 +372,25 @@ static ins_status clip_arrays(clipper *c) {
   return INS_OK;
 }
 
+/* The cell array `cap`: 1 on the cap polygons (the last ncap cells), 0 elsewhere. */
+static ins_status cap_array(clipper *c) {
+  uint8_t *v;
+  INS_TRY(ins_pd_cell_array(c->e, c->out, "cap", 1, INS_UINT8, c->ncell, (void **)&v));
+  for (int64_t i = 0; i < c->ncell; i++) v[i] = i >= c->ncell - c->ncap;
+  ins_array *nr = ins_pd_find_point_array(c->out, "Normals");
+  if (nr && nr->ncomp == 3)
+    for (int64_t i = c->cap_pts; i < c->out->npts; i++)
+      for (int q = 0; q < 3; q++) arr_set(nr, 3 * i + q, -c->n[q]);
+  return INS_OK;
+}
+
 ins_status ins_pd_clip_plane(ins_err *e, const ins_polydata *in, const double p[3],
                              const double n[3], ins_polydata *out) {
+  return ins_pd_clip_plane_cap(e, in, p, n, false, out);
+}
+
+ins_status ins_pd_clip_plane_cap(ins_err *e, const ins_polydata *in, const double p[3],
+                                 const double n[3], bool cap, ins_polydata *out) {
   INS_CHECK(e, in != out, INS_ERR_ARG, "clip: input and output polydata must differ");
   double l = sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
   INS_CHECK(e, l > 0 && isfinite(l), INS_ERR_ARG, "clip: the plane normal is zero");
@@ -238,7 +414,12 @@ ins_status ins_pd_clip_plane(ins_err *e, const ins_polydata *in, const double p[
     c.d = d;
     st = clip_run(&c, &buf, &buf_cap);
   }
+  if (st == INS_OK && cap) {
+    for (int k = 0; k < 3; k++) c.n[k] = n[k] / l;
+    st = clip_caps(&c, c.n);
+  }
   if (st == INS_OK) st = clip_arrays(&c);
+  if (st == INS_OK && cap) st = cap_array(&c);
   ins_free(d);
   ins_free(c.map);
   ins_free(c.src);

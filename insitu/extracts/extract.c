@@ -69,6 +69,7 @@ ins_status ins__extract_parse(ins_context ctx, ins_extract *ex, ins_cfg_node *no
     if (clip->kind != INS_CFG_MAP)
       return ins_cfg_error(e, cfg, clip, "expected a map with 'point' and 'normal'");
     INS_TRY(ins_cfg_plane(e, cfg, clip, ex->clip_pt, ex->clip_n));
+    INS_TRY(ins_cfg_bool(e, cfg, clip, "cap", false, &ex->clip_cap));
     ex->clip = true;
   }
   if (ex->ops->parse) INS_TRY(ex->ops->parse(ctx, ex, node));
@@ -162,7 +163,8 @@ static ins_status run_clipped(ins_context ctx, ins_extract *ex) {
   ins_status st = ex->ops->run(ctx, ex);
   pd_swap(&ex->pd, &ex->unclipped);
   if (st == INS_OK) {
-    st = ins_pd_clip_plane(&ctx->err, &ex->unclipped, ex->clip_pt, ex->clip_n, &ex->pd);
+    st = ins_pd_clip_plane_cap(&ctx->err, &ex->unclipped, ex->clip_pt, ex->clip_n, ex->clip_cap,
+                               &ex->pd);
     ex->pd.hide_verts = ex->unclipped.hide_verts;
   }
   return st;

@@ -49,6 +49,7 @@ struct ins_extract {
    * clips its own): the run builds into `unclipped` (the extract finds its own
    * last result there) and pd is its plane clip, (x - point).normal >= 0 */
   bool clip;
+  bool clip_cap;                 /* clip: {cap: true}: close the cut of a closed surface */
   double clip_pt[3], clip_n[3];
   ins_polydata unclipped;
   /* series (.pvd) state, rank 0 */

@@ -96,6 +96,7 @@ typedef struct surf_priv {
   double feature_angle;
   surf_scratch sc;
   bool clip;                     /* `clip: {point, normal}`: keep (x - point).normal >= 0 */
+  bool clip_cap;                 /* `clip: {cap: true}`: close the cut */
   double clip_pt[3], clip_n[3];
   ins_polydata unclipped;
   /* ex->pd and sc hold the surface of the last run, built from the activity
@@ -725,6 +726,7 @@ static ins_status surface_parse(ins_context ctx, ins_extract *ex, ins_cfg_node *
     if (clip->kind != INS_CFG_MAP)
       return ins_cfg_error(&ctx->err, &ctx->cfg, clip, "expected a map with 'point' and 'normal'");
     INS_TRY(ins_cfg_plane(&ctx->err, &ctx->cfg, clip, p->clip_pt, p->clip_n));
+    INS_TRY(ins_cfg_bool(&ctx->err, &ctx->cfg, clip, "cap", false, &p->clip_cap));
     p->clip = true;
   }
   return ins_cfg_double(&ctx->err, &ctx->cfg, node, "feature_angle", 30.0, 0.0, 180.0,
@@ -758,7 +760,8 @@ static ins_status surface_run(ins_context ctx, ins_extract *ex) {
   }
   if (p->clip) {
     INS_TRY(build(ctx, ex, &ctx->st, NULL, &p->unclipped, p->feature_angle, &p->sc, true));
-    return ins_pd_clip_plane(&ctx->err, &p->unclipped, p->clip_pt, p->clip_n, &ex->pd);
+    return ins_pd_clip_plane_cap(&ctx->err, &p->unclipped, p->clip_pt, p->clip_n, p->clip_cap,
+                                 &ex->pd);
   }
   /* Nothing the geometry depends on changed since the last run: the same
    * polygons, points, normals and splits, so only the fields are read again
