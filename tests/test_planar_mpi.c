@@ -30,6 +30,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include "alloc.h"
 #include "context.h"
 #include "derive.h"
 #include "testutil.h"
@@ -496,6 +497,98 @@ static void test_contour(void **state) {
   pmesh_free(&m);
 }
 
+/* Allocation failures on the last rank, in the first step (the commit: the
+ * planar detection and edge matching) and in later steps (the particles'
+ * exchanges, the stream function's join, the contour lines, a capped clip):
+ * every rank returns an error when one fired there (the failing rank
+ * INS_ERR_NOMEM, the others that or INS_ERR_REMOTE), none hangs, nothing
+ * leaks, and the next step succeeds with the stream function exact. */
+static const char *fail_cfg =
+    "  path:\n    type: particles\n    seeds: {points: [[0.1, 0.9, 0.5], [2.0, 1.0, 0.5]]}\n"
+    "    release: 0\n    release_every: 0.3\n    streaklines: true\n"
+    "  skin:\n    type: surface\n    fields: [velocity_stream_function]\n"
+    "    clip: {point: [1.5, 0, 0], normal: [1, 0, 0], cap: true}\n"
+    "  iso:\n    type: isosurface\n    field: r2\n    values: [0.49]\n";
+
+static void agreed(ins_status st, bool fired_here, const char *what, long n) {
+  int mine = st != INS_OK, lo, hi, f = fired_here, fa;
+  MPI_Allreduce(&mine, &lo, 1, MPI_INT, MPI_MIN, MPI_COMM_WORLD);
+  MPI_Allreduce(&mine, &hi, 1, MPI_INT, MPI_MAX, MPI_COMM_WORLD);
+  MPI_Allreduce(&f, &fa, 1, MPI_INT, MPI_MAX, MPI_COMM_WORLD);
+  if (lo != hi) fail_msg("%s n=%ld: the ranks disagree (rank %d: %s)", what, n, g_rank, ins_status_string(st));
+  if (!fa && st != INS_OK) fail_msg("%s n=%ld: %s without a failure", what, n, ins_status_string(st));
+  if (fired_here && st != INS_ERR_NOMEM && st != INS_OK)
+    fail_msg("%s n=%ld: %s on the failing rank", what, n, ins_status_string(st));
+  if (!fired_here && st != INS_OK && st != INS_ERR_REMOTE && st != INS_ERR_NOMEM)
+    fail_msg("%s n=%ld: %s on another rank", what, n, ins_status_string(st));
+}
+
+static void psi_exact(pmesh *m) {
+  ins_field *f = NULL;
+  assert_int_equal(ins_derive(m->ctx, "velocity_stream_function", &f), INS_OK);
+  for (int64_t n = 0; n < m->n_nodes; n++) {
+    const double *x = m->xyz + 3 * n;
+    assert_true(fabs(ins_field_nodal_get(f, n, 0) - (U * x[1] - V * x[0])) < 1e-12);
+  }
+}
+
+static long sample_next(long n, long total) {
+  long stride = total / 14 > 1 ? total / 14 : 1;
+  return n < 4 ? n + 1 : n + stride;
+}
+
+static void test_alloc_failures(void **state) {
+  (void)state;
+  const int target = g_size - 1;
+  int64_t base = ins__alloc_live_bytes();
+  /* the first step's allocations on the target, for the sample */
+  pmesh m;
+  pmesh_make(&m, MPI_COMM_WORLD, g_rank, g_size, "fail", fail_cfg);
+  long c0 = ins__alloc_count();
+  exec(&m, 0, 0.0);
+  long total = ins__alloc_count() - c0;
+  MPI_Bcast(&total, 1, MPI_LONG, target, MPI_COMM_WORLD);
+  pmesh_free(&m);
+  long tried = 0;
+  for (long n = 1; n <= total + 1; n = sample_next(n, total)) {
+    pmesh_make(&m, MPI_COMM_WORLD, g_rank, g_size, "fail", fail_cfg);
+    c0 = ins__alloc_count();
+    if (g_rank == target) ins__alloc_fail_at(n);
+    ins_status st = ins_execute(m.ctx, 0, 0.0);
+    bool fired = g_rank == target && ins__alloc_count() - c0 >= n;
+    ins__alloc_fail_at(0);
+    agreed(st, fired, "first step", n);
+    exec(&m, 1, 0.1);
+    psi_exact(&m);
+    pmesh_free(&m);
+    tried++;
+  }
+  /* later steps, in one context */
+  pmesh_make(&m, MPI_COMM_WORLD, g_rank, g_size, "fail", fail_cfg);
+  exec(&m, 0, 0.0);
+  exec(&m, 1, 0.1);
+  c0 = ins__alloc_count();
+  exec(&m, 2, 0.2);
+  total = ins__alloc_count() - c0;
+  MPI_Bcast(&total, 1, MPI_LONG, target, MPI_COMM_WORLD);
+  int s = 3;
+  for (long n = 1; n <= total + 1; n = sample_next(n, total), s += 2) {
+    c0 = ins__alloc_count();
+    if (g_rank == target) ins__alloc_fail_at(n);
+    ins_status st = ins_execute(m.ctx, s, 0.1 * s);
+    bool fired = g_rank == target && ins__alloc_count() - c0 >= n;
+    ins__alloc_fail_at(0);
+    agreed(st, fired, "later step", n);
+    exec(&m, s + 1, 0.1 * (s + 1));
+    psi_exact(&m);
+    tried++;
+  }
+  pmesh_free(&m);
+  if (ins__alloc_live_bytes() != base)
+    fail_msg("%lld bytes leaked", (long long)(ins__alloc_live_bytes() - base));
+  if (g_rank == 0) print_message("allocation failures: %ld points tried at %d ranks\n", tried, g_size);
+}
+
 static int setup(void **state) {
   (void)state;
   MPI_Comm_rank(MPI_COMM_WORLD, &g_rank);
@@ -509,6 +602,7 @@ int main(int argc, char **argv) {
       cmocka_unit_test(test_rotating_paths),
       cmocka_unit_test(test_stream_function),
       cmocka_unit_test(test_contour),
+      cmocka_unit_test(test_alloc_failures),
   };
   return TU_MPI_MAIN("/tmp/ins_planar_mpi_XXXXXX", out_dir, tests, setup);
 }
