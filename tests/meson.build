@@ -24,7 +24,8 @@ test_env = environment(env_vars)
 test_env.set('ASAN_OPTIONS', 'detect_leaks=1:fast_unwind_on_malloc=0:malloc_context_size=16')
 render_env = environment(env_vars)
 render_env.set('ASAN_OPTIONS', 'detect_leaks=0')
-render_tests = ['render', 'recorder', 'composite', 'scene', 'hardening', 'badinput', 'async', 'reload']
+render_tests = ['render', 'recorder', 'composite', 'scene', 'hardening', 'badinput', 'async', 'reload',
+  'planar_mpi']
 
 test_common = files('testutil.c', 'testmain.c')
 

@@ -33,6 +33,7 @@
 #include "alloc.h"
 #include "context.h"
 #include "derive.h"
+#include "render.h"
 #include "testutil.h"
 
 #define NX 12
@@ -497,6 +498,44 @@ static void test_contour(void **state) {
   pmesh_free(&m);
 }
 
+/* The stream function is continuous over the ranks in what scenes draw
+ * too: at a step where only the scene is due (its extract runs for it, not
+ * at the extract's own cadence) and in an in-between frame (the extract
+ * re-run on the interpolated state: a uniform flow (U, V) at step 0 and
+ * 2 (U, V) at step 2, so 1.5 (U, V) half way).  Every point of every rank's
+ * piece carries U y - V x times 2 and 1.5 (float32). */
+static void check_psi(const ins_polydata *pd, double k, const char *what) {
+  const ins_array *a = ins_pd_find_point_array((ins_polydata *)pd, "velocity_stream_function");
+  assert_non_null(a);
+  const float *v = a->data;
+  double worst = 0;
+  for (int64_t i = 0; i < pd->npts; i++) {
+    const double *x = pd->pts + 3 * i;
+    worst = fmax(worst, fabs(v[i] - k * (U * x[1] - V * x[0])));
+  }
+  if (!(worst < 1e-6)) fail_msg("%s, rank %d of %d: psi off by %g", what, g_rank, g_size, worst);
+}
+
+static void test_stream_scenes(void **state) {
+  (void)state;
+  const char *cfg = "  skin:\n    type: surface\n    every: 4\n    fields: [velocity_stream_function]\n"
+                    "scenes:\n  psi:\n    extracts: [skin]\n    every: 2\n    inbetween: 1\n"
+                    "    color_by: {field: velocity_stream_function, range: [-1, 3]}\n"
+                    "    image: {width: 48, height: 32}\n";
+  pmesh m;
+  pmesh_make(&m, MPI_COMM_WORLD, g_rank, g_size, "scenes", cfg);
+  exec(&m, 0, 0.0);
+  exec(&m, 1, 0.1);
+  for (int64_t n = 0; n < m.n_nodes; n++) m.u[3 * n] = 2 * U, m.u[3 * n + 1] = 2 * V;
+  exec(&m, 2, 0.2);
+  check_psi(pd_of(m.ctx, "skin"), 2.0, "scene-only step");
+  const ins_polydata *tw = ins_scenes_tween_pd(m.ctx, 0, 0);
+  assert_non_null(tw);
+  assert_true(tw->npts > 0);
+  check_psi(tw, 1.5, "in-between frame");
+  pmesh_free(&m);
+}
+
 /* Allocation failures on the last rank, in the first step (the commit: the
  * planar detection and edge matching) and in later steps (the particles'
  * exchanges, the stream function's join, the contour lines, a capped clip):
@@ -602,6 +641,7 @@ int main(int argc, char **argv) {
       cmocka_unit_test(test_rotating_paths),
       cmocka_unit_test(test_stream_function),
       cmocka_unit_test(test_contour),
+      cmocka_unit_test(test_stream_scenes),
       cmocka_unit_test(test_alloc_failures),
   };
   return TU_MPI_MAIN("/tmp/ins_planar_mpi_XXXXXX", out_dir, tests, setup);

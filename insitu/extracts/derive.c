@@ -573,37 +573,31 @@ ins_status ins_derive(ins_context ctx, const char *name, ins_field **out) {
 
 /* Gradient quantities named anywhere in the config (any scalar that parses as
  * one), in the order of the file: the same on every rank. */
-static void gradient_names(ins_context ctx, const ins_cfg_node *n, const char **names, int *nn,
-                           int max) {
+static void gradient_names(ins_context ctx, const ins_cfg_node *n, bool grads, bool streams,
+                           const char **names, int *nn, int max) {
   if (!n) return;
   if (n->kind == INS_CFG_SCALAR) {
     char base[INS_NAME_MAX];
     const int si = n->value ? split(n->value, base, sizeof base) : -1;
-    if (si < 0 || !(suffixes[si].needs == NEEDS_NODAL_VECTOR ||
-                    (suffixes[si].needs == NEEDS_PLANAR && ctx->mesh.planar)))
+    if (si < 0 || !((grads && suffixes[si].needs == NEEDS_NODAL_VECTOR) ||
+                    (streams && suffixes[si].needs == NEEDS_PLANAR && ctx->mesh.planar)))
       return;
     for (int i = 0; i < *nn; i++)
       if (strcmp(names[i], n->value) == 0) return;
     if (*nn < max) names[(*nn)++] = n->value;
     return;
   }
-  for (int i = 0; i < n->n; i++) gradient_names(ctx, n->child[i], names, nn, max);
+  for (int i = 0; i < n->n; i++) gradient_names(ctx, n->child[i], grads, streams, names, nn, max);
 }
 
 /* Collective.  Every rank walks the same names and reaches the exchange in
- * nodal_gradient() for each, or an agreed failure; a failure here is not the
- * step's: the extracts ask again and report their own errors. */
-void ins_derive_prepare(ins_context ctx) {
-  if (ctx->size == 1 || !ctx->have_cfg || !ctx->seva_built) return;
-  bool due = false;
-  for (int i = 0; i < ctx->n_extracts; i++) {
-    const ins_extract *ex = &ctx->extracts[i];
-    due |= ins_extract_runs(ctx, ex) && ex->every > 0 && ctx->step % ex->every == 0;
-  }
-  if (!due) return;
+ * nodal_gradient() or sf_join() for each, or an agreed failure; a failure
+ * here is not the step's: the extracts ask again and report their own
+ * errors. */
+static void prepare_names(ins_context ctx, bool grads, bool streams) {
   const char *names[32];
   int nn = 0;
-  gradient_names(ctx, ctx->cfg.root, names, &nn, 32);
+  gradient_names(ctx, ctx->cfg.root, grads, streams, names, &nn, 32);
   ins_err saved = ctx->err;
   for (int i = 0; i < nn; i++) {
     char base[INS_NAME_MAX];
@@ -629,4 +623,19 @@ void ins_derive_prepare(ins_context ctx) {
       (void)gradient_into(ctx, names[i], si, src, f, true);
   }
   ctx->err = saved;
+}
+
+void ins_derive_prepare(ins_context ctx, bool scenes_due) {
+  if (ctx->size == 1 || !ctx->have_cfg || !ctx->seva_built) return;
+  bool due = false;
+  for (int i = 0; i < ctx->n_extracts; i++) {
+    const ins_extract *ex = &ctx->extracts[i];
+    due |= ins_extract_runs(ctx, ex) && ex->every > 0 && ctx->step % ex->every == 0;
+  }
+  if (due || (scenes_due && ctx->mesh.planar)) prepare_names(ctx, due, true);
+}
+
+void ins_derive_prepare_stream(ins_context ctx) {
+  if (ctx->size == 1 || !ctx->have_cfg || !ctx->seva_built || !ctx->mesh.planar) return;
+  prepare_names(ctx, false, true);
 }

@@ -11,8 +11,14 @@ bool ins_derive_known(ins_context ctx, const char *name);
 /* Collective: before the extracts of an output step, compute every gradient
  * quantity the config names (vorticity, helicity, Q-criterion, divergence)
  * with the element sums at partition nodes added over the ranks, so those
- * equal the 1-rank values; later lookups in the step use the result. */
-void ins_derive_prepare(ins_context ctx);
+ * equal the 1-rank values, and every stream function it names (planar
+ * meshes) as one field over the ranks -- the stream functions also when
+ * only a scene is due (scenes_due, the same on every rank); later lookups in
+ * the step use the result. */
+void ins_derive_prepare(ins_context ctx, bool scenes_due);
+/* Collective: the stream functions the config names, over the ranks, for
+ * the state installed now (an in-between frame's, render/tween.c). */
+void ins_derive_prepare_stream(ins_context ctx);
 
 
 /* Nodal gradient sums: L (9 per node, volume-weighted element gradients) and

@@ -3,6 +3,7 @@
  * linearly interpolated coordinates and fields (see render/scene.c). */
 #include "alloc.h"
 #include "context.h"
+#include "derive.h"
 #include "fields.h"
 #include "vtk.h"
 #include "scene_priv.h"
@@ -319,6 +320,7 @@ ins_status ins_tween_frames(ins_context ctx, scene *s) {
     result = ins_agree(ctx, st, "in-between state");
     if (result != INS_OK) break;
     ctx->time = t;
+    ins_derive_prepare_stream(ctx); /* a planar mesh's psi over the ranks (collective) */
     result = ins_tween_run_extracts(ctx, s, true);
     ctx->time = saved_time;
     tween_restore(ctx, s, &tb);

@@ -689,7 +689,8 @@ static ins_status step_work(ins_context ctx) {
   double t0 = ins_now();
   ins_status result = activity_phase(ctx);
   if (result != INS_OK) return result;
-  ins_derive_prepare(ctx); /* derive.c: gradients at partition nodes, collective */
+  /* derive.c: gradients at partition nodes and stream functions, collective */
+  ins_derive_prepare(ctx, ins_scenes_due(ctx));
   bool wrote = false;
   ins_err first = {0};
   if (ctx->writer) { /* writes of earlier steps that finished (or failed) meanwhile */
