@@ -33,6 +33,9 @@ av_deps = [dependency('libavcodec', required : get_option('video')),
            dependency('libswscale', required : get_option('video'))]
 freetype_dep = dependency('freetype2', required : get_option('freetype'))
 deflate_dep = dependency('libdeflate', required : get_option('deflate'))
+# output.live (output/live.c): the library serves the live stream through the same
+# libwebsockets server code as insitu-view (viewer/ivhttp.c, viewer/ivroute.c)
+live_lws_dep = dependency('libwebsockets', required : get_option('live'))
 cmocka_dep = dependency('cmocka', required : get_option('tests'))
 
 py_vtk = find_program('/usr/bin/python3', required : false)

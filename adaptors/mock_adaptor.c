@@ -170,6 +170,12 @@ void mock_adaptor_summary(mock_adaptor *ad, FILE *out) {
               "  output thread (output.overlap): %.6f s in all, %.6f s per step beside the solver "
               "(max over ranks; not in the figures above)\n",
               msec[3], ad->n_steps > 0 ? msec[3] / (double)ad->n_steps : 0.0);
+    if (s.live_port > 0) /* output.live: rank 0's server */
+      fprintf(out,
+              "  live (port %d): %lld viewer connections, %lld states sent, %lld dropped "
+              "(slow viewers)\n",
+              s.live_port, (long long)s.live_viewers, (long long)s.live_states_sent,
+              (long long)s.live_states_dropped);
   }
   free(slow);
 

@@ -363,6 +363,12 @@ typedef struct ins_stats {
   int64_t triggers_fired;    /**< times a trigger's condition fired (docs/config.md, triggers:) */
   int64_t pre_trigger_states; /**< pre-trigger states written when triggers fired */
   int64_t reloads;           /**< configs taken by ins_context_reconfigure or output.reload */
+  int64_t live_states_sent;    /**< output.live (rank 0): states sent whole to a viewer (one per
+                                    viewer that received it) */
+  int64_t live_states_dropped; /**< output.live (rank 0): states a viewer missed because it was
+                                    slow (its queue was full: the oldest was dropped) */
+  int64_t live_viewers;        /**< output.live (rank 0): viewer connections accepted so far */
+  int live_port;               /**< output.live (rank 0): the live server's port; 0: no server */
 } ins_stats;
 
 /** Brief: figures for the calling rank.  Not collective. */

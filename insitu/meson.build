@@ -43,6 +43,7 @@ insitu_sources = files(
   'extracts/surface.c',
   'extracts/threshold.c',
   'extracts/vector_grid.c',
+  'output/live.c',
   'output/series.c',
   'output/scenes_index.c',
   'output/vtp.c',
@@ -77,6 +78,13 @@ foreach d : [['osmesa', osmesa_dep], ['exr', exr_dep], ['png', png_dep], ['freet
     insitu_cargs += '-DINS_HAVE_' + d[0].to_upper() + '=1'
   endif
 endforeach
+if live_lws_dep.found()
+  # the server of insitu-view, built into the library (hidden symbols: only insitu.h is exported)
+  insitu_sources += files('../viewer/ivroute.c', '../viewer/ivhttp.c')
+  insitu_deps += live_lws_dep
+  insitu_cargs += ['-DINS_HAVE_LWS=1',
+    '-DINS_VIEWER_DATADIR="' + (get_option('prefix') / get_option('datadir') / 'insitu' / 'viewer') + '"']
+endif
 have_video = av_deps[0].found() and av_deps[1].found() and av_deps[2].found() and av_deps[3].found()
 if have_video
   insitu_deps += av_deps
@@ -89,7 +97,7 @@ if get_option('buildtype') == 'debug'
 endif
 
 insitu_inc = include_directories('.')
-insitu_priv_inc = include_directories('.', 'core', 'comm', 'mesh', 'seva', 'kernels', 'output', 'extracts', 'render', 'render/recorders', 'runtime')
+insitu_priv_inc = include_directories('.', 'core', 'comm', 'mesh', 'seva', 'kernels', 'output', 'extracts', 'render', 'render/recorders', 'runtime', '../viewer')
 insitu_lib = both_libraries('insitu', insitu_sources,
   dependencies : insitu_deps,
   c_args : insitu_cargs,

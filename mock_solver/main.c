@@ -11,6 +11,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 typedef struct cli {
   const mock_problem *problem;
@@ -18,6 +19,7 @@ typedef struct cli {
   int64_t steps;
   int64_t progress; /* print a step line every this many steps (0: steps/10) */
   double dt;
+  double pace;      /* seconds of extra solver work per step (a sleep), 0: none */
   const char *config;
   const char *out;
   int verbose;
@@ -43,6 +45,8 @@ static void usage(FILE *f) {
           "                      (equal-width slabs along x: ranks may get no elements)\n"
           "  --verbose N         library verbosity (0 silent, 1 warnings, 2 info)\n"
           "  --progress N        a step line every N steps (default: a tenth of the steps)\n"
+          "  --pace SECONDS      sleep this long per step besides the solver's work (a slower\n"
+          "                      solver, e.g. to watch a run live; default 0)\n"
           "  --quiet             no progress output (errors and the summary only)\n"
           "  --help              this text\n\n"
           "problems:\n");
@@ -78,7 +82,7 @@ static int bad(int rank, const char *fmt, const char *arg) {
 /* Returns 0, or the exit status (2) after printing the message and usage. */
 static int parse(int argc, char **argv, int rank, cli *c) {
   enum { O_PROBLEM = 1, O_ELEMENTS, O_DIMS, O_STEPS, O_DT, O_CONFIG, O_OUT, O_SEED, O_PART,
-         O_VERBOSE, O_QUIET, O_HELP, O_PROGRESS };
+         O_VERBOSE, O_QUIET, O_HELP, O_PROGRESS, O_PACE };
   static const struct option opts[] = {
       {"problem", required_argument, 0, O_PROBLEM}, {"elements", required_argument, 0, O_ELEMENTS},
       {"dims", required_argument, 0, O_DIMS},       {"steps", required_argument, 0, O_STEPS},
@@ -86,7 +90,7 @@ static int parse(int argc, char **argv, int rank, cli *c) {
       {"out", required_argument, 0, O_OUT},         {"seed", required_argument, 0, O_SEED},
       {"partition", required_argument, 0, O_PART},  {"verbose", required_argument, 0, O_VERBOSE},
       {"quiet", no_argument, 0, O_QUIET},           {"help", no_argument, 0, O_HELP},
-      {"progress", required_argument, 0, O_PROGRESS},
+      {"progress", required_argument, 0, O_PROGRESS}, {"pace", required_argument, 0, O_PACE},
       {0, 0, 0, 0}};
   memset(c, 0, sizeof *c);
   c->problem = mock_problem_find("impact");
@@ -155,6 +159,15 @@ static int parse(int argc, char **argv, int rank, cli *c) {
       if (parse_i64(optarg, 1, &v)) return bad(rank, "--progress needs a positive count, not '%s'", optarg);
       c->progress = v;
       break;
+    case O_PACE: {
+      char *end;
+      errno = 0;
+      double p = strtod(optarg, &end);
+      if (errno || end == optarg || *end || !(p >= 0 && p <= 60))
+        return bad(rank, "--pace needs seconds in [0, 60], not '%s'", optarg);
+      c->pace = p;
+      break;
+    }
     case O_QUIET: c->a.quiet = 1; break;
     case O_HELP: c->help = 1; break;
     default:
@@ -231,6 +244,11 @@ int main(int argc, char **argv) {
   for (int64_t s = 0; s < c.steps; s++) {
     double t = (double)s * c.dt, t0 = MPI_Wtime();
     pb->advance(state, s, t);
+    if (c.pace > 0) {
+      struct timespec ts = {(time_t)c.pace, (long)((c.pace - (double)(time_t)c.pace) * 1e9)};
+      while (nanosleep(&ts, &ts) != 0 && errno == EINTR) {
+      }
+    }
     t_solver += MPI_Wtime() - t0;
     mock_adaptor_execute(ad, s, t);
     if (!quiet && ((s + 1) % every == 0 || s + 1 == c.steps)) {

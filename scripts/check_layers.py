@@ -43,6 +43,12 @@ KNOWN = set(
 )
 
 
+# Headers from outside insitu/ that any layer may include: they know nothing of
+# the library (no context, no MPI).  viewer/ivhttp.h: insitu-view's server,
+# built into the library for output.live (output/live.c).
+EXTERNAL_HEADERS = {"ivhttp.h"}
+
+
 def layer_of(path):
     rel = os.path.relpath(path, LIB).split(os.sep)
     return rel[0] if rel[0] in LAYERS else None
@@ -71,7 +77,7 @@ def check_includes(found):
         me = layer_of(path)
         text = open(path, encoding="utf-8").read()
         for name in re.findall(r'^#include "([^"]+)"', text, re.M):
-            if name == "insitu.h":
+            if name == "insitu.h" or name in EXTERNAL_HEADERS:
                 continue
             target = hdr.get(name)
             if target is None:

@@ -6,7 +6,7 @@ PKGS="build-essential meson ninja-build pkg-config libopenmpi-dev openmpi-bin li
   zlib1g-dev libdeflate-dev libexpat1-dev libpng-dev libosmesa6-dev libopenexr-dev libavcodec-dev libavformat-dev
   libavutil-dev libswscale-dev libcmocka-dev libfreetype-dev fonts-dejavu-core
   libexodusii-dev gfortran g++ python3 python3-vtk9 python3-numpy ffmpeg clang libclang-rt-14-dev valgrind
-  libwebsockets-dev libexpat1-dev chromium"
+  libwebsockets-dev libexpat1-dev chromium python3-websockets"
 # insitu-view's page is bundled from npm packages at build time (viewer/web): node and npm,
 # from Debian when this machine has no node of its own (a node installed otherwise, with its
 # own npm, is kept: Debian's npm package would conflict with it).

@@ -139,6 +139,15 @@ if py_vtk.found() and mpirun.found()
     depends : [mock_solver_exe])
 endif
 
+# output.live: the mock solver's live stream against WebSocket clients (python3-websockets):
+# states equal to the files, reconnection, a slow client's drops, the token, garbage
+# (test_live.py; skipped, exit 77, without python3-websockets).
+if py_vtk.found() and mpirun.found() and live_lws_dep.found()
+  test('live', py_vtk, args : [files('test_live.py'), mock_solver_exe.full_path()],
+    env : test_env, timeout : 400, suite : ['mpi', 'python'], is_parallel : false,
+    depends : [mock_solver_exe])
+endif
+
 # The shared library has no undefined reference to abort/exit/assert/MPI_Abort.
 test('symbols', find_program('bash'), args : [files('test_symbols.sh'), insitu_lib.get_shared_lib(), files('../insitu/insitu.h')],
   suite : 'unit')

@@ -1,7 +1,10 @@
 /* ivhttp.c: the libwebsockets side of insitu-view's server (see ivhttp.h).
  * One lws context, one vhost, one service thread sleeping in lws_service()
  * (poll); requests are decided by ivh_route() and served by libwebsockets
- * (files through lws_serve_http_file, API bodies in chunks when writable). */
+ * (files through lws_serve_http_file, API bodies in chunks when writable).
+ * The WebSocket of the live stream (cfg.ws_path) is the same protocol's
+ * connections after an upgrade: the token and the path are checked before it
+ * (LWS_CALLBACK_HTTP_CONFIRM_UPGRADE), the rest is the owner's callbacks. */
 #include "ivhttp.h"
 
 #include <libwebsockets.h>
@@ -20,6 +23,7 @@ struct ivh_server {
   struct lws_protocols protocols[2];
   pthread_t thread;
   atomic_int stop;
+  atomic_int ws_count;
   int port;
   char bind[64];
 };
@@ -27,6 +31,9 @@ struct ivh_server {
 typedef struct pss {
   char *body;
   size_t len, off;
+  int is_ws;     /* an established WebSocket connection */
+  void *ws_conn; /* the owner's state of it (cfg.ws_open) */
+  size_t ws_rx;  /* bytes of the client's message so far */
 } pss;
 
 static const char csp[] = "default-src 'self'; img-src 'self' data: blob:; "
@@ -39,12 +46,13 @@ static int add_hdr(struct lws *wsi, const char *name, const char *val, unsigned 
                                      (int)strlen(val), p, end);
 }
 
-static int reply_status(struct lws *wsi, int status) {
+static int reply_status_text(struct lws *wsi, int status, int complete) {
   const char *text = status == 401   ? "401 token required"
                      : status == 403 ? "403 forbidden"
                      : status == 404 ? "404 not found"
                      : status == 405 ? "405 only GET"
                      : status == 414 ? "414 too long"
+                     : status == 503 ? "503 too many connections"
                                      : "400 bad request";
   unsigned char buf[LWS_PRE + 512], *start = buf + LWS_PRE, *p = start, *end = buf + sizeof buf;
   size_t n = strlen(text);
@@ -56,8 +64,11 @@ static int reply_status(struct lws *wsi, int status) {
   unsigned char body[LWS_PRE + 64];
   memcpy(body + LWS_PRE, text, n);
   if (lws_write(wsi, body + LWS_PRE, n, LWS_WRITE_HTTP_FINAL) != (int)n) return -1;
+  if (!complete) return 0;
   return lws_http_transaction_completed(wsi) ? -1 : 0;
 }
+
+static int reply_status(struct lws *wsi, int status) { return reply_status_text(wsi, status, 1); }
 
 static int header(struct lws *wsi, enum lws_token_indexes tok, char *buf, int cap) {
   int n = lws_hdr_total_length(wsi, tok);
@@ -66,26 +77,52 @@ static int header(struct lws *wsi, enum lws_token_indexes tok, char *buf, int ca
   return 1;
 }
 
-static int on_http(ivh_server *s, struct lws *wsi, pss *ps, const char *in, size_t inlen) {
-  const char *method = lws_hdr_total_length(wsi, WSI_TOKEN_GET_URI) > 0 ? "GET" : "OTHER";
-  char path[1100];
-  if (inlen >= sizeof path) return reply_status(wsi, 414);
-  memcpy(path, in, inlen);
-  path[inlen] = 0;
-  /* The query, re-joined from libwebsockets' fragments. */
-  char query[2048];
+/* The query, re-joined from libwebsockets' fragments: its length, -1 when too long. */
+static int get_query(struct lws *wsi, char *query, size_t cap) {
   size_t ql = 0;
   query[0] = 0;
   for (int i = 0; i < 64; i++) {
     char frag[1024];
     int n = lws_hdr_copy_fragment(wsi, frag, sizeof frag, WSI_TOKEN_HTTP_URI_ARGS, i);
     if (n < 0) break;
-    if (ql + (size_t)n + 2 >= sizeof query) return reply_status(wsi, 414);
+    if (ql + (size_t)n + 2 >= cap) return -1;
     if (ql) query[ql++] = '&';
     memcpy(query + ql, frag, (size_t)n);
     ql += (size_t)n;
     query[ql] = 0;
   }
+  return (int)ql;
+}
+
+/* Before a WebSocket upgrade: the token (401), the path (404), the number of
+ * WebSocket clients (503).  0 lets it proceed, >0: refused with a reply. */
+static int on_upgrade(ivh_server *s, struct lws *wsi) {
+  char path[1100], query[2048], cookie[1024], auth[256];
+  int n = lws_hdr_copy(wsi, path, sizeof path, WSI_TOKEN_GET_URI);
+  int ql = get_query(wsi, query, sizeof query);
+  int hc = header(wsi, WSI_TOKEN_HTTP_COOKIE, cookie, sizeof cookie);
+  int ha = header(wsi, WSI_TOKEN_HTTP_AUTHORIZATION, auth, sizeof auth);
+  int status = 0;
+  if (n < 0 || ql < 0 || hc < 0 || ha < 0) status = 400;
+  else if (!ivh_authorized(&s->router, ql ? query : NULL, hc ? cookie : NULL, ha ? auth : NULL,
+                           NULL))
+    status = 401;
+  else if (!s->cfg.ws_path || strcmp(path, s->cfg.ws_path) != 0) status = 404;
+  else if (atomic_load(&s->ws_count) >= (s->cfg.ws_max_clients > 0 ? s->cfg.ws_max_clients : 8))
+    status = 503;
+  if (!status) return 0;
+  return reply_status_text(wsi, status, 0) ? -1 : 1;
+}
+
+static int on_http(ivh_server *s, struct lws *wsi, pss *ps, const char *in, size_t inlen) {
+  const char *method = lws_hdr_total_length(wsi, WSI_TOKEN_GET_URI) > 0 ? "GET" : "OTHER";
+  char path[1100];
+  if (inlen >= sizeof path) return reply_status(wsi, 414);
+  memcpy(path, in, inlen);
+  path[inlen] = 0;
+  char query[2048];
+  int ql = get_query(wsi, query, sizeof query);
+  if (ql < 0) return reply_status(wsi, 414);
   char cookie[1024], auth[256];
   int hc = header(wsi, WSI_TOKEN_HTTP_COOKIE, cookie, sizeof cookie);
   int ha = header(wsi, WSI_TOKEN_HTTP_AUTHORIZATION, auth, sizeof auth);
@@ -183,6 +220,37 @@ static int callback(struct lws *wsi, enum lws_callback_reasons reason, void *use
       ps->body = NULL;
     }
     break;
+  case LWS_CALLBACK_HTTP_CONFIRM_UPGRADE: return on_upgrade(s, wsi);
+  case LWS_CALLBACK_ESTABLISHED:
+    memset(ps, 0, sizeof *ps);
+    ps->ws_conn = s->cfg.ws_open ? s->cfg.ws_open(s->cfg.ws_user, (ivh_ws *)wsi) : NULL;
+    if (!ps->ws_conn) return -1;
+    ps->is_ws = 1;
+    atomic_fetch_add(&s->ws_count, 1);
+    return 0;
+  case LWS_CALLBACK_SERVER_WRITEABLE:
+    if (!ps || !ps->is_ws) return -1;
+    return s->cfg.ws_writable && s->cfg.ws_writable(s->cfg.ws_user, ps->ws_conn, (ivh_ws *)wsi)
+               ? -1
+               : 0;
+  case LWS_CALLBACK_RECEIVE: {
+    if (!ps || !ps->is_ws) return -1;
+    size_t max = (size_t)(s->cfg.ws_max_message > 0 ? s->cfg.ws_max_message : 256);
+    ps->ws_rx += len;
+    if (ps->ws_rx > max || !s->cfg.ws_receive ||
+        s->cfg.ws_receive(s->cfg.ws_user, ps->ws_conn, in, len))
+      return -1; /* too long, or not understood: the client is dropped */
+    if (lws_is_final_fragment(wsi)) ps->ws_rx = 0;
+    return 0;
+  }
+  case LWS_CALLBACK_CLOSED:
+    if (ps && ps->is_ws) {
+      ps->is_ws = 0;
+      if (s->cfg.ws_close) s->cfg.ws_close(s->cfg.ws_user, ps->ws_conn);
+      ps->ws_conn = NULL;
+      atomic_fetch_sub(&s->ws_count, 1);
+    }
+    return 0;
   case LWS_CALLBACK_EVENT_WAIT_CANCELLED:
     if (s && s->cfg.on_wake) s->cfg.on_wake(s->cfg.wake_user);
     break;
@@ -225,6 +293,7 @@ int ivh_start(const ivh_config *cfg, ivh_server **out, char *err, size_t errlen)
   info.protocols = s->protocols;
   info.user = s;
   int maxc = cfg->max_connections > 0 ? cfg->max_connections : 32;
+  if (cfg->ws_path) maxc += cfg->ws_max_clients > 0 ? cfg->ws_max_clients : 8;
   /* listen socket, the cancel pipe and a little slack besides the clients */
   info.fd_limit_per_thread = (unsigned)maxc + 4;
   info.count_threads = 1;
@@ -269,6 +338,21 @@ const char *ivh_token(const ivh_server *s) { return s ? s->router.token : NULL; 
 void ivh_wake(ivh_server *s) {
   if (s) lws_cancel_service(s->ctx);
 }
+
+int ivh_ws_send(ivh_ws *c, const void *data, size_t len, int first, int last) {
+  static _Thread_local unsigned char buf[LWS_PRE + IVH_WS_FRAGMENT];
+  if (len > IVH_WS_FRAGMENT) return -1;
+  memcpy(buf + LWS_PRE, data, len);
+  int flags = lws_write_ws_flags(LWS_WRITE_BINARY, first, last);
+  return lws_write((struct lws *)c, buf + LWS_PRE, len, (enum lws_write_protocol)flags) ==
+                 (int)len
+             ? 0
+             : -1;
+}
+
+void ivh_ws_want_write(ivh_ws *c) { lws_callback_on_writable((struct lws *)c); }
+
+int ivh_ws_count(const ivh_server *s) { return s ? atomic_load(&s->ws_count) : 0; }
 
 void ivh_stop(ivh_server *s) {
   if (!s) return;

@@ -17,6 +17,7 @@
  *   (max_connections), idle connections timed out.
  *
  * URL space:  /  /index.html  /<asset>        the page (one directory, no subdirectories)
+ *             cfg.ws_path (e.g. /live)        the WebSocket of the live stream (if set)
  *             /data/<path under DIR>          .pvd .pvtp .vtp .json .png .csv files of DIR
  *             /api/<name>?<query>             cfg.api (e.g. /api/index, the database listing)
  */
@@ -64,6 +65,11 @@ int ivh_router_init(ivh_router *r, const char *token, const char *data_dir,
 void ivh_route(const ivh_router *r, const char *method, const char *path, const char *query,
                const char *cookie, const char *auth, ivh_route_result *out);
 
+/* 1 when a request carries the token: in the query (`token=`), the cookie, or
+ * `Authorization: Bearer` (each may be NULL). */
+int ivh_authorized(const ivh_router *r, const char *query, const char *cookie, const char *auth,
+                   int *from_query);
+
 /* Constant-time comparison of a candidate against the token (n bytes of cand). */
 int ivh_token_ok(const ivh_router *r, const char *cand, size_t n);
 
@@ -82,6 +88,10 @@ typedef struct ivh_server ivh_server;
 typedef int (*ivh_api_fn)(void *user, const char *name, const char *query, char **body,
                           size_t *len, const char **mime);
 
+/* A WebSocket connection (the live stream), valid from ws_open to ws_close; only used on the
+ * service thread. */
+typedef struct ivh_ws ivh_ws;
+
 typedef struct ivh_config {
   const char *bind;       /* address to listen on; NULL: 127.0.0.1 */
   int port;               /* 0: a free port (see ivh_port) */
@@ -95,6 +105,20 @@ typedef struct ivh_config {
   void *api_user;
   void (*on_wake)(void *user); /* run on the service thread after ivh_wake() */
   void *wake_user;
+  /* WebSocket (the live stream).  A GET of ws_path with `Upgrade: websocket` is accepted
+   * when it carries the token (else 401, like any request) and fewer than ws_max_clients
+   * are connected (else 503); other paths get 404.  The callbacks run on the service
+   * thread with ws_user.  A client's data messages go to ws_receive (each fragment at most
+   * ws_max_message bytes; 0: 256); returning non-zero drops the client, as does a message
+   * longer than ws_max_message. */
+  const char *ws_path;    /* NULL: no WebSocket */
+  int ws_max_clients;     /* 0: 8 */
+  int ws_max_message;
+  void *ws_user;
+  void *(*ws_open)(void *user, ivh_ws *c); /* the connection's state; NULL refuses it */
+  int (*ws_writable)(void *user, void *conn, ivh_ws *c); /* non-zero: close */
+  int (*ws_receive)(void *user, void *conn, const void *data, size_t len);
+  void (*ws_close)(void *user, void *conn);
 } ivh_config;
 
 /* Starts listening and the service thread.  0 on success; -1 with a message in err. */
@@ -102,6 +126,16 @@ int ivh_start(const ivh_config *cfg, ivh_server **out, char *err, size_t errlen)
 int ivh_port(const ivh_server *s);
 const char *ivh_token(const ivh_server *s);
 void ivh_wake(ivh_server *s);
+/* WebSocket output, on the service thread: one fragment of a binary message (first/last:
+ * its place in the message; at most IVH_WS_FRAGMENT bytes).  0 on success, -1 when the
+ * connection failed (the caller returns non-zero from ws_writable). */
+#define IVH_WS_FRAGMENT 65536
+int ivh_ws_send(ivh_ws *c, const void *data, size_t len, int first, int last);
+/* Ask for a ws_writable call when the connection can take more (service thread). */
+void ivh_ws_want_write(ivh_ws *c);
+/* WebSocket connections open now (any thread). */
+int ivh_ws_count(const ivh_server *s);
+
 /* Stops the thread, closes every connection, frees.  NULL is fine. */
 void ivh_stop(ivh_server *s);
 

@@ -153,6 +153,20 @@ static const char *cookie_get(const char *c, const char *name, size_t *n) {
   return NULL;
 }
 
+int ivh_authorized(const ivh_router *r, const char *query, const char *cookie, const char *auth,
+                   int *from_query) {
+  const char *t;
+  size_t tn = 0;
+  int ok = 0, fq = 0;
+  if (query && (t = query_get(query, "token", &tn)) && ivh_token_ok(r, t, tn)) ok = fq = 1;
+  if (!ok && cookie && (t = cookie_get(cookie, r->cookie_name, &tn)) && ivh_token_ok(r, t, tn))
+    ok = 1;
+  if (!ok && auth && strncmp(auth, "Bearer ", 7) == 0 && ivh_token_ok(r, auth + 7, strlen(auth + 7)))
+    ok = 1;
+  if (from_query) *from_query = fq;
+  return ok;
+}
+
 static const char *mime_of(const char *name, int data) {
   const char *dot = strrchr(name, '.');
   if (!dot || strchr(dot, '/')) return NULL;
@@ -195,15 +209,8 @@ void ivh_route(const ivh_router *r, const char *method, const char *path, const 
                const char *cookie, const char *auth, ivh_route_result *o) {
   memset(o, 0, sizeof *o);
   /* 1. The token, before anything is said about the path. */
-  const char *t;
-  size_t tn = 0;
-  int ok = 0, from_query = 0;
-  if (query && (t = query_get(query, "token", &tn)) && ivh_token_ok(r, t, tn)) ok = from_query = 1;
-  if (!ok && cookie && (t = cookie_get(cookie, r->cookie_name, &tn)) && ivh_token_ok(r, t, tn))
-    ok = 1;
-  if (!ok && auth && strncmp(auth, "Bearer ", 7) == 0 && ivh_token_ok(r, auth + 7, strlen(auth + 7)))
-    ok = 1;
-  if (!ok) return fail(o, 401);
+  int from_query = 0;
+  if (!ivh_authorized(r, query, cookie, auth, &from_query)) return fail(o, 401);
   if (!method || strcmp(method, "GET") != 0) return fail(o, 405);
   if (!path || path[0] != '/') return fail(o, 400);
   if (strlen(path) >= 1024) return fail(o, 414);

@@ -46,6 +46,13 @@ void ins_file_set_sync(ins_file *f, bool sync) {
   if (f) f->nosync = !sync;
 }
 
+ins_status ins_file_set_mode(ins_err *e, ins_file *f, unsigned mode) {
+  INS_CHECK(e, f && f->fd >= 0, INS_ERR_ARG, "ins_file_set_mode: no open file");
+  INS_CHECK(e, fchmod(f->fd, (mode_t)mode) == 0, INS_ERR_IO, "%s: cannot set its mode: %s",
+            f->path, strerror(errno));
+  return INS_OK;
+}
+
 void ins__io_set_hooks(const ins_io_hooks *h) {
   if (h)
     g_hooks = *h;

@@ -36,6 +36,9 @@ void ins_file_abort(ins_file **f); /* close and unlink the temp file */
  * directory (output.fsync: false).  The file still appears whole or not at
  * all (rename), but a crash of the machine may lose the last ones written. */
 void ins_file_set_sync(ins_file *f, bool sync);
+/* The file's permission bits (e.g. 0600 for a secret), set on the temporary file before
+ * anything is written to it, so the final name never has other bits. */
+ins_status ins_file_set_mode(ins_err *e, ins_file *f, unsigned mode);
 ins_status ins_mkdir_p(ins_err *e, const char *dir);
 /* A file written in place record by record (probe CSV rows, movie
  * fragments): each ins_append_write() lands whole or not at all (a failed

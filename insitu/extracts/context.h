@@ -74,6 +74,13 @@ struct ins_context_s {
   int64_t last_step;           /* step of the previous ins_execute (have_last_step) */
   bool have_last_step;
   bool warned_repeat, warned_back; /* said once: a repeated / an earlier step */
+  struct ins_live *live;       /* output/live.c: the live stream's server (rank 0), or NULL */
+  struct {
+    bool on;                   /* output.live given */
+    int port, queue, max_viewers, max_mb;
+    char bind[64];
+    char assets[512];          /* "" : $INSITU_VIEW_ASSETS or the installed page */
+  } live_cfg;
 };
 
 

@@ -9,6 +9,7 @@
 #include "context.h"
 #include "worker.h"
 #include "vtk.h"
+#include "live.h"
 #include "vtp_priv.h"
 
 #include <mpi.h>
@@ -277,6 +278,8 @@ ins_status ins_vtk_write_step(ins_context ctx, ins_extract *ex) {
   }
   st = ins_agree(ctx, st, "index");
   if (st == INS_OK) {
+    if (ctx->rank == 0) /* output.live: complete on every rank */
+      ins_live_note(ctx, ex->name, ctx->step, ctx->time, reuse ? ex->file_step : ctx->step);
     ex->n_out = n;
     if (reuse) {
       ex->n_reused++;
@@ -596,6 +599,7 @@ ins_status ins_vtk_async_poll(ins_context ctx, bool final) {
       if (st != INS_OK) continue;
       ex->n_out = n;
       listed = true;
+      if (ctx->rank == 0) ins_live_note(ctx, ex->name, p->step, p->time, p->file); /* output.live */
     }
     /* one outcome per poll: the steps confirmed together count as one try */
     if (last == 2) ins_extract_failed(ctx, ex, true, cause.msg); /* a write: the disk's */

@@ -16,6 +16,7 @@
 #include "pipeline.h"
 #include "queries.h"
 #include "reload.h"
+#include "live.h"
 #include <sys/stat.h>
 #include "render.h" /* scene hooks: ins_scenes_parse/execute/finish/free */
 #include <limits.h>
@@ -114,6 +115,7 @@ static ins_status parse_config(ins_context ctx, const ins_options *o) {
     INS_TRY(ins_cfg_bool(e, cfg, out, "keep_heap", true, &keep_heap));
     INS_TRY(ins_cfg_bool(e, cfg, out, "reload", false, &reload));
   }
+  INS_TRY(ins_live_parse(ctx, cfg, out)); /* output/live.c: output.live */
   if (reload && !o->config_path)
     return ins_cfg_error(e, cfg, ins_cfg_get(out, "reload"),
                          "output.reload needs a config file (the config was given as text)");
@@ -255,7 +257,8 @@ ins_status ins_context_create_ext(MPI_Comm comm, const ins_options *opts, ins_co
       .max_bytes = (int64_t)512 << 20};
   if (st == INS_OK && ctx->async) st = ins_worker_create(&ctx->err, &writer_opts, &ctx->writer);
   INS_TRY(ins_agree(ctx, st, "context creation"));
-  return ins_agree(ctx, agree_config(ctx), "context creation");
+  INS_TRY(ins_agree(ctx, agree_config(ctx), "context creation"));
+  return ins_live_start(ctx); /* output.live, rank 0: a server that cannot start is a warning */
 }
 
 /* ------------------------------------------------------------- commit */
@@ -726,6 +729,7 @@ static ins_status step_body(ins_context ctx) {
   const uint64_t gv = ctx->act_gversion;
   const bool due = step_due(ctx);
   ins_status result = step_work(ctx);
+  ins_live_publish(ctx); /* output.live (rank 0): the files completed by this step, to the viewers */
   if (ctx->release_threads && ctx->threads > 1 && (due || ctx->act_gversion != gv))
     ins_threads_release();
   return result;
@@ -881,6 +885,7 @@ ins_status ins_get_stats(ins_context ctx, ins_stats *s) {
   s->n_extracts = ctx->n_extracts;
   for (int i = 0; i < ctx->n_extracts; i++) s->bytes_written += async_bytes(ctx, &ctx->extracts[i]);
   s->bytes_written += ins_scenes_async_bytes(ctx);
+  ins_live_stats(ctx, s);
   return INS_OK;
 }
 
@@ -924,6 +929,7 @@ static ins_status destroy(ins_context *pctx, char *first, size_t flen) {
   if (ctx->writer && mpi) /* the last steps: wait for them, list them, report their errors */
     keep_first(ctx, &result, ins_vtk_async_poll(ctx, true), first, flen);
   ins_worker_destroy(&ctx->writer);
+  ins_live_stop(ctx); /* output.live: the viewers are closed */
   if (ctx->verbose >= 2 && ctx->rank == 0)
     for (int i = 0; i < ctx->n_extracts; i++) {
       const ins_extract *ex = &ctx->extracts[i];
