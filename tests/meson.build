@@ -195,5 +195,12 @@ if is_variable('insitu_view_exe')
     test('viewer_browser', node_prog, args : [files('test_viewer_browser.mjs'),
       insitu_view_exe.full_path(), mock_solver_exe.full_path()], env : viewer_env, timeout : 400,
       suite : 'viewer', is_parallel : false, depends : [insitu_view_exe, mock_solver_exe, viewer_web])
+    # output.live: the page in live mode, served by a running mock solver (test_live_browser.mjs)
+    if live_lws_dep.found()
+      test('live_browser', node_prog, args : [files('test_live_browser.mjs'),
+        mock_solver_exe.full_path(), meson.project_build_root() / 'viewer' / 'web'],
+        env : viewer_env, timeout : 300, suite : 'viewer', is_parallel : false,
+        depends : [mock_solver_exe, viewer_web])
+    endif
   endif
 endif

@@ -43,7 +43,7 @@ function pump() {
       if (w.jobs.size > round || !jobs.length) continue;
       const j = jobs.shift();
       w.jobs.set(j.msg.id, j);
-      w.postMessage(j.msg);
+      w.postMessage(j.msg, j.transfer || []);
     }
   }
 }
@@ -64,9 +64,9 @@ for (let i = 0; i < NWORKERS; i++) {
   };
   pool.push(w);
 }
-function work(msg) {
+function work(msg, transfer) {
   return new Promise((resolve, reject) => {
-    jobs.push({ msg: { ...msg, id: ++jobId, token }, resolve, reject });
+    jobs.push({ msg: { ...msg, id: ++jobId, token }, resolve, reject, transfer });
     pump();
   });
 }
@@ -814,7 +814,8 @@ function updateStatus() {
   let loading = 0, total = 0;
   for (const e of S.extracts) if (e.shownState) { loading += e.shownState.loaded; total += e.shownState.pieces.length; }
   const r = S.field && Number.isFinite(S.range[0]) ? `\nrange ${S.range[0].toPrecision(4)} .. ${S.range[1].toPrecision(4)}` : '';
-  setStatus(`pieces ${loading}/${total} loaded\ncells drawn ${s.cells} (polygons ${s.polys}, lines ${s.lines}, vertices ${s.verts})\ntriangles ${s.triangles}${r}`);
+  const pre = S.live ? (L.connected ? `live: connected, ${L.received} states received\n` : 'live: the connection is lost (the run ended, or the network); trying again ...\n') : '';
+  setStatus(`${pre}pieces ${loading}/${total} loaded\ncells drawn ${s.cells} (polygons ${s.polys}, lines ${s.lines}, vertices ${s.verts})\ntriangles ${s.triangles}${r}`);
 }
 
 function updateLabel() {
@@ -886,9 +887,9 @@ function buildUi() {
   const ed = $('extracts');
   ed.textContent = '';
   for (const e of S.extracts) {
-    checkbox(ed, `${e.name} (${e.steps.length} steps)`, { 'data-extract': e.name }, e.visible, (on) => {
+    checkbox(ed, S.live ? e.name : `${e.name} (${e.steps.length} steps)`, { 'data-extract': e.name }, e.visible, (on) => {
       e.visible = on;
-      if (on) showTime(S.ti); else applyVisibility();
+      if (on && !S.live) showTime(S.ti); else applyVisibility();
     });
   }
   // fields: union of arrays (Normals left out)
@@ -996,6 +997,7 @@ async function start() {
   const idx = await get('/api/index', 'json');
   T.indexAt = performance.now();
   S.index = idx;
+  if (idx.live) return startLive(idx);
   const times = new Set();
   for (const x of idx.extracts) {
     if (!x.steps.length) continue;
@@ -1035,6 +1037,132 @@ async function start() {
 
 // The frames issued so far finished (a pixel read back: the GPU side has drawn them).
 function finish() { const gl = renderer.getContext(); const px = new Uint8Array(4); gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, px); }
+
+// ---------------------------------------------------------------- live mode
+// The page served by a running simulation (output.live, docs/viewer.md): /api/index says
+// {live: true, ws: '/live'}; the states arrive over that WebSocket, each one binary message:
+// u32 (little-endian) n, n bytes of JSON header {seq, step, time, extracts: [{name, step,
+// file_step, time, pieces: [{rank, bytes}]}]}, then the pieces' .vtp bytes in that order (the
+// files as written).  The newest state is drawn; one that arrives while another is being read
+// waits, replaced by any newer one.  A lost connection is tried again, every 0.5 s to 5 s.
+
+const L = { ws: null, url: '', connected: false, received: 0, shown: 0, seq: -1, step: null, time: null, pending: null, busy: false, retry: 500, connects: 0, closes: 0, lastHead: null };
+
+function liveLabel() {
+  const t = L.time === null ? '?' : Number(Number(L.time).toPrecision(6));
+  const state = L.connected ? 'live' : 'live (reconnecting)';
+  $('step-label').textContent = `${state}  step ${L.step === null ? '?' : L.step}  t = ${t}  (${L.shown} states shown)`;
+  $('label').textContent = `t = ${t}   step ${L.step === null ? '?' : L.step}   ${L.connected ? 'live' : 'reconnecting ...'}`;
+}
+
+function liveArrays(e, d) {
+  const add = (list, obj) => {
+    for (const [name, a] of Object.entries(obj)) if (!list.some((x) => x.name === name)) { list.push({ name, components: a.comps }); S.arraysChanged = true; }
+  };
+  add(e.pointArrays, d.pointData);
+  add(e.cellArrays, d.cellData);
+}
+
+// One state: every extract whose files changed is read (its pieces in the workers) and swapped
+// in when all its pieces are read; the others keep what they show.
+async function liveShow(buf) {
+  const dv = new DataView(buf);
+  const n = dv.getUint32(0, true);
+  const head = JSON.parse(new TextDecoder().decode(new Uint8Array(buf, 4, n)));
+  L.lastHead = head;
+  let off = 4 + n;
+  const loads = [];
+  for (const x of head.extracts) {
+    let e = S.extracts.find((q) => q.name === x.name);
+    if (!e) {
+      e = { name: x.name, steps: [], pointArrays: [], cellArrays: [], visible: true, states: new Map(), shown: -1, shownState: null, stepAt: [], liveFile: null };
+      S.extracts.push(e);
+      S.arraysChanged = true;
+    }
+    const pieces = x.pieces.map((p) => { const b = p.bytes; const r = { rank: p.rank, buf: b > 0 ? buf.slice(off, off + b) : null, missing: b <= 0 }; if (b > 0) off += b; return r; });
+    e.liveStep = x.step;
+    if (e.liveFile === x.file_step && e.shownState) continue; // the same files as shown
+    e.liveFile = x.file_step;
+    for (const p of pieces) if (!p.missing) S.ranks.add(p.rank);
+    const st = { e, si: x.file_step, step: { step: x.step, time: x.time, pieces }, pieces: new Array(pieces.length).fill(null), group: new THREE.Group(), complete: false, ranges: new Map(), loaded: 0, error: null };
+    st.group.visible = false;
+    scene.add(st.group);
+    loads.push(Promise.all(pieces.map((pc, k) => pc.missing ? null : work({ op: 'parse', buf: pc.buf }, [pc.buf]).then(({ piece: d }) => {
+      const base = buildBase(d); // a piece's own geometry (one reference, for the piece)
+      base.refs++;
+      d.geomRaw = null;
+      const p = buildPiece(d, pc.rank, base);
+      liveArrays(e, d);
+      st.pieces[k] = p;
+      st.loaded++;
+      st.group.add(p.group);
+    }))).then(() => {
+      st.complete = true;
+      const old = e.shownState;
+      e.shownState = st;
+      e.shown = st.si;
+      e.states = new Map([[st.si, st]]);
+      if (old) { scene.remove(old.group); for (const p of old.pieces) if (p) disposePiece(p); }
+    }, (err) => { scene.remove(st.group); setStatus(`error: ${err.message}`); }));
+  }
+  await Promise.all(loads);
+  L.seq = head.seq; L.step = head.step; L.time = head.time;
+  if (S.arraysChanged) {
+    S.arraysChanged = false;
+    const field = S.field;
+    buildUi();
+    if ([...$('field').options].some((o) => o.value === field)) $('field').value = field; else S.field = '';
+    fillComponents();
+  }
+  fillMaterialsRanks();
+  recolorAll();
+  applyVisibility();
+  maybeFit();
+  L.shown++;
+  S.shownCount++;
+  liveLabel();
+}
+
+async function livePump() {
+  if (L.busy) return;
+  L.busy = true;
+  try {
+    while (L.pending) {
+      const buf = L.pending;
+      L.pending = null;
+      try { await liveShow(buf); } catch (err) { setStatus(`error: ${err.message}`); }
+    }
+  } finally { L.busy = false; }
+}
+
+function liveConnect() {
+  const ws = new WebSocket(L.url);
+  ws.binaryType = 'arraybuffer';
+  L.ws = ws;
+  ws.onopen = () => { L.connected = true; L.connects++; L.retry = 500; liveLabel(); };
+  ws.onmessage = (ev) => { if (!(ev.data instanceof ArrayBuffer)) return; L.received++; L.pending = ev.data; livePump(); };
+  ws.onclose = () => {
+    if (L.ws !== ws) return;
+    L.connected = false; L.closes++;
+    liveLabel();
+    setStatus('live: the connection is lost (the run ended, or the network); trying again ...');
+    setTimeout(liveConnect, L.retry);
+    L.retry = Math.min(5000, L.retry * 2);
+  };
+}
+
+async function startLive(idx) {
+  S.live = true;
+  $('timebar').classList.add('live');
+  buildUi();
+  wireUi();
+  const proto = location.protocol === 'https:' ? 'wss' : 'ws';
+  L.url = `${proto}://${location.host}${idx.ws || '/live'}?token=${encodeURIComponent(token)}`;
+  setStatus('live: waiting for the first state ...');
+  liveLabel();
+  setInterval(() => { if (S.extracts.length) updateStatus(); }, 500);
+  liveConnect();
+}
 
 // For tests and benchmarks: what is drawn, and a way to wait until it is.
 window.insituView = {
@@ -1076,6 +1204,10 @@ window.insituView = {
     for (let i = 0; i < w * h; i++) { out[3 * i] = d[4 * i]; out[3 * i + 1] = d[4 * i + 1]; out[3 * i + 2] = d[4 * i + 2]; }
     return out;
   },
+  // live mode: the connection and the states received and shown; drop() closes the socket
+  // (the page connects again by itself)
+  live: () => ({ live: !!S.live, connected: L.connected, received: L.received, shown: L.shown, seq: L.seq, step: L.step, time: L.time, connects: L.connects, closes: L.closes, head: L.lastHead, busy: L.busy || !!L.pending }),
+  liveDrop: () => { if (L.ws) L.ws.close(); },
   ready: null,
 };
 window.insituView.ready = start().catch((err) => { setStatus(`error: ${err.message}`); throw err; });

@@ -4,6 +4,7 @@
 // with ref (the stored bytes of another piece's geometry, parseVtp's geomRaw) a piece whose
 // geometry has the same bytes comes back with sameGeometry and only its fields; fields: the
 // arrays to read now (the others are read by the page when it needs them).
+// live mode: {id, op: 'parse', buf} (a piece received over the WebSocket, read as 'piece').
 import { parseVtp } from './vtp.js';
 import { groupCells, fieldArray, arrayRange } from './geom.js';
 
@@ -17,7 +18,7 @@ self.onmessage = async (ev) => {
   const { id, op, url, token, field, comp, ref, fields } = ev.data;
   try {
     const t0 = performance.now();
-    const buf = await load(url, token);
+    const buf = op === 'parse' ? ev.data.buf : await load(url, token);
     const t1 = performance.now();
     const d = op === 'range' ? await parseVtp(buf, { fieldsOnly: true, fields: [field] })
       : await parseVtp(buf, { ref: ref || null, fields: fields || null });
