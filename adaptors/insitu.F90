@@ -53,6 +53,8 @@ module insitu
     integer(c_int) :: n_extracts = 0
     real(c_double) :: seconds_background = 0
     integer(c_int64_t) :: triggers_fired = 0, pre_trigger_states = 0, reloads = 0
+    integer(c_int64_t) :: live_states_sent = 0, live_states_dropped = 0, live_viewers = 0
+    integer(c_int) :: live_port = 0
   end type ins_stats
 
   type, bind(C) :: c_options

@@ -313,6 +313,23 @@ def port_in_use():
         check(os.path.exists(os.path.join(root, "out", "skin.pvd")), "port in use: the files are written")
 
 
+def bad_configs():
+    """output.live's keys are checked like any other: file:line:col, the run does not start."""
+    cases = [("live: {port: 70000}", "live.yaml:3:16: output.live.port: 70000 is out of range"),
+             ("live: {queu: 4}", "output.live.queu: unknown key (did you mean 'queue'?)"),
+             ("live: {queue: 0}", "output.live.queue: 0 is out of range"),
+             ("live: [1, 2]", "output.live: expected a map")]
+    for text, want in cases:
+        with tempfile.TemporaryDirectory() as root:
+            open(os.path.join(root, "live.yaml"), "w").write(f"output:\n  dir: out\n  {text}\n")
+            r = subprocess.run([SOLVER, "--problem", "box", "--elements", "1000", "--steps", "2",
+                                "--config", "live.yaml", "--out", "out"], cwd=root, env=ENV,
+                               capture_output=True, text=True, timeout=120)
+            check(want in r.stderr, f"config `{text}`: {want!r} "
+                                    f"({r.stderr.strip().splitlines()[-1:] if want not in r.stderr else 'ok'})")
+
+
+bad_configs()
 run_case(1, False)
 run_case(2, True)
 port_in_use()
