@@ -11,17 +11,16 @@ sending them), beside the solver.
   bench/live_bench.py MOCK_SOLVER [--np N] [--runs N] [--steps N] [--elements N] [--pace S]
 
 e.g. (a release build)  /usr/bin/python3 bench/live_bench.py build/mock_solver/mock_solver
-Needs python3-websockets."""
+The viewer is a raw WebSocket reader on this machine (see viewer())."""
 import argparse
-import asyncio
 import os
 import re
+import resource
+import socket
 import subprocess
 import tempfile
 import threading
 import time
-
-import websockets
 
 ap = argparse.ArgumentParser()
 ap.add_argument("solver")
@@ -45,18 +44,28 @@ extracts:
 """
 
 
-def viewer(url, stats, stop):
-    async def run():
-        while not stop.is_set():
-            try:
-                async with websockets.connect(url, max_size=None, open_timeout=5) as ws:
-                    async for msg in ws:
-                        stats["states"] += 1
-                        stats["bytes"] += len(msg)
-            except (OSError, websockets.exceptions.WebSocketException, asyncio.TimeoutError):
-                pass
-            return
-    asyncio.run(run())
+def viewer(port, token, stats, stop):
+    """A viewer that takes every byte as fast as it comes and does nothing with it (a page on
+    another machine costs this one nothing; here the client shares the cores, so it is kept
+    as cheap as can be: the WebSocket upgrade, then plain recv())."""
+    s = socket.create_connection(("127.0.0.1", port), timeout=5)
+    s.sendall((f"GET /live?token={token} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\n"
+               "Upgrade: websocket\r\nConnection: Upgrade\r\n"
+               "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n")
+              .encode())
+    s.settimeout(1.0)
+    buf = bytearray(1 << 20)
+    while not stop.is_set():
+        try:
+            n = s.recv_into(buf)
+        except socket.timeout:
+            continue
+        except OSError:
+            break
+        if n == 0:
+            break
+        stats["bytes"] += n
+    s.close()
 
 
 def one(with_viewer):
@@ -69,17 +78,20 @@ def one(with_viewer):
             cmd = ["mpirun", "-np", str(a.np)] + cmd
         p = subprocess.Popen(cmd, cwd=root, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                              text=True)
-        stats = {"states": 0, "bytes": 0}
+        stats = {"bytes": 0}
         stop = threading.Event()
         t = None
         if with_viewer:
             tok = os.path.join(root, "out", "live.token")
             while not os.path.exists(tok) and p.poll() is None:
                 time.sleep(0.002)
-            url = open(tok).read().strip().replace("http://", "ws://").replace("/?", "/live?")
-            t = threading.Thread(target=viewer, args=(url, stats, stop))
+            m = re.match(r"http://127\.0\.0\.1:(\d+)/\?token=(\w+)", open(tok).read())
+            t = threading.Thread(target=viewer, args=(int(m.group(1)), m.group(2), stats, stop))
             t.start()
+        ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
         out, err = p.communicate()
+        ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu = (ru1.ru_utime + ru1.ru_stime) - (ru0.ru_utime + ru0.ru_stime)
         stop.set()
         if t:
             t.join(10)
@@ -89,17 +101,17 @@ def one(with_viewer):
         wall = float(re.search(r"wall time ([0-9.]+) s", out).group(1)) / a.steps
         live = re.search(r"live \(port \d+\): (\d+) viewer connections, (\d+) states sent, (\d+) dropped",
                          out)
-        return lib, wall, stats, live.group(0) if live else "no live line"
+        return lib, wall, cpu, stats, live.group(0) if live else "no live line"
 
 
 res = {False: [], True: []}
 for i in range(a.runs):
     for mode in ((False, True) if i % 2 == 0 else (True, False)):
-        lib, wall, st, live = one(mode)
-        res[mode].append((lib, wall))
+        lib, wall, cpu, st, live = one(mode)
+        res[mode].append((lib, wall, cpu))
         print(f"run {i + 1} {'viewer   ' if mode else 'no viewer'}: library {lib * 1e3:8.3f} ms/step, "
-              f"wall {wall * 1e3:8.3f} ms/step" +
-              (f", viewer received {st['states']} states, {st['bytes'] / 1e6:.1f} MB; {live}" if mode else ""),
+              f"wall {wall * 1e3:8.3f} ms/step, solver process CPU {cpu:.3f} s" +
+              (f", viewer received {st['bytes'] / 1e6:.1f} MB; {live}" if mode else ""),
               flush=True)
 best = {m: min(x[0] for x in res[m]) for m in res}
 bestw = {m: min(x[1] for x in res[m]) for m in res}
@@ -109,5 +121,8 @@ print(f"library time per step, best of {a.runs}: no viewer {best[False] * 1e3:.3
       f"{best[True] * 1e3:.3f} ms: {100 * (best[True] / best[False] - 1):+.1f}%")
 print(f"library time per step, median:     no viewer {med[False] * 1e3:.3f} ms, viewer "
       f"{med[True] * 1e3:.3f} ms: {100 * (med[True] / med[False] - 1):+.1f}%")
+cpu = {m: min(x[2] for x in res[m]) for m in res}
+print(f"solver process CPU time, best:     no viewer {cpu[False]:.3f} s, viewer {cpu[True]:.3f} s: "
+      f"{1e3 * (cpu[True] - cpu[False]) / (a.steps / 2):+.3f} ms per state sent (the server thread)")
 print(f"wall time per step, best:          no viewer {bestw[False] * 1e3:.3f} ms, viewer "
       f"{bestw[True] * 1e3:.3f} ms: {100 * (bestw[True] / bestw[False] - 1):+.1f}%")

@@ -13,6 +13,9 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/resource.h>
+#include <sys/syscall.h>
+#include <unistd.h>
 
 #define CHUNK 16384
 
@@ -261,6 +264,8 @@ static int callback(struct lws *wsi, enum lws_callback_reasons reason, void *use
 
 static void *service(void *arg) {
   ivh_server *s = arg;
+  if (s->cfg.nice > 0) /* this thread only (Linux: a thread's nice value is its own) */
+    (void)setpriority(PRIO_PROCESS, (id_t)syscall(SYS_gettid), s->cfg.nice);
   while (!atomic_load(&s->stop))
     if (lws_service(s->ctx, 0) < 0) break;
   return NULL;

@@ -111,6 +111,9 @@ typedef struct ivh_config {
    * thread with ws_user.  A client's data messages go to ws_receive (each fragment at most
    * ws_max_message bytes; 0: 256); returning non-zero drops the client, as does a message
    * longer than ws_max_message. */
+  int nice;               /* > 0: the service thread lowers its own priority by this much
+                             (setpriority on the thread), so that inside a solver's process it
+                             takes the cores the solver leaves */
   const char *ws_path;    /* NULL: no WebSocket */
   int ws_max_clients;     /* 0: 8 */
   int ws_max_message;

@@ -519,6 +519,7 @@ ins_status ins_live_start(ins_context ctx) {
                     .api_user = L,
                     .on_wake = on_wake,
                     .wake_user = L,
+                    .nice = 10, /* the solver's threads first */
                     .ws_path = "/live",
                     .ws_max_clients = ctx->live_cfg.max_viewers,
                     .ws_max_message = 256,
