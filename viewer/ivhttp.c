@@ -272,7 +272,7 @@ static void *service(void *arg) {
 }
 
 static void log_emit(int level, const char *line) {
-  if (level & LLL_ERR) fprintf(stderr, "insitu-view (libwebsockets): %s", line);
+  if (level & LLL_ERR) fprintf(stderr, "libwebsockets: %s", line);
 }
 
 int ivh_start(const ivh_config *cfg, ivh_server **out, char *err, size_t errlen) {

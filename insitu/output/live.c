@@ -23,6 +23,7 @@
 #include "alloc.h"
 #include "context.h"
 #include "io.h"
+#include "jbuf.h"
 
 #include <stdio.h>
 #include <stdlib.h>
@@ -161,25 +162,6 @@ static void unref(lstate *s) {
 
 /* ----------------------------------------------------------- the message */
 
-static void json_str(char *out, size_t cap, const char *s) {
-  size_t o = 0;
-  if (cap < 3) return;
-  out[o++] = '"';
-  for (; *s && o + 8 < cap; s++) {
-    unsigned char c = (unsigned char)*s;
-    if (c == '"' || c == '\\') {
-      out[o++] = '\\';
-      out[o++] = (char)c;
-    } else if (c < 0x20) {
-      o += (size_t)snprintf(out + o, cap - o, "\\u%04x", c);
-    } else {
-      out[o++] = (char)c;
-    }
-  }
-  out[o++] = '"';
-  out[o] = 0;
-}
-
 static int64_t read_file(const char *path, unsigned char **out, int64_t limit) {
   *out = NULL;
   FILE *f = fopen(path, "rb");
@@ -256,43 +238,39 @@ static bool build(struct ins_live *L, lstate *s) {
   s->built = true;
   int64_t budget = L->max_bytes;
   lcache **cs = calloc((size_t)(s->n > 0 ? s->n : 1), sizeof *cs);
-  size_t hcap = 256 + (size_t)s->n * (160 + 2 * INS_NAME_MAX + 40 * (size_t)L->nranks);
-  char *h = malloc(hcap);
-  if (!cs || !h) {
-    free(cs);
-    free(h);
-    return false;
-  }
-  size_t hl = (size_t)snprintf(h, hcap, "{\"seq\":%lld,\"step\":%lld,\"time\":%.17g,\"extracts\":[",
-                               (long long)s->seq, (long long)s->step, s->time);
+  if (!cs) return false;
+  ins_jbuf h = {0};
+  ins_jbuf_printf(&h, "{\"seq\":%lld,\"step\":%lld,\"time\":", (long long)s->seq,
+                  (long long)s->step);
+  ins_jbuf_num(&h, s->time);
+  ins_jbuf_puts(&h, ",\"extracts\":[");
   size_t body = 0;
   for (int i = 0; i < s->n; i++) {
     const lentry *e = &s->e[i];
     cs[i] = cached(L, e, &budget);
-    char nm[6 * INS_NAME_MAX + 4];
-    json_str(nm, sizeof nm, e->name);
-    hl += (size_t)snprintf(h + hl, hcap - hl,
-                           "%s{\"name\":%s,\"step\":%lld,\"file_step\":%lld,\"time\":%.17g,"
-                           "\"pieces\":[",
-                           i ? "," : "", nm, (long long)e->step, (long long)e->file_step,
-                           e->time);
+    ins_jbuf_puts(&h, i ? ",{\"name\":" : "{\"name\":");
+    ins_jbuf_str(&h, e->name);
+    ins_jbuf_printf(&h, ",\"step\":%lld,\"file_step\":%lld,\"time\":", (long long)e->step,
+                    (long long)e->file_step);
+    ins_jbuf_num(&h, e->time);
+    ins_jbuf_puts(&h, ",\"pieces\":[");
     for (int r = 0; r < L->nranks; r++) {
       int64_t b = cs[i] ? cs[i]->len[r] : -1;
-      hl += (size_t)snprintf(h + hl, hcap - hl, "%s{\"rank\":%d,\"bytes\":%lld}", r ? "," : "", r,
-                             (long long)b);
+      ins_jbuf_printf(&h, "%s{\"rank\":%d,\"bytes\":%lld}", r ? "," : "", r, (long long)b);
       if (b > 0) body += (size_t)b;
     }
-    hl += (size_t)snprintf(h + hl, hcap - hl, "]}");
+    ins_jbuf_puts(&h, "]}");
   }
-  hl += (size_t)snprintf(h + hl, hcap - hl, "]}");
+  ins_jbuf_puts(&h, "]}");
+  size_t hl = h.n;
   s->len = 4 + hl + body;
-  s->msg = malloc(s->len);
+  s->msg = h.oom ? NULL : malloc(s->len);
   if (s->msg) {
     uint32_t n = (uint32_t)hl;
     unsigned char *p = s->msg;
     p[0] = (unsigned char)(n & 255), p[1] = (unsigned char)((n >> 8) & 255);
     p[2] = (unsigned char)((n >> 16) & 255), p[3] = (unsigned char)(n >> 24);
-    memcpy(p + 4, h, hl);
+    memcpy(p + 4, h.p, hl);
     size_t o = 4 + hl;
     for (int i = 0; i < s->n; i++)
       for (int r = 0; cs[i] && r < L->nranks; r++)
@@ -301,7 +279,7 @@ static bool build(struct ins_live *L, lstate *s) {
           o += (size_t)cs[i]->len[r];
         }
   }
-  free(h);
+  ins_jbuf_free(&h);
   free(cs);
   return s->msg != NULL;
 }
