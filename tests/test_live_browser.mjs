@@ -134,7 +134,8 @@ try {
   const status = await page.evaluate(() => document.getElementById('status').textContent);
   check(!s.connected && /connection is lost/.test(status), 'after the run: the page says the connection is lost');
   const m = out.match(/live \(port \d+\): (\d+) viewer connections, (\d+) states sent, (\d+) dropped/);
-  check(m && +m[1] >= 3 && +m[2] >= s.received, `the summary counts the viewer's connections and states (${m ? m[0] : 'no live line'})`);
+  // (the summary is printed before the context is destroyed: states sent after it are not in it)
+  check(m && +m[1] >= 3 && +m[2] >= 10 && +m[2] + 20 >= s.received, `the summary counts the viewer's connections and states (${m ? m[0] : 'no live line'})`);
   const foreign = requests.filter((u) => !u.startsWith(origin) && !u.startsWith('data:') && !u.startsWith('blob:'));
   check(foreign.length === 0, `nothing loaded from elsewhere (${foreign.slice(0, 3)})`);
   check(errors.length === 0, `no page errors (${errors.slice(0, 3)})`);
