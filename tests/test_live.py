@@ -329,9 +329,103 @@ def bad_configs():
                                     f"({r.stderr.strip().splitlines()[-1:] if want not in r.stderr else 'ok'})")
 
 
+EDIT_CONFIG = """output:
+  dir: out
+  every: 2
+  live: {port: 0, queue: 2, max_viewers: 3, edit: true}
+extracts:
+  skin:
+    type: surface
+    fields: [pressure]
+"""
+EDIT_CUT = """  cut2:
+    type: cutplane
+    every: 2
+    point: [0.5, 0.5, 0.5]
+    normal: [0, 0, 1]
+    fields: [pressure]
+"""
+
+
+async def config_reply(ws, timeout=30):
+    """The next config reply on ws ({ok, step, message}); states before it are skipped, and
+    the extracts named by the last state seen are returned too."""
+    names = set()
+    while True:
+        msg = await asyncio.wait_for(ws.recv(), timeout)
+        n = struct.unpack_from("<I", msg, 0)[0]
+        head = json.loads(msg[4:4 + n].decode())
+        if "config" in head:
+            return head["config"], names
+        names = {x["name"] for x in head["extracts"]}
+
+
+def edit_case(np):
+    """output.live.edit: a page sends a config over the WebSocket; a bad one is refused with
+    <viewer>:line:col and changes nothing, a good one adds an extract from the next step, and
+    GET /api/config gives the config in force; anything but "config\n..." drops the client."""
+    tag = f"edit, {np} rank{'s' if np > 1 else ''}"
+    with tempfile.TemporaryDirectory() as root:
+        with open(os.path.join(root, "live.yaml"), "w") as f:
+            f.write(EDIT_CONFIG)
+        cmd = [SOLVER, "--problem", "box", "--elements", "20000", "--steps", "400", "--pace",
+               "0.03", "--config", "live.yaml", "--out", "out", "--progress", "1000000"]
+        if np > 1:
+            cmd = ["mpirun", "--oversubscribe", "-np", str(np)] + cmd
+        proc = subprocess.Popen(cmd, cwd=root, env=ENV, stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True)
+        try:
+            _, port, token = wait_token(root, proc)
+            base = f"http://127.0.0.1:{port}"
+            url = f"ws://127.0.0.1:{port}/live?token={token}"
+            with urllib.request.urlopen(f"{base}/api/config?token={token}", timeout=10) as r:
+                check(r.read().decode() == EDIT_CONFIG, f"{tag}: GET /api/config is the config file")
+            check(http_status(f"{base}/api/config") == 401, f"{tag}: /api/config without the token: 401")
+
+            async def edits():
+                async with websockets.connect(url, max_size=None, open_timeout=10) as ws:
+                    bad = EDIT_CONFIG + EDIT_CUT.replace("type: cutplane", "type: cutplan")
+                    await ws.send(b"config\n" + bad.encode())
+                    r1, names1 = await config_reply(ws)
+                    good = EDIT_CONFIG + EDIT_CUT
+                    await ws.send(b"config\n" + good.encode())
+                    r2, _ = await config_reply(ws)
+                    # states after the change name the new extract
+                    names2 = set()
+                    for _ in range(40):
+                        msg = await asyncio.wait_for(ws.recv(), 30)
+                        n = struct.unpack_from("<I", msg, 0)[0]
+                        names2 = {x["name"] for x in json.loads(msg[4:4 + n].decode())["extracts"]}
+                        if "cut2" in names2:
+                            break
+                    return r1, names1, r2, names2
+            r1, names1, r2, names2 = asyncio.run(edits())
+            check(not r1["ok"] and "<viewer>:" in r1["message"] and "cutplan" in r1["message"],
+                  f"{tag}: a bad config is refused with its place ({r1['message'][:90]!r})")
+            check(names1 == {"skin"}, f"{tag}: the refused config changed nothing ({sorted(names1)})")
+            check(r2["ok"], f"{tag}: a good config is taken ({r2['message']!r})")
+            check("cut2" in names2, f"{tag}: the new extract arrives live ({sorted(names2)})")
+            with urllib.request.urlopen(f"{base}/api/config?token={token}", timeout=10) as r:
+                check("cut2:" in r.read().decode(), f"{tag}: GET /api/config is the config in force")
+            check(asyncio.run(dropped_after(url, b"hello")), f"{tag}: a message that is not a config drops the client")
+            out, err = proc.communicate(timeout=300)
+            check(proc.returncode == 0, f"{tag}: the run completes (exit {proc.returncode})")
+            pvd = os.path.join(root, "out", "cut2.pvd")
+            steps = [int(m) for m in re.findall(r'timestep="[^"]*" group="" part="0" file="cut2/cut2_s(\d+)', open(pvd).read())] if os.path.exists(pvd) else []
+            check(bool(steps) and steps[0] >= r2["step"] and all(b - a == 2 for a, b in zip(steps, steps[1:])),
+                  f"{tag}: cut2's series starts at the step the config was taken ({r2['step']}) "
+                  f"and goes on every 2 steps ({steps[:3]}...)")
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.communicate()
+
+
 bad_configs()
 run_case(1, False)
 run_case(2, True)
 port_in_use()
+edit_case(1)
+edit_case(2)
 print(f"{len(failures)} failure(s)")
 sys.exit(1 if failures else 0)

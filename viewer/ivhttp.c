@@ -239,11 +239,13 @@ static int callback(struct lws *wsi, enum lws_callback_reasons reason, void *use
   case LWS_CALLBACK_RECEIVE: {
     if (!ps || !ps->is_ws) return -1;
     size_t max = (size_t)(s->cfg.ws_max_message > 0 ? s->cfg.ws_max_message : 256);
+    int first = ps->ws_rx == 0;
+    int last = lws_is_final_fragment(wsi) && lws_remaining_packet_payload(wsi) == 0;
     ps->ws_rx += len;
     if (ps->ws_rx > max || !s->cfg.ws_receive ||
-        s->cfg.ws_receive(s->cfg.ws_user, ps->ws_conn, in, len))
+        s->cfg.ws_receive(s->cfg.ws_user, ps->ws_conn, in, len, first, last))
       return -1; /* too long, or not understood: the client is dropped */
-    if (lws_is_final_fragment(wsi)) ps->ws_rx = 0;
+    if (last) ps->ws_rx = 0;
     return 0;
   }
   case LWS_CALLBACK_CLOSED:

@@ -120,7 +120,8 @@ typedef struct ivh_config {
   void *ws_user;
   void *(*ws_open)(void *user, ivh_ws *c); /* the connection's state; NULL refuses it */
   int (*ws_writable)(void *user, void *conn, ivh_ws *c); /* non-zero: close */
-  int (*ws_receive)(void *user, void *conn, const void *data, size_t len);
+  /* first/last: the chunk starts/ends a message (a message may come in several) */
+  int (*ws_receive)(void *user, void *conn, const void *data, size_t len, int first, int last);
   void (*ws_close)(void *user, void *conn);
 } ivh_config;
 

@@ -80,6 +80,8 @@ struct ins_context_s {
   struct ins_live *live;       /* output/live.c: the live stream's server (rank 0), or NULL */
   struct {
     bool on;                   /* output.live given */
+    bool edit;                 /* output.live.edit: pages may send a config (runtime/reload.c) */
+    char *text;                /* rank 0, with edit: the config text given (not a file) */
     int port, queue, max_viewers, max_mb;
     char bind[64];
     char assets[512];          /* "" : $INSITU_VIEW_ASSETS or the installed page */

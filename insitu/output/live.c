@@ -40,11 +40,13 @@ ins_status ins_live_parse(ins_context ctx, const ins_cfg *cfg, ins_cfg_node *out
     if (!on) return INS_OK;
   } else if (lv->kind != INS_CFG_MAP) {
     return ins_cfg_error(e, cfg, lv, "expected a map (port, bind, queue, max_viewers, max_mb, "
-                                     "assets) or true/false");
+                                     "assets, edit) or true/false");
   }
   long port = 0, queue = 4, maxv = 8, maxmb = 256;
   const char *bind = "127.0.0.1", *assets = "";
+  bool edit = false;
   if (lv->kind == INS_CFG_MAP) {
+    INS_TRY(ins_cfg_bool(e, cfg, lv, "edit", false, &edit));
     INS_TRY(ins_cfg_int(e, cfg, lv, "port", 0, 0, 65535, &port));
     INS_TRY(ins_cfg_string(e, cfg, lv, "bind", bind, &bind));
     INS_TRY(ins_cfg_int(e, cfg, lv, "queue", 4, 1, 64, &queue));
@@ -58,6 +60,7 @@ ins_status ins_live_parse(ins_context ctx, const ins_cfg *cfg, ins_cfg_node *out
       return ins_cfg_error(e, cfg, ins_cfg_get(lv, "assets"), "the path is too long");
   }
   ctx->live_cfg.on = true;
+  ctx->live_cfg.edit = edit;
   ctx->live_cfg.port = (int)port;
   ctx->live_cfg.queue = (int)queue;
   ctx->live_cfg.max_viewers = (int)maxv;
@@ -82,6 +85,14 @@ void ins_live_note(ins_context ctx, const char *name, int64_t step, double time,
 void ins_live_publish(ins_context ctx) { (void)ctx; }
 void ins_live_stats(ins_context ctx, ins_stats *s) { (void)ctx, (void)s; }
 void ins_live_stop(ins_context ctx) { (void)ctx; }
+char *ins_live_take_config(ins_context ctx) {
+  (void)ctx;
+  return NULL;
+}
+void ins_live_config_result(ins_context ctx, int64_t step, bool ok, const char *msg) {
+  (void)ctx, (void)step, (void)ok, (void)msg;
+}
+void ins_live_set_config(ins_context ctx, const char *text) { (void)ctx, (void)text; }
 
 #else
 
@@ -127,6 +138,10 @@ typedef struct viewer {
   int head, count;
   lstate *cur;             /* being sent */
   size_t off;
+  bool cur_reply;          /* cur is a config reply, not a state */
+  lstate *reply;           /* output.live.edit: the latest reply not sent yet */
+  char *rx;                /* output.live.edit: the message being received */
+  size_t rxn, rxcap;
   struct viewer *next;
 } viewer;
 
@@ -144,6 +159,12 @@ struct ins_live {
   pthread_mutex_t mu;
   lstate **inbox;
   int nin;
+  /* output.live.edit (under mu): a config sent by a page and not yet taken,
+   * the config in force (GET /api/config), the reply to the last one taken */
+  bool edit;
+  char *pending;
+  char *cfg_text;
+  lstate *reply;
   /* figures (any thread) */
   atomic_llong sent, dropped, viewers_total;
   /* the server thread */
@@ -305,7 +326,22 @@ static void take_inbox(struct ins_live *L) {
   int n = L->nin;
   memcpy(got, L->inbox, (size_t)n * sizeof *got);
   L->nin = 0;
+  lstate *reply = L->reply;
+  L->reply = NULL;
   pthread_mutex_unlock(&L->mu);
+  if (reply) { /* to every viewer (the page that sent it shows it) */
+    reply->refs = 0;
+    for (viewer *v = L->viewers; v; v = v->next) {
+      unref(v->reply);
+      reply->refs++;
+      v->reply = reply;
+      ivh_ws_want_write(v->ws);
+    }
+    if (!reply->refs) {
+      reply->refs = 1;
+      unref(reply);
+    }
+  }
   for (int i = 0; i < n; i++) {
     lstate *s = got[i];
     s->refs = 1; /* the `latest` reference */
@@ -342,7 +378,14 @@ static void *ws_open(void *user, ivh_ws *ws) {
 static int ws_writable(void *user, void *conn, ivh_ws *ws) {
   struct ins_live *L = user;
   viewer *v = conn;
+  if (!v->cur && v->reply) { /* a config reply goes before the next state */
+    v->cur = v->reply;
+    v->reply = NULL;
+    v->cur_reply = true;
+    v->off = 0;
+  }
   while (!v->cur) {
+    v->cur_reply = false;
     if (!v->count) return 0;
     v->cur = v->ring[v->head];
     v->head = (v->head + 1) % L->queue;
@@ -362,16 +405,47 @@ static int ws_writable(void *user, void *conn, ivh_ws *ws) {
   if (last) {
     unref(v->cur);
     v->cur = NULL;
-    atomic_fetch_add(&L->sent, 1);
+    if (!v->cur_reply) atomic_fetch_add(&L->sent, 1);
+    v->cur_reply = false;
   }
-  if (v->cur || v->count) ivh_ws_want_write(ws);
+  if (v->cur || v->count || v->reply) ivh_ws_want_write(ws);
   return 0;
 }
 
-/* The page sends nothing: any data message is a client that does not speak the stream. */
-static int ws_receive(void *user, void *conn, const void *data, size_t len) {
-  (void)user, (void)conn, (void)data, (void)len;
-  return 1;
+/* A page sends nothing but, with output.live.edit, a config: one text message
+ * "config\n" + the YAML text (at most LIVE_EDIT_MAX bytes).  Anything else
+ * drops the client.  The text waits in `pending` (a newer one replaces it)
+ * until the next step takes it (ins_live_take_config). */
+#define LIVE_EDIT_MAX (256 << 10)
+static int ws_receive(void *user, void *conn, const void *data, size_t len, int first, int last) {
+  struct ins_live *L = user;
+  viewer *v = conn;
+  if (!L->edit) return 1;
+  if (first) v->rxn = 0;
+  if (v->rxn + len + 1 > v->rxcap) {
+    size_t cap = v->rxn + len + 1 > 4096 ? v->rxn + len + 1 : 4096;
+    char *n = realloc(v->rx, cap);
+    if (!n) return 1;
+    v->rx = n;
+    v->rxcap = cap;
+  }
+  memcpy(v->rx + v->rxn, data, len);
+  v->rxn += len;
+  if (v->rxn < 7 && !last) return 0;
+  if (v->rxn < 7 || memcmp(v->rx, "config\n", 7) != 0) return 1;
+  if (!last) return 0;
+  v->rx[v->rxn] = 0;
+  if (strlen(v->rx) != v->rxn) return 1; /* a NUL inside: not a config */
+  char *text = strdup(v->rx + 7);
+  if (!text) return 1;
+  pthread_mutex_lock(&L->mu);
+  free(L->pending);
+  L->pending = text;
+  pthread_mutex_unlock(&L->mu);
+  free(v->rx); /* a config is rare: no buffer kept */
+  v->rx = NULL;
+  v->rxn = v->rxcap = 0;
+  return 0;
 }
 
 static void ws_close(void *user, void *conn) {
@@ -383,6 +457,8 @@ static void ws_close(void *user, void *conn) {
       break;
     }
   unref(v->cur);
+  unref(v->reply);
+  free(v->rx);
   while (v->count) {
     unref(v->ring[v->head]);
     v->head = (v->head + 1) % L->queue;
@@ -394,14 +470,29 @@ static void ws_close(void *user, void *conn) {
 
 static int api(void *user, const char *name, const char *query, char **body, size_t *len,
                const char **mime) {
-  (void)user, (void)query;
+  struct ins_live *L = user;
+  (void)query;
+  if (L->edit && strcmp(name, "config") == 0) { /* the config in force, for the page's editor */
+    pthread_mutex_lock(&L->mu);
+    const char *t = L->cfg_text ? L->cfg_text : "";
+    size_t n = strlen(t);
+    *body = malloc(n + 1);
+    if (*body) memcpy(*body, t, n + 1);
+    pthread_mutex_unlock(&L->mu);
+    if (!*body) return 500;
+    *len = n;
+    *mime = "text/plain; charset=utf-8";
+    return 200;
+  }
   if (strcmp(name, "index") != 0) return 404;
   /* the page asks for the database listing first: here it learns that it is live */
-  static const char txt[] = "{\"live\":true,\"ws\":\"/live\",\"extracts\":[],\"scenes\":[]}";
-  *body = malloc(sizeof txt);
+  const char *txt = L->edit ? "{\"live\":true,\"ws\":\"/live\",\"edit\":true,\"extracts\":[],\"scenes\":[]}"
+                            : "{\"live\":true,\"ws\":\"/live\",\"extracts\":[],\"scenes\":[]}";
+  size_t n = strlen(txt);
+  *body = malloc(n + 1);
   if (!*body) return 500;
-  memcpy(*body, txt, sizeof txt);
-  *len = sizeof txt - 1;
+  memcpy(*body, txt, n + 1);
+  *len = n;
   *mime = "application/json";
   return 200;
 }
@@ -423,6 +514,9 @@ static void free_live(struct ins_live *L) {
     unref(L->inbox[i]);
   }
   unref(L->latest);
+  unref(L->reply);
+  free(L->pending);
+  free(L->cfg_text);
   for (int i = 0; i < L->ncache; i++) {
     cache_clear(L->cache[i]);
     free(L->cache[i]);
@@ -461,6 +555,24 @@ ins_status ins_live_start(ins_context ctx) {
   }
   L->queue = ctx->live_cfg.queue;
   L->nranks = ctx->size;
+  L->edit = ctx->live_cfg.edit;
+  if (L->edit) { /* the config in force: the file's text, or the text given */
+    if (ctx->config_path) {
+      unsigned char *t = NULL;
+      int64_t n = read_file(ctx->config_path, &t, LIVE_EDIT_MAX);
+      if (n >= 0) {
+        char *z = realloc(t, (size_t)n + 1);
+        if (z) {
+          z[n] = 0;
+          L->cfg_text = z;
+        } else {
+          free(t);
+        }
+      }
+    } else if (ctx->live_cfg.text) {
+      L->cfg_text = strdup(ctx->live_cfg.text);
+    }
+  }
   L->max_bytes = (int64_t)ctx->live_cfg.max_mb << 20;
   snprintf(L->dir, sizeof L->dir, "%s", ctx->out_dir);
   L->inbox = calloc((size_t)L->queue, sizeof *L->inbox);
@@ -500,7 +612,7 @@ ins_status ins_live_start(ins_context ctx) {
                     .nice = 10, /* the solver's threads first */
                     .ws_path = "/live",
                     .ws_max_clients = ctx->live_cfg.max_viewers,
-                    .ws_max_message = 256,
+                    .ws_max_message = ctx->live_cfg.edit ? LIVE_EDIT_MAX : 256,
                     .ws_user = L,
                     .ws_open = ws_open,
                     .ws_writable = ws_writable,
@@ -621,6 +733,67 @@ void ins_live_stop(ins_context ctx) {
   ivh_stop(L->srv); /* joins the thread; the viewers are closed (ws_close) */
   ctx->live = NULL;
   free_live(L);
+}
+
+/* ----------------------------------------------------------- output.live.edit */
+
+char *ins_live_take_config(ins_context ctx) {
+  struct ins_live *L = ctx->live;
+  if (!L || !L->edit) return NULL;
+  pthread_mutex_lock(&L->mu);
+  char *t = L->pending;
+  L->pending = NULL;
+  pthread_mutex_unlock(&L->mu);
+  if (!t) return NULL;
+  char *copy = ins_strdup(t); /* the caller frees with ins_free */
+  free(t);
+  return copy;
+}
+
+void ins_live_set_config(ins_context ctx, const char *text) {
+  struct ins_live *L = ctx->live;
+  if (!L || !L->edit || !text) return;
+  char *t = strdup(text);
+  if (!t) return;
+  pthread_mutex_lock(&L->mu);
+  free(L->cfg_text);
+  L->cfg_text = t;
+  pthread_mutex_unlock(&L->mu);
+}
+
+void ins_live_config_result(ins_context ctx, int64_t step, bool ok, const char *msg) {
+  struct ins_live *L = ctx->live;
+  if (!L || !L->edit) return;
+  ins_jbuf j = {0};
+  ins_jbuf_printf(&j, "{\"config\":{\"ok\":%s,\"step\":%lld,\"message\":", ok ? "true" : "false",
+                  (long long)step);
+  ins_jbuf_str(&j, msg ? msg : "");
+  ins_jbuf_puts(&j, "}}");
+  lstate *r = calloc(1, sizeof *r);
+  if (r && !j.oom) r->msg = malloc(4 + j.n);
+  if (!r || !r->msg) {
+    free(r);
+    ins_jbuf_free(&j);
+    return;
+  }
+  uint32_t n = (uint32_t)j.n;
+  unsigned char le[4] = {(unsigned char)n, (unsigned char)(n >> 8), (unsigned char)(n >> 16),
+                         (unsigned char)(n >> 24)};
+  memcpy(r->msg, le, 4);
+  memcpy(r->msg + 4, j.p, j.n);
+  r->len = 4 + j.n;
+  r->built = true;
+  r->refs = 1;
+  ins_jbuf_free(&j);
+  pthread_mutex_lock(&L->mu);
+  lstate *old = L->reply;
+  L->reply = r;
+  pthread_mutex_unlock(&L->mu);
+  if (old) { /* not taken yet: the newer reply replaces it */
+    old->refs = 1;
+    unref(old);
+  }
+  ivh_wake(L->srv);
 }
 
 #endif

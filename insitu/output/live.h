@@ -36,6 +36,12 @@ void ins_live_note(ins_context ctx, const char *name, int64_t step, double time,
 void ins_live_publish(ins_context ctx);
 /* The calling rank's figures (zero except on rank 0 with a server). */
 void ins_live_stats(ins_context ctx, ins_stats *s);
+/* output.live.edit (rank 0): a config a page sent since the last call (NULL:
+ * none; free with ins_free); the config now in force (served at
+ * /api/config); the outcome of the last one taken, sent to the pages. */
+char *ins_live_take_config(ins_context ctx);
+void ins_live_set_config(ins_context ctx, const char *text);
+void ins_live_config_result(ins_context ctx, int64_t step, bool ok, const char *msg);
 /* Stops the server (closes the viewers) and frees it.  NULL server is fine. */
 void ins_live_stop(ins_context ctx);
 

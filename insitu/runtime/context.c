@@ -116,6 +116,10 @@ static ins_status parse_config(ins_context ctx, const ins_options *o) {
     INS_TRY(ins_cfg_bool(e, cfg, out, "reload", false, &reload));
   }
   INS_TRY(ins_live_parse(ctx, cfg, out)); /* output/live.c: output.live */
+  if (ctx->live_cfg.edit && ctx->rank == 0 && o->config_text) { /* what a page's editor starts from */
+    ctx->live_cfg.text = ins_strdup(o->config_text);
+    INS_CHECK(e, ctx->live_cfg.text, INS_ERR_NOMEM, "out of memory");
+  }
   if (reload && !o->config_path)
     return ins_cfg_error(e, cfg, ins_cfg_get(out, "reload"),
                          "output.reload needs a config file (the config was given as text)");
@@ -851,6 +855,10 @@ ins_status ins_execute(ins_context ctx, int64_t step, double time) {
     ins_threads_release();
   INS_TRY(agree_step(ctx, step, time));
   if (ctx->reload && ins_reload_check(ctx) != INS_OK) { /* reload.c: the old config stays */
+    ctx->err.status = INS_OK;
+    ctx->err.msg[0] = 0;
+  }
+  if (ctx->live_cfg.edit && ins_live_edit_check(ctx, step) != INS_OK) { /* a page's config: the same */
     ctx->err.status = INS_OK;
     ctx->err.msg[0] = 0;
   }

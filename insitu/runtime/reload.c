@@ -19,6 +19,7 @@
  */
 #include "alloc.h"
 #include "context.h"
+#include "live.h"
 #include "pipeline.h"
 #include "queries.h"
 #include "reload.h"
@@ -28,10 +29,15 @@
 #include <stdlib.h>
 #include <sys/stat.h>
 
+static void mark_used(ins_cfg_node *n) {
+  n->used = true;
+  for (int i = 0; i < n->n; i++) mark_used(n->child[i]);
+}
+
 /* Output keys other than every/reload must be as before. */
 static bool output_equal(const ins_cfg_node *a, const ins_cfg_node *b) {
   static const char *const keys[] = {"dir", "compress", "async", "overlap", "max_failures",
-                                     "threads", NULL};
+                                     "threads", "live", NULL};
   for (int k = 0; keys[k]; k++)
     if (!ins_cfg_node_equal(ins_cfg_peek(a, keys[k]), ins_cfg_peek(b, keys[k]))) return false;
   return true;
@@ -68,7 +74,7 @@ static ins_status validate(ins_context ctx, const saved *sv, int **keep_out) {
                          "reload: only output.every and output.reload can change during a run");
   long every = 1;
   if (out) {
-    for (int i = 0; i < out->n; i++) out->child[i]->used = true; /* as before (checked) */
+    mark_used(out); /* as before (checked) */
     out->used = true;
     INS_TRY(ins_cfg_int(e, cfg, out, "every", 1, 1, 1000000000, &every));
     bool reload = false;
@@ -245,6 +251,7 @@ static ins_status reconfigure(ins_context ctx, const char *text, const char *nam
   retire_cfg(ctx, &sv.cfg); /* kept extracts, scenes and triggers point into it */
   ctx->act_gversion++;
   ctx->stats.reloads++;
+  if (ctx->rank == 0) ins_live_set_config(ctx, text); /* what a page's editor starts from */
   if (ctx->rank == 0 && ctx->verbose >= 1)
     fprintf(stderr, "insitu: config reloaded from %s (%d extracts)\n", name, ctx->n_extracts);
   return ins_agree(ctx, wst, "reload: finishing the writes");
@@ -261,6 +268,36 @@ ins_status ins_context_reconfigure(ins_context ctx, const char *config_text) {
   if (!all) return INS_CTX_ERR(ctx, INS_ERR_ARG, "ins_context_reconfigure: NULL config text");
   return reconfigure(ctx, config_text, "<reconfigure>");
 }
+
+/* Rank 0's text (len bytes; len < 0: none, the other ranks' text is NULL)
+ * broadcast and applied as ins_context_reconfigure.  Collective.  *taken: a
+ * text was there (whatever became of it). */
+static ins_status from_rank0(ins_context ctx, char *text, int64_t len, const char *name,
+                             bool *taken) {
+  if (ins_mpi_bcast(&len, 1, MPI_INT64_T, 0, ctx->comm) != MPI_SUCCESS) {
+    ins_free(text);
+    return INS_CTX_ERR(ctx, INS_ERR_MPI, "reload: MPI_Bcast failed");
+  }
+  if (len < 0) {
+    ins_free(text);
+    return INS_OK;
+  }
+  if (ctx->rank != 0) text = ins_malloc((size_t)len + 1);
+  int ok = text != NULL, all = 0;
+  if (ins_mpi_allreduce(&ok, &all, 1, MPI_INT, MPI_MIN, ctx->comm) != MPI_SUCCESS || !all) {
+    ins_free(text);
+    return INS_CTX_ERR(ctx, INS_ERR_NOMEM, "reload: out of memory for the config text");
+  }
+  if (ins_mpi_bcast(text, (int)len + 1, MPI_CHAR, 0, ctx->comm) != MPI_SUCCESS) {
+    ins_free(text);
+    return INS_CTX_ERR(ctx, INS_ERR_MPI, "reload: MPI_Bcast failed");
+  }
+  *taken = true;
+  ins_status st = reconfigure(ctx, text, name);
+  ins_free(text);
+  return st;
+}
+
 
 /* output.reload: rank 0 looks at the file's modification time; a change is
  * read there and broadcast, then applied as ins_context_reconfigure.  Collective
@@ -291,26 +328,27 @@ ins_status ins_reload_check(ins_context ctx) {
       }
     }
   }
-  if (ins_mpi_bcast(&len, 1, MPI_INT64_T, 0, ctx->comm) != MPI_SUCCESS) {
-    ins_free(text);
-    return INS_CTX_ERR(ctx, INS_ERR_MPI, "reload: MPI_Bcast failed");
+  bool taken = false;
+  return from_rank0(ctx, text, len, ctx->config_path, &taken);
+}
+
+/* output.live.edit: a config a page sent (rank 0) goes the same way; the
+ * outcome goes back to the pages.  Collective (one broadcast per step). */
+ins_status ins_live_edit_check(ins_context ctx, int64_t step) {
+  if (!ctx->live_cfg.on || !ctx->live_cfg.edit) return INS_OK;
+  char *text = ctx->rank == 0 ? ins_live_take_config(ctx) : NULL;
+  int64_t len = text ? (int64_t)strlen(text) : -1;
+  bool taken = false;
+  ins_status st = from_rank0(ctx, text, len, "<viewer>", &taken);
+  if (taken && ctx->rank == 0) {
+    char msg[sizeof ctx->err.msg + 64];
+    if (st == INS_OK)
+      snprintf(msg, sizeof msg, "config taken at step %lld (%d extracts)", (long long)step,
+               ctx->n_extracts);
+    else
+      snprintf(msg, sizeof msg, "%s", ctx->err.msg);
+    ins_live_config_result(ctx, step, st == INS_OK, msg);
   }
-  if (len < 0) {
-    ins_free(text);
-    return INS_OK;
-  }
-  if (ctx->rank != 0) text = ins_malloc((size_t)len + 1);
-  int ok = text != NULL, all = 0;
-  if (ins_mpi_allreduce(&ok, &all, 1, MPI_INT, MPI_MIN, ctx->comm) != MPI_SUCCESS || !all) {
-    ins_free(text);
-    return INS_CTX_ERR(ctx, INS_ERR_NOMEM, "reload: out of memory for the config text");
-  }
-  if (ins_mpi_bcast(text, (int)len + 1, MPI_CHAR, 0, ctx->comm) != MPI_SUCCESS) {
-    ins_free(text);
-    return INS_CTX_ERR(ctx, INS_ERR_MPI, "reload: MPI_Bcast failed");
-  }
-  ins_status st = reconfigure(ctx, text, ctx->config_path);
-  ins_free(text);
   return st;
 }
 
@@ -321,4 +359,6 @@ void ins_reload_free(ins_context ctx) {
   ctx->n_old_cfgs = 0;
   ins_free(ctx->config_path);
   ctx->config_path = NULL;
+  ins_free(ctx->live_cfg.text);
+  ctx->live_cfg.text = NULL;
 }

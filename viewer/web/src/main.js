@@ -22,7 +22,7 @@ async function get(path, kind) {
   const headers = token ? { Authorization: `Bearer ${token}` } : {};
   const r = await fetch(path, { headers, cache: 'no-cache' });
   if (!r.ok) throw new Error(`${path}: HTTP ${r.status}`);
-  return kind === 'json' ? r.json() : r.arrayBuffer();
+  return kind === 'json' ? r.json() : kind === 'text' ? r.text() : r.arrayBuffer();
 }
 const dataUrl = (rel) => '/data/' + rel.split('/').map(encodeURIComponent).join('/');
 
@@ -1046,7 +1046,7 @@ function finish() { const gl = renderer.getContext(); const px = new Uint8Array(
 // files as written).  The newest state is drawn; one that arrives while another is being read
 // waits, replaced by any newer one.  A lost connection is tried again, every 0.5 s to 5 s.
 
-const L = { ws: null, url: '', connected: false, received: 0, shown: 0, seq: -1, step: null, time: null, pending: null, busy: false, retry: 500, connects: 0, closes: 0, lastHead: null };
+const L = { replies: [], ws: null, url: '', connected: false, received: 0, shown: 0, seq: -1, step: null, time: null, pending: null, busy: false, retry: 500, connects: 0, closes: 0, lastHead: null };
 
 function liveLabel() {
   const t = L.time === null ? '?' : Number(Number(L.time).toPrecision(6));
@@ -1140,7 +1140,11 @@ function liveConnect() {
   ws.binaryType = 'arraybuffer';
   L.ws = ws;
   ws.onopen = () => { L.connected = true; L.connects++; L.retry = 500; liveLabel(); };
-  ws.onmessage = (ev) => { if (!(ev.data instanceof ArrayBuffer)) return; L.received++; L.pending = ev.data; livePump(); };
+  ws.onmessage = (ev) => {
+    if (!(ev.data instanceof ArrayBuffer)) return;
+    if (liveReply(ev.data)) return;
+    L.received++; L.pending = ev.data; livePump();
+  };
   ws.onclose = () => {
     if (L.ws !== ws) return;
     L.connected = false; L.closes++;
@@ -1151,8 +1155,45 @@ function liveConnect() {
   };
 }
 
+// output.live.edit: the config editor.  The text is sent as one message "config\n" + YAML;
+// the library takes it at its next step, through the same checks as a reload, and answers
+// every page with a message whose header is {config: {ok, step, message}} (no pieces).
+function liveReply(buf) {
+  if (buf.byteLength < 4) return false;
+  const n = new DataView(buf).getUint32(0, true);
+  if (4 + n !== buf.byteLength || n > 65536) return false; // a state has pieces after its header
+  let head;
+  try { head = JSON.parse(new TextDecoder().decode(new Uint8Array(buf, 4, n))); } catch (e) { return false; }
+  if (!head || !head.config) return false;
+  L.replies.push(head.config);
+  const r = $('config-result');
+  r.className = head.config.ok ? 'ok' : 'bad';
+  r.textContent = `${head.config.ok ? 'taken' : 'refused'} (step ${head.config.step}): ${head.config.message}`;
+  if (head.config.ok) liveLoadConfig();
+  return true;
+}
+
+async function liveLoadConfig() {
+  try { $('config-text').value = await get('/api/config', 'text'); } catch (e) { $('config-result').textContent = `cannot read the config: ${e.message}`; }
+}
+
+function liveSendConfig(text) {
+  if (!L.ws || L.ws.readyState !== WebSocket.OPEN) { $('config-result').textContent = 'not connected'; return false; }
+  L.ws.send(new TextEncoder().encode('config\n' + text));
+  const r = $('config-result');
+  r.className = '';
+  r.textContent = 'sent: taken at the next step ...';
+  return true;
+}
+
 async function startLive(idx) {
   S.live = true;
+  if (idx.edit) {
+    $('config-box').hidden = false;
+    $('config-apply').onclick = () => liveSendConfig($('config-text').value);
+    $('config-reload').onclick = liveLoadConfig;
+    liveLoadConfig();
+  }
   $('timebar').classList.add('live');
   buildUi();
   wireUi();
@@ -1208,6 +1249,9 @@ window.insituView = {
   // (the page connects again by itself)
   live: () => ({ live: !!S.live, connected: L.connected, received: L.received, shown: L.shown, seq: L.seq, step: L.step, time: L.time, connects: L.connects, closes: L.closes, head: L.lastHead, busy: L.busy || !!L.pending }),
   liveDrop: () => { if (L.ws) L.ws.close(); },
+  // output.live.edit: send a config as the editor's button does; the replies received
+  liveSendConfig: (text) => liveSendConfig(text),
+  liveReplies: () => L.replies.slice(),
   ready: null,
 };
 window.insituView.ready = start().catch((err) => { setStatus(`error: ${err.message}`); throw err; });
