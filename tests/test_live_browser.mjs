@@ -42,7 +42,7 @@ const CONFIG = `output:
   dir: out
   every: 2
   async: true
-  live: {port: 0, queue: 4}
+  live: {port: 0, queue: 4, edit: true}
 extracts:
   skin:
     type: surface
@@ -57,7 +57,7 @@ let solver = null, context = null;
 try {
   writeFileSync(join(tmp, 'live.yaml'), CONFIG);
   const env = { ...process.env, OMPI_ALLOW_RUN_AS_ROOT: '1', OMPI_ALLOW_RUN_AS_ROOT_CONFIRM: '1', INSITU_VIEW_ASSETS: resolve(PAGE) };
-  solver = spawn('mpirun', ['--oversubscribe', '-np', '2', resolve(SOLVER), '--problem', 'impact', '--elements', '8000', '--steps', '300', '--dt', '0.0018', '--pace', '0.03', '--config', 'live.yaml', '--out', 'out', '--quiet'], { cwd: tmp, env, stdio: ['ignore', 'pipe', 'pipe'] });
+  solver = spawn('mpirun', ['--oversubscribe', '-np', '2', resolve(SOLVER), '--problem', 'impact', '--elements', '8000', '--steps', '500', '--dt', '0.0018', '--pace', '0.03', '--config', 'live.yaml', '--out', 'out', '--quiet'], { cwd: tmp, env, stdio: ['ignore', 'pipe', 'pipe'] });
   let out = '', err = '';
   solver.stdout.on('data', (b) => { out += b; });
   solver.stderr.on('data', (b) => { err += b; });
@@ -102,7 +102,7 @@ try {
         want[x.name] = x.pieces.reduce((a, p) => a + cells(join(tmp, 'out', x.name, `${x.name}_s${String(x.file_step).padStart(8, '0')}_r${String(p.rank).padStart(4, '0')}.vtp`)), 0);
         got[x.name] = r.stats.byExtract[x.name] ? r.stats.byExtract[x.name].cells : -1;
       }
-      check(JSON.stringify(want) === JSON.stringify(got) && Object.keys(want).length === 2, `${tag}: cells drawn per extract equal the files' of step ${r.head.step} (${JSON.stringify(got)} vs ${JSON.stringify(want)})`);
+      check(JSON.stringify(want) === JSON.stringify(got) && Object.keys(want).length >= 2, `${tag}: cells drawn per extract equal the files' of step ${r.head.step} (${JSON.stringify(got)} vs ${JSON.stringify(want)})`);
       check(r.label.includes(`step ${r.head.step}`) && r.label.startsWith('live'), `${tag}: the label shows the step (${r.label})`);
       return;
     }
@@ -126,6 +126,31 @@ try {
 
   const lastCells = (await page.evaluate(() => window.insituView.stats())).byExtract;
   check(lastCells.skin.cells !== firstCells.skin.cells, `the surface changed while watched (${firstCells.skin.cells} -> ${lastCells.skin.cells} cells)`);
+
+  // output.live.edit: the config box holds the config in force; a bad edit is refused with its
+  // place, a good one (a cut plane added) is taken and its extract arrives in the page
+  const shown = await page.inputValue('#config-text');
+  check(shown === CONFIG, 'the config box shows the config in force');
+  const result = async (ms) => {
+    const t0 = Date.now();
+    while (Date.now() - t0 < ms) {
+      const c = await page.evaluate(() => { const e = document.getElementById('config-result'); return { cls: e.className, text: e.textContent }; });
+      if (c.cls) return c;
+      await sleep(100);
+    }
+    return { cls: '', text: 'no reply' };
+  };
+  await page.fill('#config-text', CONFIG + '  cut:\n    type: cutplane\n    point: [0, 0, 0]\n    normal: [1, 0, 0\n');
+  await page.click('#config-apply');
+  let r = await result(20000);
+  check(r.cls === 'bad' && /<viewer>:\d+:\d+/.test(r.text), `a bad edit is refused with its place (${r.text.slice(0, 80)})`);
+  await page.fill('#config-text', CONFIG + '  cut:\n    type: cutplane\n    every: 2\n    point: [0, 0, 0]\n    normal: [1, 0, 0]\n');
+  await page.click('#config-apply');
+  r = await result(20000);
+  check(r.cls === 'ok' && /taken at step \d+/.test(r.text), `a good edit is taken (${r.text.slice(0, 80)})`);
+  s = await waitFor((x) => x.head && x.head.extracts.some((e) => e.name === 'cut'), 30000, 'the new extract');
+  check(s.head && s.head.extracts.some((e) => e.name === 'cut'), 'the extract added by the edit arrives live');
+  await page.screenshot({ path: join(shots, 'viewer_live_edit.png') });
   // the end of the run: the page says the connection is lost
   const code = await exited;
   solver = null;
