@@ -386,7 +386,14 @@ def edit_case(np):
                 async with websockets.connect(url, max_size=None, open_timeout=10) as ws:
                     bad = EDIT_CONFIG + EDIT_CUT.replace("type: cutplane", "type: cutplan")
                     await ws.send(b"config\n" + bad.encode())
-                    r1, names1 = await config_reply(ws)
+                    r1, _ = await config_reply(ws)
+                    while True:  # the next state: what the refused config left
+                        msg = await asyncio.wait_for(ws.recv(), 30)
+                        n = struct.unpack_from("<I", msg, 0)[0]
+                        head = json.loads(msg[4:4 + n].decode())
+                        if "extracts" in head:
+                            names1 = {x["name"] for x in head["extracts"]}
+                            break
                     good = EDIT_CONFIG + EDIT_CUT
                     await ws.send(b"config\n" + good.encode())
                     r2, _ = await config_reply(ws)

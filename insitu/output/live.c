@@ -176,9 +176,9 @@ struct ins_live {
 
 static void unref(lstate *s) {
   if (!s || --s->refs > 0) return;
-  free(s->msg);
-  free(s->e);
-  free(s);
+  ins_free(s->msg);
+  ins_free(s->e);
+  ins_free(s);
 }
 
 /* ----------------------------------------------------------- the message */
@@ -192,7 +192,7 @@ static int64_t read_file(const char *path, unsigned char **out, int64_t limit) {
     fclose(f);
     return -1;
   }
-  unsigned char *b = malloc(st.st_size > 0 ? (size_t)st.st_size : 1);
+  unsigned char *b = ins_malloc(st.st_size > 0 ? (size_t)st.st_size : 1);
   if (!b) {
     fclose(f);
     return -1;
@@ -200,7 +200,7 @@ static int64_t read_file(const char *path, unsigned char **out, int64_t limit) {
   size_t got = fread(b, 1, (size_t)st.st_size, f);
   fclose(f);
   if ((off_t)got != st.st_size) {
-    free(b);
+    ins_free(b);
     return -1;
   }
   *out = b;
@@ -208,9 +208,9 @@ static int64_t read_file(const char *path, unsigned char **out, int64_t limit) {
 }
 
 static void cache_clear(lcache *c) {
-  for (int r = 0; c->buf && r < c->nranks; r++) free(c->buf[r]);
-  free(c->buf);
-  free(c->len);
+  for (int r = 0; c->buf && r < c->nranks; r++) ins_free(c->buf[r]);
+  ins_free(c->buf);
+  ins_free(c->len);
   c->buf = NULL;
   c->len = NULL;
 }
@@ -221,10 +221,10 @@ static lcache *cached(struct ins_live *L, const lentry *e, int64_t *budget) {
   for (int i = 0; i < L->ncache; i++)
     if (strcmp(L->cache[i]->name, e->name) == 0) c = L->cache[i];
   if (!c) {
-    lcache **nc = realloc(L->cache, (size_t)(L->ncache + 1) * sizeof *nc);
+    lcache **nc = ins_realloc(L->cache, (size_t)(L->ncache + 1) * sizeof *nc);
     if (!nc) return NULL;
     L->cache = nc;
-    c = calloc(1, sizeof *c);
+    c = ins_calloc(1, sizeof *c);
     if (!c) return NULL;
     L->cache[L->ncache++] = c;
     snprintf(c->name, sizeof c->name, "%s", e->name);
@@ -237,8 +237,8 @@ static lcache *cached(struct ins_live *L, const lentry *e, int64_t *budget) {
   cache_clear(c);
   c->nranks = L->nranks;
   c->file_step = e->file_step;
-  c->buf = calloc((size_t)c->nranks, sizeof *c->buf);
-  c->len = calloc((size_t)c->nranks, sizeof *c->len);
+  c->buf = ins_calloc((size_t)c->nranks, sizeof *c->buf);
+  c->len = ins_calloc((size_t)c->nranks, sizeof *c->len);
   if (!c->buf || !c->len) {
     cache_clear(c);
     return NULL;
@@ -258,7 +258,7 @@ static bool build(struct ins_live *L, lstate *s) {
   if (s->built) return s->msg != NULL;
   s->built = true;
   int64_t budget = L->max_bytes;
-  lcache **cs = calloc((size_t)(s->n > 0 ? s->n : 1), sizeof *cs);
+  lcache **cs = ins_calloc((size_t)(s->n > 0 ? s->n : 1), sizeof *cs);
   if (!cs) return false;
   ins_jbuf h = {0};
   ins_jbuf_printf(&h, "{\"seq\":%lld,\"step\":%lld,\"time\":", (long long)s->seq,
@@ -285,7 +285,7 @@ static bool build(struct ins_live *L, lstate *s) {
   ins_jbuf_puts(&h, "]}");
   size_t hl = h.n;
   s->len = 4 + hl + body;
-  s->msg = h.oom ? NULL : malloc(s->len);
+  s->msg = h.oom ? NULL : ins_malloc(s->len);
   if (s->msg) {
     uint32_t n = (uint32_t)hl;
     unsigned char *p = s->msg;
@@ -301,7 +301,7 @@ static bool build(struct ins_live *L, lstate *s) {
         }
   }
   ins_jbuf_free(&h);
-  free(cs);
+  ins_free(cs);
   return s->msg != NULL;
 }
 
@@ -357,11 +357,11 @@ static void on_wake(void *user) { take_inbox(user); }
 
 static void *ws_open(void *user, ivh_ws *ws) {
   struct ins_live *L = user;
-  viewer *v = calloc(1, sizeof *v);
+  viewer *v = ins_calloc(1, sizeof *v);
   if (!v) return NULL;
-  v->ring = calloc((size_t)L->queue, sizeof *v->ring);
+  v->ring = ins_calloc((size_t)L->queue, sizeof *v->ring);
   if (!v->ring) {
-    free(v);
+    ins_free(v);
     return NULL;
   }
   v->L = L;
@@ -424,7 +424,7 @@ static int ws_receive(void *user, void *conn, const void *data, size_t len, int 
   if (first) v->rxn = 0;
   if (v->rxn + len + 1 > v->rxcap) {
     size_t cap = v->rxn + len + 1 > 4096 ? v->rxn + len + 1 : 4096;
-    char *n = realloc(v->rx, cap);
+    char *n = ins_realloc(v->rx, cap);
     if (!n) return 1;
     v->rx = n;
     v->rxcap = cap;
@@ -436,13 +436,13 @@ static int ws_receive(void *user, void *conn, const void *data, size_t len, int 
   if (!last) return 0;
   v->rx[v->rxn] = 0;
   if (strlen(v->rx) != v->rxn) return 1; /* a NUL inside: not a config */
-  char *text = strdup(v->rx + 7);
+  char *text = ins_strdup(v->rx + 7);
   if (!text) return 1;
   pthread_mutex_lock(&L->mu);
-  free(L->pending);
+  ins_free(L->pending);
   L->pending = text;
   pthread_mutex_unlock(&L->mu);
-  free(v->rx); /* a config is rare: no buffer kept */
+  ins_free(v->rx); /* a config is rare: no buffer kept */
   v->rx = NULL;
   v->rxn = v->rxcap = 0;
   return 0;
@@ -458,14 +458,14 @@ static void ws_close(void *user, void *conn) {
     }
   unref(v->cur);
   unref(v->reply);
-  free(v->rx);
+  ins_free(v->rx);
   while (v->count) {
     unref(v->ring[v->head]);
     v->head = (v->head + 1) % L->queue;
     v->count--;
   }
-  free(v->ring);
-  free(v);
+  ins_free(v->ring);
+  ins_free(v);
 }
 
 static int api(void *user, const char *name, const char *query, char **body, size_t *len,
@@ -515,17 +515,17 @@ static void free_live(struct ins_live *L) {
   }
   unref(L->latest);
   unref(L->reply);
-  free(L->pending);
-  free(L->cfg_text);
+  ins_free(L->pending);
+  ins_free(L->cfg_text);
   for (int i = 0; i < L->ncache; i++) {
     cache_clear(L->cache[i]);
-    free(L->cache[i]);
+    ins_free(L->cache[i]);
   }
   while (L->viewers) ws_close(L, L->viewers); /* any the server did not close */
-  free(L->cache);
-  free(L->inbox);
-  free(L->tab);
-  free(L);
+  ins_free(L->cache);
+  ins_free(L->inbox);
+  ins_free(L->tab);
+  ins_free(L);
 }
 
 /* <dir>/live.token: the address with the token, mode 0600, written atomically. */
@@ -547,9 +547,9 @@ static ins_status write_token_file(ins_context ctx, const char *url) {
 
 ins_status ins_live_start(ins_context ctx) {
   if (!ctx->live_cfg.on || ctx->rank != 0 || ctx->live) return INS_OK;
-  struct ins_live *L = calloc(1, sizeof *L);
+  struct ins_live *L = ins_calloc(1, sizeof *L);
   if (!L || pthread_mutex_init(&L->mu, NULL) != 0) {
-    free(L);
+    ins_free(L);
     ins_warn(ctx, "output.live: out of memory: no live stream (the run goes on)");
     return INS_OK;
   }
@@ -561,21 +561,21 @@ ins_status ins_live_start(ins_context ctx) {
       unsigned char *t = NULL;
       int64_t n = read_file(ctx->config_path, &t, LIVE_EDIT_MAX);
       if (n >= 0) {
-        char *z = realloc(t, (size_t)n + 1);
+        char *z = ins_realloc(t, (size_t)n + 1);
         if (z) {
           z[n] = 0;
           L->cfg_text = z;
         } else {
-          free(t);
+          ins_free(t);
         }
       }
     } else if (ctx->live_cfg.text) {
-      L->cfg_text = strdup(ctx->live_cfg.text);
+      L->cfg_text = ins_strdup(ctx->live_cfg.text);
     }
   }
   L->max_bytes = (int64_t)ctx->live_cfg.max_mb << 20;
   snprintf(L->dir, sizeof L->dir, "%s", ctx->out_dir);
-  L->inbox = calloc((size_t)L->queue, sizeof *L->inbox);
+  L->inbox = ins_calloc((size_t)L->queue, sizeof *L->inbox);
   char token[IVH_TOKEN_MAX + 1];
   if (!L->inbox || ivh_random_token(token, sizeof token, 16) != 0) {
     ins_warn(ctx, "output.live: %s: no live stream (the run goes on)",
@@ -659,7 +659,7 @@ void ins_live_note(ins_context ctx, const char *name, int64_t step, double time,
   if (!t) {
     if (L->ntab == L->captab) {
       int cap = L->captab ? 2 * L->captab : 8;
-      lentry *nt = realloc(L->tab, (size_t)cap * sizeof *nt);
+      lentry *nt = ins_realloc(L->tab, (size_t)cap * sizeof *nt);
       if (!nt) return; /* no memory: this extract is not streamed this step */
       L->tab = nt;
       L->captab = cap;
@@ -688,10 +688,10 @@ void ins_live_publish(ins_context ctx) {
     if (found) L->tab[keep++] = L->tab[i];
   }
   L->ntab = keep;
-  lstate *s = calloc(1, sizeof *s);
-  if (s) s->e = malloc((size_t)(keep > 0 ? keep : 1) * sizeof *s->e);
+  lstate *s = ins_calloc(1, sizeof *s);
+  if (s) s->e = ins_malloc((size_t)(keep > 0 ? keep : 1) * sizeof *s->e);
   if (!s || !s->e) {
-    free(s);
+    ins_free(s);
     return;
   }
   memcpy(s->e, L->tab, (size_t)keep * sizeof *s->e);
@@ -744,19 +744,16 @@ char *ins_live_take_config(ins_context ctx) {
   char *t = L->pending;
   L->pending = NULL;
   pthread_mutex_unlock(&L->mu);
-  if (!t) return NULL;
-  char *copy = ins_strdup(t); /* the caller frees with ins_free */
-  free(t);
-  return copy;
+  return t; /* the caller frees it (ins_free) */
 }
 
 void ins_live_set_config(ins_context ctx, const char *text) {
   struct ins_live *L = ctx->live;
   if (!L || !L->edit || !text) return;
-  char *t = strdup(text);
+  char *t = ins_strdup(text);
   if (!t) return;
   pthread_mutex_lock(&L->mu);
-  free(L->cfg_text);
+  ins_free(L->cfg_text);
   L->cfg_text = t;
   pthread_mutex_unlock(&L->mu);
 }
@@ -769,10 +766,10 @@ void ins_live_config_result(ins_context ctx, int64_t step, bool ok, const char *
                   (long long)step);
   ins_jbuf_str(&j, msg ? msg : "");
   ins_jbuf_puts(&j, "}}");
-  lstate *r = calloc(1, sizeof *r);
-  if (r && !j.oom) r->msg = malloc(4 + j.n);
+  lstate *r = ins_calloc(1, sizeof *r);
+  if (r && !j.oom) r->msg = ins_malloc(4 + j.n);
   if (!r || !r->msg) {
-    free(r);
+    ins_free(r);
     ins_jbuf_free(&j);
     return;
   }
