@@ -574,20 +574,6 @@ contains
 #define ELEM_1 elem_f64_1
 #define ELEM_2 elem_f64_2
 #include "insitu_real.inc"
-#undef RK
-#undef BS
-#undef DT
-#undef COORDS_2
-#undef COORDS_1
-#undef VEC_REAL
-#undef COORDS_STRIDED_2
-#undef NODAL_STRIDED_1
-#undef NODAL_STRIDED_2
-#undef COORDS_XYZ
-#undef NODAL_1
-#undef NODAL_2
-#undef ELEM_1
-#undef ELEM_2
 #define RK c_float
 #define BS 4
 #define DT INS_FLOAT32
@@ -603,20 +589,6 @@ contains
 #define ELEM_1 elem_f32_1
 #define ELEM_2 elem_f32_2
 #include "insitu_real.inc"
-#undef RK
-#undef BS
-#undef DT
-#undef COORDS_2
-#undef COORDS_1
-#undef VEC_REAL
-#undef COORDS_STRIDED_2
-#undef NODAL_STRIDED_1
-#undef NODAL_STRIDED_2
-#undef COORDS_XYZ
-#undef NODAL_1
-#undef NODAL_2
-#undef ELEM_1
-#undef ELEM_2
 
   function vec_i32(ctx, a, what) result(p)
     type(ins_context), intent(in) :: ctx

@@ -1,7 +1,7 @@
 ! adaptors/insitu_real.inc -- the procedures of module insitu (insitu.F90) that take
 ! real arrays, written once and included once per real kind: insitu.F90 defines RK (the
 ! kind), BS (its bytes), DT (the library's dtype) and the procedure names before each
-! #include.
+! #include; the names are undefined again at the end of this file.
   function COORDS_2(ctx, xyz) result(st)
     type(ins_context), intent(in) :: ctx
     real(RK), intent(in), target :: xyz(:, :)
@@ -218,3 +218,17 @@
     if (c_associated(p)) st = c_field_element(ctx%ptr, to_c(name), int(block, c_int), &
                                               int(kind, c_int), DT, p)
   end function ELEM_2
+#undef RK
+#undef BS
+#undef DT
+#undef COORDS_2
+#undef COORDS_1
+#undef VEC_REAL
+#undef COORDS_STRIDED_2
+#undef NODAL_STRIDED_1
+#undef NODAL_STRIDED_2
+#undef COORDS_XYZ
+#undef NODAL_1
+#undef NODAL_2
+#undef ELEM_1
+#undef ELEM_2
