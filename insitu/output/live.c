@@ -468,33 +468,33 @@ static void ws_close(void *user, void *conn) {
   ins_free(v);
 }
 
+/* An /api reply: a malloc'ed copy of text (ivhttp frees it with free()). */
+static int api_text(const char *text, const char *type, char **body, size_t *len,
+                    const char **mime) {
+  size_t n = strlen(text);
+  *body = malloc(n + 1);
+  if (!*body) return 500;
+  memcpy(*body, text, n + 1);
+  *len = n;
+  *mime = type;
+  return 200;
+}
+
 static int api(void *user, const char *name, const char *query, char **body, size_t *len,
                const char **mime) {
   struct ins_live *L = user;
   (void)query;
   if (L->edit && strcmp(name, "config") == 0) { /* the config in force, for the page's editor */
     pthread_mutex_lock(&L->mu);
-    const char *t = L->cfg_text ? L->cfg_text : "";
-    size_t n = strlen(t);
-    *body = malloc(n + 1);
-    if (*body) memcpy(*body, t, n + 1);
+    int st = api_text(L->cfg_text ? L->cfg_text : "", "text/plain; charset=utf-8", body, len, mime);
     pthread_mutex_unlock(&L->mu);
-    if (!*body) return 500;
-    *len = n;
-    *mime = "text/plain; charset=utf-8";
-    return 200;
+    return st;
   }
   if (strcmp(name, "index") != 0) return 404;
   /* the page asks for the database listing first: here it learns that it is live */
-  const char *txt = L->edit ? "{\"live\":true,\"ws\":\"/live\",\"edit\":true,\"extracts\":[],\"scenes\":[]}"
-                            : "{\"live\":true,\"ws\":\"/live\",\"extracts\":[],\"scenes\":[]}";
-  size_t n = strlen(txt);
-  *body = malloc(n + 1);
-  if (!*body) return 500;
-  memcpy(*body, txt, n + 1);
-  *len = n;
-  *mime = "application/json";
-  return 200;
+  return api_text(L->edit ? "{\"live\":true,\"ws\":\"/live\",\"edit\":true,\"extracts\":[],\"scenes\":[]}"
+                          : "{\"live\":true,\"ws\":\"/live\",\"extracts\":[],\"scenes\":[]}",
+                  "application/json", body, len, mime);
 }
 
 /* ----------------------------------------------------------- the step's thread */
