@@ -389,6 +389,50 @@ static void connectivity_changed_after_commit(void **state) {
   alarm(0);
 }
 
+/* A connectivity larger than one check's window (INS_CONN_CHECK_BYTES) is
+ * checked over a few steps: a change in its last hex is found within
+ * ceil(bytes / window) steps, on every rank, and the step after the restore
+ * works. */
+static void connectivity_changed_large_mesh(void **state) {
+  (void)state;
+  GUARD(300);
+  hm m;
+  hm_make(&m, 50 * size, 50, 40, size, rank, 7u);
+  char dir[512], cfg[1024];
+  make_dir("connbig", dir, sizeof dir);
+  snprintf(cfg, sizeof cfg, "output: {dir: %s, threads: 1}\nextracts:\n  skin: {type: surface}\n",
+           dir);
+  ins_context ctx;
+  assert_int_equal(make(cfg, &ctx), INS_OK);
+  assert_int_equal(hm_describe(ctx, &m), INS_OK);
+  assert_int_equal(ins_execute(ctx, 0, 0.0), INS_OK);
+  int64_t bytes = m.nhex * 8 * (int64_t)sizeof *m.hconn;
+  int64_t steps = (bytes + INS_CONN_CHECK_BYTES - 1) / INS_CONN_CHECK_BYTES + 1; /* + the
+                                                                  shells' and beams' chunks */
+  assert_true(bytes > INS_CONN_CHECK_BYTES); /* more than one window */
+  int who = size - 1;
+  int64_t *c = &m.hconn[8 * (m.nhex - 1)], keep = c[0];
+  if (rank == who) c[0] = c[6];
+  int64_t found = -1;
+  for (int64_t s = 1; s <= steps && found < 0; s++) {
+    ins_status st = ins_execute(ctx, s, 0.1 * (double)s);
+    bool all_failed;
+    if (!agreed(st, &all_failed)) fail_msg("step %lld: the ranks disagree", (long long)s);
+    if (all_failed) {
+      found = s;
+      if (rank == who && (st != INS_ERR_MESH || !strstr(ins_last_error(ctx), "connectivity")))
+        fail_msg("large mesh: %s '%s'", ins_status_string(st), ins_last_error(ctx));
+    }
+  }
+  if (found < 0) fail_msg("a changed connectivity was not found in %lld steps", (long long)steps);
+  if (rank == who) c[0] = keep;
+  ins_status st = ins_execute(ctx, found + 1, 0.1 * (double)(found + 1));
+  if (st != INS_OK) fail_msg("after restoring the connectivity: %s", ins_last_error(ctx));
+  ins_context_destroy(&ctx);
+  hm_free(&m);
+  alarm(0);
+}
+
 static void counts_overflow(void **state) {
   (void)state;
   GUARD(30);
@@ -1201,6 +1245,7 @@ int main(int argc, char **argv) {
       cmocka_unit_test(divergent_configs),
       cmocka_unit_test(mpi_guards),
       cmocka_unit_test(connectivity_changed_after_commit),
+      cmocka_unit_test(connectivity_changed_large_mesh),
       cmocka_unit_test(counts_overflow),
       cmocka_unit_test(nonfinite_coords_after_commit),
       cmocka_unit_test(video_playable_while_running),

@@ -1,5 +1,6 @@
 /* mesh/mesh.c -- the mesh the solver described: element lookup by index, and
  * validation of the views (connectivity range, coordinates, inverted hexes). */
+#include "alloc.h"
 #include "clock.h"
 #include "mesh.h"
 #include <math.h>
@@ -142,28 +143,102 @@ ins_status ins_mesh_check_coords(ins_err *e, const ins_mesh *m) {
   return INS_OK;
 }
 
-/* CRC-32 of a block's connectivity bytes (libdeflate's, else zlib's). */
-uint32_t ins_block_conn_crc(const ins_block *b) {
-  size_t n = (size_t)b->n * (size_t)b->npe * ins_dtype_size(b->conn.type);
-  if (!b->conn.data || n == 0) return 0;
+static int64_t conn_bytes(const ins_block *b) {
+  return b->conn.data ? b->n * b->npe * (int64_t)ins_dtype_size(b->conn.type) : 0;
+}
+
+static uint32_t crc_bytes(const void *p, size_t n) {
 #ifdef INS_HAVE_LIBDEFLATE
-  return libdeflate_crc32(0, b->conn.data, n);
+  return libdeflate_crc32(0, p, n);
 #else
-  return (uint32_t)crc32_z(0, b->conn.data, n);
+  return (uint32_t)crc32_z(0, p, n);
 #endif
 }
 
-ins_status ins_mesh_check_conn(ins_err *e, const ins_mesh *m) {
-  for (int bi = 0; bi < m->n_blocks; bi++) {
+/* Block and byte range of mesh-wide chunk c. */
+static const ins_block *chunk_of(const ins_mesh *m, int64_t c, const char **p, size_t *n) {
+  for (int bi = m->n_blocks - 1; bi >= 0; bi--) {
     const ins_block *b = &m->blocks[bi];
-    if (ins_block_conn_crc(b) != b->conn_crc)
-      return INS_ERR(e, INS_ERR_MESH,
-                     "mesh: the connectivity of block %d changed after the commit (it is read in "
-                     "place at every step and must not change; a new mesh needs a new context); "
-                     "the step is refused",
-                     b->id);
+    if (c < b->crc_first) continue;
+    int64_t off = (c - b->crc_first) * INS_CONN_CHUNK, len = conn_bytes(b) - off;
+    *p = (const char *)b->conn.data + off;
+    *n = (size_t)(len < INS_CONN_CHUNK ? len : INS_CONN_CHUNK);
+    return b;
+  }
+  *p = NULL; /* not reached: c < n_conn_chunks */
+  *n = 0;
+  return NULL;
+}
+
+typedef struct crc_job {
+  const ins_mesh *m;
+  int64_t first;     /* chunk of item 0 (mod n_conn_chunks) */
+  uint32_t *out;     /* snapshot: the CRCs; check: NULL */
+  atomic_llong bad;  /* check: smallest bad chunk + 1 (as item), else 0 */
+} crc_job;
+
+static void crc_range(void *arg, int64_t lo, int64_t hi, int slot) {
+  (void)slot;
+  crc_job *j = arg;
+  for (int64_t i = lo; i < hi; i++) {
+    int64_t c = (j->first + i) % j->m->n_conn_chunks;
+    const char *p;
+    size_t n;
+    if (!chunk_of(j->m, c, &p, &n)) continue;
+    uint32_t crc = crc_bytes(p, n);
+    if (j->out)
+      j->out[c] = crc;
+    else if (crc != j->m->conn_crc[c]) {
+      long long want = i + 1, cur = atomic_load(&j->bad);
+      while ((cur == 0 || want < cur) && !atomic_compare_exchange_weak(&j->bad, &cur, want)) {
+      }
+    }
+  }
+}
+
+ins_status ins_mesh_conn_snapshot(ins_err *e, ins_mesh *m) {
+  ins_mesh_conn_free(m);
+  int64_t n = 0;
+  for (int bi = 0; bi < m->n_blocks; bi++) {
+    m->blocks[bi].crc_first = n;
+    n += (conn_bytes(&m->blocks[bi]) + INS_CONN_CHUNK - 1) / INS_CONN_CHUNK;
+  }
+  if (n == 0) return INS_OK;
+  m->conn_crc = ins_malloc((size_t)n * sizeof *m->conn_crc);
+  INS_CHECK(e, m->conn_crc, INS_ERR_NOMEM, "mesh: out of memory for the connectivity's CRCs");
+  m->n_conn_chunks = n;
+  crc_job j = {m, 0, m->conn_crc, 0};
+  ins_pool_range(ins_threads_get(), n, 4, crc_range, &j);
+  return INS_OK;
+}
+
+ins_status ins_mesh_check_conn(ins_err *e, ins_mesh *m) {
+  if (m->n_conn_chunks == 0) return INS_OK;
+  int64_t want = INS_CONN_CHECK_BYTES / INS_CONN_CHUNK;
+  int64_t n = m->n_conn_chunks < want ? m->n_conn_chunks : want;
+  crc_job j = {m, m->conn_cursor % m->n_conn_chunks, NULL, 0};
+  ins_pool_range(ins_threads_get(), n, 4, crc_range, &j);
+  m->conn_cursor = (j.first + n) % m->n_conn_chunks;
+  long long bad = atomic_load(&j.bad);
+  if (bad) {
+    const char *p;
+    size_t len;
+    const ins_block *b = chunk_of(m, (j.first + bad - 1) % m->n_conn_chunks, &p, &len);
+    /* the next check starts here again, so the step after a restore is checked whole */
+    m->conn_cursor = (j.first + bad - 1) % m->n_conn_chunks;
+    return INS_ERR(e, INS_ERR_MESH,
+                   "mesh: the connectivity of block %d changed after the commit (it is read in "
+                   "place at every step and must not change; a new mesh needs a new context); "
+                   "the step is refused",
+                   b->id);
   }
   return INS_OK;
+}
+
+void ins_mesh_conn_free(ins_mesh *m) {
+  ins_free(m->conn_crc);
+  m->conn_crc = NULL;
+  m->n_conn_chunks = m->conn_cursor = 0;
 }
 
 typedef struct inverted_job {

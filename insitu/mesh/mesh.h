@@ -21,7 +21,7 @@ typedef struct ins_block {
   int64_t gid_offset;   /* default global ids: gid_offset + local index + 1 */
   ins_view act;         /* activity or absent (all active) */
   int64_t first;        /* index of the block's first element among elements of its type */
-  uint32_t conn_crc;    /* CRC-32 of the connectivity at the commit */
+  int64_t crc_first;    /* index of the block's first chunk in ins_mesh.conn_crc */
 } ins_block;
 
 typedef struct ins_side_set {
@@ -51,6 +51,10 @@ typedef struct ins_mesh {
    * planar_half. */
   bool planar;
   double planar_z, planar_half;
+  /* CRC-32 of every INS_CONN_CHUNK bytes of the connectivity, taken at the
+   * commit (ins_mesh_conn_snapshot), and the chunk the next check starts at. */
+  uint32_t *conn_crc;
+  int64_t n_conn_chunks, conn_cursor;
 } ins_mesh;
 
 /* Elements point location works on: the hexes, or a planar mesh's quads. */
@@ -118,9 +122,17 @@ ins_status ins_mesh_validate(ins_err *e, const ins_mesh *m, int64_t *n_inverted)
 /* Coordinates all finite (else INS_ERR_MESH naming the first bad node and its
  * global id). */
 ins_status ins_mesh_check_coords(ins_err *e, const ins_mesh *m);
-/* CRC-32 of a block's connectivity; and the check that no block's
- * connectivity changed since the commit stored it in conn_crc. */
-uint32_t ins_block_conn_crc(const ins_block *b);
-ins_status ins_mesh_check_conn(ins_err *e, const ins_mesh *m);
+/* The connectivity is read in place at every step and must not change after
+ * the commit.  ins_mesh_conn_snapshot (at the commit) takes the CRC-32 of
+ * every INS_CONN_CHUNK bytes of every block's connectivity;
+ * ins_mesh_check_conn compares at most INS_CONN_CHECK_BYTES of them per call
+ * (all of them on a smaller mesh), going round the mesh from call to call,
+ * so a change is found within ceil(bytes / INS_CONN_CHECK_BYTES) calls at a
+ * cost that does not grow with the mesh.  ins_mesh_conn_free frees the CRCs. */
+#define INS_CONN_CHUNK ((int64_t)1 << 18)
+#define INS_CONN_CHECK_BYTES ((int64_t)1 << 22)
+ins_status ins_mesh_conn_snapshot(ins_err *e, ins_mesh *m);
+ins_status ins_mesh_check_conn(ins_err *e, ins_mesh *m);
+void ins_mesh_conn_free(ins_mesh *m);
 
 #endif

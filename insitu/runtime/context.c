@@ -318,8 +318,7 @@ static ins_status commit_local_mesh(ins_context ctx) {
             "more ranks)",
             (long long)m->n_hex, INT32_MAX / 6);
   INS_TRY(ins_mesh_validate(&ctx->err, m, &ctx->n_inverted));
-  for (int b = 0; b < m->n_blocks; b++) m->blocks[b].conn_crc = ins_block_conn_crc(&m->blocks[b]);
-  return INS_OK;
+  return ins_mesh_conn_snapshot(&ctx->err, m);
 }
 
 /* The same block id must have the same element type on every rank (faces are
@@ -783,7 +782,7 @@ static bool step_maybe_due(ins_context ctx, int64_t step) {
  * committed one and the coordinates are finite (at steps with something due:
  * only those read them).  Collective; refused on every rank. */
 static ins_status agree_step(ins_context ctx, int64_t step, double time) {
-  const ins_mesh *m = &ctx->mesh;
+  ins_mesh *m = &ctx->mesh;
   ins_status mst = INS_OK;
   if (m->committed && step_maybe_due(ctx, step)) {
     mst = ins_mesh_check_conn(&ctx->err, m);
@@ -994,6 +993,7 @@ static ins_status destroy(ins_context *pctx, char *first, size_t flen) {
   ins__fields_free(ctx);
   for (int b = 0; b < ctx->mesh.n_blocks; b++) ins_free(ctx->act_copy[b]);
   ins_free(ctx->act_copy);
+  ins_mesh_conn_free(&ctx->mesh);
   ins_free(ctx->mesh.blocks);
   ins_free(ctx->mesh.side_sets);
   ins_free(ctx->changed_hex);
