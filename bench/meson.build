@@ -28,3 +28,8 @@ if osmesa_dep.found()
   osmesa_floor_exe = executable('osmesa_floor', files('osmesa_floor.c'),
     dependencies : [insitu_static_dep, osmesa_dep])
 endif
+# The extract writer's speed: one isosurface-sized piece, raw/compressed, fsync on/off,
+# against one write() of the same bytes (docs/performance.md).
+bench_writer_exe = executable('bench_writer', files('bench_writer.c'),
+  include_directories : include_directories('../insitu/output'),
+  dependencies : [insitu_static_dep])

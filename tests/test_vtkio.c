@@ -15,6 +15,8 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include "pool.h"
+#include "clock.h"
 #include "alloc.h"
 #include "io.h"
 #include "context.h"
@@ -292,6 +294,28 @@ static void test_grid_multiblock(void **state) {
   int64_t raw = (int64_t)(10201 * 24 + 10201 * 16 + 10000 * 40 + 20201 * 8);
   assert_true(size[0] > raw && size[0] < raw + 4096);
   assert_true(size[1] < raw / 2);
+  /* Compressed on 1 and on 3 threads (the blocks side by side on the pool):
+   * the same bytes, and a file the reader takes. */
+  int64_t zs[2] = {0, 0};
+  char *zb[2];
+  ins_pool_hold();
+  for (int t = 0; t < 2; t++) {
+    ins_threads_set(t ? 3 : 1);
+    snprintf(path, sizeof path, "%s/grid_z%d.vtp", dir, t);
+    assert_int_equal(ins_vtp_write(&e, path, &pd, true, &zs[t]), INS_OK);
+    zb[t] = slurp(path);
+    assert_non_null(zb[t]);
+  }
+  ins_threads_set(1);
+  ins_pool_drop();
+  assert_int_equal(zs[0], size[1]);
+  assert_int_equal(zs[1], size[1]);
+  assert_memory_equal(zb[0], zb[1], (size_t)zs[0]);
+  free(zb[0]);
+  free(zb[1]);
+  check(path, "--expect-points 10201 --expect-verts 10201 --expect-polys 10000 --expect-area 1 "
+              "--tol 1e-9 --expect-cell-array element_id:1");
+  assert_int_equal(check_run(), 0);
   ins_pd_free(&pd);
 }
 

@@ -12,6 +12,7 @@
 #include "alloc.h"
 #include "clock.h"
 #include "io.h"
+#include "pool.h"
 #include "vtk.h"
 #include "vtp_priv.h"
 
@@ -119,21 +120,25 @@ static int add_blk(vtp_writer *w, const void *data, int64_t nbytes, int kind, in
 }
 
 /* Bytes [at, at+n) of a block (at a multiple of ZBLOCK, n <= ZBLOCK);
- * generated blocks are made in w->scratch. */
-static const void *blk_bytes(vtp_writer *w, const blk *b, int64_t at, int64_t n) {
+ * generated blocks are made in `scratch` (ZBLOCK bytes). */
+static const void *gen_bytes(const blk *b, int64_t at, int64_t n, int64_t *scratch) {
   if (b->kind == BLK_DATA) return (const char *)b->data + at;
   if (b->kind == BLK_IOTA) {
-    for (int64_t i = 0; i < n / 8; i++) w->scratch[i] = at / 8 + i + 1;
+    for (int64_t i = 0; i < n / 8; i++) scratch[i] = at / 8 + i + 1;
   } else if (b->type == INS_FLOAT32) {
-    float *x = (float *)(void *)w->scratch;
+    float *x = (float *)(void *)scratch;
     for (int64_t i = 0; i < n / 4; i++) x[i] = __builtin_nanf("");
   } else if (b->type == INS_FLOAT64) {
-    double *x = (double *)(void *)w->scratch;
+    double *x = (double *)(void *)scratch;
     for (int64_t i = 0; i < n / 8; i++) x[i] = __builtin_nan("");
   } else {
-    memset(w->scratch, 0, (size_t)n);
+    memset(scratch, 0, (size_t)n);
   }
-  return w->scratch;
+  return scratch;
+}
+
+static const void *blk_bytes(vtp_writer *w, const blk *b, int64_t at, int64_t n) {
+  return gen_bytes(b, at, n, w->scratch);
 }
 
 static void z_put64(vtp_writer *w, int64_t at, uint64_t v) { memcpy(w->z + at, &v, 8); }
@@ -213,6 +218,110 @@ static ins_status encode_z(vtp_writer *w, blk *b) {
   }
   return INS_OK;
 }
+
+#ifdef INS_HAVE_LIBDEFLATE
+/* With libdeflate and more than one thread, the blocks are compressed side
+ * by side on the library's pool: up to ZBATCH blocks of one array at a time,
+ * each into its own slot of a staging area by the compressor of the thread
+ * that takes it, then appended in order -- the bytes of the serial loop
+ * (libdeflate's output depends only on the block and the level). */
+#define ZBATCH_PER_THREAD 16
+
+typedef struct zitem {
+  const blk *b;
+  int64_t at, len, hdr_at; /* block bytes, and where its compressed size goes */
+  size_t got;
+} zitem;
+
+typedef struct zpar {
+  vtp_writer *w;
+  int threads;
+  struct libdeflate_compressor *dc[INS_POOL_MAX];
+  int64_t *scratch;    /* ZBLOCK bytes per thread */
+  unsigned char *stage;
+  size_t bound;        /* bytes per staging slot */
+  zitem *it;
+  int n, cap;
+} zpar;
+
+static void z_item(void *arg, int64_t i, int slot) {
+  zpar *p = arg;
+  zitem *it = &p->it[i];
+  const void *in = gen_bytes(it->b, it->at, it->len, p->scratch + slot * (ZBLOCK / 8));
+  it->got = libdeflate_zlib_compress(p->dc[slot], in, (size_t)it->len,
+                                     p->stage + (size_t)i * p->bound, p->bound);
+}
+
+static ins_status z_flush(zpar *p) {
+  vtp_writer *w = p->w;
+  if (p->n == 0) return INS_OK;
+  ins_pool_for(p->threads, p->n, z_item, p);
+  for (int i = 0; i < p->n; i++) {
+    const zitem *it = &p->it[i];
+    INS_CHECK(w->e, it->got > 0, INS_ERR_INTERNAL,
+              "libdeflate: a %lld-byte block did not fit its bound", (long long)it->len);
+    INS_TRY(ins_reserve(w->e, (void **)&w->z, &w->zcap, w->zlen + (int64_t)it->got, 1));
+    memcpy(w->z + w->zlen, p->stage + (size_t)i * p->bound, it->got);
+    z_put64(w, it->hdr_at, (uint64_t)it->got);
+    w->zlen += (int64_t)it->got;
+  }
+  p->n = 0;
+  return INS_OK;
+}
+
+static ins_status encode_all_par(vtp_writer *w, zpar *p) {
+  for (int i = 0; i < w->nb; i++) {
+    blk *b = &w->b[i];
+    int64_t nblk = (b->nbytes + ZBLOCK - 1) / ZBLOCK, hdr = w->zlen;
+    b->off = w->zlen;
+    INS_TRY(ins_reserve(w->e, (void **)&w->z, &w->zcap, w->zlen + 8 * (3 + nblk), 1));
+    z_put64(w, hdr, (uint64_t)nblk);
+    z_put64(w, hdr + 8, (uint64_t)ZBLOCK);
+    z_put64(w, hdr + 16, (uint64_t)(b->nbytes % ZBLOCK));
+    w->zlen += 8 * (3 + nblk);
+    for (int64_t k = 0; k < nblk; k++) {
+      int64_t at = k * ZBLOCK;
+      p->it[p->n++] = (zitem){b, at, b->nbytes - at < ZBLOCK ? b->nbytes - at : ZBLOCK,
+                              hdr + 8 * (3 + k), 0};
+      if (p->n == p->cap) INS_TRY(z_flush(p));
+    }
+    INS_TRY(z_flush(p)); /* the next array's header follows this one's data */
+  }
+  return INS_OK;
+}
+
+/* INS_OK and *done when the blocks were compressed in parallel; *done false:
+ * one thread, or no memory for the staging (the serial loop then runs). */
+static ins_status encode_par(vtp_writer *w, bool *done) {
+  *done = false;
+  int threads = ins_threads_get();
+  if (threads > INS_POOL_MAX) threads = INS_POOL_MAX;
+  int64_t total = 0;
+  for (int i = 0; i < w->nb; i++) total += w->b[i].nbytes;
+  if (threads < 2 || total < 4 * ZBLOCK) return INS_OK;
+  zpar p = {.w = w, .threads = threads, .cap = ZBATCH_PER_THREAD * threads};
+  bool ok = true;
+  for (int t = 0; t < threads && ok; t++) ok = (p.dc[t] = libdeflate_alloc_compressor(DEFLATE_LEVEL));
+  if (ok) {
+    p.bound = libdeflate_zlib_compress_bound(p.dc[0], ZBLOCK);
+    p.scratch = ins_malloc((size_t)threads * ZBLOCK);
+    p.stage = ins_malloc((size_t)p.cap * p.bound);
+    p.it = ins_malloc((size_t)p.cap * sizeof *p.it);
+    ok = p.scratch && p.stage && p.it;
+  }
+  ins_status st = INS_OK;
+  if (ok) {
+    st = encode_all_par(w, &p);
+    *done = true;
+  }
+  for (int t = 0; t < threads; t++)
+    if (p.dc[t]) libdeflate_free_compressor(p.dc[t]);
+  ins_free(p.scratch);
+  ins_free(p.stage);
+  ins_free(p.it);
+  return st;
+}
+#endif
 
 static ins_status put_blocks(vtp_writer *w) {
   if (w->compress) return ins_file_write(w->e, w->f, w->z, (size_t)w->zlen);
@@ -341,7 +450,11 @@ static ins_status vtp_body(vtp_writer *w, const ins_polydata *pd, const decls *m
                        INS_INT64);
   if (w->compress) {
     double t0 = ins_now();
-    for (int i = 0; i < w->nb; i++) INS_TRY(encode_z(w, &w->b[i]));
+    bool done = false;
+#ifdef INS_HAVE_LIBDEFLATE
+    INS_TRY(encode_par(w, &done));
+#endif
+    for (int i = 0; !done && i < w->nb; i++) INS_TRY(encode_z(w, &w->b[i]));
     w->t_encode += ins_now() - t0;
   } else {
     int64_t off = 0;
