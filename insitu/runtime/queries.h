@@ -110,6 +110,10 @@ ins_status ins_triggers_evaluate(ins_context ctx);
 /* A gated extract ran at a step outside its windows: keep its state for the
  * pre-trigger history.  Collective (the ranks agree how many states fit). */
 ins_status ins_prering_push(ins_context ctx, ins_extract *ex);
+/* Drop every state a pre-trigger ring holds (it stays allocated), or drop
+ * them and free the ring (*r becomes NULL); NULL is allowed. */
+void ins_prering_clear(ins_prering *r);
+void ins_prering_free(ins_prering **r);
 void ins_triggers_free(ins_context ctx);
 
 #endif

@@ -214,13 +214,7 @@ static ins_status reconfigure(ins_context ctx, const char *text, const char *nam
       nx->gated = ox->gated;
       nx->pre = ox->pre; /* the triggers are the old ones; the history of the old definition goes */
       ox->pre = NULL;
-      if (nx->pre) {
-        while (nx->pre->n > 0) {
-          ins_pd_free(&nx->pre->e[nx->pre->head].pd);
-          nx->pre->head = (nx->pre->head + 1) % nx->pre->cap;
-          nx->pre->n--;
-        }
-      }
+      ins_prering_clear(nx->pre);
     }
     if (same >= 0) map[same] = i;
   }
@@ -229,16 +223,7 @@ static ins_status reconfigure(ins_context ctx, const char *text, const char *nam
     ins_extract *ox = &sv.extracts[j];
     if (!ox->ops) continue; /* moved */
     if (ctx->writer) ins_vtk_async_free(ox);
-    if (ox->pre) {
-      while (ox->pre->n > 0) {
-        ins_pd_free(&ox->pre->e[ox->pre->head].pd);
-        ox->pre->head = (ox->pre->head + 1) % ox->pre->cap;
-        ox->pre->n--;
-      }
-      ins_free(ox->pre->e);
-      ins_free(ox->pre);
-      ox->pre = NULL;
-    }
+    ins_prering_free(&ox->pre);
     ins__extract_free(ox);
   }
   ins_free(sv.extracts);

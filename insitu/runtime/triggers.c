@@ -235,6 +235,18 @@ static void ring_drop_oldest(ins_prering *r) {
   r->n--;
 }
 
+void ins_prering_clear(ins_prering *r) {
+  while (r && r->n > 0) ring_drop_oldest(r);
+}
+
+void ins_prering_free(ins_prering **r) {
+  if (!*r) return;
+  ins_prering_clear(*r);
+  ins_free((*r)->e);
+  ins_free(*r);
+  *r = NULL;
+}
+
 ins_status ins_prering_push(ins_context ctx, ins_extract *ex) {
   ins_prering *r = ex->pre;
   ins_err *e = &ctx->err;
@@ -408,12 +420,5 @@ void ins_triggers_free(ins_context ctx) {
   ins_free(Q->t);
   Q->t = NULL;
   Q->nt = 0;
-  for (int i = 0; i < ctx->n_extracts; i++) {
-    ins_prering *r = ctx->extracts[i].pre;
-    if (!r) continue;
-    while (r->n > 0) ring_drop_oldest(r);
-    ins_free(r->e);
-    ins_free(r);
-    ctx->extracts[i].pre = NULL;
-  }
+  for (int i = 0; i < ctx->n_extracts; i++) ins_prering_free(&ctx->extracts[i].pre);
 }
