@@ -17,6 +17,7 @@ insitu_sources = files(
   'core/threads.c',
   'core/worker.c',
   'comm/agree.c',
+  'comm/exchange.c',
   'comm/mpi.c',
   'mesh/mesh.c',
   'seva/partition_match.c',

@@ -4,6 +4,9 @@
 
 #include "status.h"
 #include <mpi.h>
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdint.h>
 
 /* The library's MPI calls (comm/mpi.c): the blocking MPI calls of the same
  * name and arguments, except on a thread marked with ins_mpi_polite(true)
@@ -80,5 +83,20 @@ ins_status ins_comm_agreed_status(void);
  * the reduction fails (*all is then false).  Collective.  The one way the
  * library asks "did every rank succeed?" short of agreeing a status. */
 ins_status ins_comm_all(MPI_Comm comm, ins_err *e, int mine, bool *all, const char *what);
+
+/* The one all-to-all of variable-size records (comm/exchange.c): scount[r]
+ * records of `rec` bytes go to rank r, one rank after the other in `send`;
+ * *recv (ins_malloc'd; the caller frees it) receives the records from rank 0,
+ * 1, ... in order, *nrecv their number and rcount[r] (P ints, may be NULL)
+ * how many came from rank r.  `local` is this rank's status going in (with
+ * `agreed`, the caller has already agreed on the ranks that it is INS_OK
+ * everywhere, and the first agreement is skipped).  Failures -- local ones,
+ * memory, more than INT_MAX bytes on a rank -- are agreed on before each
+ * collective, so every rank returns success or every rank an error (the
+ * failing rank's own, INS_ERR_REMOTE on the others).  `what` names the
+ * exchange in messages.  Collective. */
+ins_status ins_comm_exchange(MPI_Comm comm, int rank, ins_err *e, ins_status local, bool agreed,
+                             const char *what, const void *send, const int *scount, size_t rec,
+                             void **recv, int64_t *nrecv, int *rcount);
 
 #endif

@@ -767,28 +767,30 @@ static bool sum2(ins_context ctx, int64_t a, int64_t b, int64_t out[2]) {
   return ins_mpi_allreduce(v, out, 2, MPI_INT64_T, MPI_SUM, ctx->comm) == MPI_SUCCESS;
 }
 
-/* Pack the outboxes into sbuf (emptying them) and exchange the counts:
- * cnt holds 4 arrays of ctx->size ints, the send counts and displacements,
- * then the receive counts and displacements; *rtot is the bytes to receive.
- * Collective.  Returns false when MPI_Alltoall failed. */
-static bool exchange_counts(ins_context ctx, outbox *out, char *sbuf, int *cnt, int64_t *rtot) {
+/* Pack the outboxes into sbuf (emptying them), send them to their ranks
+ * and receive the others' (comm.h: ins_comm_exchange; the ranks have agreed
+ * that they are fine): *rbuf (freed first, then the caller's) holds rank r's
+ * rc[r] bytes at offset rd[r].  Collective; agreed on every rank. */
+static ins_status exchange(ins_context ctx, outbox *out, char *sbuf, int *cnt, char **rbuf,
+                           const char *what) {
   const int P = ctx->size;
-  int *sc = cnt, *sd = cnt + P, *rc = cnt + 2 * P, *rd = cnt + 3 * P;
+  int *sc = cnt, *rc = cnt + 2 * P, *rd = cnt + 3 * P;
   int64_t stot = 0;
   for (int r = 0; r < P; r++) {
     sc[r] = (int)out[r].len;
-    sd[r] = (int)stot;
     if (out[r].len) memcpy(sbuf + stot, out[r].buf, (size_t)out[r].len);
     stot += out[r].len;
     out[r].len = 0;
   }
-  if (ins_mpi_alltoall(sc, 1, MPI_INT, rc, 1, MPI_INT, ctx->comm) != MPI_SUCCESS) return false;
-  *rtot = 0;
-  for (int r = 0; r < P; r++) {
-    rd[r] = (int)*rtot;
-    *rtot += rc[r];
+  ins_free(*rbuf);
+  int64_t n = 0;
+  ins_status st = ins_comm_exchange(ctx->comm, ctx->rank, &ctx->err, INS_OK, true, what, sbuf, sc,
+                                    1, (void **)rbuf, &n, rc);
+  for (int r = 0, at = 0; st == INS_OK && r < P; r++) {
+    rd[r] = at;
+    at += rc[r];
   }
-  return true;
+  return st;
 }
 
 /* Move every particle to t_end, exchanging migrants until none is in flight
@@ -804,7 +806,7 @@ static ins_status advance_all(trace *T, const ins_flowfield *f, double t_end, do
     T->err = INS_CTX_ERR(ctx, INS_ERR_NOMEM, "out of memory moving particles");
   ins_status mpi = INS_OK;
   char *sbuf = NULL, *rbuf = NULL;
-  int64_t scap = 0, rcap = 0;
+  int64_t scap = 0;
   for (;;) {
     int64_t sent = 0, tot[2];
     if (T->err == INS_OK) sent = advance_local(T, f, t_end, dt_max, out);
@@ -823,24 +825,14 @@ static ins_status advance_all(trace *T, const ins_flowfield *f, double t_end, do
     }
     if (tot[1] > 0 || tot[0] == 0) break;
     /* Everyone is fine and something moves: counts, then the particles. */
-    int *sc = cnt, *sd = cnt + P, *rc = cnt + 2 * P, *rd = cnt + 3 * P;
-    int64_t rtot = 0;
-    if (!exchange_counts(ctx, out, sbuf, cnt, &rtot)) {
-      mpi = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Alltoall failed moving particles");
+    int *rc = cnt + 2 * P, *rd = cnt + 3 * P;
+    ins_status xs = exchange(ctx, out, sbuf, cnt, &rbuf, "moving particles");
+    if (xs == INS_ERR_MPI) {
+      mpi = xs;
       break;
     }
-    ins_status rs = rtot > INT_MAX / 2 ? INS_CTX_ERR(ctx, INS_ERR_INTERNAL, "particle messages too large")
-                                       : ins_reserve(&ctx->err, (void **)&rbuf, &rcap, rtot + 1, 1);
-    if (!sum2(ctx, 0, rs != INS_OK, tot)) {
-      mpi = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Allreduce failed moving particles");
-      break;
-    }
-    if (tot[1] > 0) {
-      if (T->err == INS_OK) T->err = rs;
-      break;
-    }
-    if (ins_mpi_alltoallv(sbuf, sc, sd, MPI_BYTE, rbuf, rc, rd, MPI_BYTE, ctx->comm) != MPI_SUCCESS) {
-      mpi = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Alltoallv failed moving particles");
+    if (xs != INS_OK) {
+      if (T->err == INS_OK) T->err = xs;
       break;
     }
     for (int r = 0; r < P && T->err == INS_OK; r++)
@@ -1461,7 +1453,7 @@ static ins_status keep_velocity_sparse_mpi(trace *T, const ins_flowfield *f, con
   if (st == INS_OK) st = keep_velocity_sparse(T, f, u, dt, &bo, &local);
   bool ok = st == INS_OK && local;
   char *sbuf = NULL, *rbuf = NULL;
-  int64_t scap = 0, rcap = 0;
+  int64_t scap = 0;
   ins_status mpi = INS_OK;
   for (int round = 0; round <= BALL_HOPS + 1; round++) {
     int64_t stot = 0;
@@ -1482,24 +1474,14 @@ static ins_status keep_velocity_sparse_mpi(trace *T, const ins_flowfield *f, con
       ok = false;
       break;
     }
-    int *sc = cnt, *sd = cnt + P, *rc = cnt + 2 * P, *rd = cnt + 3 * P;
-    int64_t rtot = 0;
-    if (!exchange_counts(ctx, out, sbuf, cnt, &rtot)) {
-      mpi = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Alltoall failed keeping the previous velocity");
+    int *rc = cnt + 2 * P, *rd = cnt + 3 * P;
+    ins_status xs = exchange(ctx, out, sbuf, cnt, &rbuf, "keeping the previous velocity");
+    if (xs == INS_ERR_MPI) {
+      mpi = xs;
       break;
     }
-    int bad = rtot > INT_MAX / 2 || ins_reserve(&ctx->err, (void **)&rbuf, &rcap, rtot + 1, 1) != INS_OK;
-    int anybad = 0;
-    if (ins_mpi_allreduce(&bad, &anybad, 1, MPI_INT, MPI_MAX, ctx->comm) != MPI_SUCCESS) {
-      mpi = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Allreduce failed keeping the previous velocity");
-      break;
-    }
-    if (anybad) {
+    if (xs != INS_OK) {
       ok = false;
-      break;
-    }
-    if (ins_mpi_alltoallv(sbuf, sc, sd, MPI_BYTE, rbuf, rc, rd, MPI_BYTE, ctx->comm) != MPI_SUCCESS) {
-      mpi = INS_CTX_ERR(ctx, INS_ERR_MPI, "MPI_Alltoallv failed keeping the previous velocity");
       break;
     }
     ins_status s2 = ball_imports(T, u, rbuf, rc, rd, fixed, &bo, &ok);

@@ -101,48 +101,11 @@ static int owner_of(const int64_t key[4], int p) {
   return (int)(h % (uint64_t)p);
 }
 
-/* An all-to-all of variable-size records.  Allocation failures are agreed on
- * before each collective so that no rank is left waiting in one. */
+/* An all-to-all of variable-size records (comm.h: ins_comm_exchange). */
 static ins_status alltoallv_bytes(const ins_part *pt, ins_status st, const void *send,
                                   const int *scount, void **recv, int64_t *nrecv, size_t rec) {
-  int p = pt->size;
-  *recv = NULL;
-  *nrecv = 0;
-  int *rcount = ins_calloc((size_t)p * 5, sizeof(int));
-  if (!rcount && st == INS_OK)
-    st = INS_ERR(pt->err, INS_ERR_NOMEM, "out of memory in partition face matching");
-  st = ins_comm_agree(pt->comm, pt->rank, pt->err, st, "partition face matching");
-  if (st != INS_OK) {
-    ins_free(rcount);
-    return st;
-  }
-  int *sdisp = rcount + p, *rdisp = rcount + 2 * p, *sb = rcount + 3 * p, *rb = rcount + 4 * p;
-  if (ins_mpi_alltoall(scount, 1, MPI_INT, rcount, 1, MPI_INT, pt->comm) != MPI_SUCCESS) {
-    ins_free(rcount);
-    return INS_ERR(pt->err, INS_ERR_MPI, "MPI_Alltoall failed in partition face matching");
-  }
-  int64_t ts = 0, tr = 0;
-  for (int r = 0; r < p; r++) {
-    sdisp[r] = (int)(ts * (int64_t)rec);
-    rdisp[r] = (int)(tr * (int64_t)rec);
-    sb[r] = (int)(scount[r] * (int64_t)rec);
-    rb[r] = (int)(rcount[r] * (int64_t)rec);
-    ts += scount[r];
-    tr += rcount[r];
-  }
-  if ((ts + tr) * (int64_t)rec > INT32_MAX)
-    st = INS_ERR(pt->err, INS_ERR_MESH, "too many partition-boundary faces on one rank");
-  if (st == INS_OK) {
-    *recv = ins_malloc((size_t)(tr > 0 ? tr : 1) * rec);
-    if (!*recv) st = INS_ERR(pt->err, INS_ERR_NOMEM, "out of memory in partition face matching");
-  }
-  st = ins_comm_agree(pt->comm, pt->rank, pt->err, st, "partition face matching");
-  if (st == INS_OK &&
-      ins_mpi_alltoallv(send, sb, sdisp, MPI_BYTE, *recv, rb, rdisp, MPI_BYTE, pt->comm) != MPI_SUCCESS)
-    st = INS_ERR(pt->err, INS_ERR_MPI, "MPI_Alltoallv failed in partition face matching");
-  if (st == INS_OK) *nrecv = tr;
-  ins_free(rcount);
-  return st;
+  return ins_comm_exchange(pt->comm, pt->rank, pt->err, st, false, "partition face matching",
+                           send, scount, rec, recv, nrecv, NULL);
 }
 
 /* ------------------------------------------------------------ remote covers */
