@@ -191,6 +191,19 @@ static bool use_libdeflate(vtp_writer *w) {
 #endif
 }
 
+/* An array's block header at w->zlen: [nblocks][blocksize][last size][the
+ * compressed sizes, filled as the blocks are appended]; *hdr: where it starts. */
+static ins_status z_header(vtp_writer *w, blk *b, int64_t *nblk, int64_t *hdr) {
+  *nblk = (b->nbytes + ZBLOCK - 1) / ZBLOCK;
+  *hdr = b->off = w->zlen;
+  INS_TRY(ins_reserve(w->e, (void **)&w->z, &w->zcap, w->zlen + 8 * (3 + *nblk), 1));
+  z_put64(w, *hdr, (uint64_t)*nblk);
+  z_put64(w, *hdr + 8, (uint64_t)ZBLOCK);
+  z_put64(w, *hdr + 16, (uint64_t)(b->nbytes % ZBLOCK));
+  w->zlen += 8 * (3 + *nblk);
+  return INS_OK;
+}
+
 static ins_status encode_z(vtp_writer *w, blk *b) {
   if (!use_libdeflate(w) && !w->zinit) {
     w->zs.zalloc = z_alloc;
@@ -201,14 +214,8 @@ static ins_status encode_z(vtp_writer *w, blk *b) {
               "zlib deflateInit failed (%d)", zr);
     w->zinit = true;
   }
-  int64_t nblk = (b->nbytes + ZBLOCK - 1) / ZBLOCK;
-  int64_t hdr = w->zlen;
-  b->off = w->zlen;
-  INS_TRY(ins_reserve(w->e, (void **)&w->z, &w->zcap, w->zlen + 8 * (3 + nblk), 1));
-  z_put64(w, hdr, (uint64_t)nblk);
-  z_put64(w, hdr + 8, (uint64_t)ZBLOCK);
-  z_put64(w, hdr + 16, (uint64_t)(b->nbytes % ZBLOCK));
-  w->zlen += 8 * (3 + nblk);
+  int64_t nblk, hdr;
+  INS_TRY(z_header(w, b, &nblk, &hdr));
   for (int64_t k = 0; k < nblk; k++) {
     int64_t at = k * ZBLOCK;
     int64_t n = b->nbytes - at < ZBLOCK ? b->nbytes - at : ZBLOCK, got = 0;
@@ -272,13 +279,8 @@ static ins_status z_flush(zpar *p) {
 static ins_status encode_all_par(vtp_writer *w, zpar *p) {
   for (int i = 0; i < w->nb; i++) {
     blk *b = &w->b[i];
-    int64_t nblk = (b->nbytes + ZBLOCK - 1) / ZBLOCK, hdr = w->zlen;
-    b->off = w->zlen;
-    INS_TRY(ins_reserve(w->e, (void **)&w->z, &w->zcap, w->zlen + 8 * (3 + nblk), 1));
-    z_put64(w, hdr, (uint64_t)nblk);
-    z_put64(w, hdr + 8, (uint64_t)ZBLOCK);
-    z_put64(w, hdr + 16, (uint64_t)(b->nbytes % ZBLOCK));
-    w->zlen += 8 * (3 + nblk);
+    int64_t nblk, hdr;
+    INS_TRY(z_header(w, b, &nblk, &hdr));
     for (int64_t k = 0; k < nblk; k++) {
       int64_t at = k * ZBLOCK;
       p->it[p->n++] = (zitem){b, at, b->nbytes - at < ZBLOCK ? b->nbytes - at : ZBLOCK,
