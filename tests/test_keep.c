@@ -115,27 +115,9 @@ static void test_surface_keep(void **state) {
   }
 }
 
-static int setup(void **state) {
-  (void)state;
-  /* under the build tree (INS_BUILD_ROOT, set by tests/meson.build), else here */
-  const char *root = getenv("INS_BUILD_ROOT") ? getenv("INS_BUILD_ROOT") : ".";
-  snprintf(out_dir, sizeof out_dir, "%s/test_keep_XXXXXX", root);
-  return mkdtemp(out_dir) ? 0 : -1;
-}
-
-static int teardown(void **state) {
-  (void)state;
-  char cmd[300];
-  snprintf(cmd, sizeof cmd, "rm -rf '%s'", out_dir);
-  return system(cmd) == 0 ? 0 : -1;
-}
-
 int main(int argc, char **argv) {
-  MPI_Init(&argc, &argv);
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_surface_keep),
   };
-  int rc = cmocka_run_group_tests(tests, setup, teardown);
-  MPI_Finalize();
-  return rc;
+  return TU_MPI_MAIN("/tmp/ins_keep_XXXXXX", out_dir, tests, NULL);
 }

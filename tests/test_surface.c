@@ -432,21 +432,7 @@ static void test_nomem(void **state) {
   free(temp);
 }
 
-static int setup(void **state) {
-  (void)state;
-  snprintf(out_dir, sizeof out_dir, "/tmp/test_surface_XXXXXX");
-  return mkdtemp(out_dir) ? 0 : -1;
-}
-
-static int teardown(void **state) {
-  (void)state;
-  char cmd[300];
-  snprintf(cmd, sizeof cmd, "rm -rf '%s'", out_dir);
-  return system(cmd) == 0 ? 0 : -1;
-}
-
 int main(int argc, char **argv) {
-  MPI_Init(&argc, &argv);
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_box),
       cmocka_unit_test(test_failure),
@@ -457,7 +443,5 @@ int main(int argc, char **argv) {
       cmocka_unit_test(test_flat_memory),
       cmocka_unit_test(test_nomem),
   };
-  int rc = cmocka_run_group_tests(tests, setup, teardown);
-  MPI_Finalize();
-  return rc;
+  return TU_MPI_MAIN("/tmp/ins_surface_XXXXXX", out_dir, tests, NULL);
 }
