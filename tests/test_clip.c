@@ -115,10 +115,7 @@ static void test_clip_counts(void **state) {
                        "  iso: {type: isosurface, field: p, values: [1], clip: 3}\n"};
   for (int i = 0; i < 2; i++) {
     snprintf(cfg, sizeof cfg, "output: {dir: %s}\nextracts:\n%s", out_dir, bad[i]);
-    o.config_text = cfg;
-    assert_int_equal(ins_context_create_ext(MPI_COMM_WORLD, &o, &c), INS_ERR_CONFIG);
-    assert_non_null(strstr(ins_last_error(c), "clip"));
-    assert_int_equal(ins_context_destroy(&c), INS_OK);
+    TU_CONFIG_REFUSED(MPI_COMM_WORLD, cfg, "clip", bad[i]);
   }
   free(p);
   free(u);

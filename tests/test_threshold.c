@@ -171,13 +171,9 @@ static void test_config_errors(void **state) {
   for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
     char cfg[512];
     snprintf(cfg, sizeof cfg, "output: {dir: %s}\nextracts:\n%s", out_dir, bad[i]);
-    ins_options o = {0};
-    o.config_text = cfg;
-    ins_context ctx = NULL;
-    assert_int_equal(ins_context_create_ext(MPI_COMM_SELF, &o, &ctx), INS_ERR_CONFIG);
-    if (!strstr(ins_last_error(ctx), want[i]))
-      fail_msg("config %zu: message '%s' lacks %s", i, ins_last_error(ctx), want[i]);
-    ins_context_destroy(&ctx);
+    char label[32];
+    snprintf(label, sizeof label, "%zu", i);
+    TU_CONFIG_REFUSED(MPI_COMM_SELF, cfg, want[i], label);
   }
 }
 

@@ -956,13 +956,9 @@ static void test_config_errors(void **state) {
   for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
     char cfg[1024];
     snprintf(cfg, sizeof cfg, "extracts:\n%s", bad[i][0]);
-    ins_options o = {0};
-    o.config_text = cfg;
-    ins_context ctx = NULL;
-    assert_int_equal(ins_context_create_ext(MPI_COMM_WORLD, &o, &ctx), INS_ERR_CONFIG);
-    if (!strstr(ins_last_error(ctx), bad[i][1]))
-      fail_msg("config %zu: message '%s' lacks '%s'", i, ins_last_error(ctx), bad[i][1]);
-    ins_context_destroy(&ctx);
+    char label[32];
+    snprintf(label, sizeof label, "%zu", i);
+    TU_CONFIG_REFUSED(MPI_COMM_WORLD, cfg, bad[i][1], label);
   }
 }
 

@@ -84,10 +84,7 @@ static void test_couette(void **state) {
     snprintf(cfg, sizeof cfg,
              "output: {dir: %s}\nextracts:\n  walls:\n    type: reference\n    side_set: walls\n%s",
              out_dir, bad[i]);
-    o.config_text = cfg;
-    assert_int_equal(ins_context_create_ext(MPI_COMM_WORLD, &o, &c), INS_ERR_CONFIG);
-    assert_non_null(strstr(ins_last_error(c), "wall_shear"));
-    assert_int_equal(ins_context_destroy(&c), INS_OK);
+    TU_CONFIG_REFUSED(MPI_COMM_WORLD, cfg, "wall_shear", bad[i]);
   }
   free(u);
   free(pairs);

@@ -13,6 +13,20 @@
 
 #include "testutil.h"
 #include "alloc.h"
+#include "insitu.h"
+#include <string.h>
+
+void tu_config_refused(const void *comm, const char *cfg, const char *want, const char *label) {
+  ins_options o = {0};
+  o.config_text = cfg;
+  ins_context ctx = NULL;
+  ins_status st = ins_context_create_ext(*(const MPI_Comm *)comm, &o, &ctx);
+  const char *msg = ins_last_error(ctx);
+  if (st != INS_ERR_CONFIG || !strstr(msg, want))
+    fail_msg("config %s: %s '%s' (wanted INS_ERR_CONFIG naming '%s')", label,
+             ins_status_string(st), msg, want);
+  ins_context_destroy(&ctx);
+}
 
 int tu_mpi_main(int *argc, char ***argv, const char *tmpl, char *out_dir, size_t out_len,
                 const struct CMUnitTest *tests, size_t n, int (*group_setup)(void **state)) {

@@ -30,6 +30,16 @@ int tu_mpi_main(int *argc, char ***argv, const char *tmpl, char *out_dir, size_t
   tu_mpi_main(&argc, &argv, (tmpl), (out_dir), sizeof(out_dir), (tests),                         \
               sizeof(tests) / sizeof((tests)[0]), (group_setup))
 
+/* A config the library must refuse (testmain.c, cmocka): ins_context_create_ext
+ * on comm (an MPI_Comm) with config text cfg fails with INS_ERR_CONFIG and a
+ * message containing `want`; the test fails otherwise, naming `label`. */
+void tu_config_refused(const void *comm, const char *cfg, const char *want, const char *label);
+#define TU_CONFIG_REFUSED(comm, cfg, want, label)                                                   \
+  do {                                                                                             \
+    MPI_Comm tu__c = (comm);                                                                       \
+    tu_config_refused(&tu__c, (cfg), (want), (label));                                             \
+  } while (0)
+
 /* Deterministic pseudo-random numbers for tests (xorshift). */
 uint64_t tu_rand(uint64_t *state);
 double tu_rand01(uint64_t *state);
