@@ -37,6 +37,7 @@
  * bench/real_mesh_peer.py].  Env: BENCH_STEPS (later steps timed, default 5),
  * BENCH_OUT_DIR, BENCH_NO_PEER=1 (skip VTK), BENCH_CASES (comma list of case
  * names to run, default all), BENCH_THREADS (e.g. "2"; default "1,2"),
+ * BENCH_PEER_REPEAT (VTK's warm runs per filter, best of; default 3; 1 at 10^7),
  * BENCH_KEEP_VTU=1, BENCH_KEEP_OUT=1 (the extracts' files stay), BENCH_FSYNC=0 (output.fsync:
  * false), BENCH_RELEASE=0 (output.release_threads: false), BENCH_VERBOSE=2.
  * Table on stdout (cpu_ms: the median CPU time of the whole process over a later step, every
@@ -663,7 +664,10 @@ int main(int argc, char **argv) {
       bu_write_vtu(vtu, &bx, pa, 4, ca, 1);
       snprintf(plane, sizeof plane, "--plane=%.17g,%.17g,%.17g,%.17g,%.17g,%.17g", CP[0], CP[1],
                CP[2], CN[0], CN[1], CN[2]);
-      char *pargv[] = {"/usr/bin/python3", (char *)peer_script, vtu, "--serve", "--repeat", "3",
+      char repeat[16];
+      snprintf(repeat, sizeof repeat, "%d",
+               getenv("BENCH_PEER_REPEAT") ? atoi(getenv("BENCH_PEER_REPEAT")) : 3);
+      char *pargv[] = {"/usr/bin/python3", (char *)peer_script, vtu, "--serve", "--repeat", repeat,
                        "--threads", "2", plane, "--threshold=0,1e300", NULL};
       double tp = now_s();
       if (peer_start(&peer, pargv, js, sizeof js)) {
