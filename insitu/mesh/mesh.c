@@ -44,28 +44,6 @@ static double hex_center_jac(const ins_mesh *m, const ins_block *b, int64_t e) {
          J[0][2] * (J[1][0] * J[2][1] - J[1][1] * J[2][0]);
 }
 
-/* Fast range scan of a block's connectivity; the slow path below names the
- * first bad entry only when this finds one. */
-static bool conn_in_range(const ins_block *b, int64_t n_nodes) {
-  int64_t cnt = b->n * b->npe, lo = b->base, hi = n_nodes - 1 + b->base;
-  bool ok = true;
-  if (b->conn.type == INS_INT32 && b->conn.stride == 4) {
-    const int32_t *c = b->conn.data;
-#pragma omp parallel for reduction(&& : ok) num_threads(ins_threads_get()) if (cnt > 100000)
-    for (int64_t i = 0; i < cnt; i++) ok = ok && c[i] >= lo && c[i] <= hi;
-  } else if (b->conn.type == INS_INT64 && b->conn.stride == 8) {
-    const int64_t *c = b->conn.data;
-#pragma omp parallel for reduction(&& : ok) num_threads(ins_threads_get()) if (cnt > 100000)
-    for (int64_t i = 0; i < cnt; i++) ok = ok && c[i] >= lo && c[i] <= hi;
-  } else {
-    for (int64_t i = 0; i < cnt && ok; i++) {
-      int64_t v = ins_view_geti(&b->conn, i);
-      ok = v >= lo && v <= hi;
-    }
-  }
-  return ok;
-}
-
 typedef struct finite_job {
   const ins_mesh *m;
   atomic_int bad;
@@ -241,24 +219,103 @@ void ins_mesh_conn_free(ins_mesh *m) {
   m->n_conn_chunks = m->conn_cursor = 0;
 }
 
-typedef struct inverted_job {
+/* One pass over a block's connectivity, on the pool's threads: every node
+ * index in range (the first bad element is remembered, and named afterwards),
+ * and for a hex block the sign of the Jacobian at the centre of every hex
+ * whose nodes are in range.  The fast path reads 32- or 64-bit connectivity
+ * and double coordinates in place; anything else goes through the views. */
+typedef struct conn_job {
   const ins_mesh *m;
   const ins_block *b;
-  atomic_llong bad;
-} inverted_job;
+  bool hex, fast_conn, fast_xyz;
+  bool pf_y, pf_z; /* y, z not on x's cache line (not interleaved) */
+  atomic_llong first_bad; /* INT64_MAX: none */
+  atomic_llong inverted;
+} conn_job;
 
-static void inverted_range(void *arg, int64_t lo, int64_t hi, int slot) {
-  (void)slot;
-  inverted_job *j = arg;
-  long long bad = 0;
-  for (int64_t k = lo; k < hi; k++) {
-    if (k + 8 < hi) /* the corners of a later hex: random nodes on a permuted mesh */
-      for (int c = 0; c < 8; c++)
-        __builtin_prefetch((const char *)j->m->x.data +
-                           ins_block_node(j->b, k + 8, c) * j->m->x.stride);
-    bad += !(hex_center_jac(j->m, j->b, k) > 0);
+/* Prefetch distance (hexes ahead) of the corners' coordinates: random nodes on
+ * a permuted mesh, so many cache misses should be in flight at once. */
+enum { CONN_AHEAD = 12 };
+
+static inline void conn_row(const conn_job *j, int64_t k, int64_t nd[8]) {
+  const ins_block *b = j->b;
+  if (j->fast_conn) {
+    if (b->conn.type == INS_INT32) {
+      const int32_t *c = (const int32_t *)b->conn.data + (int64_t)b->npe * k;
+      for (int q = 0; q < b->npe; q++) nd[q] = (int64_t)c[q] - b->base;
+    } else {
+      const int64_t *c = (const int64_t *)b->conn.data + (int64_t)b->npe * k;
+      for (int q = 0; q < b->npe; q++) nd[q] = c[q] - b->base;
+    }
+  } else {
+    for (int q = 0; q < b->npe; q++) nd[q] = ins_block_node(b, k, q);
   }
-  atomic_fetch_add_explicit(&j->bad, bad, memory_order_relaxed);
+}
+
+/* hex_center_jac() with the corners' nodes given and double coordinates read
+ * in place: the same arithmetic in the same order, so the same value. */
+static inline double hex_center_jac_fast(const ins_mesh *m, const int64_t nd[8]) {
+  static const int sx[8] = {-1, 1, 1, -1, -1, 1, 1, -1}, sy[8] = {-1, -1, 1, 1, -1, -1, 1, 1},
+                   sz[8] = {-1, -1, -1, -1, 1, 1, 1, 1};
+  const char *xs = m->x.data, *ys = m->y.data, *zs = m->z.data;
+  const int64_t sx_ = m->x.stride, sy_ = m->y.stride, sz_ = m->z.stride;
+  double J[3][3] = {{0}};
+  for (int q = 0; q < 8; q++) {
+    double p[3];
+    memcpy(&p[0], xs + nd[q] * sx_, 8);
+    memcpy(&p[1], ys + nd[q] * sy_, 8);
+    memcpy(&p[2], zs + nd[q] * sz_, 8);
+    for (int d = 0; d < 3; d++) {
+      J[d][0] += sx[q] * p[d] * 0.125;
+      J[d][1] += sy[q] * p[d] * 0.125;
+      J[d][2] += sz[q] * p[d] * 0.125;
+    }
+  }
+  return J[0][0] * (J[1][1] * J[2][2] - J[1][2] * J[2][1]) -
+         J[0][1] * (J[1][0] * J[2][2] - J[1][2] * J[2][0]) +
+         J[0][2] * (J[1][0] * J[2][1] - J[1][1] * J[2][0]);
+}
+
+static void conn_range(void *arg, int64_t lo, int64_t hi, int slot) {
+  (void)slot;
+  conn_job *j = arg;
+  const ins_mesh *m = j->m;
+  const ins_block *b = j->b;
+  const int64_t nn = m->n_nodes;
+  long long inv = 0;
+  int64_t bad = INT64_MAX;
+  for (int64_t k = lo; k < hi; k++) {
+    int64_t nd[8];
+    if (j->hex && j->fast_xyz && k + CONN_AHEAD < hi) {
+      int64_t pf[8];
+      conn_row(j, k + CONN_AHEAD, pf);
+      for (int c = 0; c < 8; c++)
+        if ((uint64_t)pf[c] < (uint64_t)nn) {
+          __builtin_prefetch((const char *)m->x.data + pf[c] * m->x.stride);
+          if (j->pf_y) __builtin_prefetch((const char *)m->y.data + pf[c] * m->y.stride);
+          if (j->pf_z) __builtin_prefetch((const char *)m->z.data + pf[c] * m->z.stride);
+        }
+    }
+    conn_row(j, k, nd);
+    bool ok = true;
+    for (int q = 0; q < b->npe; q++) ok &= (uint64_t)nd[q] < (uint64_t)nn;
+    if (!ok) {
+      if (k < bad) bad = k;
+      continue;
+    }
+    if (j->hex) {
+      const double jac = j->fast_xyz ? hex_center_jac_fast(m, nd) : hex_center_jac(m, b, k);
+      inv += !(jac > 0);
+    }
+  }
+  atomic_fetch_add_explicit(&j->inverted, inv, memory_order_relaxed);
+  if (bad != INT64_MAX) {
+    long long cur = atomic_load_explicit(&j->first_bad, memory_order_relaxed);
+    while (bad < cur &&
+           !atomic_compare_exchange_weak_explicit(&j->first_bad, &cur, bad, memory_order_relaxed,
+                                                  memory_order_relaxed)) {
+    }
+  }
 }
 
 ins_status ins_mesh_validate(ins_err *e, const ins_mesh *m, int64_t *n_inverted) {
@@ -269,22 +326,31 @@ ins_status ins_mesh_validate(ins_err *e, const ins_mesh *m, int64_t *n_inverted)
   INS_TRY(ins_mesh_check_coords(e, m));
   for (int bi = 0; bi < m->n_blocks; bi++) {
     const ins_block *b = &m->blocks[bi];
-    if (!conn_in_range(b, m->n_nodes))
-      for (int64_t k = 0; k < b->n; k++)
-        for (int j = 0; j < b->npe; j++) {
-          int64_t v = ins_block_node(b, k, j);
-          if (v < 0 || v >= m->n_nodes)
-            return INS_ERR(e, INS_ERR_MESH,
-                           "mesh: block %d element %lld node %d is %lld (numbered from %d), "
-                           "outside %d..%lld",
-                           b->id, (long long)k, j, (long long)(v + b->base), b->base, b->base,
-                           (long long)(m->n_nodes - 1 + b->base));
-        }
-    if (b->type == INS_HEX8) {
-      inverted_job j = {m, b, 0};
-      ins_pool_range(ins_threads_get(), b->n, 16384, inverted_range, &j);
-      *n_inverted += atomic_load(&j.bad);
-    }
+    if (b->n <= 0) continue;
+    conn_job j = {.m = m, .b = b, .hex = b->type == INS_HEX8 && b->npe == 8};
+    j.fast_conn = (b->conn.type == INS_INT32 && b->conn.stride == 4) ||
+                  (b->conn.type == INS_INT64 && b->conn.stride == 8);
+    j.fast_xyz = m->x.data && m->x.type == INS_FLOAT64 && m->y.type == INS_FLOAT64 &&
+                 m->z.type == INS_FLOAT64;
+    j.pf_y = j.fast_xyz && !((const char *)m->y.data == (const char *)m->x.data + 8 &&
+               m->y.stride == m->x.stride);
+    j.pf_z = j.fast_xyz && !((const char *)m->z.data == (const char *)m->x.data + 16 &&
+               m->z.stride == m->x.stride);
+    atomic_init(&j.first_bad, INT64_MAX);
+    atomic_init(&j.inverted, 0);
+    ins_pool_range(ins_threads_get(), b->n, 16384, conn_range, &j);
+    const int64_t k = atomic_load(&j.first_bad);
+    if (k != INT64_MAX)
+      for (int q = 0; q < b->npe; q++) {
+        int64_t v = ins_block_node(b, k, q);
+        if (v < 0 || v >= m->n_nodes)
+          return INS_ERR(e, INS_ERR_MESH,
+                         "mesh: block %d element %lld node %d is %lld (numbered from %d), "
+                         "outside %d..%lld",
+                         b->id, (long long)k, q, (long long)(v + b->base), b->base, b->base,
+                         (long long)(m->n_nodes - 1 + b->base));
+      }
+    *n_inverted += atomic_load(&j.inverted);
   }
   return INS_OK;
 }

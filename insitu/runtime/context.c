@@ -300,6 +300,10 @@ static void fill_state_activity(ins_context ctx) {
     ins_block *bk = &m->blocks[b];
     uint8_t *dst = bk->type == INS_HEX8 ? ctx->st.act : bk->type == INS_QUAD4 ? ctx->st.shell_act : NULL;
     if (!dst) continue;
+    if (!bk->act.data) {
+      memset(dst + bk->first, 1, (size_t)bk->n);
+      continue;
+    }
     for (int64_t k = 0; k < bk->n; k++) dst[bk->first + k] = (uint8_t)ins_block_active(bk, k);
   }
 }
@@ -448,7 +452,7 @@ static ins_status commit(ins_context ctx) {
   }
   ins__match_allocs[1] = ins__alloc_count();
   INS_TRY(ins_agree(ctx, mst, "partition face matching"));
-  ins_status st = ins_seva_state_init(&ctx->err, &ctx->seva, &ctx->st);
+  ins_status st = ins_seva_state_alloc(&ctx->err, &ctx->seva, &ctx->st);
   if (st == INS_OK) st = copy_activity(ctx);
   INS_TRY(ins_agree(ctx, st, "activity"));
   fill_state_activity(ctx);

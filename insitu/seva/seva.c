@@ -22,7 +22,10 @@
 #include "clock.h"
 #include "seva.h"
 
+#include "pool.h"
+
 #include <limits.h>
+#include <stdatomic.h>
 #include <stdlib.h>
 #ifdef _OPENMP
 #include <omp.h>
@@ -1020,7 +1023,7 @@ static void slot_refresh(const ins_seva *s, ins_seva_state *st, int32_t slot) {
   }
 }
 
-ins_status ins_seva_state_init(ins_err *e, const ins_seva *s, ins_seva_state *st) {
+ins_status ins_seva_state_alloc(ins_err *e, const ins_seva *s, ins_seva_state *st) {
   memset(st, 0, sizeof *st);
   st->act = ins_malloc((size_t)(s->n_hex > 0 ? s->n_hex : 1));
   st->vis = ins_malloc((size_t)(s->n_hex > 0 ? s->n_hex : 1));
@@ -1033,18 +1036,31 @@ ins_status ins_seva_state_init(ins_err *e, const ins_seva *s, ins_seva_state *st
                    (long long)s->n_hex);
   }
   memset(st->act, 1, (size_t)s->n_hex);
+  memset(st->vis, 0, (size_t)s->n_hex);
   memset(st->shell_act, 1, (size_t)s->n_shell);
   memset(st->remote_act, 1, (size_t)nra);
+  return INS_OK;
+}
+
+ins_status ins_seva_state_init(ins_err *e, const ins_seva *s, ins_seva_state *st) {
+  INS_TRY(ins_seva_state_alloc(e, s, st));
   ins_seva_state_full(s, st);
   return INS_OK;
 }
 
-void ins_seva_state_full(const ins_seva *s, ins_seva_state *st) {
-  int64_t nvis = 0;
-#ifdef _OPENMP
-#pragma omp parallel for num_threads(ins_threads_get()) schedule(static) reduction(+ : nvis) if (use_threads(s->n_hex))
-#endif
-  for (int64_t h = 0; h < s->n_hex; h++) {
+typedef struct full_job {
+  const ins_seva *s;
+  ins_seva_state *st;
+  atomic_llong nvis;
+} full_job;
+
+static void full_range(void *arg, int64_t lo, int64_t hi, int slot) {
+  (void)slot;
+  full_job *j = arg;
+  const ins_seva *s = j->s;
+  ins_seva_state *st = j->st;
+  long long nvis = 0;
+  for (int64_t h = lo; h < hi; h++) {
     uint8_t v = 0;
     if (st->act[h]) {
       const int32_t *nb = s->nbr + 6 * h;
@@ -1064,7 +1080,13 @@ void ins_seva_state_full(const ins_seva *s, ins_seva_state *st) {
     }
     st->vis[h] = v;
   }
-  st->n_visible = nvis;
+  atomic_fetch_add_explicit(&j->nvis, nvis, memory_order_relaxed);
+}
+
+void ins_seva_state_full(const ins_seva *s, ins_seva_state *st) {
+  full_job j = {s, st, 0};
+  ins_pool_range(ins_threads_get(), s->n_hex, 32768, full_range, &j);
+  st->n_visible = atomic_load(&j.nvis);
 }
 
 /* Visibility byte of hex h from the current activity (what slot_refresh

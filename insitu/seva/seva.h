@@ -70,8 +70,13 @@ typedef struct ins_seva_state {
 extern int ins__seva_force_generic;
 ins_status ins_seva_build(ins_err *e, const ins_mesh *m, ins_seva *s);
 void ins_seva_free(ins_seva *s);
-/* Full recompute of a state from activity arrays (1 byte per element). */
+/* Full recompute of a state from activity arrays (1 byte per element).
+ * ins_seva_state_init: a state with every element active, computed;
+ * ins_seva_state_alloc: the same arrays, every element active, no face drawn
+ * yet (for a caller that sets the activity and then calls
+ * ins_seva_state_full). */
 ins_status ins_seva_state_init(ins_err *e, const ins_seva *s, ins_seva_state *st);
+ins_status ins_seva_state_alloc(ins_err *e, const ins_seva *s, ins_seva_state *st);
 void ins_seva_state_full(const ins_seva *s, ins_seva_state *st);
 /* Apply changed activity: for hexes in list `hex` (new values already in
  * st->act) and shells in `shell`, update only their faces. */
