@@ -506,16 +506,33 @@ typedef struct frec {
   uint64_t a, b;
 } frec;
 
+/* The elements are cut into chunks (pieces of one block); pass 1 counts the
+ * records of every chunk per top bucket, so that pass 2 can write each chunk's
+ * records to their own ranges whichever thread takes it: the layout (chunk
+ * order, then element order) does not depend on the threads. */
+typedef struct fchunk {
+  int bi;          /* block */
+  int64_t lo, hi;  /* its elements */
+  int64_t bad;     /* first element with a node out of range, or -1 */
+} fchunk;
+
 typedef struct fplan {
+  const ins_mesh *m;
+  int32_t *nbr;
   int w, s, sb, nthr;
   uint64_t pad, low_mask, slot_mask;
   int64_t ntop, nhs;       /* top buckets; hex slots (6 n_hex; shells follow) */
-  int64_t *off;            /* nthr * ntop: per-thread counts, then write positions */
+  int64_t nch;             /* chunks */
+  fchunk *ch;
+  int64_t *off;            /* nch * ntop: per-chunk counts, then write positions */
   int64_t *top;            /* ntop + 1 */
   uint8_t *has_shell;      /* ntop */
   frec *rec;
   int64_t nrec, maxb;
-  int64_t first_bad_blk, first_bad_el;
+  /* pass 3 */
+  frec *tmp;               /* nthr * maxb */
+  int32_t *cnt;            /* nthr * (2^s + 1) */
+  atomic_llong dup;
 } fplan;
 
 static int bits_for(uint64_t n) { /* smallest w with 2^w > n */
@@ -544,19 +561,6 @@ static inline void load8(const ins_block *b, int64_t el, int32_t nd[8]) {
   }
 }
 
-/* Remember the first (block, element) with a node index out of range, the one
- * the error names; called from the counting pass's threads. */
-static void note_bad(fplan *p, int bi, int64_t el) {
-#ifdef _OPENMP
-#pragma omp critical /* unnamed: a named one would be an exported symbol */
-#endif
-  if (p->first_bad_blk < 0 || bi < p->first_bad_blk ||
-      (bi == p->first_bad_blk && el < p->first_bad_el)) {
-    p->first_bad_blk = bi;
-    p->first_bad_el = el;
-  }
-}
-
 /* Record of a face with nodes a..d; returns the number of distinct nodes
  * (the record is made only for 3 or 4). */
 static inline int make_rec(const fplan *p, int32_t a, int32_t b, int32_t c, int32_t d,
@@ -570,92 +574,79 @@ static inline int make_rec(const fplan *p, int32_t a, int32_t b, int32_t c, int3
   return n;
 }
 
-/* Passes 1 (scatter = 0: count) and 2 (scatter = 1) for thread tid. */
-static inline __attribute__((always_inline)) void fast_faces(const ins_mesh *m, int32_t *nbr,
-                                                             fplan *p, int tid, int scatter) {
-  int64_t *cnt = p->off + (int64_t)tid * p->ntop;
+/* Passes 1 (scatter = 0: count) and 2 (scatter = 1) over chunk c. */
+static inline __attribute__((always_inline)) void fast_faces(fplan *p, int64_t c, int scatter) {
+  const ins_mesh *m = p->m;
+  int64_t *cnt = p->off + c * p->ntop;
   const int64_t nn = m->n_nodes;
-  for (int bi = 0; bi < m->n_blocks; bi++) {
-    const ins_block *b = &m->blocks[bi];
-    if ((b->type != INS_HEX8 && b->type != INS_QUAD4) || b->n == 0)
-      continue;
-    const int64_t lo = b->n * tid / p->nthr, hi = b->n * (tid + 1) / p->nthr;
-    if (b->type == INS_HEX8) {
-      int32_t *nb = nbr + 6 * b->first;
-      for (int64_t el = lo; el < hi; el++) {
-        int32_t nd[8];
-        load8(b, el, nd);
-        if (!scatter) {
-          int ok = 1;
-          for (int j = 0; j < 8; j++)
-            ok &= nd[j] >= 0 && nd[j] < nn;
-          if (!ok) { /* reported after the pass; pass 2 never runs then */
-            note_bad(p, bi, el);
-            continue;
-          }
-        }
-        for (int f = 0; f < 6; f++) {
-          const int *fc = ins_hex_face[f];
-          frec r;
-          int64_t top;
-          if (make_rec(p, nd[fc[0]], nd[fc[1]], nd[fc[2]], nd[fc[3]],
-                       (uint64_t)(6 * (b->first + el) + f), &r, &top) < 3) {
-            nb[6 * el + f] = INS_NBR_DEGENERATE;
-            continue;
-          }
-          if (scatter)
-            p->rec[cnt[top]++] = r;
-          else
-            cnt[top]++;
+  fchunk *ch = &p->ch[c];
+  const ins_block *b = &m->blocks[ch->bi];
+  const int64_t lo = ch->lo, hi = ch->hi;
+  if (b->type == INS_HEX8) {
+    int32_t *nb = p->nbr + 6 * b->first;
+    for (int64_t el = lo; el < hi; el++) {
+      int32_t nd[8];
+      load8(b, el, nd);
+      if (!scatter) {
+        int ok = 1;
+        for (int j = 0; j < 8; j++)
+          ok &= nd[j] >= 0 && nd[j] < nn;
+        if (!ok) { /* reported after the pass; pass 2 never runs then */
+          if (ch->bad < 0) ch->bad = el;
+          continue;
         }
       }
-    } else {
-      for (int64_t el = lo; el < hi; el++) {
-        int32_t nd[4];
-        int ok = 1;
-        for (int j = 0; j < 4; j++) {
-          const int64_t v = ins_block_node(b, el, j);
-          nd[j] = v < 0 || v >= nn ? -1 : (int32_t)v;
-          ok &= nd[j] >= 0;
-        }
-        if (!ok) {
-          if (!scatter) {
-            note_bad(p, bi, el);
-          }
-          continue;
-        }
+      for (int f = 0; f < 6; f++) {
+        const int *fc = ins_hex_face[f];
         frec r;
         int64_t top;
-        if (make_rec(p, nd[0], nd[1], nd[2], nd[3], (uint64_t)(p->nhs + b->first + el), &r,
-                     &top) < 3)
+        if (make_rec(p, nd[fc[0]], nd[fc[1]], nd[fc[2]], nd[fc[3]],
+                     (uint64_t)(6 * (b->first + el) + f), &r, &top) < 3) {
+          nb[6 * el + f] = INS_NBR_DEGENERATE;
           continue;
-        if (scatter) {
-          p->rec[cnt[top]++] = r;
-        } else {
-          cnt[top]++;
-          __atomic_store_n(&p->has_shell[top], 1, __ATOMIC_RELAXED);
         }
+        if (scatter)
+          p->rec[cnt[top]++] = r;
+        else
+          cnt[top]++;
+      }
+    }
+  } else {
+    for (int64_t el = lo; el < hi; el++) {
+      int32_t nd[4];
+      int ok = 1;
+      for (int j = 0; j < 4; j++) {
+        const int64_t v = ins_block_node(b, el, j);
+        nd[j] = v < 0 || v >= nn ? -1 : (int32_t)v;
+        ok &= nd[j] >= 0;
+      }
+      if (!ok) {
+        if (!scatter && ch->bad < 0) ch->bad = el;
+        continue;
+      }
+      frec r;
+      int64_t top;
+      if (make_rec(p, nd[0], nd[1], nd[2], nd[3], (uint64_t)(p->nhs + b->first + el), &r, &top) <
+          3)
+        continue;
+      if (scatter) {
+        p->rec[cnt[top]++] = r;
+      } else {
+        cnt[top]++;
+        __atomic_store_n(&p->has_shell[top], 1, __ATOMIC_RELAXED);
       }
     }
   }
 }
 
-static void fast_pass(const ins_mesh *m, int32_t *nbr, fplan *p, int scatter) {
-#ifdef _OPENMP
-#pragma omp parallel num_threads(p->nthr) if (p->nthr > 1)
-  {
-    const int tid = omp_get_thread_num();
-    if (scatter)
-      fast_faces(m, nbr, p, tid, 1);
-    else
-      fast_faces(m, nbr, p, tid, 0);
-  }
-#else
-  if (scatter)
-    fast_faces(m, nbr, p, 0, 1);
-  else
-    fast_faces(m, nbr, p, 0, 0);
-#endif
+static void fast_count_item(void *arg, int64_t c, int slot) {
+  (void)slot;
+  fast_faces(arg, c, 0);
+}
+
+static void fast_scatter_item(void *arg, int64_t c, int slot) {
+  (void)slot;
+  fast_faces(arg, c, 1);
 }
 
 static int frec_cmp(const void *x, const void *y) {
@@ -806,6 +797,19 @@ static int64_t fast_bucket(int32_t *nbr, const fplan *p, int64_t k, frec *tmp, i
   return dup;
 }
 
+/* Pass 3 over top buckets lo..hi-1 (those without shells: the others are
+ * matched afterwards on the caller, which collects their covers). */
+static void fast_match_range(void *arg, int64_t lo, int64_t hi, int slot) {
+  fplan *p = arg;
+  const int64_t nl1 = ((int64_t)1 << p->s) + 1;
+  int64_t dup = 0;
+  for (int64_t k = lo; k < hi; k++)
+    if (!p->has_shell[k])
+      dup += fast_bucket(p->nbr, p, k, p->tmp + (int64_t)slot * p->maxb, p->cnt + slot * nl1,
+                         NULL);
+  atomic_fetch_add_explicit(&p->dup, dup, memory_order_relaxed);
+}
+
 /* Returns INS_OK with *done = 0 when the keys do not fit (the caller then
  * uses the general path). */
 static ins_status fast_build(ins_err *e, const ins_mesh *m, ins_seva *s, build_tmp *t,
@@ -823,30 +827,59 @@ static ins_status fast_build(ins_err *e, const ins_mesh *m, ins_seva *s, build_t
   p.slot_mask = ((uint64_t)1 << p.sb) - 1;
   p.ntop = (m->n_nodes >> p.s) + 1;
   p.nhs = 6 * m->n_hex;
-  p.nthr = use_threads(nslot_all) ? ins_threads_get() : 1;
-  p.first_bad_blk = -1;
+  p.nthr = nslot_all > 20000 ? ins_threads_get() : 1;
+  if (p.nthr > INS_POOL_MAX) p.nthr = INS_POOL_MAX;
+  p.m = m;
+  p.nbr = s->nbr;
+  atomic_init(&p.dup, 0);
   ins_status st = INS_OK;
-  frec *tmp = NULL;
-  int32_t *cnt = NULL;
-  p.off = ins_calloc((size_t)(p.nthr * p.ntop), sizeof *p.off);
+  /* chunks: about 16 per thread over the hex and shell elements */
+  int64_t nel = 0;
+  for (int bi = 0; bi < m->n_blocks; bi++)
+    if (m->blocks[bi].type == INS_HEX8 || m->blocks[bi].type == INS_QUAD4)
+      nel += m->blocks[bi].n;
+  int64_t csz = nel / (16 * (int64_t)p.nthr) + 1;
+  if (csz < 4096) csz = 4096;
+  for (int pass = 0; pass < 2; pass++) {
+    p.nch = 0;
+    for (int bi = 0; bi < m->n_blocks; bi++) {
+      const ins_block *b = &m->blocks[bi];
+      if ((b->type != INS_HEX8 && b->type != INS_QUAD4) || b->n == 0)
+        continue;
+      for (int64_t lo = 0; lo < b->n; lo += csz) {
+        if (pass)
+          p.ch[p.nch] = (fchunk){bi, lo, lo + csz < b->n ? lo + csz : b->n, -1};
+        p.nch++;
+      }
+    }
+    if (!pass) {
+      p.ch = ins_malloc((size_t)(p.nch > 0 ? p.nch : 1) * sizeof *p.ch);
+      if (!p.ch) {
+        st = INS_ERR(e, INS_ERR_NOMEM, "SEVA: no memory for %lld chunks", (long long)p.nch);
+        goto out;
+      }
+    }
+  }
+  p.off = ins_calloc((size_t)((p.nch > 0 ? p.nch : 1) * p.ntop), sizeof *p.off);
   p.top = ins_malloc((size_t)(p.ntop + 1) * sizeof *p.top);
   p.has_shell = ins_calloc((size_t)p.ntop, 1);
   if (!p.off || !p.top || !p.has_shell) {
     st = INS_ERR(e, INS_ERR_NOMEM, "SEVA: no memory for %lld face buckets", (long long)p.ntop);
     goto out;
   }
-  fast_pass(m, s->nbr, &p, 0);
-  if (p.first_bad_blk >= 0) {
-    st = bad_node(e, &m->blocks[p.first_bad_blk], p.first_bad_el, m->n_nodes);
-    goto out;
-  }
+  ins_pool_for(p.nthr, p.nch, fast_count_item, &p);
+  for (int64_t c = 0; c < p.nch; c++)
+    if (p.ch[c].bad >= 0) {
+      st = bad_node(e, &m->blocks[p.ch[c].bi], p.ch[c].bad, m->n_nodes);
+      goto out;
+    }
   int64_t run = 0;
   for (int64_t k = 0; k < p.ntop; k++) {
     p.top[k] = run;
-    for (int th = 0; th < p.nthr; th++) {
-      const int64_t c = p.off[th * p.ntop + k];
-      p.off[th * p.ntop + k] = run;
-      run += c;
+    for (int64_t c = 0; c < p.nch; c++) {
+      const int64_t n = p.off[c * p.ntop + k];
+      p.off[c * p.ntop + k] = run;
+      run += n;
     }
     if (run - p.top[k] > p.maxb)
       p.maxb = run - p.top[k];
@@ -854,32 +887,19 @@ static ins_status fast_build(ins_err *e, const ins_mesh *m, ins_seva *s, build_t
   p.top[p.ntop] = run;
   p.nrec = run;
   p.rec = huge_malloc((size_t)(run > 0 ? run : 1) * sizeof *p.rec);
-  tmp = ins_malloc((size_t)p.nthr * (size_t)(p.maxb > 0 ? p.maxb : 1) * sizeof *tmp);
-  cnt = ins_malloc((size_t)p.nthr * (size_t)((1 << p.s) + 1) * sizeof *cnt);
-  if (!p.rec || !tmp || !cnt) {
+  p.tmp = ins_malloc((size_t)p.nthr * (size_t)(p.maxb > 0 ? p.maxb : 1) * sizeof *p.tmp);
+  p.cnt = ins_malloc((size_t)p.nthr * (size_t)((1 << p.s) + 1) * sizeof *p.cnt);
+  if (!p.rec || !p.tmp || !p.cnt) {
     st = INS_ERR(e, INS_ERR_NOMEM, "SEVA: no memory for %lld face records", (long long)run);
     goto out;
   }
-  fast_pass(m, s->nbr, &p, 1);
-  int64_t dup = 0;
-  const int64_t nl1 = ((int64_t)1 << p.s) + 1;
-#ifdef _OPENMP
-#pragma omp parallel for num_threads(p.nthr) schedule(dynamic, 8) reduction(+ : dup) if (p.nthr > 1)
-#endif
-  for (int64_t k = 0; k < p.ntop; k++) {
-    if (p.has_shell[k])
-      continue;
-#ifdef _OPENMP
-    const int tid = omp_get_thread_num();
-#else
-    const int tid = 0;
-#endif
-    dup += fast_bucket(s->nbr, &p, k, tmp + (int64_t)tid * p.maxb, cnt + tid * nl1, NULL);
-  }
+  ins_pool_for(p.nthr, p.nch, fast_scatter_item, &p);
+  ins_pool_range(p.nthr, p.ntop, 8, fast_match_range, &p);
+  int64_t dup = atomic_load(&p.dup);
   cover_sink cs = {e, t, INS_OK};
   for (int64_t k = 0; k < p.ntop && cs.st == INS_OK; k++)
     if (p.has_shell[k])
-      dup += fast_bucket(s->nbr, &p, k, tmp, cnt, &cs);
+      dup += fast_bucket(s->nbr, &p, k, p.tmp, p.cnt, &cs);
   st = cs.st;
   s->n_dup_faces = dup;
   *done = 1;
@@ -888,8 +908,9 @@ out:
   ins_free(p.top);
   ins_free(p.has_shell);
   ins_free(p.rec);
-  ins_free(tmp);
-  ins_free(cnt);
+  ins_free(p.tmp);
+  ins_free(p.cnt);
+  ins_free(p.ch);
   return st;
 }
 
