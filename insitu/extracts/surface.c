@@ -86,6 +86,17 @@ typedef struct surf_scratch {
   uint8_t *uline; /* u -> used by a line */
   int64_t uline_cap;
   int seam_on; /* shr holds the other ranks' normals at split shared nodes */
+  /* The surface extract's own scratch: the arrays that scale with the surface
+   * are carved at the start of every build from one buffer (huge pages where
+   * the kernel offers them), sized from the visible faces, so that a first
+   * build takes a few large page faults instead of thousands of small ones
+   * and no array is copied while it grows.  An array that outgrows its part
+   * moves to a block of its own (sres); the next build's carve sizes the
+   * buffer for what was used.  Other callers' temporary scratch has no arena. */
+  bool use_arena;
+  char *arena;
+  size_t arena_cap;
+  int64_t used_nu, used_np; /* the last build's counts (the next carve's floor) */
 } surf_scratch;
 
 /* Polygon normals at one split node sent to the other ranks holding it: at
@@ -106,41 +117,75 @@ typedef struct surf_priv {
   uint64_t kept_gversion, kept_seva_gen;
 } surf_priv;
 
+static inline bool in_arena(const surf_scratch *s, const void *p) {
+  return p && s->arena && (const char *)p >= s->arena && (const char *)p < s->arena + s->arena_cap;
+}
+
+/* Free an array unless it lies in the arena. */
+static void sfree(surf_scratch *s, void *p) {
+  if (!in_arena(s, p)) ins_free(p);
+}
+
+/* ins_reserve() for the scratch arrays: an array carved from the arena that
+ * must grow moves to a block of its own (its contents copied). */
+static ins_status sres(ins_err *e, surf_scratch *s, void **p, int64_t *cap, int64_t need,
+                       size_t sz) {
+  if (need <= *cap) return INS_OK;
+  if (!in_arena(s, *p)) return ins_reserve(e, p, cap, need, sz);
+  int64_t nc = *cap > 0 ? *cap : 16;
+  while (nc < need)
+    nc = nc < (INT64_MAX / 2) ? nc * 2 : need;
+  if ((uint64_t)nc > SIZE_MAX / sz)
+    return INS_ERR(e, INS_ERR_NOMEM, "allocation of %lld items of %zu bytes is too large",
+                   (long long)nc, sz);
+  void *q = ins_malloc((size_t)nc * sz);
+  if (!q)
+    return INS_ERR(e, INS_ERR_NOMEM, "out of memory growing a buffer to %lld bytes",
+                   (long long)nc * (long long)sz);
+  if (*cap > 0) memcpy(q, *p, (size_t)*cap * sz);
+  *p = q;
+  *cap = nc;
+  return INS_OK;
+}
+
 static void scratch_free(surf_scratch *s) {
-  ins_free(s->htab);
-  ins_free(s->unode);
-  ins_free(s->uxyz);
-  ins_free(s->unrm);
-  ins_free(s->upt);
-  ins_free(s->ucnt);
-  ins_free(s->poff);
-  ins_free(s->pvu);
-  ins_free(s->cpt);
-  ins_free(s->cpoly);
-  ins_free(s->fnrm);
-  ins_free(s->lvu);
-  ins_free(s->cblk);
-  ins_free(s->celm);
-  ins_free(s->corner);
-  ins_free(s->clus);
-  ins_free(s->pu);
-  ins_free(s->pnrm);
-  ins_free(s->vis);
-  ins_free(s->sidx);
-  ins_free(s->shv);
-  ins_free(s->shr);
-  ins_free(s->shsel);
-  ins_free(s->est);
-  ins_free(s->ent);
-  ins_free(s->lst);
-  ins_free(s->cl_of);
-  ins_free(s->cl_pt);
-  ins_free(s->uline);
+  const bool use_arena = s->use_arena;
+  sfree(s, s->htab);
+  sfree(s, s->unode);
+  sfree(s, s->uxyz);
+  sfree(s, s->unrm);
+  sfree(s, s->upt);
+  sfree(s, s->ucnt);
+  sfree(s, s->poff);
+  sfree(s, s->pvu);
+  sfree(s, s->cpt);
+  sfree(s, s->cpoly);
+  sfree(s, s->fnrm);
+  sfree(s, s->lvu);
+  sfree(s, s->cblk);
+  sfree(s, s->celm);
+  sfree(s, s->corner);
+  sfree(s, s->clus);
+  sfree(s, s->pu);
+  sfree(s, s->pnrm);
+  sfree(s, s->vis);
+  sfree(s, s->sidx);
+  sfree(s, s->shv);
+  sfree(s, s->shr);
+  sfree(s, s->shsel);
+  sfree(s, s->est);
+  sfree(s, s->ent);
+  sfree(s, s->lst);
+  sfree(s, s->cl_of);
+  sfree(s, s->cl_pt);
+  sfree(s, s->uline);
+  ins_free(s->arena);
   memset(s, 0, sizeof *s);
+  s->use_arena = use_arena;
 }
 
 #define RESERVE(e, s, arr, need)                                                                   \
-  ins_reserve((e), (void **)&(s)->arr, &(s)->arr##_cap, (need), sizeof *(s)->arr)
+  sres((e), (s), (void **)&(s)->arr, &(s)->arr##_cap, (need), sizeof *(s)->arr)
 
 static inline int64_t hash_slot(int64_t node, int64_t cap) {
   return (int64_t)(((uint64_t)node * 0x9E3779B97F4A7C15ull) >> 32) & (cap - 1);
@@ -152,7 +197,8 @@ static ins_status hash_reset(ins_err *e, surf_scratch *s, int64_t n) {
   while (cap < 2 * n)
     cap *= 2;
   if (cap > s->htab_cap) {
-    int64_t *t = ins_realloc(s->htab, (size_t)cap * sizeof *t);
+    int64_t *t = in_arena(s, s->htab) ? ins_malloc((size_t)cap * sizeof *t)
+                                      : ins_realloc(s->htab, (size_t)cap * sizeof *t);
     INS_CHECK(e, t, INS_ERR_NOMEM, "surface: no memory for a node table of %lld entries",
               (long long)cap);
     s->htab = t;
@@ -654,6 +700,64 @@ static ins_status fill_pd(ins_err *e, ins_context ctx, const ins_extract *ex, co
   return add_fields(e, ctx, ex, s, pd, np);
 }
 
+/* One array of the carve: its pointer, capacity and element size. */
+typedef struct carve_item {
+  void **p;
+  int64_t *cap;
+  size_t sz;
+  int64_t n;
+} carve_item;
+
+#define CARVE(arr, count) {(void **)&s->arr, &s->arr##_cap, sizeof *s->arr, (count)}
+
+/* Carve the arrays of a build with npoly polygons (at most), nline lines, from
+ * the arena (grown when too small).  Their contents are not kept: a build
+ * fills them all again.  Failing to get a larger arena is not an error: the
+ * arrays then grow one by one as before. */
+static void arena_carve(surf_scratch *s, int64_t npoly, int64_t nline) {
+  int64_t nu = npoly + npoly / 4 + 2 * nline + 1024;
+  if (nu < s->used_nu) nu = s->used_nu;
+  int64_t np = nu + npoly / 4;
+  if (np < s->used_np) np = s->used_np;
+  const int64_t nc = 4 * npoly, ncell = npoly + nline + 1;
+  int64_t hcap = 1024;
+  while (hcap < 2 * nu)
+    hcap *= 2;
+  carve_item it[] = {
+      CARVE(htab, hcap), CARVE(unode, nu),   CARVE(uxyz, 3 * nu),  CARVE(unrm, 3 * nu),
+      CARVE(upt, nu),    CARVE(ucnt, nu),    CARVE(sidx, nu),      CARVE(uline, nu),
+      CARVE(poff, npoly + 2), CARVE(pvu, nc), CARVE(cpt, nc),      CARVE(cpoly, nc),
+      CARVE(fnrm, 3 * npoly), CARVE(cblk, ncell), CARVE(celm, ncell), CARVE(pu, np),
+      CARVE(pnrm, 3 * np),
+  };
+  const int ni = (int)(sizeof it / sizeof it[0]);
+  size_t total = 0;
+  for (int i = 0; i < ni; i++)
+    total += ((size_t)it[i].n * it[i].sz + 63) & ~(size_t)63;
+  for (int i = 0; i < ni; i++) { /* contents dropped: every array is refilled */
+    sfree(s, *it[i].p);
+    *it[i].p = NULL;
+    *it[i].cap = 0;
+  }
+  if (total > s->arena_cap) {
+    ins_free(s->arena);
+    s->arena_cap = 0;
+    const size_t want = total + total / 8;
+    s->arena = ins_malloc(want + 64);
+    if (!s->arena) return;
+    ins_advise_huge(s->arena, want + 64);
+    s->arena_cap = want + 64;
+  }
+  char *at = (char *)(((uintptr_t)s->arena + 63) & ~(uintptr_t)63);
+  for (int i = 0; i < ni; i++) {
+    *it[i].p = at;
+    *it[i].cap = it[i].n;
+    at += ((size_t)it[i].n * it[i].sz + 63) & ~(size_t)63;
+  }
+}
+
+#undef CARVE
+
 /* seam: also make the normals at partition seams the 1-rank ones (collective:
  * every rank reaches the exchanges in seams(), whatever fails before). */
 static ins_status build(ins_context ctx, ins_extract *ex, const ins_seva_state *st,
@@ -669,6 +773,14 @@ static ins_status build(ins_context ctx, ins_extract *ex, const ins_seva_state *
   ins_field *disp = NULL;
   if (rc == INS_OK && ex->displacement_field && ex->displacement_scale != 0.0)
     rc = ins_field_resolve(ctx, ex->displacement_field, &disp);
+  if (rc == INS_OK && s->use_arena) {
+    int64_t npoly = st->n_visible, nline = m->n_beam;
+    if (shell_act && ctx->seva.n_cover > 0) npoly += ctx->seva.n_cover;
+    const uint8_t *sa = shell_act ? shell_act : st->shell_act;
+    for (int64_t i = 0; i < m->n_shell; i++)
+      npoly += sa[i] != 0;
+    arena_carve(s, npoly, nline);
+  }
   if (rc == INS_OK)
     rc = hash_reset(e, s, s->nu);
   const uint8_t *vis = st->vis;
@@ -694,8 +806,11 @@ static ins_status build(ins_context ctx, ins_extract *ex, const ins_seva_state *
   }
   if (rc == INS_OK)
     rc = make_points(e, &ctx->seva, s, cmin, &np);
-  if (rc == INS_OK)
+  if (rc == INS_OK) {
+    s->used_nu = s->nu;
+    s->used_np = np;
     rc = fill_pd(e, ctx, ex, s, pd, np);
+  }
   if (rc != INS_OK)
     ins_pd_reset(pd);
   return rc;
@@ -720,6 +835,7 @@ ins_status ins_surface_build(ins_context ctx, ins_extract *ex, const ins_seva_st
 static ins_status surface_parse(ins_context ctx, ins_extract *ex, ins_cfg_node *node) {
   surf_priv *p = ins_calloc(1, sizeof *p);
   INS_CHECK(&ctx->err, p, INS_ERR_NOMEM, "extract %s: no memory", ex->name);
+  p->sc.use_arena = true;
   ex->priv = p;
   ins_cfg_node *clip = ins_cfg_get(node, "clip");
   if (clip) {
@@ -747,6 +863,7 @@ static ins_status surface_run(ins_context ctx, ins_extract *ex) {
     surf_priv *q = ins_calloc(1, sizeof *q);
     if (q) {
       q->feature_angle = 30.0;
+      q->sc.use_arena = true;
       ex->priv = q;
     }
   }
