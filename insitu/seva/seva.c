@@ -598,17 +598,22 @@ static inline __attribute__((always_inline)) void fast_faces(fplan *p, int64_t c
       }
       for (int f = 0; f < 6; f++) {
         const int *fc = ins_hex_face[f];
-        frec r;
-        int64_t top;
-        if (make_rec(p, nd[fc[0]], nd[fc[1]], nd[fc[2]], nd[fc[3]],
-                     (uint64_t)(6 * (b->first + el) + f), &r, &top) < 3) {
-          nb[6 * el + f] = INS_NBR_DEGENERATE;
+        const int32_t a = nd[fc[0]], bb = nd[fc[1]], c = nd[fc[2]], d = nd[fc[3]];
+        if (!scatter) { /* the bucket only: the smallest node, and whether a face at all */
+          const int eq = (a == bb) + (a == c) + (a == d) + (bb == c) + (bb == d) + (c == d);
+          if (eq >= 2) { /* fewer than 3 distinct nodes (as face_key counts them) */
+            nb[6 * el + f] = INS_NBR_DEGENERATE;
+            continue;
+          }
+          const int32_t lo1 = a < bb ? a : bb, lo2 = c < d ? c : d;
+          cnt[(lo1 < lo2 ? lo1 : lo2) >> p->s]++;
           continue;
         }
-        if (scatter)
-          p->rec[cnt[top]++] = r;
-        else
-          cnt[top]++;
+        frec r;
+        int64_t top;
+        if (make_rec(p, a, bb, c, d, (uint64_t)(6 * (b->first + el) + f), &r, &top) < 3)
+          continue; /* marked degenerate by pass 1 */
+        p->rec[cnt[top]++] = r;
       }
     }
   } else {
