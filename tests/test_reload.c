@@ -103,7 +103,8 @@ static char *with_dir(const char *t, const char *dir) {
 
 static void reconfigure_mid_run(void **state) {
   (void)state;
-  const char *dir = "reload_test_api";
+  char dir[64]; /* one per rank count: reload_np1/2/4 may run at the same time */
+  snprintf(dir, sizeof dir, "reload_test_api_%d", size);
   part_mesh p;
   make_part(&p, 8, 3, 2);
   ins_options o = {0};
@@ -152,15 +153,21 @@ static void write_file(const char *path, const char *text) {
  * 15 (valid); the change is seen at the next step. */
 static void reload_file(void **state) {
   (void)state;
-  const char *dir = "reload_test_file";
-  char path[256];
+  char dir[64], path[256], a[256], b[256], bad[256];
+  snprintf(dir, sizeof dir, "reload_test_file_%d", size); /* reload_np1/2/4 may run together */
   snprintf(path, sizeof path, "reload_test_%d.yaml", size);
-  const char *a = "output: {dir: reload_test_file, every: 1, reload: true}\n"
-                  "extracts: {skin: {type: surface}}\n";
-  const char *b = "output: {dir: reload_test_file, every: 1, reload: true}\n"
-                  "extracts: {skin: {type: surface}, skin3: {type: surface, every: 3}}\n";
-  const char *bad = "output: {dir: reload_test_file, every: 1, reload: true}\n"
-                    "extracts: {skin: {type: surface}, skin3: {type: surfac}}\n";
+  snprintf(a, sizeof a,
+           "output: {dir: %s, every: 1, reload: true}\n"
+           "extracts: {skin: {type: surface}}\n",
+           dir);
+  snprintf(b, sizeof b,
+           "output: {dir: %s, every: 1, reload: true}\n"
+           "extracts: {skin: {type: surface}, skin3: {type: surface, every: 3}}\n",
+           dir);
+  snprintf(bad, sizeof bad,
+           "output: {dir: %s, every: 1, reload: true}\n"
+           "extracts: {skin: {type: surface}, skin3: {type: surfac}}\n",
+           dir);
   if (rank == 0) write_file(path, a);
   MPI_Barrier(MPI_COMM_WORLD);
   part_mesh p;
