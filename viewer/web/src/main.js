@@ -20,7 +20,7 @@ const SHARE = new URLSearchParams(location.search).get('share') !== '0';
 
 async function get(path, kind) {
   const headers = token ? { Authorization: `Bearer ${token}` } : {};
-  const r = await fetch(path, { headers, cache: 'no-cache' });
+  const r = await fetch(path, { headers, cache: 'no-store' });
   if (!r.ok) throw new Error(`${path}: HTTP ${r.status}`);
   return kind === 'json' ? r.json() : kind === 'text' ? r.text() : r.arrayBuffer();
 }
@@ -31,25 +31,40 @@ const T = { fetch: 0, build: 0, color: 0, render: 0, pieces: 0, sharedPieces: 0 
 
 // The workers that fetch and read the pieces (worker.js), as many as the machine has cores
 // (2 to 4), each with up to 2 jobs at once (one fetching while the other is read: a fetch
-// mostly waits); jobs wait in a queue for a free one.
+// mostly waits); jobs wait in a queue for a free one.  A piece's job may carry a reference
+// geometry (the stored bytes of the last piece read of its extract and rank, e.geoRef): each
+// worker keeps the last one it was sent per key (extract and rank), so the bytes are posted
+// (copied) to a worker only when its copy is not that reference; a job goes preferably to a
+// worker that has its reference.
 const NWORKERS = Math.max(2, Math.min(4, navigator.hardwareConcurrency || 2));
 const PER_WORKER = 2;
 const pool = [];
 const jobs = [];
 let jobId = 0;
+function assign(w, j) {
+  const msg = j.msg;
+  if (j.ref) {
+    msg.refKey = j.ref.key; msg.refId = j.ref.id;
+    if (w.refs.get(j.ref.key) !== j.ref.id) { msg.ref = j.ref.raw; w.refs.set(j.ref.key, j.ref.id); } else msg.ref = null;
+  }
+  w.jobs.set(msg.id, j);
+  w.postMessage(msg, j.transfer || []);
+}
 function pump() {
   for (let round = 0; round < PER_WORKER; round++) {
     for (const w of pool) {
       if (w.jobs.size > round || !jobs.length) continue;
-      const j = jobs.shift();
-      w.jobs.set(j.msg.id, j);
-      w.postMessage(j.msg, j.transfer || []);
+      // the first job whose reference this worker has (or that has none), else the first
+      let k = jobs.findIndex((j) => !j.ref || w.refs.get(j.ref.key) === j.ref.id);
+      if (k < 0) k = 0;
+      assign(w, jobs.splice(k, 1)[0]);
     }
   }
 }
 for (let i = 0; i < NWORKERS; i++) {
   const w = new Worker('worker.js');
   w.jobs = new Map();
+  w.refs = new Map(); // key -> id of the reference geometry this worker holds
   w.onmessage = (ev) => {
     const j = w.jobs.get(ev.data.id);
     w.jobs.delete(ev.data.id);
@@ -64,9 +79,10 @@ for (let i = 0; i < NWORKERS; i++) {
   };
   pool.push(w);
 }
-function work(msg, transfer) {
+// ref: {key, id, raw} (a reference geometry, see above) or null
+function work(msg, transfer, ref = null) {
   return new Promise((resolve, reject) => {
-    jobs.push({ msg: { ...msg, id: ++jobId, token }, resolve, reject, transfer });
+    jobs.push({ msg: { ...msg, id: ++jobId, token }, resolve, reject, transfer, ref });
     pump();
   });
 }
@@ -551,7 +567,7 @@ function loadState(e, si, onPiece) {
     let d;
     try {
       // only the field coloured by is read now; the others when first asked for (fieldArray)
-      ({ piece: d } = await work({ op: 'piece', url: dataUrl(pc.file), ref: ref && ref.raw, fields: S.field ? [S.field] : [] }));
+      ({ piece: d } = await work({ op: 'piece', url: dataUrl(pc.file), fields: S.field ? [S.field] : [] }, [], ref && { key: `${e.name}|${pc.rank}`, id: ref.id, raw: ref.raw }));
     } catch (err) { if (ref) releaseBase(ref.base); throw err; }
     const t1 = performance.now();
     // base: the piece's geometry, with one reference held here (for the piece)
@@ -565,7 +581,7 @@ function loadState(e, si, onPiece) {
         // the reference for the next pieces of this rank
         const old = e.geoRef.get(pc.rank);
         base.refs++;
-        e.geoRef.set(pc.rank, { raw: d.geomRaw, base });
+        e.geoRef.set(pc.rank, { raw: d.geomRaw, base, id: ++refSeq });
         if (old) releaseBase(old.base);
       }
       d.geomRaw = null;
@@ -584,6 +600,8 @@ function loadState(e, si, onPiece) {
   evict(e);
   return st;
 }
+
+let refSeq = 0; // ids of the reference geometries (e.geoRef)
 
 function evict(e) {
   if (e.states.size <= cacheStates()) return;

@@ -70,7 +70,17 @@ function rawBytes(bin, off, h64, zlib) {
 
 function sameBytes(a, b) {
   if (!a || !b || a.length !== b.length) return false;
-  for (let i = 0; i < a.length; i++) if (a[i] !== b[i]) return false;
+  let i = 0;
+  const n = a.length;
+  if ((a.byteOffset & 3) === (b.byteOffset & 3)) {
+    // four bytes at a time where both are aligned alike
+    while (i < n && ((a.byteOffset + i) & 3)) { if (a[i] !== b[i]) return false; i++; }
+    const w = (n - i) >> 2;
+    const wa = new Uint32Array(a.buffer, a.byteOffset + i, w), wb = new Uint32Array(b.buffer, b.byteOffset + i, w);
+    for (let k = 0; k < w; k++) if (wa[k] !== wb[k]) return false;
+    i += 4 * w;
+  }
+  for (; i < n; i++) if (a[i] !== b[i]) return false;
   return true;
 }
 

@@ -4,19 +4,31 @@
 // with ref (the stored bytes of another piece's geometry, parseVtp's geomRaw) a piece whose
 // geometry has the same bytes comes back with sameGeometry and only its fields; fields: the
 // arrays to read now (the others are read by the page when it needs them).
+// The page sends a reference once per worker: {refKey, refId, ref} with ref the bytes when this
+// worker does not hold that reference yet (kept, replacing the one of that key), null when it
+// does.
 // live mode: {id, op: 'parse', buf} (a piece received over the WebSocket, read as 'piece').
 import { parseVtp } from './vtp.js';
 import { groupCells, fieldArray, arrayRange } from './geom.js';
 
 async function load(url, token) {
-  const r = await fetch(url, { headers: token ? { Authorization: `Bearer ${token}` } : {}, cache: 'no-cache' });
+  const r = await fetch(url, { headers: token ? { Authorization: `Bearer ${token}` } : {}, cache: 'no-store' });
   if (!r.ok) throw new Error(`${url}: HTTP ${r.status}`);
   return r.arrayBuffer();
 }
 
+const refs = new Map(); // refKey -> {id, raw}
+
 self.onmessage = async (ev) => {
-  const { id, op, url, token, field, comp, ref, fields } = ev.data;
+  const { id, op, url, token, field, comp, fields, refKey, refId } = ev.data;
+  let ref = null;
   try {
+    if (refKey !== undefined) {
+      if (ev.data.ref) refs.set(refKey, { id: refId, raw: ev.data.ref });
+      const r = refs.get(refKey);
+      if (!r || r.id !== refId) throw new Error('reference geometry missing in the worker');
+      ref = r.raw;
+    }
     const t0 = performance.now();
     const buf = op === 'parse' ? ev.data.buf : await load(url, token);
     const t1 = performance.now();
