@@ -9,6 +9,9 @@
 //    pixels, label); pieces of a mesh that does not move share their geometry; as many
 //    geometries on the GPU after two passes through the states as after one; play advances
 //    and draws every state; the screenshot button gives a PNG;
+//  - back faces left out only where that changes nothing: for the closed outer skin (flow,
+//    impact), not for the open cut plane and isosurfaces, nor with a rank or a material
+//    hidden; the pixels the same as with both sides drawn;
 //  - no token: 401; `..`: 403/404.
 // Screenshots: viewer_*.png into $INS_BUILD_ROOT/viewer_screenshots, and into docs/images when
 // INS_VIEWER_DOC_IMAGES=1.
@@ -242,6 +245,17 @@ try {
   let exp = D.expectAt(0);
   check(JSON.stringify(drawn(st)) === JSON.stringify(exp), `cells drawn per extract equal the files' at the first state: ${JSON.stringify(drawn(st))}`);
   check(requests.every((u) => u.startsWith(D.base)) && requests.length > 10, `nothing fetched from another origin (${requests.length} requests)`);
+  // back faces: left out of the closed skin only (the pieces' closures come after them)
+  const culledNow = () => page.evaluate(async () => { await window.insituView.drawn(); return window.insituView.culled(); });
+  const culledAs = async (want) => {
+    for (let i = 0; i < 100; i++) { if (JSON.stringify(await culledNow()) === JSON.stringify(want)) return true; await new Promise((r) => setTimeout(r, 100)); }
+    return false;
+  };
+  check(await culledAs(['skin']), `flow: back faces left out of the closed skin only, not of the cut plane, the isosurfaces (${await culledNow()})`);
+  const pxCull = await pixels();
+  await page.evaluate(() => window.insituView.setCull(false));
+  check(JSON.stringify(await culledNow()) === '[]' && diffFraction(pxCull, await pixels()) < 0.002, 'flow: the same pixels with both sides of every polygon drawn');
+  await page.evaluate(() => window.insituView.setCull(true));
   await page.click('#extracts input[data-extract="skin"]');
   st = await idle();
   check(!('skin' in st.byExtract) && st.cells === Object.values(exp).reduce((x, y) => x + y) - exp.skin, `hiding the extract skin removes its ${exp.skin} cells`);
@@ -326,14 +340,17 @@ try {
   await page.check('#cutoff-on');
   await idle();
   for (const d of shots) await page.screenshot({ path: join(d, 'viewer_impact.png') });
+  check(await culledAs(['skin']), `impact: back faces left out of the closed skin (${await culledNow()})`);
   await page.click(`#materials input[data-material="${m}"]`);
   st = await idle();
   check(st.cells === exp.skin - nm, `hiding material ${m} removes its ${nm} cells (${st.cells} left)`);
+  check(JSON.stringify(await culledNow()) === '[]', 'impact: with a material hidden (the skin open) both sides drawn');
   await page.click(`#materials input[data-material="${m}"]`);
   await page.click('#ranks input[data-rank="1"]');
   st = await idle();
   const r0 = counts(lastPieces[0].file).cells;
   check(st.cells === r0, `hiding rank 1 leaves rank 0's ${r0} cells (${st.cells})`);
+  check(JSON.stringify(await culledNow()) === '[]', 'impact: with rank 1 hidden (rank 0\'s skin open at the partition) both sides drawn');
   await page.click('#reset');
   await idle();
   for (const d of shots) await page.screenshot({ path: join(d, 'viewer_rank0.png') });

@@ -6,7 +6,7 @@ node_prog = find_program('node', required : get_option('viewer'))
 if npm_prog.found() and node_prog.found()
   viewer_web = custom_target('viewer_web',
     input : files('package.json', 'package-lock.json', 'build.mjs', 'src/main.js',
-                  'src/vtp.js', 'src/colormap.js', 'src/geom.js', 'src/worker.js', 'src/index.html',
+                  'src/vtp.js', 'src/colormap.js', 'src/geom.js', 'src/closure.js', 'src/worker.js', 'src/index.html',
                   'src/app.css'),
     output : ['index.html', 'app.js', 'app.css', 'worker.js'],
     command : [find_program('sh'), files('build.sh'), meson.current_source_dir(), '@OUTDIR@'],

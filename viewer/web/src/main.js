@@ -4,6 +4,7 @@ import * as THREE from 'three';
 import { OrbitControls } from 'three/examples/jsm/controls/OrbitControls.js';
 import * as cm from './colormap.js';
 import { fieldArray, thetaOf, arrayRange } from './geom.js';
+import { closedSurface } from './closure.js';
 
 const $ = (id) => document.getElementById(id);
 const token = new URLSearchParams(location.search).get('token') || '';
@@ -66,6 +67,8 @@ for (let i = 0; i < NWORKERS; i++) {
   w.jobs = new Map();
   w.refs = new Map(); // key -> id of the reference geometry this worker holds
   w.onmessage = (ev) => {
+    if (ev.data.closure !== undefined) { closureArrived(ev.data.id, ev.data.closure); return; }
+    if (ev.data.error && !w.jobs.has(ev.data.id)) closureWait.delete(ev.data.id); // the piece's closure failed
     const j = w.jobs.get(ev.data.id);
     w.jobs.delete(ev.data.id);
     if (j) { if (ev.data.error) j.reject(new Error(ev.data.error)); else j.resolve(ev.data); }
@@ -215,6 +218,85 @@ function setLod(on) {
 controls.addEventListener('start', () => setLod(true));
 controls.addEventListener('end', () => setLod(false));
 
+// ---------------------------------------------------------------- back faces
+// A closed surface seen from outside shows only its front faces: the back faces of an
+// extract are left out (culled) when its polygons shown are closed and outward (closure.js:
+// every piece's closure known, no material of its polygons hidden, no piece missing or hidden
+// but whole parts), the camera is outside their bounding box and the near plane in front of
+// it; else (open surfaces: cut planes, isosurfaces ending at the boundary, a rank or
+// material hidden; the camera inside) both sides are drawn.  Not for the coarse geometry drawn
+// while the camera moves.  &cull=0 draws both sides always.
+let cullOn = new URLSearchParams(location.search).get('cull') !== '0';
+const closureWait = new Map(); // worker job id -> the base whose closure it computes
+function closureArrived(id, c) {
+  const b = closureWait.get(id);
+  if (!b) return;
+  closureWait.delete(id);
+  b.closure = c;
+  requestRender();
+}
+// the twin of a polygon material with the other side setting
+function sided(mat, cull) {
+  const want = cull ? THREE.FrontSide : THREE.DoubleSide;
+  if (mat.side === want) return mat;
+  if (!mat.userData.twin) {
+    const t = mat.clone();
+    t.side = want;
+    t.userData = { twin: mat };
+    mat.userData.twin = t;
+  }
+  return mat.userData.twin;
+}
+function extractClosed(e) {
+  const st = e.shownState;
+  if (!cullOn || !e.visible || !st || !st.complete) return false;
+  const cs = [];
+  for (const p of st.pieces) {
+    if (!p || S.hiddenRanks.has(p.rank)) continue;
+    let tri = false;
+    for (const m of p.meshes) if (m.kind === 'tri') { tri = true; if (S.hiddenMaterials.has(m.material)) return false; }
+    if (!tri) continue;
+    if (!p.base.closure) return false; // not known yet, or too large to look at
+    cs.push(p.base.closure);
+  }
+  if (!cs.length) return false;
+  const memo = e.closedMemo;
+  if (memo && memo.list.length === cs.length && memo.list.every((c, i) => c === cs[i])) return memo.closed;
+  e.closedMemo = { list: cs, closed: closedSurface(cs) };
+  return e.closedMemo.closed;
+}
+const corner = new THREE.Vector3();
+function cameraOutside(e) {
+  const box = new THREE.Box3();
+  for (const p of e.shownState.pieces) {
+    if (!p || S.hiddenRanks.has(p.rank) || !(p.d.bounds[0] <= p.d.bounds[1])) continue;
+    box.expandByPoint(corner.set(p.d.bounds[0], p.d.bounds[2], p.d.bounds[4]));
+    box.expandByPoint(corner.set(p.d.bounds[1], p.d.bounds[3], p.d.bounds[5]));
+  }
+  if (box.isEmpty() || box.containsPoint(camera.position)) return false;
+  camera.updateMatrixWorld();
+  for (let k = 0; k < 8; k++) {
+    corner.set(k & 1 ? box.max.x : box.min.x, k & 2 ? box.max.y : box.min.y, k & 4 ? box.max.z : box.min.z).applyMatrix4(camera.matrixWorldInverse);
+    if (-corner.z <= camera.near) return false;
+  }
+  return true;
+}
+function applySides() {
+  for (const e of S.extracts) {
+    const st = e.shownState;
+    if (!st) continue;
+    const cull = extractClosed(e) && cameraOutside(e);
+    for (const p of st.pieces) {
+      if (!p) continue;
+      for (const m of p.meshes) {
+        if (m.kind !== 'tri') continue;
+        const coarse = m.g.lod && m.obj.geometry === m.g.lod.geom;
+        m.obj.material = sided(m.obj.material, cull && !coarse);
+      }
+    }
+  }
+}
+
 // Frames are drawn on demand only: at the next animation frame after something changed, once
 // however many changes came before it (and not again if drawn meanwhile).
 let renderQueued = false;
@@ -225,6 +307,7 @@ function renderNow() {
   renderQueued = false;
   const t0 = performance.now();
   updateClip();
+  applySides();
   renderer.render(scene, camera);
   T.render += performance.now() - t0;
   frames++;
@@ -564,10 +647,10 @@ function loadState(e, si, onPiece) {
     // the geometry of the last piece of this rank read: not read again if the same
     const ref = (SHARE && e.geoRef.get(pc.rank)) || null;
     if (ref) ref.base.refs++;
-    let d;
+    let d, jid;
     try {
       // only the field coloured by is read now; the others when first asked for (fieldArray)
-      ({ piece: d } = await work({ op: 'piece', url: dataUrl(pc.file), fields: S.field ? [S.field] : [] }, [], ref && { key: `${e.name}|${pc.rank}`, id: ref.id, raw: ref.raw }));
+      ({ piece: d, id: jid } = await work({ op: 'piece', url: dataUrl(pc.file), fields: S.field ? [S.field] : [] }, [], ref && { key: `${e.name}|${pc.rank}`, id: ref.id, raw: ref.raw }));
     } catch (err) { if (ref) releaseBase(ref.base); throw err; }
     const t1 = performance.now();
     // base: the piece's geometry, with one reference held here (for the piece)
@@ -577,6 +660,7 @@ function loadState(e, si, onPiece) {
       if (ref) releaseBase(ref.base);
       base = buildBase(d);
       base.refs++;
+      if (d.closureNext) closureWait.set(jid, base);
       if (d.geomRaw) {
         // the reference for the next pieces of this rank
         const old = e.geoRef.get(pc.rank);
@@ -1005,6 +1089,7 @@ function warmUp() {
     const O = kind === 'tri' ? THREE.Mesh : kind === 'line' ? THREE.LineSegments : THREE.Points;
     sc.add(new O(g, VC_MAT[kind]), new O(g, solidMaterial(kind, 1)));
   }
+  sc.add(new THREE.Mesh(g, sided(VC_MAT.tri, true)), new THREE.Mesh(g, sided(solidMaterial('tri', 1), true)));
   renderer.compile(sc, camera);
 }
 
@@ -1105,9 +1190,10 @@ async function liveShow(buf) {
     const st = { e, si: x.file_step, step: { step: x.step, time: x.time, pieces }, pieces: new Array(pieces.length).fill(null), group: new THREE.Group(), complete: false, ranges: new Map(), loaded: 0, error: null };
     st.group.visible = false;
     scene.add(st.group);
-    loads.push(Promise.all(pieces.map((pc, k) => pc.missing ? null : work({ op: 'parse', buf: pc.buf }, [pc.buf]).then(({ piece: d }) => {
+    loads.push(Promise.all(pieces.map((pc, k) => pc.missing ? null : work({ op: 'parse', buf: pc.buf }, [pc.buf]).then(({ piece: d, id: jid }) => {
       const base = buildBase(d); // a piece's own geometry (one reference, for the piece)
       base.refs++;
+      if (d.closureNext) closureWait.set(jid, base);
       d.geomRaw = null;
       const p = buildPiece(d, pc.rank, base);
       liveArrays(e, d);
@@ -1227,6 +1313,9 @@ async function startLive(idx) {
 window.insituView = {
   stats,
   timings: () => ({ ...T }),
+  // the extracts whose back faces are left out in the last frame
+  setCull: (on) => { cullOn = on; requestRender(); },
+  culled: () => S.extracts.filter((e) => e.shownState && e.shownState.pieces.some((p) => p && p.meshes.some((m) => m.kind === 'tri' && m.obj.material.side === THREE.FrontSide))).map((e) => e.name),
   state: () => ({ camera: camera.position.toArray(), target: controls.target.toArray(), fov: camera.fov, rangeMode: S.rangeMode, cutoffOn: S.cutoffOn, cutoff: S.cutoff, cmap: S.cmap, visible: S.extracts.filter((e) => e.visible).map((e) => e.name), shownCount: S.shownCount, ti: S.ti, times: S.times.length, field: S.field, range: S.range, shown: S.extracts.map((e) => e.shown), frames, drawnStates, playing: S.playing, gpu: { ...renderer.info.memory } }),
   nextFrame,
   play: (on, rate) => { if (rate) { S.rate = rate; $('rate').value = String(rate); } if (on !== S.playing) $('play').click(); },

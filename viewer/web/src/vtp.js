@@ -244,6 +244,7 @@ export async function parseVtp(buffer, { ref = null, fieldsOnly = false, fields 
   const pArr = await readArrays(sec.Points.list.slice(0, 1));
   const P = pArr.length ? narrow(pArr[0].data) : new Float64Array(0);
   res.points = Float32Array.from(P);
+  res.filePoints = P; // as in the file (for the surface's closure, in the worker)
   const bounds = [Infinity, -Infinity, Infinity, -Infinity, Infinity, -Infinity];
   for (let i = 0; i < P.length; i += 3) {
     for (let k = 0; k < 3; k++) {

@@ -7,9 +7,12 @@
 // The page sends a reference once per worker: {refKey, refId, ref} with ref the bytes when this
 // worker does not hold that reference yet (kept, replacing the one of that key), null when it
 // does.
+// A piece with polygons is followed by a second message {id, closure} (closure.js), when
+// its closureNext is set.
 // live mode: {id, op: 'parse', buf} (a piece received over the WebSocket, read as 'piece').
 import { parseVtp } from './vtp.js';
 import { groupCells, fieldArray, arrayRange } from './geom.js';
+import { surfaceClosure, CLOSURE_MAX } from './closure.js';
 
 async function load(url, token) {
   const r = await fetch(url, { headers: token ? { Authorization: `Bearer ${token}` } : {}, cache: 'no-store' });
@@ -48,8 +51,15 @@ self.onmessage = async (ev) => {
     for (const a of [...Object.values(d.pointData), ...Object.values(d.cellData)]) { add(a.data); if (a.lazy) add(a.lazy.raw); }
     for (const g of d.groups || []) { add(g.index); add(g.cellOf); }
     for (const r of Object.values(d.geomRaw || {})) add(r);
-    delete d.verts; delete d.lines; delete d.polys; // grouped: not needed by the page
+    const polys = d.polys, P = d.filePoints;
+    delete d.verts; delete d.lines; delete d.polys; delete d.filePoints; // grouped: not needed by the page
+    // whether the polygons close (closure.js), sent after the piece: {id, closure}
+    d.closureNext = !d.sameGeometry && !!polys && polys.n > 0 && polys.conn.length <= CLOSURE_MAX;
     self.postMessage({ id, piece: d }, [...bufs]);
+    if (d.closureNext) {
+      const c = surfaceClosure(P, polys);
+      self.postMessage({ id, closure: c }, c ? [c.volumes.buffer, c.edges.buffer, c.parts.buffer] : []);
+    }
   } catch (err) {
     self.postMessage({ id, error: err.message || String(err) });
   }
