@@ -552,7 +552,23 @@ function colorizePiece(p, lo, hi) {
   }
   if (a && S.field[0] === 'p' && p.base.colorAttr) {
     const out = p.base.colorAttr.array;
-    for (let i = 0; i < p.d.nPoints; i++) colorOf(thetaOf(a, i, S.component), lo, hi, out, 3 * i);
+    if (a.comps === 1 && hi > lo) {
+      // the common case, as colorOf does it, without a call per point
+      const v = a.data, n = p.d.nPoints, span = hi - lo, cut = S.cutoffOn ? S.cutoff : -Infinity;
+      const nan = cm.NAN_COLOR.map((c) => 255 * c), grey = Math.round(255 * cm.NEUTRAL[0]);
+      for (let i = 0, o = 0; i < n; i++, o += 3) {
+        const t = v[i];
+        if (!Number.isFinite(t)) { out[o] = nan[0]; out[o + 1] = nan[1]; out[o + 2] = nan[2]; continue; }
+        if (t < cut) { out[o] = out[o + 1] = out[o + 2] = grey; continue; }
+        let phi = (t - lo) / span;
+        if (phi < 0) phi = 0;
+        if (phi > 1) phi = 1;
+        const k = Math.round(phi * 1023) * 3;
+        out[o] = lut[k]; out[o + 1] = lut[k + 1]; out[o + 2] = lut[k + 2];
+      }
+    } else {
+      for (let i = 0; i < p.d.nPoints; i++) colorOf(thetaOf(a, i, S.component), lo, hi, out, 3 * i);
+    }
     p.base.colorAttr.needsUpdate = true;
   }
 }
