@@ -596,8 +596,13 @@ function niceTicks(lo, hi, n) {
   return t;
 }
 
+let colorbarKey = null;
 function drawColorbar() {
   const c = $('colorbar'), g = c.getContext('2d');
+  // drawn again only when what it shows changed (not at every state of a fixed range)
+  const key = [S.field, S.component, S.cmap, S.range[0], S.range[1], S.cutoffOn, S.cutoff, c.width, c.height].join('|');
+  if (key === colorbarKey) return;
+  colorbarKey = key;
   g.clearRect(0, 0, c.width, c.height);
   c.style.display = S.field ? 'block' : 'none';
   if (!S.field) return;
@@ -902,7 +907,9 @@ function applyPreset(name) {
 
 // ---------------------------------------------------------------- UI
 
-function setStatus(text) { $('status').textContent = text; }
+// (text set only when it changed: no layout of the side panel at every state for nothing)
+function setText(id, text) { const el = $(id); if (el.textContent !== text) el.textContent = text; }
+function setStatus(text) { setText('status', text); }
 
 function stats() {
   const s = { cells: 0, verts: 0, lines: 0, polys: 0, triangles: 0, pieces: 0, extracts: 0, byExtract: {} };
@@ -941,8 +948,8 @@ function updateLabel() {
   const t = t0 === undefined || t0 === null ? null : Number(Number(t0).toPrecision(6));
   const steps = S.extracts.filter((e) => e.visible).map((e) => e.steps[e.stepAt[S.ti]].step);
   const step = steps.length ? steps[0] : '';
-  $('step-label').textContent = `state ${S.ti + 1}/${S.times.length}  step ${step}  t = ${t === null ? '?' : t}`;
-  $('label').textContent = `t = ${t === null ? '?' : t}   step ${step}`;
+  setText('step-label', `state ${S.ti + 1}/${S.times.length}  step ${step}  t = ${t === null ? '?' : t}`);
+  setText('label', `t = ${t === null ? '?' : t}   step ${step}`);
 }
 
 function checkbox(parent, text, attrs, checked, onChange, swatch) {
