@@ -14,7 +14,9 @@ export const CLOSURE_MAX = 4e6;
 
 // P: the points (x, y, z; Float64Array or Float32Array); polys: {offsets, conn, n}.
 // Returns {volumes: Float64Array per part, edges: Float64Array (ax, ay, az, bx, by, bz) per
-// boundary edge, parts: Int32Array (the part of each boundary edge)} or null (too large).
+// boundary edge, parts: Int32Array (the part of each boundary edge), topo} or null (too
+// large); topo (what depends on the polygons only: the boundary edges' point indices, each
+// polygon's part) lets closureAgain() redo it for the same polygons over moved points.
 export function surfaceClosure(P, polys) {
   const { offsets, conn, n } = polys;
   const E = conn.length;
@@ -70,17 +72,52 @@ export function surfaceClosure(P, polys) {
     }
     start = end;
   }
-  const edges = [], parts = [];
+  const ea = [], eb = [], parts = [];
   for (let h = 0; h < size; h++) {
     if (ka[h] === -1 || cnt[h] === 0) continue;
     const a = cnt[h] > 0 ? ka[h] : kb[h], b = cnt[h] > 0 ? kb[h] : ka[h];
-    for (let m = Math.abs(cnt[h]); m > 0; m--) {
-      edges.push(P[3 * a], P[3 * a + 1], P[3 * a + 2], P[3 * b], P[3 * b + 1], P[3 * b + 2]);
-      parts.push(partOf(a));
-    }
+    for (let m = Math.abs(cnt[h]); m > 0; m--) { ea.push(a); eb.push(b); parts.push(partOf(a)); }
   }
+  const polyPart = new Int32Array(n);
+  start = 0;
+  for (let c = 0; c < n; c++) { polyPart[c] = offsets[c] - start >= 3 ? partOf(conn[start]) : -1; start = offsets[c]; }
   while (vol.length < nparts) vol.push(0);
-  return { volumes: Float64Array.from(vol), edges: Float64Array.from(edges), parts: Int32Array.from(parts) };
+  const topo = { nparts, a: Int32Array.from(ea), b: Int32Array.from(eb), parts: Int32Array.from(parts), polyPart };
+  return { volumes: Float64Array.from(vol), edges: edgesAt(P, topo), parts: topo.parts.slice(), topo };
+}
+
+function edgesAt(P, topo) {
+  const { a, b } = topo, e = new Float64Array(6 * a.length);
+  for (let k = 0; k < a.length; k++) {
+    const i = 3 * a[k], j = 3 * b[k];
+    e[6 * k] = P[i]; e[6 * k + 1] = P[i + 1]; e[6 * k + 2] = P[i + 2];
+    e[6 * k + 3] = P[j]; e[6 * k + 4] = P[j + 1]; e[6 * k + 5] = P[j + 2];
+  }
+  return e;
+}
+
+// surfaceClosure() of the same polygons (topo: the topo of an earlier result for them) over
+// other points: only the volumes and the boundary edges' positions are computed again.
+export function closureAgain(P, polys, topo) {
+  const { offsets, conn, n } = polys;
+  const vol = new Float64Array(topo.nparts);
+  let start = 0;
+  for (let c = 0; c < n; c++) {
+    const end = offsets[c], q = topo.polyPart[c];
+    if (q >= 0) {
+      const a = conn[start];
+      const ax = P[3 * a], ay = P[3 * a + 1], az = P[3 * a + 2];
+      let v = 0;
+      for (let k = start + 1; k + 1 < end; k++) {
+        const b = conn[k], d = conn[k + 1];
+        const bx = P[3 * b], by = P[3 * b + 1], bz = P[3 * b + 2], dx = P[3 * d], dy = P[3 * d + 1], dz = P[3 * d + 2];
+        v += ax * (by * dz - bz * dy) - ay * (bx * dz - bz * dx) + az * (bx * dy - by * dx);
+      }
+      vol[q] += v / 6;
+    }
+    start = end;
+  }
+  return { volumes: vol, edges: edgesAt(P, topo), parts: topo.parts.slice(), topo };
 }
 
 // closures: the surfaceClosure() of each piece drawn (all of them non-null).  True when their

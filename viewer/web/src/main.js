@@ -671,7 +671,7 @@ function loadState(e, si, onPiece) {
     let d, jid;
     try {
       // only the field coloured by is read now; the others when first asked for (fieldArray)
-      ({ piece: d, id: jid } = await work({ op: 'piece', url: dataUrl(pc.file), fields: S.field ? [S.field] : [] }, [], ref && { key: `${e.name}|${pc.rank}`, id: ref.id, raw: ref.raw }));
+      ({ piece: d, id: jid } = await work({ op: 'piece', url: dataUrl(pc.file), key: `${e.name}|${pc.rank}`, fields: S.field ? [S.field] : [] }, [], ref && { key: `${e.name}|${pc.rank}`, id: ref.id, raw: ref.raw }));
     } catch (err) { if (ref) releaseBase(ref.base); throw err; }
     const t1 = performance.now();
     // base: the piece's geometry, with one reference held here (for the piece)

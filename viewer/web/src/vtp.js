@@ -68,7 +68,7 @@ function rawBytes(bin, off, h64, zlib) {
   return bin.subarray(off, end);
 }
 
-function sameBytes(a, b) {
+export function sameBytes(a, b) {
   if (!a || !b || a.length !== b.length) return false;
   let i = 0;
   const n = a.length;

@@ -10,9 +10,14 @@
 // A piece with polygons is followed by a second message {id, closure} (closure.js), when
 // its closureNext is set.
 // live mode: {id, op: 'parse', buf} (a piece received over the WebSocket, read as 'piece').
-import { parseVtp } from './vtp.js';
+import { parseVtp, sameBytes } from './vtp.js';
 import { groupCells, fieldArray, arrayRange } from './geom.js';
-import { surfaceClosure, CLOSURE_MAX } from './closure.js';
+import { surfaceClosure, closureAgain, CLOSURE_MAX } from './closure.js';
+
+// per key (extract and rank, msg.key): the polygons' stored bytes and the topo of the last
+// closure computed here, so that a mesh whose points move but whose polygons stay the same
+// has its closure redone from the topo (closure.js)
+const topos = new Map();
 
 async function load(url, token) {
   const r = await fetch(url, { headers: token ? { Authorization: `Bearer ${token}` } : {}, cache: 'no-store' });
@@ -23,7 +28,7 @@ async function load(url, token) {
 const refs = new Map(); // refKey -> {id, raw}
 
 self.onmessage = async (ev) => {
-  const { id, op, url, token, field, comp, fields, refKey, refId } = ev.data;
+  const { id, op, url, token, field, comp, fields, refKey, refId, key } = ev.data;
   let ref = null;
   try {
     if (refKey !== undefined) {
@@ -55,9 +60,18 @@ self.onmessage = async (ev) => {
     delete d.verts; delete d.lines; delete d.polys; delete d.filePoints; // grouped: not needed by the page
     // whether the polygons close (closure.js), sent after the piece: {id, closure}
     d.closureNext = !d.sameGeometry && !!polys && polys.n > 0 && polys.conn.length <= CLOSURE_MAX;
+    // (the polygons' stored bytes compared, or copied, before they are sent with the piece)
+    let t = null, keep = null;
+    if (d.closureNext && key !== undefined && d.geomRaw && d.geomRaw['Polys.connectivity'] && d.geomRaw['Polys.offsets']) {
+      const conn = d.geomRaw['Polys.connectivity'], offs = d.geomRaw['Polys.offsets'];
+      t = topos.get(key);
+      if (!(t && sameBytes(conn, t.conn) && sameBytes(offs, t.offs))) { t = null; keep = { conn: conn.slice(), offs: offs.slice() }; }
+    }
     self.postMessage({ id, piece: d }, [...bufs]);
     if (d.closureNext) {
-      const c = surfaceClosure(P, polys);
+      const c = t ? closureAgain(P, polys, t.topo) : surfaceClosure(P, polys);
+      if (c && keep) topos.set(key, { ...keep, topo: c.topo });
+      if (c) delete c.topo;
       self.postMessage({ id, closure: c }, c ? [c.volumes.buffer, c.edges.buffer, c.parts.buffer] : []);
     }
   } catch (err) {
