@@ -5,14 +5,14 @@
 //    the frame finished (gl.readPixels), for 1e5, 1e6, 1e7 triangles; with the page's own
 //    marks (listing read, first piece built, state complete) and the workers' stage times;
 //  - orbit frames per second of a 1e6-triangle state, in material colours and coloured by a
-//    point field: the camera turned 3 degrees a frame, each frame finished before the next
-//    (`finished`), and one frame per animation frame without waiting (`raf`, as a browser
-//    shows them); with the full geometry (what is drawn when the mouse stops) and with the
+//    point field: the camera turned 3 degrees a frame, each frame drawn at an animation frame
+//    (composited into the page) and finished before the next (`finished`), and one frame per
+//    animation frame without waiting (`raf`); with the full geometry (what is drawn when the mouse stops) and with the
 //    coarse one drawn while the mouse moves the camera (vertex clustering to about LOD_TRIS
 //    triangles, at half resolution);
 //  - states per second stepping through a 20-state 1e5-triangle database coloured by a point
-//    field, every triangle of every state drawn: each state shown and its frame finished
-//    (`finished`), and the page's own play button at 60/s, each state drawn at an animation
+//    field, every triangle of every state drawn: each state shown, drawn at an animation
+//    frame and its frame finished, twice through the states (`finished`), and the page's own play button at 60/s, each state drawn at an animation
 //    frame before the next is shown (`play`); both with the geometry shared between states
 //    (the box does not move: only the colours change) and with it read and uploaded whole for
 //    every state (&share=0, as for a mesh that moves).
