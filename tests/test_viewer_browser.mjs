@@ -11,7 +11,7 @@
 //    and draws every state; the screenshot button gives a PNG;
 //  - back faces left out only where that changes nothing: for the closed outer skin (flow,
 //    impact), not for the open cut plane and isosurfaces, nor with a rank or a material
-//    hidden; the pixels the same as with both sides drawn;
+//    hidden or the camera inside; the pixels the same as with both sides drawn;
 //  - no token: 401; `..`: 403/404.
 // Screenshots: viewer_*.png into $INS_BUILD_ROOT/viewer_screenshots, and into docs/images when
 // INS_VIEWER_DOC_IMAGES=1.
@@ -341,6 +341,11 @@ try {
   await idle();
   for (const d of shots) await page.screenshot({ path: join(d, 'viewer_impact.png') });
   check(await culledAs(['skin']), `impact: back faces left out of the closed skin (${await culledNow()})`);
+  const ctr = (await pstate()).target;
+  await page.evaluate((t) => window.insituView.setCamera([t[0] + 1e-3, t[1], t[2]], t), ctr);
+  check(JSON.stringify(await culledNow()) === '[]', 'impact: with the camera inside the bounding box of the skin both sides drawn');
+  await page.click('#reset');
+  check(await culledAs(['skin']), 'impact: and left out again from outside');
   await page.click(`#materials input[data-material="${m}"]`);
   st = await idle();
   check(st.cells === exp.skin - nm, `hiding material ${m} removes its ${nm} cells (${st.cells} left)`);

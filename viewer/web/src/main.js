@@ -1338,6 +1338,7 @@ window.insituView = {
   timings: () => ({ ...T }),
   // the extracts whose back faces are left out in the last frame
   setCull: (on) => { cullOn = on; requestRender(); },
+  setCamera: (pos, target) => { camera.position.set(...pos); controls.target.set(...target); camera.lookAt(controls.target); controls.update(); requestRender(); },
   culled: () => S.extracts.filter((e) => e.shownState && e.shownState.pieces.some((p) => p && p.meshes.some((m) => m.kind === 'tri' && m.obj.material.side === THREE.FrontSide))).map((e) => e.name),
   state: () => ({ camera: camera.position.toArray(), target: controls.target.toArray(), fov: camera.fov, rangeMode: S.rangeMode, cutoffOn: S.cutoffOn, cutoff: S.cutoff, cmap: S.cmap, visible: S.extracts.filter((e) => e.visible).map((e) => e.name), shownCount: S.shownCount, ti: S.ti, times: S.times.length, field: S.field, range: S.range, shown: S.extracts.map((e) => e.shown), frames, drawnStates, playing: S.playing, gpu: { ...renderer.info.memory } }),
   nextFrame,
