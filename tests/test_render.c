@@ -82,6 +82,52 @@ static void test_square(void **state) {
   ins_pd_free(&pd);
 }
 
+/* solid_edges: the square of test_square with its four edges on top in the
+ * scene's edge colour.  Lines are unlit, so an edge pixel carries that colour
+ * exactly; the square's own (lit, red) colour stays inside.  The edges run
+ * along x = 25 and 75, y = 25 and 75 (pixel edges) with width 2: each side
+ * covers about 50 pixels along its length, well over 150 in all. */
+static void test_solid_edges_colour(void **state) {
+  (void)state;
+  if (!R) skip();
+  ins_err e;
+  ins_polydata pd = {0};
+  double lo[3] = {-1, -1, 0}, hi[3] = {1, 1, 0};
+  ru_box(&pd, lo, hi, 1, 1, 1u << 1);
+  ins_material m = {.id = 1, .rgb = {1, 1, 1}, .diffuse = 1, .specular = 0, .opacity = 1};
+  uint8_t cell[4] = {200, 40, 40, 255};
+  ins_drawable d = {.pd = &pd, .cell_rgba = cell, .rep = INS_REP_SOLID_EDGES};
+  ins_render_scene sc = {.width = 100, .height = 100, .bg = {0, 0, 0, 1},
+                         .cam = {.eye = {0, 0, 2}, .at = {0, 0, 0}, .up = {0, 1, 0},
+                                 .view_angle = 90, .znear = 0.5, .zfar = 10},
+                         .nlights = 1, .lights = {{.rgb = {0.9f, 0.9f, 0.9f}, .headlight = true}},
+                         .nmat = 1, .mat = &m, .dflt = m, .ndraw = 1, .draw = &d,
+                         .edge_rgb = {0, 1, 0}, .line_width = 2};
+  ins_image img = {0};
+  for (int pass = 0; pass < 2; pass++) { /* drawn, then from the kept buffers */
+    assert_int_equal(ins_render(&e, R, &sc, &img), INS_OK);
+    int64_t edge = 0, face = 0, covered = 0;
+    for (int y = 0; y < 100; y++)
+      for (int x = 0; x < 100; x++) {
+        const uint8_t *p = img.rgba + 4 * (y * 100 + x);
+        bool is_edge = p[0] == 0 && p[1] == 255 && p[2] == 0;
+        covered += img.depth[y * 100 + x] < 1.0f;
+        if (is_edge) { /* only near the square's border */
+          bool near_x = abs(2 * x + 1 - 50) <= 6 || abs(2 * x + 1 - 150) <= 6;
+          bool near_y = abs(2 * y + 1 - 50) <= 6 || abs(2 * y + 1 - 150) <= 6;
+          assert_true(near_x || near_y);
+          edge++;
+        }
+        face += p[0] > 150 && p[1] < 60 && p[2] < 60;
+      }
+    assert_true(edge >= 150);
+    assert_true(face >= 40 * 40); /* the inside keeps the face colour */
+    assert_true(covered >= 2500);
+  }
+  ins_image_free(&img);
+  ins_pd_free(&pd);
+}
+
 static void test_fonts(void **state) {
   (void)state;
   ins_err e;
@@ -410,7 +456,7 @@ int main(void) {
       cmocka_unit_test(test_fonts),         cmocka_unit_test(test_golden_solid),
       cmocka_unit_test(test_golden_wire),   cmocka_unit_test(test_golden_edges),
       cmocka_unit_test(test_points),        cmocka_unit_test(test_hidden_verts),
-      cmocka_unit_test(test_kept_buffers),
+      cmocka_unit_test(test_kept_buffers),  cmocka_unit_test(test_solid_edges_colour),
   };
   return cmocka_run_group_tests(tests, setup, teardown);
 }

@@ -711,8 +711,12 @@ static ins_status draw_drawable(ins_err *e, ins_renderer *r, const ins_render_sc
       glDisable(GL_POLYGON_OFFSET_FILL);
       if (st != INS_OK) break;
     }
+    /* the drawable's own lines in their colours, with the polygons' edges for
+     * wireframe; solid_edges draws those edges below, in the edge colour only
+     * (drawn here as well, in the face colours, they would win the depth test
+     * against the same edges drawn again at the same depth) */
     g.kind = PRIM_LINE;
-    g.edges = d->rep == INS_REP_WIREFRAME || d->rep == INS_REP_SOLID_EDGES;
+    g.edges = d->rep == INS_REP_WIREFRAME;
     if ((st = draw_item(e, r, f, &g, GL_LINES, false)) != INS_OK) break;
     if (d->rep == INS_REP_SOLID_EDGES) { /* the edges on top, in the edge colour */
       g.edges = true;
