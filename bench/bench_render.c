@@ -33,6 +33,7 @@
 #include "context.h"
 #include "render.h"
 #include <math.h>
+#include <time.h>
 #include <stdio.h>
 #include <stdlib.h>
 
@@ -172,30 +173,53 @@ int main(int argc, char **argv) {
     }
   }
   MPI_Allreduce(MPI_IN_PLACE, tri, 2, MPI_DOUBLE, MPI_SUM, MPI_COMM_WORLD);
+  struct timespec c0, c1;
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &c0);
   double wall0 = MPI_Wtime();
   for (int f = 1; f <= frames; f++)
     if ((st = ins_execute(ctx, f, 0.01 * f))) die(ctx, st, "execute");
   double wall = MPI_Wtime() - wall0;
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &c1);
+  /* CPU seconds of this rank's process per step (both pictures, every thread):
+   * what a loaded machine inflates least */
+  double step_cpu = ((double)(c1.tv_sec - c0.tv_sec) + 1e-9 * (double)(c1.tv_nsec - c0.tv_nsec)) /
+                    frames;
   for (int s = 0; s < 2; s++) ins_scenes_times(ctx, s, &b[s]);
   if ((st = ins_context_destroy(&ctx))) die(ctx, st, "destroy (closing the recorders)");
   /* rank 0's recorder figures; render and composite: the slowest rank */
   for (int s = 0; s < 2; s++) {
     double nf = (double)(b[s].frames - a[s].frames);
-    double v[8] = {(b[s].prepare - a[s].prepare) / nf, (b[s].render - a[s].render) / nf,
+    double v[10] = {(b[s].prepare - a[s].prepare) / nf, (b[s].render - a[s].render) / nf,
                    (b[s].composite - a[s].composite) / nf, (b[s].record - a[s].record) / nf,
                    (b[s].render_upload - a[s].render_upload) / nf,
                    (b[s].render_draw - a[s].render_draw) / nf,
                    (b[s].render_read - a[s].render_read) / nf,
-                   (b[s].render_cpu - a[s].render_cpu) / nf};
-    double vmax[8];
-    MPI_Reduce(v, vmax, 8, MPI_DOUBLE, MPI_MAX, 0, MPI_COMM_WORLD);
+                   (b[s].render_cpu - a[s].render_cpu) / nf,
+                   (b[s].composite_cpu - a[s].composite_cpu) / nf, step_cpu};
+    double vmax[10];
+    MPI_Reduce(v, vmax, 10, MPI_DOUBLE, MPI_MAX, 0, MPI_COMM_WORLD);
     /* a rank's own prepare + render + composite: its wall time up to the
      * finished composite (a rank waiting for a slower one waits inside its
      * prepare or composite); the slowest rank's, unlike the sum of the
      * phases' maxima, counts no wait twice */
     double own = v[0] + v[1] + v[2], own_max;
     MPI_Reduce(&own, &own_max, 1, MPI_DOUBLE, MPI_MAX, 0, MPI_COMM_WORLD);
+    /* every rank's own phases, to see which waits for which */
+    double *all = rank == 0 ? malloc((size_t)size * 10 * sizeof(double)) : NULL;
+    MPI_Gather(v, 10, MPI_DOUBLE, all, 10, MPI_DOUBLE, 0, MPI_COMM_WORLD);
     if (rank != 0) continue;
+    char per[4096];
+    int pl = 0;
+    for (int r = 0; r < size && all && pl < (int)sizeof per - 200; r++)
+      pl += snprintf(per + pl, sizeof per - (size_t)pl,
+                     "%s{\"prepare\": %.6f, \"render\": %.6f, \"render_upload\": %.6f, "
+                     "\"render_draw\": %.6f, \"render_read\": %.6f, \"render_cpu\": %.6f, "
+                     "\"composite\": %.6f, \"composite_cpu\": %.6f, \"step_cpu\": %.6f}",
+                     r ? ", " : "", all[10 * r], all[10 * r + 1], all[10 * r + 4],
+                     all[10 * r + 5], all[10 * r + 6], all[10 * r + 7], all[10 * r + 2],
+                     all[10 * r + 8], all[10 * r + 9]);
+    if (!all) snprintf(per, sizeof per, "%s", "");
+    free(all);
     double rec_s = (b[s].rec_seconds - a[s].rec_seconds) / nf;
     double write = (b[s].rec_write - a[s].rec_write) / nf;
     double bgnd = (b[s].rec_background - a[s].rec_background) / nf;
@@ -205,17 +229,18 @@ int main(int argc, char **argv) {
     printf("{\"picture\": \"%s\", \"ranks\": %d, \"n\": %d, \"hexes\": %lld, \"triangles\": %.0f, "
            "\"width\": %d, \"height\": %d, \"frames\": %.0f, \"recorder\": \"%s\", "
            "\"prepare\": %.6f, \"render\": %.6f, \"render_upload\": %.6f, \"render_draw\": %.6f, "
-           "\"render_read\": %.6f, \"render_cpu\": %.6f, \"composite\": %.6f, \"overlay\": %.6f, "
+           "\"render_read\": %.6f, \"render_cpu\": %.6f, \"composite\": %.6f, \"composite_cpu\": %.6f, "
+           "\"step_cpu\": %.6f, \"overlay\": %.6f, "
            "\"record\": %.6f, \"encoder_thread\": %.6f, \"write\": %.6f, \"frame\": %.6f, \"frame_rank\": %.6f, \"bytes_per_frame\": %.0f, "
            "\"warmup_step\": %.4f, \"wall_per_step\": %.4f, "
            "\"camera\": {\"eye\": [%.9g, %.9g, %.9g], \"at\": [%g, %g, %g], \"up\": [%g, %g, %g], "
            "\"view_angle\": %g, \"orbit\": %g}, \"background\": [%g, %g, %g], "
-           "\"range\": [0, 4], \"extract\": \"%s\"}\n",
+           "\"range\": [0, 4], \"extract\": \"%s\", \"per_rank\": [%s]}\n",
            pics[s], size, n, (long long)n * n * n, tri[s], W, H, nf, recorder, vmax[0], vmax[1],
-           vmax[4], vmax[5], vmax[6], vmax[7], vmax[2], overlay, rec_s, bgnd, write, frame, frame_rank,
+           vmax[4], vmax[5], vmax[6], vmax[7], vmax[2], vmax[8], vmax[9], overlay, rec_s, bgnd, write, frame, frame_rank,
            (double)(b[s].rec_bytes - a[s].rec_bytes) / nf, warm, wall / frames, eye[0], eye[1],
            eye[2], at[0], at[1], at[2], up[0], up[1], up[2], va, ORBIT, bg[0], bg[1], bg[2],
-           exs[s]);
+           exs[s], per);
   }
   free(xyz), free(g), free(f2), free(gid), free(conn), free(egid);
   MPI_Finalize();

@@ -2,7 +2,8 @@
  * ties to the lower rank), and binary-swap compositing at 1, 2 and 4 ranks:
  * the faces of three overlapping boxes are dealt out to the ranks (the last
  * rank gets none when there are several), each rank renders its own, and the
- * composited frame on rank 0 must match rank 0's render of all faces. */
+ * composited frame on rank 0 must match rank 0's render of all faces; and
+ * synthetic frames composited byte for byte as the nearest of all ranks. */
 #include "render.h"
 #include <setjmp.h>
 #include <stdarg.h>
@@ -96,6 +97,86 @@ static void test_binary_swap(void **state) {
   ins_renderer_destroy(&r);
 }
 
+/* Compositing moves only covered pixels (runs of them, short gaps inside): on
+ * synthetic frames whose covered runs and gaps have every length from 1 to 60
+ * (so gaps shorter and longer than the one that splits a run), depths on a
+ * coarse grid (many ties between ranks), the last rank's frame empty and rank
+ * 0's bottom rows fully covered, the result must be exactly the nearest pixel
+ * of all ranks with ties to the lower rank, and the background colour at depth 1
+ * where no rank drew, byte for byte. */
+static uint32_t lcg(uint32_t *x) {
+  *x = *x * 1664525u + 1013904223u;
+  return *x >> 8;
+}
+
+static void synth(ins_image *img, int r, int nranks, const uint8_t bg[4]) {
+  int64_t n = (int64_t)img->w * img->h;
+  uint32_t x = 12345u + 977u * (uint32_t)r;
+  int64_t i = 0;
+  bool on = r % 2 == 0;
+  while (i < n) {
+    int64_t len = 1 + lcg(&x) % 60;
+    for (int64_t k = i; k < i + len && k < n; k++) {
+      bool cov = on && !(nranks > 1 && r == nranks - 1);
+      if (r == 0 && k >= n - 3 * img->w) cov = true;
+      if (cov) {
+        img->depth[k] = (float)(1 + lcg(&x) % 7) / 8.0f;
+        uint32_t c = lcg(&x);
+        img->rgba[4 * k] = (uint8_t)c, img->rgba[4 * k + 1] = (uint8_t)(c >> 8);
+        img->rgba[4 * k + 2] = (uint8_t)r, img->rgba[4 * k + 3] = 255;
+      } else {
+        img->depth[k] = 1.0f;
+        memcpy(img->rgba + 4 * k, bg, 4);
+      }
+    }
+    i += len;
+    on = !on;
+  }
+}
+
+static void test_runs_exact(void **state) {
+  (void)state;
+  ins_err e;
+  const int w = 203, h = 67;
+  const int64_t n = (int64_t)w * h;
+  const uint8_t bg[4] = {26, 28, 33, 255};
+  ins_image img = {0};
+  assert_int_equal(ins_image_resize(&e, &img, w, h), INS_OK);
+  int64_t bad = 0, covered = 0; /* checked after both frames (a failure on rank 0 alone
+                                   must not leave the others in the second composite) */
+  for (int frame = 0; frame < 2; frame++) { /* twice: the kept scratch */
+    synth(&img, rank, size, bg);
+    assert_int_equal(ins_composite(&e, MPI_COMM_WORLD, &img), INS_OK);
+    if (rank != 0) continue;
+    ins_image one = {0};
+    assert_int_equal(ins_image_resize(&e, &one, w, h), INS_OK);
+    covered = 0;
+    uint8_t *want = malloc((size_t)n * 4);
+    float *wz = malloc((size_t)n * sizeof(float));
+    assert_true(want && wz);
+    for (int64_t k = 0; k < n; k++) wz[k] = 1.0f, memcpy(want + 4 * k, bg, 4);
+    for (int r = 0; r < size; r++) {
+      synth(&one, r, size, bg);
+      for (int64_t k = 0; k < n; k++)
+        if (one.depth[k] < wz[k]) { /* strictly nearer: ties stay with the lower rank */
+          wz[k] = one.depth[k];
+          memcpy(want + 4 * k, one.rgba + 4 * k, 4);
+        }
+    }
+    for (int64_t k = 0; k < n; k++) {
+      bad += memcmp(want + 4 * k, img.rgba + 4 * k, 4) != 0 || wz[k] != img.depth[k];
+      covered += wz[k] < 1.0f;
+    }
+    free(want);
+    free(wz);
+    ins_image_free(&one);
+  }
+  ins_image_free(&img);
+  if (rank != 0) return;
+  assert_true(covered > n / 4 && covered < n);
+  if (bad) fail_msg("%d ranks: %lld of %lld pixels differ", size, (long long)bad, (long long)n);
+}
+
 /* Ranks passing images of different sizes get an error, not a hang. */
 static void test_size_mismatch(void **state) {
   (void)state;
@@ -118,6 +199,7 @@ int main(int argc, char **argv) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_span),
       cmocka_unit_test(test_binary_swap),
+      cmocka_unit_test(test_runs_exact),
       cmocka_unit_test(test_size_mismatch),
   };
   int rc = cmocka_run_group_tests(tests, NULL, NULL);

@@ -12,7 +12,7 @@
  * name and arguments, except on a thread marked with ins_mpi_polite(true)
  * (the output thread of output.overlap), where they run the non-blocking form
  * and sleep between tests instead of polling a core away from the solver. */
-void ins_mpi_polite(bool on);
+bool ins_mpi_polite(bool on); /* returns the thread's previous setting */
 /* The calling thread's polite waits so far: how many, and their seconds. */
 void ins_mpi_polite_stats(int64_t *calls, double *seconds);
 int ins_mpi_waitall(int n, MPI_Request *rq, MPI_Status *st);

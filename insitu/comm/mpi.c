@@ -13,7 +13,11 @@
  * calls below start the non-blocking form of the operation and test it: 8
  * tests without a sleep, then sleeps of 10 us doubling up to 0.1 ms between
  * the tests, so a late peer costs the waiting thread latency instead of the
- * solver's cycles.  On other threads they are the blocking calls.
+ * solver's cycles.  On other threads they are the blocking calls.  A scene's
+ * frame marks the caller's thread polite while it runs (render/scene.c): a
+ * rank whose piece is drawn first waits there for the others' renders, and
+ * polling would take a core from them (and from the rasteriser threads) on a
+ * machine where ranks share cores.
  *
  * Results are those of the blocking calls: the library reduces only with
  * exact operations (MIN/MAX, integer sums, sums where one rank contributes
@@ -30,7 +34,11 @@ static _Thread_local bool t_polite;
 static _Thread_local int64_t t_calls;    /* polite waits on this thread */
 static _Thread_local double t_seconds;   /* their time */
 
-void ins_mpi_polite(bool on) { t_polite = on; }
+bool ins_mpi_polite(bool on) {
+  bool was = t_polite;
+  t_polite = on;
+  return was;
+}
 
 void ins_mpi_polite_stats(int64_t *calls, double *seconds) {
   *calls = t_calls;

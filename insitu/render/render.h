@@ -24,10 +24,9 @@ typedef struct ins_image {
   uint8_t *rgba;   /* w*h*4, row 0 at the top */
   float *depth;    /* w*h */
   int64_t cap;     /* pixels allocated */
-  /* compositing scratch, kept between frames (no allocation per frame) */
-  uint8_t *xrgba;
-  float *xdepth;
-  int64_t xcap;
+  /* compositing scratch (a message out and one in), kept between frames */
+  uint8_t *xbuf;
+  int64_t xcap; /* bytes */
 } ins_image;
 
 /* (Re)size an image, keeping its memory when it is large enough. */
@@ -397,6 +396,8 @@ typedef struct ins_scene_times {
   double render_upload, render_draw, render_read; /* its parts (ins_render_times) */
   double render_cpu;  /* CPU seconds of the process during the render (all threads) */
   double composite;   /* depth compositing over MPI */
+  double composite_cpu; /* its CPU seconds on the calling thread (a blocking MPI wait
+                           * polls, and counts here) */
   double record;      /* rank 0: overlays, depth conversion and the recorders */
   double rec_seconds; /* rank 0: in the recorders (part of record) */
   double rec_write;   /* rank 0: writing files (drivers that tell; may be on their thread) */

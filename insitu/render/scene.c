@@ -31,6 +31,7 @@
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <time.h>
 
 /* Material colours when a scene names none: by material id modulo 8. */
 const float ins_scene_palette[8][3] = {{0.80f, 0.80f, 0.82f}, {0.85f, 0.45f, 0.25f},
@@ -417,10 +418,17 @@ static ins_status queue_frame(ins_context ctx, scene *s, const ins_camera *cam, 
   return prev;
 }
 
+/* CPU seconds of the calling thread. */
+static double thread_cpu(void) {
+  struct timespec ts;
+  if (clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts) != 0) return 0;
+  return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
 /* One frame: colours, camera, local render, composite, overlays and recorders
  * on rank 0.  Collective; every rank reaches every collective call even after
  * a local failure. */
-ins_status ins_scene_render_frame(ins_context ctx, scene *s, bool tween, int64_t key_step,
+static ins_status render_frame(ins_context ctx, scene *s, bool tween, int64_t key_step,
                                double frac_step, double time) {
   ins_scenes *sc = ctx->scenes;
   ins_err *e = &ctx->err;
@@ -465,9 +473,10 @@ ins_status ins_scene_render_frame(ins_context ctx, scene *s, bool tween, int64_t
     s->t_render_cpu += rt.cpu;
   }
   INS_TRY(ins_agree(ctx, st, "scene rendering"));
-  double t2 = ins_now();
+  double t2 = ins_now(), c2 = thread_cpu();
   INS_TRY(ins_agree(ctx, ins_composite(e, ctx->comm, &s->img), "compositing"));
   double t3 = ins_now();
+  s->t_composite_cpu += thread_cpu() - c2;
   st = INS_OK;
   if (ctx->rank == 0) {
     char ann[160];
@@ -500,6 +509,18 @@ ins_status ins_scene_render_frame(ins_context ctx, scene *s, bool tween, int64_t
   s->t_record += t4 - t3;
   INS_TRY(ins_agree(ctx, st, "recording"));
   return missing;
+}
+
+/* The frame with the thread's MPI waits sleeping instead of polling
+ * (comm/mpi.c): the ranks wait for each other's renders in the agreements and
+ * in the composite, and at several ranks a core the waiting rank polls is a
+ * core taken from a rank still drawing. */
+ins_status ins_scene_render_frame(ins_context ctx, scene *s, bool tween, int64_t key_step,
+                                  double frac_step, double time) {
+  bool was = ins_mpi_polite(true);
+  ins_status st = render_frame(ctx, s, tween, key_step, frac_step, time);
+  ins_mpi_polite(was);
+  return st;
 }
 
 /* ---------------------------------------------------------------- schedule */
@@ -857,6 +878,7 @@ bool ins_scenes_times(ins_context ctx, int scene_index, ins_scene_times *out) {
   out->render_read = s->t_read;
   out->render_cpu = s->t_render_cpu;
   out->composite = s->t_composite;
+  out->composite_cpu = s->t_composite_cpu;
   out->record = s->t_record + s->t_async; /* hand-off + writer thread when async */
   for (int r = 0; r < s->nrec; r++) {
     out->rec_seconds += s->rec[r].seconds;
@@ -987,6 +1009,7 @@ ins_status ins_scenes_adopt(ins_context ctx, ins_scenes *old, const int *exmap, 
     s->t_prepare = o->t_prepare;
     s->t_render = o->t_render;
     s->t_composite = o->t_composite;
+    s->t_composite_cpu = o->t_composite_cpu;
     s->t_record = o->t_record;
     s->t_render1 = o->t_render1;
     s->t_async = o->t_async;

@@ -139,6 +139,7 @@ typedef struct scene {
   /* figures */
   int64_t frames;
   double t_prepare, t_render, t_composite, t_record;
+  double t_composite_cpu; /* CPU seconds of the calling thread in the composite */
   double t_render1; /* the first frame's render (the GL context, first uploads) */
   double t_upload, t_draw, t_read; /* parts of t_render (ins_render_times) */
   double t_render_cpu;             /* process CPU time during the renders */
