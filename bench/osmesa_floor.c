@@ -34,6 +34,13 @@
  * them (see the comment in main: llvmpipe's memory then faults in at every
  * frame).
  *
+ * Under mpirun with one process per rank's piece (bench/render_bench.py), the
+ * processes start every frame together (a barrier that sleeps, outside the
+ * timed part) and frame_sync is the mean over the frames of the slowest
+ * process's frame: a compositing renderer waits for its slowest rank at every
+ * frame, so that, not the slowest process's mean over unsynchronised frames,
+ * is its floor.  Compositing is not part of the floor.
+ *
  * Usage: osmesa_floor PIECE.vtp [FRAMES] [kept|upload|client] [PNG|-] [--default-malloc] */
 #include "render.h"
 #include "vtp_read.h"
@@ -42,6 +49,7 @@
 #include <GL/glext.h>
 #include <GL/osmesa.h>
 #include <malloc.h>
+#include <mpi.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -101,7 +109,23 @@ enum { UPL, SUBMIT, FINISH, READ, FRAME, CPU, NPH };
 static const char *phase_names[NPH] = {"upload", "submit", "finish", "read", "frame", "cpu"};
 static const char *case_names[NCASE] = {"kept", "upload", "client"};
 
+/* A barrier of all the floor's processes that sleeps while it waits (an MPI
+ * barrier polls, taking the core from whatever else runs there). */
+static void sleeping_barrier(void) {
+  MPI_Request rq;
+  MPI_Ibarrier(MPI_COMM_WORLD, &rq);
+  for (int done = 0;;) {
+    MPI_Test(&rq, &done, MPI_STATUS_IGNORE);
+    if (done) return;
+    struct timespec ts = {0, 50000};
+    nanosleep(&ts, NULL);
+  }
+}
+
 int main(int argc, char **argv) {
+  MPI_Init(&argc, &argv);
+  int nprocs = 1;
+  MPI_Comm_size(MPI_COMM_WORLD, &nprocs);
   if (argc < 2) {
     fprintf(stderr, "usage: osmesa_floor PIECE.vtp [FRAMES] [kept|upload|client] [PNG]\n");
     return 2;
@@ -247,6 +271,8 @@ int main(int argc, char **argv) {
   double dist = 0.5 * sqrt(3.0) / sin(30 * M_PI / 360.0) * 0.92;
   for (int d = 0; d < 3; d++) cam0.eye[d] = cam0.at[d] + dir[d] / dl * dist;
   double t[NCASE][NPH] = {{0}}, tmin[NCASE][NPH] = {{0}};
+  double *fsync = calloc((size_t)frames + 1, sizeof(double)); /* frame f's frame time */
+  if (!fsync) fail("out of memory");
   int counted[NCASE] = {0};
   for (int f = 0; f <= frames; f++)
     for (int c = 0; c < NCASE; c++) {
@@ -254,6 +280,7 @@ int main(int argc, char **argv) {
       ins_camera cam = cam0;
       ins_camera_orbit(&cam, 3.0 * f);
       ins_camera_clip(&cam, lo, hi);
+      if (nprocs > 1) sleeping_barrier();
       double t0 = now(), c0 = cpu_now();
       if (c == UPLOAD)
         for (int k = 0; k < 4; k++) {
@@ -303,12 +330,21 @@ int main(int argc, char **argv) {
       if (glGetError() != GL_NO_ERROR) fail("OpenGL error");
       if (f == 0) continue; /* warm-up: shader compilation, first touch of the buffers */
       double ph[NPH] = {t1 - t0, t1b - t1, t2 - t1b, t3 - t2, t3 - t0, cpu_now() - c0};
+      fsync[f] = t3 - t0;
       for (int k = 0; k < NPH; k++) {
         t[c][k] += ph[k];
         if (counted[c] == 0 || ph[k] < tmin[c][k]) tmin[c][k] = ph[k];
       }
       counted[c]++;
     }
+  /* the slowest process's time of each frame (they started it together) */
+  if (nprocs > 1) MPI_Allreduce(MPI_IN_PLACE, fsync, frames + 1, MPI_DOUBLE, MPI_MAX, MPI_COMM_WORLD);
+  double sync = 0, sync_best = 0;
+  for (int f = 1; f <= frames; f++) {
+    sync += fsync[f] / frames;
+    if (f == 1 || fsync[f] < sync_best) sync_best = fsync[f];
+  }
+  free(fsync);
   /* a check that something was drawn: covered pixels of the last frame */
   int64_t covered = 0;
   for (size_t i = 0; i < np; i++) covered += depth[i] < 1.0f;
@@ -335,7 +371,8 @@ int main(int argc, char **argv) {
     for (int k = 0; k < NPH; k++)
       printf(", \"%s\": %.6f, \"%s_best\": %.6f", phase_names[k], t[c][k] / counted[c],
              phase_names[k], tmin[c][k]);
-    printf("}\n");
+    printf(", \"processes\": %d, \"frame_sync\": %.6f, \"frame_sync_best\": %.6f}\n", nprocs,
+           sync, sync_best);
   }
   if (png) { /* the last frame, to compare with the library's */
     ins_image img = {.w = W, .h = H, .rgba = rgba, .depth = depth};
@@ -346,5 +383,6 @@ int main(int argc, char **argv) {
   OSMesaDestroyContext(gl);
   free(pos), free(nrm), free(col), free(idx), free(rgba), free(depth);
   ins_pd_free(&pd);
+  MPI_Finalize();
   return 0;
 }

@@ -64,8 +64,11 @@ def run_floor(build, out, ranks, frames, pic):
     """bench/osmesa_floor on the pieces bench_render wrote for this picture, one process
     per rank's piece, all at once and started by mpirun as ours are (so that they run
     bound to the same cores: Open MPI binds each of 1 or 2 processes to a core, and
-    llvmpipe then rasterises on the drawing thread); per phase the slowest piece.  None
-    when the floor is not built (no OSMesa)."""
+    llvmpipe then rasterises on the drawing thread); per phase the slowest piece, and
+    frame_sync: the processes start each frame together and each frame counts the
+    slowest one's time (ours waits for its slowest rank at every frame, so that is the
+    like-for-like floor at P > 1; the same as frame at 1 rank).  None when the floor is
+    not built (no OSMesa)."""
     exe = os.path.join(build, "bench", "osmesa_floor")
     if not os.path.exists(exe):
         return None
@@ -168,7 +171,9 @@ def main():
           "readback; ratio = pvbatch frame / our frame (null recorder)")
     print("floor: bench/osmesa_floor on the same pieces (one process per rank's piece, at "
           "the same time, under mpirun as ours), geometry kept / uploaded every frame; x floor = our frame / floor "
-          "frame (kept); our render split into upload (compare, gather, upload), draw (GL up "
+          "frame (kept), x floor in step = against the floor whose processes start every "
+          "frame together (the slowest one's frame each time, as ours waits for its slowest rank); "
+          "our render split into upload (compare, gather, upload), draw (GL up "
           "to glFinish), read (depth), cpu = process CPU seconds during the render, the "
           "floor's cpu likewise; slowest rank's frame = the largest over the ranks of a rank's "
           "own prepare + render + composite, plus the overlay (frame above sums each phase's "
@@ -201,16 +206,18 @@ def main():
             fl = floors[pic]
             if fl:
                 fr = o.get("frame_rank", o["frame"])
+                kept = fl["kept"]
+                fsync = kept.get("frame_sync", kept["frame"])
                 print("%-10s %2d   render: upload %.4f draw %.4f read %.4f cpu %.4f | floor kept: "
-                      "frame %.4f (best %.4f) cpu %.4f; upload every frame: frame %.4f cpu %.4f | "
-                      "x floor %.2f (render alone %.2f) | slowest rank's frame %.4f: x floor %.2f, "
-                      "pvbatch / it %.1fx" %
+                      "frame %.4f (best %.4f, frames in step %.4f) cpu %.4f; upload every frame: "
+                      "frame %.4f cpu %.4f | x floor %.2f (render alone %.2f) | slowest rank's "
+                      "frame %.4f: x floor %.2f, x floor in step %.2f, pvbatch / it %.1fx" %
                       ("", ranks, o.get("render_upload", float("nan")),
                        o.get("render_draw", float("nan")), o.get("render_read", float("nan")),
-                       o.get("render_cpu", float("nan")), fl["kept"]["frame"],
-                       fl["kept"]["frame_best"], fl["kept"]["cpu"], fl["upload"]["frame"],
-                       fl["upload"]["cpu"], o["frame"] / fl["kept"]["frame"],
-                       o["render"] / fl["kept"]["frame"], fr, fr / fl["kept"]["frame"], pvf / fr))
+                       o.get("render_cpu", float("nan")), kept["frame"],
+                       kept["frame_best"], fsync, kept["cpu"], fl["upload"]["frame"],
+                       fl["upload"]["cpu"], o["frame"] / kept["frame"],
+                       o["render"] / kept["frame"], fr, fr / kept["frame"], fr / fsync, pvf / fr))
             sys.stderr.write(json.dumps({"bench": "render", "picture": pic, "ranks": ranks,
                                          "ours_null": o, "ours_video": v, "pvbatch": p,
                                          "video_share": share, "floor": floors[pic],
