@@ -121,14 +121,14 @@ static ins_status map_colors(ins_context ctx, scene *s, bool tween, bool *found)
   if (s->nonfinite_last > 0) {
     /* Reported the first time and then every 100th frame that has them, so a
      * long run's log names the problem without being flooded. */
-    if (s->nonfinite_frames % 100 == 0)
+    if (s->run.nonfinite_frames % 100 == 0)
       ins_warn(ctx,
                "scene '%s': colour field '%s' has %lld non-finite values (NaN or +-Inf) on a rank "
                "at step %lld (frame %lld with such values); they are drawn in the NaN colour and "
                "left out of the colour range",
                s->name, s->field, (long long)s->nonfinite_last, (long long)ctx->step,
-               (long long)s->nonfinite_frames + 1);
-    s->nonfinite_frames++;
+               (long long)s->run.nonfinite_frames + 1);
+    s->run.nonfinite_frames++;
   }
   double lo = g[0], hi = -g[1];
   if (s->color && *found && lo <= hi) {
@@ -347,7 +347,7 @@ static ins_status fjob_run(ins_job *j) {
   ins_status st = finish_frame(f->ctx, f->s, &f->img, &f->zbuf, &f->zbuf_cap, &f->cam,
                                f->has_cb ? &f->cb : NULL, f->ann, f->index, f->step, f->time,
                                f->key, &j->err, &f->bytes_out);
-  f->s->t_async += ins_now() - t0; /* writer only; read after it drained */
+  f->s->run.t_async += ins_now() - t0; /* writer only; read after it drained */
   return st;
 }
 
@@ -356,9 +356,9 @@ static void fjob_done(ins_job *j) {
   fjob *f = (fjob *)j;
   scene *s = f->s;
   f->ctx->scenes->async_bytes += f->bytes_out;
-  if (j->status != INS_OK && !s->async_failed) {
-    s->async_failed = true;
-    s->async_err = j->err;
+  if (j->status != INS_OK && !s->run.async_failed) {
+    s->run.async_failed = true;
+    s->run.async_err = j->err;
   }
   f->next_free = s->fpool;
   s->fpool = f;
@@ -374,10 +374,10 @@ static ins_status queue_frame(ins_context ctx, scene *s, const ins_camera *cam, 
   fjob *f = s->fpool;
   if (f) s->fpool = f->next_free;
   ins_status prev = INS_OK;
-  if (s->async_failed) {
-    s->async_failed = false;
-    ctx->err = s->async_err;
-    prev = s->async_err.status;
+  if (s->run.async_failed) {
+    s->run.async_failed = false;
+    ctx->err = s->run.async_err;
+    prev = s->run.async_err.status;
   }
   ins_worker_unlock(sc->writer);
   if (prev != INS_OK) {
@@ -407,7 +407,7 @@ static ins_status queue_frame(ins_context ctx, scene *s, const ins_camera *cam, 
   f->cb = s->cb;
   f->has_cb = has_cb;
   snprintf(f->ann, sizeof f->ann, "%s", ann);
-  f->index = s->frame_index;
+  f->index = s->run.frame_index;
   f->step = key_step;
   f->time = time;
   f->key = key;
@@ -467,16 +467,16 @@ static ins_status render_frame(ins_context ctx, scene *s, bool tween, int64_t ke
     if (st != INS_OK && s->img.rgba) ins_image_clear(&s->img, s->bg);
     ins_render_times rt;
     ins_renderer_times(sc->r, &rt);
-    s->t_upload += rt.upload;
-    s->t_draw += rt.draw;
-    s->t_read += rt.read;
-    s->t_render_cpu += rt.cpu;
+    s->run.t_upload += rt.upload;
+    s->run.t_draw += rt.draw;
+    s->run.t_read += rt.read;
+    s->run.t_render_cpu += rt.cpu;
   }
   INS_TRY(ins_agree(ctx, st, "scene rendering"));
   double t2 = ins_now(), c2 = thread_cpu();
   INS_TRY(ins_agree(ctx, ins_composite(e, ctx->comm, &s->img), "compositing"));
   double t3 = ins_now();
-  s->t_composite_cpu += thread_cpu() - c2;
+  s->run.t_composite_cpu += thread_cpu() - c2;
   st = INS_OK;
   if (ctx->rank == 0) {
     char ann[160];
@@ -489,7 +489,7 @@ static ins_status render_frame(ins_context ctx, scene *s, bool tween, int64_t ke
       st = queue_frame(ctx, s, &rs.cam, has_cb, ann, key_step, time, !tween);
     else
       st = finish_frame(ctx, s, &s->img, &s->zbuf, &s->zbuf_cap, &rs.cam, has_cb ? &s->cb : NULL,
-                        ann, s->frame_index, key_step, time, !tween, e, &ctx->stats.bytes_written);
+                        ann, s->run.frame_index, key_step, time, !tween, e, &ctx->stats.bytes_written);
   }
   if (!tween) { /* the view of this key frame, for the scenes index */
     s->have_view = true;
@@ -499,14 +499,14 @@ static ins_status render_frame(ins_context ctx, scene *s, bool tween, int64_t ke
     s->view_step = key_step;
     s->view_time = time;
   }
-  s->frame_index++;
-  s->frames++;
+  s->run.frame_index++;
+  s->run.frames++;
   double t4 = ins_now();
-  s->t_prepare += t1 - t0;
-  if (s->frames == 1) s->t_render1 = t2 - t1;
-  s->t_render += t2 - t1;
-  s->t_composite += t3 - t2;
-  s->t_record += t4 - t3;
+  s->run.t_prepare += t1 - t0;
+  if (s->run.frames == 1) s->run.t_render1 = t2 - t1;
+  s->run.t_render += t2 - t1;
+  s->run.t_composite += t3 - t2;
+  s->run.t_record += t4 - t3;
   INS_TRY(ins_agree(ctx, st, "recording"));
   return missing;
 }
@@ -542,7 +542,7 @@ static void alias_check(ins_context ctx, scene *s, double dt) {
            "N_samp = tau N_per f = %.4g key frames per unit time (Eq. 17)",
            s->name, dt_key, s->every, dt, samples, s->freq, s->freq_src, s->min_samples, need, cad,
            s->min_samples * s->freq);
-  s->alias_warnings++;
+  s->run.alias_warnings++;
   ins_warn(ctx, "%s", s->alias_msg);
 }
 
@@ -744,29 +744,29 @@ ins_status ins_scenes_finish(ins_context ctx) {
   ins_worker_drain(ctx->writer);
   for (int i = 0; i < sc->n; i++) {
     scene *s = &sc->s[i];
-    if (s->async_failed) { /* the last frames' failure, not reported yet */
-      s->async_failed = false;
-      ctx->err = s->async_err;
-      if (result == INS_OK) result = s->async_err.status;
+    if (s->run.async_failed) { /* the last frames' failure, not reported yet */
+      s->run.async_failed = false;
+      ctx->err = s->run.async_err;
+      if (result == INS_OK) result = s->run.async_err.status;
     }
     for (int r = 0; r < s->nrec; r++) {
       ins_status st = ins_recorder_close(&ctx->err, &s->rec[r]);
       if (st != INS_OK && result == INS_OK) result = st;
     }
-    if (ctx->verbose >= 2 && ctx->rank == 0 && s->frames > 0)
+    if (ctx->verbose >= 2 && ctx->rank == 0 && s->run.frames > 0)
       fprintf(stderr,
               "insitu: scene '%s': %lld frames, per frame %.4f s prepare, %.4f s render, %.4f s "
               "composite, %.4f s overlay+record%s; render of the first frame %.4f s, of later "
               "ones %.4f s\n",
-              s->name, (long long)s->frames, s->t_prepare / s->frames, s->t_render / s->frames,
-              s->t_composite / s->frames,
-              (ctx->async ? s->t_async : s->t_record) / s->frames,
+              s->name, (long long)s->run.frames, s->run.t_prepare / s->run.frames, s->run.t_render / s->run.frames,
+              s->run.t_composite / s->run.frames,
+              (ctx->async ? s->run.t_async : s->run.t_record) / s->run.frames,
               ctx->async ? " on the writer thread (hand-off on the main thread: see below)" : "",
-              s->t_render1,
-              s->frames > 1 ? (s->t_render - s->t_render1) / (double)(s->frames - 1) : 0.0);
-    if (ctx->verbose >= 2 && ctx->rank == 0 && s->frames > 0 && ctx->async)
+              s->run.t_render1,
+              s->run.frames > 1 ? (s->run.t_render - s->run.t_render1) / (double)(s->run.frames - 1) : 0.0);
+    if (ctx->verbose >= 2 && ctx->rank == 0 && s->run.frames > 0 && ctx->async)
       fprintf(stderr, "insitu: scene '%s': per frame %.4f s handing the frame to the writer\n",
-              s->name, s->t_record / s->frames);
+              s->name, s->run.t_record / s->run.frames);
     for (int r = 0; ctx->verbose >= 2 && ctx->rank == 0 && r < s->nrec; r++)
       if (s->rec[r].frames > 0)
         fprintf(stderr, "insitu: scene '%s': recorder %s: %lld frames, %.4f s and %lld bytes per frame\n",
@@ -847,7 +847,7 @@ void ins_scenes_free(ins_context ctx) {
 int64_t ins_scenes_nonfinite(ins_context ctx, int scene_index, int64_t *frames) {
   ins_scenes *sc = ctx->scenes;
   if (!sc || scene_index < 0 || scene_index >= sc->n) return -1;
-  if (frames) *frames = sc->s[scene_index].nonfinite_frames;
+  if (frames) *frames = sc->s[scene_index].run.nonfinite_frames;
   return sc->s[scene_index].nonfinite_last;
 }
 
@@ -855,13 +855,13 @@ int ins_scenes_alias_warnings(ins_context ctx, int scene_index, const char **msg
   ins_scenes *sc = ctx->scenes;
   if (!sc || scene_index < 0 || scene_index >= sc->n) return -1;
   if (msg) *msg = sc->s[scene_index].alias_msg;
-  return sc->s[scene_index].alias_warnings;
+  return sc->s[scene_index].run.alias_warnings;
 }
 
 int64_t ins_scenes_frames(ins_context ctx, int scene_index) {
   ins_scenes *sc = ctx->scenes;
   if (!sc || scene_index < 0 || scene_index >= sc->n) return -1;
-  return sc->s[scene_index].frames;
+  return sc->s[scene_index].run.frames;
 }
 
 bool ins_scenes_times(ins_context ctx, int scene_index, ins_scene_times *out) {
@@ -870,16 +870,16 @@ bool ins_scenes_times(ins_context ctx, int scene_index, ins_scene_times *out) {
   if (!sc || scene_index < 0 || scene_index >= sc->n) return false;
   ins_worker_drain(ctx->writer); /* output.async: the recorders' figures are complete */
   const scene *s = &sc->s[scene_index];
-  out->frames = s->frames;
-  out->prepare = s->t_prepare;
-  out->render = s->t_render;
-  out->render_upload = s->t_upload;
-  out->render_draw = s->t_draw;
-  out->render_read = s->t_read;
-  out->render_cpu = s->t_render_cpu;
-  out->composite = s->t_composite;
-  out->composite_cpu = s->t_composite_cpu;
-  out->record = s->t_record + s->t_async; /* hand-off + writer thread when async */
+  out->frames = s->run.frames;
+  out->prepare = s->run.t_prepare;
+  out->render = s->run.t_render;
+  out->render_upload = s->run.t_upload;
+  out->render_draw = s->run.t_draw;
+  out->render_read = s->run.t_read;
+  out->render_cpu = s->run.t_render_cpu;
+  out->composite = s->run.t_composite;
+  out->composite_cpu = s->run.t_composite_cpu;
+  out->record = s->run.t_record + s->run.t_async; /* hand-off + writer thread when async */
   for (int r = 0; r < s->nrec; r++) {
     out->rec_seconds += s->rec[r].seconds;
     out->rec_write += s->rec[r].write_seconds;
@@ -1003,23 +1003,8 @@ ins_status ins_scenes_adopt(ins_context ctx, ins_scenes *old, const int *exmap, 
     o->rec = rec;
     o->nrec = nrec;
     for (int r = 0; r < s->nrec; r++) s->rec[r].scene = s->name;
-    s->rec_reported = o->rec_reported;
-    s->frame_index = o->frame_index;
-    s->frames = o->frames;
-    s->t_prepare = o->t_prepare;
-    s->t_render = o->t_render;
-    s->t_composite = o->t_composite;
-    s->t_composite_cpu = o->t_composite_cpu;
-    s->t_record = o->t_record;
-    s->t_render1 = o->t_render1;
-    s->t_async = o->t_async;
+    s->run = o->run;
     s->open = o->open;
-    s->alias_warnings = o->alias_warnings;
-    s->nonfinite_frames = o->nonfinite_frames;
-    if (o->async_failed) {
-      s->async_failed = true;
-      s->async_err = o->async_err;
-    }
   }
   /* removed scenes: their recorders finish (the movie is complete) */
   for (int j = 0; old && j < old->n; j++) {

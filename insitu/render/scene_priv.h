@@ -56,6 +56,26 @@ typedef struct key_state {
   int64_t st_hex, st_shell, st_remote; /* sizes of the copies */
 } key_state;
 
+/* What a scene has done so far: frame numbers, counters and figures.  A
+ * reload that changes a scene's settings keeps these (ins_scenes_adopt). */
+typedef struct scene_run {
+  int64_t frame_index;
+  bool rec_reported;
+  int alias_warnings;
+  int64_t nonfinite_frames; /* frames that had any non-finite colour value */
+  /* figures */
+  int64_t frames;
+  double t_prepare, t_render, t_composite, t_record;
+  double t_composite_cpu; /* CPU seconds of the calling thread in the composite */
+  double t_render1; /* the first frame's render (the GL context, first uploads) */
+  double t_upload, t_draw, t_read; /* parts of t_render (ins_render_times) */
+  double t_render_cpu;             /* process CPU time during the renders */
+  /* output.async: set on the writer thread (rank 0), under its lock */
+  double t_async;      /* overlay+record seconds on the writer thread */
+  bool async_failed;
+  ins_err async_err;
+} scene_run;
+
 typedef struct scene {
   char name[INS_NAME_MAX];
   bool gated, open;   /* switched on by a trigger's window only (ins_scenes_gate) */
@@ -108,15 +128,12 @@ typedef struct scene {
   long every, inbetween;
   int nrec;
   ins_recorder *rec;
-  bool rec_reported;
   /* aliasing */
   bool alias;
   double freq, min_samples;
   const char *freq_src;
   double last_dt;
-  int alias_warnings;
   int64_t nonfinite_last;  /* non-finite colour values in the last frame (max over ranks) */
-  int64_t nonfinite_frames; /* frames that had any */
   char alias_msg[1024];
   /* in-betweening */
   key_state prev;
@@ -135,20 +152,10 @@ typedef struct scene {
   float *zbuf;
   int64_t zbuf_cap;
   ins_font *font;
-  int64_t frame_index;
-  /* figures */
-  int64_t frames;
-  double t_prepare, t_render, t_composite, t_record;
-  double t_composite_cpu; /* CPU seconds of the calling thread in the composite */
-  double t_render1; /* the first frame's render (the GL context, first uploads) */
-  double t_upload, t_draw, t_read; /* parts of t_render (ins_render_times) */
-  double t_render_cpu;             /* process CPU time during the renders */
   /* output.async: finished frames go to the writer thread (rank 0), which
    * draws the overlays and runs the recorders; fields below under its lock */
   struct fjob *fpool;
-  double t_async;      /* overlay+record seconds on the writer thread */
-  bool async_failed;
-  ins_err async_err;
+  scene_run run;
 } scene;
 
 /* A finished frame handed to the writer thread. */
