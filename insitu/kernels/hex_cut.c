@@ -144,27 +144,17 @@ static ins_status vnew(ins_err *e, ins_iso *iso, int64_t *id) {
     INS_TRY(ins_reserve(e, (void **)&iso->gacc, &iso->gacc_cap, iso->nv + 1, 3 * sizeof(double)));
   *id = iso->nv++;
   memset(&iso->v[*id], 0, sizeof *iso->v);
-  memset(&iso->gacc[3 * *id], 0, 3 * sizeof(double));
+  double *g = &iso->gacc[3 * *id];
+  g[0] = g[1] = g[2] = 0.0;
   return INS_OK;
 }
 
-/* Vertex on mesh edge (a, b) at level tag: found or appended (*isnew).  A
- * slot is 16 bytes, so the table of a pass stays in cache. */
-static ins_status vertex(pass *ps, int64_t a, int64_t b, int32_t tag, int64_t *id, bool *isnew) {
+/* A vertex of mesh edge (a, b) at level tag not in the table: appended at
+ * slot h (the empty slot its probe ended on).  Kept out of line: most
+ * lookups find their vertex. */
+static __attribute__((noinline)) ins_status vertex_add(pass *ps, int64_t a, int64_t b, int32_t tag,
+                                                       uint64_t key, uint64_t h, int64_t *id) {
   ins_iso *iso = ps->iso;
-  uint64_t key = (uint64_t)a << 32 | (uint64_t)b;
-  uint64_t mask = (uint64_t)iso->hcap - 1;
-  uint64_t h = key_hash(key, tag) & mask;
-  for (;;) {
-    const ins_iso_key *sl = &iso->hash[h];
-    if (!sl->id) break;
-    if (sl->key == key && sl->tag == tag) {
-      *id = sl->id - 1;
-      *isnew = false;
-      return INS_OK;
-    }
-    h = (h + 1) & mask;
-  }
   INS_TRY(vnew(ps->e, iso, id));
   ins_iso_vert *v = &iso->v[*id];
   v->a = a;
@@ -179,7 +169,6 @@ static ins_status vertex(pass *ps, int64_t a, int64_t b, int32_t tag, int64_t *i
     iso->seam_list[iso->nseam_list++] = *id;
   }
   iso->hash[h] = (ins_iso_key){key, (int32_t)(*id + 1), tag};
-  *isnew = true;
   if (2 * ++ps->used > iso->hcap) {
     int64_t cap = iso->hcap * 2;
     ins_iso_key *nh = ins_calloc((size_t)cap, sizeof *nh);
@@ -191,6 +180,29 @@ static ins_status vertex(pass *ps, int64_t a, int64_t b, int32_t tag, int64_t *i
       if (iso->v[i].a >= 0 && (ps->seam || iso->v[i].seam)) hash_put(iso, i);
   }
   return INS_OK;
+}
+
+/* Vertex on mesh edge (a, b) at level tag: found or appended (*isnew).  A
+ * slot is 16 bytes, so the table of a pass stays in cache. */
+static inline ins_status vertex(pass *ps, int64_t a, int64_t b, int32_t tag, int64_t *id,
+                                bool *isnew) {
+  const ins_iso *iso = ps->iso;
+  const ins_iso_key *hash = iso->hash;
+  uint64_t key = (uint64_t)a << 32 | (uint64_t)b;
+  uint64_t mask = (uint64_t)iso->hcap - 1;
+  uint64_t h = key_hash(key, tag) & mask;
+  for (;;) {
+    const ins_iso_key *sl = &hash[h];
+    if (!sl->id) break;
+    if (sl->key == key && sl->tag == tag) {
+      *id = sl->id - 1;
+      *isnew = false;
+      return INS_OK;
+    }
+    h = (h + 1) & mask;
+  }
+  *isnew = true;
+  return vertex_add(ps, a, b, tag, key, h, id);
 }
 
 /* Jacobian determinant of a hex at its centre (dN_k/dxi_d = xi_k[d] / 8 there). */
@@ -886,24 +898,39 @@ static ins_status scan_idx(ins_err *e, ins_iso *iso, int c, const ins_hexidx *ix
     const uint32_t *nl = ix->node + ix->clu_node[q];
     int nn = (int)(ix->clu_node[q + 1] - ix->clu_node[q]);
     uint8_t ls[HEXIDX_CLU_NODE];
-    uint8_t an = 0xff, orr = 0;
+    int bi = ix->clu_block[q];
     if (bits) {
-      for (int i = 0; i < nn; i++) {
-        uint8_t sj = bit_at(bits, nl[i]);
-        ls[i] = sj;
-        an &= sj;
-        orr |= sj;
+      /* one level, no value that is not finite: count the nodes on the positive
+       * side first (no store), the signs of a mixed cluster then */
+      int cnt = 0;
+      for (int i = 0; i < nn; i++) cnt += bit_at(bits, nl[i]);
+      if (cnt == 0 || cnt == nn) continue;
+      for (int i = 0; i < nn; i++) ls[i] = bit_at(bits, nl[i]);
+      for (int64_t sl = ix->clu_slot[q]; sl < ix->clu_slot[q + 1]; sl++) {
+        const uint8_t *l = ix->lnd + 8 * sl;
+        uint64_t w = 0; /* the 8 corner signs, one per byte */
+        for (int j = 0; j < 8; j++) w |= (uint64_t)ls[l[j]] << (8 * j);
+        if (w == 0 || w == 0x0101010101010101ull) continue;
+        if (iso->nhit[c] == iso->hit_cap[c])
+          INS_TRY(ins_reserve(e, (void **)&iso->hit[c], &iso->hit_cap[c], iso->nhit[c] + 1,
+                              sizeof **iso->hit));
+        ins_iso_hit *h = &iso->hit[c][iso->nhit[c]++];
+        h->elem = ix->elem[sl];
+        h->block = bi;
+        h->cross = 1;
+        for (int j = 0; j < 8; j++) h->sg[j] = (uint8_t)(w >> (8 * j));
+        for (int j = 0; j < 8; j++) h->nd[j] = nl[l[j]];
       }
-    } else {
-      for (int i = 0; i < nn; i++) {
-        uint8_t sj = sign[nl[i]];
-        ls[i] = sj;
-        an &= sj;
-        orr |= sj;
-      }
+      continue;
+    }
+    uint8_t an = 0xff, orr = 0;
+    for (int i = 0; i < nn; i++) {
+      uint8_t sj = sign[nl[i]];
+      ls[i] = sj;
+      an &= sj;
+      orr |= sj;
     }
     if (!(an ^ orr)) continue; /* one side of every level (or every node not finite) */
-    int bi = ix->clu_block[q];
     for (int64_t sl = ix->clu_slot[q]; sl < ix->clu_slot[q + 1]; sl++) {
       const uint8_t *l = ix->lnd + 8 * sl;
       uint8_t a2 = 0xff, o2 = 0;
@@ -953,34 +980,48 @@ typedef struct cutjob {
 static ins_status cut_hits(pass *ps, const cutjob *j, const ins_iso_hit *hits, int64_t nhit) {
   const ins_mesh *m = j->m;
   const ins_view *scalar = j->scalar;
+  /* the views' bases and strides once (the loop's stores may alias them for the compiler) */
+  const char *const xb = m->x.data, *const yb = m->y.data, *const zb = m->z.data;
+  const int64_t xs = m->x.stride, ys = m->y.stride, zs = m->z.stride;
+  const bool fxyz = !j->xyz && m->x.type == INS_FLOAT64 && m->y.type == INS_FLOAT64 &&
+                    m->z.type == INS_FLOAT64;
+  const char *const sb = scalar->data;
+  const int64_t ss = scalar->stride;
+  const bool fval = !j->plane && scalar->type == INS_FLOAT64;
+  const uint8_t *const act = j->act;
+  const ins_block *const blocks = m->blocks;
   for (int64_t q = 0; q < nhit; q++) {
     const ins_iso_hit *hit = &hits[q];
     int64_t nd[8];
-    if (j->act) {
-      if (q + 8 < nhit) __builtin_prefetch(&j->act[m->blocks[hits[q + 8].block].first + hits[q + 8].elem]);
-      if (!j->act[m->blocks[hit->block].first + hit->elem]) continue;
+    if (act) {
+      if (q + 8 < nhit) __builtin_prefetch(&act[blocks[hits[q + 8].block].first + hits[q + 8].elem]);
+      if (!act[blocks[hit->block].first + hit->elem]) continue;
     }
     if (q + 8 < nhit) { /* the corners of a later hex: random nodes, far apart */
       const uint32_t *pn = hits[q + 8].nd;
       for (int k = 0; k < 8; k++) {
-        __builtin_prefetch((const char *)m->x.data + (int64_t)pn[k] * m->x.stride);
+        __builtin_prefetch(xb + (int64_t)pn[k] * xs);
         /* z: the next cache line for a quarter of interleaved nodes */
-        __builtin_prefetch((const char *)m->z.data + (int64_t)pn[k] * m->z.stride);
-        if (!j->plane)
-          __builtin_prefetch((const char *)scalar->data + (int64_t)pn[k] * scalar->stride);
+        __builtin_prefetch(zb + (int64_t)pn[k] * zs);
+        if (!j->plane) __builtin_prefetch(sb + (int64_t)pn[k] * ss);
       }
     }
     for (int k = 0; k < 8; k++) nd[k] = hit->nd[k];
     double x[8][3], val[8];
-    if (j->xyz)
+    if (fxyz)
+      for (int k = 0; k < 8; k++) {
+        x[k][0] = *(const double *)(xb + nd[k] * xs);
+        x[k][1] = *(const double *)(yb + nd[k] * ys);
+        x[k][2] = *(const double *)(zb + nd[k] * zs);
+      }
+    else if (j->xyz)
       for (int k = 0; k < 8; k++) j->xyz(j->xyz_user, nd[k], x[k]);
     else
       for (int k = 0; k < 8; k++) ins_node_xyz(m, nd[k], x[k]);
     if (j->plane)
       for (int k = 0; k < 8; k++) val[k] = plane_dist(j->plane, x[k][0], x[k][1], x[k][2]);
-    else if (scalar->type == INS_FLOAT64)
-      for (int k = 0; k < 8; k++)
-        val[k] = *(const double *)((const char *)scalar->data + nd[k] * scalar->stride);
+    else if (fval)
+      for (int k = 0; k < 8; k++) val[k] = *(const double *)(sb + nd[k] * ss);
     else
       for (int k = 0; k < 8; k++) val[k] = ins_view_get(scalar, nd[k]);
     bool distinct = topo_ok;
