@@ -613,6 +613,100 @@ static void monomials(const double x[8][3], const double val[8], double a[8][4])
   }
 }
 
+/* Gradient of the value at n points xi[.][i] of a hex (monomials a, see
+ * monomials()): J[r][c] = d x_c / d xi_r and gxi[r] = d value / d xi_r, then
+ * g = J^-1 gxi by the adjugate; ok[i] = 0 where J is (nearly) singular.  One
+ * point per lane, no branch. */
+static void grad_lanes(const double a[8][4], int n, const double xi[3][12], double g[3][12],
+                       int64_t ok[12]) {
+  int i = 0;
+#ifdef __SSE2__
+  /* two lanes per step on SSE2 (IEEE double, no fused multiply-add: the bits of
+   * the scalar loop below) */
+#define ADD _mm_add_pd
+#define SUB _mm_sub_pd
+#define MUL _mm_mul_pd
+#define A(q, c) _mm_set1_pd(a[q][c])
+#define VROW0(c) ADD(ADD(ADD(A(1, c), MUL(A(4, c), x1)), MUL(A(6, c), x2)), MUL(MUL(A(7, c), x1), x2))
+#define VROW1(c) ADD(ADD(ADD(A(2, c), MUL(A(4, c), x0)), MUL(A(5, c), x2)), MUL(MUL(A(7, c), x0), x2))
+#define VROW2(c) ADD(ADD(ADD(A(3, c), MUL(A(5, c), x1)), MUL(A(6, c), x0)), MUL(MUL(A(7, c), x0), x1))
+#define VCOF(p, q, r, s) SUB(MUL(p, q), MUL(r, s))
+  const __m128d sgn = _mm_set1_pd(-0.0);
+  for (; i + 1 < n; i += 2) {
+    __m128d x0 = _mm_loadu_pd(&xi[0][i]), x1 = _mm_loadu_pd(&xi[1][i]), x2 = _mm_loadu_pd(&xi[2][i]);
+    __m128d J00 = VROW0(0), J01 = VROW0(1), J02 = VROW0(2), J03 = VROW0(3);
+    __m128d J10 = VROW1(0), J11 = VROW1(1), J12 = VROW1(2), J13 = VROW1(3);
+    __m128d J20 = VROW2(0), J21 = VROW2(1), J22 = VROW2(2), J23 = VROW2(3);
+    __m128d c00 = VCOF(J11, J22, J12, J21), c01 = VCOF(J12, J20, J10, J22),
+            c02 = VCOF(J10, J21, J11, J20);
+    __m128d det = ADD(ADD(MUL(J00, c00), MUL(J01, c01)), MUL(J02, c02));
+    __m128d sc = _mm_setzero_pd();
+    /* max(f, sc) = f > sc ? f : sc, as the scalar loop */
+    sc = _mm_max_pd(_mm_andnot_pd(sgn, J00), sc);
+    sc = _mm_max_pd(_mm_andnot_pd(sgn, J01), sc);
+    sc = _mm_max_pd(_mm_andnot_pd(sgn, J02), sc);
+    sc = _mm_max_pd(_mm_andnot_pd(sgn, J10), sc);
+    sc = _mm_max_pd(_mm_andnot_pd(sgn, J11), sc);
+    sc = _mm_max_pd(_mm_andnot_pd(sgn, J12), sc);
+    sc = _mm_max_pd(_mm_andnot_pd(sgn, J20), sc);
+    sc = _mm_max_pd(_mm_andnot_pd(sgn, J21), sc);
+    sc = _mm_max_pd(_mm_andnot_pd(sgn, J22), sc);
+    __m128d lim = MUL(MUL(MUL(_mm_set1_pd(1e-12), sc), sc), sc);
+    int okm = _mm_movemask_pd(_mm_cmpgt_pd(_mm_andnot_pd(sgn, det), lim));
+    ok[i] = okm & 1;
+    ok[i + 1] = (okm >> 1) & 1;
+    __m128d c10 = VCOF(J02, J21, J01, J22), c11 = VCOF(J00, J22, J02, J20),
+            c12 = VCOF(J01, J20, J00, J21);
+    __m128d c20 = VCOF(J01, J12, J02, J11), c21 = VCOF(J02, J10, J00, J12),
+            c22 = VCOF(J00, J11, J01, J10);
+    __m128d inv = _mm_div_pd(_mm_set1_pd(1.0), det);
+    _mm_storeu_pd(&g[0][i], MUL(ADD(ADD(MUL(c00, J03), MUL(c10, J13)), MUL(c20, J23)), inv));
+    _mm_storeu_pd(&g[1][i], MUL(ADD(ADD(MUL(c01, J03), MUL(c11, J13)), MUL(c21, J23)), inv));
+    _mm_storeu_pd(&g[2][i], MUL(ADD(ADD(MUL(c02, J03), MUL(c12, J13)), MUL(c22, J23)), inv));
+  }
+#undef ADD
+#undef SUB
+#undef MUL
+#undef A
+#undef VROW0
+#undef VROW1
+#undef VROW2
+#undef VCOF
+#endif
+#define JROW0(c) (a[1][c] + a[4][c] * x1 + a[6][c] * x2 + a[7][c] * x1 * x2)
+#define JROW1(c) (a[2][c] + a[4][c] * x0 + a[5][c] * x2 + a[7][c] * x0 * x2)
+#define JROW2(c) (a[3][c] + a[5][c] * x1 + a[6][c] * x0 + a[7][c] * x0 * x1)
+  for (; i < n; i++) {
+    double x0 = xi[0][i], x1 = xi[1][i], x2 = xi[2][i];
+    double J00 = JROW0(0), J01 = JROW0(1), J02 = JROW0(2), J03 = JROW0(3);
+    double J10 = JROW1(0), J11 = JROW1(1), J12 = JROW1(2), J13 = JROW1(3);
+    double J20 = JROW2(0), J21 = JROW2(1), J22 = JROW2(2), J23 = JROW2(3);
+    double c00 = J11 * J22 - J12 * J21, c01 = J12 * J20 - J10 * J22, c02 = J10 * J21 - J11 * J20;
+    double det = J00 * c00 + J01 * c01 + J02 * c02;
+    double sc = 0, f;
+    /* fmax, inline, in the order of the rows */
+    f = fabs(J00); sc = f > sc ? f : sc;
+    f = fabs(J01); sc = f > sc ? f : sc;
+    f = fabs(J02); sc = f > sc ? f : sc;
+    f = fabs(J10); sc = f > sc ? f : sc;
+    f = fabs(J11); sc = f > sc ? f : sc;
+    f = fabs(J12); sc = f > sc ? f : sc;
+    f = fabs(J20); sc = f > sc ? f : sc;
+    f = fabs(J21); sc = f > sc ? f : sc;
+    f = fabs(J22); sc = f > sc ? f : sc;
+    ok[i] = fabs(det) > 1e-12 * sc * sc * sc;
+    double c10 = J02 * J21 - J01 * J22, c11 = J00 * J22 - J02 * J20, c12 = J01 * J20 - J00 * J21;
+    double c20 = J01 * J12 - J02 * J11, c21 = J02 * J10 - J00 * J12, c22 = J00 * J11 - J01 * J10;
+    double inv = 1.0 / det, g0 = J03, g1 = J13, g2 = J23;
+    g[0][i] = (c00 * g0 + c10 * g1 + c20 * g2) * inv;
+    g[1][i] = (c01 * g0 + c11 * g1 + c21 * g2) * inv;
+    g[2][i] = (c02 * g0 + c12 * g1 + c22 * g2) * inv;
+  }
+#undef JROW0
+#undef JROW1
+#undef JROW2
+}
+
 /* Cut one hex with distinct nodes by its table entry (the same vertices, in
  * the same order, and the same triangles as cut_hex). */
 static ins_status cut_hex_table(pass *ps, const topo *tp, const int64_t nd[8], const double d[8],
@@ -620,6 +714,9 @@ static ins_status cut_hex_table(pass *ps, const topo *tp, const int64_t nd[8], c
                                 int block, int64_t elem, const double *grad) {
   ins_iso *iso = ps->iso;
   int64_t vid[16];
+  double xi[3][12]; /* the element coordinates of the crossed edges' vertices */
+  int64_t gv[12];
+  int ng = 0;
   for (unsigned em = tp->emask; em; em &= em - 1) {
     int k = __builtin_ctz(em);
     int la = hex_edge[k][0], lb = hex_edge[k][1];
@@ -641,31 +738,21 @@ static ins_status cut_hex_table(pass *ps, const topo *tp, const int64_t nd[8], c
       for (int c = 0; c < 3; c++) vg[c] += grad[c];
       continue;
     }
-    double xi[3];
-    for (int c = 0; c < 3; c++) xi[c] = hex_xi[la][c] + t * (hex_xi[lb][c] - hex_xi[la][c]);
-    /* J[r][c] = d x_c / d xi_r, gxi[r] = d value / d xi_r */
-    double J[3][4];
-    for (int c = 0; c < 4; c++) {
-      J[0][c] = a[1][c] + a[4][c] * xi[1] + a[6][c] * xi[2] + a[7][c] * xi[1] * xi[2];
-      J[1][c] = a[2][c] + a[4][c] * xi[0] + a[5][c] * xi[2] + a[7][c] * xi[0] * xi[2];
-      J[2][c] = a[3][c] + a[5][c] * xi[1] + a[6][c] * xi[0] + a[7][c] * xi[0] * xi[1];
+    for (int c = 0; c < 3; c++) xi[c][ng] = hex_xi[la][c] + t * (hex_xi[lb][c] - hex_xi[la][c]);
+    gv[ng++] = vid[k];
+  }
+  if (ng) {
+    /* The gradients of the crossed edges side by side (one lane per edge, the
+     * same operations as one edge at a time), then summed into their vertices
+     * (distinct vertices: the order of the sums does not matter). */
+    double g[3][12];
+    int64_t ok[12];
+    grad_lanes(a, ng, xi, g, ok);
+    for (int i = 0; i < ng; i++) {
+      if (!ok[i]) continue;
+      double *vg = &iso->gacc[3 * gv[i]];
+      for (int c = 0; c < 3; c++) vg[c] += g[c][i];
     }
-    double c00 = J[1][1] * J[2][2] - J[1][2] * J[2][1], c01 = J[1][2] * J[2][0] - J[1][0] * J[2][2],
-           c02 = J[1][0] * J[2][1] - J[1][1] * J[2][0];
-    double det = J[0][0] * c00 + J[0][1] * c01 + J[0][2] * c02;
-    double sc = 0;
-    for (int r = 0; r < 3; r++)
-      for (int c = 0; c < 3; c++) sc = fabs(J[r][c]) > sc ? fabs(J[r][c]) : sc; /* fmax, inline */
-    if (!(fabs(det) > 1e-12 * sc * sc * sc)) continue;
-    /* g = J^-1 gxi by the adjugate */
-    double c10 = J[0][2] * J[2][1] - J[0][1] * J[2][2], c11 = J[0][0] * J[2][2] - J[0][2] * J[2][0],
-           c12 = J[0][1] * J[2][0] - J[0][0] * J[2][1];
-    double c20 = J[0][1] * J[1][2] - J[0][2] * J[1][1], c21 = J[0][2] * J[1][0] - J[0][0] * J[1][2],
-           c22 = J[0][0] * J[1][1] - J[0][1] * J[1][0];
-    double inv = 1.0 / det, g0 = J[0][3], g1 = J[1][3], g2 = J[2][3];
-    vg[0] += (c00 * g0 + c10 * g1 + c20 * g2) * inv;
-    vg[1] += (c01 * g0 + c11 * g1 + c21 * g2) * inv;
-    vg[2] += (c02 * g0 + c12 * g1 + c22 * g2) * inv;
   }
   int64_t cid[4];
   if (tp->ncen) {
