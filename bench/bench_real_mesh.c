@@ -750,9 +750,9 @@ int main(int argc, char **argv) {
                hv ? (rf >= 10 ? "yes" : "no") : "–");
       }
     }
-    printf("(ours: median of %d later steps; VTK: best of 3, timed just before ours; ratio = VTK / "
+    printf("(ours: median of %d later steps; VTK: best of %d, timed just before ours; ratio = VTK / "
            "ours)\n",
-           nsteps);
+           nsteps, getenv("BENCH_PEER_REPEAT") ? atoi(getenv("BENCH_PEER_REPEAT")) : 3);
     peer_stop(&peer);
     printf("peak RSS of this process so far: %.0f MB (%.0f B/hex)\n\n", bu_peak_rss_mb(),
            bu_peak_rss_mb() * 1048576.0 / (double)ne);
