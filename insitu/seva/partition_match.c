@@ -545,6 +545,28 @@ static ins_status store_remote(const ins_part *pt, pair_rec *precv, int64_t npre
   return INS_OK;
 }
 
+/* The owners' round shared by faces and planar edges: pair the keys, send
+ * each pair record to the ranks holding its faces, store the remote
+ * neighbours, agree.  Collective. */
+static ins_status pair_round(const ins_part *pt, face_match *x, const char *phase) {
+  ins_status st = pair_keys(pt, x);
+  pair_rec *pbuck = bucket_pairs(pt, &st, x);
+  st = alltoallv_bytes(pt, st, pbuck, x->scount, (void **)&x->precv, &x->nprecv,
+                       sizeof(pair_rec));
+  ins_free(pbuck);
+  if (st == INS_OK) st = store_remote(pt, x->precv, x->nprecv);
+  return ins_comm_agree(pt->comm, pt->rank, pt->err, st, phase);
+}
+
+static void face_match_free(face_match *x) {
+  ins_free(x->srec);
+  ins_free(x->scount);
+  ins_free(x->fill);
+  ins_free(x->recv);
+  ins_free(x->psend);
+  ins_free(x->precv);
+}
+
 /* Every rank reaches both all-to-all exchanges whatever happened locally: a
  * local failure is carried in `st` and sends nothing. */
 static ins_status match_faces(const ins_part *pt) {
@@ -570,22 +592,12 @@ static ins_status match_faces(const ins_part *pt) {
   ins_free(tmp);
   st = alltoallv_bytes(pt, st, send, x.scount, (void **)&x.recv, &x.nrecv, sizeof(face_rec));
   if (st != INS_OK) goto out;
-  st = pair_keys(pt, &x);
-  pair_rec *pbuck = bucket_pairs(pt, &st, &x);
-  st = alltoallv_bytes(pt, st, pbuck, x.scount, (void **)&x.precv, &x.nprecv, sizeof(pair_rec));
-  ins_free(pbuck);
-  if (st == INS_OK) st = store_remote(pt, x.precv, x.nprecv);
-  st = ins_comm_agree(pt->comm, pt->rank, pt->err, st, "partition face matching");
+  st = pair_round(pt, &x, "partition face matching");
   if (st == INS_OK) st = match_covers(pt, x.recv, x.nrecv, x.srec, x.nsrec);
 out:
   ins_free(inner);
-  ins_free(x.srec);
   ins_free(send);
-  ins_free(x.scount);
-  ins_free(x.fill);
-  ins_free(x.recv);
-  ins_free(x.psend);
-  ins_free(x.precv);
+  face_match_free(&x);
   return st;
 }
 
@@ -643,23 +655,12 @@ static ins_status match_edges(const ins_part *pt) {
     }
     st = alltoallv_bytes(pt, st, send, x.scount, (void **)&x.recv, &x.nrecv, sizeof(face_rec));
     if (st == INS_OK) {
-      st = pair_keys(pt, &x);
-      pair_rec *pbuck = bucket_pairs(pt, &st, &x);
-      st = alltoallv_bytes(pt, st, pbuck, x.scount, (void **)&x.precv, &x.nprecv,
-                           sizeof(pair_rec));
-      ins_free(pbuck);
-      if (st == INS_OK) st = store_remote(pt, x.precv, x.nprecv);
-      st = ins_comm_agree(pt->comm, pt->rank, pt->err, st, "planar partition edge matching");
+      st = pair_round(pt, &x, "planar partition edge matching");
     }
   }
   ins_free(tmp);
-  ins_free(x.srec);
   ins_free(send);
-  ins_free(x.scount);
-  ins_free(x.fill);
-  ins_free(x.recv);
-  ins_free(x.psend);
-  ins_free(x.precv);
+  face_match_free(&x);
   return st;
 }
 
