@@ -11,23 +11,12 @@
 //   node test_live_browser.mjs MOCK_SOLVER PAGE_DIR     (INS_VIEWER_NPM: the npm dir)
 // Exits 77 (skipped) when there is no /usr/bin/chromium or node is older than 20.
 import { spawn } from 'node:child_process';
-import { createRequire } from 'node:module';
+import { CHROMIUM, chromium, check, T } from './browser_util.mjs';
 import { existsSync, mkdirSync, mkdtempSync, readFileSync, rmSync, writeFileSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { join, resolve } from 'node:path';
 
 const [SOLVER, PAGE] = process.argv.slice(2);
-const CHROMIUM = process.env.CHROMIUM || '/usr/bin/chromium';
-if (!existsSync(CHROMIUM)) { console.log(`no ${CHROMIUM}: skipped`); process.exit(77); }
-if (+process.versions.node.split('.')[0] < 20) { console.log(`node ${process.versions.node} < 20 (playwright-core): skipped`); process.exit(77); }
-const require = createRequire(resolve(process.env.INS_VIEWER_NPM || '.', 'node_modules') + '/');
-const { chromium } = require('playwright-core');
-
-let failures = 0;
-function check(cond, what) {
-  console.log(`${cond ? 'ok  ' : 'FAIL'} ${what}`);
-  if (!cond) failures++;
-}
 const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
 
 // cells of a .vtp file, from its Piece element
@@ -167,11 +156,11 @@ try {
   if (code !== 0) console.log(err.slice(-2000));
 } catch (e) {
   console.log(`FAIL ${e.stack || e}`);
-  failures++;
+  T.failures++;
 } finally {
   if (context) await context.close();
   if (solver) solver.kill('SIGTERM');
   rmSync(tmp, { recursive: true, force: true });
 }
-console.log(`${failures} failure(s)`);
-process.exit(failures ? 1 : 0);
+console.log(`${T.failures} failure(s)`);
+process.exit(T.failures ? 1 : 0);

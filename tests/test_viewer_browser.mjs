@@ -19,7 +19,7 @@
 //   node test_viewer_browser.mjs INSITU_VIEW MOCK_SOLVER      (INS_VIEWER_NPM: the npm dir)
 // Exits 77 (skipped) when there is no /usr/bin/chromium.
 import { spawn, spawnSync } from 'node:child_process';
-import { createRequire } from 'node:module';
+import { CHROMIUM, chromium, check, T } from './browser_util.mjs';
 import { existsSync, mkdirSync, mkdtempSync, readFileSync, readdirSync, rmSync, writeFileSync, statSync } from 'node:fs';
 import { connect } from 'node:net';
 import { tmpdir } from 'node:os';
@@ -27,18 +27,6 @@ import { join, relative, resolve } from 'node:path';
 import { inflateSync } from 'node:zlib';
 
 const [VIEW, SOLVER] = process.argv.slice(2);
-const CHROMIUM = process.env.CHROMIUM || '/usr/bin/chromium';
-if (!existsSync(CHROMIUM)) { console.log(`no ${CHROMIUM}: skipped`); process.exit(77); }
-// playwright-core 1.65 needs node 20 (Debian 12's own nodejs is 18; this machine kind has 20)
-if (+process.versions.node.split('.')[0] < 20) { console.log(`node ${process.versions.node} < 20 (playwright-core): skipped`); process.exit(77); }
-const require = createRequire(resolve(process.env.INS_VIEWER_NPM || '.', 'node_modules') + '/');
-const { chromium } = require('playwright-core');
-
-let failures = 0;
-function check(cond, what) {
-  console.log(`${cond ? 'ok  ' : 'FAIL'} ${what}`);
-  if (!cond) failures++;
-}
 
 // ---------------------------------------------------------------- the files, read here
 
@@ -404,11 +392,11 @@ try {
   check(errors.length === 0, `no error in the page ${errors.slice(0, 3)}`);
 } catch (err) {
   console.log(`FAIL ${err.stack || err}`);
-  failures++;
+  T.failures++;
 } finally {
   if (context) await context.close().catch(() => {});
   if (server) server.proc.kill('SIGTERM');
   rmSync(tmp, { recursive: true, force: true });
 }
-console.log(`${failures} failure(s)`);
-process.exit(failures ? 1 : 0);
+console.log(`${T.failures} failure(s)`);
+process.exit(T.failures ? 1 : 0);
