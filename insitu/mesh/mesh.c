@@ -25,25 +25,6 @@ int ins_mesh_find_elem(const ins_mesh *m, ins_elem_type t, int64_t k, int64_t *l
   return -1;
 }
 
-/* Jacobian determinant of a hex at its centre: the sign tells inversion. */
-static double hex_center_jac(const ins_mesh *m, const ins_block *b, int64_t e) {
-  static const int sx[8] = {-1, 1, 1, -1, -1, 1, 1, -1}, sy[8] = {-1, -1, 1, 1, -1, -1, 1, 1},
-                   sz[8] = {-1, -1, -1, -1, 1, 1, 1, 1};
-  double J[3][3] = {{0}};
-  for (int j = 0; j < 8; j++) {
-    double p[3];
-    ins_node_xyz(m, ins_block_node(b, e, j), p);
-    for (int d = 0; d < 3; d++) {
-      J[d][0] += sx[j] * p[d] * 0.125;
-      J[d][1] += sy[j] * p[d] * 0.125;
-      J[d][2] += sz[j] * p[d] * 0.125;
-    }
-  }
-  return J[0][0] * (J[1][1] * J[2][2] - J[1][2] * J[2][1]) -
-         J[0][1] * (J[1][0] * J[2][2] - J[1][2] * J[2][0]) +
-         J[0][2] * (J[1][0] * J[2][1] - J[1][1] * J[2][0]);
-}
-
 typedef struct finite_job {
   const ins_mesh *m;
   atomic_int bad;
@@ -252,9 +233,10 @@ static inline void conn_row(const conn_job *j, int64_t k, int64_t nd[8]) {
   }
 }
 
-/* hex_center_jac() with the corners' nodes given and double coordinates read
- * in place: the same arithmetic in the same order, so the same value. */
-static inline double hex_center_jac_fast(const ins_mesh *m, const int64_t nd[8]) {
+/* Jacobian determinant of a hex at its centre (the sign tells inversion),
+ * from its corners' nodes; `fast`: double coordinates read in place, else
+ * through the views (the same arithmetic either way). */
+static inline double hex_center_jac(const ins_mesh *m, const int64_t nd[8], bool fast) {
   static const int sx[8] = {-1, 1, 1, -1, -1, 1, 1, -1}, sy[8] = {-1, -1, 1, 1, -1, -1, 1, 1},
                    sz[8] = {-1, -1, -1, -1, 1, 1, 1, 1};
   const char *xs = m->x.data, *ys = m->y.data, *zs = m->z.data;
@@ -262,9 +244,13 @@ static inline double hex_center_jac_fast(const ins_mesh *m, const int64_t nd[8])
   double J[3][3] = {{0}};
   for (int q = 0; q < 8; q++) {
     double p[3];
-    memcpy(&p[0], xs + nd[q] * sx_, 8);
-    memcpy(&p[1], ys + nd[q] * sy_, 8);
-    memcpy(&p[2], zs + nd[q] * sz_, 8);
+    if (fast) {
+      memcpy(&p[0], xs + nd[q] * sx_, 8);
+      memcpy(&p[1], ys + nd[q] * sy_, 8);
+      memcpy(&p[2], zs + nd[q] * sz_, 8);
+    } else {
+      ins_node_xyz(m, nd[q], p);
+    }
     for (int d = 0; d < 3; d++) {
       J[d][0] += sx[q] * p[d] * 0.125;
       J[d][1] += sy[q] * p[d] * 0.125;
@@ -304,7 +290,7 @@ static void conn_range(void *arg, int64_t lo, int64_t hi, int slot) {
       continue;
     }
     if (j->hex) {
-      const double jac = j->fast_xyz ? hex_center_jac_fast(m, nd) : hex_center_jac(m, b, k);
+      const double jac = hex_center_jac(m, nd, j->fast_xyz);
       inv += !(jac > 0);
     }
   }
